@@ -1,0 +1,29 @@
+# Two commands do all the set-up: `make run` (the main job) and `make test`.
+# Both create or reuse the project-local virtual environment in .venv/.
+PYTHON ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: run test lint bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet torch==2.13.0
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(BIN)/python scripts/main_job.py
+
+test: $(STAMP)
+	$(BIN)/python -m ruff check lsbench plugins tests benchmarks
+	$(BIN)/python -m mypy lsbench plugins
+	$(BIN)/python -m pytest
+
+bench: $(STAMP)
+	$(BIN)/python -m pytest benchmarks --benchmark-only --benchmark-enable -p no:cacheprovider
+
+clean:
+	rm -rf $(VENV) build *.egg-info

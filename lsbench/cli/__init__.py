@@ -1,0 +1,57 @@
+"""The ``lsbench`` command line: thin argument parsing over the library.
+
+Each subcommand lives in its own module of this package, exposing
+``register(subparsers)`` which adds its parser and sets ``handler`` (a function
+``(argparse.Namespace) -> int``). Any :class:`~lsbench.errors.LsbenchError` becomes a
+one-line message on stderr and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from lsbench.errors import LsbenchError
+
+__all__ = ["main"]
+
+# Subcommand modules, in the order `lsbench --help` lists them.
+COMMANDS: tuple[str, ...] = ("solve",)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse exits with 2 on usage errors already; keep its message to one line."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from lsbench import __version__
+
+    parser = _Parser(prog="lsbench", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"lsbench {__version__}")
+    subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name in COMMANDS:
+        importlib.import_module(f"lsbench.cli.{name}").register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``lsbench`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.handler(args))
+    except LsbenchError as exc:
+        print(f"lsbench {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"lsbench {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,227 @@
+"""The age grid and the one quadrature every operator shares.
+
+The quadrature is composite Lagrange interpolation: each cell ``[a_j, a_{j+1}]``
+is integrated exactly for the polynomial of degree ``p - 1`` through ``p``
+neighbouring nodes (centred where possible, shifted at the ends). With
+``p = 6`` the local error is O(h^7) and the global error O(h^6), both for the
+cumulative integral ``int_0^{a_i} f`` and for the full integral ``int_0^A f``.
+The trapezoid rule (p = 2) leaves ζ errors near 2e-5 on the paper's families at
+n = 501; this rule leaves errors below 1e-11 there.
+
+Because the full integral is the sum of the cell integrals, the outer weights
+``w`` are the column sums of the cell weights: cumulative and outer integrals
+are one quadrature, which is what makes the discrete identities of
+:mod:`lsbench.operators` hold to rounding.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from fractions import Fraction
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import NDArray
+
+from lsbench.errors import GridError
+
+__all__ = ["DEFAULT_A", "DEFAULT_N", "QUADRATURE_ORDER", "AgeGrid", "age_grid", "as_grid"]
+
+DEFAULT_A = 1.0
+DEFAULT_N = 501
+QUADRATURE_ORDER = 6
+# Relative tolerance on the spacing: grids written by linspace pass, grids with
+# a misplaced node fail.
+_UNIFORM_RTOL = 1e-9
+
+FloatArray = NDArray[np.float64]
+
+
+def _solve_exact(matrix: list[list[Fraction]], rhs: list[Fraction]) -> list[Fraction]:
+    """Gaussian elimination in exact rationals (the systems are at most 6x6)."""
+    size = len(rhs)
+    aug = [row[:] + [rhs[i]] for i, row in enumerate(matrix)]
+    for col in range(size):
+        pivot = next(r for r in range(col, size) if aug[r][col] != 0)
+        aug[col], aug[pivot] = aug[pivot], aug[col]
+        for r in range(size):
+            if r != col and aug[r][col] != 0:
+                factor = aug[r][col] / aug[col][col]
+                aug[r] = [x - factor * y for x, y in zip(aug[r], aug[col], strict=True)]
+    return [aug[i][size] / aug[i][i] for i in range(size)]
+
+
+@lru_cache(maxsize=64)
+def _cell_weights(offsets: tuple[int, ...]) -> tuple[float, ...]:
+    """Weights (in units of h) integrating the interpolant on nodes ``offsets`` over [0, 1].
+
+    Exact for polynomials of degree ``len(offsets) - 1``; computed in rationals so
+    that the weights are correctly rounded.
+    """
+    p = len(offsets)
+    vandermonde = [[Fraction(o) ** r for o in offsets] for r in range(p)]
+    moments = [Fraction(1, r + 1) for r in range(p)]
+    return tuple(float(x) for x in _solve_exact(vandermonde, moments))
+
+
+def _shifted_cells(p: int) -> tuple[int, int]:
+    """How many cells at the start and at the end use a shifted (one-sided) stencil."""
+    nb = p // 2 - 1
+    return nb, p - 2 - nb
+
+
+def _stencil_start(cell: int, n: int, p: int) -> int:
+    return min(max(cell - (p // 2 - 1), 0), n - p)
+
+
+@dataclass(frozen=True)
+class AgeGrid:
+    """A uniform age grid ``a_i = i h``, ``i = 0..n-1``, ``h = A / (n - 1)``.
+
+    Attributes
+    ----------
+    n, A, h:
+        Number of points, maximum age and spacing.
+    a:
+        The nodes, shape (n,).
+    order:
+        Order ``p`` of the quadrature (6, or ``n`` when fewer points exist).
+    weights:
+        Outer weights ``w``, shape (n,): ``int_0^A f ≈ w @ f``.
+    moment_weights:
+        Weights ``ŵ``, shape (n,), with ``ŵ @ f = sum_i w_i int_{a_i}^A f``, a quadrature
+        of ``int_0^A a f(a) da`` (Fubini); used for κ so that ``<π0, n> = κ`` exactly.
+    """
+
+    n: int
+    A: float
+    order: int = field(init=False)
+    h: float = field(init=False)
+    a: FloatArray = field(init=False, repr=False)
+    interior: FloatArray = field(init=False, repr=False)
+    head: FloatArray = field(init=False, repr=False)
+    tail: FloatArray = field(init=False, repr=False)
+    weights: FloatArray = field(init=False, repr=False)
+    moment_weights: FloatArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.n < 3:
+            raise GridError(
+                f"a must have at least 3 points, got {self.n}", argument="a", value=self.n
+            )
+        if not (np.isfinite(self.A) and self.A > 0):
+            raise GridError(f"a must end at A > 0, got A = {self.A}", argument="a", value=self.A)
+        p = min(QUADRATURE_ORDER, self.n)
+        h = self.A / (self.n - 1)
+        set_ = object.__setattr__
+        set_(self, "order", p)
+        set_(self, "h", h)
+        a = np.arange(self.n, dtype=np.float64) * h
+        a[-1] = self.A
+        set_(self, "a", a)
+        cells = self._cell_matrix(p)
+        # Cells whose stencil is shifted at the ends: the first nb and the last nt,
+        # handled by small dense blocks in `cell_integrals`.
+        nb, nt = _shifted_cells(p)
+        interior = np.array(_cell_weights(tuple(range(-nb, p - nb))), dtype=np.float64) * h
+        set_(self, "interior", interior)
+        set_(self, "head", cells[:nb, :p].copy())
+        set_(self, "tail", cells[self.n - 1 - nt :, self.n - p :].copy())
+        w = cells.sum(axis=0)
+        set_(self, "weights", w)
+        c = np.cumsum(w)[:-1]
+        set_(self, "moment_weights", c @ cells)
+        for name in ("a", "interior", "head", "tail", "weights", "moment_weights"):
+            getattr(self, name).setflags(write=False)
+
+    def _cell_matrix(self, p: int) -> FloatArray:
+        """Dense (n - 1, n) matrix of cell weights; built once per grid."""
+        cells = np.zeros((self.n - 1, self.n))
+        for j in range(self.n - 1):
+            s = _stencil_start(j, self.n, p)
+            cells[j, s : s + p] = np.array(_cell_weights(tuple(range(s - j, s - j + p)))) * self.h
+        return cells
+
+    def integrate(self, f: FloatArray) -> FloatArray:
+        """``int_0^A f(a) da`` for f of shape (..., n); returns shape (...)."""
+        return np.asarray(f @ self.weights, dtype=np.float64)
+
+    def cell_integrals(self, f: FloatArray) -> FloatArray:
+        """``int_{a_j}^{a_{j+1}} f`` for f of shape (..., n); returns shape (..., n - 1)."""
+        p, n = self.order, self.n
+        nb, nt = _shifted_cells(p)
+        out = np.empty(f.shape[:-1] + (n - 1,), dtype=np.float64)
+        # Interior cells share one stencil: p shifted multiply-adds, no (n x n) matrix.
+        m = n - p + 1
+        mid = out[..., nb : nb + m]
+        np.multiply(f[..., 0:m], self.interior[0], out=mid)
+        for r in range(1, p):
+            mid += self.interior[r] * f[..., r : r + m]
+        if nb:
+            out[..., :nb] = f[..., :p] @ self.head.T
+        if nt:
+            out[..., n - 1 - nt :] = f[..., n - p :] @ self.tail.T
+        return out
+
+    def cumulative(self, f: FloatArray) -> FloatArray:
+        """``int_0^{a_i} f`` for f of shape (..., n); returns shape (..., n), zero at i = 0."""
+        out = np.zeros(f.shape, dtype=np.float64)
+        np.cumsum(self.cell_integrals(f), axis=-1, out=out[..., 1:])
+        return out
+
+
+@lru_cache(maxsize=32)
+def age_grid(A: float = DEFAULT_A, n: int = DEFAULT_N) -> AgeGrid:
+    """The uniform grid of n points on [0, A] (default: the paper's A = 1, n = 501)."""
+    return AgeGrid(n=int(n), A=float(A))
+
+
+def as_grid(a: object, argument: str = "a") -> AgeGrid:
+    """Validate the nodes ``a`` (shape (n,)) and return the matching :class:`AgeGrid`.
+
+    Raises :class:`GridError` naming the first offending index when ``a`` is not a
+    finite, strictly increasing, uniform grid starting at 0 with n >= 3.
+    """
+    if isinstance(a, AgeGrid):
+        return a
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim != 1:
+        raise GridError(
+            f"{argument} must be one-dimensional, got shape {arr.shape}", argument=argument
+        )
+    if arr.size < 3:
+        raise GridError(
+            f"{argument} must have at least 3 points, got {arr.size}",
+            argument=argument,
+            value=arr.size,
+        )
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if bad.size:
+        i = int(bad[0])
+        raise GridError(
+            f"{argument} has a non-finite value {arr[i]} at index {i}",
+            argument=argument, value=float(arr[i]), where=f"index {i}",
+        )
+    if arr[0] != 0.0:
+        raise GridError(
+            f"{argument} must start at age 0, got {arr[0]} at index 0",
+            argument=argument, value=float(arr[0]), where="index 0",
+        )
+    steps = np.diff(arr)
+    bad = np.flatnonzero(steps <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise GridError(
+            f"{argument} is not increasing: {arr[i]} at index {i} follows {arr[i - 1]}",
+            argument=argument, value=float(arr[i]), where=f"index {i}",
+        )
+    h = (arr[-1] - arr[0]) / (arr.size - 1)
+    bad = np.flatnonzero(np.abs(steps - h) > _UNIFORM_RTOL * h)
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise GridError(
+            f"{argument} is not uniform: step {steps[i - 1]:.6g} to index {i} "
+            f"differs from the mean step {h:.6g}",
+            argument=argument, value=float(arr[i]), where=f"index {i}",
+        )
+    return age_grid(float(arr[-1]), int(arr.size))

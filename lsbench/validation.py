@@ -1,0 +1,106 @@
+"""Input checks shared by the operators: one place that words the error messages."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from lsbench.errors import InputError
+
+__all__ = ["as_profile", "as_scalar_batch", "broadcast_profiles", "locate"]
+
+FloatArray = NDArray[np.float64]
+
+
+def locate(flat_index: int, shape: tuple[int, ...]) -> str:
+    """Word a flat index into ``shape`` (..., n) as ``"index i of sample s"``."""
+    idx = np.unravel_index(flat_index, shape)
+    where = f"index {int(idx[-1])}"
+    if len(shape) == 2:
+        where += f" of sample {int(idx[0])}"
+    elif len(shape) > 2:
+        where += f" of sample {tuple(int(i) for i in idx[:-1])}"
+    return where
+
+
+def _sample_word(index: tuple[int, ...]) -> str:
+    if not index:
+        return ""
+    if len(index) == 1:
+        return f" in sample {index[0]}"
+    return f" in sample {index}"
+
+
+def as_profile(
+    name: str, values: ArrayLike, n: int, *, nonnegative: bool = True, nonzero: bool = False
+) -> FloatArray:
+    """Return ``values`` as a float64 array of shape (..., n), checked.
+
+    Raises :class:`InputError` naming ``name``, the first offending value and its
+    index when a value is non-finite or negative, when the last axis is not n,
+    or (``nonzero``) when a whole profile is identically zero.
+    """
+    try:
+        arr = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} is not a numeric array: {exc}", argument=name) from None
+    if arr.ndim == 0 or arr.shape[-1] != n:
+        raise InputError(
+            f"{name} has shape {arr.shape}, expected (..., {n}) to match the age grid",
+            argument=name, value=arr.shape,
+        )
+    finite = np.isfinite(arr)
+    if not finite.all():
+        i = int(np.flatnonzero(~finite)[0])
+        raise InputError(
+            f"{name} has a non-finite value {arr.flat[i]} at {locate(i, arr.shape)}",
+            argument=name, value=float(arr.flat[i]), where=locate(i, arr.shape),
+        )
+    if nonnegative:
+        negative = arr < 0
+        if negative.any():
+            i = int(np.flatnonzero(negative)[0])
+            raise InputError(
+                f"{name} has a negative value {arr.flat[i]:.6g} at {locate(i, arr.shape)}",
+                argument=name, value=float(arr.flat[i]), where=locate(i, arr.shape),
+            )
+    if nonzero:
+        zero = ~(arr != 0).any(axis=-1)
+        if zero.any():
+            index = tuple(int(i) for i in np.argwhere(zero)[0]) if zero.ndim else ()
+            raise InputError(
+                f"{name} is identically zero{_sample_word(index)}",
+                argument=name, value=0.0, where=_sample_word(index).strip(),
+            )
+    return arr
+
+
+def as_scalar_batch(name: str, values: ArrayLike) -> FloatArray:
+    """Return a float64 array of scalars (any shape), checked finite."""
+    try:
+        arr = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} is not numeric: {exc}", argument=name) from None
+    finite = np.isfinite(arr)
+    if not finite.all():
+        i = int(np.flatnonzero(~finite.ravel())[0])
+        where = f"sample {tuple(int(j) for j in np.unravel_index(i, arr.shape))}" if arr.ndim else ""
+        raise InputError(
+            f"{name} has a non-finite value {arr.flat[i]}" + (f" at {where}" if where else ""),
+            argument=name, value=float(arr.flat[i]), where=where,
+        )
+    return arr
+
+
+def broadcast_profiles(**profiles: FloatArray) -> tuple[FloatArray, ...]:
+    """Broadcast profiles of shape (..., n) together, naming them when they do not fit."""
+    shapes = {name: arr.shape for name, arr in profiles.items()}
+    try:
+        return tuple(np.broadcast_arrays(*profiles.values()))
+    except ValueError:
+        described = ", ".join(f"{name} {shape}" for name, shape in shapes.items())
+        first = next(iter(shapes))
+        raise InputError(
+            f"mismatched shapes: {described} do not broadcast together",
+            argument=first, value=shapes[first],
+        ) from None
