@@ -16,6 +16,7 @@ are one quadrature, which is what makes the discrete identities of
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from fractions import Fraction
 from functools import lru_cache
@@ -40,7 +41,7 @@ FloatArray = NDArray[np.float64]
 def _solve_exact(matrix: list[list[Fraction]], rhs: list[Fraction]) -> list[Fraction]:
     """Gaussian elimination in exact rationals (the systems are at most 6x6)."""
     size = len(rhs)
-    aug = [row[:] + [rhs[i]] for i, row in enumerate(matrix)]
+    aug = [[*row, rhs[i]] for i, row in enumerate(matrix)]
     for col in range(size):
         pivot = next(r for r in range(col, size) if aug[r][col] != 0)
         aug[col], aug[pivot] = aug[pivot], aug[col]
@@ -74,7 +75,7 @@ def _stencil_start(cell: int, n: int, p: int) -> int:
     return min(max(cell - (p // 2 - 1), 0), n - p)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class AgeGrid:
     """A uniform age grid ``a_i = i h``, ``i = 0..n-1``, ``h = A / (n - 1)``.
 
@@ -134,6 +135,12 @@ class AgeGrid:
         for name in ("a", "interior", "head", "tail", "weights", "moment_weights"):
             getattr(self, name).setflags(write=False)
 
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, AgeGrid) and (self.n, self.A) == (other.n, other.A)
+
+    def __hash__(self) -> int:
+        return hash((self.n, self.A))
+
     def _cell_matrix(self, p: int) -> FloatArray:
         """Dense (n - 1, n) matrix of cell weights; built once per grid."""
         cells = np.zeros((self.n - 1, self.n))
@@ -150,7 +157,7 @@ class AgeGrid:
         """``int_{a_j}^{a_{j+1}} f`` for f of shape (..., n); returns shape (..., n - 1)."""
         p, n = self.order, self.n
         nb, nt = _shifted_cells(p)
-        out = np.empty(f.shape[:-1] + (n - 1,), dtype=np.float64)
+        out = np.empty((*f.shape[:-1], n - 1), dtype=np.float64)
         # Interior cells share one stencil: p shifted multiply-adds, no (n x n) matrix.
         m = n - p + 1
         mid = out[..., nb : nb + m]
@@ -165,15 +172,90 @@ class AgeGrid:
 
     def cumulative(self, f: FloatArray) -> FloatArray:
         """``int_0^{a_i} f`` for f of shape (..., n); returns shape (..., n), zero at i = 0."""
-        out = np.zeros(f.shape, dtype=np.float64)
-        np.cumsum(self.cell_integrals(f), axis=-1, out=out[..., 1:])
-        return out
+        flat = np.ascontiguousarray(f, dtype=np.float64).reshape(-1, self.n)
+        if flat.shape[0] < _BLOCKED_MIN_BATCH:
+            out = np.zeros(flat.shape, dtype=np.float64)
+            np.cumsum(self.cell_integrals(flat), axis=-1, out=out[:, 1:])
+        else:
+            out = np.empty(flat.shape, dtype=np.float64)
+            for block, tile in self.blocked_cumulative(flat):
+                out[:, block] = tile
+        return out.reshape(np.shape(f))
+
+    @property
+    def blocks(self) -> _Blocks:
+        """The blocked form of the cumulative rule (built on first use; see ``_Blocks``)."""
+        cached: _Blocks | None = self.__dict__.get("_blocks")
+        if cached is None:
+            cached = _Blocks.build(self)
+            object.__setattr__(self, "_blocks", cached)
+        return cached
+
+    def blocked_cumulative(self, f: FloatArray) -> Iterator[tuple[slice, FloatArray]]:
+        """Yield ``(columns, int_0^{a_i} f for i in columns)`` block by block, f of shape (B, n).
+
+        Each block of ``Q`` output columns is one small matrix product over a window of
+        f, plus the running integral up to the block's first node, so the cumulative
+        integral costs O(n Q) per sample with no sequential scan over ages, and each
+        tile is small enough to stay in cache for whatever the caller does next.
+        """
+        running = np.zeros(f.shape[0])
+        for rows, window, local in self.blocks.local:
+            extended = f[:, window] @ local
+            tile = extended[:, :-1]
+            tile += running[:, None]
+            running += extended[:, -1]
+            yield rows, tile
+
+
+# Below this batch size the stencil-and-cumsum path beats the blocked matrix
+# products, whose cost is dominated by per-block call overhead.
+_BLOCKED_MIN_BATCH = 16
+_BLOCK = 16
+
+
+@dataclass(frozen=True)
+class _Blocks:
+    """The cumulative rule ``C`` (n x n, ``C[i] = sum_{j<i}`` cell weights) cut into row blocks.
+
+    For rows ``r0 <= i < r1``: ``C[i] = C[r0] + sum_{r0 <= j < i} cells[j]``. The second
+    term touches only a narrow window of columns around the block: ``local`` holds it
+    for rows ``r0 .. r1`` (one row past the block, whose value is the increment that
+    carries the running integral ``C[r0] f`` on to the next block).
+    """
+
+    local: tuple[tuple[slice, slice, FloatArray], ...]
+
+    @staticmethod
+    def build(grid: AgeGrid) -> _Blocks:
+        n = grid.n
+        cells = grid._cell_matrix(grid.order)
+        cum = np.zeros((n, n))
+        np.cumsum(cells, axis=0, out=cum[1:])
+        local = []
+        for r0 in range(0, n, _BLOCK):
+            r1 = min(r0 + _BLOCK, n)
+            # Rows r0..r1 (r1 clipped at the last node, where the increment is unused).
+            delta = cum[r0 : min(r1, n - 1) + 1] - cum[r0]
+            if r1 == n:
+                delta = np.vstack([delta, np.zeros(n)])
+            touched = np.flatnonzero(np.any(delta != 0, axis=0))
+            lo, hi = (int(touched[0]), int(touched[-1]) + 1) if touched.size else (r0, r0 + 1)
+            block = np.ascontiguousarray(delta[:, lo:hi].T)
+            block.setflags(write=False)
+            local.append((slice(r0, r1), slice(lo, hi), block))
+        return _Blocks(local=tuple(local))
+
+
+def age_grid(A: float = DEFAULT_A, n: int = DEFAULT_N) -> AgeGrid:
+    """The uniform grid of n points on [0, A] (default: the paper's A = 1, n = 501)."""
+    return _cached_grid(float(A), int(n))
 
 
 @lru_cache(maxsize=32)
-def age_grid(A: float = DEFAULT_A, n: int = DEFAULT_N) -> AgeGrid:
-    """The uniform grid of n points on [0, A] (default: the paper's A = 1, n = 501)."""
-    return AgeGrid(n=int(n), A=float(A))
+def _cached_grid(A: float, n: int) -> AgeGrid:
+    # One instance per (A, n), however the caller spells the arguments.
+    return AgeGrid(n=n, A=A)
 
 
 def as_grid(a: object, argument: str = "a") -> AgeGrid:
@@ -218,10 +300,13 @@ def as_grid(a: object, argument: str = "a") -> AgeGrid:
     h = (arr[-1] - arr[0]) / (arr.size - 1)
     bad = np.flatnonzero(np.abs(steps - h) > _UNIFORM_RTOL * h)
     if bad.size:
-        i = int(bad[0]) + 1
+        # Name the first node whose step differs from the step before it, which is
+        # where a user would look; fall back to the first deviation from the mean.
+        jumps = np.flatnonzero(np.abs(np.diff(steps)) > _UNIFORM_RTOL * h)
+        i = int(jumps[0]) + 2 if jumps.size else int(bad[0]) + 1
         raise GridError(
-            f"{argument} is not uniform: step {steps[i - 1]:.6g} to index {i} "
-            f"differs from the mean step {h:.6g}",
+            f"{argument} is not uniform: the step to index {i} is {steps[i - 1]:.6g}, "
+            f"the one before it {steps[i - 2] if i >= 2 else steps[0]:.6g}",
             argument=argument, value=float(arr[i]), where=f"index {i}",
         )
     return age_grid(float(arr[-1]), int(arr.size))

@@ -12,13 +12,17 @@ absolute, in 1 / time.
 
 from __future__ import annotations
 
+import itertools
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from lsbench.errors import ConvergenceError, InputError
-from lsbench.grid import AgeGrid, as_grid
+from lsbench.grid import _BLOCKED_MIN_BATCH, AgeGrid, as_grid
 from lsbench.validation import as_profile, as_scalar_batch, broadcast_profiles
 
 __all__ = [
@@ -36,17 +40,22 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 RESIDUAL_TOL = 1e-13
-_MAX_ITER = 100
+_MAX_ITER = 60
+# Re-expansions allowed per sample; each moves the centre by up to 4 / A.
+_MAX_ROUNDS = 200
+_TAYLOR_TERMS = 24
+_LOG_FACTORIAL = float(np.sum(np.log(np.arange(1, _TAYLOR_TERMS + 1))))
+# Trust region |ζ - ζc| A / 2 <= 2 of the truncated Taylor series.
+_TRUST = 2.0
+_MAX_THREADS = 2
+_MIN_PER_THREAD = 2048
 # exp overflows past ~709; beyond this |ζ| A the characteristic function is not
 # representable in float64.
 _EXP_LIMIT = 700.0
 
 
 def _profiles(grid: AgeGrid, **named: ArrayLike) -> tuple[FloatArray, ...]:
-    checked = {
-        name: as_profile(name, value, grid.n, nonzero=(name == "k"))
-        for name, value in named.items()
-    }
+    checked = {name: as_profile(name, value, grid.n) for name, value in named.items()}
     return broadcast_profiles(**checked)
 
 
@@ -133,7 +142,7 @@ def kappa(k: ArrayLike, mu: ArrayLike, zeta: ArrayLike, a: ArrayLike | AgeGrid) 
 
 
 def gamma(g: ArrayLike, zeta: ArrayLike, mu: ArrayLike, a: ArrayLike | AgeGrid) -> FloatArray:
-    """``G_γ: γ = int_0^A g(a) n(a) da`` with n from (ζ, μ) (eqs. ``eq-gamma1hat``, ``eq-gamma2hat``).
+    """``G_γ: γ = int_0^A g(a) n(a) da``, n from (ζ, μ) (eqs. ``eq-gamma1hat``, ``eq-gamma2hat``).
 
     The argument order is the paper's ``G_γ(g, ζ, μ)``: ``γ1 = gamma(g1, ζ2, μ2)``.
     Shapes: g, mu (..., n), zeta (...); returns (...).
@@ -177,9 +186,9 @@ class LotkaSharpeSolution:
     R0:
         Net reproduction number, shape (...); ζ > 0 iff R0 > 1.
     residual:
-        ``|F(ζ) - 1|`` at the returned ζ, shape (...).
+        A rigorous upper bound on ``|F(ζ) - 1|`` at the returned ζ, shape (...).
     iterations:
-        Newton iterations taken by the slowest element.
+        Taylor expansions used by the slowest sample (1 for ``|ζ| A < 4``).
     """
 
     zeta: FloatArray
@@ -188,54 +197,191 @@ class LotkaSharpeSolution:
     iterations: int
 
 
-class _Laplace:
-    """Evaluates ``F(ζ) = sum_i m_i e^{-ζ a_i}`` and ``M1(ζ) = sum_i m_i a_i e^{-ζ a_i}``.
-
-    On a uniform grid ``e^{-ζ a_i} = e^{-ζ h Q p} e^{-ζ h q}`` with ``i = Q p + q``, so
-    each evaluation needs ``P + Q ≈ 2 sqrt(n)`` exponentials per sample instead of n:
-    the (B, n) exponential pass of a plain Newton step becomes two small tables and
-    one contraction over the weighted maternity.
-    """
-
-    def __init__(self, m: FloatArray, grid: AgeGrid) -> None:
-        n = grid.n
-        self.q = int(np.ceil(np.sqrt(n)))
-        self.p = -(-n // self.q)
-        batch = m.shape[0]
-        stacked = np.zeros((batch, 2, self.p * self.q))
-        stacked[:, 0, :n] = m
-        np.multiply(m, grid.a, out=stacked[:, 1, :n])
-        self.moments = stacked.reshape(batch, 2, self.p, self.q)
-        self.fine = np.arange(self.q) * grid.h
-        self.coarse = np.arange(self.p) * (grid.h * self.q)
-
-    def __call__(self, zeta: FloatArray) -> tuple[FloatArray, FloatArray]:
-        fine = np.exp(-zeta[:, None] * self.fine)
-        coarse = np.exp(-zeta[:, None] * self.coarse)
-        partial = np.einsum("bkpq,bq->bkp", self.moments, fine)
-        both = np.einsum("bkp,bp->bk", partial, coarse)
-        return both[:, 0], both[:, 1]
-
-
 def _net_maternity(k: FloatArray, mu: FloatArray, grid: AgeGrid) -> FloatArray:
     """Quadrature-weighted net maternity ``w_i k_i Π_i``, shape (B, n)."""
-    m = _log_survival(mu, grid)
+    m = grid.cumulative(mu)
+    np.negative(m, out=m)
     np.exp(m, out=m)
     m *= k
     m *= grid.weights
     return m
 
 
-def _check_concentrated(R0: FloatArray, M1: FloatArray, shape: tuple[int, ...]) -> None:
-    bad = np.flatnonzero(~(M1 > 0))
+@lru_cache(maxsize=16)
+def _taylor_basis(grid: AgeGrid) -> tuple[FloatArray, FloatArray]:
+    """``V[i, j] = u_i^j / j!`` with ``u = a - A/2``: plain (n, J+1) and weighted ``w_i V[i, j]``.
+
+    Centring at A/2 bounds ``|u| <= A/2``, which is what the truncation bound uses.
+    """
+    u = grid.a - grid.A / 2
+    basis = np.ones((grid.n, _TAYLOR_TERMS))
+    for j in range(1, _TAYLOR_TERMS):
+        basis[:, j] = basis[:, j - 1] * u / j
+    weighted = basis * grid.weights[:, None]
+    basis.setflags(write=False)
+    weighted.setflags(write=False)
+    return basis, weighted
+
+
+@lru_cache(maxsize=16)
+def _negated_blocks(grid: AgeGrid) -> tuple[FloatArray, ...]:
+    """The local blocks of the cumulative rule with their sign flipped (``-int μ``)."""
+    out = []
+    for _, _, local in grid.blocks.local:
+        neg = -local
+        neg.setflags(write=False)
+        out.append(neg)
+    return tuple(out)
+
+
+def _maternity_moments(k: FloatArray, mu: FloatArray, grid: AgeGrid) -> FloatArray:
+    """Moments ``ν_j = sum_i w_i k_i Π_i u_i^j / j!``, shape (B, J+1), in one blocked sweep.
+
+    Survival is formed tile by tile from the blocked cumulative rule
+    (``AgeGrid.blocks``: ``Π = Π(a_r0) e^{-local}`` on each block) and contracted
+    with the Taylor basis while the tile is still in cache, so the (B, n) net
+    maternity is never written out.
+    """
+    basis, weighted = _taylor_basis(grid)
+    if k.shape[0] < _BLOCKED_MIN_BATCH:
+        return np.asarray(_net_maternity(k, mu, grid) @ basis, dtype=np.float64)
+    moments = np.zeros((k.shape[0], _TAYLOR_TERMS))
+    # log Π at the first node of the current block; the tiles hold log Π relative to it.
+    log_start = np.zeros(k.shape[0])
+    for (rows, window, _), local in zip(grid.blocks.local, _negated_blocks(grid), strict=True):
+        extended = mu[:, window] @ local
+        tile = extended[:, :-1]
+        np.exp(tile, out=tile)
+        tile *= k[:, rows]
+        part = tile @ weighted[rows]
+        part *= np.exp(log_start)[:, None]
+        moments += part
+        log_start += extended[:, -1]
+    return moments
+
+
+@dataclass(frozen=True)
+class _SeriesRoot:
+    d: FloatArray
+    residual_bound: FloatArray
+    accepted: NDArray[np.bool_]
+
+
+def _series_root(nu: FloatArray, d0: FloatArray, grid: AgeGrid, tol: float) -> _SeriesRoot:
+    """Root d of ``F(ζc + d) = e^{-d c} sum_j (-d)^j ν_j = 1``, by Newton on ``ln F``.
+
+    ``ν`` (B, J+1) are the Taylor moments of ``p_i = w_i k_i Π_i e^{-ζc a_i}`` about
+    ``c = A/2``. Steps stay in the trust region ``y = |d| A/2 <= 2``, where the
+    truncated series differs from the discrete F by at most
+    ``e^{-dc} ν_0 y^{J+1} / (J+1)! / (1 - y/(J+2))`` (all ``p_i >= 0``, ``|u_i| <= A/2``).
+    ``residual_bound`` adds that and the rounding of the sum to ``|F_J(d) - 1|``, a
+    rigorous bound on the discrete ``|F(ζc + d) - 1|``.
+    """
+    c = grid.A / 2
+    reach = _TRUST / c
+    d = np.clip(d0, -reach, reach)
+    log_f = np.zeros_like(d)
+    scaled = nu[:, 1:] * np.arange(1, _TAYLOR_TERMS)
+    for _ in range(_MAX_ITER):
+        # S(x) = sum_j ν_j x^j and S'(x) at x = -d; the trust region keeps every
+        # term below ν_0 e^2, so plain powers lose nothing against Horner.
+        x_powers = np.vander(-d, _TAYLOR_TERMS, increasing=True)
+        series = np.einsum("bj,bj->b", nu, x_powers)
+        slope = np.einsum("bj,bj->b", scaled, x_powers[:, :-1])
+        log_f = np.log(series) - d * c
+        done = np.abs(np.expm1(log_f)) <= 0.25 * tol
+        if done.all():
+            break
+        # g(d) = ln F = ln S(-d) - d c, so g'(d) = -S'/S - c.
+        step = log_f / (c + slope / series)
+        d = np.clip(np.where(done, d, d + step), -reach, reach)
+    y = np.abs(d) * c
+    scale = np.exp(-d * c) * nu[:, 0]
+    with np.errstate(divide="ignore"):
+        tail = scale * np.exp(_TAYLOR_TERMS * np.log(y) - _LOG_FACTORIAL)
+    tail /= 1 - y / (_TAYLOR_TERMS + 1)
+    rounding = 4 * _TAYLOR_TERMS * np.finfo(np.float64).eps * scale * np.exp(y)
+    bound = np.abs(np.expm1(log_f)) + tail + rounding
+    return _SeriesRoot(d=d, residual_bound=bound, accepted=(bound <= tol) & (y < _TRUST))
+
+
+def _second_order_start(nu: FloatArray, grid: AgeGrid) -> FloatArray:
+    """Second-order Euler–Lotka estimate from the moments at ζ = 0 (never below first order).
+
+    ``ln R0 - ζ T + ζ^2 σ^2 / 2 = 0`` with T, σ^2 the mean and variance of the age at
+    net maternity; its root nearest ``ln R0 / T`` is at least ``ln R0 / T``, which is
+    itself a lower bound of ζ by Jensen's inequality.
+    """
+    r0 = nu[:, 0]
+    mean_u = nu[:, 1] / r0
+    T = mean_u + grid.A / 2
+    var = 2 * nu[:, 2] / r0 - mean_u**2
+    log_r0 = np.log(r0)
+    first = log_r0 / T
+    disc = T**2 - 2 * var * log_r0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        second = (T - np.sqrt(disc)) / var
+    ok = (disc > 0) & (var > 0) & np.isfinite(second)
+    return np.asarray(np.where(ok, np.maximum(second, first), first), dtype=np.float64)
+
+
+def _check_concentrated(r0: FloatArray, first_moment: FloatArray, offset: int) -> None:
+    # w_i > 0 and Π_i > 0, so R0 = 0 exactly when k vanishes at every node.
+    zero = np.flatnonzero(~(r0 > 0))
+    if zero.size:
+        i = int(zero[0])
+        raise InputError(
+            f"k is identically zero in sample {offset + i}: there is no Lotka–Sharpe root",
+            argument="k", value=0.0, where=f"sample {offset + i}",
+        )
+    bad = np.flatnonzero(~(first_moment > 0))
     if bad.size:
         i = int(bad[0])
-        where = f" in sample {np.unravel_index(i, shape) if len(shape) > 1 else i}" if shape else ""
         raise InputError(
-            f"k·Π vanishes at every age a > 0{where}: F(ζ) is constant, so the "
-            "Lotka–Sharpe condition has no unique root",
-            argument="k", value=float(R0.ravel()[i]), where=where.strip(),
+            f"k·Π vanishes at every age a > 0 in sample {offset + i}: F(ζ) is constant, "
+            "so the Lotka–Sharpe condition has no unique root",
+            argument="k", value=float(r0[i]), where=f"sample {offset + i}",
         )
+
+
+def _solve_block(
+    k: FloatArray, mu: FloatArray, grid: AgeGrid, tol: float, offset: int
+) -> tuple[FloatArray, FloatArray, FloatArray, int]:
+    """ζ, R0, the residual bound and the number of expansions for samples (B, n)."""
+    nu = _maternity_moments(k, mu, grid)
+    r0 = nu[:, 0].copy()
+    _check_concentrated(r0, nu[:, 1] + (grid.A / 2) * nu[:, 0], offset)
+    root = _series_root(nu, _second_order_start(nu, grid), grid, tol)
+    zeta = root.d.copy()
+    bound = root.residual_bound.copy()
+    rounds = 1
+    pending = np.flatnonzero(~root.accepted)
+    # Roots outside the first expansion's trust region (|ζ| A >= 4), or not yet within
+    # tolerance: re-centre the expansion at the current estimate and solve again.
+    while pending.size:
+        rounds += 1
+        centre = zeta[pending]
+        worst = int(np.argmax(np.abs(centre)))
+        if rounds > _MAX_ROUNDS or abs(centre[worst]) * grid.A > _EXP_LIMIT:
+            i = int(pending[worst])
+            raise ConvergenceError(
+                f"the Lotka–Sharpe solver did not reach |F(ζ) - 1| <= {tol:g} in sample "
+                f"{offset + i} (ζ ≈ {zeta[i]:.6g}; |ζ| A must stay below {_EXP_LIMIT})"
+            )
+        m = _net_maternity(k[pending], mu[pending], grid)
+        m *= np.exp(-centre[:, None] * grid.a)
+        again = _series_root(m @ _taylor_basis(grid)[0], np.zeros_like(centre), grid, tol)
+        zeta[pending] = centre + again.d
+        bound[pending] = again.residual_bound
+        pending = pending[~again.accepted]
+    return zeta, r0, bound, rounds
+
+
+def _split(batch: int) -> list[slice]:
+    """Contiguous slices for worker threads: one per core once the batch is worth it."""
+    workers = min(os.cpu_count() or 1, _MAX_THREADS, max(1, batch // _MIN_PER_THREAD))
+    edges = np.linspace(0, batch, workers + 1).astype(int)
+    return [slice(int(lo), int(hi)) for lo, hi in itertools.pairwise(edges)]
 
 
 def solve_lotka_sharpe(
@@ -243,51 +389,39 @@ def solve_lotka_sharpe(
 ) -> LotkaSharpeSolution:
     """Solve the Lotka–Sharpe condition (eq. ``Lotkasharpe``) for the whole batch at once.
 
-    Newton's method on ``g(ζ) = ln F(ζ)``, started at the first-order Euler–Lotka value
-    ``ζ0 = ln R0 / T`` (T the mean age of net maternity). ``ln F`` is a cumulant
-    generating function, hence convex and decreasing, and Jensen's inequality gives
-    ``F(ζ0) >= 1``: every iterate stays left of the root and increases monotonically,
-    so no bracket is needed and the unique real root is found for any R0 > 0
-    (ζ < 0 when R0 < 1). Iteration stops when ``|F(ζ) - 1| <= tol`` for every element.
+    ``F(ζ) = sum_i w_i k_i Π_i e^{-ζ a_i}`` is an exponential sum, so its Taylor series
+    about any centre converges everywhere; with ages centred at A/2 the first 24
+    moments of the net maternity give F to float64 accuracy within ``|ζ - ζc| A < 4``.
+    One blocked sweep over (k, μ) forms survival and those moments; Newton on ``ln F``
+    (convex and decreasing) then runs on (B, 24) arrays from the second-order
+    Euler–Lotka start. Each returned ζ carries a rigorous bound on ``|F(ζ) - 1|``
+    (truncation + rounding) of at most ``tol``; samples that miss it, or whose root lies
+    outside the trust region, are re-expanded about their current estimate. Large
+    batches are split across threads (numpy releases the GIL in these kernels).
 
     Shapes: k, mu (..., n) on ``a`` (n,); returns arrays of shape (...).
     """
     grid = as_grid(a)
     k_, mu_ = _profiles(grid, k=k, mu=mu)
     shape = k_.shape[:-1]
-    flat_k = k_.reshape(-1, grid.n)
-    flat_mu = mu_.reshape(-1, grid.n)
-    m = _net_maternity(flat_k, flat_mu, grid)
-    R0 = m.sum(axis=-1)
-    M1 = m @ grid.a
-    _check_concentrated(R0, M1, shape)
-    laplace = _Laplace(m, grid)
-    del m
-    zeta = np.log(R0) * R0 / M1
-    for iteration in range(1, _MAX_ITER + 1):
-        F, M1 = laplace(zeta)
-        residual = np.abs(F - 1.0)
-        active = ~(residual <= tol)
-        if not active.any():
-            break
-        if not (np.isfinite(F[active]).all() and (F[active] > 0).all()):
-            i = int(np.flatnonzero(active & ~(np.isfinite(F) & (F > 0)))[0])
-            raise ConvergenceError(
-                f"F(ζ) left float64 range at ζ = {zeta[i]:.6g} in sample {i}: "
-                f"|ζ| A must stay below {_EXP_LIMIT}"
-            )
-        zeta[active] += np.log(F[active]) * F[active] / M1[active]
+    flat_k = np.ascontiguousarray(k_.reshape(-1, grid.n))
+    flat_mu = np.ascontiguousarray(mu_.reshape(-1, grid.n))
+    parts = _split(flat_k.shape[0])
+
+    def solve(part: slice) -> tuple[FloatArray, FloatArray, FloatArray, int]:
+        return _solve_block(flat_k[part], flat_mu[part], grid, tol, part.start or 0)
+
+    if len(parts) == 1:
+        results = [solve(parts[0])]
     else:
-        i = int(np.flatnonzero(active)[0])
-        raise ConvergenceError(
-            f"Newton did not reach |F(ζ) - 1| <= {tol:g} in {_MAX_ITER} iterations: "
-            f"{int(active.sum())} samples left, e.g. sample {i} with residual {residual[i]:.3g}"
-        )
+        with ThreadPoolExecutor(max_workers=len(parts)) as pool:
+            results = list(pool.map(solve, parts))
+    zeta, r0, bound = (np.concatenate([r[i] for r in results]) for i in range(3))
     return LotkaSharpeSolution(
         zeta=zeta.reshape(shape),
-        R0=R0.reshape(shape),
-        residual=residual.reshape(shape),
-        iterations=iteration,
+        R0=r0.reshape(shape),
+        residual=bound.reshape(shape),
+        iterations=max(r[3] for r in results),
     )
 
 

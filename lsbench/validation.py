@@ -49,21 +49,21 @@ def as_profile(
             f"{name} has shape {arr.shape}, expected (..., {n}) to match the age grid",
             argument=name, value=arr.shape,
         )
-    finite = np.isfinite(arr)
-    if not finite.all():
-        i = int(np.flatnonzero(~finite)[0])
+    # Two reductions decide the common case: min is NaN if any value is, and a
+    # non-finite max or min flags infinities. Only a failing array is searched.
+    lo, hi = (float(arr.min()), float(arr.max())) if arr.size else (0.0, 0.0)
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        i = int(np.flatnonzero(~np.isfinite(arr))[0])
         raise InputError(
             f"{name} has a non-finite value {arr.flat[i]} at {locate(i, arr.shape)}",
             argument=name, value=float(arr.flat[i]), where=locate(i, arr.shape),
         )
-    if nonnegative:
-        negative = arr < 0
-        if negative.any():
-            i = int(np.flatnonzero(negative)[0])
-            raise InputError(
-                f"{name} has a negative value {arr.flat[i]:.6g} at {locate(i, arr.shape)}",
-                argument=name, value=float(arr.flat[i]), where=locate(i, arr.shape),
-            )
+    if nonnegative and lo < 0:
+        i = int(np.flatnonzero(arr < 0)[0])
+        raise InputError(
+            f"{name} has a negative value {arr.flat[i]:.6g} at {locate(i, arr.shape)}",
+            argument=name, value=float(arr.flat[i]), where=locate(i, arr.shape),
+        )
     if nonzero:
         zero = ~(arr != 0).any(axis=-1)
         if zero.any():
@@ -84,7 +84,8 @@ def as_scalar_batch(name: str, values: ArrayLike) -> FloatArray:
     finite = np.isfinite(arr)
     if not finite.all():
         i = int(np.flatnonzero(~finite.ravel())[0])
-        where = f"sample {tuple(int(j) for j in np.unravel_index(i, arr.shape))}" if arr.ndim else ""
+        index = tuple(int(j) for j in np.unravel_index(i, arr.shape))
+        where = f"sample {index}" if arr.ndim else ""
         raise InputError(
             f"{name} has a non-finite value {arr.flat[i]}" + (f" at {where}" if where else ""),
             argument=name, value=float(arr.flat[i]), where=where,

@@ -18,7 +18,7 @@ from lsbench.errors import LsbenchError
 __all__ = ["main"]
 
 # Subcommand modules, in the order `lsbench --help` lists them.
-COMMANDS: tuple[str, ...] = ("solve",)
+COMMANDS: tuple[str, ...] = ("solve", "run", "leaderboard", "publish", "list", "check", "evaluate")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,0 +1,1 @@
+"""Built-in approximators of lsbench, each registered through the public ``lsbench`` hook."""
