@@ -25,16 +25,29 @@ from lsbench.operators import (
     stable_age_profile,
     survival,
 )
+from lsbench.theory import (
+    Envelopes,
+    Equilibrium,
+    LipschitzConstants,
+    lipschitz_bound,
+    lipschitz_constants,
+    paper_envelopes,
+    raised_fertility_domain,
+    steady_state,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
     "AgeGrid",
     "ConvergenceError",
+    "Envelopes",
+    "Equilibrium",
     "GridError",
     "HypothesisError",
     "InfeasibleSetpointError",
     "InputError",
+    "LipschitzConstants",
     "LotkaSharpeSolution",
     "LsbenchError",
     "PluginError",
@@ -43,10 +56,15 @@ __all__ = [
     "characteristic",
     "gamma",
     "kappa",
+    "lipschitz_bound",
+    "lipschitz_constants",
     "lotka_sharpe",
     "net_reproduction",
+    "paper_envelopes",
     "pi0",
+    "raised_fertility_domain",
     "solve_lotka_sharpe",
     "stable_age_profile",
+    "steady_state",
     "survival",
 ]

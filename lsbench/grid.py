@@ -16,13 +16,13 @@ are one quadrature, which is what makes the discrete identities of
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from fractions import Fraction
 from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.ndimage import correlate1d
 
 from lsbench.errors import GridError
 
@@ -155,97 +155,36 @@ class AgeGrid:
 
     def cell_integrals(self, f: FloatArray) -> FloatArray:
         """``int_{a_j}^{a_{j+1}} f`` for f of shape (..., n); returns shape (..., n - 1)."""
+        flat = np.ascontiguousarray(f, dtype=np.float64).reshape(-1, self.n)
+        out = np.empty(flat.shape, dtype=np.float64)
+        self._cells_into(flat, out)
+        return out[:, 1:].reshape((*np.shape(f)[:-1], self.n - 1))
+
+    def _cells_into(self, f: FloatArray, out: FloatArray) -> None:
+        """Cell integrals of f (B, n) into ``out[:, 1:]`` (B, n); ``out[:, 0]`` is untouched.
+
+        The interior cells share one stencil, applied by one correlation pass; the
+        shifted cells at the ends are two small matrix products.
+        """
         p, n = self.order, self.n
         nb, nt = _shifted_cells(p)
-        out = np.empty((*f.shape[:-1], n - 1), dtype=np.float64)
-        # Interior cells share one stencil: p shifted multiply-adds, no (n x n) matrix.
-        m = n - p + 1
-        mid = out[..., nb : nb + m]
-        np.multiply(f[..., 0:m], self.interior[0], out=mid)
-        for r in range(1, p):
-            mid += self.interior[r] * f[..., r : r + m]
+        # With an even-length filter, correlate1d's output at i + 1 is the cell starting
+        # at i - nb, so out[:, j + 1] holds cell j for every interior cell.
+        correlate1d(f, self.interior, axis=-1, output=out, mode="constant")
+        cells = out[:, 1:]
         if nb:
-            out[..., :nb] = f[..., :p] @ self.head.T
+            cells[:, :nb] = f[:, :p] @ self.head.T
         if nt:
-            out[..., n - 1 - nt :] = f[..., n - p :] @ self.tail.T
-        return out
+            cells[:, n - 1 - nt :] = f[:, n - p :] @ self.tail.T
 
     def cumulative(self, f: FloatArray) -> FloatArray:
         """``int_0^{a_i} f`` for f of shape (..., n); returns shape (..., n), zero at i = 0."""
         flat = np.ascontiguousarray(f, dtype=np.float64).reshape(-1, self.n)
-        if flat.shape[0] < _BLOCKED_MIN_BATCH:
-            out = np.zeros(flat.shape, dtype=np.float64)
-            np.cumsum(self.cell_integrals(flat), axis=-1, out=out[:, 1:])
-        else:
-            out = np.empty(flat.shape, dtype=np.float64)
-            for block, tile in self.blocked_cumulative(flat):
-                out[:, block] = tile
+        out = np.empty(flat.shape, dtype=np.float64)
+        self._cells_into(flat, out)
+        out[:, 0] = 0.0
+        np.cumsum(out[:, 1:], axis=-1, out=out[:, 1:])
         return out.reshape(np.shape(f))
-
-    @property
-    def blocks(self) -> _Blocks:
-        """The blocked form of the cumulative rule (built on first use; see ``_Blocks``)."""
-        cached: _Blocks | None = self.__dict__.get("_blocks")
-        if cached is None:
-            cached = _Blocks.build(self)
-            object.__setattr__(self, "_blocks", cached)
-        return cached
-
-    def blocked_cumulative(self, f: FloatArray) -> Iterator[tuple[slice, FloatArray]]:
-        """Yield ``(columns, int_0^{a_i} f for i in columns)`` block by block, f of shape (B, n).
-
-        Each block of ``Q`` output columns is one small matrix product over a window of
-        f, plus the running integral up to the block's first node, so the cumulative
-        integral costs O(n Q) per sample with no sequential scan over ages, and each
-        tile is small enough to stay in cache for whatever the caller does next.
-        """
-        running = np.zeros(f.shape[0])
-        for rows, window, local in self.blocks.local:
-            extended = f[:, window] @ local
-            tile = extended[:, :-1]
-            tile += running[:, None]
-            running += extended[:, -1]
-            yield rows, tile
-
-
-# Below this batch size the stencil-and-cumsum path beats the blocked matrix
-# products, whose cost is dominated by per-block call overhead.
-_BLOCKED_MIN_BATCH = 16
-_BLOCK = 16
-
-
-@dataclass(frozen=True)
-class _Blocks:
-    """The cumulative rule ``C`` (n x n, ``C[i] = sum_{j<i}`` cell weights) cut into row blocks.
-
-    For rows ``r0 <= i < r1``: ``C[i] = C[r0] + sum_{r0 <= j < i} cells[j]``. The second
-    term touches only a narrow window of columns around the block: ``local`` holds it
-    for rows ``r0 .. r1`` (one row past the block, whose value is the increment that
-    carries the running integral ``C[r0] f`` on to the next block).
-    """
-
-    local: tuple[tuple[slice, slice, FloatArray], ...]
-
-    @staticmethod
-    def build(grid: AgeGrid) -> _Blocks:
-        n = grid.n
-        cells = grid._cell_matrix(grid.order)
-        cum = np.zeros((n, n))
-        np.cumsum(cells, axis=0, out=cum[1:])
-        local = []
-        for r0 in range(0, n, _BLOCK):
-            r1 = min(r0 + _BLOCK, n)
-            # Rows r0..r1 (r1 clipped at the last node, where the increment is unused).
-            delta = cum[r0 : min(r1, n - 1) + 1] - cum[r0]
-            if r1 == n:
-                delta = np.vstack([delta, np.zeros(n)])
-            touched = np.flatnonzero(np.any(delta != 0, axis=0))
-            lo, hi = (int(touched[0]), int(touched[-1]) + 1) if touched.size else (r0, r0 + 1)
-            block = np.ascontiguousarray(delta[:, lo:hi].T)
-            block.setflags(write=False)
-            local.append((slice(r0, r1), slice(lo, hi), block))
-        return _Blocks(local=tuple(local))
-
 
 def age_grid(A: float = DEFAULT_A, n: int = DEFAULT_N) -> AgeGrid:
     """The uniform grid of n points on [0, A] (default: the paper's A = 1, n = 501)."""

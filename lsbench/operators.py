@@ -12,9 +12,6 @@ absolute, in 1 / time.
 
 from __future__ import annotations
 
-import itertools
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -22,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from lsbench.errors import ConvergenceError, InputError
-from lsbench.grid import _BLOCKED_MIN_BATCH, AgeGrid, as_grid
+from lsbench.grid import AgeGrid, as_grid
 from lsbench.validation import as_profile, as_scalar_batch, broadcast_profiles
 
 __all__ = [
@@ -47,8 +44,6 @@ _TAYLOR_TERMS = 24
 _LOG_FACTORIAL = float(np.sum(np.log(np.arange(1, _TAYLOR_TERMS + 1))))
 # Trust region |ζ - ζc| A / 2 <= 2 of the truncated Taylor series.
 _TRUST = 2.0
-_MAX_THREADS = 2
-_MIN_PER_THREAD = 2048
 # exp overflows past ~709; beyond this |ζ| A the characteristic function is not
 # representable in float64.
 _EXP_LIMIT = 700.0
@@ -223,41 +218,17 @@ def _taylor_basis(grid: AgeGrid) -> tuple[FloatArray, FloatArray]:
     return basis, weighted
 
 
-@lru_cache(maxsize=16)
-def _negated_blocks(grid: AgeGrid) -> tuple[FloatArray, ...]:
-    """The local blocks of the cumulative rule with their sign flipped (``-int μ``)."""
-    out = []
-    for _, _, local in grid.blocks.local:
-        neg = -local
-        neg.setflags(write=False)
-        out.append(neg)
-    return tuple(out)
-
-
 def _maternity_moments(k: FloatArray, mu: FloatArray, grid: AgeGrid) -> FloatArray:
-    """Moments ``ν_j = sum_i w_i k_i Π_i u_i^j / j!``, shape (B, J+1), in one blocked sweep.
+    """Moments ``ν_j = sum_i w_i k_i Π_i u_i^j / j!`` of the net maternity, shape (B, J+1).
 
-    Survival is formed tile by tile from the blocked cumulative rule
-    (``AgeGrid.blocks``: ``Π = Π(a_r0) e^{-local}`` on each block) and contracted
-    with the Taylor basis while the tile is still in cache, so the (B, n) net
-    maternity is never written out.
+    One cumulative pass for ``int μ``, one exp, one product with k, and one matrix
+    product with the weighted Taylor basis (the weights w are folded into it).
     """
-    basis, weighted = _taylor_basis(grid)
-    if k.shape[0] < _BLOCKED_MIN_BATCH:
-        return np.asarray(_net_maternity(k, mu, grid) @ basis, dtype=np.float64)
-    moments = np.zeros((k.shape[0], _TAYLOR_TERMS))
-    # log Π at the first node of the current block; the tiles hold log Π relative to it.
-    log_start = np.zeros(k.shape[0])
-    for (rows, window, _), local in zip(grid.blocks.local, _negated_blocks(grid), strict=True):
-        extended = mu[:, window] @ local
-        tile = extended[:, :-1]
-        np.exp(tile, out=tile)
-        tile *= k[:, rows]
-        part = tile @ weighted[rows]
-        part *= np.exp(log_start)[:, None]
-        moments += part
-        log_start += extended[:, -1]
-    return moments
+    m = grid.cumulative(mu)
+    np.negative(m, out=m)
+    np.exp(m, out=m)
+    m *= k
+    return np.asarray(m @ _taylor_basis(grid)[1], dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -377,13 +348,6 @@ def _solve_block(
     return zeta, r0, bound, rounds
 
 
-def _split(batch: int) -> list[slice]:
-    """Contiguous slices for worker threads: one per core once the batch is worth it."""
-    workers = min(os.cpu_count() or 1, _MAX_THREADS, max(1, batch // _MIN_PER_THREAD))
-    edges = np.linspace(0, batch, workers + 1).astype(int)
-    return [slice(int(lo), int(hi)) for lo, hi in itertools.pairwise(edges)]
-
-
 def solve_lotka_sharpe(
     k: ArrayLike, mu: ArrayLike, a: ArrayLike | AgeGrid, *, tol: float = RESIDUAL_TOL
 ) -> LotkaSharpeSolution:
@@ -392,12 +356,11 @@ def solve_lotka_sharpe(
     ``F(ζ) = sum_i w_i k_i Π_i e^{-ζ a_i}`` is an exponential sum, so its Taylor series
     about any centre converges everywhere; with ages centred at A/2 the first 24
     moments of the net maternity give F to float64 accuracy within ``|ζ - ζc| A < 4``.
-    One blocked sweep over (k, μ) forms survival and those moments; Newton on ``ln F``
+    One sweep over (k, μ) forms survival and those moments; Newton on ``ln F``
     (convex and decreasing) then runs on (B, 24) arrays from the second-order
     Euler–Lotka start. Each returned ζ carries a rigorous bound on ``|F(ζ) - 1|``
     (truncation + rounding) of at most ``tol``; samples that miss it, or whose root lies
-    outside the trust region, are re-expanded about their current estimate. Large
-    batches are split across threads (numpy releases the GIL in these kernels).
+    outside the trust region, are re-expanded about their current estimate.
 
     Shapes: k, mu (..., n) on ``a`` (n,); returns arrays of shape (...).
     """
@@ -406,22 +369,10 @@ def solve_lotka_sharpe(
     shape = k_.shape[:-1]
     flat_k = np.ascontiguousarray(k_.reshape(-1, grid.n))
     flat_mu = np.ascontiguousarray(mu_.reshape(-1, grid.n))
-    parts = _split(flat_k.shape[0])
-
-    def solve(part: slice) -> tuple[FloatArray, FloatArray, FloatArray, int]:
-        return _solve_block(flat_k[part], flat_mu[part], grid, tol, part.start or 0)
-
-    if len(parts) == 1:
-        results = [solve(parts[0])]
-    else:
-        with ThreadPoolExecutor(max_workers=len(parts)) as pool:
-            results = list(pool.map(solve, parts))
-    zeta, r0, bound = (np.concatenate([r[i] for r in results]) for i in range(3))
+    zeta, r0, bound, rounds = _solve_block(flat_k, flat_mu, grid, tol, 0)
     return LotkaSharpeSolution(
-        zeta=zeta.reshape(shape),
-        R0=r0.reshape(shape),
-        residual=bound.reshape(shape),
-        iterations=max(r[3] for r in results),
+        zeta=zeta.reshape(shape), R0=r0.reshape(shape), residual=bound.reshape(shape),
+        iterations=rounds,
     )
 
 
