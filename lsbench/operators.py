@@ -151,15 +151,19 @@ def gamma(g: ArrayLike, zeta: ArrayLike, mu: ArrayLike, a: ArrayLike | AgeGrid) 
 def pi0(k: ArrayLike, mu: ArrayLike, zeta: ArrayLike, a: ArrayLike | AgeGrid) -> FloatArray:
     """``G_π: π0(a) = int_a^A k(s) exp(-int_a^s (ζ + μ)) ds`` (eq. ``eq-pihat`` at ζ̂).
 
-    Computed in O(n) per sample as ``π0 = (int_a^A k n) / n(a)``.
+    Computed in O(n) per sample as ``π0 = (int_a^A k n) / n(a)``, the tail summed from
+    a = A down so that it keeps its relative accuracy where it is small.
     Shapes: k, mu (..., n), zeta (...); returns (..., n).
     """
     grid = as_grid(a)
     k_, mu_ = _profiles(grid, k=k, mu=mu)
     log_n = _log_profile(mu_, np.asarray(zeta, dtype=np.float64), grid)
     n_ = _exp_checked(log_n, "n(a)")
-    cumulative = grid.cumulative(k_ * n_)
-    tail = cumulative[..., -1:] - cumulative
+    # Sum the cells from the old end: `total - cumulative` would lose all relative
+    # accuracy near a = A, where the tail is far smaller than the total.
+    cells = grid.cell_integrals(k_ * n_)
+    tail = np.zeros(n_.shape)
+    np.cumsum(cells[..., ::-1], axis=-1, out=tail[..., -2::-1])
     with np.errstate(over="ignore", invalid="ignore"):
         out = tail * np.exp(-log_n)
     if not np.isfinite(out).all():

@@ -18,7 +18,9 @@ from lsbench.errors import LsbenchError
 __all__ = ["main"]
 
 # Subcommand modules, in the order `lsbench --help` lists them.
-COMMANDS: tuple[str, ...] = ("solve", "run", "leaderboard", "publish", "list", "check", "evaluate")
+COMMANDS: tuple[str, ...] = (
+    "solve", "run", "leaderboard", "publish", "list", "check", "evaluate", "fit", "dataset",
+)
 
 
 class _Parser(argparse.ArgumentParser):
