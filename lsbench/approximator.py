@@ -9,6 +9,7 @@ attributes set by ``fit`` (or ``load``).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, ClassVar, Literal, Protocol, Self, runtime_checkable
 
@@ -80,6 +81,9 @@ class Approximator(ABC):
         :meth:`torch_forward`; ``lipschitz-bound`` ones implement :meth:`lipschitz_bound`.
     Options:
         The pydantic options model.
+    test_options:
+        Options for a cheap fit (seconds), used by the conformance kit
+        (:mod:`lsbench.testing`) and by tests; empty for numeric approximators.
     """
 
     name: ClassVar[str]
@@ -87,6 +91,7 @@ class Approximator(ABC):
     kind: ClassVar[Kind] = "numeric"
     tags: ClassVar[frozenset[str]] = frozenset()
     Options: ClassVar[type[ApproximatorOptions]] = ApproximatorOptions
+    test_options: ClassVar[Mapping[str, Any]] = {}
 
     def __init__(self, options: ApproximatorOptions | None = None, **kwargs: Any) -> None:
         if options is not None and kwargs:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -20,6 +21,7 @@ __all__ = ["main"]
 # Subcommand modules, in the order `lsbench --help` lists them.
 COMMANDS: tuple[str, ...] = (
     "solve", "run", "leaderboard", "publish", "list", "check", "evaluate", "fit", "dataset",
+    "simulate",
 )
 
 
@@ -53,6 +55,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"lsbench {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader went away (`lsbench list --json | head`): stop quietly, and point
+        # stdout at devnull so the interpreter's final flush does not raise again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":

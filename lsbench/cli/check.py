@@ -1,0 +1,43 @@
+"""``lsbench check NAME``: run the conformance kit; exit 0 only when every check passes."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import asdict
+
+from lsbench.plugins import add_option_argument, add_plugin_argument, get_registry, parse_options
+from lsbench.testing import check_approximator, instance_for_tests
+
+__all__ = ["register"]
+
+
+def run(args: argparse.Namespace) -> int:
+    registry = get_registry(args.plugins)
+    options = parse_options(args.options)
+    template = (registry.create(args.name, **options) if options
+                else instance_for_tests(registry.get(args.name)))
+    results = check_approximator(template)
+    failed = [r for r in results if not r.passed]
+    if args.json:
+        print(json.dumps([asdict(r) for r in results], indent=2))
+    else:
+        for r in results:
+            print(f"{'PASS' if r.passed else 'FAIL'}  {r.check}"
+                  + ("" if r.passed else f": {r.error}"))
+        print(f"{template.name}: {len(results) - len(failed)} of {len(results)} checks passed")
+    return 1 if failed else 0
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = subparsers.add_parser(
+        "check", help="run the conformance kit on one approximator",
+        description="Run every applicable check of lsbench.testing on the approximator "
+        "NAME (built with its test options unless --option is given). Exit code 0 when "
+        "every check passes, 1 when one fails, 2 on bad input.",
+    )
+    parser.add_argument("name", help="registry name of the approximator")
+    parser.add_argument("--json", action="store_true", help="print the results as JSON")
+    add_option_argument(parser)
+    add_plugin_argument(parser)
+    parser.set_defaults(handler=run)

@@ -1,0 +1,63 @@
+"""``lsbench evaluate NAME --data DATA.npz``: score one approximator on the user's own cases."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+from lsbench.errors import InputError, LsbenchError, PluginError
+from lsbench.evaluation import evaluate, load_evaluation_data
+from lsbench.plugins import add_option_argument, add_plugin_argument, get_registry, parse_options
+
+__all__ = ["register"]
+
+KEYS = ("mae", "rmse", "max_abs", "p95_abs", "residual", "residual_max", "count")
+
+
+def run(args: argparse.Namespace) -> int:
+    data = load_evaluation_data(args.data)
+    registry = get_registry(args.plugins)
+    approximator = registry.create(args.name, checkpoint=args.checkpoint,
+                                   **parse_options(args.options))
+    if not approximator.is_fitted:
+        raise InputError(
+            f"{args.name} is a learned approximator: pass --checkpoint DIR with its trained "
+            "state", argument="--checkpoint",
+        )
+    try:
+        scores = evaluate(approximator, data)
+    except LsbenchError:
+        raise
+    except Exception as exc:
+        raise PluginError(f"{args.name} failed on {args.data}: {type(exc).__name__}: {exc}"
+                          ) from exc
+    values = scores.model_dump()
+    if args.json:
+        # JSON has no infinity: a residual that overflows float64 is written as null.
+        print(json.dumps({key: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                          for key, v in values.items()}))
+        return 0
+    labels = "given" if data.labelled else "exact operator"
+    print(f"{args.name} on {args.data} ({scores.count} cases, labels: {labels})")
+    for key in KEYS:
+        value = values[key]
+        print(f"  {key:<13}{value if key == 'count' else format(value, '.6g')}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = subparsers.add_parser(
+        "evaluate", help="score one approximator on cases from an .npz file",
+        description="Score approximator NAME on DATA.npz (arrays a, k, mu and optionally "
+        "zeta; without zeta the exact operator labels the cases). Prints mae, rmse, "
+        "max_abs, p95_abs, the residual |F(zeta_hat) - 1| and the count.",
+    )
+    parser.add_argument("name", help="registry name of the approximator")
+    parser.add_argument("--data", required=True, metavar="DATA.npz", help="the cases")
+    parser.add_argument("--checkpoint", metavar="DIR",
+                        help="trained state of a learned approximator (from its save)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_option_argument(parser)
+    add_plugin_argument(parser)
+    parser.set_defaults(handler=run)

@@ -1,0 +1,76 @@
+"""``lsbench list``: every registered approximator, its provider, and the plugins that failed."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from lsbench.plugins import Registry, add_plugin_argument, get_registry
+
+__all__ = ["register", "rows"]
+
+COLUMNS = ("name", "version", "kind", "tags", "provider", "distribution", "status")
+
+
+def rows(registry: Registry) -> list[dict[str, Any]]:
+    """One object per approximator (``status`` "ok") and per failed plugin ("failed").
+
+    Keys: name, version, kind, tags (list), provider (the plugin), distribution,
+    distribution_version, path (local files), status, error. A failed plugin has
+    ``name``, ``version`` and ``kind`` null.
+    """
+    out: list[dict[str, Any]] = []
+    for reg in registry:
+        p = reg.provider
+        out.append({
+            "name": reg.name, "version": reg.version, "kind": reg.kind, "tags": list(reg.tags),
+            "provider": p.plugin, "distribution": p.distribution,
+            "distribution_version": p.distribution_version, "path": p.path,
+            "status": "ok", "error": None,
+        })
+    for failure in registry.failures:
+        p = failure.provider
+        out.append({
+            "name": None, "version": None, "kind": None, "tags": [],
+            "provider": p.plugin, "distribution": p.distribution,
+            "distribution_version": p.distribution_version, "path": p.path,
+            "status": "failed", "error": failure.error,
+        })
+    return out
+
+
+def _cell(row: dict[str, Any], column: str) -> str:
+    value = row[column]
+    if column == "tags":
+        return ",".join(value) or "-"
+    if column == "distribution" and value is not None and row["distribution_version"]:
+        return f"{value} {row['distribution_version']}"
+    if column == "distribution" and value is None and row["path"]:
+        return row["path"]
+    return "-" if value is None else str(value)
+
+
+def run(args: argparse.Namespace) -> int:
+    table = rows(get_registry(args.plugins))
+    if args.json:
+        print(json.dumps(table, indent=2))
+        return 0
+    cells = [[_cell(row, c) for c in COLUMNS] for row in table]
+    widths = [max(len(c), *(len(r[i]) for r in cells)) for i, c in enumerate(COLUMNS)]
+    print("  ".join(c.ljust(w) for c, w in zip(COLUMNS, widths, strict=True)).rstrip())
+    for r, row in zip(cells, table, strict=True):
+        line = "  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)).rstrip()
+        print(line + (f"  ({row['error']})" if row["error"] else ""))
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = subparsers.add_parser(
+        "list", help="list the approximators and their providers",
+        description="List every registered approximator (name, version, kind, tags, "
+        "provider) and every plugin that failed to load.",
+    )
+    parser.add_argument("--json", action="store_true", help="print a JSON list of objects")
+    add_plugin_argument(parser)
+    parser.set_defaults(handler=run)

@@ -1,0 +1,488 @@
+"""The plugin manager and the approximator registry.
+
+Approximators reach lsbench only through the ``register_approximators`` hook
+(:mod:`lsbench.hookspecs`), from three sources:
+
+- installed distributions, through entry points of the group ``lsbench``
+  (lsbench's own built-ins in ``lsbench_plugins`` come this way too);
+- local files given as ``--plugin PATH`` (``plugin_paths`` below);
+- plugin objects passed to :func:`load_registry` directly (tests, notebooks).
+
+The environment variable ``LSBENCH_PLUGINS`` restricts the entry points that load:
+
+- unset: every entry point of every installed distribution loads;
+- a comma-separated list: only entry points whose name, or whose distribution's
+  name, is listed load (names compare case-insensitively, with ``-``, ``_`` and
+  ``.`` equivalent); a listed name that matches nothing is reported as a failure;
+- empty (or only commas and spaces): no entry point loads.
+
+Local files always load. A plugin that fails (import error, unknown hook, bad
+registration) is recorded as a :class:`PluginFailure`, reported once on stderr and
+skipped; everything else keeps working. Two providers registering the same
+approximator name is an error naming both.
+
+Nothing is imported before the first call to :func:`get_registry` (lazy loading).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib.util
+import inspect
+import json
+import os
+import re
+import sys
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import pluggy
+from pydantic import ValidationError
+
+from lsbench import hookspecs
+from lsbench.approximator import TAGS, Approximator, ApproximatorOptions
+from lsbench.errors import InputError, LsbenchError, PluginError
+
+__all__ = [
+    "ENV_VAR",
+    "PluginFailure",
+    "Provider",
+    "Registration",
+    "Registry",
+    "add_option_argument",
+    "add_plugin_argument",
+    "clear_registry_cache",
+    "get_approximator",
+    "get_registry",
+    "load_registry",
+    "parse_options",
+    "selected_plugins",
+]
+
+ENV_VAR = "LSBENCH_PLUGINS"
+_NAME_PATTERN = re.compile(r"[a-z0-9][a-z0-9._-]*")
+
+
+def _normalize(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).strip().lower()
+
+
+@dataclass(frozen=True)
+class Provider:
+    """Where a plugin comes from: its name, and its distribution or its file."""
+
+    plugin: str
+    distribution: str | None = None
+    distribution_version: str | None = None
+    path: str | None = None
+
+    def describe(self) -> str:
+        """E.g. ``plugin 'newton' (distribution lsbench 0.1.0)``."""
+        if self.path is not None:
+            return f"plugin file {self.path}"
+        if self.distribution is not None:
+            version = f" {self.distribution_version}" if self.distribution_version else ""
+            return f"plugin {self.plugin!r} (distribution {self.distribution}{version})"
+        return f"plugin {self.plugin!r}"
+
+
+@dataclass(frozen=True)
+class PluginFailure:
+    """A plugin that was skipped: who it is and why (the exception, as text)."""
+
+    provider: Provider
+    error: str
+
+    @property
+    def plugin(self) -> str:
+        return self.provider.plugin
+
+    def to_error(self) -> PluginError:
+        return PluginError(f"{self.provider.describe()} failed: {self.error}")
+
+
+@dataclass(frozen=True)
+class Registration:
+    """One registered approximator class and the plugin that provided it."""
+
+    cls: type[Approximator]
+    provider: Provider
+
+    @property
+    def name(self) -> str:
+        return self.cls.name
+
+    @property
+    def version(self) -> str:
+        return self.cls.version
+
+    @property
+    def kind(self) -> str:
+        return self.cls.kind
+
+    @property
+    def tags(self) -> tuple[str, ...]:
+        return tuple(sorted(self.cls.tags))
+
+
+@dataclass
+class Registry:
+    """The approximators available in one configuration, and the plugins that failed.
+
+    Iterating yields the :class:`Registration` records sorted by name.
+    """
+
+    plugin_manager: pluggy.PluginManager
+    registrations: dict[str, Registration] = field(default_factory=dict)
+    failures: list[PluginFailure] = field(default_factory=list)
+
+    def __iter__(self) -> Iterator[Registration]:
+        return iter(sorted(self.registrations.values(), key=lambda r: r.name))
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.registrations
+
+    def __len__(self) -> int:
+        return len(self.registrations)
+
+    def names(self) -> list[str]:
+        return sorted(self.registrations)
+
+    def get(self, name: str) -> type[Approximator]:
+        """The class registered as ``name``; :class:`InputError` listing the known names."""
+        try:
+            return self.registrations[name].cls
+        except KeyError:
+            known = ", ".join(self.names()) or "none"
+            failed = "".join(
+                f"; {f.provider.describe()} failed to load ({f.error})" for f in self.failures
+            )
+            raise InputError(
+                f"unknown approximator {name!r} (known: {known}){failed}",
+                argument="name", value=name,
+            ) from None
+
+    def create(
+        self, name: str, *, checkpoint: str | Path | None = None, **options: Any
+    ) -> Approximator:
+        """An instance of ``name``: built from ``options``, or loaded from ``checkpoint``."""
+        cls = self.get(name)
+        if checkpoint is None:
+            return _construct(cls, options)
+        if options:
+            raise InputError(
+                f"options {sorted(options)} cannot be combined with a checkpoint, which "
+                "holds the options it was trained with",
+                argument="options", value=sorted(options),
+            )
+        return _load_checkpoint(cls, Path(checkpoint))
+
+
+def _construct(cls: type[Approximator], options: Mapping[str, Any]) -> Approximator:
+    try:
+        return cls(**options)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        field_name = ".".join(str(part) for part in first["loc"]) or "options"
+        known = ", ".join(cls.Options.model_fields)
+        raise InputError(
+            f"invalid option {field_name!r} for {cls.name}: {first['msg']} "
+            f"(got {first.get('input')!r}; options: {known})",
+            argument=field_name, value=first.get("input"), where=cls.name,
+        ) from None
+
+
+def _load_checkpoint(cls: type[Approximator], path: Path) -> Approximator:
+    if cls.kind != "learned":
+        raise InputError(
+            f"{cls.name} is a numeric approximator: it has no checkpoint to load",
+            argument="checkpoint", value=str(path),
+        )
+    if not path.is_dir():
+        raise InputError(
+            f"checkpoint {path} is not a directory", argument="checkpoint", value=str(path)
+        )
+    try:
+        return cls.load(path)
+    except LsbenchError:
+        raise
+    except Exception as exc:
+        raise PluginError(
+            f"{cls.name} could not load the checkpoint {path}: {type(exc).__name__}: {exc}"
+        ) from exc
+
+
+def selected_plugins(environ: Mapping[str, str] | None = None) -> frozenset[str] | None:
+    """The normalized names ``LSBENCH_PLUGINS`` selects, or ``None`` when it is unset."""
+    value = (os.environ if environ is None else environ).get(ENV_VAR)
+    if value is None:
+        return None
+    return frozenset(_normalize(part) for part in value.split(",") if part.strip())
+
+
+def _validate(cls: object, provider: Provider) -> type[Approximator]:
+    """Check a registered class against the contract of :class:`Approximator`."""
+    what = provider.describe()
+    if not (inspect.isclass(cls) and issubclass(cls, Approximator)):
+        raise PluginError(f"{what} registered {cls!r}, which is not an Approximator subclass")
+    name = getattr(cls, "name", None)
+    if not (isinstance(name, str) and _NAME_PATTERN.fullmatch(name)):
+        raise PluginError(
+            f"{what} registered {cls.__qualname__} with name {name!r}: names are lower-case "
+            "letters, digits, '.', '_' and '-'"
+        )
+    if inspect.isabstract(cls):
+        missing = ", ".join(sorted(getattr(cls, "__abstractmethods__", ())))
+        raise PluginError(f"{what} registered {name!r}, which is abstract (missing: {missing})")
+    if cls.kind not in ("numeric", "learned"):
+        raise PluginError(f"{what}: {name!r} has kind {cls.kind!r}, not 'numeric' or 'learned'")
+    unknown = set(cls.tags) - TAGS
+    if unknown:
+        raise PluginError(
+            f"{what}: {name!r} declares unknown tags {sorted(unknown)} (known: {sorted(TAGS)})"
+        )
+    options = cls.Options
+    if not (inspect.isclass(options) and issubclass(options, ApproximatorOptions)):
+        raise PluginError(f"{what}: {name!r}.Options does not subclass ApproximatorOptions")
+    if options.model_config.get("extra") != "forbid":
+        raise PluginError(f"{what}: {name!r}.Options must reject unknown fields (extra='forbid')")
+    return cls
+
+
+class _Builder:
+    """Registers plugins one at a time, so that a failing one is isolated."""
+
+    def __init__(self, warn: bool) -> None:
+        self.pm = pluggy.PluginManager(hookspecs.PROJECT_NAME)
+        self.pm.add_hookspecs(hookspecs)
+        self.registry = Registry(plugin_manager=self.pm)
+        self.providers: dict[str, Provider] = {}
+        self.order: list[str] = []
+        self.warn = warn
+
+    def fail(self, provider: Provider, exc: BaseException | str) -> None:
+        error = exc if isinstance(exc, str) else f"{type(exc).__name__}: {exc}"
+        failure = PluginFailure(provider=provider, error=error)
+        self.registry.failures.append(failure)
+        if self.warn:
+            print(f"lsbench: warning: {failure.to_error()}; skipped", file=sys.stderr)
+
+    def add(self, plugin: object, provider: Provider) -> None:
+        key = provider.path or provider.plugin
+        if key in self.providers:
+            key = f"{key} ({provider.distribution})"
+        try:
+            self.pm.register(plugin, name=key)
+            self.pm.check_pending()
+        except (ValueError, pluggy.PluginValidationError) as exc:
+            if self.pm.is_registered(plugin):
+                self.pm.unregister(plugin)
+            self.fail(provider, exc)
+            return
+        self.providers[key] = provider
+        self.order.append(key)
+
+    def collect(self) -> Registry:
+        hook = self.pm.hook.register_approximators
+        impls = {impl.plugin_name: impl for impl in hook.get_hookimpls()}
+        for key in self.order:
+            impl = impls.get(key)
+            if impl is not None:
+                self._call(impl, self.providers[key])
+        return self.registry
+
+    def _call(self, impl: pluggy.HookImpl, provider: Provider) -> None:
+        found: list[type[Approximator]] = []
+
+        def register(cls: type[Approximator]) -> None:
+            found.append(_validate(cls, provider))
+
+        try:
+            # pluggy lets an implementation take a subset of the spec's arguments.
+            arguments = {"register": register}
+            impl.function(*(arguments[name] for name in impl.argnames))
+        except Exception as exc:
+            self.fail(provider, exc)
+            return
+        for cls in found:
+            previous = self.registry.registrations.get(cls.name)
+            if previous is not None:
+                raise PluginError(
+                    f"approximator name {cls.name!r} is registered twice: by "
+                    f"{previous.provider.describe()} and by {provider.describe()}; load "
+                    f"only one of them ({ENV_VAR} selects entry points, --plugin adds files)"
+                )
+            self.registry.registrations[cls.name] = Registration(cls=cls, provider=provider)
+
+
+def _entry_point_provider(ep: metadata.EntryPoint) -> Provider:
+    dist = ep.dist
+    return Provider(
+        plugin=ep.name,
+        distribution=dist.name if dist is not None else None,
+        distribution_version=dist.version if dist is not None else None,
+    )
+
+
+def _load_entry_points(builder: _Builder, selection: frozenset[str] | None) -> None:
+    matched: set[str] = set()
+    for ep in sorted(metadata.entry_points(group=hookspecs.PROJECT_NAME), key=lambda e: e.name):
+        provider = _entry_point_provider(ep)
+        names = {_normalize(ep.name)}
+        if provider.distribution is not None:
+            names.add(_normalize(provider.distribution))
+        if selection is not None:
+            if not names & selection:
+                continue
+            matched |= names & selection
+        try:
+            module = ep.load()
+        except Exception as exc:
+            builder.fail(provider, exc)
+            continue
+        builder.add(module, provider)
+    for name in sorted((selection or frozenset()) - matched):
+        builder.fail(
+            Provider(plugin=name),
+            f"{ENV_VAR} names {name!r}, but no installed entry point or distribution has that name",
+        )
+
+
+def _import_file(path: Path) -> ModuleType:
+    digest = hashlib.sha1(str(path).encode()).hexdigest()[:10]
+    stem = re.sub(r"\W", "_", path.stem)
+    module_name = f"_lsbench_plugin_{stem}_{digest}"
+    spec = importlib.util.spec_from_file_location(module_name, path)
+    if spec is None or spec.loader is None:
+        raise PluginError(f"{path} is not an importable Python file")
+    module = importlib.util.module_from_spec(spec)
+    # Registered before execution so that pydantic and dataclasses can resolve the
+    # module's own annotations.
+    sys.modules[module_name] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[module_name]
+        raise
+    return module
+
+
+def _load_files(builder: _Builder, plugin_paths: Iterable[str | Path]) -> None:
+    for raw in plugin_paths:
+        path = Path(raw).expanduser().resolve()
+        if not path.is_file():
+            raise InputError(
+                f"--plugin {raw}: no such file", argument="--plugin", value=str(raw)
+            )
+        provider = Provider(plugin=path.name, path=str(path))
+        try:
+            module = _import_file(path)
+        except Exception as exc:
+            builder.fail(provider, exc)
+            continue
+        builder.add(module, provider)
+
+
+def load_registry(
+    *,
+    plugin_paths: Iterable[str | Path] = (),
+    plugins: Iterable[object] = (),
+    entry_points: bool = True,
+    environ: Mapping[str, str] | None = None,
+    warn: bool = True,
+) -> Registry:
+    """Build a fresh registry (uncached; most callers want :func:`get_registry`).
+
+    ``plugin_paths`` are local ``.py`` files; ``plugins`` are plugin objects (e.g.
+    modules) registered as they are; ``entry_points=False`` skips installed
+    distributions; ``environ`` replaces ``os.environ`` for ``LSBENCH_PLUGINS``;
+    ``warn`` reports each failed plugin on stderr.
+
+    Raises :class:`PluginError` on a name clash, :class:`InputError` for a missing file.
+    """
+    builder = _Builder(warn=warn)
+    if entry_points:
+        _load_entry_points(builder, selected_plugins(environ))
+    _load_files(builder, plugin_paths)
+    for plugin in plugins:
+        name = getattr(plugin, "__name__", None) or type(plugin).__name__
+        builder.add(plugin, Provider(plugin=str(name)))
+    return builder.collect()
+
+
+_CACHE: dict[tuple[str | None, tuple[str, ...]], Registry] = {}
+
+
+def get_registry(plugin_paths: Sequence[str | Path] = ()) -> Registry:
+    """The registry for the current ``LSBENCH_PLUGINS`` and these local plugin files.
+
+    Loaded on first use and cached per configuration, so plugins import (and warn)
+    once per process.
+    """
+    paths = tuple(str(Path(p).expanduser().resolve()) for p in plugin_paths)
+    key = (os.environ.get(ENV_VAR), paths)
+    registry = _CACHE.get(key)
+    if registry is None:
+        registry = _CACHE[key] = load_registry(plugin_paths=plugin_paths)
+    return registry
+
+
+def clear_registry_cache() -> None:
+    """Forget cached registries (after installing a plugin, or changing ``LSBENCH_PLUGINS``)."""
+    _CACHE.clear()
+
+
+def get_approximator(
+    name: str,
+    plugin_paths: Sequence[str | Path] = (),
+    checkpoint: str | Path | None = None,
+    **options: Any,
+) -> Approximator:
+    """An approximator by registry name: ``cls(**options)``, or ``cls.load(checkpoint)``.
+
+    Raises :class:`InputError` for an unknown name, an invalid option or a missing
+    checkpoint, and :class:`PluginError` when the plugin's ``load`` fails.
+    """
+    return get_registry(plugin_paths).create(name, checkpoint=checkpoint, **options)
+
+
+def add_plugin_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--plugin PATH`` (repeatable; stored as ``args.plugins``) to a CLI parser."""
+    parser.add_argument(
+        "--plugin", dest="plugins", action="append", default=[], metavar="PATH",
+        help="load a local .py file as a plugin (repeatable)",
+    )
+
+
+
+def add_option_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--option KEY=VALUE`` (repeatable; stored as ``args.options``) to a CLI parser."""
+    parser.add_argument(
+        "--option", dest="options", action="append", default=[], metavar="KEY=VALUE",
+        help="an approximator option; VALUE is read as JSON when it parses (repeatable)",
+    )
+
+
+def parse_options(pairs: Iterable[str]) -> dict[str, Any]:
+    """``["degree=16", "tol=1e-8", "budget=test"]`` -> ``{"degree": 16, ...}``.
+
+    Values are JSON when they parse as JSON, else strings.
+    """
+    options: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, raw = pair.partition("=")
+        if not sep or not key.strip():
+            raise InputError(
+                f"--option {pair!r} is not KEY=VALUE", argument="--option", value=pair
+            )
+        try:
+            value: Any = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        options[key.strip()] = value
+    return options
