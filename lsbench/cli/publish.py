@@ -1,0 +1,45 @@
+"""``lsbench publish``: write the leaderboard folders (Markdown, CSV, JSON, figures)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from lsbench.errors import InputError
+from lsbench.publish import publish
+from lsbench.store import Store, resolve_store_path
+
+__all__ = ["register"]
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        "publish", help="write leaderboard files for every suite in the store",
+        description="Write OUT/<suite>/README.md, results.csv, results.json and PNG figures. "
+        "Publishing the same store twice gives byte-identical files.")
+    parser.add_argument("--store", metavar="PATH",
+                        help="results store (default: $LSBENCH_STORE, else the user data dir)")
+    parser.add_argument("--out", type=Path, default=Path("leaderboards"), metavar="DIR",
+                        help="output folder [leaderboards]")
+    parser.add_argument("--suite", dest="suites", action="append", metavar="NAME",
+                        help="only this suite (repeatable)")
+    parser.set_defaults(handler=handle)
+
+
+def handle(args: argparse.Namespace) -> int:
+    path = resolve_store_path(args.store)
+    with Store(path, readonly=True) as store:
+        available = store.suites()
+        for name in args.suites or []:
+            if name not in available:
+                raise InputError(f"the store {path} has no suite {name!r} (it has "
+                                 f"{', '.join(available) or 'none'})", argument="--suite",
+                                 value=name)
+        if not available:
+            raise InputError(f"the store {path} holds no results yet", argument="--store",
+                             value=str(path))
+        written = publish(store, args.out, suites=args.suites)
+    for file in written:
+        print(file)
+    return 0

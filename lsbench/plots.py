@@ -1,0 +1,249 @@
+"""Leaderboard figures, drawn from stored records with matplotlib's Agg backend.
+
+Each function takes the latest records of one suite and a PNG path, draws only
+what the records hold, and returns whether it wrote a figure. The files are
+reproducible: inputs are sorted, text a plugin supplies is never parsed as mathtext
+(a name with ``$`` is shown as it is), and the PNG carries no software or date metadata.
+
+- :func:`pareto_figure`: test max |e| against batch-1 latency, with the Pareto front;
+- :func:`ecdf_figure`: COCO-style fraction of cases solved to precision ε;
+- :func:`trajectory_figure`: closed-loop x1, x2 and u over time for one plant (the
+  reference's trajectory against each approximator's, like the paper's Figure 5);
+- :func:`lipschitz_figure`: distribution of empirical Lipschitz quotients against
+  Theorem 1's constant.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from lsbench.records import FailureRecord, MetricRecord
+
+__all__ = [
+    "TRAJECTORY_METRIC",
+    "ecdf_figure",
+    "lipschitz_figure",
+    "pareto_figure",
+    "trajectory_figure",
+]
+
+Record = MetricRecord | FailureRecord
+# Conventions for tasks that report curves (the metric's series):
+# closed-loop: metric "trajectory", split naming the plant, series t, x1, x2, u;
+# lipschitz: any metric whose series has "quotient" (raw, or quantiles at levels "q")
+# and optionally "exact" (the exact operator on the same pairs); metric "L1".
+TRAJECTORY_METRIC = "trajectory"
+_STYLE: dict[str, Any] = {
+    "font.family": "DejaVu Sans",
+    "font.size": 9,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "figure.dpi": 100,
+    "savefig.dpi": 100,
+}
+_REFERENCE = {"color": "black", "linewidth": 2.2, "linestyle": "--", "zorder": 5}
+
+
+@contextmanager
+def _figure(path: Path, *shape: int, size: tuple[float, float]) -> Iterator[Any]:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    with matplotlib.rc_context(_STYLE):  # type: ignore[arg-type]
+        fig, axes = plt.subplots(*shape, figsize=size, squeeze=False, layout="constrained")
+        try:
+            yield fig, axes
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fig.savefig(path, format="png", metadata={"Software": None})
+        finally:
+            plt.close(fig)
+
+
+def _legend(ax: Any, **kwargs: Any) -> None:
+    legend = ax.legend(**kwargs)
+    for text in legend.get_texts():
+        text.set_parse_math(False)
+
+
+def _colors(records: Sequence[Record]) -> dict[str, Any]:
+    """One colour per approximator, the same in every figure of a suite; black for the
+    reference."""
+    import matplotlib
+
+    cmap = matplotlib.colormaps["tab10"]
+    palette = [cmap(i) for i in range(cmap.N)]
+    names = sorted({r.cell.approximator for r in records if not r.cell.reference})
+    colors: dict[str, Any] = {n: palette[i % len(palette)] for i, n in enumerate(names)}
+    colors.update({r.cell.approximator: "black" for r in records if r.cell.reference})
+    return colors
+
+
+def _ok(records: Sequence[Record]) -> list[MetricRecord]:
+    return sorted((r for r in records if isinstance(r, MetricRecord)),
+                  key=lambda r: (r.cell.approximator, r.cell.seed, r.metric.column))
+
+
+def _first_seed(records: list[MetricRecord]) -> list[MetricRecord]:
+    """Curves are drawn for each approximator's lowest stored seed."""
+    lowest: dict[str, int] = {}
+    for r in records:
+        lowest[r.cell.approximator] = min(lowest.get(r.cell.approximator, r.cell.seed),
+                                          r.cell.seed)
+    return [r for r in records if r.cell.seed == lowest[r.cell.approximator]]
+
+
+def _mean(records: list[MetricRecord], task: str, column: str) -> dict[str, float]:
+    values: dict[str, list[float]] = defaultdict(list)
+    for r in records:
+        if r.cell.task == task and r.metric.column == column:
+            values[r.cell.approximator].append(r.metric.value)
+    return {name: sum(v) / len(v) for name, v in sorted(values.items())}
+
+
+def _references(records: list[MetricRecord]) -> set[str]:
+    return {r.cell.approximator for r in records if r.cell.reference}
+
+
+def pareto_figure(records: Sequence[Record], path: Path, *, split: str = "test") -> bool:
+    """Accuracy against cost: mean test max |e| vs median batch-1 latency, log–log.
+
+    Squares mark the reference, triangles learned approximators, circles numeric ones.
+    Points on the Pareto front (no other point is both faster and more accurate)
+    are joined by a step line. Written only when both tasks have results.
+    """
+    ok = _ok(records)
+    error = _mean(ok, "accuracy", f"{split}/max_abs_error")
+    latency = _mean(ok, "cost", "latency_batch1_s")
+    names = sorted(set(error) & set(latency))
+    if not names:
+        return False
+    references = _references(ok)
+    colors = _colors(records)
+    kinds = {r.cell.approximator: r.cell.approximator_kind for r in ok}
+    floor = 1e-17  # exact estimates have |e| = 0, which a log axis cannot show
+    points = sorted((latency[n], max(error[n], floor), n) for n in names)
+    front, best = [], float("inf")
+    for x, y, _ in points:
+        if y < best:
+            front.append((x, y))
+            best = y
+    with _figure(path, 1, 1, size=(6.4, 4.4)) as (_, axes):
+        ax = axes[0][0]
+        for x, y, n in points:
+            marker = "s" if n in references else ("^" if kinds[n] == "learned" else "o")
+            ax.scatter([x], [y], s=40, color=colors[n], marker=marker, zorder=3)
+            label = f"{n} (|e| = 0)" if y <= floor else n
+            ax.annotate(label, (x, y), textcoords="offset points", xytext=(5, 4), fontsize=8,
+                        parse_math=False)
+        ax.step([p[0] for p in front], [p[1] for p in front], where="post", color="grey",
+                alpha=0.6, label="Pareto front")
+        ax.margins(x=0.2, y=0.1)
+        ax.set(xscale="log", yscale="log", xlabel="latency at batch 1 (s)",
+               ylabel=f"max |e| on {split} (1/time)", title="Accuracy against cost")
+        _legend(ax, loc="best")
+    return True
+
+
+def ecdf_figure(records: Sequence[Record], path: Path, *, split: str = "test") -> bool:
+    """Fraction of cases with |e| <= ε against ε, one curve per approximator."""
+    curves = [r for r in _first_seed(_ok(records))
+              if r.cell.task == "accuracy" and r.metric.column == f"{split}/ecdf_abs_error"
+              and r.metric.series]
+    if not curves:
+        return False
+    references = _references(curves)
+    colors = _colors(records)
+    with _figure(path, 1, 1, size=(6.4, 4.4)) as (_, axes):
+        ax = axes[0][0]
+        for r in curves:
+            assert r.metric.series is not None
+            style = (_REFERENCE if r.cell.approximator in references
+                     else {"linewidth": 1.4, "color": colors[r.cell.approximator]})
+            ax.step(r.metric.series["eps"], r.metric.series["fraction"], where="post",
+                    label=r.cell.approximator, **style)
+        ax.set(xscale="log", ylim=(-0.02, 1.02), xlabel="precision ε (1/time)",
+               ylabel="fraction of cases with |e| ≤ ε", title=f"ECDF of |e| on {split}")
+        _legend(ax, loc="best", fontsize=7)
+    return True
+
+
+def trajectory_figure(records: Sequence[Record], path: Path) -> bool:
+    """x1, x2 and u over time for the first plant that has trajectories."""
+    traces = [r for r in _first_seed(_ok(records)) if r.metric.name == TRAJECTORY_METRIC
+              and r.metric.series and {"t", "x1", "x2", "u"} <= set(r.metric.series)]
+    if not traces:
+        return False
+    plant = min(r.metric.split or "" for r in traces)
+    traces = [r for r in traces if (r.metric.split or "") == plant]
+    references = _references(traces)
+    colors = _colors(records)
+    with _figure(path, 1, 3, size=(11.0, 3.6)) as (fig, axes):
+        for ax, key, label in zip(axes[0], ("x1", "x2", "u"),
+                                  ("x1(t)", "x2(t)", "dilution u(t)"), strict=True):
+            for r in traces:
+                assert r.metric.series is not None
+                style = (_REFERENCE if r.cell.approximator in references
+                         else {"linewidth": 1.2, "color": colors[r.cell.approximator]})
+                ax.plot(r.metric.series["t"], r.metric.series[key], label=r.cell.approximator,
+                        **style)
+            ax.set(xlabel="t", ylabel=label)
+        _legend(axes[0][0], loc="best", fontsize=7)
+        fig.suptitle(f"Closed loop, {plant or 'plant'}: reference against each approximator",
+                     parse_math=False)
+    return True
+
+
+def _distribution(series: dict[str, tuple[float, ...]], key: str
+                  ) -> tuple[list[float], list[float]] | None:
+    """(values, cumulative levels) of a quotient sample or of its quantiles ``q``."""
+    values = list(series.get(key, ()))
+    if not values:
+        return None
+    if "q" in series:
+        pairs = sorted(zip(values, series["q"], strict=True))
+        return [v for v, _ in pairs], [q for _, q in pairs]
+    ordered = sorted(values)
+    return ordered, [(i + 1) / len(ordered) for i in range(len(ordered))]
+
+
+def lipschitz_figure(records: Sequence[Record], path: Path) -> bool:
+    """Distribution of empirical Lipschitz quotients: one cumulative curve per approximator.
+
+    Reads the lipschitz task's metrics whose series hold ``quotient`` (raw quotients,
+    or their quantiles at levels ``q``), draws the exact operator's (series ``exact``)
+    once as the reference, and marks the theorem's constant ``L1`` (metric ``L1``).
+    """
+    ok = _first_seed(_ok(records))
+    samples = [r for r in ok if r.cell.task == "lipschitz" and r.metric.series
+               and "quotient" in r.metric.series]
+    if not samples:
+        return False
+    bounds = sorted({r.metric.value for r in ok if r.cell.task == "lipschitz"
+                     and r.metric.name == "L1"})
+    colors = _colors(records)
+    with _figure(path, 1, 1, size=(6.4, 4.4)) as (_, axes):
+        ax = axes[0][0]
+        exact_drawn = False
+        for r in samples:
+            assert r.metric.series is not None
+            curve = _distribution(r.metric.series, "quotient")
+            if curve is not None:
+                ax.step(*curve, where="post", linewidth=1.4, color=colors[r.cell.approximator],
+                        label=f"{r.cell.approximator} ({r.metric.split or 'pairs'})")
+            exact = _distribution(r.metric.series, "exact")
+            if exact is not None and not exact_drawn:
+                ax.step(*exact, where="post", label="exact operator", **_REFERENCE)
+                exact_drawn = True
+        for bound in bounds[:1]:
+            ax.axvline(bound, color="red", linewidth=1.2, linestyle=":",
+                       label=f"L1 = {bound:.3g} (Theorem 1)")
+        ax.set(xscale="log", ylim=(-0.02, 1.02), xlabel="|ΔG| / distance of the pair",
+               ylabel="fraction of pairs", title="Empirical Lipschitz quotients")
+        _legend(ax, loc="best", fontsize=7)
+    return True

@@ -1,0 +1,181 @@
+"""``lsbench publish``: per-suite leaderboard folders, reproducible to the byte.
+
+For each suite in the store, ``OUT/<suite>/`` receives:
+
+- ``README.md``: the hardware and software the results were measured on, the
+  headline table (one row per approximator, key columns across tasks), how to read
+  it, a ranked table per task, the failures with their reasons, and the figures;
+- ``results.csv``: every latest record, one row per (cell, metric);
+- ``results.json``: the same records as a :class:`~lsbench.records.ResultsFile`,
+  validated against the schema before it is written;
+- PNG figures (:mod:`lsbench.plots`) for what the store holds.
+
+Everything is sorted and nothing depends on the clock, so publishing the same store
+twice gives byte-identical files.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from lsbench import plots
+from lsbench.leaderboard import (
+    HEADLINE,
+    BoardRow,
+    board_rows,
+    format_value,
+    headline_rows,
+    md_escape,
+    render_markdown,
+)
+from lsbench.records import FailureRecord, MetricRecord, ResultsFile
+from lsbench.store import Store
+
+__all__ = ["FIGURES", "publish", "publish_suite"]
+
+Record = MetricRecord | FailureRecord
+FIGURES: dict[str, tuple[str, Callable[[Sequence[Record], Path], bool]]] = {
+    "accuracy_cost_pareto.png": ("Accuracy against cost", plots.pareto_figure),
+    "ecdf_abs_error.png": ("ECDF of |e|", plots.ecdf_figure),
+    "closed_loop_trajectories.png": ("Closed-loop trajectories", plots.trajectory_figure),
+    "lipschitz_quotients.png": ("Lipschitz quotients", plots.lipschitz_figure),
+}
+
+_HOW_TO_READ = """\
+How to read it: each row is one approximator, its values the mean over the seeds
+that succeeded. Errors |e| = |ζ̂ − ζ| are absolute, in 1/time, against the exact
+labels of the test split; lower is better. The row marked (reference) is the suite's
+reference, in the shipped suites the exact operator (Newton's method to
+|F(ζ) − 1| ≤ 1e-13): the floor every approximator is measured against. The
+Lipschitz ratio is the approximator's largest empirical quotient over Theorem 1's
+constant L1 on the declared domain (≤ 1: no pair violates the bound). The
+closed-loop pass rate is the fraction of plants and initial conditions that converge
+with u > 0 throughout; min u and the ultimate bound are their worst cases. Latency
+is the median wall time of one batch-1 call, throughput the cases per second at
+batch 10,000 (smaller for baselines whose cases the suite caps: see
+throughput_batch in results.csv), both on the hardware above. A row whose status is
+not ok failed on some seeds; the reasons are in the task tables.
+"""
+
+
+def _write(path: Path, data: str | bytes) -> None:
+    """Write atomically, so a reader never sees half a file."""
+    payload = data.encode("utf-8") if isinstance(data, str) else data
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(payload)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _sort_key(record: Record) -> tuple[str, str, int, str, str]:
+    metric = record.metric.column if isinstance(record, MetricRecord) else ""
+    return (record.cell.task, record.cell.approximator, record.cell.seed, record.status, metric)
+
+
+def _results_csv(records: Sequence[Record]) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["suite", "task", "approximator", "approximator_version", "kind",
+                     "reference", "seed", "status", "split", "metric", "value", "unit",
+                     "better", "reason"])
+    for r in records:
+        c = r.cell
+        head = [c.suite, c.task, c.approximator, c.approximator_version, c.approximator_kind,
+                str(c.reference).lower(), c.seed, r.status]
+        if isinstance(r, MetricRecord):
+            m = r.metric
+            writer.writerow([*head, m.split or "", m.name, repr(m.value), m.unit, m.better, ""])
+        else:
+            writer.writerow([*head, "", "", "", "", "", r.reason])
+    return buffer.getvalue()
+
+
+def _environments(records: Sequence[Record]) -> list[str]:
+    lines = set()
+    for r in records:
+        e = r.provenance.environment
+        lines.add(
+            f"- {md_escape(e.cpu)} ({e.cpu_count} cores, {md_escape(e.machine)}), "
+            f"{md_escape(e.platform)}; Python {md_escape(e.python)}, numpy {md_escape(e.numpy)}, "
+            f"torch {md_escape(e.torch or 'not installed')}; lsbench "
+            f"{md_escape(e.lsbench_version)}, commit {md_escape(e.git_commit or 'unknown')}"
+        )
+    return sorted(lines)
+
+
+def _headline_markdown(rows: Sequence[BoardRow], suite: str) -> str:
+    entries = headline_rows(rows, suite)
+    present = [c for c in HEADLINE if any(c.title in e.values for e in entries)]
+    header = ["approximator", "kind", *[c.title for c in present], "status"]
+    lines = ["| " + " | ".join(md_escape(h) for h in header) + " |",
+             "|" + "|".join("---" for _ in header) + "|"]
+    for e in entries:
+        name = f"{e.approximator} (reference)" if e.reference else e.approximator
+        status = "ok" if not e.failed else "failed: " + ", ".join(e.failed)
+        values = [format_value(e.values.get(c.title), c.style) for c in present]
+        lines.append("| " + " | ".join([md_escape(name), md_escape(e.kind), *values,
+                                        md_escape(status)]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _readme(suite: str, records: Sequence[Record], rows: Sequence[BoardRow],
+            figures: Sequence[str]) -> str:
+    parts = [f"# lsbench leaderboard: {md_escape(suite)}\n",
+             "Measured on:\n", *_environments(records), "",
+             "## Headline\n", _headline_markdown(rows, suite), _HOW_TO_READ,
+             "## Tasks\n", render_markdown(rows, heading_level=3)]
+    failures = sorted((r for r in records if isinstance(r, FailureRecord)), key=_sort_key)
+    if failures:
+        parts.append("## Failed cells\n")
+        parts += [f"- {md_escape(f.cell.approximator)} · {md_escape(f.cell.task)} · seed "
+                  f"{f.cell.seed}: {md_escape(f.reason)}" for f in failures]
+        parts.append("")
+    if figures:
+        parts.append("## Figures\n")
+        for name in figures:
+            parts.append(f"![{FIGURES[name][0]}]({name})\n")
+    parts.append("Files: `results.csv` (one row per cell and metric), `results.json` "
+                 "(the same records with provenance, schema version 1).\n")
+    return "\n".join(parts)
+
+
+def publish_suite(records: Sequence[Record], suite: str, folder: Path) -> list[Path]:
+    """Write the leaderboard folder of one suite from its latest records."""
+    ordered = sorted(records, key=_sort_key)
+    rows = board_rows(ordered, suite=suite)
+    written: list[Path] = []
+    figures: list[str] = []
+    for name, (_, draw) in sorted(FIGURES.items()):
+        path = folder / name
+        if draw(ordered, path):
+            figures.append(name)
+            written.append(path)
+        elif path.exists():
+            path.unlink()  # a figure from an older store must not outlive its data
+    results = ResultsFile(suite=suite, records=tuple(ordered))
+    text = results.model_dump_json(indent=2) + "\n"
+    ResultsFile.model_validate_json(text)  # what is published must read back
+    for name, content in (("README.md", _readme(suite, ordered, rows, figures)),
+                          ("results.csv", _results_csv(ordered)),
+                          ("results.json", text)):
+        _write(folder / name, content)
+        written.append(folder / name)
+    return sorted(written)
+
+
+def publish(store: Store, out: Path, *, suites: Sequence[str] | None = None) -> list[Path]:
+    """Publish every suite of ``store`` (or those named) under ``out``; returns the files."""
+    written: list[Path] = []
+    for suite in suites if suites is not None else store.suites():
+        written += publish_suite(store.records(suite=suite), suite, out / suite)
+    return written

@@ -1,0 +1,196 @@
+"""The results schema: one record per (cell, metric), with its provenance.
+
+A *cell* is one (suite, approximator, task, seed) unit of work. A task returns
+:class:`Metric` values and knows nothing else; the runner wraps each in a
+:class:`MetricRecord` that names the cell (:class:`CellInfo`) and says where and
+with what it was measured (:class:`Provenance`). A cell that fails leaves one
+:class:`FailureRecord` with the reason instead. Records are validated by pydantic
+when written and when read, and carry :data:`SCHEMA_VERSION`.
+
+The *cell key* (:meth:`CellInfo.key`) hashes exactly what determines a result:
+suite, task and its version, approximator name, version and options hash, dataset
+hash and seed. A rerun whose cells have the same keys can skip them (resume).
+"""
+
+from __future__ import annotations
+
+import math
+from datetime import datetime
+from typing import Annotated, Any, Final, Literal
+
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    TypeAdapter,
+    field_validator,
+)
+
+from lsbench.approximator import Kind
+from lsbench.provenance import Environment, stable_hash
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "AnyRecord",
+    "CellInfo",
+    "FailureRecord",
+    "Metric",
+    "MetricRecord",
+    "Provenance",
+    "ResultsFile",
+    "parse_record",
+]
+
+SCHEMA_VERSION: Final = 1
+# Fields of CellInfo that identify a result; the others describe it.
+KEY_FIELDS: tuple[str, ...] = (
+    "suite", "task", "task_version", "approximator", "approximator_version",
+    "options_hash", "dataset_hash", "seed",
+)
+_NAME_MAX = 200
+
+
+def _finite(value: float) -> float:
+    if not math.isfinite(value):
+        raise ValueError(f"must be finite, got {value!r}")
+    return value
+
+
+def _finite_series(values: tuple[float, ...]) -> tuple[float, ...]:
+    for i, v in enumerate(values):
+        if not math.isfinite(v):
+            raise ValueError(f"must be finite, got {v!r} at index {i}")
+    return values
+
+
+Finite = Annotated[float, AfterValidator(_finite)]
+FiniteSeries = Annotated[tuple[float, ...], AfterValidator(_finite_series)]
+Name = Annotated[str, Field(min_length=1, max_length=_NAME_MAX)]
+# Suites and tasks name folders and files when published: no separators, no dot-dot.
+Identifier = Annotated[str, Field(min_length=1, max_length=_NAME_MAX,
+                                  pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Metric(_Model):
+    """One measured quantity, as a task returns it.
+
+    Attributes
+    ----------
+    name:
+        Metric name, e.g. ``"max_abs_error"``.
+    value:
+        A finite float (a task raises rather than returning NaN).
+    unit:
+        ``"1/time"`` for ζ errors, ``"s"``, ``"bytes"``, ``"1"`` for ratios and counts.
+    split:
+        The dataset split it was measured on, or ``None``.
+    better:
+        Which direction ranks higher on a leaderboard.
+    series:
+        Named equal-length arrays for curves (an ECDF, a trajectory), or ``None``.
+    """
+
+    name: Name
+    value: Finite
+    unit: str = "1"
+    split: str | None = None
+    better: Literal["lower", "higher", "none"] = "lower"
+    series: dict[str, FiniteSeries] | None = None
+
+    @field_validator("series")
+    @classmethod
+    def _same_length(
+        cls, series: dict[str, tuple[float, ...]] | None
+    ) -> dict[str, tuple[float, ...]] | None:
+        if series:
+            lengths = {name: len(v) for name, v in series.items()}
+            if len(set(lengths.values())) > 1:
+                raise ValueError(f"series must have equal lengths, got {lengths}")
+        return series
+
+    @property
+    def column(self) -> str:
+        """``split/name`` (or ``name``): the metric's column on a leaderboard."""
+        return f"{self.split}/{self.name}" if self.split else self.name
+
+
+class CellInfo(_Model):
+    """Which cell a record belongs to; :data:`KEY_FIELDS` identify it."""
+
+    suite: Identifier
+    task: Identifier
+    task_version: str
+    approximator: Name
+    approximator_version: str
+    approximator_kind: Kind
+    options_hash: str
+    dataset_hash: str
+    seed: int
+    reference: bool = False
+
+    def key(self) -> str:
+        """The cell key: a stable hash of :data:`KEY_FIELDS`."""
+        return stable_hash({name: getattr(self, name) for name in KEY_FIELDS}, length=32)
+
+
+class Provenance(_Model):
+    """Where, when and with what a cell was computed.
+
+    ``plugin`` is the distribution (``"name version"``) that provides the
+    approximator, or ``None`` for one loaded from a local file; ``options`` are the
+    approximator's full options (defaults included), whose hash is in the cell key;
+    ``wall_time_s`` is the cell's own wall time, the fit included when this cell was
+    the one that triggered it (the cost task reports the fit time on its own).
+    """
+
+    environment: Environment
+    plugin: str | None = None
+    options: dict[str, Any]
+    timestamp: datetime
+    wall_time_s: Annotated[float, Field(ge=0.0), AfterValidator(_finite)]
+
+
+class MetricRecord(_Model):
+    """One stored result: a metric of a cell, with its provenance."""
+
+    schema_version: Literal[1] = SCHEMA_VERSION
+    status: Literal["ok"] = "ok"
+    cell: CellInfo
+    provenance: Provenance
+    metric: Metric
+
+
+class FailureRecord(_Model):
+    """A cell that did not complete, with the reason (and the exception's type)."""
+
+    schema_version: Literal[1] = SCHEMA_VERSION
+    status: Literal["failed"] = "failed"
+    cell: CellInfo
+    provenance: Provenance
+    error_type: str
+    reason: Annotated[str, Field(min_length=1)]
+    traceback: str = ""
+
+
+AnyRecord = Annotated[MetricRecord | FailureRecord, Field(discriminator="status")]
+_RECORD = TypeAdapter(AnyRecord)
+
+
+def parse_record(data: str | bytes | dict[str, Any]) -> MetricRecord | FailureRecord:
+    """Validate one stored record (JSON text or a dict); raises pydantic's ValidationError."""
+    if isinstance(data, dict):
+        return _RECORD.validate_python(data)
+    return _RECORD.validate_json(data)
+
+
+class ResultsFile(_Model):
+    """The ``results.json`` of a published suite: every latest record of the suite."""
+
+    schema_version: Literal[1] = SCHEMA_VERSION
+    suite: Identifier
+    records: tuple[AnyRecord, ...]

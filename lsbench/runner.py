@@ -1,0 +1,381 @@
+"""The runner: expands a suite into cells, runs them, stores each one as it finishes.
+
+A :class:`Cell` is pure data (the suite, one approximator spec and its class, one
+task spec, one seed, and the cell's :class:`~lsbench.records.CellInfo`); running it
+is the module-level function :func:`run_cell`, which returns its records and never
+raises for a failure of the approximator or the task: it returns a
+:class:`~lsbench.records.FailureRecord` with the reason. An :class:`Executor` maps
+:func:`run_cell` over cells and yields them as they finish; the runner writes each
+to the store in one transaction, so an interrupted run loses only cells in flight.
+
+Cells whose key is already stored (latest attempt succeeded) are skipped unless
+``force`` is set: rerunning a suite resumes it.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from collections import OrderedDict
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from functools import cached_property
+from pathlib import Path
+from typing import Any, Protocol
+
+from pydantic import ValidationError
+
+from lsbench.approximator import Approximator, LabelledSet
+from lsbench.errors import InputError, PluginError
+from lsbench.provenance import environment, providing_distribution, stable_hash
+from lsbench.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
+from lsbench.store import Store
+from lsbench.suites import ApproximatorSpec, Suite, TaskSpec
+from lsbench.suites.data import build_splits, dataset_hash
+from lsbench.tasks import TaskContext, get_task, make_task
+
+__all__ = [
+    "ApproximatorRef",
+    "Cell",
+    "Executor",
+    "RunSummary",
+    "SequentialExecutor",
+    "effective_options",
+    "expand",
+    "run_cell",
+    "run_suite",
+]
+
+Record = MetricRecord | FailureRecord
+# An approximator given to the runner: a registry name or an Approximator subclass.
+ApproximatorRef = str | type[Approximator]
+_REASON_MAX = 2000
+_TRACEBACK_MAX = 4000
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One unit of work: approximator × task × seed of a suite (picklable data)."""
+
+    suite: Suite
+    approximator: ApproximatorSpec
+    factory: type[Approximator]
+    options: dict[str, Any]
+    task: TaskSpec
+    seed: int
+    info: CellInfo
+    cache: bool = True
+    checkpoint_dir: Path | None = None
+    # Data given to expand() directly (tests, notebooks); otherwise built from the suite.
+    splits: Mapping[str, LabelledSet] | None = field(default=None, repr=False, compare=False)
+
+    @cached_property
+    def key(self) -> str:
+        return self.info.key()
+
+    def label(self) -> str:
+        return f"{self.info.approximator} · {self.info.task} · seed {self.seed}"
+
+
+class Executor(Protocol):
+    """Runs cells; yields each ``(cell, records)`` as soon as it finishes (any order)."""
+
+    def map(
+        self, fn: Callable[[Cell], list[Record]], cells: Sequence[Cell]
+    ) -> Iterator[tuple[Cell, list[Record]]]: ...
+
+
+class SequentialExecutor:
+    """Runs cells one after another in this process (fitted approximators are shared)."""
+
+    def map(
+        self, fn: Callable[[Cell], list[Record]], cells: Sequence[Cell]
+    ) -> Iterator[tuple[Cell, list[Record]]]:
+        for cell in cells:
+            yield cell, fn(cell)
+
+
+# -- expansion -------------------------------------------------------------------
+
+
+def effective_options(cls: type[Approximator], spec: ApproximatorSpec, suite: Suite,
+                       seed: int) -> dict[str, Any]:
+    """The validated options of ``spec`` for ``seed``, as JSON-ready values."""
+    options = dict(spec.options)
+    fields = cls.Options.model_fields
+    if "seed" in options:
+        raise InputError(f"approximator {spec.name!r} sets options.seed; seeds come from the "
+                         "suite's seeds", argument="options.seed", value=options["seed"],
+                         where=spec.name)
+    if "seed" in fields:
+        options["seed"] = seed
+    for option, value in (("budget", suite.budget.preset), ("epochs", suite.budget.epochs)):
+        if value is not None and option in fields and option not in options:
+            options[option] = value
+    try:
+        return cls.Options(**options).model_dump(mode="json")
+    except ValidationError as exc:
+        error = exc.errors()[0]
+        where = ".".join(str(p) for p in error["loc"]) or "options"
+        raise InputError(f"approximator {spec.name!r} has an invalid option {where!r}: "
+                         f"{error['msg']} (got {error.get('input')!r})",
+                         argument=f"options.{where}", value=error.get("input"),
+                         where=spec.name) from None
+
+
+def _resolve(ref: ApproximatorRef, plugin_paths: Sequence[str | Path]) -> type[Approximator]:
+    if isinstance(ref, str):
+        from lsbench.plugins import get_registry
+
+        return get_registry(plugin_paths).get(ref)
+    if isinstance(ref, type) and issubclass(ref, Approximator):
+        return ref
+    raise InputError(f"not an approximator: {ref!r}", argument="approximator", value=repr(ref))
+
+
+def expand(
+    suite: Suite,
+    *,
+    approximators: Sequence[ApproximatorRef] | None = None,
+    tasks: Sequence[str] | None = None,
+    seeds: Sequence[int] | None = None,
+    plugin_paths: Sequence[str | Path] = (),
+    splits: Mapping[str, LabelledSet] | None = None,
+    cache: bool = True,
+    checkpoint_dir: Path | None = None,
+) -> list[Cell]:
+    """The cells of ``suite``: approximators × seeds × tasks, in that nesting order.
+
+    ``approximators`` (names or classes; default: the suite's) selects or adds
+    approximators; an approximator the suite lists keeps its spec, another gets the
+    default spec. The suite's reference is always included, so every board has its
+    reference row. ``tasks`` and ``seeds`` select among the suite's. ``splits``
+    replaces the suite's data (tests); otherwise it is built by
+    :func:`lsbench.suites.data.build_splits`.
+    """
+    specs = {spec.name: spec for spec in suite.approximators}
+    refs: list[ApproximatorRef] = list(approximators or [s.name for s in suite.approximators])
+    classes: dict[str, type[Approximator]] = {}
+    for ref in refs:
+        cls = _resolve(ref, plugin_paths)
+        classes.setdefault(cls.name, cls)
+    if suite.reference not in classes:
+        classes = {suite.reference: _resolve(suite.reference, plugin_paths), **classes}
+    task_specs = _select(suite.tasks, tasks, "task")
+    chosen_seeds = list(seeds) if seeds is not None else list(suite.seeds)
+    for task in task_specs:
+        make_task(task)  # validate names and options before any work
+    data = splits if splits is not None else build_splits(suite.dataset, cache=cache)
+    data_hash = dataset_hash(data)
+    cells: list[Cell] = []
+    for name, cls in classes.items():
+        spec = specs.get(name, ApproximatorSpec(name=name))
+        for seed in chosen_seeds:
+            options = effective_options(cls, spec, suite, seed)
+            for task in task_specs:
+                info = CellInfo(
+                    suite=suite.name, task=task.name, task_version=get_task(task.name).version,
+                    approximator=name, approximator_version=str(cls.version),
+                    approximator_kind=cls.kind,
+                    options_hash=stable_hash({"options": options, "fit": spec.fit,
+                                              "max_cases": spec.max_cases,
+                                              "task": task.model_dump(mode="json")}),
+                    dataset_hash=data_hash, seed=seed, reference=(name == suite.reference),
+                )
+                cells.append(Cell(suite=suite, approximator=spec, factory=cls, options=options,
+                                  task=task, seed=seed, info=info, cache=cache,
+                                  checkpoint_dir=checkpoint_dir, splits=splits))
+    return cells
+
+
+def _select(specs: Iterable[TaskSpec], names: Sequence[str] | None, what: str) -> list[TaskSpec]:
+    available = {spec.name: spec for spec in specs}
+    if names is None:
+        return list(available.values())
+    unknown = [n for n in names if n not in available]
+    if unknown:
+        raise InputError(f"unknown {what} {unknown[0]!r} for this suite (it has "
+                         f"{', '.join(available)})", argument=what, value=unknown[0])
+    return [available[n] for n in names]
+
+
+# -- running one cell ------------------------------------------------------------
+
+@dataclass
+class _Fitted:
+    approximator: Approximator | None
+    fit_time_s: float | None
+    error: BaseException | None = None
+
+
+class FitCache:
+    """Fitted approximators of this process, by (approximator, options, data).
+
+    The tasks of one approximator and seed share one fit; a fit that failed fails
+    each of those cells with the same reason instead of being retried. With a
+    checkpoint directory, a learned approximator is loaded from
+    ``DIR/<name>/seed-<seed>`` when that exists and saved there after fitting.
+    """
+
+    def __init__(self, size: int = 2) -> None:
+        self.size = size
+        self._entries: OrderedDict[str, _Fitted] = OrderedDict()
+
+    def clear(self) -> None:
+        self._entries.clear()
+
+    def get(self, cell: Cell, splits: Mapping[str, LabelledSet]) -> _Fitted:
+        key = stable_hash([cell.info.approximator, cell.info.approximator_version,
+                           cell.options, cell.approximator.fit, cell.info.dataset_hash,
+                           str(cell.checkpoint_dir)])
+        entry = self._entries.get(key)
+        if entry is None:
+            entry = self._fit(cell, splits)
+            self._entries[key] = entry
+            while len(self._entries) > self.size:
+                self._entries.popitem(last=False)
+        self._entries.move_to_end(key)
+        return entry
+
+    def _fit(self, cell: Cell, splits: Mapping[str, LabelledSet]) -> _Fitted:
+        cls = cell.factory
+        checkpoint = (cell.checkpoint_dir / cls.name / f"seed-{cell.seed}"
+                      if cell.checkpoint_dir is not None and cls.kind == "learned" else None)
+        try:
+            if checkpoint is not None and checkpoint.is_dir():
+                loaded = cls.load(checkpoint)
+                stored = loaded.options.model_dump(mode="json")
+                if stored != cell.options:
+                    raise InputError(f"checkpoint {checkpoint} was trained with other options "
+                                     f"than the suite's", argument="checkpoint",
+                                     value=str(checkpoint))
+                return _Fitted(loaded, None)
+            approximator = cls(options=cls.Options(**cell.options))
+            dataset = cell.suite.dataset
+            train = splits[dataset.train_split] if dataset.train_split else None
+            val = splits[dataset.val_split] if dataset.val_split else None
+            if train is None and cls.kind == "learned":
+                raise InputError(f"{cls.name} is learned but the suite has no train_split",
+                                 argument="dataset.train_split", value=None)
+            start = time.perf_counter()
+            if train is not None:
+                approximator = approximator.fit(train, val=val, **cell.approximator.fit)
+            elapsed = time.perf_counter() - start
+            if not isinstance(approximator, Approximator) or not approximator.is_fitted:
+                raise PluginError(f"{cls.name}.fit did not return a fitted approximator")
+            if checkpoint is not None:
+                approximator.save(checkpoint)
+            return _Fitted(approximator, elapsed)
+        except Exception as exc:
+            return _Fitted(None, None, exc)
+
+
+FIT_CACHE = FitCache()
+
+
+def _provenance(cell: Cell, started: datetime, wall: float) -> Provenance:
+    return Provenance(environment=environment(),
+                      plugin=providing_distribution(cell.factory.__module__),
+                      options=cell.options, timestamp=started, wall_time_s=wall)
+
+
+def _failure(cell: Cell, exc: BaseException, started: datetime, wall: float,
+             prefix: str = "") -> FailureRecord:
+    text = f"{prefix}{type(exc).__name__}: {exc}"
+    tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    return FailureRecord(cell=cell.info, provenance=_provenance(cell, started, wall),
+                         error_type=type(exc).__name__, reason=text[:_REASON_MAX],
+                         traceback=tb[-_TRACEBACK_MAX:])
+
+
+def run_cell(cell: Cell) -> list[Record]:
+    """Run one cell: fit (or reuse the fit), run the task, wrap its metrics as records.
+
+    Any exception of the approximator or the task becomes one failure record with
+    the reason; ``KeyboardInterrupt`` and ``SystemExit`` propagate.
+    """
+    started = datetime.now(UTC)
+    start = time.perf_counter()
+    try:
+        splits = cell.splits if cell.splits is not None else build_splits(
+            cell.suite.dataset, cache=cell.cache)
+        fitted = FIT_CACHE.get(cell, splits)
+        if fitted.error is not None:
+            return [_failure(cell, fitted.error, started, time.perf_counter() - start,
+                             prefix="fit failed: ")]
+        assert fitted.approximator is not None
+        context = TaskContext(suite=cell.suite, task=cell.task, approximator=cell.approximator,
+                              splits=splits, fit_time_s=fitted.fit_time_s)
+        metrics = make_task(cell.task).run(fitted.approximator, context, cell.seed)
+        if not metrics or not all(isinstance(m, Metric) for m in metrics):
+            raise PluginError(f"task {cell.task.name!r} returned no metrics or a non-Metric")
+        names = [m.column for m in metrics]
+        if len(set(names)) != len(names):
+            raise PluginError(f"task {cell.task.name!r} returned a metric twice")
+    except Exception as exc:
+        return [_failure(cell, exc, started, time.perf_counter() - start)]
+    provenance = _provenance(cell, started, time.perf_counter() - start)
+    return [MetricRecord(cell=cell.info, provenance=provenance, metric=m) for m in metrics]
+
+
+# -- running a suite -------------------------------------------------------------
+
+
+@dataclass
+class RunSummary:
+    """What a run did: cells ran, skipped (already stored) and failed (with reasons)."""
+
+    total: int = 0
+    ran: int = 0
+    skipped: int = 0
+    failures: list[tuple[Cell, str]] = field(default_factory=list)
+    wall_time_s: float = 0.0
+    by_cell: list[tuple[Cell, str, float]] = field(default_factory=list)
+
+    @property
+    def failed(self) -> int:
+        return len(self.failures)
+
+    @property
+    def exit_code(self) -> int:
+        """0 when every cell is stored as a success, 1 when any failed."""
+        return 1 if self.failures else 0
+
+
+def run_suite(
+    cells: Sequence[Cell],
+    store: Store,
+    *,
+    executor: Executor | None = None,
+    force: bool = False,
+    on_done: Callable[[Cell, str], None] | None = None,
+) -> RunSummary:
+    """Run ``cells`` (skipping stored ones unless ``force``), writing each as it finishes.
+
+    ``on_done(cell, status)`` is called after each cell is stored (status ``"ok"``,
+    ``"failed"`` or ``"skipped"``): the CLI's progress bar.
+    """
+    start = time.perf_counter()
+    summary = RunSummary(total=len(cells))
+    done = set() if force else store.completed_keys()
+    todo = [cell for cell in cells if cell.key not in done]
+    for cell in cells:
+        if cell.key in done:
+            summary.skipped += 1
+            summary.by_cell.append((cell, "skipped", 0.0))
+            if on_done is not None:
+                on_done(cell, "skipped")
+    for cell, records in (executor or SequentialExecutor()).map(run_cell, todo):
+        store.write_cell(records)
+        summary.ran += 1
+        wall = records[0].provenance.wall_time_s
+        failure = next((r for r in records if isinstance(r, FailureRecord)), None)
+        status = "failed" if failure is not None else "ok"
+        if failure is not None:
+            summary.failures.append((cell, failure.reason))
+        summary.by_cell.append((cell, status, wall))
+        if on_done is not None:
+            on_done(cell, status)
+    summary.wall_time_s = time.perf_counter() - start
+    return summary

@@ -1,0 +1,182 @@
+"""Benchmark suites as data: what to run, on which data, with which budgets and seeds.
+
+A suite is a JSON document validated by :class:`Suite`. Two ship with lsbench:
+``quick`` (every built-in approximator and every task, minutes on a laptop) and
+``paper`` (the budgets of section ``sec-sims``: 1,000 training families, 100
+epochs). :func:`load_suite` takes a shipped name or the path of a JSON file.
+"""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Self
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from lsbench.errors import InputError
+
+__all__ = [
+    "ApproximatorSpec",
+    "Budget",
+    "DatasetSpec",
+    "SplitSpec",
+    "Suite",
+    "TaskSpec",
+    "load_suite",
+    "shipped_suites",
+]
+
+# Names become folder and file names when published: ASCII letters, digits, "_", ".", "-".
+Name = Annotated[str, Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")]
+
+
+class _Spec(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class SplitSpec(_Spec):
+    """One split of the suite, drawn from a split of :mod:`lsbench.datasets`.
+
+    ``split`` names the :data:`lsbench.datasets.SPLITS` entry (default: the name the
+    suite gives it); ``size`` its number of cases (default: that split's own);
+    ``n`` its grid size (default: the dataset's; the ``grid-*`` splits fix their own).
+    """
+
+    split: str | None = None
+    size: Annotated[int, Field(ge=1)] | None = None
+    n: Annotated[int, Field(ge=7)] | None = None
+
+
+class DatasetSpec(_Spec):
+    """The suite's data: named splits on the uniform grid ``[0, A]`` with ``n`` nodes.
+
+    Every split derives from the base ``seed`` (each with a stream of its own), and is
+    labelled by the exact operator. ``train_split`` and ``val_split`` are what learned
+    approximators fit on.
+    """
+
+    seed: Annotated[int, Field(ge=0)] = 0
+    n: Annotated[int, Field(ge=7)] = 501
+    A: Annotated[float, Field(gt=0.0)] = 1.0
+    splits: dict[Name, SplitSpec] = Field(min_length=1)
+    train_split: str | None = "train"
+    val_split: str | None = "val"
+
+    @model_validator(mode="after")
+    def _named_splits_exist(self) -> Self:
+        for role in ("train_split", "val_split"):
+            name = getattr(self, role)
+            if name is not None and name not in self.splits:
+                raise ValueError(f"{role} {name!r} is not one of the splits {sorted(self.splits)}")
+        return self
+
+
+class ApproximatorSpec(_Spec):
+    """An approximator of the suite: its registry name and options.
+
+    ``max_cases`` caps the cases each task evaluates (and the batch the cost task
+    times), for baselines that exist to be slow; ``fit`` holds extra keyword
+    arguments of ``fit``.
+    """
+
+    name: Annotated[str, Field(min_length=1, max_length=100)]
+    options: dict[str, Any] = Field(default_factory=dict)
+    fit: dict[str, Any] = Field(default_factory=dict)
+    max_cases: Annotated[int, Field(ge=1)] | None = None
+
+
+class TaskSpec(_Spec):
+    """A task of the suite: its name, the splits it evaluates and its options."""
+
+    name: Name
+    splits: tuple[str, ...] = ("test",)
+    options: dict[str, Any] = Field(default_factory=dict)
+
+
+class Budget(_Spec):
+    """Budgets shared by every approximator of the suite.
+
+    ``preset`` and ``epochs`` fill the ``budget`` and ``epochs`` options of learned
+    approximators whose options have them and whose spec does not set them (see
+    :class:`lsbench.training.TrainBudget`).
+    """
+
+    preset: str | None = None
+    epochs: Annotated[int, Field(ge=1)] | None = None
+
+
+class Suite(_Spec):
+    """A benchmark suite: the cells are approximators × tasks × seeds."""
+
+    name: Name
+    description: str = ""
+    reference: str = "newton"
+    dataset: DatasetSpec
+    approximators: tuple[ApproximatorSpec, ...] = Field(min_length=1)
+    tasks: tuple[TaskSpec, ...] = Field(min_length=1)
+    seeds: tuple[Annotated[int, Field(ge=0)], ...] = Field(default=(0,), min_length=1)
+    budget: Budget = Budget()
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Self:
+        for kind, names in (("approximator", [a.name for a in self.approximators]),
+                            ("task", [t.name for t in self.tasks])):
+            duplicates = sorted({n for n in names if names.count(n) > 1})
+            if duplicates:
+                raise ValueError(f"{kind} {duplicates[0]!r} is listed twice")
+        if len(set(self.seeds)) != len(self.seeds):
+            raise ValueError("seeds has a repeated value")
+        if self.reference not in {a.name for a in self.approximators}:
+            raise ValueError(f"the reference {self.reference!r} is not one of the approximators")
+        for task in self.tasks:
+            for split in task.splits:
+                if split not in self.dataset.splits:
+                    raise ValueError(f"task {task.name!r} names an unknown split {split!r}")
+        return self
+
+    def approximator(self, name: str) -> ApproximatorSpec:
+        """The spec of approximator ``name``."""
+        for spec in self.approximators:
+            if spec.name == name:
+                return spec
+        raise InputError(f"suite {self.name!r} has no approximator {name!r}; it has "
+                         f"{', '.join(a.name for a in self.approximators)}",
+                         argument="approximator", value=name)
+
+
+def shipped_suites() -> list[str]:
+    """Names of the suites shipped with lsbench, sorted."""
+    folder = resources.files(__name__)
+    return sorted(p.name.removesuffix(".json") for p in folder.iterdir()
+                  if p.name.endswith(".json"))
+
+
+def _first_error(exc: ValidationError) -> str:
+    error = exc.errors()[0]
+    where = ".".join(str(part) for part in error["loc"]) or "(top level)"
+    return f"{where}: {error['msg']}"
+
+
+def load_suite(name_or_path: str | Path) -> Suite:
+    """A shipped suite by name (``"quick"``, ``"paper"``) or a suite JSON file by path."""
+    text: str
+    source = str(name_or_path)
+    if source in shipped_suites():
+        text = resources.files(__name__).joinpath(f"{source}.json").read_text(encoding="utf-8")
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise InputError(
+                f"no suite {source!r}: not a shipped suite ({', '.join(shipped_suites())}) "
+                "and not a file", argument="suite", value=source)
+        text = path.read_text(encoding="utf-8")
+    try:
+        return Suite.model_validate(json.loads(text))
+    except json.JSONDecodeError as exc:
+        raise InputError(f"suite {source!r} is not valid JSON: {exc}", argument="suite",
+                         value=source, where=f"line {exc.lineno}") from exc
+    except ValidationError as exc:
+        raise InputError(f"suite {source!r} is invalid at {_first_error(exc)}",
+                         argument="suite", value=source) from exc

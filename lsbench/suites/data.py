@@ -1,0 +1,46 @@
+"""The labelled splits of a suite, built by :mod:`lsbench.datasets` (cached on disk).
+
+Any object with the :class:`~lsbench.approximator.LabelledSet` attributes works as a
+split (tasks read ``a``, ``k``, ``mu``, ``zeta`` and, for closed loops, ``g``);
+:func:`build_splits` makes them from a :class:`~lsbench.suites.DatasetSpec`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Mapping
+from functools import lru_cache
+from types import MappingProxyType
+
+from lsbench.approximator import LabelledSet
+from lsbench.suites import DatasetSpec
+
+__all__ = ["build_splits", "dataset_hash"]
+
+
+@lru_cache(maxsize=4)
+def _cached(spec_json: str, cache: bool) -> dict[str, LabelledSet]:
+    from lsbench.datasets import load_split
+
+    spec = DatasetSpec.model_validate_json(spec_json)
+    return {
+        name: load_split(split.split or name, size=split.size, seed=spec.seed,
+                         n=split.n or spec.n, A=spec.A, cache=cache)
+        for name, split in sorted(spec.splits.items())
+    }
+
+
+def build_splits(spec: DatasetSpec, *, cache: bool = True) -> Mapping[str, LabelledSet]:
+    """Every split of ``spec`` by name; kept per process so that cells share their data.
+
+    ``cache=False`` neither reads nor writes the on-disk dataset cache.
+    """
+    return MappingProxyType(_cached(spec.model_dump_json(), cache))
+
+
+def dataset_hash(splits: Mapping[str, LabelledSet]) -> str:
+    """One hash over the splits' names and content hashes: the dataset of a cell key."""
+    digest = hashlib.sha256()
+    for name in sorted(splits):
+        digest.update(f"{name}={splits[name].content_hash};".encode())
+    return digest.hexdigest()[:32]

@@ -1,0 +1,163 @@
+"""Benchmark tasks: what is measured about one approximator.
+
+A task takes an approximator (already fitted if it is learned), a
+:class:`TaskContext` (the suite's splits and specs) and a seed, and returns
+:class:`~lsbench.records.Metric` values. It knows nothing about storage, tables or
+other approximators: the runner stores what it returns, the leaderboard ranks it.
+
+Tasks are found by name through :data:`TASKS` (``"module:Class"``, imported on first
+use), so adding one is one line here and one module beside this file.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from lsbench.approximator import Approximator, LabelledSet
+from lsbench.errors import InputError, PluginError
+from lsbench.records import Metric
+from lsbench.suites import ApproximatorSpec, Suite, TaskSpec
+
+__all__ = [
+    "TASKS",
+    "Task",
+    "TaskContext",
+    "TaskOptions",
+    "batches",
+    "checked_predict",
+    "get_task",
+    "make_task",
+    "task_names",
+]
+
+FloatArray = NDArray[np.float64]
+
+# Built-in tasks by name. The lipschitz, closed-loop and adaptive tasks join here.
+TASKS: dict[str, str] = {
+    "accuracy": "lsbench.tasks.accuracy:AccuracyTask",
+    "cost": "lsbench.tasks.cost:CostTask",
+    "lipschitz": "lsbench.tasks.lipschitz:LipschitzTask",
+}
+
+
+class TaskOptions(BaseModel):
+    """Base of a task's options: typed, immutable, unknown fields rejected."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+@dataclass(frozen=True)
+class TaskContext:
+    """What a task may read about its cell besides the approximator.
+
+    Attributes
+    ----------
+    suite, task, approximator:
+        The specs of the suite, of this task and of this approximator.
+    splits:
+        The suite's labelled splits by name (each a :class:`LabelledSet`).
+    fit_time_s:
+        Wall time ``fit`` took for this approximator and seed (``0.0`` when it had
+        nothing to fit, ``None`` when it was loaded from a checkpoint).
+    """
+
+    suite: Suite
+    task: TaskSpec
+    approximator: ApproximatorSpec
+    splits: Mapping[str, LabelledSet]
+    fit_time_s: float | None = None
+
+    def cases(self, split: str) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(a, k, mu, zeta)`` of ``split``, the first ``max_cases`` when the spec caps them."""
+        if split not in self.splits:
+            raise InputError(f"task {self.task.name!r} needs split {split!r}, which the suite "
+                             f"does not define", argument="split", value=split)
+        data = self.splits[split]
+        stop = self.approximator.max_cases
+        return (np.asarray(data.a), np.asarray(data.k)[:stop], np.asarray(data.mu)[:stop],
+                np.asarray(data.zeta)[:stop])
+
+
+@runtime_checkable
+class Task(Protocol):
+    """A benchmark task (see the module docstring).
+
+    ``name`` is the task's registry name and ``version`` enters every cell key: bump
+    it when a change alters what the task measures, so stored cells are recomputed.
+    """
+
+    name: ClassVar[str]
+    version: ClassVar[str]
+    Options: ClassVar[type[TaskOptions]]
+
+    def __init__(self, options: TaskOptions) -> None: ...
+
+    def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
+        """Measure ``approximator``; raise on failure (the runner records the reason)."""
+        ...
+
+
+def task_names() -> list[str]:
+    """Names of the known tasks, sorted."""
+    return sorted(TASKS)
+
+
+def get_task(name: str) -> type[Task]:
+    """The task class registered as ``name``."""
+    target = TASKS.get(name)
+    if target is None:
+        raise InputError(f"unknown task {name!r} (known: {', '.join(task_names())})",
+                         argument="task", value=name)
+    module, _, attribute = target.partition(":")
+    cls: type[Task] = getattr(importlib.import_module(module), attribute)
+    return cls
+
+
+def make_task(spec: TaskSpec) -> Task:
+    """An instance of the task of ``spec``, with its options validated."""
+    cls = get_task(spec.name)
+    try:
+        options = cls.Options(**spec.options)
+    except ValidationError as exc:
+        error = exc.errors()[0]
+        where = ".".join(str(p) for p in error["loc"])
+        raise InputError(f"task {spec.name!r} has an invalid option {where!r}: {error['msg']}",
+                         argument=f"tasks.{spec.name}.options", value=error.get("input"),
+                         where=where) from None
+    return cls(options)
+
+
+def checked_predict(approximator: Approximator, k: FloatArray, mu: FloatArray,
+                    a: FloatArray) -> FloatArray:
+    """``approximator.predict(k, mu, a)``, refusing anything but finite float64 of shape (B,).
+
+    Raises :class:`PluginError` naming the approximator and what was wrong, so that a
+    broken plugin fails its cell with a reason instead of poisoning the metrics.
+    """
+    out: Any = approximator.predict(k, mu, a)
+    name = approximator.name
+    expected = (k.shape[0],)
+    if not isinstance(out, np.ndarray):
+        raise PluginError(f"{name}.predict returned {type(out).__name__}, not a numpy array")
+    if out.shape != expected:
+        raise PluginError(f"{name}.predict returned shape {out.shape}, expected {expected}")
+    if out.dtype != np.float64:
+        raise PluginError(f"{name}.predict returned dtype {out.dtype}, expected float64")
+    bad = ~np.isfinite(out)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise PluginError(f"{name}.predict returned {int(bad.sum())} non-finite values, "
+                          f"e.g. {float(out[i])!r} for case {i}")
+    return out
+
+
+def batches(size: int, batch: int) -> Sequence[slice]:
+    """Consecutive slices of at most ``batch`` covering ``range(size)``."""
+    return [slice(start, min(start + batch, size)) for start in range(0, size, batch)]

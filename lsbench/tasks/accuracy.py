@@ -1,0 +1,112 @@
+"""The accuracy task: errors of ζ̂ against the exact labels, and the label-free residual.
+
+For each split the task reports, with ``e = ζ̂ − ζ`` in 1/time:
+
+- ``mae``, ``rmse``, ``max_abs_error``, ``p95_abs_error`` and ``mean_error`` (the bias);
+- ``mean_rel_error``, ``max_rel_error``: ``|e| / max(|ζ|, relative_floor)``;
+- ``mean_residual``, ``max_residual``: ``|F(ζ̂) − 1|`` with F the characteristic
+  function of eq. ``Lotkasharpe`` (:func:`lsbench.operators.characteristic`), which
+  needs no label;
+- ``ecdf_abs_error``: COCO-style, the fraction of cases solved to precision ε,
+  ``#{|e| <= ε} / B``, for ε on a log grid from 1e-12 to 1e-1. The curve is the
+  metric's series (``eps``, ``fraction``); its value is the mean fraction over the
+  grid, the normalised area under the ECDF on a log-ε axis (1 means every case
+  within 1e-12).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import Field
+
+from lsbench.approximator import Approximator
+from lsbench.operators import characteristic
+from lsbench.records import Metric
+from lsbench.tasks import TaskContext, TaskOptions, batches, checked_predict
+
+__all__ = ["AccuracyOptions", "AccuracyTask", "ecdf_grid", "solved_fraction"]
+
+FloatArray = NDArray[np.float64]
+ZETA_UNIT = "1/time"
+
+
+class AccuracyOptions(TaskOptions):
+    """Options of :class:`AccuracyTask`."""
+
+    batch_size: Annotated[int, Field(ge=1)] = 1000
+    relative_floor: Annotated[float, Field(gt=0.0)] = 1e-8
+    eps_min: Annotated[float, Field(gt=0.0)] = 1e-12
+    eps_max: Annotated[float, Field(gt=0.0)] = 1e-1
+    points_per_decade: Annotated[int, Field(ge=1)] = 4
+
+
+def ecdf_grid(eps_min: float = 1e-12, eps_max: float = 1e-1,
+              points_per_decade: int = 4) -> FloatArray:
+    """Precisions ε, log-spaced from ``eps_min`` to ``eps_max`` inclusive."""
+    decades = np.log10(eps_max) - np.log10(eps_min)
+    count = round(float(decades) * points_per_decade) + 1
+    return np.logspace(np.log10(eps_min), np.log10(eps_max), count)
+
+
+def solved_fraction(abs_error: FloatArray, eps: FloatArray) -> FloatArray:
+    """ECDF of ``abs_error`` (B,) at each ``eps`` (m,): the fraction with ``|e| <= ε``."""
+    ordered = np.sort(abs_error)
+    return np.searchsorted(ordered, eps, side="right") / ordered.size
+
+
+class AccuracyTask:
+    """Errors of ``predict`` on each split of the task spec (see the module docstring)."""
+
+    name: ClassVar[str] = "accuracy"
+    version: ClassVar[str] = "1"
+    Options: ClassVar[type[TaskOptions]] = AccuracyOptions
+
+    def __init__(self, options: TaskOptions) -> None:
+        if not isinstance(options, AccuracyOptions):
+            raise TypeError(f"AccuracyTask takes AccuracyOptions, got {type(options).__name__}")
+        self.options = options
+
+    def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
+        metrics: list[Metric] = []
+        for split in context.task.splits:
+            a, k, mu, zeta = context.cases(split)
+            zeta_hat = np.concatenate([
+                checked_predict(approximator, k[part], mu[part], a)
+                for part in batches(zeta.shape[0], self.options.batch_size)
+            ])
+            residual = np.abs(characteristic(k, mu, zeta_hat, a) - 1.0)
+            metrics += self.split_metrics(split, zeta_hat, zeta, residual)
+        return metrics
+
+    def split_metrics(self, split: str, zeta_hat: FloatArray, zeta: FloatArray,
+                      residual: FloatArray) -> list[Metric]:
+        """The metrics of one split from estimates, labels and residuals, each (B,)."""
+        e = zeta_hat - zeta
+        abs_e = np.abs(e)
+        rel = abs_e / np.maximum(np.abs(zeta), self.options.relative_floor)
+        eps = ecdf_grid(self.options.eps_min, self.options.eps_max,
+                        self.options.points_per_decade)
+        fraction = solved_fraction(abs_e, eps)
+
+        def m(name: str, value: float, unit: str = ZETA_UNIT, better: str = "lower",
+              series: dict[str, tuple[float, ...]] | None = None) -> Metric:
+            return Metric(name=name, value=float(value), unit=unit, split=split,
+                          better=better, series=series)  # type: ignore[arg-type]
+
+        return [
+            m("n_cases", zeta.shape[0], unit="1", better="none"),
+            m("mae", abs_e.mean()),
+            m("rmse", np.sqrt(np.mean(e * e))),
+            m("max_abs_error", abs_e.max()),
+            m("p95_abs_error", np.quantile(abs_e, 0.95)),
+            m("mean_error", e.mean(), better="none"),
+            m("mean_rel_error", rel.mean(), unit="1"),
+            m("max_rel_error", rel.max(), unit="1"),
+            m("mean_residual", residual.mean(), unit="1"),
+            m("max_residual", residual.max(), unit="1"),
+            m("ecdf_abs_error", fraction.mean(), unit="1", better="higher",
+              series={"eps": tuple(eps.tolist()), "fraction": tuple(fraction.tolist())}),
+        ]

@@ -1,0 +1,226 @@
+"""The Lipschitz task: empirical quotients against Theorem ``thm-LS-Lip``'s bound.
+
+The declared domain S is the paper's family with the base fertility raised until the
+theorem's hypothesis ``H = int k_min e^{-int mu_max} > 1`` (eq. ``eq-int>1``) holds with
+margin (``H = hypothesis_value``, see :func:`lsbench.theory.raised_fertility_domain`);
+the paper's own ranges give ``H ≈ 0.36`` and so lie outside the theorem, which the task
+reports as ``paper_hypothesis_value``.
+
+Pairs ``(k, μ), (k̃, μ̃)`` are family members whose 13 parameters differ by at most
+``radius`` of each range, so both lie in S. For a map P the quotient is
+
+    q = |P(k̃, μ̃) − P(k, μ)| / D,   D = ||k̃ − k||∞ + ||k_max||∞ A ||μ̃ − μ||∞,
+
+so the theorem states ``q <= L1 <= L`` for the exact operator (ζ in 1/time, D in
+1/time, q dimensionless). Reported for the approximator and for the exact operator on
+the same pairs: quotient quantiles, ``max_quotient / L1`` and ``/ L``, the number of
+pairs whose approximator quotient exceeds L1 (``violations``), and ``quotient_gap``,
+``|max q̂ − max q| / max q``, by which the board is ranked (0 for G_LS itself, 1 for a
+constant map). Differentiable
+approximators are also attacked: projected sign-gradient ascent on the quotient from
+the worst random pairs, staying inside the envelopes of S.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import Field
+
+from lsbench.approximator import Approximator
+from lsbench.errors import HypothesisError
+from lsbench.families import PARAM_NAMES, profiles_from_params, sample_paper_family
+from lsbench.grid import AgeGrid, age_grid
+from lsbench.operators import lotka_sharpe
+from lsbench.records import Metric
+from lsbench.tasks import TaskContext, TaskOptions, batches, checked_predict
+from lsbench.theory import (
+    RaisedDomain,
+    lipschitz_constants,
+    paper_envelopes,
+    raised_fertility_domain,
+)
+
+__all__ = ["LipschitzOptions", "LipschitzTask", "quotients", "theorem_distance"]
+
+FloatArray = NDArray[np.float64]
+_QUANTILES = np.linspace(0.0, 1.0, 21)
+
+
+class LipschitzOptions(TaskOptions):
+    """Options of :class:`LipschitzTask`."""
+
+    n_pairs: Annotated[int, Field(ge=2)] = 400
+    radius: Annotated[float, Field(gt=0.0, le=1.0)] = 0.05
+    hypothesis_value: Annotated[float, Field(gt=1.0)] = 1.25
+    n: Annotated[int, Field(ge=3)] = 501
+    adversarial_pairs: Annotated[int, Field(ge=0)] = 8
+    adversarial_steps: Annotated[int, Field(ge=0)] = 25
+    batch_size: Annotated[int, Field(ge=1)] = 1000
+
+
+def theorem_distance(k: FloatArray, mu: FloatArray, k_t: FloatArray, mu_t: FloatArray,
+                     k_max_sup: float, A: float) -> FloatArray:
+    """``D = ||k̃ − k||∞ + ||k_max||∞ A ||μ̃ − μ||∞`` of Theorem 1, shape (B,) from (B, n)."""
+    return np.asarray(np.max(np.abs(k_t - k), axis=-1)
+                      + k_max_sup * A * np.max(np.abs(mu_t - mu), axis=-1), dtype=np.float64)
+
+
+def quotients(zeta: FloatArray, zeta_t: FloatArray, distance: FloatArray) -> FloatArray:
+    """``|ζ̃ − ζ| / D`` for each pair, shape (B,)."""
+    return np.asarray(np.abs(zeta_t - zeta) / distance, dtype=np.float64)
+
+
+def _pairs(domain: RaisedDomain, grid: AgeGrid, count: int, radius: float,
+           seed: int) -> tuple[FloatArray, ...]:
+    """``count`` pairs of family members in S whose parameters differ by <= radius·range."""
+    base = sample_paper_family(count, seed, grid, ranges=domain.ranges).params
+    lo = np.array([domain.ranges[name][0] for name in PARAM_NAMES])
+    hi = np.array([domain.ranges[name][1] for name in PARAM_NAMES])
+    rng = np.random.default_rng([seed, 1])
+    step = radius * (hi - lo) * rng.uniform(-1.0, 1.0, base.shape)
+    partner = np.clip(base + step, lo, hi)
+    k, mu, _ = profiles_from_params(base, grid)
+    k_t, mu_t, _ = profiles_from_params(partner, grid)
+    return k, mu, k_t, mu_t
+
+
+class LipschitzTask:
+    """Empirical Lipschitz quotients of the approximator and of G_LS on S (module docstring)."""
+
+    name: ClassVar[str] = "lipschitz"
+    version: ClassVar[str] = "1"
+    Options: ClassVar[type[TaskOptions]] = LipschitzOptions
+
+    def __init__(self, options: TaskOptions) -> None:
+        if not isinstance(options, LipschitzOptions):
+            raise TypeError(f"LipschitzTask takes LipschitzOptions, got {type(options).__name__}")
+        self.options = options
+
+    def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
+        opts = self.options
+        grid = age_grid(1.0, opts.n)
+        domain = raised_fertility_domain(grid, hypothesis_value=opts.hypothesis_value)
+        constants = domain.constants
+        k, mu, k_t, mu_t = _pairs(domain, grid, opts.n_pairs, opts.radius, seed)
+        distance = theorem_distance(k, mu, k_t, mu_t, constants.k_max_sup, constants.A)
+        exact = quotients(lotka_sharpe(k, mu, grid), lotka_sharpe(k_t, mu_t, grid), distance)
+        hat = quotients(self._predict(approximator, k, mu, grid),
+                        self._predict(approximator, k_t, mu_t, grid), distance)
+        metrics = self._summary("random", hat, exact, constants.L, constants.L1)
+        metrics += self._domain_metrics(domain, grid)
+        if "differentiable" in approximator.tags and opts.adversarial_pairs:
+            worst = np.argsort(hat)[::-1][: opts.adversarial_pairs]
+            attacked = _adversarial(approximator, domain, grid, (k[worst], mu[worst]),
+                                    (k_t[worst], mu_t[worst]), opts.radius,
+                                    opts.adversarial_steps)
+            metrics += [
+                _metric("adversarial_max_quotient", float(attacked.max()), "adversarial"),
+                _metric("adversarial_ratio_to_L1", float(attacked.max() / constants.L1),
+                        "adversarial"),
+                _metric("adversarial_violations", float(np.sum(attacked > constants.L1)),
+                        "adversarial", better="lower"),
+            ]
+        return metrics
+
+    def _predict(self, approximator: Approximator, k: FloatArray, mu: FloatArray,
+                 grid: AgeGrid) -> FloatArray:
+        return np.concatenate([
+            checked_predict(approximator, k[part], mu[part], grid.a)
+            for part in batches(k.shape[0], self.options.batch_size)
+        ])
+
+    @staticmethod
+    def _summary(split: str, hat: FloatArray, exact: FloatArray, L: float,
+                 L1: float) -> list[Metric]:
+        levels = tuple(_QUANTILES.tolist())
+        return [
+            _metric("max_quotient", float(hat.max()), split),
+            _metric("median_quotient", float(np.median(hat)), split),
+            _metric("exact_max_quotient", float(exact.max()), split, better="none"),
+            _metric("ratio_to_exact", float(hat.max() / exact.max()), split, better="none"),
+            # How faithfully the approximator reproduces the operator's sensitivity: 0 for
+            # G_LS itself, 1 for a constant map, above 1 for a map steeper than G_LS.
+            _metric("quotient_gap", float(abs(hat.max() - exact.max()) / exact.max()), split),
+            _metric("ratio_to_L1", float(hat.max() / L1), split),
+            _metric("ratio_to_L", float(hat.max() / L) if np.isfinite(L) else 0.0, split),
+            _metric("violations", float(np.sum(hat > L1)), split),
+            _metric("exact_violations", float(np.sum(exact > L1)), split),
+            _metric("quotient_quantiles", float(np.median(hat)), split, better="none",
+                    series={"q": levels, "quotient": tuple(np.quantile(hat, _QUANTILES)),
+                            "exact": tuple(np.quantile(exact, _QUANTILES))}),
+        ]
+
+    def _domain_metrics(self, domain: RaisedDomain, grid: AgeGrid) -> list[Metric]:
+        constants = domain.constants
+        try:
+            paper_h = lipschitz_constants(paper_envelopes(grid)).hypothesis_value
+        except HypothesisError as exc:
+            # The finding: the paper's ranges violate the hypothesis (H ≈ 0.36 < 1).
+            paper_h = exc.value
+        return [
+            _metric("L", constants.L if np.isfinite(constants.L) else 1e308, "domain",
+                    better="none"),
+            _metric("L1", constants.L1, "domain", better="none"),
+            _metric("hypothesis_value", constants.hypothesis_value, "domain", better="none"),
+            _metric("paper_hypothesis_value", paper_h, "domain", better="none"),
+            _metric("k_base_shift", domain.shift, "domain", better="none"),
+        ]
+
+
+def _metric(name: str, value: float, split: str, *, better: str = "lower",
+            series: dict[str, tuple[float, ...]] | None = None) -> Metric:
+    return Metric(name=name, value=value, unit="1", split=split, better=better,  # type: ignore[arg-type]
+                  series=series)
+
+
+def _adversarial(approximator: Approximator, domain: RaisedDomain, grid: AgeGrid,
+                 start: tuple[FloatArray, FloatArray], partner: tuple[FloatArray, FloatArray],
+                 radius: float, steps: int) -> FloatArray:
+    """Quotients after projected sign-gradient ascent on ``|ζ̂(x + δ) − ζ̂(x)| / D(δ)``.
+
+    Starts from the random partners' offsets ``δ = partner − start`` and keeps δ inside
+    the envelopes of S and within ``radius`` times the envelope width at each age, so
+    the attacked pairs stay in the theorem's domain. Returns the best quotient seen
+    for each pair, so the attack never reports less than its starting pair.
+    """
+    import torch
+
+    env = domain.envelopes
+    constants = domain.constants
+    def tensor(x: FloatArray) -> Any:
+        return torch.tensor(np.array(x, dtype=np.float64))
+
+    lo_k, hi_k, lo_m, hi_m = (tensor(x) for x in (env.k_min, env.k_max, env.mu_min, env.mu_max))
+    k0, m0 = tensor(start[0]), tensor(start[1])
+    a = tensor(grid.a)
+    reach_k, reach_m = radius * (hi_k - lo_k), radius * (hi_m - lo_m)
+    dk, dm = tensor(partner[0]) - k0, tensor(partner[1]) - m0
+    with torch.no_grad():
+        base = approximator.torch_forward(k0, m0, a).reshape(-1)
+
+    def project(dk: Any, dm: Any) -> tuple[Any, Any]:
+        dk = torch.maximum(torch.minimum(dk, reach_k), -reach_k)
+        dm = torch.maximum(torch.minimum(dm, reach_m), -reach_m)
+        dk = torch.minimum(torch.maximum(k0 + dk, lo_k), hi_k) - k0
+        dm = torch.minimum(torch.maximum(m0 + dm, lo_m), hi_m) - m0
+        return dk, dm
+
+    def distance(dk: Any, dm: Any) -> Any:
+        return dk.abs().amax(-1) + constants.k_max_sup * constants.A * dm.abs().amax(-1)
+
+    dk, dm = project(dk, dm)
+    step_k, step_m = reach_k / max(steps, 1), reach_m / max(steps, 1)
+    best = torch.zeros(k0.shape[0], dtype=torch.float64)
+    for _ in range(steps + 1):
+        dk = dk.detach().requires_grad_(True)
+        dm = dm.detach().requires_grad_(True)
+        moved = approximator.torch_forward(k0 + dk, m0 + dm, a).reshape(-1)
+        quotient = (moved - base).abs() / distance(dk, dm)
+        best = torch.maximum(best, quotient.detach())
+        grad_k, grad_m = torch.autograd.grad(quotient.sum(), (dk, dm))
+        with torch.no_grad():
+            dk, dm = project(dk + step_k * grad_k.sign(), dm + step_m * grad_m.sign())
+    return np.asarray(best.numpy(), dtype=np.float64)

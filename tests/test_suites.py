@@ -1,0 +1,122 @@
+"""Suite definitions: the shipped suites and the validation of user-written ones."""
+
+from __future__ import annotations
+
+import json
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from lsbench.errors import InputError
+from lsbench.plugins import get_registry
+from lsbench.runner import effective_options
+from lsbench.suites import Suite, load_suite, shipped_suites
+from lsbench.suites.data import build_splits, dataset_hash
+from lsbench.tasks import make_task, task_names
+
+BUILT_INS = sorted(ep.name for ep in metadata.entry_points(group="lsbench")
+                   if ep.dist is not None and ep.dist.name == "lsbench")
+
+
+def minimal(**overrides: Any) -> dict[str, Any]:
+    data: dict[str, Any] = {
+        "name": "mine", "reference": "newton",
+        "dataset": {"n": 41, "splits": {"train": {"size": 8}, "val": {"size": 4},
+                                        "test": {"size": 6}}},
+        "approximators": [{"name": "newton"}],
+        "tasks": [{"name": "accuracy"}],
+    }
+    data.update(overrides)
+    return data
+
+
+def test_quick_and_paper_ship() -> None:
+    assert {"quick", "paper"} <= set(shipped_suites())
+
+
+@pytest.mark.parametrize("name", ["quick", "paper"])
+def test_shipped_suites_run_every_built_in_approximator_and_task(name: str) -> None:
+    suite = load_suite(name)
+    assert suite.name == name
+    assert sorted(a.name for a in suite.approximators) == BUILT_INS
+    assert sorted(t.name for t in suite.tasks) == task_names()
+    assert suite.reference == "newton"
+    for task in suite.tasks:
+        make_task(task)  # options valid for the task
+
+
+@pytest.mark.parametrize("name", ["quick", "paper"])
+def test_shipped_options_are_valid_for_the_registered_approximators(name: str) -> None:
+    suite = load_suite(name)
+    registry = get_registry()
+    for spec in suite.approximators:
+        cls = registry.get(spec.name)
+        options = effective_options(cls, spec, suite, seed=suite.seeds[0])
+        assert options.get("seed", suite.seeds[0]) == suite.seeds[0]
+
+
+def test_paper_suite_has_the_papers_budgets() -> None:
+    paper = load_suite("paper")
+    assert paper.dataset.splits["train"].size == 1000
+    assert paper.budget.epochs == 100
+
+
+def test_quick_suite_is_smaller_than_paper() -> None:
+    quick, paper = load_suite("quick"), load_suite("paper")
+    quick_train = quick.dataset.splits["train"].size
+    paper_train = paper.dataset.splits["train"].size
+    assert quick_train is not None and paper_train is not None and quick_train < paper_train
+    assert quick.budget.epochs is not None and paper.budget.epochs is not None
+    assert quick.budget.epochs < paper.budget.epochs
+    assert len(quick.seeds) <= len(paper.seeds)
+
+
+def test_a_suite_file_loads(tmp_path: Path) -> None:
+    path = tmp_path / "mine.json"
+    path.write_text(json.dumps(minimal()))
+    suite = load_suite(path)
+    assert suite == Suite.model_validate(minimal())
+    assert suite.seeds == (0,)
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"approximators": [{"name": "newton"}, {"name": "newton"}]}, "listed twice"),
+    ({"reference": "fno"}, "reference 'fno' is not one of"),
+    ({"tasks": [{"name": "accuracy", "splits": ["nope"]}]}, "unknown split 'nope'"),
+    ({"seeds": [1, 1]}, "repeated"),
+    ({"tasks": []}, "tasks"),
+    ({"colour": "blue"}, "colour"),
+    ({"name": "../up"}, "name"),
+    ({"dataset": {"splits": {"test": {}}, "train_split": "train"}}, "train_split 'train'"),
+])
+def test_invalid_suites_name_the_problem(tmp_path: Path, change: dict[str, Any],
+                                         message: str) -> None:
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(minimal(**change)))
+    with pytest.raises(InputError, match=message):
+        load_suite(path)
+
+
+def test_unreadable_suites_are_input_errors(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="not a shipped suite"):
+        load_suite(tmp_path / "missing.json")
+    broken = tmp_path / "broken.json"
+    broken.write_text("{not json")
+    with pytest.raises(InputError, match="not valid JSON"):
+        load_suite(broken)
+
+
+def test_splits_are_labelled_deterministic_and_hashed() -> None:
+    suite = Suite.model_validate(minimal())
+    splits = build_splits(suite.dataset, cache=False)
+    assert sorted(splits) == ["test", "train", "val"]
+    test = splits["test"]
+    assert test.k.shape == (6, 41) and test.zeta.shape == (6,)
+    assert np.all(test.zeta > 0)  # paper families have R0 > 1.2
+    digest = dataset_hash(splits)
+    changed = Suite.model_validate(minimal(dataset={**minimal()["dataset"], "seed": 1}))
+    assert dataset_hash(build_splits(changed.dataset, cache=False)) != digest
+    assert dataset_hash(build_splits(suite.dataset, cache=False)) == digest
