@@ -1,0 +1,220 @@
+"""``lsbench simulate``: one predator–prey closed loop under the (approximate) controller.
+
+The default approximator is the exact operator; ``--error E1 E2`` injects
+``ζ̂_i = ζ_i - e_i`` instead; ``--approximator NAME`` uses a registered approximator's
+``predict``. An infeasible setpoint, an unusable ζ̂ and a plant that blows up exit
+with code 2 and one line on stderr (the trajectory so far is still written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lsbench.errors import InputError
+
+__all__ = ["register"]
+
+MODELS = ("reduced", "pde", "adaptive")
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        "simulate",
+        help="run one closed loop of the predator–prey controller",
+        description="Simulate the predator–prey system under the controller fed with ζ̂ "
+        "(exact, exact minus --error, or an approximator's), score its practical "
+        "stability, and optionally save the trajectory and a Figure-5-style plot.",
+    )
+    parser.add_argument("--approximator", metavar="NAME", help="registered approximator")
+    parser.add_argument("--checkpoint", type=Path, metavar="DIR",
+                        help="load the approximator's saved state from DIR")
+    parser.add_argument("--plugin", dest="plugins", action="append", default=[],
+                        metavar="PATH", help="load a local .py file as a plugin (repeatable)")
+    parser.add_argument("--error", nargs=2, type=float, metavar=("E1", "E2"),
+                        help="inject ζ̂_i = ζ_i - e_i")
+    parser.add_argument("--model", choices=MODELS, default="pde")
+    parser.add_argument("--plant", type=Path, metavar="PLANT.npz",
+                        help="a, k1, mu1, g1, k2, mu2, g2 (default: the documented plant)")
+    parser.add_argument("--x1star0", type=float, default=None, metavar="X",
+                        help="prey newborn setpoint x1*(0) (default 8.45)")
+    parser.add_argument("--eta0", nargs=2, type=float, metavar=("H1", "H2"),
+                        help="initial η (reduced model; PDE: start on the manifold)")
+    parser.add_argument("--ic", metavar="NAME|FILE.npz", default=None,
+                        help="figure5 (default), perturbed, manifold, or an .npz with x1, x2")
+    parser.add_argument("--horizon", type=float, default=25.0, metavar="T")
+    parser.add_argument("--beta", type=float, default=1.0, metavar="B")
+    parser.add_argument("--epsilon", type=float, default=0.1, metavar="EPS")
+    parser.add_argument("--saturate", action="store_true",
+                        help="apply max(û, 0) instead of û (labelled 'saturated')")
+    parser.add_argument("--out", type=Path, metavar="TRAJ.npz", help="write the trajectory")
+    parser.add_argument("--plot", type=Path, metavar="FIG.png", help="plot x1, x2 and u")
+    parser.add_argument("--json", action="store_true", help="print the scores as one JSON object")
+    parser.set_defaults(handler=run)
+
+
+def _zeta_hat_fn(args: argparse.Namespace) -> Any:
+    """The approximator's ``predict`` (``None``: exact), with ``--error`` subtracted."""
+    fn = None
+    if args.approximator:
+        from lsbench.plugins import get_approximator
+
+        approx = get_approximator(args.approximator, plugin_paths=args.plugins,
+                                  checkpoint=args.checkpoint)
+        if not approx.is_fitted:
+            raise InputError(f"approximator {args.approximator!r} is not fitted: pass "
+                             "--checkpoint DIR", argument="approximator",
+                             value=args.approximator)
+        fn = approx.predict
+    if args.error is None:
+        return fn
+    from lsbench.operators import lotka_sharpe
+
+    base = fn or lotka_sharpe
+    errors = np.array(args.error, dtype=np.float64)
+
+    def shifted(k: np.ndarray, mu: np.ndarray, a: np.ndarray) -> np.ndarray:
+        values = np.asarray(base(k, mu, a), dtype=np.float64).reshape(-1, 2)
+        return (values - errors).reshape(-1)
+
+    return shifted
+
+
+def _check(args: argparse.Namespace) -> None:
+    if args.checkpoint is not None and not args.approximator:
+        raise InputError("--checkpoint needs --approximator", argument="checkpoint")
+    if args.error is not None and not np.isfinite(args.error).all():
+        raise InputError(f"--error must be two finite numbers, got {args.error}",
+                         argument="error", value=args.error)
+    if not (np.isfinite(args.horizon) and args.horizon > 0):
+        raise InputError(f"--horizon must be a finite number > 0, got {args.horizon}",
+                         argument="horizon", value=args.horizon)
+    if args.eta0 is not None and args.ic not in (None, "manifold") and args.model != "reduced":
+        raise InputError("--eta0 starts the PDE on the manifold; it conflicts with --ic "
+                         f"{args.ic}", argument="eta0", value=args.eta0)
+
+
+def run(args: argparse.Namespace) -> int:
+    from lsbench.control import (
+        DEFAULT_X1STAR0,
+        approximate_controller,
+        c_star,
+        default_plant,
+        eta_of_state,
+        figure6_estimates,
+        initial_condition,
+        load_plant,
+        score,
+        simulate_adaptive,
+        simulate_pde,
+        simulate_reduced,
+        stability_constants,
+    )
+    from lsbench.control.trajectory import Actuation
+
+    _check(args)
+    plant = load_plant(args.plant) if args.plant else default_plant()
+    x1star0 = DEFAULT_X1STAR0 if args.x1star0 is None else args.x1star0
+    eq = plant.steady_state(x1star0)
+    constants = stability_constants(eq, args.beta, args.epsilon)
+    fn = _zeta_hat_fn(args)
+    ic = args.ic or ("manifold" if args.eta0 is not None else "figure5")
+    x0 = initial_condition(ic, eq, plant.grid, eta0=args.eta0)
+    actuation: Actuation = "saturated" if args.saturate else "raw"
+    zeta = np.array([eq.zeta1, eq.zeta2])
+    zeta_hat = zeta
+    if args.model == "adaptive":
+        k_hat0, mu_hat0 = figure6_estimates(plant.grid)
+        run_ = simulate_adaptive(plant, eq, x0, k_hat0, mu_hat0, fn, args.horizon,
+                                 beta=args.beta, epsilon=args.epsilon)
+        traj = run_.trajectory
+        if traj.zeta_hat is not None and len(traj.zeta_hat):
+            zeta_hat = traj.zeta_hat[-1]
+    else:
+        if fn is not None:
+            zeta_hat = np.asarray(fn(np.array(plant.k), np.array(plant.mu), plant.a),
+                                  dtype=np.float64).reshape(-1)
+        law = approximate_controller(plant, x1star0, zeta_hat, beta=args.beta,
+                                     epsilon=args.epsilon)
+        if args.model == "reduced":
+            eta0 = args.eta0 if args.eta0 is not None else eta_of_state(x0, eq, plant)
+            traj = simulate_reduced(eq, law.reduced(eq), eta0, args.horizon,
+                                    actuation=actuation)
+        else:
+            traj = simulate_pde(plant, eq, law, x0, args.horizon, actuation=actuation)
+    label = args.approximator or ("exact-minus-error" if args.error else "exact")
+    metrics = score(traj, eq, constants, label=label, ic=ic,
+                    zeta_hat=(float(zeta_hat[0]), float(zeta_hat[1])), grid=plant.grid)
+    delta = float(np.abs(zeta - zeta_hat).sum())
+    try:
+        certificate = c_star(plant, eq, delta, beta=args.beta, epsilon=args.epsilon,
+                             boundary_samples=1024)
+        c_value: float | None = certificate.c_star
+    except InputError:
+        c_value = None
+    report = metrics.to_dict()
+    report.update({
+        "zeta": zeta.tolist(), "zeta_hat": [float(v) for v in zeta_hat], "delta": delta,
+        "u_star": eq.u_star, "x1star0": eq.x1star0, "x2star0": eq.x2star0,
+        "c_star": c_value,
+        "in_theorem_region": None if c_value is None else bool(report["omega_c"] < c_value),
+    })
+    if args.out is not None:
+        traj.save(args.out)
+    if args.plot is not None:
+        _plot(traj, eq, args.plot)
+    if args.json:
+        print(json.dumps(report))
+    else:
+        _print_summary(report)
+    if traj.failure:
+        print(f"lsbench simulate: error: {traj.failure}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _print_summary(report: dict[str, Any]) -> None:
+    rows = [
+        ("model", report["model"]), ("controller", report["label"]),
+        ("u*", f"{report['u_star']:.6g}"), ("min u", report["min_u"]),
+        ("ultimate bound (max r, last fifth)", report["ultimate_bound"]),
+        ("settling time (r <= tol)", report["settling_time"]),
+        ("stays in Omega_c", report["stays_in_omega_c"]),
+        ("final relative L2 (x1, x2)", report["final_rel_l2"]),
+        ("passed", report["passed"]),
+    ]
+    for name, value in rows:
+        print(f"{name:38s} {value}")
+
+
+def _plot(traj: Any, eq: Any, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    if traj.x1 is not None:
+        extent = (float(traj.t_x[0]), float(traj.t_x[-1]), 0.0, 1.0)
+        for ax, x, name in ((axes[0], traj.x1, "x1"), (axes[1], traj.x2, "x2")):
+            image = ax.imshow(x.T, origin="lower", aspect="auto", extent=extent, cmap="viridis")
+            fig.colorbar(image, ax=ax)
+            ax.set(xlabel="t", ylabel="age a / A", title=f"{name}(a, t)")
+    else:
+        for i, (ax, target) in enumerate(zip(axes[:2], (eq.x1star0, eq.x2star0), strict=True)):
+            ax.plot(traj.t, target * np.exp(traj.eta[:, i]))
+            ax.axhline(target, ls="--", color="r")
+            ax.set(xlabel="t", title=f"x{i + 1}(0, t) on the manifold")
+    axes[2].plot(traj.t, traj.u, label="u(t)")
+    axes[2].axhline(eq.u_star, ls="--", color="r", label="u*")
+    axes[2].axhline(0.0, color="k", lw=0.5)
+    axes[2].set(xlabel="t", title=f"dilution u ({traj.actuation})")
+    axes[2].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
