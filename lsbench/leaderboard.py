@@ -68,7 +68,7 @@ class Board:
     other_splits: Column | None = None
 
 
-# Boards of the built-in tasks; the lipschitz, closed-loop and adaptive tasks add theirs.
+# Boards of the built-in tasks.
 BOARDS: dict[str, Board] = {
     "accuracy": Board(rank_by="test/max_abs_error", columns=(
         Column("test/max_abs_error", "max |e|"),
@@ -95,6 +95,25 @@ BOARDS: dict[str, Board] = {
         Column("random/violations", "pairs over L1", "count"),
         Column("adversarial/adversarial_ratio_to_L1", "adversarial max q / L1"),
         Column("adversarial/adversarial_violations", "adversarial pairs over L1", "count"),
+    )),
+    "closed-loop": Board(rank_by="pass_rate", columns=(
+        Column("pass_rate", "pass rate", "fraction"),
+        Column("min_u", "min u"),
+        Column("ultimate_bound", "ultimate bound"),
+        Column("ultimate_bound_ratio", "ultimate bound / exact"),
+        Column("settling_time", "settling time"),
+        Column("pde/final_rel_l2", "final rel. L2 (PDE)"),
+        Column("u_violations", "u < 0 samples", "count"),
+        Column("certificate/measured_delta", "measured δ"),
+        Column("certificate/certified_fraction", "cases certified", "fraction"),
+    )),
+    "adaptive": Board(rank_by="figure6/final_u_error", columns=(
+        Column("figure6/final_u_error", "|u(T) − u*|"),
+        Column("figure6/final_eta", "max |η(T)|"),
+        Column("figure6/final_zeta_error", "max |ζ̂(T) − ζ|"),
+        Column("figure6/min_u", "min u"),
+        Column("figure6/passed", "passed", "fraction"),
+        Column("figure6/seconds_per_step", "time per step", "time"),
     )),
 }
 

@@ -12,7 +12,6 @@ from numpy.typing import ArrayLike, NDArray
 from lsbench.approximator import Approximator
 from lsbench.operators import lotka_sharpe
 from lsbench.records import Metric
-from lsbench.suites import Suite
 from lsbench.tasks import TaskContext
 from lsbench.tasks.lipschitz import LipschitzOptions, LipschitzTask, theorem_distance
 
@@ -25,16 +24,6 @@ class Steep(Approximator):
     def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
         k_ = np.asarray(k, dtype=np.float64)
         return lotka_sharpe(k_, mu, a) + 1e4 * k_.max(axis=1)
-
-
-def context() -> TaskContext:
-    suite = Suite.model_validate({
-        "name": "lip",
-        "dataset": {"splits": {"test": {"size": 8}}, "train_split": None, "val_split": None},
-        "approximators": [{"name": "newton"}], "tasks": [{"name": "accuracy"}],
-    })
-    return TaskContext(suite=suite, task=suite.tasks[0], approximator=suite.approximators[0],
-                       splits={})
 
 
 def by_name(metrics: list[Metric]) -> dict[str, Metric]:
@@ -56,8 +45,8 @@ def test_theorem_distance_is_the_weighted_sup_norm() -> None:
         0.3 + 4.0 * 2.0 * 0.1)
 
 
-def test_exact_operator_obeys_the_theorem_on_S() -> None:
-    metrics = by_name(LipschitzTask(LipschitzOptions(**OPTIONS)).run(Newton(), context(), 0))
+def test_exact_operator_obeys_the_theorem_on_S(task_context: TaskContext) -> None:
+    metrics = by_name(LipschitzTask(LipschitzOptions(**OPTIONS)).run(Newton(), task_context, 0))
     assert metrics["random:violations"].value == 0
     assert metrics["random:exact_violations"].value == 0
     assert metrics["random:ratio_to_exact"].value == pytest.approx(1.0, rel=1e-6)
@@ -74,8 +63,8 @@ def test_exact_operator_obeys_the_theorem_on_S() -> None:
     assert series is not None and np.all(np.diff(series["quotient"]) >= 0)
 
 
-def test_a_steep_approximator_violates_the_bound() -> None:
-    metrics = by_name(LipschitzTask(LipschitzOptions(**OPTIONS)).run(Steep(), context(), 0))
+def test_a_steep_approximator_violates_the_bound(task_context: TaskContext) -> None:
+    metrics = by_name(LipschitzTask(LipschitzOptions(**OPTIONS)).run(Steep(), task_context, 0))
     assert metrics["random:violations"].value > 0
     assert metrics["random:ratio_to_L1"].value > 1
     assert "adversarial:adversarial_max_quotient" not in metrics

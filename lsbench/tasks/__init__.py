@@ -39,11 +39,13 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-# Built-in tasks by name. The lipschitz, closed-loop and adaptive tasks join here.
+# Built-in tasks by name.
 TASKS: dict[str, str] = {
     "accuracy": "lsbench.tasks.accuracy:AccuracyTask",
     "cost": "lsbench.tasks.cost:CostTask",
     "lipschitz": "lsbench.tasks.lipschitz:LipschitzTask",
+    "closed-loop": "lsbench.tasks.closed_loop:ClosedLoopTask",
+    "adaptive": "lsbench.tasks.adaptive:AdaptiveTask",
 }
 
 

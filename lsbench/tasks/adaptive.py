@@ -1,0 +1,94 @@
+"""The adaptive task: the approximator queried online inside the adaptive loop (``sec-adaptive``).
+
+The Figure 6 setting: the default plant (:func:`lsbench.control.default_plant`) starts
+from the Figure 5 state with mismatched estimates (k̂(0), μ̂(0)) (two other members of
+the paper's family, :func:`lsbench.control.scenarios.figure6_estimates`); the update
+laws eq. ``eq:khat-update`` and eq. ``eq:uhat-update`` adapt them while the controller
+uses ``ζ̂_i(t) = Ĝ_LS(k̂_i(t), μ̂_i(t))`` from the approximator at every step.
+
+Metrics (split ``figure6``): ``final_u_error`` ``|u(T) − u*|`` and ``final_eta``
+``max_i |η_i(T)|`` (how close the loop ends to the target dilution and equilibrium),
+``final_zeta_error`` ``max_i |ζ̂_i(T) − ζ_i|``, ``min_u``, ``u_violations``, ``passed``
+(completed, û ≥ 0 throughout, and both final errors ≤ ``tol``) and
+``seconds_per_step`` (wall time of the loop over its steps, the approximator included).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import Field
+
+from lsbench.approximator import Approximator
+from lsbench.control import DEFAULT_X1STAR0, default_plant, figure5_ic, simulate_adaptive
+from lsbench.control.scenarios import figure6_estimates
+from lsbench.grid import age_grid
+from lsbench.records import Metric
+from lsbench.tasks import TaskContext, TaskOptions, checked_predict
+
+__all__ = ["AdaptiveOptions", "AdaptiveTask"]
+
+FloatArray = NDArray[np.float64]
+
+
+class AdaptiveOptions(TaskOptions):
+    """Options of :class:`AdaptiveTask`."""
+
+    n: Annotated[int, Field(ge=7)] = 501
+    horizon: Annotated[float, Field(gt=0.0)] = 25.0
+    tol: Annotated[float, Field(gt=0.0)] = 1e-2
+
+
+class AdaptiveTask:
+    """The adaptive closed loop with the approximator in it (see the module docstring)."""
+
+    name: ClassVar[str] = "adaptive"
+    version: ClassVar[str] = "1"
+    Options: ClassVar[type[TaskOptions]] = AdaptiveOptions
+
+    def __init__(self, options: TaskOptions) -> None:
+        if not isinstance(options, AdaptiveOptions):
+            raise TypeError(f"AdaptiveTask takes AdaptiveOptions, got {type(options).__name__}")
+        self.options = options
+
+    def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
+        opts = self.options
+        grid = age_grid(1.0, opts.n)
+        plant = default_plant(grid)
+        eq = plant.steady_state(DEFAULT_X1STAR0)
+        k_hat0, mu_hat0 = figure6_estimates(grid)
+
+        def zeta_hat(k: FloatArray, mu: FloatArray, a: FloatArray) -> FloatArray:
+            return checked_predict(approximator, k, mu, a)
+
+        run = simulate_adaptive(plant, eq, figure5_ic(eq, grid), k_hat0, mu_hat0, zeta_hat,
+                                opts.horizon)
+        traj = run.trajectory
+        if not traj.completed:
+            raise RuntimeError(f"the adaptive loop stopped at t = {traj.t[-1]:.4g}: "
+                               f"{traj.failure}")
+        zeta = np.array([eq.zeta1, eq.zeta2])
+        final_u = abs(float(traj.u[-1]) - eq.u_star)
+        final_eta = float(np.max(np.abs(traj.eta[-1])))
+        steps = max(traj.t.size - 1, 1)
+        final_zeta = (float(np.max(np.abs(traj.zeta_hat[-1] - zeta)))
+                      if traj.zeta_hat is not None else float("nan"))
+        passed = bool(np.min(traj.u) >= 0 and final_u <= opts.tol and final_eta <= opts.tol)
+
+        def m(name: str, value: float, unit: str = "1", better: str = "lower") -> Metric:
+            return Metric(name=name, value=float(value), unit=unit, split="figure6",
+                          better=better)  # type: ignore[arg-type]
+
+        metrics = [
+            m("final_u_error", final_u, "1/time"),
+            m("final_eta", final_eta),
+            m("min_u", float(np.min(traj.u)), "1/time", better="higher"),
+            m("u_violations", float(np.sum(traj.u < 0))),
+            m("passed", float(passed), better="higher"),
+            m("seconds_per_step", run.seconds / steps, "s"),
+        ]
+        if np.isfinite(final_zeta):
+            metrics.append(m("final_zeta_error", final_zeta, "1/time"))
+        return metrics

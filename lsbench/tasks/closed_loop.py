@@ -1,0 +1,256 @@
+"""The closed-loop task: practical stability of the predator–prey controller under ζ̂.
+
+Each cell runs the approximate controller û (eq. ``eq-eta-cont-PDE``), fed with the
+approximator's ζ̂ for both species, and the exact-ζ controller on the same fixed set
+of cases (:func:`closed_loop_cases`): the documented default plant with the paper's
+Figure 5 start and a smoothly perturbed equilibrium, plus ``plants`` further
+predator–prey pairs drawn from the paper's families with a fixed seed, each at the
+setpoint with ``u* = ½ min(ζ1, ζ2)``. Both the reduced η-model (the corrected
+eq. ``eq-eta-sys``) and the PDE (eq. ``eq:pred-prey-model``) are run.
+
+Metrics per model (split ``reduced`` or ``pde``) and over both (no split), with the
+pass rule of :mod:`lsbench.control.metrics` (completed, û ≥ 0 throughout, ultimate
+bound ≤ tol): ``pass_rate``, ``exact_pass_rate``, ``min_u`` (min over cases, 1/time),
+``u_violations``, ``ultimate_bound`` (max over cases of max r(η) on the last fifth of
+the horizon), ``ultimate_bound_ratio`` (against the exact controller),
+``settling_time`` (max; the horizon when a case never settles), ``final_rel_l2`` (PDE),
+``ise`` and ``failed_cases``.
+
+The δ certificate (split ``certificate``): ``measured_delta`` is the largest
+``|e1| + |e2|`` of the approximator on these plants. For each case, its certified δ is
+the largest δ for which ``c*_δ`` (eq. ``eq:cdelta-star``) still exceeds ``V1(η(0))``,
+0 when the start lies outside even ``Ω_{c*_0}`` (as the paper's Figure 5 start does).
+``certifiable_cases`` counts the cases with a positive certified δ,
+``certified_delta`` is the smallest of those, and ``certified_fraction`` is the share
+of all cases whose certified δ exceeds the measured error.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import lru_cache
+from typing import Annotated, ClassVar, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import Field
+
+from lsbench.approximator import Approximator
+from lsbench.control import (
+    DEFAULT_X1STAR0,
+    ClosedLoopCase,
+    Plant,
+    c_star,
+    compare_with_exact,
+    default_plant,
+    eta_of_state,
+    initial_condition,
+    lyapunov_v1,
+    run_closed_loop,
+    stability_constants,
+)
+from lsbench.control.metrics import Comparison
+from lsbench.errors import LsbenchError
+from lsbench.families import sample_paper_family
+from lsbench.grid import age_grid
+from lsbench.operators import gamma
+from lsbench.records import Metric
+from lsbench.tasks import TaskContext, TaskOptions, checked_predict
+
+__all__ = ["ClosedLoopOptions", "ClosedLoopTask", "certified_deltas", "closed_loop_cases"]
+
+FloatArray = NDArray[np.float64]
+RATE = "1/time"
+
+
+class ClosedLoopOptions(TaskOptions):
+    """Options of :class:`ClosedLoopTask`."""
+
+    plants: Annotated[int, Field(ge=0, le=50)] = 3
+    plant_seed: int = 7
+    n: Annotated[int, Field(ge=7)] = 501
+    horizon: Annotated[float, Field(gt=0.0)] = 25.0
+    models: tuple[Literal["reduced", "pde"], ...] = ("reduced", "pde")
+    tol: Annotated[float, Field(gt=0.0)] = 1e-2
+    trajectory_points: Annotated[int, Field(ge=2)] = 200
+    certificate: bool = True
+
+
+def _setpoint(plant: Plant, fraction: float = 0.5) -> float:
+    """``x1*(0)`` giving ``u* = fraction · min(ζ1, ζ2)`` (Proposition ``prop:steady``)."""
+    z1, z2 = (float(v) for v in plant.zeta())
+    u_star = fraction * min(z1, z2)
+    return 1.0 / ((z2 - u_star) * float(gamma(plant.g[1], z1, plant.mu[0], plant.grid)))
+
+
+@lru_cache(maxsize=8)
+def closed_loop_cases(plants: int, seed: int, n: int) -> tuple[ClosedLoopCase, ...]:
+    """The fixed cases: the default plant (Figure 5 start, perturbed equilibrium) and
+    ``plants`` sampled pairs (prey, predator) of the paper's families (perturbed start)."""
+    grid = age_grid(1.0, n)
+    base = default_plant(grid)
+    cases = [ClosedLoopCase("default-figure5", base, DEFAULT_X1STAR0, ic="figure5"),
+             ClosedLoopCase("default-perturbed", base, DEFAULT_X1STAR0, ic="perturbed")]
+    if plants:
+        draw = sample_paper_family(2 * plants, seed, grid)
+        for i in range(plants):
+            j = slice(2 * i, 2 * i + 2)
+            plant = Plant.from_profiles(grid, draw.k[j][0], draw.mu[j][0], draw.g[j][0],
+                                        draw.k[j][1], draw.mu[j][1], draw.g[j][1])
+            cases.append(ClosedLoopCase(f"sampled-{i}", plant, _setpoint(plant),
+                                        ic="perturbed"))
+    return tuple(cases)
+
+
+@lru_cache(maxsize=64)
+def _case_certificate(case: ClosedLoopCase, iterations: int = 12) -> float:
+    """Largest δ with ``c*_δ > V1(η(0))`` for ``case`` (bisection; c*_δ decreases in δ)."""
+    eq = case.plant.steady_state(case.x1star0)
+    constants = stability_constants(eq)
+    x0 = initial_condition(case.ic, eq, case.plant.grid, eta0=case.eta0)
+    level = float(lyapunov_v1(eta_of_state(x0, eq, case.plant), constants))
+
+    def covered(delta: float) -> bool:
+        return c_star(case.plant, eq, delta).c_star > level
+
+    if not covered(0.0):
+        return 0.0
+    lo, hi = 0.0, 0.05
+    while covered(hi) and hi < 10.0:
+        lo, hi = hi, 2 * hi
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if covered(mid) else (lo, mid)
+    return lo
+
+
+def certified_deltas(cases: Sequence[ClosedLoopCase]) -> list[float]:
+    """The δ certified for each case (0 where even ``Ω_{c*_0}`` misses the start), 1/time."""
+    out = []
+    for case in cases:
+        try:
+            out.append(_case_certificate(case))
+        except LsbenchError:
+            out.append(0.0)
+    return out
+
+
+def _finite(values: Sequence[float | None]) -> list[float]:
+    return [float(v) for v in values if v is not None and np.isfinite(v)]
+
+
+def _summary(split: str | None, runs: Sequence[Comparison], horizon: float) -> list[Metric]:
+    approx = [c.approx for c in runs]
+    exact = [c.exact for c in runs]
+
+    def m(name: str, value: float, unit: str = "1", better: str = "lower") -> Metric:
+        return Metric(name=name, value=float(value), unit=unit, split=split,
+                      better=better)  # type: ignore[arg-type]
+
+    out = [
+        m("pass_rate", float(np.mean([r.passed for r in approx])), better="higher"),
+        m("exact_pass_rate", float(np.mean([r.passed for r in exact])), better="none"),
+        m("failed_cases", sum(not r.completed for r in approx)),
+        m("u_violations", sum(r.u_violations or 0 for r in approx)),
+    ]
+    if min_u := _finite([r.min_u for r in approx]):
+        out.append(m("min_u", min(min_u), RATE, better="higher"))
+    bounds, exact_bounds = (_finite([r.ultimate_bound for r in rs]) for rs in (approx, exact))
+    if bounds:
+        out.append(m("ultimate_bound", max(bounds), RATE))
+    if exact_bounds:
+        out.append(m("exact_ultimate_bound", max(exact_bounds), RATE, better="none"))
+    if bounds and exact_bounds and max(exact_bounds) > 0:
+        out.append(m("ultimate_bound_ratio", max(bounds) / max(exact_bounds)))
+    completed = [r for r in approx if r.completed]
+    if completed:
+        settle = [horizon if r.settling_time is None else r.settling_time for r in completed]
+        out.append(m("settling_time", max(settle), "time"))
+        out.append(m("ise", float(np.mean(_finite([r.ise for r in completed]) or [0.0]))))
+    if l2 := _finite([max(r.final_rel_l2) for r in approx if r.final_rel_l2 is not None]):
+        out.append(m("final_rel_l2", max(l2)))
+    return out
+
+
+class ClosedLoopTask:
+    """Reduced and PDE closed loops under the approximator's ζ̂ (see the module docstring)."""
+
+    name: ClassVar[str] = "closed-loop"
+    version: ClassVar[str] = "1"
+    Options: ClassVar[type[TaskOptions]] = ClosedLoopOptions
+
+    def __init__(self, options: TaskOptions) -> None:
+        if not isinstance(options, ClosedLoopOptions):
+            raise TypeError(f"ClosedLoopTask takes ClosedLoopOptions, got "
+                            f"{type(options).__name__}")
+        self.options = options
+
+    def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
+        opts = self.options
+        cases = closed_loop_cases(opts.plants, opts.plant_seed, opts.n)
+
+        def zeta_hat(k: FloatArray, mu: FloatArray, a: FloatArray) -> FloatArray:
+            return checked_predict(approximator, k, mu, a)
+
+        metrics: list[Metric] = []
+        everything: list[Comparison] = []
+        for model in opts.models:
+            runs = compare_with_exact(cases, zeta_hat, label=approximator.name, model=model,
+                                      horizon=opts.horizon, tol=opts.tol)
+            everything += runs
+            metrics += _summary(model, runs, opts.horizon)
+        metrics += _summary(None, everything, opts.horizon)
+        if opts.certificate:
+            metrics += self._certificate(approximator, cases, everything)
+        if "pde" in opts.models:
+            metrics += self._trajectory(approximator, cases[0])
+        return metrics
+
+    def _certificate(self, approximator: Approximator, cases: Sequence[ClosedLoopCase],
+                     runs: Sequence[Comparison]) -> list[Metric]:
+        errors = [abs(r.approx.e1) + abs(r.approx.e2) for r in runs
+                  if r.approx.e1 is not None and r.approx.e2 is not None]
+        if not errors:
+            return []
+        measured = max(errors)
+        deltas = np.array(certified_deltas(cases))
+        certifiable = deltas[deltas > 0]
+
+        def m(name: str, value: float, unit: str = "1", better: str = "none") -> Metric:
+            return Metric(name=name, value=float(value), unit=unit, split="certificate",
+                          better=better)  # type: ignore[arg-type]
+
+        return [
+            m("measured_delta", measured, RATE, better="lower"),
+            m("certifiable_cases", certifiable.size),
+            m("certified_delta", certifiable.min() if certifiable.size else 0.0, RATE),
+            # Cases whose start Theorem thm-spas covers at the measured error.
+            m("certified_fraction", float(np.mean(measured < deltas)), better="higher"),
+        ]
+
+    def _trajectory(self, approximator: Approximator, case: ClosedLoopCase) -> list[Metric]:
+        """Total prey and predator populations and û over time on the Figure 5 case."""
+        plant = case.plant
+        try:
+            z = checked_predict(approximator, plant.k, plant.mu, plant.grid.a)
+            run = run_closed_loop(case, z, model="pde", horizon=self.options.horizon,
+                                  label=approximator.name, tol=self.options.tol)
+        except LsbenchError:
+            return []
+        traj = run.trajectory
+        if traj is None or traj.t_x is None or traj.x1 is None or traj.x2 is None:
+            return []
+        pick = np.unique(np.linspace(0, traj.t_x.size - 1, self.options.trajectory_points)
+                         .round().astype(int))
+        t = traj.t_x[pick]
+        weights = plant.grid.weights
+        series = {
+            "t": tuple(t.tolist()),
+            "x1": tuple((traj.x1[pick] @ weights).tolist()),
+            "x2": tuple((traj.x2[pick] @ weights).tolist()),
+            "u": tuple(np.interp(t, traj.t, traj.u).tolist()),
+        }
+        if not all(np.isfinite(v).all() for v in series.values()):
+            return []
+        return [Metric(name="trajectory", value=float(run.metrics.passed), unit="1",
+                       split=case.name, better="none", series=series)]

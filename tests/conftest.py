@@ -1,0 +1,20 @@
+"""Fixtures shared by the task tests."""
+
+from __future__ import annotations
+
+import pytest
+
+from lsbench.suites import Suite
+from lsbench.tasks import TaskContext
+
+
+@pytest.fixture
+def task_context() -> TaskContext:
+    """A context for tasks that build their own cases and read no split."""
+    suite = Suite.model_validate({
+        "name": "tasks",
+        "dataset": {"splits": {"test": {"size": 8}}, "train_split": None, "val_split": None},
+        "approximators": [{"name": "newton"}], "tasks": [{"name": "accuracy"}],
+    })
+    return TaskContext(suite=suite, task=suite.tasks[0], approximator=suite.approximators[0],
+                       splits={})

@@ -1,0 +1,72 @@
+"""The closed-loop and adaptive tasks: exact ζ passes, a biased ζ̂ is caught."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+import pytest
+from lsbench_plugins.newton import Newton
+from numpy.typing import ArrayLike, NDArray
+
+from lsbench.approximator import Approximator
+from lsbench.operators import lotka_sharpe
+from lsbench.records import Metric
+from lsbench.tasks import TaskContext
+from lsbench.tasks.adaptive import AdaptiveOptions, AdaptiveTask
+from lsbench.tasks.closed_loop import ClosedLoopOptions, ClosedLoopTask, closed_loop_cases
+
+
+class Biased(Approximator):
+    """The exact ζ lowered by 0.2 for every species: e1 = e2 = 0.2."""
+
+    name: ClassVar[str] = "biased"
+
+    def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
+        return lotka_sharpe(k, mu, a) - 0.2
+
+
+def by_name(metrics: list[Metric]) -> dict[str, Metric]:
+    return {f"{m.split}:{m.name}": m for m in metrics}
+
+
+SMALL = ClosedLoopOptions(plants=1, n=101, horizon=20.0)
+
+
+def test_the_fixed_cases_are_the_same_every_time() -> None:
+    first = closed_loop_cases(2, 7, 101)
+    assert [c.name for c in first] == ["default-figure5", "default-perturbed", "sampled-0",
+                                       "sampled-1"]
+    assert closed_loop_cases(2, 7, 101) is first
+    # Every setpoint is feasible: Proposition 1 gives a positive u*.
+    assert all(c.plant.steady_state(c.x1star0).u_star > 0 for c in first)
+
+
+def test_exact_zeta_passes_and_matches_the_exact_controller(task_context: TaskContext) -> None:
+    metrics = by_name(ClosedLoopTask(SMALL).run(Newton(), task_context, 0))
+    for split in ("reduced", "pde", "None"):
+        assert metrics[f"{split}:pass_rate"].value == 1.0
+        assert metrics[f"{split}:ultimate_bound_ratio"].value == pytest.approx(1.0, rel=1e-6)
+        assert metrics[f"{split}:u_violations"].value == 0
+    assert metrics["certificate:measured_delta"].value < 1e-9
+    trajectory = metrics["default-figure5:trajectory"].series
+    assert trajectory is not None and set(trajectory) == {"t", "x1", "x2", "u"}
+    assert np.all(np.diff(trajectory["t"]) > 0)
+
+
+def test_a_biased_zeta_hat_is_caught(task_context: TaskContext) -> None:
+    metrics = by_name(ClosedLoopTask(SMALL).run(Biased(), task_context, 0))
+    assert metrics["None:pass_rate"].value < metrics["None:exact_pass_rate"].value
+    assert metrics["None:ultimate_bound_ratio"].value > 10
+    assert metrics["certificate:measured_delta"].value == pytest.approx(0.4, abs=1e-9)
+    assert 0 <= metrics["certificate:certified_fraction"].value < 1
+
+
+def test_adaptive_loop_converges_with_the_exact_solver_only(task_context: TaskContext) -> None:
+    task = AdaptiveTask(AdaptiveOptions(n=101, horizon=25.0))
+    exact = by_name(task.run(Newton(), task_context, 0))
+    biased = by_name(task.run(Biased(), task_context, 0))
+    assert exact["figure6:passed"].value == 1.0
+    assert exact["figure6:final_u_error"].value < 1e-2
+    assert biased["figure6:final_zeta_error"].value == pytest.approx(0.2, abs=1e-2)
+    assert biased["figure6:passed"].value == 0.0
