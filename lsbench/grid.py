@@ -181,10 +181,14 @@ class AgeGrid:
         """``int_0^{a_i} f`` for f of shape (..., n); returns shape (..., n), zero at i = 0."""
         flat = np.ascontiguousarray(f, dtype=np.float64).reshape(-1, self.n)
         out = np.empty(flat.shape, dtype=np.float64)
-        self._cells_into(flat, out)
+        self.cumulative_into(flat, out)
+        return out.reshape(np.shape(f))
+
+    def cumulative_into(self, f: FloatArray, out: FloatArray) -> None:
+        """:meth:`cumulative` of f (B, n) written into ``out`` (B, n), with no allocation."""
+        self._cells_into(f, out)
         out[:, 0] = 0.0
         np.cumsum(out[:, 1:], axis=-1, out=out[:, 1:])
-        return out.reshape(np.shape(f))
 
 def age_grid(A: float = DEFAULT_A, n: int = DEFAULT_N) -> AgeGrid:
     """The uniform grid of n points on [0, A] (default: the paper's A = 1, n = 501)."""

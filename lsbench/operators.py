@@ -41,6 +41,9 @@ _MAX_ITER = 60
 # Re-expansions allowed per sample; each moves the centre by up to 4 / A.
 _MAX_ROUNDS = 200
 _TAYLOR_TERMS = 24
+# Rows per block of the moment sweep: few enough blocks that the per-call cost of the
+# matrix product stays small, small enough that (2048, 501) float64 (8 MB) stays near cache.
+_ROWS = 2048
 _LOG_FACTORIAL = float(np.sum(np.log(np.arange(1, _TAYLOR_TERMS + 1))))
 # Trust region |ζ - ζc| A / 2 <= 2 of the truncated Taylor series.
 _TRUST = 2.0
@@ -225,14 +228,23 @@ def _taylor_basis(grid: AgeGrid) -> tuple[FloatArray, FloatArray]:
 def _maternity_moments(k: FloatArray, mu: FloatArray, grid: AgeGrid) -> FloatArray:
     """Moments ``ν_j = sum_i w_i k_i Π_i u_i^j / j!`` of the net maternity, shape (B, J+1).
 
-    One cumulative pass for ``int μ``, one exp, one product with k, and one matrix
-    product with the weighted Taylor basis (the weights w are folded into it).
+    Per block of rows: one correlation and one cumulative sum for ``int μ``, one exp,
+    one product with k, and one matrix product with the weighted Taylor basis (the
+    weights w are folded into it). Working in blocks of ``_ROWS`` rows reuses one
+    (``_ROWS``, n) buffer, so memory stays bounded and the buffer stays warm in cache.
     """
-    m = grid.cumulative(mu)
-    np.negative(m, out=m)
-    np.exp(m, out=m)
-    m *= k
-    return np.asarray(m @ _taylor_basis(grid)[1], dtype=np.float64)
+    basis = _taylor_basis(grid)[1]
+    moments = np.empty((k.shape[0], _TAYLOR_TERMS))
+    buffer = np.empty((min(_ROWS, k.shape[0]), grid.n))
+    for start in range(0, k.shape[0], _ROWS):
+        rows = slice(start, start + _ROWS)
+        log_survival = buffer[: moments[rows].shape[0]]
+        grid.cumulative_into(mu[rows], log_survival)
+        np.negative(log_survival, out=log_survival)
+        np.exp(log_survival, out=log_survival)
+        log_survival *= k[rows]
+        np.matmul(log_survival, basis, out=moments[rows])
+    return moments
 
 
 @dataclass(frozen=True)
