@@ -14,7 +14,7 @@ from __future__ import annotations
 import importlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import Any, ClassVar, Generic, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +28,7 @@ from lsbench.suites import ApproximatorSpec, Suite, TaskSpec
 __all__ = [
     "TASKS",
     "Task",
+    "TaskBase",
     "TaskContext",
     "TaskOptions",
     "batches",
@@ -53,6 +54,9 @@ class TaskOptions(BaseModel):
     """Base of a task's options: typed, immutable, unknown fields rejected."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+OptionsT = TypeVar("OptionsT", bound=TaskOptions)
 
 
 @dataclass(frozen=True)
@@ -104,6 +108,24 @@ class Task(Protocol):
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
         """Measure ``approximator``; raise on failure (the runner records the reason)."""
         ...
+
+
+class TaskBase(Generic[OptionsT]):
+    """Convenience base of the built-in tasks: stores options of the task's own model.
+
+    Subclasses set ``name``, ``version`` and ``Options`` and implement ``run``; the
+    constructor refuses options of another task's model.
+    """
+
+    name: ClassVar[str]
+    version: ClassVar[str]
+    Options: ClassVar[type[TaskOptions]]
+
+    def __init__(self, options: OptionsT) -> None:
+        if not isinstance(options, self.Options):
+            raise TypeError(f"{type(self).__name__} takes {self.Options.__name__}, "
+                            f"got {type(options).__name__}")
+        self.options: OptionsT = options
 
 
 def task_names() -> list[str]:

@@ -25,7 +25,7 @@ from pydantic import Field
 from lsbench.approximator import Approximator
 from lsbench.operators import characteristic
 from lsbench.records import Metric
-from lsbench.tasks import TaskContext, TaskOptions, batches, checked_predict
+from lsbench.tasks import TaskBase, TaskContext, TaskOptions, batches, checked_predict
 
 __all__ = ["AccuracyOptions", "AccuracyTask", "ecdf_grid", "solved_fraction"]
 
@@ -57,17 +57,13 @@ def solved_fraction(abs_error: FloatArray, eps: FloatArray) -> FloatArray:
     return np.searchsorted(ordered, eps, side="right") / ordered.size
 
 
-class AccuracyTask:
+class AccuracyTask(TaskBase[AccuracyOptions]):
     """Errors of ``predict`` on each split of the task spec (see the module docstring)."""
 
     name: ClassVar[str] = "accuracy"
     version: ClassVar[str] = "1"
     Options: ClassVar[type[TaskOptions]] = AccuracyOptions
 
-    def __init__(self, options: TaskOptions) -> None:
-        if not isinstance(options, AccuracyOptions):
-            raise TypeError(f"AccuracyTask takes AccuracyOptions, got {type(options).__name__}")
-        self.options = options
 
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
         metrics: list[Metric] = []

@@ -26,7 +26,7 @@ from lsbench.control import DEFAULT_X1STAR0, default_plant, figure5_ic, simulate
 from lsbench.control.scenarios import figure6_estimates
 from lsbench.grid import age_grid
 from lsbench.records import Metric
-from lsbench.tasks import TaskContext, TaskOptions, checked_predict
+from lsbench.tasks import TaskBase, TaskContext, TaskOptions, checked_predict
 
 __all__ = ["AdaptiveOptions", "AdaptiveTask"]
 
@@ -41,17 +41,13 @@ class AdaptiveOptions(TaskOptions):
     tol: Annotated[float, Field(gt=0.0)] = 1e-2
 
 
-class AdaptiveTask:
+class AdaptiveTask(TaskBase[AdaptiveOptions]):
     """The adaptive closed loop with the approximator in it (see the module docstring)."""
 
     name: ClassVar[str] = "adaptive"
     version: ClassVar[str] = "1"
     Options: ClassVar[type[TaskOptions]] = AdaptiveOptions
 
-    def __init__(self, options: TaskOptions) -> None:
-        if not isinstance(options, AdaptiveOptions):
-            raise TypeError(f"AdaptiveTask takes AdaptiveOptions, got {type(options).__name__}")
-        self.options = options
 
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
         opts = self.options

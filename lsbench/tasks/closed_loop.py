@@ -55,7 +55,7 @@ from lsbench.families import sample_paper_family
 from lsbench.grid import age_grid
 from lsbench.operators import gamma
 from lsbench.records import Metric
-from lsbench.tasks import TaskContext, TaskOptions, checked_predict
+from lsbench.tasks import TaskBase, TaskContext, TaskOptions, checked_predict
 
 __all__ = ["ClosedLoopOptions", "ClosedLoopTask", "certified_deltas", "closed_loop_cases"]
 
@@ -172,18 +172,13 @@ def _summary(split: str | None, runs: Sequence[Comparison], horizon: float) -> l
     return out
 
 
-class ClosedLoopTask:
+class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
     """Reduced and PDE closed loops under the approximator's ζ̂ (see the module docstring)."""
 
     name: ClassVar[str] = "closed-loop"
     version: ClassVar[str] = "1"
     Options: ClassVar[type[TaskOptions]] = ClosedLoopOptions
 
-    def __init__(self, options: TaskOptions) -> None:
-        if not isinstance(options, ClosedLoopOptions):
-            raise TypeError(f"ClosedLoopTask takes ClosedLoopOptions, got "
-                            f"{type(options).__name__}")
-        self.options = options
 
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
         opts = self.options

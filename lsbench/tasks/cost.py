@@ -33,7 +33,7 @@ from pydantic import Field
 
 from lsbench.approximator import Approximator
 from lsbench.records import Metric
-from lsbench.tasks import TaskContext, TaskOptions, checked_predict
+from lsbench.tasks import TaskBase, TaskContext, TaskOptions, checked_predict
 
 __all__ = ["CostOptions", "CostTask", "parameter_count"]
 
@@ -75,17 +75,13 @@ def _timed(call: Callable[[], object]) -> float:
     return time.perf_counter() - start
 
 
-class CostTask:
+class CostTask(TaskBase[CostOptions]):
     """Fit time, latency, throughput, memory and size (see the module docstring)."""
 
     name: ClassVar[str] = "cost"
     version: ClassVar[str] = "1"
     Options: ClassVar[type[TaskOptions]] = CostOptions
 
-    def __init__(self, options: TaskOptions) -> None:
-        if not isinstance(options, CostOptions):
-            raise TypeError(f"CostTask takes CostOptions, got {type(options).__name__}")
-        self.options = options
 
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
         opts = self.options

@@ -35,7 +35,7 @@ from lsbench.families import PARAM_NAMES, profiles_from_params, sample_paper_fam
 from lsbench.grid import AgeGrid, age_grid
 from lsbench.operators import lotka_sharpe
 from lsbench.records import Metric
-from lsbench.tasks import TaskContext, TaskOptions, batches, checked_predict
+from lsbench.tasks import TaskBase, TaskContext, TaskOptions, batches, checked_predict
 from lsbench.theory import (
     RaisedDomain,
     lipschitz_constants,
@@ -87,17 +87,13 @@ def _pairs(domain: RaisedDomain, grid: AgeGrid, count: int, radius: float,
     return k, mu, k_t, mu_t
 
 
-class LipschitzTask:
+class LipschitzTask(TaskBase[LipschitzOptions]):
     """Empirical Lipschitz quotients of the approximator and of G_LS on S (module docstring)."""
 
     name: ClassVar[str] = "lipschitz"
     version: ClassVar[str] = "1"
     Options: ClassVar[type[TaskOptions]] = LipschitzOptions
 
-    def __init__(self, options: TaskOptions) -> None:
-        if not isinstance(options, LipschitzOptions):
-            raise TypeError(f"LipschitzTask takes LipschitzOptions, got {type(options).__name__}")
-        self.options = options
 
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
         opts = self.options
