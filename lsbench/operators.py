@@ -25,6 +25,7 @@ from lsbench.validation import as_profile, as_scalar_batch, broadcast_profiles
 __all__ = [
     "LotkaSharpeSolution",
     "characteristic",
+    "check_net_maternity",
     "gamma",
     "kappa",
     "lotka_sharpe",
@@ -312,7 +313,12 @@ def _second_order_start(nu: FloatArray, grid: AgeGrid) -> FloatArray:
     return np.asarray(np.where(ok, np.maximum(second, first), first), dtype=np.float64)
 
 
-def _check_concentrated(r0: FloatArray, first_moment: FloatArray, offset: int) -> None:
+def check_net_maternity(r0: FloatArray, first_moment: FloatArray, offset: int = 0) -> None:
+    """Refuse samples whose Lotka–Sharpe root does not exist or is not unique.
+
+    ``r0`` = R0 and ``first_moment`` = ``int a k Π``, each (B,); ``offset`` is added to
+    the sample indices in the messages.
+    """
     # w_i > 0 and Π_i > 0, so R0 = 0 exactly when k vanishes at every node.
     zero = np.flatnonzero(~(r0 > 0))
     if zero.size:
@@ -337,7 +343,7 @@ def _solve_block(
     """ζ, R0, the residual bound and the number of expansions for samples (B, n)."""
     nu = _maternity_moments(k, mu, grid)
     r0 = nu[:, 0].copy()
-    _check_concentrated(r0, nu[:, 1] + (grid.A / 2) * nu[:, 0], offset)
+    check_net_maternity(r0, nu[:, 1] + (grid.A / 2) * nu[:, 0], offset)
     root = _series_root(nu, _second_order_start(nu, grid), grid, tol)
     zeta = root.d.copy()
     bound = root.residual_bound.copy()

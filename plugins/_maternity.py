@@ -14,9 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from lsbench.errors import InputError
 from lsbench.grid import AgeGrid, as_grid
-from lsbench.operators import survival
+from lsbench.operators import check_net_maternity, survival
 from lsbench.validation import as_profile, broadcast_profiles
 
 __all__ = ["NetMaternity", "net_maternity"]
@@ -55,8 +54,9 @@ class NetMaternity:
 def net_maternity(k: ArrayLike, mu: ArrayLike, a: ArrayLike | AgeGrid) -> NetMaternity:
     """Check (k, μ) on the grid ``a`` and return their net maternity and its moments.
 
-    Raises :class:`InputError` for invalid profiles, and when k·Π vanishes at every
-    age a > 0 (then F is constant and the Lotka–Sharpe condition has no unique root).
+    Raises :class:`~lsbench.errors.InputError` for invalid profiles, and when k·Π
+    vanishes at every age a > 0 (then F is constant and the Lotka–Sharpe condition has
+    no unique root; see :func:`lsbench.operators.check_net_maternity`).
     """
     grid = as_grid(a)
     k_, mu_ = broadcast_profiles(
@@ -66,14 +66,7 @@ def net_maternity(k: ArrayLike, mu: ArrayLike, a: ArrayLike | AgeGrid) -> NetMat
     weighted = (k_ * survival(mu_, grid) * grid.weights).reshape(-1, grid.n)
     R0 = weighted.sum(axis=-1)
     first = weighted @ grid.a
-    bad = np.flatnonzero(~(first > 0))
-    if bad.size:
-        i = int(bad[0])
-        raise InputError(
-            f"k·Π vanishes at every age a > 0 in sample {i}: F(ζ) is constant, so the "
-            "Lotka–Sharpe condition has no unique root",
-            argument="k", value=float(R0[i]), where=f"sample {i}",
-        )
+    check_net_maternity(R0, first)
     T = first / R0
     variance = np.maximum(weighted @ grid.a**2 / R0 - T**2, 0.0)
     return NetMaternity(
