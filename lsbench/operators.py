@@ -53,8 +53,13 @@ _TRUST = 2.0
 _EXP_LIMIT = 700.0
 
 
-def _profiles(grid: AgeGrid, **named: ArrayLike) -> tuple[FloatArray, ...]:
-    checked = {name: as_profile(name, value, grid.n) for name, value in named.items()}
+def _profiles(
+    grid: AgeGrid, *, check_values: bool = True, **named: ArrayLike
+) -> tuple[FloatArray, ...]:
+    checked = {
+        name: as_profile(name, value, grid.n, check_values=check_values)
+        for name, value in named.items()
+    }
     return broadcast_profiles(**checked)
 
 
@@ -226,26 +231,43 @@ def _taylor_basis(grid: AgeGrid) -> tuple[FloatArray, FloatArray]:
     return basis, weighted
 
 
-def _maternity_moments(k: FloatArray, mu: FloatArray, grid: AgeGrid) -> FloatArray:
+def _maternity_moments(
+    k: FloatArray, mu: FloatArray, grid: AgeGrid
+) -> tuple[FloatArray, bool]:
     """Moments ``ν_j = sum_i w_i k_i Π_i u_i^j / j!`` of the net maternity, shape (B, J+1).
 
     Per block of rows: one correlation and one cumulative sum for ``int μ``, one exp,
     one product with k, and one matrix product with the weighted Taylor basis (the
     weights w are folded into it). Working in blocks of ``_ROWS`` rows reuses one
     (``_ROWS``, n) buffer, so memory stays bounded and the buffer stays warm in cache.
+
+    The values are checked on the way, on blocks already in cache: the second result is
+    true when some k or μ is negative, or non-finite (which leaves ``int μ`` or a moment
+    non-finite), and the caller then words the error.
     """
     basis = _taylor_basis(grid)[1]
     moments = np.empty((k.shape[0], _TAYLOR_TERMS))
     buffer = np.empty((min(_ROWS, k.shape[0]), grid.n))
+    # Bad values are caught below and reported by the caller; no warnings on the way.
+    with np.errstate(invalid="ignore", over="ignore"):
+        return _sweep(k, mu, grid, basis, moments, buffer)
+
+
+def _sweep(k: FloatArray, mu: FloatArray, grid: AgeGrid, basis: FloatArray,
+           moments: FloatArray, buffer: FloatArray) -> tuple[FloatArray, bool]:
+    suspect = False
     for start in range(0, k.shape[0], _ROWS):
         rows = slice(start, start + _ROWS)
-        log_survival = buffer[: moments[rows].shape[0]]
-        grid.cumulative_into(mu[rows], log_survival)
+        k_rows, mu_rows = k[rows], mu[rows]
+        suspect |= not (k_rows.min() >= 0 and mu_rows.min() >= 0)
+        log_survival = buffer[: k_rows.shape[0]]
+        grid.cumulative_into(mu_rows, log_survival)
+        suspect |= not np.isfinite(log_survival[:, -1]).all()
         np.negative(log_survival, out=log_survival)
         np.exp(log_survival, out=log_survival)
-        log_survival *= k[rows]
+        log_survival *= k_rows
         np.matmul(log_survival, basis, out=moments[rows])
-    return moments
+    return moments, suspect or not np.isfinite(moments).all()
 
 
 @dataclass(frozen=True)
@@ -313,37 +335,43 @@ def _second_order_start(nu: FloatArray, grid: AgeGrid) -> FloatArray:
     return np.asarray(np.where(ok, np.maximum(second, first), first), dtype=np.float64)
 
 
-def check_net_maternity(r0: FloatArray, first_moment: FloatArray, offset: int = 0) -> None:
+def check_net_maternity(r0: FloatArray, first_moment: FloatArray) -> None:
     """Refuse samples whose Lotka–Sharpe root does not exist or is not unique.
 
-    ``r0`` = R0 and ``first_moment`` = ``int a k Π``, each (B,); ``offset`` is added to
-    the sample indices in the messages.
+    ``r0`` = R0 and ``first_moment`` = ``int a k Π``, each (B,).
     """
     # w_i > 0 and Π_i > 0, so R0 = 0 exactly when k vanishes at every node.
     zero = np.flatnonzero(~(r0 > 0))
     if zero.size:
         i = int(zero[0])
         raise InputError(
-            f"k is identically zero in sample {offset + i}: there is no Lotka–Sharpe root",
-            argument="k", value=0.0, where=f"sample {offset + i}",
+            f"k is identically zero in sample {i}: there is no Lotka–Sharpe root",
+            argument="k", value=0.0, where=f"sample {i}",
         )
     bad = np.flatnonzero(~(first_moment > 0))
     if bad.size:
         i = int(bad[0])
         raise InputError(
-            f"k·Π vanishes at every age a > 0 in sample {offset + i}: F(ζ) is constant, "
+            f"k·Π vanishes at every age a > 0 in sample {i}: F(ζ) is constant, "
             "so the Lotka–Sharpe condition has no unique root",
-            argument="k", value=float(r0[i]), where=f"sample {offset + i}",
+            argument="k", value=float(r0[i]), where=f"sample {i}",
         )
 
 
 def _solve_block(
-    k: FloatArray, mu: FloatArray, grid: AgeGrid, tol: float, offset: int
+    k: FloatArray, mu: FloatArray, grid: AgeGrid, tol: float,
+    originals: tuple[FloatArray, FloatArray],
 ) -> tuple[FloatArray, FloatArray, FloatArray, int]:
-    """ζ, R0, the residual bound and the number of expansions for samples (B, n)."""
-    nu = _maternity_moments(k, mu, grid)
+    """ζ, R0, the residual bound and the number of expansions for samples (B, n).
+
+    ``originals`` are the inputs in their own batch shape, for wording an error.
+    """
+    nu, suspect = _maternity_moments(k, mu, grid)
+    if suspect:
+        _profiles(grid, k=originals[0], mu=originals[1])
+        raise ConvergenceError("F(ζ) overflows float64 for these profiles (k too large)")
     r0 = nu[:, 0].copy()
-    check_net_maternity(r0, nu[:, 1] + (grid.A / 2) * nu[:, 0], offset)
+    check_net_maternity(r0, nu[:, 1] + (grid.A / 2) * nu[:, 0])
     root = _series_root(nu, _second_order_start(nu, grid), grid, tol)
     zeta = root.d.copy()
     bound = root.residual_bound.copy()
@@ -359,7 +387,7 @@ def _solve_block(
             i = int(pending[worst])
             raise ConvergenceError(
                 f"the Lotka–Sharpe solver did not reach |F(ζ) - 1| <= {tol:g} in sample "
-                f"{offset + i} (ζ ≈ {zeta[i]:.6g}; |ζ| A must stay below {_EXP_LIMIT})"
+                f"{i} (ζ ≈ {zeta[i]:.6g}; |ζ| A must stay below {_EXP_LIMIT})"
             )
         m = _net_maternity(k[pending], mu[pending], grid)
         m *= np.exp(-centre[:, None] * grid.a)
@@ -387,11 +415,11 @@ def solve_lotka_sharpe(
     Shapes: k, mu (..., n) on ``a`` (n,); returns arrays of shape (...).
     """
     grid = as_grid(a)
-    k_, mu_ = _profiles(grid, k=k, mu=mu)
+    k_, mu_ = _profiles(grid, check_values=False, k=k, mu=mu)
     shape = k_.shape[:-1]
     flat_k = np.ascontiguousarray(k_.reshape(-1, grid.n))
     flat_mu = np.ascontiguousarray(mu_.reshape(-1, grid.n))
-    zeta, r0, bound, rounds = _solve_block(flat_k, flat_mu, grid, tol, 0)
+    zeta, r0, bound, rounds = _solve_block(flat_k, flat_mu, grid, tol, (k_, mu_))
     return LotkaSharpeSolution(
         zeta=zeta.reshape(shape), R0=r0.reshape(shape), residual=bound.reshape(shape),
         iterations=rounds,

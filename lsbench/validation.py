@@ -32,13 +32,16 @@ def _sample_word(index: tuple[int, ...]) -> str:
 
 
 def as_profile(
-    name: str, values: ArrayLike, n: int, *, nonnegative: bool = True, nonzero: bool = False
+    name: str, values: ArrayLike, n: int, *, nonnegative: bool = True, nonzero: bool = False,
+    check_values: bool = True,
 ) -> FloatArray:
     """Return ``values`` as a float64 array of shape (..., n), checked.
 
     Raises :class:`InputError` naming ``name``, the first offending value and its
     index when a value is non-finite or negative, when the last axis is not n,
-    or (``nonzero``) when a whole profile is identically zero.
+    or (``nonzero``) when a whole profile is identically zero. ``check_values=False``
+    checks the shape only, for callers that check the values on the fly and come back
+    here to word the error.
     """
     try:
         arr = np.asarray(values, dtype=np.float64)
@@ -49,6 +52,8 @@ def as_profile(
             f"{name} has shape {arr.shape}, expected (..., {n}) to match the age grid",
             argument=name, value=arr.shape,
         )
+    if not check_values:
+        return arr
     # Two reductions decide the common case: min is NaN if any value is, and a
     # non-finite max or min flags infinities. Only a failing array is searched.
     lo, hi = (float(arr.min()), float(arr.max())) if arr.size else (0.0, 0.0)
