@@ -12,11 +12,13 @@ absolute, in 1 / time.
 
 from __future__ import annotations
 
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from threadpoolctl import ThreadpoolController
 
 from lsbench.errors import ConvergenceError, InputError
 from lsbench.grid import AgeGrid, as_grid
@@ -205,6 +207,18 @@ class LotkaSharpeSolution:
     iterations: int
 
 
+@lru_cache(maxsize=1)
+def _blas_controller() -> ThreadpoolController:
+    return ThreadpoolController()
+
+
+def _blas_threads(count: int) -> AbstractContextManager[object]:
+    """Limit BLAS to ``count`` threads: the solver's products are thin (K = n, N = 24),
+    and a second BLAS thread that has to wait for a busy core stalls them by
+    milliseconds, far more than it could save."""
+    return _blas_controller().limit(limits=count, user_api="blas")
+
+
 def _net_maternity(k: FloatArray, mu: FloatArray, grid: AgeGrid) -> FloatArray:
     """Quadrature-weighted net maternity ``w_i k_i Π_i``, shape (B, n)."""
     m = grid.cumulative(mu)
@@ -221,10 +235,13 @@ def _taylor_basis(grid: AgeGrid) -> tuple[FloatArray, FloatArray]:
 
     Centring at A/2 bounds ``|u| <= A/2``, which is what the truncation bound uses.
     """
-    u = grid.a - grid.A / 2
+    # Index arithmetic puts the centre node at exactly u = 0: a rounding residue there
+    # would turn u^j into subnormals, which slow the matrix products a hundredfold.
+    u = (np.arange(grid.n) - (grid.n - 1) / 2) * grid.h
     basis = np.ones((grid.n, _TAYLOR_TERMS))
     for j in range(1, _TAYLOR_TERMS):
         basis[:, j] = basis[:, j - 1] * u / j
+    basis[np.abs(basis) < np.finfo(np.float64).tiny] = 0.0
     weighted = basis * grid.weights[:, None]
     basis.setflags(write=False)
     weighted.setflags(write=False)
@@ -419,7 +436,8 @@ def solve_lotka_sharpe(
     shape = k_.shape[:-1]
     flat_k = np.ascontiguousarray(k_.reshape(-1, grid.n))
     flat_mu = np.ascontiguousarray(mu_.reshape(-1, grid.n))
-    zeta, r0, bound, rounds = _solve_block(flat_k, flat_mu, grid, tol, (k_, mu_))
+    with _blas_threads(1):
+        zeta, r0, bound, rounds = _solve_block(flat_k, flat_mu, grid, tol, (k_, mu_))
     return LotkaSharpeSolution(
         zeta=zeta.reshape(shape), R0=r0.reshape(shape), residual=bound.reshape(shape),
         iterations=rounds,
