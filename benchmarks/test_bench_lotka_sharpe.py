@@ -16,12 +16,12 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
+from lsbench_plugins.bisection import bisection_root
 from scipy.integrate import cumulative_trapezoid, trapezoid
 
 from lsbench import lotka_sharpe
 from lsbench.families import sample_paper_family
 from lsbench.grid import age_grid
-from lsbench_plugins.bisection import bisection_root
 
 GRID = age_grid()
 SAMPLE = sample_paper_family(10_000, seed=0, a=GRID)
