@@ -1,0 +1,125 @@
+"""Checkpoints of learned approximators: weights, options and training-data hash.
+
+A checkpoint is a directory with two files:
+
+- ``weights.pt``: a plain ``dict[str, torch.Tensor]`` written by ``torch.save`` and
+  read back with ``torch.load(weights_only=True)``, which unpickles tensors and
+  containers only and never runs code from the file;
+- ``checkpoint.json``: the approximator's name and version, its options (JSON), the
+  content hash of the training set, the sha256 of ``weights.pt`` and free metadata
+  (training history, lsbench and torch versions).
+
+Loading verifies the weights' digest and the approximator's name, so a truncated or
+swapped file is an error that names the directory rather than a silent wrong model.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from pydantic import BaseModel
+
+from lsbench.errors import InputError
+
+__all__ = ["MANIFEST", "WEIGHTS", "Checkpoint", "load_checkpoint", "save_checkpoint"]
+
+WEIGHTS = "weights.pt"
+MANIFEST = "checkpoint.json"
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """What :func:`load_checkpoint` returns; ``options`` is the JSON dict of the options."""
+
+    name: str
+    version: str
+    options: dict[str, Any]
+    tensors: dict[str, torch.Tensor]
+    train_hash: str
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def save_checkpoint(directory: str | os.PathLike[str], *, name: str, version: str,
+                    options: BaseModel, tensors: dict[str, torch.Tensor], train_hash: str,
+                    metadata: dict[str, Any] | None = None) -> Path:
+    """Write a checkpoint to ``directory`` (created if needed); returns the directory."""
+    target = Path(directory)
+    target.mkdir(parents=True, exist_ok=True)
+    plain = {key: value.detach().cpu().contiguous().clone() for key, value in tensors.items()}
+    torch.save(plain, target / WEIGHTS)
+    from lsbench import __version__
+
+    manifest = {
+        "format": FORMAT_VERSION,
+        "name": name,
+        "version": version,
+        "options": options.model_dump(mode="json"),
+        "train_hash": train_hash,
+        "weights_sha256": _sha256(target / WEIGHTS),
+        "lsbench_version": __version__,
+        "torch_version": torch.__version__,
+        "metadata": metadata or {},
+    }
+    (target / MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    return target
+
+
+def load_checkpoint(directory: str | os.PathLike[str], *, name: str | None = None) -> Checkpoint:
+    """Read a checkpoint written by :func:`save_checkpoint`, executing no code from it.
+
+    Raises :class:`InputError` (argument ``directory``) when a file is missing or
+    unreadable, when the weights do not match their recorded digest, or when the
+    checkpoint belongs to another approximator than ``name``.
+    """
+    source = Path(directory)
+    manifest_path, weights_path = source / MANIFEST, source / WEIGHTS
+    for path in (manifest_path, weights_path):
+        if not path.is_file():
+            raise InputError(f"checkpoint {source} has no {path.name}", argument="directory",
+                             value=str(source))
+    try:
+        manifest = json.loads(manifest_path.read_text())
+        keys = ("name", "version", "options", "train_hash", "weights_sha256")
+        missing = [key for key in keys if key not in manifest]
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{manifest_path} is not valid JSON: {exc}", argument="directory",
+                         value=str(source)) from None
+    if missing:
+        raise InputError(f"{manifest_path} lacks {', '.join(missing)}", argument="directory",
+                         value=str(source))
+    if name is not None and manifest["name"] != name:
+        raise InputError(
+            f"checkpoint {source} holds a {manifest['name']!r} approximator, not {name!r}",
+            argument="directory", value=str(source))
+    if _sha256(weights_path) != manifest["weights_sha256"]:
+        raise InputError(f"{weights_path} does not match the digest in {MANIFEST}: corrupt",
+                         argument="directory", value=str(source))
+    try:
+        tensors = torch.load(weights_path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several unrelated types on bad files
+        raise InputError(f"{weights_path} is not a readable weights file: {exc}",
+                         argument="directory", value=str(source)) from None
+    if not (isinstance(tensors, dict)
+            and all(isinstance(k, str) and isinstance(v, torch.Tensor)
+                    for k, v in tensors.items())):
+        raise InputError(f"{weights_path} is not a dict of named tensors",
+                         argument="directory", value=str(source))
+    return Checkpoint(name=manifest["name"], version=str(manifest["version"]),
+                      options=dict(manifest["options"]), tensors=tensors,
+                      train_hash=str(manifest["train_hash"]),
+                      metadata=dict(manifest.get("metadata", {})))

@@ -1,0 +1,90 @@
+"""``lsbench dataset build|info``: create the benchmark's datasets and describe them."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from lsbench.datasets import SPLITS, Dataset, data_dir, load_dataset, load_split, save_dataset
+
+__all__ = ["register"]
+
+
+def _split(args: argparse.Namespace) -> Dataset:
+    return load_split(args.split, size=args.size, seed=args.seed, n=args.n,
+                      directory=args.data)
+
+
+def _print(summary: dict[str, Any], as_json: bool, path: Path | None = None) -> None:
+    if path is not None:
+        summary = {**summary, "path": str(path)}
+    if as_json:
+        print(json.dumps(summary, sort_keys=True))
+        return
+    print(f"{summary['split']}: {summary['size']} samples on n = {summary['n']} "
+          f"(A = {summary['A']:g})")
+    print(f"  content_hash  {summary['content_hash']}")
+    print(f"  zeta          [{summary['zeta_min']:.6g}, {summary['zeta_max']:.6g}]")
+    print(f"  R0            [{summary['R0_min']:.6g}, {summary['R0_max']:.6g}]")
+    if path is not None:
+        print(f"  path          {path}")
+
+
+def build(args: argparse.Namespace) -> int:
+    dataset = _split(args)
+    path = save_dataset(dataset, args.out) if args.out else None
+    _print(dataset.summary(), args.json, path)
+    return 0
+
+
+def info(args: argparse.Namespace) -> int:
+    if args.target is None:
+        rows = {name: {"size": s.size, "n": s.n or 501, "description": s.description}
+                for name, s in SPLITS.items()}
+        if args.json:
+            print(json.dumps({"data_dir": str(data_dir(args.data)), "splits": rows}))
+            return 0
+        print(f"splits (cache: {data_dir(args.data)})")
+        for name, row in rows.items():
+            print(f"  {name:<14}{row['size']:>6}  n={row['n']:<5} {row['description']}")
+        return 0
+    target = Path(args.target)
+    if target.suffix == ".npz" or target.is_file():
+        _print(load_dataset(target).summary(), args.json, target)
+        return 0
+    args.split = args.target
+    _print(_split(args).summary(), args.json)
+    return 0
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--size", type=int, help="number of samples (default: the split's)")
+    parser.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    parser.add_argument("--n", type=int, help="grid points (default 501; grid-* fix theirs)")
+    parser.add_argument("--data", metavar="DIR",
+                        help="dataset cache (default: $LSBENCH_DATA or the user data dir)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = subparsers.add_parser(
+        "dataset", help="build or describe the benchmark's datasets",
+        description="Build a split (cached, content-hashed) or describe a split or a file.")
+    actions = parser.add_subparsers(dest="action", required=True,
+                                    parser_class=type(parser))
+    build_parser = actions.add_parser(
+        "build", help="build (or fetch from the cache) one split",
+        description=f"Build one split: {', '.join(SPLITS)}.")
+    build_parser.add_argument("split", choices=list(SPLITS), help="which split")
+    build_parser.add_argument("--out", metavar="FILE.npz",
+                              help="also write it here (input of lsbench evaluate)")
+    _common(build_parser)
+    build_parser.set_defaults(handler=build)
+    info_parser = actions.add_parser(
+        "info", help="describe a split, a dataset file, or list the splits",
+        description="Describe SPLIT or FILE.npz (hash verified); without one, list splits.")
+    info_parser.add_argument("target", nargs="?", metavar="SPLIT|FILE.npz")
+    _common(info_parser)
+    info_parser.set_defaults(handler=info)

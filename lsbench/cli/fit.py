@@ -1,0 +1,91 @@
+"""``lsbench fit NAME --out DIR``: train a learned approximator and save its checkpoint."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+from lsbench.datasets import Dataset, load_dataset, load_split
+from lsbench.errors import InputError
+from lsbench.plugins import add_option_argument, add_plugin_argument, get_registry, parse_options
+from lsbench.training import BUDGET_NAMES, DEFAULT_BUDGETS, TrainBudget
+
+__all__ = ["register"]
+
+
+def _data(args: argparse.Namespace, split: str, size: int, path: str | None) -> Dataset:
+    if path is not None:
+        return load_dataset(path)
+    return load_split(split, size=size, seed=args.seed, directory=args.data)
+
+
+def run(args: argparse.Namespace) -> int:
+    registry = get_registry(args.plugins)
+    cls = registry.get(args.name)
+    if cls.kind != "learned":
+        raise InputError(f"{args.name} is a numeric approximator: it has nothing to fit",
+                         argument="NAME", value=args.name)
+    options = parse_options(args.options)
+    if "budget" in cls.Options.model_fields:
+        options.setdefault("budget", args.budget)
+    approximator = registry.create(args.name, **options)
+    budgets: dict[str, TrainBudget] = getattr(cls, "budgets", DEFAULT_BUDGETS)
+    budget = budgets.get(args.budget, DEFAULT_BUDGETS[args.budget])
+    train = _data(args, "train", budget.train_size, args.train)
+    val = _data(args, "val", DEFAULT_BUDGETS["paper"].train_size // 5, args.val)
+    progress = not args.quiet and sys.stderr.isatty()
+    start = time.perf_counter()
+    approximator.fit(train, val=val, progress=progress)
+    seconds = time.perf_counter() - start
+    out = approximator.save(args.out)
+    test = load_split("test", seed=args.seed, directory=args.data)
+    error = np.abs(approximator.predict(test.k, test.mu, test.a) - test.zeta)
+    summary = {"name": args.name, "budget": args.budget, "checkpoint": str(out),
+               "train_hash": train.content_hash, "train_size": len(train),
+               "fit_seconds": seconds, "test_hash": test.content_hash,
+               "test_mae": float(error.mean()), "test_max_abs": float(error.max())}
+    history = getattr(approximator, "history", None)
+    if history is not None:
+        summary |= {"epochs": len(history.train_loss), "best_epoch": history.best_epoch,
+                    "train_loss": history.train_loss[-1],
+                    "val_loss": history.val_loss[history.best_epoch] if history.val_loss
+                    else None}
+    if args.json:
+        print(json.dumps(summary, sort_keys=True))
+        return 0
+    print(f"{args.name} ({args.budget}) trained on {len(train)} samples in {seconds:.1f} s, "
+          f"saved to {out}")
+    for key in ("train_hash", "epochs", "best_epoch", "train_loss", "val_loss", "test_mae",
+                "test_max_abs"):
+        if summary.get(key) is not None:
+            value = summary[key]
+            print(f"  {key:<13}{value:.4g}" if isinstance(value, float)
+                  else f"  {key:<13}{value}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = subparsers.add_parser(
+        "fit", help="train a learned approximator and save it",
+        description="Train approximator NAME on the train split (early stopping on val), "
+        "save weights, options and the training set's hash to --out, and report the "
+        "test split's MAE and max |e|.")
+    parser.add_argument("name", help="registry name of a learned approximator")
+    parser.add_argument("--budget", choices=BUDGET_NAMES, default="quick",
+                        help="training budget (default quick; paper = 1,000 samples, "
+                        "100 epochs)")
+    parser.add_argument("--out", required=True, metavar="DIR", help="checkpoint directory")
+    parser.add_argument("--data", metavar="DIR",
+                        help="dataset cache (default: $LSBENCH_DATA or the user data dir)")
+    parser.add_argument("--seed", type=int, default=0, help="dataset base seed (default 0)")
+    parser.add_argument("--train", metavar="FILE.npz", help="train on this dataset file")
+    parser.add_argument("--val", metavar="FILE.npz", help="validate on this dataset file")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_option_argument(parser)
+    add_plugin_argument(parser)
+    parser.set_defaults(handler=run)

@@ -1,0 +1,380 @@
+"""What the torch-based approximators share: exact features in torch, fit, predict, save, load.
+
+A subclass of :class:`TorchApproximator` supplies two things:
+
+- ``_encode(k, mu, grid)``: the model inputs computed from float64 torch profiles (B, n),
+  differentiably, plus an ``offset`` (B,) the network corrects (zero, or a classical
+  estimate such as Euler–Lotka's ``ln R0 / T``);
+- ``_make_core(grid, inputs)``: the network, with its input normalisation fitted on the
+  training inputs (``inputs is None`` when rebuilding from a checkpoint).
+
+The base class fits the output normalisation on the training split, trains with
+:func:`lsbench.training.train_model`, predicts ``ζ̂ = offset + mean + std · net(inputs)``
+in float64, and saves and loads checkpoints (:mod:`lsbench.checkpoints`).
+
+The exact explicit steps of the paper's Figure 1 (section ``sec-oper``) are here in torch,
+on the grid's own 6th-order quadrature: the survival Π, the net maternity kΠ, its
+Laplace transform ``F(ζ) = L{kΠ}(ζ)`` and the first-order Euler–Lotka estimate.
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, ClassVar, Literal, Self
+
+import numpy as np
+import torch
+from numpy.typing import ArrayLike, NDArray
+from pydantic import Field, ValidationError
+
+from lsbench.approximator import Approximator, ApproximatorOptions, LabelledSet, NotFittedError
+from lsbench.checkpoints import load_checkpoint, save_checkpoint
+from lsbench.errors import InputError
+from lsbench.grid import AgeGrid, age_grid, as_grid
+from lsbench.training import (
+    DEFAULT_BUDGETS,
+    BudgetName,
+    TrainBudget,
+    TrainConfig,
+    TrainResult,
+    torch_threads,
+    train_model,
+)
+from lsbench.validation import as_profile, as_scalar_batch
+
+__all__ = [
+    "LearnedOptions",
+    "TorchApproximator",
+    "as_tensor",
+    "cumulative_matrix",
+    "euler_lotka_estimate",
+    "log_laplace",
+    "net_maternity",
+]
+
+FloatArray = NDArray[np.float64]
+Tensors = tuple[torch.Tensor, ...]
+# Rows per forward pass at inference: bounds memory for the (B, C, n) activations.
+_CHUNK = 2048
+
+
+def as_tensor(values: ArrayLike) -> torch.Tensor:
+    """A float64 torch copy of ``values`` (never a view of a read-only numpy array)."""
+    return torch.from_numpy(np.array(values, dtype=np.float64))
+
+
+@lru_cache(maxsize=16)
+def _cumulative(A: float, n: int) -> torch.Tensor:
+    return as_tensor(age_grid(A, n).cumulative(np.eye(n)))
+
+
+def cumulative_matrix(grid: AgeGrid) -> torch.Tensor:
+    """(n, n) float64 matrix M with ``f @ M = grid.cumulative(f)`` (``int_0^{a_i} f``)."""
+    return _cumulative(grid.A, grid.n)
+
+
+def net_maternity(k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid) -> torch.Tensor:
+    """``k(a) Π(a)`` with ``Π = exp(-int_0^a μ)`` (section ``sec-oper``); (B, n) float64."""
+    return k * torch.exp(-(mu @ cumulative_matrix(grid)))
+
+
+def log_laplace(k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid,
+                zeta_q: torch.Tensor) -> torch.Tensor:
+    """``ln F(ζ_q) = ln L{kΠ}(ζ_q)`` at query points ``zeta_q`` (Q,); returns (B, Q).
+
+    The same quadrature as :func:`lsbench.operators.characteristic`, so the features
+    are exact to rounding (F(ζ) = 1 exactly at the label ζ).
+    """
+    weights = as_tensor(grid.weights)
+    kernel = torch.exp(-as_tensor(grid.a)[:, None] * zeta_q[None, :])
+    return torch.log((net_maternity(k, mu, grid) * weights) @ kernel)
+
+
+def euler_lotka_estimate(k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid) -> torch.Tensor:
+    """First-order Euler–Lotka ``ζ0 = ln R0 / T``, T the mean age of net maternity; (B,)."""
+    m = net_maternity(k, mu, grid) * as_tensor(grid.weights)
+    R0 = m.sum(-1)
+    T = (m @ as_tensor(grid.a)) / R0
+    return torch.log(R0) / T
+
+
+class LearnedOptions(ApproximatorOptions):
+    """Options shared by the learned approximators.
+
+    ``budget`` picks epochs, batch size, patience, grid stride and L-BFGS steps
+    (:class:`TrainBudget`); the fields of the same names override the budget's when given.
+    """
+
+    budget: BudgetName = "quick"
+    epochs: int | None = Field(default=None, gt=0)
+    batch_size: int | None = Field(default=None, gt=0)
+    patience: int | None = Field(default=None, gt=0)
+    lr: float = Field(default=1e-3, gt=0)
+    weight_decay: float = Field(default=1e-4, ge=0)
+    dtype: Literal["float32", "float64"] = "float32"
+    grid_stride: int | None = Field(default=None, gt=0)
+    lbfgs_steps: int | None = Field(default=None, ge=0)
+
+
+class _Model(torch.nn.Module):
+    """The network plus the output normalisation fitted on the training targets."""
+
+    y_mean: torch.Tensor
+    y_std: torch.Tensor
+
+    def __init__(self, core: torch.nn.Module, target: torch.Tensor | None) -> None:
+        super().__init__()
+        self.core = core
+        mean = target.mean() if target is not None else torch.tensor(0.0)
+        std = target.std() if target is not None and target.numel() > 1 else torch.tensor(1.0)
+        self.register_buffer("y_mean", mean.to(torch.float64).reshape(()))
+        self.register_buffer("y_std", torch.clamp(std.to(torch.float64), min=1e-12).reshape(()))
+
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        out: torch.Tensor = self.core(*inputs)
+        return out
+
+    def normalise(self, target: torch.Tensor) -> torch.Tensor:
+        return (target - self.y_mean) / self.y_std
+
+    def denormalise(self, out: torch.Tensor) -> torch.Tensor:
+        return out.to(torch.float64) * self.y_std + self.y_mean
+
+
+class TorchApproximator(Approximator):
+    """Base of the learned approximators written in torch (see the module docstring)."""
+
+    kind: ClassVar[Literal["numeric", "learned"]] = "learned"
+    Options: ClassVar[type[ApproximatorOptions]] = LearnedOptions
+    budgets: ClassVar[dict[str, TrainBudget]] = DEFAULT_BUDGETS
+    # Options for a fit of a second or two: what the conformance kit uses.
+    test_options: ClassVar[dict[str, Any]] = {"budget": "test"}
+    # True for architectures that only accept the training grid's n.
+    fixed_grid: ClassVar[bool] = False
+    # torch intra-op threads for fit and predict (an instance may override it). One by
+    # default: on a shared 2-core machine a second thread made training steps 5 to 50
+    # times slower (threads spin at every barrier while the other core is busy).
+    threads: int | None = 1
+
+    options: LearnedOptions
+
+    def __init__(self, options: ApproximatorOptions | None = None, **kwargs: Any) -> None:
+        super().__init__(options, **kwargs)
+        self._model: _Model | None = None
+        self.train_hash: str | None = None
+        self.train_grid: tuple[float, int] | None = None
+        self.history: TrainResult | None = None
+
+    # -- what a subclass supplies -------------------------------------------------------
+    @abstractmethod
+    def _encode(self, k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid
+                ) -> tuple[Tensors, torch.Tensor]:
+        """Model inputs (float64) and offset (B,) from float64 profiles (B, n)."""
+
+    @abstractmethod
+    def _make_core(self, grid: AgeGrid, inputs: Tensors | None) -> torch.nn.Module:
+        """The network; its input normalisation fitted on ``inputs`` unless None."""
+
+    def _training_data(self, data: LabelledSet, grid: AgeGrid) -> tuple[Tensors, torch.Tensor]:
+        """Training inputs and residual targets; by default :meth:`_evaluation_data`."""
+        return self._evaluation_data(data, grid)
+
+    def _evaluation_data(self, data: LabelledSet, grid: AgeGrid
+                         ) -> tuple[Tensors, torch.Tensor]:
+        """Inputs and residual targets ``ζ - offset`` of a labelled set, as predicted."""
+        inputs, offset = self._encode(as_tensor(data.k), as_tensor(data.mu), grid)
+        return inputs, as_tensor(data.zeta) - offset
+
+    # -- the contract -------------------------------------------------------------------
+    @property
+    def is_fitted(self) -> bool:
+        return self._model is not None
+
+    @property
+    def torch_dtype(self) -> torch.dtype:
+        return torch.float64 if self.options.dtype == "float64" else torch.float32
+
+    def budget(self) -> TrainBudget:
+        """The budget in force, with the explicit overrides of the options applied."""
+        base = self.budgets[self.options.budget]
+        return TrainBudget(
+            train_size=base.train_size,
+            epochs=self.options.epochs or base.epochs,
+            batch_size=self.options.batch_size or base.batch_size,
+            patience=self.options.patience or base.patience,
+            grid_stride=self.options.grid_stride or base.grid_stride,
+            lbfgs_steps=(base.lbfgs_steps if self.options.lbfgs_steps is None
+                         else self.options.lbfgs_steps),
+        )
+
+    def fit(self, train: LabelledSet, *, val: LabelledSet | None = None,
+            progress: bool = False, threads: int | None = None, **kwargs: Any) -> Self:
+        """Train from scratch on ``train`` (early stopping on ``val``); returns ``self``.
+
+        Deterministic given the options' seed, the data and ``threads`` (torch
+        intra-op threads during the fit; default :attr:`threads`). ``progress`` shows a
+        bar with the losses.
+        """
+        threads = self.threads if threads is None else threads
+        if kwargs:
+            raise InputError(f"fit got unknown arguments {sorted(kwargs)}", argument="fit",
+                             value=sorted(kwargs))
+        grid = _check_set(train, "train")
+        train_hash = train.content_hash
+        budget = self.budget()
+        train = _coarsened(train, grid, budget.grid_stride)
+        if val is not None:
+            val = _coarsened(val, _check_set(val, "val"), budget.grid_stride)
+        grid = as_grid(train.a)
+        config = TrainConfig(epochs=budget.epochs, batch_size=budget.batch_size,
+                             lr=self.options.lr, weight_decay=self.options.weight_decay,
+                             patience=budget.patience if val is not None else None,
+                             seed=self.options.seed, threads=threads, progress=progress,
+                             description=f"fit {self.name}", lbfgs_steps=budget.lbfgs_steps)
+        with torch.random.fork_rng(devices=[]), torch_threads(threads):
+            torch.manual_seed(self.options.seed)
+            inputs, target = self._training_data(train, grid)
+            model = _Model(self._make_core(grid, inputs), target).to(self.torch_dtype)
+            validation = None
+            if val is not None:
+                val_inputs, val_target = self._evaluation_data(val, _check_set(val, "val"))
+                validation = (self._cast(val_inputs), model.normalise(val_target)
+                              .to(self.torch_dtype))
+            self.history = train_model(model, self._cast(inputs),
+                                       model.normalise(target).to(self.torch_dtype),
+                                       config, val=validation)
+        self._model = model
+        self.train_hash = train_hash
+        self.train_grid = (grid.A, grid.n)
+        return self
+
+    def parameter_count(self) -> int:
+        """Number of trained scalars (normalisation statistics not included)."""
+        return int(sum(p.numel() for p in self._require_fitted().parameters()))
+
+    def _cast(self, inputs: Tensors) -> Tensors:
+        return tuple(x.to(self.torch_dtype) for x in inputs)
+
+    def _require_fitted(self) -> _Model:
+        if self._model is None:
+            raise NotFittedError(f"{self.name} is not fitted: call fit() or load() first")
+        return self._model
+
+    def _check_grid(self, grid: AgeGrid) -> None:
+        assert self.train_grid is not None
+        A, n = self.train_grid
+        if self.fixed_grid and (grid.n != n or grid.A != A):
+            raise InputError(
+                f"a has {grid.n} points on [0, {grid.A:g}], but {self.name} was trained on "
+                f"{n} points on [0, {A:g}] and accepts no other grid", argument="a",
+                value=grid.n)
+
+    def torch_forward(self, k: Any, mu: Any, a: Any) -> Any:
+        """Differentiable ζ̂ (B,) float64 from torch profiles k, mu (B, n) on ``a`` (n,)."""
+        model = self._require_fitted()
+        grid = as_grid(a.detach().cpu().numpy() if isinstance(a, torch.Tensor) else a)
+        self._check_grid(grid)
+        inputs, offset = self._encode(k.to(torch.float64), mu.to(torch.float64), grid)
+        return offset + model.denormalise(model(*self._cast(inputs)))
+
+    def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> FloatArray:
+        """ζ̂ for k, mu of shape (..., n) on ``a`` (n,); returns float64 of shape (...)."""
+        self._require_fitted()
+        grid = as_grid(a)
+        k_ = as_profile("k", k, grid.n, nonzero=True)
+        mu_ = as_profile("mu", mu, grid.n)
+        if k_.shape != mu_.shape:
+            raise InputError(f"k has shape {k_.shape} but mu has shape {mu_.shape}",
+                             argument="mu", value=mu_.shape)
+        self._check_grid(grid)
+        shape = k_.shape[:-1]
+        flat_k = as_tensor(k_.reshape(-1, grid.n))
+        flat_mu = as_tensor(mu_.reshape(-1, grid.n))
+        out = np.empty(flat_k.shape[0], dtype=np.float64)
+        with torch.no_grad(), torch_threads(self.threads):
+            for start in range(0, flat_k.shape[0], _CHUNK):
+                rows = slice(start, start + _CHUNK)
+                out[rows] = self.torch_forward(flat_k[rows], flat_mu[rows], grid).numpy()
+        return out.reshape(shape)
+
+    def save(self, directory: str | Path) -> Path:
+        """Write weights, options and the training set's hash to ``directory``."""
+        model = self._require_fitted()
+        assert self.train_grid is not None and self.train_hash is not None
+        metadata = {"train_grid": {"A": self.train_grid[0], "n": self.train_grid[1]},
+                    "history": self.history.as_dict() if self.history else None}
+        return save_checkpoint(directory, name=self.name, version=self.version,
+                               options=self.options, tensors=model.state_dict(),
+                               train_hash=self.train_hash, metadata=metadata)
+
+    @classmethod
+    def load(cls, directory: str | Path) -> Self:
+        """Rebuild from :meth:`save`'s files; no code from them is executed."""
+        checkpoint = load_checkpoint(directory, name=cls.name)
+        try:
+            options = cls.Options.model_validate(checkpoint.options)
+        except ValidationError as exc:
+            raise InputError(f"checkpoint {directory} has invalid options: {exc}",
+                             argument="directory", value=str(directory)) from None
+        obj = cls(options)
+        grid_meta = checkpoint.metadata.get("train_grid") or {}
+        try:
+            grid = age_grid(float(grid_meta["A"]), int(grid_meta["n"]))
+        except (KeyError, TypeError, ValueError):
+            raise InputError(f"checkpoint {directory} does not record its training grid",
+                             argument="directory", value=str(directory)) from None
+        model = _Model(obj._make_core(grid, None), None).to(obj.torch_dtype)
+        try:
+            model.load_state_dict(checkpoint.tensors, strict=True)
+        except RuntimeError as exc:
+            raise InputError(f"checkpoint {directory} does not fit {cls.name}'s network: {exc}",
+                             argument="directory", value=str(directory)) from None
+        model.eval()
+        obj._model = model
+        obj.train_hash = checkpoint.train_hash
+        obj.train_grid = (grid.A, grid.n)
+        history = checkpoint.metadata.get("history")
+        obj.history = TrainResult(**history) if isinstance(history, dict) else None
+        return obj
+
+
+def _check_set(data: LabelledSet, argument: str) -> AgeGrid:
+    """Validate a labelled set: grid, (B, n) profiles, (B,) finite labels, at least 2 rows."""
+    grid = as_grid(data.a, argument=f"{argument}.a")
+    k = as_profile(f"{argument}.k", data.k, grid.n, nonzero=True)
+    mu = as_profile(f"{argument}.mu", data.mu, grid.n)
+    zeta = as_scalar_batch(f"{argument}.zeta", data.zeta)
+    if k.ndim != 2 or mu.shape != k.shape or zeta.shape != k.shape[:1]:
+        raise InputError(
+            f"{argument} must hold k, mu of shape (B, n) and zeta of shape (B,); got k "
+            f"{k.shape}, mu {mu.shape}, zeta {zeta.shape}", argument=argument, value=k.shape)
+    if k.shape[0] < 2:
+        raise InputError(f"{argument} needs at least 2 samples, got {k.shape[0]}",
+                         argument=argument, value=k.shape[0])
+    return grid
+
+
+@dataclass(frozen=True)
+class _Coarse:
+    """A labelled set restricted to every ``stride``-th age (its hash is the parent's)."""
+
+    a: FloatArray
+    k: FloatArray
+    mu: FloatArray
+    zeta: FloatArray
+    content_hash: str
+
+
+def _coarsened(data: LabelledSet, grid: AgeGrid, stride: int) -> LabelledSet:
+    if stride == 1:
+        return data
+    if (grid.n - 1) % stride or (grid.n - 1) // stride < 2:
+        raise InputError(
+            f"grid_stride {stride} does not divide the n - 1 = {grid.n - 1} intervals of the "
+            "training grid into at least 2", argument="grid_stride", value=stride)
+    return _Coarse(a=np.asarray(data.a)[::stride], k=np.asarray(data.k)[:, ::stride],
+                   mu=np.asarray(data.mu)[:, ::stride], zeta=np.asarray(data.zeta),
+                   content_hash=data.content_hash)

@@ -1,0 +1,226 @@
+"""The training loop every learned approximator shares.
+
+Mini-batch AdamW on the mean squared error, with a per-step cosine schedule from the
+initial learning rate to zero over the whole budget, early stopping on a validation
+set (the best weights are restored), and a rich progress bar that shows the losses.
+Seeded and deterministic on CPU: the initial weights come from ``torch.manual_seed``
+and the batch order from a generator of its own, so the same seed, data and thread
+count give bit-identical weights.
+
+Budgets (:class:`TrainBudget`) name the epochs and batch size of a fit: ``test`` (a
+second or two, for the conformance kit), ``quick`` (at most 2 minutes on 2 CPU cores)
+and ``paper`` (section ``sec-sims``: 1,000 samples, 100 epochs).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Literal
+
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+__all__ = [
+    "BUDGET_NAMES",
+    "DEFAULT_BUDGETS",
+    "BudgetName",
+    "TrainBudget",
+    "TrainConfig",
+    "TrainResult",
+    "torch_threads",
+    "train_model",
+]
+
+BudgetName = Literal["test", "quick", "paper"]
+BUDGET_NAMES: tuple[BudgetName, ...] = ("test", "quick", "paper")
+
+
+class TrainBudget(BaseModel):
+    """Size of a fit: training samples the CLI draws, epochs, batch size, patience.
+
+    ``grid_stride`` > 1 trains on every ``grid_stride``-th age only (a coarser uniform
+    grid, when it divides n - 1): a resolution-independent network then costs that many
+    times less per step, and is still evaluated on the full grid.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    train_size: int = Field(gt=0)
+    epochs: int = Field(gt=0)
+    batch_size: int = Field(gt=0)
+    patience: int | None = Field(default=None, gt=0)
+    grid_stride: int = Field(default=1, gt=0)
+    lbfgs_steps: int = Field(default=0, ge=0)
+
+
+DEFAULT_BUDGETS: dict[str, TrainBudget] = {
+    "test": TrainBudget(train_size=64, epochs=3, batch_size=32),
+    "quick": TrainBudget(train_size=1000, epochs=50, batch_size=32, patience=20),
+    "paper": TrainBudget(train_size=1000, epochs=100, batch_size=32),
+}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything :func:`train_model` needs besides the model and the data."""
+
+    epochs: int
+    batch_size: int
+    lr: float
+    weight_decay: float = 0.0
+    patience: int | None = None
+    seed: int = 0
+    threads: int | None = 1
+    progress: bool = False
+    description: str = "training"
+    # Full-batch L-BFGS iterations after the AdamW epochs (0: none). For small float64
+    # networks it lowers the training error by orders of magnitude in seconds.
+    lbfgs_steps: int = 0
+
+
+@dataclass
+class TrainResult:
+    """Losses per epoch (normalised MSE), the epoch whose weights were kept, and time."""
+
+    train_loss: list[float] = field(default_factory=list)
+    val_loss: list[float] = field(default_factory=list)
+    best_epoch: int = 0
+    seconds: float = 0.0
+    stopped_early: bool = False
+
+    def as_dict(self) -> dict[str, object]:
+        return {"train_loss": self.train_loss, "val_loss": self.val_loss,
+                "best_epoch": self.best_epoch, "seconds": self.seconds,
+                "stopped_early": self.stopped_early}
+
+
+@contextmanager
+def torch_threads(threads: int | None) -> Iterator[None]:
+    """Run the block with ``threads`` intra-op threads (None: leave torch's setting)."""
+    before = torch.get_num_threads()
+    if threads is not None:
+        torch.set_num_threads(max(1, threads))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def _cosine(total_steps: int) -> Callable[[int], float]:
+    return lambda step: 0.5 * (1.0 + math.cos(math.pi * min(step, total_steps) / total_steps))
+
+
+def _mse(model: torch.nn.Module, inputs: Sequence[torch.Tensor], target: torch.Tensor,
+         batch_size: int) -> float:
+    """Mean squared error over a whole set, evaluated in chunks without gradients."""
+    model.eval()
+    total = 0.0
+    with torch.no_grad():
+        for start in range(0, target.shape[0], batch_size):
+            chunk = slice(start, start + batch_size)
+            out = model(*(x[chunk] for x in inputs))
+            total += float(((out - target[chunk]) ** 2).sum())
+    return total / max(1, target.shape[0])
+
+
+def _progress(config: TrainConfig) -> Progress:
+    return Progress(
+        TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+        TextColumn("loss {task.fields[loss]:.3e}  val {task.fields[val]:.3e}"),
+        TimeElapsedColumn(), console=Console(stderr=True), transient=True,
+        disable=not config.progress,
+    )
+
+
+def train_model(model: torch.nn.Module, inputs: Sequence[torch.Tensor], target: torch.Tensor,
+                config: TrainConfig, *,
+                val: tuple[Sequence[torch.Tensor], torch.Tensor] | None = None) -> TrainResult:
+    """Fit ``model`` so that ``model(*inputs)`` matches ``target`` (B,) in the MSE sense.
+
+    ``inputs`` are tensors with the batch on their first axis; targets are already
+    normalised. With ``val`` the weights of the epoch with the lowest validation MSE
+    are restored at the end, and training stops after ``patience`` epochs without a
+    new best. Returns the loss history; the model is modified in place.
+    """
+    start = time.perf_counter()
+    size = int(target.shape[0])
+    steps_per_epoch = math.ceil(size / config.batch_size)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr,
+                                  weight_decay=config.weight_decay)
+    schedule = torch.optim.lr_scheduler.LambdaLR(
+        optimizer, _cosine(config.epochs * steps_per_epoch))
+    order = torch.Generator().manual_seed(config.seed)
+    result = TrainResult()
+    best = math.inf
+    best_state = model.state_dict()
+    with torch_threads(config.threads), _progress(config) as bar:
+        task = bar.add_task(config.description, total=config.epochs, loss=math.nan, val=math.nan)
+        for epoch in range(config.epochs):
+            model.train()
+            running = 0.0
+            for index in torch.randperm(size, generator=order).split(config.batch_size):
+                optimizer.zero_grad(set_to_none=True)
+                loss = torch.mean((model(*(x[index] for x in inputs)) - target[index]) ** 2)
+                loss.backward()
+                optimizer.step()
+                schedule.step()
+                running += float(loss.detach()) * index.numel()
+            result.train_loss.append(running / size)
+            score = result.train_loss[-1]
+            if val is not None:
+                score = _mse(model, val[0], val[1], 1024)
+                result.val_loss.append(score)
+            if score < best:
+                best, result.best_epoch = score, epoch
+                if val is not None:
+                    best_state = copy.deepcopy(model.state_dict())
+            bar.update(task, advance=1, loss=result.train_loss[-1],
+                       val=result.val_loss[-1] if val is not None else math.nan)
+            if config.patience is not None and epoch - result.best_epoch >= config.patience:
+                result.stopped_early = True
+                break
+        if config.lbfgs_steps:
+            model.load_state_dict(best_state if val is not None else model.state_dict())
+            best = _polish(model, inputs, target, config, val, result, best)
+            best_state = copy.deepcopy(model.state_dict())
+    if val is not None:
+        model.load_state_dict(best_state)
+    model.eval()
+    result.seconds = time.perf_counter() - start
+    return result
+
+
+def _polish(model: torch.nn.Module, inputs: Sequence[torch.Tensor], target: torch.Tensor,
+            config: TrainConfig, val: tuple[Sequence[torch.Tensor], torch.Tensor] | None,
+            result: TrainResult, best: float) -> float:
+    """Full-batch L-BFGS from the current weights; keeps them only if validation improves."""
+    before = copy.deepcopy(model.state_dict())
+    optimizer = torch.optim.LBFGS(model.parameters(), lr=1.0, max_iter=config.lbfgs_steps,
+                                  history_size=50, line_search_fn="strong_wolfe",
+                                  tolerance_grad=1e-14, tolerance_change=1e-16)
+    model.train()
+
+    def closure() -> torch.Tensor:
+        optimizer.zero_grad(set_to_none=True)
+        loss = torch.mean((model(*inputs) - target) ** 2)
+        loss.backward()
+        return loss
+
+    optimizer.step(closure)
+    score = _mse(model, inputs, target, 4096)
+    result.train_loss.append(score)
+    if val is not None:
+        score = _mse(model, val[0], val[1], 4096)
+        result.val_loss.append(score)
+    if score < best and math.isfinite(score):
+        result.best_epoch = len(result.train_loss) - 1
+        return score
+    model.load_state_dict(before)
+    return best

@@ -1,0 +1,150 @@
+"""``deeponet``: a DeepONet (Lu et al. 2021) for G_LS, with the level y as trunk input.
+
+Branch: the values of k and μ at ``sensors`` equispaced ages on [0, A] (linear
+interpolation from the input grid, so any n is accepted), standardised per sensor on the
+training split, through an MLP to ``basis`` coefficients b_p(k, μ).
+
+Trunk: G_LS is scalar-valued, so a constant trunk input would make the trunk a bias.
+Instead the trunk takes the *level* y of the characteristic equation ``F(ζ) = y``
+(eq. ``Lotkasharpe`` is y = 1): its root is ``ζ_y = G_LS(k / y, μ)``, a decreasing curve
+in y determined by the whole Laplace transform F = L{kΠ}. The trunk input is ln y and the
+output ``ζ̂_y = Σ_p b_p(k, μ) t_p(ln y) + b_0``: the branch encodes the profile, the trunk
+a basis of level-crossing curves, which is the operator-learning reading of Figure 1's
+inversion step. Training draws ``levels - 1`` extra levels per sample, log-uniform on
+[1 / y_span, y_span], labelled by the exact operator at fit time; prediction (and early
+stopping) is at y = 1. The ``quick`` budget ends with a full-batch L-BFGS polish.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+import torch
+from pydantic import Field
+
+from lsbench.approximator import LabelledSet
+from lsbench.grid import AgeGrid
+from lsbench.hookspecs import hookimpl
+from lsbench.learned import LearnedOptions, Tensors, TorchApproximator, as_tensor
+from lsbench.operators import lotka_sharpe
+from lsbench.training import TrainBudget
+
+__all__ = ["DeepONet", "DeepONetOptions", "register_approximators"]
+
+
+class DeepONetOptions(LearnedOptions):
+    """Options of :class:`DeepONet`."""
+
+    dtype: Literal["float32", "float64"] = "float64"
+    sensors: int = Field(default=64, ge=2)
+    hidden: int = Field(default=128, gt=0)
+    depth: int = Field(default=3, gt=0)
+    trunk_hidden: int = Field(default=64, gt=0)
+    basis: int = Field(default=64, gt=0)
+    levels: int = Field(default=4, ge=1)
+    y_span: float = Field(default=2.0, gt=1.0)
+
+
+@lru_cache(maxsize=16)
+def _interpolation(A: float, n: int, sensors: int) -> torch.Tensor:
+    """(n, sensors) matrix S with ``f @ S`` = f linearly interpolated at the sensor ages."""
+    ages = np.linspace(0.0, A, n)
+    at = np.linspace(0.0, A, sensors)
+    return as_tensor(np.stack([np.interp(at, ages, row) for row in np.eye(n)]))
+
+
+def _mlp(width_in: int, hidden: int, depth: int, width_out: int) -> torch.nn.Sequential:
+    layers: list[torch.nn.Module] = []
+    width = width_in
+    for _ in range(depth):
+        layers += [torch.nn.Linear(width, hidden), torch.nn.Tanh()]
+        width = hidden
+    layers.append(torch.nn.Linear(width, width_out))
+    return torch.nn.Sequential(*layers)
+
+
+class DeepONetNet(torch.nn.Module):
+    """``(sensor values (B, 2m), ln y (B, 1)) ↦ Σ_p b_p t_p + b_0`` (B,)."""
+
+    in_mean: torch.Tensor
+    in_std: torch.Tensor
+
+    def __init__(self, options: DeepONetOptions) -> None:
+        super().__init__()
+        m = 2 * options.sensors
+        self.register_buffer("in_mean", torch.zeros(m, dtype=torch.float64))
+        self.register_buffer("in_std", torch.ones(m, dtype=torch.float64))
+        self.branch = _mlp(m, options.hidden, options.depth, options.basis)
+        self.trunk = _mlp(1, options.trunk_hidden, 2, options.basis)
+        self.bias = torch.nn.Parameter(torch.zeros(()))
+        self.scale = 1.0 / math.sqrt(options.basis)
+
+    def forward(self, sensors: torch.Tensor, log_level: torch.Tensor) -> torch.Tensor:
+        b = self.branch((sensors - self.in_mean) / self.in_std)
+        t = self.trunk(log_level)
+        return self.scale * (b * t).sum(-1) + self.bias
+
+
+class DeepONet(TorchApproximator):
+    """DeepONet with the level y of ``F(ζ) = y`` as trunk input (see the module docstring)."""
+
+    name: ClassVar[str] = "deeponet"
+    version: ClassVar[str] = "1"
+    tags: ClassVar[frozenset[str]] = frozenset({"differentiable", "resolution-independent"})
+    Options: ClassVar[type[DeepONetOptions]] = DeepONetOptions
+    budgets: ClassVar[dict[str, TrainBudget]] = {
+        "test": TrainBudget(train_size=64, epochs=3, batch_size=32),
+        "quick": TrainBudget(train_size=1000, epochs=120, batch_size=64, patience=60,
+                             lbfgs_steps=500),
+        "paper": TrainBudget(train_size=1000, epochs=100, batch_size=32),
+    }
+    test_options: ClassVar[dict[str, Any]] = {"budget": "test", "sensors": 8, "hidden": 16,
+                                              "depth": 2, "trunk_hidden": 8, "basis": 8,
+                                              "levels": 2}
+
+    options: DeepONetOptions
+
+    def _sensors(self, k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid) -> torch.Tensor:
+        s = _interpolation(grid.A, grid.n, self.options.sensors)
+        return torch.cat([k @ s, mu @ s], dim=-1)
+
+    def _encode(self, k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid
+                ) -> tuple[Tensors, torch.Tensor]:
+        zeros = torch.zeros(k.shape[0], dtype=torch.float64)
+        return (self._sensors(k, mu, grid), zeros[:, None]), zeros
+
+    def _training_data(self, data: LabelledSet, grid: AgeGrid) -> tuple[Tensors, torch.Tensor]:
+        """Each sample at y = 1 (its label) and at ``levels - 1`` random levels."""
+        k = np.asarray(data.k, dtype=np.float64)
+        mu = np.asarray(data.mu, dtype=np.float64)
+        zeta = np.asarray(data.zeta, dtype=np.float64)
+        extra = self.options.levels - 1
+        rng = np.random.default_rng(np.random.SeedSequence([self.options.seed, 7]))
+        log_y = np.concatenate([
+            np.zeros(len(zeta)),
+            rng.uniform(-1.0, 1.0, extra * len(zeta)) * math.log(self.options.y_span)])
+        rows = np.tile(np.arange(len(zeta)), extra + 1)
+        labels = zeta[rows].copy()
+        if extra:
+            tail = slice(len(zeta), None)
+            labels[tail] = lotka_sharpe(k[rows[tail]] * np.exp(-log_y[tail])[:, None],
+                                        mu[rows[tail]], grid)
+        sensors = self._sensors(as_tensor(k), as_tensor(mu), grid)
+        return ((sensors[torch.from_numpy(rows)], as_tensor(log_y)[:, None]),
+                as_tensor(labels))
+
+    def _make_core(self, grid: AgeGrid, inputs: Tensors | None) -> torch.nn.Module:
+        net = DeepONetNet(self.options)
+        if inputs is not None:
+            net.in_mean.copy_(inputs[0].mean(dim=0))
+            net.in_std.copy_(torch.clamp(inputs[0].std(dim=0), min=1e-12))
+        return net
+
+
+@hookimpl
+def register_approximators(register: Any) -> None:
+    """Register :class:`DeepONet` under the name ``deeponet``."""
+    register(DeepONet)

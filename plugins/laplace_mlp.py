@@ -1,0 +1,142 @@
+"""``laplace-mlp``: an MLP on exact Laplace features, following the paper's Figure 1.
+
+Section ``sec-oper`` writes ``G_LS(k, μ) = (L{kΠ})^{-1}(1)``: form the survival Π and
+the net maternity kΠ (explicit), take its Laplace transform ``F(ζ) = L{kΠ}(ζ)``
+(explicit and linear), then find the level-1 crossing (the one nonlinear step). Here
+the explicit steps are computed exactly, with the grid's quadrature, at Q fixed query
+points ``ζ_q`` (equispaced on ``[zeta_min, zeta_max]``), and only the inversion
+``(ln F(ζ_1), ..., ln F(ζ_Q)) ↦ ζ`` is learned by a small MLP. ``ln F`` is convex and
+decreasing in ζ (a cumulant generating function), so these Q numbers pin its zero down
+smoothly; they are integrals, so the features, and the model, do not depend on n.
+
+Features are standardised on the training split; the network runs in float64 by
+default (the target accuracy, 1e-4 and below, sits near float32's resolution of the
+normalised output). The ``quick`` budget ends with a full-batch L-BFGS polish.
+
+Option ``offset="quadratic"`` is a hybrid, not a pure learned inversion: the MLP then
+corrects the zero of the parabola through ``ln F`` at the three query points around its
+crossing (:func:`quadratic_crossing`), a classical estimate from the same features.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, Literal
+
+import torch
+from pydantic import Field, model_validator
+
+from lsbench.grid import AgeGrid
+from lsbench.hookspecs import hookimpl
+from lsbench.learned import LearnedOptions, Tensors, TorchApproximator, log_laplace
+from lsbench.training import TrainBudget
+
+__all__ = ["LaplaceMLP", "LaplaceMLPOptions", "quadratic_crossing", "register_approximators"]
+
+
+class LaplaceMLPOptions(LearnedOptions):
+    """Options of :class:`LaplaceMLP`."""
+
+    lr: float = Field(default=2e-3, gt=0)
+    weight_decay: float = Field(default=0.0, ge=0)
+    dtype: Literal["float32", "float64"] = "float64"
+    queries: int = Field(default=24, ge=2)
+    zeta_min: float = -1.0
+    zeta_max: float = 4.0
+    hidden: int = Field(default=128, gt=0)
+    depth: int = Field(default=3, gt=0)
+    offset: Literal["none", "quadratic"] = "none"
+
+    @model_validator(mode="after")
+    def _ordered(self) -> LaplaceMLPOptions:
+        if not self.zeta_min < self.zeta_max:
+            raise ValueError(f"zeta_min {self.zeta_min} must be below zeta_max {self.zeta_max}")
+        return self
+
+
+def quadratic_crossing(features: torch.Tensor, zeta_q: torch.Tensor) -> torch.Tensor:
+    """Zero of the parabola through ``ln F`` at the three query points around its crossing.
+
+    ``features`` (B, Q) are ``ln F(ζ_q)`` on equispaced ``zeta_q`` (Q,); returns (B,).
+    The parabola's root nearest the middle point, by the cancellation-free form
+    ``t = -2C / (B + sign(B) sqrt(B² - 4AC))``, which tends to the secant root as the
+    curvature vanishes. Outside ``[ζ_1, ζ_Q]`` the end parabolas extrapolate.
+    """
+    q = features.shape[-1]
+    below = (features < 0).to(torch.int64)
+    # Index of the last query point with ln F >= 0, kept where a middle point exists.
+    last = (q - below.sum(-1) - 1).clamp(1, q - 2)[:, None]
+    y0, y1, y2 = (features.gather(-1, last + shift).squeeze(-1) for shift in (-1, 0, 1))
+    a, b, c = (y0 - 2 * y1 + y2) / 2, (y2 - y0) / 2, y1
+    root = torch.sqrt(torch.clamp(b * b - 4 * a * c, min=0.0))
+    t = -2 * c / (b + torch.where(b < 0, -root, root))
+    h = zeta_q[1] - zeta_q[0]
+    return zeta_q[last.squeeze(-1)] + h * t
+
+
+class LaplaceNet(torch.nn.Module):
+    """Standardisation of the Q features, then an MLP with SiLU activations: (B, Q) ↦ (B,)."""
+
+    in_mean: torch.Tensor
+    in_std: torch.Tensor
+
+    def __init__(self, options: LaplaceMLPOptions) -> None:
+        super().__init__()
+        q = options.queries
+        self.register_buffer("in_mean", torch.zeros(q, dtype=torch.float64))
+        self.register_buffer("in_std", torch.ones(q, dtype=torch.float64))
+        layers: list[torch.nn.Module] = []
+        width = q
+        for _ in range(options.depth):
+            layers += [torch.nn.Linear(width, options.hidden), torch.nn.SiLU()]
+            width = options.hidden
+        layers.append(torch.nn.Linear(width, 1))
+        self.mlp = torch.nn.Sequential(*layers)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        out: torch.Tensor = self.mlp((features - self.in_mean) / self.in_std).squeeze(-1)
+        return out
+
+
+class LaplaceMLP(TorchApproximator):
+    """MLP inversion of exact Laplace features ``ln F(ζ_q)`` (see the module docstring)."""
+
+    name: ClassVar[str] = "laplace-mlp"
+    version: ClassVar[str] = "1"
+    tags: ClassVar[frozenset[str]] = frozenset({"differentiable", "resolution-independent"})
+    Options: ClassVar[type[LaplaceMLPOptions]] = LaplaceMLPOptions
+    budgets: ClassVar[dict[str, TrainBudget]] = {
+        "test": TrainBudget(train_size=64, epochs=5, batch_size=32),
+        "quick": TrainBudget(train_size=1000, epochs=600, batch_size=32, patience=200,
+                             lbfgs_steps=1500),
+        "paper": TrainBudget(train_size=1000, epochs=100, batch_size=32),
+    }
+    test_options: ClassVar[dict[str, Any]] = {"budget": "test", "queries": 8, "hidden": 16,
+                                              "depth": 2}
+
+    options: LaplaceMLPOptions
+
+    def query_points(self) -> torch.Tensor:
+        """The fixed ζ_q (Q,), float64."""
+        o = self.options
+        return torch.linspace(o.zeta_min, o.zeta_max, o.queries, dtype=torch.float64)
+
+    def _encode(self, k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid
+                ) -> tuple[Tensors, torch.Tensor]:
+        zeta_q = self.query_points()
+        features = log_laplace(k, mu, grid, zeta_q)
+        if self.options.offset == "quadratic":
+            return (features,), quadratic_crossing(features, zeta_q)
+        return (features,), torch.zeros(k.shape[0], dtype=torch.float64)
+
+    def _make_core(self, grid: AgeGrid, inputs: Tensors | None) -> torch.nn.Module:
+        net = LaplaceNet(self.options)
+        if inputs is not None:
+            net.in_mean.copy_(inputs[0].mean(dim=0))
+            net.in_std.copy_(torch.clamp(inputs[0].std(dim=0), min=1e-12))
+        return net
+
+
+@hookimpl
+def register_approximators(register: Any) -> None:
+    """Register :class:`LaplaceMLP` under the name ``laplace-mlp``."""
+    register(LaplaceMLP)
