@@ -20,12 +20,12 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Literal
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from lsbench.budgets import BUDGET_NAMES, DEFAULT_BUDGETS, BudgetName, TrainBudget
 
 __all__ = [
     "BUDGET_NAMES",
@@ -37,35 +37,6 @@ __all__ = [
     "torch_threads",
     "train_model",
 ]
-
-BudgetName = Literal["test", "quick", "paper"]
-BUDGET_NAMES: tuple[BudgetName, ...] = ("test", "quick", "paper")
-
-
-class TrainBudget(BaseModel):
-    """Size of a fit: training samples the CLI draws, epochs, batch size, patience.
-
-    ``grid_stride`` > 1 trains on every ``grid_stride``-th age only (a coarser uniform
-    grid, when it divides n - 1): a resolution-independent network then costs that many
-    times less per step, and is still evaluated on the full grid.
-    """
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    train_size: int = Field(gt=0)
-    epochs: int = Field(gt=0)
-    batch_size: int = Field(gt=0)
-    patience: int | None = Field(default=None, gt=0)
-    grid_stride: int = Field(default=1, gt=0)
-    lbfgs_steps: int = Field(default=0, ge=0)
-
-
-DEFAULT_BUDGETS: dict[str, TrainBudget] = {
-    "test": TrainBudget(train_size=64, epochs=3, batch_size=32),
-    "quick": TrainBudget(train_size=1000, epochs=50, batch_size=32, patience=20),
-    "paper": TrainBudget(train_size=1000, epochs=100, batch_size=32),
-}
-
 
 @dataclass(frozen=True)
 class TrainConfig:

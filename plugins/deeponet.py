@@ -26,11 +26,11 @@ import torch
 from pydantic import Field
 
 from lsbench.approximator import LabelledSet
+from lsbench.budgets import TrainBudget
 from lsbench.grid import AgeGrid
 from lsbench.hookspecs import hookimpl
 from lsbench.learned import LearnedOptions, Tensors, TorchApproximator, as_tensor
 from lsbench.operators import lotka_sharpe
-from lsbench.training import TrainBudget
 
 __all__ = ["DeepONet", "DeepONetOptions", "register_approximators"]
 

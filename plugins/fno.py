@@ -29,6 +29,7 @@ from typing import Any, ClassVar, Literal
 import torch
 from pydantic import Field
 
+from lsbench.budgets import TrainBudget
 from lsbench.grid import AgeGrid, age_grid
 from lsbench.hookspecs import hookimpl
 from lsbench.learned import (
@@ -39,7 +40,6 @@ from lsbench.learned import (
     cumulative_matrix,
     euler_lotka_estimate,
 )
-from lsbench.training import TrainBudget
 
 __all__ = ["FNO", "FNOOptions", "register_approximators"]
 

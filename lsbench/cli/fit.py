@@ -9,10 +9,10 @@ import time
 
 import numpy as np
 
+from lsbench.budgets import BUDGET_NAMES, DEFAULT_BUDGETS, TrainBudget
 from lsbench.datasets import Dataset, load_dataset, load_split
 from lsbench.errors import InputError
 from lsbench.plugins import add_option_argument, add_plugin_argument, get_registry, parse_options
-from lsbench.training import BUDGET_NAMES, DEFAULT_BUDGETS, TrainBudget
 
 __all__ = ["register"]
 
