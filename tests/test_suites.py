@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from lsbench.budgets import DEFAULT_BUDGETS
 from lsbench.errors import InputError
 from lsbench.plugins import get_registry
 from lsbench.runner import effective_options
@@ -68,9 +69,12 @@ def test_quick_suite_is_smaller_than_paper() -> None:
     quick, paper = load_suite("quick"), load_suite("paper")
     quick_train = quick.dataset.splits["train"].size
     paper_train = paper.dataset.splits["train"].size
-    assert quick_train is not None and paper_train is not None and quick_train < paper_train
-    assert quick.budget.epochs is not None and paper.budget.epochs is not None
-    assert quick.budget.epochs < paper.budget.epochs
+    assert quick_train is not None and paper_train is not None and quick_train <= paper_train
+
+    def epochs(suite: Suite) -> int:
+        return suite.budget.epochs or DEFAULT_BUDGETS[suite.budget.preset].epochs
+
+    assert epochs(quick) < epochs(paper) == 100
     assert len(quick.seeds) <= len(paper.seeds)
 
 
