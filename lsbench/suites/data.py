@@ -20,12 +20,18 @@ __all__ = ["build_splits", "dataset_hash"]
 
 @lru_cache(maxsize=4)
 def _cached(spec_json: str, cache: bool) -> dict[str, LabelledSet]:
-    from lsbench.datasets import load_split
+    from lsbench.datasets import SPLITS, load_split
 
     spec = DatasetSpec.model_validate_json(spec_json)
+
+    def grid_size(name: str, n: int | None) -> int | None:
+        # The grid-* splits fix their own n; every other split takes the suite's.
+        info = SPLITS.get(name)
+        return n if n is not None else (None if info is not None and info.n else spec.n)
+
     return {
         name: load_split(split.split or name, size=split.size, seed=spec.seed,
-                         n=split.n or spec.n, A=spec.A, cache=cache)
+                         n=grid_size(split.split or name, split.n), A=spec.A, cache=cache)
         for name, split in sorted(spec.splits.items())
     }
 
