@@ -14,10 +14,13 @@ Cells whose key is already stored (latest attempt succeeded) are skipped unless
 
 from __future__ import annotations
 
+import multiprocessing
 import time
 import traceback
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from functools import cached_property
@@ -39,6 +42,7 @@ __all__ = [
     "ApproximatorRef",
     "Cell",
     "Executor",
+    "ProcessExecutor",
     "RunSummary",
     "SequentialExecutor",
     "effective_options",
@@ -94,6 +98,57 @@ class SequentialExecutor:
     ) -> Iterator[tuple[Cell, list[Record]]]:
         for cell in cells:
             yield cell, fn(cell)
+
+
+def _load_plugins(plugin_paths: tuple[str, ...]) -> None:
+    # Local plugin files get the same module names in every process (they derive from
+    # the path), so the cells' approximator classes unpickle in the workers.
+    if plugin_paths:
+        from lsbench.plugins import get_registry
+
+        get_registry(plugin_paths)
+
+
+def _run_group(fn: Callable[[Cell], list[Record]],
+               cells: Sequence[Cell]) -> list[tuple[Cell, list[Record]]]:
+    return [(cell, fn(cell)) for cell in cells]
+
+
+class ProcessExecutor:
+    """Runs cells in ``workers`` worker processes (``spawn``ed: no state is inherited).
+
+    The cells of one (approximator, seed) go to one worker, in order, so the fit is
+    done once and shared by its tasks exactly as in-process; results come back a group
+    at a time. A worker that dies takes its group down with it: those cells are
+    recorded as failed, with the reason, and the other groups still run.
+    """
+
+    def __init__(self, workers: int, plugin_paths: Sequence[str | Path] = ()) -> None:
+        if workers < 1:
+            raise InputError(f"workers must be at least 1, got {workers}", argument="workers",
+                             value=workers)
+        self.workers = workers
+        self.plugin_paths = tuple(str(p) for p in plugin_paths)
+
+    def map(
+        self, fn: Callable[[Cell], list[Record]], cells: Sequence[Cell]
+    ) -> Iterator[tuple[Cell, list[Record]]]:
+        groups: dict[tuple[str, int], list[Cell]] = {}
+        for cell in cells:
+            groups.setdefault((cell.info.approximator, cell.seed), []).append(cell)
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=self.workers, mp_context=context,
+                                 initializer=_load_plugins,
+                                 initargs=(self.plugin_paths,)) as pool:
+            futures = {pool.submit(_run_group, fn, group): group for group in groups.values()}
+            for future in as_completed(futures):
+                try:
+                    yield from future.result()
+                except BrokenProcessPool as exc:
+                    started = datetime.now(UTC)
+                    for cell in futures[future]:
+                        yield cell, [_failure(cell, exc, started, 0.0,
+                                              prefix="worker process died: ")]
 
 
 # -- expansion -------------------------------------------------------------------

@@ -522,5 +522,24 @@ def test_cli_run_rejects_bad_input_with_exit_2(cli_env: dict[str, Path],
     assert "no suite 'no-such-suite'" in capsys.readouterr().err
     assert main([*base, "--suite", str(cli_env["suite"]), "--approximator", "nope"]) == 2
     assert "unknown approximator 'nope'" in capsys.readouterr().err
-    assert main([*base, "--suite", str(cli_env["suite"]), "--workers", "4"]) == 2
+    assert main([*base, "--suite", str(cli_env["suite"]), "--workers", "0"]) == 2
     assert not cli_env["store"].exists()
+
+
+def test_cli_run_with_worker_processes_stores_what_in_process_stores(
+        cli_env: dict[str, Path], tmp_path: Path) -> None:
+    base = ["run", "--suite", str(cli_env["suite"]), "--plugin", str(cli_env["plugin"]),
+            "--no-progress", "--task", "accuracy"]
+    pooled = tmp_path / "pooled.sqlite"
+    assert main([*base, "--store", str(cli_env["store"])]) == 1
+    assert main([*base, "--store", str(pooled), "--workers", "2"]) == 1
+
+    def contents(path: Path) -> list[tuple[str, ...]]:
+        with Store(path) as store:
+            return sorted(
+                (r.cell.key(), r.status, getattr(r, "metric", None) and r.metric.name,
+                 repr(getattr(r, "metric", None) and r.metric.value),
+                 getattr(r, "reason", ""))
+                for r in store.records())
+
+    assert contents(pooled) == contents(cli_env["store"])

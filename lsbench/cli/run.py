@@ -9,7 +9,7 @@ from typing import Any
 
 from lsbench.errors import InputError
 from lsbench.plugins import add_plugin_argument
-from lsbench.runner import Cell, RunSummary, expand, run_suite
+from lsbench.runner import Cell, ProcessExecutor, RunSummary, SequentialExecutor, expand, run_suite
 from lsbench.store import Store, resolve_store_path
 from lsbench.suites import load_suite
 
@@ -35,7 +35,8 @@ def register(subparsers: Any) -> None:
                         help="results store (default: $LSBENCH_STORE, else the user data dir)")
     add_plugin_argument(parser)
     parser.add_argument("--workers", type=int, default=1, metavar="N",
-                        help="worker processes; this version runs cells in-process, so 1 [1]")
+                        help="worker processes: 1 runs in this process, N > 1 a pool of N "
+                             "processes, each (approximator, seed) fitted once [1]")
     parser.add_argument("--force", action="store_true", help="recompute stored cells")
     parser.add_argument("--reuse-checkpoints", type=Path, metavar="DIR",
                         help="load learned approximators from DIR/<name>/seed-<seed> when "
@@ -71,9 +72,11 @@ def handle(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.text import Text
 
-    if args.workers != 1:
-        raise InputError(f"--workers {args.workers}: only the in-process executor "
-                         "(--workers 1) is available", argument="--workers", value=args.workers)
+    if args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}",
+                         argument="--workers", value=args.workers)
+    executor = (ProcessExecutor(args.workers, args.plugins) if args.workers > 1
+                else SequentialExecutor())
     suite = load_suite(args.suite)
     cells: list[Cell] = expand(suite, approximators=args.approximators, tasks=args.tasks,
                                seeds=args.seeds, plugin_paths=args.plugins,
@@ -89,7 +92,7 @@ def handle(args: argparse.Namespace) -> int:
         def done(cell: Cell, status: str) -> None:
             progress.update(bar, advance=1, description=f"{cell.label()}: {status}")
 
-        summary = run_suite(cells, store, force=args.force, on_done=done)
+        summary = run_suite(cells, store, executor=executor, force=args.force, on_done=done)
         progress.update(bar, description=f"suite {suite.name}")
     console.print(_summary_table(summary))
     for cell, reason in summary.failures:
