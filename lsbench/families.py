@@ -35,6 +35,7 @@ __all__ = [
     "fertility",
     "get_sampler",
     "interaction",
+    "merged_ranges",
     "mortality",
     "noisy_profiles",
     "profiles_from_params",
@@ -121,6 +122,30 @@ def profiles_from_params(
     return k, mu, g
 
 
+def merged_ranges(
+    ranges: dict[str, tuple[float, float]] | None,
+) -> dict[str, tuple[float, float]]:
+    """:data:`PAPER_RANGES` with ``ranges`` overriding some of them, checked.
+
+    Raises :class:`InputError` for an unknown parameter, an empty range, or a width
+    (``k_sigma``) or exponent (``mu_sen``) range that is not positive.
+    """
+    bounds = dict(PAPER_RANGES)
+    for name, (lo, hi) in (ranges or {}).items():
+        if name not in bounds:
+            raise InputError(f"ranges has an unknown parameter {name!r}", argument="ranges",
+                             value=name)
+        if not lo <= hi:
+            raise InputError(f"ranges[{name!r}] is empty: ({lo}, {hi})", argument="ranges",
+                             value=(lo, hi), where=name)
+        bounds[name] = (float(lo), float(hi))
+    for name in ("k_sigma", "mu_sen"):
+        if not bounds[name][0] > 0:
+            raise InputError(f"ranges[{name!r}] must be positive, got {bounds[name]}",
+                             argument="ranges", value=bounds[name], where=name)
+    return bounds
+
+
 def sample_paper_family(
     size: int,
     seed: int,
@@ -137,15 +162,7 @@ def sample_paper_family(
     if size < 1:
         raise InputError(f"size must be at least 1, got {size}", argument="size", value=size)
     grid = as_grid(a)
-    bounds = dict(PAPER_RANGES)
-    for name, (lo, hi) in (ranges or {}).items():
-        if name not in bounds:
-            raise InputError(f"ranges has an unknown parameter {name!r}", argument="ranges",
-                             value=name)
-        if not lo <= hi:
-            raise InputError(f"ranges[{name!r}] is empty: ({lo}, {hi})", argument="ranges",
-                             value=(lo, hi), where=name)
-        bounds[name] = (lo, hi)
+    bounds = merged_ranges(ranges)
     lo_arr = np.array([bounds[name][0] for name in PARAM_NAMES])
     hi_arr = np.array([bounds[name][1] for name in PARAM_NAMES])
     rng = np.random.default_rng(seed)

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from lsbench.errors import HypothesisError, InfeasibleSetpointError, InputError
-from lsbench.families import PAPER_RANGES
+from lsbench.families import merged_ranges
 from lsbench.grid import AgeGrid, as_grid
 from lsbench.operators import (
     gamma,
@@ -449,23 +449,6 @@ def lipschitz_bound(
 # ---------------------------------------------------------------------------------------
 
 
-def _merged_ranges(ranges: dict[str, tuple[float, float]] | None) -> dict[str, tuple[float, float]]:
-    bounds = dict(PAPER_RANGES)
-    for name, (lo, hi) in (ranges or {}).items():
-        if name not in bounds:
-            raise InputError(f"ranges has an unknown parameter {name!r}", argument="ranges",
-                             value=name)
-        if not lo <= hi:
-            raise InputError(f"ranges[{name!r}] is empty: ({lo}, {hi})", argument="ranges",
-                             value=(lo, hi), where=name)
-        bounds[name] = (float(lo), float(hi))
-    for name in ("k_sigma", "mu_sen"):
-        if not bounds[name][0] > 0:
-            raise InputError(f"ranges[{name!r}] must be positive, got {bounds[name]}",
-                             argument="ranges", value=bounds[name], where=name)
-    return bounds
-
-
 def _product_range(amp: tuple[float, float], low: FloatArray,
                    high: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Pointwise range of ``amp * f`` for ``amp`` in an interval and ``low <= f <= high``."""
@@ -502,7 +485,7 @@ def paper_envelopes(
     sampler is not a box and does not shrink the envelopes.
     """
     grid = as_grid(a)
-    r = _merged_ranges(ranges)
+    r = merged_ranges(ranges)
     ages = grid.a
     bump = _bump_range(ages, r["k_center"], r["k_sigma"])
     k_low, k_high = _product_range(r["k_amp"], *bump)
@@ -558,7 +541,7 @@ def raised_fertility_domain(
         raise InputError(f"hypothesis_value must exceed 1, got {hypothesis_value}",
                          argument="hypothesis_value", value=hypothesis_value)
     grid = as_grid(a)
-    base = _merged_ranges(ranges)
+    base = merged_ranges(ranges)
     env = paper_envelopes(grid, base, constant=constant)
     survival_max = survival(env.mu_max, grid)
     H = float(grid.integrate(env.k_min * survival_max))
