@@ -6,7 +6,7 @@ neighbouring nodes (centred where possible, shifted at the ends). With
 ``p = 6`` the local error is O(h^7) and the global error O(h^6), both for the
 cumulative integral ``int_0^{a_i} f`` and for the full integral ``int_0^A f``.
 The trapezoid rule (p = 2) leaves ζ errors near 2e-5 on the paper's families at
-n = 501; this rule leaves errors below 1e-11 there.
+n = 501; this rule leaves at most 2e-10 there (against n = 2001; most below 1e-11).
 
 Because the full integral is the sum of the cell integrals, the outer weights
 ``w`` are the column sums of the cell weights: cumulative and outer integrals
