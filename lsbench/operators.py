@@ -12,6 +12,9 @@ absolute, in 1 / time.
 
 from __future__ import annotations
 
+import itertools
+import os
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from functools import lru_cache
@@ -352,15 +355,16 @@ def _second_order_start(nu: FloatArray, grid: AgeGrid) -> FloatArray:
     return np.asarray(np.where(ok, np.maximum(second, first), first), dtype=np.float64)
 
 
-def check_net_maternity(r0: FloatArray, first_moment: FloatArray) -> None:
+def check_net_maternity(r0: FloatArray, first_moment: FloatArray, offset: int = 0) -> None:
     """Refuse samples whose Lotka–Sharpe root does not exist or is not unique.
 
-    ``r0`` = R0 and ``first_moment`` = ``int a k Π``, each (B,).
+    ``r0`` = R0 and ``first_moment`` = ``int a k Π``, each (B,); ``offset`` is the index
+    of the first of them in the caller's batch, for the messages.
     """
     # w_i > 0 and Π_i > 0, so R0 = 0 exactly when k vanishes at every node.
     zero = np.flatnonzero(~(r0 > 0))
     if zero.size:
-        i = int(zero[0])
+        i = offset + int(zero[0])
         raise InputError(
             f"k is identically zero in sample {i}: there is no Lotka–Sharpe root",
             argument="k", value=0.0, where=f"sample {i}",
@@ -369,26 +373,27 @@ def check_net_maternity(r0: FloatArray, first_moment: FloatArray) -> None:
     if bad.size:
         i = int(bad[0])
         raise InputError(
-            f"k·Π vanishes at every age a > 0 in sample {i}: F(ζ) is constant, "
+            f"k·Π vanishes at every age a > 0 in sample {offset + i}: F(ζ) is constant, "
             "so the Lotka–Sharpe condition has no unique root",
-            argument="k", value=float(r0[i]), where=f"sample {i}",
+            argument="k", value=float(r0[i]), where=f"sample {offset + i}",
         )
 
 
 def _solve_block(
     k: FloatArray, mu: FloatArray, grid: AgeGrid, tol: float,
-    originals: tuple[FloatArray, FloatArray],
+    originals: tuple[FloatArray, FloatArray], offset: int,
 ) -> tuple[FloatArray, FloatArray, FloatArray, int]:
     """ζ, R0, the residual bound and the number of expansions for samples (B, n).
 
-    ``originals`` are the inputs in their own batch shape, for wording an error.
+    ``originals`` are the whole inputs in their own batch shape, for wording an error;
+    ``offset`` is the index of this block's first sample in them.
     """
     nu, suspect = _maternity_moments(k, mu, grid)
     if suspect:
         _profiles(grid, k=originals[0], mu=originals[1])
         raise ConvergenceError("F(ζ) overflows float64 for these profiles (k too large)")
     r0 = nu[:, 0].copy()
-    check_net_maternity(r0, nu[:, 1] + (grid.A / 2) * nu[:, 0])
+    check_net_maternity(r0, nu[:, 1] + (grid.A / 2) * nu[:, 0], offset)
     root = _series_root(nu, _second_order_start(nu, grid), grid, tol)
     zeta = root.d.copy()
     bound = root.residual_bound.copy()
@@ -404,7 +409,7 @@ def _solve_block(
             i = int(pending[worst])
             raise ConvergenceError(
                 f"the Lotka–Sharpe solver did not reach |F(ζ) - 1| <= {tol:g} in sample "
-                f"{i} (ζ ≈ {zeta[i]:.6g}; |ζ| A must stay below {_EXP_LIMIT})"
+                f"{offset + i} (ζ ≈ {zeta[i]:.6g}; |ζ| A must stay below {_EXP_LIMIT})"
             )
         m = _net_maternity(k[pending], mu[pending], grid)
         m *= np.exp(-centre[:, None] * grid.a)
@@ -427,7 +432,9 @@ def solve_lotka_sharpe(
     (convex and decreasing) then runs on (B, 24) arrays from the second-order
     Euler–Lotka start. Each returned ζ carries a rigorous bound on ``|F(ζ) - 1|``
     (truncation + rounding) of at most ``tol``; samples that miss it, or whose root lies
-    outside the trust region, are re-expanded about their current estimate.
+    outside the trust region, are re-expanded about their current estimate. Batches of
+    at least ``2 × 2048`` rows are split across the available cores (numpy releases the
+    GIL in every kernel of the sweep), each thread with one BLAS thread.
 
     Shapes: k, mu (..., n) on ``a`` (n,); returns arrays of shape (...).
     """
@@ -436,12 +443,30 @@ def solve_lotka_sharpe(
     shape = k_.shape[:-1]
     flat_k = np.ascontiguousarray(k_.reshape(-1, grid.n))
     flat_mu = np.ascontiguousarray(mu_.reshape(-1, grid.n))
+    parts = _split(flat_k.shape[0])
+
+    def solve(part: slice) -> tuple[FloatArray, FloatArray, FloatArray, int]:
+        return _solve_block(flat_k[part], flat_mu[part], grid, tol, (k_, mu_), part.start)
+
     with _blas_threads(1):
-        zeta, r0, bound, rounds = _solve_block(flat_k, flat_mu, grid, tol, (k_, mu_))
+        if len(parts) == 1:
+            results = [solve(parts[0])]
+        else:
+            with ThreadPoolExecutor(max_workers=len(parts)) as pool:
+                results = list(pool.map(solve, parts))
+    zeta, r0, bound = (np.concatenate([r[i] for r in results]) for i in range(3))
     return LotkaSharpeSolution(
         zeta=zeta.reshape(shape), R0=r0.reshape(shape), residual=bound.reshape(shape),
-        iterations=rounds,
+        iterations=max(r[3] for r in results),
     )
+
+
+def _split(batch: int) -> list[slice]:
+    """Contiguous row ranges, one per core, each at least one sweep block long."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    workers = max(1, min(cores or 1, batch // _ROWS))
+    edges = np.linspace(0, batch, workers + 1).astype(int)
+    return [slice(int(lo), int(hi)) for lo, hi in itertools.pairwise(edges)]
 
 
 def lotka_sharpe(

@@ -241,3 +241,16 @@ def test_bad_input_names_argument_value_and_place(
     message = str(info.value)
     for word in words:
         assert word in message, (word, message)
+
+
+def test_errors_in_a_large_batch_name_the_sample_in_the_whole_batch() -> None:
+    # Large batches are split across threads; indices must still be the caller's.
+    a = age_grid(1.0, 51).a
+    k = np.ones((5000, a.size))
+    k[4321] = 0.0
+    with pytest.raises(InputError, match="sample 4321"):
+        lotka_sharpe(k, np.ones(a.size), a)
+    k[4321] = 1.0
+    k[4999, 7] = -1.0
+    with pytest.raises(InputError, match="index 7 of sample 4999"):
+        lotka_sharpe(k, np.ones(a.size), a)
