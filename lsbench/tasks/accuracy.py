@@ -5,7 +5,7 @@ For each split the task reports, with ``e = ζ̂ − ζ`` in 1/time:
 - ``mae``, ``rmse``, ``max_abs_error``, ``p95_abs_error`` and ``mean_error`` (the bias);
 - ``mean_rel_error``, ``max_rel_error``: ``|e| / max(|ζ|, relative_floor)``;
 - ``mean_residual``, ``max_residual``: ``|F(ζ̂) − 1|`` with F the characteristic
-  function of eq. ``Lotkasharpe`` (:func:`lsbench.operators.characteristic`), which
+  function of eq. ``Lotkasharpe`` (:func:`lsbench.evaluation.residuals`), which
   needs no label;
 - ``ecdf_abs_error``: COCO-style, the fraction of cases solved to precision ε,
   ``#{|e| <= ε} / B``, for ε on a log grid from 1e-12 to 1e-1. The curve is the
@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from lsbench.approximator import Approximator
-from lsbench.operators import characteristic
+from lsbench.evaluation import residuals
 from lsbench.records import Metric
 from lsbench.tasks import TaskBase, TaskContext, TaskOptions, batches, checked_predict
 
@@ -73,7 +73,9 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
                 checked_predict(approximator, k[part], mu[part], a)
                 for part in batches(zeta.shape[0], self.options.batch_size)
             ])
-            residual = np.abs(characteristic(k, mu, zeta_hat, a) - 1.0)
+            # An estimate so negative that F(ζ̂) overflows gets the largest finite residual,
+            # so that the case counts as unsolved instead of failing the whole cell.
+            residual = np.minimum(residuals(k, mu, zeta_hat, a), np.finfo(np.float64).max)
             metrics += self.split_metrics(split, zeta_hat, zeta, residual)
         return metrics
 
