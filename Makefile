@@ -20,7 +20,9 @@ run: $(STAMP)
 solve: $(STAMP)
 	$(BIN)/python scripts/main_job.py
 
+# The browser test drives Debian's chromium (headless); install it when it is missing.
 test: $(STAMP)
+	command -v chromium >/dev/null 2>&1 || (apt-get update && apt-get install -y chromium)
 	$(BIN)/python -m ruff check lsbench plugins tests benchmarks
 	$(BIN)/python -m mypy lsbench plugins
 	$(BIN)/python -m pytest

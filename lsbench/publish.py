@@ -24,6 +24,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from lsbench import plots
+from lsbench.html import read_published, render_index, render_suite_page
 from lsbench.leaderboard import (
     HEADLINE,
     BoardRow,
@@ -172,6 +173,10 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path) -> list[P
                           ("results.json", text)):
         _write(folder / name, content)
         written.append(folder / name)
+    # The web page: the same boards, sortable and filterable (lsbench.html).
+    _write(folder / "index.html", render_suite_page(
+        suite, ordered, rows, figures, captions={n: FIGURES[n][0] for n in figures}))
+    written.append(folder / "index.html")
     return sorted(written)
 
 
@@ -180,4 +185,7 @@ def publish(store: Store, out: Path, *, suites: Sequence[str] | None = None) -> 
     written: list[Path] = []
     for suite in suites if suites is not None else store.suites():
         written += publish_suite(store.records(suite=suite), suite, out / suite)
+    # The index page lists every suite published under out, this store's or not.
+    _write(out / "index.html", render_index(read_published(out)))
+    written.append(out / "index.html")
     return written

@@ -212,7 +212,8 @@ def test_publish_is_byte_identical_and_complete(store: Path, tmp_path: Path) -> 
     names = sorted(p.name for p in first)
     assert names == sorted(p.name for p in second) == [
         "README.md", "accuracy_cost_pareto.png", "closed_loop_trajectories.png",
-        "ecdf_abs_error.png", "lipschitz_quotients.png", "results.csv", "results.json"]
+        "ecdf_abs_error.png", "index.html", "index.html", "lipschitz_quotients.png",
+        "results.csv", "results.json"]
     for a, b in zip(sorted(first), sorted(second), strict=True):
         assert a.read_bytes() == b.read_bytes(), a.name
         assert a.stat().st_size > 0
@@ -235,7 +236,8 @@ def test_publish_drops_figures_whose_data_is_gone(store: Path, tmp_path: Path) -
         s.write_cell(metrics(info("ref", "accuracy", suite="t"), test__max_abs_error=0.0))
         written = publish(s, tmp_path / "out")
     assert not stale.exists()
-    assert {p.name for p in written} == {"README.md", "results.csv", "results.json"}
+    assert {p.name for p in written} == {"README.md", "index.html", "results.csv",
+                                         "results.json"}
 
 
 def test_cli_leaderboard_and_publish(store: Path, tmp_path: Path,

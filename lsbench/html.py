@@ -1,0 +1,379 @@
+"""The leaderboard web pages: self-contained static HTML, reproducible to the byte.
+
+:func:`render_suite_page` renders ``OUT/<suite>/index.html`` from the same records and
+:class:`~lsbench.leaderboard.BoardRow` rows as the suite's ``README.md``: the hardware,
+the headline table, one table per task, the failed cells, the figures (the PNGs
+beside the page, by relative link) and what every column means. :func:`render_index`
+renders ``OUT/index.html``: each published suite with its headline table.
+
+Every table is sortable by any column and every row can be filtered by approximator
+kind (numeric or learned), by a few lines of inline script; nothing is fetched from
+elsewhere. Every plugin-supplied string is HTML-escaped, and a Content-Security-Policy
+admits only the page's own script and style (by hash), so a plugin named
+``<script>...`` renders as text. Inputs are sorted and nothing depends on the clock.
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import html
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from lsbench.errors import InputError
+from lsbench.leaderboard import (
+    HEADLINE,
+    BoardRow,
+    Column,
+    _columns,
+    _grouped,
+    board_rows,
+    format_value,
+    headline_rows,
+)
+from lsbench.records import FailureRecord, MetricRecord, ResultsFile
+
+__all__ = ["METRIC_HELP", "read_published", "render_index", "render_suite_page"]
+
+Record = MetricRecord | FailureRecord
+
+# What each built-in column means (column id: explanation); units come from the records.
+METRIC_HELP: dict[str, str] = {
+    "test/max_abs_error": "largest |e| = |ζ̂ − ζ| over the test split",
+    "test/mae": "mean |e| over the test split",
+    "test/rmse": "root mean square of e over the test split",
+    "test/p95_abs_error": "95th percentile of |e| over the test split",
+    "test/max_rel_error": "largest |e| / max(|ζ|, floor) over the test split",
+    "test/max_residual": "largest |F(ζ̂) − 1| of the characteristic equation: needs no label",
+    "test/ecdf_abs_error": "mean fraction of cases with |e| ≤ ε over ε from 1e-12 to 1e-1 "
+                           "(the normalised area under the ECDF; 1: all within 1e-12)",
+    "latency_batch1_s": "median wall time of one predict call on a single case",
+    "throughput_per_s": "cases per second of predict on a large batch (best of repeats)",
+    "fit_time_s": "wall time of fit (absent for an approximator loaded from a checkpoint)",
+    "peak_traced_memory_bytes": "peak Python and numpy allocations of one batch call "
+                                "(memory a native library allocates itself is not traced)",
+    "parameter_count": "number of trained parameters, when the approximator exposes one",
+    "random/quotient_gap": "|max q̂ − max q| / max q: how far the approximator's largest "
+                           "Lipschitz quotient is from the exact operator's (0 for G_LS)",
+    "random/ratio_to_L1": "largest empirical quotient over Theorem 1's constant L1 "
+                          "(≤ 1: no pair violates the bound)",
+    "random/ratio_to_L": "largest empirical quotient over the cruder constant L",
+    "random/ratio_to_exact": "largest quotient over the exact operator's on the same pairs",
+    "random/max_quotient": "largest empirical quotient |ΔG| / distance over random pairs",
+    "random/violations": "pairs whose quotient exceeds L1",
+    "adversarial/adversarial_ratio_to_L1": "largest quotient found by gradient ascent over L1 "
+                                           "(differentiable approximators only)",
+    "adversarial/adversarial_violations": "pairs found by gradient ascent that exceed L1",
+    "pass_rate": "fraction of plants and initial conditions that converge with u > 0",
+    "min_u": "smallest dilution u over all cases and times",
+    "ultimate_bound": "worst ultimate bound of the state over the last fifth of the horizon",
+    "ultimate_bound_ratio": "ultimate bound over that of the exact-ζ controller",
+    "settling_time": "worst settling time (the horizon when a case never settles)",
+    "pde/final_rel_l2": "final relative L2 distance to the equilibrium of the PDE model",
+    "u_violations": "time samples with u < 0",
+    "certificate/measured_delta": "largest |e1| + |e2| of the approximator on these plants",
+    "certificate/certified_fraction": "share of cases whose certified δ exceeds the measured "
+                                      "error",
+    "figure6/final_u_error": "|u(T) − u*| at the end of the adaptive loop",
+    "figure6/final_eta": "largest |η_i(T)| at the end of the adaptive loop",
+    "figure6/final_zeta_error": "largest |ζ̂_i(T) − ζ_i| at the end of the adaptive loop",
+    "figure6/min_u": "smallest dilution u during the adaptive loop",
+    "figure6/passed": "1 when the loop completed with u ≥ 0 and both final errors within "
+                      "tolerance",
+    "figure6/seconds_per_step": "wall time of the loop per step, the approximator included",
+}
+
+_STYLE = """\
+body{font:14px/1.45 system-ui,-apple-system,"Segoe UI",sans-serif;margin:0;color:#1b1f24;
+background:#fafbfc}
+header,main,footer{max-width:1400px;margin:0 auto;padding:0 1.5rem}
+header{padding-top:1.2rem}h1{font-size:1.6rem;margin:.2rem 0}h2{margin-top:2rem;
+border-bottom:1px solid #d0d7de;padding-bottom:.2rem}h3{margin-top:1.4rem}
+a{color:#0b5cad}nav{font-size:.9rem}.hardware{color:#444;font-size:.9rem}
+.controls{position:sticky;top:0;background:#fafbfc;padding:.5rem 1.5rem;z-index:2;
+border-bottom:1px solid #eaeef2;max-width:1400px;margin:0 auto}
+.scroll{overflow-x:auto;max-width:100%}
+table.board{border-collapse:collapse;font-variant-numeric:tabular-nums;margin:.4rem 0;
+background:#fff}
+table.board th,table.board td{border:1px solid #d0d7de;padding:.25rem .5rem;white-space:nowrap}
+table.board td.num{text-align:right}table.board thead th{background:#f0f3f6;
+vertical-align:bottom}
+th button{all:unset;cursor:pointer;font-weight:600}th button:focus-visible{outline:2px solid
+#0b5cad}
+th[aria-sort=ascending] button::after{content:" ▲"}
+th[aria-sort=descending] button::after{content:" ▼"}
+tr.reference td{font-weight:600;background:#f6f8fa}tr.failed td{color:#a40e26}
+td.status-bad{color:#a40e26;white-space:normal;min-width:14rem}
+dl.help dt{font-weight:600;margin-top:.4rem}dl.help dd{margin-left:1.2rem}
+.dir{color:#555;font-size:.85rem}
+figure{display:inline-block;margin:.6rem 1rem .6rem 0;vertical-align:top;max-width:100%}
+figure img{max-width:100%;height:auto;border:1px solid #d0d7de;background:#fff}
+figcaption{font-size:.9rem;color:#444}
+"""
+
+_SCRIPT = """\
+"use strict";
+(() => {
+  const key = (row, i, numeric) => {
+    const cell = row.cells[i];
+    const raw = cell.dataset.sort;
+    if (raw === undefined || raw === "") return null;
+    return numeric ? Number(raw) : raw;
+  };
+  for (const table of document.querySelectorAll("table.board")) {
+    const heads = Array.from(table.tHead.rows[0].cells);
+    heads.forEach((th, i) => {
+      th.querySelector("button").addEventListener("click", () => {
+        const ascending = th.getAttribute("aria-sort") !== "ascending";
+        for (const h of heads) h.setAttribute("aria-sort", "none");
+        th.setAttribute("aria-sort", ascending ? "ascending" : "descending");
+        const numeric = th.dataset.type === "num";
+        const body = table.tBodies[0];
+        const rows = Array.from(body.rows);
+        rows.sort((a, b) => {
+          const x = key(a, i, numeric), y = key(b, i, numeric);
+          // Missing values stay last whichever way the column is sorted.
+          if (x === null || y === null) return (x === null) - (y === null);
+          const order = numeric ? x - y : x.localeCompare(y);
+          return ascending ? order : -order;
+        });
+        body.append(...rows);
+      });
+    });
+  }
+  const filter = document.getElementById("kind-filter");
+  const apply = () => {
+    for (const row of document.querySelectorAll("tr[data-kind]")) {
+      row.hidden = filter.value !== "all" && row.dataset.kind !== filter.value;
+    }
+  };
+  filter.addEventListener("change", apply);
+  apply();
+})();
+"""
+
+
+def _e(text: object) -> str:
+    """Escaped for element content and double-quoted attributes alike."""
+    return html.escape(str(text), quote=True)
+
+
+def _digest(text: str) -> str:
+    return base64.b64encode(hashlib.sha256(text.encode("utf-8")).digest()).decode("ascii")
+
+
+def _page(title: str, body: str) -> str:
+    # Only this page's own script and style run: an injected one would not match a hash.
+    policy = (f"default-src 'none'; img-src 'self' data:; script-src 'sha256-{_digest(_SCRIPT)}'; "
+              f"style-src 'sha256-{_digest(_STYLE)}'; base-uri 'none'; form-action 'none'")
+    return (f'<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+            f'<meta http-equiv="Content-Security-Policy" content="{_e(policy)}">\n'
+            f'<meta name="viewport" content="width=device-width, initial-scale=1">\n'
+            # An empty icon, so that browsers do not ask the server for /favicon.ico.
+            '<link rel="icon" href="data:,">\n'
+            f"<title>{_e(title)}</title>\n<style>{_STYLE}</style>\n</head>\n<body>\n{body}"
+            f"<script>{_SCRIPT}</script>\n</body>\n</html>\n")
+
+
+# -- tables --------------------------------------------------------------------
+
+
+def _head(title: str, numeric: bool, help_text: str = "") -> str:
+    tip = f' title="{_e(help_text)}"' if help_text else ""
+    kind = "num" if numeric else "text"
+    return (f'<th scope="col" aria-sort="none" data-type="{kind}"{tip}>'
+            f'<button type="button">{_e(title)}</button></th>')
+
+
+def _num(value: float | None, style: str = "sci") -> str:
+    sort = "" if value is None else repr(float(value))
+    return f'<td class="num" data-sort="{sort}">{_e(format_value(value, style))}</td>'
+
+
+def _text(text: str, css: str = "") -> str:
+    cls = f' class="{css}"' if css else ""
+    return f'<td{cls} data-sort="{_e(text)}">{_e(text)}</td>'
+
+
+def _row(kind: str, cells: Sequence[str], *, reference: bool, failed: bool) -> str:
+    classes = " ".join(c for c, on in (("reference", reference), ("failed", failed)) if on)
+    cls = f' class="{classes}"' if classes else ""
+    return f'<tr data-kind="{_e(kind)}"{cls}>' + "".join(cells) + "</tr>"
+
+
+def _table(table_id: str, caption: str, heads: Sequence[str], body: Sequence[str]) -> str:
+    return (f'<div class="scroll"><table class="board" id="{_e(table_id)}">'
+            f"<caption hidden>{_e(caption)}</caption>\n<thead><tr>{''.join(heads)}</tr></thead>"
+            "\n<tbody>\n" + "\n".join(body) + "\n</tbody></table></div>\n")
+
+
+def _name(approximator: str, reference: bool) -> str:
+    return f"{approximator} (reference)" if reference else approximator
+
+
+def _help(column: Column) -> str:
+    if column.metric in METRIC_HELP:
+        return METRIC_HELP[column.metric]
+    split, _, name = column.metric.rpartition("/")
+    base = METRIC_HELP.get(f"test/{name}")
+    if split and base:
+        return base.replace("the test split", f"the {split} split")
+    return column.metric
+
+
+def _headline_table(rows: Sequence[BoardRow], suite: str, table_id: str) -> str:
+    entries = headline_rows(rows, suite)
+    present = [c for c in HEADLINE if any(c.title in e.values for e in entries)]
+    heads = [_head("rank", True), _head("approximator", False), _head("kind", False),
+             *[_head(c.title, True, _help(c)) for c in present], _head("status", False)]
+    body = []
+    for e in entries:
+        status = "ok" if not e.failed else "failed: " + ", ".join(e.failed)
+        body.append(_row(e.kind, [
+            _num(e.rank, "count"), _text(_name(e.approximator, e.reference)), _text(e.kind),
+            *[_num(e.values.get(c.title), c.style) for c in present],
+            _text(status, "" if not e.failed else "status-bad")],
+            reference=e.reference, failed=bool(e.failed)))
+    return _table(table_id, f"{suite}: headline", heads, body)
+
+
+def _task_table(task: str, group: Sequence[BoardRow]) -> tuple[str, list[Column]]:
+    columns = _columns(group, task)
+    heads = [_head("rank", True), _head("approximator", False), _head("version", False),
+             _head("kind", False), *[_head(c.title, True, _help(c)) for c in columns],
+             _head("seeds", True), _head("status", False)]
+    body = []
+    for row in group:
+        status = "ok" if row.status == "ok" else f"{row.status}: {row.failure}"
+        body.append(_row(row.kind, [
+            _num(row.rank, "count"), _text(_name(row.approximator, row.reference)),
+            _text(row.approximator_version), _text(row.kind),
+            *[_num(row.metrics.get(c.metric), c.style) for c in columns],
+            _num(row.seeds, "count"), _text(status, "" if row.status == "ok" else "status-bad")],
+            reference=row.reference, failed=row.status == "failed"))
+    return _table(f"task-{task}", task, heads, body), columns
+
+
+# -- page parts ----------------------------------------------------------------
+
+
+def _hardware(records: Sequence[Record]) -> str:
+    lines = sorted({
+        f"{e.cpu} ({e.cpu_count} cores, {e.machine}), {e.platform}; Python {e.python}, "
+        f"numpy {e.numpy}, torch {e.torch or 'not installed'}; lsbench {e.lsbench_version}, "
+        f"commit {e.git_commit or 'unknown'}"
+        for e in (r.provenance.environment for r in records)})
+    items = "".join(f"<li>{_e(line)}</li>" for line in lines)
+    return f'<div class="hardware">Measured on:<ul>{items}</ul></div>\n'
+
+
+def _kind_filter(kinds: Sequence[str]) -> str:
+    options = "".join(f'<option value="{_e(k)}">{_e(k)} only</option>' for k in kinds)
+    return ('<div class="controls"><label for="kind-filter">Approximator kind: </label>'
+            f'<select id="kind-filter"><option value="all">all</option>{options}</select>'
+            " · click a column header to sort</div>\n")
+
+
+def _units(records: Sequence[Record]) -> dict[tuple[str, str], str]:
+    return {(r.cell.task, r.metric.column): r.metric.unit
+            for r in records if isinstance(r, MetricRecord)}
+
+
+def _explanations(tables: Sequence[tuple[str, list[Column], Sequence[BoardRow]]],
+                  units: Mapping[tuple[str, str], str]) -> str:
+    parts = ['<section id="metrics"><h2>What the columns mean</h2>\n',
+             "<p>Each row is one approximator, its values the mean over the seeds that "
+             "succeeded. Errors e = ζ̂ − ζ are absolute, in 1/time, against the exact labels; "
+             "the row marked (reference) is the suite's reference, the floor every "
+             "approximator is measured against. Times, rates and memory were measured on the "
+             "hardware above. A row whose status is not ok failed on some seeds, with the "
+             "reason in its status.</p>\n"]
+    for task, columns, group in tables:
+        better = {k: v for row in group for k, v in row.better.items()}
+        items = []
+        for c in columns:
+            unit = units.get((task, c.metric), "")
+            direction = {"lower": "lower is better", "higher": "higher is better"}.get(
+                better.get(c.metric, ""), "")
+            # Unit "1" marks ratios and counts: nothing worth saying.
+            shown = f"unit {unit}" if unit not in ("", "1") else ""
+            notes = ", ".join(x for x in (shown, direction) if x)
+            items.append(f"<dt>{_e(c.title)}</dt><dd>{_e(_help(c))}"
+                         + (f' <span class="dir">({_e(notes)})</span>' if notes else "")
+                         + "</dd>")
+        parts.append(f"<h3>{_e(task)}</h3><dl class=\"help\">{''.join(items)}</dl>\n")
+    parts.append("</section>\n")
+    return "".join(parts)
+
+
+def render_suite_page(suite: str, records: Sequence[Record], rows: Sequence[BoardRow],
+                      figures: Sequence[str], *, captions: Mapping[str, str] | None = None
+                      ) -> str:
+    """The page of one suite: ``records`` its latest records, ``rows`` their board rows,
+    ``figures`` the PNG file names written beside the page (``captions`` by name)."""
+    captions = captions or {}
+    kinds = sorted({row.kind for row in rows})
+    parts = [f'<header><nav><a href="../index.html">all suites</a></nav>'
+             f"<h1>lsbench leaderboard: {_e(suite)}</h1>\n{_hardware(records)}</header>\n",
+             _kind_filter(kinds), "<main>\n<h2>Headline</h2>\n",
+             _headline_table(rows, suite, "headline"), "<h2>Tasks</h2>\n"]
+    tables = []
+    for (_, task), group in _grouped([r for r in rows if r.suite == suite]):
+        table, columns = _task_table(task, group)
+        parts.append(f'<section id="section-{_e(task)}"><h3>{_e(task)}</h3>\n{table}</section>\n')
+        tables.append((task, columns, group))
+    failures = sorted((r for r in records if isinstance(r, FailureRecord)),
+                      key=lambda f: (f.cell.task, f.cell.approximator, f.cell.seed))
+    if failures:
+        items = "".join(f"<li>{_e(f.cell.approximator)} · {_e(f.cell.task)} · seed "
+                        f"{f.cell.seed}: {_e(f.reason)}</li>" for f in failures)
+        parts.append(f'<h2>Failed cells</h2><ul class="failures">{items}</ul>\n')
+    if figures:
+        parts.append('<h2>Figures</h2>\n<div class="figures">')
+        for name in figures:
+            caption = captions.get(name, name)
+            parts.append(f'<figure><a href="{_e(name)}"><img src="{_e(name)}" '
+                         f'alt="{_e(caption)}"></a><figcaption>{_e(caption)}</figcaption>'
+                         "</figure>")
+        parts.append("</div>\n")
+    parts.append(_explanations(tables, _units(records)))
+    parts.append('</main>\n<footer><p>Files: <a href="results.csv">results.csv</a> (one row '
+                 'per cell and metric), <a href="results.json">results.json</a> (the same '
+                 'records with provenance), <a href="README.md">README.md</a>.</p></footer>\n')
+    return _page(f"lsbench leaderboard: {suite}", "".join(parts))
+
+
+def render_index(suites: Mapping[str, Sequence[Record]]) -> str:
+    """The index page: every suite (name to its latest records) with its headline table,
+    linking to ``<suite>/index.html``."""
+    rows_by_suite = {name: board_rows(records, suite=name)
+                     for name, records in sorted(suites.items())}
+    kinds = sorted({row.kind for rows in rows_by_suite.values() for row in rows})
+    parts = ["<header><h1>lsbench leaderboards</h1>\n<p>Approximators of the Lotka–Sharpe "
+             "operator (k, μ) ↦ ζ, benchmarked by suite. Open a suite for every task's "
+             "table, the figures and what each column means.</p></header>\n",
+             _kind_filter(kinds), "<main>\n"]
+    if not rows_by_suite:
+        parts.append("<p>No suite has been published yet.</p>\n")
+    for name, rows in rows_by_suite.items():
+        parts.append(f'<section id="suite-{_e(name)}"><h2><a href="{_e(name)}/index.html">'
+                     f"{_e(name)}</a></h2>\n{_hardware(suites[name])}"
+                     f"{_headline_table(rows, name, f'headline-{name}')}</section>\n")
+    parts.append("</main>\n")
+    return _page("lsbench leaderboards", "".join(parts))
+
+
+def read_published(out: Path) -> dict[str, list[Record]]:
+    """The records of every suite published under ``out`` (``<suite>/results.json``)."""
+    suites: dict[str, list[Record]] = {}
+    for path in sorted(out.glob("*/results.json")):
+        try:
+            results = ResultsFile.model_validate_json(path.read_bytes())
+        except (OSError, ValidationError) as exc:
+            raise InputError(f"{path} is not a readable results file: {exc}",
+                             argument="out", value=str(out), where=str(path)) from exc
+        suites[results.suite] = list(results.records)
+    return suites
