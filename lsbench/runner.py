@@ -14,13 +14,11 @@ Cells whose key is already stored (latest attempt succeeded) are skipped unless
 
 from __future__ import annotations
 
-import multiprocessing
+import math
 import time
 import traceback
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from functools import cached_property
@@ -31,6 +29,7 @@ from pydantic import ValidationError
 
 from lsbench.approximator import Approximator, LabelledSet
 from lsbench.errors import InputError, PluginError
+from lsbench.isolation import Lost, run_isolated
 from lsbench.provenance import environment, providing_distribution, stable_hash
 from lsbench.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
 from lsbench.store import Store
@@ -109,26 +108,29 @@ def _load_plugins(plugin_paths: tuple[str, ...]) -> None:
         get_registry(plugin_paths)
 
 
-def _run_group(fn: Callable[[Cell], list[Record]],
-               cells: Sequence[Cell]) -> list[tuple[Cell, list[Record]]]:
-    return [(cell, fn(cell)) for cell in cells]
-
-
 class ProcessExecutor:
-    """Runs cells in ``workers`` worker processes (``spawn``ed: no state is inherited).
+    """Runs cells in ``workers`` child processes (``spawn``ed: no state is inherited).
 
-    The cells of one (approximator, seed) go to one worker, in order, so the fit is
-    done once and shared by its tasks exactly as in-process; results come back a group
-    at a time. A worker that dies takes its group down with it: those cells are
-    recorded as failed, with the reason, and the other groups still run.
+    The cells of one (approximator, seed) go to one child, in order, so the fit is
+    done once and shared by its tasks exactly as in-process. Each cell runs under
+    ``cell_timeout`` seconds (none by default; the first cell of a group includes the
+    fit). A cell whose child dies (a segfault, ``os._exit``) or that runs past the
+    limit is recorded as failed with the reason; the rest of its group runs again in
+    a fresh child (fitting again), and every other group is unaffected
+    (:func:`lsbench.isolation.run_isolated`).
     """
 
-    def __init__(self, workers: int, plugin_paths: Sequence[str | Path] = ()) -> None:
+    def __init__(self, workers: int = 1, plugin_paths: Sequence[str | Path] = (), *,
+                 cell_timeout: float | None = None) -> None:
         if workers < 1:
             raise InputError(f"workers must be at least 1, got {workers}", argument="workers",
                              value=workers)
+        if cell_timeout is not None and not (math.isfinite(cell_timeout) and cell_timeout > 0):
+            raise InputError(f"the cell timeout must be a positive number of seconds, got "
+                             f"{cell_timeout}", argument="cell_timeout", value=cell_timeout)
         self.workers = workers
         self.plugin_paths = tuple(str(p) for p in plugin_paths)
+        self.cell_timeout = cell_timeout
 
     def map(
         self, fn: Callable[[Cell], list[Record]], cells: Sequence[Cell]
@@ -136,19 +138,20 @@ class ProcessExecutor:
         groups: dict[tuple[str, int], list[Cell]] = {}
         for cell in cells:
             groups.setdefault((cell.info.approximator, cell.seed), []).append(cell)
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=self.workers, mp_context=context,
-                                 initializer=_load_plugins,
-                                 initargs=(self.plugin_paths,)) as pool:
-            futures = {pool.submit(_run_group, fn, group): group for group in groups.values()}
-            for future in as_completed(futures):
-                try:
-                    yield from future.result()
-                except BrokenProcessPool as exc:
-                    started = datetime.now(UTC)
-                    for cell in futures[future]:
-                        yield cell, [_failure(cell, exc, started, 0.0,
-                                              prefix="worker process died: ")]
+        for cell, result in run_isolated(fn, list(groups.values()), workers=self.workers,
+                                         timeout=self.cell_timeout, initializer=_load_plugins,
+                                         initargs=(self.plugin_paths,)):
+            yield cell, (_lost(cell, result) if isinstance(result, Lost) else result)
+
+
+_LOST_TYPES = {"timeout": "TimeoutError", "crash": "WorkerCrash",
+               "unpicklable": "PicklingError"}
+
+
+def _lost(cell: Cell, lost: Lost) -> list[Record]:
+    return [FailureRecord(cell=cell.info, provenance=_provenance(cell, lost.started,
+                                                                  lost.wall_time_s),
+                          error_type=_LOST_TYPES[lost.cause], reason=lost.reason[:_REASON_MAX])]
 
 
 # -- expansion -------------------------------------------------------------------

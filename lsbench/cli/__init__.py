@@ -21,7 +21,7 @@ __all__ = ["main"]
 # Subcommand modules, in the order `lsbench --help` lists them.
 COMMANDS: tuple[str, ...] = (
     "solve", "run", "leaderboard", "publish", "list", "check", "evaluate", "fit", "dataset",
-    "simulate",
+    "simulate", "serve", "import_results",
 )
 
 

@@ -3,13 +3,22 @@
 from __future__ import annotations
 
 import argparse
+import math
 from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Any
 
 from lsbench.errors import InputError
 from lsbench.plugins import add_plugin_argument
-from lsbench.runner import Cell, ProcessExecutor, RunSummary, SequentialExecutor, expand, run_suite
+from lsbench.runner import (
+    Cell,
+    Executor,
+    ProcessExecutor,
+    RunSummary,
+    SequentialExecutor,
+    expand,
+    run_suite,
+)
 from lsbench.store import Store, resolve_store_path
 from lsbench.suites import load_suite
 
@@ -37,6 +46,11 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--workers", type=int, default=1, metavar="N",
                         help="worker processes: 1 runs in this process, N > 1 a pool of N "
                              "processes, each (approximator, seed) fitted once [1]")
+    parser.add_argument("--cell-timeout", type=float, metavar="SECONDS",
+                        help="run each cell in a child process under this wall-time limit "
+                        "(the fit included, for the first cell of an approximator and seed); "
+                        "a cell that runs past it, or whose process dies, is recorded as "
+                        "failed and the others go on [no limit; with --workers 1, in process]")
     parser.add_argument("--force", action="store_true", help="recompute stored cells")
     parser.add_argument("--reuse-checkpoints", type=Path, metavar="DIR",
                         help="load learned approximators from DIR/<name>/seed-<seed> when "
@@ -75,8 +89,14 @@ def handle(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}",
                          argument="--workers", value=args.workers)
-    executor = (ProcessExecutor(args.workers, args.plugins) if args.workers > 1
-                else SequentialExecutor())
+    if args.cell_timeout is not None and not (math.isfinite(args.cell_timeout)
+                                              and args.cell_timeout > 0):
+        raise InputError(f"--cell-timeout must be a positive number of seconds, got "
+                         f"{args.cell_timeout}", argument="--cell-timeout",
+                         value=args.cell_timeout)
+    executor: Executor = (
+        ProcessExecutor(args.workers, args.plugins, cell_timeout=args.cell_timeout)
+        if args.workers > 1 or args.cell_timeout is not None else SequentialExecutor())
     suite = load_suite(args.suite)
     cells: list[Cell] = expand(suite, approximators=args.approximators, tasks=args.tasks,
                                seeds=args.seeds, plugin_paths=args.plugins,
