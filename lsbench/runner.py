@@ -46,6 +46,9 @@ __all__ = [
     "SequentialExecutor",
     "effective_options",
     "expand",
+    "failure_records",
+    "group_cells",
+    "load_plugins",
     "run_cell",
     "run_suite",
 ]
@@ -99,13 +102,31 @@ class SequentialExecutor:
             yield cell, fn(cell)
 
 
-def _load_plugins(plugin_paths: tuple[str, ...]) -> None:
-    # Local plugin files get the same module names in every process (they derive from
-    # the path), so the cells' approximator classes unpickle in the workers.
+def load_plugins(plugin_paths: tuple[str, ...]) -> None:
+    """Load a run's local plugin files in a worker process.
+
+    Local plugin files get the same module names in every process (they derive from
+    the path), so the cells' approximator classes unpickle in the workers.
+    """
     if plugin_paths:
         from lsbench.plugins import get_registry
 
         get_registry(plugin_paths)
+
+
+def group_cells(cells: Sequence[Cell]) -> list[list[Cell]]:
+    """The cells by (approximator, seed), in order: a group shares one fit."""
+    groups: dict[tuple[str, int], list[Cell]] = {}
+    for cell in cells:
+        groups.setdefault((cell.info.approximator, cell.seed), []).append(cell)
+    return list(groups.values())
+
+
+def failure_records(cells: Sequence[Cell], exc: BaseException, started: datetime, *,
+                    prefix: str = "") -> Iterator[tuple[Cell, list[Record]]]:
+    """Each of ``cells`` as failed with the reason ``exc`` (a group that never ran)."""
+    for cell in cells:
+        yield cell, [_failure(cell, exc, started, 0.0, prefix=prefix)]
 
 
 class ProcessExecutor:
@@ -135,11 +156,8 @@ class ProcessExecutor:
     def map(
         self, fn: Callable[[Cell], list[Record]], cells: Sequence[Cell]
     ) -> Iterator[tuple[Cell, list[Record]]]:
-        groups: dict[tuple[str, int], list[Cell]] = {}
-        for cell in cells:
-            groups.setdefault((cell.info.approximator, cell.seed), []).append(cell)
-        for cell, result in run_isolated(fn, list(groups.values()), workers=self.workers,
-                                         timeout=self.cell_timeout, initializer=_load_plugins,
+        for cell, result in run_isolated(fn, group_cells(cells), workers=self.workers,
+                                         timeout=self.cell_timeout, initializer=load_plugins,
                                          initargs=(self.plugin_paths,)):
             yield cell, (_lost(cell, result) if isinstance(result, Lost) else result)
 

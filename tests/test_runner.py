@@ -543,3 +543,44 @@ def test_cli_run_with_worker_processes_stores_what_in_process_stores(
                 for r in store.records())
 
     assert contents(pooled) == contents(cli_env["store"])
+
+
+def test_cli_run_on_a_dask_local_cluster_stores_what_in_process_stores(
+        cli_env: dict[str, Path], tmp_path: Path) -> None:
+    # A real LocalCluster on loopback: a scheduler and two worker processes.
+    base = ["run", "--suite", str(cli_env["suite"]), "--plugin", str(cli_env["plugin"]),
+            "--no-progress", "--task", "accuracy"]
+    on_dask = tmp_path / "dask.sqlite"
+    assert main([*base, "--store", str(cli_env["store"])]) == 1
+    assert main([*base, "--store", str(on_dask), "--executor", "dask", "--workers", "2"]) == 1
+
+    def contents(path: Path) -> list[tuple[str, ...]]:
+        with Store(path) as store:
+            return sorted(
+                (r.cell.key(), r.status, getattr(r, "metric", None) and r.metric.name,
+                 repr(getattr(r, "metric", None) and r.metric.value),
+                 getattr(r, "reason", ""))
+                for r in store.records())
+
+    assert contents(on_dask) == contents(cli_env["store"])
+
+
+def test_cli_run_rejects_a_scheduler_without_dask(cli_env: dict[str, Path]) -> None:
+    args = ["run", "--suite", str(cli_env["suite"]), "--plugin", str(cli_env["plugin"]),
+            "--store", str(cli_env["store"]), "--scheduler", "tcp://127.0.0.1:1"]
+    assert main(args) == 2
+    assert main([*args, "--executor", "dask", "--cell-timeout", "5"]) == 2
+
+
+def test_cli_run_on_an_existing_dask_scheduler(cli_env: dict[str, Path], tmp_path: Path) -> None:
+    from distributed import LocalCluster
+
+    base = ["run", "--suite", str(cli_env["suite"]), "--plugin", str(cli_env["plugin"]),
+            "--no-progress", "--task", "accuracy"]
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        assert main([*base, "--store", str(tmp_path / "s.sqlite"), "--executor", "dask",
+                     "--scheduler", cluster.scheduler_address]) == 1
+    with Store(tmp_path / "s.sqlite") as store:
+        statuses = sorted(r.status for r in store.records())
+    assert "failed" in statuses and "ok" in statuses  # tiny-broken fails, tiny-exact passes

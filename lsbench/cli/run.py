@@ -44,13 +44,21 @@ def register(subparsers: Any) -> None:
                         help="results store (default: $LSBENCH_STORE, else the user data dir)")
     add_plugin_argument(parser)
     parser.add_argument("--workers", type=int, default=1, metavar="N",
-                        help="worker processes: 1 runs in this process, N > 1 a pool of N "
-                             "processes, each (approximator, seed) fitted once [1]")
+                        help="worker processes; each (approximator, seed) runs in one of "
+                             "them, fitted once, so a crash fails only its cell [1]")
     parser.add_argument("--cell-timeout", type=float, metavar="SECONDS",
                         help="run each cell in a child process under this wall-time limit "
                         "(the fit included, for the first cell of an approximator and seed); "
                         "a cell that runs past it, or whose process dies, is recorded as "
-                        "failed and the others go on [no limit; with --workers 1, in process]")
+                        "failed and the others go on [no limit]")
+    parser.add_argument("--executor", choices=("local", "dask"), default="local",
+                        help="local: this machine (in process, or --workers processes); "
+                             "dask: a Dask distributed cluster [local]")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="with --executor dask: an existing scheduler (tcp://host:port); "
+                             "without it a LocalCluster of --workers processes is started")
+    parser.add_argument("--in-process", action="store_true",
+                        help="run the cells in this process, unisolated (for debugging)")
     parser.add_argument("--force", action="store_true", help="recompute stored cells")
     parser.add_argument("--reuse-checkpoints", type=Path, metavar="DIR",
                         help="load learned approximators from DIR/<name>/seed-<seed> when "
@@ -81,6 +89,28 @@ def _summary_table(summary: RunSummary) -> Any:
     return table
 
 
+def _executor(args: argparse.Namespace) -> Executor:
+    if args.scheduler is not None and args.executor != "dask":
+        raise InputError("--scheduler needs --executor dask", argument="--scheduler",
+                         value=args.scheduler)
+    if args.executor == "dask":
+        if args.cell_timeout is not None:
+            raise InputError("--cell-timeout is for the local executor; Dask has its own "
+                             "worker lifetimes", argument="--cell-timeout",
+                             value=args.cell_timeout)
+        from lsbench.dask_executor import DaskExecutor
+
+        return DaskExecutor(args.scheduler, workers=max(args.workers, 2),
+                            plugin_paths=args.plugins)
+    if args.in_process:
+        if args.workers > 1 or args.cell_timeout is not None:
+            raise InputError("--in-process runs one cell at a time with no time limit: "
+                             "drop --workers and --cell-timeout", argument="--in-process",
+                             value=True)
+        return SequentialExecutor()
+    return ProcessExecutor(args.workers, args.plugins, cell_timeout=args.cell_timeout)
+
+
 def handle(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -94,9 +124,7 @@ def handle(args: argparse.Namespace) -> int:
         raise InputError(f"--cell-timeout must be a positive number of seconds, got "
                          f"{args.cell_timeout}", argument="--cell-timeout",
                          value=args.cell_timeout)
-    executor: Executor = (
-        ProcessExecutor(args.workers, args.plugins, cell_timeout=args.cell_timeout)
-        if args.workers > 1 or args.cell_timeout is not None else SequentialExecutor())
+    executor = _executor(args)
     suite = load_suite(args.suite)
     cells: list[Cell] = expand(suite, approximators=args.approximators, tasks=args.tasks,
                                seeds=args.seeds, plugin_paths=args.plugins,
