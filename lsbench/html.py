@@ -28,10 +28,10 @@ from lsbench.leaderboard import (
     HEADLINE,
     BoardRow,
     Column,
-    _columns,
-    _grouped,
+    board_columns,
     board_rows,
     format_value,
+    grouped_rows,
     headline_rows,
 )
 from lsbench.records import FailureRecord, MetricRecord, ResultsFile
@@ -241,7 +241,7 @@ def _headline_table(rows: Sequence[BoardRow], suite: str, table_id: str) -> str:
 
 
 def _task_table(task: str, group: Sequence[BoardRow]) -> tuple[str, list[Column]]:
-    columns = _columns(group, task)
+    columns = board_columns(group, task)
     heads = [_head("rank", True), _head("approximator", False), _head("version", False),
              _head("kind", False), *[_head(c.title, True, _help(c)) for c in columns],
              _head("seeds", True), _head("status", False)]
@@ -321,7 +321,7 @@ def render_suite_page(suite: str, records: Sequence[Record], rows: Sequence[Boar
              _kind_filter(kinds), "<main>\n<h2>Headline</h2>\n",
              _headline_table(rows, suite, "headline"), "<h2>Tasks</h2>\n"]
     tables = []
-    for (_, task), group in _grouped([r for r in rows if r.suite == suite]):
+    for (_, task), group in grouped_rows([r for r in rows if r.suite == suite]):
         table, columns = _task_table(task, group)
         parts.append(f'<section id="section-{_e(task)}"><h3>{_e(task)}</h3>\n{table}</section>\n')
         tables.append((task, columns, group))

@@ -35,7 +35,9 @@ __all__ = [
     "BoardRow",
     "Column",
     "HeadlineRow",
+    "board_columns",
     "board_rows",
+    "grouped_rows",
     "headline_rows",
     "md_escape",
     "render_csv",
@@ -300,7 +302,8 @@ def md_escape(text: object) -> str:
     return html.escape(_MD_SPECIAL.sub(r"\\\1", flat), quote=False)
 
 
-def _columns(rows: Sequence[BoardRow], task: str) -> list[Column]:
+def board_columns(rows: Sequence[BoardRow], task: str) -> list[Column]:
+    """The columns a task's table shows for ``rows``: its board's, then the others present."""
     present = {k for row in rows for k in row.metrics}
     better = {k: v for row in rows for k, v in row.better.items()}
     board = _board(task, better)
@@ -328,8 +331,8 @@ def _status(row: BoardRow) -> str:
 def render_markdown(rows: Sequence[BoardRow], *, heading_level: int = 2) -> str:
     """Markdown tables, one per (suite, task), ranked; every plugin string escaped."""
     out: list[str] = []
-    for (suite, task), group in _grouped(rows):
-        columns = _columns(group, task)
+    for (suite, task), group in grouped_rows(rows):
+        columns = board_columns(group, task)
         out.append(f"{'#' * heading_level} {md_escape(suite)}: {md_escape(task)}\n")
         header = ["rank", "approximator", "version", "kind", *[c.title for c in columns],
                   "seeds", "status"]
@@ -346,7 +349,8 @@ def render_markdown(rows: Sequence[BoardRow], *, heading_level: int = 2) -> str:
     return "\n".join(out)
 
 
-def _grouped(rows: Sequence[BoardRow]) -> list[tuple[tuple[str, str], list[BoardRow]]]:
+def grouped_rows(rows: Sequence[BoardRow]) -> list[tuple[tuple[str, str], list[BoardRow]]]:
+    """``rows`` grouped by (suite, task), sorted: one table each."""
     groups: dict[tuple[str, str], list[BoardRow]] = defaultdict(list)
     for row in rows:
         groups[(row.suite, row.task)].append(row)
@@ -359,8 +363,8 @@ def render_table(rows: Sequence[BoardRow]) -> list[object]:
     from rich.text import Text
 
     tables: list[object] = []
-    for (suite, task), group in _grouped(rows):
-        columns = _columns(group, task)
+    for (suite, task), group in grouped_rows(rows):
+        columns = board_columns(group, task)
         table = Table(title=Text(f"{suite}: {task}"), title_justify="left")
         table.add_column("#", justify="right")
         table.add_column("approximator", no_wrap=True)

@@ -526,6 +526,16 @@ def test_cli_run_rejects_bad_input_with_exit_2(cli_env: dict[str, Path],
     assert not cli_env["store"].exists()
 
 
+def store_contents(path: Path) -> list[tuple[str, ...]]:
+    """A store's records without their timing: keys, statuses, metrics and reasons."""
+    with Store(path) as store:
+        return sorted(
+            (r.cell.key(), r.status, getattr(r, "metric", None) and r.metric.name,
+             repr(getattr(r, "metric", None) and r.metric.value),
+             getattr(r, "reason", ""))
+            for r in store.records())
+
+
 def test_cli_run_with_worker_processes_stores_what_in_process_stores(
         cli_env: dict[str, Path], tmp_path: Path) -> None:
     base = ["run", "--suite", str(cli_env["suite"]), "--plugin", str(cli_env["plugin"]),
@@ -534,15 +544,7 @@ def test_cli_run_with_worker_processes_stores_what_in_process_stores(
     assert main([*base, "--store", str(cli_env["store"])]) == 1
     assert main([*base, "--store", str(pooled), "--workers", "2"]) == 1
 
-    def contents(path: Path) -> list[tuple[str, ...]]:
-        with Store(path) as store:
-            return sorted(
-                (r.cell.key(), r.status, getattr(r, "metric", None) and r.metric.name,
-                 repr(getattr(r, "metric", None) and r.metric.value),
-                 getattr(r, "reason", ""))
-                for r in store.records())
-
-    assert contents(pooled) == contents(cli_env["store"])
+    assert store_contents(pooled) == store_contents(cli_env["store"])
 
 
 def test_cli_run_on_a_dask_local_cluster_stores_what_in_process_stores(
@@ -554,15 +556,7 @@ def test_cli_run_on_a_dask_local_cluster_stores_what_in_process_stores(
     assert main([*base, "--store", str(cli_env["store"])]) == 1
     assert main([*base, "--store", str(on_dask), "--executor", "dask", "--workers", "2"]) == 1
 
-    def contents(path: Path) -> list[tuple[str, ...]]:
-        with Store(path) as store:
-            return sorted(
-                (r.cell.key(), r.status, getattr(r, "metric", None) and r.metric.name,
-                 repr(getattr(r, "metric", None) and r.metric.value),
-                 getattr(r, "reason", ""))
-                for r in store.records())
-
-    assert contents(on_dask) == contents(cli_env["store"])
+    assert store_contents(on_dask) == store_contents(cli_env["store"])
 
 
 def test_cli_run_rejects_a_scheduler_without_dask(cli_env: dict[str, Path]) -> None:
