@@ -1,7 +1,7 @@
 """Runner overhead per cell: a synthetic suite of 200 cheap cells.
 
 The baseline runs the same tasks directly (no expansion, provenance, validation or
-store); the runner runs them through :func:`lsbench.runner.run_suite` into a fresh
+store); the runner runs them through :func:`lsbench.execution.runner.run_suite` into a fresh
 SQLite store (WAL, one transaction per cell, records validated on write). The
 overhead per cell is ``(runner - baseline) / 200``, both measured in this process.
 
@@ -23,11 +23,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from lsbench.approximator import Approximator
-from lsbench.families import sample_paper_family
+from lsbench.data.families import sample_paper_family
+from lsbench.execution.runner import FIT_CACHE, Cell, expand, run_suite
 from lsbench.grid import age_grid
 from lsbench.operators import lotka_sharpe
-from lsbench.runner import FIT_CACHE, Cell, expand, run_suite
-from lsbench.store import Store
+from lsbench.results.store import Store
 from lsbench.suites import Suite
 from lsbench.tasks import TaskContext, make_task
 

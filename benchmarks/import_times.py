@@ -53,7 +53,8 @@ def main() -> int:
         print(json.dumps(rows, indent=2))
     else:
         for row in rows:
-            target = "" if row["target_s"] == float("inf") else f"  (target ≤ {row['target_s']:.3f} s)"
+            finite = row["target_s"] != float("inf")
+            target = f"  (target ≤ {row['target_s']:.3f} s)" if finite else ""
             print(f"{row['command']:<30} {row['median_s'] * 1e3:8.1f} ms{target}")
     return 0 if all(row["ok"] for row in rows) else 1
 

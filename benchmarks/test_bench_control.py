@@ -22,7 +22,7 @@ from lsbench.control import (
     simulate_pde_batch,
     simulate_reduced,
 )
-from lsbench.families import sample_paper_family
+from lsbench.data.families import sample_paper_family
 from lsbench.operators import lotka_sharpe
 
 HORIZON = 25.0

@@ -20,7 +20,7 @@ from lsbench_plugins.bisection import bisection_root
 from scipy.integrate import cumulative_trapezoid, trapezoid
 
 from lsbench import lotka_sharpe
-from lsbench.families import sample_paper_family
+from lsbench.data.families import sample_paper_family
 from lsbench.grid import age_grid
 
 GRID = age_grid()

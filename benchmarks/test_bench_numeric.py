@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from lsbench.families import sample_paper_family
+from lsbench.data.families import sample_paper_family
 from lsbench.grid import age_grid
 from lsbench.operators import lotka_sharpe
 from lsbench.plugins import get_approximator

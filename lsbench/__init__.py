@@ -1,69 +1,52 @@
 """lsbench: a plugin-based benchmark suite for approximators of the Lotka–Sharpe operator.
 
-Re-exported here: the exact operators (:mod:`lsbench.operators`), the theory constants
-(:mod:`lsbench.theory`), the approximator contract and registry (:mod:`lsbench.approximator`,
-:mod:`lsbench.plugins`), the closed loop (:mod:`lsbench.control`) and the suite runner,
-store and publishing (:mod:`lsbench.runner`, :mod:`lsbench.store`, :mod:`lsbench.publish`).
-Importing lsbench does not import torch; the learned approximators do, when loaded.
+The public API is re-exported here lazily: the exact operators (:mod:`lsbench.operators`),
+the theory constants (:mod:`lsbench.theory`), the approximator contract and registry
+(:mod:`lsbench.approximator`, :mod:`lsbench.plugins`), the closed loop
+(:mod:`lsbench.control`), and the suite runner, store and publishing
+(:mod:`lsbench.execution`, :mod:`lsbench.results`, :mod:`lsbench.report`). A name's
+module is imported on first access, so ``import lsbench`` (and ``import
+lsbench.approximator``, which a plugin needs) loads no scipy, torch or matplotlib.
 """
 
-from lsbench.approximator import Approximator, ApproximatorOptions, NotFittedError
-from lsbench.control import (
-    ClosedLoopMetrics,
-    ControlLaw,
-    Plant,
-    Trajectory,
-    adaptive_dataset,
-    approximate_controller,
-    c_star,
-    compare_with_exact,
-    controller_gains,
-    default_plant,
-    nominal_controller,
-    simulate_adaptive,
-    simulate_pde,
-    simulate_reduced,
-)
-from lsbench.errors import (
-    ConvergenceError,
-    GridError,
-    HypothesisError,
-    InfeasibleSetpointError,
-    InputError,
-    LsbenchError,
-    PluginError,
-)
-from lsbench.grid import AgeGrid, age_grid
-from lsbench.hookspecs import hookimpl
-from lsbench.operators import (
-    LotkaSharpeSolution,
-    characteristic,
-    gamma,
-    kappa,
-    lotka_sharpe,
-    net_reproduction,
-    pi0,
-    solve_lotka_sharpe,
-    stable_age_profile,
-    survival,
-)
-from lsbench.plugins import get_approximator, get_registry
-from lsbench.publish import publish
-from lsbench.runner import expand, run_suite
-from lsbench.store import Store
-from lsbench.suites import Suite, load_suite
-from lsbench.theory import (
-    Envelopes,
-    Equilibrium,
-    LipschitzConstants,
-    lipschitz_bound,
-    lipschitz_constants,
-    paper_envelopes,
-    raised_fertility_domain,
-    steady_state,
-)
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
+
+# name -> the module that defines it. One table instead of eager imports: every spawned
+# worker and every CLI start pays only for what it touches.
+_EXPORTS: dict[str, str] = {
+    **dict.fromkeys(("Approximator", "ApproximatorOptions", "NotFittedError"),
+                    "lsbench.approximator"),
+    **dict.fromkeys(
+        ("ClosedLoopMetrics", "ControlLaw", "Equilibrium", "Plant", "Trajectory",
+         "adaptive_dataset", "approximate_controller", "c_star", "compare_with_exact",
+         "controller_gains", "default_plant", "nominal_controller", "simulate_adaptive",
+         "simulate_pde", "simulate_reduced", "steady_state"),
+        "lsbench.control"),
+    **dict.fromkeys(
+        ("ConvergenceError", "GridError", "HypothesisError", "InfeasibleSetpointError",
+         "InputError", "LsbenchError", "PluginError"),
+        "lsbench.errors"),
+    **dict.fromkeys(("AgeGrid", "age_grid"), "lsbench.grid"),
+    "hookimpl": "lsbench.hookspecs",
+    **dict.fromkeys(
+        ("LotkaSharpeSolution", "characteristic", "gamma", "kappa", "lotka_sharpe",
+         "net_reproduction", "pi0", "solve_lotka_sharpe", "stable_age_profile", "survival"),
+        "lsbench.operators"),
+    **dict.fromkeys(("get_approximator", "get_registry"), "lsbench.plugins"),
+    "publish": "lsbench.report.publish",
+    **dict.fromkeys(("expand", "run_suite"), "lsbench.execution.runner"),
+    "Store": "lsbench.results.store",
+    **dict.fromkeys(("Suite", "load_suite"), "lsbench.suites"),
+    **dict.fromkeys(
+        ("Envelopes", "LipschitzConstants", "lipschitz_bound", "lipschitz_constants",
+         "paper_envelopes", "raised_fertility_domain"),
+        "lsbench.theory"),
+}
 
 __all__ = [
     "AgeGrid",
@@ -121,3 +104,74 @@ __all__ = [
     "steady_state",
     "survival",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'lsbench' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_EXPORTS})
+
+
+if TYPE_CHECKING:
+    from lsbench.approximator import Approximator, ApproximatorOptions, NotFittedError
+    from lsbench.control import (
+        ClosedLoopMetrics,
+        ControlLaw,
+        Equilibrium,
+        Plant,
+        Trajectory,
+        adaptive_dataset,
+        approximate_controller,
+        c_star,
+        compare_with_exact,
+        controller_gains,
+        default_plant,
+        nominal_controller,
+        simulate_adaptive,
+        simulate_pde,
+        simulate_reduced,
+        steady_state,
+    )
+    from lsbench.errors import (
+        ConvergenceError,
+        GridError,
+        HypothesisError,
+        InfeasibleSetpointError,
+        InputError,
+        LsbenchError,
+        PluginError,
+    )
+    from lsbench.execution.runner import expand, run_suite
+    from lsbench.grid import AgeGrid, age_grid
+    from lsbench.hookspecs import hookimpl
+    from lsbench.operators import (
+        LotkaSharpeSolution,
+        characteristic,
+        gamma,
+        kappa,
+        lotka_sharpe,
+        net_reproduction,
+        pi0,
+        solve_lotka_sharpe,
+        stable_age_profile,
+        survival,
+    )
+    from lsbench.plugins import get_approximator, get_registry
+    from lsbench.report.publish import publish
+    from lsbench.results.store import Store
+    from lsbench.suites import Suite, load_suite
+    from lsbench.theory import (
+        Envelopes,
+        LipschitzConstants,
+        lipschitz_bound,
+        lipschitz_constants,
+        paper_envelopes,
+        raised_fertility_domain,
+    )

@@ -37,8 +37,8 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import ValidationError
 
 from lsbench.approximator import TAGS, Approximator, LabelledSet, NotFittedError
+from lsbench.data.families import sample_paper_family
 from lsbench.errors import InputError, LsbenchError
-from lsbench.families import sample_paper_family
 from lsbench.grid import age_grid, as_grid
 from lsbench.operators import lotka_sharpe
 

@@ -26,10 +26,10 @@ import torch
 from pydantic import Field
 
 from lsbench.approximator import LabelledSet
-from lsbench.budgets import TrainBudget
 from lsbench.grid import AgeGrid
 from lsbench.hookspecs import hookimpl
-from lsbench.learned import LearnedOptions, Tensors, TorchApproximator, as_tensor
+from lsbench.learned.base import LearnedOptions, Tensors, TorchApproximator, as_tensor
+from lsbench.learned.budgets import TrainBudget
 from lsbench.operators import lotka_sharpe
 
 __all__ = ["DeepONet", "DeepONetOptions", "register_approximators"]

@@ -29,10 +29,9 @@ from typing import Any, ClassVar, Literal
 import torch
 from pydantic import Field
 
-from lsbench.budgets import TrainBudget
 from lsbench.grid import AgeGrid, age_grid
 from lsbench.hookspecs import hookimpl
-from lsbench.learned import (
+from lsbench.learned.base import (
     LearnedOptions,
     Tensors,
     TorchApproximator,
@@ -40,6 +39,7 @@ from lsbench.learned import (
     cumulative_matrix,
     euler_lotka_estimate,
 )
+from lsbench.learned.budgets import TrainBudget
 
 __all__ = ["FNO", "FNOOptions", "register_approximators"]
 

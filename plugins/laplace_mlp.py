@@ -25,10 +25,10 @@ from typing import Any, ClassVar, Literal
 import torch
 from pydantic import Field, model_validator
 
-from lsbench.budgets import TrainBudget
 from lsbench.grid import AgeGrid
 from lsbench.hookspecs import hookimpl
-from lsbench.learned import LearnedOptions, Tensors, TorchApproximator, log_laplace
+from lsbench.learned.base import LearnedOptions, Tensors, TorchApproximator, log_laplace
+from lsbench.learned.budgets import TrainBudget
 
 __all__ = ["LaplaceMLP", "LaplaceMLPOptions", "quadratic_crossing", "register_approximators"]
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from lsbench.cli import main
-from lsbench.families import sample_paper_family
+from lsbench.data.families import sample_paper_family
 from lsbench.grid import age_grid
 
 

@@ -18,10 +18,10 @@ import pytest
 from playwright.sync_api import Page, sync_playwright
 
 from lsbench.cli.serve import make_server
-from lsbench.provenance import environment
-from lsbench.publish import publish
-from lsbench.records import CellInfo, Metric, MetricRecord, Provenance
-from lsbench.store import Store
+from lsbench.report.publish import publish
+from lsbench.results.provenance import environment
+from lsbench.results.records import CellInfo, Metric, MetricRecord, Provenance
+from lsbench.results.store import Store
 
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",

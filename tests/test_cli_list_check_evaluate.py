@@ -15,9 +15,9 @@ from lsbench_plugins.euler_lotka import EulerLotka
 
 from lsbench.cli import main
 from lsbench.errors import InputError
-from lsbench.evaluation import Scores, load_evaluation_data, residuals, score
 from lsbench.operators import lotka_sharpe
 from lsbench.plugins import clear_registry_cache
+from lsbench.tasks.evaluate import Scores, load_evaluation_data, residuals, score
 from lsbench.testing import tiny_labelled_set
 
 DATA = tiny_labelled_set(24, n=101, seed=7)

@@ -12,7 +12,7 @@ import pytest
 
 from lsbench import lotka_sharpe
 from lsbench.cli import main
-from lsbench.families import sample_paper_family
+from lsbench.data.families import sample_paper_family
 from lsbench.grid import age_grid
 
 

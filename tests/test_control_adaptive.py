@@ -12,8 +12,8 @@ from lsbench.control import (
     figure5_ic,
     simulate_adaptive,
 )
+from lsbench.data.families import sample_paper_family
 from lsbench.errors import InputError
-from lsbench.families import sample_paper_family
 from lsbench.grid import age_grid
 from lsbench.operators import lotka_sharpe
 

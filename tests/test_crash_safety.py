@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from lsbench.store import Store
+from lsbench.results.store import Store
 
 N = 41
 

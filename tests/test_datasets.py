@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from lsbench.cli import main
-from lsbench.datasets import (
+from lsbench.data.datasets import (
     DATA_ENV,
     Dataset,
     DatasetSpec,
@@ -25,8 +25,7 @@ from lsbench.datasets import (
     register_adaptive_provider,
     save_dataset,
 )
-from lsbench.errors import InputError
-from lsbench.families import (
+from lsbench.data.families import (
     NEAR_CRITICAL_R0,
     PARAM_NAMES,
     SHIFTED_RANGES,
@@ -37,6 +36,7 @@ from lsbench.families import (
     rescale_fertility,
     sample_paper_family,
 )
+from lsbench.errors import InputError
 from lsbench.grid import age_grid
 from lsbench.operators import characteristic, net_reproduction
 
@@ -202,7 +202,7 @@ def test_cache_round_trip_and_rebuild_of_a_corrupt_file(
     np.savez(path, **payload)
     with pytest.raises(InputError, match="corrupt"):
         load_dataset(path)
-    with caplog.at_level(logging.WARNING, logger="lsbench.datasets"):
+    with caplog.at_level(logging.WARNING, logger="lsbench.data.datasets"):
         again = load_split("val", size=SIZE, directory=tmp_path)
     assert "rebuilding" in caplog.text
     assert again.content_hash == first.content_hash

@@ -14,10 +14,10 @@ from numpy.typing import ArrayLike, NDArray
 from lsbench.approximator import Approximator
 from lsbench.cli import main
 from lsbench.errors import InputError
+from lsbench.execution.runner import expand, run_suite
 from lsbench.operators import lotka_sharpe
 from lsbench.plugins import load_registry
-from lsbench.runner import expand, run_suite
-from lsbench.store import Store
+from lsbench.results.store import Store
 from lsbench.suites import Suite
 
 SCRIPT = "<script>alert(1)</script>"

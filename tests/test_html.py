@@ -17,12 +17,12 @@ import pytest
 from lsbench.cli import main
 from lsbench.cli.serve import make_server
 from lsbench.errors import InputError
-from lsbench.html import read_published, render_suite_page
-from lsbench.leaderboard import board_rows
-from lsbench.provenance import environment
-from lsbench.publish import publish
-from lsbench.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
-from lsbench.store import Store
+from lsbench.report.html import read_published, render_suite_page
+from lsbench.report.leaderboard import board_rows
+from lsbench.report.publish import publish
+from lsbench.results.provenance import environment
+from lsbench.results.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
+from lsbench.results.store import Store
 
 PROVENANCE = Provenance(environment=environment(), options={}, wall_time_s=0.1,
                         timestamp=datetime(2026, 1, 1, tzinfo=UTC))

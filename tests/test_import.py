@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 
 from lsbench.cli import main
-from lsbench.store import Store
+from lsbench.results.store import Store
 
 N = 41
 

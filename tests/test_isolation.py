@@ -12,10 +12,10 @@ import pytest
 
 from lsbench.cli import main
 from lsbench.errors import InputError
-from lsbench.isolation import Lost, run_isolated
-from lsbench.records import FailureRecord, MetricRecord
-from lsbench.runner import ProcessExecutor
-from lsbench.store import Store
+from lsbench.execution.isolation import Lost, run_isolated
+from lsbench.execution.runner import ProcessExecutor
+from lsbench.results.records import FailureRecord, MetricRecord
+from lsbench.results.store import Store
 
 N = 41
 TIMEOUT = 3.0

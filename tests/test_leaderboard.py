@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from lsbench.cli import main
-from lsbench.leaderboard import (
+from lsbench.report.leaderboard import (
     BoardRow,
     board_rows,
     md_escape,
@@ -23,9 +23,9 @@ from lsbench.leaderboard import (
     render_json,
     render_markdown,
 )
-from lsbench.provenance import environment
-from lsbench.publish import publish
-from lsbench.records import (
+from lsbench.report.publish import publish
+from lsbench.results.provenance import environment
+from lsbench.results.records import (
     CellInfo,
     FailureRecord,
     Metric,
@@ -33,7 +33,7 @@ from lsbench.records import (
     Provenance,
     ResultsFile,
 )
-from lsbench.store import Store
+from lsbench.results.store import Store
 
 PROVENANCE = Provenance(environment=environment(), options={}, wall_time_s=0.1,
                         timestamp=datetime(2026, 1, 1, tzinfo=UTC))

@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 import torch
 
-from lsbench.checkpoints import MANIFEST, WEIGHTS, load_checkpoint, save_checkpoint
-from lsbench.datasets import load_split
+from lsbench.data.datasets import load_split
 from lsbench.errors import InputError
 from lsbench.grid import age_grid
-from lsbench.learned import cumulative_matrix, euler_lotka_estimate, log_laplace, net_maternity
+from lsbench.learned.base import cumulative_matrix, euler_lotka_estimate, log_laplace, net_maternity
+from lsbench.learned.checkpoints import MANIFEST, WEIGHTS, load_checkpoint, save_checkpoint
+from lsbench.learned.training import TrainBudget, TrainConfig, train_model
 from lsbench.operators import survival
-from lsbench.training import TrainBudget, TrainConfig, train_model
 
 DATA = load_split("train", size=16, cache=False)
 
@@ -136,7 +136,7 @@ def test_budget_rejects_nonsense() -> None:
 # -- checkpoints -----------------------------------------------------------------------------
 
 def _save(tmp_path: Path) -> Path:
-    from lsbench.learned import LearnedOptions
+    from lsbench.learned.base import LearnedOptions
 
     tensors = {"w": torch.arange(6.0).reshape(2, 3), "z": torch.zeros(2, dtype=torch.complex64)}
     return save_checkpoint(tmp_path / "ck", name="demo", version="1",

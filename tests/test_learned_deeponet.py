@@ -6,7 +6,7 @@ import numpy as np
 import torch
 from lsbench_plugins.deeponet import DeepONet, _interpolation
 
-from lsbench.datasets import load_split
+from lsbench.data.datasets import load_split
 from lsbench.grid import age_grid
 from lsbench.operators import characteristic
 

@@ -9,9 +9,9 @@ import pytest
 import torch
 from lsbench_plugins.fno import FNO, SpectralConv1d
 
-from lsbench.datasets import load_split
+from lsbench.data.datasets import load_split
+from lsbench.data.families import profiles_from_params
 from lsbench.errors import InputError
-from lsbench.families import profiles_from_params
 from lsbench.grid import age_grid
 
 TINY = {"width": 8, "modes": 4, "layers": 2, "head": 16}

@@ -10,8 +10,8 @@ import torch
 from lsbench_plugins.laplace_mlp import LaplaceMLP, quadratic_crossing
 
 from lsbench.cli import main
-from lsbench.datasets import load_dataset, load_split
-from lsbench.learned import log_laplace
+from lsbench.data.datasets import load_dataset, load_split
+from lsbench.learned.base import log_laplace
 
 TRAIN = load_split("train", size=200, n=201, cache=False)
 TEST = load_split("test", size=100, n=201, cache=False)

@@ -15,8 +15,8 @@ from lsbench_plugins.euler_lotka import EulerLotka
 from lsbench_plugins.newton import Newton
 from numpy.polynomial import chebyshev as C
 
+from lsbench.data.families import sample_paper_family
 from lsbench.errors import InputError
-from lsbench.families import sample_paper_family
 from lsbench.grid import age_grid
 from lsbench.operators import characteristic, lotka_sharpe
 

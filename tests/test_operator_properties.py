@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from numpy.typing import NDArray
 
-from lsbench.families import sample_paper_family
+from lsbench.data.families import sample_paper_family
 from lsbench.grid import age_grid
 from lsbench.operators import (
     characteristic,

@@ -118,7 +118,7 @@ def test_at_least_fourth_order_convergence() -> None:
 def test_trapezoid_would_not_do() -> None:
     # The premise of the 6th-order rule: on the paper's families at n = 501 a trapezoid
     # solve is off by more than 1e-6, while lsbench at n = 501 and n = 2001 agree to 1e-9.
-    from lsbench.families import profiles_from_params, sample_paper_family
+    from lsbench.data.families import profiles_from_params, sample_paper_family
 
     coarse = age_grid(1.0, 501)
     fine = age_grid(1.0, 2001)
@@ -146,7 +146,7 @@ def test_trapezoid_would_not_do() -> None:
 
 
 def test_residual_and_sign_of_zeta() -> None:
-    from lsbench.families import sample_paper_family
+    from lsbench.data.families import sample_paper_family
 
     grid = age_grid()
     sample = sample_paper_family(300, 1, grid)
@@ -185,7 +185,7 @@ def test_batch_shapes_and_broadcasting() -> None:
 
 
 def test_large_batch_matches_small_batches() -> None:
-    from lsbench.families import sample_paper_family
+    from lsbench.data.families import sample_paper_family
 
     grid = age_grid()
     sample = sample_paper_family(5000, 2, grid)

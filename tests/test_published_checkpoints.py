@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lsbench.data.splits import build_splits
 from lsbench.plugins import get_registry
-from lsbench.records import ResultsFile
+from lsbench.results.records import ResultsFile
 from lsbench.suites import load_suite
-from lsbench.suites.data import build_splits
 
 ROOT = Path(__file__).resolve().parents[1]
 BOARD = ROOT / "leaderboards" / "paper"

@@ -13,14 +13,14 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
-from lsbench.provenance import (
+from lsbench.results.provenance import (
     canonical_json,
     environment,
     git_commit,
     providing_distribution,
     stable_hash,
 )
-from lsbench.records import (
+from lsbench.results.records import (
     KEY_FIELDS,
     SCHEMA_VERSION,
     CellInfo,

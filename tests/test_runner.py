@@ -19,13 +19,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from lsbench.approximator import Approximator, ApproximatorOptions, LabelledSet
 from lsbench.cli import main
+from lsbench.data.families import sample_paper_family
 from lsbench.errors import InputError, PluginError
-from lsbench.families import sample_paper_family
+from lsbench.execution.runner import FIT_CACHE, expand, run_cell, run_suite
 from lsbench.grid import age_grid
 from lsbench.operators import lotka_sharpe
-from lsbench.records import FailureRecord, MetricRecord
-from lsbench.runner import FIT_CACHE, expand, run_cell, run_suite
-from lsbench.store import Store
+from lsbench.results.records import FailureRecord, MetricRecord
+from lsbench.results.store import Store
 from lsbench.suites import Suite
 from lsbench.tasks import TaskContext, checked_predict
 from lsbench.tasks.accuracy import AccuracyOptions, AccuracyTask, ecdf_grid, solved_fraction

@@ -16,9 +16,9 @@ from pathlib import Path
 import pytest
 
 from lsbench.errors import InputError
-from lsbench.provenance import environment
-from lsbench.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
-from lsbench.store import ENV_VAR, Store, default_store_path, resolve_store_path
+from lsbench.results.provenance import environment
+from lsbench.results.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
+from lsbench.results.store import ENV_VAR, Store, default_store_path, resolve_store_path
 
 PROVENANCE = Provenance(environment=environment(), options={}, wall_time_s=0.1,
                         timestamp=datetime(2026, 1, 1, tzinfo=UTC))
@@ -159,9 +159,9 @@ def test_default_path_env_var_and_explicit_path(monkeypatch: pytest.MonkeyPatch,
 WRITER = textwrap.dedent("""
     import sys
     from datetime import UTC, datetime
-    from lsbench.provenance import environment
-    from lsbench.records import CellInfo, Metric, MetricRecord, Provenance
-    from lsbench.store import Store
+    from lsbench.results.provenance import environment
+    from lsbench.results.records import CellInfo, Metric, MetricRecord, Provenance
+    from lsbench.results.store import Store
 
     prov = Provenance(environment=environment(), options={}, wall_time_s=0.0,
                       timestamp=datetime(2026, 1, 1, tzinfo=UTC))

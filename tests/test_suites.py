@@ -10,12 +10,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from lsbench.budgets import DEFAULT_BUDGETS
+from lsbench.data.splits import build_splits, dataset_hash
 from lsbench.errors import InputError
+from lsbench.execution.runner import effective_options
+from lsbench.learned.budgets import DEFAULT_BUDGETS
 from lsbench.plugins import get_registry
-from lsbench.runner import effective_options
 from lsbench.suites import Suite, load_suite, shipped_suites
-from lsbench.suites.data import build_splits, dataset_hash
 from lsbench.tasks import make_task, task_names
 
 BUILT_INS = sorted(ep.name for ep in metadata.entry_points(group="lsbench")

@@ -10,13 +10,14 @@ import pytest
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
-from lsbench.errors import HypothesisError, InfeasibleSetpointError, InputError
-from lsbench.families import (
+from lsbench.control.equilibrium import steady_state
+from lsbench.data.families import (
     PAPER_RANGES,
     fertility,
     mortality,
     sample_paper_family,
 )
+from lsbench.errors import HypothesisError, InfeasibleSetpointError, InputError
 from lsbench.grid import AgeGrid, age_grid
 from lsbench.operators import gamma, kappa, lotka_sharpe, net_reproduction, pi0
 from lsbench.theory import (
@@ -28,7 +29,6 @@ from lsbench.theory import (
     operator_lipschitz_constants,
     paper_envelopes,
     raised_fertility_domain,
-    steady_state,
     zeta_lower_bound,
     zeta_upper_bound,
 )

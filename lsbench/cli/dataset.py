@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from lsbench.datasets import SPLITS, Dataset, data_dir, load_dataset, load_split, save_dataset
+from lsbench.data.datasets import SPLITS, Dataset, data_dir, load_dataset, load_split, save_dataset
 
 __all__ = ["register"]
 

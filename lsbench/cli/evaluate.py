@@ -7,8 +7,8 @@ import json
 import math
 
 from lsbench.errors import InputError, LsbenchError, PluginError
-from lsbench.evaluation import evaluate, load_evaluation_data
 from lsbench.plugins import add_option_argument, add_plugin_argument, get_registry, parse_options
+from lsbench.tasks.evaluate import evaluate, load_evaluation_data
 
 __all__ = ["register"]
 

@@ -9,9 +9,9 @@ import time
 
 import numpy as np
 
-from lsbench.budgets import BUDGET_NAMES, DEFAULT_BUDGETS, TrainBudget
-from lsbench.datasets import Dataset, load_dataset, load_split
+from lsbench.data.datasets import Dataset, load_dataset, load_split
 from lsbench.errors import InputError
+from lsbench.learned.budgets import BUDGET_NAMES, DEFAULT_BUDGETS, TrainBudget
 from lsbench.plugins import add_option_argument, add_plugin_argument, get_registry, parse_options
 
 __all__ = ["register"]

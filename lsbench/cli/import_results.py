@@ -1,6 +1,6 @@
 """``lsbench import``: validate a ``results.json`` and append it to the store.
 
-The checks and the appending live in :mod:`lsbench.results_import`.
+The checks and the appending live in :mod:`lsbench.results.exchange`.
 """
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from lsbench.results_import import import_results, read_results_file
-from lsbench.store import Store, resolve_store_path
+from lsbench.results.exchange import import_results, read_results_file
+from lsbench.results.store import Store, resolve_store_path
 
 __all__ = ["register"]
 

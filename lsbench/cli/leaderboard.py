@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-from lsbench.leaderboard import (
+from lsbench.report.leaderboard import (
     FORMATS,
     board_rows,
     render_csv,
@@ -14,7 +14,7 @@ from lsbench.leaderboard import (
     render_markdown,
     render_table,
 )
-from lsbench.store import Store, resolve_store_path
+from lsbench.results.store import Store, resolve_store_path
 
 __all__ = ["register"]
 

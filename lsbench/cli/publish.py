@@ -7,8 +7,8 @@ from pathlib import Path
 from typing import Any
 
 from lsbench.errors import InputError
-from lsbench.publish import publish
-from lsbench.store import Store, resolve_store_path
+from lsbench.report.publish import publish
+from lsbench.results.store import Store, resolve_store_path
 
 __all__ = ["register"]
 

@@ -9,8 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from lsbench.errors import InputError
-from lsbench.plugins import add_plugin_argument
-from lsbench.runner import (
+from lsbench.execution.runner import (
     Cell,
     Executor,
     ProcessExecutor,
@@ -19,7 +18,8 @@ from lsbench.runner import (
     expand,
     run_suite,
 )
-from lsbench.store import Store, resolve_store_path
+from lsbench.plugins import add_plugin_argument
+from lsbench.results.store import Store, resolve_store_path
 from lsbench.suites import load_suite
 
 __all__ = ["register"]
@@ -98,7 +98,7 @@ def _executor(args: argparse.Namespace) -> Executor:
             raise InputError("--cell-timeout is for the local executor; Dask has its own "
                              "worker lifetimes", argument="--cell-timeout",
                              value=args.cell_timeout)
-        from lsbench.dask_executor import DaskExecutor
+        from lsbench.execution.dask import DaskExecutor
 
         return DaskExecutor(args.scheduler, workers=max(args.workers, 2),
                             plugin_paths=args.plugins)

@@ -33,6 +33,7 @@ from lsbench.control.controller import (
     nominal_controller,
     zeta_hat_from_errors,
 )
+from lsbench.control.equilibrium import Equilibrium, steady_state
 from lsbench.control.metrics import DEFAULT_TOL, ClosedLoopMetrics, Comparison, score
 from lsbench.control.pde import simulate_pde, simulate_pde_batch
 from lsbench.control.plant import Plant, load_plant
@@ -84,6 +85,7 @@ __all__ = [
     "Comparison",
     "ControlLaw",
     "ControllerGains",
+    "Equilibrium",
     "Plant",
     "ReducedLaw",
     "StabilityConstants",
@@ -121,6 +123,7 @@ __all__ = [
     "simulate_pde_batch",
     "simulate_reduced",
     "stability_constants",
+    "steady_state",
     "ultimate_bound",
     "zeta_hat_from_errors",
 ]

@@ -34,14 +34,14 @@ from lsbench.control.controller import (
     check_beta_epsilon,
     controller_gains,
 )
+from lsbench.control.equilibrium import Equilibrium
 from lsbench.control.plant import Plant
 from lsbench.control.scenarios import figure5_ic
 from lsbench.control.trajectory import Trajectory
+from lsbench.data.families import profiles_from_params, sample_paper_family
 from lsbench.errors import InfeasibleSetpointError, InputError, LsbenchError
-from lsbench.families import profiles_from_params, sample_paper_family
 from lsbench.grid import AgeGrid, age_grid, as_grid
 from lsbench.operators import gamma, lotka_sharpe
-from lsbench.theory import Equilibrium
 
 __all__ = [
     "AdaptiveDataset",

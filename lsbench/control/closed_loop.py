@@ -21,6 +21,7 @@ from lsbench.control.controller import (
     ControlLaw,
     approximate_controller,
 )
+from lsbench.control.equilibrium import Equilibrium
 from lsbench.control.metrics import (
     DEFAULT_TOL,
     ClosedLoopMetrics,
@@ -35,7 +36,6 @@ from lsbench.control.scenarios import initial_condition
 from lsbench.control.stability import stability_constants
 from lsbench.control.trajectory import Actuation, Trajectory
 from lsbench.errors import InputError, LsbenchError
-from lsbench.theory import Equilibrium
 
 __all__ = [
     "ClosedLoopCase",

@@ -18,11 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from lsbench.control.equilibrium import Equilibrium
 from lsbench.control.plant import Plant
 from lsbench.errors import InputError
 from lsbench.grid import AgeGrid, as_grid
 from lsbench.operators import gamma, kappa, pi0
-from lsbench.theory import Equilibrium
 
 __all__ = [
     "DEFAULT_BETA",

@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
+from lsbench.control.equilibrium import Equilibrium
 from lsbench.control.stability import StabilityConstants, lyapunov_v1, r_eta
 from lsbench.control.trajectory import Trajectory
 from lsbench.grid import AgeGrid
-from lsbench.theory import Equilibrium
 
 __all__ = ["DEFAULT_TOL", "ClosedLoopMetrics", "Comparison", "failed_metrics", "score"]
 

@@ -30,11 +30,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from lsbench.control.controller import ControlLaw
+from lsbench.control.equilibrium import Equilibrium
 from lsbench.control.plant import Plant
 from lsbench.control.trajectory import Actuation, Trajectory
 from lsbench.errors import InputError
 from lsbench.grid import AgeGrid
-from lsbench.theory import Equilibrium
 
 __all__ = ["Scheme", "simulate_pde", "simulate_pde_batch"]
 

@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from lsbench.control.equilibrium import Equilibrium, steady_state
 from lsbench.errors import InputError
 from lsbench.grid import AgeGrid, as_grid
 from lsbench.operators import lotka_sharpe
-from lsbench.theory import Equilibrium, steady_state
 from lsbench.validation import as_profile
 
 __all__ = ["PLANT_KEYS", "Plant", "load_plant"]

@@ -22,9 +22,9 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
 from lsbench.control.controller import ReducedLaw
+from lsbench.control.equilibrium import Equilibrium
 from lsbench.control.trajectory import Actuation, Trajectory
 from lsbench.errors import InputError
-from lsbench.theory import Equilibrium
 
 __all__ = ["STIFF_METHODS", "eta_rhs", "plant_coefficients", "simulate_reduced"]
 

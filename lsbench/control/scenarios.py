@@ -3,7 +3,7 @@
 Default plant
 -------------
 Two members of the paper's parametric families (section ``sec-sims``), every parameter
-inside :data:`lsbench.families.PAPER_RANGES`: :data:`DEFAULT_PREY` (species 1) and
+inside :data:`lsbench.data.families.PAPER_RANGES`: :data:`DEFAULT_PREY` (species 1) and
 :data:`DEFAULT_PREDATOR` (species 2). They were found by a small search over 6,000
 draws of the family for a prey/predator pair whose equilibrium at ``x1*(0) = 8.45``
 matches the paper's Figure 5 (``u* = 0.83``, ``x2*(0) = 7.42``), then rounded to two
@@ -29,11 +29,11 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from lsbench.control.equilibrium import Equilibrium
 from lsbench.control.plant import Plant
+from lsbench.data.families import PARAM_NAMES, profiles_from_params, sample_paper_family
 from lsbench.errors import InputError
-from lsbench.families import PARAM_NAMES, profiles_from_params, sample_paper_family
 from lsbench.grid import AgeGrid, age_grid, as_grid
-from lsbench.theory import Equilibrium
 from lsbench.validation import as_profile
 
 __all__ = [

@@ -35,10 +35,10 @@ from lsbench.control.controller import (
     approximate_controller,
     check_beta_epsilon,
 )
+from lsbench.control.equilibrium import Equilibrium
 from lsbench.control.plant import Plant
 from lsbench.control.reduced import plant_coefficients
 from lsbench.errors import InputError
-from lsbench.theory import Equilibrium
 
 __all__ = [
     "CStar",

@@ -37,9 +37,9 @@ class _Spec(BaseModel):
 
 
 class SplitSpec(_Spec):
-    """One split of the suite, drawn from a split of :mod:`lsbench.datasets`.
+    """One split of the suite, drawn from a split of :mod:`lsbench.data.datasets`.
 
-    ``split`` names the :data:`lsbench.datasets.SPLITS` entry (default: the name the
+    ``split`` names the :data:`lsbench.data.datasets.SPLITS` entry (default: the name the
     suite gives it); ``size`` its number of cases (default: that split's own);
     ``n`` its grid size (default: the dataset's; the ``grid-*`` splits fix their own).
     """
@@ -100,7 +100,7 @@ class Budget(_Spec):
 
     ``preset`` and ``epochs`` fill the ``budget`` and ``epochs`` options of learned
     approximators whose options have them and whose spec does not set them (see
-    :class:`lsbench.training.TrainBudget`).
+    :class:`lsbench.learned.training.TrainBudget`).
     """
 
     preset: str | None = None

@@ -2,7 +2,7 @@
 
 A task takes an approximator (already fitted if it is learned), a
 :class:`TaskContext` (the suite's splits and specs) and a seed, and returns
-:class:`~lsbench.records.Metric` values. It knows nothing about storage, tables or
+:class:`~lsbench.results.records.Metric` values. It knows nothing about storage, tables or
 other approximators: the runner stores what it returns, the leaderboard ranks it.
 
 Tasks are found by name through :data:`TASKS` (``"module:Class"``, imported on first
@@ -22,7 +22,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from lsbench.approximator import Approximator, LabelledSet
 from lsbench.errors import InputError, PluginError
-from lsbench.records import Metric
+from lsbench.results.records import Metric
 from lsbench.suites import ApproximatorSpec, Suite, TaskSpec
 
 __all__ = [

@@ -5,7 +5,7 @@ For each split the task reports, with ``e = ζ̂ − ζ`` in 1/time:
 - ``mae``, ``rmse``, ``max_abs_error``, ``p95_abs_error`` and ``mean_error`` (the bias);
 - ``mean_rel_error``, ``max_rel_error``: ``|e| / max(|ζ|, relative_floor)``;
 - ``mean_residual``, ``max_residual``: ``|F(ζ̂) − 1|`` with F the characteristic
-  function of eq. ``Lotkasharpe`` (:func:`lsbench.evaluation.residuals`), which
+  function of eq. ``Lotkasharpe`` (:func:`lsbench.tasks.evaluate.residuals`), which
   needs no label;
 - ``ecdf_abs_error``: COCO-style, the fraction of cases solved to precision ε,
   ``#{|e| <= ε} / B``, for ε on a log grid from 1e-12 to 1e-1. The curve is the
@@ -23,9 +23,9 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from lsbench.approximator import Approximator
-from lsbench.evaluation import residuals
-from lsbench.records import Metric
+from lsbench.results.records import Metric
 from lsbench.tasks import TaskBase, TaskContext, TaskOptions, batches, checked_predict
+from lsbench.tasks.evaluate import residuals
 
 __all__ = ["AccuracyOptions", "AccuracyTask", "ecdf_grid", "solved_fraction"]
 

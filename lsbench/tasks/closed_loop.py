@@ -50,11 +50,11 @@ from lsbench.control import (
     stability_constants,
 )
 from lsbench.control.metrics import Comparison
+from lsbench.data.families import sample_paper_family
 from lsbench.errors import LsbenchError
-from lsbench.families import sample_paper_family
 from lsbench.grid import age_grid
 from lsbench.operators import gamma
-from lsbench.records import Metric
+from lsbench.results.records import Metric
 from lsbench.tasks import TaskBase, TaskContext, TaskOptions, checked_predict
 
 __all__ = ["ClosedLoopOptions", "ClosedLoopTask", "certified_deltas", "closed_loop_cases"]

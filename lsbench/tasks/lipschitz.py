@@ -30,11 +30,11 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from lsbench.approximator import Approximator
+from lsbench.data.families import PARAM_NAMES, profiles_from_params, sample_paper_family
 from lsbench.errors import HypothesisError
-from lsbench.families import PARAM_NAMES, profiles_from_params, sample_paper_family
 from lsbench.grid import AgeGrid, age_grid
 from lsbench.operators import lotka_sharpe
-from lsbench.records import Metric
+from lsbench.results.records import Metric
 from lsbench.tasks import TaskBase, TaskContext, TaskOptions, batches, checked_predict
 from lsbench.theory import (
     RaisedDomain,

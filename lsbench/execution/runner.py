@@ -1,10 +1,10 @@
 """The runner: expands a suite into cells, runs them, stores each one as it finishes.
 
 A :class:`Cell` is pure data (the suite, one approximator spec and its class, one
-task spec, one seed, and the cell's :class:`~lsbench.records.CellInfo`); running it
+task spec, one seed, and the cell's :class:`~lsbench.results.records.CellInfo`); running it
 is the module-level function :func:`run_cell`, which returns its records and never
 raises for a failure of the approximator or the task: it returns a
-:class:`~lsbench.records.FailureRecord` with the reason. An :class:`Executor` maps
+:class:`~lsbench.results.records.FailureRecord` with the reason. An :class:`Executor` maps
 :func:`run_cell` over cells and yields them as they finish; the runner writes each
 to the store in one transaction, so an interrupted run loses only cells in flight.
 
@@ -28,13 +28,13 @@ from typing import Any, Protocol
 from pydantic import ValidationError
 
 from lsbench.approximator import Approximator, LabelledSet
+from lsbench.data.splits import build_splits, dataset_hash
 from lsbench.errors import InputError, PluginError
-from lsbench.isolation import Lost, run_isolated
-from lsbench.provenance import environment, providing_distribution, stable_hash
-from lsbench.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
-from lsbench.store import Store
+from lsbench.execution.isolation import Lost, run_isolated
+from lsbench.results.provenance import environment, providing_distribution, stable_hash
+from lsbench.results.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
+from lsbench.results.store import Store
 from lsbench.suites import ApproximatorSpec, Suite, TaskSpec
-from lsbench.suites.data import build_splits, dataset_hash
 from lsbench.tasks import TaskContext, get_task, make_task
 
 __all__ = [
@@ -138,7 +138,7 @@ class ProcessExecutor:
     fit). A cell whose child dies (a segfault, ``os._exit``) or that runs past the
     limit is recorded as failed with the reason; the rest of its group runs again in
     a fresh child (fitting again), and every other group is unaffected
-    (:func:`lsbench.isolation.run_isolated`).
+    (:func:`lsbench.execution.isolation.run_isolated`).
     """
 
     def __init__(self, workers: int = 1, plugin_paths: Sequence[str | Path] = (), *,
@@ -228,7 +228,7 @@ def expand(
     default spec. The suite's reference is always included, so every board has its
     reference row. ``tasks`` and ``seeds`` select among the suite's. ``splits``
     replaces the suite's data (tests); otherwise it is built by
-    :func:`lsbench.suites.data.build_splits`.
+    :func:`lsbench.data.splits.build_splits`.
     """
     specs = {spec.name: spec for spec in suite.approximators}
     refs: list[ApproximatorRef] = list(approximators or [s.name for s in suite.approximators])

@@ -1,7 +1,7 @@
 """The leaderboard web pages: self-contained static HTML, reproducible to the byte.
 
 :func:`render_suite_page` renders ``OUT/<suite>/index.html`` from the same records and
-:class:`~lsbench.leaderboard.BoardRow` rows as the suite's ``README.md``: the hardware,
+:class:`~lsbench.report.leaderboard.BoardRow` rows as the suite's ``README.md``: the hardware,
 the headline table, one table per task, the failed cells, the figures (the PNGs
 beside the page, by relative link) and what every column means. :func:`render_index`
 renders ``OUT/index.html``: each published suite with its headline table.
@@ -24,7 +24,7 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from lsbench.errors import InputError
-from lsbench.leaderboard import (
+from lsbench.report.leaderboard import (
     HEADLINE,
     BoardRow,
     Column,
@@ -34,7 +34,7 @@ from lsbench.leaderboard import (
     grouped_rows,
     headline_rows,
 )
-from lsbench.records import FailureRecord, MetricRecord, ResultsFile
+from lsbench.results.records import FailureRecord, MetricRecord, ResultsFile
 
 __all__ = ["METRIC_HELP", "read_published", "render_index", "render_suite_page"]
 

@@ -11,7 +11,7 @@ Splits (:data:`SPLITS`), all built from one base seed with a distinct stream eac
 ========================  ==========================================================
 ``train`` / ``val`` /     The paper's families (section ``sec-sims``): 1,000 / 200 /
 ``test``                  1,000 draws with R0 > 1.2.
-``shifted``               :data:`lsbench.families.SHIFTED_RANGES` (later, broader
+``shifted``               :data:`lsbench.data.families.SHIFTED_RANGES` (later, broader
                           fertility; heavier baseline and senescent mortality).
 ``grid-251``,             The *test* parameters, sampled on n = 251 and n = 1001:
 ``grid-1001``             the same functions at another resolution.
@@ -47,8 +47,7 @@ import platformdirs
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from lsbench.errors import InputError
-from lsbench.families import (
+from lsbench.data.families import (
     NEAR_CRITICAL_R0,
     PARAM_NAMES,
     SHIFTED_RANGES,
@@ -59,6 +58,7 @@ from lsbench.families import (
     sample_paper_family,
     sample_shifted_family,
 )
+from lsbench.errors import InputError
 from lsbench.grid import AgeGrid, age_grid, as_grid
 from lsbench.operators import solve_lotka_sharpe
 from lsbench.validation import as_profile

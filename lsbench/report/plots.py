@@ -21,7 +21,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from lsbench.records import FailureRecord, MetricRecord
+from lsbench.results.records import FailureRecord, MetricRecord
 
 __all__ = [
     "TRAJECTORY_METRIC",

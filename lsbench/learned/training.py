@@ -25,7 +25,7 @@ import torch
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from lsbench.budgets import BUDGET_NAMES, DEFAULT_BUDGETS, BudgetName, TrainBudget
+from lsbench.learned.budgets import BUDGET_NAMES, DEFAULT_BUDGETS, BudgetName, TrainBudget
 
 __all__ = [
     "BUDGET_NAMES",

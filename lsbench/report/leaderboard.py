@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 from pydantic import BaseModel, ConfigDict
 
-from lsbench.records import FailureRecord, MetricRecord
+from lsbench.results.records import FailureRecord, MetricRecord
 
 __all__ = [
     "BOARDS",

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from lsbench.errors import InputError
-from lsbench.runner import Cell, Record, failure_records, group_cells, load_plugins
+from lsbench.execution.runner import Cell, Record, failure_records, group_cells, load_plugins
 
 __all__ = ["DaskExecutor"]
 

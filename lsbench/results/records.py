@@ -28,7 +28,7 @@ from pydantic import (
 )
 
 from lsbench.approximator import Kind
-from lsbench.provenance import Environment, stable_hash
+from lsbench.results.provenance import Environment, stable_hash
 
 __all__ = [
     "SCHEMA_VERSION",

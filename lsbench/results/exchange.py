@@ -1,7 +1,7 @@
 """Importing a ``results.json`` from someone else's machine (``lsbench import``).
 
 The file is untrusted: it must validate against
-:class:`~lsbench.records.ResultsFile` (the schema ``lsbench publish`` writes), its
+:class:`~lsbench.results.records.ResultsFile` (the schema ``lsbench publish`` writes), its
 records must all belong to its suite, and each cell must be whole (metric records
 only, or exactly one failure record). Anything else is refused before a single cell
 is written. Cells are appended one transaction each, like ``lsbench run``'s; cells
@@ -17,8 +17,8 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from lsbench.errors import InputError
-from lsbench.records import FailureRecord, MetricRecord, ResultsFile
-from lsbench.store import Store
+from lsbench.results.records import FailureRecord, MetricRecord, ResultsFile
+from lsbench.results.store import Store
 
 __all__ = ["ImportSummary", "import_results", "read_results_file"]
 

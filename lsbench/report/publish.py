@@ -6,9 +6,9 @@ For each suite in the store, ``OUT/<suite>/`` receives:
   headline table (one row per approximator, key columns across tasks), how to read
   it, a ranked table per task, the failures with their reasons, and the figures;
 - ``results.csv``: every latest record, one row per (cell, metric);
-- ``results.json``: the same records as a :class:`~lsbench.records.ResultsFile`,
+- ``results.json``: the same records as a :class:`~lsbench.results.records.ResultsFile`,
   validated against the schema before it is written;
-- PNG figures (:mod:`lsbench.plots`) for what the store holds.
+- PNG figures (:mod:`lsbench.report.plots`) for what the store holds.
 
 Everything is sorted and nothing depends on the clock, so publishing the same store
 twice gives byte-identical files.
@@ -23,9 +23,9 @@ import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from lsbench import plots
-from lsbench.html import read_published, render_index, render_suite_page
-from lsbench.leaderboard import (
+from lsbench.report import plots
+from lsbench.report.html import read_published, render_index, render_suite_page
+from lsbench.report.leaderboard import (
     HEADLINE,
     BoardRow,
     board_rows,
@@ -34,8 +34,8 @@ from lsbench.leaderboard import (
     md_escape,
     render_markdown,
 )
-from lsbench.records import FailureRecord, MetricRecord, ResultsFile
-from lsbench.store import Store
+from lsbench.results.records import FailureRecord, MetricRecord, ResultsFile
+from lsbench.results.store import Store
 
 __all__ = ["FIGURES", "publish", "publish_suite"]
 
@@ -173,7 +173,7 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path) -> list[P
                           ("results.json", text)):
         _write(folder / name, content)
         written.append(folder / name)
-    # The web page: the same boards, sortable and filterable (lsbench.html).
+    # The web page: the same boards, sortable and filterable (lsbench.report.html).
     _write(folder / "index.html", render_suite_page(
         suite, ordered, rows, figures, captions={n: FIGURES[n][0] for n in figures}))
     written.append(folder / "index.html")

@@ -26,7 +26,7 @@ from typing import Self
 from pydantic import ValidationError
 
 from lsbench.errors import InputError
-from lsbench.records import SCHEMA_VERSION, FailureRecord, MetricRecord, parse_record
+from lsbench.results.records import SCHEMA_VERSION, FailureRecord, MetricRecord, parse_record
 
 __all__ = ["ENV_VAR", "Store", "default_store_path", "resolve_store_path"]
 

@@ -9,8 +9,8 @@ A subclass of :class:`TorchApproximator` supplies two things:
   training inputs (``inputs is None`` when rebuilding from a checkpoint).
 
 The base class fits the output normalisation on the training split, trains with
-:func:`lsbench.training.train_model`, predicts ``ζ̂ = offset + mean + std · net(inputs)``
-in float64, and saves and loads checkpoints (:mod:`lsbench.checkpoints`).
+:func:`lsbench.learned.training.train_model`, predicts ``ζ̂ = offset + mean + std · net(inputs)``
+in float64, and saves and loads checkpoints (:mod:`lsbench.learned.checkpoints`).
 
 The exact explicit steps of the paper's Figure 1 (section ``sec-oper``) are here in torch,
 on the grid's own 6th-order quadrature: the survival Π, the net maternity kΠ, its
@@ -31,10 +31,10 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import Field, ValidationError
 
 from lsbench.approximator import Approximator, ApproximatorOptions, LabelledSet, NotFittedError
-from lsbench.checkpoints import load_checkpoint, save_checkpoint
 from lsbench.errors import InputError
 from lsbench.grid import AgeGrid, age_grid, as_grid
-from lsbench.training import (
+from lsbench.learned.checkpoints import load_checkpoint, save_checkpoint
+from lsbench.learned.training import (
     DEFAULT_BUDGETS,
     BudgetName,
     TrainBudget,

@@ -1,4 +1,4 @@
-"""The labelled splits of a suite, built by :mod:`lsbench.datasets` (cached on disk).
+"""The labelled splits of a suite, built by :mod:`lsbench.data.datasets` (cached on disk).
 
 Any object with the :class:`~lsbench.approximator.LabelledSet` attributes works as a
 split (tasks read ``a``, ``k``, ``mu``, ``zeta`` and, for closed loops, ``g``);
@@ -20,7 +20,7 @@ __all__ = ["build_splits", "dataset_hash"]
 
 @lru_cache(maxsize=4)
 def _cached(spec_json: str, cache: bool) -> dict[str, LabelledSet]:
-    from lsbench.datasets import SPLITS, load_split
+    from lsbench.data.datasets import SPLITS, load_split
 
     spec = DatasetSpec.model_validate_json(spec_json)
 
