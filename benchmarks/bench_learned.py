@@ -27,11 +27,12 @@ from typing import Any
 
 import numpy as np
 
+from lsbench.cli.options import parse_options
 from lsbench.data.datasets import SPLITS, Dataset, load_split
 from lsbench.errors import InputError
 from lsbench.learned.training import DEFAULT_BUDGETS
 from lsbench.operators import lotka_sharpe
-from lsbench.plugins import get_registry, parse_options
+from lsbench.plugins import get_registry
 
 SPLIT_ORDER = ("test", "shifted", "grid-251", "grid-1001", "noisy", "near-critical",
                "adaptive")

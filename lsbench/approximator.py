@@ -11,11 +11,16 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, ClassVar, Literal, Protocol, Self, runtime_checkable
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol, Self, runtime_checkable
 
-import numpy as np
-from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict
+
+if TYPE_CHECKING:
+    # Annotations only: a plugin author's first import stays free of numpy's start-up.
+    import numpy as np
+    from numpy.typing import ArrayLike, NDArray
+
+    FloatArray = NDArray[np.float64]
 
 __all__ = [
     "TAGS",
@@ -29,7 +34,6 @@ __all__ = [
 Kind = Literal["numeric", "learned"]
 # Capability tags an approximator may declare; the conformance kit checks each one.
 TAGS = frozenset({"differentiable", "resolution-independent", "lipschitz-bound"})
-FloatArray = NDArray[np.float64]
 
 
 class NotFittedError(RuntimeError):

@@ -26,11 +26,9 @@ Nothing is imported before the first call to :func:`get_registry` (lazy loading)
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import importlib.util
 import inspect
-import json
 import os
 import re
 import sys
@@ -54,13 +52,10 @@ __all__ = [
     "Provider",
     "Registration",
     "Registry",
-    "add_option_argument",
-    "add_plugin_argument",
     "clear_registry_cache",
     "get_approximator",
     "get_registry",
     "load_registry",
-    "parse_options",
     "selected_plugins",
 ]
 
@@ -449,40 +444,3 @@ def get_approximator(
     checkpoint, and :class:`PluginError` when the plugin's ``load`` fails.
     """
     return get_registry(plugin_paths).create(name, checkpoint=checkpoint, **options)
-
-
-def add_plugin_argument(parser: argparse.ArgumentParser) -> None:
-    """Add ``--plugin PATH`` (repeatable; stored as ``args.plugins``) to a CLI parser."""
-    parser.add_argument(
-        "--plugin", dest="plugins", action="append", default=[], metavar="PATH",
-        help="load a local .py file as a plugin (repeatable)",
-    )
-
-
-
-def add_option_argument(parser: argparse.ArgumentParser) -> None:
-    """Add ``--option KEY=VALUE`` (repeatable; stored as ``args.options``) to a CLI parser."""
-    parser.add_argument(
-        "--option", dest="options", action="append", default=[], metavar="KEY=VALUE",
-        help="an approximator option; VALUE is read as JSON when it parses (repeatable)",
-    )
-
-
-def parse_options(pairs: Iterable[str]) -> dict[str, Any]:
-    """``["degree=16", "tol=1e-8", "budget=test"]`` -> ``{"degree": 16, ...}``.
-
-    Values are JSON when they parse as JSON, else strings.
-    """
-    options: dict[str, Any] = {}
-    for pair in pairs:
-        key, sep, raw = pair.partition("=")
-        if not sep or not key.strip():
-            raise InputError(
-                f"--option {pair!r} is not KEY=VALUE", argument="--option", value=pair
-            )
-        try:
-            value: Any = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        options[key.strip()] = value
-    return options

@@ -18,19 +18,21 @@ stopping) is at y = 1. The ``quick`` budget ends with a full-batch L-BFGS polish
 from __future__ import annotations
 
 import math
-from functools import lru_cache
-from typing import Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
-import torch
 from pydantic import Field
 
 from lsbench.approximator import LabelledSet
 from lsbench.grid import AgeGrid
 from lsbench.hookspecs import hookimpl
-from lsbench.learned.base import LearnedOptions, Tensors, TorchApproximator, as_tensor
+from lsbench.learned.base import LearnedOptions, TorchApproximator
 from lsbench.learned.budgets import TrainBudget
-from lsbench.operators import lotka_sharpe
+
+if TYPE_CHECKING:
+    import torch
+
+    from lsbench.learned.features import Tensors
 
 __all__ = ["DeepONet", "DeepONetOptions", "register_approximators"]
 
@@ -46,46 +48,6 @@ class DeepONetOptions(LearnedOptions):
     basis: int = Field(default=64, gt=0)
     levels: int = Field(default=4, ge=1)
     y_span: float = Field(default=2.0, gt=1.0)
-
-
-@lru_cache(maxsize=16)
-def _interpolation(A: float, n: int, sensors: int) -> torch.Tensor:
-    """(n, sensors) matrix S with ``f @ S`` = f linearly interpolated at the sensor ages."""
-    ages = np.linspace(0.0, A, n)
-    at = np.linspace(0.0, A, sensors)
-    return as_tensor(np.stack([np.interp(at, ages, row) for row in np.eye(n)]))
-
-
-def _mlp(width_in: int, hidden: int, depth: int, width_out: int) -> torch.nn.Sequential:
-    layers: list[torch.nn.Module] = []
-    width = width_in
-    for _ in range(depth):
-        layers += [torch.nn.Linear(width, hidden), torch.nn.Tanh()]
-        width = hidden
-    layers.append(torch.nn.Linear(width, width_out))
-    return torch.nn.Sequential(*layers)
-
-
-class DeepONetNet(torch.nn.Module):
-    """``(sensor values (B, 2m), ln y (B, 1)) ↦ Σ_p b_p t_p + b_0`` (B,)."""
-
-    in_mean: torch.Tensor
-    in_std: torch.Tensor
-
-    def __init__(self, options: DeepONetOptions) -> None:
-        super().__init__()
-        m = 2 * options.sensors
-        self.register_buffer("in_mean", torch.zeros(m, dtype=torch.float64))
-        self.register_buffer("in_std", torch.ones(m, dtype=torch.float64))
-        self.branch = _mlp(m, options.hidden, options.depth, options.basis)
-        self.trunk = _mlp(1, options.trunk_hidden, 2, options.basis)
-        self.bias = torch.nn.Parameter(torch.zeros(()))
-        self.scale = 1.0 / math.sqrt(options.basis)
-
-    def forward(self, sensors: torch.Tensor, log_level: torch.Tensor) -> torch.Tensor:
-        b = self.branch((sensors - self.in_mean) / self.in_std)
-        t = self.trunk(log_level)
-        return self.scale * (b * t).sum(-1) + self.bias
 
 
 class DeepONet(TorchApproximator):
@@ -108,16 +70,28 @@ class DeepONet(TorchApproximator):
     options: DeepONetOptions
 
     def _sensors(self, k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid) -> torch.Tensor:
+        import torch
+
+        from ._deeponet_net import _interpolation
+
         s = _interpolation(grid.A, grid.n, self.options.sensors)
         return torch.cat([k @ s, mu @ s], dim=-1)
 
     def _encode(self, k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid
                 ) -> tuple[Tensors, torch.Tensor]:
+        import torch
+
         zeros = torch.zeros(k.shape[0], dtype=torch.float64)
         return (self._sensors(k, mu, grid), zeros[:, None]), zeros
 
     def _training_data(self, data: LabelledSet, grid: AgeGrid) -> tuple[Tensors, torch.Tensor]:
         """Each sample at y = 1 (its label) and at ``levels - 1`` random levels."""
+
+        import torch
+
+        from lsbench.learned.features import as_tensor
+        from lsbench.operators import lotka_sharpe
+
         k = np.asarray(data.k, dtype=np.float64)
         mu = np.asarray(data.mu, dtype=np.float64)
         zeta = np.asarray(data.zeta, dtype=np.float64)
@@ -137,6 +111,10 @@ class DeepONet(TorchApproximator):
                 as_tensor(labels))
 
     def _make_core(self, grid: AgeGrid, inputs: Tensors | None) -> torch.nn.Module:
+        import torch
+
+        from ._deeponet_net import DeepONetNet
+
         net = DeepONetNet(self.options)
         if inputs is not None:
             net.in_mean.copy_(inputs[0].mean(dim=0))

@@ -20,17 +20,21 @@ crossing (:func:`quadratic_crossing`), a classical estimate from the same featur
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
-import torch
 from pydantic import Field, model_validator
 
 from lsbench.grid import AgeGrid
 from lsbench.hookspecs import hookimpl
-from lsbench.learned.base import LearnedOptions, Tensors, TorchApproximator, log_laplace
+from lsbench.learned.base import LearnedOptions, TorchApproximator
 from lsbench.learned.budgets import TrainBudget
 
-__all__ = ["LaplaceMLP", "LaplaceMLPOptions", "quadratic_crossing", "register_approximators"]
+if TYPE_CHECKING:
+    import torch
+
+    from lsbench.learned.features import Tensors
+
+__all__ = ["LaplaceMLP", "LaplaceMLPOptions", "register_approximators"]
 
 
 class LaplaceMLPOptions(LearnedOptions):
@@ -53,50 +57,6 @@ class LaplaceMLPOptions(LearnedOptions):
         return self
 
 
-def quadratic_crossing(features: torch.Tensor, zeta_q: torch.Tensor) -> torch.Tensor:
-    """Zero of the parabola through ``ln F`` at the three query points around its crossing.
-
-    ``features`` (B, Q) are ``ln F(ζ_q)`` on equispaced ``zeta_q`` (Q,); returns (B,).
-    The parabola's root nearest the middle point, by the cancellation-free form
-    ``t = -2C / (B + sign(B) sqrt(B² - 4AC))``, which tends to the secant root as the
-    curvature vanishes. Outside ``[ζ_1, ζ_Q]`` the end parabolas extrapolate.
-    """
-    q = features.shape[-1]
-    below = (features < 0).to(torch.int64)
-    # Index of the last query point with ln F >= 0, kept where a middle point exists.
-    last = (q - below.sum(-1) - 1).clamp(1, q - 2)[:, None]
-    y0, y1, y2 = (features.gather(-1, last + shift).squeeze(-1) for shift in (-1, 0, 1))
-    a, b, c = (y0 - 2 * y1 + y2) / 2, (y2 - y0) / 2, y1
-    root = torch.sqrt(torch.clamp(b * b - 4 * a * c, min=0.0))
-    t = -2 * c / (b + torch.where(b < 0, -root, root))
-    h = zeta_q[1] - zeta_q[0]
-    return zeta_q[last.squeeze(-1)] + h * t
-
-
-class LaplaceNet(torch.nn.Module):
-    """Standardisation of the Q features, then an MLP with SiLU activations: (B, Q) ↦ (B,)."""
-
-    in_mean: torch.Tensor
-    in_std: torch.Tensor
-
-    def __init__(self, options: LaplaceMLPOptions) -> None:
-        super().__init__()
-        q = options.queries
-        self.register_buffer("in_mean", torch.zeros(q, dtype=torch.float64))
-        self.register_buffer("in_std", torch.ones(q, dtype=torch.float64))
-        layers: list[torch.nn.Module] = []
-        width = q
-        for _ in range(options.depth):
-            layers += [torch.nn.Linear(width, options.hidden), torch.nn.SiLU()]
-            width = options.hidden
-        layers.append(torch.nn.Linear(width, 1))
-        self.mlp = torch.nn.Sequential(*layers)
-
-    def forward(self, features: torch.Tensor) -> torch.Tensor:
-        out: torch.Tensor = self.mlp((features - self.in_mean) / self.in_std).squeeze(-1)
-        return out
-
-
 class LaplaceMLP(TorchApproximator):
     """MLP inversion of exact Laplace features ``ln F(ζ_q)`` (see the module docstring)."""
 
@@ -117,11 +77,19 @@ class LaplaceMLP(TorchApproximator):
 
     def query_points(self) -> torch.Tensor:
         """The fixed ζ_q (Q,), float64."""
+        import torch
+
         o = self.options
         return torch.linspace(o.zeta_min, o.zeta_max, o.queries, dtype=torch.float64)
 
     def _encode(self, k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid
                 ) -> tuple[Tensors, torch.Tensor]:
+        import torch
+
+        from lsbench.learned.features import log_laplace
+
+        from ._laplace_net import quadratic_crossing
+
         zeta_q = self.query_points()
         features = log_laplace(k, mu, grid, zeta_q)
         if self.options.offset == "quadratic":
@@ -129,6 +97,10 @@ class LaplaceMLP(TorchApproximator):
         return (features,), torch.zeros(k.shape[0], dtype=torch.float64)
 
     def _make_core(self, grid: AgeGrid, inputs: Tensors | None) -> torch.nn.Module:
+        import torch
+
+        from ._laplace_net import LaplaceNet
+
         net = LaplaceNet(self.options)
         if inputs is not None:
             net.in_mean.copy_(inputs[0].mean(dim=0))

@@ -15,8 +15,13 @@ import torch
 from lsbench.data.datasets import load_split
 from lsbench.errors import InputError
 from lsbench.grid import age_grid
-from lsbench.learned.base import cumulative_matrix, euler_lotka_estimate, log_laplace, net_maternity
 from lsbench.learned.checkpoints import MANIFEST, WEIGHTS, load_checkpoint, save_checkpoint
+from lsbench.learned.features import (
+    cumulative_matrix,
+    euler_lotka_estimate,
+    log_laplace,
+    net_maternity,
+)
 from lsbench.learned.training import TrainBudget, TrainConfig, train_model
 from lsbench.operators import survival
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from lsbench_plugins.deeponet import DeepONet, _interpolation
+from lsbench_plugins._deeponet_net import _interpolation
+from lsbench_plugins.deeponet import DeepONet
 
 from lsbench.data.datasets import load_split
 from lsbench.grid import age_grid

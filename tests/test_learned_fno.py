@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from lsbench_plugins.fno import FNO, SpectralConv1d
+from lsbench_plugins._fno_net import SpectralConv1d
+from lsbench_plugins.fno import FNO
 
 from lsbench.data.datasets import load_split
 from lsbench.data.families import profiles_from_params

@@ -7,11 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from lsbench_plugins.laplace_mlp import LaplaceMLP, quadratic_crossing
+from lsbench_plugins._laplace_net import quadratic_crossing
+from lsbench_plugins.laplace_mlp import LaplaceMLP
 
 from lsbench.cli import main
 from lsbench.data.datasets import load_dataset, load_split
-from lsbench.learned.base import log_laplace
+from lsbench.learned.features import log_laplace
 
 TRAIN = load_split("train", size=200, n=201, cache=False)
 TEST = load_split("test", size=100, n=201, cache=False)

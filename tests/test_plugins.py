@@ -15,6 +15,7 @@ import pytest
 from pydantic import ConfigDict
 
 from lsbench.approximator import Approximator, ApproximatorOptions
+from lsbench.cli.options import parse_options
 from lsbench.errors import InputError, PluginError
 from lsbench.hookspecs import hookimpl
 from lsbench.plugins import (
@@ -22,7 +23,6 @@ from lsbench.plugins import (
     get_approximator,
     get_registry,
     load_registry,
-    parse_options,
     selected_plugins,
 )
 from lsbench.testing import tiny_labelled_set

@@ -5,14 +5,21 @@ from __future__ import annotations
 import argparse
 import json
 from dataclasses import asdict
+from typing import TYPE_CHECKING
 
-from lsbench.plugins import add_option_argument, add_plugin_argument, get_registry, parse_options
-from lsbench.testing import check_approximator, instance_for_tests
+from lsbench.cli.options import add_option_argument, add_plugin_argument, parse_options
+
+if TYPE_CHECKING:
+    pass
+
 
 __all__ = ["register"]
 
 
 def run(args: argparse.Namespace) -> int:
+    from lsbench.plugins import get_registry
+    from lsbench.testing import check_approximator, instance_for_tests
+
     registry = get_registry(args.plugins)
     options = parse_options(args.options)
     template = (registry.create(args.name, **options) if options

@@ -5,14 +5,21 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from lsbench.data.datasets import SPLITS, Dataset, data_dir, load_dataset, load_split, save_dataset
+if TYPE_CHECKING:
+    from lsbench.data.datasets import (
+        Dataset,
+    )
+
+
 
 __all__ = ["register"]
 
 
 def _split(args: argparse.Namespace) -> Dataset:
+    from lsbench.data.datasets import load_split
+
     return load_split(args.split, size=args.size, seed=args.seed, n=args.n,
                       directory=args.data)
 
@@ -33,6 +40,8 @@ def _print(summary: dict[str, Any], as_json: bool, path: Path | None = None) -> 
 
 
 def build(args: argparse.Namespace) -> int:
+    from lsbench.data.datasets import save_dataset
+
     dataset = _split(args)
     path = save_dataset(dataset, args.out) if args.out else None
     _print(dataset.summary(), args.json, path)
@@ -40,6 +49,8 @@ def build(args: argparse.Namespace) -> int:
 
 
 def info(args: argparse.Namespace) -> int:
+    from lsbench.data.datasets import SPLITS, data_dir, load_dataset
+
     if args.target is None:
         rows = {name: {"size": s.size, "n": s.n or 501, "description": s.description}
                 for name, s in SPLITS.items()}
@@ -76,8 +87,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
                                     parser_class=type(parser))
     build_parser = actions.add_parser(
         "build", help="build (or fetch from the cache) one split",
-        description=f"Build one split: {', '.join(SPLITS)}.")
-    build_parser.add_argument("split", choices=list(SPLITS), help="which split")
+        description="Build one split (`lsbench dataset info` lists them).")
+    # Checked by load_split, not argparse: the split names live with the data, which
+    # the parser does not import (the CLI starts without scipy).
+    build_parser.add_argument("split", help="which split (see `lsbench dataset info`)")
     build_parser.add_argument("--out", metavar="FILE.npz",
                               help="also write it here (input of lsbench evaluate)")
     _common(build_parser)

@@ -5,10 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from typing import TYPE_CHECKING
 
+from lsbench.cli.options import add_option_argument, add_plugin_argument, parse_options
 from lsbench.errors import InputError, LsbenchError, PluginError
-from lsbench.plugins import add_option_argument, add_plugin_argument, get_registry, parse_options
-from lsbench.tasks.evaluate import evaluate, load_evaluation_data
+
+if TYPE_CHECKING:
+    pass
+
 
 __all__ = ["register"]
 
@@ -16,6 +20,9 @@ KEYS = ("mae", "rmse", "max_abs", "p95_abs", "residual", "residual_max", "count"
 
 
 def run(args: argparse.Namespace) -> int:
+    from lsbench.plugins import get_registry
+    from lsbench.tasks.evaluate import evaluate, load_evaluation_data
+
     data = load_evaluation_data(args.data)
     registry = get_registry(args.plugins)
     approximator = registry.create(args.name, checkpoint=args.checkpoint,

@@ -6,24 +6,35 @@ import argparse
 import json
 import sys
 import time
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from lsbench.data.datasets import Dataset, load_dataset, load_split
+from lsbench.cli.options import add_option_argument, add_plugin_argument, parse_options
 from lsbench.errors import InputError
-from lsbench.learned.budgets import BUDGET_NAMES, DEFAULT_BUDGETS, TrainBudget
-from lsbench.plugins import add_option_argument, add_plugin_argument, get_registry, parse_options
+
+if TYPE_CHECKING:
+
+    from lsbench.data.datasets import Dataset
+    from lsbench.learned.budgets import TrainBudget
+
 
 __all__ = ["register"]
 
 
 def _data(args: argparse.Namespace, split: str, size: int, path: str | None) -> Dataset:
+    from lsbench.data.datasets import load_dataset, load_split
+
     if path is not None:
         return load_dataset(path)
     return load_split(split, size=size, seed=args.seed, directory=args.data)
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from lsbench.data.datasets import load_split
+    from lsbench.learned.budgets import DEFAULT_BUDGETS
+    from lsbench.plugins import get_registry
+
     registry = get_registry(args.plugins)
     cls = registry.get(args.name)
     if cls.kind != "learned":
@@ -69,6 +80,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from lsbench.learned.budgets import BUDGET_NAMES
+
     parser = subparsers.add_parser(
         "fit", help="train a learned approximator and save it",
         description="Train approximator NAME on the train split (early stopping on val), "

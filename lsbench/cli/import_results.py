@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from lsbench.results.exchange import import_results, read_results_file
-from lsbench.results.store import Store, resolve_store_path
+if TYPE_CHECKING:
+    pass
+
+
 
 __all__ = ["register"]
 
@@ -29,6 +31,9 @@ def register(subparsers: Any) -> None:
 
 def handle(args: argparse.Namespace) -> int:
     # Validate before opening (and so creating) the store.
+    from lsbench.results.exchange import import_results, read_results_file
+    from lsbench.results.store import Store, resolve_store_path
+
     results = read_results_file(args.results)
     path = resolve_store_path(args.store)
     with Store(path) as store:

@@ -4,22 +4,19 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from lsbench.report.leaderboard import (
-    FORMATS,
-    board_rows,
-    render_csv,
-    render_json,
-    render_markdown,
-    render_table,
-)
-from lsbench.results.store import Store, resolve_store_path
+if TYPE_CHECKING:
+    pass
+
+
 
 __all__ = ["register"]
 
 
 def register(subparsers: Any) -> None:
+    from lsbench.report import FORMATS
+
     parser = subparsers.add_parser(
         "leaderboard", help="print ranked tables from the results store",
         description="Print one ranked table per (suite, task) from the results store.")
@@ -33,6 +30,15 @@ def register(subparsers: Any) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
+    from lsbench.report.leaderboard import (
+        board_rows,
+        render_csv,
+        render_json,
+        render_markdown,
+        render_table,
+    )
+    from lsbench.results.store import Store, resolve_store_path
+
     path = resolve_store_path(args.store)
     with Store(path, readonly=True) as store:
         rows = board_rows(store.records(suite=args.suite, task=args.task))

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from lsbench.plugins import Registry, add_plugin_argument, get_registry
+from lsbench.cli.options import add_plugin_argument
+
+if TYPE_CHECKING:
+    from lsbench.plugins import Registry
+
 
 __all__ = ["register", "rows"]
 
@@ -52,6 +56,8 @@ def _cell(row: dict[str, Any], column: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from lsbench.plugins import get_registry
+
     table = rows(get_registry(args.plugins))
     if args.json:
         print(json.dumps(table, indent=2))

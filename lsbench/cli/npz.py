@@ -4,11 +4,16 @@ from __future__ import annotations
 
 import zipfile
 from pathlib import Path
-
-import numpy as np
-from numpy.typing import NDArray
+from typing import TYPE_CHECKING
 
 from lsbench.errors import InputError
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
+    FloatArray = NDArray[np.float64]
+
 
 __all__ = ["load_arrays", "load_profiles"]
 
@@ -17,6 +22,8 @@ def load_arrays(
     path: Path, required: tuple[str, ...], optional: tuple[str, ...] = ()
 ) -> dict[str, NDArray[np.float64]]:
     """Load the named float arrays from ``path``; never unpickles (allow_pickle=False)."""
+    import numpy as np
+
     if not path.is_file():
         raise InputError(f"{path}: no such file", argument="DATA", value=str(path))
     try:
@@ -45,8 +52,6 @@ def load_arrays(
         raise InputError(f"{path} is not a readable .npz file: {exc}", argument="DATA",
                          value=str(path)) from None
 
-
-FloatArray = NDArray[np.float64]
 
 
 def load_profiles(path: Path) -> tuple[FloatArray, FloatArray, FloatArray]:

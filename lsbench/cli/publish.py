@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from lsbench.errors import InputError
-from lsbench.report.publish import publish
-from lsbench.results.store import Store, resolve_store_path
+
+if TYPE_CHECKING:
+    pass
+
 
 __all__ = ["register"]
 
@@ -28,6 +30,9 @@ def register(subparsers: Any) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
+    from lsbench.report.publish import publish
+    from lsbench.results.store import Store, resolve_store_path
+
     path = resolve_store_path(args.store)
     with Store(path, readonly=True) as store:
         available = store.suites()

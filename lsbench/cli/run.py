@@ -6,21 +6,18 @@ import argparse
 import math
 from collections import Counter, defaultdict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from lsbench.cli.options import add_plugin_argument
 from lsbench.errors import InputError
-from lsbench.execution.runner import (
-    Cell,
-    Executor,
-    ProcessExecutor,
-    RunSummary,
-    SequentialExecutor,
-    expand,
-    run_suite,
-)
-from lsbench.plugins import add_plugin_argument
-from lsbench.results.store import Store, resolve_store_path
-from lsbench.suites import load_suite
+
+if TYPE_CHECKING:
+    from lsbench.execution.runner import (
+        Cell,
+        Executor,
+        RunSummary,
+    )
+
 
 __all__ = ["register"]
 
@@ -90,6 +87,8 @@ def _summary_table(summary: RunSummary) -> Any:
 
 
 def _executor(args: argparse.Namespace) -> Executor:
+    from lsbench.execution.runner import ProcessExecutor, SequentialExecutor
+
     if args.scheduler is not None and args.executor != "dask":
         raise InputError("--scheduler needs --executor dask", argument="--scheduler",
                          value=args.scheduler)
@@ -115,6 +114,10 @@ def handle(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.text import Text
+
+    from lsbench.execution.runner import expand, run_suite
+    from lsbench.results.store import Store, resolve_store_path
+    from lsbench.suites import load_suite
 
     if args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}",

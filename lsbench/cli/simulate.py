@@ -12,11 +12,13 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from lsbench.errors import InputError
+
+if TYPE_CHECKING:
+    import numpy as np
+
 
 __all__ = ["register"]
 
@@ -60,6 +62,8 @@ def register(subparsers: Any) -> None:
 
 def _zeta_hat_fn(args: argparse.Namespace) -> Any:
     """The approximator's ``predict`` (``None``: exact), with ``--error`` subtracted."""
+    import numpy as np
+
     fn = None
     if args.approximator:
         from lsbench.plugins import get_approximator
@@ -86,6 +90,8 @@ def _zeta_hat_fn(args: argparse.Namespace) -> Any:
 
 
 def _check(args: argparse.Namespace) -> None:
+    import numpy as np
+
     if args.checkpoint is not None and not args.approximator:
         raise InputError("--checkpoint needs --approximator", argument="checkpoint")
     if args.error is not None and not np.isfinite(args.error).all():
@@ -100,6 +106,8 @@ def _check(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from lsbench.control import (
         DEFAULT_X1STAR0,
         approximate_controller,
@@ -194,6 +202,7 @@ def _print_summary(report: dict[str, Any]) -> None:
 
 def _plot(traj: Any, eq: Any, path: Path) -> None:
     import matplotlib
+    import numpy as np
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

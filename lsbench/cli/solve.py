@@ -6,12 +6,13 @@ import argparse
 import json
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
-from lsbench.cli.npz import load_profiles
-from lsbench.operators import solve_lotka_sharpe
+
+
 
 __all__ = ["register"]
 
@@ -33,6 +34,8 @@ def summary(
     zeta: np.ndarray, r0: np.ndarray, residual: np.ndarray, seconds: float
 ) -> dict[str, Any]:
     """Summary statistics of one solve; ``seconds`` is wall time of the solver alone."""
+    import numpy as np
+
     count = int(zeta.size)
     return {
         "count": count,
@@ -50,6 +53,11 @@ def summary(
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from lsbench.cli.npz import load_profiles
+    from lsbench.operators import solve_lotka_sharpe
+
     a, k, mu = load_profiles(args.data)
     start = time.perf_counter()
     solution = solve_lotka_sharpe(k, mu, a)

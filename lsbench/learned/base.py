@@ -1,4 +1,4 @@
-"""What the torch-based approximators share: exact features in torch, fit, predict, save, load.
+"""What the torch-based approximators share: fit, predict, save, load.
 
 A subclass of :class:`TorchApproximator` supplies two things:
 
@@ -9,96 +9,44 @@ A subclass of :class:`TorchApproximator` supplies two things:
   training inputs (``inputs is None`` when rebuilding from a checkpoint).
 
 The base class fits the output normalisation on the training split, trains with
-:func:`lsbench.learned.training.train_model`, predicts ``ζ̂ = offset + mean + std · net(inputs)``
-in float64, and saves and loads checkpoints (:mod:`lsbench.learned.checkpoints`).
+:func:`lsbench.learned.training.train_model`, predicts
+``ζ̂ = offset + mean + std · net(inputs)`` in float64, and saves and loads checkpoints
+(:mod:`lsbench.learned.checkpoints`). The exact features of the paper's Figure 1 are in
+:mod:`lsbench.learned.features`.
 
-The exact explicit steps of the paper's Figure 1 (section ``sec-oper``) are here in torch,
-on the grid's own 6th-order quadrature: the survival Π, the net maternity kΠ, its
-Laplace transform ``F(ζ) = L{kΠ}(ζ)`` and the first-order Euler–Lotka estimate.
+This module imports torch only inside the methods that build, fit, run or load a model,
+so registering a learned approximator (``lsbench list``) costs no torch import.
 """
 
 from __future__ import annotations
 
 from abc import abstractmethod
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
-from typing import Any, ClassVar, Literal, Self
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, Self
 
 import numpy as np
-import torch
 from numpy.typing import ArrayLike, NDArray
 from pydantic import Field, ValidationError
 
 from lsbench.approximator import Approximator, ApproximatorOptions, LabelledSet, NotFittedError
 from lsbench.errors import InputError
 from lsbench.grid import AgeGrid, age_grid, as_grid
-from lsbench.learned.checkpoints import load_checkpoint, save_checkpoint
-from lsbench.learned.training import (
-    DEFAULT_BUDGETS,
-    BudgetName,
-    TrainBudget,
-    TrainConfig,
-    TrainResult,
-    torch_threads,
-    train_model,
-)
+from lsbench.learned.budgets import DEFAULT_BUDGETS, BudgetName, TrainBudget
 from lsbench.validation import as_profile, as_scalar_batch
 
-__all__ = [
-    "LearnedOptions",
-    "TorchApproximator",
-    "as_tensor",
-    "cumulative_matrix",
-    "euler_lotka_estimate",
-    "log_laplace",
-    "net_maternity",
-]
+if TYPE_CHECKING:
+    import torch
+
+    from lsbench.learned.features import Tensors
+    from lsbench.learned.model import NormalisedModel
+    from lsbench.learned.training import TrainResult
+
+__all__ = ["LearnedOptions", "TorchApproximator"]
 
 FloatArray = NDArray[np.float64]
-Tensors = tuple[torch.Tensor, ...]
 # Rows per forward pass at inference: bounds memory for the (B, C, n) activations.
 _CHUNK = 2048
-
-
-def as_tensor(values: ArrayLike) -> torch.Tensor:
-    """A float64 torch copy of ``values`` (never a view of a read-only numpy array)."""
-    return torch.from_numpy(np.array(values, dtype=np.float64))
-
-
-@lru_cache(maxsize=16)
-def _cumulative(A: float, n: int) -> torch.Tensor:
-    return as_tensor(age_grid(A, n).cumulative(np.eye(n)))
-
-
-def cumulative_matrix(grid: AgeGrid) -> torch.Tensor:
-    """(n, n) float64 matrix M with ``f @ M = grid.cumulative(f)`` (``int_0^{a_i} f``)."""
-    return _cumulative(grid.A, grid.n)
-
-
-def net_maternity(k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid) -> torch.Tensor:
-    """``k(a) Π(a)`` with ``Π = exp(-int_0^a μ)`` (section ``sec-oper``); (B, n) float64."""
-    return k * torch.exp(-(mu @ cumulative_matrix(grid)))
-
-
-def log_laplace(k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid,
-                zeta_q: torch.Tensor) -> torch.Tensor:
-    """``ln F(ζ_q) = ln L{kΠ}(ζ_q)`` at query points ``zeta_q`` (Q,); returns (B, Q).
-
-    The same quadrature as :func:`lsbench.operators.characteristic`, so the features
-    are exact to rounding (F(ζ) = 1 exactly at the label ζ).
-    """
-    weights = as_tensor(grid.weights)
-    kernel = torch.exp(-as_tensor(grid.a)[:, None] * zeta_q[None, :])
-    return torch.log((net_maternity(k, mu, grid) * weights) @ kernel)
-
-
-def euler_lotka_estimate(k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid) -> torch.Tensor:
-    """First-order Euler–Lotka ``ζ0 = ln R0 / T``, T the mean age of net maternity; (B,)."""
-    m = net_maternity(k, mu, grid) * as_tensor(grid.weights)
-    R0 = m.sum(-1)
-    T = (m @ as_tensor(grid.a)) / R0
-    return torch.log(R0) / T
 
 
 class LearnedOptions(ApproximatorOptions):
@@ -117,31 +65,6 @@ class LearnedOptions(ApproximatorOptions):
     dtype: Literal["float32", "float64"] = "float32"
     grid_stride: int | None = Field(default=None, gt=0)
     lbfgs_steps: int | None = Field(default=None, ge=0)
-
-
-class _Model(torch.nn.Module):
-    """The network plus the output normalisation fitted on the training targets."""
-
-    y_mean: torch.Tensor
-    y_std: torch.Tensor
-
-    def __init__(self, core: torch.nn.Module, target: torch.Tensor | None) -> None:
-        super().__init__()
-        self.core = core
-        mean = target.mean() if target is not None else torch.tensor(0.0)
-        std = target.std() if target is not None and target.numel() > 1 else torch.tensor(1.0)
-        self.register_buffer("y_mean", mean.to(torch.float64).reshape(()))
-        self.register_buffer("y_std", torch.clamp(std.to(torch.float64), min=1e-12).reshape(()))
-
-    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
-        out: torch.Tensor = self.core(*inputs)
-        return out
-
-    def normalise(self, target: torch.Tensor) -> torch.Tensor:
-        return (target - self.y_mean) / self.y_std
-
-    def denormalise(self, out: torch.Tensor) -> torch.Tensor:
-        return out.to(torch.float64) * self.y_std + self.y_mean
 
 
 class TorchApproximator(Approximator):
@@ -163,7 +86,7 @@ class TorchApproximator(Approximator):
 
     def __init__(self, options: ApproximatorOptions | None = None, **kwargs: Any) -> None:
         super().__init__(options, **kwargs)
-        self._model: _Model | None = None
+        self._model: NormalisedModel | None = None
         self.train_hash: str | None = None
         self.train_grid: tuple[float, int] | None = None
         self.history: TrainResult | None = None
@@ -185,6 +108,8 @@ class TorchApproximator(Approximator):
     def _evaluation_data(self, data: LabelledSet, grid: AgeGrid
                          ) -> tuple[Tensors, torch.Tensor]:
         """Inputs and residual targets ``ζ - offset`` of a labelled set, as predicted."""
+        from lsbench.learned.features import as_tensor
+
         inputs, offset = self._encode(as_tensor(data.k), as_tensor(data.mu), grid)
         return inputs, as_tensor(data.zeta) - offset
 
@@ -195,6 +120,8 @@ class TorchApproximator(Approximator):
 
     @property
     def torch_dtype(self) -> torch.dtype:
+        import torch
+
         return torch.float64 if self.options.dtype == "float64" else torch.float32
 
     def budget(self) -> TrainBudget:
@@ -218,6 +145,11 @@ class TorchApproximator(Approximator):
         intra-op threads during the fit; default :attr:`threads`). ``progress`` shows a
         bar with the losses.
         """
+        import torch
+
+        from lsbench.learned.model import NormalisedModel
+        from lsbench.learned.training import TrainConfig, torch_threads, train_model
+
         threads = self.threads if threads is None else threads
         if kwargs:
             raise InputError(f"fit got unknown arguments {sorted(kwargs)}", argument="fit",
@@ -237,7 +169,7 @@ class TorchApproximator(Approximator):
         with torch.random.fork_rng(devices=[]), torch_threads(threads):
             torch.manual_seed(self.options.seed)
             inputs, target = self._training_data(train, grid)
-            model = _Model(self._make_core(grid, inputs), target).to(self.torch_dtype)
+            model = NormalisedModel(self._make_core(grid, inputs), target).to(self.torch_dtype)
             validation = None
             if val is not None:
                 val_inputs, val_target = self._evaluation_data(val, _check_set(val, "val"))
@@ -258,7 +190,7 @@ class TorchApproximator(Approximator):
     def _cast(self, inputs: Tensors) -> Tensors:
         return tuple(x.to(self.torch_dtype) for x in inputs)
 
-    def _require_fitted(self) -> _Model:
+    def _require_fitted(self) -> NormalisedModel:
         if self._model is None:
             raise NotFittedError(f"{self.name} is not fitted: call fit() or load() first")
         return self._model
@@ -274,6 +206,8 @@ class TorchApproximator(Approximator):
 
     def torch_forward(self, k: Any, mu: Any, a: Any) -> Any:
         """Differentiable ζ̂ (B,) float64 from torch profiles k, mu (B, n) on ``a`` (n,)."""
+        import torch
+
         model = self._require_fitted()
         grid = as_grid(a.detach().cpu().numpy() if isinstance(a, torch.Tensor) else a)
         self._check_grid(grid)
@@ -282,6 +216,11 @@ class TorchApproximator(Approximator):
 
     def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> FloatArray:
         """ζ̂ for k, mu of shape (..., n) on ``a`` (n,); returns float64 of shape (...)."""
+        import torch
+
+        from lsbench.learned.features import as_tensor
+        from lsbench.learned.training import torch_threads
+
         self._require_fitted()
         grid = as_grid(a)
         k_ = as_profile("k", k, grid.n, nonzero=True)
@@ -302,6 +241,8 @@ class TorchApproximator(Approximator):
 
     def save(self, directory: str | Path) -> Path:
         """Write weights, options and the training set's hash to ``directory``."""
+        from lsbench.learned.checkpoints import save_checkpoint
+
         model = self._require_fitted()
         assert self.train_grid is not None and self.train_hash is not None
         metadata = {"train_grid": {"A": self.train_grid[0], "n": self.train_grid[1]},
@@ -313,6 +254,10 @@ class TorchApproximator(Approximator):
     @classmethod
     def load(cls, directory: str | Path) -> Self:
         """Rebuild from :meth:`save`'s files; no code from them is executed."""
+        from lsbench.learned.checkpoints import load_checkpoint
+        from lsbench.learned.model import NormalisedModel
+        from lsbench.learned.training import TrainResult
+
         checkpoint = load_checkpoint(directory, name=cls.name)
         try:
             options = cls.Options.model_validate(checkpoint.options)
@@ -326,7 +271,7 @@ class TorchApproximator(Approximator):
         except (KeyError, TypeError, ValueError):
             raise InputError(f"checkpoint {directory} does not record its training grid",
                              argument="directory", value=str(directory)) from None
-        model = _Model(obj._make_core(grid, None), None).to(obj.torch_dtype)
+        model = NormalisedModel(obj._make_core(grid, None), None).to(obj.torch_dtype)
         try:
             model.load_state_dict(checkpoint.tensors, strict=True)
         except RuntimeError as exc:

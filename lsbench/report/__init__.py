@@ -5,3 +5,6 @@
 - :mod:`lsbench.report.plots`: the figures;
 - :mod:`lsbench.report.publish`: writes a suite's folder (byte-identical on republish).
 """
+
+# The output formats of the reporting commands (kept here, import-free, for the CLI).
+FORMATS = ("table", "md", "csv", "json")

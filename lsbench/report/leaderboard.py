@@ -47,7 +47,6 @@ __all__ = [
 ]
 
 Record = MetricRecord | FailureRecord
-FORMATS = ("table", "md", "csv", "json")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,67 @@
+"""Exact features in torch, on the grid's own 6th-order quadrature (section ``sec-oper``).
+
+The explicit steps of the paper's Figure 1: the survival Π, the net maternity kΠ, its
+Laplace transform ``F(ζ) = L{kΠ}(ζ)`` and the first-order Euler–Lotka estimate. All
+float64, differentiable, on profiles of shape (B, n).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+import torch
+from numpy.typing import ArrayLike
+
+from lsbench.grid import AgeGrid, age_grid
+
+__all__ = [
+    "Tensors",
+    "as_tensor",
+    "cumulative_matrix",
+    "euler_lotka_estimate",
+    "log_laplace",
+    "net_maternity",
+]
+
+Tensors = tuple[torch.Tensor, ...]
+
+
+def as_tensor(values: ArrayLike) -> torch.Tensor:
+    """A float64 torch copy of ``values`` (never a view of a read-only numpy array)."""
+    return torch.from_numpy(np.array(values, dtype=np.float64))
+
+
+@lru_cache(maxsize=16)
+def _cumulative(A: float, n: int) -> torch.Tensor:
+    return as_tensor(age_grid(A, n).cumulative(np.eye(n)))
+
+
+def cumulative_matrix(grid: AgeGrid) -> torch.Tensor:
+    """(n, n) float64 matrix M with ``f @ M = grid.cumulative(f)`` (``int_0^{a_i} f``)."""
+    return _cumulative(grid.A, grid.n)
+
+
+def net_maternity(k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid) -> torch.Tensor:
+    """``k(a) Π(a)`` with ``Π = exp(-int_0^a μ)`` (section ``sec-oper``); (B, n) float64."""
+    return k * torch.exp(-(mu @ cumulative_matrix(grid)))
+
+
+def log_laplace(k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid,
+                zeta_q: torch.Tensor) -> torch.Tensor:
+    """``ln F(ζ_q) = ln L{kΠ}(ζ_q)`` at query points ``zeta_q`` (Q,); returns (B, Q).
+
+    The same quadrature as :func:`lsbench.operators.characteristic`, so the features
+    are exact to rounding (F(ζ) = 1 exactly at the label ζ).
+    """
+    weights = as_tensor(grid.weights)
+    kernel = torch.exp(-as_tensor(grid.a)[:, None] * zeta_q[None, :])
+    return torch.log((net_maternity(k, mu, grid) * weights) @ kernel)
+
+
+def euler_lotka_estimate(k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid) -> torch.Tensor:
+    """First-order Euler–Lotka ``ζ0 = ln R0 / T``, T the mean age of net maternity; (B,)."""
+    m = net_maternity(k, mu, grid) * as_tensor(grid.weights)
+    R0 = m.sum(-1)
+    T = (m @ as_tensor(grid.a)) / R0
+    return torch.log(R0) / T
