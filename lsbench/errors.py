@@ -7,7 +7,11 @@ without reading a traceback. The CLI maps :class:`LsbenchError` to exit code 2.
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from pydantic import ValidationError
 
 __all__ = [
     "ConvergenceError",
@@ -17,6 +21,8 @@ __all__ = [
     "InputError",
     "LsbenchError",
     "PluginError",
+    "ValidationProblem",
+    "validation_problem",
 ]
 
 
@@ -77,3 +83,35 @@ class ConvergenceError(LsbenchError, ArithmeticError):
 
 class PluginError(LsbenchError):
     """A plugin could not be loaded, registered or used."""
+
+
+@dataclass(frozen=True)
+class ValidationProblem:
+    """The first problem of a pydantic ``ValidationError``, in the words of our messages.
+
+    ``where`` is the dotted location (``fallback`` at the top level), ``message`` pydantic's
+    text on one line, ``value`` the offending input, ``count`` how many problems there were.
+    """
+
+    where: str
+    message: str
+    value: Any
+    count: int
+    kind: str
+
+    def describe(self) -> str:
+        """``"degree: Input should be greater than 0"``."""
+        return f"{self.where}: {self.message}"
+
+
+def validation_problem(exc: ValidationError, fallback: str = "(top level)") -> ValidationProblem:
+    """The one conversion of a pydantic error into the parts of an :class:`InputError`."""
+    errors = exc.errors()
+    first = errors[0]
+    return ValidationProblem(
+        where=".".join(str(part) for part in first["loc"]) or fallback,
+        message=" ".join(str(first["msg"]).split()),
+        value=first.get("input"),
+        count=len(errors),
+        kind=str(first["type"]),
+    )

@@ -44,7 +44,7 @@ from pydantic import ValidationError
 
 from lsbench import hookspecs
 from lsbench.approximator import TAGS, Approximator, ApproximatorOptions
-from lsbench.errors import InputError, LsbenchError, PluginError
+from lsbench.errors import InputError, LsbenchError, PluginError, validation_problem
 
 __all__ = [
     "ENV_VAR",
@@ -182,13 +182,12 @@ def _construct(cls: type[Approximator], options: Mapping[str, Any]) -> Approxima
     try:
         return cls(**options)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        field_name = ".".join(str(part) for part in first["loc"]) or "options"
+        problem = validation_problem(exc, fallback="options")
         known = ", ".join(cls.Options.model_fields)
         raise InputError(
-            f"invalid option {field_name!r} for {cls.name}: {first['msg']} "
-            f"(got {first.get('input')!r}; options: {known})",
-            argument=field_name, value=first.get("input"), where=cls.name,
+            f"invalid option {problem.where!r} for {cls.name}: {problem.message} "
+            f"(got {problem.value!r}; options: {known})",
+            argument=problem.where, value=problem.value, where=cls.name,
         ) from None
 
 

@@ -220,7 +220,7 @@ def test_evaluate_unreadable_or_missing_file_exits_2(tmp_path: Path,
     code, _, err = run(capsys, "evaluate", "newton", "--data", str(junk))
     assert code == 2 and "not a readable .npz" in err
     code, _, err = run(capsys, "evaluate", "newton", "--data", str(tmp_path / "absent.npz"))
-    assert code == 2 and "does not exist" in err
+    assert code == 2 and "no such file" in err
     objects = tmp_path / "objects.npz"
     np.savez(objects, a=DATA.a, k=np.array([object()] * 3), mu=DATA.mu)
     code, _, err = run(capsys, "evaluate", "newton", "--data", str(objects))

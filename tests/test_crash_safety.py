@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
+from storeutil import count_attempts
 
 from lsbench.results.store import Store
 
@@ -112,7 +113,7 @@ def test_sigkill_mid_run_loses_and_recomputes_no_finished_cell(
     before = rows(store)
     with Store(store) as s:
         finished = s.completed_keys()
-        assert len(finished) == 2 and s.count_cells() == 2
+        assert len(finished) == 2 and count_attempts(s) == 2
         assert {r.cell.approximator for r in s.records()} == {"good"}
 
     rerun = subprocess.run([*command, "--cell-timeout", "60"], env=env, capture_output=True,
@@ -125,7 +126,7 @@ def test_sigkill_mid_run_loses_and_recomputes_no_finished_cell(
     assert [r for r in after if r[1] != "record"][:2] == [r for r in before if r[1] != "record"]
     assert set(before) <= set(after)
     with Store(store) as s:
-        assert s.count_cells() == 6
+        assert count_attempts(s) == 6
         keys = [k for _, k, status in after if k != "record"]
         assert len(keys) == len(set(keys)) == 6
         assert finished < s.completed_keys()

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from storeutil import count_attempts
 
 from lsbench.cli import main
 from lsbench.results.store import Store
@@ -79,7 +80,7 @@ def test_a_published_file_imports_to_the_same_records(
     assert main(["import", str(published["results"]), "--store", str(target)]) == 0
     assert "imported 0 cells" in capsys.readouterr().out
     with Store(target) as store:
-        assert store.count_cells() == 4
+        assert count_attempts(store) == 4
 
 
 def test_an_imported_success_supersedes_a_stored_failure(
@@ -93,10 +94,10 @@ def test_an_imported_success_supersedes_a_stored_failure(
     target = tmp_path / "target.sqlite"
     assert main(["import", str(earlier), "--store", str(target)]) == 0
     with Store(target) as store:
-        assert store.completed_keys() == frozenset() and store.count_cells() == 1
+        assert store.completed_keys() == frozenset() and count_attempts(store) == 1
     assert main(["import", str(published["results"]), "--store", str(target)]) == 0
     with Store(target) as store:
-        assert store.count_cells() == 1 + 4  # the failed attempt stays in the history
+        assert count_attempts(store) == 1 + 4  # the failed attempt stays in the history
         assert len(store.records(latest=False)) == 1 + len(data["records"])
     assert contents(target) == contents(published["store"])
 

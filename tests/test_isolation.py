@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from storeutil import count_attempts
 
 from lsbench.cli import main
 from lsbench.errors import InputError
@@ -198,7 +199,7 @@ def test_a_crash_fails_the_cell_in_flight_and_the_rest_of_its_group_runs_again(
     assert main(["run", "--suite", str(suite), "--plugin", str(hostile["plugin"]),
                  "--store", str(hostile["store"]), "--no-progress", "--workers", "2"]) == 0
     with Store(hostile["store"]) as store:
-        assert store.count_cells() == 5
+        assert count_attempts(store) == 5
 
 
 def _square(x: int) -> int:

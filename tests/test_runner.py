@@ -16,6 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from numpy.typing import ArrayLike, NDArray
+from storeutil import count_attempts
 
 from lsbench.approximator import Approximator, ApproximatorOptions, LabelledSet
 from lsbench.cli import main
@@ -369,10 +370,10 @@ def test_resume_skips_stored_cells_and_force_recomputes(tmp_path: Path) -> None:
         assert (first.ran, first.skipped, first.exit_code) == (12, 0, 0)
         second = run_suite(cells, store)
         assert (second.ran, second.skipped) == (0, 12)
-        assert store.count_cells() == 12
+        assert count_attempts(store) == 12
         forced = run_suite(cells[:2], store, force=True)
         assert (forced.ran, forced.skipped) == (2, 0)
-        assert store.count_cells() == 14
+        assert count_attempts(store) == 14
         assert len({r.cell.key() for r in store.records()}) == 12
 
 
@@ -512,7 +513,7 @@ def test_cli_run_stores_failures_and_exits_nonzero(cli_env: dict[str, Path],
     assert main([*args, "--approximator", "tiny-exact"]) == 0  # stored: skipped
     assert "already stored" in capsys.readouterr().out
     with Store(cli_env["store"]) as store:
-        assert store.count_cells() == 4
+        assert count_attempts(store) == 4
 
 
 def test_cli_run_rejects_bad_input_with_exit_2(cli_env: dict[str, Path],

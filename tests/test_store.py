@@ -14,6 +14,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import pytest
+from storeutil import count_attempts
 
 from lsbench.errors import InputError
 from lsbench.results.provenance import environment
@@ -59,9 +60,8 @@ def test_resume_keys_are_the_latest_successful_attempts(store: Store) -> None:
     store.write_cell(failed(c))
     store.write_cell(ok(c, 3.0))
     assert store.completed_keys() == {a.key(), c.key()}
-    assert store.has_cell(a.key()) and not store.has_cell(b.key()) and store.has_cell(c.key())
     store.write_cell(failed(a))  # a forced recompute that failed: the latest attempt counts
-    assert not store.has_cell(a.key())
+    assert a.key() not in store.completed_keys()
 
 
 def test_history_is_kept_and_latest_wins(store: Store) -> None:
@@ -71,7 +71,7 @@ def test_history_is_kept_and_latest_wins(store: Store) -> None:
     assert [r.metric.value for r in store.records()] == [2.0]  # type: ignore[union-attr]
     history = store.records(latest=False)
     assert [r.metric.value for r in history] == [1.0, 2.0]  # type: ignore[union-attr]
-    assert store.count_cells() == 2
+    assert count_attempts(store) == 2
 
 
 def test_filters_by_suite_and_task(store: Store) -> None:
@@ -100,7 +100,7 @@ def test_a_rejected_cell_writes_nothing(store: Store) -> None:
         store.write_cell([*ok(cell(3), 1.0), *failed(cell(3))])
     with pytest.raises(InputError, match="at least one"):
         store.write_cell([])
-    assert store.count_cells() == 1
+    assert count_attempts(store) == 1
 
 
 def test_records_are_validated_on_read(store: Store, tmp_path: Path) -> None:
@@ -141,7 +141,7 @@ def test_readonly_store_reads_but_cannot_write(tmp_path: Path) -> None:
         assert len(s.records()) == 1
         with pytest.raises(InputError, match="read-only"):
             s.write_cell(ok(cell(1), 1.0))
-        assert s.count_cells() == 1
+        assert count_attempts(s) == 1
 
 
 def test_default_path_env_var_and_explicit_path(monkeypatch: pytest.MonkeyPatch,
@@ -188,7 +188,7 @@ def test_sigkill_mid_run_leaves_only_whole_cells(tmp_path: Path) -> None:
     proc.wait()
     with Store(path) as store:
         records = store.records()
-        cells = store.count_cells()
+        cells = count_attempts(store)
     assert cells > 5
     # Every stored cell has all 20 of its records: no transaction was torn.
     assert len(records) == 20 * cells

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 from collections import Counter, defaultdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -115,18 +114,13 @@ def handle(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.text import Text
 
+    from lsbench.execution.limits import check_cell_timeout, check_workers
     from lsbench.execution.runner import expand, run_suite
     from lsbench.results.store import Store, resolve_store_path
     from lsbench.suites import load_suite
 
-    if args.workers < 1:
-        raise InputError(f"--workers must be at least 1, got {args.workers}",
-                         argument="--workers", value=args.workers)
-    if args.cell_timeout is not None and not (math.isfinite(args.cell_timeout)
-                                              and args.cell_timeout > 0):
-        raise InputError(f"--cell-timeout must be a positive number of seconds, got "
-                         f"{args.cell_timeout}", argument="--cell-timeout",
-                         value=args.cell_timeout)
+    check_workers(args.workers, "--workers")
+    check_cell_timeout(args.cell_timeout, "--cell-timeout")
     executor = _executor(args)
     suite = load_suite(args.suite)
     cells: list[Cell] = expand(suite, approximators=args.approximators, tasks=args.tasks,

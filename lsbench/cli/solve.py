@@ -31,15 +31,15 @@ def register(subparsers: Any) -> None:
 
 
 def summary(
-    zeta: np.ndarray, r0: np.ndarray, residual: np.ndarray, seconds: float
+    zeta: np.ndarray, r0: np.ndarray, residual: np.ndarray, seconds: float, n: int
 ) -> dict[str, Any]:
-    """Summary statistics of one solve; ``seconds`` is wall time of the solver alone."""
+    """Summary statistics of one solve on ``n`` ages; ``seconds`` is the solver's wall time."""
     import numpy as np
 
     count = int(zeta.size)
     return {
         "count": count,
-        "n": None,
+        "n": n,
         "zeta_min": float(np.min(zeta)),
         "zeta_max": float(np.max(zeta)),
         "zeta_mean": float(np.mean(zeta)),
@@ -63,8 +63,8 @@ def run(args: argparse.Namespace) -> int:
     solution = solve_lotka_sharpe(k, mu, a)
     seconds = time.perf_counter() - start
     zeta = np.atleast_1d(solution.zeta)
-    report = summary(zeta, np.atleast_1d(solution.R0), np.atleast_1d(solution.residual), seconds)
-    report["n"] = int(a.size)
+    report = summary(zeta, np.atleast_1d(solution.R0), np.atleast_1d(solution.residual), seconds,
+                     int(a.size))
     if args.out is not None:
         np.savez(args.out, zeta=solution.zeta, R0=solution.R0)
         report["out"] = str(args.out)

@@ -36,7 +36,6 @@ import json
 import logging
 import math
 import os
-import tempfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,6 +46,7 @@ import platformdirs
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
+from lsbench.atomic import atomic_path
 from lsbench.data.families import (
     NEAR_CRITICAL_R0,
     PARAM_NAMES,
@@ -380,20 +380,13 @@ def save_dataset(dataset: Dataset, path: str | os.PathLike[str]) -> Path:
     The file is also valid input of ``lsbench evaluate`` and ``lsbench solve``.
     """
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=".tmp.npz")
-    os.close(fd)
-    try:
-        payload: dict[str, Any] = {
-            **dataset.arrays(),
-            "meta": np.array(json.dumps(dataset.meta, sort_keys=True)),
-            "content_hash": np.array(dataset.content_hash),
-        }
+    payload: dict[str, Any] = {
+        **dataset.arrays(),
+        "meta": np.array(json.dumps(dataset.meta, sort_keys=True)),
+        "content_hash": np.array(dataset.content_hash),
+    }
+    with atomic_path(target, suffix=".npz") as tmp:
         np.savez(tmp, **payload)
-        os.replace(tmp, target)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return target
 
 

@@ -44,7 +44,6 @@ __all__ = [
     "sample_near_critical",
     "sample_paper_family",
     "sample_shifted_family",
-    "samplers",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -233,11 +232,6 @@ def get_sampler(name: str) -> Sampler:
     except KeyError:
         raise InputError(f"unknown family {name!r}; known: {', '.join(sorted(_SAMPLERS))}",
                          argument="family", value=name) from None
-
-
-def samplers() -> tuple[str, ...]:
-    """Names of the registered samplers."""
-    return tuple(sorted(_SAMPLERS))
 
 
 register_sampler("paper")(sample_paper_family)

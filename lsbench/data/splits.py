@@ -2,7 +2,8 @@
 
 Any object with the :class:`~lsbench.approximator.LabelledSet` attributes works as a
 split (tasks read ``a``, ``k``, ``mu``, ``zeta`` and, for closed loops, ``g``);
-:func:`build_splits` makes them from a :class:`~lsbench.suites.DatasetSpec`.
+:func:`build_splits` makes them from a suite's data section,
+:class:`~lsbench.suites.SuiteData`.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from functools import lru_cache
 from types import MappingProxyType
 
 from lsbench.approximator import LabelledSet
-from lsbench.suites import DatasetSpec
+from lsbench.suites import SuiteData
 
 __all__ = ["build_splits", "dataset_hash"]
 
@@ -22,7 +23,7 @@ __all__ = ["build_splits", "dataset_hash"]
 def _cached(spec_json: str, cache: bool) -> dict[str, LabelledSet]:
     from lsbench.data.datasets import SPLITS, load_split
 
-    spec = DatasetSpec.model_validate_json(spec_json)
+    spec = SuiteData.model_validate_json(spec_json)
 
     def grid_size(name: str, n: int | None) -> int | None:
         # The grid-* splits fix their own n; every other split takes the suite's.
@@ -36,7 +37,7 @@ def _cached(spec_json: str, cache: bool) -> dict[str, LabelledSet]:
     }
 
 
-def build_splits(spec: DatasetSpec, *, cache: bool = True) -> Mapping[str, LabelledSet]:
+def build_splits(spec: SuiteData, *, cache: bool = True) -> Mapping[str, LabelledSet]:
     """Every split of ``spec`` by name; kept per process so that cells share their data.
 
     ``cache=False`` neither reads nor writes the on-disk dataset cache.

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from lsbench.errors import InputError
+from lsbench.execution.limits import check_workers
 from lsbench.execution.runner import Cell, Record, failure_records, group_cells, load_plugins
 
 __all__ = ["DaskExecutor"]
@@ -41,9 +42,7 @@ class DaskExecutor:
 
     def __init__(self, scheduler: str | None = None, *, workers: int = 2,
                  plugin_paths: Sequence[str | Path] = ()) -> None:
-        if workers < 1:
-            raise InputError(f"workers must be at least 1, got {workers}", argument="workers",
-                             value=workers)
+        check_workers(workers)
         self.scheduler = scheduler
         self.workers = workers
         self.plugin_paths = tuple(str(p) for p in plugin_paths)

@@ -27,7 +27,7 @@ from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
 from typing import Any, Generic, Literal, TypeVar
 
-from lsbench.errors import InputError
+from lsbench.execution.limits import check_cell_timeout, check_workers
 
 __all__ = ["DEFAULT_START_TIMEOUT", "Lost", "run_isolated"]
 
@@ -319,11 +319,7 @@ def run_isolated(
     A child that dies loses only the item it was running; closing the iterator early
     kills every child.
     """
-    if workers < 1:
-        raise InputError(f"workers must be at least 1, got {workers}", argument="workers",
-                         value=workers)
-    if timeout is not None and not (math.isfinite(timeout) and timeout > 0):
-        raise InputError(f"the cell timeout must be a positive number of seconds, got "
-                         f"{timeout}", argument="timeout", value=timeout)
+    check_workers(workers)
+    check_cell_timeout(timeout, "timeout")
     pool: _Pool[T, R] = _Pool(fn, workers, timeout, start_timeout, initializer, initargs)
     return pool.run(groups)

@@ -14,7 +14,6 @@ Cells whose key is already stored (latest attempt succeeded) are skipped unless
 
 from __future__ import annotations
 
-import math
 import time
 import traceback
 from collections import OrderedDict
@@ -29,8 +28,9 @@ from pydantic import ValidationError
 
 from lsbench.approximator import Approximator, LabelledSet
 from lsbench.data.splits import build_splits, dataset_hash
-from lsbench.errors import InputError, PluginError
+from lsbench.errors import InputError, PluginError, validation_problem
 from lsbench.execution.isolation import Lost, run_isolated
+from lsbench.execution.limits import check_cell_timeout, check_workers
 from lsbench.results.provenance import environment, providing_distribution, stable_hash
 from lsbench.results.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
 from lsbench.results.store import Store
@@ -143,13 +143,8 @@ class ProcessExecutor:
 
     def __init__(self, workers: int = 1, plugin_paths: Sequence[str | Path] = (), *,
                  cell_timeout: float | None = None) -> None:
-        if workers < 1:
-            raise InputError(f"workers must be at least 1, got {workers}", argument="workers",
-                             value=workers)
-        if cell_timeout is not None and not (math.isfinite(cell_timeout) and cell_timeout > 0):
-            raise InputError(f"the cell timeout must be a positive number of seconds, got "
-                             f"{cell_timeout}", argument="cell_timeout", value=cell_timeout)
-        self.workers = workers
+        self.workers = check_workers(workers)
+        check_cell_timeout(cell_timeout)
         self.plugin_paths = tuple(str(p) for p in plugin_paths)
         self.cell_timeout = cell_timeout
 
@@ -192,11 +187,10 @@ def effective_options(cls: type[Approximator], spec: ApproximatorSpec, suite: Su
     try:
         return cls.Options(**options).model_dump(mode="json")
     except ValidationError as exc:
-        error = exc.errors()[0]
-        where = ".".join(str(p) for p in error["loc"]) or "options"
-        raise InputError(f"approximator {spec.name!r} has an invalid option {where!r}: "
-                         f"{error['msg']} (got {error.get('input')!r})",
-                         argument=f"options.{where}", value=error.get("input"),
+        problem = validation_problem(exc, fallback="options")
+        raise InputError(f"approximator {spec.name!r} has an invalid option {problem.where!r}: "
+                         f"{problem.message} (got {problem.value!r})",
+                         argument=f"options.{problem.where}", value=problem.value,
                          where=spec.name) from None
 
 

@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import Field, ValidationError
 
 from lsbench.approximator import Approximator, ApproximatorOptions, LabelledSet, NotFittedError
-from lsbench.errors import InputError
+from lsbench.errors import InputError, validation_problem
 from lsbench.grid import AgeGrid, age_grid, as_grid
 from lsbench.learned.budgets import DEFAULT_BUDGETS, BudgetName, TrainBudget
 from lsbench.validation import as_profile, as_scalar_batch
@@ -262,8 +262,10 @@ class TorchApproximator(Approximator):
         try:
             options = cls.Options.model_validate(checkpoint.options)
         except ValidationError as exc:
-            raise InputError(f"checkpoint {directory} has invalid options: {exc}",
-                             argument="directory", value=str(directory)) from None
+            problem = validation_problem(exc, fallback="options")
+            raise InputError(f"checkpoint {directory} has invalid options: {problem.describe()}",
+                             argument="directory", value=str(directory),
+                             where=problem.where) from None
         obj = cls(options)
         grid_meta = checkpoint.metadata.get("train_grid") or {}
         try:

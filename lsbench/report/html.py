@@ -30,9 +30,11 @@ from lsbench.report.leaderboard import (
     Column,
     board_columns,
     board_rows,
+    display_name,
     format_value,
     grouped_rows,
     headline_rows,
+    status_text,
 )
 from lsbench.results.records import FailureRecord, MetricRecord, ResultsFile
 
@@ -210,10 +212,6 @@ def _table(table_id: str, caption: str, heads: Sequence[str], body: Sequence[str
             "\n<tbody>\n" + "\n".join(body) + "\n</tbody></table></div>\n")
 
 
-def _name(approximator: str, reference: bool) -> str:
-    return f"{approximator} (reference)" if reference else approximator
-
-
 def _help(column: Column) -> str:
     if column.metric in METRIC_HELP:
         return METRIC_HELP[column.metric]
@@ -233,7 +231,7 @@ def _headline_table(rows: Sequence[BoardRow], suite: str, table_id: str) -> str:
     for e in entries:
         status = "ok" if not e.failed else "failed: " + ", ".join(e.failed)
         body.append(_row(e.kind, [
-            _num(e.rank, "count"), _text(_name(e.approximator, e.reference)), _text(e.kind),
+            _num(e.rank, "count"), _text(display_name(e.approximator, e.reference)), _text(e.kind),
             *[_num(e.values.get(c.title), c.style) for c in present],
             _text(status, "" if not e.failed else "status-bad")],
             reference=e.reference, failed=bool(e.failed)))
@@ -247,9 +245,9 @@ def _task_table(task: str, group: Sequence[BoardRow]) -> tuple[str, list[Column]
              _head("seeds", True), _head("status", False)]
     body = []
     for row in group:
-        status = "ok" if row.status == "ok" else f"{row.status}: {row.failure}"
+        status = status_text(row.status, row.failure)
         body.append(_row(row.kind, [
-            _num(row.rank, "count"), _text(_name(row.approximator, row.reference)),
+            _num(row.rank, "count"), _text(display_name(row.approximator, row.reference)),
             _text(row.approximator_version), _text(row.kind),
             *[_num(row.metrics.get(c.metric), c.style) for c in columns],
             _num(row.seeds, "count"), _text(status, "" if row.status == "ok" else "status-bad")],

@@ -37,6 +37,7 @@ __all__ = [
     "HeadlineRow",
     "board_columns",
     "board_rows",
+    "display_name",
     "grouped_rows",
     "headline_rows",
     "md_escape",
@@ -44,6 +45,7 @@ __all__ = [
     "render_json",
     "render_markdown",
     "render_table",
+    "status_text",
 ]
 
 Record = MetricRecord | FailureRecord
@@ -317,14 +319,22 @@ def board_columns(rows: Sequence[BoardRow], task: str) -> list[Column]:
     return columns
 
 
+def display_name(approximator: str, reference: bool) -> str:
+    """A row's name as every board shows it: the reference is marked ``(reference)``."""
+    return f"{approximator} (reference)" if reference else approximator
+
+
+def status_text(status: str, failure: str | None) -> str:
+    """A row's status as every board shows it: ``ok``, or ``failed: <why>``."""
+    return "ok" if status == "ok" else f"{status}: {failure}"
+
+
 def _name(row: BoardRow) -> str:
-    return f"{row.approximator} (reference)" if row.reference else row.approximator
+    return display_name(row.approximator, row.reference)
 
 
 def _status(row: BoardRow) -> str:
-    if row.status == "ok":
-        return "ok"
-    return f"{row.status}: {row.failure}"
+    return status_text(row.status, row.failure)
 
 
 def render_markdown(rows: Sequence[BoardRow], *, heading_level: int = 2) -> str:

@@ -18,21 +18,22 @@ from __future__ import annotations
 
 import csv
 import io
-import os
-import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from lsbench.atomic import write_atomic
 from lsbench.report import plots
 from lsbench.report.html import read_published, render_index, render_suite_page
 from lsbench.report.leaderboard import (
     HEADLINE,
     BoardRow,
     board_rows,
+    display_name,
     format_value,
     headline_rows,
     md_escape,
     render_markdown,
+    status_text,
 )
 from lsbench.results.records import FailureRecord, MetricRecord, ResultsFile
 from lsbench.results.store import Store
@@ -66,18 +67,7 @@ not ok failed on some seeds; the reasons are in the task tables.
 
 def _write(path: Path, data: str | bytes) -> None:
     """Write atomically, so a reader never sees half a file."""
-    payload = data.encode("utf-8") if isinstance(data, str) else data
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(payload)
-        # mkstemp makes the file private; published files are for everyone to read.
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    write_atomic(path, data)
 
 
 def _sort_key(record: Record) -> tuple[str, str, int, str, str]:
@@ -123,8 +113,8 @@ def _headline_markdown(rows: Sequence[BoardRow], suite: str) -> str:
     lines = ["| " + " | ".join(md_escape(h) for h in header) + " |",
              "|" + "|".join("---" for _ in header) + "|"]
     for e in entries:
-        name = f"{e.approximator} (reference)" if e.reference else e.approximator
-        status = "ok" if not e.failed else "failed: " + ", ".join(e.failed)
+        name = display_name(e.approximator, e.reference)
+        status = status_text("failed" if e.failed else "ok", ", ".join(e.failed))
         values = [format_value(e.values.get(c.title), c.style) for c in present]
         lines.append("| " + " | ".join([md_escape(name), md_escape(e.kind), *values,
                                         md_escape(status)]) + " |")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from lsbench.errors import InputError
+from lsbench.errors import InputError, validation_problem
 from lsbench.results.records import FailureRecord, MetricRecord, ResultsFile
 from lsbench.results.store import Store
 
@@ -53,17 +53,14 @@ def read_results_file(path: Path) -> ResultsFile:
         raise InputError(f"cannot read {path}: {exc}", argument="results",
                          value=str(path)) from None
     except ValidationError as exc:
-        errors = exc.errors()
-        first = errors[0]
-        if first["type"] == "json_invalid":
-            raise InputError(f"{path} is not JSON: {first['msg']}", argument="results",
+        problem = validation_problem(exc, fallback="the top level")
+        if problem.kind == "json_invalid":
+            raise InputError(f"{path} is not JSON: {problem.message}", argument="results",
                              value=str(path)) from None
-        where = ".".join(str(p) for p in first["loc"]) or "the top level"
-        more = f" ({len(errors)} errors; the first)" if len(errors) > 1 else ""
-        message = " ".join(str(first["msg"]).split())
-        raise InputError(f"{path} does not match the results schema{more}: at {where}: "
-                         f"{message}", argument="results", value=str(path),
-                         where=where) from None
+        more = f" ({problem.count} errors; the first)" if problem.count > 1 else ""
+        raise InputError(f"{path} does not match the results schema{more}: at "
+                         f"{problem.where}: {problem.message}", argument="results",
+                         value=str(path), where=problem.where) from None
 
 
 def _cells(results: ResultsFile, path: Path) -> dict[str, list[Record]]:

@@ -25,7 +25,7 @@ from typing import Self
 
 from pydantic import ValidationError
 
-from lsbench.errors import InputError
+from lsbench.errors import InputError, validation_problem
 from lsbench.results.records import SCHEMA_VERSION, FailureRecord, MetricRecord, parse_record
 
 __all__ = ["ENV_VAR", "Store", "default_store_path", "resolve_store_path"]
@@ -201,13 +201,6 @@ class Store:
 
     # -- reading ---------------------------------------------------------------
 
-    def has_cell(self, key: str) -> bool:
-        """Whether the latest attempt at ``key`` succeeded (failed cells are retried)."""
-        row = self._db.execute(
-            "SELECT status FROM cells WHERE key = ? ORDER BY id DESC LIMIT 1", (key,)
-        ).fetchone()
-        return bool(row and row[0] == "ok")
-
     def completed_keys(self) -> frozenset[str]:
         """Keys whose latest attempt succeeded (one query, for resuming a whole suite)."""
         rows = self._db.execute(
@@ -248,14 +241,10 @@ class Store:
             except ValidationError as exc:
                 raise InputError(
                     f"record {record_id} of {self.path} does not match the results schema: "
-                    f"{exc.errors()[0]['msg']}",
+                    f"{validation_problem(exc).describe()}",
                     argument="store", value=str(self.path), where=f"record {record_id}",
                 ) from exc
         return out
-
-    def count_cells(self) -> int:
-        """Number of stored attempts (all statuses, all history)."""
-        return int(self._db.execute("SELECT COUNT(*) FROM cells").fetchone()[0])
 
     # -- lifetime --------------------------------------------------------------
 

@@ -15,14 +15,14 @@ from typing import Annotated, Any, Self
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from lsbench.errors import InputError
+from lsbench.errors import InputError, validation_problem
 
 __all__ = [
     "ApproximatorSpec",
     "Budget",
-    "DatasetSpec",
     "SplitSpec",
     "Suite",
+    "SuiteData",
     "TaskSpec",
     "load_suite",
     "shipped_suites",
@@ -49,8 +49,11 @@ class SplitSpec(_Spec):
     n: Annotated[int, Field(ge=7)] | None = None
 
 
-class DatasetSpec(_Spec):
-    """The suite's data: named splits on the uniform grid ``[0, A]`` with ``n`` nodes.
+class SuiteData(_Spec):
+    """The suite's data section: named splits on the uniform grid ``[0, A]`` with ``n`` nodes.
+
+    Each split becomes one :class:`lsbench.data.datasets.DatasetSpec` (split, size, seed,
+    grid) when it is built; this class only names and sizes them.
 
     Every split derives from the base ``seed`` (each with a stream of its own), and is
     labelled by the exact operator. ``train_split`` and ``val_split`` are what learned
@@ -113,7 +116,7 @@ class Suite(_Spec):
     name: Name
     description: str = ""
     reference: str = "newton"
-    dataset: DatasetSpec
+    dataset: SuiteData
     approximators: tuple[ApproximatorSpec, ...] = Field(min_length=1)
     tasks: tuple[TaskSpec, ...] = Field(min_length=1)
     seeds: tuple[Annotated[int, Field(ge=0)], ...] = Field(default=(0,), min_length=1)
@@ -153,12 +156,6 @@ def shipped_suites() -> list[str]:
                   if p.name.endswith(".json"))
 
 
-def _first_error(exc: ValidationError) -> str:
-    error = exc.errors()[0]
-    where = ".".join(str(part) for part in error["loc"]) or "(top level)"
-    return f"{where}: {error['msg']}"
-
-
 def load_suite(name_or_path: str | Path) -> Suite:
     """A shipped suite by name (``"quick"``, ``"paper"``) or a suite JSON file by path."""
     text: str
@@ -178,5 +175,5 @@ def load_suite(name_or_path: str | Path) -> Suite:
         raise InputError(f"suite {source!r} is not valid JSON: {exc}", argument="suite",
                          value=source, where=f"line {exc.lineno}") from exc
     except ValidationError as exc:
-        raise InputError(f"suite {source!r} is invalid at {_first_error(exc)}",
+        raise InputError(f"suite {source!r} is invalid at {validation_problem(exc).describe()}",
                          argument="suite", value=source) from exc

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from lsbench.approximator import Approximator, LabelledSet
-from lsbench.errors import InputError, PluginError
+from lsbench.errors import InputError, PluginError, validation_problem
 from lsbench.results.records import Metric
 from lsbench.suites import ApproximatorSpec, Suite, TaskSpec
 
@@ -150,11 +150,10 @@ def make_task(spec: TaskSpec) -> Task:
     try:
         options = cls.Options(**spec.options)
     except ValidationError as exc:
-        error = exc.errors()[0]
-        where = ".".join(str(p) for p in error["loc"])
-        raise InputError(f"task {spec.name!r} has an invalid option {where!r}: {error['msg']}",
-                         argument=f"tasks.{spec.name}.options", value=error.get("input"),
-                         where=where) from None
+        problem = validation_problem(exc, fallback="options")
+        raise InputError(f"task {spec.name!r} has an invalid option {problem.where!r}: "
+                         f"{problem.message}", argument=f"tasks.{spec.name}.options",
+                         value=problem.value, where=problem.where) from None
     return cls(options)
 
 

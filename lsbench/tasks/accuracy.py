@@ -25,7 +25,7 @@ from pydantic import Field
 from lsbench.approximator import Approximator
 from lsbench.results.records import Metric
 from lsbench.tasks import TaskBase, TaskContext, TaskOptions, batches, checked_predict
-from lsbench.tasks.evaluate import residuals
+from lsbench.tasks.evaluate import error_scores, residuals
 
 __all__ = ["AccuracyOptions", "AccuracyTask", "ecdf_grid", "solved_fraction"]
 
@@ -84,6 +84,7 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
         """The metrics of one split from estimates, labels and residuals, each (B,)."""
         e = zeta_hat - zeta
         abs_e = np.abs(e)
+        scores = error_scores(zeta_hat, zeta)
         rel = abs_e / np.maximum(np.abs(zeta), self.options.relative_floor)
         eps = ecdf_grid(self.options.eps_min, self.options.eps_max,
                         self.options.points_per_decade)
@@ -96,10 +97,10 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
 
         return [
             m("n_cases", zeta.shape[0], unit="1", better="none"),
-            m("mae", abs_e.mean()),
-            m("rmse", np.sqrt(np.mean(e * e))),
-            m("max_abs_error", abs_e.max()),
-            m("p95_abs_error", np.quantile(abs_e, 0.95)),
+            m("mae", scores["mae"]),
+            m("rmse", scores["rmse"]),
+            m("max_abs_error", scores["max_abs"]),
+            m("p95_abs_error", scores["p95_abs"]),
             m("mean_error", e.mean(), better="none"),
             m("mean_rel_error", rel.mean(), unit="1"),
             m("max_rel_error", rel.max(), unit="1"),

@@ -16,7 +16,6 @@ Data files (``.npz``, read without pickle) hold ``a`` (n,), ``k`` and ``mu`` (B,
 
 from __future__ import annotations
 
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,15 +24,17 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict
 
 from lsbench.approximator import Approximator
-from lsbench.errors import InputError, PluginError
+from lsbench.data.npz import load_arrays
+from lsbench.errors import InputError
 from lsbench.grid import as_grid
 from lsbench.operators import characteristic, lotka_sharpe
+from lsbench.tasks import checked_predict
 from lsbench.validation import as_profile, as_scalar_batch
 
 __all__ = [
     "EvaluationData",
     "Scores",
-    "checked_predictions",
+    "error_scores",
     "evaluate",
     "load_evaluation_data",
     "residuals",
@@ -74,6 +75,22 @@ def residuals(
     return out
 
 
+def error_scores(zeta_hat: FloatArray, zeta: FloatArray) -> dict[str, float]:
+    """``mae``, ``rmse``, ``max_abs``, ``p95_abs`` of ``e = ζ̂ - ζ`` (B,), in 1 / time.
+
+    The one definition behind ``lsbench evaluate`` and the accuracy task; the percentile
+    interpolates linearly between order statistics.
+    """
+    e = zeta_hat - zeta
+    abs_e = np.abs(e)
+    return {
+        "mae": float(abs_e.mean()),
+        "rmse": float(np.sqrt(np.mean(e * e))),
+        "max_abs": float(abs_e.max()),
+        "p95_abs": float(np.quantile(abs_e, 0.95)),
+    }
+
+
 def score(
     zeta_hat: ArrayLike, zeta: ArrayLike, k: ArrayLike, mu: ArrayLike, a: ArrayLike
 ) -> Scores:
@@ -85,17 +102,9 @@ def score(
             f"zeta_hat has shape {zeta_hat.shape} and zeta shape {zeta.shape}: both must be "
             "(B,) with B >= 1", argument="zeta_hat", value=zeta_hat.shape,
         )
-    error = np.abs(zeta_hat - zeta)
     residual = residuals(k, mu, zeta_hat, a)
-    return Scores(
-        mae=float(error.mean()),
-        rmse=float(np.sqrt(np.mean(error**2))),
-        max_abs=float(error.max()),
-        p95_abs=float(np.percentile(error, 95.0)),
-        residual=float(residual.mean()),
-        residual_max=float(residual.max()),
-        count=int(error.size),
-    )
+    return Scores(**error_scores(zeta_hat, zeta), residual=float(residual.mean()),
+                  residual_max=float(residual.max()), count=int(zeta.size))
 
 
 @dataclass(frozen=True)
@@ -125,23 +134,7 @@ def _as_cases(name: str, values: object, n: int) -> FloatArray:
 
 def load_evaluation_data(path: str | Path) -> EvaluationData:
     """Read and check an ``.npz`` of cases (see the module docstring)."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"data file {path} does not exist", argument="data", value=str(path))
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            arrays = {key: npz[key] for key in npz.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise InputError(
-            f"data file {path} is not a readable .npz without pickled objects: {exc}",
-            argument="data", value=str(path),
-        ) from None
-    missing = [key for key in ("a", "k", "mu") if key not in arrays]
-    if missing:
-        raise InputError(
-            f"data file {path} lacks {', '.join(missing)} (it has: "
-            f"{', '.join(sorted(arrays)) or 'nothing'})", argument="data", value=missing,
-        )
+    arrays = load_arrays(path, ("a", "k", "mu"), ("zeta",))
     grid = as_grid(arrays["a"])
     k = _as_cases("k", arrays["k"], grid.n)
     mu = _as_cases("mu", arrays["mu"], grid.n)
@@ -160,30 +153,7 @@ def load_evaluation_data(path: str | Path) -> EvaluationData:
     return EvaluationData(a=grid.a, k=k, mu=mu, zeta=lotka_sharpe(k, mu, grid), labelled=False)
 
 
-def checked_predictions(
-    approximator: Approximator, k: FloatArray, mu: FloatArray, a: FloatArray
-) -> FloatArray:
-    """``approximator.predict``, refusing anything but finite float64 of shape (B,).
-
-    Raises :class:`PluginError` naming the approximator and the first bad case.
-    """
-    out = approximator.predict(k, mu, a)
-    name = approximator.name
-    if not isinstance(out, np.ndarray) or out.shape != k.shape[:1] or out.dtype != np.float64:
-        raise PluginError(
-            f"{name}.predict returned {type(out).__name__} of shape {np.shape(out)} and dtype "
-            f"{getattr(out, 'dtype', None)}, expected float64 of shape {k.shape[:1]}"
-        )
-    bad = np.flatnonzero(~np.isfinite(out))
-    if bad.size:
-        raise PluginError(
-            f"{name}.predict returned {bad.size} non-finite values, e.g. {out[bad[0]]!r} "
-            f"for case {int(bad[0])}"
-        )
-    return out
-
-
 def evaluate(approximator: Approximator, data: EvaluationData) -> Scores:
     """Predict every case of ``data`` and score the estimates against its labels."""
-    zeta_hat = checked_predictions(approximator, data.k, data.mu, data.a)
+    zeta_hat = checked_predict(approximator, data.k, data.mu, data.a)
     return score(zeta_hat, data.zeta, data.k, data.mu, data.a)
