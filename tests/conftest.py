@@ -18,3 +18,14 @@ def task_context() -> TaskContext:
     })
     return TaskContext(suite=suite, task=suite.tasks[0], approximator=suite.approximators[0],
                        splits={})
+
+
+@pytest.fixture(autouse=True)
+def _fresh_fits() -> None:
+    """No fit is shared between tests: each starts with an empty fit cache."""
+    from runnerkit import Mean
+
+    from lsbench.execution.runner import FIT_CACHE
+
+    FIT_CACHE.clear()
+    Mean.fits.clear()

@@ -57,7 +57,7 @@ def published(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Pa
         }))
         store = tmp / "source.sqlite"
         assert main(["run", "--suite", str(suite), "--plugin", str(plugin), "--store",
-                     str(store), "--no-progress"]) == 1
+                     str(store), "--no-progress", "--in-process"]) == 1
         assert main(["publish", "--store", str(store), "--out", str(tmp / "out")]) == 0
         yield {"store": store, "results": tmp / "out" / "imp" / "results.json"}
 

@@ -154,10 +154,14 @@ def stored(path: Path) -> dict[tuple[str, str], list[MetricRecord | FailureRecor
     return out
 
 
-@pytest.mark.parametrize("workers", [1, 3])
+# One worker meets every kind of fault; three workers meet one of each family (a hang,
+# a crash, an exception) at once, which is what concurrency adds.
+@pytest.mark.parametrize(("workers", "faults"), [
+    (1, tuple(EXPECTED_REASONS)), (3, ("hangs", "segfaults", "raises"))])
 def test_each_hostile_plugin_fails_only_its_own_cell(
-        hostile: dict[str, Path], workers: int, capsys: pytest.CaptureFixture[str]) -> None:
-    names = ["good", *EXPECTED_REASONS]
+        hostile: dict[str, Path], workers: int, faults: tuple[str, ...],
+        capsys: pytest.CaptureFixture[str]) -> None:
+    names = ["good", *faults]
     suite = write_suite(hostile["tmp"], names, [{"name": "accuracy"}])
     code = main(["run", "--suite", str(suite), "--plugin", str(hostile["plugin"]),
                  "--store", str(hostile["store"]), "--no-progress",
@@ -167,7 +171,8 @@ def test_each_hostile_plugin_fails_only_its_own_cell(
     records = stored(hostile["store"])
     assert set(records) == {(name, "accuracy") for name in names}
     assert all(isinstance(r, MetricRecord) for r in records[("good", "accuracy")])
-    for name, reason in EXPECTED_REASONS.items():
+    for name in faults:
+        reason = EXPECTED_REASONS[name]
         (failure,) = records[(name, "accuracy")]
         assert isinstance(failure, FailureRecord), name
         assert reason in failure.reason, (name, failure.reason)

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lsbench.data.splits import build_splits
+from lsbench.data.splits import build_splits, dataset_hash
 from lsbench.plugins import get_registry
 from lsbench.results.records import ResultsFile
 from lsbench.suites import load_suite
@@ -56,3 +56,17 @@ def test_checkpoint_reproduces_the_published_accuracy(name: str) -> None:
     assert float(error.mean()) == pytest.approx(figures[(name, "mae")], rel=1e-9, abs=1e-15)
     assert float(error.max()) == pytest.approx(figures[(name, "max_abs_error")], rel=1e-9,
                                                abs=1e-15)
+
+
+@pytest.mark.parametrize("name", LEARNED)
+def test_checkpoint_was_trained_on_the_data_the_records_name(name: str) -> None:
+    suite = load_suite("paper")
+    splits = build_splits(suite.dataset)
+    assert suite.dataset.train_split is not None
+    metadata = json.loads((CHECKPOINTS / name / "seed-0" / "checkpoint.json").read_text())
+    # The checkpoint's training set is the paper suite's train split, rebuilt from its seed ...
+    assert metadata["train_hash"] == splits[suite.dataset.train_split].content_hash
+    # ... and that split belongs to the dataset every published record of it names.
+    results = ResultsFile.model_validate_json((BOARD / "results.json").read_text())
+    named = {r.cell.dataset_hash for r in results.records if r.cell.approximator == name}
+    assert named == {dataset_hash(splits)}

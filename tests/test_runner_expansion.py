@@ -1,0 +1,66 @@
+"""Expanding a suite into cells: approximators × seeds × tasks, the reference, keys."""
+
+from __future__ import annotations
+
+import pytest
+from runnerkit import (
+    SPLITS,
+    Exact,
+    Mean,
+    Offset,
+    make_split,
+    suite,
+)
+
+from lsbench.errors import InputError
+from lsbench.execution.runner import expand
+
+# -- expansion -----------------------------------------------------------------------------
+
+
+def test_expansion_is_approximators_by_seeds_by_tasks() -> None:
+    cells = expand(suite(), approximators=[Exact, Offset, Mean], splits=SPLITS)
+    assert len(cells) == 3 * 2 * 2
+    assert len({c.key for c in cells}) == len(cells)
+    assert [c.info.approximator for c in cells[:4]] == ["exact"] * 4
+    assert [c.info.reference for c in cells] == [c.info.approximator == "exact" for c in cells]
+    mean_cell = next(c for c in cells if c.info.approximator == "mean" and c.seed == 1)
+    # The suite's seed, epochs and preset reach the options; the spec's own options stay.
+    assert mean_cell.options == {"seed": 1, "epochs": 7, "budget": "quick"}
+    assert next(c for c in cells if c.info.approximator == "offset").options["offset"] == 1e-6
+
+
+def test_the_reference_is_always_expanded(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("LSBENCH_PLUGINS", "")
+    with pytest.raises(InputError, match="unknown approximator 'exact'"):
+        # 'exact' is the reference but no plugin registers it under that name.
+        expand(suite(), approximators=[Offset], splits=SPLITS)
+    cells = expand(suite(reference="offset"), approximators=[Offset], splits=SPLITS,
+                   tasks=["accuracy"], seeds=[0])
+    assert [c.info.approximator for c in cells] == ["offset"]
+
+
+def test_expansion_rejects_bad_specs() -> None:
+    with pytest.raises(InputError, match=r"sets options\.seed"):
+        expand(suite(approximators=[{"name": "exact", "options": {"seed": 3}}]),
+               approximators=[Exact], splits=SPLITS)
+    with pytest.raises(InputError, match="invalid option 'offset'"):
+        expand(suite(approximators=[{"name": "exact"}, {"name": "offset",
+                                                         "options": {"offset": "x"}}]),
+               approximators=[Exact, Offset], splits=SPLITS)
+    with pytest.raises(InputError, match="unknown task 'nope'"):
+        expand(suite(), approximators=[Exact], tasks=["nope"], splits=SPLITS)
+    with pytest.raises(InputError, match="unknown task 'nope'"):
+        expand(suite(tasks=[{"name": "nope"}]), approximators=[Exact], splits=SPLITS)
+    with pytest.raises(InputError, match="invalid option"):
+        expand(suite(tasks=[{"name": "cost", "options": {"repeats": 0}}]),
+               approximators=[Exact], splits=SPLITS)
+
+
+def test_keys_change_with_data_and_options() -> None:
+    base = {c.key for c in expand(suite(), approximators=[Exact], splits=SPLITS)}
+    other_data = {**SPLITS, "test": make_split(24, 4)}
+    assert base.isdisjoint(c.key for c in expand(suite(), approximators=[Exact],
+                                                 splits=other_data))
+    again = {c.key for c in expand(suite(), approximators=[Exact], splits=SPLITS)}
+    assert again == base
