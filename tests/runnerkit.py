@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, Self
@@ -161,3 +162,28 @@ def context(approximator: str = "exact", splits: Any = SPLITS) -> TaskContext:
     s = suite()
     return TaskContext(suite=s, task=s.tasks[0], approximator=s.approximator(approximator),
                        splits=splits, fit_time_s=0.25)
+
+
+def exact_and_broken_plugin(prefix: str) -> str:
+    """A plugin file registering ``<prefix>-exact`` (the exact solver) and ``<prefix>-broken``."""
+    return textwrap.dedent('''
+        from lsbench.approximator import Approximator
+        from lsbench.hookspecs import hookimpl
+        from lsbench.operators import lotka_sharpe
+
+        class Exact(Approximator):
+            name = "{prefix}-exact"
+            def predict(self, k, mu, a):
+                return lotka_sharpe(k, mu, a)
+
+        class Broken(Approximator):
+            name = "{prefix}-broken"
+            def predict(self, k, mu, a):
+                raise ZeroDivisionError("no luck")
+
+        @hookimpl
+        def register_approximators(register):
+            register(Exact)
+            register(Broken)
+    ''').format(prefix=prefix)
+

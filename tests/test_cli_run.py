@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import json
-import textwrap
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from runnerkit import (
     N,
+    exact_and_broken_plugin,
 )
 from storeutil import count_attempts
 
@@ -18,27 +18,7 @@ from lsbench.results.store import Store
 
 # -- the command line ----------------------------------------------------------------------
 
-PLUGIN = textwrap.dedent('''
-    import numpy as np
-    from lsbench.approximator import Approximator
-    from lsbench.hookspecs import hookimpl
-    from lsbench.operators import lotka_sharpe
-
-    class Exact(Approximator):
-        name = "tiny-exact"
-        def predict(self, k, mu, a):
-            return lotka_sharpe(k, mu, a)
-
-    class Broken(Approximator):
-        name = "tiny-broken"
-        def predict(self, k, mu, a):
-            raise ZeroDivisionError("no luck")
-
-    @hookimpl
-    def register_approximators(register):
-        register(Exact)
-        register(Broken)
-''')
+PLUGIN = exact_and_broken_plugin("tiny")
 
 
 @pytest.fixture

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import json
-import textwrap
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
+from runnerkit import exact_and_broken_plugin
 from storeutil import count_attempts
 
 from lsbench.cli import main
@@ -16,26 +16,7 @@ from lsbench.results.store import Store
 
 N = 41
 
-PLUGIN = textwrap.dedent('''
-    from lsbench.approximator import Approximator
-    from lsbench.hookspecs import hookimpl
-    from lsbench.operators import lotka_sharpe
-
-    class Exact(Approximator):
-        name = "imp-exact"
-        def predict(self, k, mu, a):
-            return lotka_sharpe(k, mu, a)
-
-    class Broken(Approximator):
-        name = "imp-broken"
-        def predict(self, k, mu, a):
-            raise ZeroDivisionError("no luck")
-
-    @hookimpl
-    def register_approximators(register):
-        register(Exact)
-        register(Broken)
-''')
+PLUGIN = exact_and_broken_plugin("imp")
 
 
 @pytest.fixture(scope="module")
