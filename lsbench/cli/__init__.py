@@ -13,6 +13,7 @@ import importlib
 import os
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from lsbench.errors import LsbenchError
 
@@ -21,22 +22,52 @@ __all__ = ["main"]
 # Subcommand modules, in the order `lsbench --help` lists them.
 COMMANDS: tuple[str, ...] = (
     "solve", "run", "leaderboard", "publish", "list", "check", "evaluate", "fit", "dataset",
-    "simulate", "serve", "import_results",
+    "simulate", "serve", "import_results", "compare", "export",
 )
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse exits with 2 on usage errors already; keep its message to one line."""
+    """argparse exits with 2 on usage errors already; keep its message to one line.
+
+    Every parser shows defaults one way (:class:`~lsbench.cli.options.DefaultsHelpFormatter`).
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        from lsbench.cli.options import DefaultsHelpFormatter
+
+        kwargs.setdefault("formatter_class", DefaultsHelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from lsbench import __version__
+class _Version(argparse.Action):
+    """``--version``: the version and the commit (looked up only when asked)."""
 
+    def __init__(self, option_strings: Sequence[str], dest: str = argparse.SUPPRESS,
+                 **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, *args: Any) -> None:
+        parser.exit(0, version_line() + "\n")
+
+
+def version_line() -> str:
+    """``lsbench 0.1.0 (commit abc…)``: the commit of the source tree lsbench runs from."""
+    from pathlib import Path
+
+    from lsbench import __version__
+    from lsbench.results.provenance import git_commit
+
+    commit = git_commit(Path(__file__).resolve().parent)
+    return f"lsbench {__version__} (commit {commit or 'unknown: not a git checkout'})"
+
+
+def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="lsbench", description=__doc__.splitlines()[0])
-    parser.add_argument("--version", action="version", version=f"lsbench {__version__}")
+    parser.add_argument("--version", action=_Version,
+                        help="print the version and the commit, then exit")
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in COMMANDS:
         importlib.import_module(f"lsbench.cli.{name}").register(subparsers)

@@ -1,15 +1,92 @@
-"""Arguments shared by several commands: ``--plugin PATH`` and ``--option KEY=VALUE``."""
+"""Arguments shared by several commands, so one thing has one flag everywhere.
+
+``--plugin PATH``, ``--option KEY=VALUE``, ``--store PATH``, ``--quiet`` and
+``--format table|md|csv|json`` (with ``--json`` as its alias), plus :func:`emit`, which
+writes tables in the chosen format (Markdown by default when stdout is not a terminal).
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
-from collections.abc import Iterable
-from typing import Any
+import shutil
+import sys
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING, Any
 
 from lsbench.errors import InputError
+from lsbench.report import FORMATS
 
-__all__ = ["add_option_argument", "add_plugin_argument", "parse_options"]
+if TYPE_CHECKING:
+    from lsbench.report.render import Table
+
+__all__ = [
+    "DefaultsHelpFormatter",
+    "add_format_argument",
+    "add_option_argument",
+    "add_plugin_argument",
+    "add_quiet_argument",
+    "add_store_argument",
+    "emit",
+    "output_format",
+    "parse_options",
+    "terminal_width",
+]
+
+
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """Every option's default shown one way, ``[default: X]``, when it has a real one."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        default = action.default
+        if (default in (None, False, [], argparse.SUPPRESS) or "[default" in text
+                or not action.option_strings):
+            return text
+        return f"{text} [default: {default}]"
+
+
+def add_store_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--store PATH`` (the results store) to a CLI parser."""
+    parser.add_argument("--store", metavar="PATH",
+                        help="results store [default: $LSBENCH_STORE, else results.sqlite in "
+                             "the user data directory]")
+
+
+def add_quiet_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--quiet`` (no progress bar) to a CLI parser."""
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def add_format_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--format table|md|csv|json`` and its alias ``--json`` (stored as ``args.format``).
+
+    Left unset, :func:`output_format` picks ``table`` on a terminal and ``md`` otherwise.
+    """
+    parser.add_argument("--format", choices=FORMATS, default=None,
+                        help="output format [default: table on a terminal, md otherwise]")
+    parser.add_argument("--json", dest="format", action="store_const", const="json",
+                        help="the same as --format json")
+
+
+def output_format(args: argparse.Namespace) -> str:
+    """The format asked for, else ``table`` when stdout is a terminal, else ``md``."""
+    chosen = getattr(args, "format", None)
+    if chosen is not None:
+        return str(chosen)
+    return "table" if sys.stdout.isatty() else "md"
+
+
+def terminal_width() -> int:
+    """The terminal's width (``$COLUMNS`` first), 80 when unknown."""
+    return max(20, shutil.get_terminal_size((80, 24)).columns)
+
+
+def emit(tables: Sequence[Table], args: argparse.Namespace) -> None:
+    """Write ``tables`` to stdout in the format of ``args`` (see :func:`output_format`)."""
+    from lsbench.report.render import render_tables
+
+    sys.stdout.write(render_tables(tables, output_format(args), width=terminal_width()))
 
 
 def add_plugin_argument(parser: argparse.ArgumentParser) -> None:

@@ -4,13 +4,10 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from lsbench.cli.options import add_store_argument
 from lsbench.errors import InputError
-
-if TYPE_CHECKING:
-    pass
-
 
 __all__ = ["register"]
 
@@ -20,12 +17,16 @@ def register(subparsers: Any) -> None:
         "publish", help="write leaderboard files for every suite in the store",
         description="Write OUT/<suite>/README.md, results.csv, results.json and PNG figures. "
         "Publishing the same store twice gives byte-identical files.")
-    parser.add_argument("--store", metavar="PATH",
-                        help="results store (default: $LSBENCH_STORE, else the user data dir)")
+    add_store_argument(parser)
     parser.add_argument("--out", type=Path, default=Path("leaderboards"), metavar="DIR",
-                        help="output folder [leaderboards]")
+                        help="output folder")
     parser.add_argument("--suite", dest="suites", action="append", metavar="NAME",
                         help="only this suite (repeatable)")
+    parser.add_argument("--contributed", type=Path, metavar="DIR",
+                        help="also verify every contributed results file under DIR "
+                        "(DIR/<who>/<name>.json, as `lsbench import` does) and publish the "
+                        "community board to OUT/community/; a file that fails stops the "
+                        "publish before anything is written")
     parser.set_defaults(handler=handle)
 
 
@@ -44,7 +45,7 @@ def handle(args: argparse.Namespace) -> int:
         if not available:
             raise InputError(f"the store {path} holds no results yet", argument="--store",
                              value=str(path))
-        written = publish(store, args.out, suites=args.suites)
+        written = publish(store, args.out, suites=args.suites, contributed=args.contributed)
     for file in written:
         print(file)
     return 0

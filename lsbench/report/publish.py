@@ -170,12 +170,25 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path) -> list[P
     return sorted(written)
 
 
-def publish(store: Store, out: Path, *, suites: Sequence[str] | None = None) -> list[Path]:
-    """Publish every suite of ``store`` (or those named) under ``out``; returns the files."""
+def publish(store: Store, out: Path, *, suites: Sequence[str] | None = None,
+            contributed: Path | None = None) -> list[Path]:
+    """Publish every suite of ``store`` (or those named) under ``out``; returns the files.
+
+    With ``contributed`` (a folder of contributed result files), every file is verified
+    first, nothing is written when one fails, and ``out/community/`` gets the community
+    board (:mod:`lsbench.report.contributed`).
+    """
+    from lsbench.report.contributed import publish_community, verify_contributed
+
+    contributions = verify_contributed(contributed) if contributed is not None else None
     written: list[Path] = []
     for suite in suites if suites is not None else store.suites():
         written += publish_suite(store.records(suite=suite), suite, out / suite)
     # The index page lists every suite published under out, this store's or not.
     _write(out / "index.html", render_index(read_published(out)))
     written.append(out / "index.html")
+    if contributions is not None:
+        chosen = suites if suites is not None else store.suites()
+        committed = [r for suite in chosen for r in store.records(suite=suite)]
+        written += publish_community(committed, contributions, out / "community")
     return written

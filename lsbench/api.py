@@ -1,0 +1,221 @@
+"""The Python API of the results: run a suite, read the store as pandas tables.
+
+- :func:`run_suite`: ``lsbench run`` as a function (the same options, the same store);
+- :func:`results`: the store as a tidy DataFrame, one row per (cell, metric, split),
+  with the cell's configuration and provenance columns;
+- :func:`board`: the leaderboard rows as a DataFrame (one row per suite, task and
+  approximator, one column per metric), the rows ``lsbench leaderboard`` prints;
+- :func:`board_rows` and :func:`load_records`: the same, as the library's objects.
+
+pandas is imported inside the functions that return DataFrames: ``import lsbench``
+stays light.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from lsbench.errors import InputError
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from lsbench.execution.runner import Cell, Executor, RunSummary
+    from lsbench.report.leaderboard import BoardRow
+    from lsbench.results.records import FailureRecord, MetricRecord
+    from lsbench.results.store import Store
+
+    Record = MetricRecord | FailureRecord
+
+__all__ = ["board", "board_rows", "load_records", "make_executor", "results", "run_suite"]
+
+
+@contextmanager
+def _opened(store: Store | str | Path | None, *, readonly: bool = True) -> Iterator[Store]:
+    from lsbench.results.store import Store, resolve_store_path
+
+    if isinstance(store, Store):
+        yield store
+        return
+    path = resolve_store_path(store)
+    if readonly and not path.exists():
+        raise InputError(f"no results store at {path} (run `lsbench run` first, or pass "
+                         "--store PATH)", argument="store", value=str(path))
+    with Store(path, readonly=readonly) as opened:
+        yield opened
+
+
+def load_records(store: Store | str | Path | None = None, *, suite: str | None = None,
+                 task: str | None = None) -> list[Record]:
+    """The latest records of ``store`` (a :class:`Store`, a path, or ``None``: the default)."""
+    with _opened(store) as opened:
+        return opened.records(suite=suite, task=task)
+
+
+def board_rows(store: Store | str | Path | None = None, *, suite: str | None = None,
+               task: str | None = None) -> list[BoardRow]:
+    """The leaderboard rows of ``store`` (what ``lsbench leaderboard`` shows)."""
+    from lsbench.report.leaderboard import board_rows as rows_of
+
+    return rows_of(load_records(store, suite=suite, task=task))
+
+
+_CELL_COLUMNS = ("suite", "task", "task_version", "approximator", "approximator_version",
+                 "approximator_kind", "reference", "seed", "options_hash", "dataset_hash")
+_ENVIRONMENT_COLUMNS = ("lsbench_version", "git_commit", "python", "numpy", "torch",
+                        "platform", "machine", "cpu", "cpu_count")
+
+
+def _tidy_row(record: Record) -> dict[str, Any]:
+    from lsbench.results.records import MetricRecord
+
+    cell, prov = record.cell, record.provenance
+    row: dict[str, Any] = {name: getattr(cell, name) for name in _CELL_COLUMNS}
+    row["cell_key"] = cell.key()
+    row["status"] = record.status
+    if isinstance(record, MetricRecord):
+        m = record.metric
+        row |= {"split": m.split, "metric": m.name, "value": m.value, "unit": m.unit,
+                "better": m.better, "reason": None}
+    else:
+        row |= {"split": None, "metric": None, "value": math.nan, "unit": None,
+                "better": None, "reason": record.reason}
+    env = prov.environment
+    row |= {name: getattr(env, name) for name in _ENVIRONMENT_COLUMNS}
+    row |= {"plugin": prov.plugin, "options": json.dumps(prov.options, sort_keys=True),
+            "timestamp": prov.timestamp, "wall_time_s": prov.wall_time_s}
+    return row
+
+
+TIDY_COLUMNS: tuple[str, ...] = (
+    *_CELL_COLUMNS, "cell_key", "status", "split", "metric", "value", "unit", "better",
+    "reason", *_ENVIRONMENT_COLUMNS, "plugin", "options", "timestamp", "wall_time_s")
+
+
+def results(store: Store | str | Path | None = None, *, suite: str | None = None,
+            task: str | None = None) -> pd.DataFrame:
+    """The latest results as a tidy DataFrame: one row per (cell, metric, split).
+
+    Columns: the cell's configuration (suite, task, approximator, versions, kind,
+    reference, seed, hashes, ``cell_key``), the metric (``status``, ``split``,
+    ``metric``, ``value`` float64, ``unit``, ``better``) and the provenance (the
+    environment's versions and hardware, ``plugin``, ``options`` as JSON,
+    ``timestamp``, ``wall_time_s``). A failed cell is one row with ``status``
+    ``"failed"``, no metric, ``value`` NaN and its ``reason``.
+    """
+    import pandas as pd
+
+    frame = pd.DataFrame([_tidy_row(r) for r in load_records(store, suite=suite, task=task)],
+                         columns=list(TIDY_COLUMNS))
+    return frame.astype({"value": "float64"})
+
+
+def board(store: Store | str | Path | None = None, *, suite: str | None = None,
+          task: str | None = None) -> pd.DataFrame:
+    """The leaderboard rows as a DataFrame, ranked as on the leaderboard.
+
+    One row per (suite, task, approximator): the row's fields (``rank``, ``kind``,
+    ``status``, ``seeds``, ``failure`` …) then one float64 column per metric
+    (``split/name``), NaN where a row lacks it.
+    """
+    import pandas as pd
+
+    rows = board_rows(store, suite=suite, task=task)
+    flat = []
+    for row in rows:
+        data = row.model_dump(mode="python")
+        metrics = data.pop("metrics")
+        data.pop("better")
+        flat.append({**data, **metrics})
+    metric_names = sorted({k for row in rows for k in row.metrics})
+    from lsbench.report.leaderboard import BoardRow
+
+    fixed = [n for n in BoardRow.model_fields if n not in ("metrics", "better")]
+    frame = pd.DataFrame(flat, columns=[*fixed, *metric_names])
+    return frame.astype(dict.fromkeys(metric_names, "float64"))
+
+
+# -- running -----------------------------------------------------------------------
+
+
+def make_executor(*, workers: int = 1, cell_timeout: float | None = None,
+                  executor: str = "local", scheduler: str | None = None,
+                  in_process: bool = False, plugins: Sequence[str | Path] = ()) -> Executor:
+    """The executor ``lsbench run``'s options describe (checked; :class:`InputError`)."""
+    from lsbench.execution.runner import ProcessExecutor, SequentialExecutor
+
+    if workers < 1:
+        raise InputError(f"--workers must be at least 1, got {workers}", argument="--workers",
+                         value=workers)
+    if cell_timeout is not None and not (math.isfinite(cell_timeout) and cell_timeout > 0):
+        raise InputError(f"--cell-timeout must be a positive number of seconds, got "
+                         f"{cell_timeout}", argument="--cell-timeout", value=cell_timeout)
+    if executor not in ("local", "dask"):
+        raise InputError(f"--executor is local or dask, got {executor!r}",
+                         argument="--executor", value=executor)
+    if scheduler is not None and executor != "dask":
+        raise InputError("--scheduler needs --executor dask", argument="--scheduler",
+                         value=scheduler)
+    if executor == "dask":
+        if cell_timeout is not None:
+            raise InputError("--cell-timeout is for the local executor; Dask has its own "
+                             "worker lifetimes", argument="--cell-timeout", value=cell_timeout)
+        from lsbench.execution.dask import DaskExecutor
+
+        return DaskExecutor(scheduler, workers=max(workers, 2), plugin_paths=plugins)
+    if in_process:
+        if workers > 1 or cell_timeout is not None:
+            raise InputError("--in-process runs one cell at a time with no time limit: "
+                             "drop --workers and --cell-timeout", argument="--in-process",
+                             value=True)
+        return SequentialExecutor()
+    return ProcessExecutor(workers, plugins, cell_timeout=cell_timeout)
+
+
+def run_suite(
+    suite: str | Path = "quick",
+    *,
+    store: Store | str | Path | None = None,
+    approximators: Sequence[str] | None = None,
+    tasks: Sequence[str] | None = None,
+    seeds: Sequence[int] | None = None,
+    plugins: Sequence[str | Path] = (),
+    workers: int = 1,
+    cell_timeout: float | None = None,
+    executor: str = "local",
+    scheduler: str | None = None,
+    in_process: bool = False,
+    force: bool = False,
+    reuse_checkpoints: str | Path | None = None,
+    on_start: Callable[[Sequence[Cell]], None] | None = None,
+    on_done: Callable[[Cell, str], None] | None = None,
+) -> RunSummary:
+    """Run a suite into a store, as ``lsbench run`` does, with the same options.
+
+    ``suite`` is a shipped suite's name or a suite JSON file; ``store`` a
+    :class:`Store`, a path, or ``None`` (``$LSBENCH_STORE``, else the user data
+    directory). Cells already stored are skipped unless ``force``. Returns the
+    :class:`~lsbench.execution.runner.RunSummary` (``exit_code`` 1 when a cell
+    failed). ``on_start(cells)`` is called once the suite is expanded and
+    ``on_done(cell, status)`` after each cell is stored (a progress bar). The
+    low-level runner over explicit cells is :func:`lsbench.execution.runner.run_suite`.
+    """
+    from lsbench.execution import runner
+    from lsbench.suites import load_suite
+
+    plugin_paths = tuple(str(p) for p in plugins)
+    chosen = make_executor(workers=workers, cell_timeout=cell_timeout, executor=executor,
+                           scheduler=scheduler, in_process=in_process, plugins=plugin_paths)
+    loaded = load_suite(suite)
+    checkpoints = Path(reuse_checkpoints) if reuse_checkpoints is not None else None
+    cells = runner.expand(loaded, approximators=approximators, tasks=tasks, seeds=seeds,
+                          plugin_paths=plugin_paths, checkpoint_dir=checkpoints)
+    if on_start is not None:
+        on_start(cells)
+    with _opened(store, readonly=False) as opened:
+        return runner.run_suite(cells, opened, executor=chosen, force=force, on_done=on_done)

@@ -1,0 +1,83 @@
+"""``lsbench compare A B``: two stores, or two suites of one store, side by side."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from lsbench.cli.options import add_format_argument, add_store_argument, emit
+from lsbench.errors import InputError
+
+if TYPE_CHECKING:
+    from lsbench.report.compare import Comparison
+    from lsbench.report.render import Table
+
+__all__ = ["register"]
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        "compare", help="compare two runs: two stores, or two suites of one store",
+        description="Per approximator and metric: the value in A, in B, B / A, and whether "
+        "the difference is significant (Wilcoxon signed-rank test on the paired per-case "
+        "values, where the records carry them). A and B are results stores (files), or, "
+        "when they are not files, two suites of --store.")
+    parser.add_argument("a", metavar="A", help="the baseline: a store file or a suite name")
+    parser.add_argument("b", metavar="B", help="the new run: a store file or a suite name")
+    add_store_argument(parser)
+    parser.add_argument("--suite", metavar="NAME", help="with two stores: only this suite")
+    parser.add_argument("--task", metavar="NAME", help="only this task")
+    parser.add_argument("--approximator", metavar="NAME", help="only this approximator")
+    parser.add_argument("--alpha", type=float, default=0.05,
+                        help="significance level of the paired test")
+    add_format_argument(parser)
+    parser.set_defaults(handler=handle)
+
+
+def _table(rows: list[Comparison], a: str, b: str) -> Table:
+    from lsbench.report.leaderboard import format_value
+    from lsbench.report.render import Field, Table
+
+    table = Table(title=f"A = {a}, B = {b}", fields=[
+        Field("task", "task"), Field("approximator", "approximator"),
+        Field("metric", "metric"), Field("a", "A", True), Field("b", "B", True),
+        Field("ratio", "B / A", True), Field("p_value", "p", True, 2),
+        Field("pairs", "pairs", True, 3), Field("verdict", "verdict")])
+    for r in rows:
+        table.add([r.task, r.approximator, r.metric, format_value(r.a), format_value(r.b),
+                   format_value(r.ratio), format_value(r.p_value), str(r.pairs), r.verdict],
+                  {"task": r.task, "approximator": r.approximator, "metric": r.metric,
+                   "better": r.better, "a": r.a, "b": r.b, "ratio": r.ratio,
+                   "p_value": r.p_value, "pairs": r.pairs, "verdict": r.verdict})
+    return table
+
+
+def handle(args: argparse.Namespace) -> int:
+    from lsbench.api import load_records
+    from lsbench.report.compare import compare_records
+
+    if not 0.0 < args.alpha < 1.0:
+        raise InputError(f"--alpha must be between 0 and 1, got {args.alpha}",
+                         argument="--alpha", value=args.alpha)
+    a_file, b_file = Path(args.a).is_file(), Path(args.b).is_file()
+    if a_file != b_file:
+        missing = args.b if a_file else args.a
+        raise InputError(f"{missing!r} is not a store file, and the other is: compare two "
+                         "stores or two suites", argument="A B", value=missing)
+    if a_file:
+        a = load_records(args.a, suite=args.suite, task=args.task)
+        b = load_records(args.b, suite=args.suite, task=args.task)
+        with_suite = True
+    else:
+        a = load_records(args.store, suite=args.a, task=args.task)
+        b = load_records(args.store, suite=args.b, task=args.task)
+        with_suite = False
+    for name, records in ((args.a, a), (args.b, b)):
+        if not records:
+            raise InputError(f"no results for {name!r}", argument="A B", value=name)
+    rows = compare_records(a, b, with_suite=with_suite, alpha=args.alpha)
+    if args.approximator is not None:
+        rows = [r for r in rows if r.approximator == args.approximator]
+    emit([_table(rows, args.a, args.b)], args)
+    return 0

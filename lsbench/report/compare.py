@@ -1,0 +1,145 @@
+"""Two runs side by side: per approximator and metric, A, B, B / A and a paired test.
+
+``lsbench compare A B`` is what a plugin author runs before and after a change. The
+values are the leaderboard's (the mean over seeds that succeeded). Where the records
+carry per-case values (one value per test case, in case order), the per-case values
+of the seeds both runs have are paired and tested with the Wilcoxon signed-rank test
+(:func:`paired_test`); where they do not, the row says so and nothing is tested.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+from lsbench.results.records import FailureRecord, MetricRecord
+
+__all__ = ["ALPHA", "Comparison", "compare_records", "paired_test", "per_case_values"]
+
+Record = MetricRecord | FailureRecord
+ALPHA = 0.05
+NOT_TESTED = "no per-case values: not tested"
+
+
+def per_case_values(record: MetricRecord) -> tuple[float, ...] | None:
+    """The record's per-case values, or ``None`` when it carries none.
+
+    Looked up as the metric's ``per_case`` field, then the record's, then a
+    ``per_case`` series: records written before per-case values existed have none.
+    """
+    for owner in (record.metric, record):
+        values = getattr(owner, "per_case", None)
+        if values is not None:
+            return tuple(float(v) for v in values)
+    series = record.metric.series or {}
+    values = series.get("per_case")
+    return tuple(values) if values is not None else None
+
+
+def paired_test(a_values: Sequence[float], b_values: Sequence[float]) -> float:
+    """Two-sided p-value of the Wilcoxon signed-rank test on paired values (float64).
+
+    Identical samples give 1.0 (there is no difference to test). Raises
+    :class:`ValueError` when the lengths differ or there are no pairs.
+    """
+    import numpy as np
+    from scipy.stats import wilcoxon
+
+    a = np.asarray(a_values, dtype=np.float64)
+    b = np.asarray(b_values, dtype=np.float64)
+    if a.shape != b.shape or a.ndim != 1 or a.size == 0:
+        raise ValueError(f"paired values need two equal non-empty 1-D samples, got "
+                         f"{a.shape} and {b.shape}")
+    if np.array_equal(a, b):
+        return 1.0
+    return float(wilcoxon(a, b).pvalue)
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """One (task, approximator, metric) of both runs."""
+
+    task: str
+    approximator: str
+    metric: str
+    better: str
+    a: float | None
+    b: float | None
+    ratio: float | None  # b / a; None when a is 0 or missing
+    pairs: int  # paired per-case values tested (0: none)
+    p_value: float | None
+    verdict: str  # "B better" | "B worse" | "no significant difference" | NOT_TESTED | …
+
+
+@dataclass
+class _Side:
+    values: dict[int, float]
+    per_case: dict[int, tuple[float, ...] | None]
+    better: str
+
+
+def _collect(records: Iterable[Record], with_suite: bool) -> dict[tuple[str, str, str], _Side]:
+    from lsbench.report.leaderboard import board_rows
+
+    # Only what the leaderboard shows: the latest configuration of each approximator.
+    shown = {(r.suite, r.task, r.approximator, r.approximator_version) for r in
+             board_rows(list(records))}
+    sides: dict[tuple[str, str, str], _Side] = {}
+    for r in records:
+        c = r.cell
+        if not isinstance(r, MetricRecord) or (c.suite, c.task, c.approximator,
+                                                c.approximator_version) not in shown:
+            continue
+        task = f"{c.suite}: {c.task}" if with_suite else c.task
+        side = sides.setdefault((task, c.approximator, r.metric.column),
+                                _Side({}, {}, r.metric.better))
+        side.values[c.seed] = r.metric.value
+        side.per_case[c.seed] = per_case_values(r)
+    return sides
+
+
+def _verdict(side_a: _Side, side_b: _Side, alpha: float) -> tuple[int, float | None, str]:
+    seeds = sorted(set(side_a.per_case) & set(side_b.per_case))
+    a_cases: list[float] = []
+    b_cases: list[float] = []
+    for seed in seeds:
+        pa, pb = side_a.per_case[seed], side_b.per_case[seed]
+        if pa is None or pb is None:
+            return 0, None, NOT_TESTED
+        if len(pa) != len(pb):
+            return 0, None, "per-case values of different cases: not tested"
+        a_cases += pa
+        b_cases += pb
+    if not a_cases:
+        return 0, None, NOT_TESTED
+    p = paired_test(a_cases, b_cases)
+    if p >= alpha or side_a.better == "none":
+        return len(a_cases), p, "no significant difference"
+    b_lower = math.fsum(b_cases) < math.fsum(a_cases)
+    b_better = b_lower == (side_a.better == "lower")
+    return len(a_cases), p, "B better" if b_better else "B worse"
+
+
+def compare_records(a: Sequence[Record], b: Sequence[Record], *, with_suite: bool = True,
+                    alpha: float = ALPHA) -> list[Comparison]:
+    """Every (task, approximator, metric) of ``a`` or ``b``, sorted, with its comparison.
+
+    ``with_suite=False`` matches cells across suites (two suites of one store).
+    """
+    sides_a, sides_b = _collect(a, with_suite), _collect(b, with_suite)
+    out: list[Comparison] = []
+    for key in sorted(set(sides_a) | set(sides_b)):
+        task, approximator, metric = key
+        side_a, side_b = sides_a.get(key), sides_b.get(key)
+        mean_a = math.fsum(side_a.values.values()) / len(side_a.values) if side_a else None
+        mean_b = math.fsum(side_b.values.values()) / len(side_b.values) if side_b else None
+        ratio = mean_b / mean_a if mean_a not in (None, 0.0) and mean_b is not None else None
+        if side_a is None or side_b is None:
+            pairs, p, verdict = 0, None, f"only in {'B' if side_a is None else 'A'}"
+        else:
+            pairs, p, verdict = _verdict(side_a, side_b, alpha)
+        better = (side_a or side_b).better  # type: ignore[union-attr]
+        out.append(Comparison(task, approximator, metric, better, mean_a, mean_b, ratio,
+                              pairs, p, verdict))
+    return out

@@ -1,0 +1,134 @@
+"""Community boards: results contributed by others, verified, beside the committed ones.
+
+A contributed file is what ``lsbench export`` writes, placed at
+``leaderboards/contributed/<who>/<name>.json`` (``<who>``: the contributor, as the
+board shows them). :func:`verify_contributed` checks every file exactly as ``lsbench
+import`` does (:func:`lsbench.results.exchange.read_results_file`, then
+:func:`~lsbench.results.exchange.import_results` into a scratch store) and stops at
+the first file that fails, naming it and the reason. :func:`community_table` is the
+board: one row per (suite, who, approximator) with the hardware the rows were run on.
+"""
+
+from __future__ import annotations
+
+import re
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from lsbench.errors import InputError
+from lsbench.results.records import FailureRecord, MetricRecord, ResultsFile
+
+if TYPE_CHECKING:
+    from lsbench.report.render import Table
+
+__all__ = ["COMMITTED", "Contribution", "community_table", "hardware", "publish_community",
+           "verify_contributed"]
+
+Record = MetricRecord | FailureRecord
+COMMITTED = "lsbench (committed)"
+_WHO = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,99}$")
+
+
+@dataclass(frozen=True)
+class Contribution:
+    """One verified contributed file: who ran it, where it is, its records."""
+
+    who: str
+    path: Path
+    results: ResultsFile
+
+
+def _verify(path: Path, folder: Path) -> Contribution:
+    from lsbench.results.exchange import import_results, read_results_file
+    from lsbench.results.store import Store
+
+    relative = path.relative_to(folder)
+    if len(relative.parts) != 2 or not _WHO.match(relative.parts[0]):
+        raise InputError(f"{path}: a contributed file goes in a folder named after its "
+                         f"contributor, {folder}/<who>/<name>.json", argument="--contributed",
+                         value=str(path))
+    try:
+        results = read_results_file(path)
+        # The import's own checks, on a scratch store: exactly what `lsbench import` does.
+        with tempfile.TemporaryDirectory() as scratch, Store(Path(scratch) / "s.sqlite") as s:
+            import_results(results, s, source=path)
+    except InputError as exc:
+        message = str(exc) if str(path) in str(exc) else f"{path}: {exc}"
+        raise InputError(message, argument="--contributed", value=str(path)) from None
+    return Contribution(relative.parts[0], path, results)
+
+
+def verify_contributed(folder: Path) -> list[Contribution]:
+    """Every ``*.json`` under ``folder``, verified (sorted by path); :class:`InputError`
+    names the first file that fails and why."""
+    if not folder.is_dir():
+        raise InputError(f"{folder} is not a folder", argument="--contributed",
+                         value=str(folder))
+    return [_verify(path, folder) for path in sorted(folder.rglob("*.json"))]
+
+
+def hardware(records: Sequence[Record]) -> str:
+    """The machines ``records`` ran on, e.g. ``Intel Xeon (2 cores, x86_64)``."""
+    machines = sorted({f"{r.provenance.environment.cpu} ({r.provenance.environment.cpu_count} "
+                       f"cores, {r.provenance.environment.machine})" for r in records})
+    return "; ".join(machines) or "unknown"
+
+
+def community_table(committed: Sequence[Record],
+                    contributions: Sequence[Contribution]) -> Table:
+    """The community board: the committed rows and every contribution's, with who and where."""
+    from lsbench.report.leaderboard import HEADLINE, board_rows, format_value, headline_rows
+    from lsbench.report.render import Field, Table
+
+    sources: list[tuple[str, str, list[Record]]] = []
+    for suite in sorted({r.cell.suite for r in committed}):
+        sources.append((COMMITTED, suite, [r for r in committed if r.cell.suite == suite]))
+    for c in contributions:
+        sources.append((c.who, c.results.suite, list(c.results.records)))
+    columns = [c for c in HEADLINE if c.task in ("accuracy", "cost")]
+    table = Table(title="community board", fields=[
+        Field("suite", "suite"), Field("approximator", "approximator"),
+        Field("kind", "kind", priority=30), Field("who", "who ran it"),
+        Field("hardware", "hardware", priority=20),
+        *[Field(c.metric, c.title, True) for c in columns], Field("status", "status")])
+    for who, suite, records in sorted(sources, key=lambda s: (s[1], s[0] != COMMITTED, s[0])):
+        machine = hardware(records)
+        for e in headline_rows(board_rows(records), suite):
+            name = f"{e.approximator} (reference)" if e.reference else e.approximator
+            status = "ok" if not e.failed else "failed: " + ", ".join(e.failed)
+            table.add([suite, name, e.kind, who, machine,
+                       *[format_value(e.values.get(c.title), c.style) for c in columns],
+                       status],
+                      {"suite": suite, "approximator": e.approximator, "kind": e.kind,
+                       "reference": e.reference, "who": who, "hardware": machine,
+                       **{c.title: e.values.get(c.title) for c in columns},
+                       "status": status})
+    return table
+
+
+_INTRO = """\
+# lsbench community board
+
+One row per suite, contributor and approximator: the committed results of this
+repository, then every verified file under `leaderboards/contributed/`. Values are as on
+the suite boards (means over the seeds that succeeded, on the contributor's hardware:
+latency and throughput compare machines as much as approximators). How to contribute:
+docs/contributing-results.md.
+
+"""
+
+
+def publish_community(committed: Sequence[Record], contributions: Sequence[Contribution],
+                      folder: Path) -> list[Path]:
+    """Write ``folder/README.md`` and ``folder/board.json``; returns them."""
+    from lsbench.report.publish import _write
+    from lsbench.report.render import render_md, render_tables
+
+    table = community_table(committed, contributions)
+    readme, board = folder / "README.md", folder / "board.json"
+    _write(readme, _INTRO + render_md(table, heading_level=2))
+    _write(board, render_tables([table], "json"))
+    return [readme, board]
