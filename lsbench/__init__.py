@@ -4,7 +4,8 @@ The public API is re-exported here lazily: the exact operators (:mod:`lsbench.op
 the theory constants (:mod:`lsbench.theory`), the approximator contract and registry
 (:mod:`lsbench.approximator`, :mod:`lsbench.plugins`), the closed loop
 (:mod:`lsbench.control`), and the suite runner, store and publishing
-(:mod:`lsbench.execution`, :mod:`lsbench.results`, :mod:`lsbench.report`). A name's
+(:mod:`lsbench.execution`, :mod:`lsbench.results`, :mod:`lsbench.report`), and the
+results API on pandas (:mod:`lsbench.api`: ``run_suite``, ``results``, ``board``). A name's
 module is imported on first access, so ``import lsbench`` (and ``import
 lsbench.approximator``, which a plugin needs) loads no scipy, torch or matplotlib.
 """
@@ -39,7 +40,9 @@ _EXPORTS: dict[str, str] = {
         "lsbench.operators"),
     **dict.fromkeys(("get_approximator", "get_registry"), "lsbench.plugins"),
     "publish": "lsbench.report.publish",
-    **dict.fromkeys(("expand", "run_suite"), "lsbench.execution.runner"),
+    "expand": "lsbench.execution.runner",
+    # The high-level API (pandas loads inside these functions, not here).
+    **dict.fromkeys(("board", "results", "run_suite"), "lsbench.api"),
     "Store": "lsbench.results.store",
     **dict.fromkeys(("Suite", "load_suite"), "lsbench.suites"),
     **dict.fromkeys(
@@ -74,6 +77,7 @@ __all__ = [
     "adaptive_dataset",
     "age_grid",
     "approximate_controller",
+    "board",
     "c_star",
     "characteristic",
     "compare_with_exact",
@@ -95,6 +99,7 @@ __all__ = [
     "pi0",
     "publish",
     "raised_fertility_domain",
+    "results",
     "run_suite",
     "simulate_adaptive",
     "simulate_pde",
@@ -120,6 +125,7 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:
+    from lsbench.api import board, results, run_suite
     from lsbench.approximator import Approximator, ApproximatorOptions, NotFittedError
     from lsbench.control import (
         ClosedLoopMetrics,
@@ -148,7 +154,7 @@ if TYPE_CHECKING:
         LsbenchError,
         PluginError,
     )
-    from lsbench.execution.runner import expand, run_suite
+    from lsbench.execution.runner import expand
     from lsbench.grid import AgeGrid, age_grid
     from lsbench.hookspecs import hookimpl
     from lsbench.operators import (

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import math
 import textwrap
 from pathlib import Path
@@ -132,9 +133,10 @@ def test_list_shows_failed_plugins(tmp_path: Path, capsys: pytest.CaptureFixture
 # -- lsbench check --------------------------------------------------------------------------
 
 def test_check_passes_a_conforming_approximator(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = run(capsys, "check", "chebyshev", "--option", "degree=12")
+    code, out, _ = run(capsys, "check", "chebyshev", "--option", "degree=12", "--format",
+                       "table")
     assert code == 0
-    assert "PASS  check_batch_invariance" in out and "FAIL" not in out
+    assert re.search(r"^PASS\s+check_batch_invariance", out, re.M) and "FAIL" not in out
 
 
 def test_check_fails_a_broken_plugin(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -179,10 +181,10 @@ def test_evaluate_json_scores(tmp_path: Path, capsys: pytest.CaptureFixture[str]
 def test_evaluate_without_zeta_uses_exact_labels(tmp_path: Path,
                                                  capsys: pytest.CaptureFixture[str]) -> None:
     path = npz(tmp_path / "cases.npz", a=DATA.a, k=DATA.k, mu=DATA.mu)
-    code, out, _ = run(capsys, "evaluate", "newton", "--data", str(path))
+    code, out, _ = run(capsys, "evaluate", "newton", "--data", str(path), "--format", "table")
     assert code == 0
     assert "labels: exact operator" in out and "24 cases" in out
-    values = dict(line.split() for line in out.splitlines()[1:])
+    values = dict(line.split() for line in out.splitlines()[3:])
     assert set(values) == {"mae", "rmse", "max_abs", "p95_abs", "residual", "residual_max",
                            "count"}
     assert float(values["mae"]) == 0.0 and float(values["residual_max"]) < 1e-12

@@ -51,6 +51,9 @@ def test_cli_fit_saves_a_checkpoint_that_evaluate_scores(tmp_path: Path) -> None
     out = tmp_path / "ck"
     assert main(["fit", "laplace-mlp", "--budget", "test", "--data", str(tmp_path),
                  "--out", str(out), "--quiet", "--json"]) == 0
+    # The layout `lsbench run --reuse-checkpoints` reads.
+    assert (out / "laplace-mlp" / "seed-0").is_dir()
+    out = out / "laplace-mlp" / "seed-0"
     loaded = LaplaceMLP.load(out)
     train = load_split("train", size=LaplaceMLP.budgets["test"].train_size, directory=tmp_path)
     assert loaded.train_hash == train.content_hash

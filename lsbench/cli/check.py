@@ -5,13 +5,15 @@ from __future__ import annotations
 import argparse
 import json
 from dataclasses import asdict
-from typing import TYPE_CHECKING
 
-from lsbench.cli.options import add_option_argument, add_plugin_argument, parse_options
-
-if TYPE_CHECKING:
-    pass
-
+from lsbench.cli.options import (
+    add_format_argument,
+    add_option_argument,
+    add_plugin_argument,
+    emit,
+    output_format,
+    parse_options,
+)
 
 __all__ = ["register"]
 
@@ -26,13 +28,18 @@ def run(args: argparse.Namespace) -> int:
                 else instance_for_tests(registry.get(args.name)))
     results = check_approximator(template)
     failed = [r for r in results if not r.passed]
-    if args.json:
+    if output_format(args) == "json":
         print(json.dumps([asdict(r) for r in results], indent=2))
     else:
+        from lsbench.report.render import Field, Table
+
+        table = Table(title="", fields=[Field("result", "result"), Field("check", "check"),
+                                        Field("error", "error")],
+                      note=f"{template.name}: {len(results) - len(failed)} of {len(results)} "
+                      "checks passed")
         for r in results:
-            print(f"{'PASS' if r.passed else 'FAIL'}  {r.check}"
-                  + ("" if r.passed else f": {r.error}"))
-        print(f"{template.name}: {len(results) - len(failed)} of {len(results)} checks passed")
+            table.add(["PASS" if r.passed else "FAIL", r.check, r.error or ""], asdict(r))
+        emit([table], args)
     return 1 if failed else 0
 
 
@@ -44,7 +51,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "every check passes, 1 when one fails, 2 on bad input.",
     )
     parser.add_argument("name", help="registry name of the approximator")
-    parser.add_argument("--json", action="store_true", help="print the results as JSON")
+    add_format_argument(parser)
     add_option_argument(parser)
     add_plugin_argument(parser)
     parser.set_defaults(handler=run)

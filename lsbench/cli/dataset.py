@@ -71,11 +71,12 @@ def info(args: argparse.Namespace) -> int:
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--size", type=int, help="number of samples (default: the split's)")
-    parser.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
-    parser.add_argument("--n", type=int, help="grid points (default 501; grid-* fix theirs)")
-    parser.add_argument("--data", metavar="DIR",
-                        help="dataset cache (default: $LSBENCH_DATA or the user data dir)")
+    parser.add_argument("--size", type=int, help="number of samples [default: the split's]")
+    parser.add_argument("--seed", type=int, default=0, help="base seed")
+    parser.add_argument("--n", type=int,
+                        help="grid points [default: 501; grid-* splits fix theirs]")
+    parser.add_argument("--data", metavar="DIR", help="dataset cache [default: "
+                        "$LSBENCH_DATA, else the user data directory]")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -84,7 +85,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "dataset", help="build or describe the benchmark's datasets",
         description="Build a split (cached, content-hashed) or describe a split or a file.")
     actions = parser.add_subparsers(dest="action", required=True,
-                                    parser_class=type(parser))
+                                    parser_class=type(parser), help="build or info")
     build_parser = actions.add_parser(
         "build", help="build (or fetch from the cache) one split",
         description="Build one split (`lsbench dataset info` lists them).")
@@ -98,6 +99,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     info_parser = actions.add_parser(
         "info", help="describe a split, a dataset file, or list the splits",
         description="Describe SPLIT or FILE.npz (hash verified); without one, list splits.")
-    info_parser.add_argument("target", nargs="?", metavar="SPLIT|FILE.npz")
+    info_parser.add_argument("target", nargs="?", metavar="SPLIT|FILE.npz",
+                             help="a split name or a dataset file [default: list the splits]")
     _common(info_parser)
     info_parser.set_defaults(handler=info)

@@ -5,14 +5,16 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from typing import TYPE_CHECKING
 
-from lsbench.cli.options import add_option_argument, add_plugin_argument, parse_options
+from lsbench.cli.options import (
+    add_format_argument,
+    add_option_argument,
+    add_plugin_argument,
+    emit,
+    output_format,
+    parse_options,
+)
 from lsbench.errors import InputError, LsbenchError, PluginError
-
-if TYPE_CHECKING:
-    pass
-
 
 __all__ = ["register"]
 
@@ -40,16 +42,21 @@ def run(args: argparse.Namespace) -> int:
         raise PluginError(f"{args.name} failed on {args.data}: {type(exc).__name__}: {exc}"
                           ) from exc
     values = scores.model_dump()
-    if args.json:
+    if output_format(args) == "json":
         # JSON has no infinity: a residual that overflows float64 is written as null.
         print(json.dumps({key: (None if isinstance(v, float) and not math.isfinite(v) else v)
                           for key, v in values.items()}))
         return 0
+    from lsbench.report.render import Field, Table
+
     labels = "given" if data.labelled else "exact operator"
-    print(f"{args.name} on {args.data} ({scores.count} cases, labels: {labels})")
+    table = Table(title=f"{args.name} on {args.data} ({scores.count} cases, labels: {labels})",
+                  fields=[Field("score", "score"), Field("value", "value", True)])
     for key in KEYS:
         value = values[key]
-        print(f"  {key:<13}{value if key == 'count' else format(value, '.6g')}")
+        table.add([key, str(value) if key == "count" else format(value, ".6g")],
+                  {"score": key, "value": value})
+    emit([table], args)
     return 0
 
 
@@ -64,7 +71,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument("--data", required=True, metavar="DATA.npz", help="the cases")
     parser.add_argument("--checkpoint", metavar="DIR",
                         help="trained state of a learned approximator (from its save)")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_format_argument(parser)
     add_option_argument(parser)
     add_plugin_argument(parser)
     parser.set_defaults(handler=run)

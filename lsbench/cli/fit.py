@@ -8,7 +8,12 @@ import sys
 import time
 from typing import TYPE_CHECKING
 
-from lsbench.cli.options import add_option_argument, add_plugin_argument, parse_options
+from lsbench.cli.options import (
+    add_option_argument,
+    add_plugin_argument,
+    add_quiet_argument,
+    parse_options,
+)
 from lsbench.errors import InputError
 
 if TYPE_CHECKING:
@@ -52,7 +57,10 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     approximator.fit(train, val=val, progress=progress)
     seconds = time.perf_counter() - start
-    out = approximator.save(args.out)
+    from lsbench.execution.runner import checkpoint_path
+
+    # The layout `lsbench run --reuse-checkpoints DIR` reads: DIR/<name>/seed-<seed>/.
+    out = approximator.save(checkpoint_path(args.out, cls.name, args.seed))
     test = load_split("test", seed=args.seed, directory=args.data)
     error = np.abs(approximator.predict(test.k, test.mu, test.a) - test.zeta)
     summary = {"name": args.name, "budget": args.budget, "checkpoint": str(out),
@@ -89,15 +97,17 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "test split's MAE and max |e|.")
     parser.add_argument("name", help="registry name of a learned approximator")
     parser.add_argument("--budget", choices=BUDGET_NAMES, default="quick",
-                        help="training budget (default quick; paper = 1,000 samples, "
-                        "100 epochs)")
-    parser.add_argument("--out", required=True, metavar="DIR", help="checkpoint directory")
-    parser.add_argument("--data", metavar="DIR",
-                        help="dataset cache (default: $LSBENCH_DATA or the user data dir)")
-    parser.add_argument("--seed", type=int, default=0, help="dataset base seed (default 0)")
+                        help="training budget (paper = 1,000 samples, 100 epochs)")
+    parser.add_argument("--out", required=True, metavar="DIR",
+                        help="checkpoint folder: the weights go to DIR/<name>/seed-<seed>/, "
+                        "the layout `lsbench run --reuse-checkpoints DIR` reads")
+    parser.add_argument("--data", metavar="DIR", help="dataset cache [default: "
+                        "$LSBENCH_DATA, else the user data directory]")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="dataset base seed; also names the checkpoint's seed-<seed> folder")
     parser.add_argument("--train", metavar="FILE.npz", help="train on this dataset file")
     parser.add_argument("--val", metavar="FILE.npz", help="validate on this dataset file")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet_argument(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     add_option_argument(parser)
     add_plugin_argument(parser)

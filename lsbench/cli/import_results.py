@@ -7,12 +7,9 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:
-    pass
-
-
+from lsbench.cli.options import add_format_argument, add_store_argument, emit
 
 __all__ = ["register"]
 
@@ -24,8 +21,8 @@ def register(subparsers: Any) -> None:
         "cells to the store. Anything that does not validate is refused, with exit code 2, "
         "before a cell is written. Cells already stored are skipped.")
     parser.add_argument("results", type=Path, help="the results.json file")
-    parser.add_argument("--store", metavar="PATH",
-                        help="results store (default: $LSBENCH_STORE, else the user data dir)")
+    add_store_argument(parser)
+    add_format_argument(parser)
     parser.set_defaults(handler=handle)
 
 
@@ -38,6 +35,18 @@ def handle(args: argparse.Namespace) -> int:
     path = resolve_store_path(args.store)
     with Store(path) as store:
         summary = import_results(results, store, source=args.results)
-    print(f"suite {summary.suite}: imported {summary.imported} cells ({summary.records} "
-          f"records in the file), {summary.skipped} already stored, into {path}")
+    from lsbench.report.render import Field, Table
+
+    table = Table(title="", fields=[Field("suite", "suite"),
+                                    *[Field(k, k, True) for k in ("imported", "skipped",
+                                                                  "records")],
+                                    Field("store", "store")],
+                  note=f"suite {summary.suite}: imported {summary.imported} cells "
+                  f"({summary.records} records in the file), {summary.skipped} already "
+                  f"stored, into {path}")
+    table.add([summary.suite, str(summary.imported), str(summary.skipped),
+               str(summary.records), str(path)],
+              {"suite": summary.suite, "imported": summary.imported,
+               "skipped": summary.skipped, "records": summary.records, "store": str(path)})
+    emit([table], args)
     return 0

@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import TYPE_CHECKING, Any
 
-from lsbench.cli.options import add_plugin_argument
+from lsbench.cli.options import add_format_argument, add_plugin_argument, emit, output_format
 
 if TYPE_CHECKING:
     from lsbench.plugins import Registry
@@ -57,17 +57,18 @@ def _cell(row: dict[str, Any], column: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from lsbench.plugins import get_registry
+    from lsbench.report.render import Field, Table
 
     table = rows(get_registry(args.plugins))
-    if args.json:
+    if output_format(args) == "json":
         print(json.dumps(table, indent=2))
         return 0
-    cells = [[_cell(row, c) for c in COLUMNS] for row in table]
-    widths = [max(len(c), *(len(r[i]) for r in cells)) for i, c in enumerate(COLUMNS)]
-    print("  ".join(c.ljust(w) for c, w in zip(COLUMNS, widths, strict=True)).rstrip())
-    for r, row in zip(cells, table, strict=True):
-        line = "  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)).rstrip()
-        print(line + (f"  ({row['error']})" if row["error"] else ""))
+    low = {"tags": 3, "distribution": 2, "provider": 1}
+    out = Table(title="", fields=[*[Field(c, c, priority=low.get(c, 0)) for c in COLUMNS],
+                                  Field("error", "error")])
+    for row in table:
+        out.add([*[_cell(row, c) for c in COLUMNS], row["error"] or ""], row)
+    emit([out], args)
     return 0
 
 
@@ -77,6 +78,6 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         description="List every registered approximator (name, version, kind, tags, "
         "provider) and every plugin that failed to load.",
     )
-    parser.add_argument("--json", action="store_true", help="print a JSON list of objects")
+    add_format_argument(parser)
     add_plugin_argument(parser)
     parser.set_defaults(handler=run)

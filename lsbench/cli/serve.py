@@ -47,9 +47,9 @@ def register(subparsers: Any) -> None:
         description="Serve a folder written by `lsbench publish` on 127.0.0.1 until "
         "interrupted; open the printed address in a browser.")
     parser.add_argument("--dir", type=Path, default=Path("leaderboards"), metavar="DIR",
-                        help="folder to serve [leaderboards]")
+                        help="folder to serve")
     parser.add_argument("--port", type=int, default=8000, metavar="N",
-                        help="port (0: any free port) [8000]")
+                        help="port (0: any free port)")
     parser.set_defaults(handler=handle)
 
 

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from lsbench.cli.options import add_format_argument, add_plugin_argument, emit, output_format
 from lsbench.errors import InputError
 
 if TYPE_CHECKING:
@@ -36,27 +37,32 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--approximator", metavar="NAME", help="registered approximator")
     parser.add_argument("--checkpoint", type=Path, metavar="DIR",
                         help="load the approximator's saved state from DIR")
-    parser.add_argument("--plugin", dest="plugins", action="append", default=[],
-                        metavar="PATH", help="load a local .py file as a plugin (repeatable)")
+    add_plugin_argument(parser)
     parser.add_argument("--error", nargs=2, type=float, metavar=("E1", "E2"),
                         help="inject ζ̂_i = ζ_i - e_i")
-    parser.add_argument("--model", choices=MODELS, default="pde")
+    parser.add_argument("--model", choices=MODELS, default="pde",
+                        help="reduced: the η-model on the manifold; pde: the age-structured "
+                        "PDE; adaptive: the PDE with ζ̂ recomputed online (Section VIII)")
     parser.add_argument("--plant", type=Path, metavar="PLANT.npz",
-                        help="a, k1, mu1, g1, k2, mu2, g2 (default: the documented plant)")
+                        help="a, k1, mu1, g1, k2, mu2, g2 [default: the documented plant]")
     parser.add_argument("--x1star0", type=float, default=None, metavar="X",
-                        help="prey newborn setpoint x1*(0) (default 8.45)")
+                        help="prey newborn setpoint x1*(0) [default: 8.45]")
     parser.add_argument("--eta0", nargs=2, type=float, metavar=("H1", "H2"),
                         help="initial η (reduced model; PDE: start on the manifold)")
     parser.add_argument("--ic", metavar="NAME|FILE.npz", default=None,
-                        help="figure5 (default), perturbed, manifold, or an .npz with x1, x2")
-    parser.add_argument("--horizon", type=float, default=25.0, metavar="T")
-    parser.add_argument("--beta", type=float, default=1.0, metavar="B")
-    parser.add_argument("--epsilon", type=float, default=0.1, metavar="EPS")
+                        help="figure5, perturbed, manifold, or an .npz with x1, x2 "
+                        "[default: figure5; manifold with --eta0]")
+    parser.add_argument("--horizon", type=float, default=25.0, metavar="T",
+                        help="simulated time")
+    parser.add_argument("--beta", type=float, default=1.0, metavar="B",
+                        help="the controller's gain β")
+    parser.add_argument("--epsilon", type=float, default=0.1, metavar="EPS",
+                        help="the controller's ε")
     parser.add_argument("--saturate", action="store_true",
                         help="apply max(û, 0) instead of û (labelled 'saturated')")
     parser.add_argument("--out", type=Path, metavar="TRAJ.npz", help="write the trajectory")
     parser.add_argument("--plot", type=Path, metavar="FIG.png", help="plot x1, x2 and u")
-    parser.add_argument("--json", action="store_true", help="print the scores as one JSON object")
+    add_format_argument(parser)
     parser.set_defaults(handler=run)
 
 
@@ -176,17 +182,19 @@ def run(args: argparse.Namespace) -> int:
         traj.save(args.out)
     if args.plot is not None:
         _plot(traj, eq, args.plot)
-    if args.json:
+    if output_format(args) == "json":
         print(json.dumps(report))
     else:
-        _print_summary(report)
+        _print_summary(report, args)
     if traj.failure:
         print(f"lsbench simulate: error: {traj.failure}", file=sys.stderr)
         return 2
     return 0
 
 
-def _print_summary(report: dict[str, Any]) -> None:
+def _print_summary(report: dict[str, Any], args: argparse.Namespace) -> None:
+    from lsbench.report.render import Field, Table
+
     rows = [
         ("model", report["model"]), ("controller", report["label"]),
         ("u*", f"{report['u_star']:.6g}"), ("min u", report["min_u"]),
@@ -196,8 +204,10 @@ def _print_summary(report: dict[str, Any]) -> None:
         ("final relative L2 (x1, x2)", report["final_rel_l2"]),
         ("passed", report["passed"]),
     ]
+    table = Table(title="", fields=[Field("score", "score"), Field("value", "value")])
     for name, value in rows:
-        print(f"{name:38s} {value}")
+        table.add([name, str(value)], {"score": name, "value": value})
+    emit([table], args)
 
 
 def _plot(traj: Any, eq: Any, path: Path) -> None:

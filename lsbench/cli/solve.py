@@ -24,7 +24,8 @@ def register(subparsers: Any) -> None:
         description="Read a (n,), k and mu ((n,) or (B, n)) from DATA.npz, compute ζ and R0 "
         "with the exact batched solver, and print a summary.",
     )
-    parser.add_argument("data", type=Path, metavar="DATA.npz")
+    parser.add_argument("data", type=Path, metavar="DATA.npz",
+                        help="arrays a (n,), k and mu ((n,) or (B, n))")
     parser.add_argument("--out", type=Path, metavar="OUT.npz", help="write zeta and R0 here")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.set_defaults(handler=run)

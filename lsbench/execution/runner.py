@@ -44,6 +44,7 @@ __all__ = [
     "ProcessExecutor",
     "RunSummary",
     "SequentialExecutor",
+    "checkpoint_path",
     "effective_options",
     "expand",
     "failure_records",
@@ -279,6 +280,11 @@ class _Fitted:
     error: BaseException | None = None
 
 
+def checkpoint_path(directory: str | Path, name: str, seed: int) -> Path:
+    """Where ``--reuse-checkpoints DIR`` (and ``lsbench fit --out DIR``) keeps a checkpoint."""
+    return Path(directory) / name / f"seed-{seed}"
+
+
 class FitCache:
     """Fitted approximators of this process, by (approximator, options, data).
 
@@ -310,7 +316,7 @@ class FitCache:
 
     def _fit(self, cell: Cell, splits: Mapping[str, LabelledSet]) -> _Fitted:
         cls = cell.factory
-        checkpoint = (cell.checkpoint_dir / cls.name / f"seed-{cell.seed}"
+        checkpoint = (checkpoint_path(cell.checkpoint_dir, cls.name, cell.seed)
                       if cell.checkpoint_dir is not None and cls.kind == "learned" else None)
         try:
             if checkpoint is not None and checkpoint.is_dir():
