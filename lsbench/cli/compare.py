@@ -29,6 +29,8 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--suite", metavar="NAME", help="with two stores: only this suite")
     parser.add_argument("--task", metavar="NAME", help="only this task")
     parser.add_argument("--approximator", metavar="NAME", help="only this approximator")
+    parser.add_argument("--all-metrics", action="store_true",
+                        help="compare every stored metric, not only the board's columns")
     parser.add_argument("--alpha", type=float, default=0.05,
                         help="significance level of the paired test")
     add_format_argument(parser)
@@ -76,7 +78,8 @@ def handle(args: argparse.Namespace) -> int:
     for name, records in ((args.a, a), (args.b, b)):
         if not records:
             raise InputError(f"no results for {name!r}", argument="A B", value=name)
-    rows = compare_records(a, b, with_suite=with_suite, alpha=args.alpha)
+    rows = compare_records(a, b, with_suite=with_suite, alpha=args.alpha,
+                           all_metrics=args.all_metrics)
     if args.approximator is not None:
         rows = [r for r in rows if r.approximator == args.approximator]
     emit([_table(rows, args.a, args.b)], args)

@@ -79,17 +79,23 @@ class _Side:
     better: str
 
 
-def _collect(records: Iterable[Record], with_suite: bool) -> dict[tuple[str, str, str], _Side]:
-    from lsbench.report.leaderboard import board_rows
+def _collect(records: Iterable[Record], with_suite: bool,
+             all_metrics: bool) -> dict[tuple[str, str, str], _Side]:
+    from lsbench.report.leaderboard import board_columns, board_rows, grouped_rows
 
-    # Only what the leaderboard shows: the latest configuration of each approximator.
-    shown = {(r.suite, r.task, r.approximator, r.approximator_version) for r in
-             board_rows(list(records))}
+    # Only what the leaderboard shows: the latest configuration of each approximator,
+    # and (unless all_metrics) the columns of its board.
+    rows = board_rows(list(records))
+    shown = {(r.suite, r.task, r.approximator, r.approximator_version) for r in rows}
+    columns = {(suite, task): {c.metric for c in board_columns(group, task)}
+               for (suite, task), group in grouped_rows(rows)}
     sides: dict[tuple[str, str, str], _Side] = {}
     for r in records:
         c = r.cell
         if not isinstance(r, MetricRecord) or (c.suite, c.task, c.approximator,
                                                 c.approximator_version) not in shown:
+            continue
+        if not all_metrics and r.metric.column not in columns[(c.suite, c.task)]:
             continue
         task = f"{c.suite}: {c.task}" if with_suite else c.task
         side = sides.setdefault((task, c.approximator, r.metric.column),
@@ -122,12 +128,17 @@ def _verdict(side_a: _Side, side_b: _Side, alpha: float) -> tuple[int, float | N
 
 
 def compare_records(a: Sequence[Record], b: Sequence[Record], *, with_suite: bool = True,
-                    alpha: float = ALPHA) -> list[Comparison]:
+                    alpha: float = ALPHA, all_metrics: bool = False) -> list[Comparison]:
     """Every (task, approximator, metric) of ``a`` or ``b``, sorted, with its comparison.
 
-    ``with_suite=False`` matches cells across suites (two suites of one store).
+    ``with_suite=False`` matches cells across suites (two suites of one store); with
+    it, the task is labelled ``suite: task`` when the records hold several suites.
+    Only the metrics the task's board shows are compared unless ``all_metrics``.
     """
-    sides_a, sides_b = _collect(a, with_suite), _collect(b, with_suite)
+    suites = {r.cell.suite for r in (*a, *b)}
+    with_suite = with_suite and len(suites) > 1
+    sides_a = _collect(a, with_suite, all_metrics)
+    sides_b = _collect(b, with_suite, all_metrics)
     out: list[Comparison] = []
     for key in sorted(set(sides_a) | set(sides_b)):
         task, approximator, metric = key

@@ -28,7 +28,7 @@ __all__ = ["COMMITTED", "Contribution", "community_table", "hardware", "publish_
            "verify_contributed"]
 
 Record = MetricRecord | FailureRecord
-COMMITTED = "lsbench (committed)"
+COMMITTED = "this store"
 _WHO = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,99}$")
 
 
@@ -112,8 +112,8 @@ def community_table(committed: Sequence[Record],
 _INTRO = """\
 # lsbench community board
 
-One row per suite, contributor and approximator: the committed results of this
-repository, then every verified file under `leaderboards/contributed/`. Values are as on
+One row per suite, contributor and approximator: the published store's results ("this
+store"), then every verified file under `leaderboards/contributed/`. Values are as on
 the suite boards (means over the seeds that succeeded, on the contributor's hardware:
 latency and throughput compare machines as much as approximators). How to contribute:
 docs/contributing-results.md.
