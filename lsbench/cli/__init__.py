@@ -50,7 +50,8 @@ class _Version(argparse.Action):
         super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
 
     def __call__(self, parser: argparse.ArgumentParser, *args: Any) -> None:
-        parser.exit(0, version_line() + "\n")
+        print(version_line())
+        parser.exit(0)
 
 
 def version_line() -> str:
@@ -68,7 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="lsbench", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action=_Version,
                         help="print the version and the commit, then exit")
-    subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser,
+                                       metavar="COMMAND", help="the command (each has its own --help)")
     for name in COMMANDS:
         importlib.import_module(f"lsbench.cli.{name}").register(subparsers)
     return parser

@@ -1,0 +1,94 @@
+"""The pandas API: run_suite, results and board, and the examples of docs/api.md."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import lsbench
+from lsbench.errors import InputError
+from lsbench.report.leaderboard import board_rows
+from lsbench.results.store import Store
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ROOT / "docs" / "tutorial" / "tiny.json"
+DOCS = ROOT / "docs" / "api.md"
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("api") / "s.sqlite"
+    assert lsbench.run_suite(TINY, store=path, in_process=True).exit_code == 0
+    return path
+
+
+def test_results_is_tidy_with_configuration_and_provenance(store: Path) -> None:
+    frame = lsbench.results(store)
+    with Store(store, readonly=True) as s:
+        records = s.records()
+    assert len(frame) == len(records)
+    assert frame.value.dtype == np.float64
+    assert not frame.duplicated(["cell_key", "split", "metric"]).any()
+    for column in ("suite", "approximator", "seed", "options_hash", "cpu", "git_commit",
+                   "timestamp", "wall_time_s", "plugin"):
+        assert column in frame.columns
+    accuracy = lsbench.results(store, task="accuracy")
+    assert set(accuracy.task) == {"accuracy"} and len(accuracy) < len(frame)
+
+
+def test_board_is_the_leaderboards_rows(store: Path) -> None:
+    frame = lsbench.board(store)
+    with Store(store, readonly=True) as s:
+        rows = board_rows(s.records())
+    assert list(frame.approximator) == [r.approximator for r in rows]
+    assert list(frame["rank"]) == [r.rank for r in rows]
+    for row, (_, line) in zip(rows, frame.iterrows(), strict=True):
+        for metric, value in row.metrics.items():
+            assert line[metric] == value
+
+
+def test_run_suite_takes_the_cli_options_and_checks_them(store: Path) -> None:
+    again = lsbench.run_suite(TINY, store=store, tasks=["accuracy"], in_process=True)
+    assert again.skipped == 3 and again.ran == 0
+    with pytest.raises(InputError, match="--workers"):
+        lsbench.run_suite(TINY, store=store, workers=0)
+    with pytest.raises(InputError, match="--scheduler needs --executor dask"):
+        lsbench.run_suite(TINY, store=store, scheduler="tcp://x:1")
+    # The low-level runner stays importable where it lives.
+    from lsbench.execution.runner import run_suite as low_level
+
+    assert low_level is not lsbench.run_suite
+
+
+def test_a_missing_store_is_a_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="no results store"):
+        lsbench.results(tmp_path / "none.sqlite")
+
+
+def test_import_lsbench_does_not_load_pandas() -> None:
+    code = "import sys, lsbench; lsbench.run_suite; print('pandas' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=60).stdout
+    assert out.strip() == "False"
+
+
+def test_the_examples_of_docs_api_md_print_what_they_say(store: Path, tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch
+                                                        ) -> None:
+    monkeypatch.chdir(ROOT)
+    text = DOCS.read_text(encoding="utf-8")
+    pairs = re.findall(r"```python\n(.*?)```\n\n```text\n(.*?)```", text, re.S)
+    assert len(pairs) == 3
+    namespace = {"STORE": tmp_path / "docs.sqlite"}
+    for code, expected in pairs:
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            exec(code, namespace)
+        assert out.getvalue() == expected, code
