@@ -70,7 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action=_Version,
                         help="print the version and the commit, then exit")
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser,
-                                       metavar="COMMAND", help="the command (each has its own --help)")
+                                       metavar="COMMAND",
+                                       help="the command (each has its own --help)")
     for name in COMMANDS:
         importlib.import_module(f"lsbench.cli.{name}").register(subparsers)
     return parser
