@@ -32,7 +32,8 @@ if TYPE_CHECKING:
 
     Record = MetricRecord | FailureRecord
 
-__all__ = ["board", "board_rows", "load_records", "make_executor", "results", "run_suite"]
+__all__ = ["board", "board_rows", "check_run_options", "load_records", "make_executor",
+           "results", "run_suite"]
 
 
 @contextmanager
@@ -143,12 +144,10 @@ def board(store: Store | str | Path | None = None, *, suite: str | None = None,
 # -- running -----------------------------------------------------------------------
 
 
-def make_executor(*, workers: int = 1, cell_timeout: float | None = None,
-                  executor: str = "local", scheduler: str | None = None,
-                  in_process: bool = False, plugins: Sequence[str | Path] = ()) -> Executor:
-    """The executor ``lsbench run``'s options describe (checked; :class:`InputError`)."""
-    from lsbench.execution.runner import ProcessExecutor, SequentialExecutor
-
+def check_run_options(*, workers: int = 1, cell_timeout: float | None = None,
+                      executor: str = "local", scheduler: str | None = None,
+                      in_process: bool = False) -> None:
+    """Refuse options of ``lsbench run`` that do not go together (:class:`InputError`)."""
     if workers < 1:
         raise InputError(f"--workers must be at least 1, got {workers}", argument="--workers",
                          value=workers)
@@ -161,18 +160,28 @@ def make_executor(*, workers: int = 1, cell_timeout: float | None = None,
     if scheduler is not None and executor != "dask":
         raise InputError("--scheduler needs --executor dask", argument="--scheduler",
                          value=scheduler)
+    if executor == "dask" and cell_timeout is not None:
+        raise InputError("--cell-timeout is for the local executor; Dask has its own "
+                         "worker lifetimes", argument="--cell-timeout", value=cell_timeout)
+    if in_process and (workers > 1 or cell_timeout is not None):
+        raise InputError("--in-process runs one cell at a time with no time limit: "
+                         "drop --workers and --cell-timeout", argument="--in-process",
+                         value=True)
+
+
+def make_executor(*, workers: int = 1, cell_timeout: float | None = None,
+                  executor: str = "local", scheduler: str | None = None,
+                  in_process: bool = False, plugins: Sequence[str | Path] = ()) -> Executor:
+    """The executor ``lsbench run``'s options describe (checked; :class:`InputError`)."""
+    from lsbench.execution.runner import ProcessExecutor, SequentialExecutor
+
+    check_run_options(workers=workers, cell_timeout=cell_timeout, executor=executor,
+                      scheduler=scheduler, in_process=in_process)
     if executor == "dask":
-        if cell_timeout is not None:
-            raise InputError("--cell-timeout is for the local executor; Dask has its own "
-                             "worker lifetimes", argument="--cell-timeout", value=cell_timeout)
         from lsbench.execution.dask import DaskExecutor
 
         return DaskExecutor(scheduler, workers=max(workers, 2), plugin_paths=plugins)
     if in_process:
-        if workers > 1 or cell_timeout is not None:
-            raise InputError("--in-process runs one cell at a time with no time limit: "
-                             "drop --workers and --cell-timeout", argument="--in-process",
-                             value=True)
         return SequentialExecutor()
     return ProcessExecutor(workers, plugins, cell_timeout=cell_timeout)
 

@@ -110,12 +110,16 @@ def handle(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from lsbench.api import board_rows, run_suite
+    from lsbench.api import board_rows, check_run_options, run_suite
     from lsbench.execution.runner import Cell
     from lsbench.report.render import headline_table, render_tables, terminal_escape
     from lsbench.results.store import resolve_store_path
     from lsbench.suites import load_suite
 
+    # Refused before the progress bar starts, so a bad option is one line on stderr.
+    check_run_options(workers=args.workers, cell_timeout=args.cell_timeout,
+                      executor=args.executor, scheduler=args.scheduler,
+                      in_process=args.in_process)
     fmt = output_format(args)
     suite_name = load_suite(args.suite).name
     path = resolve_store_path(args.store)
