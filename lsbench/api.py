@@ -148,12 +148,10 @@ def check_run_options(*, workers: int = 1, cell_timeout: float | None = None,
                       executor: str = "local", scheduler: str | None = None,
                       in_process: bool = False) -> None:
     """Refuse options of ``lsbench run`` that do not go together (:class:`InputError`)."""
-    if workers < 1:
-        raise InputError(f"--workers must be at least 1, got {workers}", argument="--workers",
-                         value=workers)
-    if cell_timeout is not None and not (math.isfinite(cell_timeout) and cell_timeout > 0):
-        raise InputError(f"--cell-timeout must be a positive number of seconds, got "
-                         f"{cell_timeout}", argument="--cell-timeout", value=cell_timeout)
+    from lsbench.execution.limits import check_cell_timeout, check_workers
+
+    check_workers(workers, "--workers")
+    check_cell_timeout(cell_timeout, "--cell-timeout")
     if executor not in ("local", "dask"):
         raise InputError(f"--executor is local or dask, got {executor!r}",
                          argument="--executor", value=executor)

@@ -80,7 +80,13 @@ def hardware(records: Sequence[Record]) -> str:
 def community_table(committed: Sequence[Record],
                     contributions: Sequence[Contribution]) -> Table:
     """The community board: the committed rows and every contribution's, with who and where."""
-    from lsbench.report.leaderboard import HEADLINE, board_rows, format_value, headline_rows
+    from lsbench.report.leaderboard import (
+        HEADLINE,
+        board_rows,
+        display_name,
+        format_value,
+        headline_rows,
+    )
     from lsbench.report.render import Field, Table
 
     sources: list[tuple[str, str, list[Record]]] = []
@@ -97,7 +103,7 @@ def community_table(committed: Sequence[Record],
     for who, suite, records in sorted(sources, key=lambda s: (s[1], s[0] != COMMITTED, s[0])):
         machine = hardware(records)
         for e in headline_rows(board_rows(records), suite):
-            name = f"{e.approximator} (reference)" if e.reference else e.approximator
+            name = display_name(e.approximator, e.reference)
             status = "ok" if not e.failed else "failed: " + ", ".join(e.failed)
             table.add([suite, name, e.kind, who, machine,
                        *[format_value(e.values.get(c.title), c.style) for c in columns],
@@ -124,11 +130,11 @@ docs/contributing-results.md.
 def publish_community(committed: Sequence[Record], contributions: Sequence[Contribution],
                       folder: Path) -> list[Path]:
     """Write ``folder/README.md`` and ``folder/board.json``; returns them."""
-    from lsbench.report.publish import _write
+    from lsbench.atomic import write_atomic
     from lsbench.report.render import render_md, render_tables
 
     table = community_table(committed, contributions)
     readme, board = folder / "README.md", folder / "board.json"
-    _write(readme, _INTRO + render_md(table, heading_level=2))
-    _write(board, render_tables([table], "json"))
+    write_atomic(readme, _INTRO + render_md(table, heading_level=2))
+    write_atomic(board, render_tables([table], "json"))
     return [readme, board]

@@ -232,7 +232,7 @@ def _row_extras(row: Any) -> list[str]:
 
 def board_tables(rows: Sequence[Any]) -> list[Table]:
     """One :class:`Table` per (suite, task) of board rows, columns as on the leaderboard."""
-    from lsbench.report.leaderboard import board_columns, format_value, grouped_rows
+    from lsbench.report.leaderboard import board_columns, display_name, format_value, grouped_rows
 
     tables: list[Table] = []
     for (suite, task), group in grouped_rows(rows):
@@ -240,7 +240,7 @@ def board_tables(rows: Sequence[Any]) -> list[Table]:
         extras = sorted({n for row in group for n in _row_extras(row)})
         table = Table(title=f"{suite}: {task}", fields=[])
         for row in group:
-            name = f"{row.approximator} (reference)" if row.reference else row.approximator
+            name = display_name(row.approximator, row.reference)
             status = "ok" if row.status == "ok" else f"{row.status}: {row.failure}"
             extra_fields, extra_cells, _ = _extras(row, extras, columns,
                                                            lambda c: c.metric)
@@ -262,14 +262,14 @@ def board_tables(rows: Sequence[Any]) -> list[Table]:
 
 def headline_table(rows: Sequence[Any], suite: str) -> Table:
     """The suite's headline board (one row per approximator, key columns across tasks)."""
-    from lsbench.report.leaderboard import HEADLINE, format_value, headline_rows
+    from lsbench.report.leaderboard import HEADLINE, display_name, format_value, headline_rows
 
     entries = headline_rows(rows, suite)
     present = [c for c in HEADLINE if any(c.title in e.values for e in entries)]
     extras = sorted({n for e in entries for n in vars(e) if n not in _KNOWN_HEADLINE_FIELDS})
     table = Table(title=f"{suite}: headline", fields=[])
     for e in entries:
-        name = f"{e.approximator} (reference)" if e.reference else e.approximator
+        name = display_name(e.approximator, e.reference)
         status = "ok" if not e.failed else "failed: " + ", ".join(e.failed)
         extra_fields, extra_cells, extra_raw = _extras(e, extras, present, lambda c: c.title)
         table.fields = [Field("approximator", "approximator"),

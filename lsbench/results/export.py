@@ -33,9 +33,9 @@ def export_suite(store: Store, suite: str) -> ResultsFile:
 
 def write_export(results: ResultsFile, out: Path) -> Path:
     """Write ``results`` to ``out`` (JSON), after checking that it reads back."""
-    from lsbench.report.publish import _write
+    from lsbench.atomic import write_atomic
 
     text = results.model_dump_json(indent=2) + "\n"
     ResultsFile.model_validate_json(text, strict=True)
-    _write(out, text)
+    write_atomic(out, text)
     return out
