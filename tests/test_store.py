@@ -117,8 +117,7 @@ def test_a_newer_schema_is_refused(tmp_path: Path) -> None:
     path = tmp_path / "r.sqlite"
     Store(path).close()
     raw = sqlite3.connect(path)
-    raw.execute("INSERT OR REPLACE INTO meta (name, value) VALUES ('schema_version', '99')")
-    raw.commit()
+    raw.execute("PRAGMA user_version = 99")
     raw.close()
     with pytest.raises(InputError, match="schema version 99"):
         Store(path)
@@ -129,7 +128,7 @@ def test_bad_paths_raise_input_errors(tmp_path: Path) -> None:
         Store(tmp_path / "missing.sqlite", readonly=True)
     junk = tmp_path / "junk.sqlite"
     junk.write_bytes(b"this is not a database" * 100)
-    with pytest.raises(InputError, match="not a usable results store"):
+    with pytest.raises(InputError, match=r"cannot open it|opening it failed"):
         Store(junk)
 
 

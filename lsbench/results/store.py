@@ -2,11 +2,19 @@
 
 Layout: a ``cells`` table with one row per attempt at a cell (its key, status and
 the time it was written) and a ``records`` table with the validated JSON of each
-record of that attempt. Nothing is ever updated or deleted (triggers refuse it):
-``--force`` appends a new attempt, and readers take the latest attempt of each key.
+record of that attempt (the payload is the record's JSON, whatever fields the
+results schema gives it: the store does not look inside). Nothing is ever updated
+or deleted (triggers refuse it): ``--force`` appends a new attempt, and readers take
+the latest attempt of each key. A ``leases`` table says which runner is computing
+which cell, so that two runs of one suite split the work (:meth:`Store.claim`).
+
 The database runs in WAL mode and each cell is written by one ``BEGIN IMMEDIATE``
 transaction, so a run killed at any instant leaves every finished cell intact and
-no half-written one.
+no half-written one. A store is marked (``PRAGMA application_id``) and versioned
+(``PRAGMA user_version``); an older store is brought up to date by the numbered
+:data:`MIGRATIONS`, another application's SQLite file is refused, and every open
+runs ``PRAGMA quick_check`` (:meth:`Store.check` runs the full ``integrity_check``).
+Every SQLite error becomes a one-line :class:`StoreError`.
 
 The default location is ``results.sqlite`` in the user's data directory
 (platformdirs), overridden by ``LSBENCH_STORE`` or an explicit path.
@@ -14,26 +22,42 @@ The default location is ``results.sqlite`` in the user's data directory
 
 from __future__ import annotations
 
+import functools
 import os
+import socket
 import sqlite3
-from collections.abc import Iterator, Sequence
+import time
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from types import TracebackType
-from typing import Self
+from typing import Any, Concatenate, ParamSpec, Self, TypeVar
 
 from pydantic import ValidationError
 
 from lsbench.errors import InputError, validation_problem
-from lsbench.results.records import SCHEMA_VERSION, FailureRecord, MetricRecord, parse_record
+from lsbench.results.records import FailureRecord, MetricRecord, parse_record
 
-__all__ = ["ENV_VAR", "Store", "default_store_path", "resolve_store_path"]
+__all__ = [
+    "APPLICATION_ID",
+    "ENV_VAR",
+    "MIGRATIONS",
+    "STORE_VERSION",
+    "Holder",
+    "Store",
+    "StoreError",
+    "default_store_path",
+    "resolve_store_path",
+]
 
 ENV_VAR = "LSBENCH_STORE"
 _BUSY_TIMEOUT_MS = 60_000
+# "LSBn" in ASCII: marks the file as an lsbench results store.
+APPLICATION_ID = 0x4C53426E
 
-_SCHEMA = """
+_V1_SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (
     name  TEXT PRIMARY KEY,
     value TEXT NOT NULL
@@ -66,6 +90,40 @@ CREATE TRIGGER IF NOT EXISTS records_append_only_d BEFORE DELETE ON records
     BEGIN SELECT RAISE(ABORT, 'the results store is append-only'); END;
 """
 
+_V2_SCHEMA = """
+CREATE TABLE IF NOT EXISTS leases (
+    key     TEXT PRIMARY KEY,
+    holder  TEXT NOT NULL,
+    host    TEXT NOT NULL,
+    pid     INTEGER NOT NULL,
+    expires REAL NOT NULL
+);
+CREATE INDEX IF NOT EXISTS leases_holder ON leases (holder);
+"""
+
+
+def _statements(db: sqlite3.Connection, script: str) -> None:
+    # Statement by statement: executescript would commit the open transaction.
+    for statement in script.split(";\n"):
+        if statement.strip():
+            db.execute(statement)
+
+
+def _migrate_to_1(db: sqlite3.Connection) -> None:
+    """Version 1: cells, records (JSON payloads) and the append-only triggers."""
+    _statements(db, _V1_SCHEMA)
+    db.execute("INSERT OR IGNORE INTO meta (name, value) VALUES ('schema_version', '1')")
+
+
+def _migrate_to_2(db: sqlite3.Connection) -> None:
+    """Version 2: leases, so that concurrent runners split a suite's cells."""
+    _statements(db, _V2_SCHEMA)
+
+
+# MIGRATIONS[v] brings a store from user_version v to v + 1; append, never edit.
+MIGRATIONS: tuple[Callable[[sqlite3.Connection], None], ...] = (_migrate_to_1, _migrate_to_2)
+STORE_VERSION = len(MIGRATIONS)
+
 # The latest attempt of each cell key.
 _LATEST = """
 SELECT c.id FROM cells AS c
@@ -73,6 +131,52 @@ WHERE c.id = (SELECT MAX(id) FROM cells WHERE key = c.key)
 """
 
 Record = MetricRecord | FailureRecord
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+class StoreError(InputError):
+    """The results store cannot be opened, read or written (one line, exit code 2)."""
+
+
+def _guarded(what: str) -> Callable[[Callable[Concatenate[Store, P], R]],
+                                    Callable[Concatenate[Store, P], R]]:
+    """Turn any SQLite error of a store method into a one-line :class:`StoreError`."""
+    def decorate(method: Callable[Concatenate[Store, P], R]) -> Callable[Concatenate[Store, P], R]:
+        @functools.wraps(method)
+        def wrapper(self: Store, *args: P.args, **kwargs: P.kwargs) -> R:
+            try:
+                return method(self, *args, **kwargs)
+            except sqlite3.Error as exc:
+                raise self.error(f"{what} failed: {exc}") from None
+        return wrapper
+    return decorate
+
+
+@dataclass(frozen=True)
+class Holder:
+    """Who holds a lease: this process, unless given (``host``, ``pid``, a random tag)."""
+
+    host: str = field(default_factory=socket.gethostname)
+    pid: int = field(default_factory=os.getpid)
+    tag: str = field(default_factory=lambda: os.urandom(6).hex())
+
+    @property
+    def name(self) -> str:
+        return f"{self.host}:{self.pid}:{self.tag}"
+
+
+def _alive(host: str, pid: int) -> bool:
+    """Whether a lease holder may still run (only a process of this host can be asked)."""
+    if host != socket.gethostname():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def default_store_path() -> Path:
@@ -90,65 +194,129 @@ def resolve_store_path(path: str | Path | None) -> Path:
     return Path(path).expanduser() if path else default_store_path()
 
 
+def _readonly_uri(path: Path) -> str:
+    uri = f"{path.resolve().as_uri()}?mode=ro"
+    wal = path.with_name(path.name + "-wal")
+    # A WAL reader needs a -shm file next to the store; in a folder it cannot write,
+    # with no -wal there, no writer can exist either: read the file as immutable.
+    if not os.access(path.parent, os.W_OK) and not wal.exists():
+        uri += "&immutable=1"
+    return uri
+
+
 class Store:
     """An open results store; use as a context manager or call :meth:`close`.
 
-    ``readonly=True`` opens an existing store without creating or migrating it
-    (what the leaderboard does, so that reading never writes).
+    ``readonly=True`` opens an existing store without creating or migrating it, in
+    SQLite's ``mode=ro`` (what the reporting commands do, so that reading never
+    writes and works in a read-only folder). ``quick_check=False`` skips the check
+    at open (for :meth:`check`, which runs the full one).
     """
 
-    def __init__(self, path: str | Path, *, readonly: bool = False) -> None:
+    def __init__(self, path: str | Path, *, readonly: bool = False,
+                 quick_check: bool = True) -> None:
         self.path = Path(path)
         self.readonly = readonly
-        if readonly and not self.path.is_file():
-            raise InputError(f"no results store at {self.path} (run `lsbench run` first, or "
+        self._run_quick_check = quick_check
+        try:
+            exists = self.path.is_file()
+        except OSError as exc:  # a name too long for the file system, ...
+            raise self.error(f"cannot open it: {exc.strerror or exc}") from None
+        if readonly and not exists:
+            raise StoreError(f"no results store at {self.path} (run `lsbench run` first, or "
                              "pass --store PATH)", argument="store", value=str(self.path))
         try:
             if readonly:
-                uri = f"{self.path.resolve().as_uri()}?mode=ro"
-                self._db = sqlite3.connect(uri, uri=True, isolation_level=None)
+                self._db = sqlite3.connect(_readonly_uri(self.path), uri=True,
+                                           isolation_level=None)
             else:
                 self.path.parent.mkdir(parents=True, exist_ok=True)
                 self._db = sqlite3.connect(self.path, isolation_level=None)
-            self._db.execute(f"PRAGMA busy_timeout = {_BUSY_TIMEOUT_MS}")
-            if not readonly:
-                self._db.execute("PRAGMA journal_mode = WAL")
-                # In WAL mode NORMAL keeps every committed cell through a killed process
-                # and never corrupts the file; only a power cut may drop the last cells,
-                # which a resumed run recomputes. FULL would cost an fsync per cell.
-                self._db.execute("PRAGMA synchronous = NORMAL")
-                self._db.execute("PRAGMA foreign_keys = ON")
-                with self._transaction():
-                    self._create()
-            self._check_version()
-        except sqlite3.DatabaseError as exc:
-            raise InputError(f"{self.path} is not a usable results store: {exc}",
-                             argument="store", value=str(self.path)) from exc
-        except OSError as exc:
-            raise InputError(f"cannot open the results store {self.path}: {exc}",
-                             argument="store", value=str(self.path)) from exc
+        except (sqlite3.Error, OSError) as exc:
+            raise self.error(f"cannot open it: {exc}") from None
+        try:
+            self._open()
+        except BaseException:
+            self._db.close()
+            raise
 
-    def _create(self) -> None:
-        # Statement by statement: executescript would commit the open transaction.
-        for statement in _SCHEMA.split(";\n"):
-            if statement.strip():
-                self._db.execute(statement)
-        self._db.execute(
-            "INSERT OR IGNORE INTO meta (name, value) VALUES ('schema_version', ?)",
-            (str(SCHEMA_VERSION),),
-        )
+    def error(self, message: str) -> StoreError:
+        """A one-line error about this store."""
+        return StoreError(f"results store {self.path}: {message}", argument="store",
+                          value=str(self.path))
 
-    def _check_version(self) -> None:
-        row = self._db.execute(
-            "SELECT value FROM meta WHERE name = 'schema_version'"
-        ).fetchone()
-        version = int(row[0]) if row else None
-        if version != SCHEMA_VERSION:
-            raise InputError(
-                f"{self.path} has results schema version {version}; this lsbench reads "
-                f"version {SCHEMA_VERSION}",
-                argument="store", value=str(self.path),
-            )
+    @_guarded("opening it")
+    def _open(self) -> None:
+        self._db.execute(f"PRAGMA busy_timeout = {_BUSY_TIMEOUT_MS}")
+        version = self._version()
+        if self._run_quick_check:
+            self._quick_check()
+        if self.readonly:
+            if version == 0:
+                raise self.error("holds no results yet (it is an empty database)")
+            self.version = version
+            return
+        self._db.execute("PRAGMA journal_mode = WAL")
+        # In WAL mode NORMAL keeps every committed cell through a killed process
+        # and never corrupts the file; only a power cut may drop the last cells,
+        # which a resumed run recomputes. FULL would cost an fsync per cell.
+        self._db.execute("PRAGMA synchronous = NORMAL")
+        self._db.execute("PRAGMA foreign_keys = ON")
+        with self._transaction():
+            version = self._version()  # again, under the write lock
+            for step in range(version, STORE_VERSION):
+                MIGRATIONS[step](self._db)
+            if version < STORE_VERSION:
+                self._db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+                self._db.execute(f"PRAGMA user_version = {STORE_VERSION}")
+        self.version = STORE_VERSION
+
+    def _version(self) -> int:
+        """The store's schema version; refuses other SQLite files and newer stores."""
+        application = int(self._db.execute("PRAGMA application_id").fetchone()[0])
+        version = int(self._db.execute("PRAGMA user_version").fetchone()[0])
+        tables = {row[0] for row in self._db.execute(
+            "SELECT name FROM sqlite_master WHERE type = 'table'")}
+        if application == 0 and version == 0:
+            if not tables - {"sqlite_sequence"}:
+                return 0
+            # Stores written before the marks: schema version 1 in their meta table.
+            if {"meta", "cells", "records"} <= tables:
+                row = self._db.execute(
+                    "SELECT value FROM meta WHERE name = 'schema_version'").fetchone()
+                if row is not None and row[0] == "1":
+                    return 1
+        if application != APPLICATION_ID:
+            raise self.error("is not an lsbench results store (another application's SQLite "
+                             "database); pass another --store PATH")
+        if version > STORE_VERSION:
+            raise self.error(f"has store schema version {version}; this lsbench reads up to "
+                             f"version {STORE_VERSION} (upgrade lsbench)")
+        return version
+
+    def _quick_check(self) -> None:
+        rows = self._db.execute("PRAGMA quick_check(5)").fetchall()
+        if [tuple(r) for r in rows] != [("ok",)]:
+            raise self.error(f"is damaged ({rows[0][0]}); `lsbench store check --store "
+                             f"{self.path}` lists the damage, and a new store is needed")
+
+    @_guarded("the integrity check")
+    def check(self) -> list[str]:
+        """Problems found by SQLite's full ``integrity_check`` and by reading every record
+        against the results schema (an empty list: the store is sound)."""
+        problems = [str(r[0]) for r in self._db.execute("PRAGMA integrity_check(100)")]
+        if problems == ["ok"]:
+            problems = []
+        problems += [f"record {row[1]} refers to a missing cell" for row in
+                     self._db.execute("PRAGMA foreign_key_check(records)")]
+        if not problems:
+            for record_id, payload in self._db.execute("SELECT id, payload FROM records"):
+                try:
+                    parse_record(payload)
+                except ValidationError as exc:
+                    problems.append(f"record {record_id} does not match the results schema: "
+                                    f"{validation_problem(exc).describe()}")
+        return problems
 
     @contextmanager
     def _transaction(self) -> Iterator[None]:
@@ -158,21 +326,26 @@ class Store:
         try:
             yield
         except BaseException:
-            self._db.execute("ROLLBACK")
+            if self._db.in_transaction:
+                self._db.execute("ROLLBACK")
             raise
         self._db.execute("COMMIT")
 
+    def _writable(self) -> None:
+        if self.readonly:
+            raise self.error("is open read-only")
+
     # -- writing ---------------------------------------------------------------
 
+    @_guarded("writing a cell")
     def write_cell(self, records: Sequence[Record]) -> int:
         """Append one cell's records (all of one cell) in one transaction; returns its id.
 
         Every record is re-validated before anything is written; a cell is either
-        ``ok`` (metric records only) or ``failed`` (exactly one failure record).
+        ``ok`` (metric records only) or ``failed`` (exactly one failure record). The
+        cell's lease, if any, is released in the same transaction.
         """
-        if self.readonly:
-            raise InputError(f"the results store {self.path} is open read-only",
-                             argument="store", value=str(self.path))
+        self._writable()
         if not records:
             raise InputError("a cell needs at least one record", argument="records", value=0)
         validated = [parse_record(r.model_dump_json()) for r in records]
@@ -185,11 +358,12 @@ class Store:
             raise InputError("a failed cell has exactly one failure record",
                              argument="records", value=len(validated))
         cell = cells.pop()
+        key = cell.key()
         with self._transaction():
             cursor = self._db.execute(
                 "INSERT INTO cells (key, suite, task, approximator, seed, status, written_at)"
                 " VALUES (?, ?, ?, ?, ?, ?, ?)",
-                (cell.key(), cell.suite, cell.task, cell.approximator, cell.seed,
+                (key, cell.suite, cell.task, cell.approximator, cell.seed,
                  "failed" if failed else "ok", datetime.now(UTC).isoformat()),
             )
             cell_id = int(cursor.lastrowid or 0)
@@ -197,22 +371,83 @@ class Store:
                 "INSERT INTO records (cell_id, payload) VALUES (?, ?)",
                 [(cell_id, r.model_dump_json()) for r in validated],
             )
+            self._db.execute("DELETE FROM leases WHERE key = ?", (key,))
         return cell_id
+
+    # -- leases ------------------------------------------------------------------
+
+    @_guarded("claiming cells")
+    def claim(self, keys: Sequence[str], holder: Holder, *, ttl: float = 120.0,
+              force: bool = False) -> list[str]:
+        """Lease those of ``keys`` nobody else computes; returns the keys now held.
+
+        A key is skipped when its latest attempt succeeded (unless ``force``: a
+        concurrent run stored it meanwhile) or when another holder's lease on it is
+        live: unexpired, and its process alive where this host can tell. A lease
+        lapses ``ttl`` seconds after it was taken or last renewed (:meth:`renew`).
+        """
+        self._writable()
+        now = time.time()
+        held: list[str] = []
+        with self._transaction():
+            done = set() if force else self._completed(keys)
+            for key in keys:
+                if key in done:
+                    continue
+                row = self._db.execute("SELECT holder, host, pid, expires FROM leases "
+                                       "WHERE key = ?", (key,)).fetchone()
+                if (row is not None and row[0] != holder.name and row[3] > now
+                        and _alive(row[1], int(row[2]))):
+                    continue
+                self._db.execute("INSERT OR REPLACE INTO leases (key, holder, host, pid, "
+                                 "expires) VALUES (?, ?, ?, ?, ?)",
+                                 (key, holder.name, holder.host, holder.pid, now + ttl))
+                held.append(key)
+        return held
+
+    @_guarded("renewing leases")
+    def renew(self, holder: Holder, *, ttl: float = 120.0) -> None:
+        """Extend every lease of ``holder`` to ``ttl`` seconds from now."""
+        self._writable()
+        with self._transaction():
+            self._db.execute("UPDATE leases SET expires = ? WHERE holder = ?",
+                             (time.time() + ttl, holder.name))
+
+    @_guarded("releasing leases")
+    def release(self, holder: Holder, keys: Sequence[str] | None = None) -> None:
+        """Drop ``holder``'s leases (on ``keys``, or all of them)."""
+        self._writable()
+        with self._transaction():
+            if keys is None:
+                self._db.execute("DELETE FROM leases WHERE holder = ?", (holder.name,))
+            else:
+                self._db.executemany("DELETE FROM leases WHERE holder = ? AND key = ?",
+                                     [(holder.name, k) for k in keys])
 
     # -- reading ---------------------------------------------------------------
 
-    def completed_keys(self) -> frozenset[str]:
-        """Keys whose latest attempt succeeded (one query, for resuming a whole suite)."""
+    def _completed(self, keys: Sequence[str]) -> set[str]:
+        wanted = set(keys)
+        return {k for k in self._completed_all() if k in wanted}
+
+    def _completed_all(self) -> frozenset[str]:
         rows = self._db.execute(
             f"SELECT key FROM cells WHERE id IN ({_LATEST}) AND status = 'ok'"
         ).fetchall()
         return frozenset(row[0] for row in rows)
 
+    @_guarded("reading")
+    def completed_keys(self) -> frozenset[str]:
+        """Keys whose latest attempt succeeded (one query, for resuming a whole suite)."""
+        return self._completed_all()
+
+    @_guarded("reading")
     def suites(self) -> list[str]:
-        """Names of the suites with stored cells, sorted."""
+        """Names of the suites with stored cells, sorted (as stored: not yet validated)."""
         return [r[0] for r in self._db.execute(
             "SELECT DISTINCT suite FROM cells ORDER BY suite")]
 
+    @_guarded("reading")
     def records(
         self, *, suite: str | None = None, task: str | None = None, latest: bool = True
     ) -> list[Record]:
@@ -222,7 +457,8 @@ class Store:
         a leaderboard shows; ``latest=False`` returns the whole append-only history.
         """
         query = "SELECT r.id, r.payload FROM records AS r JOIN cells AS c ON c.id = r.cell_id"
-        where, params = [], []
+        where: list[str] = []
+        params: list[Any] = []
         if latest:
             where.append(f"c.id IN ({_LATEST})")
         if suite is not None:
@@ -239,12 +475,17 @@ class Store:
             try:
                 out.append(parse_record(payload))
             except ValidationError as exc:
-                raise InputError(
+                raise StoreError(
                     f"record {record_id} of {self.path} does not match the results schema: "
                     f"{validation_problem(exc).describe()}",
                     argument="store", value=str(self.path), where=f"record {record_id}",
-                ) from exc
+                ) from None
         return out
+
+    @_guarded("reading")
+    def count_cells(self) -> int:
+        """Number of stored attempts (all statuses, all history)."""
+        return int(self._db.execute("SELECT COUNT(*) FROM cells").fetchone()[0])
 
     # -- lifetime --------------------------------------------------------------
 
