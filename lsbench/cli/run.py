@@ -147,6 +147,14 @@ def handle(args: argparse.Namespace) -> int:
     headline = headline_table(board_rows(path, suite=suite_name), suite_name)
     for cell, reason in summary.failures:
         print(terminal_escape(f"failed: {cell.label()}: {reason}"), file=sys.stderr)
+    if summary.elsewhere:
+        print(f"{summary.elsewhere} cells were being computed by another run on this store: "
+              "left to it", file=sys.stderr)
+    for cell, reason in summary.unstored:
+        print(terminal_escape(f"not stored: {cell.label()} (cell {cell.key}): {reason}; it "
+                              "runs again next time"), file=sys.stderr)
+    if summary.lost is not None:
+        print(terminal_escape(f"lsbench run: error: {summary.lost}"), file=sys.stderr)
     if fmt == "json":
         payload = {"suite": suite_name, "store": str(path), "exit_code": summary.exit_code,
                    "cells": _summary_table(summary).records, "headline": headline.records}

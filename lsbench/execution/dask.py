@@ -6,12 +6,20 @@ and the runner writes each cell to the store as before, so the store holds the s
 records as a local run (timing fields aside). Cells travel pickled: a worker first
 loads the run's local plugin files (their module names derive from their paths), then
 unpickles its group. A group whose worker dies is retried by Dask and, when it keeps
-dying, recorded as failed cell by cell with the reason.
+dying, recorded as failed cell by cell with the reason. Losing the scheduler, or every
+worker for :data:`POOL_GRACE_S` seconds, is the cluster's failure, not the cells': the
+run stops with :class:`~lsbench.execution.runner.InfrastructureError` and nothing is
+stored for the unfinished cells (they run again next time).
+
+Groups are submitted a few at a time, each claimed (the runner's leases) as it is
+submitted, so two runs on one store split the cells here too.
 """
 
 from __future__ import annotations
 
+import asyncio
 import pickle
+import time
 from collections.abc import Callable, Iterator, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
@@ -19,11 +27,21 @@ from typing import Any
 
 from lsbench.errors import InputError
 from lsbench.execution.limits import check_workers
-from lsbench.execution.runner import Cell, Record, failure_records, group_cells, load_plugins
+from lsbench.execution.runner import (
+    Cell,
+    Claim,
+    InfrastructureError,
+    Record,
+    failure_records,
+    group_cells,
+    load_plugins,
+)
 
-__all__ = ["DaskExecutor"]
+__all__ = ["POOL_GRACE_S", "DaskExecutor"]
 
 _CONNECT_TIMEOUT_S = 10
+_POLL_S = 2.0
+POOL_GRACE_S = 30.0
 
 
 def _run_group(fn: Callable[[Cell], list[Record]], payload: bytes,
@@ -56,37 +74,105 @@ class DaskExecutor:
         if self.scheduler is not None:
             try:
                 return Client(self.scheduler, timeout=_CONNECT_TIMEOUT_S), None
-            except OSError as exc:
-                raise InputError(f"cannot reach the Dask scheduler at {self.scheduler}: {exc}",
-                                 argument="--scheduler", value=self.scheduler) from None
+            except (OSError, ValueError, TypeError) as exc:
+                # distributed raises ValueError/TypeError for an address it cannot parse.
+                raise InputError(f"cannot reach the Dask scheduler at {self.scheduler!r}: "
+                                 f"{exc}", argument="--scheduler",
+                                 value=self.scheduler) from None
         cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
                                host="127.0.0.1", dashboard_address=None)
         return Client(cluster), cluster
 
     def map(
-        self, fn: Callable[[Cell], list[Record]], cells: Sequence[Cell]
+        self, fn: Callable[[Cell], list[Record]], cells: Sequence[Cell], *,
+        claim: Claim | None = None,
     ) -> Iterator[tuple[Cell, list[Record]]]:
-        from distributed import as_completed
-
         groups = group_cells(cells)
         if not groups:
             return
         client, cluster = self._client()
         try:
-            futures = {
-                client.submit(_run_group, fn, pickle.dumps(group), self.plugin_paths,
-                              pure=False): group
-                for group in groups
-            }
-            for future in as_completed(futures):
-                try:
-                    results = future.result()
-                except Exception as exc:  # a worker that kept dying: KilledWorker, ...
-                    yield from failure_records(futures[future], exc, datetime.now(UTC),
-                                               prefix="dask worker failed: ")
-                    continue
-                yield from results
+            yield from self._run(client, fn, groups, claim)
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
+
+    def _run(self, client: Any, fn: Callable[[Cell], list[Record]],
+             groups: list[list[Cell]], claim: Claim | None) -> Iterator[
+                 tuple[Cell, list[Record]]]:
+        from distributed import wait
+
+        queue = list(reversed(groups))
+        futures: dict[Any, list[Cell]] = {}
+        no_workers_since: float | None = None
+        window = 2 * self.workers  # enough to keep every worker busy
+        while queue or futures:
+            while queue and len(futures) < window:
+                group = queue.pop()
+                group = claim(group) if claim is not None else group
+                if group:
+                    future = client.submit(_run_group, fn, pickle.dumps(group),
+                                           self.plugin_paths, pure=False)
+                    futures[future] = group
+            if not futures:
+                continue
+            try:
+                done, _ = wait(list(futures), timeout=_POLL_S, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                done = set()
+            except (Exception, asyncio.CancelledError) as exc:
+                raise self._lost(client, exc) from None
+            for future in done:
+                group = futures.pop(future)
+                yield from self._collect(client, future, group)
+            no_workers_since = self._check_pool(client, no_workers_since)
+
+    def _collect(self, client: Any, future: Any, group: list[Cell]) -> Iterator[
+            tuple[Cell, list[Record]]]:
+        from distributed.scheduler import KilledWorker
+
+        try:
+            yield from future.result()
+        except KilledWorker as exc:  # the group's own cells kept killing its workers
+            yield from failure_records(group, exc, datetime.now(UTC),
+                                       prefix="dask worker failed: ")
+        except (Exception, asyncio.CancelledError) as exc:
+            if client.status != "running" or _is_comm_error(exc):
+                raise self._lost(client, exc) from None
+            yield from failure_records(group, exc, datetime.now(UTC),
+                                       prefix="dask worker failed: ")
+
+    def _check_pool(self, client: Any, since: float | None) -> float | None:
+        """Raise when the scheduler is gone or has had no worker for POOL_GRACE_S."""
+        if client.status != "running":
+            raise self._lost(client, None)
+        try:
+            workers = client.scheduler_info().get("workers", {})
+        except Exception as exc:
+            raise self._lost(client, exc) from None
+        if workers:
+            return None
+        now = time.monotonic()
+        if since is not None and now - since > POOL_GRACE_S:
+            raise InfrastructureError(
+                f"the Dask cluster {self._where(client)} has had no worker for "
+                f"{POOL_GRACE_S:g} s: the worker pool was lost; the unfinished cells were "
+                "not stored and run again next time")
+        return since if since is not None else now
+
+    def _where(self, client: Any) -> str:
+        return self.scheduler or str(getattr(client, "scheduler", None) and
+                                     client.scheduler.address)
+
+    def _lost(self, client: Any, exc: BaseException | None) -> InfrastructureError:
+        cause = f" ({type(exc).__name__}: {exc})" if exc is not None else ""
+        return InfrastructureError(
+            f"lost the Dask scheduler {self._where(client)}{cause}; the unfinished cells "
+            "were not stored and run again next time")
+
+
+def _is_comm_error(exc: BaseException) -> bool:
+    from distributed.comm.core import CommClosedError
+
+    return isinstance(exc, CommClosedError | OSError | TimeoutError)

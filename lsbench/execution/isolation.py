@@ -9,15 +9,25 @@ runs past ``timeout`` seconds (the child is then killed), only the item in fligh
 is lost: it comes back as a :class:`Lost` with the reason, and the rest of its
 group runs again in a fresh child. Children are reused from group to group, so a
 healthy run pays the process start-up once per worker, not once per group.
+
+Children die with their parent, whatever kills it and whatever they are doing (a
+fit included): on Linux the kernel sends them ``SIGKILL`` when the parent dies
+(``PR_SET_PDEATHSIG``), and everywhere a watchdog thread in each child exits it
+within :data:`PARENT_POLL_S` seconds of the parent's death.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import ctypes.util
 import math
 import multiprocessing
+import os
 import pickle
 import signal
+import sys
+import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
@@ -29,13 +39,15 @@ from typing import Any, Generic, Literal, TypeVar
 
 from lsbench.execution.limits import check_cell_timeout, check_workers
 
-__all__ = ["DEFAULT_START_TIMEOUT", "Lost", "run_isolated"]
+__all__ = ["DEFAULT_START_TIMEOUT", "PARENT_POLL_S", "Lost", "run_isolated"]
 
 T = TypeVar("T")
 R = TypeVar("R")
 # A child imports numpy, torch and the plugins before its first item.
 DEFAULT_START_TIMEOUT = 120.0
 _STOP_GRACE_S = 5.0
+PARENT_POLL_S = 0.5
+_PR_SET_PDEATHSIG = 1
 
 
 @dataclass(frozen=True)
@@ -65,10 +77,29 @@ def _exit_description(code: int | None) -> str:
     return f"exited with code {code}"
 
 
+def _die_with_parent(parent: int) -> None:
+    """Exit this child when process ``parent`` dies (kernel signal, then a watchdog)."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+
+    def watch() -> None:
+        # Also covers the parent dying before prctl ran (we are then re-parented).
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(70)
+
+    threading.Thread(target=watch, name="lsbench-parent-watch", daemon=True).start()
+
+
 def _child_main(conn: Connection, fn: Callable[[Any], Any],
-                initializer: Callable[..., object] | None, initargs: tuple[Any, ...]) -> None:
+                initializer: Callable[..., object] | None, initargs: tuple[Any, ...],
+                parent: int | None = None) -> None:
     # Ctrl-C reaches the whole process group; the parent alone decides what stops.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent is not None:
+        _die_with_parent(parent)
     try:
         if initializer is not None:
             initializer(*initargs)
@@ -127,13 +158,15 @@ class _Worker(Generic[T]):
 class _Pool(Generic[T, R]):
     def __init__(self, fn: Callable[[T], R], workers: int, timeout: float | None,
                  start_timeout: float, initializer: Callable[..., object] | None,
-                 initargs: tuple[Any, ...]) -> None:
+                 initargs: tuple[Any, ...],
+                 claim: Callable[[list[T]], list[T]] | None = None) -> None:
         self.fn = fn
         self.size = workers
         self.timeout = timeout
         self.start_timeout = start_timeout
         self.initializer = initializer
         self.initargs = initargs
+        self.claim = claim
         self.context = multiprocessing.get_context("spawn")
         self.workers: list[_Worker[T]] = []
         self.pending: deque[list[T]] = deque()
@@ -143,7 +176,8 @@ class _Pool(Generic[T, R]):
     def _spawn(self, group: list[T]) -> None:
         parent, child = self.context.Pipe(duplex=True)
         process = self.context.Process(target=_child_main, daemon=True,
-                                       args=(child, self.fn, self.initializer, self.initargs))
+                                       args=(child, self.fn, self.initializer, self.initargs,
+                                             os.getpid()))
         process.start()
         child.close()  # so that the parent sees EOF when the child dies
         self.workers.append(_Worker(process, parent, time.monotonic(), group=group))
@@ -191,13 +225,29 @@ class _Pool(Generic[T, R]):
             for worker in list(self.workers):
                 self._retire(worker)
 
+    def _next_group(self) -> list[T] | None:
+        """The next pending group, less what ``claim`` withholds (None: nothing left)."""
+        while self.pending:
+            group = self.pending.popleft()
+            if self.claim is not None:
+                group = self.claim(group)
+            if group:
+                return group
+        return None
+
     def _assign(self) -> Iterator[tuple[T, Lost]]:
         for worker in self.workers:
             if worker.ready and not worker.group and self.pending:
-                worker.group, worker.finished = self.pending.popleft(), 0
+                group = self._next_group()
+                if group is None:
+                    break
+                worker.group, worker.finished = group, 0
                 yield from self._send(worker)
         while len(self.workers) < self.size and self.pending:
-            self._spawn(self.pending.popleft())
+            group = self._next_group()
+            if group is None:
+                break
+            self._spawn(group)
 
     def _deadline(self, worker: _Worker[T]) -> float:
         if not worker.ready:
@@ -307,6 +357,7 @@ def run_isolated(
     initializer: Callable[..., object] | None = None,
     initargs: tuple[Any, ...] = (),
     start_timeout: float = DEFAULT_START_TIMEOUT,
+    claim: Callable[[list[T]], list[T]] | None = None,
 ) -> Iterator[tuple[T, R | Lost]]:
     """Yield ``(item, fn(item))`` for every item of ``groups``, or ``(item, Lost)``.
 
@@ -317,9 +368,13 @@ def run_isolated(
     start-up (``initializer(*initargs)`` runs in each child before its first group:
     the runner loads local plugin files there). Results come in completion order.
     A child that dies loses only the item it was running; closing the iterator early
-    kills every child.
+    kills every child, and so does the death of this process. ``claim``, when given,
+    is called with each group right before it is handed to a child; only the items
+    it returns run (the runner's leases); the rest of a group sent again after a
+    crash is claimed again, which its own claimant is granted.
     """
     check_workers(workers)
     check_cell_timeout(timeout, "timeout")
-    pool: _Pool[T, R] = _Pool(fn, workers, timeout, start_timeout, initializer, initargs)
+    pool: _Pool[T, R] = _Pool(fn, workers, timeout, start_timeout, initializer, initargs,
+                              claim)
     return pool.run(groups)

@@ -14,6 +14,9 @@ Cells whose key is already stored (latest attempt succeeded) are skipped unless
 
 from __future__ import annotations
 
+import contextlib
+import inspect
+import threading
 import time
 import traceback
 from collections import OrderedDict
@@ -28,19 +31,28 @@ from pydantic import ValidationError
 
 from lsbench.approximator import Approximator, LabelledSet
 from lsbench.data.splits import build_splits, dataset_hash
-from lsbench.errors import InputError, PluginError, validation_problem
+from lsbench.errors import InputError, LsbenchError, PluginError, validation_problem
 from lsbench.execution.isolation import Lost, run_isolated
 from lsbench.execution.limits import check_cell_timeout, check_workers
 from lsbench.results.provenance import environment, providing_distribution, stable_hash
-from lsbench.results.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
-from lsbench.results.store import Store
-from lsbench.suites import ApproximatorSpec, Suite, TaskSpec
+from lsbench.results.records import (
+    CellInfo,
+    FailureRecord,
+    Metric,
+    MetricRecord,
+    Provenance,
+    options_hash,
+)
+from lsbench.results.store import Holder, Store, StoreError
+from lsbench.suites import MAX_SEED, ApproximatorSpec, Suite, TaskSpec
 from lsbench.tasks import TaskContext, get_task, make_task
 
 __all__ = [
     "ApproximatorRef",
     "Cell",
+    "Claim",
     "Executor",
+    "InfrastructureError",
     "ProcessExecutor",
     "RunSummary",
     "SequentialExecutor",
@@ -59,6 +71,16 @@ Record = MetricRecord | FailureRecord
 ApproximatorRef = str | type[Approximator]
 _REASON_MAX = 2000
 _TRACEBACK_MAX = 4000
+# A lease outlives a crashed holder on another host by at most this; a live runner
+# renews its leases every third of it.
+LEASE_TTL_S = 120.0
+# Called with a group of cells just before it runs; returns those this runner may
+# compute (the others are done or being computed by another run).
+Claim = Callable[[Sequence["Cell"]], list["Cell"]]
+
+
+class InfrastructureError(LsbenchError):
+    """The machinery lost its workers (a Dask scheduler or worker pool), not a cell."""
 
 
 @dataclass(frozen=True)
@@ -86,10 +108,16 @@ class Cell:
 
 
 class Executor(Protocol):
-    """Runs cells; yields each ``(cell, records)`` as soon as it finishes (any order)."""
+    """Runs cells; yields each ``(cell, records)`` as soon as it finishes (any order).
+
+    ``claim``, when given, is called with each group of cells (:func:`group_cells`)
+    right before the group runs, and only the cells it returns run. An executor
+    raises :class:`InfrastructureError` when it loses the means to run cells.
+    """
 
     def map(
-        self, fn: Callable[[Cell], list[Record]], cells: Sequence[Cell]
+        self, fn: Callable[[Cell], list[Record]], cells: Sequence[Cell], *,
+        claim: Claim | None = None,
     ) -> Iterator[tuple[Cell, list[Record]]]: ...
 
 
@@ -97,10 +125,12 @@ class SequentialExecutor:
     """Runs cells one after another in this process (fitted approximators are shared)."""
 
     def map(
-        self, fn: Callable[[Cell], list[Record]], cells: Sequence[Cell]
+        self, fn: Callable[[Cell], list[Record]], cells: Sequence[Cell], *,
+        claim: Claim | None = None,
     ) -> Iterator[tuple[Cell, list[Record]]]:
-        for cell in cells:
-            yield cell, fn(cell)
+        for group in group_cells(cells):
+            for cell in claim(group) if claim is not None else group:
+                yield cell, fn(cell)
 
 
 def load_plugins(plugin_paths: tuple[str, ...]) -> None:
@@ -150,11 +180,12 @@ class ProcessExecutor:
         self.cell_timeout = cell_timeout
 
     def map(
-        self, fn: Callable[[Cell], list[Record]], cells: Sequence[Cell]
+        self, fn: Callable[[Cell], list[Record]], cells: Sequence[Cell], *,
+        claim: Claim | None = None,
     ) -> Iterator[tuple[Cell, list[Record]]]:
         for cell, result in run_isolated(fn, group_cells(cells), workers=self.workers,
                                          timeout=self.cell_timeout, initializer=load_plugins,
-                                         initargs=(self.plugin_paths,)):
+                                         initargs=(self.plugin_paths,), claim=claim):
             yield cell, (_lost(cell, result) if isinstance(result, Lost) else result)
 
 
@@ -235,6 +266,11 @@ def expand(
         classes = {suite.reference: _resolve(suite.reference, plugin_paths), **classes}
     task_specs = _select(suite.tasks, tasks, "task")
     chosen_seeds = list(seeds) if seeds is not None else list(suite.seeds)
+
+    for seed in chosen_seeds:
+        if not 0 <= seed <= MAX_SEED:
+            raise InputError(f"a seed is between 0 and {MAX_SEED}, got {seed}",
+                             argument="seed", value=seed)
     for task in task_specs:
         make_task(task)  # validate names and options before any work
     data = splits if splits is not None else build_splits(suite.dataset, cache=cache)
@@ -249,9 +285,7 @@ def expand(
                     suite=suite.name, task=task.name, task_version=get_task(task.name).version,
                     approximator=name, approximator_version=str(cls.version),
                     approximator_kind=cls.kind,
-                    options_hash=stable_hash({"options": options, "fit": spec.fit,
-                                              "max_cases": spec.max_cases,
-                                              "task": task.model_dump(mode="json")}),
+                    options_hash=options_hash(options, _key_inputs(spec, task)),
                     dataset_hash=data_hash, seed=seed, reference=(name == suite.reference),
                 )
                 cells.append(Cell(suite=suite, approximator=spec, factory=cls, options=options,
@@ -320,13 +354,14 @@ class FitCache:
                       if cell.checkpoint_dir is not None and cls.kind == "learned" else None)
         try:
             if checkpoint is not None and checkpoint.is_dir():
-                loaded = cls.load(checkpoint)
-                stored = loaded.options.model_dump(mode="json")
-                if stored != cell.options:
-                    raise InputError(f"checkpoint {checkpoint} was trained with other options "
-                                     f"than the suite's", argument="checkpoint",
-                                     value=str(checkpoint))
-                return _Fitted(loaded, None)
+                loaded = _load_checkpoint(cls, checkpoint)
+                if loaded is not None:
+                    stored = loaded.options.model_dump(mode="json")
+                    if stored != cell.options:
+                        raise InputError(f"checkpoint {checkpoint} was trained with other "
+                                         "options than the suite's", argument="checkpoint",
+                                         value=str(checkpoint))
+                    return _Fitted(loaded, None)
             approximator = cls(options=cls.Options(**cell.options))
             dataset = cell.suite.dataset
             train = splits[dataset.train_split] if dataset.train_split else None
@@ -342,18 +377,41 @@ class FitCache:
                 raise PluginError(f"{cls.name}.fit did not return a fitted approximator")
             if checkpoint is not None:
                 approximator.save(checkpoint)
+                (checkpoint / _OWN_CHECKPOINT).write_text("written by lsbench run\n")
             return _Fitted(approximator, elapsed)
         except Exception as exc:
             return _Fitted(None, None, exc)
 
 
 FIT_CACHE = FitCache()
+# Marks a checkpoint the runner saved itself: when it is corrupt, the runner refits it.
+_OWN_CHECKPOINT = ".lsbench-run"
+
+
+def _load_checkpoint(cls: type[Approximator], checkpoint: Path) -> Approximator | None:
+    """The approximator saved in ``checkpoint``, or None to refit over a corrupt one the
+    runner wrote; a corrupt checkpoint from elsewhere is a one-line InputError."""
+    try:
+        return cls.load(checkpoint)
+    except Exception as exc:
+        if (checkpoint / _OWN_CHECKPOINT).is_file():
+            return None  # the runner's own: refit, and the save replaces it atomically
+        reason = " ".join(str(exc).split())[:300]
+        raise InputError(f"checkpoint {checkpoint} cannot be loaded ({type(exc).__name__}: "
+                         f"{reason}); delete that folder to refit it, or pass another "
+                         "--reuse-checkpoints DIR", argument="checkpoint",
+                         value=str(checkpoint)) from None
+
+
+def _key_inputs(spec: ApproximatorSpec, task: TaskSpec) -> dict[str, Any]:
+    return {"fit": spec.fit, "max_cases": spec.max_cases, "task": task.model_dump(mode="json")}
 
 
 def _provenance(cell: Cell, started: datetime, wall: float) -> Provenance:
     return Provenance(environment=environment(),
                       plugin=providing_distribution(cell.factory.__module__),
-                      options=cell.options, timestamp=started, wall_time_s=wall)
+                      options=cell.options, key_inputs=_key_inputs(cell.approximator, cell.task),
+                      timestamp=started, wall_time_s=wall)
 
 
 def _failure(cell: Cell, exc: BaseException, started: datetime, wall: float,
@@ -408,6 +466,12 @@ class RunSummary:
     failures: list[tuple[Cell, str]] = field(default_factory=list)
     wall_time_s: float = 0.0
     by_cell: list[tuple[Cell, str, float]] = field(default_factory=list)
+    # Cells computed (or due) that the store refused, with the reason: they run again.
+    unstored: list[tuple[Cell, str]] = field(default_factory=list)
+    # Cells another run was computing (its lease was live): left to it.
+    elsewhere: int = 0
+    # What the executor lost (a Dask scheduler, the worker pool), if it did.
+    lost: str | None = None
 
     @property
     def failed(self) -> int:
@@ -415,8 +479,39 @@ class RunSummary:
 
     @property
     def exit_code(self) -> int:
-        """0 when every cell is stored as a success, 1 when any failed."""
+        """0 when every cell is stored as a success, 1 when any failed, 2 when the store
+        refused a cell, 3 when the executor lost its workers."""
+        if self.lost is not None:
+            return 3
+        if self.unstored:
+            return 2
         return 1 if self.failures else 0
+
+
+class _Heartbeat:
+    """Renews this runner's leases from a thread (with its own connection) while a
+    long fit keeps the main loop waiting."""
+
+    def __init__(self, path: Path, holder: Holder, ttl: float) -> None:
+        self.path, self.holder, self.ttl = path, holder, ttl
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._beat, name="lsbench-leases", daemon=True)
+
+    def _beat(self) -> None:
+        while not self._stop.wait(self.ttl / 3):
+            try:
+                with Store(self.path) as store:
+                    store.renew(self.holder, ttl=self.ttl)
+            except LsbenchError:
+                pass  # the main loop meets the same store error and reports it
+
+    def __enter__(self) -> _Heartbeat:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
 
 
 def run_suite(
@@ -430,28 +525,76 @@ def run_suite(
     """Run ``cells`` (skipping stored ones unless ``force``), writing each as it finishes.
 
     ``on_done(cell, status)`` is called after each cell is stored (status ``"ok"``,
-    ``"failed"`` or ``"skipped"``): the CLI's progress bar.
+    ``"failed"``, ``"skipped"``, ``"elsewhere"``: another run holds its lease, or
+    ``"unstored"``: the store refused it): the CLI's progress bar.
+
+    Each group of cells is claimed in the store (a lease per cell) right before it
+    runs, so two runs of one suite on one store split its cells. A cell the store
+    refuses is reported in :attr:`RunSummary.unstored` and the run goes on; an
+    executor that loses its workers ends the run with :attr:`RunSummary.lost` set,
+    and nothing is stored for the cells it did not finish.
     """
     start = time.perf_counter()
     summary = RunSummary(total=len(cells))
     done = set() if force else store.completed_keys()
     todo = [cell for cell in cells if cell.key not in done]
-    for cell in cells:
-        if cell.key in done:
-            summary.skipped += 1
-            summary.by_cell.append((cell, "skipped", 0.0))
-            if on_done is not None:
-                on_done(cell, "skipped")
-    for cell, records in (executor or SequentialExecutor()).map(run_cell, todo):
-        store.write_cell(records)
-        summary.ran += 1
-        wall = records[0].provenance.wall_time_s
-        failure = next((r for r in records if isinstance(r, FailureRecord)), None)
-        status = "failed" if failure is not None else "ok"
-        if failure is not None:
-            summary.failures.append((cell, failure.reason))
+
+    def report(cell: Cell, status: str, wall: float = 0.0) -> None:
         summary.by_cell.append((cell, status, wall))
         if on_done is not None:
             on_done(cell, status)
+
+    for cell in cells:
+        if cell.key in done:
+            summary.skipped += 1
+            report(cell, "skipped")
+    holder = Holder()
+
+    def claim(group: Sequence[Cell]) -> list[Cell]:
+        try:
+            held = set(store.claim([c.key for c in group], holder, ttl=LEASE_TTL_S,
+                                   force=force))
+        except StoreError as exc:
+            for cell in group:
+                summary.unstored.append((cell, str(exc)))
+                report(cell, "unstored")
+            return []
+        for cell in group:
+            if cell.key not in held:
+                summary.elsewhere += 1
+                report(cell, "elsewhere")
+        return [c for c in group if c.key in held]
+
+    chosen = executor or SequentialExecutor()
+    try:
+        with _Heartbeat(store.path, holder, LEASE_TTL_S):
+            if "claim" in inspect.signature(chosen.map).parameters:
+                results = chosen.map(run_cell, todo, claim=claim)
+            else:  # an executor written before leases: claim its cells up front
+                results = chosen.map(run_cell, claim(todo))
+            for cell, records in results:
+                _store(cell, records, store, summary, report)
+    except InfrastructureError as exc:
+        summary.lost = str(exc)
+    finally:
+        # On a store error the leases lapse on their own once this process is gone.
+        with contextlib.suppress(StoreError):
+            store.release(holder)
     summary.wall_time_s = time.perf_counter() - start
     return summary
+
+
+def _store(cell: Cell, records: list[Record], store: Store, summary: RunSummary,
+           report: Callable[[Cell, str, float], None]) -> None:
+    wall = records[0].provenance.wall_time_s
+    try:
+        store.write_cell(records)
+    except StoreError as exc:
+        summary.unstored.append((cell, str(exc)))
+        report(cell, "unstored", wall)
+        return
+    summary.ran += 1
+    failure = next((r for r in records if isinstance(r, FailureRecord)), None)
+    if failure is not None:
+        summary.failures.append((cell, failure.reason))
+    report(cell, "failed" if failure is not None else "ok", wall)
