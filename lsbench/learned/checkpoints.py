@@ -11,6 +11,9 @@ A checkpoint is a directory with two files:
 
 Loading verifies the weights' digest and the approximator's name, so a truncated or
 swapped file is an error that names the directory rather than a silent wrong model.
+Saving is atomic: both files are written to a temporary sibling directory, which then
+replaces ``directory`` by a rename, so a process killed mid-save leaves the previous
+checkpoint or none, never half of one.
 """
 
 from __future__ import annotations
@@ -18,6 +21,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -59,7 +64,38 @@ def save_checkpoint(directory: str | os.PathLike[str], *, name: str, version: st
                     metadata: dict[str, Any] | None = None) -> Path:
     """Write a checkpoint to ``directory`` (created if needed); returns the directory."""
     target = Path(directory)
-    target.mkdir(parents=True, exist_ok=True)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.tmp-"))
+    try:
+        _write(staging, name=name, version=version, options=options, tensors=tensors,
+               train_hash=train_hash, metadata=metadata)
+        _replace_dir(staging, target)
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging, ignore_errors=True)
+    return target
+
+
+def _replace_dir(staging: Path, target: Path) -> None:
+    """Put ``staging`` at ``target``; an old ``target`` is moved aside first, since a
+    directory cannot be renamed over a non-empty one."""
+    if not target.exists():
+        os.replace(staging, target)
+        return
+    old = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.old-"))
+    os.replace(target, old / "checkpoint")
+    try:
+        os.replace(staging, target)
+    except OSError:
+        os.replace(old / "checkpoint", target)
+        raise
+    finally:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _write(target: Path, *, name: str, version: str, options: BaseModel,
+           tensors: dict[str, torch.Tensor], train_hash: str,
+           metadata: dict[str, Any] | None) -> None:
     plain = {key: value.detach().cpu().contiguous().clone() for key, value in tensors.items()}
     torch.save(plain, target / WEIGHTS)
     from lsbench import __version__
@@ -76,7 +112,8 @@ def save_checkpoint(directory: str | os.PathLike[str], *, name: str, version: st
         "metadata": metadata or {},
     }
     (target / MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
-    return target
+    # mkdtemp makes the folder private; a checkpoint is as readable as any saved file.
+    os.chmod(target, 0o755)
 
 
 def load_checkpoint(directory: str | os.PathLike[str], *, name: str | None = None) -> Checkpoint:

@@ -37,6 +37,7 @@ __all__ = [
     "HeadlineRow",
     "board_columns",
     "board_rows",
+    "csv_safe",
     "display_name",
     "grouped_rows",
     "headline_rows",
@@ -391,6 +392,21 @@ def render_table(rows: Sequence[BoardRow]) -> list[object]:
     return tables
 
 
+_FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_safe(value: object) -> object:
+    """A CSV cell a spreadsheet will not run: text starting with ``= + - @`` (or a tab or
+    carriage return) gets a leading ``'``, as OWASP advises; numbers stay numbers."""
+    if not isinstance(value, str) or not value.startswith(_FORMULA_START):
+        return value
+    try:
+        float(value)
+    except ValueError:
+        return "'" + value
+    return value
+
+
 def render_csv(rows: Sequence[BoardRow]) -> str:
     """CSV of the rows: fixed columns, then every metric column (raw float64 values)."""
     metrics = sorted({k for row in rows for k in row.metrics})
@@ -399,11 +415,12 @@ def render_csv(rows: Sequence[BoardRow]) -> str:
     writer.writerow(["suite", "task", "rank", "approximator", "approximator_version", "kind",
                      "reference", "status", "seeds", "failed_seeds", *metrics, "failure"])
     for row in rows:
-        writer.writerow([row.suite, row.task, "" if row.rank is None else row.rank,
-                         row.approximator, row.approximator_version, row.kind,
-                         str(row.reference).lower(), row.status, row.seeds, row.failed_seeds,
-                         *[repr(row.metrics[m]) if m in row.metrics else "" for m in metrics],
-                         row.failure or ""])
+        writer.writerow([csv_safe(v) for v in (
+            row.suite, row.task, "" if row.rank is None else row.rank,
+            row.approximator, row.approximator_version, row.kind,
+            str(row.reference).lower(), row.status, row.seeds, row.failed_seeds,
+            *[repr(row.metrics[m]) if m in row.metrics else "" for m in metrics],
+            row.failure or "")])
     return buffer.getvalue()
 
 

@@ -11,7 +11,10 @@ For each suite in the store, ``OUT/<suite>/`` receives:
 - PNG figures (:mod:`lsbench.report.plots`) for what the store holds.
 
 Everything is sorted and nothing depends on the clock, so publishing the same store
-twice gives byte-identical files.
+twice gives byte-identical files. The store is not trusted: every suite name read from
+it must be a valid suite name (no separators, no dot-dot), every record must belong to
+the suite it is filed under, and every suite's results must validate, all before the
+first file is written; nothing is ever written outside ``OUT``.
 """
 
 from __future__ import annotations
@@ -21,13 +24,17 @@ import io
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from pydantic import TypeAdapter, ValidationError
+
 from lsbench.atomic import write_atomic
+from lsbench.errors import InputError
 from lsbench.report import plots
 from lsbench.report.html import read_published, render_index, render_suite_page
 from lsbench.report.leaderboard import (
     HEADLINE,
     BoardRow,
     board_rows,
+    csv_safe,
     display_name,
     format_value,
     headline_rows,
@@ -35,7 +42,7 @@ from lsbench.report.leaderboard import (
     render_markdown,
     status_text,
 )
-from lsbench.results.records import FailureRecord, MetricRecord, ResultsFile
+from lsbench.results.records import FailureRecord, Identifier, MetricRecord, ResultsFile
 from lsbench.results.store import Store
 
 __all__ = ["FIGURES", "publish", "publish_suite"]
@@ -87,9 +94,10 @@ def _results_csv(records: Sequence[Record]) -> str:
                 str(c.reference).lower(), c.seed, r.status]
         if isinstance(r, MetricRecord):
             m = r.metric
-            writer.writerow([*head, m.split or "", m.name, repr(m.value), m.unit, m.better, ""])
+            row = [*head, m.split or "", m.name, repr(m.value), m.unit, m.better, ""]
         else:
-            writer.writerow([*head, "", "", "", "", "", r.reason])
+            row = [*head, "", "", "", "", "", r.reason]
+        writer.writerow([csv_safe(v) for v in row])
     return buffer.getvalue()
 
 
@@ -142,9 +150,54 @@ def _readme(suite: str, records: Sequence[Record], rows: Sequence[BoardRow],
     return "\n".join(parts)
 
 
+_SUITE_NAME: TypeAdapter[str] = TypeAdapter(Identifier)
+
+
+def _checked_suite(name: object, source: str) -> str:
+    """``name`` if it is a valid suite name (it becomes a folder), else InputError."""
+    try:
+        return _SUITE_NAME.validate_python(name, strict=True)
+    except ValidationError:
+        raise InputError(f"{source} names a suite {str(name)[:80]!r}, which is not a valid "
+                         "suite name (letters, digits, '_', '.', '-'; no separators): "
+                         "refusing to publish it", argument="suite", value=str(name)[:80],
+                         where=source) from None
+
+
+def _folder(out: Path, suite: str) -> Path:
+    folder = out / suite
+    root = out.resolve()
+    if folder.resolve().parent != root or suite in (".", ".."):
+        raise InputError(f"suite {suite!r} would be published outside {out}",
+                         argument="suite", value=suite, where=str(out))
+    return folder
+
+
+def _results_text(records: Sequence[Record], suite: str) -> str:
+    """The results.json of a suite, checked to validate and to read back."""
+    for index, record in enumerate(records):
+        if record.cell.suite != suite:
+            raise InputError(f"the store files a record of suite {record.cell.suite!r} under "
+                             f"suite {suite!r} (record {index}): refusing to publish it",
+                             argument="suite", value=suite, where=f"record {index}")
+    try:
+        results = ResultsFile(suite=suite, records=tuple(records))
+        text = results.model_dump_json(indent=2) + "\n"
+        ResultsFile.model_validate_json(text)  # what is published must read back
+    except ValidationError as exc:
+        error = exc.errors()[0]
+        where = ".".join(str(p) for p in error["loc"]) or "the top level"
+        raise InputError(f"the results of suite {suite!r} do not validate at {where}: "
+                         f"{error['msg']}", argument="suite", value=suite,
+                         where=where) from None
+    return text
+
+
 def publish_suite(records: Sequence[Record], suite: str, folder: Path) -> list[Path]:
     """Write the leaderboard folder of one suite from its latest records."""
+    suite = _checked_suite(suite, "the caller")
     ordered = sorted(records, key=_sort_key)
+    text = _results_text(ordered, suite)
     rows = board_rows(ordered, suite=suite)
     written: list[Path] = []
     figures: list[str] = []
@@ -155,9 +208,6 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path) -> list[P
             written.append(path)
         elif path.exists():
             path.unlink()  # a figure from an older store must not outlive its data
-    results = ResultsFile(suite=suite, records=tuple(ordered))
-    text = results.model_dump_json(indent=2) + "\n"
-    ResultsFile.model_validate_json(text)  # what is published must read back
     for name, content in (("README.md", _readme(suite, ordered, rows, figures)),
                           ("results.csv", _results_csv(ordered)),
                           ("results.json", text)):
@@ -181,11 +231,25 @@ def publish(store: Store, out: Path, *, suites: Sequence[str] | None = None,
     from lsbench.report.contributed import publish_community, verify_contributed
 
     contributions = verify_contributed(contributed) if contributed is not None else None
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} is a file, not a folder", argument="--out",
+                         value=str(out))
+    names = [_checked_suite(name, f"the results store {store.path}")
+             for name in (suites if suites is not None else store.suites())]
+    prepared = []
+    for suite in names:
+        records = sorted(store.records(suite=suite), key=_sort_key)
+        _results_text(records, suite)
+        prepared.append((suite, records, _folder(out, suite)))
     written: list[Path] = []
-    for suite in suites if suites is not None else store.suites():
-        written += publish_suite(store.records(suite=suite), suite, out / suite)
-    # The index page lists every suite published under out, this store's or not.
-    _write(out / "index.html", render_index(read_published(out)))
+    try:
+        for suite, records, folder in prepared:
+            written += publish_suite(records, suite, folder)
+        _write(out / "index.html", render_index(read_published(out)))
+    except OSError as exc:
+        raise InputError(f"cannot write under --out {out}: {exc}", argument="--out",
+                         value=str(out)) from None
+    # The index page (written above) lists every suite published under out.
     written.append(out / "index.html")
     if contributions is not None:
         chosen = suites if suites is not None else store.suites()

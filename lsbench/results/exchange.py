@@ -3,28 +3,44 @@
 The file is untrusted: it must validate against
 :class:`~lsbench.results.records.ResultsFile` (the schema ``lsbench publish`` writes), its
 records must all belong to its suite, and each cell must be whole (metric records
-only, or exactly one failure record). Anything else is refused before a single cell
-is written. Cells are appended one transaction each, like ``lsbench run``'s; cells
-already stored are skipped (see :func:`import_results`), so importing twice is
-harmless.
+only, or exactly one failure record). Nothing in it is taken on trust
+(:func:`verify_records`): each record's ``options_hash`` is recomputed from its own
+provenance (options and key inputs) and must match, all records share one dataset
+hash, the cell key is computed here (the file carries none), every string is bounded
+in length and names hold no control characters. Anything else is refused, naming the
+record's index and field, before a single cell is written. Cells are appended one
+transaction each, like ``lsbench run``'s; cells already stored are skipped (see
+:func:`import_results`), so importing twice is harmless.
 """
 
 from __future__ import annotations
 
+import re
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from pydantic import ValidationError
 
 from lsbench.errors import InputError, validation_problem
-from lsbench.results.records import FailureRecord, MetricRecord, ResultsFile
+from lsbench.results.records import FailureRecord, MetricRecord, ResultsFile, options_hash
 from lsbench.results.store import Store
 
-__all__ = ["ImportSummary", "import_results", "read_results_file"]
+__all__ = ["ImportSummary", "import_results", "read_results_file", "verify_records"]
 
 Record = MetricRecord | FailureRecord
-# A published suite is far smaller; this bounds what an untrusted file can make us read.
-MAX_BYTES = 1 << 30
+# A published suite is ~2 MB; this bounds what an untrusted file can make us read.
+MAX_BYTES = 64 << 20
+# The runner cuts reasons and tracebacks to these; an import may not carry more.
+MAX_REASON = 2000
+MAX_TRACEBACK = 4000
+MAX_STRING = 1000
+_FREE_TEXT: dict[tuple[str, ...], int] = {("reason",): MAX_REASON,
+                                           ("traceback",): MAX_TRACEBACK}
+_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
+_CONTROL_IN_TEXT = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
+_HEX = re.compile(r"^[0-9a-f]{16,64}$")
 
 
 @dataclass(frozen=True)
@@ -39,9 +55,13 @@ class ImportSummary:
 
 def read_results_file(path: Path) -> ResultsFile:
     """Parse and validate ``path``; raises :class:`InputError` with a one-line reason."""
-    if not path.is_file():
-        raise InputError(f"{path}: no such file", argument="results", value=str(path))
-    size = path.stat().st_size
+    try:
+        if not path.is_file():
+            raise InputError(f"{path}: no such file", argument="results", value=str(path))
+        size = path.stat().st_size
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}", argument="results",
+                         value=str(path)) from None
     if size > MAX_BYTES:
         raise InputError(f"{path} is {size} bytes, more than a results file may be "
                          f"({MAX_BYTES})", argument="results", value=str(path))
@@ -61,6 +81,74 @@ def read_results_file(path: Path) -> ResultsFile:
         raise InputError(f"{path} does not match the results schema{more}: at "
                          f"{problem.where}: {problem.message}", argument="results",
                          value=str(path), where=problem.where) from None
+
+
+def _strings(value: Any, where: tuple[str, ...] = ()) -> Iterator[tuple[tuple[str, ...], str]]:
+    """Every string in a record's JSON (keys included), with its field path."""
+    if isinstance(value, str):
+        yield where, value
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            yield (*where, str(key)), str(key)
+            yield from _strings(item, (*where, str(key)))
+    elif isinstance(value, list | tuple):
+        for index, item in enumerate(value):
+            yield from _strings(item, (*where, str(index)))
+
+
+def _refuse(path: Path, index: int, field: str, message: str) -> InputError:
+    return InputError(f"{path}: record {index}, field {field}: {message}; refusing the file",
+                      argument="results", value=str(path), where=f"records.{index}.{field}")
+
+
+def _verify_strings(record: Record, index: int, path: Path) -> None:
+    for where, text in _strings(record.model_dump(mode="json")):
+        field = ".".join(where)
+        limit = _FREE_TEXT.get(where, MAX_STRING)
+        if len(text) > limit:
+            raise _refuse(path, index, field, f"{len(text)} characters, more than {limit}")
+        pattern = _CONTROL_IN_TEXT if where in _FREE_TEXT else _CONTROL
+        if (bad := pattern.search(text)) is not None:
+            raise _refuse(path, index, field, f"holds the control character "
+                          f"U+{ord(bad.group()):04X}")
+
+
+def _verify_options_hash(record: Record, index: int, path: Path) -> None:
+    cell, inputs = record.cell, record.provenance.key_inputs or {}
+    task = inputs.get("task")
+    if not isinstance(task, dict) or task.get("name") != cell.task:
+        raise _refuse(path, index, "provenance.key_inputs.task", f"does not name the "
+                      f"record's task {cell.task!r}")
+    if options_hash(record.provenance.options, inputs) != cell.options_hash:
+        raise _refuse(path, index, "cell.options_hash", "does not match the hash of the "
+                      "record's own options and key inputs (forged or damaged)")
+
+
+def verify_records(results: ResultsFile, path: Path, *, legacy: bool = False) -> None:
+    """Refuse a file whose records do not prove what they claim (see the module doc).
+
+    ``legacy=True`` lets through records written before they carried their key inputs
+    (their options hash cannot be recomputed; every other check still applies).
+    """
+    dataset: tuple[int, str] | None = None
+    for index, record in enumerate(results.records):
+        _verify_strings(record, index, path)
+        cell, provenance = record.cell, record.provenance
+        if provenance.key_inputs is None and legacy:
+            pass
+        elif provenance.key_inputs is None:
+            raise _refuse(path, index, "provenance.key_inputs", "missing, so the options "
+                          "hash cannot be verified (publish the results again with this "
+                          "lsbench)")
+        else:
+            _verify_options_hash(record, index, path)
+        if not _HEX.match(cell.dataset_hash):
+            raise _refuse(path, index, "cell.dataset_hash", "is not a content hash")
+        if dataset is None:
+            dataset = (index, cell.dataset_hash)
+        elif cell.dataset_hash != dataset[1]:
+            raise _refuse(path, index, "cell.dataset_hash", f"differs from record "
+                          f"{dataset[0]}'s: one suite has one dataset")
 
 
 def _cells(results: ResultsFile, path: Path) -> dict[str, list[Record]]:
@@ -88,15 +176,16 @@ def _cells(results: ResultsFile, path: Path) -> dict[str, list[Record]]:
 
 
 def import_results(results: ResultsFile, store: Store, *,
-                   source: str | Path = "results") -> ImportSummary:
+                   source: str | Path = "results", legacy: bool = False) -> ImportSummary:
     """Append the cells of ``results`` (from :func:`read_results_file`) to ``store``.
 
     Nothing is written unless every cell is whole and of the file's suite (else
     :class:`InputError` naming ``source``). A cell whose key is stored as a success
     is skipped, and so is an imported failure of a key stored at all; a stored
     failure is superseded by an imported success (the store keeps both attempts, as
-    for a rerun).
+    for a rerun). ``legacy`` is :func:`verify_records`'s.
     """
+    verify_records(results, Path(source), legacy=legacy)
     groups = _cells(results, Path(source))
     done = store.completed_keys()
     seen = {r.cell.key() for r in store.records()}

@@ -39,6 +39,7 @@ __all__ = [
     "MetricRecord",
     "Provenance",
     "ResultsFile",
+    "options_hash",
     "parse_record",
 ]
 
@@ -144,13 +145,17 @@ class Provenance(_Model):
     ``plugin`` is the distribution (``"name version"``) that provides the
     approximator, or ``None`` for one loaded from a local file; ``options`` are the
     approximator's full options (defaults included), whose hash is in the cell key;
-    ``wall_time_s`` is the cell's own wall time, the fit included when this cell was
-    the one that triggered it (the cost task reports the fit time on its own).
+    ``key_inputs`` the rest of what that hash covers (the spec's ``fit`` and
+    ``max_cases``, the task spec), so that an imported record's hash can be
+    recomputed (:func:`options_hash`); ``wall_time_s`` is the cell's own wall time,
+    the fit included when this cell was the one that triggered it (the cost task
+    reports the fit time on its own).
     """
 
     environment: Environment
     plugin: str | None = None
     options: dict[str, Any]
+    key_inputs: dict[str, Any] | None = None
     timestamp: datetime
     wall_time_s: Annotated[float, Field(ge=0.0), AfterValidator(_finite)]
 
@@ -175,6 +180,13 @@ class FailureRecord(_Model):
     error_type: str
     reason: Annotated[str, Field(min_length=1)]
     traceback: str = ""
+
+
+def options_hash(options: dict[str, Any], key_inputs: dict[str, Any]) -> str:
+    """The ``options_hash`` of a cell: approximator options, ``fit``, ``max_cases``, task."""
+    return stable_hash({"options": options, "fit": key_inputs.get("fit"),
+                        "max_cases": key_inputs.get("max_cases"),
+                        "task": key_inputs.get("task")})
 
 
 AnyRecord = Annotated[MetricRecord | FailureRecord, Field(discriminator="status")]
