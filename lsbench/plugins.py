@@ -368,8 +368,12 @@ def _import_file(path: Path) -> ModuleType:
 
 def _load_files(builder: _Builder, plugin_paths: Iterable[str | Path]) -> None:
     for raw in plugin_paths:
-        path = Path(raw).expanduser().resolve()
-        if not path.is_file():
+        try:
+            path = Path(raw).expanduser().resolve()
+            found = path.is_file()
+        except (OSError, RuntimeError):  # a symlink loop, a name too long
+            found = False
+        if not found:
             raise InputError(
                 f"--plugin {raw}: no such file", argument="--plugin", value=str(raw)
             )
@@ -418,7 +422,8 @@ def get_registry(plugin_paths: Sequence[str | Path] = ()) -> Registry:
     Loaded on first use and cached per configuration, so plugins import (and warn)
     once per process.
     """
-    paths = tuple(str(Path(p).expanduser().resolve()) for p in plugin_paths)
+    # realpath, unlike Path.resolve, never raises (a symlink loop stays as it is).
+    paths = tuple(os.path.realpath(os.path.expanduser(p)) for p in plugin_paths)
     key = (os.environ.get(ENV_VAR), paths)
     registry = _CACHE.get(key)
     if registry is None:

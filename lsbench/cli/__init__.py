@@ -3,7 +3,11 @@
 Each subcommand lives in its own module of this package, exposing
 ``register(subparsers)`` which adds its parser and sets ``handler`` (a function
 ``(argparse.Namespace) -> int``). Any :class:`~lsbench.errors.LsbenchError` becomes a
-one-line message on stderr and exit code 2, never a traceback.
+one-line message on stderr and exit code 2, never a traceback; so do inputs that
+exhaust the interpreter (RecursionError, MemoryError). Exit code 3 is a failure of
+lsbench or its machinery, not of the input: an unexpected exception is one line
+naming it, and ``LSBENCH_DEBUG=1`` shows its traceback. Messages are printed with
+their control characters escaped (:mod:`lsbench.cli.safe`).
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ __all__ = ["main"]
 # Subcommand modules, in the order `lsbench --help` lists them.
 COMMANDS: tuple[str, ...] = (
     "solve", "run", "leaderboard", "publish", "list", "check", "evaluate", "fit", "dataset",
-    "simulate", "serve", "import_results", "compare", "export",
+    "simulate", "serve", "import_results", "compare", "export", "store",
 )
 
 
@@ -79,12 +83,30 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``lsbench`` console script; returns the exit code."""
+    from lsbench.cli.safe import escape_controls
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    for value in argv if argv is not None else sys.argv[1:]:
+        if "\x00" in value:  # no file name or value can hold one; the OS would refuse it
+            print(f"lsbench {args.command}: error: an argument holds a NUL character: "
+                  f"{escape_controls(value, one_line=True)[:100]}", file=sys.stderr)
+            return 2
+
+    def say(message: str) -> None:
+        print(escape_controls(f"lsbench {args.command}: {message}", one_line=True),
+              file=sys.stderr)
+
     try:
         return int(args.handler(args))
     except LsbenchError as exc:
-        print(f"lsbench {args.command}: error: {exc}", file=sys.stderr)
+        say(f"error: {exc}")
+        return 2
+    except RecursionError:
+        say("error: the input nests too deeply")
+        return 2
+    except MemoryError:
+        say("error: the input needs more memory than this machine has")
         return 2
     except KeyboardInterrupt:
         print(f"lsbench {args.command}: interrupted", file=sys.stderr)
@@ -95,6 +117,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 1
+    except OSError as exc:  # the file system refused a path the user gave
+        where = f": {exc.filename}" if exc.filename else ""
+        say(f"error: {exc.strerror or exc}{where}")
+        return 2
+    except Exception as exc:
+        if os.environ.get("LSBENCH_DEBUG"):
+            raise
+        say(f"internal error: {type(exc).__name__}: {exc} (a bug in lsbench or a plugin; "
+            "rerun with LSBENCH_DEBUG=1 for the traceback)")
+        return 3
 
 
 if __name__ == "__main__":

@@ -23,15 +23,20 @@ def register(subparsers: Any) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from lsbench.api import board_rows
     from lsbench.cli.options import terminal_width
-    from lsbench.report.leaderboard import render_csv, render_json, render_markdown
+    from lsbench.report.leaderboard import board_rows, render_csv, render_json, render_markdown
     from lsbench.report.render import board_tables, render_tables
     from lsbench.results.store import resolve_store_path
 
     fmt = output_format(args)
     path = resolve_store_path(args.store)
-    rows = board_rows(path, suite=args.suite, task=args.task)
+    from lsbench.api import load_records
+    from lsbench.cli.safe import safe_records
+
+    records = load_records(path, suite=args.suite, task=args.task)
+    if fmt in ("md", "csv"):  # tables escape themselves, JSON escapes control characters
+        records = safe_records(records)
+    rows = board_rows(records)
     if not rows:
         what = " and ".join(f"{k} {v!r}" for k, v in (("suite", args.suite),
                                                       ("task", args.task)) if v)

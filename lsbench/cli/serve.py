@@ -1,21 +1,60 @@
-"""``lsbench serve``: the published leaderboard folder on localhost, for a quick look."""
+"""``lsbench serve``: the published leaderboard folder on localhost, for a quick look.
+
+Only files inside the folder are served: a path that resolves outside it (a
+symlink, a ``..``) is answered 404, a path the file system cannot represent (a NUL
+byte) 400, and a request whose ``Host`` is not the loopback 403, so that a web page
+elsewhere cannot read the folder through DNS rebinding.
+"""
 
 from __future__ import annotations
 
 import argparse
 import functools
 import http.server
+import os
 from pathlib import Path
 from typing import Any
 
 from lsbench.errors import InputError
 
-__all__ = ["QuietHandler", "make_server", "register"]
+__all__ = ["QuietHandler", "SafeHandler", "make_server", "register"]
 
 HOST = "127.0.0.1"
 
 
-class QuietHandler(http.server.SimpleHTTPRequestHandler):
+_LOCAL_HOSTS = frozenset({"localhost", "127.0.0.1", "[::1]", "::1"})
+
+
+def _host_name(header: str) -> str:
+    """The name of a Host header without its port (``[::1]:8000`` → ``[::1]``)."""
+    header = header.strip().lower()
+    if header.startswith("["):
+        return header[:header.find("]") + 1]
+    return header.rsplit(":", 1)[0] if header.count(":") == 1 else header
+
+
+class SafeHandler(http.server.SimpleHTTPRequestHandler):
+    """Serves the folder's own files to loopback clients, nothing else."""
+
+    def send_head(self) -> Any:
+        host = self.headers.get("Host")
+        if host is None or _host_name(host) not in _LOCAL_HOSTS:
+            self.send_error(403, "only requests for localhost are served")
+            return None
+        try:
+            path = self.translate_path(self.path)
+            real = os.path.realpath(path)
+        except ValueError:  # an embedded NUL byte, from %00
+            self.send_error(400, "bad path")
+            return None
+        root = os.path.realpath(self.directory)
+        if os.path.commonpath([root, real]) != root:
+            self.send_error(404, "File not found")
+            return None
+        return super().send_head()
+
+
+class QuietHandler(SafeHandler):
     """Serves files without a log line per request (errors are still logged)."""
 
     def log_request(self, code: int | str = "-", size: int | str = "-") -> None:
@@ -32,7 +71,7 @@ def make_server(directory: Path, port: int = 0, *, quiet: bool = False
     if not 0 <= port <= 65535:
         raise InputError(f"a port is between 0 and 65535, got {port}", argument="--port",
                          value=port)
-    handler_class = QuietHandler if quiet else http.server.SimpleHTTPRequestHandler
+    handler_class = QuietHandler if quiet else SafeHandler
     handler = functools.partial(handler_class, directory=str(directory))
     try:
         return http.server.ThreadingHTTPServer((HOST, port), handler)

@@ -24,6 +24,12 @@ if TYPE_CHECKING:
 __all__ = ["register"]
 
 MODELS = ("reduced", "pde", "adaptive")
+# Upper bounds of the options: beyond them a run overflows float64 or never ends.
+MAX_HORIZON = 1000.0
+MAX_OPTION = 1e6
+# The reduced model stops a run once |η_i| reaches this (lsbench.control.reduced).
+BLOWUP_ETA = 30.0
+_PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
 
 def register(subparsers: Any) -> None:
@@ -95,23 +101,64 @@ def _zeta_hat_fn(args: argparse.Namespace) -> Any:
     return shifted
 
 
-def _check(args: argparse.Namespace) -> None:
+def _check_path(path: Path | None, option: str, suffixes: tuple[str, ...] = ()) -> None:
+    if path is None:
+        return
+    if path.is_dir():
+        raise InputError(f"{option} {path} is a folder", argument=option, value=str(path))
+    if not path.parent.is_dir():
+        raise InputError(f"{option} {path}: the folder {path.parent} does not exist",
+                         argument=option, value=str(path))
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise InputError(f"{option} {path}: the file name must end in "
+                         f"{', '.join(suffixes)}", argument=option, value=str(path))
+
+
+def _check_bounded(args: argparse.Namespace) -> None:
     import numpy as np
 
+    for option, value in (("--beta", args.beta), ("--epsilon", args.epsilon),
+                          ("--x1star0", args.x1star0)):
+        if value is not None and not (np.isfinite(value) and abs(value) <= MAX_OPTION):
+            raise InputError(f"{option} must be a finite number of magnitude at most "
+                             f"{MAX_OPTION:g}, got {value}", argument=option, value=value)
+    if not (np.isfinite(args.horizon) and 0 < args.horizon <= MAX_HORIZON):
+        raise InputError(f"--horizon must be a finite number in (0, {MAX_HORIZON:g}], got "
+                         f"{args.horizon}", argument="horizon", value=args.horizon)
+    if args.eta0 is not None and not (np.isfinite(args.eta0).all()
+                                      and np.abs(args.eta0).max() < BLOWUP_ETA):
+        raise InputError(f"--eta0 must be two finite numbers with |eta| < {BLOWUP_ETA:g} "
+                         f"(beyond it the plant has blown up: a species died out or "
+                         f"exploded), got {args.eta0}", argument="eta0", value=args.eta0)
+    if args.error is not None and not (np.isfinite(args.error).all()
+                                       and np.abs(args.error).max() <= MAX_OPTION):
+        raise InputError(f"--error must be two finite numbers of magnitude at most "
+                         f"{MAX_OPTION:g}, got {args.error}", argument="error",
+                         value=args.error)
+
+
+def _check(args: argparse.Namespace) -> None:
     if args.checkpoint is not None and not args.approximator:
         raise InputError("--checkpoint needs --approximator", argument="checkpoint")
-    if args.error is not None and not np.isfinite(args.error).all():
-        raise InputError(f"--error must be two finite numbers, got {args.error}",
-                         argument="error", value=args.error)
-    if not (np.isfinite(args.horizon) and args.horizon > 0):
-        raise InputError(f"--horizon must be a finite number > 0, got {args.horizon}",
-                         argument="horizon", value=args.horizon)
+    _check_bounded(args)
+    _check_path(args.out, "--out")
+    _check_path(args.plot, "--plot", _PLOT_SUFFIXES)
     if args.eta0 is not None and args.ic not in (None, "manifold") and args.model != "reduced":
         raise InputError("--eta0 starts the PDE on the manifold; it conflicts with --ic "
                          f"{args.ic}", argument="eta0", value=args.eta0)
 
 
 def run(args: argparse.Namespace) -> int:
+    _check(args)
+    try:
+        return _run(args)
+    except (OverflowError, FloatingPointError, ZeroDivisionError) as exc:
+        raise InputError(f"these options overflow the simulation ({type(exc).__name__}: "
+                         f"{exc}); choose smaller values", argument="options",
+                         value=None) from None
+
+
+def _run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from lsbench.control import (
@@ -131,7 +178,6 @@ def run(args: argparse.Namespace) -> int:
     )
     from lsbench.control.trajectory import Actuation
 
-    _check(args)
     plant = load_plant(args.plant) if args.plant else default_plant()
     x1star0 = DEFAULT_X1STAR0 if args.x1star0 is None else args.x1star0
     eq = plant.steady_state(x1star0)
@@ -178,10 +224,14 @@ def run(args: argparse.Namespace) -> int:
         "c_star": c_value,
         "in_theorem_region": None if c_value is None else bool(report["omega_c"] < c_value),
     })
-    if args.out is not None:
-        traj.save(args.out)
-    if args.plot is not None:
-        _plot(traj, eq, args.plot)
+    try:
+        if args.out is not None:
+            traj.save(args.out)
+        if args.plot is not None:
+            _plot(traj, eq, args.plot)
+    except OSError as exc:
+        raise InputError(f"cannot write the output: {exc}", argument="--out/--plot",
+                         value=str(args.out or args.plot)) from None
     if output_format(args) == "json":
         print(json.dumps(report))
     else:

@@ -8,10 +8,10 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from lsbench.errors import InputError
+
 if TYPE_CHECKING:
     import numpy as np
-
-
 
 
 __all__ = ["register"]
@@ -22,7 +22,8 @@ def register(subparsers: Any) -> None:
         "solve",
         help="solve the Lotka–Sharpe condition for profiles in an .npz file",
         description="Read a (n,), k and mu ((n,) or (B, n)) from DATA.npz, compute ζ and R0 "
-        "with the exact batched solver, and print a summary.",
+        "with the exact batched solver, and print a summary. Large files are read and "
+        "solved in chunks of rows, so memory does not grow with B.",
     )
     parser.add_argument("data", type=Path, metavar="DATA.npz",
                         help="arrays a (n,), k and mu ((n,) or (B, n))")
@@ -53,21 +54,61 @@ def summary(
     }
 
 
+def _check_out(path: Path | None) -> None:
+    """Refuse an --out the solve could not write, before solving."""
+    if path is None:
+        return
+    if path.is_dir():
+        raise InputError(f"--out {path} is a folder", argument="--out", value=str(path))
+    if not path.parent.is_dir():
+        raise InputError(f"--out {path}: the folder {path.parent} does not exist",
+                         argument="--out", value=str(path))
+
+
+def solve_chunked(path: Path, chunk_bytes: int | None = None) -> tuple[
+        np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """``a``, ζ, R0 and the residual bounds of every profile of ``path``, solved chunk by
+    chunk (memory independent of B); the float is the solver's wall time in seconds."""
+    import numpy as np
+
+    from lsbench.cli.npz import CHUNK_BYTES, iter_profiles
+    from lsbench.operators import solve_lotka_sharpe
+
+    a, shape, chunks = iter_profiles(path, chunk_bytes or CHUNK_BYTES)
+    rows = shape[0] if shape else 1
+    zeta, r0, residual = (np.empty(rows, dtype=np.float64) for _ in range(3))
+    seconds = 0.0
+    for start, k, mu in chunks:
+        stop = start + k.shape[0]
+        began = time.perf_counter()
+        try:
+            solution = solve_lotka_sharpe(k, mu, a)
+        except InputError as exc:
+            raise InputError(f"{path}: in profiles {start}..{stop - 1}: {exc}",
+                             argument=exc.argument, value=exc.value,
+                             where=f"{path}, profiles {start}..{stop - 1}") from None
+        seconds += time.perf_counter() - began
+        zeta[start:stop], r0[start:stop] = solution.zeta, solution.R0
+        residual[start:stop] = solution.residual
+    if not shape:
+        return a, zeta.reshape(()), r0.reshape(()), residual.reshape(()), seconds
+    return a, zeta, r0, residual, seconds
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from lsbench.cli.npz import load_profiles
-    from lsbench.operators import solve_lotka_sharpe
-
-    a, k, mu = load_profiles(args.data)
-    start = time.perf_counter()
-    solution = solve_lotka_sharpe(k, mu, a)
-    seconds = time.perf_counter() - start
-    zeta = np.atleast_1d(solution.zeta)
-    report = summary(zeta, np.atleast_1d(solution.R0), np.atleast_1d(solution.residual), seconds,
+    _check_out(args.out)
+    a, zeta_all, r0_all, residual, seconds = solve_chunked(args.data)
+    zeta = np.atleast_1d(zeta_all)
+    report = summary(zeta, np.atleast_1d(r0_all), np.atleast_1d(residual), seconds,
                      int(a.size))
     if args.out is not None:
-        np.savez(args.out, zeta=solution.zeta, R0=solution.R0)
+        try:
+            np.savez(args.out, zeta=zeta_all, R0=r0_all)
+        except OSError as exc:
+            raise InputError(f"cannot write --out {args.out}: {exc.strerror or exc}",
+                             argument="--out", value=str(args.out)) from None
         report["out"] = str(args.out)
     if args.json:
         print(json.dumps(report, sort_keys=True))

@@ -112,7 +112,7 @@ def load_plant(path: str | Path) -> Plant:
             files = set(data.files)
             arrays = {key: np.array(data[key], dtype=np.float64) for key in PLANT_KEYS
                       if key in files}
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, TypeError, EOFError, KeyError) as exc:  # TypeError: an .npy
         raise InputError(
             f"cannot read plant file {source}: {exc}", argument="plant", value=str(source)
         ) from None

@@ -126,7 +126,7 @@ def load_initial_condition(path: str | Path, grid: AgeGrid) -> FloatArray:
     try:
         with np.load(source, allow_pickle=False) as data:
             arrays = {key: np.array(data[key]) for key in ("x1", "x2") if key in data.files}
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, TypeError, EOFError, KeyError) as exc:  # TypeError: an .npy
         raise InputError(f"cannot read initial condition {source}: {exc}", argument="ic",
                          value=str(source)) from None
     if len(arrays) != 2:

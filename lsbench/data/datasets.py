@@ -404,7 +404,7 @@ def load_dataset(path: str | os.PathLike[str]) -> Dataset:
             recorded = str(data["content_hash"])
     except FileNotFoundError:
         raise InputError(f"no dataset at {source}", argument="path", value=str(source)) from None
-    except (OSError, ValueError, KeyError, EOFError) as exc:
+    except (OSError, ValueError, KeyError, EOFError, TypeError) as exc:  # TypeError: .npy
         raise InputError(f"{source} is not a readable lsbench dataset: {exc}",
                          argument="path", value=str(source)) from None
     dataset = Dataset(meta=meta, **arrays)

@@ -48,7 +48,8 @@ def load_arrays(
                         where=str(path),
                     ) from None
             return out
-    except (OSError, zipfile.BadZipFile, ValueError, EOFError) as exc:
+    # TypeError: np.load gave an .npy array, which is no context manager.
+    except (OSError, zipfile.BadZipFile, ValueError, EOFError, TypeError) as exc:
         if isinstance(exc, InputError):
             raise
         raise InputError(f"data file {path} is not a readable .npz without pickled objects: "

@@ -28,6 +28,15 @@ __all__ = [
     "shipped_suites",
 ]
 
+# Upper bounds, so that a suite cannot ask for more memory or time than a machine has:
+# cases per split, grid nodes, seeds (numpy's 32-bit seeds), list lengths, epochs.
+MAX_SIZE = 50_000
+MAX_N = 2001
+MAX_SEED = 2**32 - 1
+MAX_ITEMS = 100
+MAX_EPOCHS = 100_000
+MAX_SUITE_BYTES = 1 << 20
+
 # Names become folder and file names when published: ASCII letters, digits, "_", ".", "-".
 Name = Annotated[str, Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")]
 
@@ -45,8 +54,8 @@ class SplitSpec(_Spec):
     """
 
     split: str | None = None
-    size: Annotated[int, Field(ge=1)] | None = None
-    n: Annotated[int, Field(ge=7)] | None = None
+    size: Annotated[int, Field(ge=1, le=MAX_SIZE)] | None = None
+    n: Annotated[int, Field(ge=7, le=MAX_N)] | None = None
 
 
 class SuiteData(_Spec):
@@ -60,10 +69,10 @@ class SuiteData(_Spec):
     approximators fit on.
     """
 
-    seed: Annotated[int, Field(ge=0)] = 0
-    n: Annotated[int, Field(ge=7)] = 501
-    A: Annotated[float, Field(gt=0.0)] = 1.0
-    splits: dict[Name, SplitSpec] = Field(min_length=1)
+    seed: Annotated[int, Field(ge=0, le=MAX_SEED)] = 0
+    n: Annotated[int, Field(ge=7, le=MAX_N)] = 501
+    A: Annotated[float, Field(gt=0.0, le=1e3)] = 1.0
+    splits: dict[Name, SplitSpec] = Field(min_length=1, max_length=MAX_ITEMS)
     train_split: str | None = "train"
     val_split: str | None = "val"
 
@@ -87,7 +96,7 @@ class ApproximatorSpec(_Spec):
     name: Annotated[str, Field(min_length=1, max_length=100)]
     options: dict[str, Any] = Field(default_factory=dict)
     fit: dict[str, Any] = Field(default_factory=dict)
-    max_cases: Annotated[int, Field(ge=1)] | None = None
+    max_cases: Annotated[int, Field(ge=1, le=MAX_SIZE)] | None = None
 
 
 class TaskSpec(_Spec):
@@ -107,19 +116,20 @@ class Budget(_Spec):
     """
 
     preset: str | None = None
-    epochs: Annotated[int, Field(ge=1)] | None = None
+    epochs: Annotated[int, Field(ge=1, le=MAX_EPOCHS)] | None = None
 
 
 class Suite(_Spec):
     """A benchmark suite: the cells are approximators × tasks × seeds."""
 
     name: Name
-    description: str = ""
+    description: str = Field(default="", max_length=10_000)
     reference: str = "newton"
     dataset: SuiteData
-    approximators: tuple[ApproximatorSpec, ...] = Field(min_length=1)
-    tasks: tuple[TaskSpec, ...] = Field(min_length=1)
-    seeds: tuple[Annotated[int, Field(ge=0)], ...] = Field(default=(0,), min_length=1)
+    approximators: tuple[ApproximatorSpec, ...] = Field(min_length=1, max_length=MAX_ITEMS)
+    tasks: tuple[TaskSpec, ...] = Field(min_length=1, max_length=MAX_ITEMS)
+    seeds: tuple[Annotated[int, Field(ge=0, le=MAX_SEED)], ...] = Field(
+        default=(0,), min_length=1, max_length=MAX_ITEMS)
     budget: Budget = Budget()
 
     @model_validator(mode="after")
@@ -168,9 +178,19 @@ def load_suite(name_or_path: str | Path) -> Suite:
             raise InputError(
                 f"no suite {source!r}: not a shipped suite ({', '.join(shipped_suites())}) "
                 "and not a file", argument="suite", value=source)
-        text = path.read_text(encoding="utf-8")
+        if path.stat().st_size > MAX_SUITE_BYTES:
+            raise InputError(f"suite file {source!r} is larger than {MAX_SUITE_BYTES} bytes",
+                             argument="suite", value=source)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputError(f"cannot read suite {source!r}: {exc}", argument="suite",
+                             value=source) from None
     try:
         return Suite.model_validate(json.loads(text))
+    except RecursionError:
+        raise InputError(f"suite {source!r} nests too deeply to be a suite", argument="suite",
+                         value=source) from None
     except json.JSONDecodeError as exc:
         raise InputError(f"suite {source!r} is not valid JSON: {exc}", argument="suite",
                          value=source, where=f"line {exc.lineno}") from exc
