@@ -10,14 +10,26 @@ when written and when read, and carry :data:`SCHEMA_VERSION`.
 The *cell key* (:meth:`CellInfo.key`) hashes exactly what determines a result:
 suite, task and its version, approximator name, version and options hash, dataset
 hash and seed. A rerun whose cells have the same keys can skip them (resume).
+
+Per-case values
+---------------
+A metric that aggregates over cases (|e| over a split's test cases, pass/fail and
+the ultimate bound over closed-loop cases, Lipschitz quotients over pairs) carries
+its per-case values in :attr:`Metric.per_case` (a :class:`PerCase`: float64
+little-endian, base64), so that boards recompute every statistic and interval from
+them. Record schema 2 added it; records of schema 1 have none and still parse.
 """
 
 from __future__ import annotations
 
+import base64
+import binascii
 import math
 from datetime import datetime
 from typing import Annotated, Any, Final, Literal
 
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from pydantic import (
     AfterValidator,
     BaseModel,
@@ -25,6 +37,7 @@ from pydantic import (
     Field,
     TypeAdapter,
     field_validator,
+    model_validator,
 )
 
 from lsbench.approximator import Kind
@@ -35,15 +48,23 @@ __all__ = [
     "AnyRecord",
     "CellInfo",
     "FailureRecord",
+    "RECORD_SCHEMA_VERSION",
     "Metric",
     "MetricRecord",
+    "PerCase",
     "Provenance",
     "ResultsFile",
     "options_hash",
     "parse_record",
 ]
 
+# The store's layout version (lsbench.results.store and its migrations): per-case values
+# live inside the record JSON, so schema 2 records need no change of the tables.
 SCHEMA_VERSION: Final = 1
+# The version of one record's JSON: 2 added Metric.per_case and the cell's config_hash.
+RECORD_SCHEMA_VERSION: Final = 2
+RecordVersion = Literal[1, 2]
+_PER_CASE_MAX = 10_000_000
 # Fields of CellInfo that identify a result; the others describe it.
 KEY_FIELDS: tuple[str, ...] = (
     "suite", "task", "task_version", "approximator", "approximator_version",
@@ -77,6 +98,47 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+class PerCase(_Model):
+    """Per-case values of an aggregate metric: ``count`` float64 values (little-endian,
+    base64 in ``data``), in case order; NaN marks a case where the value was not
+    measured (a closed-loop case that failed before it had a minimum of u).
+
+    ``kind`` says what they are (``"abs_error"``, ``"passed"`` as 0/1, ``"ultimate_bound"``,
+    ``"min_u"``, ``"quotient"``, ``"exact_quotient"``); ``seed`` is the seed that drew
+    the cases, when they depend on it.
+    """
+
+    kind: Name
+    count: Annotated[int, Field(ge=1, le=_PER_CASE_MAX)]
+    data: str
+    seed: int | None = None
+
+    @model_validator(mode="after")
+    def _decodes(self) -> PerCase:
+        try:
+            raw = base64.b64decode(self.data.encode("ascii"), validate=True)
+        except (binascii.Error, UnicodeEncodeError) as exc:
+            raise ValueError(f"per_case.data is not base64: {exc}") from None
+        if len(raw) != 8 * self.count:
+            raise ValueError(f"per_case.data holds {len(raw)} bytes, expected 8 x count = "
+                             f"{8 * self.count}")
+        if np.isinf(np.frombuffer(raw, dtype="<f8")).any():
+            raise ValueError("per_case values must be finite or NaN (not measured)")
+        return self
+
+    @classmethod
+    def encode(cls, kind: str, values: ArrayLike, seed: int | None = None) -> PerCase:
+        """Pack ``values`` (any shape, flattened to (count,)) as float64."""
+        arr = np.ascontiguousarray(np.asarray(values, dtype="<f8").reshape(-1))
+        return cls(kind=kind, count=arr.size, seed=seed,
+                   data=base64.b64encode(arr.tobytes()).decode("ascii"))
+
+    def values(self) -> NDArray[np.float64]:
+        """The values, shape (count,), float64."""
+        raw = base64.b64decode(self.data.encode("ascii"))
+        return np.frombuffer(raw, dtype="<f8").astype(np.float64)
+
+
 class Metric(_Model):
     """One measured quantity, as a task returns it.
 
@@ -94,6 +156,8 @@ class Metric(_Model):
         Which direction ranks higher on a leaderboard.
     series:
         Named equal-length arrays for curves (an ECDF, a trajectory), or ``None``.
+    per_case:
+        The per-case values the metric aggregates (:class:`PerCase`), or ``None``.
     """
 
     name: Name
@@ -102,6 +166,7 @@ class Metric(_Model):
     split: str | None = None
     better: Literal["lower", "higher", "none"] = "lower"
     series: dict[str, FiniteSeries] | None = None
+    per_case: PerCase | None = None
 
     @field_validator("series")
     @classmethod
@@ -133,6 +198,9 @@ class CellInfo(_Model):
     dataset_hash: str
     seed: int
     reference: bool = False
+    # Hash of the configuration without the seed (version, options, fit, max_cases, task
+    # spec, data): the seeds of one board row share it. None in schema 1 records.
+    config_hash: str | None = None
 
     def key(self) -> str:
         """The cell key: a stable hash of :data:`KEY_FIELDS`."""
@@ -149,7 +217,9 @@ class Provenance(_Model):
     ``max_cases``, the task spec), so that an imported record's hash can be
     recomputed (:func:`options_hash`); ``wall_time_s`` is the cell's own wall time,
     the fit included when this cell was the one that triggered it (the cost task
-    reports the fit time on its own).
+    reports the fit time on its own); ``checkpoint`` is the checkpoint directory the
+    model was loaded from instead of being fitted (``None``: fitted in this run, or
+    nothing to fit).
     """
 
     environment: Environment
@@ -158,12 +228,13 @@ class Provenance(_Model):
     key_inputs: dict[str, Any] | None = None
     timestamp: datetime
     wall_time_s: Annotated[float, Field(ge=0.0), AfterValidator(_finite)]
+    checkpoint: str | None = None
 
 
 class MetricRecord(_Model):
     """One stored result: a metric of a cell, with its provenance."""
 
-    schema_version: Literal[1] = SCHEMA_VERSION
+    schema_version: RecordVersion = RECORD_SCHEMA_VERSION
     status: Literal["ok"] = "ok"
     cell: CellInfo
     provenance: Provenance
@@ -173,7 +244,7 @@ class MetricRecord(_Model):
 class FailureRecord(_Model):
     """A cell that did not complete, with the reason (and the exception's type)."""
 
-    schema_version: Literal[1] = SCHEMA_VERSION
+    schema_version: RecordVersion = RECORD_SCHEMA_VERSION
     status: Literal["failed"] = "failed"
     cell: CellInfo
     provenance: Provenance
@@ -203,6 +274,6 @@ def parse_record(data: str | bytes | dict[str, Any]) -> MetricRecord | FailureRe
 class ResultsFile(_Model):
     """The ``results.json`` of a published suite: every latest record of the suite."""
 
-    schema_version: Literal[1] = SCHEMA_VERSION
+    schema_version: RecordVersion = RECORD_SCHEMA_VERSION
     suite: Identifier
     records: tuple[AnyRecord, ...]

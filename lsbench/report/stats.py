@@ -1,0 +1,286 @@
+"""Statistics behind every board number: intervals, paired tests, rank groups.
+
+Intervals (95 % by default, every one seeded so that publishing twice is byte-identical):
+
+- :func:`bootstrap_interval`: percentile bootstrap over cases (``scipy.stats.bootstrap``);
+  with several seeds, stratified: resample seeds, then cases within each drawn seed;
+- :func:`wilson_interval`: the Wilson score interval of a pass rate or share
+  (``scipy.stats.binomtest(...).proportion_ci(method="wilson")``).
+
+Paired tests on the same cases (two-sided p-values):
+
+- :func:`wilcoxon_pvalue`: Wilcoxon signed-rank on per-case values (|e|, quotients);
+- :func:`mcnemar_pvalue`: McNemar's exact test on paired pass/fail (a binomial test on
+  the discordant pairs);
+- :func:`holm`: Holm's step-down adjustment of a family of p-values.
+
+:func:`rank_groups` turns the adjusted pairwise results into rank intervals: a
+contestant's best rank is one plus the number of contestants significantly better
+than it, its worst rank the count minus those significantly worse. Contestants not
+separated at ``alpha`` share ranks (``"2–3"``); exact ties share a rank.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from itertools import combinations
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import stats
+
+__all__ = [
+    "ALPHA",
+    "CONFIDENCE",
+    "RESAMPLES",
+    "STATISTICS",
+    "Interval",
+    "PairTest",
+    "RankGroup",
+    "bootstrap_interval",
+    "format_group",
+    "holm",
+    "mcnemar_pvalue",
+    "pairwise_tests",
+    "rank_groups",
+    "wilcoxon_pvalue",
+    "wilson_interval",
+]
+
+FloatArray = NDArray[np.float64]
+Better = Literal["lower", "higher"]
+Statistic = Callable[[FloatArray], float]
+CONFIDENCE = 0.95
+ALPHA = 0.05
+RESAMPLES = 2000
+BOOTSTRAP_METHOD = "percentile bootstrap over cases"
+WILSON_METHOD = "Wilson score interval"
+
+
+def _quantile(q: float) -> Statistic:
+    return lambda x: float(np.quantile(x, q))
+
+
+# Statistics of per-case |e| the boards show, by name.
+STATISTICS: dict[str, Statistic] = {
+    "mean": lambda x: float(np.mean(x)),
+    "rms": lambda x: float(np.sqrt(np.mean(np.square(x)))),
+    "p95": _quantile(0.95),
+    "p99": _quantile(0.99),
+    "max": lambda x: float(np.max(x)),
+}
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A point estimate with its ``confidence`` interval ``[lo, hi]`` and how it was made."""
+
+    estimate: float
+    lo: float
+    hi: float
+    method: str
+    confidence: float = CONFIDENCE
+
+
+def _clean(values: ArrayLike) -> FloatArray:
+    arr = np.asarray(values, dtype=np.float64).reshape(-1)
+    return arr[np.isfinite(arr)]
+
+
+def _vectorised(statistic: Statistic) -> Callable[..., FloatArray]:
+    # scipy.stats.bootstrap calls the statistic on (..., n) batches with axis=-1.
+    def apply(x: FloatArray, axis: int = -1) -> FloatArray:
+        moved = np.moveaxis(np.asarray(x), axis, -1)
+        flat = moved.reshape(-1, moved.shape[-1])
+        out = np.array([statistic(row) for row in flat])
+        return out.reshape(moved.shape[:-1])
+
+    return apply
+
+
+def bootstrap_interval(
+    samples: Sequence[ArrayLike], statistic: Statistic | str = "mean", *,
+    confidence: float = CONFIDENCE, resamples: int = RESAMPLES, seed: int = 0,
+) -> Interval:
+    """Interval of ``statistic`` of the pooled per-case values of one or more seeds.
+
+    ``samples`` holds one (n_s,) array per seed (NaN entries are dropped). With one
+    seed: ``scipy.stats.bootstrap`` (percentile) over its cases. With several: a
+    stratified bootstrap that draws seeds with replacement and then cases within each
+    drawn seed, pooling them. The estimate is ``statistic`` of all values pooled.
+    """
+    fn = STATISTICS[statistic] if isinstance(statistic, str) else statistic
+    groups = [g for g in (_clean(s) for s in samples) if g.size]
+    if not groups:
+        raise ValueError("bootstrap_interval needs at least one finite value")
+    pooled = np.concatenate(groups)
+    estimate = fn(pooled)
+    rng = np.random.default_rng(seed)
+    if len(groups) == 1:
+        x = groups[0]
+        if x.size < 2 or np.all(x == x[0]):
+            return Interval(estimate, estimate, estimate, BOOTSTRAP_METHOD, confidence)
+        res = stats.bootstrap((x,), _vectorised_fast(fn, statistic), vectorized=True,
+                              n_resamples=resamples, confidence_level=confidence,
+                              method="percentile", random_state=rng)
+        lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+        return Interval(estimate, min(lo, estimate), max(hi, estimate), BOOTSTRAP_METHOD,
+                        confidence)
+    # Hand-written: scipy.stats.bootstrap has no hierarchical (seeds, then cases) resampling.
+    draws = np.empty(resamples)
+    for r in range(resamples):
+        picked = rng.integers(len(groups), size=len(groups))
+        draws[r] = fn(np.concatenate([groups[i][rng.integers(groups[i].size,
+                                                              size=groups[i].size)]
+                                      for i in picked]))
+    tail = 50.0 * (1.0 - confidence)
+    lo, hi = (float(v) for v in np.percentile(draws, [tail, 100.0 - tail]))
+    return Interval(estimate, min(lo, estimate), max(hi, estimate),
+                    f"stratified {BOOTSTRAP_METHOD} (seeds, then cases)", confidence)
+
+
+def _vectorised_fast(fn: Statistic, name: Statistic | str) -> Callable[..., FloatArray]:
+    """numpy's own axis-aware reductions for the named statistics (thousands of
+    resamples in one call), a Python loop over rows otherwise."""
+    if name == "mean":
+        return lambda x, axis=-1: np.mean(x, axis=axis)
+    if name == "rms":
+        return lambda x, axis=-1: np.sqrt(np.mean(np.square(x), axis=axis))
+    if name == "max":
+        return lambda x, axis=-1: np.max(x, axis=axis)
+    if name in ("p95", "p99"):
+        q = 0.95 if name == "p95" else 0.99
+        return lambda x, axis=-1: np.quantile(x, q, axis=axis)
+    return _vectorised(fn)
+
+
+def wilson_interval(successes: int, trials: int, *, confidence: float = CONFIDENCE) -> Interval:
+    """The Wilson score interval of ``successes / trials``."""
+    if trials < 1 or not 0 <= successes <= trials:
+        raise ValueError(f"need 0 <= successes <= trials and trials >= 1, got "
+                         f"{successes} of {trials}")
+    ci = stats.binomtest(int(successes), int(trials)).proportion_ci(
+        confidence_level=confidence, method="wilson")
+    return Interval(successes / trials, float(ci.low), float(ci.high), WILSON_METHOD,
+                    confidence)
+
+
+def wilcoxon_pvalue(a: ArrayLike, b: ArrayLike) -> float:
+    """Two-sided Wilcoxon signed-rank p-value of the paired values ``a``, ``b`` (n,).
+
+    Pairs with a NaN are dropped; 1.0 when every remaining difference is zero (the
+    two are identical on these cases, nothing to separate).
+    """
+    x, y = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    keep = np.isfinite(x) & np.isfinite(y)
+    d = x[keep] - y[keep]
+    if not d.size or not np.any(d != 0):
+        return 1.0
+    return float(stats.wilcoxon(d, zero_method="wilcox").pvalue)
+
+
+def mcnemar_pvalue(a: ArrayLike, b: ArrayLike) -> float:
+    """McNemar's exact two-sided p-value of paired pass/fail ``a``, ``b`` (n,) of 0/1.
+
+    Only discordant pairs count: ``binomtest(#(a & ~b), #(a != b), 0.5)``; 1.0 when
+    there are none.
+    """
+    x, y = np.asarray(a) > 0.5, np.asarray(b) > 0.5
+    only_a, only_b = int(np.sum(x & ~y)), int(np.sum(~x & y))
+    if only_a + only_b == 0:
+        return 1.0
+    return float(stats.binomtest(only_a, only_a + only_b, 0.5).pvalue)
+
+
+def holm(pvalues: Sequence[float]) -> list[float]:
+    """Holm's step-down adjusted p-values, in the input order.
+
+    Written by hand: statsmodels (``multipletests``) is not a dependency of lsbench and
+    Holm's procedure is five lines.
+    """
+    m = len(pvalues)
+    order = sorted(range(m), key=lambda i: pvalues[i])
+    adjusted = [1.0] * m
+    running = 0.0
+    for rank, i in enumerate(order):
+        running = max(running, min(1.0, (m - rank) * pvalues[i]))
+        adjusted[i] = running
+    return adjusted
+
+
+@dataclass(frozen=True)
+class PairTest:
+    """One paired comparison: ``winner`` is the better of ``a``, ``b`` by the mean
+    per-case value (``None`` when equal), ``p`` raw and ``p_holm`` adjusted."""
+
+    a: str
+    b: str
+    p: float
+    p_holm: float
+    winner: str | None
+    cases: int
+
+    def separated(self, alpha: float = ALPHA) -> bool:
+        return self.winner is not None and self.p_holm < alpha
+
+
+def pairwise_tests(
+    per_case: Mapping[str, ArrayLike], *, better: Better = "lower",
+    test: Literal["wilcoxon", "mcnemar"] = "wilcoxon",
+) -> list[PairTest]:
+    """Every pair of ``per_case`` (name → per-case values on the same cases, in case
+    order) tested with ``test``, Holm-adjusted over the family of all pairs.
+
+    Contestants evaluated on different numbers of cases are compared on their common
+    leading cases (a suite's ``max_cases`` evaluates a prefix).
+    """
+    names = sorted(per_case)
+    raw: list[tuple[str, str, float, str | None, int]] = []
+    fn = wilcoxon_pvalue if test == "wilcoxon" else mcnemar_pvalue
+    for a, b in combinations(names, 2):
+        x, y = np.asarray(per_case[a], float), np.asarray(per_case[b], float)
+        n = min(x.size, y.size)
+        x, y = x[:n], y[:n]
+        keep = np.isfinite(x) & np.isfinite(y)
+        mx, my = (float(np.mean(v[keep])) if keep.any() else math.nan for v in (x, y))
+        winner = None
+        if keep.any() and mx != my:
+            first = (mx < my) if better == "lower" else (mx > my)
+            winner = a if first else b
+        raw.append((a, b, fn(x, y), winner, n))
+    adjusted = holm([r[2] for r in raw])
+    return [PairTest(a, b, p, q, w, n) for (a, b, p, w, n), q in zip(raw, adjusted, strict=True)]
+
+
+@dataclass(frozen=True)
+class RankGroup:
+    """A contestant's rank interval ``[best, worst]`` (1 is best)."""
+
+    best: int
+    worst: int
+
+    def __str__(self) -> str:
+        return format_group(self.best, self.worst)
+
+
+def format_group(best: int, worst: int) -> str:
+    """``"1"`` or ``"2–3"`` (en dash)."""
+    return str(best) if best == worst else f"{best}–{worst}"
+
+
+def rank_groups(names: Sequence[str], tests: Sequence[PairTest], *,
+                alpha: float = ALPHA) -> dict[str, RankGroup]:
+    """Rank intervals of ``names`` from Holm-adjusted pairwise ``tests`` (see module doc)."""
+    above = dict.fromkeys(names, 0)  # contestants significantly better than it
+    below = dict.fromkeys(names, 0)  # contestants it is significantly better than
+    for t in tests:
+        if t.a in above and t.b in above and t.separated(alpha):
+            loser = t.b if t.winner == t.a else t.a
+            assert t.winner is not None
+            above[loser] += 1
+            below[t.winner] += 1
+    count = len(names)
+    return {n: RankGroup(1 + above[n], count - below[n]) for n in names}
