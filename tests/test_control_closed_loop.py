@@ -70,13 +70,13 @@ def test_failures_are_recorded_and_the_batch_runs_on(plant):
     infeasible = ClosedLoopCase("infeasible", plant, 1.0)
 
     def flaky(k, mu, a):
-        return np.array([np.nan, 1.0])
+        return np.tile([np.nan, 1.0], len(k) // 2)
 
     def raising(k, mu, a):
         raise RuntimeError("model file corrupt")
 
     def huge(k, mu, a):
-        return np.array([-5000.0, 1.0])
+        return np.tile([-5000.0, 1.0], len(k) // 2)
 
     for fn, reason in [(flaky, "non-finite"), (raising, "model file corrupt"),
                        (huge, "unusable")]:

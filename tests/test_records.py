@@ -8,6 +8,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -22,7 +23,9 @@ from lsbench.results.provenance import (
 )
 from lsbench.results.records import (
     KEY_FIELDS,
+    RECORD_SCHEMA_VERSION,
     SCHEMA_VERSION,
+    PerCase,
     CellInfo,
     FailureRecord,
     Metric,
@@ -56,7 +59,7 @@ def test_metric_record_round_trips_through_json() -> None:
     again = parse_record(original.model_dump_json())
     assert again == original
     assert isinstance(again, MetricRecord)
-    assert again.schema_version == SCHEMA_VERSION == 1
+    assert again.schema_version == RECORD_SCHEMA_VERSION == 2 and SCHEMA_VERSION == 1
 
 
 def test_failure_record_round_trips_and_is_told_apart_by_status() -> None:
@@ -98,9 +101,31 @@ def test_unknown_fields_and_other_schema_versions_are_rejected() -> None:
     with pytest.raises(ValidationError):
         parse_record({**data, "extra": 1})
     with pytest.raises(ValidationError):
-        parse_record({**data, "schema_version": 2})
+        parse_record({**data, "schema_version": 3})
     with pytest.raises(ValidationError):
         parse_record({**data, "status": "maybe"})
+
+
+def test_schema_1_records_without_per_case_values_still_parse() -> None:
+    data = json.loads(record().model_dump_json())
+    del data["metric"]["per_case"], data["cell"]["config_hash"], data["provenance"]["checkpoint"]
+    old = parse_record({**data, "schema_version": 1})
+    assert isinstance(old, MetricRecord) and old.metric.per_case is None
+
+
+def test_per_case_values_round_trip_and_are_validated() -> None:
+    values = np.array([1e-16, 2.5e-5, np.nan, 3.0])
+    packed = PerCase.encode("abs_error", values, seed=4)
+    again = parse_record(record(per_case=packed).model_dump_json())
+    assert isinstance(again, MetricRecord) and again.metric.per_case is not None
+    np.testing.assert_array_equal(again.metric.per_case.values(), values)
+    assert again.metric.per_case.seed == 4
+    with pytest.raises(ValidationError, match="expected 8 x count"):
+        PerCase(kind="abs_error", count=5, data=packed.data)
+    with pytest.raises(ValidationError, match="base64"):
+        PerCase(kind="abs_error", count=1, data="not base64!")
+    with pytest.raises(ValidationError, match="finite or NaN"):
+        PerCase.encode("abs_error", [np.inf])
 
 
 @pytest.mark.parametrize("suite", ["../etc", "a/b", "", ".hidden", "x y"])

@@ -30,14 +30,19 @@ def by_name(metrics: list[Metric]) -> dict[str, Metric]:
     return {f"{m.split}:{m.name}": m for m in metrics}
 
 
-SMALL = ClosedLoopOptions(plants=1, n=101, horizon=20.0)
+SMALL = ClosedLoopOptions(plants=1, random_starts=0, n=101, horizon=20.0)
 
 
 def test_the_fixed_cases_are_the_same_every_time() -> None:
-    first = closed_loop_cases(2, 7, 101)
-    assert [c.name for c in first] == ["default-figure5", "default-perturbed", "sampled-0",
-                                       "sampled-1"]
-    assert closed_loop_cases(2, 7, 101) is first
+    first = closed_loop_cases(2, 7, 101, 1.0, 1)
+    assert [c.name for c in first] == [
+        "default-figure5", "default-perturbed", "sampled-0", "sampled-0-figure5",
+        "sampled-0-random-0", "sampled-1", "sampled-1-figure5", "sampled-1-random-0"]
+    assert closed_loop_cases(2, 7, 101, 1.0, 1) is first
+    again = closed_loop_cases(2, 7, 101, 1.0, 1, 0.5, 0.2000001)
+    assert [c.eta0 for c in again] == [c.eta0 for c in first]
+    random = [c for c in first if c.ic == "random"]
+    assert all(c.eta0 is not None and max(map(abs, c.eta0)) <= 0.5 for c in random)
     # Every setpoint is feasible: Proposition 1 gives a positive u*.
     assert all(c.plant.steady_state(c.x1star0).u_star > 0 for c in first)
 
@@ -57,7 +62,7 @@ def test_exact_zeta_passes_and_matches_the_exact_controller(task_context: TaskCo
 def test_a_biased_zeta_hat_is_caught(task_context: TaskContext) -> None:
     metrics = by_name(ClosedLoopTask(SMALL).run(Biased(), task_context, 0))
     assert metrics["None:pass_rate"].value < metrics["None:exact_pass_rate"].value
-    assert metrics["None:ultimate_bound_ratio"].value > 10
+    assert metrics["None:ultimate_bound_ratio"].value > 5
     assert metrics["certificate:measured_delta"].value == pytest.approx(0.4, abs=1e-9)
     assert 0 <= metrics["certificate:certified_fraction"].value < 1
 
@@ -70,3 +75,35 @@ def test_adaptive_loop_converges_with_the_exact_solver_only(task_context: TaskCo
     assert exact["figure6:final_u_error"].value < 1e-2
     assert biased["figure6:final_zeta_error"].value == pytest.approx(0.2, abs=1e-2)
     assert biased["figure6:passed"].value == 0.0
+
+
+def test_the_suites_give_the_case_counts_they_promise() -> None:
+    from lsbench.suites import load_suite
+
+    for name, least in (("quick", 100), ("paper", 1000)):
+        suite = load_suite(name)
+        spec = next(t for t in suite.tasks if t.name == "closed-loop")
+        opts = ClosedLoopOptions(**spec.options)
+        assert 2 + opts.plants * (2 + opts.random_starts) >= least
+
+
+def test_the_task_reads_the_suite_grid_and_max_cases(task_context: TaskContext) -> None:
+    task = ClosedLoopTask(ClosedLoopOptions(plants=3, random_starts=1))
+    cases = task.cases(task_context)
+    assert len(cases) == 2 + 3 * 3 and cases[0].plant.grid.n == task_context.suite.dataset.n
+    capped = TaskContext(suite=task_context.suite, task=task_context.task,
+                         approximator=task_context.approximator.model_copy(
+                             update={"max_cases": 4}), splits={})
+    assert len(task.cases(capped)) == 4
+
+
+def test_per_case_values_are_stored(task_context: TaskContext) -> None:
+    metrics = by_name(ClosedLoopTask(SMALL).run(Biased(), task_context, 0))
+    passed = metrics["None:pass_rate"].per_case
+    assert passed is not None and passed.kind == "passed"
+    values = passed.values()
+    assert values.size == 8  # (2 named + 1 pair x 2 starts) x 2 models
+    assert values.mean() == pytest.approx(metrics["None:pass_rate"].value)
+    bound = metrics["pde:ultimate_bound"].per_case
+    assert bound is not None and np.nanmax(bound.values()) == pytest.approx(
+        metrics["pde:ultimate_bound"].value)

@@ -1,8 +1,12 @@
 """Run closed loops end to end and score them, recording every failure instead of raising.
 
 :func:`run_closed_loop` runs one (plant, setpoint, ζ̂, initial condition, model) case;
-:func:`compare_with_exact` runs a list of cases with an approximator's ζ̂ and with the
-exact ζ and returns one :class:`~lsbench.control.metrics.Comparison` per case. An
+:func:`run_cases` runs many cases, one ζ̂ each, as one batch (the PDE by
+characteristics, :func:`~lsbench.control.pde.simulate_pde_batch`; the reduced model by
+vectorised RK4, :func:`~lsbench.control.reduced.simulate_reduced_batch`);
+:func:`compare_with_exact` runs a list of cases with an approximator's ζ̂ (one batched
+``predict`` call for all of them) and with the exact ζ and returns one
+:class:`~lsbench.control.metrics.Comparison` per case. An
 infeasible setpoint, a NaN/infinite ζ̂, a ζ̂ that makes κ̂ or γ̂ ≤ 0, an approximator that
 raises, and a plant that blows up are each a failed case with its reason.
 """
@@ -31,9 +35,9 @@ from lsbench.control.metrics import (
 )
 from lsbench.control.pde import simulate_pde_batch
 from lsbench.control.plant import Plant
-from lsbench.control.reduced import simulate_reduced
+from lsbench.control.reduced import simulate_reduced, simulate_reduced_batch
 from lsbench.control.scenarios import initial_condition
-from lsbench.control.stability import stability_constants
+from lsbench.control.stability import StabilityConstants, stability_constants
 from lsbench.control.trajectory import Actuation, Trajectory
 from lsbench.errors import InputError, LsbenchError
 
@@ -42,7 +46,10 @@ __all__ = [
     "ClosedLoopRun",
     "ZetaHatFn",
     "compare_with_exact",
+    "compare_with_exact_per_case",
     "eta_of_state",
+    "predict_cases",
+    "run_cases",
     "run_closed_loop",
 ]
 
@@ -55,13 +62,26 @@ ZetaHatFn = Callable[[FloatArray, FloatArray, FloatArray], ArrayLike]
 class ClosedLoopCase:
     """One scenario: a plant, the setpoint ``x1*(0)`` and an initial condition name
     (:data:`~lsbench.control.scenarios.IC_NAMES` or an .npz path; ``eta0`` for
-    ``"manifold"`` and for the reduced model)."""
+    ``"manifold"`` and ``"random"`` and for the reduced model, ``shape`` for
+    ``"random"``)."""
 
     name: str
     plant: Plant
     x1star0: float
     ic: str = "figure5"
     eta0: tuple[float, float] | None = None
+    shape: tuple[float, float, float, float] | None = None
+
+    def initial_state(self, eq: Equilibrium) -> FloatArray:
+        """The case's PDE start (2, n) at equilibrium ``eq``."""
+        return initial_condition(self.ic, eq, self.plant.grid, eta0=self.eta0,
+                                 shape=self.shape)
+
+    def reduced_start(self, eq: Equilibrium) -> FloatArray:
+        """``η(0)`` (2,): the given ``eta0`` on the manifold, else η of the PDE start."""
+        if self.eta0 is not None and self.ic != "random":
+            return np.asarray(self.eta0, dtype=np.float64)
+        return eta_of_state(self.initial_state(eq), eq, self.plant)
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,7 +155,7 @@ def _run_many(
     try:
         eq = case.plant.steady_state(case.x1star0)
         constants = stability_constants(eq, beta, epsilon)
-        x0 = initial_condition(case.ic, eq, case.plant.grid, eta0=case.eta0)
+        x0 = case.initial_state(eq)
     except LsbenchError as exc:
         return [failed(label, str(exc)) for label in labels]
     results: list[ClosedLoopRun | None] = [None] * len(labels)
@@ -159,8 +179,7 @@ def _run_many(
                 [case.plant] * len(ready), [eq] * len(ready), [law for _, law, _ in ready],
                 [x0] * len(ready), horizon, actuation=actuation)
         elif ready:
-            eta0 = (np.asarray(case.eta0, float) if case.eta0 is not None
-                    else eta_of_state(x0, eq, case.plant))
+            eta0 = case.reduced_start(eq)
             trajectories = [simulate_reduced(eq, law.reduced(eq), eta0, horizon,
                                              actuation=actuation) for _, law, _ in ready]
     except LsbenchError as exc:
@@ -175,6 +194,128 @@ def _run_many(
     return [r for r in results if r is not None]
 
 
+@dataclass
+class _Ready:
+    """A case whose setpoint, start and law could be built."""
+
+    index: int
+    case: ClosedLoopCase
+    eq: Equilibrium
+    constants: StabilityConstants
+    law: ControlLaw
+    zeta_hat: FloatArray
+
+
+def _prepare_case(case: ClosedLoopCase, zeta_hat: FloatArray | None, beta: float,
+                  epsilon: float) -> tuple[Equilibrium, StabilityConstants, ControlLaw,
+                                           FloatArray]:
+    eq = case.plant.steady_state(case.x1star0)
+    constants = stability_constants(eq, beta, epsilon)
+    z = np.array([eq.zeta1, eq.zeta2]) if zeta_hat is None else zeta_hat
+    law = approximate_controller(case.plant, case.x1star0, z, beta=beta, epsilon=epsilon)
+    return eq, constants, law, z
+
+
+def _simulate(model: str, group: Sequence[_Ready], horizon: float, actuation: Actuation,
+              snapshots: int) -> list[Trajectory]:
+    if model == "pde":
+        return simulate_pde_batch([r.case.plant for r in group], [r.eq for r in group],
+                                  [r.law for r in group],
+                                  [r.case.initial_state(r.eq) for r in group], horizon,
+                                  actuation=actuation, snapshots=snapshots)
+    eta0 = np.stack([r.case.reduced_start(r.eq) for r in group])
+    return simulate_reduced_batch([r.eq for r in group], [r.law.reduced(r.eq) for r in group],
+                                  eta0, horizon, actuation=actuation)
+
+
+def run_cases(
+    cases: Sequence[ClosedLoopCase],
+    zeta_hats: Sequence[FloatArray | None],
+    *,
+    label: str,
+    model: str = "pde",
+    horizon: float = 25.0,
+    beta: float = DEFAULT_BETA,
+    epsilon: float = DEFAULT_EPSILON,
+    actuation: Actuation = "raw",
+    tol: float = DEFAULT_TOL,
+    reasons: Sequence[str | None] | None = None,
+    batch: int = 256,
+    snapshots: int = 26,
+) -> list[ClosedLoopMetrics]:
+    """Score one ζ̂ (2,) per case (``None``: the exact ζ) on every case, simulated in
+    batches of at most ``batch`` cases that share a grid; one
+    :class:`~lsbench.control.metrics.ClosedLoopMetrics` per case, in order. A case
+    that cannot start (``reasons[i]`` set, an infeasible setpoint, an unusable ζ̂) or
+    that blows up is a failed record; the others are unaffected. ``snapshots`` PDE
+    states are kept per case (for the final L2 distance and ``ise_x``)."""
+    if model not in ("pde", "reduced"):
+        raise InputError(f"model must be 'pde' or 'reduced', got {model!r}",
+                         argument="model", value=model)
+    out: list[ClosedLoopMetrics | None] = [None] * len(cases)
+    groups: dict[tuple[int, float], list[_Ready]] = {}
+    for i, (case, z) in enumerate(zip(cases, zeta_hats, strict=True)):
+        given = reasons[i] if reasons is not None else None
+        try:
+            # An infeasible setpoint is the case's failure whatever the approximator did.
+            case.plant.steady_state(case.x1star0)
+            why = given
+            if why is None:
+                eq, constants, law, z_ = _prepare_case(case, z, beta, epsilon)
+        except LsbenchError as exc:
+            why = str(exc)
+        if why is not None:
+            out[i] = failed_metrics(label, model, actuation, case.ic, why, tol)
+            continue
+        grid = case.plant.grid
+        groups.setdefault((grid.n, grid.A), []).append(
+            _Ready(i, case, eq, constants, law, z_))
+    for ready in groups.values():
+        for start in range(0, len(ready), batch):
+            part = ready[start:start + batch]
+            try:
+                trajectories = _simulate(model, part, horizon, actuation, snapshots)
+            except LsbenchError as exc:
+                for r in part:
+                    out[r.index] = failed_metrics(label, model, actuation, r.case.ic,
+                                                  str(exc), tol)
+                continue
+            for r, traj in zip(part, trajectories, strict=True):
+                out[r.index] = score(traj, r.eq, r.constants, label=label, ic=r.case.ic,
+                                     zeta_hat=(float(r.zeta_hat[0]), float(r.zeta_hat[1])),
+                                     grid=r.case.plant.grid, tol=tol)
+    return [m for m in out if m is not None]
+
+
+def predict_cases(
+    cases: Sequence[ClosedLoopCase], zeta_hat_fn: ZetaHatFn
+) -> tuple[list[FloatArray | None], list[str | None]]:
+    """ζ̂ (2,) of every case from one ``zeta_hat_fn`` call per grid (all cases' prey and
+    predator profiles stacked), or the reason it is unusable."""
+    values: list[FloatArray | None] = [None] * len(cases)
+    reasons: list[str | None] = [None] * len(cases)
+    by_grid: dict[tuple[int, float], list[int]] = {}
+    for i, case in enumerate(cases):
+        by_grid.setdefault((case.plant.grid.n, case.plant.grid.A), []).append(i)
+    for index in by_grid.values():
+        k = np.concatenate([cases[i].plant.k for i in index])
+        mu = np.concatenate([cases[i].plant.mu for i in index])
+        try:
+            z = np.asarray(zeta_hat_fn(k, mu, cases[index[0]].plant.a),
+                           dtype=np.float64).reshape(-1)
+        except Exception as exc:  # an approximator is outside code: record, never crash
+            for i in index:
+                reasons[i] = f"approximator failed: {type(exc).__name__}: {exc}"
+            continue
+        if z.shape != (2 * len(index),):
+            for i in index:
+                reasons[i] = f"approximator returned shape {z.shape} for {2 * len(index)} profiles"
+            continue
+        for j, i in enumerate(index):
+            values[i] = z[2 * j:2 * j + 2]
+    return values, reasons
+
+
 def compare_with_exact(
     cases: Sequence[ClosedLoopCase],
     zeta_hat_fn: ZetaHatFn,
@@ -186,23 +327,46 @@ def compare_with_exact(
     epsilon: float = DEFAULT_EPSILON,
     actuation: Actuation = "raw",
     tol: float = DEFAULT_TOL,
+    exact: Sequence[ClosedLoopMetrics] | None = None,
 ) -> list[Comparison]:
     """Score ``zeta_hat_fn`` (e.g. an approximator's ``predict``) against the exact-ζ
-    controller on every case; a failing case is recorded, the others run on."""
+    controller on every case, all cases as one batch; a failing case is recorded, the
+    others run on. ``exact`` reuses the exact controller's scores of these cases (they
+    do not depend on the approximator)."""
+    options = dict(model=model, horizon=horizon, beta=beta, epsilon=epsilon,
+                   actuation=actuation, tol=tol)
+    zeta_hats, reasons = predict_cases(cases, zeta_hat_fn)
+    approx = run_cases(cases, zeta_hats, label=label, reasons=reasons, **options)  # type: ignore[arg-type]
+    if exact is None:
+        exact = run_cases(cases, [None] * len(cases), label="exact", **options)  # type: ignore[arg-type]
+    return [Comparison(a, e) for a, e in zip(approx, exact, strict=True)]
+
+
+def compare_with_exact_per_case(
+    cases: Sequence[ClosedLoopCase],
+    zeta_hat_fn: ZetaHatFn,
+    *,
+    label: str,
+    model: str = "pde",
+    horizon: float = 25.0,
+    tol: float = DEFAULT_TOL,
+) -> list[Comparison]:
+    """The case-by-case loop (one predict, one simulation per case, the reduced model by
+    LSODA): the baseline the batched :func:`compare_with_exact` is checked and timed
+    against."""
     out = []
     for case in cases:
         try:
             eq = case.plant.steady_state(case.x1star0)
         except LsbenchError as exc:
-            reason = str(exc)
             out.append(Comparison(
-                failed_metrics(label, model, actuation, case.ic, reason, tol),
-                failed_metrics("exact", model, actuation, case.ic, reason, tol)))
+                failed_metrics(label, model, "raw", case.ic, str(exc), tol),
+                failed_metrics("exact", model, "raw", case.ic, str(exc), tol)))
             continue
         z, why = _zeta_hat_or_reason(zeta_hat_fn, case.plant, eq)
         approx, exact = _run_many(
-            case, [z, None], [label, "exact"], model=model, horizon=horizon, beta=beta,
-            epsilon=epsilon, actuation=actuation, tol=tol, c_star=None,
-            reasons=[why, None])
+            case, [z, None], [label, "exact"], model=model, horizon=horizon,
+            beta=DEFAULT_BETA, epsilon=DEFAULT_EPSILON, actuation="raw", tol=tol,
+            c_star=None, reasons=[why, None])
         out.append(Comparison(approx.metrics, exact.metrics))
     return out

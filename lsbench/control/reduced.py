@@ -15,6 +15,7 @@ parameters"; this module simulates that corrected plant.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -26,7 +27,8 @@ from lsbench.control.equilibrium import Equilibrium
 from lsbench.control.trajectory import Actuation, Trajectory
 from lsbench.errors import InputError
 
-__all__ = ["STIFF_METHODS", "eta_rhs", "plant_coefficients", "simulate_reduced"]
+__all__ = ["STIFF_METHODS", "eta_rhs", "plant_coefficients", "simulate_reduced",
+           "simulate_reduced_batch"]
 
 FloatArray = NDArray[np.float64]
 STIFF_METHODS = ("Radau", "BDF", "LSODA")
@@ -130,3 +132,88 @@ def simulate_reduced(
     u = np.asarray(command(eta[:, 0], eta[:, 1]), dtype=np.float64)
     return Trajectory(model="reduced", actuation=actuation, horizon=float(horizon),
                       t=np.asarray(sol.t, dtype=np.float64), u=u, eta=eta, failure=failure)
+
+
+def _law_coefficients(laws: Sequence[ReducedLaw]) -> FloatArray:
+    """(3, B): ``d0, d1, d2`` of B scalar laws."""
+    return np.array([_scalar_law(law) for law in laws], dtype=np.float64).T
+
+
+def simulate_reduced_batch(
+    equilibria: Sequence[Equilibrium],
+    laws: Sequence[ReducedLaw],
+    eta0s: ArrayLike,
+    horizon: float = 25.0,
+    *,
+    actuation: Actuation = "raw",
+    samples: int = 2501,
+    substeps: int = 1,
+    blowup: float = 30.0,
+) -> list[Trajectory]:
+    """B corrected η-ODEs (eq. ``eq-eta-sys``) under their laws ``û(η)``, side by side, by
+    classical fixed-step RK4 vectorised across cases.
+
+    ``eta0s`` has shape (B, 2). The state is recorded at ``samples`` uniform times on
+    ``[0, horizon]`` (the grid of :func:`simulate_reduced`), with ``substeps`` RK4 steps
+    between samples (step ``horizon / ((samples - 1) substeps)``; the default 0.01 on
+    the default horizon agrees with the LSODA path to about 1e-10 in η, see the tests).
+    A case whose ``|η_i|`` exceeds ``blowup`` or stops being finite ends there with a
+    ``failure`` reason, as in :func:`simulate_reduced`; the others run on.
+    """
+    size = len(equilibria)
+    if not size or size != len(laws):
+        raise InputError("equilibria and laws must be non-empty and of equal length",
+                         argument="laws", value=len(laws))
+    if not (np.isfinite(horizon) and horizon > 0):
+        raise InputError(f"horizon must be a finite number > 0, got {horizon}",
+                         argument="horizon", value=horizon)
+    if samples < 2 or substeps < 1:
+        raise InputError(f"samples must be at least 2 and substeps at least 1, got "
+                         f"{samples}, {substeps}", argument="samples", value=samples)
+    y = np.array(eta0s, dtype=np.float64)
+    if y.shape != (size, 2) or not np.isfinite(y).all():
+        raise InputError(f"eta0s must be finite of shape ({size}, 2), got {y.shape}",
+                         argument="eta0s", value=y.shape)
+    d0, d1, d2 = _law_coefficients(laws)
+    ab = np.array([plant_coefficients(eq) for eq in equilibria])
+    a, b = ab[:, 0], ab[:, 1]
+    zeta = np.array([[eq.zeta1, eq.zeta2] for eq in equilibria])
+    saturate = actuation == "saturated"
+
+    def rhs(state: FloatArray) -> FloatArray:
+        p, q = np.exp(-state[:, 0]), np.exp(state[:, 1])
+        u = d0 - d1 * p + d2 * q
+        if saturate:
+            u = np.maximum(u, 0.0)
+        return np.stack([zeta[:, 0] - b * q - u, zeta[:, 1] - a * p - u], axis=1)
+
+    t = np.linspace(0.0, horizon, samples)
+    h = horizon / ((samples - 1) * substeps)
+    eta = np.empty((samples, size, 2))
+    eta[0] = y
+    end = np.full(size, samples - 1)
+    alive = np.ones(size, dtype=bool)
+    with np.errstate(all="ignore"):
+        for i in range(1, samples):
+            for _ in range(substeps):
+                k1 = rhs(y)
+                k2 = rhs(y + 0.5 * h * k1)
+                k3 = rhs(y + 0.5 * h * k2)
+                k4 = rhs(y + h * k3)
+                y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            eta[i] = y
+            bad = alive & ~(np.isfinite(y).all(axis=1) & (np.abs(y).max(axis=1) <= blowup))
+            if bad.any():
+                end[bad] = i - 1
+                alive &= ~bad
+                y[bad] = 0.0  # parked at the equilibrium: the batch stays finite
+    out = []
+    for j in range(size):
+        stop = int(end[j]) + 1
+        e = np.ascontiguousarray(eta[:stop, j])
+        u = np.asarray(d0[j] - d1[j] * np.exp(-e[:, 0]) + d2[j] * np.exp(e[:, 1]))
+        failure = None if alive[j] else (
+            f"reduced plant blew up: |eta| reached {blowup:g} by t = {t[stop]:.6g}")
+        out.append(Trajectory(model="reduced", actuation=actuation, horizon=float(horizon),
+                              t=t[:stop].copy(), u=u, eta=e, failure=failure))
+    return out

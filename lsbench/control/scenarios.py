@@ -18,6 +18,8 @@ Initial conditions (:data:`IC_NAMES`)
 - ``"perturbed"``: the equilibrium profiles with a smooth multiplicative perturbation.
 - ``"manifold"``: ``x_i = x_i* e^{η_i}`` for a given ``η0``, on which the PDE reduces
   exactly to the η-ODE.
+- ``"random"``: :func:`random_ic`, a drawn start ``x_i = x_i* e^{η_i} (1 + ρ_i sin(2π a/A
+  + φ_i))`` off the manifold (the closed-loop task draws ``η0``, ``ρ`` and ``φ``).
 
 :func:`figure6_estimates` gives the mismatched initial estimates of the adaptive run.
 """
@@ -48,6 +50,7 @@ __all__ = [
     "load_initial_condition",
     "manifold_ic",
     "perturbed_ic",
+    "random_ic",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -63,7 +66,7 @@ DEFAULT_PREDATOR: dict[str, float] = {
     "g_base": 0.12, "g_amp": 0.464, "g_center": 0.46, "g_sigma": 0.28,
 }
 DEFAULT_X1STAR0 = 8.45
-IC_NAMES: tuple[str, ...] = ("figure5", "perturbed", "manifold")
+IC_NAMES: tuple[str, ...] = ("figure5", "perturbed", "manifold", "random")
 
 
 def _params(values: dict[str, float]) -> FloatArray:
@@ -104,6 +107,24 @@ def perturbed_ic(
     ])
 
 
+def random_ic(eq: Equilibrium, grid: AgeGrid, eta0: ArrayLike,
+              shape: ArrayLike) -> FloatArray:
+    """``x_i = x_i* e^{η_{0,i}} (1 + ρ_i sin(2π a / A + φ_i))``, shape (2, n), for
+    ``shape = (ρ1, ρ2, φ1, φ2)`` with ``0 <= ρ_i < 1``: a start at distance ``η0`` from
+    the equilibrium with an age profile off the stable one."""
+    e = np.asarray(eta0, dtype=np.float64)
+    p = np.asarray(shape, dtype=np.float64)
+    if e.shape != (2,) or p.shape != (4,) or not (np.isfinite(e).all() and np.isfinite(p).all()):
+        raise InputError(f"a random start needs eta0 (2,) and shape (4,), got {e.shape}, "
+                         f"{p.shape}", argument="eta0", value=e.tolist())
+    if not ((p[:2] >= 0).all() and (p[:2] < 1).all()):
+        raise InputError(f"the profile amplitudes must lie in [0, 1), got {p[:2].tolist()}",
+                         argument="shape", value=p[:2].tolist())
+    s = 2.0 * np.pi * grid.a / grid.A
+    return np.stack([eq.x1star * np.exp(e[0]) * (1.0 + p[0] * np.sin(s + p[2])),
+                     eq.x2star * np.exp(e[1]) * (1.0 + p[1] * np.sin(s + p[3]))])
+
+
 def figure5_ic(eq: Equilibrium, grid: AgeGrid) -> FloatArray:
     """Prey-dominated start of Figure 5, shape (2, n): the prey at twice and the predator at
     half their equilibrium densities, with age profiles tilted away from the stable ones
@@ -137,11 +158,12 @@ def load_initial_condition(path: str | Path, grid: AgeGrid) -> FloatArray:
 
 
 def initial_condition(
-    name: str, eq: Equilibrium, grid: AgeGrid, *, eta0: ArrayLike | None = None
+    name: str, eq: Equilibrium, grid: AgeGrid, *, eta0: ArrayLike | None = None,
+    shape: ArrayLike | None = None,
 ) -> FloatArray:
     """The named initial condition (:data:`IC_NAMES`) or an .npz file path; shape (2, n).
 
-    ``"manifold"`` needs ``eta0``.
+    ``"manifold"`` needs ``eta0``; ``"random"`` needs ``eta0`` and ``shape``.
     """
     if name == "figure5":
         return figure5_ic(eq, grid)
@@ -151,6 +173,11 @@ def initial_condition(
         if eta0 is None:
             raise InputError("the manifold initial condition needs eta0", argument="eta0")
         return manifold_ic(eq, eta0)
+    if name == "random":
+        if eta0 is None or shape is None:
+            raise InputError("the random initial condition needs eta0 and shape",
+                             argument="eta0")
+        return random_ic(eq, grid, eta0, shape)
     if name.endswith(".npz"):
         return load_initial_condition(name, grid)
     raise InputError(

@@ -12,6 +12,10 @@ For each split the task reports, with ``e = ζ̂ − ζ`` in 1/time:
   metric's series (``eps``, ``fraction``); its value is the mean fraction over the
   grid, the normalised area under the ECDF on a log-ε axis (1 means every case
   within 1e-12).
+
+``mae`` carries the per-case ``|e|`` of its split (:class:`~lsbench.results.records.PerCase`,
+kind ``"abs_error"``, in the split's case order), from which the boards recompute MAE,
+RMSE, P95, P99 and max |e| with their intervals.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from lsbench.approximator import Approximator
-from lsbench.results.records import Metric
+from lsbench.results.records import Metric, PerCase
 from lsbench.tasks import TaskBase, TaskContext, TaskOptions, batches, checked_predict
 from lsbench.tasks.evaluate import error_scores, residuals
 
@@ -61,7 +65,7 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
     """Errors of ``predict`` on each split of the task spec (see the module docstring)."""
 
     name: ClassVar[str] = "accuracy"
-    version: ClassVar[str] = "1"
+    version: ClassVar[str] = "2"
     Options: ClassVar[type[TaskOptions]] = AccuracyOptions
 
 
@@ -97,7 +101,8 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
 
         return [
             m("n_cases", zeta.shape[0], unit="1", better="none"),
-            m("mae", scores["mae"]),
+            Metric(name="mae", value=float(scores["mae"]), unit=ZETA_UNIT, split=split,
+                   per_case=PerCase.encode("abs_error", abs_e)),
             m("rmse", scores["rmse"]),
             m("max_abs_error", scores["max_abs"]),
             m("p95_abs_error", scores["p95_abs"]),

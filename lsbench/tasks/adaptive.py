@@ -34,9 +34,10 @@ FloatArray = NDArray[np.float64]
 
 
 class AdaptiveOptions(TaskOptions):
-    """Options of :class:`AdaptiveTask`."""
+    """Options of :class:`AdaptiveTask` (``n``, ``A``: the suite's grid when unset)."""
 
-    n: Annotated[int, Field(ge=7)] = 501
+    n: Annotated[int, Field(ge=7)] | None = None
+    A: Annotated[float, Field(gt=0.0)] | None = None
     horizon: Annotated[float, Field(gt=0.0)] = 25.0
     tol: Annotated[float, Field(gt=0.0)] = 1e-2
 
@@ -51,7 +52,8 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
 
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
         opts = self.options
-        grid = age_grid(1.0, opts.n)
+        grid = age_grid(opts.A if opts.A is not None else context.suite.dataset.A,
+                        opts.n if opts.n is not None else context.suite.dataset.n)
         plant = default_plant(grid)
         eq = plant.steady_state(DEFAULT_X1STAR0)
         k_hat0, mu_hat0 = figure6_estimates(grid)

@@ -1,12 +1,21 @@
 """The closed-loop task: practical stability of the predator–prey controller under ζ̂.
 
 Each cell runs the approximate controller û (eq. ``eq-eta-cont-PDE``), fed with the
-approximator's ζ̂ for both species, and the exact-ζ controller on the same fixed set
-of cases (:func:`closed_loop_cases`): the documented default plant with the paper's
-Figure 5 start and a smoothly perturbed equilibrium, plus ``plants`` further
-predator–prey pairs drawn from the paper's families with a fixed seed, each at the
-setpoint with ``u* = ½ min(ζ1, ζ2)``. Both the reduced η-model (the corrected
-eq. ``eq-eta-sys``) and the PDE (eq. ``eq:pred-prey-model``) are run.
+approximator's ζ̂ for both species, on a fixed set of cases (:func:`closed_loop_cases`):
+the documented default plant with the paper's Figure 5 start and a smoothly perturbed
+equilibrium (named cases ``default-figure5`` and ``default-perturbed``), then
+``plants`` predator–prey pairs drawn from the paper's families (seed ``plant_seed``),
+each at the setpoint with ``u* = ½ min(ζ1, ζ2)`` and started from the perturbed
+equilibrium, the Figure 5 start, and ``random_starts`` random starts
+(:func:`lsbench.control.scenarios.random_ic`): ``η0`` uniform in the square
+``|η_i| <= start_radius`` and a profile ripple of amplitude uniform in
+``[0, start_amplitude)`` and uniform phase. That is ``2 + plants (2 + random_starts)``
+cases per model (the first ``max_cases`` of them when the suite caps the
+approximator). Both the reduced η-model (the corrected eq. ``eq-eta-sys``) and the
+PDE (eq. ``eq:pred-prey-model``) run all cases as one batch, on the suite's grid
+unless the options set ``n`` and ``A``. The exact-ζ controller's runs depend on the
+cases only: they are computed once per case set and process and reused by every
+approximator.
 
 Metrics per model (split ``reduced`` or ``pde``) and over both (no split), with the
 pass rule of :mod:`lsbench.control.metrics` (completed, û ≥ 0 throughout, ultimate
@@ -14,12 +23,16 @@ bound ≤ tol): ``pass_rate``, ``exact_pass_rate``, ``min_u`` (min over cases, 1
 ``u_violations``, ``ultimate_bound`` (max over cases of max r(η) on the last fifth of
 the horizon), ``ultimate_bound_ratio`` (against the exact controller),
 ``settling_time`` (max; the horizon when a case never settles), ``final_rel_l2`` (PDE),
-``ise`` and ``failed_cases``.
+``ise`` and ``failed_cases``. ``pass_rate`` carries the per-case pass/fail (0/1),
+``ultimate_bound`` and ``min_u`` their per-case values (NaN where a case failed
+first), in case order, for the board's intervals and paired tests.
 
 The δ certificate (split ``certificate``): ``measured_delta`` is the largest
 ``|e1| + |e2|`` of the approximator on these plants. For each case, its certified δ is
 the largest δ for which ``c*_δ`` (eq. ``eq:cdelta-star``) still exceeds ``V1(η(0))``,
 0 when the start lies outside even ``Ω_{c*_0}`` (as the paper's Figure 5 start does).
+Certifying one case costs seconds (a bisection on ``c*_δ``), so the certificate covers
+the first ``certificate_cases`` cases (the named ones first).
 ``certifiable_cases`` counts the cases with a positive certified δ,
 ``certified_delta`` is the smallest of those, and ``certified_fraction`` is the share
 of all cases whose certified δ exceeds the measured error.
@@ -49,12 +62,13 @@ from lsbench.control import (
     run_closed_loop,
     stability_constants,
 )
-from lsbench.control.metrics import Comparison
+from lsbench.control.closed_loop import run_cases
+from lsbench.control.metrics import ClosedLoopMetrics, Comparison
 from lsbench.data.families import sample_paper_family
 from lsbench.errors import LsbenchError
 from lsbench.grid import age_grid
 from lsbench.operators import gamma
-from lsbench.results.records import Metric
+from lsbench.results.records import Metric, PerCase
 from lsbench.tasks import TaskBase, TaskContext, TaskOptions, checked_predict
 
 __all__ = ["ClosedLoopOptions", "ClosedLoopTask", "certified_deltas", "closed_loop_cases"]
@@ -64,16 +78,21 @@ RATE = "1/time"
 
 
 class ClosedLoopOptions(TaskOptions):
-    """Options of :class:`ClosedLoopTask`."""
+    """Options of :class:`ClosedLoopTask` (``n``, ``A``: the suite's grid when unset)."""
 
-    plants: Annotated[int, Field(ge=0, le=50)] = 3
+    plants: Annotated[int, Field(ge=0)] = 20
     plant_seed: int = 7
-    n: Annotated[int, Field(ge=7)] = 501
+    random_starts: Annotated[int, Field(ge=0)] = 3
+    start_radius: Annotated[float, Field(gt=0.0)] = 0.5
+    start_amplitude: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.2
+    n: Annotated[int, Field(ge=7)] | None = None
+    A: Annotated[float, Field(gt=0.0)] | None = None
     horizon: Annotated[float, Field(gt=0.0)] = 25.0
     models: tuple[Literal["reduced", "pde"], ...] = ("reduced", "pde")
     tol: Annotated[float, Field(gt=0.0)] = 1e-2
     trajectory_points: Annotated[int, Field(ge=2)] = 200
     certificate: bool = True
+    certificate_cases: Annotated[int, Field(ge=1)] = 4
 
 
 def _setpoint(plant: Plant, fraction: float = 0.5) -> float:
@@ -83,23 +102,54 @@ def _setpoint(plant: Plant, fraction: float = 0.5) -> float:
     return 1.0 / ((z2 - u_star) * float(gamma(plant.g[1], z1, plant.mu[0], plant.grid)))
 
 
+def _pair_cases(i: int, plant: Plant, rng: np.random.Generator, random_starts: int,
+                radius: float, amplitude: float) -> list[ClosedLoopCase]:
+    x1star0 = _setpoint(plant)
+    cases = [ClosedLoopCase(f"sampled-{i}", plant, x1star0, ic="perturbed"),
+             ClosedLoopCase(f"sampled-{i}-figure5", plant, x1star0, ic="figure5")]
+    for j in range(random_starts):
+        eta0 = rng.uniform(-radius, radius, 2)
+        shape = np.concatenate([rng.uniform(0.0, amplitude, 2), rng.uniform(0, 2 * np.pi, 2)])
+        cases.append(ClosedLoopCase(
+            f"sampled-{i}-random-{j}", plant, x1star0, ic="random",
+            eta0=(float(eta0[0]), float(eta0[1])),
+            shape=(float(shape[0]), float(shape[1]), float(shape[2]), float(shape[3]))))
+    return cases
+
+
 @lru_cache(maxsize=8)
-def closed_loop_cases(plants: int, seed: int, n: int) -> tuple[ClosedLoopCase, ...]:
-    """The fixed cases: the default plant (Figure 5 start, perturbed equilibrium) and
-    ``plants`` sampled pairs (prey, predator) of the paper's families (perturbed start)."""
-    grid = age_grid(1.0, n)
+def closed_loop_cases(plants: int, seed: int, n: int, A: float = 1.0, random_starts: int = 0,
+                      radius: float = 0.5, amplitude: float = 0.2) -> tuple[ClosedLoopCase, ...]:
+    """The fixed cases (module docstring): the default plant (Figure 5 start, perturbed
+    equilibrium), then for each of ``plants`` sampled pairs (prey, predator) of the
+    paper's families the perturbed equilibrium, the Figure 5 start and
+    ``random_starts`` random starts; all drawn from ``seed``."""
+    grid = age_grid(A, n)
     base = default_plant(grid)
     cases = [ClosedLoopCase("default-figure5", base, DEFAULT_X1STAR0, ic="figure5"),
              ClosedLoopCase("default-perturbed", base, DEFAULT_X1STAR0, ic="perturbed")]
     if plants:
         draw = sample_paper_family(2 * plants, seed, grid)
+        rng = np.random.default_rng([seed, 2])
         for i in range(plants):
             j = slice(2 * i, 2 * i + 2)
             plant = Plant.from_profiles(grid, draw.k[j][0], draw.mu[j][0], draw.g[j][0],
                                         draw.k[j][1], draw.mu[j][1], draw.g[j][1])
-            cases.append(ClosedLoopCase(f"sampled-{i}", plant, _setpoint(plant),
-                                        ic="perturbed"))
+            cases += _pair_cases(i, plant, rng, random_starts, radius, amplitude)
     return tuple(cases)
+
+
+# Bump when the simulation or scoring changes: keys the cache of the exact runs.
+_EXACT_CODE_VERSION = "2"
+
+
+@lru_cache(maxsize=16)
+def _exact_runs(key: tuple[object, ...], cases: tuple[ClosedLoopCase, ...], model: str,
+                horizon: float, tol: float) -> tuple[ClosedLoopMetrics, ...]:
+    """The exact-ζ controller's scores on ``cases`` (``key``: the case set's options and
+    :data:`_EXACT_CODE_VERSION`), computed once per process."""
+    return tuple(run_cases(cases, [None] * len(cases), label="exact", model=model,
+                           horizon=horizon, tol=tol))
 
 
 @lru_cache(maxsize=64)
@@ -147,17 +197,26 @@ def _summary(split: str | None, runs: Sequence[Comparison], horizon: float) -> l
         return Metric(name=name, value=float(value), unit=unit, split=split,
                       better=better)  # type: ignore[arg-type]
 
+    def per_case(kind: str, values: Sequence[float | None]) -> PerCase:
+        return PerCase.encode(kind, [np.nan if v is None else v for v in values])
+
     out = [
-        m("pass_rate", float(np.mean([r.passed for r in approx])), better="higher"),
+        Metric(name="pass_rate", value=float(np.mean([r.passed for r in approx])), unit="1",
+               split=split, better="higher",
+               per_case=per_case("passed", [float(r.passed) for r in approx])),
         m("exact_pass_rate", float(np.mean([r.passed for r in exact])), better="none"),
         m("failed_cases", sum(not r.completed for r in approx)),
         m("u_violations", sum(r.u_violations or 0 for r in approx)),
     ]
     if min_u := _finite([r.min_u for r in approx]):
-        out.append(m("min_u", min(min_u), RATE, better="higher"))
+        out.append(Metric(name="min_u", value=min(min_u), unit=RATE, split=split,
+                          better="higher", per_case=per_case("min_u", [r.min_u for r in approx])))
     bounds, exact_bounds = (_finite([r.ultimate_bound for r in rs]) for rs in (approx, exact))
     if bounds:
-        out.append(m("ultimate_bound", max(bounds), RATE))
+        out.append(Metric(name="ultimate_bound", value=max(bounds), unit=RATE, split=split,
+                          better="lower",
+                          per_case=per_case("ultimate_bound",
+                                            [r.ultimate_bound for r in approx])))
     if exact_bounds:
         out.append(m("exact_ultimate_bound", max(exact_bounds), RATE, better="none"))
     if bounds and exact_bounds and max(exact_bounds) > 0:
@@ -176,13 +235,24 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
     """Reduced and PDE closed loops under the approximator's ζ̂ (see the module docstring)."""
 
     name: ClassVar[str] = "closed-loop"
-    version: ClassVar[str] = "1"
+    version: ClassVar[str] = "2"
     Options: ClassVar[type[TaskOptions]] = ClosedLoopOptions
 
+    def cases(self, context: TaskContext) -> tuple[ClosedLoopCase, ...]:
+        """This cell's cases: the option's grid or the suite's, capped by ``max_cases``."""
+        opts = self.options
+        n = opts.n if opts.n is not None else context.suite.dataset.n
+        A = opts.A if opts.A is not None else context.suite.dataset.A
+        cases = closed_loop_cases(opts.plants, opts.plant_seed, n, A, opts.random_starts,
+                                  opts.start_radius, opts.start_amplitude)
+        return cases[:context.approximator.max_cases]
 
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
         opts = self.options
-        cases = closed_loop_cases(opts.plants, opts.plant_seed, opts.n)
+        cases = self.cases(context)
+        key = (opts.plants, opts.plant_seed, cases[0].plant.grid.n, cases[0].plant.grid.A,
+               opts.random_starts, opts.start_radius, opts.start_amplitude, len(cases),
+               _EXACT_CODE_VERSION)
 
         def zeta_hat(k: FloatArray, mu: FloatArray, a: FloatArray) -> FloatArray:
             return checked_predict(approximator, k, mu, a)
@@ -190,13 +260,15 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
         metrics: list[Metric] = []
         everything: list[Comparison] = []
         for model in opts.models:
+            exact = _exact_runs(key, cases, model, opts.horizon, opts.tol)
             runs = compare_with_exact(cases, zeta_hat, label=approximator.name, model=model,
-                                      horizon=opts.horizon, tol=opts.tol)
+                                      horizon=opts.horizon, tol=opts.tol, exact=exact)
             everything += runs
             metrics += _summary(model, runs, opts.horizon)
         metrics += _summary(None, everything, opts.horizon)
         if opts.certificate:
-            metrics += self._certificate(approximator, cases, everything)
+            metrics += self._certificate(approximator, cases[:opts.certificate_cases],
+                                         everything)
         if "pde" in opts.models:
             metrics += self._trajectory(approximator, cases[0])
         return metrics

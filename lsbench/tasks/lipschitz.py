@@ -16,7 +16,8 @@ so the theorem states ``q <= L1 <= L`` for the exact operator (ζ in 1/time, D i
 the same pairs: quotient quantiles, ``max_quotient / L1`` and ``/ L``, the number of
 pairs whose approximator quotient exceeds L1 (``violations``), and ``quotient_gap``,
 ``|max q̂ − max q| / max q``, by which the board is ranked (0 for G_LS itself, 1 for a
-constant map). Differentiable
+constant map). ``max_quotient`` and ``exact_max_quotient`` carry the per-pair quotients
+(kinds ``"quotient"``, ``"exact_quotient"``, with the seed that drew the pairs). Differentiable
 approximators are also attacked: projected sign-gradient ascent on the quotient from
 the worst random pairs, staying inside the envelopes of S.
 """
@@ -34,7 +35,7 @@ from lsbench.data.families import PARAM_NAMES, profiles_from_params, sample_pape
 from lsbench.errors import HypothesisError
 from lsbench.grid import AgeGrid, age_grid
 from lsbench.operators import lotka_sharpe
-from lsbench.results.records import Metric
+from lsbench.results.records import Metric, PerCase
 from lsbench.tasks import TaskBase, TaskContext, TaskOptions, batches, checked_predict
 from lsbench.theory import (
     RaisedDomain,
@@ -50,12 +51,14 @@ _QUANTILES = np.linspace(0.0, 1.0, 21)
 
 
 class LipschitzOptions(TaskOptions):
-    """Options of :class:`LipschitzTask`."""
+    """Options of :class:`LipschitzTask` (``n``, ``A``: the suite's grid when unset;
+    ``n_pairs`` is capped by the approximator's ``max_cases``)."""
 
     n_pairs: Annotated[int, Field(ge=2)] = 400
     radius: Annotated[float, Field(gt=0.0, le=1.0)] = 0.05
     hypothesis_value: Annotated[float, Field(gt=1.0)] = 1.25
-    n: Annotated[int, Field(ge=3)] = 501
+    n: Annotated[int, Field(ge=3)] | None = None
+    A: Annotated[float, Field(gt=0.0)] | None = None
     adversarial_pairs: Annotated[int, Field(ge=0)] = 8
     adversarial_steps: Annotated[int, Field(ge=0)] = 25
     batch_size: Annotated[int, Field(ge=1)] = 1000
@@ -91,21 +94,23 @@ class LipschitzTask(TaskBase[LipschitzOptions]):
     """Empirical Lipschitz quotients of the approximator and of G_LS on S (module docstring)."""
 
     name: ClassVar[str] = "lipschitz"
-    version: ClassVar[str] = "1"
+    version: ClassVar[str] = "2"
     Options: ClassVar[type[TaskOptions]] = LipschitzOptions
 
 
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
         opts = self.options
-        grid = age_grid(1.0, opts.n)
+        grid = age_grid(opts.A if opts.A is not None else context.suite.dataset.A,
+                        opts.n if opts.n is not None else context.suite.dataset.n)
         domain = raised_fertility_domain(grid, hypothesis_value=opts.hypothesis_value)
         constants = domain.constants
-        k, mu, k_t, mu_t = _pairs(domain, grid, opts.n_pairs, opts.radius, seed)
+        count = min(opts.n_pairs, context.approximator.max_cases or opts.n_pairs)
+        k, mu, k_t, mu_t = _pairs(domain, grid, max(count, 2), opts.radius, seed)
         distance = theorem_distance(k, mu, k_t, mu_t, constants.k_max_sup, constants.A)
         exact = quotients(lotka_sharpe(k, mu, grid), lotka_sharpe(k_t, mu_t, grid), distance)
         hat = quotients(self._predict(approximator, k, mu, grid),
                         self._predict(approximator, k_t, mu_t, grid), distance)
-        metrics = self._summary("random", hat, exact, constants.L, constants.L1)
+        metrics = self._summary("random", hat, exact, constants.L, constants.L1, seed)
         metrics += self._domain_metrics(domain, grid)
         if "differentiable" in approximator.tags and opts.adversarial_pairs:
             worst = np.argsort(hat)[::-1][: opts.adversarial_pairs]
@@ -130,12 +135,14 @@ class LipschitzTask(TaskBase[LipschitzOptions]):
 
     @staticmethod
     def _summary(split: str, hat: FloatArray, exact: FloatArray, L: float,
-                 L1: float) -> list[Metric]:
+                 L1: float, seed: int | None = None) -> list[Metric]:
         levels = tuple(_QUANTILES.tolist())
         return [
-            _metric("max_quotient", float(hat.max()), split),
+            Metric(name="max_quotient", value=float(hat.max()), unit="1", split=split,
+                   per_case=PerCase.encode("quotient", hat, seed)),
             _metric("median_quotient", float(np.median(hat)), split),
-            _metric("exact_max_quotient", float(exact.max()), split, better="none"),
+            Metric(name="exact_max_quotient", value=float(exact.max()), unit="1", split=split,
+                   better="none", per_case=PerCase.encode("exact_quotient", exact, seed)),
             _metric("ratio_to_exact", float(hat.max() / exact.max()), split, better="none"),
             # How faithfully the approximator reproduces the operator's sensitivity: 0 for
             # G_LS itself, 1 for a constant map, above 1 for a map steeper than G_LS.
