@@ -177,3 +177,40 @@ def test_cli_initial_condition_file(tmp_path, capsys, plant):
     np.savez(path, x1=eq.x1star, x2=-eq.x2star)
     assert main(["simulate", "--ic", str(path), "--horizon", "1"]) == 2
     assert "x2 has a negative value" in capsys.readouterr().err
+
+
+def test_the_batched_loop_matches_the_per_case_loop():
+    """The batch (PDE by characteristics, reduced model by fixed-step RK4) against the
+    case-by-case path (reduced model by LSODA at rtol 1e-8): same pass/fail, and scores
+    within 1e-6 relative (PDE: the same scheme, so to rounding)."""
+    from lsbench.control.closed_loop import compare_with_exact_per_case
+    from lsbench.tasks.closed_loop import closed_loop_cases
+
+    cases = closed_loop_cases(2, 7, 101, 1.0, 2)
+
+    def fn(k, mu, a):
+        return lotka_sharpe(k, mu, a) - 0.05
+
+    for model, rtol in (("reduced", 1e-6), ("pde", 1e-10)):
+        batch = compare_with_exact(cases, fn, label="x", model=model, horizon=15.0)
+        loop = compare_with_exact_per_case(cases, fn, label="x", model=model, horizon=15.0)
+        for b, s in zip(batch, loop, strict=True):
+            for one, two in ((b.approx, s.approx), (b.exact, s.exact)):
+                assert one.passed == two.passed and one.completed == two.completed
+                if one.completed:
+                    assert one.min_u == pytest.approx(two.min_u, rel=rtol, abs=1e-9)
+                    assert one.ultimate_bound == pytest.approx(two.ultimate_bound, rel=rtol,
+                                                               abs=1e-9)
+
+
+def test_the_batched_reduced_model_stops_a_blow_up_like_lsoda(plant):
+    from lsbench.control import approximate_controller, simulate_reduced
+    from lsbench.control.reduced import simulate_reduced_batch
+
+    eq = plant.steady_state(8.45)
+    law = approximate_controller(plant, 8.45, [eq.zeta1 + 0.9, eq.zeta2 - 0.9]).reduced(eq)
+    good = approximate_controller(plant, 8.45, [eq.zeta1, eq.zeta2]).reduced(eq)
+    bad, fine = simulate_reduced_batch([eq, eq], [law, good], [[0.3, -0.2], [0.3, -0.2]], 25.0)
+    single = simulate_reduced(eq, law, [0.3, -0.2], 25.0)
+    assert (bad.failure is None) == (single.failure is None)
+    assert fine.completed and fine.t.size == 2501
