@@ -109,12 +109,12 @@ def rows_of(path: Path, **filters: str) -> list[BoardRow]:
 def test_rows_are_ranked_by_the_board_metric_with_failures_last(store: Path) -> None:
     rows = rows_of(store, task="accuracy")
     assert [(r.rank, r.approximator) for r in rows] == [
-        (1, "ref"), (2, "good"), (3, HOSTILE), (4, "fast"), (None, "broken")]
+        (None, "ref"), (1, "good"), (2, HOSTILE), (3, "fast"), (None, "broken")]
     broken = rows[-1]
     assert broken.status == "failed" and "NaN" in (broken.failure or "")
     assert rows[0].reference and not rows[1].reference
     cost = rows_of(store, task="cost")
-    assert [r.approximator for r in cost] == ["fast", "ref", "good", HOSTILE]
+    assert [r.approximator for r in cost] == ["ref", "fast", "good", HOSTILE]  # reference pinned
 
 
 def test_tasks_without_a_board_rank_by_their_first_directed_metric(store: Path) -> None:
@@ -134,8 +134,9 @@ def test_ranks_follow_the_values(values: list[float]) -> None:
     rows = board_rows(records)
     accuracy = [r for r in rows if r.task == "accuracy"]
     custom = [r for r in rows if r.task == "custom"]
-    assert [r.rank for r in accuracy] == list(range(1, len(values) + 1))
     errors = [r.metrics["test/max_abs_error"] for r in accuracy]
+    # Competition ranks: exact ties share a rank, the next rank skips.
+    assert [r.rank for r in accuracy] == [1 + sum(e < x for e in errors) for x in errors]
     assert errors == sorted(errors)  # lower is better
     scores = [r.metrics["score"] for r in custom]
     assert scores == sorted(scores, reverse=True)  # higher is better
@@ -152,19 +153,24 @@ def test_seeds_are_averaged_and_partial_failures_shown(tmp_path: Path) -> None:
     assert rows[0].failure == "seed 2: timeout"
 
 
-def test_only_the_latest_configuration_of_an_approximator_counts(tmp_path: Path) -> None:
+def test_configurations_are_rows_never_averaged(tmp_path: Path) -> None:
     with Store(tmp_path / "r.sqlite") as s:
         s.write_cell(metrics(info("a", "accuracy", version="1"), test__max_abs_error=1.0))
+        s.write_cell(failure(info("a", "accuracy", version="1", seed=3), "old timeout"))
         s.write_cell(metrics(info("a", "accuracy", version="2"), test__max_abs_error=5.0))
         rows = board_rows(s.records())
-        assert [(r.approximator_version, r.metrics["test/max_abs_error"]) for r in rows] == [
-            ("2", 5.0)]
+        assert sorted((r.approximator_version, r.metrics["test/max_abs_error"], r.label,
+                       r.status) for r in rows) == [
+            ("1", 1.0, "version=1", "partial"), ("2", 5.0, "version=2", "ok")]
+        latest = board_rows(s.records(), latest=True)
+        assert [(r.approximator_version, r.metrics["test/max_abs_error"], r.seeds, r.status)
+                for r in latest] == [("2", 5.0, 1, "ok")]
         # Back to version 1 on another seed: version 1 is the latest configuration again.
         s.write_cell(metrics(info("a", "accuracy", version="1", seed=1),
                              test__max_abs_error=3.0))
-        rows = board_rows(s.records())
-    assert [(r.approximator_version, r.metrics["test/max_abs_error"]) for r in rows] == [
-        ("1", 2.0)]
+        rows = board_rows(s.records(), latest=True)
+    assert [(r.approximator_version, r.metrics["test/max_abs_error"], r.seeds)
+            for r in rows] == [("1", 2.0, 2)]
 
 
 def unescaped_pipes(line: str) -> int:

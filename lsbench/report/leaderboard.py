@@ -1,10 +1,23 @@
 """Leaderboards: ranked tables read from the results store, and nothing else.
 
 :func:`board_rows` turns the latest records of a store into one :class:`BoardRow`
-per (suite, task, approximator): metrics averaged over the seeds that succeeded, the
-failure reasons of the seeds that did not (a failed approximator is shown, never
-hidden). Each task's :class:`Board` says which metric ranks it and which columns
-matter; a task without one is ranked by its first metric that has a direction.
+per configuration (suite, task and its version, approximator, its version and
+options, dataset): metrics over the seeds of that configuration that succeeded, the
+failure reasons of its seeds that did not (a failed approximator is shown, never
+hidden). Configurations of one approximator are never averaged: each is a row,
+labelled by what differs (``latest=True`` keeps only the last one run).
+
+Every statistic that aggregates cases is recomputed from the records' per-case values
+(:class:`~lsbench.results.records.PerCase`), with its 95 % interval
+(:mod:`lsbench.report.stats`): the percentile bootstrap over cases (stratified over
+seeds when there are several) for MAE, RMSE, P95 and P99 |e|, the Wilson interval for
+pass rates; max |e| is shown with its case count. Rows are ranked by the task's
+primary metric with paired tests on the same cases (:data:`RANK_TESTS`) and Holm's
+correction: contestants not separated at α = 0.05 share a rank group (``2–3``). The
+reference row is pinned on top, marked, and never ranked. A row without per-case values
+(records of schema 1) keeps its stored means and says so. Each task's :class:`Board`
+says which metric ranks it and which columns matter; a task without one is ranked by
+its first metric that has a direction, by value.
 
 Renderers: :func:`render_table` (rich), :func:`render_markdown` (every
 plugin-supplied string escaped, so a name such as ``<script>`` or one containing
@@ -21,16 +34,23 @@ import json
 import math
 import re
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Literal
 
+import numpy as np
+from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict
 
+from lsbench.report import stats
+from lsbench.results.provenance import stable_hash
 from lsbench.results.records import FailureRecord, MetricRecord
 
 __all__ = [
     "BOARDS",
     "HEADLINE",
+    "LEGEND",
+    "RANK_TESTS",
     "Board",
     "BoardRow",
     "Column",
@@ -79,6 +99,7 @@ BOARDS: dict[str, Board] = {
         Column("test/mae", "MAE"),
         Column("test/rmse", "RMSE"),
         Column("test/p95_abs_error", "P95 |e|"),
+        Column("test/p99_abs_error", "P99 |e|"),
         Column("test/max_rel_error", "max rel. e"),
         Column("test/max_residual", "max |F(ζ̂)−1|"),
         Column("test/ecdf_abs_error", "ECDF area", "fraction"),
@@ -152,6 +173,17 @@ class BoardRow(BaseModel):
     metrics: dict[str, float]
     better: dict[str, str]
     failure: str | None = None
+    # Rank group ("1", "2–3"); None for the reference and unranked rows.
+    rank_group: str | None = None
+    # The configuration: its hash, and a label of what differs from the approximator's
+    # other configurations on this board (None when it has one).
+    config: str = ""
+    label: str | None = None
+    # 95 % intervals [lo, hi] and case counts of recomputed columns.
+    intervals: dict[str, tuple[float, float]] = {}
+    cases: dict[str, int] = {}
+    per_case: bool = True
+    checkpoint: bool = False
 
 
 def _board(task: str, better: dict[str, str]) -> Board:
@@ -163,74 +195,288 @@ def _board(task: str, better: dict[str, str]) -> Board:
     return Board(rank_by=ranked[0] if ranked else "", columns=columns)
 
 
-def _rank(rows: list[BoardRow], board: Board) -> list[BoardRow]:
-    def key(row: BoardRow) -> tuple[int, float, str]:
-        value = row.metrics.get(board.rank_by)
-        if row.status == "failed" or value is None:
-            return (1, 0.0, row.approximator)
-        sign = -1.0 if row.better.get(board.rank_by) == "higher" else 1.0
-        return (0, sign * value, row.approximator)
-
-    ordered = sorted(rows, key=key)
-    out, rank = [], 0
-    for row in ordered:
-        rankable = key(row)[0] == 0
-        rank += rankable
-        out.append(row.model_copy(update={"rank": rank if rankable else None}))
-    return out
+FloatArray = NDArray[np.float64]
 
 
-def board_rows(records: Iterable[Record], *, suite: str | None = None,
-               task: str | None = None) -> list[BoardRow]:
-    """Ranked rows of every (suite, task) in ``records``, sorted by suite, task and rank.
+@dataclass(frozen=True)
+class RankTest:
+    """How a task's contestants are compared: the per-case values of ``column`` (the
+    :class:`~lsbench.results.records.PerCase` of that metric), with ``test``."""
 
-    Only the latest configuration of each approximator counts: when its version or
-    the suite's data changed between runs, the older cells are history, not rows.
-    """
-    groups: dict[tuple[str, str, str], dict[tuple[str, str], list[Record]]] = defaultdict(dict)
-    for record in records:
-        c = record.cell
-        if (suite is None or c.suite == suite) and (task is None or c.task == task):
-            configs = groups[(c.suite, c.task, c.approximator)]
-            # Re-inserted on every record, so the dict's last entry is the configuration
-            # seen last in store order: the latest.
-            config = configs.pop((c.approximator_version, c.dataset_hash), [])
-            config.append(record)
-            configs[(c.approximator_version, c.dataset_hash)] = config
-    by_board: dict[tuple[str, str], list[BoardRow]] = defaultdict(list)
-    for (suite_name, task_name, _), configs in groups.items():
-        latest = list(configs.values())[-1]
-        by_board[(suite_name, task_name)].append(_row(latest))
-    rows: list[BoardRow] = []
-    for (_, task_name), group in sorted(by_board.items()):
-        better = {k: v for row in group for k, v in row.better.items()}
-        rows += _rank(group, _board(task_name, better))
-    return rows
+    column: str
+    test: Literal["wilcoxon", "mcnemar"]
+    better: Literal["lower", "higher"]
+    description: str
 
 
-def _row(records: Sequence[Record]) -> BoardRow:
+# Paired tests behind the rank groups, by task.
+RANK_TESTS: dict[str, RankTest] = {
+    "accuracy": RankTest("test/mae", "wilcoxon", "lower",
+                         "Wilcoxon signed-rank on per-case |e| of the test split"),
+    "closed-loop": RankTest("pass_rate", "mcnemar", "higher",
+                            "McNemar's exact test on per-case pass/fail (both models)"),
+    "lipschitz": RankTest("random/max_quotient", "wilcoxon", "lower",
+                          "Wilcoxon signed-rank on per-pair |q̂ − q|"),
+}
+LEGEND = (
+    "Cells read `value [lo, hi]`: a 95 % interval, by percentile bootstrap over cases "
+    f"({stats.RESAMPLES} resamples, seeded; stratified over seeds, then cases, when a row "
+    "has several seeds) for MAE, RMSE, P95 and P99 |e|, and the Wilson score interval "
+    "for pass rates. With one seed an interval covers the cases only, not retraining. "
+    "Max |e| is the largest of the cases counted under `cases`. Rank groups come from "
+    "pairwise paired tests on the same cases (accuracy: Wilcoxon signed-rank on |e| of "
+    "the test split; closed loop: McNemar's exact test on pass/fail, or Wilcoxon on "
+    "per-case pass fractions when rows have several seeds; Lipschitz: Wilcoxon on "
+    "per-pair |q̂ − q|) with Holm's correction at α = 0.05: rows not separated share a "
+    "group (`2–3`), exact ties share a rank. Tasks without per-case values are ranked "
+    "by value. The reference row is pinned on top and not ranked."
+)
+
+Record = MetricRecord | FailureRecord
+_SEED_FREE = ("seed",)
+
+
+def _config_hash(record: Record) -> str:
+    """The record's configuration without its seed (schema 1 records: rebuilt from the
+    options in their provenance, the versions and the dataset)."""
+    c = record.cell
+    if c.config_hash:
+        return c.config_hash
+    options = {k: v for k, v in record.provenance.options.items() if k not in _SEED_FREE}
+    return stable_hash([c.approximator_version, c.task_version, c.dataset_hash, options])
+
+
+@dataclass
+class _Evidence:
+    """Per-case values of one row: column -> one array per seed (seed order)."""
+
+    arrays: dict[str, list[FloatArray]] = field(default_factory=dict)
+    kinds: dict[str, str] = field(default_factory=dict)
+
+    def add(self, record: MetricRecord) -> None:
+        pc = record.metric.per_case
+        if pc is not None:
+            self.arrays.setdefault(record.metric.column, []).append(pc.values())
+            self.kinds[record.metric.column] = pc.kind
+
+    def paired(self, column: str) -> FloatArray | None:
+        """Per-case values averaged over seeds (common leading cases), or None."""
+        arrays = self.arrays.get(column)
+        if not arrays:
+            return None
+        n = min(a.size for a in arrays)
+        with np.errstate(all="ignore"):
+            stacked = np.stack([a[:n] for a in arrays])
+            out = np.nanmean(stacked, axis=0) if stacked.shape[0] > 1 else stacked[0]
+        return np.asarray(out, dtype=np.float64)
+
+
+def _accuracy_columns(split: str, arrays: list[FloatArray]) -> tuple[
+        dict[str, float], dict[str, tuple[float, float]], dict[str, int]]:
+    values, intervals, cases = {}, {}, {}
+    for name, statistic in (("mae", "mean"), ("rmse", "rms"), ("p95_abs_error", "p95"),
+                            ("p99_abs_error", "p99")):
+        ci = stats.bootstrap_interval(arrays, statistic)
+        values[f"{split}/{name}"] = ci.estimate
+        intervals[f"{split}/{name}"] = (ci.lo, ci.hi)
+    pooled = np.concatenate(arrays)
+    values[f"{split}/max_abs_error"] = float(np.nanmax(pooled))
+    cases[f"{split}/max_abs_error"] = int(np.isfinite(pooled).sum())
+    return values, intervals, cases
+
+
+def _recompute(evidence: _Evidence) -> tuple[dict[str, float], dict[str, tuple[float, float]],
+                                             dict[str, int]]:
+    """Every statistic the per-case values determine, with intervals and case counts."""
+    values: dict[str, float] = {}
+    intervals: dict[str, tuple[float, float]] = {}
+    cases: dict[str, int] = {}
+    for column, arrays in sorted(evidence.arrays.items()):
+        kind = evidence.kinds[column]
+        split, _, name = column.rpartition("/")
+        pooled = np.concatenate(arrays)
+        finite = pooled[np.isfinite(pooled)]
+        if kind == "abs_error" and name == "mae":
+            v, i, c = _accuracy_columns(split, arrays)
+            values.update(v)
+            intervals.update(i)
+            cases.update(c)
+        elif kind == "passed":
+            successes, trials = int(np.sum(finite > 0.5)), int(finite.size)
+            ci = stats.wilson_interval(successes, trials)
+            values[column], intervals[column], cases[column] = ci.estimate, (ci.lo, ci.hi), trials
+        elif kind == "ultimate_bound" and finite.size:
+            values[column], cases[column] = float(finite.max()), int(finite.size)
+        elif kind == "min_u" and finite.size:
+            values[column], cases[column] = float(finite.min()), int(finite.size)
+        elif kind in ("quotient", "exact_quotient") and finite.size:
+            values[column], cases[column] = float(finite.max()), int(finite.size)
+    hat, exact = (f"random/{n}" for n in ("max_quotient", "exact_max_quotient"))
+    if hat in values and exact in values and values[exact] > 0:
+        values["random/quotient_gap"] = abs(values[hat] - values[exact]) / values[exact]
+    return values, intervals, cases
+
+
+def _row(records: Sequence[Record]) -> tuple[BoardRow, _Evidence]:
     first = records[0].cell
     values: dict[str, list[float]] = defaultdict(list)
     better: dict[str, str] = {}
     ok_seeds: set[int] = set()
     failures: dict[int, str] = {}
-    for record in records:
+    evidence = _Evidence()
+    aggregates = 0
+    checkpoint = False
+    for record in sorted(records, key=lambda r: r.cell.seed):
         if isinstance(record, FailureRecord):
             failures[record.cell.seed] = record.reason
             continue
         ok_seeds.add(record.cell.seed)
         values[record.metric.column].append(record.metric.value)
         better[record.metric.column] = record.metric.better
+        evidence.add(record)
+        aggregates += record.metric.per_case is not None
+        checkpoint |= record.provenance.checkpoint is not None
+    # A seed that failed and later succeeded is not a failure of this configuration.
+    failures = {s: r for s, r in failures.items() if s not in ok_seeds}
     status = "failed" if not ok_seeds else ("partial" if failures else "ok")
     failure = "; ".join(f"seed {s}: {r}" for s, r in sorted(failures.items())) or None
-    return BoardRow(
+    metrics = {k: math.fsum(v) / len(v) for k, v in sorted(values.items())}
+    recomputed, intervals, cases = _recompute(evidence)
+    metrics.update(recomputed)
+    for column in recomputed:
+        better.setdefault(column, "lower")
+    expects = first.task in RANK_TESTS
+    row = BoardRow(
         suite=first.suite, task=first.task, rank=None, approximator=first.approximator,
         approximator_version=first.approximator_version, kind=first.approximator_kind,
         reference=first.reference, status=status, seeds=len(ok_seeds),
-        failed_seeds=len(failures),
-        metrics={k: math.fsum(v) / len(v) for k, v in sorted(values.items())},
-        better=dict(sorted(better.items())), failure=failure,
+        failed_seeds=len(failures), metrics=dict(sorted(metrics.items())),
+        better=dict(sorted(better.items())), failure=failure, config=_config_hash(records[0]),
+        intervals=dict(sorted(intervals.items())), cases=dict(sorted(cases.items())),
+        per_case=bool(aggregates) or not expects or not ok_seeds, checkpoint=checkpoint,
     )
+    return row, evidence
+
+
+def _labels(records_by_config: Mapping[str, Sequence[Record]]) -> dict[str, str]:
+    """A short label per configuration of one approximator: the options, version or
+    dataset that differ from its other configurations."""
+    described: dict[str, dict[str, str]] = {}
+    for config, records in records_by_config.items():
+        r = records[0]
+        options = {k: v for k, v in r.provenance.options.items() if k not in _SEED_FREE}
+        described[config] = {"version": r.cell.approximator_version,
+                             "task": r.cell.task_version, "data": r.cell.dataset_hash[:8],
+                             **{k: json.dumps(v, sort_keys=True) for k, v in options.items()}}
+    keys = sorted({k for d in described.values() for k in d})
+    differing = [k for k in keys if len({d.get(k) for d in described.values()}) > 1]
+    out = {}
+    for config, d in described.items():
+        parts = [f"{k}={d.get(k, '–')}" for k in differing] or [f"config {config[:8]}"]
+        out[config] = ", ".join(parts)
+    return out
+
+
+def _order_by_value(rows: list[BoardRow], board: Board) -> list[BoardRow]:
+    """Competition ranks by the rank metric's value (exact ties share a rank)."""
+    def value(row: BoardRow) -> float:
+        sign = -1.0 if row.better.get(board.rank_by) == "higher" else 1.0
+        return sign * row.metrics[board.rank_by]
+
+    ordered = sorted(rows, key=lambda r: (value(r), r.approximator, r.label or ""))
+    out: list[BoardRow] = []
+    for i, row in enumerate(ordered):
+        rank = out[-1].rank if out and value(out[-1]) == value(row) else i + 1
+        out.append(row.model_copy(update={"rank": rank, "rank_group": str(rank)}))
+    return out
+
+
+def _order_by_tests(rows: list[BoardRow], evidence: Mapping[int, _Evidence],
+                    board: Board, spec: RankTest) -> list[BoardRow]:
+    per_case = {str(i): evidence[id(r)].paired(spec.column) for i, r in enumerate(rows)}
+    test = spec.test
+    if spec.test == "mcnemar" and any(r.seeds > 1 for r in rows):
+        test = "wilcoxon"  # per-case pass fractions over seeds are not 0/1
+    if spec.column == "random/max_quotient":
+        # Compare |q̂ − q| per pair: how far each map is from G_LS's own quotient.
+        for i, r in enumerate(rows):
+            exact = evidence[id(r)].paired("random/exact_max_quotient")
+            hat = per_case[str(i)]
+            per_case[str(i)] = (None if hat is None or exact is None
+                                else np.abs(hat - exact[:hat.size]))
+    present = {k: v for k, v in per_case.items() if v is not None}
+    tests = stats.pairwise_tests(present, better=spec.better, test=test)
+    groups = stats.rank_groups(list(present), tests)
+
+    def value(row: BoardRow) -> float:
+        sign = -1.0 if row.better.get(board.rank_by) == "higher" else 1.0
+        return sign * row.metrics.get(board.rank_by, math.inf)
+
+    ranked = []
+    for i, row in enumerate(rows):
+        g = groups.get(str(i))
+        if g is None:
+            ranked.append((row.model_copy(update={"rank": None, "rank_group": None}),
+                           (1, 0, 0, value(row))))
+        else:
+            ranked.append((row.model_copy(update={"rank": g.best, "rank_group": str(g)}),
+                           (0, g.best, g.worst, value(row))))
+    ranked.sort(key=lambda item: (*item[1], item[0].approximator, item[0].label or ""))
+    return [r for r, _ in ranked]
+
+
+def _rank(rows: list[BoardRow], evidence: Mapping[int, _Evidence], board: Board,
+          task: str) -> list[BoardRow]:
+    """Reference first (unranked), then contestants by rank group, then failed rows."""
+    reference = [r.model_copy(update={"rank": None, "rank_group": None})
+                 for r in rows if r.reference]
+    unrankable = [r.model_copy(update={"rank": None, "rank_group": None})
+                  for r in rows if not r.reference
+                  and (r.status == "failed" or board.rank_by not in r.metrics)]
+    contestants = [r for r in rows if not r.reference and r.status != "failed"
+                   and board.rank_by in r.metrics]
+    spec = RANK_TESTS.get(task)
+    if spec is not None and any(evidence[id(r)].paired(spec.column) is not None
+                                for r in contestants):
+        ranked = _order_by_tests(contestants, evidence, board, spec)
+    else:
+        ranked = _order_by_value(contestants, board)
+    key = lambda r: (r.approximator, r.label or "")  # noqa: E731
+    return sorted(reference, key=key) + ranked + sorted(unrankable, key=key)
+
+
+def board_rows(records: Iterable[Record], *, suite: str | None = None,
+               task: str | None = None, latest: bool = False) -> list[BoardRow]:
+    """Ranked rows of every (suite, task) in ``records``, sorted by suite and task, the
+    reference first and then by rank group.
+
+    One row per configuration (see the module docstring); ``latest`` keeps only the
+    configuration of each approximator seen last in ``records`` (store order).
+    """
+    groups: dict[tuple[str, str, str], dict[str, list[Record]]] = defaultdict(dict)
+    for record in records:
+        c = record.cell
+        if (suite is None or c.suite == suite) and (task is None or c.task == task):
+            configs = groups[(c.suite, c.task, c.approximator)]
+            config = _config_hash(record)
+            # Re-inserted on every record: the dict's last entry is the latest configuration.
+            entries = configs.pop(config, [])
+            entries.append(record)
+            configs[config] = entries
+    by_board: dict[tuple[str, str], list[tuple[BoardRow, _Evidence]]] = defaultdict(list)
+    for (suite_name, task_name, _), configs in groups.items():
+        chosen = dict(list(configs.items())[-1:]) if latest else configs
+        labels = _labels(chosen) if len(chosen) > 1 else {}
+        for config, entries in chosen.items():
+            row, evidence = _row(entries)
+            by_board[(suite_name, task_name)].append(
+                (row.model_copy(update={"label": labels.get(config)}), evidence))
+    rows: list[BoardRow] = []
+    for (_, task_name), group in sorted(by_board.items()):
+        better = {k: v for row, _ in group for k, v in row.better.items()}
+        evidence = {id(row): ev for row, ev in group}
+        rows += _rank([row for row, _ in group], evidence, _board(task_name, better), task_name)
+    return rows
 
 
 @dataclass
