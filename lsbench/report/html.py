@@ -26,14 +26,17 @@ from pydantic import ValidationError
 from lsbench.errors import InputError
 from lsbench.report.leaderboard import (
     HEADLINE,
+    LEGEND,
     BoardRow,
     Column,
     board_columns,
     board_rows,
     display_name,
+    format_cell,
     format_value,
     grouped_rows,
     headline_rows,
+    rank_text,
     status_text,
 )
 from lsbench.results.records import FailureRecord, MetricRecord, ResultsFile
@@ -195,6 +198,12 @@ def _num(value: float | None, style: str = "sci") -> str:
     return f'<td class="num" data-sort="{sort}">{_e(format_value(value, style))}</td>'
 
 
+def _cell(row: BoardRow, column: Column) -> str:
+    value = row.metrics.get(column.metric)
+    sort = "" if value is None else repr(float(value))
+    return f'<td class="num" data-sort="{sort}">{_e(format_cell(row, column))}</td>'
+
+
 def _text(text: str, css: str = "") -> str:
     cls = f' class="{css}"' if css else ""
     return f'<td{cls} data-sort="{_e(text)}">{_e(text)}</td>'
@@ -246,10 +255,15 @@ def _task_table(task: str, group: Sequence[BoardRow]) -> tuple[str, list[Column]
     body = []
     for row in group:
         status = status_text(row.status, row.failure)
+        if not row.per_case:
+            status += "; no per-case values"
+        name = f"{row.approximator} ({row.label})" if row.label else row.approximator
+        rank = "" if row.rank is None else repr(float(row.rank))
         body.append(_row(row.kind, [
-            _num(row.rank, "count"), _text(display_name(row.approximator, row.reference)),
+            f'<td class="num" data-sort="{rank}">{_e(rank_text(row))}</td>',
+            _text(display_name(name, row.reference)),
             _text(row.approximator_version), _text(row.kind),
-            *[_num(row.metrics.get(c.metric), c.style) for c in columns],
+            *[_cell(row, c) for c in columns],
             _num(row.seeds, "count"), _text(status, "" if row.status == "ok" else "status-bad")],
             reference=row.reference, failed=row.status == "failed"))
     return _table(f"task-{task}", task, heads, body), columns
@@ -288,7 +302,7 @@ def _explanations(tables: Sequence[tuple[str, list[Column], Sequence[BoardRow]]]
              "the row marked (reference) is the suite's reference, the floor every "
              "approximator is measured against. Times, rates and memory were measured on the "
              "hardware above. A row whose status is not ok failed on some seeds, with the "
-             "reason in its status.</p>\n"]
+             f"reason in its status.</p>\n<p>{_e(LEGEND)}</p>\n"]
     for task, columns, group in tables:
         better = {k: v for row in group for k, v in row.better.items()}
         items = []

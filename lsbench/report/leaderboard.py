@@ -59,9 +59,11 @@ __all__ = [
     "board_rows",
     "csv_safe",
     "display_name",
+    "format_cell",
     "grouped_rows",
     "headline_rows",
     "md_escape",
+    "rank_text",
     "render_csv",
     "render_json",
     "render_markdown",
@@ -184,6 +186,8 @@ class BoardRow(BaseModel):
     cases: dict[str, int] = {}
     per_case: bool = True
     checkpoint: bool = False
+    # The paired test behind rank_group ("wilcoxon", "mcnemar"); None: ranked by value.
+    rank_test: str | None = None
 
 
 def _board(task: str, better: dict[str, str]) -> Board:
@@ -419,7 +423,8 @@ def _order_by_tests(rows: list[BoardRow], evidence: Mapping[int, _Evidence],
             ranked.append((row.model_copy(update={"rank": None, "rank_group": None}),
                            (1, 0, 0, value(row))))
         else:
-            ranked.append((row.model_copy(update={"rank": g.best, "rank_group": str(g)}),
+            ranked.append((row.model_copy(update={"rank": g.best, "rank_group": str(g),
+                                                  "rank_test": test}),
                            (0, g.best, g.worst, value(row))))
     ranked.sort(key=lambda item: (*item[1], item[0].approximator, item[0].label or ""))
     return [r for r, _ in ranked]
@@ -489,6 +494,9 @@ class HeadlineRow:
     rank: int | None = None
     failed: list[str] = field(default_factory=list)
     values: dict[str, float] = field(default_factory=dict)
+    intervals: dict[str, tuple[float, float]] = field(default_factory=dict)
+    rank_group: str | None = None
+    label: str | None = None
 
 
 def headline_rows(rows: Sequence[BoardRow], suite: str) -> list[HeadlineRow]:
@@ -500,17 +508,22 @@ def headline_rows(rows: Sequence[BoardRow], suite: str) -> list[HeadlineRow]:
     for row in rows:
         if row.suite != suite:
             continue
-        entry = by_name.setdefault(row.approximator, HeadlineRow(
-            approximator=row.approximator, kind=row.kind, reference=row.reference))
+        name = f"{row.approximator} ({row.label})" if row.label else row.approximator
+        entry = by_name.setdefault(name, HeadlineRow(
+            approximator=row.approximator, kind=row.kind, reference=row.reference,
+            label=row.label))
         if row.task == "accuracy":
-            entry.rank = row.rank
+            entry.rank, entry.rank_group = row.rank, row.rank_group
         if row.status != "ok":
             entry.failed.append(row.task)
         for column in HEADLINE:
             if column.task == row.task and column.metric in row.metrics:
                 entry.values[column.title] = row.metrics[column.metric]
+                if column.metric in row.intervals:
+                    entry.intervals[column.title] = row.intervals[column.metric]
     return sorted(by_name.values(),
-                  key=lambda e: (e.rank is None, e.rank or 0, e.approximator))
+                  key=lambda e: (not e.reference, e.rank is None, e.rank or 0,
+                                 e.approximator, e.label or ""))
 
 
 # -- formatting ------------------------------------------------------------------
@@ -577,11 +590,36 @@ def status_text(status: str, failure: str | None) -> str:
 
 
 def _name(row: BoardRow) -> str:
-    return display_name(row.approximator, row.reference)
+    name = f"{row.approximator} ({row.label})" if row.label else row.approximator
+    return display_name(name, row.reference)
 
 
 def _status(row: BoardRow) -> str:
-    return status_text(row.status, row.failure)
+    notes = [] if row.per_case else ["no per-case values"]
+    if row.checkpoint:
+        notes.append("from checkpoint")
+    return "; ".join([status_text(row.status, row.failure), *notes])
+
+
+def rank_text(row: BoardRow) -> str:
+    """The rank cell: ``ref`` for the reference, the rank group, or ``–``."""
+    if row.reference:
+        return "ref"
+    return row.rank_group or (str(row.rank) if row.rank is not None else "–")
+
+
+def format_cell(row: BoardRow, column: Column) -> str:
+    """``value [lo, hi]`` where the row has an interval; max |e| with its case count."""
+    value = row.metrics.get(column.metric)
+    text = format_value(value, column.style)
+    interval = row.intervals.get(column.metric)
+    if value is not None and interval is not None:
+        lo, hi = (format_value(v, column.style) for v in interval)
+        text = f"{text} [{lo}, {hi}]"
+    cases = row.cases.get(column.metric)
+    if value is not None and cases is not None and interval is None:
+        text = f"{text} (n={cases:,})"
+    return text
 
 
 def render_markdown(rows: Sequence[BoardRow], *, heading_level: int = 2) -> str:
@@ -596,13 +634,26 @@ def render_markdown(rows: Sequence[BoardRow], *, heading_level: int = 2) -> str:
         out.append("|" + "|".join("---:" if i == 0 else "---" for i in range(len(header))) + "|")
         for row in group:
             # Names, versions, kinds and reasons come from plugins: all escaped.
-            cells = [str(row.rank) if row.rank is not None else "–", md_escape(_name(row)),
+            cells = [rank_text(row), md_escape(_name(row)),
                      md_escape(row.approximator_version), md_escape(row.kind),
-                     *[format_value(row.metrics.get(c.metric), c.style) for c in columns],
+                     *[md_escape(format_cell(row, c)) for c in columns],
                      str(row.seeds), md_escape(_status(row))]
             out.append("| " + " | ".join(cells) + " |")
         out.append("")
+        out.append(_ranked_by(task, group))
+        out.append("")
     return "\n".join(out)
+
+
+def _ranked_by(task: str, group: Sequence[BoardRow]) -> str:
+    spec = RANK_TESTS.get(task)
+    tested = spec is not None and any(r.rank_test for r in group)
+    board = _board(task, {k: v for r in group for k, v in r.better.items()})
+    how = (f"rank groups by {spec.description}, Holm-adjusted, α = 0.05" if tested and spec
+           else f"ranked by {board.rank_by or 'nothing'}, by value (no per-case test)")
+    seeds = sorted({r.seeds for r in group if r.status != "failed"})
+    note = " One seed: intervals cover cases only." if seeds == [1] else ""
+    return f"*{md_escape(how)}.{note}*"
 
 
 def grouped_rows(rows: Sequence[BoardRow]) -> list[tuple[tuple[str, str], list[BoardRow]]]:
@@ -629,9 +680,9 @@ def render_table(rows: Sequence[BoardRow]) -> list[object]:
         for row in group:
             # Text() keeps rich from reading markup such as "[bold]" in a plugin's name.
             table.add_row(
-                Text(str(row.rank) if row.rank is not None else "–"), Text(_name(row)),
+                Text(rank_text(row)), Text(_name(row)),
                 Text(row.kind),
-                *[Text(format_value(row.metrics.get(c.metric), c.style)) for c in columns],
+                *[Text(format_cell(row, c)) for c in columns],
                 Text(_status(row), style="red" if row.status != "ok" else ""),
             )
         tables.append(table)
@@ -654,19 +705,30 @@ def csv_safe(value: object) -> object:
 
 
 def render_csv(rows: Sequence[BoardRow]) -> str:
-    """CSV of the rows: fixed columns, then every metric column (raw float64 values)."""
+    """CSV of the rows: fixed columns, then every metric column (raw float64 values),
+    each followed by ``_lo``/``_hi`` where some row has an interval for it."""
     metrics = sorted({k for row in rows for k in row.metrics})
+    bounded = {k for row in rows for k in row.intervals}
+    header = []
+    for m in metrics:
+        header += [m, f"{m}_lo", f"{m}_hi"] if m in bounded else [m]
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["suite", "task", "rank", "approximator", "approximator_version", "kind",
-                     "reference", "status", "seeds", "failed_seeds", *metrics, "failure"])
+    writer.writerow(["suite", "task", "rank", "rank_group", "approximator", "label",
+                     "approximator_version", "kind", "reference", "status", "seeds",
+                     "failed_seeds", *header, "failure"])
     for row in rows:
+        values: list[str] = []
+        for m in metrics:
+            values.append(repr(row.metrics[m]) if m in row.metrics else "")
+            if m in bounded:
+                lo_hi = row.intervals.get(m)
+                values += [repr(lo_hi[0]), repr(lo_hi[1])] if lo_hi else ["", ""]
         writer.writerow([csv_safe(v) for v in (
             row.suite, row.task, "" if row.rank is None else row.rank,
-            row.approximator, row.approximator_version, row.kind,
-            str(row.reference).lower(), row.status, row.seeds, row.failed_seeds,
-            *[repr(row.metrics[m]) if m in row.metrics else "" for m in metrics],
-            row.failure or "")])
+            row.rank_group or "", row.approximator, row.label or "",
+            row.approximator_version, row.kind, str(row.reference).lower(),
+            row.status, row.seeds, row.failed_seeds, *values, row.failure or "")])
     return buffer.getvalue()
 
 

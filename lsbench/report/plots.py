@@ -10,7 +10,9 @@ reproducible: inputs are sorted, text a plugin supplies is never parsed as matht
 - :func:`trajectory_figure`: closed-loop x1, x2 and u over time for one plant (the
   reference's trajectory against each approximator's, like the paper's Figure 5);
 - :func:`lipschitz_figure`: distribution of empirical Lipschitz quotients against
-  Theorem 1's constant.
+  Theorem 1's constant;
+- :func:`rank_figure`: each task's rank intervals (the groups of the paired tests of
+  :mod:`lsbench.report.stats`), one panel per task with tested ranks.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ __all__ = [
     "ecdf_figure",
     "lipschitz_figure",
     "pareto_figure",
+    "rank_figure",
     "trajectory_figure",
 ]
 
@@ -246,4 +249,37 @@ def lipschitz_figure(records: Sequence[Record], path: Path) -> bool:
         ax.set(xscale="log", ylim=(-0.02, 1.02), xlabel="|ΔG| / distance of the pair",
                ylabel="fraction of pairs", title="Empirical Lipschitz quotients")
         _legend(ax, loc="best", fontsize=7)
+    return True
+
+
+def rank_figure(records: Sequence[Record], path: Path) -> bool:
+    """Rank intervals per task: a bar from each contestant's best to worst rank; bars
+    that overlap are not separated by the paired tests (Holm, α = 0.05)."""
+    from lsbench.report.leaderboard import RANK_TESTS, board_rows
+
+    rows = [r for r in board_rows(records) if r.task in RANK_TESTS and r.rank_test]
+    tasks = sorted({r.task for r in rows})
+    if not tasks:
+        return False
+    colors = _colors(records)
+    height = max(2.0, 0.32 * max(sum(r.task == t for r in rows) for t in tasks) + 1.0)
+    with _figure(path, 1, len(tasks), size=(4.2 * len(tasks), height)) as (_, axes):
+        for ax, task in zip(axes[0], tasks, strict=True):
+            group = [r for r in rows if r.task == task]
+            count = len(group)
+            for y, row in enumerate(reversed(group)):
+                best, _, worst = (row.rank_group or "").partition("–")
+                lo, hi = int(best), int(worst or best)
+                ax.plot([lo, hi], [y, y], color=colors.get(row.approximator, "grey"),
+                        linewidth=6, solid_capstyle="round")
+            labels = [f"{r.approximator} ({r.label})" if r.label else r.approximator
+                      for r in reversed(group)]
+            ax.set_yticks(range(count), labels)
+            for tick in ax.get_yticklabels():
+                tick.set_parse_math(False)
+            ax.set_xlim(0.5, count + 0.5)
+            ax.set_xticks(range(1, count + 1))
+            ax.set_xlabel("rank (1 = best)")
+            title = ax.set_title(f"{task}: {RANK_TESTS[task].description}", fontsize=8)
+            title.set_parse_math(False)
     return True

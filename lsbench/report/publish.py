@@ -32,6 +32,7 @@ from lsbench.report import plots
 from lsbench.report.html import read_published, render_index, render_suite_page
 from lsbench.report.leaderboard import (
     HEADLINE,
+    LEGEND,
     BoardRow,
     board_rows,
     csv_safe,
@@ -53,11 +54,12 @@ FIGURES: dict[str, tuple[str, Callable[[Sequence[Record], Path], bool]]] = {
     "ecdf_abs_error.png": ("ECDF of |e|", plots.ecdf_figure),
     "closed_loop_trajectories.png": ("Closed-loop trajectories", plots.trajectory_figure),
     "lipschitz_quotients.png": ("Lipschitz quotients", plots.lipschitz_figure),
+    "rank_groups.png": ("Rank groups (paired tests, Holm, α = 0.05)", plots.rank_figure),
 }
 
 _HOW_TO_READ = """\
-How to read it: each row is one approximator, its values the mean over the seeds
-that succeeded. Errors |e| = |ζ̂ − ζ| are absolute, in 1/time, against the exact
+How to read it: each row is one configuration of an approximator, its values
+recomputed from the per-case values of the seeds that succeeded. Errors |e| = |ζ̂ − ζ| are absolute, in 1/time, against the exact
 labels of the test split; lower is better. The row marked (reference) is the suite's
 reference, in the shipped suites the exact operator (Newton's method to
 |F(ζ) − 1| ≤ 1e-13): the floor every approximator is measured against. The
@@ -117,14 +119,22 @@ def _environments(records: Sequence[Record]) -> list[str]:
 def _headline_markdown(rows: Sequence[BoardRow], suite: str) -> str:
     entries = headline_rows(rows, suite)
     present = [c for c in HEADLINE if any(c.title in e.values for e in entries)]
-    header = ["approximator", "kind", *[c.title for c in present], "status"]
+    header = ["accuracy rank", "approximator", "kind", *[c.title for c in present], "status"]
     lines = ["| " + " | ".join(md_escape(h) for h in header) + " |",
              "|" + "|".join("---" for _ in header) + "|"]
     for e in entries:
-        name = display_name(e.approximator, e.reference)
+        name = display_name(f"{e.approximator} ({e.label})" if e.label else e.approximator,
+                            e.reference)
+        rank = "ref" if e.reference else (e.rank_group or "–")
         status = status_text("failed" if e.failed else "ok", ", ".join(e.failed))
-        values = [format_value(e.values.get(c.title), c.style) for c in present]
-        lines.append("| " + " | ".join([md_escape(name), md_escape(e.kind), *values,
+        values = []
+        for c in present:
+            text = format_value(e.values.get(c.title), c.style)
+            if c.title in e.intervals:
+                lo, hi = (format_value(v, c.style) for v in e.intervals[c.title])
+                text = f"{text} [{lo}, {hi}]"
+            values.append(md_escape(text))
+        lines.append("| " + " | ".join([rank, md_escape(name), md_escape(e.kind), *values,
                                         md_escape(status)]) + " |")
     return "\n".join(lines) + "\n"
 
@@ -133,7 +143,7 @@ def _readme(suite: str, records: Sequence[Record], rows: Sequence[BoardRow],
             figures: Sequence[str]) -> str:
     parts = [f"# lsbench leaderboard: {md_escape(suite)}\n",
              "Measured on:\n", *_environments(records), "",
-             "## Headline\n", _headline_markdown(rows, suite), _HOW_TO_READ,
+             "## Headline\n", _headline_markdown(rows, suite), _HOW_TO_READ, LEGEND + "\n",
              "## Tasks\n", render_markdown(rows, heading_level=3)]
     failures = sorted((r for r in records if isinstance(r, FailureRecord)), key=_sort_key)
     if failures:
@@ -146,7 +156,7 @@ def _readme(suite: str, records: Sequence[Record], rows: Sequence[BoardRow],
         for name in figures:
             parts.append(f"![{FIGURES[name][0]}]({name})\n")
     parts.append("Files: `results.csv` (one row per cell and metric), `results.json` "
-                 "(the same records with provenance, schema version 1).\n")
+                 "(the same records with provenance and per-case values, record schema version 2).\n")
     return "\n".join(parts)
 
 
