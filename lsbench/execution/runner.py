@@ -249,6 +249,9 @@ def expand(
 ) -> list[Cell]:
     """The cells of ``suite``: approximators × seeds × tasks, in that nesting order.
 
+    Learned approximators run on every seed; numeric ones, deterministic, on the first
+    seed only.
+
     ``approximators`` (names or classes; default: the suite's) selects or adds
     approximators; an approximator the suite lists keeps its spec, another gets the
     default spec. The suite's reference is always included, so every board has its
@@ -278,15 +281,23 @@ def expand(
     cells: list[Cell] = []
     for name, cls in classes.items():
         spec = specs.get(name, ApproximatorSpec(name=name))
-        for seed in chosen_seeds:
+        # A numeric approximator is deterministic: one seed per suite, not one per seed.
+        for seed in chosen_seeds if cls.kind == "learned" else chosen_seeds[:1]:
             options = effective_options(cls, spec, suite, seed)
             for task in task_specs:
+                configuration = {
+                    "options": {k: v for k, v in options.items() if k != "seed"},
+                    "fit": spec.fit, "max_cases": spec.max_cases,
+                    "task": task.model_dump(mode="json"),
+                    "versions": [str(cls.version), get_task(task.name).version],
+                    "data": data_hash}
                 info = CellInfo(
                     suite=suite.name, task=task.name, task_version=get_task(task.name).version,
                     approximator=name, approximator_version=str(cls.version),
                     approximator_kind=cls.kind,
                     options_hash=options_hash(options, _key_inputs(spec, task)),
                     dataset_hash=data_hash, seed=seed, reference=(name == suite.reference),
+                    config_hash=stable_hash(configuration),
                 )
                 cells.append(Cell(suite=suite, approximator=spec, factory=cls, options=options,
                                   task=task, seed=seed, info=info, cache=cache,
@@ -312,6 +323,43 @@ class _Fitted:
     approximator: Approximator | None
     fit_time_s: float | None
     error: BaseException | None = None
+    checkpoint: str | None = None
+
+
+def check_checkpoint(directory: Path, loaded: Approximator, cell: Cell,
+                     train_hash: str | None) -> None:
+    """Refuse a checkpoint trained for another cell: the first of its approximator
+    version, options or training-set hash that differs is named in a one-line error.
+
+    The version is read from ``checkpoint.json`` when the checkpoint has one; the
+    training-set hash from the loaded model's ``train_hash`` when it records one.
+    """
+    import json
+
+    version: object = None
+    manifest = directory / "checkpoint.json"
+    if manifest.is_file():
+        try:
+            version = json.loads(manifest.read_text(encoding="utf-8")).get("version")
+        except (OSError, ValueError, AttributeError):
+            version = "unreadable"
+    checks: list[tuple[str, object, object]] = [
+        ("version", None if version is None else str(version),
+         str(cell.info.approximator_version)),
+        ("options", loaded.options.model_dump(mode="json"), cell.options),
+        ("train_hash", getattr(loaded, "train_hash", None), train_hash),
+    ]
+    for field_name, got, want in checks:
+        if got is None and field_name != "options":
+            continue  # not recorded by this checkpoint format
+        if got != want:
+            def shown(v: object) -> str:
+                return json.dumps(v, sort_keys=True, default=str)[:120]
+
+            raise InputError(f"checkpoint {directory} does not match the cell: {field_name} "
+                             f"is {shown(got)}, the suite needs {shown(want)}",
+                             argument=f"checkpoint.{field_name}", value=str(directory),
+                             where=cell.label())
 
 
 def checkpoint_path(directory: str | Path, name: str, seed: int) -> Path:
@@ -353,18 +401,15 @@ class FitCache:
         checkpoint = (checkpoint_path(cell.checkpoint_dir, cls.name, cell.seed)
                       if cell.checkpoint_dir is not None and cls.kind == "learned" else None)
         try:
+            dataset = cell.suite.dataset
+            train = splits[dataset.train_split] if dataset.train_split else None
             if checkpoint is not None and checkpoint.is_dir():
                 loaded = _load_checkpoint(cls, checkpoint)
                 if loaded is not None:
-                    stored = loaded.options.model_dump(mode="json")
-                    if stored != cell.options:
-                        raise InputError(f"checkpoint {checkpoint} was trained with other "
-                                         "options than the suite's", argument="checkpoint",
-                                         value=str(checkpoint))
-                    return _Fitted(loaded, None)
+                    check_checkpoint(checkpoint, loaded, cell,
+                                     train.content_hash if train else None)
+                    return _Fitted(loaded, None, checkpoint=str(checkpoint))
             approximator = cls(options=cls.Options(**cell.options))
-            dataset = cell.suite.dataset
-            train = splits[dataset.train_split] if dataset.train_split else None
             val = splits[dataset.val_split] if dataset.val_split else None
             if train is None and cls.kind == "learned":
                 raise InputError(f"{cls.name} is learned but the suite has no train_split",
@@ -407,11 +452,12 @@ def _key_inputs(spec: ApproximatorSpec, task: TaskSpec) -> dict[str, Any]:
     return {"fit": spec.fit, "max_cases": spec.max_cases, "task": task.model_dump(mode="json")}
 
 
-def _provenance(cell: Cell, started: datetime, wall: float) -> Provenance:
+def _provenance(cell: Cell, started: datetime, wall: float,
+                checkpoint: str | None = None) -> Provenance:
     return Provenance(environment=environment(),
                       plugin=providing_distribution(cell.factory.__module__),
                       options=cell.options, key_inputs=_key_inputs(cell.approximator, cell.task),
-                      timestamp=started, wall_time_s=wall)
+                      timestamp=started, wall_time_s=wall, checkpoint=checkpoint)
 
 
 def _failure(cell: Cell, exc: BaseException, started: datetime, wall: float,
@@ -449,7 +495,7 @@ def run_cell(cell: Cell) -> list[Record]:
             raise PluginError(f"task {cell.task.name!r} returned a metric twice")
     except Exception as exc:
         return [_failure(cell, exc, started, time.perf_counter() - start)]
-    provenance = _provenance(cell, started, time.perf_counter() - start)
+    provenance = _provenance(cell, started, time.perf_counter() - start, fitted.checkpoint)
     return [MetricRecord(cell=cell.info, provenance=provenance, metric=m) for m in metrics]
 
 
