@@ -210,3 +210,19 @@ def test_git_commit_reads_head_and_marks_dirty_trees(tmp_path: Path) -> None:
     assert git_commit(tmp_path) == head
     (tmp_path / "f.txt").write_text("two")
     assert git_commit(tmp_path) == f"{head}+dirty"
+
+
+def test_the_recorded_commit_is_lsbench_s_own_not_the_working_directory_s(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import subprocess
+
+    from lsbench.results.provenance import _source_root, lsbench_commit
+
+    monkeypatch.chdir(tmp_path)  # not a repository: must not matter
+    root = _source_root()
+    expected = git_commit(root) if (root / ".git").exists() else None
+    assert lsbench_commit() == expected
+    # A folder inside another repository, not its top level, is not lsbench's checkout.
+    subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
+    (tmp_path / "site").mkdir()
+    assert lsbench_commit(tmp_path / "site") is None

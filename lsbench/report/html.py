@@ -276,7 +276,7 @@ def _hardware(records: Sequence[Record]) -> str:
     lines = sorted({
         f"{e.cpu} ({e.cpu_count} cores, {e.machine}), {e.platform}; Python {e.python}, "
         f"numpy {e.numpy}, torch {e.torch or 'not installed'}; lsbench {e.lsbench_version}, "
-        f"commit {e.git_commit or 'unknown'}"
+        f"commit {e.git_commit or 'none (not a git checkout)'}"
         for e in (r.provenance.environment for r in records)})
     items = "".join(f"<li>{_e(line)}</li>" for line in lines)
     return f'<div class="hardware">Measured on:<ul>{items}</ul></div>\n'

@@ -111,7 +111,7 @@ def _environments(records: Sequence[Record]) -> list[str]:
             f"- {md_escape(e.cpu)} ({e.cpu_count} cores, {md_escape(e.machine)}), "
             f"{md_escape(e.platform)}; Python {md_escape(e.python)}, numpy {md_escape(e.numpy)}, "
             f"torch {md_escape(e.torch or 'not installed')}; lsbench "
-            f"{md_escape(e.lsbench_version)}, commit {md_escape(e.git_commit or 'unknown')}"
+            f"{md_escape(e.lsbench_version)}, commit {md_escape(e.git_commit or 'none (not a git checkout)')}"
         )
     return sorted(lines)
 

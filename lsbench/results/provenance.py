@@ -1,7 +1,7 @@
 """Where and with what a result was measured: machine, environment, source commit.
 
 Everything here is read locally (``/proc/cpuinfo``, package metadata, ``git`` on
-the working directory); nothing touches the network. Like pytest-benchmark's
+lsbench's own source tree); nothing touches the network. Like pytest-benchmark's
 ``machine_info`` and asv's ``machine.json``, the environment is recorded with
 every result so that a number can always be traced to the hardware and the
 versions that produced it.
@@ -27,6 +27,7 @@ __all__ = [
     "canonical_json",
     "environment",
     "git_commit",
+    "lsbench_commit",
     "providing_distribution",
     "stable_hash",
 ]
@@ -97,6 +98,35 @@ def git_commit(directory: str | Path | None = None) -> str | None:
     return f"{commit}+dirty" if dirty else commit
 
 
+def _source_root() -> Path:
+    """The folder above the imported ``lsbench`` package (a checkout's root when
+    lsbench is installed editable, ``site-packages`` when installed from a wheel)."""
+    import lsbench
+
+    return Path(lsbench.__file__).resolve().parent.parent
+
+
+def lsbench_commit(root: str | Path | None = None) -> str | None:
+    """The commit of lsbench's own source tree (``+dirty`` when it has uncommitted
+    changes), not the working directory's; ``None`` when lsbench is not imported from a
+    git checkout (the record's ``lsbench_version`` then identifies it).
+
+    The tree counts only if its top level holds the imported package, so an installed
+    lsbench inside some other repository (a virtualenv in a project) is not misread.
+    """
+    folder = Path(root) if root is not None else _source_root()
+    try:
+        done = subprocess.run(["git", "rev-parse", "--show-toplevel"], cwd=folder,
+                              env={**os.environ, "GIT_OPTIONAL_LOCKS": "0"},
+                              capture_output=True, text=True, timeout=_GIT_TIMEOUT_S,
+                              check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if done.returncode != 0 or Path(done.stdout.strip()).resolve() != folder.resolve():
+        return None
+    return git_commit(folder)
+
+
 @lru_cache(maxsize=1)
 def _distributions() -> dict[str, list[str]]:
     return dict(metadata.packages_distributions())
@@ -117,7 +147,7 @@ def providing_distribution(module: str) -> str | None:
 
 @lru_cache(maxsize=1)
 def environment() -> Environment:
-    """The environment of this process, read once (git of the working directory at first call)."""
+    """The environment of this process, read once (the commit of lsbench's own source)."""
     from lsbench import __version__
 
     return Environment(
@@ -130,7 +160,7 @@ def environment() -> Environment:
         machine=platform.machine(),
         cpu=cpu_model(),
         cpu_count=os.cpu_count() or 1,
-        git_commit=git_commit(),
+        git_commit=lsbench_commit(),
     )
 
 
