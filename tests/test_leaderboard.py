@@ -10,6 +10,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -18,6 +19,7 @@ from lsbench.cli import main
 from lsbench.report.leaderboard import (
     BoardRow,
     board_rows,
+    format_value,
     md_escape,
     render_csv,
     render_json,
@@ -267,3 +269,37 @@ def test_cli_leaderboard_and_publish(store: Path, tmp_path: Path,
     assert (tmp_path / "pub" / "t" / "results.json").is_file()
     assert main(["publish", "--store", str(small), "--suite", "zzz"]) == 2
     assert "no suite 'zzz'" in capsys.readouterr().err
+
+
+def test_board_statistics_are_recomputed_from_per_case_values() -> None:
+    from lsbench.results.records import PerCase
+
+    rng = np.random.default_rng(0)
+    errors = {"ref": np.zeros(200), "close": rng.exponential(1e-4, 200)}
+    errors["shifted"] = errors["close"] + 1e-3
+    errors["twin"] = errors["close"].copy()
+    records = []
+    for name, e in errors.items():
+        cell = info(name, "accuracy")
+        # The stored value is deliberately wrong: the board must recompute it.
+        records += [MetricRecord(cell=cell, provenance=metrics(cell, x=0.0)[0].provenance,
+                                 metric=Metric(name="mae", value=123.0, unit="1/time",
+                                               split="test",
+                                               per_case=PerCase.encode("abs_error", e)))]
+    rows = board_rows(records)
+    by = {r.approximator: r for r in rows}
+    assert by["close"].metrics["test/mae"] == pytest.approx(errors["close"].mean())
+    lo, hi = by["close"].intervals["test/mae"]
+    assert lo < errors["close"].mean() < hi
+    assert by["close"].cases["test/max_abs_error"] == 200
+    assert [(r.approximator, r.rank_group) for r in rows] == [
+        ("ref", None), ("close", "1–2"), ("twin", "1–2"), ("shifted", "3")]
+    assert board_rows(records) == rows  # seeded: the same bytes every time
+    text = render_markdown(rows)
+    assert f"\\[{format_value(lo)}, {format_value(hi)}\\]" in text
+    assert "test/mae_lo" in render_csv(rows).splitlines()[0]
+
+
+def test_rows_without_per_case_values_say_so() -> None:
+    rows = board_rows(metrics(info("a", "accuracy"), test__mae=1.0))
+    assert not rows[0].per_case and "no per-case values" in render_markdown(rows)

@@ -270,8 +270,9 @@ def rank_figure(records: Sequence[Record], path: Path) -> bool:
             for y, row in enumerate(reversed(group)):
                 best, _, worst = (row.rank_group or "").partition("–")
                 lo, hi = int(best), int(worst or best)
-                ax.plot([lo, hi], [y, y], color=colors.get(row.approximator, "grey"),
-                        linewidth=6, solid_capstyle="round")
+                # Padded so that a single rank still shows as a bar.
+                ax.plot([lo - 0.2, hi + 0.2], [y, y], color=colors.get(row.approximator, "grey"),
+                        linewidth=6, solid_capstyle="butt")
             labels = [f"{r.approximator} ({r.label})" if r.label else r.approximator
                       for r in reversed(group)]
             ax.set_yticks(range(count), labels)
@@ -280,6 +281,7 @@ def rank_figure(records: Sequence[Record], path: Path) -> bool:
             ax.set_xlim(0.5, count + 0.5)
             ax.set_xticks(range(1, count + 1))
             ax.set_xlabel("rank (1 = best)")
-            title = ax.set_title(f"{task}: {RANK_TESTS[task].description}", fontsize=8)
+            how = RANK_TESTS[task].description.replace(" on ", "\non ", 1)
+            title = ax.set_title(f"{task}: {how}", fontsize=8)
             title.set_parse_math(False)
     return True
