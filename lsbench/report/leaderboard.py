@@ -236,7 +236,6 @@ LEGEND = (
     "by value. The reference row is pinned on top and not ranked."
 )
 
-Record = MetricRecord | FailureRecord
 _SEED_FREE = ("seed",)
 
 
@@ -479,8 +478,8 @@ def board_rows(records: Iterable[Record], *, suite: str | None = None,
     rows: list[BoardRow] = []
     for (_, task_name), group in sorted(by_board.items()):
         better = {k: v for row, _ in group for k, v in row.better.items()}
-        evidence = {id(row): ev for row, ev in group}
-        rows += _rank([row for row, _ in group], evidence, _board(task_name, better), task_name)
+        found = {id(row): ev for row, ev in group}
+        rows += _rank([row for row, _ in group], found, _board(task_name, better), task_name)
     return rows
 
 

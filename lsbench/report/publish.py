@@ -59,8 +59,9 @@ FIGURES: dict[str, tuple[str, Callable[[Sequence[Record], Path], bool]]] = {
 
 _HOW_TO_READ = """\
 How to read it: each row is one configuration of an approximator, its values
-recomputed from the per-case values of the seeds that succeeded. Errors |e| = |ζ̂ − ζ| are absolute, in 1/time, against the exact
-labels of the test split; lower is better. The row marked (reference) is the suite's
+recomputed from the per-case values of the seeds that succeeded. Errors
+|e| = |ζ̂ − ζ| are absolute, in 1/time, against the exact labels of the test split;
+lower is better. The row marked (reference) is the suite's
 reference, in the shipped suites the exact operator (Newton's method to
 |F(ζ) − 1| ≤ 1e-13): the floor every approximator is measured against. The
 Lipschitz ratio is the approximator's largest empirical quotient over Theorem 1's
@@ -111,7 +112,8 @@ def _environments(records: Sequence[Record]) -> list[str]:
             f"- {md_escape(e.cpu)} ({e.cpu_count} cores, {md_escape(e.machine)}), "
             f"{md_escape(e.platform)}; Python {md_escape(e.python)}, numpy {md_escape(e.numpy)}, "
             f"torch {md_escape(e.torch or 'not installed')}; lsbench "
-            f"{md_escape(e.lsbench_version)}, commit {md_escape(e.git_commit or 'none (not a git checkout)')}"
+            f"{md_escape(e.lsbench_version)}, "
+            f"commit {md_escape(e.git_commit or 'none (not a git checkout)')}"
         )
     return sorted(lines)
 
@@ -156,7 +158,8 @@ def _readme(suite: str, records: Sequence[Record], rows: Sequence[BoardRow],
         for name in figures:
             parts.append(f"![{FIGURES[name][0]}]({name})\n")
     parts.append("Files: `results.csv` (one row per cell and metric), `results.json` "
-                 "(the same records with provenance and per-case values, record schema version 2).\n")
+                 "(the same records with provenance and per-case values, record schema "
+                 "version 2).\n")
     return "\n".join(parts)
 
 

@@ -145,15 +145,16 @@ def bootstrap_interval(
 def _vectorised_fast(fn: Statistic, name: Statistic | str) -> Callable[..., FloatArray]:
     """numpy's own axis-aware reductions for the named statistics (thousands of
     resamples in one call), a Python loop over rows otherwise."""
-    if name == "mean":
-        return lambda x, axis=-1: np.mean(x, axis=axis)
-    if name == "rms":
-        return lambda x, axis=-1: np.sqrt(np.mean(np.square(x), axis=axis))
-    if name == "max":
-        return lambda x, axis=-1: np.max(x, axis=axis)
-    if name in ("p95", "p99"):
-        q = 0.95 if name == "p95" else 0.99
-        return lambda x, axis=-1: np.quantile(x, q, axis=axis)
+    reductions: dict[str, Callable[[FloatArray, int], object]] = {
+        "mean": lambda x, axis: np.mean(x, axis=axis),
+        "rms": lambda x, axis: np.sqrt(np.mean(np.square(x), axis=axis)),
+        "max": lambda x, axis: np.max(x, axis=axis),
+        "p95": lambda x, axis: np.quantile(x, 0.95, axis=axis),
+        "p99": lambda x, axis: np.quantile(x, 0.99, axis=axis),
+    }
+    if isinstance(name, str) and name in reductions:
+        reduce = reductions[name]
+        return lambda x, axis=-1: np.asarray(reduce(x, axis), dtype=np.float64)
     return _vectorised(fn)
 
 

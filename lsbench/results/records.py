@@ -44,11 +44,11 @@ from lsbench.approximator import Kind
 from lsbench.results.provenance import Environment, stable_hash
 
 __all__ = [
+    "RECORD_SCHEMA_VERSION",
     "SCHEMA_VERSION",
     "AnyRecord",
     "CellInfo",
     "FailureRecord",
-    "RECORD_SCHEMA_VERSION",
     "Metric",
     "MetricRecord",
     "PerCase",
