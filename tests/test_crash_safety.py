@@ -88,7 +88,10 @@ def test_sigkill_mid_run_loses_and_recomputes_no_finished_cell(
         "dataset": {"n": N, "splits": {"test": {"size": 12}}, "train_split": None,
                     "val_split": None},
         "approximators": [{"name": "good"}, {"name": "gate"}, {"name": "late"}],
-        "tasks": [{"name": "accuracy"}], "seeds": [0, 1],
+        # Two tasks, not two seeds: numeric approximators run once per suite.
+        "tasks": [{"name": "accuracy"},
+                  {"name": "lipschitz", "options": {"n_pairs": 4, "adversarial_pairs": 0}}],
+        "seeds": [0],
     }))
     store = tmp_path / "r.sqlite"
     env = {**os.environ, "LSBENCH_PLUGINS": "", "LSBENCH_DATA": str(tmp_path / "data")}
@@ -108,7 +111,7 @@ def test_sigkill_mid_run_loses_and_recomputes_no_finished_cell(
         runner.wait(timeout=30)
     assert runner.returncode == -signal.SIGKILL
 
-    # Cells run good×{0,1}, gate×{0,1}, late×{0,1}: the two good cells had finished.
+    # Cells run good×{accuracy, lipschitz}, gate×…, late×…: the two good cells had finished.
     assert integrity(store) == "ok"
     before = rows(store)
     with Store(store) as s:

@@ -34,7 +34,7 @@ def published(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Pa
             "dataset": {"n": N, "splits": {"test": {"size": 12}}, "train_split": None,
                         "val_split": None},
             "approximators": [{"name": "imp-exact"}, {"name": "imp-broken"}],
-            "tasks": [{"name": "accuracy"}], "seeds": [0, 1],
+            "tasks": [{"name": "accuracy"}], "seeds": [0, 1],  # numeric: run on seed 0 only
         }))
         store = tmp / "source.sqlite"
         assert main(["run", "--suite", str(suite), "--plugin", str(plugin), "--store",
@@ -53,7 +53,7 @@ def test_a_published_file_imports_to_the_same_records(
         published: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     target = tmp_path / "target.sqlite"
     assert main(["import", str(published["results"]), "--store", str(target)]) == 0
-    assert "imported 4 cells" in capsys.readouterr().out
+    assert "imported 2 cells" in capsys.readouterr().out
     assert contents(target) == contents(published["store"])
     statuses = sorted((approximator, status) for _, status, _, approximator in contents(target))
     assert statuses[0] == ("imp-broken", "failed") and statuses[-1][1] == "ok"
@@ -61,7 +61,7 @@ def test_a_published_file_imports_to_the_same_records(
     assert main(["import", str(published["results"]), "--store", str(target)]) == 0
     assert "imported 0 cells" in capsys.readouterr().out
     with Store(target) as store:
-        assert count_attempts(store) == 4
+        assert count_attempts(store) == 2
 
 
 def test_an_imported_success_supersedes_a_stored_failure(
@@ -78,7 +78,7 @@ def test_an_imported_success_supersedes_a_stored_failure(
         assert store.completed_keys() == frozenset() and count_attempts(store) == 1
     assert main(["import", str(published["results"]), "--store", str(target)]) == 0
     with Store(target) as store:
-        assert count_attempts(store) == 1 + 4  # the failed attempt stays in the history
+        assert count_attempts(store) == 1 + 2  # the failed attempt stays in the history
         assert len(store.records(latest=False)) == 1 + len(data["records"])
     assert contents(target) == contents(published["store"])
 
@@ -124,7 +124,7 @@ def _failure_with_metrics(data: dict[str, Any]) -> None:
 @pytest.mark.parametrize(("tamper", "message"), [
     (_metric_value, "does not match the results schema"),
     (_set(("records", 0, "status"), "maybe"), "does not match the results schema: at records.0"),
-    (_set(("schema_version",), 2), "at schema_version"),
+    (_set(("schema_version",), 3), "at schema_version"),
     (_set(("records",), {}), "at records"),
     (_extra_field, "at records.0.failed.cell.payload: Extra inputs are not permitted"),
     (_other_suite, "record 0 belongs to suite 'elsewhere', not the file's suite 'imp'"),

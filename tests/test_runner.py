@@ -48,14 +48,14 @@ def test_resume_skips_stored_cells_and_force_recomputes(tmp_path: Path) -> None:
     cells = expand(suite(), approximators=[Exact, Offset, Mean], splits=SPLITS)
     with Store(tmp_path / "r.sqlite") as store:
         first = run_suite(cells, store)
-        assert (first.ran, first.skipped, first.exit_code) == (12, 0, 0)
+        assert (first.ran, first.skipped, first.exit_code) == (8, 0, 0)
         second = run_suite(cells, store)
-        assert (second.ran, second.skipped) == (0, 12)
-        assert count_attempts(store) == 12
+        assert (second.ran, second.skipped) == (0, 8)
+        assert count_attempts(store) == 8
         forced = run_suite(cells[:2], store, force=True)
         assert (forced.ran, forced.skipped) == (2, 0)
-        assert count_attempts(store) == 14
-        assert len({r.cell.key() for r in store.records()}) == 12
+        assert count_attempts(store) == 10
+        assert len({r.cell.key() for r in store.records()}) == 8
 
 
 def test_a_fit_is_shared_by_the_tasks_of_one_seed(tmp_path: Path) -> None:
@@ -81,9 +81,37 @@ def test_checkpoints_are_saved_then_reused(tmp_path: Path) -> None:
                   and r.cell.approximator == "mean"]
     names = {r.metric.name for r in latest if r.cell.task == "cost"}
     assert "fit_time_s" not in names and "latency_batch1_s" in names
+    # The records say the model came from the checkpoint.
+    assert {r.provenance.checkpoint for r in latest} == {str(checkpoints / "mean" / "seed-0")}
     accuracy = {r.metric.column: r.metric.value for r in latest if r.cell.task == "accuracy"}
     expected = np.abs(SPLITS["test"].zeta - SPLITS["train"].zeta.mean()).max()
     assert accuracy["test/max_abs_error"] == pytest.approx(expected, rel=1e-12)
+
+
+def test_a_checkpoint_of_another_version_or_training_set_is_refused(tmp_path: Path) -> None:
+    import json
+
+    from lsbench.errors import InputError
+    from lsbench.execution.runner import check_checkpoint
+
+    checkpoints = tmp_path / "checkpoints"
+    folder = checkpoints / "mean" / "seed-0"
+    cells = expand(suite(), approximators=[Exact, Mean], splits=SPLITS, seeds=[0],
+                   tasks=["accuracy"], checkpoint_dir=checkpoints)
+    mean = next(c for c in cells if c.info.approximator == "mean")
+    Mean(**mean.options).fit(SPLITS["train"]).save(folder)
+    (folder / "checkpoint.json").write_text(json.dumps({"version": "999"}))
+    FIT_CACHE.clear()
+    records = run_cell(mean)
+    assert isinstance(records[0], FailureRecord)
+    assert 'does not match the cell: version is "999"' in records[0].reason
+    assert "\n" not in records[0].reason
+    (folder / "checkpoint.json").unlink()
+    FIT_CACHE.clear()
+    loaded = Mean.load(folder)
+    loaded.train_hash = "another"  # type: ignore[attr-defined]
+    with pytest.raises(InputError, match='train_hash is "another"'):
+        check_checkpoint(folder, loaded, mean, SPLITS["train"].content_hash)
 
 
 def test_a_checkpoint_with_other_options_is_refused(tmp_path: Path) -> None:
@@ -93,7 +121,7 @@ def test_a_checkpoint_with_other_options_is_refused(tmp_path: Path) -> None:
                    tasks=["accuracy"], checkpoint_dir=checkpoints)
     records = run_cell(cells[-1])
     assert isinstance(records[0], FailureRecord)
-    assert "trained with other options" in records[0].reason
+    assert "does not match the cell: options is" in records[0].reason
 
 
 def test_cells_are_picklable_data() -> None:
@@ -127,7 +155,7 @@ def test_any_executor_order_stores_the_same_results(tmp_path: Path) -> None:
             return {(r.cell.approximator, r.cell.seed, r.metric.column): r.metric.value
                     for r in store.records(task="accuracy") if isinstance(r, MetricRecord)}
 
-        assert accuracy(a) == accuracy(b) and len(accuracy(a)) == 2 * 2 * 11
+        assert accuracy(a) == accuracy(b) and len(accuracy(a)) == 2 * 1 * 11
         assert a.completed_keys() == b.completed_keys()
 
 
@@ -137,4 +165,4 @@ def test_progress_callback_sees_every_cell(tmp_path: Path) -> None:
     with Store(tmp_path / "r.sqlite") as store:
         run_suite(cells, store, on_done=lambda cell, status: seen.append(status))
         run_suite(cells, store, on_done=lambda cell, status: seen.append(status))
-    assert seen == ["ok"] * 4 + ["skipped"] * 4
+    assert seen == ["ok"] * 2 + ["skipped"] * 2

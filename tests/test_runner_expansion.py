@@ -20,9 +20,14 @@ from lsbench.execution.runner import expand
 
 def test_expansion_is_approximators_by_seeds_by_tasks() -> None:
     cells = expand(suite(), approximators=[Exact, Offset, Mean], splits=SPLITS)
-    assert len(cells) == 3 * 2 * 2
+    # Numeric approximators are deterministic: one seed each; the learned one gets both.
+    assert len(cells) == (1 + 1 + 2) * 2
     assert len({c.key for c in cells}) == len(cells)
-    assert [c.info.approximator for c in cells[:4]] == ["exact"] * 4
+    assert [c.info.approximator for c in cells[:2]] == ["exact"] * 2
+    assert {c.seed for c in cells if c.info.approximator == "offset"} == {0}
+    # The seeds of one configuration share its config hash; the task does not.
+    mean_cells = [c for c in cells if c.info.approximator == "mean"]
+    assert len({(c.info.config_hash, c.info.task) for c in mean_cells}) == 2
     assert [c.info.reference for c in cells] == [c.info.approximator == "exact" for c in cells]
     mean_cell = next(c for c in cells if c.info.approximator == "mean" and c.seed == 1)
     # The suite's seed, epochs and preset reach the options; the spec's own options stay.
