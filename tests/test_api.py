@@ -48,7 +48,8 @@ def test_board_is_the_leaderboards_rows(store: Path) -> None:
     with Store(store, readonly=True) as s:
         rows = board_rows(s.records())
     assert list(frame.approximator) == [r.approximator for r in rows]
-    assert list(frame["rank"]) == [r.rank for r in rows]
+    # The reference is never ranked: its rank is missing (NaN in the frame).
+    assert [None if r != r else int(r) for r in frame["rank"]] == [r.rank for r in rows]
     for row, (_, line) in zip(rows, frame.iterrows(), strict=True):
         for metric, value in row.metrics.items():
             assert line[metric] == value

@@ -11,7 +11,7 @@ import pytest
 
 import lsbench
 from lsbench.cli import main
-from lsbench.report.leaderboard import board_columns, format_value, grouped_rows
+from lsbench.report.leaderboard import board_columns, format_cell, grouped_rows, md_escape
 from lsbench.report.render import (
     Field,
     Table,
@@ -39,8 +39,7 @@ def _expected(rows: list) -> list[tuple[str, list[str]]]:  # type: ignore[type-a
     out = []
     for (_, task), group in grouped_rows(rows):
         for column in board_columns(group, task):
-            out.append((column.title, [format_value(r.metrics.get(column.metric), column.style)
-                                       for r in group]))
+            out.append((column.title, [format_cell(r, column) for r in group]))
     return out
 
 
@@ -57,7 +56,9 @@ def test_every_board_fits_the_width_and_shows_every_value_whole(store: Path,
     assert "…" not in text
     dropped = _dropped(text)
     if width == 200:
-        assert not dropped
+        # Cells carry their intervals, so a wide board may drop its minor columns at
+        # 200 too, but never the headline ones.
+        assert not dropped & {"max |e|", "MAE", "RMSE", "P95 |e|", "latency (batch 1)"}
     for title, values in _expected(rows):
         if title in dropped:
             continue
@@ -81,7 +82,7 @@ def test_every_board_in_a_pipe_is_markdown_with_every_value(store: Path) -> None
     rows = lsbench.api.board_rows(store)
     for title, values in _expected(rows):
         for value in values:
-            assert f"| {value} |" in result.stdout, (title, value)
+            assert f"| {md_escape(value)} |" in result.stdout, (title, value)
 
 
 @pytest.mark.parametrize("width", [80, 200])

@@ -186,11 +186,14 @@ def render(table: Table, fmt: str, *, width: int = 80) -> str:
 
 # BoardRow fields every board shows in its own way; any other field (one a later
 # version of the rows adds) is shown generically, so it reaches every format.
+# rank_group, label, intervals and cases enter the rank, name and metric cells; the
+# configuration hash, the test name and the flags are in the JSON and CSV formats.
 _KNOWN_ROW_FIELDS = frozenset({
     "suite", "task", "rank", "approximator", "approximator_version", "kind", "reference",
-    "status", "seeds", "failed_seeds", "metrics", "better", "failure"})
+    "status", "seeds", "failed_seeds", "metrics", "better", "failure", "rank_group",
+    "config", "label", "intervals", "cases", "per_case", "checkpoint", "rank_test"})
 _KNOWN_HEADLINE_FIELDS = frozenset({"approximator", "kind", "reference", "rank", "failed",
-                                    "values"})
+                                    "values", "intervals", "rank_group", "label"})
 
 
 def _shown(value: object, style: str = "sci") -> str:
@@ -232,7 +235,13 @@ def _row_extras(row: Any) -> list[str]:
 
 def board_tables(rows: Sequence[Any]) -> list[Table]:
     """One :class:`Table` per (suite, task) of board rows, columns as on the leaderboard."""
-    from lsbench.report.leaderboard import board_columns, display_name, format_value, grouped_rows
+    from lsbench.report.leaderboard import (
+        board_columns,
+        display_name,
+        format_cell,
+        grouped_rows,
+        rank_text,
+    )
 
     tables: list[Table] = []
     for (suite, task), group in grouped_rows(rows):
@@ -240,8 +249,11 @@ def board_tables(rows: Sequence[Any]) -> list[Table]:
         extras = sorted({n for row in group for n in _row_extras(row)})
         table = Table(title=f"{suite}: {task}", fields=[])
         for row in group:
-            name = display_name(row.approximator, row.reference)
+            name = display_name(f"{row.approximator} ({row.label})" if row.label
+                                else row.approximator, row.reference)
             status = "ok" if row.status == "ok" else f"{row.status}: {row.failure}"
+            if not row.per_case:
+                status += "; no per-case values"
             extra_fields, extra_cells, _ = _extras(row, extras, columns,
                                                            lambda c: c.metric)
             fields = [Field("rank", "#", True), Field("approximator", "approximator"),
@@ -252,8 +264,8 @@ def board_tables(rows: Sequence[Any]) -> list[Table]:
                       Field("status", "status")]
             if len(fields) > len(table.fields):
                 table.fields = fields
-            table.add([_shown(row.rank), name, row.kind,
-                       *[format_value(row.metrics.get(c.metric), c.style) for c in columns],
+            table.add([rank_text(row), name, row.kind,
+                       *[format_cell(row, c) for c in columns],
                        *extra_cells, str(row.seeds), status],
                       row.model_dump(mode="json"))
         tables.append(table)
@@ -268,8 +280,16 @@ def headline_table(rows: Sequence[Any], suite: str) -> Table:
     present = [c for c in HEADLINE if any(c.title in e.values for e in entries)]
     extras = sorted({n for e in entries for n in vars(e) if n not in _KNOWN_HEADLINE_FIELDS})
     table = Table(title=f"{suite}: headline", fields=[])
+    def cell(e: Any, c: Any) -> str:
+        text = format_value(e.values.get(c.title), c.style)
+        if c.title in e.intervals:
+            lo, hi = (format_value(v, c.style) for v in e.intervals[c.title])
+            text = f"{text} [{lo}, {hi}]"
+        return text
+
     for e in entries:
-        name = display_name(e.approximator, e.reference)
+        name = display_name(f"{e.approximator} ({e.label})" if e.label else e.approximator,
+                            e.reference)
         status = "ok" if not e.failed else "failed: " + ", ".join(e.failed)
         extra_fields, extra_cells, extra_raw = _extras(e, extras, present, lambda c: c.title)
         table.fields = [Field("approximator", "approximator"),
@@ -277,8 +297,7 @@ def headline_table(rows: Sequence[Any], suite: str) -> Table:
                         *[Field(c.metric, c.title, True, 0 if i < 3 else 2 + i)
                           for i, c in enumerate(present)],
                         *extra_fields, Field("status", "status")]
-        table.add([name, e.kind, *[format_value(e.values.get(c.title), c.style)
-                                   for c in present], *extra_cells, status],
+        table.add([name, e.kind, *[cell(e, c) for c in present], *extra_cells, status],
                   {"suite": suite, "approximator": e.approximator, "kind": e.kind,
                    "reference": e.reference, "rank": e.rank, "failed": list(e.failed),
                    **{c.title: e.values.get(c.title) for c in present}, **extra_raw})
