@@ -131,7 +131,7 @@ def test_workers_die_with_a_runner_killed_during_a_fit(slow_env: dict[str, Path]
     # The rerun (fast fits) completes every cell: the dead runner's leases lapse.
     assert main(args[3:]) == 0
     with Store(slow_env["store"]) as store:
-        assert len(store.completed_keys()) == 4
+        assert len(store.completed_keys()) == 3  # numeric: one seed; learned: two
 
 
 def test_two_runners_on_one_store_split_the_cells(tmp_path: Path) -> None:

@@ -31,7 +31,9 @@ def per_case_values(record: MetricRecord) -> tuple[float, ...] | None:
     for owner in (record.metric, record):
         values = getattr(owner, "per_case", None)
         if values is not None:
-            return tuple(float(v) for v in values)
+            # A records.PerCase blob decodes with .values(); a plain sequence is used as is.
+            raw = values.values() if callable(getattr(values, "values", None)) else values
+            return tuple(float(v) for v in raw)
     series = record.metric.series or {}
     values = series.get("per_case")
     return tuple(values) if values is not None else None
@@ -44,16 +46,16 @@ def paired_test(a_values: Sequence[float], b_values: Sequence[float]) -> float:
     :class:`ValueError` when the lengths differ or there are no pairs.
     """
     import numpy as np
-    from scipy.stats import wilcoxon
+
+    from lsbench.report.stats import wilcoxon_pvalue
 
     a = np.asarray(a_values, dtype=np.float64)
     b = np.asarray(b_values, dtype=np.float64)
     if a.shape != b.shape or a.ndim != 1 or a.size == 0:
         raise ValueError(f"paired values need two equal non-empty 1-D samples, got "
                          f"{a.shape} and {b.shape}")
-    if np.array_equal(a, b):
-        return 1.0
-    return float(wilcoxon(a, b).pvalue)
+    # Pairs with a NaN (a case not measured) are dropped; identical samples give 1.0.
+    return wilcoxon_pvalue(a, b)
 
 
 @dataclass(frozen=True)

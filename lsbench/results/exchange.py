@@ -38,6 +38,9 @@ MAX_TRACEBACK = 4000
 MAX_STRING = 1000
 _FREE_TEXT: dict[tuple[str, ...], int] = {("reason",): MAX_REASON,
                                            ("traceback",): MAX_TRACEBACK}
+# Per-case values are long base64 blobs (PerCase validates their alphabet and size);
+# the file's own size bounds them.
+_LONG_DATA: dict[tuple[str, ...], int] = {("metric", "per_case", "data"): MAX_BYTES}
 _CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
 _CONTROL_IN_TEXT = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
 _HEX = re.compile(r"^[0-9a-f]{16,64}$")
@@ -104,7 +107,7 @@ def _refuse(path: Path, index: int, field: str, message: str) -> InputError:
 def _verify_strings(record: Record, index: int, path: Path) -> None:
     for where, text in _strings(record.model_dump(mode="json")):
         field = ".".join(where)
-        limit = _FREE_TEXT.get(where, MAX_STRING)
+        limit = _FREE_TEXT.get(where, _LONG_DATA.get(where, MAX_STRING))
         if len(text) > limit:
             raise _refuse(path, index, field, f"{len(text)} characters, more than {limit}")
         pattern = _CONTROL_IN_TEXT if where in _FREE_TEXT else _CONTROL
