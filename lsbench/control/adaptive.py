@@ -19,6 +19,7 @@ the product, which is what the PDE gives.) ``g`` is known. The controller is û
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -42,6 +43,11 @@ from lsbench.data.families import profiles_from_params, sample_paper_family
 from lsbench.errors import InfeasibleSetpointError, InputError, LsbenchError
 from lsbench.grid import AgeGrid, age_grid, as_grid
 from lsbench.operators import gamma, lotka_sharpe
+
+# exp overflows past ~709 (as in lsbench.operators): n(a) is not representable beyond.
+_EXP_LIMIT = 700.0
+# One-sided second-order first derivative at a = 0 (times h).
+_EDGE = np.array([-1.5, 2.0, -0.5])
 
 __all__ = [
     "AdaptiveDataset",
@@ -84,42 +90,101 @@ class AdaptiveRun:
     recorded_k: FloatArray
     recorded_mu: FloatArray
     seconds: float = field(default=0.0)
+    predict_seconds: float = field(default=0.0)
+
+
+class _GainsWorkspace:
+    """κ̂, γ̂, π̂0 of :func:`~lsbench.control.controller.controller_gains` for a fixed batch,
+    with buffers allocated once: the adaptive loop evaluates them at every step.
+
+    Rows are (case, species) flattened to ``M = 2 B``; ``k``, ``g`` (B, 2, n) are the
+    plant's (known ``g``), ``k_hat``, ``mu_hat`` the current estimates. The values agree
+    with ``controller_gains`` to rounding; a case whose values are unusable is handed to
+    ``controller_gains`` alone, whose :class:`InputError` gives the reason.
+    """
+
+    def __init__(self, grid: AgeGrid, g: FloatArray) -> None:
+        size = g.shape[0]
+        self.grid = grid
+        self.g = g
+        self.log_n = np.empty((size, 2, grid.n))
+        self.n_ = np.empty_like(self.log_n)
+        self.kn = np.empty_like(self.log_n)
+        self.tail = np.zeros_like(self.log_n)
+        self.pi0 = np.empty_like(self.log_n)
+        self.scratch = np.empty_like(self.log_n)
+
+    def __call__(self, k_hat: FloatArray, mu_hat: FloatArray, zeta_hat: FloatArray
+                 ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
+        """``(kappa_hat (B, 2), gamma_hat (B, 2), pi0_hat (B, 2, n), usable (B,))``."""
+        grid, log_n, n_ = self.grid, self.log_n, self.n_
+        size = k_hat.shape[0]
+        flat = log_n.reshape(2 * size, grid.n)
+        grid.cumulative_into(mu_hat.reshape(2 * size, grid.n), flat)
+        np.multiply(zeta_hat[..., None], grid.a, out=self.scratch)
+        np.add(log_n, self.scratch, out=log_n)
+        np.negative(log_n, out=log_n)
+        np.exp(log_n, out=n_)
+        np.multiply(k_hat, n_, out=self.kn)
+        kappa_hat = self.kn @ grid.moment_weights
+        # γ̂1 = G_γ(g1, ζ̂2, μ̂2), γ̂2 = G_γ(g2, ζ̂1, μ̂1): the other species' n.
+        np.multiply(self.g, n_[:, ::-1], out=self.scratch)
+        gamma_hat = self.scratch @ grid.weights
+        # π̂0 = (int_a^A k n) / n(a), the tail summed from a = A down (see operators.pi0).
+        cells = grid.cell_integrals(self.kn.reshape(2 * size, grid.n))
+        tail = self.tail.reshape(2 * size, grid.n)
+        np.cumsum(cells[:, ::-1], axis=-1, out=tail[:, -2::-1])
+        np.divide(self.tail, n_, out=self.pi0)
+        # One scalar test per step; the per-case test only when it fails.
+        if (log_n.max() <= _EXP_LIMIT and kappa_hat.min() > 0 and gamma_hat.min() > 0
+                and math.isfinite(kappa_hat.max() + gamma_hat.max() + self.pi0.max())):
+            return kappa_hat, gamma_hat, self.pi0, np.ones(size, dtype=bool)
+        usable = ((log_n.max(axis=(1, 2)) <= _EXP_LIMIT)
+                  & (kappa_hat > 0).all(1) & (gamma_hat > 0).all(1)
+                  & np.isfinite(kappa_hat).all(1) & np.isfinite(gamma_hat).all(1)
+                  & np.isfinite(self.pi0).all(axis=(1, 2)))
+        return kappa_hat, gamma_hat, self.pi0, usable
 
 
 def _exact(k: FloatArray, mu: FloatArray, a: FloatArray) -> FloatArray:
     return lotka_sharpe(k, mu, a)
 
 
-def _laws(k_hat: FloatArray, mu_hat: FloatArray, g: FloatArray, zeta_hat: FloatArray,
-          grid: AgeGrid, x1star0: FloatArray, beta: float, eps: float,
-          ok: NDArray[np.bool_], failure: list[str | None], t: float
-          ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Coefficients (c0, c1, c2) of û and π̂0 (B, 2, n); cases whose ζ̂ is unusable are
-    marked failed in ``ok``/``failure`` and get inert coefficients."""
-    size = zeta_hat.shape[0]
-    c = np.zeros((3, size))
-    pihat = np.ones_like(k_hat)
-    live = np.flatnonzero(ok)
-    try:
-        found = [(live, controller_gains(k_hat[live], mu_hat[live], g[live], zeta_hat[live],
-                                         grid))]
-    except InputError:
-        found = []
-        for b in (int(i) for i in live):
-            try:
-                found.append((np.array([b]), controller_gains(
-                    k_hat[b:b + 1], mu_hat[b:b + 1], g[b:b + 1], zeta_hat[b:b + 1], grid)))
-            except InputError as exc:
-                ok[b] = False
-                failure[b] = f"at t = {t:.6g}: {exc}"
-    for idx, gains in found:
-        z1, z2 = gains.zeta_hat[:, 0], gains.zeta_hat[:, 1]
-        a_hat = 1.0 / (x1star0[idx] * gains.gamma_hat[:, 1])
-        c[0, idx] = z2 - a_hat + beta * ((1 + eps) * (z2 - z1) - eps * a_hat)
-        c[1, idx] = beta * gains.kappa_hat[:, 0] / gains.gamma_hat[:, 1]
-        c[2, idx] = beta * (1 + eps) * gains.gamma_hat[:, 0] / gains.kappa_hat[:, 1]
-        pihat[idx] = gains.pi0_hat
-    return c[0], c[1], c[2], pihat
+def _gradient(x: FloatArray, h: float, out: FloatArray) -> FloatArray:
+    """``∂a x`` by second-order differences, as ``np.gradient(x, h, axis=-1,
+    edge_order=2)``, into ``out`` (written by hand: np.gradient allocates and costs as
+    much as the rest of a step)."""
+    np.subtract(x[..., 2:], x[..., :-2], out=out[..., 1:-1])
+    out[..., 1:-1] *= 0.5 / h
+    out[..., 0] = x[..., :3] @ (_EDGE / h)
+    out[..., -1] = x[..., -3:] @ (-_EDGE[::-1] / h)
+    return out
+
+
+def _mark_failed(ok: NDArray[np.bool_], end: NDArray[np.int64], failure: list[str | None],
+                 cases: NDArray[np.intp], step: int, reason: str) -> None:
+    for b in (int(i) for i in cases):
+        if ok[b]:
+            ok[b] = False
+            failure[b] = reason
+            end[b] = max(step - 1, 0)
+
+
+def _unusable(cases: NDArray[np.intp], k_hat: FloatArray, mu_hat: FloatArray,
+              g: FloatArray, zeta_hat: FloatArray, grid: AgeGrid, t: float
+              ) -> dict[int, str]:
+    """Why ``controller_gains`` refuses each of ``cases`` (the fast path found them
+    unusable; an empty reason would mean it disagrees, which the tests rule out)."""
+    reasons = {}
+    for b in (int(i) for i in cases):
+        try:
+            controller_gains(k_hat[b:b + 1], mu_hat[b:b + 1], g[b:b + 1],
+                             zeta_hat[b:b + 1], grid)
+        except InputError as exc:
+            reasons[b] = f"at t = {t:.6g}: {exc}"
+        else:
+            reasons[b] = f"at t = {t:.6g}: the controller gains are not finite"
+    return reasons
 
 
 def simulate_adaptive_batch(
@@ -143,6 +208,8 @@ def simulate_adaptive_batch(
     case 0 predator, case 1 prey, ...) is called once per step; default: the exact
     operator. ``record_steps[b]`` lists step indices at which case b's estimates are kept.
     A case stops with a ``failure`` reason when ζ̂ is unusable or the plant blows up.
+    Each run's ``seconds`` is its share of the loop's wall time and ``predict_seconds``
+    its share of the time spent inside ``zeta_hat_fn``.
     """
     check_beta_epsilon(beta, epsilon)
     opts = gains or AdaptiveGains()
@@ -152,9 +219,8 @@ def simulate_adaptive_batch(
     n, h, w = grid.n, grid.h, grid.weights
     steps = max(1, round(horizon / h))
     k = np.stack([p.k for p in plants])
-    mu = np.stack([p.mu for p in plants])
     g = np.stack([p.g for p in plants])
-    decay = np.exp(-grid.cell_integrals(mu))
+    decay = np.exp(-grid.cell_integrals(np.stack([p.mu for p in plants])))
     x = np.stack([np.asarray(v, dtype=np.float64) for v in x0s])
     x_init = x.copy()
     k_hat = np.stack([np.asarray(v, dtype=np.float64) for v in k_hat0s]).copy()
@@ -163,13 +229,17 @@ def simulate_adaptive_batch(
         if arr.shape != (size, 2, n) or not np.isfinite(arr).all() or (arr < 0).any():
             raise InputError(f"{name} must hold finite, non-negative (2, {n}) profiles",
                              argument=name, value=arr.shape)
-    sigma = np.zeros_like(x)
-    rho = np.zeros_like(x)
+    workspace = _GainsWorkspace(grid, g)
+    sigma, rho = np.zeros_like(x), np.zeros_like(x)
+    x_next, grad, tmp, y = (np.empty_like(x) for _ in range(4))
+    flat_k, flat_mu = k_hat.reshape(2 * size, n), mu_hat.reshape(2 * size, n)
+    x_next[..., 0] = 0.0
     x1star0 = np.array([e.x1star0 for e in equilibria])
     pi = np.stack([np.stack([e.pi01, e.pi02]) for e in equilibria])
     norm = np.array([[e.x1star0 * e.kappa1, e.x2star0 * e.kappa2] for e in equilibria])
     bc = 1.0 - w[0] * k[:, :, 0]
     wanted = [set(np.asarray(s, dtype=np.int64).tolist()) for s in (record_steps or [[]] * size)]
+    record_at = set().union(*wanted) if wanted else set()
     recorded: list[list[tuple[float, FloatArray, FloatArray]]] = [[] for _ in range(size)]
     u_log = np.full((steps + 1, size), np.nan)
     eta_log = np.full((steps + 1, size, 2), np.nan)
@@ -177,58 +247,103 @@ def simulate_adaptive_batch(
     ok = np.ones(size, dtype=bool)
     end = np.full(size, steps)
     failure: list[str | None] = [None] * size
-    limit = float(np.exp(blowup))
     decay_filter = 1.0 - h * opts.alpha
-    start = time.perf_counter()
+    k_rate, mu_rate = h * opts.gamma_k, h * opts.gamma_mu
+    beta_eps = beta * (1 + epsilon)
+    all_ok = True
+    predict_seconds = 0.0
+    clock = time.perf_counter
+    start = clock()
     with np.errstate(all="ignore"):
         for step in range(steps + 1):
             t = step * h
-            for b in range(size):
-                if ok[b] and step in wanted[b]:
-                    recorded[b].append((t, k_hat[b].copy(), mu_hat[b].copy()))
-            zeta_hat = np.asarray(fn(k_hat.reshape(2 * size, n), mu_hat.reshape(2 * size, n),
-                                     grid.a), dtype=np.float64).reshape(size, 2)
-            bad = ok & ~np.isfinite(zeta_hat).all(axis=1)
-            for b in (int(i) for i in np.flatnonzero(bad)):
-                ok[b] = False
-                failure[b] = f"at t = {t:.6g}: zeta_hat is {zeta_hat[b].tolist()}"
-                end[b] = max(step - 1, 0)
-            zeta_hat = np.where(ok[:, None], zeta_hat, 1.0)
-            c0, c1, c2, pihat = _laws(k_hat, mu_hat, g, zeta_hat, grid, x1star0, beta,
-                                      epsilon, ok, failure, t)
-            end[~ok & (end == steps)] = max(step - 1, 0)
-            p_hat = (x * pihat) @ w
-            u = c0 - c1 / p_hat[:, 0] + c2 * p_hat[:, 1]
-            loss = np.stack([(g[:, 0] * x[:, 1]) @ w, 1.0 / ((g[:, 1] * x[:, 0]) @ w)], axis=1)
-            ratio = ((x * pi) @ w) / norm
-            u_log[step], eta_log[step], z_log[step] = u, np.log(ratio), zeta_hat
-            escaped = ok & ~(np.isfinite(u) & (ratio < limit).all(1) & (ratio > 1 / limit).all(1))
-            for b in (int(i) for i in np.flatnonzero(escaped)):
-                ok[b] = False
-                failure[b] = f"plant blew up at t = {t:.6g}"
-                end[b] = max(step - 1, 0)
+            if step in record_at:
+                for b in range(size):
+                    if ok[b] and step in wanted[b]:
+                        recorded[b].append((t, k_hat[b].copy(), mu_hat[b].copy()))
+            called = clock()
+            zeta_hat = np.asarray(fn(flat_k, flat_mu, grid.a),
+                                  dtype=np.float64).reshape(size, 2)
+            predict_seconds += clock() - called
+            kappa_hat, gamma_hat, pihat, usable = workspace(k_hat, mu_hat, zeta_hat)
+            finite = np.isfinite(zeta_hat).all(axis=1)
+            if not (finite.all() and usable.all()):
+                for b in (int(i) for i in np.flatnonzero(ok & ~finite)):
+                    _mark_failed(ok, end, failure, np.array([b]), step,
+                                 f"at t = {t:.6g}: zeta_hat is {zeta_hat[b].tolist()}")
+                for b, why in _unusable(np.flatnonzero(ok & ~usable), k_hat, mu_hat, g,
+                                        zeta_hat, grid, t).items():
+                    _mark_failed(ok, end, failure, np.array([b]), step, why)
+                all_ok = bool(ok.all())
+                dead = ~ok
+                zeta_hat[dead], kappa_hat[dead], gamma_hat[dead] = 1.0, 1.0, 1.0
+                pihat[dead] = 1.0
+            z1, z2 = zeta_hat[:, 0], zeta_hat[:, 1]
+            a_hat = 1.0 / (x1star0 * gamma_hat[:, 1])
+            c0 = z2 - a_hat + beta * ((1 + epsilon) * (z2 - z1) - epsilon * a_hat)
+            np.multiply(x, pihat, out=tmp)
+            p_hat = tmp @ w
+            u = (c0 - beta * kappa_hat[:, 0] / gamma_hat[:, 1] / p_hat[:, 0]
+                 + beta_eps * gamma_hat[:, 0] / kappa_hat[:, 1] * p_hat[:, 1])
+            if not all_ok:
+                u[~ok] = 0.0
+            np.multiply(x, pi, out=tmp)
+            eta = np.log((tmp @ w) / norm)
+            u_log[step], eta_log[step], z_log[step] = u, eta, zeta_hat
+            if not (np.abs(eta).max() < blowup and np.isfinite(u).all()):
+                escaped = ~(np.isfinite(u) & (np.abs(eta) < blowup).all(1))
+                _mark_failed(ok, end, failure, np.flatnonzero(ok & escaped), step,
+                             f"plant blew up at t = {t:.6g}")
+                all_ok = bool(ok.all())
             if step == steps or not ok.any():
                 break
-            u = np.where(ok, u, 0.0)
-            rate = np.where(ok[:, None], u[:, None] + loss, 0.0)
+            np.multiply(g, x[:, ::-1], out=tmp)
+            loss = tmp @ w  # ∫ g1 x2, ∫ g2 x1
+            loss[:, 1] = 1.0 / loss[:, 1]
+            rate = u[:, None] + loss
+            if not all_ok:
+                u[~ok], rate[~ok] = 0.0, 0.0
             # Update laws, evaluated at the current state (explicit Euler).
-            excess = x[..., 0] - (k_hat * x) @ w
-            k_hat += (h * opts.gamma_k) * x * (excess / (1.0 + (x * x) @ w))[..., None]
+            np.multiply(k_hat, x, out=tmp)
+            excess = x[..., 0] - tmp @ w
+            np.multiply(x, x, out=tmp)
+            excess /= 1.0 + tmp @ w
+            np.multiply(x, (k_rate * excess)[..., None], out=tmp)
+            k_hat += tmp
             np.maximum(k_hat, 0.0, out=k_hat)
-            r = -np.gradient(x, h, axis=-1, edge_order=2) - rate[..., None] * x
-            sigma = decay_filter * sigma + h * x
-            rho = decay_filter * rho + h * r
-            y = rho - x + opts.alpha * sigma + np.exp(-opts.alpha * (t + h)) * x_init
-            mu_hat += (h * opts.gamma_mu) * sigma / (1.0 + sigma**2) * (y - mu_hat * sigma)
+            _gradient(x, h, grad)
+            np.multiply(rate[..., None], x, out=tmp)
+            grad += tmp  # r = -(∂a x + rate x)
+            sigma *= decay_filter
+            np.multiply(x, h, out=tmp)
+            sigma += tmp
+            rho *= decay_filter
+            grad *= h
+            rho -= grad
+            np.multiply(sigma, opts.alpha, out=y)
+            y += rho
+            y -= x
+            np.multiply(x_init, math.exp(-opts.alpha * (t + h)), out=tmp)
+            y += tmp
+            np.multiply(mu_hat, sigma, out=tmp)
+            y -= tmp  # y - μ̂ σ
+            np.multiply(sigma, sigma, out=tmp)
+            tmp += 1.0
+            np.divide(sigma, tmp, out=tmp)
+            tmp *= mu_rate
+            tmp *= y
+            mu_hat += tmp
             np.maximum(mu_hat, 0.0, out=mu_hat)
             # The plant: exact transport, exponential losses, implicit newborns.
-            x_next = np.empty_like(x)
-            x_next[..., 1:] = x[..., :-1] * decay * np.exp(-h * rate)[..., None]
+            np.multiply(x[..., :-1], decay, out=x_next[..., 1:])
+            x_next[..., 1:] *= np.exp(-h * rate)[..., None]
             x_next[..., 0] = 0.0
-            x_next[..., 0] = ((k * x_next) @ w) / bc
-            x_next[~ok] = x[~ok]
-            x = x_next
-    seconds = time.perf_counter() - start
+            np.multiply(k, x_next, out=tmp)
+            x_next[..., 0] = (tmp @ w) / bc
+            if not all_ok:
+                x_next[~ok] = x[~ok]
+            x, x_next = x_next, x
+    seconds = clock() - start
     t_all = np.arange(steps + 1, dtype=np.float64) * h
     runs = []
     for b in range(size):
@@ -242,7 +357,7 @@ def simulate_adaptive_batch(
             recorded_t=np.array([r[0] for r in rec]),
             recorded_k=np.array([r[1] for r in rec]).reshape(-1, 2, n),
             recorded_mu=np.array([r[2] for r in rec]).reshape(-1, 2, n),
-            seconds=seconds / size,
+            seconds=seconds / size, predict_seconds=predict_seconds / size,
         ))
     return runs
 

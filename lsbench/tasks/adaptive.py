@@ -10,7 +10,9 @@ Metrics (split ``figure6``): ``final_u_error`` ``|u(T) − u*|`` and ``final_eta
 ``max_i |η_i(T)|`` (how close the loop ends to the target dilution and equilibrium),
 ``final_zeta_error`` ``max_i |ζ̂_i(T) − ζ_i|``, ``min_u``, ``u_violations``, ``passed``
 (completed, û ≥ 0 throughout, and both final errors ≤ ``tol``) and
-``seconds_per_step`` (wall time of the loop over its steps, the approximator included).
+``seconds_per_step`` (wall time of the loop over its steps, the approximator included),
+split into ``predict_time_per_step`` (inside ``predict``) and ``harness_time_per_step``
+(lsbench's own code: plant, update laws, controller gains).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from lsbench.control.scenarios import figure6_estimates
 from lsbench.grid import age_grid
 from lsbench.results.records import Metric
 from lsbench.tasks import TaskBase, TaskContext, TaskOptions, checked_predict
+from lsbench.tasks.timing import loop_time_metrics
 
 __all__ = ["AdaptiveOptions", "AdaptiveTask"]
 
@@ -45,7 +48,7 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
     """The adaptive closed loop with the approximator in it (see the module docstring)."""
 
     name: ClassVar[str] = "adaptive"
-    version: ClassVar[str] = "1"
+    version: ClassVar[str] = "2"
     Options: ClassVar[type[TaskOptions]] = AdaptiveOptions
 
 
@@ -84,6 +87,7 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
             m("u_violations", float(np.sum(traj.u < 0))),
             m("passed", float(passed), better="higher"),
             m("seconds_per_step", run.seconds / steps, "s"),
+            *loop_time_metrics(run.seconds, run.predict_seconds, steps, split="figure6"),
         ]
         if np.isfinite(final_zeta):
             metrics.append(m("final_zeta_error", final_zeta, "1/time"))

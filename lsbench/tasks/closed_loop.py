@@ -14,7 +14,8 @@ bound ≤ tol): ``pass_rate``, ``exact_pass_rate``, ``min_u`` (min over cases, 1
 ``u_violations``, ``ultimate_bound`` (max over cases of max r(η) on the last fifth of
 the horizon), ``ultimate_bound_ratio`` (against the exact controller),
 ``settling_time`` (max; the horizon when a case never settles), ``final_rel_l2`` (PDE),
-``ise`` and ``failed_cases``.
+``ise`` and ``failed_cases``; ``predict_time_per_step`` and ``harness_time_per_step``
+(:mod:`lsbench.tasks.timing`; steps of dt = da, both controllers counted).
 
 The δ certificate (split ``certificate``): ``measured_delta`` is the largest
 ``|e1| + |e2|`` of the approximator on these plants. For each case, its certified δ is
@@ -56,6 +57,7 @@ from lsbench.grid import age_grid
 from lsbench.operators import gamma
 from lsbench.results.records import Metric
 from lsbench.tasks import TaskBase, TaskContext, TaskOptions, checked_predict
+from lsbench.tasks.timing import LoopClock
 
 __all__ = ["ClosedLoopOptions", "ClosedLoopTask", "certified_deltas", "closed_loop_cases"]
 
@@ -172,6 +174,12 @@ def _summary(split: str | None, runs: Sequence[Comparison], horizon: float) -> l
     return out
 
 
+def _loop_steps(cases: Sequence[ClosedLoopCase], horizon: float) -> int:
+    """Steps of dt = da over ``horizon`` for each case and both controllers (approximate
+    and exact): the denominator of the per-step times (nominal for the reduced model)."""
+    return sum(2 * max(1, round(horizon / case.plant.grid.h)) for case in cases)
+
+
 class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
     """Reduced and PDE closed loops under the approximator's ζ̂ (see the module docstring)."""
 
@@ -190,10 +198,13 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
         metrics: list[Metric] = []
         everything: list[Comparison] = []
         for model in opts.models:
-            runs = compare_with_exact(cases, zeta_hat, label=approximator.name, model=model,
-                                      horizon=opts.horizon, tol=opts.tol)
+            clock = LoopClock(zeta_hat)
+            with clock.loop():
+                runs = compare_with_exact(cases, clock, label=approximator.name, model=model,
+                                          horizon=opts.horizon, tol=opts.tol)
             everything += runs
             metrics += _summary(model, runs, opts.horizon)
+            metrics += clock.metrics(_loop_steps(cases, opts.horizon), split=model)
         metrics += _summary(None, everything, opts.horizon)
         if opts.certificate:
             metrics += self._certificate(approximator, cases, everything)
