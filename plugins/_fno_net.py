@@ -14,7 +14,7 @@ from lsbench.learned.features import as_tensor
 if TYPE_CHECKING:
     from .fno import FNOOptions
 
-__all__ = ["FNONet", "SpectralConv1d"]
+__all__ = ["FNONet", "SpectralConv1d", "relative_ages"]
 
 
 @lru_cache(maxsize=16)
@@ -57,9 +57,31 @@ def _quadrature_bases(points: int, modes: int) -> tuple[torch.Tensor, torch.Tens
 
 
 @lru_cache(maxsize=16)
+def relative_ages(A: float, n: int) -> torch.Tensor:
+    """The channel a / A (n,), float64, built once per grid."""
+    grid = age_grid(A, n)
+    return as_tensor(grid.a / grid.A)
+
+
+@lru_cache(maxsize=16)
 def _pooling_weights(points: int) -> torch.Tensor:
     """Quadrature weights of the mean over [0, A] (they sum to 1), shape (n, 1)."""
     return as_tensor(age_grid(1.0, points).weights)[:, None]
+
+
+@lru_cache(maxsize=64)
+def _bases_as(points: int, modes: int, transform: str, dtype: torch.dtype,
+              device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """The transform pair in the network's dtype and on its device, converted once (a
+    conversion per call cost more than a batch-1 forward pass)."""
+    build = _quadrature_bases if transform == "quadrature" else _dft_bases
+    forward, inverse = build(points, modes)
+    return forward.to(device, dtype), inverse.to(device, dtype)
+
+
+@lru_cache(maxsize=64)
+def _pooling_as(points: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    return _pooling_weights(points).to(device, dtype)
 
 
 class SpectralConv1d(torch.nn.Module):
@@ -83,11 +105,9 @@ class SpectralConv1d(torch.nn.Module):
         points = x.shape[-2]
         if self.transform == "quadrature":
             modes = min(self.modes, max(1, (points - 1) // 2))
-            bases = _quadrature_bases(points, modes)
         else:
             modes = min(self.modes, points // 2 + 1)
-            bases = _dft_bases(points, modes)
-        forward, inverse = (b.to(x.dtype) for b in bases)
+        forward, inverse = _bases_as(points, modes, self.transform, x.dtype, x.device)
         spectrum = (forward @ x).transpose(0, 1)  # (2M, B, width)
         re, im = spectrum[:modes], spectrum[modes:]
         w_re, w_im = self.weight_re[:modes], self.weight_im[:modes]
@@ -125,7 +145,7 @@ class FNONet(torch.nn.Module):
             if i < last:
                 x = torch.nn.functional.gelu(x)
         if self.transform == "quadrature":
-            pooled = (x * _pooling_weights(x.shape[-2]).to(x.dtype)).sum(dim=-2)
+            pooled = (x * _pooling_as(x.shape[-2], x.dtype, x.device)).sum(dim=-2)
         else:
             pooled = x.mean(dim=-2)
         out: torch.Tensor = self.head(pooled).squeeze(-1)

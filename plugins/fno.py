@@ -73,9 +73,11 @@ class FNO(TorchApproximator):
                 ) -> tuple[Tensors, torch.Tensor]:
         import torch
 
-        from lsbench.learned.features import as_tensor, cumulative_matrix, euler_lotka_estimate
+        from lsbench.learned.features import cumulative_matrix, euler_lotka_estimate
 
-        ages = as_tensor(grid.a / grid.A).expand_as(k)
+        from ._fno_net import relative_ages
+
+        ages = relative_ages(grid.A, grid.n).expand_as(k)
         channels = [mu, k, ages]
         if self.options.channels == "laplace":
             log_survival = -(mu @ cumulative_matrix(grid))

@@ -16,6 +16,12 @@ The base class fits the output normalisation on the training split, trains with
 
 This module imports torch only inside the methods that build, fit, run or load a model,
 so registering a learned approximator (``lsbench list``) costs no torch import.
+
+Devices: option ``device`` (``cpu``, ``cuda``, ``auto``: CUDA when torch sees a device,
+else the CPU) places the network for fit and predict; features are encoded on the CPU in
+float64 and moved. ``predict`` at batch 1 or 2 (the closed loops) pays only for the
+network and the encoding: the grid is validated once per distinct ``a``, threads are set
+only when they differ, and no autograd state is kept (``torch.inference_mode``).
 """
 
 from __future__ import annotations
@@ -42,11 +48,38 @@ if TYPE_CHECKING:
     from lsbench.learned.model import NormalisedModel
     from lsbench.learned.training import TrainResult
 
-__all__ = ["LearnedOptions", "TorchApproximator"]
+__all__ = ["DEVICES", "Device", "LearnedOptions", "TorchApproximator", "resolve_device"]
 
 FloatArray = NDArray[np.float64]
 # Rows per forward pass at inference: bounds memory for the (B, C, n) activations.
 _CHUNK = 2048
+
+Device = Literal["cpu", "cuda", "auto"]
+DEVICES: tuple[Device, ...] = ("cpu", "cuda", "auto")
+
+
+def resolve_device(device: str) -> torch.device:
+    """The torch device of option ``device``; ``cuda`` without a CUDA device is an error."""
+    import torch
+
+    if device not in DEVICES:
+        raise InputError(f"device must be one of {', '.join(DEVICES)}, got {device!r}",
+                         argument="device", value=device)
+    available = torch.cuda.is_available()
+    if device == "cuda" and not available:
+        raise InputError("device 'cuda' was asked for, but torch finds no CUDA device on "
+                         "this machine (use 'cpu' or 'auto')", argument="device", value=device)
+    return torch.device("cuda" if device == "cuda" or (device == "auto" and available)
+                        else "cpu")
+
+
+def device_label(device: torch.device) -> str:
+    """``cpu``, or ``cuda:<name of the GPU>`` (what the cost task records)."""
+    import torch
+
+    if device.type == "cuda":
+        return f"cuda:{torch.cuda.get_device_name(device)}"
+    return device.type
 
 
 class LearnedOptions(ApproximatorOptions):
@@ -54,6 +87,7 @@ class LearnedOptions(ApproximatorOptions):
 
     ``budget`` picks epochs, batch size, patience, grid stride and L-BFGS steps
     (:class:`TrainBudget`); the fields of the same names override the budget's when given.
+    ``device`` places the network (see the module docstring).
     """
 
     budget: BudgetName = "quick"
@@ -65,6 +99,7 @@ class LearnedOptions(ApproximatorOptions):
     dtype: Literal["float32", "float64"] = "float32"
     grid_stride: int | None = Field(default=None, gt=0)
     lbfgs_steps: int | None = Field(default=None, ge=0)
+    device: Device = "cpu"
 
 
 class TorchApproximator(Approximator):
@@ -90,6 +125,9 @@ class TorchApproximator(Approximator):
         self.train_hash: str | None = None
         self.train_grid: tuple[float, int] | None = None
         self.history: TrainResult | None = None
+        self._device: torch.device | None = None
+        # (bytes of the last ``a``, its grid): predict validates each distinct grid once.
+        self._last_grid: tuple[bytes, AgeGrid] | None = None
 
     # -- what a subclass supplies -------------------------------------------------------
     @abstractmethod
@@ -154,6 +192,7 @@ class TorchApproximator(Approximator):
         if kwargs:
             raise InputError(f"fit got unknown arguments {sorted(kwargs)}", argument="fit",
                              value=sorted(kwargs))
+        device = resolve_device(self.options.device)
         grid = _check_set(train, "train")
         train_hash = train.content_hash
         budget = self.budget()
@@ -173,12 +212,14 @@ class TorchApproximator(Approximator):
             validation = None
             if val is not None:
                 val_inputs, val_target = self._evaluation_data(val, _check_set(val, "val"))
-                validation = (self._cast(val_inputs), model.normalise(val_target)
-                              .to(self.torch_dtype))
-            self.history = train_model(model, self._cast(inputs),
-                                       model.normalise(target).to(self.torch_dtype),
+                validation = (self._cast(val_inputs, device), model.normalise(val_target)
+                              .to(device, self.torch_dtype))
+            targets = model.normalise(target).to(device, self.torch_dtype)
+            model = model.to(device)
+            self.history = train_model(model, self._cast(inputs, device), targets,
                                        config, val=validation)
         self._model = model
+        self._device = device
         self.train_hash = train_hash
         self.train_grid = (grid.A, grid.n)
         return self
@@ -187,8 +228,28 @@ class TorchApproximator(Approximator):
         """Number of trained scalars (normalisation statistics not included)."""
         return int(sum(p.numel() for p in self._require_fitted().parameters()))
 
-    def _cast(self, inputs: Tensors) -> Tensors:
-        return tuple(x.to(self.torch_dtype) for x in inputs)
+    def _cast(self, inputs: Tensors, device: torch.device | None = None) -> Tensors:
+        return tuple(x.to(device or self.device, self.torch_dtype) for x in inputs)
+
+    @property
+    def device(self) -> torch.device:
+        """Where the network runs (resolved from the ``device`` option at fit or load)."""
+        if self._device is None:
+            self._device = resolve_device(self.options.device)
+        return self._device
+
+    @property
+    def device_name(self) -> str:
+        """``cpu`` or ``cuda:<GPU name>``: the device of fit and predict."""
+        return device_label(self.device)
+
+    def _grid_of(self, a: ArrayLike) -> AgeGrid:
+        if isinstance(a, AgeGrid):
+            return a
+        key = np.asarray(a).tobytes()
+        if self._last_grid is None or self._last_grid[0] != key:
+            self._last_grid = (key, as_grid(a))
+        return self._last_grid[1]
 
     def _require_fitted(self) -> NormalisedModel:
         if self._model is None:
@@ -208,21 +269,24 @@ class TorchApproximator(Approximator):
         """Differentiable ζ̂ (B,) float64 from torch profiles k, mu (B, n) on ``a`` (n,)."""
         import torch
 
+        grid = self._grid_of(a.detach().cpu().numpy() if isinstance(a, torch.Tensor) else a)
+        return self._forward(k.to(torch.float64), mu.to(torch.float64), grid)
+
+    def _forward(self, k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid) -> torch.Tensor:
         model = self._require_fitted()
-        grid = as_grid(a.detach().cpu().numpy() if isinstance(a, torch.Tensor) else a)
         self._check_grid(grid)
-        inputs, offset = self._encode(k.to(torch.float64), mu.to(torch.float64), grid)
-        return offset + model.denormalise(model(*self._cast(inputs)))
+        inputs, offset = self._encode(k, mu, grid)
+        out = model.denormalise(model(*self._cast(inputs)))
+        return offset + out.to(offset.device)
 
     def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> FloatArray:
         """ζ̂ for k, mu of shape (..., n) on ``a`` (n,); returns float64 of shape (...)."""
         import torch
 
-        from lsbench.learned.features import as_tensor
         from lsbench.learned.training import torch_threads
 
         self._require_fitted()
-        grid = as_grid(a)
+        grid = self._grid_of(a)
         k_ = as_profile("k", k, grid.n, nonzero=True)
         mu_ = as_profile("mu", mu, grid.n)
         if k_.shape != mu_.shape:
@@ -230,13 +294,17 @@ class TorchApproximator(Approximator):
                              argument="mu", value=mu_.shape)
         self._check_grid(grid)
         shape = k_.shape[:-1]
-        flat_k = as_tensor(k_.reshape(-1, grid.n))
-        flat_mu = as_tensor(mu_.reshape(-1, grid.n))
-        out = np.empty(flat_k.shape[0], dtype=np.float64)
-        with torch.no_grad(), torch_threads(self.threads):
-            for start in range(0, flat_k.shape[0], _CHUNK):
-                rows = slice(start, start + _CHUNK)
-                out[rows] = self.torch_forward(flat_k[rows], flat_mu[rows], grid).numpy()
+        # One float64 copy each (never a view of the caller's, possibly read-only, array).
+        flat_k = torch.from_numpy(np.array(k_.reshape(-1, grid.n), dtype=np.float64))
+        flat_mu = torch.from_numpy(np.array(mu_.reshape(-1, grid.n), dtype=np.float64))
+        rows = flat_k.shape[0]
+        with torch.inference_mode(), torch_threads(self.threads):
+            if rows <= _CHUNK:
+                return self._forward(flat_k, flat_mu, grid).numpy().reshape(shape)
+            out = np.empty(rows, dtype=np.float64)
+            for start in range(0, rows, _CHUNK):
+                part = slice(start, start + _CHUNK)
+                out[part] = self._forward(flat_k[part], flat_mu[part], grid).numpy()
         return out.reshape(shape)
 
     def save(self, directory: str | Path) -> Path:
@@ -267,6 +335,7 @@ class TorchApproximator(Approximator):
                              argument="directory", value=str(directory),
                              where=problem.where) from None
         obj = cls(options)
+        obj.device  # noqa: B018  (an unavailable device fails before any weights are read)
         grid_meta = checkpoint.metadata.get("train_grid") or {}
         try:
             grid = age_grid(float(grid_meta["A"]), int(grid_meta["n"]))
@@ -280,7 +349,7 @@ class TorchApproximator(Approximator):
             raise InputError(f"checkpoint {directory} does not fit {cls.name}'s network: {exc}",
                              argument="directory", value=str(directory)) from None
         model.eval()
-        obj._model = model
+        obj._model = model.to(obj.device)
         obj.train_hash = checkpoint.train_hash
         obj.train_grid = (grid.A, grid.n)
         history = checkpoint.metadata.get("history")

@@ -37,6 +37,18 @@ def _cumulative(A: float, n: int) -> torch.Tensor:
     return as_tensor(age_grid(A, n).cumulative(np.eye(n)))
 
 
+@lru_cache(maxsize=16)
+def _nodes_and_weights(A: float, n: int) -> tuple[torch.Tensor, torch.Tensor]:
+    grid = age_grid(A, n)
+    return as_tensor(grid.a), as_tensor(grid.weights)
+
+
+@lru_cache(maxsize=16)
+def _laplace_kernel(A: float, n: int, zeta_q: tuple[float, ...]) -> torch.Tensor:
+    a, _ = _nodes_and_weights(A, n)
+    return torch.exp(-a[:, None] * torch.tensor(zeta_q, dtype=torch.float64)[None, :])
+
+
 def cumulative_matrix(grid: AgeGrid) -> torch.Tensor:
     """(n, n) float64 matrix M with ``f @ M = grid.cumulative(f)`` (``int_0^{a_i} f``)."""
     return _cumulative(grid.A, grid.n)
@@ -54,14 +66,20 @@ def log_laplace(k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid,
     The same quadrature as :func:`lsbench.operators.characteristic`, so the features
     are exact to rounding (F(ζ) = 1 exactly at the label ζ).
     """
-    weights = as_tensor(grid.weights)
-    kernel = torch.exp(-as_tensor(grid.a)[:, None] * zeta_q[None, :])
+    # Grid constants built once (per call they cost more than the features themselves);
+    # a zeta_q that needs gradients is not a constant.
+    _, weights = _nodes_and_weights(grid.A, grid.n)
+    if zeta_q.requires_grad:
+        kernel = torch.exp(-as_tensor(grid.a)[:, None] * zeta_q[None, :])
+    else:
+        kernel = _laplace_kernel(grid.A, grid.n, tuple(zeta_q.tolist()))
     return torch.log((net_maternity(k, mu, grid) * weights) @ kernel)
 
 
 def euler_lotka_estimate(k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid) -> torch.Tensor:
     """First-order Euler–Lotka ``ζ0 = ln R0 / T``, T the mean age of net maternity; (B,)."""
-    m = net_maternity(k, mu, grid) * as_tensor(grid.weights)
+    a, weights = _nodes_and_weights(grid.A, grid.n)
+    m = net_maternity(k, mu, grid) * weights
     R0 = m.sum(-1)
-    T = (m @ as_tensor(grid.a)) / R0
+    T = (m @ a) / R0
     return torch.log(R0) / T

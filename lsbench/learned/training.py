@@ -74,10 +74,17 @@ class TrainResult:
 
 @contextmanager
 def torch_threads(threads: int | None) -> Iterator[None]:
-    """Run the block with ``threads`` intra-op threads (None: leave torch's setting)."""
+    """Run the block with ``threads`` intra-op threads (None: leave torch's setting).
+
+    Sets (and restores) the count only when it differs: ``set_num_threads`` costs more
+    than a batch-1 forward pass of a small network, and predict runs this every call.
+    """
     before = torch.get_num_threads()
-    if threads is not None:
-        torch.set_num_threads(max(1, threads))
+    wanted = before if threads is None else max(1, threads)
+    if wanted == before:
+        yield
+        return
+    torch.set_num_threads(wanted)
     try:
         yield
     finally:
