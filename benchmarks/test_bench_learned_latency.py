@@ -1,6 +1,8 @@
 """Batch-1 and batch-2 latency of the learned approximators' ``predict`` (the closed loops
-call it at these sizes every step). The paper's architectures, briefly fitted: their
-cost, not their accuracy, is measured. Compare commits with
+call it at these sizes every step). The paper's architectures (``paper``) and the
+conformance kit's tiny ones (``tiny``, whose forward pass is nearly free, so the figure is
+the per-call overhead around the network), briefly fitted: their cost, not their
+accuracy, is measured. Compare commits with
 ``make bench-compare BASE=<commit> BENCH=benchmarks/test_bench_learned_latency.py``.
 """
 
@@ -30,18 +32,22 @@ class _Set:
     content_hash: str = "latency"
 
 
-@lru_cache(maxsize=4)
-def _fitted(name: str) -> Any:
+@lru_cache(maxsize=8)
+def _fitted(name: str, size: str) -> Any:
     from lsbench.plugins import get_registry
 
-    model = get_registry().create(name, budget="test", epochs=1)
+    registry = get_registry()
+    options = dict(registry.get(name).test_options) if size == "tiny" else {}
+    options.update(budget="test", epochs=1)
+    model = registry.create(name, **options)
     return model.fit(_Set(GRID.a, SAMPLE.k, SAMPLE.mu, lotka_sharpe(SAMPLE.k, SAMPLE.mu, GRID)))
 
 
 @pytest.mark.parametrize("batch", [1, 2])
+@pytest.mark.parametrize("size", ["paper", "tiny"])
 @pytest.mark.parametrize("name", ["fno", "deeponet", "laplace-mlp"])
-def test_predict_latency(benchmark: Any, name: str, batch: int) -> None:
-    model = _fitted(name)
+def test_predict_latency(benchmark: Any, name: str, size: str, batch: int) -> None:
+    model = _fitted(name, size)
     k, mu = SAMPLE.k[:batch], SAMPLE.mu[:batch]
     out = benchmark(model.predict, k, mu, GRID.a)
     assert out.shape == (batch,)

@@ -182,7 +182,8 @@ def effective_options(cls: type[Approximator], spec: ApproximatorSpec, suite: Su
                          where=spec.name)
     if "seed" in fields:
         options["seed"] = seed
-    for option, value in (("budget", suite.budget.preset), ("epochs", suite.budget.epochs)):
+    for option, value in (("budget", suite.budget.preset), ("epochs", suite.budget.epochs),
+                          ("device", suite.budget.device)):
         if value is not None and option in fields and option not in options:
             options[option] = value
     try:

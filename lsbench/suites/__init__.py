@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Self
+from typing import Annotated, Any, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -101,13 +101,15 @@ class TaskSpec(_Spec):
 class Budget(_Spec):
     """Budgets shared by every approximator of the suite.
 
-    ``preset`` and ``epochs`` fill the ``budget`` and ``epochs`` options of learned
-    approximators whose options have them and whose spec does not set them (see
-    :class:`lsbench.learned.training.TrainBudget`).
+    ``preset``, ``epochs`` and ``device`` fill the ``budget``, ``epochs`` and ``device``
+    options of learned approximators whose options have them and whose spec does not set
+    them (see :class:`lsbench.learned.training.TrainBudget`; ``device`` is ``cpu``,
+    ``cuda`` or ``auto``, CUDA when present).
     """
 
     preset: str | None = None
     epochs: Annotated[int, Field(ge=1)] | None = None
+    device: Literal["cpu", "cuda", "auto"] | None = None
 
 
 class Suite(_Spec):

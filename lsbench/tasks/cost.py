@@ -4,18 +4,24 @@ Metrics (the hardware is in every record's provenance):
 
 - ``fit_time_s``: wall time of ``fit`` for this approximator and seed, as the runner
   measured it (absent when the approximator came from a checkpoint);
-- ``latency_batch1_s``: the median over ``repeats`` calls of ``predict`` on one case,
-  after ``warmup`` calls;
-- ``throughput_per_s``: cases per second of ``predict`` on a batch of
-  ``throughput_batch`` cases (the best of ``throughput_repeats`` calls, as timeit
-  advises: slower calls measure interference, not the code); ``throughput_batch``
-  records the batch actually used (smaller when the approximator spec caps cases);
+- ``latency_batch1_s``: the median over up to ``repeats`` calls of ``predict`` on one
+  case, after ``warmup`` calls, as many as fit in ``time_budget_s`` (at least one);
+  ``latency_repeats`` records how many;
+- ``throughput_per_s``: cases per second of ``predict`` on a batch of at most
+  ``throughput_batch`` cases (the best of up to ``throughput_repeats`` calls, as timeit
+  advises: slower calls measure interference, not the code). A probe call on a small
+  batch estimates the cost per case, and the batch is cut so that the repeats fit in
+  ``time_budget_s``; ``throughput_batch`` and ``throughput_repeats`` record what was
+  used (the batch is smaller too when the approximator spec caps cases);
 - ``peak_traced_memory_bytes``: peak of Python and numpy allocations during one
   such call (tracemalloc; memory a native library allocates itself, such as
   torch's, is not traced), and ``max_rss_bytes``: the process's resident-set high-water
   mark after it (``getrusage``; process-wide, so an upper bound);
 - ``parameter_count``: when the approximator exposes one (an integer attribute or
-  method ``parameter_count``, or a torch module in ``module``, ``model`` or ``net``).
+  method ``parameter_count``, or a torch module in ``module``, ``model`` or ``net``);
+- ``device``: where predict ran, 1 on a CUDA device and 0 on the CPU, with the device's
+  name as its split (``cpu``, or ``cuda:<GPU name>``; the CPU's model is in the
+  provenance), from an approximator's ``device_name`` (default ``cpu``).
 """
 
 from __future__ import annotations
@@ -47,6 +53,8 @@ class CostOptions(TaskOptions):
     repeats: Annotated[int, Field(ge=1)] = 25
     throughput_batch: Annotated[int, Field(ge=1)] = 10_000
     throughput_repeats: Annotated[int, Field(ge=1)] = 3
+    time_budget_s: Annotated[float, Field(gt=0.0)] = 5.0
+    probe_batch: Annotated[int, Field(ge=1)] = 64
 
 
 def parameter_count(approximator: Approximator) -> int | None:
@@ -79,41 +87,35 @@ class CostTask(TaskBase[CostOptions]):
     """Fit time, latency, throughput, memory and size (see the module docstring)."""
 
     name: ClassVar[str] = "cost"
-    version: ClassVar[str] = "1"
+    version: ClassVar[str] = "2"
     Options: ClassVar[type[TaskOptions]] = CostOptions
 
 
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
         opts = self.options
         a, k, mu, _ = context.cases(context.task.splits[0])
-        one_k, one_mu = k[:1], mu[:1]
-        for _ in range(opts.warmup):
-            checked_predict(approximator, one_k, one_mu, a)
-        latency = np.median([
-            _timed(lambda: checked_predict(approximator, one_k, one_mu, a))
-            for _ in range(opts.repeats)
-        ])
-        batch = min(opts.throughput_batch, context.approximator.max_cases or opts.throughput_batch)
-        # Cycle through the split's cases to fill the batch: timing depends on the
-        # batch size, not on which families it holds.
-        index = np.arange(batch) % k.shape[0]
-        big_k, big_mu = k[index], mu[index]
-        best = min(_timed(lambda: checked_predict(approximator, big_k, big_mu, a))
-                   for _ in range(opts.throughput_repeats))
+        latencies = self._latencies(approximator, k[:1], mu[:1], a)
+        cap = min(opts.throughput_batch, context.approximator.max_cases or opts.throughput_batch)
+        batch, times = self._throughput(approximator, k, mu, a, cap)
+        big_k, big_mu = _filled(k, mu, batch)
         tracemalloc.start()
         try:
             checked_predict(approximator, big_k, big_mu, a)
             _, peak = tracemalloc.get_traced_memory()
         finally:
             tracemalloc.stop()
-
+        device = str(getattr(approximator, "device_name", "cpu"))
         metrics = [
-            Metric(name="latency_batch1_s", value=float(latency), unit="s"),
-            Metric(name="throughput_per_s", value=batch / max(best, 1e-12), unit="1/s",
+            Metric(name="latency_batch1_s", value=float(np.median(latencies)), unit="s"),
+            Metric(name="latency_repeats", value=float(len(latencies)), better="none"),
+            Metric(name="throughput_per_s", value=batch / max(min(times), 1e-12), unit="1/s",
                    better="higher"),
             Metric(name="throughput_batch", value=float(batch), better="none"),
+            Metric(name="throughput_repeats", value=float(len(times)), better="none"),
             Metric(name="peak_traced_memory_bytes", value=float(peak), unit="bytes"),
             Metric(name="max_rss_bytes", value=float(_max_rss_bytes()), unit="bytes"),
+            Metric(name="device", value=float(device.startswith("cuda")), split=device,
+                   better="none"),
         ]
         if context.fit_time_s is not None:
             metrics.append(Metric(name="fit_time_s", value=context.fit_time_s, unit="s"))
@@ -121,3 +123,39 @@ class CostTask(TaskBase[CostOptions]):
         if count is not None:
             metrics.append(Metric(name="parameter_count", value=float(count)))
         return metrics
+
+    def _latencies(self, approximator: Approximator, k: FloatArray, mu: FloatArray,
+                   a: FloatArray) -> list[float]:
+        """Batch-1 call times: up to ``repeats`` within the budget (at least one)."""
+        opts = self.options
+        for _ in range(opts.warmup):
+            checked_predict(approximator, k, mu, a)
+        deadline = time.perf_counter() + opts.time_budget_s
+        times: list[float] = []
+        while len(times) < opts.repeats and (not times or time.perf_counter() < deadline):
+            times.append(_timed(lambda: checked_predict(approximator, k, mu, a)))
+        return times
+
+    def _throughput(self, approximator: Approximator, k: FloatArray, mu: FloatArray,
+                    a: FloatArray, cap: int) -> tuple[int, list[float]]:
+        """The batch that fits ``throughput_repeats`` calls in the budget, and its times."""
+        opts = self.options
+        probe = min(cap, opts.probe_batch)
+        probe_k, probe_mu = _filled(k, mu, probe)
+        per_case = _timed(lambda: checked_predict(approximator, probe_k, probe_mu, a)) / probe
+        fits = int(opts.time_budget_s / max(per_case * opts.throughput_repeats, 1e-12))
+        batch = max(probe, min(cap, fits))
+        big_k, big_mu = _filled(k, mu, batch)
+        deadline = time.perf_counter() + opts.time_budget_s
+        times: list[float] = []
+        while len(times) < opts.throughput_repeats and (
+                not times or time.perf_counter() + times[-1] <= deadline):
+            times.append(_timed(lambda: checked_predict(approximator, big_k, big_mu, a)))
+        return batch, times
+
+
+def _filled(k: FloatArray, mu: FloatArray, batch: int) -> tuple[FloatArray, FloatArray]:
+    """``batch`` cases cycled from the split: timing depends on the batch size, not on
+    which families it holds."""
+    index = np.arange(batch) % k.shape[0]
+    return k[index], mu[index]
