@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run solve test bench clean
+.PHONY: run solve test bench bench-compare clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -29,6 +29,13 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m pytest benchmarks --benchmark-only --benchmark-enable -p no:cacheprovider
+
+# Headline benchmarks of BASE (a commit) and of the working tree, interleaved in one run;
+# ratios, and exit 1 when a figure is > 20 % slower. BENCH picks another benchmark file.
+BASE ?= main
+ROUNDS ?= 3
+bench-compare: $(STAMP)
+	$(BIN)/python scripts/bench_compare.py $(BASE) --rounds $(ROUNDS) $(if $(BENCH),--bench $(BENCH))
 
 clean:
 	rm -rf $(VENV) build *.egg-info
