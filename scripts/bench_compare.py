@@ -34,11 +34,9 @@ def _git(*args: str) -> str:
                           text=True).stdout.strip()
 
 
-def _checkout(base: str, scratch: Path) -> dict[str, str]:
-    """BASE in a worktree under ``scratch``; the environment that imports it."""
-    tree = scratch / "base"
-    _git("worktree", "add", "--detach", "--quiet", str(tree), base)
-    links = scratch / "path"
+def _import_env(tree: Path, links: Path) -> dict[str, str]:
+    """An environment that imports lsbench and lsbench_plugins from ``tree``, ahead of the
+    editable install (its finder comes after ``PYTHONPATH`` on ``sys.meta_path``)."""
     links.mkdir()
     (links / "lsbench_plugins").symlink_to(tree / "plugins", target_is_directory=True)
     env = dict(os.environ)
@@ -46,14 +44,24 @@ def _checkout(base: str, scratch: Path) -> dict[str, str]:
     return env
 
 
+def _checkout(base: str, scratch: Path) -> dict[str, str]:
+    """BASE in a worktree under ``scratch``; the environment that imports it."""
+    tree = scratch / "base"
+    _git("worktree", "add", "--detach", "--quiet", str(tree), base)
+    return _import_env(tree, scratch / "base-path")
+
+
 def _run(side: str, env: dict[str, str], benches: list[str], out: Path,
          storage: Path) -> dict[str, float]:
     """One pytest-benchmark run of ``benches``; returns the median (s) per benchmark."""
-    command = [sys.executable, "-m", "pytest", *benches, "-q", "-p", "no:cacheprovider",
+    # -P: the current directory (this tree) must not shadow BASE on sys.path.
+    command = [sys.executable, "-P", "-m", "pytest", *benches, "-q", "-p", "no:cacheprovider",
                "--benchmark-only", "--benchmark-enable", f"--benchmark-json={out}",
                f"--benchmark-storage=file://{storage}", f"--benchmark-save={side}",
                "--benchmark-quiet", "-o", "addopts="]
     done = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True)
+    if done.returncode == 0 and side == "base" and not out.exists():
+        raise SystemExit("the base run wrote no results")
     if done.returncode != 0:
         sys.stderr.write(done.stdout[-4000:] + done.stderr[-4000:])
         raise SystemExit(f"the {side} benchmarks failed (exit {done.returncode})")
@@ -101,7 +109,7 @@ def main() -> int:
         storage = args.keep or scratch / "storage"
         try:
             base_env = _checkout(commit, scratch)
-            tree_env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+            tree_env = _import_env(ROOT, scratch / "tree-path")
             base_runs, tree_runs = [], []
             for r in range(args.rounds):
                 # Interleaved, so that a change in machine load hits both sides alike.
