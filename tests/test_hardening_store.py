@@ -6,6 +6,8 @@ import os
 import shutil
 import sqlite3
 import stat
+import subprocess
+import sys
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -124,15 +126,30 @@ def test_store_check_passes_a_sound_store(tmp_path: Path,
     assert "ok (3 cell attempts" in capsys.readouterr().out
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root ignores folder permissions")
+def _as_ordinary_user(argv: list[str]) -> list[str]:
+    """``argv`` run so that folder permissions bind: as root, without the capabilities
+    that override them (util-linux's setpriv drops them from the bounding set)."""
+    if os.geteuid() != 0:
+        return argv
+    return ["setpriv", "--bounding-set", "-dac_override,-dac_read_search", *argv]
+
+
 def test_reporting_works_in_a_read_only_folder(tmp_path: Path) -> None:
     folder = tmp_path / "ro"
     folder.mkdir()
     path = filled(folder / "r.sqlite", cells=3)
     folder.chmod(stat.S_IRUSR | stat.S_IXUSR)
     try:
-        assert main(["leaderboard", "--store", str(path), "--format", "csv"]) == 0
-        assert main(["store", "check", "--store", str(path)]) == 0
+        probe = subprocess.run(_as_ordinary_user(["touch", str(folder / "probe")]),
+                               capture_output=True)
+        assert probe.returncode != 0  # the folder really is read-only to the commands
+        for command in (["leaderboard", "--store", str(path), "--format", "csv"],
+                        ["store", "check", "--store", str(path)]):
+            done = subprocess.run(_as_ordinary_user([sys.executable, "-m", "lsbench.cli",
+                                                     *command]),
+                                  capture_output=True, text=True)
+            assert done.returncode == 0, done.stderr
+            assert "Traceback" not in done.stderr
     finally:
         folder.chmod(stat.S_IRWXU)
 
