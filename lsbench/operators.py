@@ -23,6 +23,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from threadpoolctl import ThreadpoolController
 
+from lsbench import _small_batch as small_batch
+from lsbench._small_batch import SmallBatchGrid
 from lsbench.errors import ConvergenceError, InputError
 from lsbench.grid import AgeGrid, as_grid
 from lsbench.validation import as_profile, as_scalar_batch, broadcast_profiles
@@ -420,6 +422,51 @@ def _solve_block(
     return zeta, r0, bound, rounds
 
 
+# Batches of at most this many samples go to the small-batch path first: below 2 × _ROWS the
+# general path runs on one thread, and is slower there at every size (measured).
+_SMALL_BATCH_MAX = 2 * _ROWS - 1
+# Grids seen recently, by the bytes of their nodes: validating ``a`` costs more than
+# the whole small-batch solve, and the same array comes back call after call.
+_KNOWN_NODES: tuple[tuple[bytes, AgeGrid], ...] = ()
+_KNOWN_NODES_MAX = 8
+_SMALL_GRIDS: dict[int, SmallBatchGrid] = {}
+_SMALL_GRIDS_MAX = 32
+
+
+def _grid(a: ArrayLike | AgeGrid) -> AgeGrid:
+    """:func:`as_grid`, remembered by the nodes' bytes for float64 (n,) arrays.
+
+    Equal bytes mean equal values, for which ``as_grid`` returns the same grid or
+    raises; only arrays that passed are remembered, so errors are always its own.
+    """
+    global _KNOWN_NODES
+    if isinstance(a, AgeGrid):
+        return a
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 1:
+        key = a.tobytes()
+        for known, grid in _KNOWN_NODES:
+            if known == key:
+                return grid
+        grid = as_grid(a)
+        _KNOWN_NODES = ((key, grid), *_KNOWN_NODES[: _KNOWN_NODES_MAX - 1])
+        return grid
+    return as_grid(a)
+
+
+def _small_batch_grid(grid: AgeGrid) -> SmallBatchGrid:
+    """The small-batch constants of ``grid``, built on first use."""
+    const = _SMALL_GRIDS.get(id(grid))
+    if const is None or const.grid is not grid:
+        if len(_SMALL_GRIDS) >= _SMALL_GRIDS_MAX:
+            _SMALL_GRIDS.clear()
+        const = SmallBatchGrid.build(
+            grid, _taylor_basis(grid)[1], trust=_TRUST, max_iter=_MAX_ITER,
+            log_factorial=_LOG_FACTORIAL,
+        )
+        _SMALL_GRIDS[id(grid)] = const
+    return const
+
+
 def solve_lotka_sharpe(
     k: ArrayLike, mu: ArrayLike, a: ArrayLike | AgeGrid, *, tol: float = RESIDUAL_TOL
 ) -> LotkaSharpeSolution:
@@ -436,13 +483,54 @@ def solve_lotka_sharpe(
     at least ``2 × 2048`` rows are split across the available cores (numpy releases the
     GIL in every kernel of the sweep), each thread with one BLAS thread.
 
+    Batches of fewer than 4096 samples first try :mod:`lsbench._small_batch`, the same
+    algorithm in a few dozen numpy calls (about 10 µs for one sample at n = 501); it
+    hands anything but the happy path (bad values, no root, re-expansion) back to the
+    general path, so errors and their messages are the same at every batch size.
+
     Shapes: k, mu (..., n) on ``a`` (n,); returns arrays of shape (...).
     """
-    grid = as_grid(a)
-    k_, mu_ = _profiles(grid, check_values=False, k=k, mu=mu)
-    shape = k_.shape[:-1]
+    zeta, r0, bound, rounds = _solve(k, mu, a, tol)
+    return LotkaSharpeSolution(zeta=zeta, R0=r0, residual=bound, iterations=rounds)
+
+
+def _solve(
+    k: ArrayLike, mu: ArrayLike, a: ArrayLike | AgeGrid, tol: float
+) -> tuple[FloatArray, FloatArray, FloatArray, int]:
+    """ζ, R0, the bound (each of the batch shape) and the expansions used."""
+    grid = _grid(a)
+    k_ = as_profile("k", k, grid.n, check_values=False)
+    mu_ = as_profile("mu", mu, grid.n, check_values=False)
+    if k_.shape != mu_.shape:
+        k_, mu_ = broadcast_profiles(k=k_, mu=mu_)
     flat_k = np.ascontiguousarray(k_.reshape(-1, grid.n))
     flat_mu = np.ascontiguousarray(mu_.reshape(-1, grid.n))
+    if 0 < flat_k.shape[0] <= _SMALL_BATCH_MAX and small_batch.supported(grid):
+        # Bad values are handed back to the general path, which words them; no
+        # warnings on the way.
+        with np.errstate(invalid="ignore", over="ignore"):
+            found = small_batch.solve(
+                flat_k, flat_mu, _small_batch_grid(grid), tol, _second_order_start
+            )
+        if found is not None:
+            shape = k_.shape[:-1]
+            return (found[0].reshape(shape), found[1].reshape(shape),
+                    found[2].reshape(shape), 1)
+    solution = _solve_general(flat_k, flat_mu, grid, tol, (k_, mu_))
+    return solution.zeta, solution.R0, solution.residual, solution.iterations
+
+
+def _solve_general(
+    flat_k: FloatArray, flat_mu: FloatArray, grid: AgeGrid, tol: float,
+    originals: tuple[FloatArray, FloatArray],
+) -> LotkaSharpeSolution:
+    """The general path of :func:`solve_lotka_sharpe` on k, mu (B, n), C-contiguous.
+
+    ``originals`` are the broadcast inputs (..., n): their batch shape is the result's,
+    and the errors are worded on them.
+    """
+    k_, mu_ = originals
+    shape = k_.shape[:-1]
     parts = _split(flat_k.shape[0])
 
     def solve(part: slice) -> tuple[FloatArray, FloatArray, FloatArray, int]:
@@ -459,6 +547,20 @@ def solve_lotka_sharpe(
         zeta=zeta.reshape(shape), R0=r0.reshape(shape), residual=bound.reshape(shape),
         iterations=max(r[3] for r in results),
     )
+
+
+def _solve_lotka_sharpe_general(
+    k: ArrayLike, mu: ArrayLike, a: ArrayLike | AgeGrid, *, tol: float = RESIDUAL_TOL
+) -> LotkaSharpeSolution:
+    """:func:`solve_lotka_sharpe` by the general path alone, at any batch size.
+
+    The oracle of the small-batch path in tests, and its baseline in benchmarks.
+    """
+    grid = as_grid(a)
+    k_, mu_ = _profiles(grid, check_values=False, k=k, mu=mu)
+    flat_k = np.ascontiguousarray(k_.reshape(-1, grid.n))
+    flat_mu = np.ascontiguousarray(mu_.reshape(-1, grid.n))
+    return _solve_general(flat_k, flat_mu, grid, tol, (k_, mu_))
 
 
 def _split(batch: int) -> list[slice]:
@@ -479,4 +581,4 @@ def lotka_sharpe(
     uniform grid ``a`` (n,); returns (...). Error against the continuous operator is
     O(h^6) in absolute units of 1 / time (below 1e-9 for smooth inputs at n = 501).
     """
-    return solve_lotka_sharpe(k, mu, a, tol=tol).zeta
+    return _solve(k, mu, a, tol)[0]
