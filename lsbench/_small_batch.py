@@ -41,7 +41,7 @@ _EPS = float(np.finfo(np.float64).eps)
 # array costs about as much as the Python arithmetic for two samples.
 SCALAR_NEWTON_MAX = 2
 # OpenBLAS runs a gemm of at most m n k = 4 * 65536 on the calling thread.
-_SERIAL_GEMM = 4 * 65536
+SERIAL_GEMM = 4 * 65536
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,6 +118,16 @@ class SmallBatchGrid:
         )
 
 
+def needs_serial_blas(rows: int, const: SmallBatchGrid) -> bool:
+    """Whether the moments product of ``rows`` samples would start BLAS threads.
+
+    The caller then limits BLAS to one thread, as the general path does: a second BLAS
+    thread waiting for a busy core stalls a product of this size by milliseconds, and
+    with one thread the product is the general path's own, to the last bit.
+    """
+    return rows * const.basis_with_slope.size > SERIAL_GEMM
+
+
 def _with_slope(basis: FloatArray) -> FloatArray:
     """``[V, V']`` (n, 2J) with ``V'[:, j] = (j + 1) V[:, j + 1]`` and ``V'[:, J-1] = 0``."""
     terms = basis.shape[1]
@@ -165,13 +175,7 @@ def moments(
         return None
     np.exp(log_survival, out=log_survival)
     log_survival *= k
-    out = np.empty((rows, basis.shape[1]))
-    step = max(1, _SERIAL_GEMM // (n * basis.shape[1]))
-    # In slices small enough that BLAS keeps each product on this thread: a second BLAS
-    # thread waiting for a busy core stalls a product of this size by milliseconds.
-    for start in range(0, rows, step):
-        np.matmul(log_survival[start : start + step], basis, out=out[start : start + step])
-    return out
+    return np.asarray(log_survival @ basis, dtype=np.float64)
 
 
 def _finite(values: FloatArray) -> bool:

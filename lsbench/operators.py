@@ -15,7 +15,7 @@ from __future__ import annotations
 import itertools
 import os
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import AbstractContextManager
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -425,8 +425,8 @@ def _solve_block(
 # Batches of at most this many samples go to the small-batch path first: below 2 × _ROWS the
 # general path runs on one thread, and is slower there at every size (measured).
 _SMALL_BATCH_MAX = 2 * _ROWS - 1
-# Grids seen recently, by the bytes of their nodes: validating ``a`` costs more than
-# the whole small-batch solve, and the same array comes back call after call.
+# Grids seen recently, by the bytes of their nodes: validating ``a`` costs about as much
+# as a small-batch solve, and the same array comes back call after call.
 _KNOWN_NODES: tuple[tuple[bytes, AgeGrid], ...] = ()
 _KNOWN_NODES_MAX = 8
 _SMALL_GRIDS: dict[int, SmallBatchGrid] = {}
@@ -506,12 +506,15 @@ def _solve(
     flat_k = np.ascontiguousarray(k_.reshape(-1, grid.n))
     flat_mu = np.ascontiguousarray(mu_.reshape(-1, grid.n))
     if 0 < flat_k.shape[0] <= _SMALL_BATCH_MAX and small_batch.supported(grid):
+        const = _small_batch_grid(grid)
+        threads = (
+            _blas_threads(1) if small_batch.needs_serial_blas(flat_k.shape[0], const)
+            else nullcontext()
+        )
         # Bad values are handed back to the general path, which words them; no
         # warnings on the way.
-        with np.errstate(invalid="ignore", over="ignore"):
-            found = small_batch.solve(
-                flat_k, flat_mu, _small_batch_grid(grid), tol, _second_order_start
-            )
+        with np.errstate(invalid="ignore", over="ignore"), threads:
+            found = small_batch.solve(flat_k, flat_mu, const, tol, _second_order_start)
         if found is not None:
             shape = k_.shape[:-1]
             return (found[0].reshape(shape), found[1].reshape(shape),
