@@ -8,6 +8,10 @@ The bisection reference evaluates the residual the way eq. ``Lotkasharpe`` reads
 ``trapezoid(k exp(-cumulative_trapezoid(ζ + μ)), a) - 1``, ~35 halvings from
 [-10, 10] to 1e-9, one root at a time, as a script would. The ``bisection`` plugin
 (trapezoid survival computed once per sample) is timed too, as a leaner baseline.
+
+The general path alone (``_solve_lotka_sharpe_general``, the solver before the
+small-batch path) is timed at every batch size as role ``general``, so the summary
+states new against old, and the plugin once more per single root at batch 1.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from scipy.integrate import cumulative_trapezoid, trapezoid
 from lsbench import lotka_sharpe
 from lsbench.data.families import sample_paper_family
 from lsbench.grid import age_grid
+from lsbench.operators import _solve_lotka_sharpe_general
 
 GRID = age_grid()
 SAMPLE = sample_paper_family(10_000, seed=0, a=GRID)
@@ -52,13 +57,39 @@ def _per_root(solve: Callable[[np.ndarray, np.ndarray, np.ndarray], float]) -> C
     return run
 
 
-@pytest.mark.parametrize("batch", [1, 100, 10_000])
+BATCHES = [1, 2, 100, 10_000]
+
+
+@pytest.mark.parametrize("batch", BATCHES)
 def test_exact_solver(benchmark, batch: int) -> None:  # type: ignore[no-untyped-def]
     benchmark.group = f"batch {batch}"
     benchmark.extra_info.update(role="lotka_sharpe", batch=batch)
     k, mu = SAMPLE.k[:batch], SAMPLE.mu[:batch]
     zeta = benchmark(lotka_sharpe, k, mu, GRID.a)
     assert zeta.shape == (batch,)
+
+
+@pytest.mark.parametrize("batch", BATCHES)
+def test_general_path(benchmark, batch: int) -> None:  # type: ignore[no-untyped-def]
+    benchmark.group = f"batch {batch}"
+    benchmark.extra_info.update(role="general", batch=batch)
+    k, mu = SAMPLE.k[:batch], SAMPLE.mu[:batch]
+    solution = benchmark(_solve_lotka_sharpe_general, k, mu, GRID.a)
+    assert solution.zeta.shape == (batch,)
+
+
+def test_exact_solver_single_profile(benchmark) -> None:  # type: ignore[no-untyped-def]
+    # One profile of shape (n,), as the plugin is called.
+    benchmark.group = "batch 1"
+    benchmark.extra_info.update(role="lotka_sharpe (n,)", batch=1)
+    zeta = benchmark(lotka_sharpe, SAMPLE.k[0], SAMPLE.mu[0], GRID.a)
+    assert zeta.shape == ()
+
+
+def test_bisection_plugin_single_root(benchmark) -> None:  # type: ignore[no-untyped-def]
+    benchmark.group = "batch 1"
+    benchmark.extra_info.update(role="bisection plugin", batch=1)
+    benchmark(bisection_root, SAMPLE.k[0], SAMPLE.mu[0], GRID.a)
 
 
 @pytest.mark.parametrize("batch", [1, 100, 10_000])
