@@ -484,7 +484,7 @@ def solve_lotka_sharpe(
     GIL in every kernel of the sweep), each thread with one BLAS thread.
 
     Batches of fewer than 4096 samples first try :mod:`lsbench._small_batch`, the same
-    algorithm in a few dozen numpy calls (about 10 µs for one sample at n = 501); it
+    algorithm in a few dozen numpy calls (about a sixth of the time at batch 1); it
     hands anything but the happy path (bad values, no root, re-expansion) back to the
     general path, so errors and their messages are the same at every batch size.
 
