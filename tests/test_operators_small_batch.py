@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from lsbench import _small_batch, operators
+from lsbench.data.families import sample_paper_family
 from lsbench.errors import ConvergenceError, GridError, InputError, LsbenchError
-from lsbench.families import sample_paper_family
 from lsbench.grid import age_grid
 from lsbench.operators import (
     RESIDUAL_TOL,
