@@ -60,9 +60,14 @@ class SmallBatchGrid:
         first and last p nodes.
     offset:
         Index in the full correlation of the value that belongs at node 0 of sample 0.
+    stencil, shift:
+        The same negated weights cell by cell, shape (n - 1, p): cell j on the p nodes
+        from ``min(max(j - shift, 0), n - p)``, for the compiled kernel.
     basis:
         The weighted Taylor basis ``w_i u_i^j / j!`` (n, J), the general path's own
         array, so both paths form the moments with the same weights.
+    basis_t:
+        ``basis`` transposed, C-contiguous (J, n), for the compiled kernel.
     powers:
         The exponents ``0 .. J-1`` as floats, shape (J,).
     basis_with_slope:
@@ -81,7 +86,10 @@ class SmallBatchGrid:
     head: FloatArray
     tail: FloatArray
     offset: int
+    stencil: FloatArray
+    shift: int
     basis: FloatArray
+    basis_t: FloatArray
     powers: FloatArray
     basis_with_slope: FloatArray
     signs: FloatArray
@@ -99,11 +107,15 @@ class SmallBatchGrid:
         log_factorial: float,
     ) -> SmallBatchGrid:
         p = grid.order
-        nb = grid.head.shape[0]
+        nb, nt = grid.head.shape[0], grid.tail.shape[0]
         constants = {
             "kernel": -grid.interior,
             "head": -grid.head.T,
             "tail": -grid.tail.T,
+            "stencil": -np.concatenate(
+                [grid.head, np.tile(grid.interior, (grid.n - 1 - nb - nt, 1)), grid.tail]
+            ),
+            "basis_t": np.ascontiguousarray(basis.T),
             "powers": np.arange(basis.shape[1], dtype=np.float64),
             "basis_with_slope": _with_slope(basis),
             "signs": np.where(np.arange(2 * basis.shape[1]) % 2 == 0, 1.0, -1.0),
@@ -112,7 +124,7 @@ class SmallBatchGrid:
             value.setflags(write=False)
         c = grid.A / 2
         return cls(
-            grid=grid, offset=p - 2 - nb, basis=basis, c=c, reach=trust / c,
+            grid=grid, offset=p - 2 - nb, shift=nb, basis=basis, c=c, reach=trust / c,
             terms=basis.shape[1], trust=trust, max_iter=max_iter,
             log_factorial=log_factorial, rounding=4 * basis.shape[1] * _EPS, **constants,
         )

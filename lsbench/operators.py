@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import itertools
 import os
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
@@ -506,21 +507,66 @@ def _solve(
     flat_k = np.ascontiguousarray(k_.reshape(-1, grid.n))
     flat_mu = np.ascontiguousarray(mu_.reshape(-1, grid.n))
     if 0 < flat_k.shape[0] <= _SMALL_BATCH_MAX and small_batch.supported(grid):
-        const = _small_batch_grid(grid)
-        threads = (
-            _blas_threads(1) if small_batch.needs_serial_blas(flat_k.shape[0], const)
-            else nullcontext()
-        )
-        # Bad values are handed back to the general path, which words them; no
-        # warnings on the way.
-        with np.errstate(invalid="ignore", over="ignore"), threads:
-            found = small_batch.solve(flat_k, flat_mu, const, tol, _second_order_start)
+        found = _solve_small(flat_k, flat_mu, _small_batch_grid(grid), tol)
         if found is not None:
             shape = k_.shape[:-1]
             return (found[0].reshape(shape), found[1].reshape(shape),
                     found[2].reshape(shape), 1)
     solution = _solve_general(flat_k, flat_mu, grid, tol, (k_, mu_))
     return solution.zeta, solution.R0, solution.residual, solution.iterations
+
+
+def _solve_small(
+    flat_k: FloatArray, flat_mu: FloatArray, const: SmallBatchGrid, tol: float
+) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+    """The small-batch path: the compiled kernel where it is available, else numpy.
+
+    None hands the batch to the general path, which words every error.
+    """
+    compiled = _compiled_solve()
+    # The kernel is compiled for aligned arrays only; others are rare enough for numpy.
+    if compiled is not None and flat_k.flags.aligned and flat_mu.flags.aligned:
+        return compiled(flat_k, flat_mu, const, tol)
+    threads = (
+        _blas_threads(1) if small_batch.needs_serial_blas(flat_k.shape[0], const)
+        else nullcontext()
+    )
+    # Bad values are handed back to the general path, which words them; no warnings on
+    # the way.
+    with np.errstate(invalid="ignore", over="ignore"), threads:
+        return small_batch.solve(flat_k, flat_mu, const, tol, _second_order_start)
+
+
+CompiledSolve = Callable[
+    [FloatArray, FloatArray, SmallBatchGrid, float],
+    tuple[FloatArray, FloatArray, FloatArray] | None,
+]
+# The compiled kernel's solve once looked up (None: not available); why it is not.
+_COMPILED: list[CompiledSolve | None] = []
+JIT_UNAVAILABLE: str | None = None
+
+
+def _compiled_solve() -> CompiledSolve | None:
+    """:func:`lsbench._compiled.solve`, imported (and compiled, or loaded from numba's
+    cache) on the first small-batch solve; None when ``LSBENCH_NO_JIT`` is set to
+    anything but 0, or numba cannot be imported or compile the kernel."""
+    if not _COMPILED:
+        _COMPILED.append(_load_compiled())
+    return _COMPILED[0]
+
+
+def _load_compiled() -> CompiledSolve | None:
+    global JIT_UNAVAILABLE
+    if os.environ.get("LSBENCH_NO_JIT", "0") not in ("", "0"):
+        JIT_UNAVAILABLE = "LSBENCH_NO_JIT is set"
+        return None
+    try:
+        from lsbench import _compiled
+    # A missing or broken numba, or a failed compile, leaves the numpy path in charge.
+    except Exception as error:
+        JIT_UNAVAILABLE = f"{type(error).__name__}: {error}"
+        return None
+    return _compiled.solve
 
 
 def _solve_general(

@@ -1,9 +1,11 @@
 """The small-batch path of the Lotka–Sharpe solve against the general path, its oracle.
 
-``solve_lotka_sharpe`` sends batches below 4096 samples to :mod:`lsbench._small_batch`
-first; ``_solve_lotka_sharpe_general`` runs the general path alone. The two must agree
-to rounding on ζ, R0 and the bound on ``|F(ζ) - 1|``, and raise the same errors with the
-same messages, at every batch size.
+``solve_lotka_sharpe`` sends batches below 4096 samples to the compiled kernel
+(:mod:`lsbench._compiled`) or, without it, to :mod:`lsbench._small_batch` first;
+``_solve_lotka_sharpe_general`` runs the general path alone. They must agree to rounding
+on ζ, R0 and the bound on ``|F(ζ) - 1|``, and raise the same errors with the same
+messages, at every batch size. Every test here runs twice: with the kernel and with the
+numpy path (as under ``LSBENCH_NO_JIT=1``).
 """
 
 from __future__ import annotations
@@ -27,6 +29,17 @@ from lsbench.operators import (
 
 GRID = age_grid()
 SAMPLE = sample_paper_family(600, seed=11, a=GRID)
+EPS = float(np.finfo(np.float64).eps)
+
+
+@pytest.fixture(autouse=True, params=["compiled", "numpy"])
+def small_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Which small-batch path ``solve_lotka_sharpe`` takes in this test."""
+    if request.param == "compiled":
+        assert operators._compiled_solve() is not None, operators.JIT_UNAVAILABLE
+    else:
+        monkeypatch.setattr(operators, "_COMPILED", [None])
+    return str(request.param)
 
 
 def assert_same_solution(k: np.ndarray, mu: np.ndarray, a: object) -> None:
@@ -50,12 +63,19 @@ def test_paper_families_match_the_general_path(batch: int) -> None:
     assert np.max(np.abs(characteristic(k, mu, zeta, GRID.a) - 1)) <= RESIDUAL_TOL
 
 
-def test_most_zetas_are_identical_to_rounding() -> None:
+def test_most_zetas_are_identical_to_rounding(small_path: str) -> None:
     new = lotka_sharpe(SAMPLE.k, SAMPLE.mu, GRID)
     old = _solve_lotka_sharpe_general(SAMPLE.k, SAMPLE.mu, GRID).zeta
     relative = np.abs(new - old) / np.abs(old)
-    assert np.median(relative) <= 1e-15
-    assert np.mean(relative <= 4e-16) >= 0.9
+    if small_path == "numpy":
+        # The same BLAS product forms the moments on both paths.
+        assert np.median(relative) <= 1e-15
+        assert np.mean(relative <= 4e-16) >= 0.9
+    else:
+        # The kernel sums the 501 terms of each moment in another order than BLAS: F
+        # differs by a few ulps, ζ by that over F'(ζ) = -T (T, the generation time).
+        assert np.median(relative) <= 8 * EPS
+        assert np.max(relative) <= 64 * EPS
 
 
 @pytest.mark.parametrize("batch", [1, 2, 100])
