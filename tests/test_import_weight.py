@@ -12,7 +12,7 @@ import lsbench
 
 HEAVY = ("torch", "scipy", "matplotlib", "pandas", "distributed", "rich",
          "lsbench.execution.runner", "lsbench.results.store", "lsbench.report.publish",
-         "lsbench.control")
+         "lsbench.control", "numba", "llvmlite", "lsbench._compiled")
 
 
 def _loaded_after(code: str) -> set[str]:
