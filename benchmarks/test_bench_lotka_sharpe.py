@@ -12,6 +12,11 @@ The bisection reference evaluates the residual the way eq. ``Lotkasharpe`` reads
 The general path alone (``_solve_lotka_sharpe_general``, the solver before the
 small-batch path) is timed at every batch size as role ``general``, so the summary
 states new against old, and the plugin once more per single root at batch 1.
+
+``lotka_sharpe`` runs the compiled kernel below 4096 samples; role ``numpy small`` is the
+same call with the kernel switched off (as under ``LSBENCH_NO_JIT=1``), and role
+``compiled kernel`` times :func:`lsbench._compiled.solve` alone, at 10,000 too. The
+kernel is compiled (or loaded from numba's cache) before any timing starts.
 """
 
 from __future__ import annotations
@@ -23,10 +28,10 @@ import pytest
 from lsbench_plugins.bisection import bisection_root
 from scipy.integrate import cumulative_trapezoid, trapezoid
 
-from lsbench import lotka_sharpe
+from lsbench import _compiled, lotka_sharpe, operators
 from lsbench.data.families import sample_paper_family
 from lsbench.grid import age_grid
-from lsbench.operators import _solve_lotka_sharpe_general
+from lsbench.operators import RESIDUAL_TOL, _solve_lotka_sharpe_general
 
 GRID = age_grid()
 SAMPLE = sample_paper_family(10_000, seed=0, a=GRID)
@@ -58,6 +63,34 @@ def _per_root(solve: Callable[[np.ndarray, np.ndarray, np.ndarray], float]) -> C
 
 
 BATCHES = [1, 2, 100, 10_000]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def compiled_kernel() -> None:
+    """Compile (or load) the kernel and run it once, so that no timing includes either."""
+    assert operators._compiled_solve() is not None, operators.JIT_UNAVAILABLE
+    lotka_sharpe(SAMPLE.k[:3], SAMPLE.mu[:3], GRID.a)
+
+
+@pytest.mark.parametrize("batch", BATCHES)
+def test_numpy_small_path(benchmark, batch: int, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    benchmark.group = f"batch {batch}"
+    benchmark.extra_info.update(role="numpy small", batch=batch)
+    monkeypatch.setattr(operators, "_COMPILED", [None])
+    k, mu = SAMPLE.k[:batch], SAMPLE.mu[:batch]
+    zeta = benchmark(lotka_sharpe, k, mu, GRID.a)
+    assert zeta.shape == (batch,)
+
+
+@pytest.mark.parametrize("batch", BATCHES)
+def test_compiled_kernel(benchmark, batch: int) -> None:  # type: ignore[no-untyped-def]
+    benchmark.group = f"batch {batch}"
+    benchmark.extra_info.update(role="compiled kernel", batch=batch)
+    k = np.ascontiguousarray(SAMPLE.k[:batch])
+    mu = np.ascontiguousarray(SAMPLE.mu[:batch])
+    const = operators._small_batch_grid(GRID)
+    found = benchmark(_compiled.solve, k, mu, const, RESIDUAL_TOL)
+    assert found is not None
 
 
 @pytest.mark.parametrize("batch", BATCHES)

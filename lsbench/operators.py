@@ -8,6 +8,10 @@ discrete identities hold: ``F(ζ) = 1`` to ``tol`` at the returned ζ, and
 
 Units: ζ, μ and k are rates (1 / time); ages and A are times. Errors of ζ are
 absolute, in 1 / time.
+
+Environment: ``LSBENCH_NO_JIT=1`` (read at the first small-batch solve of a process)
+keeps the Lotka–Sharpe solve off its compiled kernel and numba unimported; the numpy
+small-batch path runs instead.
 """
 
 from __future__ import annotations
@@ -484,10 +488,14 @@ def solve_lotka_sharpe(
     at least ``2 × 2048`` rows are split across the available cores (numpy releases the
     GIL in every kernel of the sweep), each thread with one BLAS thread.
 
-    Batches of fewer than 4096 samples first try :mod:`lsbench._small_batch`, the same
-    algorithm in a few dozen numpy calls (about a sixth of the time at batch 1); it
-    hands anything but the happy path (bad values, no root, re-expansion) back to the
-    general path, so errors and their messages are the same at every batch size.
+    Batches of fewer than 4096 samples first try the same algorithm in a compiled
+    kernel (:mod:`lsbench._compiled`, numba; about a twentieth of the general path's
+    time at batch 1), or, when ``LSBENCH_NO_JIT=1`` is set or numba cannot be imported
+    or compile it, in a few dozen numpy calls (:mod:`lsbench._small_batch`, about a
+    sixth). Both hand anything but the happy path (bad values, no root, re-expansion)
+    back to the general path, so errors and their messages are the same at every batch
+    size. The kernel compiles on the first small-batch call of a process, or loads from
+    numba's on-disk cache (see ``benchmarks/bench_jit_cache.py``).
 
     Shapes: k, mu (..., n) on ``a`` (n,); returns arrays of shape (...).
     """
