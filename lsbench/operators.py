@@ -532,9 +532,10 @@ def _solve_small(
     None hands the batch to the general path, which words every error.
     """
     compiled = _compiled_solve()
-    # The kernel is compiled for aligned arrays only; others are rare enough for numpy.
-    if compiled is not None and flat_k.flags.aligned and flat_mu.flags.aligned:
-        return compiled(flat_k, flat_mu, const, tol)
+    if compiled is not None:
+        # The kernel is compiled for aligned arrays; buffers unpickled out of band (as
+        # Dask sends them) may not be, and a copy is cheap next to a second code path.
+        return compiled(_aligned(flat_k), _aligned(flat_mu), const, tol)
     threads = (
         _blas_threads(1) if small_batch.needs_serial_blas(flat_k.shape[0], const)
         else nullcontext()
@@ -543,6 +544,10 @@ def _solve_small(
     # the way.
     with np.errstate(invalid="ignore", over="ignore"), threads:
         return small_batch.solve(flat_k, flat_mu, const, tol, _second_order_start)
+
+
+def _aligned(values: FloatArray) -> FloatArray:
+    return values if values.flags.aligned else values.copy()
 
 
 CompiledSolve = Callable[

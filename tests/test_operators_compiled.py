@@ -207,3 +207,14 @@ def test_a_second_process_loads_the_kernel_from_the_cache(tmp_path: Path) -> Non
         assert warm_stats[kernel]["misses"] == 0 and warm_stats[kernel]["hits"] == 1
     assert any(tmp_path.rglob("*.nbi")) and any(tmp_path.rglob("*.nbc"))
     assert warm["zeta"] == cold["zeta"]
+
+
+def test_unaligned_buffers_take_the_kernel_too() -> None:
+    # Buffers unpickled out of band (as Dask sends them) may be unaligned.
+    k = SAMPLE.k[:2]
+    raw = np.zeros(k.nbytes + 1, dtype=np.uint8)
+    raw[1:] = np.frombuffer(k.tobytes(), dtype=np.uint8)
+    unaligned = np.frombuffer(raw.data, dtype=np.float64, offset=1).reshape(k.shape)
+    assert not unaligned.flags.aligned
+    assert np.array_equal(lotka_sharpe(unaligned, SAMPLE.mu[:2], GRID.a),
+                          lotka_sharpe(k, SAMPLE.mu[:2], GRID.a))
