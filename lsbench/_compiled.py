@@ -8,10 +8,11 @@ same rigorous bound on ``|F(ζ) - 1|``. Samples are looped over inside two kerne
 one exp pass between them stays numpy's, whose SIMD exp is several times faster than
 the scalar libm exp a numba loop calls.
 
-Like the numpy small path it computes only the happy path: a negative or non-finite
-value, a vanishing R0 or ``int a k Π``, a non-positive series or a root the first
-expansion cannot certify (``|ζ| A >= 4``, bound above tol) makes :func:`solve` return
-None, and the caller runs the general path, which words every error.
+It computes only the happy path: a sample with a negative or non-finite value, a
+vanishing R0 or ``int a k Π``, a non-positive series or a root the first expansion
+cannot certify (``|ζ| A >= 4``, bound above tol) is marked for the general path, which
+re-expands it or words the error. Every other sample's ζ depends on its own k and μ
+alone, so results are the same to the bit at every batch size and in every chunking.
 
 Importing this module imports numba and compiles the kernels for one signature each,
 or loads them from numba's on-disk cache (``__pycache__`` beside this file, else
@@ -36,6 +37,7 @@ from numpy.typing import NDArray
 from lsbench._small_batch import SmallBatchGrid
 
 FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 
 # Inputs may be read-only (a mutable array converts to these types, not back), outputs
 # are written; one signature each, so no call after the first compiles anything.
@@ -43,6 +45,9 @@ _IN_1D = types.Array(types.float64, 1, "C", readonly=True)
 _IN_2D = types.Array(types.float64, 2, "C", readonly=True)
 _OUT_1D = types.float64[::1]
 _OUT_2D = types.float64[:, ::1]
+_FLAGS = types.boolean[::1]
+# Rows per pass of the two kernels, as the general path's sweep blocks.
+_CHUNK = 2048
 # Reassociation lets each sum of the moments run in vector lanes, as a BLAS product does.
 _LANES = {"reassoc", "contract"}
 
@@ -65,12 +70,13 @@ def _cell(weights: FloatArray, values: FloatArray, first: int) -> float:
     return cell
 
 
-@_kernel(types.int64(_IN_2D, _IN_2D, _IN_2D, types.int64, _OUT_2D))
+@_kernel(types.void(_IN_2D, _IN_2D, _IN_2D, types.int64, _OUT_2D, _FLAGS))
 def _log_survival(
-    k: FloatArray, mu: FloatArray, stencil: FloatArray, shift: int, out: FloatArray
-) -> int:
-    """``-int_0^{a_i} μ`` (B, n) into ``out``; the first sample that needs the general
-    path (a negative or NaN k or μ, a non-finite integral), or -1.
+    k: FloatArray, mu: FloatArray, stencil: FloatArray, shift: int, out: FloatArray,
+    defer: BoolArray,
+) -> None:
+    """``-int_0^{a_i} μ`` (B, n) into ``out``; ``defer`` (B,) marks the samples that need
+    the general path (a negative or NaN k or μ, a non-finite integral), their rows 0.
 
     ``stencil`` (n - 1, p) holds the negated weights of each cell on the p nodes from
     ``min(max(j - shift, 0), n - p)``: the grid's head, interior and tail weights.
@@ -86,7 +92,9 @@ def _log_survival(
             # NaN fails both comparisons; no branch, so the loop vectorises.
             ok &= (k_b[i] >= 0.0) & (mu_b[i] >= 0.0)
         if not ok:
-            return b
+            defer[b] = True
+            row[:] = 0.0
+            continue
         # The interior cells weight by weight, each pass a vector loop over the cells.
         # Views indexed from 0: an index with an offset would carry numba's negative-
         # index wraparound, which stops the loop from vectorising.
@@ -111,8 +119,8 @@ def _log_survival(
             total += row[j]
             row[j] = total
         if not math.isfinite(total):
-            return b
-    return -1
+            defer[b] = True
+            row[:] = 0.0
 
 
 @_kernel(types.float64(types.float64, types.float64, types.float64, types.float64))
@@ -217,19 +225,19 @@ def _root(
 
 
 @_kernel(
-    types.int64(
+    types.void(
         _IN_2D, _IN_2D, _IN_2D, types.float64, types.float64, types.float64, types.float64,
-        types.float64, types.int64, types.float64, _OUT_1D, _OUT_1D, _OUT_1D,
+        types.float64, types.int64, types.float64, _OUT_1D, _OUT_1D, _OUT_1D, _FLAGS,
     )
 )
 def _roots(
     k: FloatArray, survival: FloatArray, basis: FloatArray, c: float, reach: float,
     trust: float, log_factorial: float, rounding: float, max_iter: int, tol: float,
-    zeta: FloatArray, r0: FloatArray, bound: FloatArray,
-) -> int:
-    """ζ, R0 and the bound (B,) from k and Π (B, n); the first sample the first
-    expansion cannot certify, or -1. ``basis`` (J, n) is the weighted Taylor basis,
-    transposed."""
+    zeta: FloatArray, r0: FloatArray, bound: FloatArray, defer: BoolArray,
+) -> None:
+    """ζ, R0 and the bound (B,) from k and Π (B, n), for the samples ``defer`` (B,) does
+    not mark; it marks those the first expansion cannot certify too. ``basis`` (J, n)
+    is the weighted Taylor basis, transposed."""
     rows, n = k.shape
     terms = basis.shape[0]
     maternity = np.empty((_BLOCK, n))
@@ -249,33 +257,54 @@ def _roots(
         for r in range(size):
             b = first + r
             nu_b = nu[r]
+            d = math.nan
             # Finite moments, R0 > 0 and int a k Π > 0, else the general path words it.
-            if not (math.isfinite(nu_b.sum()) and nu_b[0] > 0 and nu_b[1] + c * nu_b[0] > 0):
-                return b
-            d = _root(nu_b, scaled, c, reach, trust, log_factorial, rounding, max_iter, tol)
+            if not defer[b] and (
+                math.isfinite(nu_b.sum()) and nu_b[0] > 0 and nu_b[1] + c * nu_b[0] > 0
+            ):
+                d = _root(nu_b, scaled, c, reach, trust, log_factorial, rounding, max_iter, tol)
             if math.isnan(d):
-                return b
-            zeta[b] = d
-            r0[b] = nu_b[0]
-            bound[b] = scaled[0]
-    return -1
+                defer[b] = True
+                zeta[b] = r0[b] = bound[b] = math.nan
+            else:
+                zeta[b] = d
+                r0[b] = nu_b[0]
+                bound[b] = scaled[0]
 
 
 def solve(
     k: FloatArray, mu: FloatArray, const: SmallBatchGrid, tol: float
-) -> tuple[FloatArray, FloatArray, FloatArray] | None:
-    """ζ, R0 and the bound on ``|F(ζ) - 1|`` (each (B,)) for k, mu (B, n); None to defer."""
+) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
+    """ζ, R0, the bound on ``|F(ζ) - 1|`` and the samples deferred to the general path
+    (each (B,)) for k, mu (B, n). A deferred sample's ζ, R0 and bound are NaN.
+
+    Each sample's values depend on its own k and μ alone, not on the batch around it.
+    """
     rows = k.shape[0]
-    survival = np.empty(k.shape)
-    if _log_survival(k, mu, const.stencil, const.shift, survival) >= 0:
-        return None
-    np.exp(survival, out=survival)
     zeta, r0, bound = np.empty(rows), np.empty(rows), np.empty(rows)
-    failed = _roots(
+    defer = np.zeros(rows, dtype=np.bool_)
+    # One (≤ _CHUNK, n) buffer for Π: memory stays bounded, and the buffer stays in cache.
+    survival = np.empty((min(rows, _CHUNK), k.shape[1]))
+    if rows <= _CHUNK:
+        _chunk(k, mu, const, tol, survival, zeta, r0, bound, defer)
+        return zeta, r0, bound, defer
+    for first in range(0, rows, _CHUNK):
+        part = slice(first, first + _CHUNK)
+        _chunk(k[part], mu[part], const, tol, survival[: min(_CHUNK, rows - first)],
+               zeta[part], r0[part], bound[part], defer[part])
+    return zeta, r0, bound, defer
+
+
+def _chunk(
+    k: FloatArray, mu: FloatArray, const: SmallBatchGrid, tol: float, survival: FloatArray,
+    zeta: FloatArray, r0: FloatArray, bound: FloatArray, defer: BoolArray,
+) -> None:
+    _log_survival(k, mu, const.stencil, const.shift, survival, defer)
+    np.exp(survival, out=survival)
+    _roots(
         k, survival, const.basis_t, const.c, const.reach, const.trust, const.log_factorial,
-        const.rounding, const.max_iter, tol, zeta, r0, bound,
+        const.rounding, const.max_iter, tol, zeta, r0, bound, defer,
     )
-    return None if failed >= 0 else (zeta, r0, bound)
 
 
 def cache_stats() -> dict[str, object]:

@@ -30,7 +30,7 @@ from threadpoolctl import ThreadpoolController
 
 from lsbench import _small_batch as small_batch
 from lsbench._small_batch import SmallBatchGrid
-from lsbench.errors import ConvergenceError, InputError
+from lsbench.errors import ConvergenceError, InputError, LsbenchError
 from lsbench.grid import AgeGrid, as_grid
 from lsbench.validation import as_profile, as_scalar_batch, broadcast_profiles
 
@@ -488,14 +488,17 @@ def solve_lotka_sharpe(
     at least ``2 × 2048`` rows are split across the available cores (numpy releases the
     GIL in every kernel of the sweep), each thread with one BLAS thread.
 
-    Batches of fewer than 4096 samples first try the same algorithm in a compiled
-    kernel (:mod:`lsbench._compiled`, numba; about a twentieth of the general path's
-    time at batch 1), or, when ``LSBENCH_NO_JIT=1`` is set or numba cannot be imported
-    or compile it, in a few dozen numpy calls (:mod:`lsbench._small_batch`, about a
-    sixth). Both hand anything but the happy path (bad values, no root, re-expansion)
-    back to the general path, so errors and their messages are the same at every batch
-    size. The kernel compiles on the first small-batch call of a process, or loads from
-    numba's on-disk cache (see ``benchmarks/bench_jit_cache.py``).
+    Every batch first runs the same algorithm in a compiled kernel
+    (:mod:`lsbench._compiled`, numba; about a twentieth of the general path's time at
+    batch 1, a third at 10,000), split across the cores likewise; each sample's ζ then
+    depends on its own k and μ alone, the same to the bit in every batch and chunking.
+    Samples it cannot vouch for (bad values, no root, re-expansion) go to the general
+    path, so errors and their messages are the same at every batch size. With
+    ``LSBENCH_NO_JIT=1``, or when numba cannot be imported or compile the kernel,
+    batches below 4096 samples try the numpy small-batch path (:mod:`lsbench._small_batch`,
+    about a sixth of the time at batch 1) instead. The kernel compiles on the first
+    call of a process, or loads from numba's on-disk cache
+    (``benchmarks/bench_jit_cache.py``).
 
     Shapes: k, mu (..., n) on ``a`` (n,); returns arrays of shape (...).
     """
@@ -514,12 +517,16 @@ def _solve(
         k_, mu_ = broadcast_profiles(k=k_, mu=mu_)
     flat_k = np.ascontiguousarray(k_.reshape(-1, grid.n))
     flat_mu = np.ascontiguousarray(mu_.reshape(-1, grid.n))
-    if 0 < flat_k.shape[0] <= _SMALL_BATCH_MAX and small_batch.supported(grid):
-        found = _solve_small(flat_k, flat_mu, _small_batch_grid(grid), tol)
-        if found is not None:
-            shape = k_.shape[:-1]
-            return (found[0].reshape(shape), found[1].reshape(shape),
-                    found[2].reshape(shape), 1)
+    if flat_k.shape[0] and small_batch.supported(grid):
+        compiled = _compiled_solve()
+        if compiled is not None:
+            return _solve_compiled(compiled, flat_k, flat_mu, grid, tol, (k_, mu_))
+        if flat_k.shape[0] <= _SMALL_BATCH_MAX:
+            found = _solve_small(flat_k, flat_mu, _small_batch_grid(grid), tol)
+            if found is not None:
+                shape = k_.shape[:-1]
+                return (found[0].reshape(shape), found[1].reshape(shape),
+                        found[2].reshape(shape), 1)
     solution = _solve_general(flat_k, flat_mu, grid, tol, (k_, mu_))
     return solution.zeta, solution.R0, solution.residual, solution.iterations
 
@@ -527,15 +534,7 @@ def _solve(
 def _solve_small(
     flat_k: FloatArray, flat_mu: FloatArray, const: SmallBatchGrid, tol: float
 ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
-    """The small-batch path: the compiled kernel where it is available, else numpy.
-
-    None hands the batch to the general path, which words every error.
-    """
-    compiled = _compiled_solve()
-    if compiled is not None:
-        # The kernel is compiled for aligned arrays; buffers unpickled out of band (as
-        # Dask sends them) may not be, and a copy is cheap next to a second code path.
-        return compiled(_aligned(flat_k), _aligned(flat_mu), const, tol)
+    """The numpy small-batch path; None hands the batch to the general path."""
     threads = (
         _blas_threads(1) if small_batch.needs_serial_blas(flat_k.shape[0], const)
         else nullcontext()
@@ -546,13 +545,50 @@ def _solve_small(
         return small_batch.solve(flat_k, flat_mu, const, tol, _second_order_start)
 
 
+def _solve_compiled(
+    compiled: CompiledSolve, flat_k: FloatArray, flat_mu: FloatArray, grid: AgeGrid,
+    tol: float, originals: tuple[FloatArray, FloatArray],
+) -> tuple[FloatArray, FloatArray, FloatArray, int]:
+    """The compiled kernel on k, mu (B, n), split across the cores as the general path
+    (the kernels release the GIL); the samples it defers go to the general path.
+
+    A deferred sample with bad values makes the general path raise; the whole batch is
+    then solved by it once more, so that the error names the caller's sample.
+    """
+    const = _small_batch_grid(grid)
+    # The kernel is compiled for aligned arrays; buffers unpickled out of band (as Dask
+    # sends them) may not be, and a copy is cheap next to a second code path.
+    k, mu = _aligned(flat_k), _aligned(flat_mu)
+    parts = _split(k.shape[0]) if k.shape[0] >= 2 * _ROWS else []
+    if len(parts) <= 1:
+        zeta, r0, bound, defer = compiled(k, mu, const, tol)
+    else:
+        with ThreadPoolExecutor(max_workers=len(parts)) as pool:
+            results = list(pool.map(lambda p: compiled(k[p], mu[p], const, tol), parts))
+        zeta, r0, bound, defer = (np.concatenate([r[i] for r in results]) for i in range(4))
+    rounds = 1
+    if defer.any():
+        pending = np.flatnonzero(defer)
+        rows = (flat_k[pending], flat_mu[pending])
+        try:
+            solution = _solve_general(*rows, grid, tol, rows)
+        except LsbenchError:
+            solution = _solve_general(flat_k, flat_mu, grid, tol, originals)
+            return solution.zeta, solution.R0, solution.residual, solution.iterations
+        zeta[pending], r0[pending] = solution.zeta, solution.R0
+        bound[pending] = solution.residual
+        rounds = solution.iterations
+    shape = originals[0].shape[:-1]
+    return zeta.reshape(shape), r0.reshape(shape), bound.reshape(shape), rounds
+
+
 def _aligned(values: FloatArray) -> FloatArray:
     return values if values.flags.aligned else values.copy()
 
 
 CompiledSolve = Callable[
     [FloatArray, FloatArray, SmallBatchGrid, float],
-    tuple[FloatArray, FloatArray, FloatArray] | None,
+    tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]],
 ]
 # The compiled kernel's solve once looked up (None: not available); why it is not.
 _COMPILED: list[CompiledSolve | None] = []

@@ -2,8 +2,9 @@
 
 :mod:`lsbench._compiled` runs the algorithm of :mod:`lsbench._small_batch` in two numba
 kernels. Both paths and the general path (the oracle) must agree to rounding, the kernel
-must hand back exactly the batches the numpy path hands back, ``LSBENCH_NO_JIT=1`` must
-give the numpy path, and numba's on-disk cache must spare a second process the compile.
+must defer exactly the samples for which the numpy path hands its batch back,
+``LSBENCH_NO_JIT=1`` must give the numpy path, and numba's on-disk cache must spare a
+second process the compile.
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ def test_paper_families_match_the_numpy_path_and_the_oracle(batch: int) -> None:
     k, mu = _rows(batch)
     found = _compiled.solve(k, mu, CONST, RESIDUAL_TOL)
     numpy_found = _numpy_small(k, mu)
-    assert found is not None and numpy_found is not None
+    assert not found[3].any() and numpy_found is not None
     oracle = _solve_lotka_sharpe_general(k, mu, GRID)
     for reference in (numpy_found, (oracle.zeta, oracle.R0, oracle.residual)):
         zeta, r0, bound = reference
@@ -70,14 +71,16 @@ def test_paper_families_match_the_numpy_path_and_the_oracle(batch: int) -> None:
 
 def test_a_sample_gets_the_same_root_alone_and_in_a_batch() -> None:
     # Blocks of four share the moment product, the remainder is summed one sample at a
-    # time: the sums run in other lanes, and the roots agree to rounding.
+    # time; the lanes are the same, so a root does not depend on its neighbours, and a
+    # chunked solve is the same to the bit as a one-shot one.
     k, mu = _rows(9)
     together = _compiled.solve(k, mu, CONST, RESIDUAL_TOL)
-    assert together is not None
-    for i in (0, 4, 8):
+    for i in range(9):
         alone = _compiled.solve(k[i : i + 1], mu[i : i + 1], CONST, RESIDUAL_TOL)
-        assert alone is not None
-        assert abs(alone[0][0] - together[0][i]) <= ZETA_RTOL * max(1.0, abs(together[0][i]))
+        for j in range(3):
+            assert alone[j][0] == together[j][i]
+    shifted = _compiled.solve(k[3:], mu[3:], CONST, RESIDUAL_TOL)
+    assert np.array_equal(shifted[0], together[0][3:])
 
 
 @pytest.mark.parametrize("batch", [1, 2, 100])
@@ -85,7 +88,7 @@ def test_a_sample_gets_the_same_root_alone_and_in_a_batch() -> None:
     ("k0", "m"),
     [(40.0, 0.0), (0.01, 3.0), (1e-3, 0.0), (1.0, 0.0), (0.9, 0.0), (5.0, 0.3), (150.0, 0.0)],
 )
-def test_edge_cases_are_handed_back_as_the_numpy_path_does(
+def test_edge_cases_are_deferred_as_the_numpy_path_hands_them_back(
     batch: int, k0: float, m: float
 ) -> None:
     # Large |ζ| (re-expansion), R0 < 1 and R0 = 1, alone and among paper families.
@@ -94,11 +97,13 @@ def test_edge_cases_are_handed_back_as_the_numpy_path_does(
     k[-1], mu[-1] = k0, m
     found = _compiled.solve(k, mu, CONST, RESIDUAL_TOL)
     numpy_found = _numpy_small(k, mu)
-    assert (found is None) == (numpy_found is None)
+    # Only the edge sample can be deferred; the numpy path hands back its whole batch.
+    assert not found[3][:-1].any()
+    assert found[3][-1] == (numpy_found is None)
     oracle = _solve_lotka_sharpe_general(k, mu, GRID)
     scale = np.maximum(1.0, np.abs(oracle.zeta))
-    if found is not None:
-        assert np.max(np.abs(found[0] - oracle.zeta) / scale) <= STOP_RTOL
+    kept = ~found[3]
+    assert np.max(np.abs(found[0] - oracle.zeta)[kept] / scale[kept], initial=0.0) <= STOP_RTOL
     solution = operators.solve_lotka_sharpe(k, mu, GRID.a)
     assert solution.iterations == oracle.iterations
     assert np.max(np.abs(solution.zeta - oracle.zeta) / scale) <= STOP_RTOL
@@ -119,7 +124,8 @@ def test_bad_values_make_the_kernel_defer(
     k, mu = _rows(batch)
     k, mu = k.copy(), mu.copy()
     (k if what == "k" else mu)[-1, index] = value
-    assert _compiled.solve(k, mu, CONST, RESIDUAL_TOL) is None
+    defer = _compiled.solve(k, mu, CONST, RESIDUAL_TOL)[3]
+    assert defer[-1] and not defer[:-1].any()
 
 
 def test_read_only_inputs_use_the_one_compiled_signature() -> None:
@@ -129,7 +135,6 @@ def test_read_only_inputs_use_the_one_compiled_signature() -> None:
     k.setflags(write=False)
     mu.setflags(write=False)
     read_only = _compiled.solve(k, mu, CONST, RESIDUAL_TOL)
-    assert writable is not None and read_only is not None
     assert np.array_equal(writable[0], read_only[0])
     assert len(_compiled._roots.signatures) == len(_compiled._log_survival.signatures) == 1
 

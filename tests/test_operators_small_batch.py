@@ -50,7 +50,9 @@ def assert_same_solution(k: np.ndarray, mu: np.ndarray, a: object) -> None:
     # Both are roots certified to |F - 1| <= 1e-13; the paths differ only in rounding.
     scale = np.maximum(1.0, np.abs(old.zeta))
     assert np.max(np.abs(new.zeta - old.zeta) / scale, initial=0.0) <= 2e-14
-    assert np.allclose(new.R0, old.R0, rtol=1e-14, atol=0)
+    # A sample the kernel defers is solved by the general path among the deferred rows
+    # alone, and BLAS sums a product of one row in another order than one of several.
+    assert np.allclose(new.R0, old.R0, rtol=4e-14, atol=0)
     assert np.max(np.abs(new.residual - old.residual), initial=0.0) <= 1e-15
     assert np.all(new.residual <= RESIDUAL_TOL)
 
