@@ -490,7 +490,7 @@ def solve_lotka_sharpe(
 
     Every batch first runs the same algorithm in a compiled kernel
     (:mod:`lsbench._compiled`, numba; about a twentieth of the general path's time at
-    batch 1, a third at 10,000), split across the cores likewise; each sample's ζ then
+    batch 1, about half at 10,000), split across the cores likewise; each sample's ζ then
     depends on its own k and μ alone, the same to the bit in every batch and chunking.
     Samples it cannot vouch for (bad values, no root, re-expansion) go to the general
     path, so errors and their messages are the same at every batch size. With
