@@ -21,10 +21,17 @@ from lsbench.results.store import Store
 PLUGIN = exact_and_broken_plugin("tiny")
 
 
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One dataset cache for the module: Dask workers, started once, must read it too."""
+    return tmp_path_factory.mktemp("data")
+
+
 @pytest.fixture
-def cli_env(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> dict[str, Path]:
+def cli_env(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+            data_dir: Path) -> dict[str, Path]:
     monkeypatch.setenv("LSBENCH_PLUGINS", "")  # only the local plugin file loads
-    monkeypatch.setenv("LSBENCH_DATA", str(tmp_path / "data"))
+    monkeypatch.setenv("LSBENCH_DATA", str(data_dir))
     plugin = tmp_path / "tiny.py"
     plugin.write_text(PLUGIN)
     definition = {
@@ -81,12 +88,20 @@ def _in_process_baseline(cli_env: dict[str, Path], base: list[str]) -> list[tupl
 
 
 @pytest.fixture(scope="module")
-def dask_scheduler() -> Iterator[str]:
-    """One real LocalCluster on loopback (a scheduler, two worker processes) per module."""
+def dask_scheduler(data_dir: Path) -> Iterator[str]:
+    """One real LocalCluster on loopback (a scheduler, two worker processes) per module.
+
+    Its workers inherit the environment now, before any test's own: so it names the
+    module's dataset cache and plugin selection itself.
+    """
     from distributed import LocalCluster
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster:
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("LSBENCH_DATA", str(data_dir))
+        patch.setenv("LSBENCH_PLUGINS", "")
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None)
+    with cluster:
         yield cluster.scheduler_address
 
 

@@ -84,8 +84,9 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 DATA_ENV = "LSBENCH_DATA"
-# Bumped whenever a split's construction changes, so that stale caches are not reused.
-FORMAT_VERSION = 1
+# Bumped whenever a split's construction or its labels change, so that stale caches are
+# not reused (2: labels from the compiled solver, which differ in the last bits).
+FORMAT_VERSION = 2
 _ARRAYS = ("a", "k", "mu", "g", "zeta", "R0", "params")
 _log = logging.getLogger(__name__)
 
