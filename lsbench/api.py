@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -199,6 +199,7 @@ def run_suite(
     in_process: bool = False,
     force: bool = False,
     reuse_checkpoints: str | Path | None = None,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
     on_start: Callable[[Sequence[Cell]], None] | None = None,
     on_done: Callable[[Cell, str], None] | None = None,
 ) -> RunSummary:
@@ -206,7 +207,9 @@ def run_suite(
 
     ``suite`` is a shipped suite's name or a suite JSON file; ``store`` a
     :class:`Store`, a path, or ``None`` (``$LSBENCH_STORE``, else the user data
-    directory). Cells already stored are skipped unless ``force``. Returns the
+    directory). ``options`` maps an approximator name or label to options replacing the
+    suite's (``--option NAME.KEY=VALUE``). Cells already stored are skipped unless
+    ``force``. Returns the
     :class:`~lsbench.execution.runner.RunSummary` (``exit_code`` 1 when a cell
     failed). ``on_start(cells)`` is called once the suite is expanded and
     ``on_done(cell, status)`` after each cell is stored (a progress bar). The
@@ -221,7 +224,8 @@ def run_suite(
     loaded = load_suite(suite)
     checkpoints = Path(reuse_checkpoints) if reuse_checkpoints is not None else None
     cells = runner.expand(loaded, approximators=approximators, tasks=tasks, seeds=seeds,
-                          plugin_paths=plugin_paths, checkpoint_dir=checkpoints)
+                          plugin_paths=plugin_paths, checkpoint_dir=checkpoints,
+                          overrides=options)
     if on_start is not None:
         on_start(cells)
     with _opened(store, readonly=False) as opened:

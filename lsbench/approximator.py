@@ -8,6 +8,7 @@ attributes set by ``fit`` (or ``load``).
 
 from __future__ import annotations
 
+import inspect
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from pathlib import Path
@@ -23,12 +24,15 @@ if TYPE_CHECKING:
     FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "FIT_KEYWORDS",
     "TAGS",
     "Approximator",
     "ApproximatorOptions",
     "Kind",
     "LabelledSet",
     "NotFittedError",
+    "accepted_fit_keywords",
+    "fit_approximator",
 ]
 
 Kind = Literal["numeric", "learned"]
@@ -137,3 +141,35 @@ class Approximator(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.options!r})"
+
+
+# The keywords lsbench itself may pass to ``fit``, besides the suite's ``fit`` mapping.
+FIT_KEYWORDS: tuple[str, ...] = ("val", "progress")
+
+
+def accepted_fit_keywords(cls: type[Approximator]) -> frozenset[str] | None:
+    """The keyword names ``cls.fit`` accepts, or ``None`` when it takes ``**kwargs``."""
+    parameters = inspect.signature(cls.fit).parameters.values()
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters):
+        return None
+    return frozenset(p.name for p in parameters
+                     if p.kind in (inspect.Parameter.KEYWORD_ONLY,
+                                   inspect.Parameter.POSITIONAL_OR_KEYWORD))
+
+
+def fit_approximator(approximator: Approximator, train: LabelledSet, *,
+                     val: LabelledSet | None = None, progress: bool = False,
+                     extra: Mapping[str, Any] | None = None) -> Any:
+    """Call ``approximator.fit`` the one way lsbench does (``run``, ``fit`` and ``check``).
+
+    ``fit(train, val=val, progress=progress, **extra)``, where ``val`` and ``progress``
+    are passed only when ``fit`` accepts them (by name or through ``**kwargs``), and
+    ``extra`` (a suite's ``fit`` mapping) always is: a key ``fit`` does not accept is
+    refused by :func:`lsbench.execution.runner.expand` before any work. Returns what
+    ``fit`` returned (the contract says ``self``; callers check).
+    """
+    accepted = accepted_fit_keywords(type(approximator))
+    keywords: dict[str, Any] = {"val": val, "progress": progress}
+    if accepted is not None:
+        keywords = {key: value for key, value in keywords.items() if key in accepted}
+    return approximator.fit(train, **keywords, **dict(extra or {}))

@@ -2,11 +2,14 @@
 
 Every error that reports bad input names the argument, the offending value and
 where it sits (index, sample, field), so that a user can act on the message
-without reading a traceback. The CLI maps :class:`LsbenchError` to exit code 2.
+without reading a traceback. The CLI maps :class:`PluginError` (a plugin failed) to
+exit code 3 and every other :class:`LsbenchError` (bad input) to exit code 2.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -21,7 +24,9 @@ __all__ = [
     "InputError",
     "LsbenchError",
     "PluginError",
+    "PluginFault",
     "ValidationProblem",
+    "plugin_call",
     "validation_problem",
 ]
 
@@ -115,3 +120,31 @@ def validation_problem(exc: ValidationError, fallback: str = "(top level)") -> V
         count=len(errors),
         kind=str(first["type"]),
     )
+class PluginFault(PluginError):
+    """Plugin code raised: ``"krr-laplace.fit raised TypeError: ..."`` (the cause chained).
+
+    Attributes
+    ----------
+    plugin, method:
+        The registry name and the method (``fit``, ``predict``, ``save``, ...).
+    """
+
+    def __init__(self, plugin: str, method: str, exc: BaseException) -> None:
+        super().__init__(f"{plugin}.{method} raised {type(exc).__name__}: {exc}")
+        self.plugin = plugin
+        self.method = method
+
+
+@contextmanager
+def plugin_call(plugin: str, method: str) -> Iterator[None]:
+    """Turn an exception of plugin code into one :class:`PluginFault` line.
+
+    lsbench's own errors (an :class:`InputError` the plugin raised on bad input, on
+    purpose) pass through unchanged.
+    """
+    try:
+        yield
+    except LsbenchError:
+        raise
+    except Exception as exc:
+        raise PluginFault(plugin, method, exc) from exc

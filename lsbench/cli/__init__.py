@@ -3,11 +3,14 @@
 Each subcommand lives in its own module of this package, exposing
 ``register(subparsers)`` which adds its parser and sets ``handler`` (a function
 ``(argparse.Namespace) -> int``). Any :class:`~lsbench.errors.LsbenchError` becomes a
-one-line message on stderr and exit code 2, never a traceback; so do inputs that
-exhaust the interpreter (RecursionError, MemoryError). Exit code 3 is a failure of
-lsbench or its machinery, not of the input: an unexpected exception is one line
-naming it, and ``LSBENCH_DEBUG=1`` shows its traceback. Messages are printed with
-their control characters escaped (:mod:`lsbench.cli.safe`).
+one-line message on stderr, never a traceback; so do inputs that exhaust the interpreter
+(RecursionError, MemoryError): exit code 2 for bad input. Exit code 3 is a failure of a
+plugin or of lsbench, not of the input: an exception inside plugin code is one line
+naming the plugin and the method (:class:`~lsbench.errors.PluginError`, e.g.
+``krr-laplace.fit raised TypeError: ...``), an unexpected exception is one line naming
+it. ``--traceback`` (before or after the command) or ``LSBENCH_DEBUG=1`` shows the
+traceback. Messages are printed with their control characters escaped
+(:mod:`lsbench.cli.safe`).
 """
 
 from __future__ import annotations
@@ -16,18 +19,20 @@ import argparse
 import importlib
 import os
 import sys
+import traceback
 from collections.abc import Sequence
 from typing import Any
 
-from lsbench.errors import LsbenchError
+from lsbench.errors import LsbenchError, PluginError
 
 __all__ = ["main"]
 
 # Subcommand modules, in the order `lsbench --help` lists them.
 COMMANDS: tuple[str, ...] = (
     "solve", "run", "leaderboard", "publish", "list", "check", "evaluate", "fit", "dataset",
-    "simulate", "serve", "import_results", "compare", "export", "store",
+    "simulate", "serve", "import_results", "compare", "export", "store", "new", "suite",
 )
+TRACEBACK_HELP = "print the full traceback of an error"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -73,11 +78,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="lsbench", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action=_Version,
                         help="print the version and the commit, then exit")
+    parser.add_argument("--traceback", action="store_true", help=TRACEBACK_HELP)
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser,
                                        metavar="COMMAND",
                                        help="the command (each has its own --help)")
     for name in COMMANDS:
         importlib.import_module(f"lsbench.cli.{name}").register(subparsers)
+    for sub in subparsers.choices.values():
+        # SUPPRESS: the subcommand's flag sets the value only when given.
+        sub.add_argument("--traceback", action="store_true", default=argparse.SUPPRESS,
+                         help=TRACEBACK_HELP)
     return parser
 
 
@@ -100,8 +110,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.handler(args))
     except LsbenchError as exc:
+        if args.traceback or os.environ.get("LSBENCH_DEBUG"):
+            traceback.print_exc()
         say(f"error: {exc}")
-        return 2
+        return 3 if isinstance(exc, PluginError) else 2
     except RecursionError:
         say("error: the input nests too deeply")
         return 2
@@ -124,8 +136,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:
         if os.environ.get("LSBENCH_DEBUG"):
             raise
+        if args.traceback:
+            traceback.print_exc()
         say(f"internal error: {type(exc).__name__}: {exc} (a bug in lsbench or a plugin; "
-            "rerun with LSBENCH_DEBUG=1 for the traceback)")
+            "rerun with --traceback for the traceback)")
         return 3
 
 

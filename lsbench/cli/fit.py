@@ -14,7 +14,7 @@ from lsbench.cli.options import (
     add_quiet_argument,
     parse_options,
 )
-from lsbench.errors import InputError
+from lsbench.errors import InputError, PluginError
 
 if TYPE_CHECKING:
 
@@ -36,7 +36,10 @@ def _data(args: argparse.Namespace, split: str, size: int, path: str | None) -> 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from lsbench.approximator import fit_approximator
     from lsbench.data.datasets import load_split
+    from lsbench.errors import plugin_call
+    from lsbench.execution.runner import checkpoint_path
     from lsbench.learned.budgets import DEFAULT_BUDGETS
     from lsbench.plugins import get_registry
 
@@ -55,14 +58,17 @@ def run(args: argparse.Namespace) -> int:
     val = _data(args, "val", DEFAULT_BUDGETS["paper"].train_size // 5, args.val)
     progress = not args.quiet and sys.stderr.isatty()
     start = time.perf_counter()
-    approximator.fit(train, val=val, progress=progress)
+    with plugin_call(args.name, "fit"):
+        fitted = fit_approximator(approximator, train, val=val, progress=progress)
     seconds = time.perf_counter() - start
-    from lsbench.execution.runner import checkpoint_path
-
+    if fitted is not approximator:
+        raise PluginError(f"{args.name}.fit returned {type(fitted).__name__}, not self")
     # The layout `lsbench run --reuse-checkpoints DIR` reads: DIR/<name>/seed-<seed>/.
-    out = approximator.save(checkpoint_path(args.out, cls.name, args.seed))
+    with plugin_call(args.name, "save"):
+        out = approximator.save(checkpoint_path(args.out, cls.name, args.seed))
     test = load_split("test", seed=args.seed, directory=args.data)
-    error = np.abs(approximator.predict(test.k, test.mu, test.a) - test.zeta)
+    with plugin_call(args.name, "predict"):
+        error = np.abs(approximator.predict(test.k, test.mu, test.a) - test.zeta)
     summary = {"name": args.name, "budget": args.budget, "checkpoint": str(out),
                "train_hash": train.content_hash, "train_size": len(train),
                "fit_seconds": seconds, "test_hash": test.content_hash,

@@ -30,6 +30,7 @@ __all__ = [
     "emit",
     "output_format",
     "parse_options",
+    "parse_scoped_options",
     "terminal_width",
 ]
 
@@ -123,3 +124,23 @@ def parse_options(pairs: Iterable[str]) -> dict[str, Any]:
             value = raw
         options[key.strip()] = value
     return options
+
+
+def parse_scoped_options(pairs: Iterable[str]) -> dict[str, dict[str, Any]]:
+    """``["chebyshev.degree=16"]`` -> ``{"chebyshev": {"degree": 16}}`` (``lsbench run``).
+
+    The scope before the last ``.`` of the key is an approximator name or label (labels
+    such as ``chebyshev[degree=8]`` may contain ``=``, so the key is split at the first
+    ``=`` after the closing bracket).
+    """
+    scoped: dict[str, dict[str, Any]] = {}
+    for pair in pairs:
+        bracket = pair.rfind("]")
+        equals = pair.find("=", bracket + 1)
+        key, raw = (pair[:equals], pair[equals + 1:]) if equals > 0 else (pair, "")
+        scope, dot, option = key.rpartition(".")
+        if equals < 0 or not dot or not scope.strip() or not option.strip():
+            raise InputError(f"--option {pair!r} is not NAME.KEY=VALUE", argument="--option",
+                             value=pair)
+        scoped.setdefault(scope.strip(), {}).update(parse_options([f"{option}={raw}"]))
+    return scoped

@@ -19,6 +19,7 @@ from lsbench.cli.options import (
     add_quiet_argument,
     add_store_argument,
     output_format,
+    parse_scoped_options,
     terminal_width,
 )
 
@@ -42,6 +43,10 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--approximator", dest="approximators", action="append",
                         metavar="NAME", help="run only this approximator (repeatable); the "
                         "suite's reference always runs")
+    parser.add_argument("--option", dest="options", action="append", default=[],
+                        metavar="NAME.KEY=VALUE",
+                        help="override option KEY of approximator NAME (a name or a label; "
+                        "VALUE read as JSON when it parses; repeatable)")
     parser.add_argument("--task", dest="tasks", action="append", metavar="NAME",
                         help="run only this task (repeatable)")
     parser.add_argument("--seed", dest="seeds", action="append", type=int, metavar="N",
@@ -83,7 +88,7 @@ def _summary_table(summary: RunSummary) -> Table:
     counts: dict[tuple[str, str], Counter[str]] = defaultdict(Counter)
     seconds: dict[tuple[str, str], float] = defaultdict(float)
     for cell, status, wall in summary.by_cell:
-        key = (cell.info.approximator, cell.info.task)
+        key = (cell.info.row_name, cell.info.task)
         counts[key][status] += 1
         seconds[key] += wall
     table = Table(
@@ -141,7 +146,8 @@ def handle(args: argparse.Namespace) -> int:
                             workers=args.workers, cell_timeout=args.cell_timeout,
                             executor=args.executor, scheduler=args.scheduler,
                             in_process=args.in_process, force=args.force,
-                            reuse_checkpoints=args.reuse_checkpoints, on_start=start,
+                            reuse_checkpoints=args.reuse_checkpoints,
+                            options=parse_scoped_options(args.options), on_start=start,
                             on_done=done)
         progress.update(bar, description=f"suite {suite_name}")
     headline = headline_table(board_rows(path, suite=suite_name), suite_name)

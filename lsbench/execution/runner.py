@@ -29,7 +29,12 @@ from typing import Any, Protocol
 
 from pydantic import ValidationError
 
-from lsbench.approximator import Approximator, LabelledSet
+from lsbench.approximator import (
+    Approximator,
+    LabelledSet,
+    accepted_fit_keywords,
+    fit_approximator,
+)
 from lsbench.data.splits import build_splits, dataset_hash
 from lsbench.errors import InputError, LsbenchError, PluginError, validation_problem
 from lsbench.execution.isolation import Lost, run_isolated
@@ -104,7 +109,7 @@ class Cell:
         return self.info.key()
 
     def label(self) -> str:
-        return f"{self.info.approximator} · {self.info.task} · seed {self.seed}"
+        return f"{self.info.row_name} · {self.info.task} · seed {self.seed}"
 
 
 class Executor(Protocol):
@@ -146,10 +151,10 @@ def load_plugins(plugin_paths: tuple[str, ...]) -> None:
 
 
 def group_cells(cells: Sequence[Cell]) -> list[list[Cell]]:
-    """The cells by (approximator, seed), in order: a group shares one fit."""
+    """The cells by (configuration, seed), in order: a group shares one fit."""
     groups: dict[tuple[str, int], list[Cell]] = {}
     for cell in cells:
-        groups.setdefault((cell.info.approximator, cell.seed), []).append(cell)
+        groups.setdefault((cell.info.row_name, cell.seed), []).append(cell)
     return list(groups.values())
 
 
@@ -237,6 +242,45 @@ def _resolve(ref: ApproximatorRef, plugin_paths: Sequence[str | Path]) -> type[A
     raise InputError(f"not an approximator: {ref!r}", argument="approximator", value=repr(ref))
 
 
+def _configurations(suite: Suite, refs: Sequence[ApproximatorRef] | None,
+                    plugin_paths: Sequence[str | Path]
+                    ) -> list[tuple[ApproximatorSpec, type[Approximator]]]:
+    configurations = suite.configurations()
+    if refs is None:
+        chosen = list(configurations)
+    else:
+        chosen = []
+        for ref in refs:
+            name = ref if isinstance(ref, str) else getattr(ref, "name", None)
+            matches = [c for c in configurations if name in (c.label, c.name)]
+            chosen += matches or [ApproximatorSpec(name=_resolve(ref, plugin_paths).name,
+                                                   label=_resolve(ref, plugin_paths).name)]
+    if suite.reference not in {c.label for c in chosen}:
+        chosen.insert(0, suite.approximator(suite.reference))
+    out: dict[str, tuple[ApproximatorSpec, type[Approximator]]] = {}
+    for spec in chosen:
+        ref = next((r for r in refs or () if not isinstance(r, str)
+                    and getattr(r, "name", None) == spec.name), spec.name)
+        out.setdefault(str(spec.label), (spec, _resolve(ref, plugin_paths)))
+    return list(out.values())
+
+
+def _override(spec: ApproximatorSpec, overrides: Mapping[str, Mapping[str, Any]]
+              ) -> ApproximatorSpec:
+    extra = {**overrides.get(spec.name, {}), **overrides.get(str(spec.label), {})}
+    return spec.model_copy(update={"options": {**spec.options, **extra}}) if extra else spec
+
+
+def _check_fit_keywords(spec: ApproximatorSpec, cls: type[Approximator]) -> None:
+    accepted = accepted_fit_keywords(cls)
+    unknown = sorted(set(spec.fit) - accepted) if accepted is not None else []
+    if unknown:
+        raise InputError(f"approximator {spec.label!r}: fit does not accept {unknown[0]!r} "
+                         f"(its keywords: {', '.join(sorted(accepted or ())) or 'none'})",
+                         argument=f"fit.{unknown[0]}", value=spec.fit[unknown[0]],
+                         where=str(spec.label))
+
+
 def expand(
     suite: Suite,
     *,
@@ -247,27 +291,24 @@ def expand(
     splits: Mapping[str, LabelledSet] | None = None,
     cache: bool = True,
     checkpoint_dir: Path | None = None,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> list[Cell]:
-    """The cells of ``suite``: approximators × seeds × tasks, in that nesting order.
+    """The cells of ``suite``: configurations × seeds × tasks, in that nesting order.
 
     Learned approximators run on every seed; numeric ones, deterministic, on the first
     seed only.
 
-    ``approximators`` (names or classes; default: the suite's) selects or adds
-    approximators; an approximator the suite lists keeps its spec, another gets the
-    default spec. The suite's reference is always included, so every board has its
-    reference row. ``tasks`` and ``seeds`` select among the suite's. ``splits``
+    ``approximators`` (labels, names or classes; default: the suite's) selects or adds
+    approximators: a label selects that configuration, a name every configuration of
+    that name, and a name the suite does not list gets the default spec. The suite's
+    reference is always included, so every board has its reference row. ``overrides``
+    maps a name or label to options that replace the suite's (``--option
+    NAME.KEY=VALUE``). ``tasks`` and ``seeds`` select among the suite's. ``splits``
     replaces the suite's data (tests); otherwise it is built by
     :func:`lsbench.data.splits.build_splits`.
     """
-    specs = {spec.name: spec for spec in suite.approximators}
-    refs: list[ApproximatorRef] = list(approximators or [s.name for s in suite.approximators])
-    classes: dict[str, type[Approximator]] = {}
-    for ref in refs:
-        cls = _resolve(ref, plugin_paths)
-        classes.setdefault(cls.name, cls)
-    if suite.reference not in classes:
-        classes = {suite.reference: _resolve(suite.reference, plugin_paths), **classes}
+    configurations = [(_override(spec, overrides or {}), cls)
+                      for spec, cls in _configurations(suite, approximators, plugin_paths)]
     task_specs = _select(suite.tasks, tasks, "task")
     chosen_seeds = list(seeds) if seeds is not None else list(suite.seeds)
 
@@ -277,11 +318,12 @@ def expand(
                              argument="seed", value=seed)
     for task in task_specs:
         make_task(task)  # validate names and options before any work
+    for spec, cls in configurations:
+        _check_fit_keywords(spec, cls)
     data = splits if splits is not None else build_splits(suite.dataset, cache=cache)
     data_hash = dataset_hash(data)
     cells: list[Cell] = []
-    for name, cls in classes.items():
-        spec = specs.get(name, ApproximatorSpec(name=name))
+    for spec, cls in configurations:
         # A numeric approximator is deterministic: one seed per suite, not one per seed.
         for seed in chosen_seeds if cls.kind == "learned" else chosen_seeds[:1]:
             options = effective_options(cls, spec, suite, seed)
@@ -294,11 +336,13 @@ def expand(
                     "data": data_hash}
                 info = CellInfo(
                     suite=suite.name, task=task.name, task_version=get_task(task.name).version,
-                    approximator=name, approximator_version=str(cls.version),
+                    approximator=cls.name, approximator_version=str(cls.version),
                     approximator_kind=cls.kind,
                     options_hash=options_hash(options, _key_inputs(spec, task)),
-                    dataset_hash=data_hash, seed=seed, reference=(name == suite.reference),
+                    dataset_hash=data_hash, seed=seed,
+                    reference=(spec.label == suite.reference),
                     config_hash=stable_hash(configuration),
+                    label=spec.label if spec.label != cls.name else None,
                 )
                 cells.append(Cell(suite=suite, approximator=spec, factory=cls, options=options,
                                   task=task, seed=seed, info=info, cache=cache,
@@ -364,7 +408,8 @@ def check_checkpoint(directory: Path, loaded: Approximator, cell: Cell,
 
 
 def checkpoint_path(directory: str | Path, name: str, seed: int) -> Path:
-    """Where ``--reuse-checkpoints DIR`` (and ``lsbench fit --out DIR``) keeps a checkpoint."""
+    """Where ``--reuse-checkpoints DIR`` (and ``lsbench fit --out DIR``) keeps a checkpoint:
+    ``DIR/<name>/seed-<seed>``, ``name`` the configuration's label in a sweep."""
     return Path(directory) / name / f"seed-{seed}"
 
 
@@ -399,7 +444,7 @@ class FitCache:
 
     def _fit(self, cell: Cell, splits: Mapping[str, LabelledSet]) -> _Fitted:
         cls = cell.factory
-        checkpoint = (checkpoint_path(cell.checkpoint_dir, cls.name, cell.seed)
+        checkpoint = (checkpoint_path(cell.checkpoint_dir, cell.info.row_name, cell.seed)
                       if cell.checkpoint_dir is not None and cls.kind == "learned" else None)
         try:
             dataset = cell.suite.dataset
@@ -417,7 +462,9 @@ class FitCache:
                                  argument="dataset.train_split", value=None)
             start = time.perf_counter()
             if train is not None:
-                approximator = approximator.fit(train, val=val, **cell.approximator.fit)
+                # Unwrapped: the failure record keeps the plugin's own exception type.
+                approximator = fit_approximator(approximator, train, val=val,
+                                                extra=cell.approximator.fit)
             elapsed = time.perf_counter() - start
             if not isinstance(approximator, Approximator) or not approximator.is_fitted:
                 raise PluginError(f"{cls.name}.fit did not return a fitted approximator")

@@ -36,7 +36,7 @@ import re
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -68,6 +68,7 @@ __all__ = [
     "render_json",
     "render_markdown",
     "render_table",
+    "row_title",
     "status_text",
 ]
 
@@ -474,7 +475,8 @@ def board_rows(records: Iterable[Record], *, suite: str | None = None,
         for config, entries in chosen.items():
             row, evidence = _row(entries)
             by_board[(suite_name, task_name)].append(
-                (row.model_copy(update={"label": labels.get(config)}), evidence))
+                (row.model_copy(update={"label": entries[0].cell.label or labels.get(config)}),
+                 evidence))
     rows: list[BoardRow] = []
     for (_, task_name), group in sorted(by_board.items()):
         better = {k: v for row, _ in group for k, v in row.better.items()}
@@ -507,7 +509,7 @@ def headline_rows(rows: Sequence[BoardRow], suite: str) -> list[HeadlineRow]:
     for row in rows:
         if row.suite != suite:
             continue
-        name = f"{row.approximator} ({row.label})" if row.label else row.approximator
+        name = row_title(row)
         entry = by_name.setdefault(name, HeadlineRow(
             approximator=row.approximator, kind=row.kind, reference=row.reference,
             label=row.label))
@@ -578,6 +580,14 @@ def board_columns(rows: Sequence[BoardRow], task: str) -> list[Column]:
     return columns
 
 
+def row_title(row: Any) -> str:
+    """A row's name: its suite label when it has one (``chebyshev[degree=8]``, which
+    names the approximator already), else ``approximator (what differs)``."""
+    if row.label and row.label.startswith(row.approximator):
+        return str(row.label)
+    return f"{row.approximator} ({row.label})" if row.label else str(row.approximator)
+
+
 def display_name(approximator: str, reference: bool) -> str:
     """A row's name as every board shows it: the reference is marked ``(reference)``."""
     return f"{approximator} (reference)" if reference else approximator
@@ -589,7 +599,7 @@ def status_text(status: str, failure: str | None) -> str:
 
 
 def _name(row: BoardRow) -> str:
-    name = f"{row.approximator} ({row.label})" if row.label else row.approximator
+    name = row_title(row)
     return display_name(name, row.reference)
 
 

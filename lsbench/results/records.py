@@ -201,6 +201,13 @@ class CellInfo(_Model):
     # Hash of the configuration without the seed (version, options, fit, max_cases, task
     # spec, data): the seeds of one board row share it. None in schema 1 records.
     config_hash: str | None = None
+    # The configuration's board row name (suite sweeps); None means the approximator's name.
+    label: Name | None = None
+
+    @property
+    def row_name(self) -> str:
+        """The board row this cell belongs to: its configuration's label, else its name."""
+        return self.label or self.approximator
 
     def key(self) -> str:
         """The cell key: a stable hash of :data:`KEY_FIELDS`."""

@@ -8,7 +8,10 @@ epochs). :func:`load_suite` takes a shipped name or the path of a JSON file.
 
 from __future__ import annotations
 
+import itertools
 import json
+import math
+from collections import Counter
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, Self
@@ -25,6 +28,7 @@ __all__ = [
     "SuiteData",
     "TaskSpec",
     "load_suite",
+    "shipped_suite_text",
     "shipped_suites",
 ]
 
@@ -86,17 +90,74 @@ class SuiteData(_Spec):
 
 
 class ApproximatorSpec(_Spec):
-    """An approximator of the suite: its registry name and options.
+    """An approximator of the suite: its registry name and options (one configuration).
 
+    The same ``name`` may be listed many times with different options (a sweep); each
+    configuration is one board row, shown by its ``label``. ``grid`` is the compact
+    form of a sweep: ``{"degree": [8, 12]}`` expands (:meth:`configurations`) to one
+    configuration per combination, labelled ``chebyshev[degree=8]`` and so on.
     ``max_cases`` caps the cases each task evaluates (and the batch the cost task
     times), for baselines that exist to be slow; ``fit`` holds extra keyword
     arguments of ``fit``.
     """
 
-    name: Annotated[str, Field(min_length=1, max_length=100)]
-    options: dict[str, Any] = Field(default_factory=dict)
-    fit: dict[str, Any] = Field(default_factory=dict)
-    max_cases: Annotated[int, Field(ge=1, le=MAX_SIZE)] | None = None
+    name: Annotated[str, Field(min_length=1, max_length=100,
+                               description="registry name of the approximator")]
+    label: Name | None = Field(default=None, description=(
+        "the configuration's board row name (default: the name, or name[key=value,...] of "
+        "its options when the name is listed more than once)"))
+    options: dict[str, Any] = Field(default_factory=dict,
+                                    description="options of the approximator's Options model")
+    grid: dict[str, Annotated[list[Any], Field(min_length=1, max_length=MAX_ITEMS)]] | None = Field(
+        default=None, description="option -> values: one configuration per combination")
+    fit: dict[str, Any] = Field(default_factory=dict,
+                                description="extra keyword arguments of fit")
+    max_cases: Annotated[int, Field(ge=1, le=MAX_SIZE)] | None = Field(
+        default=None, description="cap on the cases each task evaluates")
+
+    @model_validator(mode="after")
+    def _grid_apart_from_options(self) -> Self:
+        both = sorted(set(self.grid or {}) & set(self.options))
+        if both:
+            raise ValueError(f"option {both[0]!r} is both in options and in grid")
+        if "seed" in (self.grid or {}):
+            raise ValueError("grid.seed: seeds come from the suite's seeds")
+        combinations = math.prod(len(v) for v in (self.grid or {}).values())
+        if combinations > MAX_ITEMS:
+            raise ValueError(f"grid gives {combinations} configurations, more than {MAX_ITEMS}")
+        return self
+
+    def configurations(self) -> list[ApproximatorSpec]:
+        """This spec without its grid: one spec per combination, each with its label."""
+        if not self.grid:
+            return [self]
+        keys = sorted(self.grid)
+        out = []
+        for values in itertools.product(*(self.grid[k] for k in keys)):
+            combo = dict(zip(keys, values, strict=True))
+            label = f"{self.label or self.name}[{_describe(combo)}]"
+            out.append(self.model_copy(update={"options": {**self.options, **combo},
+                                               "grid": None, "label": label}))
+        return out
+
+
+def _describe(options: dict[str, Any]) -> str:
+    return ",".join(f"{key}={json.dumps(value) if not isinstance(value, str) else value}"
+                    for key, value in sorted(options.items()))
+
+
+def _labelled(specs: tuple[ApproximatorSpec, ...]) -> list[ApproximatorSpec]:
+    """Every configuration of ``specs``, each with its label set."""
+    expanded = [c for spec in specs for c in spec.configurations()]
+    counts = Counter(c.name for c in expanded)
+    out = []
+    for c in expanded:
+        if c.label is None:
+            label = c.name if counts[c.name] == 1 or not c.options else (
+                f"{c.name}[{_describe(c.options)}]")
+            c = c.model_copy(update={"label": label})
+        out.append(c)
+    return out
 
 
 class TaskSpec(_Spec):
@@ -124,9 +185,11 @@ class Budget(_Spec):
 class Suite(_Spec):
     """A benchmark suite: the cells are approximators × tasks × seeds."""
 
-    name: Name
+    name: Name = Field(description="the suite's name (a folder name when published)")
     description: str = Field(default="", max_length=10_000)
-    reference: str = "newton"
+    reference: str = Field(default="newton", description=(
+        "label of the configuration every error is measured against (default: the built-in "
+        "exact solver newton)"))
     dataset: SuiteData
     approximators: tuple[ApproximatorSpec, ...] = Field(min_length=1, max_length=MAX_ITEMS)
     tasks: tuple[TaskSpec, ...] = Field(min_length=1, max_length=MAX_ITEMS)
@@ -136,29 +199,38 @@ class Suite(_Spec):
 
     @model_validator(mode="after")
     def _consistent(self) -> Self:
-        for kind, names in (("approximator", [a.name for a in self.approximators]),
+        labels = [str(c.label) for c in self.configurations()]
+        for kind, names in (("approximator label", labels),
                             ("task", [t.name for t in self.tasks])):
             duplicates = sorted({n for n in names if names.count(n) > 1})
             if duplicates:
-                raise ValueError(f"{kind} {duplicates[0]!r} is listed twice")
+                raise ValueError(f"{kind} {duplicates[0]!r} is listed twice (give each "
+                                 "configuration a distinct label)" if kind != "task"
+                                 else f"{kind} {duplicates[0]!r} is listed twice")
         if len(set(self.seeds)) != len(self.seeds):
             raise ValueError("seeds has a repeated value")
-        if self.reference not in {a.name for a in self.approximators}:
-            raise ValueError(f"the reference {self.reference!r} is not one of the approximators")
+        if self.reference not in labels:
+            raise ValueError(f"the reference {self.reference!r} is not one of the approximators' "
+                             f"labels ({', '.join(str(x) for x in labels)})")
         for task in self.tasks:
             for split in task.splits:
                 if split not in self.dataset.splits:
                     raise ValueError(f"task {task.name!r} names an unknown split {split!r}")
         return self
 
-    def approximator(self, name: str) -> ApproximatorSpec:
-        """The spec of approximator ``name``."""
-        for spec in self.approximators:
-            if spec.name == name:
+    def configurations(self) -> list[ApproximatorSpec]:
+        """Every configuration (grids expanded), each with its ``label`` set, in order."""
+        return _labelled(self.approximators)
+
+    def approximator(self, label: str) -> ApproximatorSpec:
+        """The configuration labelled ``label`` (a name listed once is its own label)."""
+        configurations = self.configurations()
+        for spec in configurations:
+            if spec.label == label:
                 return spec
-        raise InputError(f"suite {self.name!r} has no approximator {name!r}; it has "
-                         f"{', '.join(a.name for a in self.approximators)}",
-                         argument="approximator", value=name)
+        raise InputError(f"suite {self.name!r} has no approximator {label!r}; it has "
+                         f"{', '.join(str(c.label) for c in configurations)}",
+                         argument="approximator", value=label)
 
 
 def shipped_suites() -> list[str]:
@@ -166,6 +238,13 @@ def shipped_suites() -> list[str]:
     folder = resources.files(__name__)
     return sorted(p.name.removesuffix(".json") for p in folder.iterdir()
                   if p.name.endswith(".json"))
+
+
+def shipped_suite_text(name: str) -> str | None:
+    """The JSON text of shipped suite ``name`` as it ships, or ``None``."""
+    if name not in shipped_suites():
+        return None
+    return resources.files(__name__).joinpath(f"{name}.json").read_text(encoding="utf-8")
 
 
 def load_suite(name_or_path: str | Path) -> Suite:

@@ -1,0 +1,48 @@
+"""``lsbench suite show NAME`` and ``lsbench suite schema``: the suite format, from the source."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+__all__ = ["register"]
+
+
+def show(args: argparse.Namespace) -> int:
+    from lsbench.suites import load_suite, shipped_suite_text
+
+    suite = load_suite(args.name)  # validates, and says which suites ship
+    if args.expanded:
+        data = suite.model_dump(mode="json", exclude_none=True)
+        data["approximators"] = [c.model_dump(mode="json", exclude_none=True)
+                                 for c in suite.configurations()]
+        print(json.dumps(data, indent=2))
+    else:
+        print(shipped_suite_text(args.name) or json.dumps(
+            suite.model_dump(mode="json", exclude_none=True), indent=2), end="")
+    return 0
+
+
+def schema(args: argparse.Namespace) -> int:
+    from lsbench.suites import Suite
+    from lsbench.suites.reference import suite_reference
+
+    print(json.dumps(Suite.model_json_schema(), indent=2) if args.json else suite_reference(),
+          end="" if not args.json else "\n")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = subparsers.add_parser(
+        "suite", help="show a shipped suite or the suite format",
+        description="Show a shipped suite (or a suite file) and the suite file format.")
+    commands = parser.add_subparsers(dest="suite_command", required=True)
+    show_parser = commands.add_parser("show", help="print a shipped suite or a suite file")
+    show_parser.add_argument("name", help="a shipped suite (quick, paper) or a suite JSON file")
+    show_parser.add_argument("--expanded", action="store_true",
+                             help="print every configuration (grids expanded, labels set)")
+    show_parser.set_defaults(handler=show)
+    schema_parser = commands.add_parser("schema", help="print the suite format")
+    schema_parser.add_argument("--json", action="store_true",
+                               help="the JSON Schema instead of the Markdown reference")
+    schema_parser.set_defaults(handler=schema)
