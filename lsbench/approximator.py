@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol, Self, runtime_checkable
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
 
 if TYPE_CHECKING:
     # Annotations only: a plugin author's first import stays free of numpy's start-up.
@@ -72,7 +72,8 @@ class ApproximatorOptions(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    seed: int = 0
+    seed: int = Field(default=0, description=(
+        "random seed; a suite sets it from its seeds (one board row per seed averaged)"))
 
 
 class Approximator(ABC):

@@ -16,8 +16,19 @@ import pluggy
 
 if TYPE_CHECKING:
     from lsbench.approximator import Approximator
+    from lsbench.control.scenarios import Scenario
+    from lsbench.data.datasets import SplitInfo
+    from lsbench.tasks import Task
 
-__all__ = ["PROJECT_NAME", "hookimpl", "hookspec", "register_approximators"]
+__all__ = [
+    "PROJECT_NAME",
+    "hookimpl",
+    "hookspec",
+    "register_approximators",
+    "register_scenarios",
+    "register_splits",
+    "register_tasks",
+]
 
 # The pluggy project name, which is also the entry-point group.
 PROJECT_NAME = "lsbench"
@@ -37,4 +48,43 @@ def register_approximators(register: Callable[[type[Approximator]], None]) -> No
     :param register: Callback taking an :class:`~lsbench.approximator.Approximator`
         subclass (the class, not an instance: lsbench constructs instances with the
         user's options, or through the class's ``load`` for a checkpoint).
+    """
+
+
+@hookspec
+def register_tasks(register: Callable[[type[Task]], None]) -> None:
+    """Register benchmark tasks: what is measured about one approximator.
+
+    Call ``register(cls)`` once per task class (:class:`lsbench.tasks.Task`: ``name``,
+    ``version``, ``Options``, ``metrics`` and ``run(approximator, context, seed)``).
+    The built-in tasks (accuracy, cost, lipschitz, closed-loop, adaptive) come
+    through this hook too.
+
+    :param register: Callback taking a task class (not an instance); a name another
+        provider registers too is a conflict, refused only where it is used.
+    """
+
+
+@hookspec
+def register_splits(register: Callable[[SplitInfo, str], None]) -> None:
+    """Register dataset splits: families of (k, μ) and out-of-distribution shifts.
+
+    Call ``register(info, name)`` with a :class:`lsbench.data.datasets.SplitInfo`
+    (default size, forced grid size or ``None``, a deterministic
+    ``build(DatasetSpec) -> Dataset``, a description). Suites name splits by ``name``.
+
+    :param register: Callback taking ``(info, name)``.
+    """
+
+
+@hookspec
+def register_scenarios(register: Callable[[Scenario], None]) -> None:
+    """Register closed-loop scenarios: plants and initial-condition sets.
+
+    Call ``register(scenario)`` with a :class:`lsbench.control.scenarios.Scenario`:
+    ``kind="plant"`` builds a :class:`~lsbench.control.plant.Plant` from an age grid,
+    ``kind="initial-condition"`` builds the (2, n) initial densities from the
+    equilibrium, the grid and an optional η0 (``lsbench simulate --ic NAME``).
+
+    :param register: Callback taking a :class:`~lsbench.control.scenarios.Scenario`.
     """

@@ -1,7 +1,8 @@
-"""The plugin manager and the approximator registry.
+"""The plugin manager and the registries of approximators, tasks, splits and scenarios.
 
-Approximators reach lsbench only through the ``register_approximators`` hook
-(:mod:`lsbench.hookspecs`), from three sources:
+Approximators, tasks, splits and closed-loop scenarios reach lsbench only through the
+hooks of :mod:`lsbench.hookspecs` (``register_approximators``, ``register_tasks``,
+``register_splits``, ``register_scenarios``), from three sources:
 
 - installed distributions, through entry points of the group ``lsbench``
   (lsbench's own built-ins in ``lsbench_plugins`` come this way too);
@@ -13,13 +14,16 @@ The environment variable ``LSBENCH_PLUGINS`` restricts the entry points that loa
 - unset: every entry point of every installed distribution loads;
 - a comma-separated list: only entry points whose name, or whose distribution's
   name, is listed load (names compare case-insensitively, with ``-``, ``_`` and
-  ``.`` equivalent); a listed name that matches nothing is reported as a failure;
+  ``.`` equivalent); a listed name that matches nothing is an :class:`InputError`;
 - empty (or only commas and spaces): no entry point loads.
 
-Local files always load. A plugin that fails (import error, unknown hook, bad
-registration) is recorded as a :class:`PluginFailure`, reported once on stderr and
-skipped; everything else keeps working. Two providers registering the same
-approximator name is an error naming both.
+The entry point ``core`` of the ``lsbench`` distribution (the built-in tasks, splits
+and scenarios, no approximator) always loads. Local files always load. A plugin that
+fails (import error, unknown hook, bad registration) is recorded as a
+:class:`PluginFailure`, reported once on stderr and skipped; everything else keeps
+working. Two providers registering the same name is a *conflict*: both are listed
+(``lsbench list`` status ``conflict``) and only a use of that name is refused, naming
+both, so a local file can never silently replace a built-in.
 
 Nothing is imported before the first call to :func:`get_registry` (lazy loading).
 """
@@ -44,15 +48,26 @@ from pydantic import ValidationError
 
 from lsbench import hookspecs
 from lsbench.approximator import TAGS, Approximator, ApproximatorOptions
-from lsbench.errors import InputError, LsbenchError, PluginError, validation_problem
+from lsbench.errors import (
+    InputError,
+    LsbenchError,
+    PluginError,
+    PluginFault,
+    plugin_call,
+    validation_problem,
+)
 
 __all__ = [
+    "ALWAYS_LOADED",
+    "COMPONENT_KINDS",
     "ENV_VAR",
+    "Component",
     "PluginFailure",
     "Provider",
     "Registration",
     "Registry",
     "clear_registry_cache",
+    "current_registry",
     "get_approximator",
     "get_registry",
     "load_registry",
@@ -60,6 +75,13 @@ __all__ = [
 ]
 
 ENV_VAR = "LSBENCH_PLUGINS"
+# (distribution, entry point) pairs that LSBENCH_PLUGINS never filters out: the core's
+# tasks, splits and scenarios, which every suite needs and which compete with nothing.
+ALWAYS_LOADED = frozenset({("lsbench", "core")})
+# What the non-approximator hooks register, by kind: hook name and registry attribute.
+COMPONENT_KINDS: dict[str, str] = {
+    "task": "register_tasks", "split": "register_splits", "scenario": "register_scenarios",
+}
 _NAME_PATTERN = re.compile(r"[a-z0-9][a-z0-9._-]*")
 
 
@@ -125,6 +147,16 @@ class Registration:
         return tuple(sorted(self.cls.tags))
 
 
+@dataclass(frozen=True)
+class Component:
+    """A task, split or scenario registered by a plugin: its kind, name, object, provider."""
+
+    kind: str
+    name: str
+    obj: Any
+    provider: Provider
+
+
 @dataclass
 class Registry:
     """The approximators available in one configuration, and the plugins that failed.
@@ -135,6 +167,14 @@ class Registry:
     plugin_manager: pluggy.PluginManager
     registrations: dict[str, Registration] = field(default_factory=dict)
     failures: list[PluginFailure] = field(default_factory=list)
+    # A name registered by several providers: each of them, and no entry above.
+    conflicts: dict[str, list[Registration]] = field(default_factory=dict)
+    components: dict[str, dict[str, Component]] = field(
+        default_factory=lambda: {kind: {} for kind in COMPONENT_KINDS})
+    component_conflicts: dict[str, dict[str, list[Component]]] = field(
+        default_factory=lambda: {kind: {} for kind in COMPONENT_KINDS})
+    # Entry points LSBENCH_PLUGINS filtered out, by normalized name (for the hint).
+    filtered: dict[str, Provider] = field(default_factory=dict)
 
     def __iter__(self) -> Iterator[Registration]:
         return iter(sorted(self.registrations.values(), key=lambda r: r.name))
@@ -149,7 +189,14 @@ class Registry:
         return sorted(self.registrations)
 
     def get(self, name: str) -> type[Approximator]:
-        """The class registered as ``name``; :class:`InputError` listing the known names."""
+        """The class registered as ``name``.
+
+        :class:`PluginError` naming both providers for a conflict; :class:`InputError`
+        listing the known names (and a filtering ``LSBENCH_PLUGINS``) for an unknown one.
+        """
+        if name in self.conflicts:
+            raise _conflict_error("approximator", name,
+                                  [r.provider for r in self.conflicts[name]])
         try:
             return self.registrations[name].cls
         except KeyError:
@@ -158,9 +205,32 @@ class Registry:
                 f"; {f.provider.describe()} failed to load ({f.error})" for f in self.failures
             )
             raise InputError(
-                f"unknown approximator {name!r} (known: {known}){failed}",
+                f"unknown approximator {name!r} (known: {known}){failed}{self._hint(name)}",
                 argument="name", value=name,
             ) from None
+
+    def _hint(self, name: str) -> str:
+        provider = self.filtered.get(_normalize(name))
+        if provider is None:
+            return ""
+        return (f"; {ENV_VAR} filtered out "
+                f"{provider.describe()}: add {provider.plugin!r} to {ENV_VAR} to keep it")
+
+    def component(self, kind: str, name: str) -> Any:
+        """The task, split or scenario ``name`` (``kind`` one of :data:`COMPONENT_KINDS`)."""
+        if name in self.component_conflicts[kind]:
+            raise _conflict_error(kind, name,
+                                  [c.provider for c in self.component_conflicts[kind][name]])
+        try:
+            return self.components[kind][name].obj
+        except KeyError:
+            known = ", ".join(sorted(self.components[kind])) or "none"
+            raise InputError(f"unknown {kind} {name!r} (known: {known})", argument=kind,
+                             value=name) from None
+
+    def component_names(self, kind: str) -> list[str]:
+        """Names of the registered ``kind`` components (conflicting ones excluded), sorted."""
+        return sorted(self.components[kind])
 
     def create(
         self, name: str, *, checkpoint: str | Path | None = None, **options: Any
@@ -178,9 +248,17 @@ class Registry:
         return _load_checkpoint(cls, Path(checkpoint))
 
 
+def _conflict_error(kind: str, name: str, providers: Sequence[Provider]) -> PluginError:
+    who = " and by ".join(p.describe() for p in providers)
+    return PluginError(f"{kind} name {name!r} is registered twice: by {who}; load only one "
+                       f"of them ({ENV_VAR} selects entry points, --plugin adds files)")
+
+
 def _construct(cls: type[Approximator], options: Mapping[str, Any]) -> Approximator:
     try:
         return cls(**options)
+    except LsbenchError:
+        raise
     except ValidationError as exc:
         problem = validation_problem(exc, fallback="options")
         known = ", ".join(cls.Options.model_fields)
@@ -189,6 +267,8 @@ def _construct(cls: type[Approximator], options: Mapping[str, Any]) -> Approxima
             f"(got {problem.value!r}; options: {known})",
             argument=problem.where, value=problem.value, where=cls.name,
         ) from None
+    except Exception as exc:
+        raise PluginFault(cls.name, "__init__", exc) from exc
 
 
 def _load_checkpoint(cls: type[Approximator], path: Path) -> Approximator:
@@ -201,14 +281,8 @@ def _load_checkpoint(cls: type[Approximator], path: Path) -> Approximator:
         raise InputError(
             f"checkpoint {path} is not a directory", argument="checkpoint", value=str(path)
         )
-    try:
+    with plugin_call(cls.name, "load"):
         return cls.load(path)
-    except LsbenchError:
-        raise
-    except Exception as exc:
-        raise PluginError(
-            f"{cls.name} could not load the checkpoint {path}: {type(exc).__name__}: {exc}"
-        ) from exc
 
 
 def selected_plugins(environ: Mapping[str, str] | None = None) -> frozenset[str] | None:
@@ -255,9 +329,11 @@ class _Builder:
         self.pm = pluggy.PluginManager(hookspecs.PROJECT_NAME)
         self.pm.add_hookspecs(hookspecs)
         self.registry = Registry(plugin_manager=self.pm)
-        self.providers: dict[str, Provider] = {}
-        self.order: list[str] = []
         self.warn = warn
+        self.failed: set[str] = set()
+        # Filled by the guarded implementations while a hook runs (see _guard).
+        self.calling: Provider | None = None
+        self.pending: list[tuple[str, str, Any, Provider]] = []
 
     def fail(self, provider: Provider, exc: BaseException | str) -> None:
         error = exc if isinstance(exc, str) else f"{type(exc).__name__}: {exc}"
@@ -268,7 +344,7 @@ class _Builder:
 
     def add(self, plugin: object, provider: Provider) -> None:
         key = provider.path or provider.plugin
-        if key in self.providers:
+        if self.pm.has_plugin(key):
             key = f"{key} ({provider.distribution})"
         try:
             self.pm.register(plugin, name=key)
@@ -278,40 +354,77 @@ class _Builder:
                 self.pm.unregister(plugin)
             self.fail(provider, exc)
             return
-        self.providers[key] = provider
-        self.order.append(key)
+        for caller in self.pm.get_hookcallers(plugin) or ():
+            for impl in caller.get_hookimpls():
+                if impl.plugin is plugin and not (impl.hookwrapper or impl.wrapper):
+                    impl.function = self._guard(impl.function, provider, key)  # type: ignore[misc]
+
+    def _guard(self, function: Any, provider: Provider, key: str) -> Any:
+        # Hooks are called through pm.hook (so tryfirst, trylast and wrappers work), which
+        # runs every implementation in one call; wrapping each plain implementation keeps
+        # what a per-plugin loop gave: we know who is registering, and a plugin that
+        # raises is skipped as a whole (its registrations in this call are dropped)
+        # while the others run on.
+        def guarded(*args: Any) -> None:
+            if key in self.failed:
+                return None
+            self.calling, mark = provider, len(self.pending)
+            try:
+                function(*args)
+            except Exception as exc:
+                del self.pending[mark:]
+                self.failed.add(key)
+                self.fail(provider, exc)
+            finally:
+                self.calling = None
+            return None
+
+        return guarded
+
+    def _register(self, kind: str) -> Any:
+        def register(obj: Any, name: str | None = None) -> None:
+            provider = self.calling
+            if provider is None:
+                raise PluginError(f"register for {kind} was called outside a hook call")
+            if kind == "approximator":
+                obj = _validate(obj, provider)
+                name = obj.name
+            else:
+                name = _component_name(kind, obj, name, provider)
+            self.pending.append((kind, str(name), obj, provider))
+
+        return register
 
     def collect(self) -> Registry:
-        hook = self.pm.hook.register_approximators
-        impls = {impl.plugin_name: impl for impl in hook.get_hookimpls()}
-        for key in self.order:
-            impl = impls.get(key)
-            if impl is not None:
-                self._call(impl, self.providers[key])
-        return self.registry
+        self.pm.hook.register_approximators(register=self._register("approximator"))
+        for kind, hook in COMPONENT_KINDS.items():
+            getattr(self.pm.hook, hook)(register=self._register(kind))
+        registry = self.registry
+        for kind, name, obj, provider in self.pending:
+            if kind == "approximator":
+                _add(registry.registrations, registry.conflicts, name,
+                     Registration(cls=obj, provider=provider))
+            else:
+                _add(registry.components[kind], registry.component_conflicts[kind], name,
+                     Component(kind=kind, name=name, obj=obj, provider=provider))
+        return registry
 
-    def _call(self, impl: pluggy.HookImpl, provider: Provider) -> None:
-        found: list[type[Approximator]] = []
 
-        def register(cls: type[Approximator]) -> None:
-            found.append(_validate(cls, provider))
+def _add(unique: dict[str, Any], conflicts: dict[str, list[Any]], name: str, entry: Any) -> None:
+    if name in conflicts:
+        conflicts[name].append(entry)
+    elif name in unique:
+        conflicts[name] = [unique.pop(name), entry]
+    else:
+        unique[name] = entry
 
-        try:
-            # pluggy lets an implementation take a subset of the spec's arguments.
-            arguments = {"register": register}
-            impl.function(*(arguments[name] for name in impl.argnames))
-        except Exception as exc:
-            self.fail(provider, exc)
-            return
-        for cls in found:
-            previous = self.registry.registrations.get(cls.name)
-            if previous is not None:
-                raise PluginError(
-                    f"approximator name {cls.name!r} is registered twice: by "
-                    f"{previous.provider.describe()} and by {provider.describe()}; load "
-                    f"only one of them ({ENV_VAR} selects entry points, --plugin adds files)"
-                )
-            self.registry.registrations[cls.name] = Registration(cls=cls, provider=provider)
+
+def _component_name(kind: str, obj: Any, name: str | None, provider: Provider) -> str:
+    name = name if name is not None else getattr(obj, "name", None)
+    if not (isinstance(name, str) and _NAME_PATTERN.fullmatch(name)):
+        raise PluginError(f"{provider.describe()} registered a {kind} named {name!r}: names "
+                          "are lower-case letters, digits, '.', '_' and '-'")
+    return name
 
 
 def _entry_point_provider(ep: metadata.EntryPoint) -> Provider:
@@ -323,15 +436,18 @@ def _entry_point_provider(ep: metadata.EntryPoint) -> Provider:
     )
 
 
-def _load_entry_points(builder: _Builder, selection: frozenset[str] | None) -> None:
+def _load_entry_points(builder: _Builder, selection: frozenset[str] | None,
+                       raw: str | None) -> None:
     matched: set[str] = set()
     for ep in sorted(metadata.entry_points(group=hookspecs.PROJECT_NAME), key=lambda e: e.name):
         provider = _entry_point_provider(ep)
         names = {_normalize(ep.name)}
         if provider.distribution is not None:
             names.add(_normalize(provider.distribution))
-        if selection is not None:
+        always = (provider.distribution, ep.name) in ALWAYS_LOADED
+        if selection is not None and not always:
             if not names & selection:
+                builder.registry.filtered[_normalize(ep.name)] = provider
                 continue
             matched |= names & selection
         try:
@@ -340,11 +456,11 @@ def _load_entry_points(builder: _Builder, selection: frozenset[str] | None) -> N
             builder.fail(provider, exc)
             continue
         builder.add(module, provider)
-    for name in sorted((selection or frozenset()) - matched):
-        builder.fail(
-            Provider(plugin=name),
-            f"{ENV_VAR} names {name!r}, but no installed entry point or distribution has that name",
-        )
+    unmatched = sorted((selection or frozenset()) - matched)
+    if unmatched:
+        raise InputError(
+            f"{ENV_VAR} names {unmatched[0]!r}, but no installed entry point or distribution "
+            f"has that name", argument=ENV_VAR, value=raw)
 
 
 def _import_file(path: Path) -> ModuleType:
@@ -401,11 +517,13 @@ def load_registry(
     distributions; ``environ`` replaces ``os.environ`` for ``LSBENCH_PLUGINS``;
     ``warn`` reports each failed plugin on stderr.
 
-    Raises :class:`PluginError` on a name clash, :class:`InputError` for a missing file.
+    Raises :class:`InputError` for a missing file or an ``LSBENCH_PLUGINS`` name that
+    matches nothing; a name clash is recorded in ``conflicts``, not raised.
     """
     builder = _Builder(warn=warn)
     if entry_points:
-        _load_entry_points(builder, selected_plugins(environ))
+        env = os.environ if environ is None else environ
+        _load_entry_points(builder, selected_plugins(env), env.get(ENV_VAR))
     _load_files(builder, plugin_paths)
     for plugin in plugins:
         name = getattr(plugin, "__name__", None) or type(plugin).__name__
@@ -428,12 +546,27 @@ def get_registry(plugin_paths: Sequence[str | Path] = ()) -> Registry:
     registry = _CACHE.get(key)
     if registry is None:
         registry = _CACHE[key] = load_registry(plugin_paths=plugin_paths)
+    _LAST[0] = registry
+    return registry
+
+
+_LAST: list[Registry | None] = [None]
+
+
+def current_registry() -> Registry:
+    """The registry this process used last (the one a command or worker loaded with its
+    ``--plugin`` files), else the default one: where tasks, splits and scenarios are
+    looked up by name."""
+    registry = _LAST[0]
+    if registry is None or registry not in _CACHE.values():
+        registry = get_registry()
     return registry
 
 
 def clear_registry_cache() -> None:
     """Forget cached registries (after installing a plugin, or changing ``LSBENCH_PLUGINS``)."""
     _CACHE.clear()
+    _LAST[0] = None
 
 
 def get_approximator(

@@ -36,7 +36,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import ValidationError
 
-from lsbench.approximator import TAGS, Approximator, LabelledSet, NotFittedError
+from lsbench.approximator import (
+    TAGS,
+    Approximator,
+    LabelledSet,
+    NotFittedError,
+    fit_approximator,
+)
 from lsbench.data.families import sample_paper_family
 from lsbench.errors import InputError, LsbenchError
 from lsbench.grid import age_grid, as_grid
@@ -117,6 +123,15 @@ def _clone(template: Approximator) -> Approximator:
     return type(template)(template.options)
 
 
+def _fit(model: Approximator, train: LabelledSet) -> Any:
+    """``fit`` called exactly as ``lsbench run`` and ``lsbench fit`` call it.
+
+    Through :func:`lsbench.approximator.fit_approximator`, with a validation set and
+    ``progress=False``: a plugin that passes the kit cannot fail on the keywords there.
+    """
+    return fit_approximator(model, train, val=train, progress=False)
+
+
 _FITTED: OrderedDict[tuple[Any, ...], Approximator] = OrderedDict()
 
 
@@ -124,7 +139,7 @@ def _fitted(template: Approximator, train: LabelledSet) -> Approximator:
     """A fitted copy, shared by the checks that only read it (training is the slow part)."""
     key = (type(template), template.options.model_dump_json(), train.content_hash)
     if key not in _FITTED:
-        _FITTED[key] = _clone(template).fit(train)
+        _FITTED[key] = _fit(_clone(template), train)
         while len(_FITTED) > 4:
             _FITTED.popitem(last=False)
     return _FITTED[key]
@@ -232,7 +247,7 @@ def check_options_frozen_and_serializable(approximator: Approximator, train: Lab
 def check_fit_returns_self(approximator: Approximator, train: LabelledSet) -> None:
     """``fit`` returns the approximator itself (so ``A().fit(t).predict(...)`` works)."""
     model = _clone(approximator)
-    returned = model.fit(train)
+    returned = _fit(model, train)
     if returned is not model:
         _fail(f"fit returned {returned!r} instead of self")
     if not model.is_fitted:
@@ -274,7 +289,7 @@ def check_numeric_fit_is_noop(approximator: Approximator, train: LabelledSet) ->
     if not model.is_fitted:
         _fail("a numeric approximator must report is_fitted = True without fit")
     before = _predict(model, train.k, train.mu, train.a)
-    after = _predict(model.fit(train), train.k, train.mu, train.a)
+    after = _predict(_fit(model, train), train.k, train.mu, train.a)
     if not np.array_equal(before, after):
         _fail("fit changed the predictions of a numeric approximator")
 
@@ -327,7 +342,7 @@ def check_inputs_not_mutated(approximator: Approximator, train: LabelledSet) -> 
     """Neither fit nor predict writes into the caller's arrays."""
     names = ("a", "k", "mu", "zeta")
     before = {name: np.array(getattr(train, name), dtype=np.float64) for name in names}
-    model = _clone(approximator).fit(train)
+    model = _fit(_clone(approximator), train)
     for name in names:
         if not np.array_equal(getattr(train, name), before[name]):
             _fail(f"fit modified train.{name}")
@@ -366,8 +381,8 @@ def check_bad_input_raises_input_error(approximator: Approximator, train: Labell
 @_check()
 def check_determinism(approximator: Approximator, train: LabelledSet) -> None:
     """Two approximators with the same options (seed) fitted on the same data agree exactly."""
-    first = _clone(approximator).fit(train)
-    second = _clone(approximator).fit(train)
+    first = _fit(_clone(approximator), train)
+    second = _fit(_clone(approximator), train)
     p1 = _predict(first, train.k, train.mu, train.a)
     if not np.array_equal(p1, _predict(first, train.k, train.mu, train.a)):
         _fail("predicting twice with the same approximator gives different results")
@@ -379,8 +394,8 @@ def check_determinism(approximator: Approximator, train: LabelledSet) -> None:
 @_check()
 def check_fit_idempotent(approximator: Approximator, train: LabelledSet) -> None:
     """Fitting twice on the same data gives what fitting once gives."""
-    once = _predict(_clone(approximator).fit(train), train.k, train.mu, train.a)
-    twice = _predict(_clone(approximator).fit(train).fit(train), train.k, train.mu, train.a)
+    once = _predict(_fit(_clone(approximator), train), train.k, train.mu, train.a)
+    twice = _predict(_fit(_fit(_clone(approximator), train), train), train.k, train.mu, train.a)
     if not np.array_equal(once, twice):
         _fail(f"a second fit changed the predictions (by up to {np.max(np.abs(once - twice)):.3g})")
 

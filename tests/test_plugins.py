@@ -180,7 +180,7 @@ def test_invalid_registrations_are_rejected(registered: Any, message: str) -> No
     assert message in registry.failures[0].error
 
 
-def test_name_clash_is_an_error_naming_both_providers(tmp_path: Path) -> None:
+def test_name_clash_is_a_conflict_refused_only_where_used(tmp_path: Path) -> None:
     path = write(tmp_path, "my_newton.py", """
         import numpy as np
         from lsbench.approximator import Approximator
@@ -195,8 +195,13 @@ def test_name_clash_is_an_error_naming_both_providers(tmp_path: Path) -> None:
         def register_approximators(register):
             register(MyNewton)
     """)
+    registry = load_registry(plugin_paths=[path], environ={"LSBENCH_PLUGINS": "newton,chebyshev"})
+    # Unrelated names keep working; the clashing name is refused, naming both.
+    assert registry.names() == ["chebyshev"] and registry.get("chebyshev").name == "chebyshev"
+    assert sorted(r.provider.describe() for r in registry.conflicts["newton"]) == sorted(
+        [f"plugin file {path}", "plugin 'newton' (distribution lsbench 0.1.0)"])
     with pytest.raises(PluginError) as info:
-        load_registry(plugin_paths=[path], environ={"LSBENCH_PLUGINS": "newton"})
+        registry.get("newton")
     message = str(info.value)
     assert "'newton' is registered twice" in message
     assert "plugin 'newton' (distribution lsbench" in message and str(path) in message
@@ -220,11 +225,16 @@ def test_lsbench_plugins_selects_a_whole_distribution_by_name() -> None:
     assert set(registry.names()) >= BUILT_INS
 
 
-def test_lsbench_plugins_naming_nothing_is_reported() -> None:
-    registry = load_registry(environ={"LSBENCH_PLUGINS": "newton,no-such-plugin"}, warn=False)
-    assert registry.names() == ["newton"]
-    (failure,) = registry.failures
-    assert failure.plugin == "no-such-plugin" and "LSBENCH_PLUGINS" in failure.error
+def test_lsbench_plugins_naming_nothing_is_an_input_error() -> None:
+    with pytest.raises(InputError, match="LSBENCH_PLUGINS names 'no-such-plugin'"):
+        load_registry(environ={"LSBENCH_PLUGINS": "newton,no-such-plugin"}, warn=False)
+
+
+def test_a_filtered_out_reference_says_how_to_keep_it() -> None:
+    registry = load_registry(environ={"LSBENCH_PLUGINS": "chebyshev"}, warn=False)
+    with pytest.raises(InputError, match="LSBENCH_PLUGINS filtered out plugin 'newton' "
+                       r"\(distribution lsbench .*\): add 'newton' to LSBENCH_PLUGINS"):
+        registry.get("newton")
 
 
 def test_selected_plugins_semantics() -> None:

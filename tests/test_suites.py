@@ -19,7 +19,7 @@ from lsbench.suites import Suite, load_suite, shipped_suites
 from lsbench.tasks import make_task, task_names
 
 BUILT_INS = sorted(ep.name for ep in metadata.entry_points(group="lsbench")
-                   if ep.dist is not None and ep.dist.name == "lsbench")
+                   if ep.dist is not None and ep.dist.name == "lsbench" and ep.name != "core")
 
 
 def minimal(**overrides: Any) -> dict[str, Any]:

@@ -26,7 +26,10 @@ Initial conditions (:data:`IC_NAMES`)
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -39,10 +42,12 @@ from lsbench.grid import AgeGrid, age_grid, as_grid
 from lsbench.validation import as_profile
 
 __all__ = [
+    "BUILTIN_SCENARIOS",
     "DEFAULT_PREDATOR",
     "DEFAULT_PREY",
     "DEFAULT_X1STAR0",
     "IC_NAMES",
+    "Scenario",
     "default_plant",
     "figure5_ic",
     "figure6_estimates",
@@ -50,7 +55,9 @@ __all__ = [
     "load_initial_condition",
     "manifold_ic",
     "perturbed_ic",
+    "plant",
     "random_ic",
+    "scenario",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -157,30 +164,80 @@ def load_initial_condition(path: str | Path, grid: AgeGrid) -> FloatArray:
     return np.stack(x)
 
 
+@dataclass(frozen=True)
+class Scenario:
+    """A closed-loop scenario, registered through the ``register_scenarios`` hook.
+
+    ``kind="plant"``: ``build(grid) -> Plant``. ``kind="initial-condition"``:
+    ``build(eq, grid, eta0) -> (2, n)`` float64 initial densities (``eta0`` is ``None``
+    unless the user gave one).
+    """
+
+    name: str
+    kind: Literal["plant", "initial-condition"]
+    build: Callable[..., Any]
+    description: str = ""
+
+
+def _manifold(eq: Equilibrium, grid: AgeGrid, eta0: ArrayLike | None) -> FloatArray:
+    if eta0 is None:
+        raise InputError("the manifold initial condition needs eta0", argument="eta0")
+    return manifold_ic(eq, eta0)
+
+
+# Registered by lsbench's core plugin through the hook, like any outside scenario.
+BUILTIN_SCENARIOS: tuple[Scenario, ...] = (
+    Scenario("default", "plant", default_plant, "the documented default plant"),
+    Scenario("figure5", "initial-condition", lambda eq, grid, eta0: figure5_ic(eq, grid),
+             "prey-dominated start of Figure 5"),
+    Scenario("perturbed", "initial-condition", lambda eq, grid, eta0: perturbed_ic(eq, grid),
+             "scaled equilibrium with a smooth perturbation"),
+    Scenario("manifold", "initial-condition", _manifold, "on the manifold, eta(0) = eta0"),
+)
+
+
+def scenario(name: str, kind: str) -> Scenario:
+    """The registered scenario ``name`` of ``kind`` (:class:`InputError` if none)."""
+    from lsbench.plugins import current_registry
+
+    registry = current_registry()
+    found = registry.component("scenario", name) if name in registry.component_names(
+        "scenario") else None
+    if not isinstance(found, Scenario) or found.kind != kind:
+        known = [n for n in registry.component_names("scenario")
+                 if registry.component("scenario", n).kind == kind]
+        raise InputError(f"unknown {kind.replace('-', ' ')} {name!r}: use one of {', '.join(known)}"
+                         + (" or a .npz file" if kind == "initial-condition" else ""),
+                         argument="ic" if kind == "initial-condition" else "plant", value=name)
+    return found
+
+
+def plant(name: str, grid: AgeGrid) -> Plant:
+    """The registered plant scenario ``name`` on ``grid``."""
+    built: Plant = scenario(name, "plant").build(grid)
+    return built
+
+
 def initial_condition(
     name: str, eq: Equilibrium, grid: AgeGrid, *, eta0: ArrayLike | None = None,
     shape: ArrayLike | None = None,
 ) -> FloatArray:
-    """The named initial condition (:data:`IC_NAMES`) or an .npz file path; shape (2, n).
+    """A registered initial condition (e.g. :data:`IC_NAMES`) or an .npz file; shape (2, n).
 
     ``"manifold"`` needs ``eta0``; ``"random"`` needs ``eta0`` and ``shape``.
     """
-    if name == "figure5":
-        return figure5_ic(eq, grid)
-    if name == "perturbed":
-        return perturbed_ic(eq, grid)
-    if name == "manifold":
-        if eta0 is None:
-            raise InputError("the manifold initial condition needs eta0", argument="eta0")
-        return manifold_ic(eq, eta0)
     if name == "random":
+        # Parametrised by ``shape`` too, so not a registered scenario: the closed-loop
+        # task draws these starts itself.
         if eta0 is None or shape is None:
             raise InputError("the random initial condition needs eta0 and shape",
                              argument="eta0")
         return random_ic(eq, grid, eta0, shape)
     if name.endswith(".npz"):
         return load_initial_condition(name, grid)
-    raise InputError(
-        f"unknown initial condition {name!r}: use one of {', '.join(IC_NAMES)} or a .npz file",
-        argument="ic", value=name,
-    )
+    x0 = np.asarray(scenario(name, "initial-condition").build(eq, grid, eta0),
+                    dtype=np.float64)
+    if x0.shape != (2, grid.n) or not np.isfinite(x0).all():
+        raise InputError(f"initial condition {name!r} built shape {x0.shape} (or non-finite "
+                         f"values), expected finite (2, {grid.n})", argument="ic", value=name)
+    return x0

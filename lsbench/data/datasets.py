@@ -36,7 +36,7 @@ import json
 import logging
 import math
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -64,6 +64,7 @@ from lsbench.operators import solve_lotka_sharpe
 from lsbench.validation import as_profile
 
 __all__ = [
+    "BUILTIN_SPLITS",
     "DATA_ENV",
     "FORMAT_VERSION",
     "SPLITS",
@@ -331,7 +332,9 @@ def _adaptive(spec: DatasetSpec) -> Dataset:
     return _labelled(grid.a, k, mu, g, np.zeros((k.shape[0], 0)), meta)
 
 
-SPLITS: dict[str, SplitInfo] = {
+# Registered by lsbench's core plugin through the ``register_splits`` hook, like any
+# outside split; the functions below look splits up in the registry, never here.
+BUILTIN_SPLITS: dict[str, SplitInfo] = {
     "train": SplitInfo(1000, _paper("train"), description="paper families (sec-sims)"),
     "val": SplitInfo(200, _paper("val"), description="paper families, early stopping"),
     "test": SplitInfo(1000, _paper("test"), description="paper families"),
@@ -342,6 +345,34 @@ SPLITS: dict[str, SplitInfo] = {
     "near-critical": SplitInfo(1000, _near_critical, description="R0 in (0.9, 1.1)"),
     "adaptive": SplitInfo(2000, _adaptive, description="adaptive closed-loop (k̂, μ̂), sec-adaptive"),
 }
+
+
+class _Splits(Mapping[str, SplitInfo]):
+    """The registered splits by name (the ``register_splits`` hook), read on each use."""
+
+    def _all(self) -> Mapping[str, SplitInfo]:
+        from lsbench.plugins import current_registry
+
+        registry = current_registry()
+        return {name: registry.component("split", name)
+                for name in registry.component_names("split")}
+
+    def __getitem__(self, name: str) -> SplitInfo:
+        from lsbench.plugins import current_registry
+
+        if name not in self._all():
+            raise KeyError(name)
+        info: SplitInfo = current_registry().component("split", name)
+        return info
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._all())
+
+    def __len__(self) -> int:
+        return len(self._all())
+
+
+SPLITS: Mapping[str, SplitInfo] = _Splits()
 
 
 def _spec(split: str, size: int | None, seed: int, n: int | None, A: float) -> DatasetSpec:

@@ -144,10 +144,9 @@ def load_plugins(plugin_paths: tuple[str, ...]) -> None:
     Local plugin files get the same module names in every process (they derive from
     the path), so the cells' approximator classes unpickle in the workers.
     """
-    if plugin_paths:
-        from lsbench.plugins import get_registry
+    from lsbench.plugins import get_registry
 
-        get_registry(plugin_paths)
+    get_registry(plugin_paths)
 
 
 def group_cells(cells: Sequence[Cell]) -> list[list[Cell]]:

@@ -5,13 +5,15 @@ A task takes an approximator (already fitted if it is learned), a
 :class:`~lsbench.results.records.Metric` values. It knows nothing about storage, tables or
 other approximators: the runner stores what it returns, the leaderboard ranks it.
 
-Tasks are found by name through :data:`TASKS` (``"module:Class"``, imported on first
-use), so adding one is one line here and one module beside this file.
+Tasks are plugins: they register through the ``register_tasks`` hook
+(:mod:`lsbench.hookspecs`), the built-in ones from lsbench's ``core`` entry point like
+any outside plugin, and are found by name in the current registry
+(:func:`lsbench.plugins.current_registry`). How a task's metrics are shown is declared
+by the task itself, in ``metrics`` (:class:`MetricSpec`).
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar, Generic, Protocol, TypeVar, runtime_checkable
@@ -26,7 +28,7 @@ from lsbench.results.records import Metric
 from lsbench.suites import ApproximatorSpec, Suite, TaskSpec
 
 __all__ = [
-    "TASKS",
+    "MetricSpec",
     "Task",
     "TaskBase",
     "TaskContext",
@@ -35,19 +37,28 @@ __all__ = [
     "checked_predict",
     "get_task",
     "make_task",
+    "primary_metric",
     "task_names",
 ]
 
 FloatArray = NDArray[np.float64]
 
-# Built-in tasks by name.
-TASKS: dict[str, str] = {
-    "accuracy": "lsbench.tasks.accuracy:AccuracyTask",
-    "cost": "lsbench.tasks.cost:CostTask",
-    "lipschitz": "lsbench.tasks.lipschitz:LipschitzTask",
-    "closed-loop": "lsbench.tasks.closed_loop:ClosedLoopTask",
-    "adaptive": "lsbench.tasks.adaptive:AdaptiveTask",
-}
+
+
+@dataclass(frozen=True)
+class MetricSpec:
+    """How one metric of a task is shown, declared by the task (``Task.metrics``).
+
+    ``name`` is the metric's name (``Metric.name``); ``title`` its column title; ``unit``
+    and ``better`` as in :class:`~lsbench.results.records.Metric`; ``primary`` marks the
+    metric boards rank by (one per task).
+    """
+
+    name: str
+    title: str
+    unit: str = "1"
+    better: str = "lower"
+    primary: bool = False
 
 
 class TaskOptions(BaseModel):
@@ -102,6 +113,7 @@ class Task(Protocol):
     name: ClassVar[str]
     version: ClassVar[str]
     Options: ClassVar[type[TaskOptions]]
+    metrics: ClassVar[tuple[MetricSpec, ...]]
 
     def __init__(self, options: TaskOptions) -> None: ...
 
@@ -120,6 +132,7 @@ class TaskBase(Generic[OptionsT]):
     name: ClassVar[str]
     version: ClassVar[str]
     Options: ClassVar[type[TaskOptions]]
+    metrics: ClassVar[tuple[MetricSpec, ...]] = ()
 
     def __init__(self, options: OptionsT) -> None:
         if not isinstance(options, self.Options):
@@ -129,19 +142,23 @@ class TaskBase(Generic[OptionsT]):
 
 
 def task_names() -> list[str]:
-    """Names of the known tasks, sorted."""
-    return sorted(TASKS)
+    """Names of the registered tasks, sorted."""
+    from lsbench.plugins import current_registry
+
+    return current_registry().component_names("task")
 
 
 def get_task(name: str) -> type[Task]:
-    """The task class registered as ``name``."""
-    target = TASKS.get(name)
-    if target is None:
-        raise InputError(f"unknown task {name!r} (known: {', '.join(task_names())})",
-                         argument="task", value=name)
-    module, _, attribute = target.partition(":")
-    cls: type[Task] = getattr(importlib.import_module(module), attribute)
+    """The task class registered as ``name`` (through the ``register_tasks`` hook)."""
+    from lsbench.plugins import current_registry
+
+    cls: type[Task] = current_registry().component("task", name)
     return cls
+
+
+def primary_metric(task: type[Task]) -> MetricSpec | None:
+    """The metric a task declares primary, or ``None`` when it declares none."""
+    return next((m for m in getattr(task, "metrics", ()) if m.primary), None)
 
 
 def make_task(spec: TaskSpec) -> Task:

@@ -1,4 +1,12 @@
-"""An example lsbench plugin: ridge regression of ζ on Euler–Lotka features.
+"""An example lsbench plugin: an approximator, a task and a closed-loop scenario.
+
+- ``example-ridge`` (``register_approximators``): ridge regression of ζ on Euler–Lotka
+  features;
+- ``sign-bias`` (``register_tasks``): the fraction of cases where ζ̂ overestimates ζ,
+  and the mean signed error, on each split of the task spec;
+- ``doubled-predator`` (``register_scenarios``): an initial condition with the prey at
+  its equilibrium and the predator at twice it (``lsbench simulate --ic
+  doubled-predator``).
 
 The features are the classical approximations of the Lotka–Sharpe root and the moments
 they come from, computed from the net maternity m = kΠ on the grid's quadrature:
@@ -19,13 +27,17 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import Field
 
 from lsbench.approximator import Approximator, ApproximatorOptions, LabelledSet, NotFittedError
+from lsbench.control.scenarios import Scenario
 from lsbench.errors import InputError
 from lsbench.grid import as_grid
 from lsbench.hookspecs import hookimpl
 from lsbench.operators import survival
+from lsbench.results.records import Metric
+from lsbench.tasks import MetricSpec, TaskBase, TaskContext, TaskOptions, checked_predict
 from lsbench.validation import as_profile
 
-__all__ = ["ExampleRidge", "ExampleRidgeOptions", "features"]
+__all__ = ["DOUBLED_PREDATOR", "ExampleRidge", "ExampleRidgeOptions", "SignBiasTask",
+           "features"]
 
 FloatArray = NDArray[np.float64]
 STATE_FILE = "example_ridge.json"
@@ -116,3 +128,46 @@ class ExampleRidge(Approximator):
 @hookimpl
 def register_approximators(register: Any) -> None:
     register(ExampleRidge)
+
+
+class SignBiasOptions(TaskOptions):
+    """Options of :class:`SignBiasTask`: none beyond the base."""
+
+
+class SignBiasTask(TaskBase[SignBiasOptions]):
+    """The share of overestimates and the mean signed error ζ̂ − ζ on each split."""
+
+    name = "sign-bias"
+    version = "1"
+    Options = SignBiasOptions
+    metrics = (MetricSpec("overestimate_fraction", "overestimates", unit="1", better="none"),
+               MetricSpec("mean_error", "bias", unit="1/time", better="none", primary=True))
+
+    def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
+        out = []
+        for split in context.task.splits:
+            a, k, mu, zeta = context.cases(split)
+            error = checked_predict(approximator, k, mu, a) - zeta
+            out += [Metric(name="overestimate_fraction", value=float(np.mean(error > 0)),
+                           split=split, better="none"),
+                    Metric(name="mean_error", value=float(error.mean()), unit="1/time",
+                           split=split, better="none")]
+        return out
+
+
+def _doubled_predator(eq: Any, grid: Any, eta0: Any) -> FloatArray:
+    return np.stack([eq.x1star, 2.0 * eq.x2star])
+
+
+DOUBLED_PREDATOR = Scenario("doubled-predator", "initial-condition", _doubled_predator,
+                            "prey at equilibrium, predator at twice its equilibrium")
+
+
+@hookimpl
+def register_tasks(register: Any) -> None:
+    register(SignBiasTask)
+
+
+@hookimpl
+def register_scenarios(register: Any) -> None:
+    register(DOUBLED_PREDATOR)
