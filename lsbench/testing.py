@@ -50,11 +50,14 @@ from lsbench.operators import lotka_sharpe
 
 __all__ = [
     "RESOLUTIONS",
+    "RESOURCE_UNITS",
     "Check",
     "CheckResult",
     "TinySet",
     "applicable_checks",
     "check_approximator",
+    "check_split",
+    "check_task",
     "instance_for_tests",
     "parametrize_with_checks",
     "tiny_labelled_set",
@@ -63,6 +66,8 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 # Grid sizes a resolution-independent approximator must accept (besides its own).
 RESOLUTIONS = (251, 1001)
+# Units of metrics that measure the machine (time, memory), exempt from determinism.
+RESOURCE_UNITS = frozenset({"s", "1/s", "bytes"})
 # Batch invariance allows the last bits that BLAS blocking may change with the batch.
 _BATCH_RTOL, _BATCH_ATOL = 1e-7, 1e-12
 
@@ -670,3 +675,131 @@ class _Bound:
 
     def __call__(self, approximator: Approximator) -> None:
         self.check(approximator, self.train)
+
+
+# -- tasks and splits ------------------------------------------------------------------
+
+
+class _ExactForTasks(Approximator):
+    """The exact operator: the approximator a task check measures (no plugin in the way)."""
+
+    name = "exact-for-checks"
+    version = "1"
+
+    def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> FloatArray:
+        return lotka_sharpe(k, mu, a)
+
+
+def _task_context(task: Any, splits: Mapping[str, LabelledSet]) -> Any:
+    from lsbench.suites import ApproximatorSpec, Suite, TaskSpec
+    from lsbench.tasks import TaskContext
+
+    suite = Suite.model_validate({
+        "name": "kit", "reference": "exact-for-checks",
+        "dataset": {"n": int(np.asarray(splits["test"].a).size),
+                    "splits": {name: {} for name in splits}},
+        "approximators": [{"name": "exact-for-checks"}],
+        "tasks": [{"name": task.name, "splits": ["test"]}]})
+    return TaskContext(suite=suite, task=TaskSpec(name=task.name, splits=("test",)),
+                       approximator=ApproximatorSpec(name="exact-for-checks"),
+                       splits=splits, fit_time_s=0.0)
+
+
+def check_task(task: Any, *, options: Mapping[str, Any] | None = None,
+               seed: int = 0) -> list[CheckResult]:
+    """Checks of a task class (``register_tasks``): one :class:`CheckResult` per check.
+
+    ``contract``: ``name``, ``version`` and ``Options`` (a pydantic model); ``metrics``
+    returns :class:`~lsbench.results.records.Metric` values, finite, named, each column
+    once, declared by ``task.metrics`` when the task declares any (one ``primary``);
+    ``deterministic``: the same seed gives the same metrics (except measurements of the
+    machine: metrics in :data:`RESOURCE_UNITS`, times and memory).
+    """
+    splits = {"train": tiny_labelled_set(16, seed=1), "val": tiny_labelled_set(8, seed=2),
+              "test": tiny_labelled_set(16, seed=3)}
+    name = str(getattr(task, "name", task))
+
+    def contract() -> None:
+        for attribute in ("name", "version", "Options", "run"):
+            if not hasattr(task, attribute):
+                _fail(f"the task has no {attribute!r}")
+
+    def run_once() -> list[Any]:
+        instance = task(task.Options(**dict(options or {})))
+        return list(instance.run(_ExactForTasks(), _task_context(task, splits), seed))
+
+    def metrics() -> None:
+        from lsbench.results.records import Metric
+
+        out = run_once()
+        if not out or not all(isinstance(m, Metric) for m in out):
+            _fail("run returned no metrics, or something that is not a Metric")
+        columns = [m.column for m in out]
+        if len(set(columns)) != len(columns):
+            _fail(f"a metric column is returned twice: {sorted(columns)}")
+        declared = {spec.name for spec in getattr(task, "metrics", ())}
+        if declared:
+            undeclared = sorted({m.name for m in out} - declared)
+            if undeclared:
+                _fail(f"metrics {undeclared} are not declared in {name}.metrics")
+            if sum(spec.primary for spec in task.metrics) != 1:
+                _fail(f"{name}.metrics must mark exactly one metric primary")
+
+    def deterministic() -> None:
+        def measured(out: list[Any]) -> list[Any]:
+            return [m.model_dump() for m in out if m.unit not in RESOURCE_UNITS]
+
+        first, second = measured(run_once()), measured(run_once())
+        if first != second:
+            _fail(f"two runs with seed {seed} gave different metrics")
+
+    return _run_named(name, {"check_task_contract": contract, "check_task_metrics": metrics,
+                             "check_task_deterministic": deterministic})
+
+
+def check_split(name: str, info: Any, *, size: int = 8, n: int = 101) -> list[CheckResult]:
+    """Checks of a split (``register_splits``): one :class:`CheckResult` per check.
+
+    ``labels``: the built set has ``size`` cases (unless the split fixes its size),
+    float64 profiles and finite labels equal to the exact operator's;
+    ``stable_hash``: building it twice gives the same content hash, and another seed
+    another one.
+    """
+    from lsbench.data.datasets import DatasetSpec
+
+    grid_n = info.n or n
+
+    def build(seed: int) -> Any:
+        return info.build(DatasetSpec(split=name, size=size, seed=seed, n=grid_n, A=1.0))
+
+    def labels() -> None:
+        data = build(0)
+        k, mu, zeta = (np.asarray(data.k), np.asarray(data.mu), np.asarray(data.zeta))
+        if k.dtype != np.float64 or mu.dtype != np.float64 or zeta.dtype != np.float64:
+            _fail("k, mu and zeta must be float64")
+        if zeta.shape != (k.shape[0],) or not np.isfinite(zeta).all():
+            _fail(f"zeta has shape {zeta.shape} for {k.shape[0]} cases, or non-finite values")
+        exact = lotka_sharpe(k, mu, data.a)
+        if not np.allclose(zeta, exact, rtol=0.0, atol=1e-10):
+            _fail(f"labels differ from the exact operator by {np.max(np.abs(zeta - exact)):.3g}")
+
+    def stable_hash() -> None:
+        first, again, other = build(0).content_hash, build(0).content_hash, build(1).content_hash
+        if first != again:
+            _fail("building the split twice with one seed gave two content hashes")
+        if first == other:
+            _fail("seeds 0 and 1 gave the same content hash")
+
+    return _run_named(name, {"check_split_labels": labels, "check_split_stable_hash": stable_hash})
+
+
+def _run_named(subject: str, checks: Mapping[str, Callable[[], None]]) -> list[CheckResult]:
+    results = []
+    for check_name, check in checks.items():
+        try:
+            check()
+        except Exception as exc:
+            results.append(CheckResult(subject, check_name, False, f"{type(exc).__name__}: {exc}"))
+        else:
+            results.append(CheckResult(subject, check_name, True))
+    return results

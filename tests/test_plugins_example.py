@@ -98,7 +98,7 @@ def _docs_examples() -> dict[str, str]:
 def test_docs_plugin_example_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                   monkeypatch: pytest.MonkeyPatch) -> None:
     examples = _docs_examples()
-    assert set(examples) == {"one_newton_step.py"}
+    assert {"one_newton_step.py"} <= set(examples)
     path = tmp_path / "one_newton_step.py"
     path.write_text(examples["one_newton_step.py"])
     monkeypatch.setenv("LSBENCH_PLUGINS", "")
@@ -113,3 +113,30 @@ def test_docs_plugin_example_runs(tmp_path: Path, capsys: pytest.CaptureFixture[
                  str(tmp_path / "cases.npz"), "--option", "steps=4", "--json"]) == 0
     # Four Newton steps from the Euler–Lotka start reach the root to rounding.
     assert json.loads(capsys.readouterr().out)["max_abs"] < 1e-10
+
+
+def test_installed_example_task_and_scenario_run(installed: Path, tmp_path: Path) -> None:
+    env = _environment(PYTHONPATH=str(installed), LSBENCH_PLUGINS="lsbench-example,newton",
+                       LSBENCH_DATA=str(tmp_path / "data"))
+    listed = _lsbench("list", "--tasks", "--json", env=env)
+    rows = {row["name"]: row for row in json.loads(listed.stdout)}
+    assert "distribution lsbench-example" in rows["sign-bias"]["provider"]
+    assert _lsbench("check", "--task", "sign-bias", env=env).returncode == 0
+    simulated = _lsbench("simulate", "--ic", "doubled-predator", "--horizon", "2", "--json",
+                         env=env)
+    assert simulated.returncode == 0, simulated.stderr
+    suite = {"name": "example", "dataset": {"n": 101, "splits": {
+        "train": {"size": 48}, "val": {"size": 16}, "test": {"size": 32}}},
+        "approximators": [{"name": "newton"}, {"name": "example-ridge"}],
+        "tasks": [{"name": "sign-bias", "splits": ["test"]}]}
+    (tmp_path / "suite.json").write_text(json.dumps(suite))
+    store = tmp_path / "r.sqlite"
+    ran = _lsbench("run", "--suite", str(tmp_path / "suite.json"), "--store", str(store),
+                   "--no-progress", env=env)
+    assert ran.returncode == 0, ran.stdout + ran.stderr
+    from lsbench.results.store import Store
+
+    with Store(store) as s:
+        values = {(r.cell.approximator, r.metric.name): r.metric.value for r in s.records()}
+    assert values[("newton", "overestimate_fraction")] == 0.0
+    assert 0.0 < values[("example-ridge", "overestimate_fraction")] < 1.0

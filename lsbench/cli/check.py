@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 from dataclasses import asdict
+from typing import Any
 
 from lsbench.cli.options import (
     add_format_argument,
@@ -18,15 +19,23 @@ from lsbench.cli.options import (
 __all__ = ["register"]
 
 
-def run(args: argparse.Namespace) -> int:
+def _results(args: argparse.Namespace) -> tuple[str, list[Any]]:
     from lsbench.plugins import get_registry
-    from lsbench.testing import check_approximator, instance_for_tests
+    from lsbench.testing import check_approximator, check_split, check_task, instance_for_tests
 
     registry = get_registry(args.plugins)
     options = parse_options(args.options)
+    if args.what == "task":
+        return args.name, check_task(registry.component("task", args.name), options=options)
+    if args.what == "split":
+        return args.name, check_split(args.name, registry.component("split", args.name))
     template = (registry.create(args.name, **options) if options
                 else instance_for_tests(registry.get(args.name)))
-    results = check_approximator(template)
+    return template.name, check_approximator(template)
+
+
+def run(args: argparse.Namespace) -> int:
+    name, results = _results(args)
     failed = [r for r in results if not r.passed]
     if output_format(args) == "json":
         print(json.dumps([asdict(r) for r in results], indent=2))
@@ -35,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
 
         table = Table(title="", fields=[Field("result", "result"), Field("check", "check"),
                                         Field("error", "error")],
-                      note=f"{template.name}: {len(results) - len(failed)} of {len(results)} "
+                      note=f"{name}: {len(results) - len(failed)} of {len(results)} "
                       "checks passed")
         for r in results:
             table.add(["PASS" if r.passed else "FAIL", r.check, r.error or ""], asdict(r))
@@ -48,9 +57,16 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "check", help="run the conformance kit on one approximator",
         description="Run every applicable check of lsbench.testing on the approximator "
         "NAME (built with its test options unless --option is given). Exit code 0 when "
-        "every check passes, 1 when one fails, 2 on bad input.",
+        "every check passes, 1 when one fails, 2 on bad input, 3 when the plugin fails "
+        "outside a check.",
     )
-    parser.add_argument("name", help="registry name of the approximator")
+    parser.add_argument("name", help="registry name of the approximator (or task, split)")
+    kind = parser.add_mutually_exclusive_group()
+    kind.add_argument("--task", dest="what", action="store_const", const="task",
+                      default="approximator", help="NAME is a task: run the task checks "
+                      "(--option sets task options)")
+    kind.add_argument("--split", dest="what", action="store_const", const="split",
+                      help="NAME is a split: run the split checks")
     add_format_argument(parser)
     add_option_argument(parser)
     add_plugin_argument(parser)
