@@ -61,7 +61,10 @@ class DeepONet(TorchApproximator):
         "test": TrainBudget(train_size=64, epochs=3, batch_size=32),
         "quick": TrainBudget(train_size=1000, epochs=120, batch_size=64, patience=60,
                              lbfgs_steps=500),
-        "paper": TrainBudget(train_size=1000, epochs=100, batch_size=32),
+        # The paper's 100 epochs at batch 32, with the quick budget's patience and
+        # L-BFGS polish: more budget must never give a worse model.
+        "paper": TrainBudget(train_size=1000, epochs=100, batch_size=32, patience=60,
+                             lbfgs_steps=500),
     }
     test_options: ClassVar[dict[str, Any]] = {"budget": "test", "sensors": 8, "hidden": 16,
                                               "depth": 2, "trunk_hidden": 8, "basis": 8,

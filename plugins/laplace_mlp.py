@@ -68,7 +68,10 @@ class LaplaceMLP(TorchApproximator):
         "test": TrainBudget(train_size=64, epochs=5, batch_size=32),
         "quick": TrainBudget(train_size=1000, epochs=600, batch_size=32, patience=200,
                              lbfgs_steps=1500),
-        "paper": TrainBudget(train_size=1000, epochs=100, batch_size=32),
+        # The quick schedule on the paper's data: 100 epochs without the L-BFGS polish
+        # gave a worse model than the quick budget, and more budget must never do that.
+        "paper": TrainBudget(train_size=1000, epochs=600, batch_size=32, patience=200,
+                             lbfgs_steps=1500),
     }
     test_options: ClassVar[dict[str, Any]] = {"budget": "test", "queries": 8, "hidden": 16,
                                               "depth": 2}

@@ -139,6 +139,7 @@ def test_a_grid_sweep_gives_one_labelled_board_row_per_configuration(
               if r.metric.column == "test/max_abs_error"}
     assert errors["chebyshev[degree=24]"] < errors["chebyshev[degree=6]"]
     assert main(["publish", "--store", str(store), "--out", str(tmp_path / "board")]) == 0
+    assert (tmp_path / "board" / "tiny" / "sweeps.png").stat().st_size > 0
     board = (tmp_path / "board" / "tiny" / "README.md").read_text()
     for label in ("chebyshev[degree=6]", "chebyshev[degree=24]", "cheb-12"):
         assert f"| {md_escape(label)} |" in board

@@ -62,7 +62,27 @@ def test_shipped_options_are_valid_for_the_registered_approximators(name: str) -
 def test_paper_suite_has_the_papers_budgets() -> None:
     paper = load_suite("paper")
     assert paper.dataset.splits["train"].size == 1000
-    assert paper.budget.epochs == 100
+    assert paper.budget.preset == "paper" and paper.budget.epochs is None
+    registry = get_registry()
+    for name in ("fno", "deeponet"):  # the paper's networks: 100 epochs
+        assert registry.get(name).budgets["paper"].epochs == 100  # type: ignore[attr-defined]
+
+
+def test_the_paper_budget_is_never_smaller_than_the_quick_one() -> None:
+    registry = get_registry()
+    learned = [reg.cls for reg in registry if hasattr(reg.cls, "budgets")]
+    assert {cls.name for cls in learned} >= {"fno", "deeponet", "laplace-mlp"}
+    for cls in learned:
+        quick, paper = cls.budgets["quick"], cls.budgets["paper"]  # type: ignore[attr-defined]
+
+        def steps(b: Any) -> int:
+            return b.epochs * -(-b.train_size // b.batch_size)
+
+        assert paper.train_size >= quick.train_size, cls.name
+        assert steps(paper) >= steps(quick), cls.name
+        assert paper.lbfgs_steps >= quick.lbfgs_steps, cls.name
+        assert paper.patience is None or (quick.patience is not None
+                                          and paper.patience >= quick.patience), cls.name
 
 
 def test_quick_suite_is_smaller_than_paper() -> None:
@@ -72,6 +92,7 @@ def test_quick_suite_is_smaller_than_paper() -> None:
     assert quick_train is not None and paper_train is not None and quick_train <= paper_train
 
     def epochs(suite: Suite) -> int:
+        assert suite.budget.preset is not None
         return suite.budget.epochs or DEFAULT_BUDGETS[suite.budget.preset].epochs
 
     assert epochs(quick) < epochs(paper) == 100

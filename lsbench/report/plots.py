@@ -81,36 +81,36 @@ def _colors(records: Sequence[Record]) -> dict[str, Any]:
 
     cmap = matplotlib.colormaps["tab10"]
     palette = [cmap(i) for i in range(cmap.N)]
-    names = sorted({r.cell.approximator for r in records if not r.cell.reference})
+    names = sorted({r.cell.row_name for r in records if not r.cell.reference})
     colors: dict[str, Any] = {n: palette[i % len(palette)] for i, n in enumerate(names)}
-    colors.update({r.cell.approximator: "black" for r in records if r.cell.reference})
+    colors.update({r.cell.row_name: "black" for r in records if r.cell.reference})
     return colors
 
 
 def _ok(records: Sequence[Record]) -> list[MetricRecord]:
     return sorted((r for r in records if isinstance(r, MetricRecord)),
-                  key=lambda r: (r.cell.approximator, r.cell.seed, r.metric.column))
+                  key=lambda r: (r.cell.row_name, r.cell.seed, r.metric.column))
 
 
 def _first_seed(records: list[MetricRecord]) -> list[MetricRecord]:
     """Curves are drawn for each approximator's lowest stored seed."""
     lowest: dict[str, int] = {}
     for r in records:
-        lowest[r.cell.approximator] = min(lowest.get(r.cell.approximator, r.cell.seed),
+        lowest[r.cell.row_name] = min(lowest.get(r.cell.row_name, r.cell.seed),
                                           r.cell.seed)
-    return [r for r in records if r.cell.seed == lowest[r.cell.approximator]]
+    return [r for r in records if r.cell.seed == lowest[r.cell.row_name]]
 
 
 def _mean(records: list[MetricRecord], task: str, column: str) -> dict[str, float]:
     values: dict[str, list[float]] = defaultdict(list)
     for r in records:
         if r.cell.task == task and r.metric.column == column:
-            values[r.cell.approximator].append(r.metric.value)
+            values[r.cell.row_name].append(r.metric.value)
     return {name: sum(v) / len(v) for name, v in sorted(values.items())}
 
 
 def _references(records: list[MetricRecord]) -> set[str]:
-    return {r.cell.approximator for r in records if r.cell.reference}
+    return {r.cell.row_name for r in records if r.cell.reference}
 
 
 def pareto_figure(records: Sequence[Record], path: Path, *, split: str = "test") -> bool:
@@ -128,7 +128,7 @@ def pareto_figure(records: Sequence[Record], path: Path, *, split: str = "test")
         return False
     references = _references(ok)
     colors = _colors(records)
-    kinds = {r.cell.approximator: r.cell.approximator_kind for r in ok}
+    kinds = {r.cell.row_name: r.cell.approximator_kind for r in ok}
     floor = 1e-17  # exact estimates have |e| = 0, which a log axis cannot show
     points = sorted((latency[n], max(error[n], floor), n) for n in names)
     front, best = [], float("inf")
@@ -166,10 +166,10 @@ def ecdf_figure(records: Sequence[Record], path: Path, *, split: str = "test") -
         ax = axes[0][0]
         for r in curves:
             assert r.metric.series is not None
-            style = (_REFERENCE if r.cell.approximator in references
-                     else {"linewidth": 1.4, "color": colors[r.cell.approximator]})
+            style = (_REFERENCE if r.cell.row_name in references
+                     else {"linewidth": 1.4, "color": colors[r.cell.row_name]})
             ax.step(r.metric.series["eps"], r.metric.series["fraction"], where="post",
-                    label=r.cell.approximator, **style)
+                    label=r.cell.row_name, **style)
         ax.set(xscale="log", ylim=(-0.02, 1.02), xlabel="precision ε (1/time)",
                ylabel="fraction of cases with |e| ≤ ε", title=f"ECDF of |e| on {split}")
         _legend(ax, loc="best", fontsize=7)
@@ -191,9 +191,9 @@ def trajectory_figure(records: Sequence[Record], path: Path) -> bool:
                                   ("x1(t)", "x2(t)", "dilution u(t)"), strict=True):
             for r in traces:
                 assert r.metric.series is not None
-                style = (_REFERENCE if r.cell.approximator in references
-                         else {"linewidth": 1.2, "color": colors[r.cell.approximator]})
-                ax.plot(r.metric.series["t"], r.metric.series[key], label=r.cell.approximator,
+                style = (_REFERENCE if r.cell.row_name in references
+                         else {"linewidth": 1.2, "color": colors[r.cell.row_name]})
+                ax.plot(r.metric.series["t"], r.metric.series[key], label=r.cell.row_name,
                         **style)
             ax.set(xlabel="t", ylabel=label)
         _legend(axes[0][0], loc="best", fontsize=7)
@@ -237,8 +237,8 @@ def lipschitz_figure(records: Sequence[Record], path: Path) -> bool:
             assert r.metric.series is not None
             curve = _distribution(r.metric.series, "quotient")
             if curve is not None:
-                ax.step(*curve, where="post", linewidth=1.4, color=colors[r.cell.approximator],
-                        label=f"{r.cell.approximator} ({r.metric.split or 'pairs'})")
+                ax.step(*curve, where="post", linewidth=1.4, color=colors[r.cell.row_name],
+                        label=f"{r.cell.row_name} ({r.metric.split or 'pairs'})")
             exact = _distribution(r.metric.series, "exact")
             if exact is not None and not exact_drawn:
                 ax.step(*exact, where="post", label="exact operator", **_REFERENCE)

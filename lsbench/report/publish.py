@@ -43,6 +43,7 @@ from lsbench.report.leaderboard import (
     render_markdown,
     status_text,
 )
+from lsbench.report.sweeps import sweep_figure
 from lsbench.results.records import FailureRecord, Identifier, MetricRecord, ResultsFile
 from lsbench.results.store import Store
 
@@ -55,6 +56,7 @@ FIGURES: dict[str, tuple[str, Callable[[Sequence[Record], Path], bool]]] = {
     "closed_loop_trajectories.png": ("Closed-loop trajectories", plots.trajectory_figure),
     "lipschitz_quotients.png": ("Lipschitz quotients", plots.lipschitz_figure),
     "rank_groups.png": ("Rank groups (paired tests, Holm, α = 0.05)", plots.rank_figure),
+    "sweeps.png": ("Sweeps: error against the swept option", sweep_figure),
 }
 
 _HOW_TO_READ = """\
