@@ -558,7 +558,7 @@ def current_registry() -> Registry:
     ``--plugin`` files), else the default one: where tasks, splits and scenarios are
     looked up by name."""
     registry = _LAST[0]
-    if registry is None or registry not in _CACHE.values():
+    if registry is None or not any(registry is cached for cached in _CACHE.values()):
         registry = get_registry()
     return registry
 
