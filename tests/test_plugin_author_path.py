@@ -49,7 +49,7 @@ def _run_tiny(tmp_path: Path, suite: dict[str, Any], *argv: str) -> tuple[int, P
     path.write_text(json.dumps(suite))
     store = tmp_path / "results.sqlite"
     code = main(["run", "--suite", str(path), "--store", str(store), "--in-process",
-                 "--no-progress", *argv])
+                 "--quiet", *argv])
     return code, store
 
 
@@ -68,7 +68,7 @@ def test_docs_approximator_runs_through_check_fit_run_and_publish(
     capsys.readouterr()
     learned = 'kind = "learned"' in EXAMPLES[example]
     if learned:
-        assert main(["fit", name, *plugin, "--budget", "test", "--checkpoints",
+        assert main(["fit", name, *plugin, "--budget", "test", "--out",
                      str(tmp_path / "ckpt"), "--json"]) == 0
         summary = json.loads(capsys.readouterr().out)
         assert Path(summary["checkpoint"]) == tmp_path / "ckpt" / name / "seed-0"
@@ -229,7 +229,7 @@ def test_scaffold_installs_passes_its_tests_check_and_a_tiny_suite(
     suite = tmp_path / "tiny.json"
     suite.write_text(json.dumps(tiny_suite([{"name": name}])))
     run = subprocess.run([sys.executable, "-m", "lsbench.cli", "run", "--suite", str(suite),
-                          "--store", str(tmp_path / "r.sqlite"), "--no-progress"],
+                          "--store", str(tmp_path / "r.sqlite"), "--quiet"],
                          capture_output=True, text=True, env=env, timeout=300)
     assert run.returncode == 0, run.stdout + run.stderr
     with Store(tmp_path / "r.sqlite") as s:

@@ -245,7 +245,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         description="Write an installable plugin distribution: pyproject.toml with the "
         "lsbench entry point, the module, a README and a pytest file running the "
         "conformance kit.")
-    what = parser.add_subparsers(dest="what", required=True)
+    what = parser.add_subparsers(dest="what", required=True, metavar="WHAT",
+                                 help="what to scaffold (approximator)")
     approximator = what.add_parser("approximator", help="a new approximator plugin")
     approximator.add_argument("name", help="registry name (lower-case, digits, '-')")
     approximator.add_argument("--kind", choices=sorted(TEMPLATES), default="numeric",

@@ -36,7 +36,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser = subparsers.add_parser(
         "suite", help="show a shipped suite or the suite format",
         description="Show a shipped suite (or a suite file) and the suite file format.")
-    commands = parser.add_subparsers(dest="suite_command", required=True)
+    commands = parser.add_subparsers(dest="suite_command", required=True, metavar="ACTION",
+                                     help="show a suite, or print the suite format")
     show_parser = commands.add_parser("show", help="print a shipped suite or a suite file")
     show_parser.add_argument("name", help="a shipped suite (quick, paper) or a suite JSON file")
     show_parser.add_argument("--expanded", action="store_true",
