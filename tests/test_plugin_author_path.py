@@ -145,9 +145,14 @@ def test_a_grid_sweep_gives_one_labelled_board_row_per_configuration(
         assert f"| {md_escape(label)} |" in board
 
 
-def test_duplicate_labels_are_refused() -> None:
+def test_duplicate_labels_and_identical_configurations_are_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(Exception, match="listed twice"):
         Suite.model_validate(tiny_suite([{"name": "chebyshev"}, {"name": "chebyshev"}]))
+    same = tiny_suite([{"name": "chebyshev"}, {"name": "chebyshev", "grid": {"degree": [24]}}])
+    assert _run_tiny(tmp_path, same)[0] == 2
+    assert "'chebyshev' and 'chebyshev[degree=24]' have the same options" in (
+        capsys.readouterr().err)
 
 
 def test_a_file_plugin_named_newton_is_a_conflict_not_a_replacement(

@@ -280,6 +280,21 @@ def _check_fit_keywords(spec: ApproximatorSpec, cls: type[Approximator]) -> None
                          where=str(spec.label))
 
 
+def _refuse_identical(configurations: Sequence[tuple[ApproximatorSpec, type[Approximator]]],
+                      suite: Suite) -> None:
+    # Two labels with the same options share cell keys: the second would silently read
+    # the first one's results as its own.
+    seen: dict[str, str] = {}
+    for spec, cls in configurations:
+        key = stable_hash([cls.name, effective_options(cls, spec, suite, 0), spec.fit,
+                           spec.max_cases])
+        if key in seen:
+            raise InputError(f"approximators {seen[key]!r} and {spec.label!r} have the same "
+                             "options: one configuration is one board row, list it once",
+                             argument="approximators", value=spec.label)
+        seen[key] = str(spec.label)
+
+
 def expand(
     suite: Suite,
     *,
@@ -319,6 +334,7 @@ def expand(
         make_task(task)  # validate names and options before any work
     for spec, cls in configurations:
         _check_fit_keywords(spec, cls)
+    _refuse_identical(configurations, suite)
     data = splits if splits is not None else build_splits(suite.dataset, cache=cache)
     data_hash = dataset_hash(data)
     cells: list[Cell] = []
