@@ -141,7 +141,8 @@ COMMANDS: dict[str, Callable[[], st.SearchStrategy[list[str]]]] = {
                                     "--executor": st.sampled_from(["local", "dask", "x"]),
                                     "--scheduler": VALUES, "--seed": VALUES,
                                     "--approximator": VALUES, "--task": VALUES,
-                                    "--reuse-checkpoints": PATHS, "--force": None})),
+                                    "--reuse-checkpoints": PATHS, "--force": None,
+                                    "--option": VALUES})),
     "leaderboard": lambda: st.builds(lambda f: ["leaderboard", *f], flags(
         {**STORE, "--suite": VALUES, "--task": VALUES,
          "--format": st.sampled_from(["table", "md", "csv", "json", "x"])})),
@@ -181,6 +182,14 @@ COMMANDS: dict[str, Callable[[], st.SearchStrategy[list[str]]]] = {
                                 VALUES, PATHS, flags(STORE)),
     "serve": lambda: st.builds(lambda f: ["serve", *f], flags({"--dir": PATHS,
                                                               "--port": VALUES})),
+    "new": lambda: st.builds(lambda n, d, f: ["new", "approximator", n, "--dir", d, *f],
+                             VALUES.filter(lambda v: not v.startswith("-")), PATHS,
+                             flags({"--kind": st.sampled_from(["numeric", "learned", "x"])})),
+    "suite": lambda: st.one_of(
+        st.builds(lambda n, f: ["suite", "show", n, *f],
+                  st.sampled_from([*FILES, "quick", "paper", "/nonexistent.json", ""]),
+                  flags({"--expanded": None})),
+        st.builds(lambda f: ["suite", "schema", *f], flags({"--json": None}))),
 }
 
 

@@ -278,3 +278,6 @@ def load_suite(name_or_path: str | Path) -> Suite:
     except ValidationError as exc:
         raise InputError(f"suite {source!r} is invalid at {validation_problem(exc).describe()}",
                          argument="suite", value=source) from exc
+    except ValueError as exc:  # json's own limits, e.g. an integer of 100,000 digits
+        raise InputError(f"suite {source!r} cannot be read as a suite: {exc}",
+                         argument="suite", value=source) from None
