@@ -141,8 +141,9 @@ def test_a_grid_sweep_gives_one_labelled_board_row_per_configuration(
     assert main(["publish", "--store", str(store), "--out", str(tmp_path / "board")]) == 0
     assert (tmp_path / "board" / "tiny" / "sweeps.png").stat().st_size > 0
     board = (tmp_path / "board" / "tiny" / "README.md").read_text()
-    for label in ("chebyshev[degree=6]", "chebyshev[degree=24]", "cheb-12"):
-        assert f"| {md_escape(label)} |" in board
+    # A label naming the approximator is the row's name; another is shown beside it.
+    for name in ("chebyshev[degree=6]", "chebyshev[degree=24]", "chebyshev (cheb-12)"):
+        assert f"| {md_escape(name)} |" in board
 
 
 def test_duplicate_labels_and_identical_configurations_are_refused(

@@ -37,6 +37,7 @@ from lsbench.report.leaderboard import (
     grouped_rows,
     headline_rows,
     rank_text,
+    row_title,
     status_text,
 )
 from lsbench.results.records import FailureRecord, MetricRecord, ResultsFile
@@ -257,7 +258,7 @@ def _task_table(task: str, group: Sequence[BoardRow]) -> tuple[str, list[Column]
         status = status_text(row.status, row.failure)
         if not row.per_case:
             status += "; no per-case values"
-        name = f"{row.approximator} ({row.label})" if row.label else row.approximator
+        name = row_title(row)
         rank = "" if row.rank is None else repr(float(row.rank))
         body.append(_row(row.kind, [
             f'<td class="num" data-sort="{rank}">{_e(rank_text(row))}</td>',

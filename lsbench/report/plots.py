@@ -255,7 +255,7 @@ def lipschitz_figure(records: Sequence[Record], path: Path) -> bool:
 def rank_figure(records: Sequence[Record], path: Path) -> bool:
     """Rank intervals per task: a bar from each contestant's best to worst rank; bars
     that overlap are not separated by the paired tests (Holm, α = 0.05)."""
-    from lsbench.report.leaderboard import RANK_TESTS, board_rows
+    from lsbench.report.leaderboard import RANK_TESTS, board_rows, row_title
 
     rows = [r for r in board_rows(records) if r.task in RANK_TESTS and r.rank_test]
     tasks = sorted({r.task for r in rows})
@@ -273,8 +273,7 @@ def rank_figure(records: Sequence[Record], path: Path) -> bool:
                 # Padded so that a single rank still shows as a bar.
                 ax.plot([lo - 0.2, hi + 0.2], [y, y], color=colors.get(row.approximator, "grey"),
                         linewidth=6, solid_capstyle="butt")
-            labels = [f"{r.approximator} ({r.label})" if r.label else r.approximator
-                      for r in reversed(group)]
+            labels = [row_title(r) for r in reversed(group)]
             ax.set_yticks(range(count), labels)
             for tick in ax.get_yticklabels():
                 tick.set_parse_math(False)

@@ -41,6 +41,7 @@ from lsbench.report.leaderboard import (
     headline_rows,
     md_escape,
     render_markdown,
+    row_title,
     status_text,
 )
 from lsbench.report.sweeps import sweep_figure
@@ -127,8 +128,7 @@ def _headline_markdown(rows: Sequence[BoardRow], suite: str) -> str:
     lines = ["| " + " | ".join(md_escape(h) for h in header) + " |",
              "|" + "|".join("---" for _ in header) + "|"]
     for e in entries:
-        name = display_name(f"{e.approximator} ({e.label})" if e.label else e.approximator,
-                            e.reference)
+        name = display_name(row_title(e), e.reference)
         rank = "ref" if e.reference else (e.rank_group or "–")
         status = status_text("failed" if e.failed else "ok", ", ".join(e.failed))
         values = []

@@ -241,6 +241,7 @@ def board_tables(rows: Sequence[Any]) -> list[Table]:
         format_cell,
         grouped_rows,
         rank_text,
+        row_title,
     )
 
     tables: list[Table] = []
@@ -249,8 +250,7 @@ def board_tables(rows: Sequence[Any]) -> list[Table]:
         extras = sorted({n for row in group for n in _row_extras(row)})
         table = Table(title=f"{suite}: {task}", fields=[])
         for row in group:
-            name = display_name(f"{row.approximator} ({row.label})" if row.label
-                                else row.approximator, row.reference)
+            name = display_name(row_title(row), row.reference)
             status = "ok" if row.status == "ok" else f"{row.status}: {row.failure}"
             if not row.per_case:
                 status += "; no per-case values"
@@ -274,7 +274,13 @@ def board_tables(rows: Sequence[Any]) -> list[Table]:
 
 def headline_table(rows: Sequence[Any], suite: str) -> Table:
     """The suite's headline board (one row per approximator, key columns across tasks)."""
-    from lsbench.report.leaderboard import HEADLINE, display_name, format_value, headline_rows
+    from lsbench.report.leaderboard import (
+        HEADLINE,
+        display_name,
+        format_value,
+        headline_rows,
+        row_title,
+    )
 
     entries = headline_rows(rows, suite)
     present = [c for c in HEADLINE if any(c.title in e.values for e in entries)]
@@ -288,8 +294,7 @@ def headline_table(rows: Sequence[Any], suite: str) -> Table:
         return text
 
     for e in entries:
-        name = display_name(f"{e.approximator} ({e.label})" if e.label else e.approximator,
-                            e.reference)
+        name = display_name(row_title(e), e.reference)
         status = "ok" if not e.failed else "failed: " + ", ".join(e.failed)
         extra_fields, extra_cells, extra_raw = _extras(e, extras, present, lambda c: c.title)
         table.fields = [Field("approximator", "approximator"),
