@@ -36,7 +36,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import ValidationError
 
-from lsbench.approximator import TAGS, Approximator, LabelledSet, NotFittedError
+from lsbench.approximator import (
+    TAGS,
+    Approximator,
+    LabelledSet,
+    NotFittedError,
+    fit_approximator,
+)
 from lsbench.data.families import sample_paper_family
 from lsbench.errors import InputError, LsbenchError
 from lsbench.grid import age_grid, as_grid
@@ -44,11 +50,14 @@ from lsbench.operators import lotka_sharpe
 
 __all__ = [
     "RESOLUTIONS",
+    "RESOURCE_UNITS",
     "Check",
     "CheckResult",
     "TinySet",
     "applicable_checks",
     "check_approximator",
+    "check_split",
+    "check_task",
     "instance_for_tests",
     "parametrize_with_checks",
     "tiny_labelled_set",
@@ -57,6 +66,8 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 # Grid sizes a resolution-independent approximator must accept (besides its own).
 RESOLUTIONS = (251, 1001)
+# Units of metrics that measure the machine (time, memory), exempt from determinism.
+RESOURCE_UNITS = frozenset({"s", "1/s", "bytes"})
 # Batch invariance allows the last bits that BLAS blocking may change with the batch.
 _BATCH_RTOL, _BATCH_ATOL = 1e-7, 1e-12
 
@@ -117,6 +128,15 @@ def _clone(template: Approximator) -> Approximator:
     return type(template)(template.options)
 
 
+def _fit(model: Approximator, train: LabelledSet) -> Any:
+    """``fit`` called exactly as ``lsbench run`` and ``lsbench fit`` call it.
+
+    Through :func:`lsbench.approximator.fit_approximator`, with a validation set and
+    ``progress=False``: a plugin that passes the kit cannot fail on the keywords there.
+    """
+    return fit_approximator(model, train, val=train, progress=False)
+
+
 _FITTED: OrderedDict[tuple[Any, ...], Approximator] = OrderedDict()
 
 
@@ -124,7 +144,7 @@ def _fitted(template: Approximator, train: LabelledSet) -> Approximator:
     """A fitted copy, shared by the checks that only read it (training is the slow part)."""
     key = (type(template), template.options.model_dump_json(), train.content_hash)
     if key not in _FITTED:
-        _FITTED[key] = _clone(template).fit(train)
+        _FITTED[key] = _fit(_clone(template), train)
         while len(_FITTED) > 4:
             _FITTED.popitem(last=False)
     return _FITTED[key]
@@ -232,7 +252,7 @@ def check_options_frozen_and_serializable(approximator: Approximator, train: Lab
 def check_fit_returns_self(approximator: Approximator, train: LabelledSet) -> None:
     """``fit`` returns the approximator itself (so ``A().fit(t).predict(...)`` works)."""
     model = _clone(approximator)
-    returned = model.fit(train)
+    returned = _fit(model, train)
     if returned is not model:
         _fail(f"fit returned {returned!r} instead of self")
     if not model.is_fitted:
@@ -274,7 +294,7 @@ def check_numeric_fit_is_noop(approximator: Approximator, train: LabelledSet) ->
     if not model.is_fitted:
         _fail("a numeric approximator must report is_fitted = True without fit")
     before = _predict(model, train.k, train.mu, train.a)
-    after = _predict(model.fit(train), train.k, train.mu, train.a)
+    after = _predict(_fit(model, train), train.k, train.mu, train.a)
     if not np.array_equal(before, after):
         _fail("fit changed the predictions of a numeric approximator")
 
@@ -327,7 +347,7 @@ def check_inputs_not_mutated(approximator: Approximator, train: LabelledSet) -> 
     """Neither fit nor predict writes into the caller's arrays."""
     names = ("a", "k", "mu", "zeta")
     before = {name: np.array(getattr(train, name), dtype=np.float64) for name in names}
-    model = _clone(approximator).fit(train)
+    model = _fit(_clone(approximator), train)
     for name in names:
         if not np.array_equal(getattr(train, name), before[name]):
             _fail(f"fit modified train.{name}")
@@ -366,8 +386,8 @@ def check_bad_input_raises_input_error(approximator: Approximator, train: Labell
 @_check()
 def check_determinism(approximator: Approximator, train: LabelledSet) -> None:
     """Two approximators with the same options (seed) fitted on the same data agree exactly."""
-    first = _clone(approximator).fit(train)
-    second = _clone(approximator).fit(train)
+    first = _fit(_clone(approximator), train)
+    second = _fit(_clone(approximator), train)
     p1 = _predict(first, train.k, train.mu, train.a)
     if not np.array_equal(p1, _predict(first, train.k, train.mu, train.a)):
         _fail("predicting twice with the same approximator gives different results")
@@ -379,8 +399,8 @@ def check_determinism(approximator: Approximator, train: LabelledSet) -> None:
 @_check()
 def check_fit_idempotent(approximator: Approximator, train: LabelledSet) -> None:
     """Fitting twice on the same data gives what fitting once gives."""
-    once = _predict(_clone(approximator).fit(train), train.k, train.mu, train.a)
-    twice = _predict(_clone(approximator).fit(train).fit(train), train.k, train.mu, train.a)
+    once = _predict(_fit(_clone(approximator), train), train.k, train.mu, train.a)
+    twice = _predict(_fit(_fit(_clone(approximator), train), train), train.k, train.mu, train.a)
     if not np.array_equal(once, twice):
         _fail(f"a second fit changed the predictions (by up to {np.max(np.abs(once - twice)):.3g})")
 
@@ -655,3 +675,131 @@ class _Bound:
 
     def __call__(self, approximator: Approximator) -> None:
         self.check(approximator, self.train)
+
+
+# -- tasks and splits ------------------------------------------------------------------
+
+
+class _ExactForTasks(Approximator):
+    """The exact operator: the approximator a task check measures (no plugin in the way)."""
+
+    name = "exact-for-checks"
+    version = "1"
+
+    def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> FloatArray:
+        return lotka_sharpe(k, mu, a)
+
+
+def _task_context(task: Any, splits: Mapping[str, LabelledSet]) -> Any:
+    from lsbench.suites import ApproximatorSpec, Suite, TaskSpec
+    from lsbench.tasks import TaskContext
+
+    suite = Suite.model_validate({
+        "name": "kit", "reference": "exact-for-checks",
+        "dataset": {"n": int(np.asarray(splits["test"].a).size),
+                    "splits": {name: {} for name in splits}},
+        "approximators": [{"name": "exact-for-checks"}],
+        "tasks": [{"name": task.name, "splits": ["test"]}]})
+    return TaskContext(suite=suite, task=TaskSpec(name=task.name, splits=("test",)),
+                       approximator=ApproximatorSpec(name="exact-for-checks"),
+                       splits=splits, fit_time_s=0.0)
+
+
+def check_task(task: Any, *, options: Mapping[str, Any] | None = None,
+               seed: int = 0) -> list[CheckResult]:
+    """Checks of a task class (``register_tasks``): one :class:`CheckResult` per check.
+
+    ``contract``: ``name``, ``version`` and ``Options`` (a pydantic model); ``metrics``
+    returns :class:`~lsbench.results.records.Metric` values, finite, named, each column
+    once, declared by ``task.metrics`` when the task declares any (one ``primary``);
+    ``deterministic``: the same seed gives the same metrics (except measurements of the
+    machine: metrics in :data:`RESOURCE_UNITS`, times and memory).
+    """
+    splits = {"train": tiny_labelled_set(16, seed=1), "val": tiny_labelled_set(8, seed=2),
+              "test": tiny_labelled_set(16, seed=3)}
+    name = str(getattr(task, "name", task))
+
+    def contract() -> None:
+        for attribute in ("name", "version", "Options", "run"):
+            if not hasattr(task, attribute):
+                _fail(f"the task has no {attribute!r}")
+
+    def run_once() -> list[Any]:
+        instance = task(task.Options(**dict(options or {})))
+        return list(instance.run(_ExactForTasks(), _task_context(task, splits), seed))
+
+    def metrics() -> None:
+        from lsbench.results.records import Metric
+
+        out = run_once()
+        if not out or not all(isinstance(m, Metric) for m in out):
+            _fail("run returned no metrics, or something that is not a Metric")
+        columns = [m.column for m in out]
+        if len(set(columns)) != len(columns):
+            _fail(f"a metric column is returned twice: {sorted(columns)}")
+        declared = {spec.name for spec in getattr(task, "metrics", ())}
+        if declared:
+            undeclared = sorted({m.name for m in out} - declared)
+            if undeclared:
+                _fail(f"metrics {undeclared} are not declared in {name}.metrics")
+            if sum(spec.primary for spec in task.metrics) != 1:
+                _fail(f"{name}.metrics must mark exactly one metric primary")
+
+    def deterministic() -> None:
+        def measured(out: list[Any]) -> list[Any]:
+            return [m.model_dump() for m in out if m.unit not in RESOURCE_UNITS]
+
+        first, second = measured(run_once()), measured(run_once())
+        if first != second:
+            _fail(f"two runs with seed {seed} gave different metrics")
+
+    return _run_named(name, {"check_task_contract": contract, "check_task_metrics": metrics,
+                             "check_task_deterministic": deterministic})
+
+
+def check_split(name: str, info: Any, *, size: int = 8, n: int = 101) -> list[CheckResult]:
+    """Checks of a split (``register_splits``): one :class:`CheckResult` per check.
+
+    ``labels``: the built set has ``size`` cases (unless the split fixes its size),
+    float64 profiles and finite labels equal to the exact operator's;
+    ``stable_hash``: building it twice gives the same content hash, and another seed
+    another one.
+    """
+    from lsbench.data.datasets import DatasetSpec
+
+    grid_n = info.n or n
+
+    def build(seed: int) -> Any:
+        return info.build(DatasetSpec(split=name, size=size, seed=seed, n=grid_n, A=1.0))
+
+    def labels() -> None:
+        data = build(0)
+        k, mu, zeta = (np.asarray(data.k), np.asarray(data.mu), np.asarray(data.zeta))
+        if k.dtype != np.float64 or mu.dtype != np.float64 or zeta.dtype != np.float64:
+            _fail("k, mu and zeta must be float64")
+        if zeta.shape != (k.shape[0],) or not np.isfinite(zeta).all():
+            _fail(f"zeta has shape {zeta.shape} for {k.shape[0]} cases, or non-finite values")
+        exact = lotka_sharpe(k, mu, data.a)
+        if not np.allclose(zeta, exact, rtol=0.0, atol=1e-10):
+            _fail(f"labels differ from the exact operator by {np.max(np.abs(zeta - exact)):.3g}")
+
+    def stable_hash() -> None:
+        first, again, other = build(0).content_hash, build(0).content_hash, build(1).content_hash
+        if first != again:
+            _fail("building the split twice with one seed gave two content hashes")
+        if first == other:
+            _fail("seeds 0 and 1 gave the same content hash")
+
+    return _run_named(name, {"check_split_labels": labels, "check_split_stable_hash": stable_hash})
+
+
+def _run_named(subject: str, checks: Mapping[str, Callable[[], None]]) -> list[CheckResult]:
+    results = []
+    for check_name, check in checks.items():
+        try:
+            check()
+        except Exception as exc:
+            results.append(CheckResult(subject, check_name, False, f"{type(exc).__name__}: {exc}"))
+        else:
+            results.append(CheckResult(subject, check_name, True))
+    return results

@@ -41,8 +41,10 @@ from lsbench.report.leaderboard import (
     headline_rows,
     md_escape,
     render_markdown,
+    row_title,
     status_text,
 )
+from lsbench.report.sweeps import sweep_figure
 from lsbench.results.records import FailureRecord, Identifier, MetricRecord, ResultsFile
 from lsbench.results.store import Store
 
@@ -55,6 +57,7 @@ FIGURES: dict[str, tuple[str, Callable[[Sequence[Record], Path], bool]]] = {
     "closed_loop_trajectories.png": ("Closed-loop trajectories", plots.trajectory_figure),
     "lipschitz_quotients.png": ("Lipschitz quotients", plots.lipschitz_figure),
     "rank_groups.png": ("Rank groups (paired tests, Holm, α = 0.05)", plots.rank_figure),
+    "sweeps.png": ("Sweeps: error against the swept option", sweep_figure),
 }
 
 _HOW_TO_READ = """\
@@ -125,8 +128,7 @@ def _headline_markdown(rows: Sequence[BoardRow], suite: str) -> str:
     lines = ["| " + " | ".join(md_escape(h) for h in header) + " |",
              "|" + "|".join("---" for _ in header) + "|"]
     for e in entries:
-        name = display_name(f"{e.approximator} ({e.label})" if e.label else e.approximator,
-                            e.reference)
+        name = display_name(row_title(e), e.reference)
         rank = "ref" if e.reference else (e.rank_group or "–")
         status = status_text("failed" if e.failed else "ok", ", ".join(e.failed))
         values = []
