@@ -27,7 +27,7 @@ from lsbench.data.families import sample_paper_family
 from lsbench.execution.runner import FIT_CACHE, Cell, expand, run_suite
 from lsbench.grid import age_grid
 from lsbench.operators import lotka_sharpe
-from lsbench.results.store import Store
+from lsbench.storage.store import Store
 from lsbench.suites import Suite
 from lsbench.tasks import TaskContext, make_task
 

@@ -4,7 +4,7 @@ The public API is re-exported here lazily: the exact operators (:mod:`lsbench.op
 the theory constants (:mod:`lsbench.theory`), the approximator contract and registry
 (:mod:`lsbench.approximator`, :mod:`lsbench.plugins`), the closed loop
 (:mod:`lsbench.control`), and the suite runner, store and publishing
-(:mod:`lsbench.execution`, :mod:`lsbench.results`, :mod:`lsbench.report`), and the
+(:mod:`lsbench.execution`, :mod:`lsbench.storage`, :mod:`lsbench.report`), and the
 results API on pandas (:mod:`lsbench.api`: ``run_suite``, ``results``, ``board``). A name's
 module is imported on first access, so ``import lsbench`` (and ``import
 lsbench.approximator``, which a plugin needs) loads no scipy, torch or matplotlib.
@@ -43,7 +43,7 @@ _EXPORTS: dict[str, str] = {
     "expand": "lsbench.execution.runner",
     # The high-level API (pandas loads inside these functions, not here).
     **dict.fromkeys(("board", "results", "run_suite"), "lsbench.api"),
-    "Store": "lsbench.results.store",
+    "Store": "lsbench.storage.store",
     **dict.fromkeys(("Suite", "load_suite"), "lsbench.suites"),
     **dict.fromkeys(
         ("Envelopes", "LipschitzConstants", "lipschitz_bound", "lipschitz_constants",
@@ -171,7 +171,7 @@ if TYPE_CHECKING:
     )
     from lsbench.plugins import get_approximator, get_registry
     from lsbench.report.publish import publish
-    from lsbench.results.store import Store
+    from lsbench.storage.store import Store
     from lsbench.suites import Suite, load_suite
     from lsbench.theory import (
         Envelopes,

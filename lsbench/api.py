@@ -27,8 +27,8 @@ if TYPE_CHECKING:
 
     from lsbench.execution.runner import Cell, Executor, RunSummary
     from lsbench.report.leaderboard import BoardRow
-    from lsbench.results.records import FailureRecord, MetricRecord
-    from lsbench.results.store import Store
+    from lsbench.storage.records import FailureRecord, MetricRecord
+    from lsbench.storage.store import Store
 
     Record = MetricRecord | FailureRecord
 
@@ -38,7 +38,7 @@ __all__ = ["board", "board_rows", "check_run_options", "load_records", "make_exe
 
 @contextmanager
 def _opened(store: Store | str | Path | None, *, readonly: bool = True) -> Iterator[Store]:
-    from lsbench.results.store import Store, resolve_store_path
+    from lsbench.storage.store import Store, resolve_store_path
 
     if isinstance(store, Store):
         yield store
@@ -73,7 +73,7 @@ _ENVIRONMENT_COLUMNS = ("lsbench_version", "git_commit", "python", "numpy", "tor
 
 
 def _tidy_row(record: Record) -> dict[str, Any]:
-    from lsbench.results.records import MetricRecord
+    from lsbench.storage.records import MetricRecord
 
     cell, prov = record.cell, record.provenance
     row: dict[str, Any] = {name: getattr(cell, name) for name in _CELL_COLUMNS}

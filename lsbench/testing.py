@@ -710,7 +710,7 @@ def check_task(task: Any, *, options: Mapping[str, Any] | None = None,
     """Checks of a task class (``register_tasks``): one :class:`CheckResult` per check.
 
     ``contract``: ``name``, ``version`` and ``Options`` (a pydantic model); ``metrics``
-    returns :class:`~lsbench.results.records.Metric` values, finite, named, each column
+    returns :class:`~lsbench.storage.records.Metric` values, finite, named, each column
     once, declared by ``task.metrics`` when the task declares any (one ``primary``);
     ``deterministic``: the same seed gives the same metrics (except measurements of the
     machine: metrics in :data:`RESOURCE_UNITS`, times and memory).
@@ -729,7 +729,7 @@ def check_task(task: Any, *, options: Mapping[str, Any] | None = None,
         return list(instance.run(_ExactForTasks(), _task_context(task, splits), seed))
 
     def metrics() -> None:
-        from lsbench.results.records import Metric
+        from lsbench.storage.records import Metric
 
         out = run_once()
         if not out or not all(isinstance(m, Metric) for m in out):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sqlite3
 
-from lsbench.results.store import Store
+from lsbench.storage.store import Store
 
 
 def count_attempts(store: Store) -> int:

@@ -15,7 +15,7 @@ import pytest
 import lsbench
 from lsbench.errors import InputError
 from lsbench.report.leaderboard import board_rows
-from lsbench.results.store import Store
+from lsbench.storage.store import Store
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "docs" / "tutorial" / "tiny.json"

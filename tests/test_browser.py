@@ -19,9 +19,9 @@ from playwright.sync_api import Page, sync_playwright
 
 from lsbench.cli.serve import make_server
 from lsbench.report.publish import publish
-from lsbench.results.provenance import environment
-from lsbench.results.records import CellInfo, Metric, MetricRecord, Provenance
-from lsbench.results.store import Store
+from lsbench.storage.provenance import environment
+from lsbench.storage.records import CellInfo, Metric, MetricRecord, Provenance
+from lsbench.storage.store import Store
 
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -41,7 +41,7 @@ def records_of(name: str, kind: str, err: float, mae: float) -> list[MetricRecor
                  options_hash="o", dataset_hash="d", seed=0, reference=name == "ref")
     return [MetricRecord(cell=c, provenance=PROVENANCE, metric=Metric(
         name=metric, value=value, split="test", unit="1/time"))
-        for metric, value in (("max_abs_error", err), ("mae", mae))]
+        for metric, value in (("max_abs", err), ("mae", mae))]
 
 
 @pytest.fixture

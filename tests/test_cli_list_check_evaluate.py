@@ -65,12 +65,12 @@ def test_scores_closed_form() -> None:
     assert got.rmse == pytest.approx(math.sqrt((0.01 + 0.04 + 0.09 + 0.16) / 4))
     # 95th percentile of (0.1, 0.2, 0.3, 0.4), linear: 0.3 + 0.85 * (0.4 - 0.3).
     assert got.p95_abs == pytest.approx(0.385) and got.count == 4
-    assert got.residual > 0 and got.residual_max >= got.residual
+    assert got.mean_residual > 0 and got.max_residual >= got.mean_residual
 
 
 def test_residual_is_zero_at_the_root_and_inf_when_unrepresentable() -> None:
     exact = score(DATA.zeta, DATA.zeta, DATA.k, DATA.mu, DATA.a)
-    assert exact.mae == 0.0 and exact.residual_max < 1e-12
+    assert exact.mae == 0.0 and exact.max_residual < 1e-12
     wild = residuals(DATA.k[:2], DATA.mu[:2], np.array([DATA.zeta[0], -1e4]), DATA.a)
     assert wild[0] < 1e-12 and wild[1] == np.inf
 
@@ -185,9 +185,9 @@ def test_evaluate_without_zeta_uses_exact_labels(tmp_path: Path,
     assert code == 0
     assert "labels: exact operator" in out and "24 cases" in out
     values = dict(line.split() for line in out.splitlines()[3:])
-    assert set(values) == {"mae", "rmse", "max_abs", "p95_abs", "residual", "residual_max",
+    assert set(values) == {"mae", "rmse", "max_abs", "p95_abs", "mean_residual", "max_residual",
                            "count"}
-    assert float(values["mae"]) == 0.0 and float(values["residual_max"]) < 1e-12
+    assert float(values["mae"]) == 0.0 and float(values["max_residual"]) < 1e-12
 
 
 def test_evaluate_learned_needs_a_checkpoint(tmp_path: Path,

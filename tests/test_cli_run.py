@@ -14,7 +14,7 @@ from runnerkit import (
 from storeutil import count_attempts
 
 from lsbench.cli import main
-from lsbench.results.store import Store
+from lsbench.storage.store import Store
 
 # -- the command line ----------------------------------------------------------------------
 

@@ -12,9 +12,9 @@ from scipy.stats import wilcoxon
 
 from lsbench.cli import main
 from lsbench.report.compare import NOT_TESTED, compare_records, paired_test
-from lsbench.results.provenance import environment
-from lsbench.results.records import CellInfo, Metric, MetricRecord, Provenance
-from lsbench.results.store import Store
+from lsbench.storage.provenance import environment
+from lsbench.storage.records import CellInfo, Metric, MetricRecord, Provenance
+from lsbench.storage.store import Store
 
 PROVENANCE = Provenance(environment=environment(), options={}, wall_time_s=0.1,
                         timestamp=datetime(2026, 1, 1, tzinfo=UTC))
@@ -26,7 +26,7 @@ def record(name: str, value: float, per_case: np.ndarray | None = None, seed: in
                     approximator_version="1", approximator_kind="numeric", options_hash="o",
                     dataset_hash="d", seed=seed, reference=False)
     series = None if per_case is None else {"per_case": tuple(per_case.tolist())}
-    metric = Metric(name="max_abs_error", value=value, split="test", series=series)
+    metric = Metric(name="max_abs", value=value, split="test", series=series)
     return MetricRecord(cell=cell, provenance=PROVENANCE, metric=metric)
 
 

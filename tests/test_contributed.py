@@ -11,7 +11,7 @@ import pytest
 import lsbench
 from lsbench.cli import main
 from lsbench.report.contributed import verify_contributed
-from lsbench.results.exchange import read_results_file
+from lsbench.storage.exchange import read_results_file
 
 ROOT = Path(__file__).resolve().parents[1]
 CONTRIBUTED = ROOT / "leaderboards" / "contributed"

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 from storeutil import count_attempts
 
-from lsbench.results.store import Store
+from lsbench.storage.store import Store
 
 N = 41
 

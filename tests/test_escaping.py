@@ -17,7 +17,7 @@ from lsbench.errors import InputError
 from lsbench.execution.runner import expand, run_suite
 from lsbench.operators import lotka_sharpe
 from lsbench.plugins import load_registry
-from lsbench.results.store import Store
+from lsbench.storage.store import Store
 from lsbench.suites import Suite
 
 SCRIPT = "<script>alert(1)</script>"

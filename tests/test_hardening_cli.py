@@ -161,15 +161,15 @@ def test_escape_controls_shows_escape_sequences() -> None:
 def test_terminal_output_escapes_names_from_the_store(tmp_path: Path,
                                                       capsys: pytest.CaptureFixture[str]
                                                       ) -> None:
-    from lsbench.results.records import FailureRecord, MetricRecord
-    from lsbench.results.records import Metric as M
-    from lsbench.results.store import Store
+    from lsbench.storage.records import FailureRecord, MetricRecord
+    from lsbench.storage.records import Metric as M
+    from lsbench.storage.store import Store
     from tests.test_hardening_store import PROVENANCE, info
 
     cell = info().model_copy(update={"approximator": "evil\x1b]0;pwned\x07=1+2"})
     with Store(tmp_path / "r.sqlite") as store:
         store.write_cell([MetricRecord(cell=cell, provenance=PROVENANCE,
-                                       metric=M(name="max_abs_error", value=1.0,
+                                       metric=M(name="max_abs", value=1.0,
                                                 split="test"))])
         store.write_cell([FailureRecord(cell=info(1), provenance=PROVENANCE, error_type="E",
                                         reason="bad \x1b[31mred")])

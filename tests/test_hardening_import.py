@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 
 from lsbench.cli import main
-from lsbench.results.store import Store
+from lsbench.storage.store import Store
 from tests.test_import import published  # noqa: F401  (the module-scoped fixture)
 
 
@@ -103,7 +103,7 @@ def test_a_huge_failure_reason_is_refused(published: dict[str, Path],  # noqa: F
 def test_a_file_beyond_the_size_bound_is_refused_unread(tmp_path: Path,
                                                        capsys: pytest.CaptureFixture[str]
                                                        ) -> None:
-    from lsbench.results.exchange import MAX_BYTES
+    from lsbench.storage.exchange import MAX_BYTES
 
     path = tmp_path / "big.json"
     with path.open("wb") as handle:

@@ -24,8 +24,8 @@ from lsbench.execution.runner import (
     run_cell,
     run_suite,
 )
-from lsbench.results.records import FailureRecord
-from lsbench.results.store import Holder, Store
+from lsbench.storage.records import FailureRecord
+from lsbench.storage.store import Holder, Store
 from tests.runnerkit import SPLITS, Exact, Mean, suite
 
 SLOW_PLUGIN = textwrap.dedent('''

@@ -16,9 +16,9 @@ import pytest
 from lsbench.cli import main
 from lsbench.errors import InputError
 from lsbench.execution.runner import Cell, run_suite
-from lsbench.results.provenance import environment
-from lsbench.results.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
-from lsbench.results.store import APPLICATION_ID, STORE_VERSION, Holder, Store, StoreError
+from lsbench.storage.provenance import environment
+from lsbench.storage.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
+from lsbench.storage.store import APPLICATION_ID, STORE_VERSION, Holder, Store, StoreError
 
 FIXTURE = Path(__file__).parent / "fixtures" / "store_v1.sqlite"
 PROVENANCE = Provenance(environment=environment(), options={}, wall_time_s=0.1,
@@ -161,7 +161,7 @@ def test_read_only_reading_uses_immutable_mode_when_the_folder_is_read_only(
     real_access = os.access
     monkeypatch.setattr(os, "access", lambda p, mode: False if Path(p) == tmp_path
                         else real_access(p, mode))
-    from lsbench.results import store as store_module
+    from lsbench.storage import store as store_module
 
     assert store_module._readonly_uri(path).endswith("mode=ro&immutable=1")
     with Store(path, readonly=True) as store:

@@ -20,9 +20,9 @@ from lsbench.errors import InputError
 from lsbench.report.html import read_published, render_suite_page
 from lsbench.report.leaderboard import board_rows
 from lsbench.report.publish import publish
-from lsbench.results.provenance import environment
-from lsbench.results.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
-from lsbench.results.store import Store
+from lsbench.storage.provenance import environment
+from lsbench.storage.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
+from lsbench.storage.store import Store
 
 PROVENANCE = Provenance(environment=environment(), options={}, wall_time_s=0.1,
                         timestamp=datetime(2026, 1, 1, tzinfo=UTC))
@@ -50,7 +50,7 @@ def sample_records() -> list[Record]:
                                      (HOSTILE, "learned", 2e-3, 1e-3),
                                      ("net", "learned", 5e-2, 9e-5)):
         version = HOSTILE if name == HOSTILE else "1"
-        records += [metric(cell(name, "accuracy", kind, version), "max_abs_error", err, "test"),
+        records += [metric(cell(name, "accuracy", kind, version), "max_abs", err, "test"),
                     metric(cell(name, "accuracy", kind, version), "mae", err / 3, "test"),
                     metric(cell(name, "cost", kind, version), "latency_batch1_s", latency),
                     metric(cell(name, "cost", kind, version), "throughput_per_s", 1 / latency,
@@ -142,7 +142,7 @@ def test_every_column_is_sortable_with_raw_values() -> None:
                 continue
             name = cells[titles.index("approximator")].all_text().removesuffix(" (reference)")
             sort = cells[titles.index("max |e|")].attrs["data-sort"]
-            expected = rows[("accuracy", name)].metrics.get("test/max_abs_error")
+            expected = rows[("accuracy", name)].metrics.get("test/max_abs")
             # The full float64 sorts, not the 3 digits shown; a failed row sorts last.
             assert (float(sort) if sort else None) == expected
 

@@ -12,7 +12,7 @@ from runnerkit import exact_and_broken_plugin
 from storeutil import count_attempts
 
 from lsbench.cli import main
-from lsbench.results.store import Store
+from lsbench.storage.store import Store
 
 N = 41
 

@@ -11,7 +11,7 @@ import pytest
 import lsbench
 
 HEAVY = ("torch", "scipy", "matplotlib", "pandas", "distributed", "rich",
-         "lsbench.execution.runner", "lsbench.results.store", "lsbench.report.publish",
+         "lsbench.execution.runner", "lsbench.storage.store", "lsbench.report.publish",
          "lsbench.control", "numba", "llvmlite", "lsbench._compiled")
 
 

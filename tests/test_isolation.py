@@ -15,8 +15,8 @@ from lsbench.cli import main
 from lsbench.errors import InputError
 from lsbench.execution.isolation import Lost, run_isolated
 from lsbench.execution.runner import ProcessExecutor
-from lsbench.results.records import FailureRecord, MetricRecord
-from lsbench.results.store import Store
+from lsbench.storage.records import FailureRecord, MetricRecord
+from lsbench.storage.store import Store
 
 N = 41
 TIMEOUT = 3.0

@@ -26,8 +26,8 @@ from lsbench.report.leaderboard import (
     render_markdown,
 )
 from lsbench.report.publish import publish
-from lsbench.results.provenance import environment
-from lsbench.results.records import (
+from lsbench.storage.provenance import environment
+from lsbench.storage.records import (
     CellInfo,
     FailureRecord,
     Metric,
@@ -35,7 +35,7 @@ from lsbench.results.records import (
     Provenance,
     ResultsFile,
 )
-from lsbench.results.store import Store
+from lsbench.storage.store import Store
 
 PROVENANCE = Provenance(environment=environment(), options={}, wall_time_s=0.1,
                         timestamp=datetime(2026, 1, 1, tzinfo=UTC))
@@ -79,8 +79,8 @@ def store(tmp_path: Path) -> Path:
     with Store(path) as s:
         for name, err, latency in (("ref", 0.0, 2e-4), ("fast", 1e-2, 1e-5),
                                    ("good", 1e-9, 5e-4), (HOSTILE, 1e-3, 1e-3)):
-            s.write_cell(metrics(info(name, "accuracy"), test__max_abs_error=err,
-                                 test__mae=err / 2, shifted__max_abs_error=err * 3,
+            s.write_cell(metrics(info(name, "accuracy"), test__max_abs=err,
+                                 test__mae=err / 2, shifted__max_abs=err * 3,
                                  test__ecdf_abs_error=ecdf(0.5)))
             s.write_cell(metrics(info(name, "cost"), latency_batch1_s=latency,
                                  throughput_per_s=1 / latency))
@@ -131,12 +131,12 @@ def test_tasks_without_a_board_rank_by_their_first_directed_metric(store: Path) 
 def test_ranks_follow_the_values(values: list[float]) -> None:
     records: list[MetricRecord] = []
     for i, v in enumerate(values):
-        records += metrics(info(f"a{i}", "accuracy"), test__max_abs_error=v)
+        records += metrics(info(f"a{i}", "accuracy"), test__max_abs=v)
         records += metrics(info(f"a{i}", "custom"), score=v)
     rows = board_rows(records)
     accuracy = [r for r in rows if r.task == "accuracy"]
     custom = [r for r in rows if r.task == "custom"]
-    errors = [r.metrics["test/max_abs_error"] for r in accuracy]
+    errors = [r.metrics["test/max_abs"] for r in accuracy]
     # Competition ranks: exact ties share a rank, the next rank skips.
     assert [r.rank for r in accuracy] == [1 + sum(e < x for e in errors) for x in errors]
     assert errors == sorted(errors)  # lower is better
@@ -146,32 +146,32 @@ def test_ranks_follow_the_values(values: list[float]) -> None:
 
 def test_seeds_are_averaged_and_partial_failures_shown(tmp_path: Path) -> None:
     with Store(tmp_path / "r.sqlite") as s:
-        s.write_cell(metrics(info("a", "accuracy", seed=0), test__max_abs_error=1.0))
-        s.write_cell(metrics(info("a", "accuracy", seed=1), test__max_abs_error=3.0))
+        s.write_cell(metrics(info("a", "accuracy", seed=0), test__max_abs=1.0))
+        s.write_cell(metrics(info("a", "accuracy", seed=1), test__max_abs=3.0))
         s.write_cell(failure(info("a", "accuracy", seed=2), "timeout"))
         rows = board_rows(s.records())
-    assert rows[0].metrics["test/max_abs_error"] == 2.0
+    assert rows[0].metrics["test/max_abs"] == 2.0
     assert (rows[0].status, rows[0].seeds, rows[0].failed_seeds) == ("partial", 2, 1)
     assert rows[0].failure == "seed 2: timeout"
 
 
 def test_configurations_are_rows_never_averaged(tmp_path: Path) -> None:
     with Store(tmp_path / "r.sqlite") as s:
-        s.write_cell(metrics(info("a", "accuracy", version="1"), test__max_abs_error=1.0))
+        s.write_cell(metrics(info("a", "accuracy", version="1"), test__max_abs=1.0))
         s.write_cell(failure(info("a", "accuracy", version="1", seed=3), "old timeout"))
-        s.write_cell(metrics(info("a", "accuracy", version="2"), test__max_abs_error=5.0))
+        s.write_cell(metrics(info("a", "accuracy", version="2"), test__max_abs=5.0))
         rows = board_rows(s.records())
-        assert sorted((r.approximator_version, r.metrics["test/max_abs_error"], r.label,
+        assert sorted((r.approximator_version, r.metrics["test/max_abs"], r.label,
                        r.status) for r in rows) == [
             ("1", 1.0, "version=1", "partial"), ("2", 5.0, "version=2", "ok")]
         latest = board_rows(s.records(), latest=True)
-        assert [(r.approximator_version, r.metrics["test/max_abs_error"], r.seeds, r.status)
+        assert [(r.approximator_version, r.metrics["test/max_abs"], r.seeds, r.status)
                 for r in latest] == [("2", 5.0, 1, "ok")]
         # Back to version 1 on another seed: version 1 is the latest configuration again.
         s.write_cell(metrics(info("a", "accuracy", version="1", seed=1),
-                             test__max_abs_error=3.0))
+                             test__max_abs=3.0))
         rows = board_rows(s.records(), latest=True)
-    assert [(r.approximator_version, r.metrics["test/max_abs_error"], r.seeds)
+    assert [(r.approximator_version, r.metrics["test/max_abs"], r.seeds)
             for r in rows] == [("1", 2.0, 2)]
 
 
@@ -204,8 +204,8 @@ def test_csv_and_json_carry_the_raw_values(store: Path) -> None:
     rows = rows_of(store, task="accuracy")
     parsed = list(csv.DictReader(io.StringIO(render_csv(rows))))
     assert [p["approximator"] for p in parsed] == [r.approximator for r in rows]
-    assert float(parsed[1]["test/max_abs_error"]) == 1e-9
-    assert parsed[-1]["status"] == "failed" and parsed[-1]["test/max_abs_error"] == ""
+    assert float(parsed[1]["test/max_abs"]) == 1e-9
+    assert parsed[-1]["status"] == "failed" and parsed[-1]["test/max_abs"] == ""
     objects = json.loads(render_json(rows))
     assert isinstance(objects, list) and len(objects) == len(rows)
     assert all({"approximator", "task", "rank", "metrics"} <= set(o) for o in objects)
@@ -241,7 +241,7 @@ def test_publish_drops_figures_whose_data_is_gone(store: Path, tmp_path: Path) -
     stale.parent.mkdir(parents=True)
     stale.write_bytes(b"old")
     with Store(tmp_path / "other.sqlite") as s:
-        s.write_cell(metrics(info("ref", "accuracy", suite="t"), test__max_abs_error=0.0))
+        s.write_cell(metrics(info("ref", "accuracy", suite="t"), test__max_abs=0.0))
         written = publish(s, tmp_path / "out")
     assert not stale.exists()
     assert {p.name for p in written} == {"README.md", "index.html", "results.csv",
@@ -263,7 +263,7 @@ def test_cli_leaderboard_and_publish(store: Path, tmp_path: Path,
     assert "no results store" in capsys.readouterr().err
     small = tmp_path / "small.sqlite"
     with Store(small) as s:
-        s.write_cell(metrics(info("ref", "accuracy", suite="t"), test__max_abs_error=0.0))
+        s.write_cell(metrics(info("ref", "accuracy", suite="t"), test__max_abs=0.0))
     assert main(["publish", "--store", str(small), "--out", str(tmp_path / "pub")]) == 0
     assert str(tmp_path / "pub" / "t" / "README.md") in capsys.readouterr().out
     assert (tmp_path / "pub" / "t" / "results.json").is_file()
@@ -272,7 +272,7 @@ def test_cli_leaderboard_and_publish(store: Path, tmp_path: Path,
 
 
 def test_board_statistics_are_recomputed_from_per_case_values() -> None:
-    from lsbench.results.records import PerCase
+    from lsbench.storage.records import PerCase
 
     rng = np.random.default_rng(0)
     errors = {"ref": np.zeros(200), "close": rng.exponential(1e-4, 200)}
@@ -291,7 +291,7 @@ def test_board_statistics_are_recomputed_from_per_case_values() -> None:
     assert by["close"].metrics["test/mae"] == pytest.approx(errors["close"].mean())
     lo, hi = by["close"].intervals["test/mae"]
     assert lo < errors["close"].mean() < hi
-    assert by["close"].cases["test/max_abs_error"] == 200
+    assert by["close"].cases["test/max_abs"] == 200
     assert [(r.approximator, r.rank_group) for r in rows] == [
         ("ref", None), ("close", "1–2"), ("twin", "1–2"), ("shifted", "3")]
     assert board_rows(records) == rows  # seeded: the same bytes every time

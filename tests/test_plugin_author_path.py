@@ -16,7 +16,7 @@ import pytest
 from lsbench.cli import main
 from lsbench.plugins import clear_registry_cache
 from lsbench.report.leaderboard import md_escape
-from lsbench.results.store import Store
+from lsbench.storage.store import Store
 from lsbench.suites import Suite, load_suite
 from lsbench.suites.reference import BEGIN, END, suite_reference
 
@@ -136,7 +136,7 @@ def test_a_grid_sweep_gives_one_labelled_board_row_per_configuration(
                if r.cell.approximator == "chebyshev"}
     assert options == {"chebyshev[degree=6]": 6, "chebyshev[degree=24]": 24, "cheb-12": 10}
     errors = {r.cell.row_name: r.metric.value for r in records
-              if r.metric.column == "test/max_abs_error"}
+              if r.metric.column == "test/max_abs"}
     assert errors["chebyshev[degree=24]"] < errors["chebyshev[degree=6]"]
     assert main(["publish", "--store", str(store), "--out", str(tmp_path / "board")]) == 0
     assert (tmp_path / "board" / "tiny" / "sweeps.png").stat().st_size > 0

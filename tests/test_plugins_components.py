@@ -14,7 +14,7 @@ from lsbench.errors import InputError, PluginError
 from lsbench.grid import age_grid
 from lsbench.hookspecs import hookimpl
 from lsbench.plugins import clear_registry_cache, get_registry, load_registry
-from lsbench.results.records import Metric
+from lsbench.storage.records import Metric
 from lsbench.tasks import MetricSpec, TaskBase, TaskOptions, get_task, primary_metric
 
 

@@ -134,7 +134,7 @@ def test_installed_example_task_and_scenario_run(installed: Path, tmp_path: Path
     ran = _lsbench("run", "--suite", str(tmp_path / "suite.json"), "--store", str(store),
                    "--no-progress", env=env)
     assert ran.returncode == 0, ran.stdout + ran.stderr
-    from lsbench.results.store import Store
+    from lsbench.storage.store import Store
 
     with Store(store) as s:
         values = {(r.cell.approximator, r.metric.name): r.metric.value for r in s.records()}

@@ -16,7 +16,7 @@ import pytest
 
 from lsbench.data.splits import build_splits, dataset_hash
 from lsbench.plugins import get_registry
-from lsbench.results.records import ResultsFile
+from lsbench.storage.records import ResultsFile
 from lsbench.suites import load_suite
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,7 +31,7 @@ def published() -> dict[tuple[str, str], float]:
     for record in results.records:
         if record.status == "ok" and record.cell.task == "accuracy" and record.cell.seed == 0:
             metric = record.metric
-            if metric.split == "test" and metric.name in ("mae", "max_abs_error"):
+            if metric.split == "test" and metric.name in ("mae", "max_abs"):
                 out[(record.cell.approximator, metric.name)] = metric.value
     return out
 
@@ -54,7 +54,7 @@ def test_checkpoint_reproduces_the_published_accuracy(name: str) -> None:
     error = np.abs(zeta_hat - test.zeta)
     figures = published()
     assert float(error.mean()) == pytest.approx(figures[(name, "mae")], rel=1e-9, abs=1e-15)
-    assert float(error.max()) == pytest.approx(figures[(name, "max_abs_error")], rel=1e-9,
+    assert float(error.max()) == pytest.approx(figures[(name, "max_abs")], rel=1e-9,
                                                abs=1e-15)
 
 

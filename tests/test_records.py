@@ -14,14 +14,14 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
-from lsbench.results.provenance import (
+from lsbench.storage.provenance import (
     canonical_json,
     environment,
     git_commit,
     providing_distribution,
     stable_hash,
 )
-from lsbench.results.records import (
+from lsbench.storage.records import (
     KEY_FIELDS,
     RECORD_SCHEMA_VERSION,
     SCHEMA_VERSION,
@@ -216,7 +216,7 @@ def test_the_recorded_commit_is_lsbench_s_own_not_the_working_directory_s(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import subprocess
 
-    from lsbench.results.provenance import _source_root, lsbench_commit
+    from lsbench.storage.provenance import _source_root, lsbench_commit
 
     monkeypatch.chdir(tmp_path)  # not a repository: must not matter
     root = _source_root()

@@ -20,8 +20,8 @@ from runnerkit import (
 from storeutil import count_attempts
 
 from lsbench.execution.runner import FIT_CACHE, expand, run_cell, run_suite
-from lsbench.results.records import FailureRecord, MetricRecord
-from lsbench.results.store import Store
+from lsbench.storage.records import FailureRecord, MetricRecord
+from lsbench.storage.store import Store
 
 # -- running -----------------------------------------------------------------------------
 
@@ -85,7 +85,7 @@ def test_checkpoints_are_saved_then_reused(tmp_path: Path) -> None:
     assert {r.provenance.checkpoint for r in latest} == {str(checkpoints / "mean" / "seed-0")}
     accuracy = {r.metric.column: r.metric.value for r in latest if r.cell.task == "accuracy"}
     expected = np.abs(SPLITS["test"].zeta - SPLITS["train"].zeta.mean()).max()
-    assert accuracy["test/max_abs_error"] == pytest.approx(expected, rel=1e-12)
+    assert accuracy["test/max_abs"] == pytest.approx(expected, rel=1e-12)
 
 
 def test_a_checkpoint_of_another_version_or_training_set_is_refused(tmp_path: Path) -> None:

@@ -17,9 +17,9 @@ import pytest
 from storeutil import count_attempts
 
 from lsbench.errors import InputError
-from lsbench.results.provenance import environment
-from lsbench.results.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
-from lsbench.results.store import ENV_VAR, Store, default_store_path, resolve_store_path
+from lsbench.storage.provenance import environment
+from lsbench.storage.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
+from lsbench.storage.store import ENV_VAR, Store, default_store_path, resolve_store_path
 
 PROVENANCE = Provenance(environment=environment(), options={}, wall_time_s=0.1,
                         timestamp=datetime(2026, 1, 1, tzinfo=UTC))
@@ -158,9 +158,9 @@ def test_default_path_env_var_and_explicit_path(monkeypatch: pytest.MonkeyPatch,
 WRITER = textwrap.dedent("""
     import sys
     from datetime import UTC, datetime
-    from lsbench.results.provenance import environment
-    from lsbench.results.records import CellInfo, Metric, MetricRecord, Provenance
-    from lsbench.results.store import Store
+    from lsbench.storage.provenance import environment
+    from lsbench.storage.records import CellInfo, Metric, MetricRecord, Provenance
+    from lsbench.storage.store import Store
 
     prov = Provenance(environment=environment(), options={}, wall_time_s=0.0,
                       timestamp=datetime(2026, 1, 1, tzinfo=UTC))

@@ -32,7 +32,7 @@ def test_constant_offset_gives_every_error_metric_exactly() -> None:
     metrics = {m.name: m for m in AccuracyTask(AccuracyOptions()).run(
         Offset(offset=c), context("offset"), seed=0)}
     zeta = SPLITS["test"].zeta
-    for name in ("mae", "rmse", "max_abs_error", "p95_abs_error", "mean_error"):
+    for name in ("mae", "rmse", "max_abs", "p95_abs", "mean_error"):
         assert metrics[name].value == pytest.approx(c, rel=1e-9), name
     assert metrics["max_rel_error"].value == pytest.approx(c / np.abs(zeta).min(), rel=1e-9)
     assert metrics["mean_rel_error"].value == pytest.approx(np.mean(c / np.abs(zeta)), rel=1e-9)
@@ -49,7 +49,7 @@ def test_constant_offset_gives_every_error_metric_exactly() -> None:
 def test_exact_estimates_have_zero_error_and_rounding_residual() -> None:
     metrics = {m.name: m.value for m in AccuracyTask(AccuracyOptions()).run(
         Exact(), context(), seed=0)}
-    assert metrics["max_abs_error"] == 0.0
+    assert metrics["max_abs"] == 0.0
     assert metrics["ecdf_abs_error"] == 1.0
     assert metrics["max_residual"] < 1e-12
 
@@ -83,9 +83,9 @@ def test_error_metrics_are_ordered_and_the_ecdf_is_monotone(errors: FloatArray) 
     abs_e = np.abs((zeta + errors) - zeta)
     value = {name: m.value for name, m in metrics.items()}
     assert value["mae"] <= value["rmse"] * (1 + 1e-12) + 1e-300
-    assert value["rmse"] <= value["max_abs_error"] * (1 + 1e-12) + 1e-300
-    assert value["p95_abs_error"] <= value["max_abs_error"]
-    assert value["max_abs_error"] == abs_e.max()
+    assert value["rmse"] <= value["max_abs"] * (1 + 1e-12) + 1e-300
+    assert value["p95_abs"] <= value["max_abs"]
+    assert value["max_abs"] == abs_e.max()
     series = metrics["ecdf_abs_error"].series
     assert series is not None
     fraction = np.array(series["fraction"])

@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from lsbench.approximator import Approximator
 from lsbench.operators import lotka_sharpe
-from lsbench.results.records import Metric
+from lsbench.storage.records import Metric
 from lsbench.tasks import TaskContext
 from lsbench.tasks.lipschitz import LipschitzOptions, LipschitzTask, theorem_distance
 

@@ -68,7 +68,7 @@ def version_line() -> str:
     from pathlib import Path
 
     from lsbench import __version__
-    from lsbench.results.provenance import git_commit
+    from lsbench.storage.provenance import git_commit
 
     commit = git_commit(Path(__file__).resolve().parent)
     return f"lsbench {__version__} (commit {commit or 'unknown: not a git checkout'})"

@@ -18,7 +18,7 @@ from lsbench.errors import InputError, LsbenchError, PluginError
 
 __all__ = ["register"]
 
-KEYS = ("mae", "rmse", "max_abs", "p95_abs", "residual", "residual_max", "count")
+KEYS = ("mae", "rmse", "max_abs", "p95_abs", "mean_residual", "max_residual", "count")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -26,7 +26,7 @@ def register(subparsers: Any) -> None:
 
 def handle(args: argparse.Namespace) -> int:
     from lsbench.api import _opened
-    from lsbench.results.export import export_suite, write_export
+    from lsbench.storage.export import export_suite, write_export
 
     with _opened(args.store) as store:
         results = export_suite(store, args.suite)

@@ -1,6 +1,6 @@
 """``lsbench import``: validate a ``results.json`` and append it to the store.
 
-The checks and the appending live in :mod:`lsbench.results.exchange`.
+The checks and the appending live in :mod:`lsbench.storage.exchange`.
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ def register(subparsers: Any) -> None:
 
 def handle(args: argparse.Namespace) -> int:
     # Validate before opening (and so creating) the store.
-    from lsbench.results.exchange import import_results, read_results_file
-    from lsbench.results.store import Store, resolve_store_path
+    from lsbench.storage.exchange import import_results, read_results_file
+    from lsbench.storage.store import Store, resolve_store_path
 
     results = read_results_file(args.results)
     path = resolve_store_path(args.store)

@@ -26,7 +26,7 @@ def handle(args: argparse.Namespace) -> int:
     from lsbench.cli.options import terminal_width
     from lsbench.report.leaderboard import board_rows, render_csv, render_json, render_markdown
     from lsbench.report.render import board_tables, render_tables
-    from lsbench.results.store import resolve_store_path
+    from lsbench.storage.store import resolve_store_path
 
     fmt = output_format(args)
     path = resolve_store_path(args.store)

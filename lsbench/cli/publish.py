@@ -32,7 +32,7 @@ def register(subparsers: Any) -> None:
 
 def handle(args: argparse.Namespace) -> int:
     from lsbench.report.publish import publish
-    from lsbench.results.store import Store, resolve_store_path
+    from lsbench.storage.store import Store, resolve_store_path
 
     path = resolve_store_path(args.store)
     with Store(path, readonly=True) as store:

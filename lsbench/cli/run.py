@@ -118,7 +118,7 @@ def handle(args: argparse.Namespace) -> int:
     from lsbench.api import board_rows, check_run_options, run_suite
     from lsbench.execution.runner import Cell
     from lsbench.report.render import headline_table, render_tables, terminal_escape
-    from lsbench.results.store import resolve_store_path
+    from lsbench.storage.store import resolve_store_path
     from lsbench.suites import load_suite
 
     # Refused before the progress bar starts, so a bad option is one line on stderr.

@@ -14,7 +14,7 @@ from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from lsbench.results.records import FailureRecord, MetricRecord
+    from lsbench.storage.records import FailureRecord, MetricRecord
 
 __all__ = ["escape_controls", "safe_records"]
 
@@ -35,7 +35,7 @@ def escape_controls(text: str, *, one_line: bool = False) -> str:
 def safe_records(records: Iterable[MetricRecord | FailureRecord]) -> list[
         MetricRecord | FailureRecord]:
     """``records`` with every name and reason shown to a terminal escaped."""
-    from lsbench.results.records import FailureRecord
+    from lsbench.storage.records import FailureRecord
 
     out: list[MetricRecord | FailureRecord] = []
     for record in records:

@@ -29,7 +29,7 @@ def handle_check(args: argparse.Namespace) -> int:
     import sys
 
     from lsbench.cli.safe import escape_controls
-    from lsbench.results.store import Store, StoreError, resolve_store_path
+    from lsbench.storage.store import Store, StoreError, resolve_store_path
 
     path = resolve_store_path(args.store)
     with Store(path, readonly=True, quick_check=False) as store:

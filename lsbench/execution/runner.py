@@ -1,10 +1,10 @@
 """The runner: expands a suite into cells, runs them, stores each one as it finishes.
 
 A :class:`Cell` is pure data (the suite, one approximator spec and its class, one
-task spec, one seed, and the cell's :class:`~lsbench.results.records.CellInfo`); running it
+task spec, one seed, and the cell's :class:`~lsbench.storage.records.CellInfo`); running it
 is the module-level function :func:`run_cell`, which returns its records and never
 raises for a failure of the approximator or the task: it returns a
-:class:`~lsbench.results.records.FailureRecord` with the reason. An :class:`Executor` maps
+:class:`~lsbench.storage.records.FailureRecord` with the reason. An :class:`Executor` maps
 :func:`run_cell` over cells and yields them as they finish; the runner writes each
 to the store in one transaction, so an interrupted run loses only cells in flight.
 
@@ -39,8 +39,8 @@ from lsbench.data.splits import build_splits, dataset_hash
 from lsbench.errors import InputError, LsbenchError, PluginError, validation_problem
 from lsbench.execution.isolation import Lost, run_isolated
 from lsbench.execution.limits import check_cell_timeout, check_workers
-from lsbench.results.provenance import environment, providing_distribution, stable_hash
-from lsbench.results.records import (
+from lsbench.storage.provenance import environment, providing_distribution, stable_hash
+from lsbench.storage.records import (
     CellInfo,
     FailureRecord,
     Metric,
@@ -48,7 +48,7 @@ from lsbench.results.records import (
     Provenance,
     options_hash,
 )
-from lsbench.results.store import Holder, Store, StoreError
+from lsbench.storage.store import Holder, Store, StoreError
 from lsbench.suites import MAX_SEED, ApproximatorSpec, Suite, TaskSpec
 from lsbench.tasks import TaskContext, get_task, make_task
 

@@ -13,7 +13,7 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-from lsbench.results.records import FailureRecord, MetricRecord
+from lsbench.storage.records import FailureRecord, MetricRecord
 
 __all__ = ["ALPHA", "Comparison", "compare_records", "paired_test", "per_case_values"]
 

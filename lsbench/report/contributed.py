@@ -3,8 +3,8 @@
 A contributed file is what ``lsbench export`` writes, placed at
 ``leaderboards/contributed/<who>/<name>.json`` (``<who>``: the contributor, as the
 board shows them). :func:`verify_contributed` checks every file exactly as ``lsbench
-import`` does (:func:`lsbench.results.exchange.read_results_file`, then
-:func:`~lsbench.results.exchange.import_results` into a scratch store) and stops at
+import`` does (:func:`lsbench.storage.exchange.read_results_file`, then
+:func:`~lsbench.storage.exchange.import_results` into a scratch store) and stops at
 the first file that fails, naming it and the reason. :func:`community_table` is the
 board: one row per (suite, who, approximator) with the hardware the rows were run on.
 """
@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from lsbench.errors import InputError
-from lsbench.results.records import FailureRecord, MetricRecord, ResultsFile
+from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile
 
 if TYPE_CHECKING:
     from lsbench.report.render import Table
@@ -42,8 +42,8 @@ class Contribution:
 
 
 def _verify(path: Path, folder: Path) -> Contribution:
-    from lsbench.results.exchange import import_results, read_results_file
-    from lsbench.results.store import Store
+    from lsbench.storage.exchange import import_results, read_results_file
+    from lsbench.storage.store import Store
 
     relative = path.relative_to(folder)
     if len(relative.parts) != 2 or not _WHO.match(relative.parts[0]):

@@ -40,7 +40,7 @@ from lsbench.report.leaderboard import (
     row_title,
     status_text,
 )
-from lsbench.results.records import FailureRecord, MetricRecord, ResultsFile
+from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile
 
 __all__ = ["METRIC_HELP", "read_published", "render_index", "render_suite_page"]
 
@@ -48,10 +48,10 @@ Record = MetricRecord | FailureRecord
 
 # What each built-in column means (column id: explanation); units come from the records.
 METRIC_HELP: dict[str, str] = {
-    "test/max_abs_error": "largest |e| = |ζ̂ − ζ| over the test split",
+    "test/max_abs": "largest |e| = |ζ̂ − ζ| over the test split",
     "test/mae": "mean |e| over the test split",
     "test/rmse": "root mean square of e over the test split",
-    "test/p95_abs_error": "95th percentile of |e| over the test split",
+    "test/p95_abs": "95th percentile of |e| over the test split",
     "test/max_rel_error": "largest |e| / max(|ζ|, floor) over the test split",
     "test/max_residual": "largest |F(ζ̂) − 1| of the characteristic equation: needs no label",
     "test/ecdf_abs_error": "mean fraction of cases with |e| ≤ ε over ε from 1e-12 to 1e-1 "

@@ -8,7 +8,7 @@ hidden). Configurations of one approximator are never averaged: each is a row,
 labelled by what differs (``latest=True`` keeps only the last one run).
 
 Every statistic that aggregates cases is recomputed from the records' per-case values
-(:class:`~lsbench.results.records.PerCase`), with its 95 % interval
+(:class:`~lsbench.storage.records.PerCase`), with its 95 % interval
 (:mod:`lsbench.report.stats`): the percentile bootstrap over cases (stratified over
 seeds when there are several) for MAE, RMSE, P95 and P99 |e|, the Wilson interval for
 pass rates; max |e| is shown with its case count. Rows are ranked by the task's
@@ -43,8 +43,8 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict
 
 from lsbench.report import stats
-from lsbench.results.provenance import stable_hash
-from lsbench.results.records import FailureRecord, MetricRecord
+from lsbench.storage.provenance import stable_hash
+from lsbench.storage.records import FailureRecord, MetricRecord
 
 __all__ = [
     "BOARDS",
@@ -97,16 +97,16 @@ class Board:
 
 # Boards of the built-in tasks.
 BOARDS: dict[str, Board] = {
-    "accuracy": Board(rank_by="test/max_abs_error", columns=(
-        Column("test/max_abs_error", "max |e|"),
+    "accuracy": Board(rank_by="test/max_abs", columns=(
+        Column("test/max_abs", "max |e|"),
         Column("test/mae", "MAE"),
         Column("test/rmse", "RMSE"),
-        Column("test/p95_abs_error", "P95 |e|"),
-        Column("test/p99_abs_error", "P99 |e|"),
+        Column("test/p95_abs", "P95 |e|"),
+        Column("test/p99_abs", "P99 |e|"),
         Column("test/max_rel_error", "max rel. e"),
         Column("test/max_residual", "max |F(ζ̂)−1|"),
         Column("test/ecdf_abs_error", "ECDF area", "fraction"),
-    ), other_splits=Column("max_abs_error", "max |e|")),
+    ), other_splits=Column("max_abs", "max |e|")),
     "cost": Board(rank_by="latency_batch1_s", columns=(
         Column("latency_batch1_s", "latency (batch 1)", "time"),
         Column("throughput_per_s", "throughput", "rate"),
@@ -147,7 +147,7 @@ BOARDS: dict[str, Board] = {
 
 # The headline table: one row per approximator, key columns across tasks.
 HEADLINE: tuple[Column, ...] = (
-    Column("test/max_abs_error", "max |e|", task="accuracy"),
+    Column("test/max_abs", "max |e|", task="accuracy"),
     Column("test/mae", "MAE", task="accuracy"),
     Column("random/ratio_to_L1", "Lipschitz ratio (max q / L1)", task="lipschitz"),
     Column("pass_rate", "closed-loop pass rate", "fraction", task="closed-loop"),
@@ -206,7 +206,7 @@ FloatArray = NDArray[np.float64]
 @dataclass(frozen=True)
 class RankTest:
     """How a task's contestants are compared: the per-case values of ``column`` (the
-    :class:`~lsbench.results.records.PerCase` of that metric), with ``test``."""
+    :class:`~lsbench.storage.records.PerCase` of that metric), with ``test``."""
 
     column: str
     test: Literal["wilcoxon", "mcnemar"]
@@ -278,14 +278,14 @@ class _Evidence:
 def _accuracy_columns(split: str, arrays: list[FloatArray]) -> tuple[
         dict[str, float], dict[str, tuple[float, float]], dict[str, int]]:
     values, intervals, cases = {}, {}, {}
-    for name, statistic in (("mae", "mean"), ("rmse", "rms"), ("p95_abs_error", "p95"),
-                            ("p99_abs_error", "p99")):
+    for name, statistic in (("mae", "mean"), ("rmse", "rms"), ("p95_abs", "p95"),
+                            ("p99_abs", "p99")):
         ci = stats.bootstrap_interval(arrays, statistic)
         values[f"{split}/{name}"] = ci.estimate
         intervals[f"{split}/{name}"] = (ci.lo, ci.hi)
     pooled = np.concatenate(arrays)
-    values[f"{split}/max_abs_error"] = float(np.nanmax(pooled))
-    cases[f"{split}/max_abs_error"] = int(np.isfinite(pooled).sum())
+    values[f"{split}/max_abs"] = float(np.nanmax(pooled))
+    cases[f"{split}/max_abs"] = int(np.isfinite(pooled).sum())
     return values, intervals, cases
 
 

@@ -23,7 +23,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from lsbench.results.records import FailureRecord, MetricRecord
+from lsbench.storage.records import FailureRecord, MetricRecord
 
 __all__ = [
     "TRAJECTORY_METRIC",
@@ -121,7 +121,7 @@ def pareto_figure(records: Sequence[Record], path: Path, *, split: str = "test")
     are joined by a step line. Written only when both tasks have results.
     """
     ok = _ok(records)
-    error = _mean(ok, "accuracy", f"{split}/max_abs_error")
+    error = _mean(ok, "accuracy", f"{split}/max_abs")
     latency = _mean(ok, "cost", "latency_batch1_s")
     names = sorted(set(error) & set(latency))
     if not names:

@@ -6,7 +6,7 @@ For each suite in the store, ``OUT/<suite>/`` receives:
   headline table (one row per approximator, key columns across tasks), how to read
   it, a ranked table per task, the failures with their reasons, and the figures;
 - ``results.csv``: every latest record, one row per (cell, metric);
-- ``results.json``: the same records as a :class:`~lsbench.results.records.ResultsFile`,
+- ``results.json``: the same records as a :class:`~lsbench.storage.records.ResultsFile`,
   validated against the schema before it is written;
 - PNG figures (:mod:`lsbench.report.plots`) for what the store holds.
 
@@ -45,8 +45,8 @@ from lsbench.report.leaderboard import (
     status_text,
 )
 from lsbench.report.sweeps import sweep_figure
-from lsbench.results.records import FailureRecord, Identifier, MetricRecord, ResultsFile
-from lsbench.results.store import Store
+from lsbench.storage.records import FailureRecord, Identifier, MetricRecord, ResultsFile
+from lsbench.storage.store import Store
 
 __all__ = ["FIGURES", "publish", "publish_suite"]
 

@@ -16,12 +16,12 @@ from pathlib import Path
 from typing import Any
 
 from lsbench.report.plots import _figure, _legend
-from lsbench.results.records import FailureRecord, MetricRecord
+from lsbench.storage.records import FailureRecord, MetricRecord
 
 __all__ = ["sweep_figure", "sweeps"]
 
 Record = MetricRecord | FailureRecord
-_METRICS = (("mae", "MAE"), ("max_abs_error", "max |e|"))
+_METRICS = (("mae", "MAE"), ("max_abs", "max |e|"))
 
 
 def sweeps(records: Sequence[Record]) -> dict[str, tuple[str, dict[str, float]]]:

@@ -2,7 +2,7 @@
 
 A task takes an approximator (already fitted if it is learned), a
 :class:`TaskContext` (the suite's splits and specs) and a seed, and returns
-:class:`~lsbench.results.records.Metric` values. It knows nothing about storage, tables or
+:class:`~lsbench.storage.records.Metric` values. It knows nothing about storage, tables or
 other approximators: the runner stores what it returns, the leaderboard ranks it.
 
 Tasks are plugins: they register through the ``register_tasks`` hook
@@ -24,7 +24,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from lsbench.approximator import Approximator, LabelledSet
 from lsbench.errors import InputError, PluginError, validation_problem
-from lsbench.results.records import Metric
+from lsbench.storage.records import Metric
 from lsbench.suites import ApproximatorSpec, Suite, TaskSpec
 
 __all__ = [
@@ -50,7 +50,7 @@ class MetricSpec:
     """How one metric of a task is shown, declared by the task (``Task.metrics``).
 
     ``name`` is the metric's name (``Metric.name``); ``title`` its column title; ``unit``
-    and ``better`` as in :class:`~lsbench.results.records.Metric`; ``primary`` marks the
+    and ``better`` as in :class:`~lsbench.storage.records.Metric`; ``primary`` marks the
     metric boards rank by (one per task).
     """
 

@@ -2,7 +2,7 @@
 
 For each split the task reports, with ``e = ζ̂ − ζ`` in 1/time:
 
-- ``mae``, ``rmse``, ``max_abs_error``, ``p95_abs_error`` and ``mean_error`` (the bias);
+- ``mae``, ``rmse``, ``max_abs``, ``p95_abs`` and ``mean_error`` (the bias);
 - ``mean_rel_error``, ``max_rel_error``: ``|e| / max(|ζ|, relative_floor)``;
 - ``mean_residual``, ``max_residual``: ``|F(ζ̂) − 1|`` with F the characteristic
   function of eq. ``Lotkasharpe`` (:func:`lsbench.tasks.evaluate.residuals`), which
@@ -13,7 +13,7 @@ For each split the task reports, with ``e = ζ̂ − ζ`` in 1/time:
   grid, the normalised area under the ECDF on a log-ε axis (1 means every case
   within 1e-12).
 
-``mae`` carries the per-case ``|e|`` of its split (:class:`~lsbench.results.records.PerCase`,
+``mae`` carries the per-case ``|e|`` of its split (:class:`~lsbench.storage.records.PerCase`,
 kind ``"abs_error"``, in the split's case order), from which the boards recompute MAE,
 RMSE, P95, P99 and max |e| with their intervals.
 """
@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from lsbench.approximator import Approximator
-from lsbench.results.records import Metric, PerCase
+from lsbench.storage.records import Metric, PerCase
 from lsbench.tasks import TaskBase, TaskContext, TaskOptions, batches, checked_predict
 from lsbench.tasks.evaluate import error_scores, residuals
 
@@ -65,7 +65,7 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
     """Errors of ``predict`` on each split of the task spec (see the module docstring)."""
 
     name: ClassVar[str] = "accuracy"
-    version: ClassVar[str] = "2"
+    version: ClassVar[str] = "3"
     Options: ClassVar[type[TaskOptions]] = AccuracyOptions
 
 
@@ -104,8 +104,8 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
             Metric(name="mae", value=float(scores["mae"]), unit=ZETA_UNIT, split=split,
                    per_case=PerCase.encode("abs_error", abs_e)),
             m("rmse", scores["rmse"]),
-            m("max_abs_error", scores["max_abs"]),
-            m("p95_abs_error", scores["p95_abs"]),
+            m("max_abs", scores["max_abs"]),
+            m("p95_abs", scores["p95_abs"]),
             m("mean_error", e.mean(), better="none"),
             m("mean_rel_error", rel.mean(), unit="1"),
             m("max_rel_error", rel.max(), unit="1"),

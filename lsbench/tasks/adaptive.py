@@ -27,7 +27,7 @@ from lsbench.approximator import Approximator
 from lsbench.control import DEFAULT_X1STAR0, default_plant, figure5_ic, simulate_adaptive
 from lsbench.control.scenarios import figure6_estimates
 from lsbench.grid import age_grid
-from lsbench.results.records import Metric
+from lsbench.storage.records import Metric
 from lsbench.tasks import TaskBase, TaskContext, TaskOptions, checked_predict
 from lsbench.tasks.timing import loop_time_metrics
 

@@ -71,7 +71,7 @@ from lsbench.data.families import sample_paper_family
 from lsbench.errors import LsbenchError
 from lsbench.grid import age_grid
 from lsbench.operators import gamma
-from lsbench.results.records import Metric, PerCase
+from lsbench.storage.records import Metric, PerCase
 from lsbench.tasks import TaskBase, TaskContext, TaskOptions, checked_predict
 from lsbench.tasks.timing import LoopClock
 

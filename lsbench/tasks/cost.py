@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from lsbench.approximator import Approximator
-from lsbench.results.records import Metric
+from lsbench.storage.records import Metric
 from lsbench.tasks import TaskBase, TaskContext, TaskOptions, checked_predict
 
 __all__ = ["CostOptions", "CostTask", "parameter_count"]

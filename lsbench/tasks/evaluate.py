@@ -4,7 +4,7 @@ With ``e = ζ̂ - ζ`` (absolute, 1 / time) over B cases:
 
 - ``mae = mean |e|``, ``rmse = sqrt(mean e²)``, ``max_abs = max |e|``,
   ``p95_abs``: the 95th percentile of |e| (linear interpolation between order statistics);
-- ``residual``, ``residual_max``: mean and max of ``|F(ζ̂) - 1|``, with F the characteristic
+- ``mean_residual``, ``max_residual``: mean and max of ``|F(ζ̂) - 1|``, with F the characteristic
   function of eq. ``Lotkasharpe`` (:func:`lsbench.operators.characteristic`); it needs no
   label, and is ``inf`` where F(ζ̂) is not representable in float64 (ζ̂ far below the root);
 - ``count = B``.
@@ -56,8 +56,8 @@ class Scores(BaseModel):
     rmse: float
     max_abs: float
     p95_abs: float
-    residual: float
-    residual_max: float
+    mean_residual: float
+    max_residual: float
     count: int
 
 
@@ -103,8 +103,8 @@ def score(
             "(B,) with B >= 1", argument="zeta_hat", value=zeta_hat.shape,
         )
     residual = residuals(k, mu, zeta_hat, a)
-    return Scores(**error_scores(zeta_hat, zeta), residual=float(residual.mean()),
-                  residual_max=float(residual.max()), count=int(zeta.size))
+    return Scores(**error_scores(zeta_hat, zeta), mean_residual=float(residual.mean()),
+                  max_residual=float(residual.max()), count=int(zeta.size))
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ from lsbench.data.families import PARAM_NAMES, profiles_from_params, sample_pape
 from lsbench.errors import HypothesisError
 from lsbench.grid import AgeGrid, age_grid
 from lsbench.operators import lotka_sharpe
-from lsbench.results.records import Metric, PerCase
+from lsbench.storage.records import Metric, PerCase
 from lsbench.tasks import TaskBase, TaskContext, TaskOptions, batches, checked_predict
 from lsbench.theory import (
     RaisedDomain,

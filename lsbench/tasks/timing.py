@@ -15,7 +15,7 @@ from contextlib import contextmanager
 import numpy as np
 from numpy.typing import NDArray
 
-from lsbench.results.records import Metric
+from lsbench.storage.records import Metric
 
 __all__ = ["LoopClock", "loop_time_metrics"]
 

@@ -32,7 +32,7 @@ from lsbench.errors import InputError
 from lsbench.grid import as_grid
 from lsbench.hookspecs import hookimpl
 from lsbench.operators import survival
-from lsbench.results.records import Metric
+from lsbench.storage.records import Metric
 from lsbench.tasks import MetricSpec, TaskBase, TaskContext, TaskOptions, checked_predict
 from lsbench.validation import as_profile
 

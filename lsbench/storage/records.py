@@ -41,7 +41,7 @@ from pydantic import (
 )
 
 from lsbench.approximator import Kind
-from lsbench.results.provenance import Environment, stable_hash
+from lsbench.storage.provenance import Environment, stable_hash
 
 __all__ = [
     "RECORD_SCHEMA_VERSION",
@@ -58,7 +58,7 @@ __all__ = [
     "parse_record",
 ]
 
-# The store's layout version (lsbench.results.store and its migrations): per-case values
+# The store's layout version (lsbench.storage.store and its migrations): per-case values
 # live inside the record JSON, so schema 2 records need no change of the tables.
 SCHEMA_VERSION: Final = 1
 # The version of one record's JSON: 2 added Metric.per_case and the cell's config_hash.
@@ -145,7 +145,7 @@ class Metric(_Model):
     Attributes
     ----------
     name:
-        Metric name, e.g. ``"max_abs_error"``.
+        Metric name, e.g. ``"max_abs"``.
     value:
         A finite float (a task raises rather than returning NaN).
     unit:

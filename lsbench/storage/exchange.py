@@ -1,7 +1,7 @@
 """Importing a ``results.json`` from someone else's machine (``lsbench import``).
 
 The file is untrusted: it must validate against
-:class:`~lsbench.results.records.ResultsFile` (the schema ``lsbench publish`` writes), its
+:class:`~lsbench.storage.records.ResultsFile` (the schema ``lsbench publish`` writes), its
 records must all belong to its suite, and each cell must be whole (metric records
 only, or exactly one failure record). Nothing in it is taken on trust
 (:func:`verify_records`): each record's ``options_hash`` is recomputed from its own
@@ -24,8 +24,8 @@ from typing import Any
 from pydantic import ValidationError
 
 from lsbench.errors import InputError, validation_problem
-from lsbench.results.records import FailureRecord, MetricRecord, ResultsFile, options_hash
-from lsbench.results.store import Store
+from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile, options_hash
+from lsbench.storage.store import Store
 
 __all__ = ["ImportSummary", "import_results", "read_results_file", "verify_records"]
 

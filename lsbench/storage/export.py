@@ -1,6 +1,6 @@
 """``lsbench export``: a suite's latest records as one file to contribute or import.
 
-The file is a :class:`~lsbench.results.records.ResultsFile` (the schema ``lsbench
+The file is a :class:`~lsbench.storage.records.ResultsFile` (the schema ``lsbench
 import`` and ``lsbench publish --contributed`` verify), with every record's
 provenance (hardware, versions, options) and per-case values where the records carry
 them. Who ran it is the name of the folder the file is contributed under
@@ -13,8 +13,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from lsbench.errors import InputError
-from lsbench.results.records import ResultsFile
-from lsbench.results.store import Store
+from lsbench.storage.records import ResultsFile
+from lsbench.storage.store import Store
 
 __all__ = ["export_suite", "write_export"]
 

@@ -38,7 +38,7 @@ from typing import Any, Concatenate, ParamSpec, Self, TypeVar
 from pydantic import ValidationError
 
 from lsbench.errors import InputError, validation_problem
-from lsbench.results.records import FailureRecord, MetricRecord, parse_record
+from lsbench.storage.records import FailureRecord, MetricRecord, parse_record
 
 __all__ = [
     "APPLICATION_ID",
