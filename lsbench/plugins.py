@@ -115,10 +115,6 @@ class PluginFailure:
     provider: Provider
     error: str
 
-    @property
-    def plugin(self) -> str:
-        return self.provider.plugin
-
     def to_error(self) -> PluginError:
         return PluginError(f"{self.provider.describe()} failed: {self.error}")
 
@@ -129,22 +125,6 @@ class Registration:
 
     cls: type[Approximator]
     provider: Provider
-
-    @property
-    def name(self) -> str:
-        return self.cls.name
-
-    @property
-    def version(self) -> str:
-        return self.cls.version
-
-    @property
-    def kind(self) -> str:
-        return self.cls.kind
-
-    @property
-    def tags(self) -> tuple[str, ...]:
-        return tuple(sorted(self.cls.tags))
 
 
 @dataclass(frozen=True)
@@ -177,7 +157,7 @@ class Registry:
     filtered: dict[str, Provider] = field(default_factory=dict)
 
     def __iter__(self) -> Iterator[Registration]:
-        return iter(sorted(self.registrations.values(), key=lambda r: r.name))
+        return iter(sorted(self.registrations.values(), key=lambda r: r.cls.name))
 
     def __contains__(self, name: object) -> bool:
         return name in self.registrations

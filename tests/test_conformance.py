@@ -29,7 +29,7 @@ REGISTRY = load_registry(environ={}, warn=False)
 
 
 def test_every_entry_point_of_lsbench_loads() -> None:
-    assert [(f.plugin, f.error) for f in REGISTRY.failures] == []
+    assert [(f.provider.plugin, f.error) for f in REGISTRY.failures] == []
 
 
 @parametrize_with_checks([reg.cls for reg in REGISTRY])

@@ -71,7 +71,7 @@ def test_hook_register_approximators_records_class_and_provider() -> None:
     registry = load_registry(plugins=[plugin(Constant)], entry_points=False)
     assert registry.names() == ["constant"]
     reg = next(iter(registry))
-    assert reg.cls is Constant and reg.kind == "numeric" and reg.tags == ()
+    assert reg.cls is Constant and reg.cls.kind == "numeric" and not reg.cls.tags
     assert reg.provider.plugin == "plugin_register_approximators_1"
     assert registry.failures == []
 
@@ -80,7 +80,7 @@ def test_built_ins_come_through_entry_points_of_the_lsbench_distribution() -> No
     registry = load_registry(environ={})
     assert set(registry.names()) >= BUILT_INS
     for reg in registry:
-        if reg.name in BUILT_INS:
+        if reg.cls.name in BUILT_INS:
             assert reg.provider.distribution == "lsbench"
             assert reg.cls.__module__.startswith("lsbench_plugins.")
 
@@ -116,7 +116,7 @@ def test_failing_import_is_recorded_reported_and_skipped(
                              entry_points=False)
     assert registry.names() == ["constant"]
     (failure,) = registry.failures
-    assert failure.plugin == "broken.py"
+    assert failure.provider.plugin == "broken.py"
     assert "ModuleNotFoundError" in failure.error and "no_such_module_for_lsbench" in failure.error
     assert isinstance(failure.to_error(), PluginError)
     err = capsys.readouterr().err
@@ -246,7 +246,7 @@ def test_selected_plugins_semantics() -> None:
 def test_local_file_plugins_and_missing_files(tmp_path: Path) -> None:
     registry = load_registry(plugin_paths=[EXAMPLE], entry_points=False)
     reg = next(iter(registry))
-    assert reg.name == "example-ridge" and reg.provider.path == str(EXAMPLE)
+    assert reg.cls.name == "example-ridge" and reg.provider.path == str(EXAMPLE)
     with pytest.raises(InputError, match="no such file"):
         load_registry(plugin_paths=[tmp_path / "missing.py"], entry_points=False)
 

@@ -137,7 +137,7 @@ def test_a_raising_hook_is_skipped_whole_and_the_others_register() -> None:
                              entry_points=False, warn=False)
     assert registry.component_names("task") == ["other"]
     (failure,) = registry.failures
-    assert failure.plugin == "bad" and "boom after one registration" in failure.error
+    assert failure.provider.plugin == "bad" and "boom after one registration" in failure.error
 
 
 def test_a_task_name_clash_is_refused_only_where_used() -> None:

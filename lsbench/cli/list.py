@@ -34,7 +34,8 @@ def rows(registry: Registry) -> list[dict[str, Any]]:
     for reg in registry:
         p = reg.provider
         out.append({
-            "name": reg.name, "version": reg.version, "kind": reg.kind, "tags": list(reg.tags),
+            "name": reg.cls.name, "version": reg.cls.version, "kind": reg.cls.kind,
+            "tags": sorted(reg.cls.tags),
             "provider": p.plugin, "distribution": p.distribution,
             "distribution_version": p.distribution_version, "path": p.path,
             "status": "ok", "error": None,
@@ -44,8 +45,8 @@ def rows(registry: Registry) -> list[dict[str, Any]]:
             p = reg.provider
             others = "; ".join(o.provider.describe() for o in clashing if o is not reg)
             out.append({
-                "name": name, "version": reg.version, "kind": reg.kind,
-                "tags": list(reg.tags), "provider": p.plugin, "distribution": p.distribution,
+                "name": name, "version": reg.cls.version, "kind": reg.cls.kind,
+                "tags": sorted(reg.cls.tags), "provider": p.plugin, "distribution": p.distribution,
                 "distribution_version": p.distribution_version, "path": p.path,
                 "status": "conflict", "error": f"also registered by {others}",
             })
