@@ -27,7 +27,7 @@ from pathlib import Path
 from pydantic import TypeAdapter, ValidationError
 
 from lsbench.atomic import write_atomic
-from lsbench.errors import InputError
+from lsbench.errors import InputError, validation_problem
 from lsbench.report import plots
 from lsbench.report.html import read_published, render_index, render_suite_page
 from lsbench.report.leaderboard import (
@@ -200,11 +200,10 @@ def _results_text(records: Sequence[Record], suite: str) -> str:
         text = results.model_dump_json(indent=2) + "\n"
         ResultsFile.model_validate_json(text)  # what is published must read back
     except ValidationError as exc:
-        error = exc.errors()[0]
-        where = ".".join(str(p) for p in error["loc"]) or "the top level"
-        raise InputError(f"the results of suite {suite!r} do not validate at {where}: "
-                         f"{error['msg']}", argument="suite", value=suite,
-                         where=where) from None
+        problem = validation_problem(exc, fallback="the top level")
+        raise InputError(f"the results of suite {suite!r} do not validate at "
+                         f"{problem.where}: {problem.message}", argument="suite",
+                         value=suite, where=problem.where) from None
     return text
 
 
