@@ -711,7 +711,8 @@ def check_task(task: Any, *, options: Mapping[str, Any] | None = None,
 
     ``contract``: ``name``, ``version`` and ``Options`` (a pydantic model); ``metrics``
     returns :class:`~lsbench.storage.records.Metric` values, finite, named, each column
-    once, declared by ``task.metrics`` when the task declares any (one ``primary``);
+    once, declared by ``task.metrics`` when the task declares any (one ``primary``, the
+    same unit and direction as declared);
     ``deterministic``: the same seed gives the same metrics (except measurements of the
     machine: metrics in :data:`RESOURCE_UNITS`, times and memory).
     """
@@ -744,6 +745,12 @@ def check_task(task: Any, *, options: Mapping[str, Any] | None = None,
                 _fail(f"metrics {undeclared} are not declared in {name}.metrics")
             if sum(spec.primary for spec in task.metrics) != 1:
                 _fail(f"{name}.metrics must mark exactly one metric primary")
+            specs = {spec.name: spec for spec in task.metrics}
+            for m in out:
+                spec = specs[m.name]
+                if (m.unit, m.better) != (spec.unit, spec.better):
+                    _fail(f"metric {m.column!r} has unit {m.unit!r} and better {m.better!r}, "
+                          f"but {name}.metrics declares {spec.unit!r} and {spec.better!r}")
 
     def deterministic() -> None:
         def measured(out: list[Any]) -> list[Any]:

@@ -83,10 +83,10 @@ def community_table(committed: Sequence[Record],
                     contributions: Sequence[Contribution]) -> Table:
     """The community board: the committed rows and every contribution's, with who and where."""
     from lsbench.report.leaderboard import (
-        HEADLINE,
         board_rows,
         display_name,
         format_value,
+        headline_columns,
         headline_rows,
     )
     from lsbench.report.render import Field, Table
@@ -96,7 +96,7 @@ def community_table(committed: Sequence[Record],
         sources.append((COMMITTED, suite, [r for r in committed if r.cell.suite == suite]))
     for c in contributions:
         sources.append((c.who, c.results.suite, list(c.results.records)))
-    columns = [c for c in HEADLINE if c.task in ("accuracy", "cost")]
+    columns = headline_columns(("accuracy", "cost"))
     table = Table(title="community board", fields=[
         Field("suite", "suite"), Field("approximator", "approximator"),
         Field("kind", "kind", priority=30), Field("who", "who ran it"),

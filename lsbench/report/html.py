@@ -25,7 +25,6 @@ from pydantic import ValidationError
 
 from lsbench.errors import InputError
 from lsbench.report.leaderboard import (
-    HEADLINE,
     LEGEND,
     BoardRow,
     Column,
@@ -35,6 +34,7 @@ from lsbench.report.leaderboard import (
     format_cell,
     format_value,
     grouped_rows,
+    headline_columns,
     headline_rows,
     rank_text,
     row_title,
@@ -42,55 +42,9 @@ from lsbench.report.leaderboard import (
 )
 from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile
 
-__all__ = ["METRIC_HELP", "read_published", "render_index", "render_suite_page"]
+__all__ = ["read_published", "render_index", "render_suite_page"]
 
 Record = MetricRecord | FailureRecord
-
-# What each built-in column means (column id: explanation); units come from the records.
-METRIC_HELP: dict[str, str] = {
-    "test/max_abs": "largest |e| = |ζ̂ − ζ| over the test split",
-    "test/mae": "mean |e| over the test split",
-    "test/rmse": "root mean square of e over the test split",
-    "test/p95_abs": "95th percentile of |e| over the test split",
-    "test/max_rel_error": "largest |e| / max(|ζ|, floor) over the test split",
-    "test/max_residual": "largest |F(ζ̂) − 1| of the characteristic equation: needs no label",
-    "test/ecdf_abs_error": "mean fraction of cases with |e| ≤ ε over ε from 1e-12 to 1e-1 "
-                           "(the normalised area under the ECDF; 1: all within 1e-12)",
-    "latency_batch1_s": "median wall time of one predict call on a single case",
-    "throughput_per_s": "cases per second of predict on a large batch (best of repeats)",
-    "fit_time_s": "wall time of fit (absent for an approximator loaded from a checkpoint)",
-    "peak_traced_memory_bytes": "peak Python and numpy allocations of one batch call "
-                                "(memory a native library allocates itself is not traced)",
-    "parameter_count": "number of trained parameters, when the approximator exposes one",
-    "random/quotient_gap": "|max q̂ − max q| / max q: how far the approximator's largest "
-                           "Lipschitz quotient is from the exact operator's (0 for G_LS)",
-    "random/ratio_to_L1": "largest empirical quotient over Theorem 1's constant L1 "
-                          "(≤ 1: no pair violates the bound)",
-    "random/ratio_to_L": "largest empirical quotient over the cruder constant L",
-    "random/ratio_to_exact": "largest quotient over the exact operator's on the same pairs",
-    "random/max_quotient": "largest empirical quotient |ΔG| / distance over random pairs",
-    "random/violations": "pairs whose quotient exceeds L1",
-    "adversarial/adversarial_ratio_to_L1": "largest quotient found by gradient ascent over L1 "
-                                           "(differentiable approximators only)",
-    "adversarial/adversarial_violations": "pairs found by gradient ascent that exceed L1",
-    "pass_rate": "fraction of plants and initial conditions that converge with u > 0",
-    "min_u": "smallest dilution u over all cases and times",
-    "ultimate_bound": "worst ultimate bound of the state over the last fifth of the horizon",
-    "ultimate_bound_ratio": "ultimate bound over that of the exact-ζ controller",
-    "settling_time": "worst settling time (the horizon when a case never settles)",
-    "pde/final_rel_l2": "final relative L2 distance to the equilibrium of the PDE model",
-    "u_violations": "time samples with u < 0",
-    "certificate/measured_delta": "largest |e1| + |e2| of the approximator on these plants",
-    "certificate/certified_fraction": "share of cases whose certified δ exceeds the measured "
-                                      "error",
-    "figure6/final_u_error": "|u(T) − u*| at the end of the adaptive loop",
-    "figure6/final_eta": "largest |η_i(T)| at the end of the adaptive loop",
-    "figure6/final_zeta_error": "largest |ζ̂_i(T) − ζ_i| at the end of the adaptive loop",
-    "figure6/min_u": "smallest dilution u during the adaptive loop",
-    "figure6/passed": "1 when the loop completed with u ≥ 0 and both final errors within "
-                      "tolerance",
-    "figure6/seconds_per_step": "wall time of the loop per step, the approximator included",
-}
 
 _STYLE = """\
 body{font:14px/1.45 system-ui,-apple-system,"Segoe UI",sans-serif;margin:0;color:#1b1f24;
@@ -223,18 +177,14 @@ def _table(table_id: str, caption: str, heads: Sequence[str], body: Sequence[str
 
 
 def _help(column: Column) -> str:
-    if column.metric in METRIC_HELP:
-        return METRIC_HELP[column.metric]
-    split, _, name = column.metric.rpartition("/")
-    base = METRIC_HELP.get(f"test/{name}")
-    if split and base:
-        return base.replace("the test split", f"the {split} split")
-    return column.metric
+    """What the column means, as its task declares it (its id when undeclared)."""
+    return column.help or column.metric
 
 
 def _headline_table(rows: Sequence[BoardRow], suite: str, table_id: str) -> str:
     entries = headline_rows(rows, suite)
-    present = [c for c in HEADLINE if any(c.title in e.values for e in entries)]
+    columns = headline_columns(r.task for r in rows if r.suite == suite)
+    present = [c for c in columns if any(c.title in e.values for e in entries)]
     heads = [_head("rank", True), _head("approximator", False), _head("kind", False),
              *[_head(c.title, True, _help(c)) for c in present], _head("status", False)]
     body = []
@@ -308,9 +258,10 @@ def _explanations(tables: Sequence[tuple[str, list[Column], Sequence[BoardRow]]]
         better = {k: v for row in group for k, v in row.better.items()}
         items = []
         for c in columns:
-            unit = units.get((task, c.metric), "")
+            # Declared by the task; the records' for a task not registered here.
+            unit = c.unit if c.unit is not None else units.get((task, c.metric), "")
             direction = {"lower": "lower is better", "higher": "higher is better"}.get(
-                better.get(c.metric, ""), "")
+                c.better or better.get(c.metric, ""), "")
             # Unit "1" marks ratios and counts: nothing worth saying.
             shown = f"unit {unit}" if unit not in ("", "1") else ""
             notes = ", ".join(x for x in (shown, direction) if x)

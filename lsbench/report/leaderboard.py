@@ -16,8 +16,11 @@ primary metric with paired tests on the same cases (:data:`RANK_TESTS`) and Holm
 correction: contestants not separated at α = 0.05 share a rank group (``2–3``). The
 reference row is pinned on top, marked, and never ranked. A row without per-case values
 (records of schema 1) keeps its stored means and says so. Each task's :class:`Board`
-says which metric ranks it and which columns matter; a task without one is ranked by
-its first metric that has a direction, by value.
+is built from what the task declares (``Task.metrics``, :class:`lsbench.tasks.MetricSpec`,
+read through the task registry): its columns, their titles, units, styles and help
+texts, ranked by its primary metric; a task that declares none shows every metric,
+ranked by its first that has a direction, by value. The headline table's columns are
+the ones tasks mark ``headline``.
 
 Renderers: :func:`render_table` (rich), :func:`render_markdown` (every
 plugin-supplied string escaped, so a name such as ``<script>`` or one containing
@@ -47,8 +50,6 @@ from lsbench.storage.provenance import stable_hash
 from lsbench.storage.records import FailureRecord, MetricRecord
 
 __all__ = [
-    "BOARDS",
-    "HEADLINE",
     "LEGEND",
     "RANK_TESTS",
     "Board",
@@ -61,8 +62,11 @@ __all__ = [
     "display_name",
     "format_cell",
     "grouped_rows",
+    "headline_columns",
     "headline_rows",
     "md_escape",
+    "metric_label",
+    "metric_spec",
     "rank_text",
     "render_csv",
     "render_json",
@@ -70,92 +74,131 @@ __all__ = [
     "render_table",
     "row_title",
     "status_text",
+    "unit_suffix",
+    "units_note",
 ]
 
 Record = MetricRecord | FailureRecord
 
 
+_UNIT_IN_CELL = ("time", "rate", "bytes")  # styles whose cells print their unit
+
+
 @dataclass(frozen=True)
 class Column:
-    """A leaderboard column: a metric column id (``split/name``) and how to show it."""
+    """A leaderboard column: a metric column id (``split/name``) and how to show it, as
+    the task declares it (:class:`lsbench.tasks.MetricSpec`)."""
 
     metric: str
     title: str
     style: str = "sci"  # sci | time | rate | count | bytes | fraction
     task: str | None = None  # for headline columns drawn from another task
+    unit: str | None = None  # None: undeclared (the records' unit applies)
+    help: str = ""
+    better: str | None = None
+
 
 
 @dataclass(frozen=True)
 class Board:
-    """How a task's table is ranked and which columns it shows first."""
+    """How a task's table is ranked and which columns it shows, in order."""
 
     rank_by: str
     columns: tuple[Column, ...]
-    # Also show this metric for every split besides the ranked one (e.g. shifted data).
-    other_splits: Column | None = None
 
 
-# Boards of the built-in tasks.
-BOARDS: dict[str, Board] = {
-    "accuracy": Board(rank_by="test/max_abs", columns=(
-        Column("test/max_abs", "max |e|"),
-        Column("test/mae", "MAE"),
-        Column("test/rmse", "RMSE"),
-        Column("test/p95_abs", "P95 |e|"),
-        Column("test/p99_abs", "P99 |e|"),
-        Column("test/max_rel_error", "max rel. e"),
-        Column("test/max_residual", "max |F(ζ̂)−1|"),
-        Column("test/ecdf_abs_error", "ECDF area", "fraction"),
-    ), other_splits=Column("max_abs", "max |e|")),
-    "cost": Board(rank_by="latency_batch1_s", columns=(
-        Column("latency_batch1_s", "latency (batch 1)", "time"),
-        Column("throughput_per_s", "throughput", "rate"),
-        Column("fit_time_s", "fit time", "time"),
-        Column("peak_traced_memory_bytes", "peak traced memory", "bytes"),
-        Column("parameter_count", "parameters", "count"),
-    )),
-    "lipschitz": Board(rank_by="random/quotient_gap", columns=(
-        Column("random/quotient_gap", "|max q − exact max q| / exact"),
-        Column("random/ratio_to_L1", "max q / L1"),
-        Column("random/ratio_to_L", "max q / L"),
-        Column("random/ratio_to_exact", "max q / exact max q"),
-        Column("random/max_quotient", "max q"),
-        Column("random/violations", "pairs over L1", "count"),
-        Column("adversarial/adversarial_ratio_to_L1", "adversarial max q / L1"),
-        Column("adversarial/adversarial_violations", "adversarial pairs over L1", "count"),
-    )),
-    "closed-loop": Board(rank_by="pass_rate", columns=(
-        Column("pass_rate", "pass rate", "fraction"),
-        Column("min_u", "min u"),
-        Column("ultimate_bound", "ultimate bound"),
-        Column("ultimate_bound_ratio", "ultimate bound / exact"),
-        Column("settling_time", "settling time"),
-        Column("pde/final_rel_l2", "final rel. L2 (PDE)"),
-        Column("u_violations", "u < 0 samples", "count"),
-        Column("certificate/measured_delta", "measured δ"),
-        Column("certificate/certified_fraction", "cases certified", "fraction"),
-    )),
-    "adaptive": Board(rank_by="figure6/final_u_error", columns=(
-        Column("figure6/final_u_error", "|u(T) − u*|"),
-        Column("figure6/final_eta", "max |η(T)|"),
-        Column("figure6/final_zeta_error", "max |ζ̂(T) − ζ|"),
-        Column("figure6/min_u", "min u"),
-        Column("figure6/passed", "passed", "fraction"),
-        Column("figure6/seconds_per_step", "time per step", "time"),
-    )),
-}
+def _declared(task: str) -> tuple[Any, ...]:
+    from lsbench.tasks import declared_metrics
 
-# The headline table: one row per approximator, key columns across tasks.
-HEADLINE: tuple[Column, ...] = (
-    Column("test/max_abs", "max |e|", task="accuracy"),
-    Column("test/mae", "MAE", task="accuracy"),
-    Column("random/ratio_to_L1", "Lipschitz ratio (max q / L1)", task="lipschitz"),
-    Column("pass_rate", "closed-loop pass rate", "fraction", task="closed-loop"),
-    Column("min_u", "min u", task="closed-loop"),
-    Column("ultimate_bound", "ultimate bound", task="closed-loop"),
-    Column("latency_batch1_s", "latency", "time", task="cost"),
-    Column("throughput_per_s", "throughput", "rate", task="cost"),
-)
+    return declared_metrics(task)
+
+
+def _spec_column(spec: Any, column: str, title: str, task: str | None = None) -> Column:
+    split = column.rpartition("/")[0]
+    return Column(column, title, spec.style, task=task, unit=spec.unit,
+                  help=spec.help.replace("{split}", split or "its"), better=spec.better)
+
+
+def _spec_columns(spec: Any, present: set[str]) -> list[Column]:
+    """The board columns of one declared metric among the ``present`` column ids."""
+    if spec.split is not None:
+        return [_spec_column(spec, spec.column(), spec.title)]
+    found = sorted((c for c in present if c.rpartition("/")[2] == spec.name),
+                   key=lambda c: ("/" in c, c))
+    if len(found) == 1:
+        return [_spec_column(spec, found[0], spec.title)]
+    return [_spec_column(spec, c, f"{spec.title} {c.rpartition('/')[0]}".strip())
+            for c in found]
+
+
+def _board(task: str, better: Mapping[str, str]) -> Board:
+    """The board of ``task`` for rows whose metric columns (and directions) are ``better``:
+    the task's declared columns, ranked by its primary metric; an undeclared task shows
+    every column, ranked by its first with a direction."""
+    specs = [s for s in _declared(task) if s.board or s.primary]
+    present = set(better)
+    if not specs:
+        ranked = sorted(c for c, b in better.items() if b != "none")
+        return Board(rank_by=ranked[0] if ranked else "",
+                     columns=tuple(Column(c, c) for c in sorted(better)))
+    columns = [c for s in specs if s.board for c in _spec_columns(s, present)]
+    for spec in (s for s in specs if s.board and s.other_splits):
+        own = spec.column()
+        columns += [_spec_column(spec, c, f"{spec.title} {c.rpartition('/')[0]}")
+                    for c in sorted(present) if c != own and "/" in c
+                    and c.rpartition("/")[2] == spec.name]
+    primary = next((s for s in specs if s.primary), None)
+    rank_by = ""
+    if primary is not None:
+        candidates = [c.metric for c in _spec_columns(primary, present)]
+        rank_by = next((c for c in candidates if c in present), candidates[0] if candidates
+                       else "")
+    return Board(rank_by=rank_by, columns=tuple(columns))
+
+
+def headline_columns(tasks: Iterable[str]) -> list[Column]:
+    """The headline columns the ``tasks`` declare (``MetricSpec.headline``), in order."""
+    found = []
+    for task in sorted(set(tasks)):
+        for i, spec in enumerate(_declared(task)):
+            if spec.headline is not None:
+                column = _spec_column(spec, spec.column(), spec.headline_title or spec.title,
+                                      task)
+                found.append(((spec.headline, task, i), column))
+    return [c for _, c in sorted(found, key=lambda item: item[0])]
+
+
+def units_note(columns: Sequence[Column]) -> str:
+    """``Units: max |e|, MAE in 1/time.`` for the declared units of ``columns`` whose
+    cells do not print them (empty when there are none): every board's unit line."""
+    by_unit: dict[str, list[str]] = {}
+    for c in columns:
+        if c.unit and c.unit != "1" and c.style not in _UNIT_IN_CELL:
+            by_unit.setdefault(c.unit, []).append(c.title)
+    if not by_unit:
+        return ""
+    return "Units: " + "; ".join(f"{', '.join(titles)} in {unit}"
+                                 for unit, titles in by_unit.items()) + "."
+
+
+def metric_spec(task: str, name: str) -> Any:
+    """The :class:`lsbench.tasks.MetricSpec` of metric ``name`` of ``task``, or ``None``."""
+    return next((s for s in _declared(task) if s.name == name), None)
+
+
+def unit_suffix(unit: str | None) -> str:
+    """`` (unit)`` for a label, empty for no unit or unit ``1``."""
+    return f" ({unit})" if unit and unit != "1" else ""
+
+
+def metric_label(task: str, name: str, *, split: str | None = None) -> str:
+    """A figure's axis label for metric ``name`` of ``task``: its declared title (``on
+    split`` when given) and unit; the name when it is undeclared."""
+    spec = metric_spec(task, name)
+    where = f" on {split}" if split else ""
+    if spec is None:
+        return f"{name}{where}"
+    return f"{spec.title}{where}{unit_suffix(spec.unit)}"
 
 
 class BoardRow(BaseModel):
@@ -189,15 +232,6 @@ class BoardRow(BaseModel):
     checkpoint: bool = False
     # The paired test behind rank_group ("wilcoxon", "mcnemar"); None: ranked by value.
     rank_test: str | None = None
-
-
-def _board(task: str, better: dict[str, str]) -> Board:
-    board = BOARDS.get(task)
-    if board is not None:
-        return board
-    ranked = sorted(c for c, b in better.items() if b != "none")
-    columns = tuple(Column(c, c) for c in sorted(better))
-    return Board(rank_by=ranked[0] if ranked else "", columns=columns)
 
 
 FloatArray = NDArray[np.float64]
@@ -487,7 +521,8 @@ def board_rows(records: Iterable[Record], *, suite: str | None = None,
 
 @dataclass
 class HeadlineRow:
-    """One approximator's key columns across tasks (:data:`HEADLINE` titles to values)."""
+    """One approximator's key columns across tasks (:func:`headline_columns` titles to
+    values)."""
 
     approximator: str
     kind: str
@@ -501,11 +536,12 @@ class HeadlineRow:
 
 
 def headline_rows(rows: Sequence[BoardRow], suite: str) -> list[HeadlineRow]:
-    """One row per approximator of ``suite`` with the :data:`HEADLINE` columns present.
+    """One row per approximator of ``suite`` with its :func:`headline_columns` present.
 
     Ordered by the accuracy rank (then name); values are the per-task row means.
     """
     by_name: dict[str, HeadlineRow] = {}
+    headline = headline_columns(r.task for r in rows if r.suite == suite)
     for row in rows:
         if row.suite != suite:
             continue
@@ -517,7 +553,7 @@ def headline_rows(rows: Sequence[BoardRow], suite: str) -> list[HeadlineRow]:
             entry.rank, entry.rank_group = row.rank, row.rank_group
         if row.status != "ok":
             entry.failed.append(row.task)
-        for column in HEADLINE:
+        for column in headline:
             if column.task == row.task and column.metric in row.metrics:
                 entry.values[column.title] = row.metrics[column.metric]
                 if column.metric in row.intervals:
@@ -565,19 +601,10 @@ def md_escape(text: object) -> str:
 
 
 def board_columns(rows: Sequence[BoardRow], task: str) -> list[Column]:
-    """The columns a task's table shows for ``rows``: its board's, then the others present."""
+    """The columns a task's table shows for ``rows``: its declared ones present."""
     present = {k for row in rows for k in row.metrics}
     better = {k: v for row in rows for k, v in row.better.items()}
-    board = _board(task, better)
-    columns = [c for c in board.columns if c.metric in present]
-    extra = board.other_splits
-    if extra is not None:
-        main = board.rank_by.partition("/")[0]
-        splits = sorted({k.partition("/")[0] for k in present
-                         if k.endswith(f"/{extra.metric}")} - {main})
-        columns += [Column(f"{s}/{extra.metric}", f"{extra.title} {s}", extra.style)
-                    for s in splits]
-    return columns
+    return [c for c in _board(task, better).columns if c.metric in present]
 
 
 def row_title(row: Any) -> str:
@@ -649,12 +676,12 @@ def render_markdown(rows: Sequence[BoardRow], *, heading_level: int = 2) -> str:
                      str(row.seeds), md_escape(_status(row))]
             out.append("| " + " | ".join(cells) + " |")
         out.append("")
-        out.append(_ranked_by(task, group))
+        out.append(_ranked_by(task, group, columns))
         out.append("")
     return "\n".join(out)
 
 
-def _ranked_by(task: str, group: Sequence[BoardRow]) -> str:
+def _ranked_by(task: str, group: Sequence[BoardRow], columns: Sequence[Column]) -> str:
     spec = RANK_TESTS.get(task)
     tested = spec is not None and any(r.rank_test for r in group)
     board = _board(task, {k: v for r in group for k, v in r.better.items()})
@@ -662,7 +689,8 @@ def _ranked_by(task: str, group: Sequence[BoardRow]) -> str:
            else f"ranked by {board.rank_by or 'nothing'}, by value (no per-case test)")
     seeds = sorted({r.seeds for r in group if r.status != "failed"})
     note = " One seed: intervals cover cases only." if seeds == [1] else ""
-    return f"*{md_escape(how)}.{note}*"
+    units = units_note(columns)
+    return f"*{md_escape(how)}.{note}{' ' + md_escape(units) if units else ''}*"
 
 
 def grouped_rows(rows: Sequence[BoardRow]) -> list[tuple[tuple[str, str], list[BoardRow]]]:
@@ -681,7 +709,8 @@ def render_table(rows: Sequence[BoardRow]) -> list[object]:
     tables: list[object] = []
     for (suite, task), group in grouped_rows(rows):
         columns = board_columns(group, task)
-        table = Table(title=Text(f"{suite}: {task}"), title_justify="left")
+        table = Table(title=Text(f"{suite}: {task}"), title_justify="left",
+                      caption=Text(units_note(columns)) or None, caption_justify="left")
         table.add_column("#", justify="right")
         table.add_column("approximator", no_wrap=True)
         for title in ("kind", *[c.title for c in columns], "status"):

@@ -13,6 +13,9 @@ reproducible: inputs are sorted, text a plugin supplies is never parsed as matht
   Theorem 1's constant;
 - :func:`rank_figure`: each task's rank intervals (the groups of the paired tests of
   :mod:`lsbench.report.stats`), one panel per task with tested ranks.
+
+Axis labels of metrics are their tasks' declarations (titles and units,
+:func:`lsbench.report.leaderboard.metric_label`).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from lsbench.report.leaderboard import metric_label, metric_spec, unit_suffix
 from lsbench.storage.records import FailureRecord, MetricRecord
 
 __all__ = [
@@ -147,8 +151,10 @@ def pareto_figure(records: Sequence[Record], path: Path, *, split: str = "test")
         ax.step([p[0] for p in front], [p[1] for p in front], where="post", color="grey",
                 alpha=0.6, label="Pareto front")
         ax.margins(x=0.2, y=0.1)
-        ax.set(xscale="log", yscale="log", xlabel="latency at batch 1 (s)",
-               ylabel=f"max |e| on {split} (1/time)", title="Accuracy against cost")
+        ax.set(xscale="log", yscale="log",
+               xlabel=metric_label("cost", "latency_batch1_s"),
+               ylabel=metric_label("accuracy", "max_abs", split=split),
+               title="Accuracy against cost")
         _legend(ax, loc="best")
     return True
 
@@ -170,7 +176,9 @@ def ecdf_figure(records: Sequence[Record], path: Path, *, split: str = "test") -
                      else {"linewidth": 1.4, "color": colors[r.cell.row_name]})
             ax.step(r.metric.series["eps"], r.metric.series["fraction"], where="post",
                     label=r.cell.row_name, **style)
-        ax.set(xscale="log", ylim=(-0.02, 1.02), xlabel="precision ε (1/time)",
+        error = metric_spec("accuracy", "max_abs")
+        ax.set(xscale="log", ylim=(-0.02, 1.02),
+               xlabel="precision ε" + unit_suffix(error.unit if error else None),
                ylabel="fraction of cases with |e| ≤ ε", title=f"ECDF of |e| on {split}")
         _legend(ax, loc="best", fontsize=7)
     return True

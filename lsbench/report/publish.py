@@ -31,13 +31,14 @@ from lsbench.errors import InputError, validation_problem
 from lsbench.report import plots
 from lsbench.report.html import read_published, render_index, render_suite_page
 from lsbench.report.leaderboard import (
-    HEADLINE,
     LEGEND,
     BoardRow,
+    Column,
     board_rows,
     csv_safe,
     display_name,
     format_value,
+    headline_columns,
     headline_rows,
     md_escape,
     render_markdown,
@@ -62,20 +63,25 @@ FIGURES: dict[str, tuple[str, Callable[[Sequence[Record], Path], bool]]] = {
 
 _HOW_TO_READ = """\
 How to read it: each row is one configuration of an approximator, its values
-recomputed from the per-case values of the seeds that succeeded. Errors
-|e| = |ζ̂ − ζ| are absolute, in 1/time, against the exact labels of the test split;
-lower is better. The row marked (reference) is the suite's
-reference, in the shipped suites the exact operator (Newton's method to
-|F(ζ) − 1| ≤ 1e-13): the floor every approximator is measured against. The
-Lipschitz ratio is the approximator's largest empirical quotient over Theorem 1's
-constant L1 on the declared domain (≤ 1: no pair violates the bound). The
-closed-loop pass rate is the fraction of plants and initial conditions that converge
-with u > 0 throughout; min u and the ultimate bound are their worst cases. Latency
-is the median wall time of one batch-1 call, throughput the cases per second at
-batch 10,000 (smaller for baselines whose cases the suite caps: see
-throughput_batch in results.csv), both on the hardware above. A row whose status is
-not ok failed on some seeds; the reasons are in the task tables.
+recomputed from the per-case values of the seeds that succeeded. The row marked
+(reference) is the suite's reference, in the shipped suites the exact operator
+(Newton's method to |F(ζ) − 1| ≤ 1e-13): the floor every approximator is measured
+against. Times, rates and memory were measured on the hardware above. A row whose
+status is not ok failed on some seeds; the reasons are in the task tables. The
+columns, as their tasks declare them:
 """
+_DIRECTION = {"lower": "lower is better", "higher": "higher is better"}
+
+
+def _how_to_read(columns: Sequence[Column]) -> str:
+    """The legend of the headline table: the prose above, then each column's help."""
+    lines = [_HOW_TO_READ]
+    for c in columns:
+        notes = ", ".join(x for x in (c.unit if c.unit not in (None, "", "1") else "",
+                                      _DIRECTION.get(c.better or "", "")) if x)
+        lines.append(f"- {md_escape(c.title)}" + (f" ({md_escape(notes)})" if notes else "")
+                     + (f": {md_escape(c.help)}" if c.help else ""))
+    return "\n".join(lines) + "\n"
 
 
 def _write(path: Path, data: str | bytes) -> None:
@@ -121,9 +127,15 @@ def _environments(records: Sequence[Record]) -> list[str]:
     return sorted(lines)
 
 
+def _headline_present(rows: Sequence[BoardRow], suite: str) -> list[Column]:
+    entries = headline_rows(rows, suite)
+    columns = headline_columns(r.task for r in rows if r.suite == suite)
+    return [c for c in columns if any(c.title in e.values for e in entries)]
+
+
 def _headline_markdown(rows: Sequence[BoardRow], suite: str) -> str:
     entries = headline_rows(rows, suite)
-    present = [c for c in HEADLINE if any(c.title in e.values for e in entries)]
+    present = _headline_present(rows, suite)
     header = ["accuracy rank", "approximator", "kind", *[c.title for c in present], "status"]
     lines = ["| " + " | ".join(md_escape(h) for h in header) + " |",
              "|" + "|".join("---" for _ in header) + "|"]
@@ -147,7 +159,8 @@ def _readme(suite: str, records: Sequence[Record], rows: Sequence[BoardRow],
             figures: Sequence[str]) -> str:
     parts = [f"# lsbench leaderboard: {md_escape(suite)}\n",
              "Measured on:\n", *_environments(records), "",
-             "## Headline\n", _headline_markdown(rows, suite), _HOW_TO_READ, LEGEND + "\n",
+             "## Headline\n", _headline_markdown(rows, suite),
+             _how_to_read(_headline_present(rows, suite)), LEGEND + "\n",
              "## Tasks\n", render_markdown(rows, heading_level=3)]
     failures = sorted((r for r in records if isinstance(r, FailureRecord)), key=_sort_key)
     if failures:

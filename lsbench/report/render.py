@@ -242,13 +242,14 @@ def board_tables(rows: Sequence[Any]) -> list[Table]:
         grouped_rows,
         rank_text,
         row_title,
+        units_note,
     )
 
     tables: list[Table] = []
     for (suite, task), group in grouped_rows(rows):
         columns = board_columns(group, task)
         extras = sorted({n for row in group for n in _row_extras(row)})
-        table = Table(title=f"{suite}: {task}", fields=[])
+        table = Table(title=f"{suite}: {task}", fields=[], note=units_note(columns))
         for row in group:
             name = display_name(row_title(row), row.reference)
             status = "ok" if row.status == "ok" else f"{row.status}: {row.failure}"
@@ -275,17 +276,19 @@ def board_tables(rows: Sequence[Any]) -> list[Table]:
 def headline_table(rows: Sequence[Any], suite: str) -> Table:
     """The suite's headline board (one row per approximator, key columns across tasks)."""
     from lsbench.report.leaderboard import (
-        HEADLINE,
         display_name,
         format_value,
+        headline_columns,
         headline_rows,
         row_title,
+        units_note,
     )
 
     entries = headline_rows(rows, suite)
-    present = [c for c in HEADLINE if any(c.title in e.values for e in entries)]
+    columns = headline_columns(r.task for r in rows if r.suite == suite)
+    present = [c for c in columns if any(c.title in e.values for e in entries)]
     extras = sorted({n for e in entries for n in vars(e) if n not in _KNOWN_HEADLINE_FIELDS})
-    table = Table(title=f"{suite}: headline", fields=[])
+    table = Table(title=f"{suite}: headline", fields=[], note=units_note(present))
     def cell(e: Any, c: Any) -> str:
         text = format_value(e.values.get(c.title), c.style)
         if c.title in e.intervals:

@@ -15,13 +15,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from lsbench.report.leaderboard import metric_spec, unit_suffix
 from lsbench.report.plots import _figure, _legend
 from lsbench.storage.records import FailureRecord, MetricRecord
 
 __all__ = ["sweep_figure", "sweeps"]
 
 Record = MetricRecord | FailureRecord
-_METRICS = (("mae", "MAE"), ("max_abs", "max |e|"))
+_METRICS = ("mae", "max_abs")  # accuracy metrics; titles and unit as the task declares
 
 
 def sweeps(records: Sequence[Record]) -> dict[str, tuple[str, dict[str, float]]]:
@@ -55,14 +56,17 @@ def sweep_figure(records: Sequence[Record], path: Path, *, split: str = "test") 
         if isinstance(r, MetricRecord) and r.cell.task == "accuracy" and r.metric.split == split:
             means[(r.cell.row_name, r.metric.name)].append(r.metric.value)
     floor = 1e-17  # an exact estimate has |e| = 0, which a log axis cannot show
+    specs = {m: metric_spec("accuracy", m) for m in _METRICS}
+    unit = unit_suffix(specs["mae"].unit if specs["mae"] else None)
     with _figure(path, 1, len(found), size=(4.4 * len(found), 3.6)) as (_, axes):
         for ax, (name, (key, values)) in zip(axes[0], found.items(), strict=True):
             rows = sorted(values, key=lambda row: values[row])
-            for metric, title in _METRICS:
+            for metric in _METRICS:
+                title = specs[metric].title if specs[metric] else metric
                 ys = [max(sum(v) / len(v), floor) if (v := means.get((row, metric))) else
                       float("nan") for row in rows]
                 ax.plot([values[row] for row in rows], ys, marker="o", label=title)
-            ax.set(yscale="log", xlabel=key, ylabel=f"error on {split} (1/time)",
+            ax.set(yscale="log", xlabel=key, ylabel=f"error on {split}{unit}",
                    title=f"{name}: sweep over {key}")
             _legend(ax, loc="best")
     return True

@@ -16,14 +16,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar, Generic, Protocol, TypeVar, runtime_checkable
+from typing import Any, ClassVar, Generic, Literal, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from lsbench.approximator import Approximator, LabelledSet
-from lsbench.errors import InputError, PluginError, validation_problem
+from lsbench.errors import InputError, LsbenchError, PluginError, validation_problem
 from lsbench.storage.records import Metric
 from lsbench.suites import ApproximatorSpec, Suite, TaskSpec
 
@@ -35,6 +35,7 @@ __all__ = [
     "TaskOptions",
     "batches",
     "checked_predict",
+    "declared_metrics",
     "get_task",
     "make_task",
     "primary_metric",
@@ -49,16 +50,42 @@ FloatArray = NDArray[np.float64]
 class MetricSpec:
     """How one metric of a task is shown, declared by the task (``Task.metrics``).
 
-    ``name`` is the metric's name (``Metric.name``); ``title`` its column title; ``unit``
-    and ``better`` as in :class:`~lsbench.storage.records.Metric`; ``primary`` marks the
-    metric boards rank by (one per task).
+    Every board (Markdown, terminal, HTML) and figure reads these, so a task declares
+    once what its columns are called, in which unit, which way is better and which
+    metric ranks it. Attributes:
+
+    ``name``: the metric's name (``Metric.name``); ``title``: its column title;
+    ``unit`` and ``better``: as in :class:`~lsbench.storage.records.Metric` (the kit
+    checks that the task's metrics agree); ``primary``: the metric boards rank by (one
+    per task); ``split``: the split whose value the board shows (a split name, ``""``
+    for the value without a split, ``None`` for every split the metric has);
+    ``style``: how a value is formatted (``sci``, ``time``, ``rate``, ``count``,
+    ``bytes``, ``fraction``; the last three of the first are in their unit already);
+    ``help``: what the column means (``{split}`` is replaced by the column's split);
+    ``board``: whether it is a column of the task's board (``False``: stored only);
+    ``other_splits``: also one column per other split the metric has; ``headline``:
+    its position in the suite's headline table (lower first; ``None``: not there), with
+    ``headline_title`` its title there (empty: ``title``).
     """
 
     name: str
     title: str
     unit: str = "1"
-    better: str = "lower"
+    better: Literal["lower", "higher", "none"] = "lower"
     primary: bool = False
+    split: str | None = None
+    style: Literal["sci", "time", "rate", "count", "bytes", "fraction"] = "sci"
+    help: str = ""
+    board: bool = True
+    other_splits: bool = False
+    headline: int | None = None
+    headline_title: str = ""
+
+    def column(self, split: str | None = None) -> str:
+        """The column id (``split/name``, or ``name``) of this metric on ``split``
+        (default: its declared one)."""
+        chosen = self.split if split is None else split
+        return f"{chosen}/{self.name}" if chosen else self.name
 
 
 class TaskOptions(BaseModel):
@@ -159,6 +186,16 @@ def get_task(name: str) -> type[Task]:
 def primary_metric(task: type[Task]) -> MetricSpec | None:
     """The metric a task declares primary, or ``None`` when it declares none."""
     return next((m for m in getattr(task, "metrics", ()) if m.primary), None)
+
+
+def declared_metrics(name: str) -> tuple[MetricSpec, ...]:
+    """The metric declarations of the registered task ``name``; ``()`` when no task of
+    that name is registered (records of a plugin not installed here) or it declares none."""
+    try:
+        task = get_task(name)
+    except LsbenchError:
+        return ()
+    return tuple(getattr(task, "metrics", ()))
 
 
 def make_task(spec: TaskSpec) -> Task:

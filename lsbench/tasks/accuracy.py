@@ -28,7 +28,14 @@ from pydantic import Field
 
 from lsbench.approximator import Approximator
 from lsbench.storage.records import Metric, PerCase
-from lsbench.tasks import TaskBase, TaskContext, TaskOptions, batches, checked_predict
+from lsbench.tasks import (
+    MetricSpec,
+    TaskBase,
+    TaskContext,
+    TaskOptions,
+    batches,
+    checked_predict,
+)
 from lsbench.tasks.evaluate import error_scores, residuals
 
 __all__ = ["AccuracyOptions", "AccuracyTask", "ecdf_grid", "solved_fraction"]
@@ -67,6 +74,32 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
     name: ClassVar[str] = "accuracy"
     version: ClassVar[str] = "3"
     Options: ClassVar[type[TaskOptions]] = AccuracyOptions
+    metrics: ClassVar[tuple[MetricSpec, ...]] = (
+        MetricSpec("max_abs", "max |e|", ZETA_UNIT, primary=True, split="test",
+                   other_splits=True, headline=10,
+                   help="largest |e| = |ζ̂ − ζ| over the {split} split"),
+        MetricSpec("mae", "MAE", ZETA_UNIT, split="test", headline=11,
+                   help="mean |e| over the {split} split"),
+        MetricSpec("rmse", "RMSE", ZETA_UNIT, split="test",
+                   help="root mean square of e over the {split} split"),
+        MetricSpec("p95_abs", "P95 |e|", ZETA_UNIT, split="test",
+                   help="95th percentile of |e| over the {split} split"),
+        # Recomputed from the per-case |e| on the boards, not returned by run.
+        MetricSpec("p99_abs", "P99 |e|", ZETA_UNIT, split="test",
+                   help="99th percentile of |e| over the {split} split"),
+        MetricSpec("max_rel_error", "max rel. e", split="test",
+                   help="largest |e| / max(|ζ|, floor) over the {split} split"),
+        MetricSpec("max_residual", "max |F(ζ̂)−1|", split="test",
+                   help="largest |F(ζ̂) − 1| of the characteristic equation: needs no label"),
+        MetricSpec("ecdf_abs_error", "ECDF area", better="higher", split="test",
+                   style="fraction",
+                   help="mean fraction of cases with |e| ≤ ε over ε from 1e-12 to 1e-1 "
+                        "(the normalised area under the ECDF; 1: all within 1e-12)"),
+        MetricSpec("n_cases", "cases", better="none", board=False),
+        MetricSpec("mean_error", "mean e", ZETA_UNIT, better="none", board=False),
+        MetricSpec("mean_rel_error", "mean rel. e", board=False),
+        MetricSpec("mean_residual", "mean |F(ζ̂)−1|", board=False),
+    )
 
 
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:

@@ -28,7 +28,7 @@ from lsbench.control import DEFAULT_X1STAR0, default_plant, figure5_ic, simulate
 from lsbench.control.scenarios import figure6_estimates
 from lsbench.grid import age_grid
 from lsbench.storage.records import Metric
-from lsbench.tasks import TaskBase, TaskContext, TaskOptions, checked_predict
+from lsbench.tasks import MetricSpec, TaskBase, TaskContext, TaskOptions, checked_predict
 from lsbench.tasks.timing import loop_time_metrics
 
 __all__ = ["AdaptiveOptions", "AdaptiveTask"]
@@ -51,6 +51,26 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
     name: ClassVar[str] = "adaptive"
     version: ClassVar[str] = "2"
     Options: ClassVar[type[TaskOptions]] = AdaptiveOptions
+    metrics: ClassVar[tuple[MetricSpec, ...]] = (
+        MetricSpec("final_u_error", "|u(T) − u*|", "1/time", primary=True, split="figure6",
+                   help="|u(T) − u*| at the end of the adaptive loop"),
+        MetricSpec("final_eta", "max |η(T)|", split="figure6",
+                   help="largest |η_i(T)| at the end of the adaptive loop"),
+        MetricSpec("final_zeta_error", "max |ζ̂(T) − ζ|", "1/time", split="figure6",
+                   help="largest |ζ̂_i(T) − ζ_i| at the end of the adaptive loop"),
+        MetricSpec("min_u", "min u", "1/time", better="higher", split="figure6",
+                   help="smallest dilution u during the adaptive loop"),
+        MetricSpec("passed", "passed", better="higher", split="figure6", style="fraction",
+                   help="1 when the loop completed with u ≥ 0 and both final errors within "
+                        "tolerance"),
+        MetricSpec("seconds_per_step", "time per step", "s", split="figure6", style="time",
+                   help="wall time of the loop per step, the approximator included"),
+        MetricSpec("u_violations", "u < 0 samples", board=False),
+        MetricSpec("predict_time_per_step", "predict time per step", "s", style="time",
+                   board=False),
+        MetricSpec("harness_time_per_step", "harness time per step", "s", style="time",
+                   board=False),
+    )
 
 
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:

@@ -72,7 +72,7 @@ from lsbench.errors import LsbenchError
 from lsbench.grid import age_grid
 from lsbench.operators import gamma
 from lsbench.storage.records import Metric, PerCase
-from lsbench.tasks import TaskBase, TaskContext, TaskOptions, checked_predict
+from lsbench.tasks import MetricSpec, TaskBase, TaskContext, TaskOptions, checked_predict
 from lsbench.tasks.timing import LoopClock
 
 __all__ = ["ClosedLoopOptions", "ClosedLoopTask", "certified_deltas", "closed_loop_cases"]
@@ -247,6 +247,41 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
     name: ClassVar[str] = "closed-loop"
     version: ClassVar[str] = "2"
     Options: ClassVar[type[TaskOptions]] = ClosedLoopOptions
+    metrics: ClassVar[tuple[MetricSpec, ...]] = (
+        MetricSpec("pass_rate", "pass rate", better="higher", primary=True, split="",
+                   style="fraction", headline=30, headline_title="closed-loop pass rate",
+                   help="fraction of plants and initial conditions that converge with u > 0"),
+        MetricSpec("min_u", "min u", RATE, better="higher", split="", headline=31,
+                   help="smallest dilution u over all cases and times"),
+        MetricSpec("ultimate_bound", "ultimate bound", RATE, split="", headline=32,
+                   help="worst ultimate bound of the state over the last fifth of the "
+                        "horizon"),
+        MetricSpec("ultimate_bound_ratio", "ultimate bound / exact", split="",
+                   help="ultimate bound over that of the exact-ζ controller"),
+        MetricSpec("settling_time", "settling time", "time", split="",
+                   help="worst settling time (the horizon when a case never settles)"),
+        MetricSpec("final_rel_l2", "final rel. L2 (PDE)", split="pde",
+                   help="final relative L2 distance to the equilibrium of the PDE model"),
+        MetricSpec("u_violations", "u < 0 samples", split="", style="count",
+                   help="time samples with u < 0"),
+        MetricSpec("measured_delta", "measured δ", RATE, split="certificate",
+                   help="largest |e1| + |e2| of the approximator on these plants"),
+        MetricSpec("certified_fraction", "cases certified", better="higher",
+                   split="certificate", style="fraction",
+                   help="share of cases whose certified δ exceeds the measured error"),
+        MetricSpec("exact_pass_rate", "exact pass rate", better="none", board=False),
+        MetricSpec("failed_cases", "failed cases", board=False),
+        MetricSpec("exact_ultimate_bound", "exact ultimate bound", RATE, better="none",
+                   board=False),
+        MetricSpec("ise", "ISE", board=False),
+        MetricSpec("certifiable_cases", "certifiable cases", better="none", board=False),
+        MetricSpec("certified_delta", "certified δ", RATE, better="none", board=False),
+        MetricSpec("predict_time_per_step", "predict time per step", "s", style="time",
+                   board=False),
+        MetricSpec("harness_time_per_step", "harness time per step", "s", style="time",
+                   board=False),
+        MetricSpec("trajectory", "trajectory passed", better="none", board=False),
+    )
 
     def cases(self, context: TaskContext) -> tuple[ClosedLoopCase, ...]:
         """This cell's cases: the option's grid or the suite's, capped by ``max_cases``."""

@@ -39,7 +39,7 @@ from pydantic import Field
 
 from lsbench.approximator import Approximator
 from lsbench.storage.records import Metric
-from lsbench.tasks import TaskBase, TaskContext, TaskOptions, checked_predict
+from lsbench.tasks import MetricSpec, TaskBase, TaskContext, TaskOptions, checked_predict
 
 __all__ = ["CostOptions", "CostTask", "parameter_count"]
 
@@ -89,6 +89,29 @@ class CostTask(TaskBase[CostOptions]):
     name: ClassVar[str] = "cost"
     version: ClassVar[str] = "2"
     Options: ClassVar[type[TaskOptions]] = CostOptions
+    metrics: ClassVar[tuple[MetricSpec, ...]] = (
+        MetricSpec("latency_batch1_s", "latency (batch 1)", "s", primary=True, style="time",
+                   headline=40, headline_title="latency",
+                   help="median wall time of one predict call on a single case"),
+        MetricSpec("throughput_per_s", "throughput", "1/s", better="higher", style="rate",
+                   headline=41,
+                   help="cases per second of predict on a large batch (best of repeats; "
+                        "a smaller batch for baselines whose cases the suite caps: see "
+                        "throughput_batch in results.csv)"),
+        MetricSpec("fit_time_s", "fit time", "s", style="time",
+                   help="wall time of fit (absent for an approximator loaded from a "
+                        "checkpoint)"),
+        MetricSpec("peak_traced_memory_bytes", "peak traced memory", "bytes", style="bytes",
+                   help="peak Python and numpy allocations of one batch call "
+                        "(memory a native library allocates itself is not traced)"),
+        MetricSpec("parameter_count", "parameters", style="count",
+                   help="number of trained parameters, when the approximator exposes one"),
+        MetricSpec("latency_repeats", "latency repeats", better="none", board=False),
+        MetricSpec("throughput_batch", "throughput batch", better="none", board=False),
+        MetricSpec("throughput_repeats", "throughput repeats", better="none", board=False),
+        MetricSpec("max_rss_bytes", "max RSS", "bytes", style="bytes", board=False),
+        MetricSpec("device", "on CUDA", better="none", board=False),
+    )
 
 
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:

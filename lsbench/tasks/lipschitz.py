@@ -36,7 +36,14 @@ from lsbench.errors import HypothesisError
 from lsbench.grid import AgeGrid, age_grid
 from lsbench.operators import lotka_sharpe
 from lsbench.storage.records import Metric, PerCase
-from lsbench.tasks import TaskBase, TaskContext, TaskOptions, batches, checked_predict
+from lsbench.tasks import (
+    MetricSpec,
+    TaskBase,
+    TaskContext,
+    TaskOptions,
+    batches,
+    checked_predict,
+)
 from lsbench.theory import (
     RaisedDomain,
     lipschitz_constants,
@@ -96,6 +103,40 @@ class LipschitzTask(TaskBase[LipschitzOptions]):
     name: ClassVar[str] = "lipschitz"
     version: ClassVar[str] = "2"
     Options: ClassVar[type[TaskOptions]] = LipschitzOptions
+    metrics: ClassVar[tuple[MetricSpec, ...]] = (
+        MetricSpec("quotient_gap", "|max q − exact max q| / exact", primary=True,
+                   split="random",
+                   help="|max q̂ − max q| / max q: how far the approximator's largest "
+                        "Lipschitz quotient is from the exact operator's (0 for G_LS)"),
+        MetricSpec("ratio_to_L1", "max q / L1", split="random", headline=20,
+                   headline_title="Lipschitz ratio (max q / L1)",
+                   help="largest empirical quotient over Theorem 1's constant L1 "
+                        "(≤ 1: no pair violates the bound)"),
+        MetricSpec("ratio_to_L", "max q / L", split="random",
+                   help="largest empirical quotient over the cruder constant L"),
+        MetricSpec("ratio_to_exact", "max q / exact max q", better="none", split="random",
+                   help="largest quotient over the exact operator's on the same pairs"),
+        MetricSpec("max_quotient", "max q", split="random",
+                   help="largest empirical quotient |ΔG| / distance over random pairs"),
+        MetricSpec("violations", "pairs over L1", split="random", style="count",
+                   help="pairs whose quotient exceeds L1"),
+        MetricSpec("adversarial_ratio_to_L1", "adversarial max q / L1", split="adversarial",
+                   help="largest quotient found by gradient ascent over L1 "
+                        "(differentiable approximators only)"),
+        MetricSpec("adversarial_violations", "adversarial pairs over L1", split="adversarial",
+                   style="count", help="pairs found by gradient ascent that exceed L1"),
+        MetricSpec("median_quotient", "median q", board=False),
+        MetricSpec("exact_max_quotient", "exact max q", better="none", board=False),
+        MetricSpec("exact_violations", "exact pairs over L1", board=False),
+        MetricSpec("quotient_quantiles", "median q (quantiles)", better="none", board=False),
+        MetricSpec("adversarial_max_quotient", "adversarial max q", board=False),
+        MetricSpec("L", "L", better="none", board=False),
+        MetricSpec("L1", "L1", better="none", board=False),
+        MetricSpec("hypothesis_value", "hypothesis value", better="none", board=False),
+        MetricSpec("paper_hypothesis_value", "paper's hypothesis value", better="none",
+                   board=False),
+        MetricSpec("k_base_shift", "k base shift", better="none", board=False),
+    )
 
 
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
