@@ -16,15 +16,19 @@ Because the discrete stable profile satisfies ``n_{j+1} = n_j e^{-∫μ - ζ h}`
 that manifold it is the AB2 integrator of the reduced η-ODE.
 
 Everything that does not change during a run (the decay factors, the weighted kernels,
-``π̂0``, ``π0``) is precomputed; one step is a handful of numpy calls on (B, 2, n)
-arrays, for a batch of B independent plants.
+``π̂0``, ``π0``) is precomputed. With numba, the steps run in a compiled kernel
+(:mod:`lsbench.control._compiled`) one case at a time, its state in cache, each
+species' functionals on its own half of the state; without it (or with
+``LSBENCH_NO_JIT=1``) one step is a handful of numpy calls on (B, 2, n) arrays, for a
+batch of B independent plants. Both give a case's result from its own inputs alone.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -44,6 +48,9 @@ Scheme = Literal["ab2", "euler"]
 _BC1, _BC2, _G1X2, _G2X1, _PIHAT1, _PIHAT2, _PI1, _PI2 = range(8)
 _K = 8
 _CHECK_EVERY = 25
+# The compiled kernel once looked up (None: not available), and why it is not.
+_KERNEL: list[Any] = []
+JIT_UNAVAILABLE: str | None = None
 
 
 @dataclass
@@ -140,8 +147,75 @@ def simulate_pde_batch(
     ``h = A / (n - 1)``; ``u`` and ``η`` are recorded every step, the densities at about
     ``snapshots`` evenly spaced steps. A case whose state stops being finite, whose
     prey vanishes, or whose ``|η_i|`` exceeds ``blowup`` stops with a ``failure`` reason;
-    the other cases run on.
+    the other cases run on, and each case's result depends on its own inputs alone.
+
+    The steps run in a compiled kernel (:mod:`lsbench.control._compiled`, one case at a
+    time with its state in cache) when numba is available and ``LSBENCH_NO_JIT`` is not
+    set, else in numpy across the batch; the two agree to rounding (~1e-15 relative).
     """
+    return _simulate(plants, equilibria, laws, x0s, horizon, actuation=actuation,
+                     scheme=scheme, snapshots=snapshots, blowup=blowup,
+                     compiled=_compiled_kernel() is not None)
+
+
+def _simulate_pde_batch_numpy(
+    plants: Sequence[Plant],
+    equilibria: Sequence[Equilibrium],
+    laws: Sequence[ControlLaw],
+    x0s: Sequence[ArrayLike],
+    horizon: float = 25.0,
+    *,
+    actuation: Actuation = "raw",
+    scheme: Scheme = "ab2",
+    snapshots: int = 251,
+    blowup: float = 30.0,
+) -> list[Trajectory]:
+    """:func:`simulate_pde_batch` on the numpy path whatever is installed (the fallback,
+    and the oracle the compiled kernel is tested against)."""
+    return _simulate(plants, equilibria, laws, x0s, horizon, actuation=actuation,
+                     scheme=scheme, snapshots=snapshots, blowup=blowup, compiled=False)
+
+
+def _compiled_kernel() -> Any:
+    """:func:`lsbench.control._compiled.run_pde`, imported (compiled, or loaded from
+    numba's cache) on the first PDE run; None when ``LSBENCH_NO_JIT`` is set to anything
+    but 0 or numba cannot be imported or compile the kernel."""
+    if not _KERNEL:
+        _KERNEL.append(_load_kernel())
+    return _KERNEL[0]
+
+
+def _load_kernel() -> Any:
+    global JIT_UNAVAILABLE
+    if os.environ.get("LSBENCH_NO_JIT", "0") not in ("", "0"):
+        JIT_UNAVAILABLE = "LSBENCH_NO_JIT is set"
+        return None
+    try:
+        from lsbench.control import _compiled
+    # A missing or broken numba, or a failed compile, leaves the numpy path in charge.
+    except Exception as error:
+        JIT_UNAVAILABLE = f"{type(error).__name__}: {error}"
+        return None
+    return _compiled.run_pde
+
+
+@dataclass
+class _Logs:
+    """What a run records: ``u`` (T, B), ``p`` (T, B, 2) the ``<π0_i, x_i>``, the
+    snapshots ``x`` (S, B, 2, n), the last kept step ``end`` (B,) and the reasons."""
+
+    u: FloatArray
+    p: FloatArray
+    x: FloatArray
+    end: NDArray[np.int64]
+    failure: list[str | None]
+
+
+def _simulate(
+    plants: Sequence[Plant], equilibria: Sequence[Equilibrium], laws: Sequence[ControlLaw],
+    x0s: Sequence[ArrayLike], horizon: float, *, actuation: Actuation, scheme: Scheme,
+    snapshots: int, blowup: float, compiled: bool,
+) -> list[Trajectory]:
     size = len(plants)
     if not size or len({size, len(equilibria), len(laws), len(x0s)}) != 1:
         raise InputError("plants, equilibria, laws and x0s must be non-empty and of equal "
@@ -153,24 +227,79 @@ def simulate_pde_batch(
         raise InputError(f"horizon must be a finite number > 0, got {horizon}",
                          argument="horizon", value=horizon)
     c = _prepare(plants, equilibria, laws)
-    grid = c.grid
-    n, h = grid.n, grid.h
+    h = c.grid.h
     steps = max(1, round(horizon / h))
     every = max(1, steps // max(1, snapshots - 1))
-    x = _check_x0(x0s, n)
+    snap_steps = list(range(0, steps + 1, every))
+    x = _check_x0(x0s, c.grid.n)
+    options = dict(steps=steps, every=every, snaps=len(snap_steps),
+                   saturate=actuation == "saturated", ab2=scheme == "ab2", blowup=blowup)
+    logs = (_run_compiled(c, x, **options) if compiled  # type: ignore[arg-type]
+            else _run_numpy(c, x, equilibria, **options))  # type: ignore[arg-type]
+    t = np.arange(steps + 1, dtype=np.float64) * h
+    eta = np.log(logs.p / c.eta_norm)
+    out = []
+    for b in range(size):
+        stop = int(logs.end[b]) + 1
+        kept = [i for i, s in enumerate(snap_steps) if s < stop]
+        out.append(Trajectory(
+            model="pde", actuation=actuation, horizon=float(steps * h), t=t[:stop],
+            u=logs.u[:stop, b].copy(), eta=eta[:stop, b].copy(),
+            t_x=np.asarray(t[np.array(snap_steps, dtype=np.int64)[kept]], dtype=np.float64),
+            x1=logs.x[kept, b, 0].copy(), x2=logs.x[kept, b, 1].copy(),
+            failure=logs.failure[b],
+        ))
+    return out
+
+
+def _reason(code: int, t: float, blowup: float) -> str:
+    """The failure reason of code 1 (not finite) or 2 + i (``|η_{i+1}|`` escaped)."""
+    if code == 1:
+        return f"PDE plant blew up at t = {t:.6g}: the state is no longer finite"
+    return (f"PDE plant blew up at t = {t:.6g}: |eta_{code - 1}| exceeds {blowup:g} "
+            "(a species dies out or explodes)")
+
+
+def _run_compiled(c: _Batch, x: FloatArray, *, steps: int, every: int, snaps: int,
+                  saturate: bool, ab2: bool, blowup: float) -> _Logs:
+    size, n = x.shape[0], c.grid.n
+    # Each species' four functionals on its own half: (B, 2, 4, n), rows in the
+    # kernel's order (boundary condition, loss, pihat, pi).
+    columns = ((_BC1, _G2X1, _PIHAT1, _PI1), (_BC2, _G1X2, _PIHAT2, _PI2))
+    kernels = np.empty((size, 2, 4, n))
+    for i, cols in enumerate(columns):
+        half = c.weights[:, i * n:(i + 1) * n, :]
+        for q, col in enumerate(cols):
+            kernels[:, i, q] = half[:, :, col]
+    u_log = np.empty((steps + 1, size))
+    p_log = np.empty((steps + 1, size, 2))
+    x_log = np.empty((snaps, size, 2, n))
+    end = np.empty(size, dtype=np.int64)
+    failed_at = np.empty(size, dtype=np.int64)
+    code = np.empty(size, dtype=np.int64)
+    _compiled_kernel()(
+        x, np.ascontiguousarray(c.decay), kernels, c.newborn, c.bc_denominator, c.c0, c.c1,
+        c.c2, c.eta_norm, c.grid.h, steps, every, saturate, ab2, float(np.exp(blowup)),
+        u_log, p_log, x_log, end, failed_at, code)
+    failure = [None if code[b] == 0 else _reason(int(code[b]), int(failed_at[b]) * c.grid.h,
+                                                 blowup) for b in range(size)]
+    return _Logs(u_log, p_log, x_log, end, failure)
+
+
+def _run_numpy(c: _Batch, x: FloatArray, equilibria: Sequence[Equilibrium], *, steps: int,
+               every: int, snaps: int, saturate: bool, ab2: bool, blowup: float) -> _Logs:
+    size = x.shape[0]
+    n, h = c.grid.n, c.grid.h
     x_next = np.empty_like(x)
     flat_shape = (size, 1, 2 * n)
     f = np.matmul(x.reshape(flat_shape), c.weights)[:, 0, :]
     u_log = np.empty((steps + 1, size))
     p_log = np.empty((steps + 1, size, 2))
-    snap_steps = list(range(0, steps + 1, every))
-    x_log = np.empty((len(snap_steps), size, 2, n))
+    x_log = np.empty((snaps, size, 2, n))
     rate = np.empty((size, 2))
     previous = np.empty((size, 2))
     end = np.full(size, steps, dtype=np.int64)
     failure: list[str | None] = [None] * size
-    saturate = actuation == "saturated"
-    ab2 = scheme == "ab2"
     limit = float(np.exp(blowup))
     snap = 0
     with np.errstate(all="ignore"):
@@ -178,15 +307,21 @@ def simulate_pde_batch(
             u = c.c0 - c.c1 / f[:, _PIHAT1] + c.c2 * f[:, _PIHAT2]
             u_log[step] = u
             p_log[step] = f[:, _PI1:_PI2 + 1]
-            if step % every == 0 and snap < len(snap_steps):
+            if step % every == 0 and snap < snaps:
                 x_log[snap] = x
                 snap += 1
             applied = np.maximum(u, 0.0) if saturate else u
             np.add(applied, f[:, _G1X2], out=rate[:, 0])
             np.add(applied, 1.0 / f[:, _G2X1], out=rate[:, 1])
-            if step % _CHECK_EVERY == 0 or not np.isfinite(rate).all():
+            if step % _CHECK_EVERY == 0:
                 _check_cases(step, h, f, u, rate, c.eta_norm, limit, blowup, end, failure, x,
-                             equilibria)
+                             equilibria, None)
+            elif not np.isfinite(rate).all():
+                # Off the schedule only the cases whose rate broke are checked, so that a
+                # case's stop step does not depend on the other cases of its batch.
+                broken = np.asarray(~np.isfinite(rate).all(axis=1))
+                _check_cases(step, h, f, u, rate, c.eta_norm, limit, blowup, end, failure, x,
+                             equilibria, broken)
             if step == steps:
                 break
             effective = 1.5 * rate - 0.5 * previous if (ab2 and step) else rate
@@ -199,40 +334,29 @@ def simulate_pde_batch(
             x_next[..., 0] = newborn
             f += np.matmul(newborn[:, None, :], c.newborn)[:, 0, :]
             x, x_next = x_next, x
-    t = np.arange(steps + 1, dtype=np.float64) * h
-    eta = np.log(p_log / c.eta_norm)
-    out = []
-    for b in range(size):
-        stop = int(end[b]) + 1
-        kept = [i for i, s in enumerate(snap_steps) if s < stop]
-        out.append(Trajectory(
-            model="pde", actuation=actuation, horizon=float(steps * h), t=t[:stop],
-            u=u_log[:stop, b].copy(), eta=eta[:stop, b].copy(),
-            t_x=np.asarray(t[np.array(snap_steps, dtype=np.int64)[kept]], dtype=np.float64),
-            x1=x_log[kept, b, 0].copy(), x2=x_log[kept, b, 1].copy(), failure=failure[b],
-        ))
-    return out
+    return _Logs(u_log, p_log, x_log, end, failure)
 
 
 def _check_cases(
     step: int, h: float, f: FloatArray, u: FloatArray, rate: FloatArray, norm: FloatArray,
     limit: float, blowup: float, end: NDArray[np.int64], failure: list[str | None], x: FloatArray,
-    equilibria: Sequence[Equilibrium],
+    equilibria: Sequence[Equilibrium], among: NDArray[np.bool_] | None,
 ) -> None:
-    """Stop cases that blew up: their state is reset to the equilibrium (so the batch stays
-    finite) and their samples end at ``step``."""
+    """Stop cases (of ``among``, default all) that blew up: their state is reset to the
+    equilibrium (so the batch stays finite) and their samples end at ``step``."""
     ratio = f[:, _PI1:_PI2 + 1] / norm
     finite = np.isfinite(u) & np.isfinite(rate).all(axis=1) & np.isfinite(ratio).all(axis=1)
     escaped = ~((ratio < limit) & (ratio > 1.0 / limit)).all(axis=1)
-    for b in (int(i) for i in np.flatnonzero((~finite | escaped)
-                                             & np.array([r is None for r in failure]))):
+    stop = (~finite | escaped) & np.array([r is None for r in failure])
+    if among is not None:
+        stop &= among
+    for b in (int(i) for i in np.flatnonzero(stop)):
         t = step * h
         if not finite[b] or not f[b, _G2X1] > 0:
-            failure[b] = f"PDE plant blew up at t = {t:.6g}: the state is no longer finite"
+            failure[b] = _reason(1, t, blowup)
         else:
             i = int(np.argmax(np.abs(np.log(ratio[b]))))
-            failure[b] = (f"PDE plant blew up at t = {t:.6g}: |eta_{i + 1}| exceeds {blowup:g} "
-                          "(a species dies out or explodes)")
+            failure[b] = _reason(2 + i, t, blowup)
         end[b] = max(step - 1, 0)
         x[b, 0], x[b, 1] = equilibria[b].x1star, equilibria[b].x2star
         rate[b] = 0.0
