@@ -37,6 +37,7 @@ _IN_1D = types.Array(types.float64, 1, "C", readonly=True)
 _IN_2D = types.Array(types.float64, 2, "C", readonly=True)
 _IN_3D = types.Array(types.float64, 3, "C", readonly=True)
 _IN_4D = types.Array(types.float64, 4, "C", readonly=True)
+_OUT_1D = types.float64[::1]
 _OUT_2D = types.float64[:, ::1]
 _OUT_3D = types.float64[:, :, ::1]
 _OUT_4D = types.float64[:, :, :, ::1]
@@ -184,3 +185,196 @@ def run_pde(
                     col = _COLUMNS[i, q]
                     f[i, q] += f[i, 4]
                     f[i, q] += nb0 * newborn[b, 0, col] + nb1 * newborn[b, 1, col]
+
+
+
+# The adaptive loop (Section ``sec-adaptive``): the numpy steps of
+# :func:`lsbench.control.adaptive._simulate_adaptive_batch_numpy` per case and species,
+# in the same order of operations; profiles (B, 2, n), per-species values (B, 2).
+_FLAGS = types.boolean[::1]
+_IN_FLAGS = types.Array(types.boolean, 1, "C", readonly=True)
+# n(a) beyond exp(700) is not representable (as in lsbench.operators).
+_EXP_LIMIT = 700.0
+
+
+@_kernel(types.void(_IN_1D, _IN_1D, _IN_2D, _IN_2D, _OUT_1D), lanes=True)
+def _cells(f: FloatArray, interior: FloatArray, head: FloatArray, tail: FloatArray,
+           out: FloatArray) -> None:
+    """The grid's cell integrals (:meth:`lsbench.grid.AgeGrid.cell_integrals`) of f (n,)
+    into ``out`` (n - 1,): one stencil inside, small dense blocks at both ends."""
+    n, p = f.shape[0], interior.shape[0]
+    nb, nt = head.shape[0], tail.shape[0]
+    for j in range(nb):
+        s = 0.0
+        for q in range(p):
+            s += head[j, q] * f[q]
+        out[j] = s
+    for j in range(nb, n - 1 - nt):
+        s = 0.0
+        for q in range(p):
+            s += interior[q] * f[j - nb + q]
+        out[j] = s
+    for r in range(nt):
+        s = 0.0
+        for q in range(p):
+            s += tail[r, q] * f[n - p + q]
+        out[n - 1 - nt + r] = s
+
+
+@_kernel(types.boolean(
+    _IN_3D, _IN_3D, _IN_2D, _IN_3D, _IN_1D, _IN_1D, _IN_2D, _IN_2D, _IN_1D, _IN_1D,
+    _OUT_3D, _OUT_2D, _OUT_2D, _FLAGS,
+), lanes=True)
+def adaptive_gains(
+    k_hat: FloatArray, mu_hat: FloatArray, zeta_hat: FloatArray, g: FloatArray,
+    a: FloatArray, interior: FloatArray, head: FloatArray, tail: FloatArray,
+    moment_weights: FloatArray, weights: FloatArray, pi0: FloatArray, kappa: FloatArray,
+    gamma: FloatArray, usable: FloatArray,
+) -> bool:
+    """κ̂, γ̂ (B, 2) and π̂0 (B, 2, n) at ``(k̂, μ̂, ζ̂)`` (eq. ``eq-eta-cont-PDE``), as
+    :class:`lsbench.control.adaptive._GainsWorkspace`; ``usable`` (B,) marks the cases
+    whose values are representable; returns whether all are."""
+    size, _, n = k_hat.shape
+    survival = np.empty((2, n))
+    kn = np.empty(n)
+    cells = np.empty(n - 1)
+    all_usable = True
+    for b in range(size):
+        ok = True
+        for i in range(2):
+            _cells(mu_hat[b, i], interior, head, tail, cells)
+            z = zeta_hat[b, i]
+            running = 0.0
+            for j in range(n):
+                if j:
+                    running += cells[j - 1]
+                log_n = -(running + z * a[j])
+                if not log_n <= _EXP_LIMIT:
+                    ok = False
+                survival[i, j] = math.exp(log_n)
+            s = 0.0
+            for j in range(n):
+                kn[j] = k_hat[b, i, j] * survival[i, j]
+                s += kn[j] * moment_weights[j]
+            kappa[b, i] = s
+            _cells(kn, interior, head, tail, cells)
+            running = 0.0
+            pi0[b, i, n - 1] = 0.0 / survival[i, n - 1]
+            for j in range(n - 2, -1, -1):
+                running += cells[j]
+                pi0[b, i, j] = running / survival[i, j]
+            for j in range(n):
+                if not math.isfinite(pi0[b, i, j]):
+                    ok = False
+        for i in range(2):
+            # γ̂1 = G_γ(g1, ζ̂2, μ̂2), γ̂2 = G_γ(g2, ζ̂1, μ̂1): the other species' n.
+            s = 0.0
+            for j in range(n):
+                s += g[b, i, j] * survival[1 - i, j] * weights[j]
+            gamma[b, i] = s
+            if not (kappa[b, i] > 0 and gamma[b, i] > 0 and math.isfinite(kappa[b, i])
+                    and math.isfinite(gamma[b, i])):
+                ok = False
+        usable[b] = ok
+        all_usable = all_usable and ok
+    return all_usable
+
+
+@_kernel(types.boolean(
+    _IN_3D, _IN_3D, _IN_3D, _IN_1D, _IN_2D, _IN_2D, _IN_2D, _IN_1D, _IN_2D,
+    types.float64, types.float64, types.float64, _IN_FLAGS, _OUT_1D, _OUT_2D, _FLAGS,
+), lanes=True)
+def adaptive_control(
+    x: FloatArray, pihat: FloatArray, pi: FloatArray, weights: FloatArray,
+    zeta_hat: FloatArray, kappa: FloatArray, gamma: FloatArray, x1star0: FloatArray,
+    norm: FloatArray, beta: float, epsilon: float, blowup: float, ok: FloatArray,
+    u: FloatArray, eta: FloatArray, escaped: FloatArray,
+) -> bool:
+    """û (B,) of eq. ``eq-eta-cont-PDE`` at ζ̂, κ̂, γ̂, π̂0 (0 for a stopped case) and
+    η (B, 2); ``escaped`` (B,) marks a non-finite û or an ``|η_i|`` not below
+    ``blowup``; returns whether no case escaped."""
+    size, _, n = x.shape
+    all_finite = True
+    for b in range(size):
+        z1, z2 = zeta_hat[b, 0], zeta_hat[b, 1]
+        a_hat = 1.0 / (x1star0[b] * gamma[b, 1])
+        c0 = z2 - a_hat + beta * ((1 + epsilon) * (z2 - z1) - epsilon * a_hat)
+        p0 = p1 = e0 = e1 = 0.0
+        for j in range(n):
+            p0 += x[b, 0, j] * pihat[b, 0, j] * weights[j]
+            p1 += x[b, 1, j] * pihat[b, 1, j] * weights[j]
+            e0 += x[b, 0, j] * pi[b, 0, j] * weights[j]
+            e1 += x[b, 1, j] * pi[b, 1, j] * weights[j]
+        value = (c0 - beta * kappa[b, 0] / gamma[b, 1] / p0
+                 + beta * (1 + epsilon) * gamma[b, 0] / kappa[b, 1] * p1)
+        u[b] = value if ok[b] else 0.0
+        eta[b, 0] = math.log(e0 / norm[b, 0])
+        eta[b, 1] = math.log(e1 / norm[b, 1])
+        escaped[b] = not (math.isfinite(u[b]) and abs(eta[b, 0]) < blowup
+                          and abs(eta[b, 1]) < blowup)
+        all_finite = all_finite and not escaped[b]
+    return all_finite
+
+
+@_kernel(types.void(
+    _OUT_3D, _OUT_3D, _OUT_3D, _OUT_3D, _OUT_3D, _OUT_3D, _IN_3D, _IN_3D, _IN_3D, _IN_3D,
+    _IN_1D, _IN_2D, _IN_1D, _IN_FLAGS, _IN_1D,
+))
+def adaptive_advance(
+    x: FloatArray, x_next: FloatArray, k_hat: FloatArray, mu_hat: FloatArray,
+    sigma: FloatArray, rho: FloatArray, x_init: FloatArray, k: FloatArray, g: FloatArray,
+    decay: FloatArray, weights: FloatArray, bc: FloatArray, u: FloatArray, ok: FloatArray,
+    constants: FloatArray,
+) -> None:
+    """One explicit-Euler step of the update laws (eqs. ``eq:khat-update``,
+    ``eq:uhat-update``, estimates projected onto >= 0) and of the plant (exact
+    transport, exponential losses, implicit newborns) into ``x_next``; a stopped case's
+    state is held. ``constants``: h, Γ_k h, Γ_μ h, α, 1 - α h, exp(-α (t + h))."""
+    size, _, n = x.shape
+    h, k_rate, mu_rate, alpha, decay_filter, fading = (
+        constants[0], constants[1], constants[2], constants[3], constants[4], constants[5])
+    half = 0.5 / h
+    e0, e1, e2 = -1.5 / h, 2.0 / h, -0.5 / h
+    for b in range(size):
+        for i in range(2):
+            loss = 0.0
+            for j in range(n):
+                loss += g[b, i, j] * x[b, 1 - i, j] * weights[j]
+            if i == 1:
+                loss = 1.0 / loss
+            rate = u[b] + loss if ok[b] else 0.0
+            kx = xx = 0.0
+            for j in range(n):
+                kx += k_hat[b, i, j] * x[b, i, j] * weights[j]
+                xx += x[b, i, j] * x[b, i, j] * weights[j]
+            excess = (x[b, i, 0] - kx) / (1.0 + xx)
+            step = k_rate * excess
+            xs, ms = x[b, i], mu_hat[b, i]
+            for j in range(n):
+                value = k_hat[b, i, j] + xs[j] * step
+                k_hat[b, i, j] = value if not value < 0.0 else 0.0
+                if j == 0:
+                    grad = xs[0] * e0 + xs[1] * e1 + xs[2] * e2
+                elif j == n - 1:
+                    grad = xs[n - 3] * -e2 + xs[n - 2] * -e1 + xs[n - 1] * -e0
+                else:
+                    grad = (xs[j + 1] - xs[j - 1]) * half
+                grad += rate * xs[j]
+                sig = sigma[b, i, j] * decay_filter + xs[j] * h
+                sigma[b, i, j] = sig
+                r = rho[b, i, j] * decay_filter - grad * h
+                rho[b, i, j] = r
+                y = sig * alpha + r - xs[j] + x_init[b, i, j] * fading - ms[j] * sig
+                value = ms[j] + sig / (sig * sig + 1.0) * mu_rate * y
+                ms[j] = value if not value < 0.0 else 0.0
+            if ok[b]:
+                factor = math.exp(-h * rate)
+                births = 0.0
+                x_next[b, i, 0] = 0.0
+                for j in range(1, n):
+                    value = x[b, i, j - 1] * decay[b, i, j - 1] * factor
+                    x_next[b, i, j] = value
+                    births += k[b, i, j] * value * weights[j]
+                x_next[b, i, 0] = births / bc[b, i]
+            else:
+                x_next[b, i] = x[b, i]

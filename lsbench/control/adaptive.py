@@ -36,6 +36,7 @@ from lsbench.control.controller import (
     controller_gains,
 )
 from lsbench.control.equilibrium import Equilibrium
+from lsbench.control.pde import compiled_kernels
 from lsbench.control.plant import Plant
 from lsbench.control.scenarios import figure5_ic
 from lsbench.control.trajectory import Trajectory
@@ -210,7 +211,54 @@ def simulate_adaptive_batch(
     A case stops with a ``failure`` reason when ζ̂ is unusable or the plant blows up.
     Each run's ``seconds`` is its share of the loop's wall time and ``predict_seconds``
     its share of the time spent inside ``zeta_hat_fn``.
+
+    The steps around ``zeta_hat_fn`` run in compiled kernels
+    (:mod:`lsbench.control._compiled`) when numba is available and ``LSBENCH_NO_JIT`` is
+    not set, else in numpy; the two agree to rounding.
     """
+    return _simulate(plants, equilibria, x0s, k_hat0s, mu_hat0s, zeta_hat_fn, horizon,
+                     compiled=compiled_kernels() is not None, beta=beta, epsilon=epsilon,
+                     gains=gains, record_steps=record_steps, blowup=blowup)
+
+
+def _simulate_adaptive_batch_numpy(
+    plants: Sequence[Plant],
+    equilibria: Sequence[Equilibrium],
+    x0s: Sequence[ArrayLike],
+    k_hat0s: Sequence[ArrayLike],
+    mu_hat0s: Sequence[ArrayLike],
+    zeta_hat_fn: ZetaHatFn | None = None,
+    horizon: float = 25.0,
+    *,
+    beta: float = DEFAULT_BETA,
+    epsilon: float = DEFAULT_EPSILON,
+    gains: AdaptiveGains | None = None,
+    record_steps: Sequence[ArrayLike] | None = None,
+    blowup: float = 30.0,
+) -> list[AdaptiveRun]:
+    """:func:`simulate_adaptive_batch` on the numpy path whatever is installed (the
+    fallback, and the oracle the compiled kernels are tested against)."""
+    return _simulate(plants, equilibria, x0s, k_hat0s, mu_hat0s, zeta_hat_fn, horizon,
+                     compiled=False, beta=beta, epsilon=epsilon,
+                     gains=gains, record_steps=record_steps, blowup=blowup)
+
+
+def _simulate(
+    plants: Sequence[Plant],
+    equilibria: Sequence[Equilibrium],
+    x0s: Sequence[ArrayLike],
+    k_hat0s: Sequence[ArrayLike],
+    mu_hat0s: Sequence[ArrayLike],
+    zeta_hat_fn: ZetaHatFn | None = None,
+    horizon: float = 25.0,
+    *,
+    beta: float = DEFAULT_BETA,
+    epsilon: float = DEFAULT_EPSILON,
+    gains: AdaptiveGains | None = None,
+    record_steps: Sequence[ArrayLike] | None = None,
+    blowup: float = 30.0,
+    compiled: bool,
+) -> list[AdaptiveRun]:
     check_beta_epsilon(beta, epsilon)
     opts = gains or AdaptiveGains()
     fn = zeta_hat_fn or _exact
@@ -251,6 +299,12 @@ def simulate_adaptive_batch(
     k_rate, mu_rate = h * opts.gamma_k, h * opts.gamma_mu
     beta_eps = beta * (1 + epsilon)
     all_ok = True
+    kernels = compiled_kernels() if compiled else None
+    # The compiled path's per-step buffers (the numpy path allocates its own).
+    kappa_hat, gamma_hat = np.empty((size, 2)), np.empty((size, 2))
+    pihat, usable = np.empty_like(x), np.ones(size, dtype=bool)
+    u, eta, escaped = np.empty(size), np.empty((size, 2)), np.zeros(size, dtype=bool)
+    constants = np.array([h, k_rate, mu_rate, opts.alpha, decay_filter, 0.0])
     predict_seconds = 0.0
     clock = time.perf_counter
     start = clock()
@@ -262,12 +316,19 @@ def simulate_adaptive_batch(
                     if ok[b] and step in wanted[b]:
                         recorded[b].append((t, k_hat[b].copy(), mu_hat[b].copy()))
             called = clock()
-            zeta_hat = np.asarray(fn(flat_k, flat_mu, grid.a),
-                                  dtype=np.float64).reshape(size, 2)
+            zeta_hat = np.ascontiguousarray(fn(flat_k, flat_mu, grid.a),
+                                            dtype=np.float64).reshape(size, 2)
             predict_seconds += clock() - called
-            kappa_hat, gamma_hat, pihat, usable = workspace(k_hat, mu_hat, zeta_hat)
+            if kernels is None:
+                kappa_hat, gamma_hat, pihat, usable = workspace(k_hat, mu_hat, zeta_hat)
+                good = bool(usable.all())
+            else:
+                good = kernels.adaptive_gains(k_hat, mu_hat, zeta_hat, g, grid.a,
+                                              grid.interior, grid.head, grid.tail,
+                                              grid.moment_weights, w, pihat, kappa_hat,
+                                              gamma_hat, usable)
             finite = np.isfinite(zeta_hat).all(axis=1)
-            if not (finite.all() and usable.all()):
+            if not (good and finite.all()):
                 for b in (int(i) for i in np.flatnonzero(ok & ~finite)):
                     _mark_failed(ok, end, failure, np.array([b]), step,
                                  f"at t = {t:.6g}: zeta_hat is {zeta_hat[b].tolist()}")
@@ -278,25 +339,38 @@ def simulate_adaptive_batch(
                 dead = ~ok
                 zeta_hat[dead], kappa_hat[dead], gamma_hat[dead] = 1.0, 1.0, 1.0
                 pihat[dead] = 1.0
-            z1, z2 = zeta_hat[:, 0], zeta_hat[:, 1]
-            a_hat = 1.0 / (x1star0 * gamma_hat[:, 1])
-            c0 = z2 - a_hat + beta * ((1 + epsilon) * (z2 - z1) - epsilon * a_hat)
-            np.multiply(x, pihat, out=tmp)
-            p_hat = tmp @ w
-            u = (c0 - beta * kappa_hat[:, 0] / gamma_hat[:, 1] / p_hat[:, 0]
-                 + beta_eps * gamma_hat[:, 0] / kappa_hat[:, 1] * p_hat[:, 1])
-            if not all_ok:
-                u[~ok] = 0.0
-            np.multiply(x, pi, out=tmp)
-            eta = np.log((tmp @ w) / norm)
+            if kernels is None:
+                z1, z2 = zeta_hat[:, 0], zeta_hat[:, 1]
+                a_hat = 1.0 / (x1star0 * gamma_hat[:, 1])
+                c0 = z2 - a_hat + beta * ((1 + epsilon) * (z2 - z1) - epsilon * a_hat)
+                np.multiply(x, pihat, out=tmp)
+                p_hat = tmp @ w
+                u = (c0 - beta * kappa_hat[:, 0] / gamma_hat[:, 1] / p_hat[:, 0]
+                     + beta_eps * gamma_hat[:, 0] / kappa_hat[:, 1] * p_hat[:, 1])
+                if not all_ok:
+                    u[~ok] = 0.0
+                np.multiply(x, pi, out=tmp)
+                eta = np.log((tmp @ w) / norm)
+                inside = bool(np.abs(eta).max() < blowup and np.isfinite(u).all())
+            else:
+                inside = kernels.adaptive_control(x, pihat, pi, w, zeta_hat, kappa_hat,
+                                                  gamma_hat, x1star0, norm, beta, epsilon,
+                                                  blowup, ok, u, eta, escaped)
             u_log[step], eta_log[step], z_log[step] = u, eta, zeta_hat
-            if not (np.abs(eta).max() < blowup and np.isfinite(u).all()):
-                escaped = ~(np.isfinite(u) & (np.abs(eta) < blowup).all(1))
+            if not inside:
+                if kernels is None:
+                    escaped = ~(np.isfinite(u) & (np.abs(eta) < blowup).all(1))
                 _mark_failed(ok, end, failure, np.flatnonzero(ok & escaped), step,
                              f"plant blew up at t = {t:.6g}")
                 all_ok = bool(ok.all())
             if step == steps or not ok.any():
                 break
+            if kernels is not None:
+                constants[5] = math.exp(-opts.alpha * (t + h))
+                kernels.adaptive_advance(x, x_next, k_hat, mu_hat, sigma, rho, x_init, k, g,
+                                         decay, w, bc, u, ok, constants)
+                x, x_next = x_next, x
+                continue
             np.multiply(g, x[:, ::-1], out=tmp)
             loss = tmp @ w  # ∫ g1 x2, ∫ g2 x1
             loss[:, 1] = 1.0 / loss[:, 1]

@@ -48,7 +48,7 @@ Scheme = Literal["ab2", "euler"]
 _BC1, _BC2, _G1X2, _G2X1, _PIHAT1, _PIHAT2, _PI1, _PI2 = range(8)
 _K = 8
 _CHECK_EVERY = 25
-# The compiled kernel once looked up (None: not available), and why it is not.
+# The compiled kernels' module once looked up (None: not available), and why it is not.
 _KERNEL: list[Any] = []
 JIT_UNAVAILABLE: str | None = None
 
@@ -177,15 +177,22 @@ def _simulate_pde_batch_numpy(
 
 
 def _compiled_kernel() -> Any:
-    """:func:`lsbench.control._compiled.run_pde`, imported (compiled, or loaded from
-    numba's cache) on the first PDE run; None when ``LSBENCH_NO_JIT`` is set to anything
-    but 0 or numba cannot be imported or compile the kernel."""
+    """:func:`lsbench.control._compiled.run_pde`, or None (see :func:`compiled_kernels`)."""
+    kernels = compiled_kernels()
+    return None if kernels is None else kernels.run_pde
+
+
+def compiled_kernels() -> Any:
+    """The module :mod:`lsbench.control._compiled`, imported (compiled, or loaded from
+    numba's cache) on the first closed-loop run; None when ``LSBENCH_NO_JIT`` is set to
+    anything but 0 or numba cannot be imported or compile the kernels (then
+    ``JIT_UNAVAILABLE`` says why)."""
     if not _KERNEL:
-        _KERNEL.append(_load_kernel())
+        _KERNEL.append(_load_kernels())
     return _KERNEL[0]
 
 
-def _load_kernel() -> Any:
+def _load_kernels() -> Any:
     global JIT_UNAVAILABLE
     if os.environ.get("LSBENCH_NO_JIT", "0") not in ("", "0"):
         JIT_UNAVAILABLE = "LSBENCH_NO_JIT is set"
@@ -196,7 +203,7 @@ def _load_kernel() -> Any:
     except Exception as error:
         JIT_UNAVAILABLE = f"{type(error).__name__}: {error}"
         return None
-    return _compiled.run_pde
+    return _compiled
 
 
 @dataclass
