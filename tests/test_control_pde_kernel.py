@@ -116,6 +116,9 @@ def test_no_jit_falls_back_to_numpy():
             "p = default_plant(); eq = p.steady_state(8.45)\n"
             "t = simulate_pde(p, eq, nominal_controller(p, eq), figure5_ic(eq, p.grid), 0.1)\n"
             "assert t.completed and pde._compiled_kernel() is None\n"
+            "from lsbench.control import simulate_adaptive\n"
+            "r = simulate_adaptive(p, eq, figure5_ic(eq, p.grid), p.k, p.mu, None, 0.05)\n"
+            "assert r.trajectory.completed\n"
             "print(pde.JIT_UNAVAILABLE, 'numba' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
                          text=True, env={**os.environ, "LSBENCH_NO_JIT": "1"}).stdout

@@ -1,4 +1,10 @@
-"""The PDE closed loop's steps (eq. ``eq:pred-prey-model``) as a compiled kernel (numba).
+"""The closed loops' steps as compiled kernels (numba): the PDE closed loop
+(eq. ``eq:pred-prey-model``, :func:`run_pde`) and the adaptive loop around the
+approximator's call (Section ``sec-adaptive``: :func:`adaptive_log_survival`,
+:func:`adaptive_gains`, :func:`adaptive_control`, :func:`adaptive_advance`).
+
+PDE loop
+--------
 
 The same scheme as :func:`lsbench.control.pde._simulate_pde_batch_numpy`, on the same
 precomputed constants, looped over cases outside and steps inside: one case's state,
@@ -11,13 +17,20 @@ functional exactly as the numpy product does (and the case stops at the same ste
 Results differ from the numpy path's only by the order of the weighted sums (rounding,
 about 1e-15 relative); a case's result depends on its own inputs alone.
 
-Importing this module imports numba and compiles the kernel for one signature, or loads
-it from numba's on-disk cache; :mod:`lsbench.control.pde` imports it lazily and falls
-back to the numpy path if that fails (or when ``LSBENCH_NO_JIT=1``).
-
 Shapes (B cases, n ages, S snapshot steps, T = steps + 1 samples): see :func:`run_pde`.
 Failure codes: 0 none, 1 the state is no longer finite, 2 or 3 ``|η_1|`` or ``|η_2|``
 exceeds the blow-up bound.
+
+Adaptive loop
+-------------
+The numpy steps of the adaptive loop, per case and species, in the same order of
+operations (sums aside); the caller keeps the failure bookkeeping, which runs only when
+a kernel reports an unusable or escaped case.
+
+Importing this module imports numba and compiles each kernel for one signature, or
+loads it from numba's on-disk cache (cold: about 7 s; cached: about 0.5 s, numba's
+import included); :func:`lsbench.control.pde.compiled_kernels` imports it lazily and
+the loops fall back to the numpy path if that fails (or when ``LSBENCH_NO_JIT=1``).
 """
 
 from __future__ import annotations
@@ -221,24 +234,18 @@ def _cells(f: FloatArray, interior: FloatArray, head: FloatArray, tail: FloatArr
         out[n - 1 - nt + r] = s
 
 
-@_kernel(types.boolean(
-    _IN_3D, _IN_3D, _IN_2D, _IN_3D, _IN_1D, _IN_1D, _IN_2D, _IN_2D, _IN_1D, _IN_1D,
-    _OUT_3D, _OUT_2D, _OUT_2D, _FLAGS,
-), lanes=True)
-def adaptive_gains(
-    k_hat: FloatArray, mu_hat: FloatArray, zeta_hat: FloatArray, g: FloatArray,
-    a: FloatArray, interior: FloatArray, head: FloatArray, tail: FloatArray,
-    moment_weights: FloatArray, weights: FloatArray, pi0: FloatArray, kappa: FloatArray,
-    gamma: FloatArray, usable: FloatArray,
+@_kernel(types.boolean(_IN_3D, _IN_2D, _IN_1D, _IN_1D, _IN_2D, _IN_2D, _OUT_3D, _FLAGS),
+         lanes=True)
+def adaptive_log_survival(
+    mu_hat: FloatArray, zeta_hat: FloatArray, a: FloatArray, interior: FloatArray,
+    head: FloatArray, tail: FloatArray, log_n: FloatArray, usable: FloatArray,
 ) -> bool:
-    """κ̂, γ̂ (B, 2) and π̂0 (B, 2, n) at ``(k̂, μ̂, ζ̂)`` (eq. ``eq-eta-cont-PDE``), as
-    :class:`lsbench.control.adaptive._GainsWorkspace`; ``usable`` (B,) marks the cases
-    whose values are representable; returns whether all are."""
-    size, _, n = k_hat.shape
-    survival = np.empty((2, n))
-    kn = np.empty(n)
+    """``ln n̂ = -(int_0^a μ̂ + ζ̂ a)`` (B, 2, n) into ``log_n``; ``usable`` (B,) is False
+    where some value is above exp's range (or NaN); returns whether every ζ̂ is finite.
+    The exp pass is numpy's, whose SIMD exp is faster than the scalar one a loop calls."""
+    size, _, n = mu_hat.shape
     cells = np.empty(n - 1)
-    all_usable = True
+    finite = True
     for b in range(size):
         ok = True
         for i in range(2):
@@ -248,21 +255,46 @@ def adaptive_gains(
             for j in range(n):
                 if j:
                     running += cells[j - 1]
-                log_n = -(running + z * a[j])
-                if not log_n <= _EXP_LIMIT:
+                value = -(running + z * a[j])
+                log_n[b, i, j] = value
+                if not value <= _EXP_LIMIT:
                     ok = False
-                survival[i, j] = math.exp(log_n)
+            finite = finite and math.isfinite(z)
+        usable[b] = ok
+    return finite
+
+
+@_kernel(types.boolean(
+    _IN_3D, _IN_3D, _IN_3D, _IN_1D, _IN_2D, _IN_2D, _IN_1D, _IN_1D,
+    _OUT_3D, _OUT_2D, _OUT_2D, _FLAGS,
+), lanes=True)
+def adaptive_gains(
+    k_hat: FloatArray, survival: FloatArray, g: FloatArray, interior: FloatArray,
+    head: FloatArray, tail: FloatArray, moment_weights: FloatArray, weights: FloatArray,
+    pi0: FloatArray, kappa: FloatArray, gamma: FloatArray, usable: FloatArray,
+) -> bool:
+    """κ̂, γ̂ (B, 2) and π̂0 (B, 2, n) from k̂ and ``survival`` = n̂ = exp(``log_n``) of
+    :func:`adaptive_log_survival` (eq. ``eq-eta-cont-PDE``), as
+    :class:`lsbench.control.adaptive._GainsWorkspace`; ``usable`` (B,) (as that kernel
+    left it) is cleared where a value is not representable; returns whether all are."""
+    size, _, n = k_hat.shape
+    kn = np.empty(n)
+    cells = np.empty(n - 1)
+    all_usable = True
+    for b in range(size):
+        ok = usable[b]
+        for i in range(2):
             s = 0.0
             for j in range(n):
-                kn[j] = k_hat[b, i, j] * survival[i, j]
+                kn[j] = k_hat[b, i, j] * survival[b, i, j]
                 s += kn[j] * moment_weights[j]
             kappa[b, i] = s
             _cells(kn, interior, head, tail, cells)
             running = 0.0
-            pi0[b, i, n - 1] = 0.0 / survival[i, n - 1]
+            pi0[b, i, n - 1] = 0.0 / survival[b, i, n - 1]
             for j in range(n - 2, -1, -1):
                 running += cells[j]
-                pi0[b, i, j] = running / survival[i, j]
+                pi0[b, i, j] = running / survival[b, i, j]
             for j in range(n):
                 if not math.isfinite(pi0[b, i, j]):
                     ok = False
@@ -270,7 +302,7 @@ def adaptive_gains(
             # γ̂1 = G_γ(g1, ζ̂2, μ̂2), γ̂2 = G_γ(g2, ζ̂1, μ̂1): the other species' n.
             s = 0.0
             for j in range(n):
-                s += g[b, i, j] * survival[1 - i, j] * weights[j]
+                s += g[b, i, j] * survival[b, 1 - i, j] * weights[j]
             gamma[b, i] = s
             if not (kappa[b, i] > 0 and gamma[b, i] > 0 and math.isfinite(kappa[b, i])
                     and math.isfinite(gamma[b, i])):

@@ -303,6 +303,7 @@ def _simulate(
     # The compiled path's per-step buffers (the numpy path allocates its own).
     kappa_hat, gamma_hat = np.empty((size, 2)), np.empty((size, 2))
     pihat, usable = np.empty_like(x), np.ones(size, dtype=bool)
+    log_n, survival = np.empty_like(x), np.empty_like(x)
     u, eta, escaped = np.empty(size), np.empty((size, 2)), np.zeros(size, dtype=bool)
     constants = np.array([h, k_rate, mu_rate, opts.alpha, decay_filter, 0.0])
     predict_seconds = 0.0
@@ -323,12 +324,15 @@ def _simulate(
                 kappa_hat, gamma_hat, pihat, usable = workspace(k_hat, mu_hat, zeta_hat)
                 good = bool(usable.all())
             else:
-                good = kernels.adaptive_gains(k_hat, mu_hat, zeta_hat, g, grid.a,
-                                              grid.interior, grid.head, grid.tail,
-                                              grid.moment_weights, w, pihat, kappa_hat,
-                                              gamma_hat, usable)
-            finite = np.isfinite(zeta_hat).all(axis=1)
-            if not (good and finite.all()):
+                # Whether every ζ̂ is finite and every case's gains representable.
+                good = kernels.adaptive_log_survival(mu_hat, zeta_hat, grid.a, grid.interior,
+                                                     grid.head, grid.tail, log_n, usable)
+                np.exp(log_n, out=survival)
+                good &= kernels.adaptive_gains(k_hat, survival, g, grid.interior, grid.head,
+                                               grid.tail, grid.moment_weights, w, pihat,
+                                               kappa_hat, gamma_hat, usable)
+            if not (good and (kernels is not None or np.isfinite(zeta_hat).all())):
+                finite = np.isfinite(zeta_hat).all(axis=1)
                 for b in (int(i) for i in np.flatnonzero(ok & ~finite)):
                     _mark_failed(ok, end, failure, np.array([b]), step,
                                  f"at t = {t:.6g}: zeta_hat is {zeta_hat[b].tolist()}")
