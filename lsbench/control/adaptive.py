@@ -533,8 +533,11 @@ def adaptive_dataset(
         record.append(np.rint(rng.uniform(0, horizon, (2, times_per_triple)) / grid.h)
                       .astype(np.int64).clip(0, steps))
     index = [j for j in range(triples // 2) if j not in failures]
-    runs = simulate_adaptive_batch(plants, eqs, x0s, kh, mh, zeta_hat_fn, horizon,
-                                   gains=gains, record_steps=[r.ravel() for r in record])
+    # The numpy path, not the kernels: the split's content (and its content hash) stays
+    # the same to the bit whether numba is installed or not.
+    runs = _simulate_adaptive_batch_numpy(plants, eqs, x0s, kh, mh, zeta_hat_fn, horizon,
+                                          gains=gains,
+                                          record_steps=[r.ravel() for r in record])
     ks, mus, traj_id, species, times = [], [], [], [], []
     for j, run, steps_j in zip(index, runs, record, strict=True):
         if run.trajectory.failure:
