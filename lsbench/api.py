@@ -59,11 +59,14 @@ def load_records(store: Store | str | Path | None = None, *, suite: str | None =
 
 
 def board_rows(store: Store | str | Path | None = None, *, suite: str | None = None,
-               task: str | None = None) -> list[BoardRow]:
-    """The leaderboard rows of ``store`` (what ``lsbench leaderboard`` shows)."""
+               task: str | None = None, latest: bool = False) -> list[BoardRow]:
+    """The leaderboard rows of ``store`` (what ``lsbench leaderboard`` shows).
+
+    ``latest`` keeps, per approximator, only the configuration run last.
+    """
     from lsbench.report.leaderboard import board_rows as rows_of
 
-    return rows_of(load_records(store, suite=suite, task=task))
+    return rows_of(load_records(store, suite=suite, task=task), latest=latest)
 
 
 _CELL_COLUMNS = ("suite", "task", "task_version", "approximator", "approximator_version",
@@ -117,7 +120,7 @@ def results(store: Store | str | Path | None = None, *, suite: str | None = None
 
 
 def board(store: Store | str | Path | None = None, *, suite: str | None = None,
-          task: str | None = None) -> pd.DataFrame:
+          task: str | None = None, latest: bool = False) -> pd.DataFrame:
     """The leaderboard rows as a DataFrame, ranked as on the leaderboard.
 
     One row per (suite, task, approximator): the row's fields (``rank``, ``kind``,
@@ -126,7 +129,7 @@ def board(store: Store | str | Path | None = None, *, suite: str | None = None,
     """
     import pandas as pd
 
-    rows = board_rows(store, suite=suite, task=task)
+    rows = board_rows(store, suite=suite, task=task, latest=latest)
     flat = []
     for row in rows:
         data = row.model_dump(mode="python")

@@ -303,3 +303,18 @@ def test_board_statistics_are_recomputed_from_per_case_values() -> None:
 def test_rows_without_per_case_values_say_so() -> None:
     rows = board_rows(metrics(info("a", "accuracy"), test__mae=1.0))
     assert not rows[0].per_case and "no per-case values" in render_markdown(rows)
+
+
+def test_leaderboard_latest_flag_keeps_the_last_configuration(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from lsbench.cli import main
+
+    path = tmp_path / "r.sqlite"
+    with Store(path) as s:
+        s.write_cell(metrics(info("a", "accuracy", version="1"), test__max_abs=1.0))
+        s.write_cell(metrics(info("a", "accuracy", version="2"), test__max_abs=5.0))
+    assert main(["leaderboard", "--store", str(path), "--format", "json"]) == 0
+    every = json.loads(capsys.readouterr().out)
+    assert main(["leaderboard", "--store", str(path), "--format", "json", "--latest"]) == 0
+    latest = json.loads(capsys.readouterr().out)
+    assert len(every) == 2 and [r["approximator_version"] for r in latest] == ["2"]

@@ -18,6 +18,9 @@ def register(subparsers: Any) -> None:
     add_store_argument(parser)
     parser.add_argument("--suite", metavar="NAME", help="only this suite")
     parser.add_argument("--task", metavar="NAME", help="only this task")
+    parser.add_argument("--latest", action="store_true",
+                        help="per approximator, only the configuration run last (else one "
+                             "row per configuration)")
     add_format_argument(parser)
     parser.set_defaults(handler=handle)
 
@@ -36,7 +39,7 @@ def handle(args: argparse.Namespace) -> int:
     records = load_records(path, suite=args.suite, task=args.task)
     if fmt in ("md", "csv"):  # tables escape themselves, JSON escapes control characters
         records = safe_records(records)
-    rows = board_rows(records)
+    rows = board_rows(records, latest=args.latest)
     if not rows:
         what = " and ".join(f"{k} {v!r}" for k, v in (("suite", args.suite),
                                                       ("task", args.task)) if v)
