@@ -104,6 +104,11 @@ class KernelRidgeLaplace(Approximator):
     def is_fitted(self) -> bool:
         return self.state is not None
 
+    @property
+    def train_hash(self) -> str | None:
+        """Content hash of the training set (what ``--reuse-checkpoints`` checks)."""
+        return None if self.state is None else str(self.state["train_hash"])
+
     def _zeta_q(self) -> FloatArray:
         o = self.options
         return np.linspace(o.zeta_min, o.zeta_max, o.queries)
