@@ -22,6 +22,7 @@ separated at ``alpha`` share ranks (``"2–3"``); exact ties share a rank.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -111,11 +112,35 @@ def bootstrap_interval(
     seed: ``scipy.stats.bootstrap`` (percentile) over its cases. With several: a
     stratified bootstrap that draws seeds with replacement and then cases within each
     drawn seed, pooling them. The estimate is ``statistic`` of all values pooled.
+    Results are memoised by content: a publish asks for the same interval from the
+    README, the web page and the figures.
     """
-    fn = STATISTICS[statistic] if isinstance(statistic, str) else statistic
-    groups = [g for g in (_clean(s) for s in samples) if g.size]
+    groups = tuple(g for g in (_clean(s) for s in samples) if g.size)
     if not groups:
         raise ValueError("bootstrap_interval needs at least one finite value")
+    if not isinstance(statistic, str):
+        return _bootstrap(groups, statistic, statistic, confidence, resamples, seed)
+    digest = hashlib.sha256()
+    for g in groups:
+        digest.update(len(g).to_bytes(8, "little") + g.astype("<f8").tobytes())
+    key = (digest.hexdigest(), statistic, confidence, resamples, seed)
+    found = _MEMO.get(key)
+    if found is None:
+        if len(_MEMO) >= _MEMO_SIZE:
+            _MEMO.clear()
+        found = _MEMO[key] = _bootstrap(groups, STATISTICS[statistic], statistic,
+                                        confidence, resamples, seed)
+    return found
+
+
+_MEMO: dict[tuple[str, str, float, int, int], Interval] = {}
+_MEMO_SIZE = 4096
+# Resamples drawn per block of the stratified bootstrap: bounds its (block, seeds, n) array.
+_BLOCK = 250
+
+
+def _bootstrap(groups: tuple[FloatArray, ...], fn: Statistic, name: Statistic | str,
+               confidence: float, resamples: int, seed: int) -> Interval:
     pooled = np.concatenate(groups)
     estimate = fn(pooled)
     rng = np.random.default_rng(seed)
@@ -123,23 +148,46 @@ def bootstrap_interval(
         x = groups[0]
         if x.size < 2 or np.all(x == x[0]):
             return Interval(estimate, estimate, estimate, BOOTSTRAP_METHOD, confidence)
-        res = stats.bootstrap((x,), _vectorised_fast(fn, statistic), vectorized=True,
+        res = stats.bootstrap((x,), _vectorised_fast(fn, name), vectorized=True,
                               n_resamples=resamples, confidence_level=confidence,
                               method="percentile", random_state=rng)
         lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
         return Interval(estimate, min(lo, estimate), max(hi, estimate), BOOTSTRAP_METHOD,
                         confidence)
-    # Hand-written: scipy.stats.bootstrap has no hierarchical (seeds, then cases) resampling.
-    draws = np.empty(resamples)
-    for r in range(resamples):
-        picked = rng.integers(len(groups), size=len(groups))
-        draws[r] = fn(np.concatenate([groups[i][rng.integers(groups[i].size,
-                                                              size=groups[i].size)]
-                                      for i in picked]))
+    draws = _stratified_draws(groups, _vectorised_fast(fn, name), resamples, rng)
     tail = 50.0 * (1.0 - confidence)
     lo, hi = (float(v) for v in np.percentile(draws, [tail, 100.0 - tail]))
     return Interval(estimate, min(lo, estimate), max(hi, estimate),
                     f"stratified {BOOTSTRAP_METHOD} (seeds, then cases)", confidence)
+
+
+def _stratified_draws(groups: tuple[FloatArray, ...], reduce: Callable[..., FloatArray],
+                      resamples: int, rng: np.random.Generator) -> FloatArray:
+    """``resamples`` statistics of seeds drawn with replacement, then cases within each.
+
+    Hand-written: scipy.stats.bootstrap has no hierarchical (seeds, then cases)
+    resampling. Groups of one size are drawn as whole (block, seeds, n) arrays; others
+    one resample at a time.
+    """
+    count = len(groups)
+    sizes = {g.size for g in groups}
+    if len(sizes) == 1:
+        (n,) = sizes
+        stacked = np.stack(groups)
+        out = []
+        for start in range(0, resamples, _BLOCK):
+            block = min(_BLOCK, resamples - start)
+            picked = rng.integers(count, size=(block, count, 1))
+            cases = rng.integers(n, size=(block, count, n))
+            out.append(reduce(stacked[picked, cases].reshape(block, count * n), axis=-1))
+        return np.concatenate(out)
+    draws = np.empty(resamples)
+    for r in range(resamples):
+        picked = rng.integers(count, size=count)
+        draws[r] = reduce(np.concatenate([groups[i][rng.integers(groups[i].size,
+                                                                 size=groups[i].size)]
+                                          for i in picked])[None, :], axis=-1)[0]
+    return draws
 
 
 def _vectorised_fast(fn: Statistic, name: Statistic | str) -> Callable[..., FloatArray]:
