@@ -201,3 +201,35 @@ def test_a_fixed_grid_architecture_names_the_argument_and_both_sizes() -> None:
     with pytest.raises(InputError, match=r"a has 251 points .* trained on 501 points") as info:
         model.predict(other.k, other.mu, other.a)
     assert info.value.argument == "a"
+
+
+_LOAD_PREDICT_DIFFERENTIATE = """
+import sys, torch
+from lsbench.plugins import get_registry
+from lsbench.testing import tiny_labelled_set
+train = tiny_labelled_set(size=16, n=41)
+model = get_registry().get(sys.argv[1]).load(sys.argv[2])
+model.predict(train.k[:2], train.mu[:2], train.a)
+k = torch.tensor(train.k[:2], requires_grad=True)
+model.torch_forward(k, torch.tensor(train.mu[:2]), train.a).sum().backward()
+assert k.grad is not None and bool(torch.isfinite(k.grad).all())
+"""
+
+
+@pytest.mark.parametrize("name", ["fno", "deeponet", "laplace-mlp"])
+def test_a_loaded_model_predicts_then_differentiates(name: str, tmp_path: Path) -> None:
+    # What a run with --reuse-checkpoints does in a fresh worker: load, predict (the
+    # accuracy task), then differentiate (the Lipschitz task's adversarial search). The
+    # constants predict caches must not block autograd; a fresh process, so that no fit
+    # has filled the caches first.
+    import subprocess
+    import sys
+
+    from lsbench.plugins import get_registry
+    from lsbench.testing import tiny_labelled_set
+
+    cls = get_registry().get(name)
+    cls(**cls.test_options).fit(tiny_labelled_set(size=16, n=41)).save(tmp_path / name)
+    done = subprocess.run([sys.executable, "-c", _LOAD_PREDICT_DIFFERENTIATE, name,
+                           str(tmp_path / name)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]

@@ -21,7 +21,8 @@ Devices: option ``device`` (``cpu``, ``cuda``, ``auto``: CUDA when torch sees a 
 else the CPU) places the network for fit and predict; features are encoded on the CPU in
 float64 and moved. ``predict`` at batch 1 or 2 (the closed loops) pays only for the
 network and the encoding: the grid is validated once per distinct ``a``, threads are set
-only when they differ, and no autograd state is kept (``torch.inference_mode``).
+only when they differ, and no autograd state is kept (``torch.no_grad``: not
+``inference_mode``, whose tensors, cached here, could not enter a later gradient).
 """
 
 from __future__ import annotations
@@ -298,7 +299,7 @@ class TorchApproximator(Approximator):
         flat_k = torch.from_numpy(np.array(k_.reshape(-1, grid.n), dtype=np.float64))
         flat_mu = torch.from_numpy(np.array(mu_.reshape(-1, grid.n), dtype=np.float64))
         rows = flat_k.shape[0]
-        with torch.inference_mode(), torch_threads(self.threads):
+        with torch.no_grad(), torch_threads(self.threads):
             if rows <= _CHUNK:
                 return self._forward(flat_k, flat_mu, grid).numpy().reshape(shape)
             out = np.empty(rows, dtype=np.float64)
