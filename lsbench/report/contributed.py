@@ -54,9 +54,7 @@ def _verify(path: Path, folder: Path) -> Contribution:
         results = read_results_file(path)
         # The import's own checks, on a scratch store: exactly what `lsbench import` does.
         with tempfile.TemporaryDirectory() as scratch, Store(Path(scratch) / "s.sqlite") as s:
-            # legacy: the shipped example predates records' key inputs (regenerate it
-            # with scripts/contribute_example.sh, then drop this).
-            import_results(results, s, source=path, legacy=True)
+            import_results(results, s, source=path)
     except InputError as exc:
         message = str(exc) if str(path) in str(exc) else f"{path}: {exc}"
         raise InputError(message, argument="--contributed", value=str(path)) from None

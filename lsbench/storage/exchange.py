@@ -127,19 +127,13 @@ def _verify_options_hash(record: Record, index: int, path: Path) -> None:
                       "record's own options and key inputs (forged or damaged)")
 
 
-def verify_records(results: ResultsFile, path: Path, *, legacy: bool = False) -> None:
-    """Refuse a file whose records do not prove what they claim (see the module doc).
-
-    ``legacy=True`` lets through records written before they carried their key inputs
-    (their options hash cannot be recomputed; every other check still applies).
-    """
+def verify_records(results: ResultsFile, path: Path) -> None:
+    """Refuse a file whose records do not prove what they claim (see the module doc)."""
     dataset: tuple[int, str] | None = None
     for index, record in enumerate(results.records):
         _verify_strings(record, index, path)
         cell, provenance = record.cell, record.provenance
-        if provenance.key_inputs is None and legacy:
-            pass
-        elif provenance.key_inputs is None:
+        if provenance.key_inputs is None:
             raise _refuse(path, index, "provenance.key_inputs", "missing, so the options "
                           "hash cannot be verified (publish the results again with this "
                           "lsbench)")
@@ -179,16 +173,16 @@ def _cells(results: ResultsFile, path: Path) -> dict[str, list[Record]]:
 
 
 def import_results(results: ResultsFile, store: Store, *,
-                   source: str | Path = "results", legacy: bool = False) -> ImportSummary:
+                   source: str | Path = "results") -> ImportSummary:
     """Append the cells of ``results`` (from :func:`read_results_file`) to ``store``.
 
     Nothing is written unless every cell is whole and of the file's suite (else
     :class:`InputError` naming ``source``). A cell whose key is stored as a success
     is skipped, and so is an imported failure of a key stored at all; a stored
     failure is superseded by an imported success (the store keeps both attempts, as
-    for a rerun). ``legacy`` is :func:`verify_records`'s.
+    for a rerun).
     """
-    verify_records(results, Path(source), legacy=legacy)
+    verify_records(results, Path(source))
     groups = _cells(results, Path(source))
     done = store.completed_keys()
     seen = {r.cell.key() for r in store.records()}
