@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/lsbench run --suite quick
+	$(BIN)/lsbench run --suite quick --workers 2
 
 solve: $(STAMP)
 	$(BIN)/python scripts/main_job.py
