@@ -590,32 +590,22 @@ CompiledSolve = Callable[
     [FloatArray, FloatArray, SmallBatchGrid, float],
     tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]],
 ]
-# The compiled kernel's solve once looked up (None: not available); why it is not.
-_COMPILED: list[CompiledSolve | None] = []
-JIT_UNAVAILABLE: str | None = None
-
-
 def _compiled_solve() -> CompiledSolve | None:
     """:func:`lsbench._compiled.solve`, imported (and compiled, or loaded from numba's
     cache) on the first small-batch solve; None when ``LSBENCH_NO_JIT`` is set to
-    anything but 0, or numba cannot be imported or compile the kernel."""
-    if not _COMPILED:
-        _COMPILED.append(_load_compiled())
-    return _COMPILED[0]
+    anything but 0, or numba cannot be imported or compile the kernel
+    (:func:`jit_unavailable` says why)."""
+    from lsbench import jit
+
+    module = jit.kernels("lsbench._compiled")
+    return None if module is None else module.solve
 
 
-def _load_compiled() -> CompiledSolve | None:
-    global JIT_UNAVAILABLE
-    if os.environ.get("LSBENCH_NO_JIT", "0") not in ("", "0"):
-        JIT_UNAVAILABLE = "LSBENCH_NO_JIT is set"
-        return None
-    try:
-        from lsbench import _compiled
-    # A missing or broken numba, or a failed compile, leaves the numpy path in charge.
-    except Exception as error:
-        JIT_UNAVAILABLE = f"{type(error).__name__}: {error}"
-        return None
-    return _compiled.solve
+def jit_unavailable() -> str | None:
+    """Why the solver's compiled kernel is not in use (None when it is)."""
+    from lsbench import jit
+
+    return jit.unavailable("lsbench._compiled")
 
 
 def _solve_general(

@@ -49,7 +49,7 @@ def test_numba_compiles_the_kernel_under_this_numpy() -> None:
     # Fails, rather than falling back in silence, when the pinned numba cannot compile
     # against the installed numpy.
     assert numba.__version__ == "0.68.1"
-    assert operators._compiled_solve() is _compiled.solve, operators.JIT_UNAVAILABLE
+    assert operators._compiled_solve() is _compiled.solve, operators.jit_unavailable()
 
 
 @pytest.mark.parametrize("batch", [1, 2, 3, 100, 600])
@@ -148,7 +148,7 @@ def test_the_newton_plugin_and_the_loops_reach_the_kernel(monkeypatch: pytest.Mo
         calls.append(k.shape[0])
         return _compiled.solve(k, *args)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(operators, "_COMPILED", [counted])
+    monkeypatch.setattr(operators, "_compiled_solve", lambda: counted)
     newton = Newton()
     for batch in (1, 2):
         k, mu = _rows(batch)
@@ -192,7 +192,7 @@ def test_no_jit_environment_variable_gives_the_numpy_path(
     zeta = result["zeta"]
     assert isinstance(zeta, list)
     compiled = [lotka_sharpe(SAMPLE.k[:b], SAMPLE.mu[:b], GRID.a) for b in (1, 2, 100)]
-    monkeypatch.setattr(operators, "_COMPILED", [None])
+    monkeypatch.setattr(operators, "_compiled_solve", lambda: None)
     for values, batch, with_jit in zip(zeta, (1, 2, 100), compiled, strict=True):
         numpy_path = lotka_sharpe(SAMPLE.k[:batch], SAMPLE.mu[:batch], GRID.a)
         assert np.array_equal(np.array(values), numpy_path)

@@ -36,9 +36,9 @@ EPS = float(np.finfo(np.float64).eps)
 def small_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
     """Which small-batch path ``solve_lotka_sharpe`` takes in this test."""
     if request.param == "compiled":
-        assert operators._compiled_solve() is not None, operators.JIT_UNAVAILABLE
+        assert operators._compiled_solve() is not None, operators.jit_unavailable()
     else:
-        monkeypatch.setattr(operators, "_COMPILED", [None])
+        monkeypatch.setattr(operators, "_compiled_solve", lambda: None)
     return str(request.param)
 
 

@@ -25,7 +25,6 @@ batch of B independent plants. Both give a case's result from its own inputs alo
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -48,9 +47,6 @@ Scheme = Literal["ab2", "euler"]
 _BC1, _BC2, _G1X2, _G2X1, _PIHAT1, _PIHAT2, _PI1, _PI2 = range(8)
 _K = 8
 _CHECK_EVERY = 25
-# The compiled kernels' module once looked up (None: not available), and why it is not.
-_KERNEL: list[Any] = []
-JIT_UNAVAILABLE: str | None = None
 
 
 @dataclass
@@ -185,25 +181,18 @@ def _compiled_kernel() -> Any:
 def compiled_kernels() -> Any:
     """The module :mod:`lsbench.control._compiled`, imported (compiled, or loaded from
     numba's cache) on the first closed-loop run; None when ``LSBENCH_NO_JIT`` is set to
-    anything but 0 or numba cannot be imported or compile the kernels (then
-    ``JIT_UNAVAILABLE`` says why)."""
-    if not _KERNEL:
-        _KERNEL.append(_load_kernels())
-    return _KERNEL[0]
+    anything but 0 or numba cannot be imported or compile the kernels
+    (:func:`jit_unavailable` says why)."""
+    from lsbench import jit
+
+    return jit.kernels("lsbench.control._compiled")
 
 
-def _load_kernels() -> Any:
-    global JIT_UNAVAILABLE
-    if os.environ.get("LSBENCH_NO_JIT", "0") not in ("", "0"):
-        JIT_UNAVAILABLE = "LSBENCH_NO_JIT is set"
-        return None
-    try:
-        from lsbench.control import _compiled
-    # A missing or broken numba, or a failed compile, leaves the numpy path in charge.
-    except Exception as error:
-        JIT_UNAVAILABLE = f"{type(error).__name__}: {error}"
-        return None
-    return _compiled
+def jit_unavailable() -> str | None:
+    """Why the closed loops' compiled kernels are not in use (None when they are)."""
+    from lsbench import jit
+
+    return jit.unavailable("lsbench.control._compiled")
 
 
 @dataclass
