@@ -25,7 +25,8 @@ test: $(STAMP)
 	command -v chromium >/dev/null 2>&1 || (apt-get update && apt-get install -y chromium)
 	$(BIN)/python -m ruff check lsbench plugins tests benchmarks
 	$(BIN)/python -m mypy lsbench plugins
-	$(BIN)/python -m pytest
+	# Two test processes, one per core (pytest-xdist); `make bench` stays serial.
+	$(BIN)/python -m pytest -n 2
 
 bench: $(STAMP)
 	$(BIN)/python -m pytest benchmarks --benchmark-only --benchmark-enable -p no:cacheprovider
