@@ -49,3 +49,10 @@ def test_every_lazy_export_resolves() -> None:
     assert set(dir(lsbench)) >= exported
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         _ = lsbench.nope  # type: ignore[attr-defined]
+
+
+def test_lsbench_list_imports_neither_torch_nor_scipy_stats() -> None:
+    loaded = _loaded_after("import contextlib, io\nfrom lsbench.cli import main\n"
+                           "with contextlib.redirect_stdout(io.StringIO()):\n"
+                           "    assert main(['list', '--format', 'md']) == 0")
+    assert not loaded & {"torch", "scipy.stats", "matplotlib", "pandas"}

@@ -31,7 +31,9 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
+
+# scipy.stats is imported inside the functions that test or resample: it costs most of a
+# second, and every command that renders a table (`lsbench list`) imports this module.
 
 __all__ = [
     "ALPHA",
@@ -148,6 +150,8 @@ def _bootstrap(groups: tuple[FloatArray, ...], fn: Statistic, name: Statistic | 
         x = groups[0]
         if x.size < 2 or np.all(x == x[0]):
             return Interval(estimate, estimate, estimate, BOOTSTRAP_METHOD, confidence)
+        from scipy import stats
+
         res = stats.bootstrap((x,), _vectorised_fast(fn, name), vectorized=True,
                               n_resamples=resamples, confidence_level=confidence,
                               method="percentile", random_state=rng)
@@ -211,6 +215,8 @@ def wilson_interval(successes: int, trials: int, *, confidence: float = CONFIDEN
     if trials < 1 or not 0 <= successes <= trials:
         raise ValueError(f"need 0 <= successes <= trials and trials >= 1, got "
                          f"{successes} of {trials}")
+    from scipy import stats
+
     ci = stats.binomtest(int(successes), int(trials)).proportion_ci(
         confidence_level=confidence, method="wilson")
     return Interval(successes / trials, float(ci.low), float(ci.high), WILSON_METHOD,
@@ -228,6 +234,8 @@ def wilcoxon_pvalue(a: ArrayLike, b: ArrayLike) -> float:
     d = x[keep] - y[keep]
     if not d.size or not np.any(d != 0):
         return 1.0
+    from scipy import stats
+
     return float(stats.wilcoxon(d, zero_method="wilcox").pvalue)
 
 
@@ -241,6 +249,8 @@ def mcnemar_pvalue(a: ArrayLike, b: ArrayLike) -> float:
     only_a, only_b = int(np.sum(x & ~y)), int(np.sum(~x & y))
     if only_a + only_b == 0:
         return 1.0
+    from scipy import stats
+
     return float(stats.binomtest(only_a, only_a + only_b, 0.5).pvalue)
 
 
