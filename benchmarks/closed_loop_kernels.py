@@ -21,12 +21,13 @@ from __future__ import annotations
 
 import argparse
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 from typing import Any
 
 from lsbench_plugins.newton import Newton
 
+from lsbench import jit
 from lsbench.control import default_plant, figure5_ic, pde
 from lsbench.control.adaptive import simulate_adaptive_batch
 from lsbench.control.closed_loop import compare_with_exact, compare_with_exact_per_case
@@ -36,14 +37,8 @@ from lsbench.tasks import TaskContext, checked_predict
 from lsbench.tasks.closed_loop import ClosedLoopOptions, ClosedLoopTask
 
 
-@contextmanager
-def numpy_path() -> Iterator[None]:
-    kernels = pde.compiled_kernels()
-    pde._KERNEL[:] = [None]
-    try:
-        yield
-    finally:
-        pde._KERNEL[:] = [kernels]
+def numpy_path() -> AbstractContextManager[None]:
+    return jit.hidden("lsbench.control._compiled")
 
 
 def rate(count: int, work: Callable[[], Any]) -> float:

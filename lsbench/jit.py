@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import importlib
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from types import ModuleType
 
-__all__ = ["jit_disabled", "kernels", "unavailable"]
+__all__ = ["hidden", "jit_disabled", "kernels", "unavailable"]
 
 _LOADED: dict[str, ModuleType | None] = {}
 _WHY: dict[str, str] = {}
@@ -46,3 +48,15 @@ def _load(module: str) -> ModuleType | None:
     except Exception as error:
         _WHY[module] = f"{type(error).__name__}: {error}"
         return None
+
+
+@contextmanager
+def hidden(module: str) -> Iterator[None]:
+    """A block in which :func:`kernels` answers None for ``module``: its callers take
+    their numpy path, as with ``LSBENCH_NO_JIT`` (benchmarks compare the two in one run)."""
+    before = kernels(module)
+    _LOADED[module] = None
+    try:
+        yield
+    finally:
+        _LOADED[module] = before

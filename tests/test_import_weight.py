@@ -56,3 +56,13 @@ def test_lsbench_list_imports_neither_torch_nor_scipy_stats() -> None:
                            "with contextlib.redirect_stdout(io.StringIO()):\n"
                            "    assert main(['list', '--format', 'md']) == 0")
     assert not loaded & {"torch", "scipy.stats", "matplotlib", "pandas"}
+
+
+def test_hidden_kernels_send_callers_to_the_numpy_path() -> None:
+    from lsbench import jit
+    from lsbench.control import pde
+
+    before = pde.compiled_kernels()
+    with jit.hidden("lsbench.control._compiled"):
+        assert pde.compiled_kernels() is None
+    assert pde.compiled_kernels() is before
