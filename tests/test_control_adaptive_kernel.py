@@ -2,19 +2,27 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
+from lsbench import jit
 from lsbench.control import default_plant, figure5_ic
 from lsbench.control.adaptive import (
     AdaptiveGains,
-    _simulate_adaptive_batch_numpy,
     simulate_adaptive_batch,
 )
 from lsbench.control.pde import compiled_kernels
 from lsbench.data.families import sample_paper_family
 from lsbench.grid import age_grid
 from lsbench.operators import lotka_sharpe
+
+
+def _simulate_adaptive_batch_numpy(*args: Any, **kwargs: Any) -> Any:
+    """:func:`simulate_adaptive_batch` on its numpy path (the fallback, and the oracle)."""
+    with jit.hidden("lsbench.control._compiled"):
+        return simulate_adaptive_batch(*args, **kwargs)
 
 pytestmark = pytest.mark.skipif(compiled_kernels() is None,
                                 reason="numba is not installed: the numpy path is the only one")

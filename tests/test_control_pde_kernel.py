@@ -5,13 +5,21 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from typing import Any
 
 import numpy as np
 import pytest
 
+from lsbench import jit
 from lsbench.control import approximate_controller, default_plant, figure5_ic, simulate_pde
-from lsbench.control.pde import _compiled_kernel, _simulate_pde_batch_numpy, simulate_pde_batch
+from lsbench.control.pde import _compiled_kernel, simulate_pde_batch
 from lsbench.grid import age_grid
+
+
+def _simulate_pde_batch_numpy(*args: Any, **kwargs: Any) -> Any:
+    """:func:`simulate_pde_batch` on its numpy path (the fallback, and the oracle)."""
+    with jit.hidden("lsbench.control._compiled"):
+        return simulate_pde_batch(*args, **kwargs)
 
 pytestmark = pytest.mark.skipif(_compiled_kernel() is None,
                                 reason="numba is not installed: the numpy path is the only one")

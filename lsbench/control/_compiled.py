@@ -6,7 +6,7 @@ approximator's call (Section ``sec-adaptive``: :func:`adaptive_log_survival`,
 PDE loop
 --------
 
-The same scheme as :func:`lsbench.control.pde._simulate_pde_batch_numpy`, on the same
+The same scheme as :func:`lsbench.control.pde.simulate_pde_batch`'s numpy path, on the same
 precomputed constants, looped over cases outside and steps inside: one case's state,
 decay factors and weighted kernels (about 50 kB at n = 501) stay in cache for its whole
 run, where the numpy path streams the whole batch's weights through memory every step.
@@ -202,7 +202,7 @@ def run_pde(
 
 
 # The adaptive loop (Section ``sec-adaptive``): the numpy steps of
-# :func:`lsbench.control.adaptive._simulate_adaptive_batch_numpy` per case and species,
+# :func:`lsbench.control.adaptive.simulate_adaptive_batch`'s numpy path per case and species,
 # in the same order of operations; profiles (B, 2, n), per-species values (B, 2).
 _FLAGS = types.boolean[::1]
 _IN_FLAGS = types.Array(types.boolean, 1, "C", readonly=True)

@@ -221,28 +221,6 @@ def simulate_adaptive_batch(
                      gains=gains, record_steps=record_steps, blowup=blowup)
 
 
-def _simulate_adaptive_batch_numpy(
-    plants: Sequence[Plant],
-    equilibria: Sequence[Equilibrium],
-    x0s: Sequence[ArrayLike],
-    k_hat0s: Sequence[ArrayLike],
-    mu_hat0s: Sequence[ArrayLike],
-    zeta_hat_fn: ZetaHatFn | None = None,
-    horizon: float = 25.0,
-    *,
-    beta: float = DEFAULT_BETA,
-    epsilon: float = DEFAULT_EPSILON,
-    gains: AdaptiveGains | None = None,
-    record_steps: Sequence[ArrayLike] | None = None,
-    blowup: float = 30.0,
-) -> list[AdaptiveRun]:
-    """:func:`simulate_adaptive_batch` on the numpy path whatever is installed (the
-    fallback, and the oracle the compiled kernels are tested against)."""
-    return _simulate(plants, equilibria, x0s, k_hat0s, mu_hat0s, zeta_hat_fn, horizon,
-                     compiled=False, beta=beta, epsilon=epsilon,
-                     gains=gains, record_steps=record_steps, blowup=blowup)
-
-
 def _simulate(
     plants: Sequence[Plant],
     equilibria: Sequence[Equilibrium],
@@ -535,9 +513,8 @@ def adaptive_dataset(
     index = [j for j in range(triples // 2) if j not in failures]
     # The numpy path, not the kernels: the split's content (and its content hash) stays
     # the same to the bit whether numba is installed or not.
-    runs = _simulate_adaptive_batch_numpy(plants, eqs, x0s, kh, mh, zeta_hat_fn, horizon,
-                                          gains=gains,
-                                          record_steps=[r.ravel() for r in record])
+    runs = _simulate(plants, eqs, x0s, kh, mh, zeta_hat_fn, horizon, compiled=False,
+                     gains=gains, record_steps=[r.ravel() for r in record])
     ks, mus, traj_id, species, times = [], [], [], [], []
     for j, run, steps_j in zip(index, runs, record, strict=True):
         if run.trajectory.failure:

@@ -154,24 +154,6 @@ def simulate_pde_batch(
                      compiled=_compiled_kernel() is not None)
 
 
-def _simulate_pde_batch_numpy(
-    plants: Sequence[Plant],
-    equilibria: Sequence[Equilibrium],
-    laws: Sequence[ControlLaw],
-    x0s: Sequence[ArrayLike],
-    horizon: float = 25.0,
-    *,
-    actuation: Actuation = "raw",
-    scheme: Scheme = "ab2",
-    snapshots: int = 251,
-    blowup: float = 30.0,
-) -> list[Trajectory]:
-    """:func:`simulate_pde_batch` on the numpy path whatever is installed (the fallback,
-    and the oracle the compiled kernel is tested against)."""
-    return _simulate(plants, equilibria, laws, x0s, horizon, actuation=actuation,
-                     scheme=scheme, snapshots=snapshots, blowup=blowup, compiled=False)
-
-
 def _compiled_kernel() -> Any:
     """:func:`lsbench.control._compiled.run_pde`, or None (see :func:`compiled_kernels`)."""
     kernels = compiled_kernels()
