@@ -4,9 +4,11 @@ Each ```console block of the tutorial is one command (``$ ...``) and its output.
 commands run in order in a scratch folder holding a copy of docs/tutorial/, with the
 virtual environment's ``bin`` first on PATH, stdout on a pseudo-terminal 100 columns
 wide (what a user sees), and ``export NAME=VALUE`` lines setting the environment of
-the commands after them. Outputs are compared after :func:`normalise` (timings,
-measured costs, scratch paths and hashes vary from run to run; everything else must
-match).
+the commands after them. Outputs are compared by :func:`matches`: after
+:func:`normalise` (timings, measured costs, scratch paths and hashes vary from run to run)
+the text must be the same and each printed number equal within what its printed digits
+and the machine's rounding allow (:func:`numbers_close`), since another CPU or code path
+moves the last bits of every label.
 """
 
 from __future__ import annotations
@@ -49,6 +51,51 @@ def normalise(text: str, scratch: str = "") -> str:
     for pattern, repl in _RULES:
         text = re.sub(pattern, repl, text)
     return "\n".join(line.rstrip() for line in text.strip().splitlines())
+
+
+# A printed number: no letter, digit or dot right before or after it (so not part of a
+# name such as ``seed-0`` or ``grid-251``, which are text).
+_NUMBER = re.compile(r"(?<![\w.])-?(?:\d+\.\d*|\d+)(?:e[-+]?\d+)?(?![\w.])")
+# Errors below this (1/time) are at the labels' rounding level: they depend on the
+# summation order of the machine and the path (label tolerance ~1e-13), not the method.
+_ROUNDING_LEVEL = 1e-11
+# The relative drift a value may show on another machine beyond its printed rounding.
+_DRIFT = 1e-6
+
+
+def _unit(token: str) -> float:
+    """One unit in the last printed digit of ``token``; 0 for an integer (exact)."""
+    mantissa, _, exponent = token.lower().partition("e")
+    if "." not in mantissa:
+        return 0.0 if not exponent else 10.0 ** int(exponent)
+    digits = len(mantissa.split(".")[1])
+    return 10.0 ** (int(exponent or 0) - digits)
+
+
+def numbers_close(documented: str, actual: str) -> bool:
+    """Whether two printed numbers can be the same quantity rounded on two machines.
+
+    Integers (counts, sizes, seeds) must be equal. Floats may differ by half a unit of
+    each one's last printed digit plus a relative drift of 1e-6; two values both below
+    1e-11 are equal (rounding-level errors).
+    """
+    x, y = float(documented), float(actual)
+    ux, uy = _unit(documented), _unit(actual)
+    if ux == 0.0 and uy == 0.0:
+        return x == y
+    if abs(x) <= _ROUNDING_LEVEL and abs(y) <= _ROUNDING_LEVEL:
+        return True
+    return abs(x - y) <= 0.5 * (ux + uy) + _DRIFT * max(abs(x), abs(y))
+
+
+def matches(documented: str, actual: str) -> bool:
+    """Whether a command's output is what the tutorial documents: the same text after
+    :func:`normalise`, and every number :func:`numbers_close` to the documented one."""
+    left, right = normalise(documented), normalise(actual)
+    if _NUMBER.sub("<n>", left) != _NUMBER.sub("<n>", right):
+        return False
+    return all(numbers_close(a, b) for a, b in
+               zip(_NUMBER.findall(left), _NUMBER.findall(right), strict=True))
 
 
 def _run(command: str, cwd: Path, env: dict[str, str]) -> str:
@@ -119,7 +166,7 @@ def main() -> int:
         update()
         return 0
     drift = [(c, normalise(d), normalise(a)) for c, d, a in run_tutorial()
-             if normalise(d) != normalise(a)]
+             if not matches(d, a)]
     for command, documented, actual in drift:
         print(f"$ {command}\n--- documented\n{documented}\n--- actual\n{actual}\n")
     return 1 if drift else 0

@@ -20,7 +20,8 @@ def test_the_tutorial_prints_what_it_shows() -> None:
     results = tutorial.run_tutorial()
     assert len(results) >= 10
     for command, documented, actual in results:
-        assert tutorial.normalise(actual) == tutorial.normalise(documented), command
+        assert tutorial.matches(documented, actual), (
+            command, tutorial.normalise(documented), tutorial.normalise(actual))
 
 
 def test_the_normalisation_keeps_values_and_drops_timings() -> None:
@@ -28,3 +29,17 @@ def test_the_normalisation_keeps_values_and_drops_timings() -> None:
     b = "x 0.0959 92.4 µs 3.2e+05/s (0.2 s) 1.01 1.18 MiB"
     assert tutorial.normalise(a) == tutorial.normalise(b)
     assert tutorial.normalise("0.0959") != tutorial.normalise("0.0958")
+
+
+def test_printed_numbers_match_within_their_rounding_and_not_beyond() -> None:
+    # One unit in the last digit is a rounding boundary crossed on another machine.
+    assert tutorial.matches("mae 0.0959 [0.0139, 0.0215]", "mae 0.0960 [0.0139, 0.0214]")
+    assert not tutorial.matches("mae 0.0959", "mae 0.0962")
+    # Rounding-level errors of the label-grade approximators vary with the path.
+    assert tutorial.matches("chebyshev 5.80e-14 6.93e-15", "chebyshev 7.12e-14 6.01e-15")
+    assert not tutorial.matches("chebyshev 5.80e-14", "chebyshev 5.80e-09")
+    # Counts are exact, and so is the text around the numbers.
+    assert not tutorial.matches("6 cells: 6 ran", "6 cells: 5 ran")
+    assert not tutorial.matches("grid-251 0.0959", "grid-1001 0.0959")
+    assert not tutorial.matches("0.0959 ok", "0.0959 failed")
+    assert not tutorial.matches("0.0959", "0.0959 0.1")
