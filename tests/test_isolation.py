@@ -179,6 +179,8 @@ def test_each_hostile_plugin_fails_only_its_own_cell(
         assert f"failed: {name} · accuracy · seed 0" in err
     (hung,) = records[("hangs", "accuracy")]
     assert isinstance(hung, FailureRecord)
+    # A lower bound, and an upper one 10 s above it: generous for a loaded 2-core machine,
+    # and still far below a hang that the timeout failed to stop.
     assert TIMEOUT <= hung.provenance.wall_time_s < TIMEOUT + 10
     assert hung.error_type == "TimeoutError"
 
