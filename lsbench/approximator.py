@@ -32,6 +32,7 @@ __all__ = [
     "LabelledSet",
     "NotFittedError",
     "accepted_fit_keywords",
+    "data_identity",
     "fit_approximator",
 ]
 
@@ -49,6 +50,13 @@ class LabelledSet(Protocol):
     """What ``fit`` needs from a dataset: profiles on a grid, exact labels and a content hash.
 
     Shapes: ``a`` (n,), ``k`` and ``mu`` (B, n), ``zeta`` (B,).
+
+    A set may also have ``spec_hash`` (str), its identity: a digest of the specification
+    that defines it, not of its floats (:attr:`lsbench.data.datasets.Dataset.spec_hash`),
+    which is the same on every machine and code path. It is optional, so sets written
+    before it still satisfy the protocol; :func:`data_identity` reads it, falling back
+    to ``content_hash``. Checkpoints record :func:`data_identity` of their training set
+    (``train_spec_hash``), and ``--reuse-checkpoints`` compares it.
     """
 
     @property
@@ -65,6 +73,13 @@ class LabelledSet(Protocol):
 
     @property
     def content_hash(self) -> str: ...
+
+
+def data_identity(data: LabelledSet) -> str:
+    """The identity of a labelled set: its ``spec_hash`` when it has one (a non-empty
+    string), else its ``content_hash`` (a set defined by its arrays alone)."""
+    identity = getattr(data, "spec_hash", None)
+    return identity if isinstance(identity, str) and identity else str(data.content_hash)
 
 
 class ApproximatorOptions(BaseModel):

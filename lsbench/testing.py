@@ -41,6 +41,7 @@ from lsbench.approximator import (
     Approximator,
     LabelledSet,
     NotFittedError,
+    data_identity,
     fit_approximator,
 )
 from lsbench.data.families import sample_paper_family
@@ -483,14 +484,24 @@ def check_save_load_round_trip(approximator: Approximator, train: LabelledSet) -
 
 @_check(_learned)
 def check_checkpoint_records_train_hash(approximator: Approximator, train: LabelledSet) -> None:
-    """The saved state names the training set by its content hash."""
+    """The saved state names the training set by its identity, and a loaded copy says it.
+
+    The identity is :func:`~lsbench.approximator.data_identity` (the set's ``spec_hash``,
+    else its content hash); a file must record it and the loaded approximator must
+    expose it as ``train_spec_hash``, which ``lsbench run --reuse-checkpoints`` compares.
+    """
     model = _fitted(approximator, train)
-    needle = train.content_hash.encode()
+    identity = data_identity(train)
     with tempfile.TemporaryDirectory() as tmp:
         directory = model.save(Path(tmp) / "checkpoint") or Path(tmp) / "checkpoint"
         files = [p for p in Path(directory).rglob("*") if p.is_file()]
-        if not any(needle in p.read_bytes() for p in files):
-            _fail(f"no saved file records the training set's hash {train.content_hash}")
+        if not any(identity.encode() in p.read_bytes() for p in files):
+            _fail(f"no saved file records the training set's identity {identity}")
+        loaded = type(approximator).load(directory)
+    recorded = getattr(loaded, "train_spec_hash", None)
+    if recorded != identity:
+        _fail(f"a loaded copy's train_spec_hash is {recorded!r}, not the training set's "
+              f"identity {identity!r} (lsbench.approximator.data_identity)")
 
 
 def _other_resolution(train: LabelledSet, n: int) -> tuple[FloatArray, FloatArray, FloatArray]:

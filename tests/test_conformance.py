@@ -11,7 +11,13 @@ import numpy as np
 import pytest
 from pydantic import ConfigDict
 
-from lsbench.approximator import Approximator, ApproximatorOptions, LabelledSet, NotFittedError
+from lsbench.approximator import (
+    Approximator,
+    ApproximatorOptions,
+    LabelledSet,
+    NotFittedError,
+    data_identity,
+)
 from lsbench.errors import InputError
 from lsbench.operators import lotka_sharpe
 from lsbench.plugins import load_registry
@@ -150,8 +156,12 @@ class Mean(Approximator):
     def is_fitted(self) -> bool:
         return self.state is not None
 
+    @property
+    def train_spec_hash(self) -> str | None:
+        return None if self.state is None else str(self.state["hash"])
+
     def fit(self, train: LabelledSet, **kwargs: Any) -> Self:
-        self.state = {"mean": float(np.mean(train.zeta)), "hash": train.content_hash}
+        self.state = {"mean": float(np.mean(train.zeta)), "hash": data_identity(train)}
         return self
 
     def predict(self, k: Any, mu: Any, a: Any) -> Any:
@@ -221,6 +231,14 @@ class NoHash(Mean):
         return Path(directory)
 
 
+class ContentHashOnly(Mean):
+    """Saves the hash but exposes no train_spec_hash, as checkpoints before spec identity."""
+
+    @property
+    def train_spec_hash(self) -> str | None:
+        return None
+
+
 class SaveUnfitted(Mean):
     """Writes an empty checkpoint when not fitted instead of refusing."""
 
@@ -264,6 +282,7 @@ def test_correct_references_pass_every_check() -> None:
     (LossySave, {"check_save_load_round_trip"}),
     (Pickled, {"check_save_load_round_trip"}),
     (NoHash, {"check_checkpoint_records_train_hash"}),
+    (ContentHashOnly, {"check_checkpoint_records_train_hash"}),
     (SaveUnfitted, {"check_save_before_fit_raises"}),
 ])
 def test_broken_approximators_fail_exactly_their_checks(broken: type[Approximator],

@@ -90,9 +90,11 @@ def test_content_hash_sees_every_bit_and_the_metadata() -> None:
 
 def test_a_dataset_is_deterministic_given_its_spec() -> None:
     spec = DatasetSpec(split="train", size=SIZE, seed=5)
+    # One machine and code path, twice: bit for bit.
     assert build_dataset(spec).content_hash == build_dataset(spec).content_hash
     other = build_dataset(DatasetSpec(split="train", size=SIZE, seed=6))
     assert other.content_hash != build_dataset(spec).content_hash
+    assert other.spec_hash != build_dataset(spec).spec_hash
 
 
 def test_splits_draw_from_distinct_streams() -> None:
@@ -206,6 +208,7 @@ def test_cache_round_trip_and_rebuild_of_a_corrupt_file(
         again = load_split("val", size=SIZE, directory=tmp_path)
     assert "rebuilding" in caplog.text
     assert again.content_hash == first.content_hash
+    assert again.spec_hash == first.spec_hash == first.meta["spec_hash"]
     path.write_bytes(b"not a zip file")
     assert load_split("val", size=SIZE, directory=tmp_path).content_hash == first.content_hash
     assert load_dataset(path).content_hash == first.content_hash
@@ -237,6 +240,7 @@ def test_cli_build_then_info(tmp_path: Path, capsys: pytest.CaptureFixture[str])
                  "--out", str(out), "--json"]) == 0
     built = json.loads(capsys.readouterr().out)
     assert built["content_hash"] == load_dataset(out).content_hash
+    assert built["spec_hash"] == load_dataset(out).spec_hash != built["content_hash"]
     assert built["size"] == 16
     assert main(["dataset", "info", str(out), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["content_hash"] == built["content_hash"]
@@ -260,5 +264,6 @@ def test_subset_keeps_rows_and_records_its_parent() -> None:
     data = small("test")
     part = data.subset(np.arange(0, SIZE, 3))
     np.testing.assert_array_equal(part.zeta, data.zeta[::3])
-    assert part.meta["parent"] == data.content_hash and part.meta["size"] == len(part)
+    assert part.meta["parent"] == data.spec_hash and part.meta["size"] == len(part)
     assert part.content_hash != data.content_hash
+    assert part.spec_hash not in (data.spec_hash, part.content_hash)

@@ -278,7 +278,7 @@ def test_checkpoint_writes_are_atomic(tmp_path: Path, monkeypatch: pytest.Monkey
 
     target = tmp_path / "ck"
     ck.save_checkpoint(target, name="net", version="1", options=Options(),
-                       tensors={"w": torch.ones(3)}, train_hash="h")
+                       tensors={"w": torch.ones(3)}, train_hash="h", train_spec_hash="s")
     before = ck.load_checkpoint(target, name="net")
 
     def fail(*args: Any, **kwargs: Any) -> None:
@@ -287,7 +287,8 @@ def test_checkpoint_writes_are_atomic(tmp_path: Path, monkeypatch: pytest.Monkey
     monkeypatch.setattr(torch, "save", fail)
     with pytest.raises(OSError, match="disk full"):
         ck.save_checkpoint(target, name="net", version="2", options=Options(width=4),
-                           tensors={"w": torch.zeros(3)}, train_hash="h")
+                           tensors={"w": torch.zeros(3)}, train_hash="h",
+                           train_spec_hash="s")
     after = ck.load_checkpoint(target, name="net")  # the old checkpoint, whole
     assert after.version == before.version == "1"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ck"]  # no staging left behind

@@ -146,12 +146,14 @@ def _save(tmp_path: Path) -> Path:
     tensors = {"w": torch.arange(6.0).reshape(2, 3), "z": torch.zeros(2, dtype=torch.complex64)}
     return save_checkpoint(tmp_path / "ck", name="demo", version="1",
                            options=LearnedOptions(seed=4), tensors=tensors,
-                           train_hash="abc123", metadata={"note": [1, 2]})
+                           train_hash="abc123", train_spec_hash="spec456",
+                           metadata={"note": [1, 2]})
 
 
 def test_checkpoint_round_trip(tmp_path: Path) -> None:
     loaded = load_checkpoint(_save(tmp_path), name="demo")
     assert loaded.train_hash == "abc123" and loaded.options["seed"] == 4
+    assert loaded.train_spec_hash == "spec456"
     assert torch.equal(loaded.tensors["w"], torch.arange(6.0).reshape(2, 3))
     assert loaded.metadata == {"note": [1, 2]}
     assert json.loads((tmp_path / "ck" / MANIFEST).read_text())["name"] == "demo"

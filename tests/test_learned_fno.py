@@ -64,6 +64,7 @@ def test_training_on_a_coarser_grid_still_predicts_on_the_full_one() -> None:
     model = FNO(epochs=2, grid_stride=4, **TINY).fit(TRAIN)
     assert model.train_grid == (1.0, 26)
     assert model.train_hash == TRAIN.content_hash
+    assert model.train_spec_hash == TRAIN.spec_hash != TRAIN.content_hash
     assert model.predict(TRAIN.k, TRAIN.mu, TRAIN.a).shape == (len(TRAIN),)
     with pytest.raises(InputError, match="grid_stride 3"):
         FNO(epochs=1, grid_stride=3, **TINY).fit(TRAIN)

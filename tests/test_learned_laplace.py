@@ -57,6 +57,7 @@ def test_cli_fit_saves_a_checkpoint_that_evaluate_scores(tmp_path: Path) -> None
     loaded = LaplaceMLP.load(out)
     train = load_split("train", size=LaplaceMLP.budgets["test"].train_size, directory=tmp_path)
     assert loaded.train_hash == train.content_hash
+    assert loaded.train_spec_hash == train.spec_hash
     assert main(["dataset", "build", "near-critical", "--size", "20", "--data", str(tmp_path),
                  "--out", str(tmp_path / "nc.npz")]) == 0
     assert load_dataset(tmp_path / "nc.npz").content_hash

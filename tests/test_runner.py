@@ -109,8 +109,8 @@ def test_a_checkpoint_of_another_version_or_training_set_is_refused(tmp_path: Pa
     (folder / "checkpoint.json").unlink()
     FIT_CACHE.clear()
     loaded = Mean.load(folder)
-    loaded.train_hash = "another"  # type: ignore[attr-defined]
-    with pytest.raises(InputError, match='train_hash is "another"'):
+    loaded.train_spec_hash = "another"  # type: ignore[attr-defined]
+    with pytest.raises(InputError, match='train_spec_hash is "another"'):
         check_checkpoint(folder, loaded, mean, SPLITS["train"].content_hash)
 
 

@@ -32,6 +32,7 @@ def _print(summary: dict[str, Any], as_json: bool, path: Path | None = None) -> 
         return
     print(f"{summary['split']}: {summary['size']} samples on n = {summary['n']} "
           f"(A = {summary['A']:g})")
+    print(f"  spec_hash     {summary['spec_hash']}")
     print(f"  content_hash  {summary['content_hash']}")
     print(f"  zeta          [{summary['zeta_min']:.6g}, {summary['zeta_max']:.6g}]")
     print(f"  R0            [{summary['R0_min']:.6g}, {summary['R0_max']:.6g}]")
@@ -83,7 +84,9 @@ def _common(parser: argparse.ArgumentParser) -> None:
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = subparsers.add_parser(
         "dataset", help="build or describe the benchmark's datasets",
-        description="Build a split (cached, content-hashed) or describe a split or a file.")
+        description="Build a split (cached by its spec, content-hashed) or describe a split "
+        "or a file. spec_hash is the identity results and checkpoints record (of the "
+        "split's specification); content_hash checks a file's integrity.")
     actions = parser.add_subparsers(dest="action", required=True,
                                     parser_class=type(parser), help="build or info")
     build_parser = actions.add_parser(

@@ -36,7 +36,7 @@ def _data(args: argparse.Namespace, split: str, size: int, path: str | None) -> 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from lsbench.approximator import fit_approximator
+    from lsbench.approximator import data_identity, fit_approximator
     from lsbench.data.datasets import load_split
     from lsbench.errors import plugin_call
     from lsbench.execution.runner import checkpoint_path
@@ -70,8 +70,9 @@ def run(args: argparse.Namespace) -> int:
     with plugin_call(args.name, "predict"):
         error = np.abs(approximator.predict(test.k, test.mu, test.a) - test.zeta)
     summary = {"name": args.name, "budget": args.budget, "checkpoint": str(out),
-               "train_hash": train.content_hash, "train_size": len(train),
-               "fit_seconds": seconds, "test_hash": test.content_hash,
+               "train_spec_hash": data_identity(train), "train_hash": train.content_hash,
+               "train_size": len(train), "fit_seconds": seconds,
+               "test_spec_hash": data_identity(test), "test_hash": test.content_hash,
                "test_mae": float(error.mean()), "test_max_abs": float(error.max())}
     history = getattr(approximator, "history", None)
     if history is not None:
@@ -84,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(f"{args.name} ({args.budget}) trained on {len(train)} samples in {seconds:.1f} s, "
           f"saved to {out}")
-    for key in ("train_hash", "epochs", "best_epoch", "train_loss", "val_loss", "test_mae",
+    for key in ("train_spec_hash", "epochs", "best_epoch", "train_loss", "val_loss", "test_mae",
                 "test_max_abs"):
         if summary.get(key) is not None:
             value = summary[key]
@@ -99,8 +100,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser = subparsers.add_parser(
         "fit", help="train a learned approximator and save it",
         description="Train approximator NAME on the train split (early stopping on val), "
-        "save weights, options and the training set's hash to --out, and report the "
-        "test split's MAE and max |e|.")
+        "save weights, options and the training set's identity (of its specification, "
+        "the same on every machine) to --out, and report the test split's MAE and max |e|.")
     parser.add_argument("name", help="registry name of a learned approximator")
     parser.add_argument("--budget", choices=BUDGET_NAMES, default="quick",
                         help="training budget (paper = 1,000 samples, 100 epochs)")

@@ -114,7 +114,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import Field
 
-from lsbench.approximator import Approximator, ApproximatorOptions, LabelledSet, NotFittedError
+from lsbench.approximator import (
+    Approximator,
+    ApproximatorOptions,
+    LabelledSet,
+    NotFittedError,
+    data_identity,
+)
 from lsbench.errors import InputError
 from lsbench.grid import as_grid
 from lsbench.hookspecs import hookimpl
@@ -145,6 +151,11 @@ class {cls}(Approximator):
     def is_fitted(self) -> bool:
         return self.state is not None
 
+    @property
+    def train_spec_hash(self) -> str | None:
+        """The training set's identity: `lsbench run --reuse-checkpoints` compares it."""
+        return None if self.state is None else self.state.get("train_spec_hash")
+
     def features(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
         grid = as_grid(a)
         k_ = as_profile("k", k, grid.n, nonzero=True)
@@ -165,7 +176,8 @@ class {cls}(Approximator):
         penalty = self.options.alpha * np.diag([1.0] * x.shape[1] + [0.0])
         weights = np.linalg.solve(z.T @ z + penalty, z.T @ y)
         self.state = {{"mean": mean.tolist(), "scale": scale.tolist(),
-                      "weights": weights.tolist(), "train_hash": train.content_hash}}
+                      "weights": weights.tolist(), "train_hash": train.content_hash,
+                      "train_spec_hash": data_identity(train)}}
         return self
 
     def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
@@ -196,6 +208,8 @@ class {cls}(Approximator):
                              argument="checkpoint", value=str(directory)) from None
         model = cls(cls.Options.model_validate(record["options"]))
         model.state = {{key: record[key] for key in ("mean", "scale", "weights", "train_hash")}}
+        # None for a checkpoint saved before spec identity: --reuse-checkpoints refuses it.
+        model.state["train_spec_hash"] = record.get("train_spec_hash")
         return model
 
 

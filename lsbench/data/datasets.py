@@ -1,10 +1,21 @@
-"""Labelled datasets of G_LS, their splits, content hashes and the on-disk cache.
+"""Labelled datasets of G_LS, their splits, identities, content hashes and the cache.
 
 A :class:`Dataset` holds profiles ``k``, ``mu``, ``g`` (B, n) on an age grid ``a`` (n,),
 the exact labels ``zeta = lotka_sharpe(k, mu, a)`` (eq. ``Lotkasharpe``) and ``R0``
 (B,), the family parameters (B, p) and a metadata dict. It is deterministic given its
-:class:`DatasetSpec` (split, size, seed, grid), and its :attr:`Dataset.content_hash`
-(sha256 over the arrays and the metadata) is what results record.
+:class:`DatasetSpec` (split, size, seed, grid) on one machine and code path; across
+machines and paths its labels agree within the solver's tolerance, not in every bit.
+
+Identity and integrity are two hashes:
+
+- :attr:`Dataset.spec_hash`, its *identity*, is what results, cell keys and
+  checkpoints record: a digest of what defines the data (:func:`spec_identity`: the
+  spec, the split's registration and :data:`GENERATOR_VERSION`), never of its floats,
+  so the same split built on another CPU or with ``LSBENCH_NO_JIT=1`` has the same
+  identity. A subset's derives from its parent's and the index. A set given as arrays
+  (:func:`from_arrays`) has no spec: its identity falls back to its content hash.
+- :attr:`Dataset.content_hash` (sha256 over the arrays and the metadata) checks the
+  integrity of a stored ``.npz``: a cached or saved file is verified against it on load.
 
 Splits (:data:`SPLITS`), all built from one base seed with a distinct stream each:
 
@@ -25,8 +36,9 @@ Splits (:data:`SPLITS`), all built from one base seed with a distinct stream eac
 ========================  ==========================================================
 
 The cache lives under :func:`data_dir` (argument, else ``$LSBENCH_DATA``, else the user
-data directory). A cached file is verified against its recorded hash on load and
-rebuilt when missing, unreadable or corrupt.
+data directory), one file per identity. A cached file is verified against its recorded
+content hash on load and rebuilt when missing, unreadable, corrupt, of another
+:data:`FORMAT_VERSION` or of another identity.
 """
 
 from __future__ import annotations
@@ -49,6 +61,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from lsbench.atomic import atomic_path
 from lsbench.data.families import (
     NEAR_CRITICAL_R0,
+    PAPER_R0_MIN,
+    PAPER_RANGES,
     PARAM_NAMES,
     SHIFTED_RANGES,
     FamilySample,
@@ -58,7 +72,7 @@ from lsbench.data.families import (
     sample_paper_family,
     sample_shifted_family,
 )
-from lsbench.errors import InputError
+from lsbench.errors import InputError, PluginError
 from lsbench.grid import AgeGrid, age_grid, as_grid
 from lsbench.operators import solve_lotka_sharpe
 from lsbench.validation import as_profile
@@ -67,6 +81,7 @@ __all__ = [
     "BUILTIN_SPLITS",
     "DATA_ENV",
     "FORMAT_VERSION",
+    "GENERATOR_VERSION",
     "SPLITS",
     "AdaptiveProvider",
     "Dataset",
@@ -81,13 +96,22 @@ __all__ = [
     "load_split",
     "register_adaptive_provider",
     "save_dataset",
+    "spec_identity",
 ]
 
 FloatArray = NDArray[np.float64]
 DATA_ENV = "LSBENCH_DATA"
-# Bumped whenever a split's construction or its labels change, so that stale caches are
-# not reused (2: labels from the compiled solver, which differ in the last bits).
+# The cache's version: bumped whenever a split's construction or its labels change, even
+# in the last bits, so that stale cache files are rebuilt (2: labels from the compiled
+# solver). It is not part of any identity.
 FORMAT_VERSION = 2
+# The version of the generator and label code (the families, the builders below, the
+# exact operator that labels): bumped when a split's sampling or labelling changes
+# meaning (another distribution, stream, filter or definition of the label), never when
+# the labels' last bits move (another CPU, the JIT on or off). Part of every dataset's
+# identity, hence of every cell key and checkpoint that names its data.
+GENERATOR_VERSION = 1
+_IDENTITY_CHARS = 32
 _ARRAYS = ("a", "k", "mu", "g", "zeta", "R0", "params")
 _log = logging.getLogger(__name__)
 
@@ -109,12 +133,21 @@ def content_hash(arrays: Mapping[str, ArrayLike], meta: Mapping[str, Any]) -> st
     return digest.hexdigest()
 
 
+def _digest(parts: Any) -> str:
+    """sha256 (the first 32 hex digits) of ``parts`` as canonical JSON: an identity."""
+    text = json.dumps(parts, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:_IDENTITY_CHARS]
+
+
 @dataclass(frozen=True, eq=False)
 class Dataset:
     """A labelled set on one grid; implements :class:`lsbench.approximator.LabelledSet`.
 
     Shapes: ``a`` (n,); ``k``, ``mu``, ``g`` (B, n); ``zeta``, ``R0`` (B,); ``params``
     (B, p) with column names ``meta["param_names"]`` (p = 0 where none apply).
+
+    ``meta["spec_hash"]``, set by :func:`build_dataset`, is its identity
+    (:attr:`spec_hash`); it is saved with the metadata, so a file keeps it.
     """
 
     a: FloatArray
@@ -141,24 +174,37 @@ class Dataset:
     def grid(self) -> AgeGrid:
         return as_grid(self.a)
 
+    @property
+    def spec_hash(self) -> str:
+        """The identity: of the spec that built it, else (no spec) :attr:`content_hash`."""
+        recorded = self.meta.get("spec_hash")
+        return recorded if isinstance(recorded, str) and recorded else self.content_hash
+
     def arrays(self) -> dict[str, FloatArray]:
         """The arrays by name (the keys of a saved ``.npz``)."""
         return {name: getattr(self, name) for name in _ARRAYS}
 
     def subset(self, index: ArrayLike) -> Dataset:
-        """The samples at ``index`` (a slice, integer or boolean array), as a new dataset."""
+        """The samples at ``index`` (a slice, integer or boolean array), as a new dataset.
+
+        Its identity is a digest of this one's and of the positions picked, in order.
+        """
         idx = np.asarray(index) if not isinstance(index, slice) else index
         picked = {name: getattr(self, name)[idx] for name in _ARRAYS if name != "a"}
-        meta = {**self.meta, "parent": self.content_hash, "size": int(picked["zeta"].shape[0])}
+        positions = np.atleast_1d(np.arange(len(self))[idx]).astype("<i8")
+        identity = hashlib.sha256(f"{self.spec_hash}|subset|".encode() + positions.tobytes())
+        meta = {**self.meta, "parent": self.spec_hash, "size": int(picked["zeta"].shape[0]),
+                "spec_hash": identity.hexdigest()[:_IDENTITY_CHARS]}
         return Dataset(a=self.a, meta=meta, **picked)
 
     def summary(self) -> dict[str, Any]:
-        """Size, grid, hash and ranges of ζ and R0: what ``lsbench dataset info`` prints."""
+        """Size, grid, hashes and ranges of ζ and R0: what ``lsbench dataset info`` prints."""
         return {
             "split": self.meta.get("split"),
             "size": len(self),
             "n": int(self.a.shape[0]),
             "A": float(self.a[-1]),
+            "spec_hash": self.spec_hash,
             "content_hash": self.content_hash,
             "zeta_min": float(self.zeta.min()),
             "zeta_max": float(self.zeta.max()),
@@ -180,6 +226,9 @@ def from_arrays(a: ArrayLike, k: ArrayLike, mu: ArrayLike, g: ArrayLike | None =
     """A dataset from the user's own profiles (B, n), labelled by the exact operator.
 
     ``g`` defaults to zeros (it does not enter ζ); there are no family parameters.
+    No spec defines these arrays, so the set's identity (:attr:`Dataset.spec_hash`)
+    falls back to its content hash: labelled on another CPU or with the JIT off, the
+    same profiles get labels that differ in the last bits and so another identity.
     """
     grid = as_grid(a)
     k_ = np.atleast_2d(as_profile("k", k, grid.n, nonzero=True))
@@ -204,7 +253,8 @@ class DatasetSpec(BaseModel):
     A: float = Field(default=1.0, gt=0)
 
     def key(self) -> str:
-        """A short digest of the spec and :data:`FORMAT_VERSION`: the cache file's name."""
+        """A short digest of the spec and :data:`FORMAT_VERSION` (the cache is named by
+        :func:`spec_identity`, which also covers the split's registration)."""
         text = json.dumps({**self.model_dump(), "format": FORMAT_VERSION}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -216,12 +266,27 @@ AdaptiveProvider = Callable[[int, int, AgeGrid], Mapping[str, ArrayLike]]
 
 @dataclass(frozen=True)
 class SplitInfo:
-    """A split: its default size, the grid size it forces (if any) and its builder."""
+    """A split: its default size, the grid size it forces (if any) and its builder.
+
+    ``version`` and ``options`` (JSON values) say what the builder makes, for the
+    identity of its datasets (:func:`spec_identity`): a plugin bumps ``version`` when
+    its sampling or labelling changes meaning, and lists in ``options`` the constants
+    it builds from (family, ranges, transforms). ``live_options``, when given, returns
+    more of them as they stand when the split is built (the ``adaptive`` split's
+    provider, which :func:`register_adaptive_provider` replaces).
+    """
 
     size: int
     build: Builder
     n: int | None = None
     description: str = ""
+    version: str = "1"
+    options: Mapping[str, Any] = field(default_factory=dict, hash=False)
+    live_options: Callable[[], Mapping[str, Any]] | None = field(default=None, hash=False)
+
+    def identity_options(self) -> dict[str, Any]:
+        """``options`` and ``live_options()`` together: what the identity hashes."""
+        return {**self.options, **(self.live_options() if self.live_options else {})}
 
 
 def _stream(seed: int, split: str) -> int:
@@ -322,6 +387,12 @@ def register_adaptive_provider(provider: AdaptiveProvider | None) -> None:
     _ADAPTIVE[:] = [closed_loop_estimates if provider is None else provider]
 
 
+def _provider_name() -> dict[str, Any]:
+    provider = _ADAPTIVE[0]
+    name = getattr(provider, "__qualname__", type(provider).__qualname__)
+    return {"provider": f"{getattr(provider, '__module__', '?')}.{name}"}
+
+
 def _adaptive(spec: DatasetSpec) -> Dataset:
     grid = _grid(spec)
     arrays = _ADAPTIVE[0](spec.size, _stream(spec.seed, "adaptive"), grid)
@@ -335,16 +406,31 @@ def _adaptive(spec: DatasetSpec) -> Dataset:
 
 # Registered by lsbench's core plugin through the ``register_splits`` hook, like any
 # outside split; the functions below look splits up in the registry, never here.
+# Their options name what each builds from, so that changing a constant changes the
+# identity even where GENERATOR_VERSION was not bumped.
+_PAPER = {"family": "paper", "ranges": PAPER_RANGES, "r0_min": PAPER_R0_MIN}
+_TEST_PARAMS = {**_PAPER, "params_from": "test"}
+_NOISE = {"amplitude": _NOISE_AMPLITUDE, "modes": _NOISE_MODES, "profiles": ["k", "mu"]}
 BUILTIN_SPLITS: dict[str, SplitInfo] = {
-    "train": SplitInfo(1000, _paper("train"), description="paper families (sec-sims)"),
-    "val": SplitInfo(200, _paper("val"), description="paper families, early stopping"),
-    "test": SplitInfo(1000, _paper("test"), description="paper families"),
-    "shifted": SplitInfo(1000, _shifted, description="shifted parameter ranges"),
-    "grid-251": SplitInfo(1000, _regridded, n=251, description="test functions at n=251"),
-    "grid-1001": SplitInfo(1000, _regridded, n=1001, description="test functions at n=1001"),
-    "noisy": SplitInfo(1000, _noisy, description="test profiles, smooth 10% noise"),
-    "near-critical": SplitInfo(1000, _near_critical, description="R0 in (0.9, 1.1)"),
-    "adaptive": SplitInfo(2000, _adaptive, description="adaptive closed-loop (k̂, μ̂), sec-adaptive"),
+    "train": SplitInfo(1000, _paper("train"), description="paper families (sec-sims)",
+                       options={**_PAPER, "stream": "train"}),
+    "val": SplitInfo(200, _paper("val"), description="paper families, early stopping",
+                     options={**_PAPER, "stream": "val"}),
+    "test": SplitInfo(1000, _paper("test"), description="paper families",
+                      options={**_PAPER, "stream": "test"}),
+    "shifted": SplitInfo(1000, _shifted, description="shifted parameter ranges",
+                         options={**_PAPER, "family": "shifted", "shifted": SHIFTED_RANGES}),
+    "grid-251": SplitInfo(1000, _regridded, n=251, description="test functions at n=251",
+                          options=_TEST_PARAMS),
+    "grid-1001": SplitInfo(1000, _regridded, n=1001, description="test functions at n=1001",
+                           options=_TEST_PARAMS),
+    "noisy": SplitInfo(1000, _noisy, description="test profiles, smooth 10% noise",
+                       options={**_TEST_PARAMS, "noise": _NOISE}),
+    "near-critical": SplitInfo(1000, _near_critical, description="R0 in (0.9, 1.1)",
+                               options={**_PAPER, "family": "near-critical",
+                                        "target_R0": NEAR_CRITICAL_R0}),
+    "adaptive": SplitInfo(2000, _adaptive, description="adaptive closed-loop (k̂, μ̂), sec-adaptive",
+                          options={"family": "adaptive"}, live_options=_provider_name),
 }
 
 
@@ -388,12 +474,37 @@ def _spec(split: str, size: int | None, seed: int, n: int | None, A: float) -> D
                        n=info.n or n or 501, A=A)
 
 
+def _split_info(split: str) -> SplitInfo:
+    if split not in SPLITS:
+        raise InputError(f"unknown split {split!r}; known: {', '.join(SPLITS)}",
+                         argument="split", value=split)
+    return SPLITS[split]
+
+
+def spec_identity(spec: DatasetSpec, info: SplitInfo | None = None) -> str:
+    """The identity of the dataset of ``spec`` (32 hex digits), from what defines it.
+
+    A digest of canonical JSON: :data:`GENERATOR_VERSION`, the spec (split name, size,
+    seed, grid n and A) and the split's registration (``info``, by default the
+    registered one: its ``version`` and :meth:`SplitInfo.identity_options`). No array
+    enters it, so it is the same on every machine and code path.
+    """
+    info = info if info is not None else _split_info(spec.split)
+    return _digest({"generator": GENERATOR_VERSION, "spec": spec.model_dump(mode="json"),
+                    "split": {"version": str(info.version),
+                              "options": info.identity_options()}})
+
+
 def build_dataset(spec: DatasetSpec) -> Dataset:
-    """Build the dataset of ``spec`` from scratch (no cache); deterministic."""
-    if spec.split not in SPLITS:
-        raise InputError(f"unknown split {spec.split!r}; known: {', '.join(SPLITS)}",
-                         argument="split", value=spec.split)
-    return SPLITS[spec.split].build(spec)
+    """Build the dataset of ``spec`` from scratch (no cache); deterministic on one machine
+    and code path. Its ``meta["spec_hash"]`` is :func:`spec_identity` of ``spec``."""
+    info = _split_info(spec.split)
+    dataset = info.build(spec)
+    if not isinstance(dataset, Dataset):
+        raise PluginError(f"split {spec.split!r}: build returned {type(dataset).__name__}, "
+                          "not an lsbench.data.datasets.Dataset")
+    meta = {**dataset.meta, "spec_hash": spec_identity(spec, info)}
+    return Dataset(meta=meta, **dataset.arrays())
 
 
 def data_dir(directory: str | os.PathLike[str] | None = None) -> Path:
@@ -458,11 +569,13 @@ def load_split(split: str, *, size: int | None = None, seed: int = 0, n: int | N
     spec = _spec(split, size, seed, n, A)
     if not cache:
         return build_dataset(spec)
-    path = data_dir(directory) / f"{spec.split}-n{spec.n}-{spec.size}-s{spec.seed}-{spec.key()}.npz"
+    identity = spec_identity(spec)
+    name = f"{spec.split}-n{spec.n}-{spec.size}-s{spec.seed}-{identity[:16]}.npz"
+    path = data_dir(directory) / name
     if path.exists():
         try:
             dataset = load_dataset(path)
-            if dataset.meta.get("format") == FORMAT_VERSION:
+            if dataset.meta.get("format") == FORMAT_VERSION and dataset.spec_hash == identity:
                 return dataset
         except InputError as exc:
             _log.warning("rebuilding %s: %s", path, exc)

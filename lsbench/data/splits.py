@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from functools import lru_cache
 from types import MappingProxyType
 
-from lsbench.approximator import LabelledSet
+from lsbench.approximator import LabelledSet, data_identity
 from lsbench.suites import SuiteData
 
 __all__ = ["build_splits", "dataset_hash"]
@@ -46,8 +46,16 @@ def build_splits(spec: SuiteData, *, cache: bool = True) -> Mapping[str, Labelle
 
 
 def dataset_hash(splits: Mapping[str, LabelledSet]) -> str:
-    """One hash over the splits' names and content hashes: the dataset of a cell key."""
+    """The identity of a suite's data (32 hex digits): one hash over the splits' names and
+    identities (:func:`~lsbench.approximator.data_identity`), the ``dataset_hash`` of a
+    cell key.
+
+    Splits built from a suite are identified by their specification
+    (:func:`lsbench.data.datasets.spec_identity`), so the same suite gets the same hash
+    on every machine and with the JIT on or off; a set without a ``spec_hash`` enters by
+    its content hash.
+    """
     digest = hashlib.sha256()
     for name in sorted(splits):
-        digest.update(f"{name}={splits[name].content_hash};".encode())
+        digest.update(f"{name}={data_identity(splits[name])};".encode())
     return digest.hexdigest()[:32]

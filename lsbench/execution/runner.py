@@ -9,7 +9,9 @@ raises for a failure of the approximator or the task: it returns a
 to the store in one transaction, so an interrupted run loses only cells in flight.
 
 Cells whose key is already stored (latest attempt succeeded) are skipped unless
-``force`` is set: rerunning a suite resumes it.
+``force`` is set: rerunning a suite resumes it. A key names the data by the identity
+of its specification (:func:`lsbench.data.splits.dataset_hash`), never by its floats,
+so a suite resumes on another machine and with the JIT on or off.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from lsbench.approximator import (
     Approximator,
     LabelledSet,
     accepted_fit_keywords,
+    data_identity,
     fit_approximator,
 )
 from lsbench.data.splits import build_splits, dataset_hash
@@ -386,13 +389,29 @@ class _Fitted:
     checkpoint: str | None = None
 
 
+def _predates_spec_identity(directory: Path, loaded: Approximator, cell: Cell) -> None:
+    """Refuse a checkpoint that names its training set by content only (``train_hash``
+    without ``train_spec_hash``): written before spec identity, it cannot be matched."""
+    if (getattr(loaded, "train_spec_hash", None) is None
+            and getattr(loaded, "train_hash", None) is not None):
+        raise InputError(f"checkpoint {directory} predates specification identity: it "
+                         "records its training set's content hash only (train_hash), no "
+                         "train_spec_hash; re-fit it (delete that folder, or `lsbench fit`)",
+                         argument="checkpoint.train_spec_hash", value=str(directory),
+                         where=cell.label())
+
+
 def check_checkpoint(directory: Path, loaded: Approximator, cell: Cell,
-                     train_hash: str | None) -> None:
+                     train_identity: str | None) -> None:
     """Refuse a checkpoint trained for another cell: the first of its approximator
-    version, options or training-set hash that differs is named in a one-line error.
+    version, options or training set that differs is named in a one-line error.
 
     The version is read from ``checkpoint.json`` when the checkpoint has one; the
-    training-set hash from the loaded model's ``train_hash`` when it records one.
+    training set's identity from the loaded model's ``train_spec_hash`` when it records
+    one, compared with ``train_identity`` (:func:`~lsbench.approximator.data_identity`
+    of the suite's train split): the identity of a specification, so a checkpoint
+    trained on the same spec on another machine or code path is accepted. A checkpoint
+    that records only the content ``train_hash`` predates that identity and is refused.
     """
     import json
 
@@ -407,9 +426,11 @@ def check_checkpoint(directory: Path, loaded: Approximator, cell: Cell,
         ("version", None if version is None else str(version),
          str(cell.info.approximator_version)),
         ("options", loaded.options.model_dump(mode="json"), cell.options),
-        ("train_hash", getattr(loaded, "train_hash", None), train_hash),
+        ("train_spec_hash", getattr(loaded, "train_spec_hash", None), train_identity),
     ]
     for field_name, got, want in checks:
+        if field_name == "train_spec_hash":
+            _predates_spec_identity(directory, loaded, cell)
         if got is None and field_name != "options":
             continue  # not recorded by this checkpoint format
         if got != want:
@@ -468,7 +489,7 @@ class FitCache:
                 loaded = _load_checkpoint(cls, checkpoint)
                 if loaded is not None:
                     check_checkpoint(checkpoint, loaded, cell,
-                                     train.content_hash if train else None)
+                                     data_identity(train) if train else None)
                     return _Fitted(loaded, None, checkpoint=str(checkpoint))
             approximator = cls(options=cls.Options(**cell.options))
             val = splits[dataset.val_split] if dataset.val_split else None

@@ -36,7 +36,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import Field, ValidationError
 
-from lsbench.approximator import Approximator, ApproximatorOptions, LabelledSet, NotFittedError
+from lsbench.approximator import (
+    Approximator,
+    ApproximatorOptions,
+    LabelledSet,
+    NotFittedError,
+    data_identity,
+)
 from lsbench.errors import InputError, validation_problem
 from lsbench.grid import AgeGrid, age_grid, as_grid
 from lsbench.learned.budgets import DEFAULT_BUDGETS, BudgetName, TrainBudget
@@ -123,6 +129,9 @@ class TorchApproximator(Approximator):
     def __init__(self, options: ApproximatorOptions | None = None, **kwargs: Any) -> None:
         super().__init__(options, **kwargs)
         self._model: NormalisedModel | None = None
+        # The training set's identity (data_identity: what --reuse-checkpoints compares)
+        # and its content hash (recorded as information: it moves with the machine).
+        self.train_spec_hash: str | None = None
         self.train_hash: str | None = None
         self.train_grid: tuple[float, int] | None = None
         self.history: TrainResult | None = None
@@ -195,7 +204,7 @@ class TorchApproximator(Approximator):
                              value=sorted(kwargs))
         device = resolve_device(self.options.device)
         grid = _check_set(train, "train")
-        train_hash = train.content_hash
+        train_spec_hash, train_hash = data_identity(train), str(train.content_hash)
         budget = self.budget()
         train = _coarsened(train, grid, budget.grid_stride)
         if val is not None:
@@ -221,7 +230,7 @@ class TorchApproximator(Approximator):
                                        config, val=validation)
         self._model = model
         self._device = device
-        self.train_hash = train_hash
+        self.train_spec_hash, self.train_hash = train_spec_hash, train_hash
         self.train_grid = (grid.A, grid.n)
         return self
 
@@ -309,16 +318,18 @@ class TorchApproximator(Approximator):
         return out.reshape(shape)
 
     def save(self, directory: str | Path) -> Path:
-        """Write weights, options and the training set's hash to ``directory``."""
+        """Write weights, options and the training set's identity and hash to ``directory``."""
         from lsbench.learned.checkpoints import save_checkpoint
 
         model = self._require_fitted()
         assert self.train_grid is not None and self.train_hash is not None
+        assert self.train_spec_hash is not None
         metadata = {"train_grid": {"A": self.train_grid[0], "n": self.train_grid[1]},
                     "history": self.history.as_dict() if self.history else None}
         return save_checkpoint(directory, name=self.name, version=self.version,
                                options=self.options, tensors=model.state_dict(),
-                               train_hash=self.train_hash, metadata=metadata)
+                               train_hash=self.train_hash,
+                               train_spec_hash=self.train_spec_hash, metadata=metadata)
 
     @classmethod
     def load(cls, directory: str | Path) -> Self:
@@ -352,6 +363,8 @@ class TorchApproximator(Approximator):
         model.eval()
         obj._model = model.to(obj.device)
         obj.train_hash = checkpoint.train_hash
+        # None for a checkpoint written before spec identity: --reuse-checkpoints refuses it.
+        obj.train_spec_hash = checkpoint.train_spec_hash
         obj.train_grid = (grid.A, grid.n)
         history = checkpoint.metadata.get("history")
         obj.history = TrainResult(**history) if isinstance(history, dict) else None
@@ -376,13 +389,14 @@ def _check_set(data: LabelledSet, argument: str) -> AgeGrid:
 
 @dataclass(frozen=True)
 class _Coarse:
-    """A labelled set restricted to every ``stride``-th age (its hash is the parent's)."""
+    """A labelled set restricted to every ``stride``-th age (its hashes are the parent's)."""
 
     a: FloatArray
     k: FloatArray
     mu: FloatArray
     zeta: FloatArray
     content_hash: str
+    spec_hash: str
 
 
 def _coarsened(data: LabelledSet, grid: AgeGrid, stride: int) -> LabelledSet:
@@ -394,4 +408,4 @@ def _coarsened(data: LabelledSet, grid: AgeGrid, stride: int) -> LabelledSet:
             "training grid into at least 2", argument="grid_stride", value=stride)
     return _Coarse(a=np.asarray(data.a)[::stride], k=np.asarray(data.k)[:, ::stride],
                    mu=np.asarray(data.mu)[:, ::stride], zeta=np.asarray(data.zeta),
-                   content_hash=data.content_hash)
+                   content_hash=data.content_hash, spec_hash=data_identity(data))

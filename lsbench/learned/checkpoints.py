@@ -1,4 +1,4 @@
-"""Checkpoints of learned approximators: weights, options and training-data hash.
+"""Checkpoints of learned approximators: weights, options and training-data identity.
 
 A checkpoint is a directory with two files:
 
@@ -6,8 +6,13 @@ A checkpoint is a directory with two files:
   read back with ``torch.load(weights_only=True)``, which unpickles tensors and
   containers only and never runs code from the file;
 - ``checkpoint.json``: the approximator's name and version, its options (JSON), the
-  content hash of the training set, the sha256 of ``weights.pt`` and free metadata
-  (training history, lsbench and torch versions).
+  identity of the training set (``train_spec_hash``: of its specification, what
+  ``--reuse-checkpoints`` compares) and its content hash (``train_hash``, information
+  only: labels differ in their last bits between machines), the sha256 of
+  ``weights.pt`` and free metadata (training history, lsbench and torch versions).
+
+Format 1 checkpoints have no ``train_spec_hash``; they load (with it ``None``), and
+``lsbench run --reuse-checkpoints`` refuses them as predating spec identity.
 
 Loading verifies the weights' digest and the approximator's name, so a truncated or
 swapped file is an error that names the directory rather than a silent wrong model.
@@ -36,12 +41,14 @@ __all__ = ["MANIFEST", "WEIGHTS", "Checkpoint", "load_checkpoint", "save_checkpo
 
 WEIGHTS = "weights.pt"
 MANIFEST = "checkpoint.json"
-FORMAT_VERSION = 1
+# 2 added train_spec_hash.
+FORMAT_VERSION = 2
 
 
 @dataclass(frozen=True)
 class Checkpoint:
-    """What :func:`load_checkpoint` returns; ``options`` is the JSON dict of the options."""
+    """What :func:`load_checkpoint` returns; ``options`` is the JSON dict of the options;
+    ``train_spec_hash`` is ``None`` for a checkpoint of format 1."""
 
     name: str
     version: str
@@ -49,6 +56,7 @@ class Checkpoint:
     tensors: dict[str, torch.Tensor]
     train_hash: str
     metadata: dict[str, Any] = field(default_factory=dict)
+    train_spec_hash: str | None = None
 
 
 def _sha256(path: Path) -> str:
@@ -61,14 +69,18 @@ def _sha256(path: Path) -> str:
 
 def save_checkpoint(directory: str | os.PathLike[str], *, name: str, version: str,
                     options: BaseModel, tensors: dict[str, torch.Tensor], train_hash: str,
-                    metadata: dict[str, Any] | None = None) -> Path:
-    """Write a checkpoint to ``directory`` (created if needed); returns the directory."""
+                    train_spec_hash: str, metadata: dict[str, Any] | None = None) -> Path:
+    """Write a checkpoint to ``directory`` (created if needed); returns the directory.
+
+    ``train_spec_hash`` is the training set's identity
+    (:func:`lsbench.approximator.data_identity`), ``train_hash`` its content hash.
+    """
     target = Path(directory)
     target.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.tmp-"))
     try:
         _write(staging, name=name, version=version, options=options, tensors=tensors,
-               train_hash=train_hash, metadata=metadata)
+               train_hash=train_hash, train_spec_hash=train_spec_hash, metadata=metadata)
         _replace_dir(staging, target)
     finally:
         if staging.exists():
@@ -94,7 +106,7 @@ def _replace_dir(staging: Path, target: Path) -> None:
 
 
 def _write(target: Path, *, name: str, version: str, options: BaseModel,
-           tensors: dict[str, torch.Tensor], train_hash: str,
+           tensors: dict[str, torch.Tensor], train_hash: str, train_spec_hash: str,
            metadata: dict[str, Any] | None) -> None:
     plain = {key: value.detach().cpu().contiguous().clone() for key, value in tensors.items()}
     torch.save(plain, target / WEIGHTS)
@@ -106,6 +118,7 @@ def _write(target: Path, *, name: str, version: str, options: BaseModel,
         "version": version,
         "options": options.model_dump(mode="json"),
         "train_hash": train_hash,
+        "train_spec_hash": train_spec_hash,
         "weights_sha256": _sha256(target / WEIGHTS),
         "lsbench_version": __version__,
         "torch_version": torch.__version__,
@@ -114,6 +127,18 @@ def _write(target: Path, *, name: str, version: str, options: BaseModel,
     (target / MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
     # mkdtemp makes the folder private; a checkpoint is as readable as any saved file.
     os.chmod(target, 0o755)
+
+
+def _spec_hash(manifest: dict[str, Any], source: Path) -> str | None:
+    """The manifest's ``train_spec_hash``: a non-empty string, or absent (format 1)."""
+    value = manifest.get("train_spec_hash")
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value:
+        raise InputError(f"{source / MANIFEST} has a train_spec_hash that is not a "
+                         f"non-empty string: {value!r}", argument="directory",
+                         value=str(source))
+    return value
 
 
 def load_checkpoint(directory: str | os.PathLike[str], *, name: str | None = None) -> Checkpoint:
@@ -159,4 +184,5 @@ def load_checkpoint(directory: str | os.PathLike[str], *, name: str | None = Non
     return Checkpoint(name=manifest["name"], version=str(manifest["version"]),
                       options=dict(manifest["options"]), tensors=tensors,
                       train_hash=str(manifest["train_hash"]),
-                      metadata=dict(manifest.get("metadata", {})))
+                      metadata=dict(manifest.get("metadata", {})),
+                      train_spec_hash=_spec_hash(manifest, source))

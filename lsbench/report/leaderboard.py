@@ -47,7 +47,7 @@ from pydantic import BaseModel, ConfigDict
 
 from lsbench.report import stats
 from lsbench.storage.provenance import stable_hash
-from lsbench.storage.records import FailureRecord, MetricRecord
+from lsbench.storage.records import SPEC_IDENTITY_SCHEMA, FailureRecord, MetricRecord
 
 __all__ = [
     "LEGEND",
@@ -276,7 +276,12 @@ _SEED_FREE = ("seed",)
 
 def _config_hash(record: Record) -> str:
     """The record's configuration without its seed (schema 1 records: rebuilt from the
-    options in their provenance, the versions and the dataset)."""
+    options in their provenance, the versions and the dataset).
+
+    The dataset enters by the cell's ``dataset_hash``: the identity of its specification
+    from record schema 3 on, so one configuration is one row whichever machine or code
+    path computed its seeds; older records name the data by content, and stay rows apart.
+    """
     c = record.cell
     if c.config_hash:
         return c.config_hash
@@ -396,15 +401,22 @@ def _row(records: Sequence[Record]) -> tuple[BoardRow, _Evidence]:
     return row, evidence
 
 
+def _data_label(record: Record) -> str:
+    """The first 8 digits of the dataset identity; ``(content)`` when it hashes floats."""
+    short = record.cell.dataset_hash[:8]
+    return short if record.schema_version >= SPEC_IDENTITY_SCHEMA else f"{short} (content)"
+
+
 def _labels(records_by_config: Mapping[str, Sequence[Record]]) -> dict[str, str]:
     """A short label per configuration of one approximator: the options, version or
-    dataset that differ from its other configurations."""
+    dataset that differ from its other configurations (a dataset named by content, in
+    records from before spec identity, is marked so)."""
     described: dict[str, dict[str, str]] = {}
     for config, records in records_by_config.items():
         r = records[0]
         options = {k: v for k, v in r.provenance.options.items() if k not in _SEED_FREE}
         described[config] = {"version": r.cell.approximator_version,
-                             "task": r.cell.task_version, "data": r.cell.dataset_hash[:8],
+                             "task": r.cell.task_version, "data": _data_label(r),
                              **{k: json.dumps(v, sort_keys=True) for k, v in options.items()}}
     keys = sorted({k for d in described.values() for k in d})
     differing = [k for k in keys if len({d.get(k) for d in described.values()}) > 1]

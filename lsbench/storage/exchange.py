@@ -6,7 +6,9 @@ records must all belong to its suite, and each cell must be whole (metric record
 only, or exactly one failure record). Nothing in it is taken on trust
 (:func:`verify_records`): each record's ``options_hash`` is recomputed from its own
 provenance (options and key inputs) and must match, all records share one dataset
-hash, the cell key is computed here (the file carries none), every string is bounded
+identity (one by specification among records of schema 3 and later, one by content
+among older ones: a store migrated to spec identity publishes both), the cell key is
+computed here (the file carries none), every string is bounded
 in length and names hold no control characters. Anything else is refused, naming the
 record's index and field, before a single cell is written. Cells are appended one
 transaction each, like ``lsbench run``'s; cells already stored are skipped (see
@@ -24,7 +26,13 @@ from typing import Any
 from pydantic import ValidationError
 
 from lsbench.errors import InputError, validation_problem
-from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile, options_hash
+from lsbench.storage.records import (
+    SPEC_IDENTITY_SCHEMA,
+    FailureRecord,
+    MetricRecord,
+    ResultsFile,
+    options_hash,
+)
 from lsbench.storage.store import Store
 
 __all__ = ["ImportSummary", "import_results", "read_results_file", "verify_records"]
@@ -127,25 +135,32 @@ def _verify_options_hash(record: Record, index: int, path: Path) -> None:
                       "record's own options and key inputs (forged or damaged)")
 
 
+def _verify_dataset(record: Record, index: int, path: Path,
+                    seen: dict[bool, tuple[int, str]]) -> None:
+    """One dataset identity per kind (by specification, by content) in one file."""
+    cell = record.cell
+    if not _HEX.match(cell.dataset_hash):
+        raise _refuse(path, index, "cell.dataset_hash", "is not a dataset identity (16 to 64 "
+                      "hex digits)")
+    by_spec = record.schema_version >= SPEC_IDENTITY_SCHEMA
+    first = seen.setdefault(by_spec, (index, cell.dataset_hash))
+    if cell.dataset_hash != first[1]:
+        raise _refuse(path, index, "cell.dataset_hash", f"differs from record "
+                      f"{first[0]}'s: one suite has one dataset")
+
+
 def verify_records(results: ResultsFile, path: Path) -> None:
     """Refuse a file whose records do not prove what they claim (see the module doc)."""
-    dataset: tuple[int, str] | None = None
+    datasets: dict[bool, tuple[int, str]] = {}
     for index, record in enumerate(results.records):
         _verify_strings(record, index, path)
-        cell, provenance = record.cell, record.provenance
-        if provenance.key_inputs is None:
+        if record.provenance.key_inputs is None:
             raise _refuse(path, index, "provenance.key_inputs", "missing, so the options "
                           "hash cannot be verified (publish the results again with this "
                           "lsbench)")
         else:
             _verify_options_hash(record, index, path)
-        if not _HEX.match(cell.dataset_hash):
-            raise _refuse(path, index, "cell.dataset_hash", "is not a content hash")
-        if dataset is None:
-            dataset = (index, cell.dataset_hash)
-        elif cell.dataset_hash != dataset[1]:
-            raise _refuse(path, index, "cell.dataset_hash", f"differs from record "
-                          f"{dataset[0]}'s: one suite has one dataset")
+        _verify_dataset(record, index, path, datasets)
 
 
 def _cells(results: ResultsFile, path: Path) -> dict[str, list[Record]]:

@@ -9,7 +9,14 @@ when written and when read, and carry :data:`SCHEMA_VERSION`.
 
 The *cell key* (:meth:`CellInfo.key`) hashes exactly what determines a result:
 suite, task and its version, approximator name, version and options hash, dataset
-hash and seed. A rerun whose cells have the same keys can skip them (resume).
+identity and seed. A rerun whose cells have the same keys can skip them (resume).
+
+The dataset identity (:attr:`CellInfo.dataset_hash`, the field keeps its name) is a
+digest of the specification of the suite's data
+(:func:`lsbench.data.splits.dataset_hash`), so a cell has one key on every machine and
+code path. Records of schema 1 and 2 hashed the splits' float content instead, which
+another CPU or ``LSBENCH_NO_JIT=1`` changes in the last bits: they stay readable, but
+their keys are not the ones a run computes now.
 
 Per-case values
 ---------------
@@ -46,6 +53,7 @@ from lsbench.storage.provenance import Environment, stable_hash
 __all__ = [
     "RECORD_SCHEMA_VERSION",
     "SCHEMA_VERSION",
+    "SPEC_IDENTITY_SCHEMA",
     "AnyRecord",
     "CellInfo",
     "FailureRecord",
@@ -61,9 +69,12 @@ __all__ = [
 # The store's layout version (lsbench.storage.store and its migrations): per-case values
 # live inside the record JSON, so schema 2 records need no change of the tables.
 SCHEMA_VERSION: Final = 1
-# The version of one record's JSON: 2 added Metric.per_case and the cell's config_hash.
-RECORD_SCHEMA_VERSION: Final = 2
-RecordVersion = Literal[1, 2]
+# The version of one record's JSON: 2 added Metric.per_case and the cell's config_hash;
+# 3 made cell.dataset_hash the specification identity of the data (was: its content).
+RECORD_SCHEMA_VERSION: Final = 3
+RecordVersion = Literal[1, 2, 3]
+# The first record schema whose dataset_hash is a specification identity.
+SPEC_IDENTITY_SCHEMA: Final = 3
 _PER_CASE_MAX = 10_000_000
 # Fields of CellInfo that identify a result; the others describe it.
 KEY_FIELDS: tuple[str, ...] = (
@@ -186,7 +197,12 @@ class Metric(_Model):
 
 
 class CellInfo(_Model):
-    """Which cell a record belongs to; :data:`KEY_FIELDS` identify it."""
+    """Which cell a record belongs to; :data:`KEY_FIELDS` identify it.
+
+    ``dataset_hash`` is the identity of the suite's data: in records of schema
+    :data:`SPEC_IDENTITY_SCHEMA` and later a digest of its specification, in older
+    records a digest of its float content (see the module docstring).
+    """
 
     suite: Identifier
     task: Identifier

@@ -120,9 +120,35 @@ def _migrate_to_2(db: sqlite3.Connection) -> None:
     _statements(db, _V2_SCHEMA)
 
 
+def _migrate_to_3(db: sqlite3.Connection) -> None:
+    """Version 3: cells are keyed by the specification identity of their data.
+
+    Until now a cell key's ``dataset_hash`` hashed the float content of the suite's
+    splits, which another CPU or ``LSBENCH_NO_JIT=1`` changes in the last bits; from
+    record schema 3 on it is the identity of the data's specification
+    (:func:`lsbench.data.splits.dataset_hash`). What an older store keeps: every record
+    as it was, readable, shown on boards and published, with its content-based
+    ``dataset_hash`` and its record schema (1 or 2), by which boards and imports tell it
+    from the new ones. No record is rewritten (the store is append-only, and a content
+    hash cannot be turned back into the specification it came from), so its cells do not
+    resume: a run of their suite computes them again under the new keys, as new cells,
+    and the old attempts stay in the history. The ``meta`` table notes the change:
+    ``cell_identity = spec`` and ``content_keyed_through``, the last cell id written
+    before this migration (0 for a new store), so that cells up to it are known to be
+    keyed by content.
+    """
+    (last,) = db.execute("SELECT COALESCE(MAX(id), 0) FROM cells").fetchone()
+    db.execute("INSERT OR REPLACE INTO meta (name, value) VALUES ('cell_identity', 'spec')")
+    db.execute("INSERT OR REPLACE INTO meta (name, value) VALUES ('content_keyed_through', ?)",
+               (str(int(last)),))
+
+
 # MIGRATIONS[v] brings a store from user_version v to v + 1; append, never edit.
-MIGRATIONS: tuple[Callable[[sqlite3.Connection], None], ...] = (_migrate_to_1, _migrate_to_2)
+MIGRATIONS: tuple[Callable[[sqlite3.Connection], None], ...] = (
+    _migrate_to_1, _migrate_to_2, _migrate_to_3)
 STORE_VERSION = len(MIGRATIONS)
+# The store version from which new cells are keyed by the specification of their data.
+_SPEC_KEYED_VERSION = 3
 
 # The latest attempt of each cell key.
 _LATEST = """
@@ -481,6 +507,19 @@ class Store:
                     argument="store", value=str(self.path), where=f"record {record_id}",
                 ) from None
         return out
+
+    @_guarded("reading")
+    def content_keyed_cells(self) -> int:
+        """Stored attempts keyed by the content of their data, not its specification:
+        those written before migration 3 (every one in a store not yet migrated). Their
+        records stay readable; their cells do not resume."""
+        if self.version < _SPEC_KEYED_VERSION:
+            return self.count_cells()
+        row = self._db.execute(
+            "SELECT value FROM meta WHERE name = 'content_keyed_through'").fetchone()
+        last = int(row[0]) if row is not None else 0
+        return int(self._db.execute("SELECT COUNT(*) FROM cells WHERE id <= ?",
+                                    (last,)).fetchone()[0])
 
     @_guarded("reading")
     def count_cells(self) -> int:

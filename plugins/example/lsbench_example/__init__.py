@@ -26,7 +26,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import Field
 
-from lsbench.approximator import Approximator, ApproximatorOptions, LabelledSet, NotFittedError
+from lsbench.approximator import (
+    Approximator,
+    ApproximatorOptions,
+    LabelledSet,
+    NotFittedError,
+    data_identity,
+)
 from lsbench.control.scenarios import Scenario
 from lsbench.errors import InputError
 from lsbench.grid import as_grid
@@ -84,6 +90,11 @@ class ExampleRidge(Approximator):
     def is_fitted(self) -> bool:
         return self.state is not None
 
+    @property
+    def train_spec_hash(self) -> str | None:
+        """The training set's identity: `lsbench run --reuse-checkpoints` compares it."""
+        return None if self.state is None else self.state.get("train_spec_hash")
+
     def fit(self, train: LabelledSet, *, val: LabelledSet | None = None, **kwargs: Any) -> Self:
         x = features(train.k, train.mu, train.a)
         y = np.asarray(train.zeta, dtype=np.float64)
@@ -92,7 +103,8 @@ class ExampleRidge(Approximator):
         penalty = self.options.alpha * np.diag([1.0] * x.shape[1] + [0.0])
         weights = np.linalg.solve(z.T @ z + penalty, z.T @ y)
         self.state = {"mean": mean.tolist(), "scale": scale.tolist(),
-                      "weights": weights.tolist(), "train_hash": train.content_hash}
+                      "weights": weights.tolist(), "train_hash": train.content_hash,
+                      "train_spec_hash": data_identity(train)}
         return self
 
     def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> FloatArray:
@@ -122,6 +134,8 @@ class ExampleRidge(Approximator):
                              argument="checkpoint", value=str(directory)) from None
         model = cls(cls.Options.model_validate(record["options"]))
         model.state = {key: record[key] for key in ("mean", "scale", "weights", "train_hash")}
+        # None for a checkpoint saved before spec identity: --reuse-checkpoints refuses it.
+        model.state["train_spec_hash"] = record.get("train_spec_hash")
         return model
 
 
