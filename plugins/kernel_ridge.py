@@ -28,7 +28,13 @@ from pydantic import Field, model_validator
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 from scipy.spatial.distance import cdist
 
-from lsbench.approximator import Approximator, ApproximatorOptions, LabelledSet, NotFittedError
+from lsbench.approximator import (
+    Approximator,
+    ApproximatorOptions,
+    LabelledSet,
+    NotFittedError,
+    data_identity,
+)
 from lsbench.errors import InputError
 from lsbench.grid import as_grid
 from lsbench.hookspecs import hookimpl
@@ -106,8 +112,15 @@ class KernelRidgeLaplace(Approximator):
 
     @property
     def train_hash(self) -> str | None:
-        """Content hash of the training set (what ``--reuse-checkpoints`` checks)."""
+        """Content hash of the training set (information: it moves with the machine)."""
         return None if self.state is None else str(self.state["train_hash"])
+
+    @property
+    def train_spec_hash(self) -> str | None:
+        """Identity of the training set (what ``--reuse-checkpoints`` checks); ``None``
+        for a checkpoint saved before spec identity."""
+        value = None if self.state is None else self.state.get("train_spec_hash")
+        return None if value is None else str(value)
 
     def _zeta_q(self) -> FloatArray:
         o = self.options
@@ -135,7 +148,8 @@ class KernelRidgeLaplace(Approximator):
         self.state = {"mean": mean.tolist(), "scale": scale.tolist(), "inputs": z.tolist(),
                       "weights": weights.tolist(), "dual": dual.tolist(),
                       "length_scale": length_scale, "alpha": alpha,
-                      "train_hash": train.content_hash}
+                      "train_hash": train.content_hash,
+                      "train_spec_hash": data_identity(train)}
         return self
 
     def _select(self, z: FloatArray, y: FloatArray, z_val: FloatArray,
@@ -186,6 +200,7 @@ class KernelRidgeLaplace(Approximator):
             model.state = {key: record[key] for key in (
                 "mean", "scale", "inputs", "weights", "dual", "length_scale", "alpha",
                 "train_hash")}
+            model.state["train_spec_hash"] = record.get("train_spec_hash")
         except (OSError, ValueError, KeyError) as exc:
             raise InputError(f"{path} is not a readable {cls.name} checkpoint: {exc}",
                              argument="checkpoint", value=str(directory)) from None
