@@ -9,7 +9,10 @@ features plus a squared-exponential kernel on its residuals,
 
     ζ̂(x) = w·z(x) + b + k(z(x), Z) (K + α I)^{-1} r,    K = k(Z, Z),
 
-solved with a Cholesky factorisation (``scipy.linalg.cho_factor``/``cho_solve``). The
+solved with a Cholesky factorisation (``scipy.linalg.cho_factor``/``cho_solve``) with
+α floored at ``alpha_floor · trace(K)`` (default 1e-13): the condition number of K + αI
+stays below ~1e13, so that a one-ulp change of the inputs (another CPU's labels and
+features) moves the predictions by well under a percent of the model's own error. The
 length scale and α are chosen from small grids by the validation MAE (``val``, else
 the last fifth of ``train``), then the model is refitted on ``train``. No iterative
 training: a fit on 1,000 families takes seconds. The state is JSON (floats written
@@ -59,7 +62,11 @@ class KernelRidgeOptions(ApproximatorOptions):
         description="candidate kernel length scales (standardised features)")
     alphas: tuple[float, ...] = Field(
         default=(1e-12, 1e-10, 1e-8, 1e-6), min_length=1,
-        description="candidate ridge penalties alpha")
+        description="candidate ridge penalties alpha (each raised to alpha_floor * trace K)")
+    alpha_floor: float = Field(
+        default=1e-13, ge=0.0, lt=1.0,
+        description="least alpha relative to trace K (bounds cond(K + alpha I) by about its "
+                    "inverse); 0 solves with alpha as given")
 
     @model_validator(mode="after")
     def _valid(self) -> KernelRidgeOptions:
@@ -144,7 +151,8 @@ class KernelRidgeLaplace(Approximator):
             cut = max(1, len(y) - len(y) // 5)
             z_fit, y_fit, z_val, y_val = z[:cut], y[:cut], z[cut:], y[cut:]
         length_scale, alpha = self._select(z_fit, y_fit, z_val, y_val)
-        weights, dual = _solve(z, y, length_scale, alpha)
+        # The state keeps the penalty the solve used, floored (see _effective_alpha).
+        weights, dual, alpha = _solve(z, y, length_scale, alpha, self.options.alpha_floor)
         self.state = {"mean": mean.tolist(), "scale": scale.tolist(), "inputs": z.tolist(),
                       "weights": weights.tolist(), "dual": dual.tolist(),
                       "length_scale": length_scale, "alpha": alpha,
@@ -160,7 +168,8 @@ class KernelRidgeLaplace(Approximator):
         for length_scale in self.options.length_scales:
             for alpha in self.options.alphas:
                 try:
-                    weights, dual = _solve(z, y, length_scale, alpha)
+                    weights, dual, _ = _solve(z, y, length_scale, alpha,
+                                              self.options.alpha_floor)
                 except LinAlgError:
                     continue  # too small an alpha for this length scale: not positive
                 guess = _predict(z_val, z, weights, dual, length_scale)
@@ -211,14 +220,28 @@ def _affine(z: FloatArray) -> FloatArray:
     return np.column_stack([z, np.ones(len(z))])
 
 
-def _solve(z: FloatArray, y: FloatArray, length_scale: float,
-           alpha: float) -> tuple[FloatArray, FloatArray]:
-    """The affine mean's weights (Q + 1,) and the kernel's dual coefficients (N,)."""
+def _effective_alpha(alpha: float, alpha_floor: float, gram: FloatArray) -> float:
+    """The ridge penalty the solve uses: ``max(alpha, alpha_floor * trace(K))``.
+
+    trace(K) bounds K's largest eigenvalue λ_max, and rounding K's entries leaves
+    eigenvalues of size ~ε λ_max (K's computed smallest is about -2e-16 λ_max): a
+    penalty not far above that makes the dual coefficients follow the last bits of the
+    inputs (measured: 1e-13 trace(K) holds a one-ulp change of the training inputs to a
+    test-MAE change below 4e-5 relative, from 1.6e-3 at alpha = 1e-12, 500 families).
+    """
+    return max(alpha, alpha_floor * float(np.trace(gram)))
+
+
+def _solve(z: FloatArray, y: FloatArray, length_scale: float, alpha: float,
+           alpha_floor: float) -> tuple[FloatArray, FloatArray, float]:
+    """The affine mean's weights (Q + 1,), the kernel's dual coefficients (N,) and the
+    penalty used: ``alpha`` floored by :func:`_effective_alpha`."""
     weights = np.asarray(np.linalg.lstsq(_affine(z), y, rcond=None)[0], dtype=np.float64)
     gram = _kernel(z, z, length_scale)
-    gram[np.diag_indices_from(gram)] += alpha
+    used = _effective_alpha(alpha, alpha_floor, gram)
+    gram[np.diag_indices_from(gram)] += used
     dual = cho_solve(cho_factor(gram, lower=True), y - _affine(z) @ weights)
-    return weights, np.asarray(dual, dtype=np.float64)
+    return weights, np.asarray(dual, dtype=np.float64), used
 
 
 def _predict(z: FloatArray, inputs: FloatArray, weights: FloatArray, dual: FloatArray,
