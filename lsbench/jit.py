@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from types import ModuleType
 
-__all__ = ["hidden", "jit_disabled", "kernels", "unavailable"]
+__all__ = ["asked", "hidden", "jit_disabled", "kernels", "unavailable"]
 
 _LOADED: dict[str, ModuleType | None] = {}
 _WHY: dict[str, str] = {}
@@ -36,6 +36,12 @@ def kernels(module: str) -> ModuleType | None:
 def unavailable(module: str) -> str | None:
     """Why :func:`kernels` returned None for ``module`` (None when it did not)."""
     return _WHY.get(module)
+
+
+def asked() -> dict[str, bool]:
+    """The kernel modules asked for in this process, each with whether its kernels are in
+    use (what a record's provenance says of the JIT); empty before the first ask."""
+    return {name: module is not None for name, module in _LOADED.items()}
 
 
 def _load(module: str) -> ModuleType | None:

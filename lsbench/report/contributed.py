@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from lsbench.errors import InputError
+from lsbench.storage.provenance import machine_text, machines
 from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile
 
 if TYPE_CHECKING:
@@ -71,10 +72,11 @@ def verify_contributed(folder: Path) -> list[Contribution]:
 
 
 def hardware(records: Sequence[Record]) -> str:
-    """The machines ``records`` ran on, e.g. ``Intel Xeon (2 cores, x86_64)``."""
-    machines = sorted({f"{r.provenance.environment.cpu} ({r.provenance.environment.cpu_count} "
-                       f"cores, {r.provenance.environment.machine})" for r in records})
-    return "; ".join(machines) or "unknown"
+    """The machines ``records`` ran on, e.g. ``Intel Xeon (2 cores, x86_64; numpy X86_V3,
+    ..., JIT on, threads 2 BLAS, 2 solver)``: the CPU and what decided the bits."""
+    texts = sorted({machine_text(e, isa) for e, isa in
+                    machines(r.provenance.environment for r in records)})
+    return "; ".join(texts) or "unknown"
 
 
 def community_table(committed: Sequence[Record],

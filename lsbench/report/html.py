@@ -40,6 +40,7 @@ from lsbench.report.leaderboard import (
     row_title,
     status_text,
 )
+from lsbench.storage.provenance import machine_text, machines
 from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile
 
 __all__ = ["read_published", "render_index", "render_suite_page"]
@@ -225,10 +226,10 @@ def _task_table(task: str, group: Sequence[BoardRow]) -> tuple[str, list[Column]
 
 def _hardware(records: Sequence[Record]) -> str:
     lines = sorted({
-        f"{e.cpu} ({e.cpu_count} cores, {e.machine}), {e.platform}; Python {e.python}, "
+        f"{machine_text(e, isa)}, {e.platform}; Python {e.python}, "
         f"numpy {e.numpy}, torch {e.torch or 'not installed'}; lsbench {e.lsbench_version}, "
         f"commit {e.git_commit or 'none (not a git checkout)'}"
-        for e in (r.provenance.environment for r in records)})
+        for e, isa in machines(r.provenance.environment for r in records)})
     items = "".join(f"<li>{_e(line)}</li>" for line in lines)
     return f'<div class="hardware">Measured on:<ul>{items}</ul></div>\n'
 

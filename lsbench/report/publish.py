@@ -46,6 +46,7 @@ from lsbench.report.leaderboard import (
     status_text,
 )
 from lsbench.report.sweeps import sweep_figure
+from lsbench.storage.provenance import machine_text, machines
 from lsbench.storage.records import FailureRecord, Identifier, MetricRecord, ResultsFile
 from lsbench.storage.store import Store
 
@@ -115,10 +116,9 @@ def _results_csv(records: Sequence[Record]) -> str:
 
 def _environments(records: Sequence[Record]) -> list[str]:
     lines = set()
-    for r in records:
-        e = r.provenance.environment
+    for e, isa in machines(r.provenance.environment for r in records):
         lines.add(
-            f"- {md_escape(e.cpu)} ({e.cpu_count} cores, {md_escape(e.machine)}), "
+            f"- {md_escape(machine_text(e, isa))}, "
             f"{md_escape(e.platform)}; Python {md_escape(e.python)}, numpy {md_escape(e.numpy)}, "
             f"torch {md_escape(e.torch or 'not installed')}; lsbench "
             f"{md_escape(e.lsbench_version)}, "
