@@ -184,7 +184,7 @@ class Dataset:
         """The arrays by name (the keys of a saved ``.npz``)."""
         return {name: getattr(self, name) for name in _ARRAYS}
 
-    def subset(self, index: ArrayLike) -> Dataset:
+    def subset(self, index: ArrayLike | slice) -> Dataset:
         """The samples at ``index`` (a slice, integer or boolean array), as a new dataset.
 
         Its identity is a digest of this one's and of the positions picked, in order.
