@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from datetime import UTC, datetime
@@ -68,7 +69,7 @@ def _record(env: Environment) -> MetricRecord:
 
 def _avx512(**runtime: Any) -> Environment:
     return Environment(**MASKED, numpy_simd=("X86_V2", "X86_V3", "X86_V4"),
-                       blas="openblas 0.3.31 (SkylakeX)", numba="0.68.1", solver_threads=2,
+                       blas="openblas 0.3.31 SkylakeX", numba="0.68.1", solver_threads=2,
                        code_path_variables=(), **runtime)
 
 
@@ -183,7 +184,7 @@ def test_the_board_headers_print_the_isa_beside_the_cpu_in_one_line() -> None:
     records = [_record(_avx512(jit=True, numba_cpu="skylake-avx512",
                                torch_cpu_capability="AVX512", blas_threads=2,
                                torch_threads=2))]
-    isa = ("numpy X86_V4, openblas 0.3.31 (SkylakeX), numba skylake-avx512, torch AVX512, "
+    isa = ("numpy X86_V4, openblas 0.3.31 SkylakeX, numba skylake-avx512, torch AVX512, "
            "JIT on, threads 2 BLAS, 2 torch, 2 solver")
     (markdown,) = _environments(records)
     assert markdown.startswith(
@@ -193,6 +194,9 @@ def test_the_board_headers_print_the_isa_beside_the_cpu_in_one_line() -> None:
     html_text = _hardware(records)
     assert f"<li>Intel(R) Xeon(R) Processor (2 cores, x86_64; {isa}), " in html_text
     assert hardware(records) == f"Intel(R) Xeon(R) Processor (2 cores, x86_64; {isa})"
+    # One parenthesis after the name (what the tutorial's check masks as the machine).
+    live = hardware([_record(environment())])
+    assert re.fullmatch(r"[^|]*\(\d+ cores, [^)]*\)", live), live
 
 
 def test_one_machine_is_one_header_line_whatever_its_cells_loaded() -> None:
@@ -204,7 +208,7 @@ def test_one_machine_is_one_header_line_whatever_its_cells_loaded() -> None:
     (line,) = _environments([_record(numeric), _record(learned), _record(off)])
     assert "torch AVX512, JIT off/on," in line
     other = Environment(**{**_avx512().model_dump(), "numpy_simd": ("X86_V2", "X86_V3"),
-                           "blas": "openblas 0.3.31 (Haswell)"})
+                           "blas": "openblas 0.3.31 Haswell"})
     assert len(_environments([_record(numeric), _record(other)])) == 2
     assert [isa for _, isa in machines([numeric, learned])] == [isa_summary([numeric, learned])]
     assert set(RUNTIME_FIELDS) <= set(NEW_FIELDS)

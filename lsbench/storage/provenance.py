@@ -222,13 +222,14 @@ def _threadpools() -> list[dict[str, Any]]:
 
 
 def _blas(pools: list[dict[str, Any]]) -> str | None:
-    """``"openblas 0.3.31 (Haswell)"``: the first BLAS loaded (numpy's, which loads first)."""
+    """``"openblas 0.3.31 Haswell"``: the first BLAS loaded (numpy's, which loads first);
+    no parentheses, so that the header's ``(cores, ...)`` stays one parenthesis."""
     for pool in pools:
         if pool.get("user_api") == "blas":
             parts = [str(pool.get("internal_api") or pool.get("prefix") or "blas")]
             parts += [str(pool["version"])] if pool.get("version") else []
             arch = pool.get("architecture")
-            return " ".join(parts) + (f" ({arch})" if arch else "")
+            return " ".join(parts + ([str(arch)] if arch else []))
     return None
 
 
@@ -362,7 +363,7 @@ def _isa_parts(envs: list[Environment]) -> Iterator[str]:
 
 def isa_summary(environments: Iterable[Environment]) -> str:
     """One line of what decides the bits, over the environments of one machine and run
-    (e.g. ``numpy X86_V3, openblas 0.3.31 (Haswell), numba znver3, torch AVX2, JIT on,
+    (e.g. ``numpy X86_V3, openblas 0.3.31 Haswell, numba znver3, torch AVX2, JIT on,
     threads 2 BLAS, 2 solver``); values that differ between them are joined by ``/``.
     Empty for environments recorded before these fields."""
     return ", ".join(_isa_parts(list(environments)))
