@@ -68,9 +68,10 @@ def _record(env: Environment) -> MetricRecord:
 
 
 def _avx512(**runtime: Any) -> Environment:
-    return Environment(**MASKED, numpy_simd=("X86_V2", "X86_V3", "X86_V4"),
-                       blas="openblas 0.3.31 SkylakeX", numba="0.68.1", solver_threads=2,
-                       code_path_variables=(), **runtime)
+    fields = dict(numpy_simd=("X86_V2", "X86_V3", "X86_V4"),
+                  blas=("numpy openblas 0.3.31 SkylakeX",), numba="0.68.1", solver_threads=2,
+                  code_path_variables=())
+    return Environment(**MASKED, **{**fields, **runtime})
 
 
 def _in_a_fresh_process(code: str, **env: str) -> dict[str, Any]:
@@ -96,7 +97,9 @@ def test_the_environment_names_numpy_simd_blas_and_threads(
     assert all(f"'{target}'" in shown for target in env.numpy_simd), (env.numpy_simd, shown)
     blas = [p for p in threadpool_info() if p["user_api"] == "blas"]
     assert env.blas_threads == max(p["num_threads"] for p in blas)
-    assert env.blas is not None and str(blas[0]["internal_api"]) in env.blas
+    (numpy_blas,) = [p for p in blas if "numpy" in Path(p["filepath"]).parts[-2]]
+    assert env.blas is not None and (f"numpy {numpy_blas['internal_api']} "
+                                     f"{numpy_blas['version']}") in " + ".join(env.blas)
     assert env.solver_threads == len(os.sched_getaffinity(0))
     assert env.numba == metadata.version("numba")
 
@@ -184,7 +187,7 @@ def test_the_board_headers_print_the_isa_beside_the_cpu_in_one_line() -> None:
     records = [_record(_avx512(jit=True, numba_cpu="skylake-avx512",
                                torch_cpu_capability="AVX512", blas_threads=2,
                                torch_threads=2))]
-    isa = ("numpy X86_V4, openblas 0.3.31 SkylakeX, numba skylake-avx512, torch AVX512, "
+    isa = ("numpy X86_V4, numpy openblas 0.3.31 SkylakeX, numba skylake-avx512, torch AVX512, "
            "JIT on, threads 2 BLAS, 2 torch, 2 solver")
     (markdown,) = _environments(records)
     assert markdown.startswith(
@@ -203,12 +206,14 @@ def test_one_machine_is_one_header_line_whatever_its_cells_loaded() -> None:
     # A numeric cell (no torch, no kernel asked) and a learned one of the same run.
     numeric = _avx512(blas_threads=2)
     learned = _avx512(jit=True, numba_cpu="skylake-avx512", torch_cpu_capability="AVX512",
-                      blas_threads=2, openmp_threads=2, torch_threads=2)
+                      blas_threads=2, openmp_threads=2, torch_threads=2,
+                      blas=("numpy openblas 0.3.31 SkylakeX", "scipy openblas 0.3.30 SkylakeX"))
     off = _avx512(jit=False, blas_threads=2)  # the same store resumed with LSBENCH_NO_JIT=1
     (line,) = _environments([_record(numeric), _record(learned), _record(off)])
     assert "torch AVX512, JIT off/on," in line
+    assert "numpy openblas 0.3.31 SkylakeX + scipy openblas 0.3.30 SkylakeX, numba" in line
     other = Environment(**{**_avx512().model_dump(), "numpy_simd": ("X86_V2", "X86_V3"),
-                           "blas": "openblas 0.3.31 Haswell"})
+                           "blas": ("numpy openblas 0.3.31 Haswell",)})
     assert len(_environments([_record(numeric), _record(other)])) == 2
     assert [isa for _, isa in machines([numeric, learned])] == [isa_summary([numeric, learned])]
     assert set(RUNTIME_FIELDS) <= set(NEW_FIELDS)

@@ -60,7 +60,7 @@ _VALUE_CHARS = 100
 _UNPRINTABLE = re.compile(r"[^\x20-\x7e]")
 # Fields a process learns as it runs (a cell that imports torch or compiles a kernel):
 # records of one machine and run differ in these only, and a board header merges them.
-RUNTIME_FIELDS = ("jit", "numba_cpu", "torch_cpu_capability", "blas_threads",
+RUNTIME_FIELDS = ("blas", "jit", "numba_cpu", "torch_cpu_capability", "blas_threads",
                   "openmp_threads", "torch_threads")
 
 
@@ -82,8 +82,8 @@ class Environment(BaseModel):
     # for numba and torch, where the process had not loaded the library.
     numpy_simd: tuple[str, ...] | None = None
     """numpy's SIMD targets in use: its baseline, then the dispatched ones the CPU has."""
-    blas: str | None = None
-    """numpy's BLAS: library, version and the kernel architecture it picked."""
+    blas: tuple[str, ...] | None = None
+    """Each BLAS loaded: the package shipping it, library, version, kernel architecture."""
     jit: bool | None = None
     """Whether lsbench's compiled kernels ran (False: off or failed; None: none asked)."""
     numba: str | None = None
@@ -221,16 +221,28 @@ def _threadpools() -> list[dict[str, Any]]:
     return [dict(pool) for pool in threadpool_info()]
 
 
-def _blas(pools: list[dict[str, Any]]) -> str | None:
-    """``"openblas 0.3.31 Haswell"``: the first BLAS loaded (numpy's, which loads first);
-    no parentheses, so that the header's ``(cores, ...)`` stays one parenthesis."""
+def _owner(path: str) -> str:
+    """The package that ships a shared library: ``numpy`` for ``.../numpy.libs/x.so``."""
+    parts = Path(path).parts
+    if "site-packages" in parts and parts.index("site-packages") + 1 < len(parts):
+        top = parts[parts.index("site-packages") + 1]
+        return top.removesuffix(".libs")
+    return Path(path).name
+
+
+def _blas(pools: list[dict[str, Any]]) -> tuple[str, ...] | None:
+    """Each loaded BLAS as ``"numpy openblas 0.3.31 Haswell"`` (the package that ships it,
+    the library, its version and the kernel architecture it picked), sorted: numpy's runs
+    numpy's products, scipy's the factorisations. No parentheses, so that the header's
+    ``(cores, ...)`` stays one parenthesis."""
+    found = set()
     for pool in pools:
         if pool.get("user_api") == "blas":
-            parts = [str(pool.get("internal_api") or pool.get("prefix") or "blas")]
-            parts += [str(pool["version"])] if pool.get("version") else []
-            arch = pool.get("architecture")
-            return " ".join(parts + ([str(arch)] if arch else []))
-    return None
+            parts = [_owner(str(pool.get("filepath") or "")),
+                     str(pool.get("internal_api") or pool.get("prefix") or "blas")]
+            parts += [str(pool[key]) for key in ("version", "architecture") if pool.get(key)]
+            found.add(" ".join(p for p in parts if p))
+    return tuple(sorted(found)) or None
 
 
 def _threads(pools: list[dict[str, Any]], api: str) -> int | None:
@@ -344,8 +356,8 @@ def _isa_parts(envs: list[Environment]) -> Iterator[str]:
     e = envs[0]
     if e.numpy_simd:
         yield f"numpy {e.numpy_simd[-1]}"
-    if e.blas:
-        yield e.blas
+    if libraries := sorted({lib for x in envs for lib in x.blas or ()}):
+        yield " + ".join(libraries)
     if cpus := _merged(x.numba_cpu for x in envs):
         yield f"numba {_shown(cpus)}"
     if caps := _merged(x.torch_cpu_capability for x in envs):
@@ -363,7 +375,7 @@ def _isa_parts(envs: list[Environment]) -> Iterator[str]:
 
 def isa_summary(environments: Iterable[Environment]) -> str:
     """One line of what decides the bits, over the environments of one machine and run
-    (e.g. ``numpy X86_V3, openblas 0.3.31 Haswell, numba znver3, torch AVX2, JIT on,
+    (e.g. ``numpy X86_V3, numpy openblas 0.3.31 Haswell, numba znver3, torch AVX2, JIT on,
     threads 2 BLAS, 2 solver``); values that differ between them are joined by ``/``.
     Empty for environments recorded before these fields."""
     return ", ".join(_isa_parts(list(environments)))
