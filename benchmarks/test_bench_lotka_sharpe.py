@@ -9,14 +9,11 @@ The bisection reference evaluates the residual the way eq. ``Lotkasharpe`` reads
 [-10, 10] to 1e-9, one root at a time, as a script would. The ``bisection`` plugin
 (trapezoid survival computed once per sample) is timed too, as a leaner baseline.
 
-The general path alone (``_solve_lotka_sharpe_general``, the solver before the
-small-batch path) is timed at every batch size as role ``general``, so the summary
-states new against old, and the plugin once more per single root at batch 1.
-
-``lotka_sharpe`` runs the compiled kernel below 4096 samples; role ``numpy small`` is the
-same call with the kernel switched off (as under ``LSBENCH_NO_JIT=1``), and role
-``compiled kernel`` times :func:`lsbench._compiled.solve` alone, at 10,000 too. The
-kernel is compiled (or loaded from numba's cache) before any timing starts.
+``lotka_sharpe`` runs the compiled kernel; role ``numpy path`` is the same call with the
+kernel hidden (:func:`lsbench.jit.hidden`, as under ``LSBENCH_NO_JIT=1``), role
+``general`` the numpy path alone (``_solve_lotka_sharpe_general``, without the grid
+lookup), and role ``compiled kernel`` :func:`lsbench._compiled.solve` alone. The kernel
+is compiled (or loaded from numba's cache) before any timing starts.
 """
 
 from __future__ import annotations
@@ -28,7 +25,7 @@ import pytest
 from lsbench_plugins.bisection import bisection_root
 from scipy.integrate import cumulative_trapezoid, trapezoid
 
-from lsbench import _compiled, lotka_sharpe, operators
+from lsbench import _compiled, jit, lotka_sharpe, operators
 from lsbench.data.families import sample_paper_family
 from lsbench.grid import age_grid
 from lsbench.operators import RESIDUAL_TOL, _solve_lotka_sharpe_general
@@ -73,12 +70,12 @@ def compiled_kernel() -> None:
 
 
 @pytest.mark.parametrize("batch", BATCHES)
-def test_numpy_small_path(benchmark, batch: int, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+def test_numpy_path(benchmark, batch: int) -> None:  # type: ignore[no-untyped-def]
     benchmark.group = f"batch {batch}"
-    benchmark.extra_info.update(role="numpy small", batch=batch)
-    monkeypatch.setattr(operators, "_COMPILED", [None])
+    benchmark.extra_info.update(role="numpy path", batch=batch)
     k, mu = SAMPLE.k[:batch], SAMPLE.mu[:batch]
-    zeta = benchmark(lotka_sharpe, k, mu, GRID.a)
+    with jit.hidden("lsbench._compiled"):
+        zeta = benchmark(lotka_sharpe, k, mu, GRID.a)
     assert zeta.shape == (batch,)
 
 
@@ -88,7 +85,7 @@ def test_compiled_kernel(benchmark, batch: int) -> None:  # type: ignore[no-unty
     benchmark.extra_info.update(role="compiled kernel", batch=batch)
     k = np.ascontiguousarray(SAMPLE.k[:batch])
     mu = np.ascontiguousarray(SAMPLE.mu[:batch])
-    const = operators._small_batch_grid(GRID)
+    const = operators._solver_constants(GRID)
     found = benchmark(_compiled.solve, k, mu, const, RESIDUAL_TOL)
     assert found is not None
 

@@ -1,23 +1,30 @@
-"""The small-batch Lotka–Sharpe solve (eq. ``Lotkasharpe``) as a compiled kernel (numba).
+"""The Lotka–Sharpe solve (eq. ``Lotkasharpe``) as a compiled kernel (numba).
 
-The same algorithm as :mod:`lsbench._small_batch`, on the same per-grid constants
-(:class:`~lsbench._small_batch.SmallBatchGrid`): ``-int_0^a μ`` by the grid's 6th-order
-cell weights and one running sum, the net maternity, the 24 Taylor moments, the
-second-order Euler–Lotka start, Newton on ``ln F`` with the same stopping rule and the
-same rigorous bound on ``|F(ζ) - 1|``. Samples are looped over inside two kernels; the
-one exp pass between them stays numpy's, whose SIMD exp is several times faster than
-the scalar libm exp a numba loop calls.
+The algorithm of :func:`lsbench.operators.solve_lotka_sharpe`'s numpy path, on the same
+per-grid constants (:class:`~lsbench._solver_grid.SolverGrid`): ``-int_0^a μ`` by the
+grid's 6th-order cell weights and one running sum, the net maternity, the 24 Taylor
+moments, the second-order Euler–Lotka start, Newton on ``ln F`` with the same stopping
+rule and the same rigorous bound on ``|F(ζ) - 1|``. Samples are looped over inside two
+kernels; the one exp pass between them stays numpy's, whose SIMD exp is several times
+faster than the scalar libm exp a numba loop calls.
 
 It computes only the happy path: a sample with a negative or non-finite value, a
 vanishing R0 or ``int a k Π``, a non-positive series or a root the first expansion
-cannot certify (``|ζ| A >= 4``, bound above tol) is marked for the general path, which
-re-expands it or words the error. Every other sample's ζ depends on its own k and μ
-alone, so results are the same to the bit at every batch size and in every chunking.
+cannot certify (``|ζ| A >= 4``, bound above tol) is marked for the numpy path, which
+re-expands it or words the error.
+
+Every sample's moments are summed by the one kernel :func:`_moments_block`, in blocks of
+four (a short last block is padded with zero rows), and everything else is per sample:
+on one machine a sample's ζ, R0 and bound are the same bits alone, in any batch, in any
+chunking and at any thread count. The numpy path sums in another order, and another CPU
+may vectorise the kernel differently: across paths and machines results agree within
+the solver's bound on ``|F(ζ) - 1|`` (ζ to about 1e-13 on the paper's families), not
+to the bit.
 
 Importing this module imports numba and compiles the kernels for one signature each,
 or loads them from numba's on-disk cache (``__pycache__`` beside this file, else
 numba's user-wide cache, or ``NUMBA_CACHE_DIR``); :mod:`lsbench.operators` imports it
-lazily and falls back to the numpy path if that fails.
+lazily (:func:`lsbench.jit.kernels`) and falls back to the numpy path if that fails.
 
 Shapes: k, mu (B, n) C-contiguous float64; ζ, R0 and the bound (B,), ζ in 1 / time, the
 bound dimensionless.
@@ -34,7 +41,7 @@ from numba import types
 from numba.core.typing import Signature
 from numpy.typing import NDArray
 
-from lsbench._small_batch import SmallBatchGrid
+from lsbench._solver_grid import SolverGrid
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -46,7 +53,7 @@ _IN_2D = types.Array(types.float64, 2, "C", readonly=True)
 _OUT_1D = types.float64[::1]
 _OUT_2D = types.float64[:, ::1]
 _FLAGS = types.boolean[::1]
-# Rows per pass of the two kernels, as the general path's sweep blocks.
+# Rows per pass of the two kernels, as the numpy path's sweep blocks.
 _CHUNK = 2048
 # Reassociation lets each sum of the moments run in vector lanes, as a BLAS product does.
 _LANES = {"reassoc", "contract"}
@@ -76,7 +83,7 @@ def _log_survival(
     defer: BoolArray,
 ) -> None:
     """``-int_0^{a_i} μ`` (B, n) into ``out``; ``defer`` (B,) marks the samples that need
-    the general path (a negative or NaN k or μ, a non-finite integral), their rows 0.
+    the numpy path (a negative or NaN k or μ, a non-finite integral), their rows 0.
 
     ``stencil`` (n - 1, p) holds the negated weights of each cell on the p nodes from
     ``min(max(j - shift, 0), n - p)``: the grid's head, interior and tail weights.
@@ -125,7 +132,12 @@ def _log_survival(
 
 @_kernel(types.float64(types.float64, types.float64, types.float64, types.float64))
 def _start(nu0: float, nu1: float, nu2: float, c: float) -> float:
-    """The general path's ``_second_order_start`` for one sample."""
+    """:func:`lsbench.operators._second_order_start` for one sample, ζ in 1 / time.
+
+    A scalar transcription, operation for operation: the numpy function works on (B,)
+    arrays, which a kernel would allocate per sample, and numba cannot compile its
+    ``np.errstate``. ``tests/test_operators_compiled.py`` holds the two together.
+    """
     mean_u = nu1 / nu0
     T = mean_u + c
     var = 2 * nu2 / nu0 - mean_u * mean_u
@@ -141,13 +153,17 @@ def _start(nu0: float, nu1: float, nu2: float, c: float) -> float:
 
 # Samples whose moments are formed together: each basis value loaded serves all of
 # them, which keeps the product off the L2 bandwidth that limits it one sample at a time.
+# Every sample goes through this one kernel (a short block is padded): under
+# reassociation a second kernel for single samples would get another summation tree,
+# and a sample's moments would depend on its position in the batch.
 _BLOCK = 4
 
 
 @_kernel(types.void(_IN_2D, _IN_2D, _OUT_2D), lanes=True)
 def _moments_block(maternity: FloatArray, basis: FloatArray, nu: FloatArray) -> None:
     """``ν_bj = sum_i m_bi V_ji`` (4, J) for the net maternity m (4, n) and ``V = basis``
-    (J, n), the weighted Taylor basis transposed."""
+    (J, n), the weighted Taylor basis transposed. The four rows' sums are separate
+    accumulators of one loop, vectorised alike: a row's ν does not depend on its slot."""
     m0, m1, m2, m3 = maternity[0], maternity[1], maternity[2], maternity[3]
     for j in range(basis.shape[0]):
         weights = basis[j]
@@ -164,17 +180,6 @@ def _moments_block(maternity: FloatArray, basis: FloatArray, nu: FloatArray) -> 
         nu[3, j] = t3
 
 
-@_kernel(types.void(_IN_1D, _IN_2D, _OUT_1D), lanes=True)
-def _moments_one(maternity: FloatArray, basis: FloatArray, nu: FloatArray) -> None:
-    """:func:`_moments_block` for one sample: m (n,), ν (J,)."""
-    for j in range(basis.shape[0]):
-        weights = basis[j]
-        total = 0.0
-        for i in range(weights.shape[0]):
-            total += maternity[i] * weights[i]
-        nu[j] = total
-
-
 @_kernel(
     types.float64(
         _IN_1D, _OUT_1D, types.float64, types.float64, types.float64, types.float64,
@@ -186,7 +191,8 @@ def _root(
     log_factorial: float, rounding: float, max_iter: int, tol: float,
 ) -> float:
     """Root d of one sample's series and, in ``scaled[0]``, its bound on ``|F - 1|``;
-    NaN when the first expansion cannot certify it. ``_small_batch._vector_root``."""
+    NaN when the first expansion cannot certify it. :func:`lsbench.operators._series_root`
+    for one sample, from the start :func:`_start`."""
     terms = nu.shape[0]
     for j in range(terms - 1):
         scaled[j] = nu[j + 1] * (j + 1)
@@ -249,16 +255,15 @@ def _roots(
             k_b, survival_b, m = k[first + r], survival[first + r], maternity[r]
             for i in range(n):
                 m[i] = k_b[i] * survival_b[i]
-        if size == _BLOCK:
-            _moments_block(maternity, basis, nu)
-        else:
-            for r in range(size):
-                _moments_one(maternity[r], basis, nu[r])
+        if size < _BLOCK:
+            # Zero rows pad a short last block; their moments are formed and never read.
+            maternity[size:] = 0.0
+        _moments_block(maternity, basis, nu)
         for r in range(size):
             b = first + r
             nu_b = nu[r]
             d = math.nan
-            # Finite moments, R0 > 0 and int a k Π > 0, else the general path words it.
+            # Finite moments, R0 > 0 and int a k Π > 0, else the numpy path words it.
             if not defer[b] and (
                 math.isfinite(nu_b.sum()) and nu_b[0] > 0 and nu_b[1] + c * nu_b[0] > 0
             ):
@@ -273,12 +278,12 @@ def _roots(
 
 
 def solve(
-    k: FloatArray, mu: FloatArray, const: SmallBatchGrid, tol: float
+    k: FloatArray, mu: FloatArray, const: SolverGrid, tol: float
 ) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
-    """ζ, R0, the bound on ``|F(ζ) - 1|`` and the samples deferred to the general path
+    """ζ, R0, the bound on ``|F(ζ) - 1|`` and the samples deferred to the numpy path
     (each (B,)) for k, mu (B, n). A deferred sample's ζ, R0 and bound are NaN.
 
-    Each sample's values depend on its own k and μ alone, not on the batch around it.
+    Each sample's values depend on its own k and μ alone: the same bits in any batch.
     """
     rows = k.shape[0]
     zeta, r0, bound = np.empty(rows), np.empty(rows), np.empty(rows)
@@ -296,7 +301,7 @@ def solve(
 
 
 def _chunk(
-    k: FloatArray, mu: FloatArray, const: SmallBatchGrid, tol: float, survival: FloatArray,
+    k: FloatArray, mu: FloatArray, const: SolverGrid, tol: float, survival: FloatArray,
     zeta: FloatArray, r0: FloatArray, bound: FloatArray, defer: BoolArray,
 ) -> None:
     _log_survival(k, mu, const.stencil, const.shift, survival, defer)

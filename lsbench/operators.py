@@ -9,27 +9,25 @@ discrete identities hold: ``F(ζ) = 1`` to ``tol`` at the returned ζ, and
 Units: ζ, μ and k are rates (1 / time); ages and A are times. Errors of ζ are
 absolute, in 1 / time.
 
-Environment: ``LSBENCH_NO_JIT=1`` (read at the first small-batch solve of a process)
-keeps the Lotka–Sharpe solve off its compiled kernel and numba unimported; the numpy
-small-batch path runs instead.
+Environment: ``LSBENCH_NO_JIT=1`` (read at the first Lotka–Sharpe solve of a process)
+keeps the solve off its compiled kernel and numba unimported; the numpy path runs instead.
 """
 
 from __future__ import annotations
 
 import itertools
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import AbstractContextManager, nullcontext
+from contextlib import contextmanager
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from threadpoolctl import ThreadpoolController
+from scipy.ndimage import correlate1d
 
-from lsbench import _small_batch as small_batch
-from lsbench._small_batch import SmallBatchGrid
+from lsbench import _solver_grid
+from lsbench._solver_grid import SolverGrid
 from lsbench.errors import ConvergenceError, InputError, LsbenchError
 from lsbench.grid import AgeGrid, as_grid
 from lsbench.validation import as_profile, as_scalar_batch, broadcast_profiles
@@ -40,10 +38,12 @@ __all__ = [
     "check_net_maternity",
     "gamma",
     "kappa",
+    "limit_solver_threads",
     "lotka_sharpe",
     "net_reproduction",
     "pi0",
     "solve_lotka_sharpe",
+    "solver_threads",
     "stable_age_profile",
     "survival",
 ]
@@ -54,10 +54,9 @@ _MAX_ITER = 60
 # Re-expansions allowed per sample; each moves the centre by up to 4 / A.
 _MAX_ROUNDS = 200
 _TAYLOR_TERMS = 24
-# Rows per block of the moment sweep: few enough blocks that the per-call cost of the
-# matrix product stays small, small enough that (2048, 501) float64 (8 MB) stays near cache.
+# Rows per block of the moment sweep: few enough blocks that the per-call cost of numpy
+# stays small, small enough that (2048, 501) float64 (8 MB) stays near cache.
 _ROWS = 2048
-_LOG_FACTORIAL = float(np.sum(np.log(np.arange(1, _TAYLOR_TERMS + 1))))
 # Trust region |ζ - ζc| A / 2 <= 2 of the truncated Taylor series.
 _TRUST = 2.0
 # exp overflows past ~709; beyond this |ζ| A the characteristic function is not
@@ -217,83 +216,82 @@ class LotkaSharpeSolution:
     iterations: int
 
 
-@lru_cache(maxsize=1)
-def _blas_controller() -> ThreadpoolController:
-    return ThreadpoolController()
+def _cumulative_into(f: FloatArray, grid: AgeGrid, out: FloatArray) -> None:
+    """``int_0^{a_i} f`` of f (B, n) into ``out`` (B, n): the grid's quadrature
+    (:meth:`AgeGrid.cumulative_into`), each value formed from its own row alone.
 
-
-def _blas_threads(count: int) -> AbstractContextManager[object]:
-    """Limit BLAS to ``count`` threads: the solver's products are thin (K = n, N = 24),
-    and a second BLAS thread that has to wait for a busy core stalls them by
-    milliseconds, far more than it could save."""
-    return _blas_controller().limit(limits=count, user_api="blas")
-
-
-def _net_maternity(k: FloatArray, mu: FloatArray, grid: AgeGrid) -> FloatArray:
-    """Quadrature-weighted net maternity ``w_i k_i Π_i``, shape (B, n)."""
-    m = grid.cumulative(mu)
-    np.negative(m, out=m)
-    np.exp(m, out=m)
-    m *= k
-    m *= grid.weights
-    return m
-
-
-@lru_cache(maxsize=16)
-def _taylor_basis(grid: AgeGrid) -> tuple[FloatArray, FloatArray]:
-    """``V[i, j] = u_i^j / j!`` with ``u = a - A/2``: plain (n, J+1) and weighted ``w_i V[i, j]``.
-
-    Centring at A/2 bounds ``|u| <= A/2``, which is what the truncation bound uses.
+    The interior cells are one correlation along the rows; the one-sided cells at the
+    ends are sums of products along each row by ``np.einsum`` (numpy's own loop), not a
+    matrix product, whose order of summation BLAS chooses by the batch size and the
+    thread count.
     """
-    # Index arithmetic puts the centre node at exactly u = 0: a rounding residue there
-    # would turn u^j into subnormals, which slow the matrix products a hundredfold.
-    u = (np.arange(grid.n) - (grid.n - 1) / 2) * grid.h
-    basis = np.ones((grid.n, _TAYLOR_TERMS))
-    for j in range(1, _TAYLOR_TERMS):
-        basis[:, j] = basis[:, j - 1] * u / j
-    basis[np.abs(basis) < np.finfo(np.float64).tiny] = 0.0
-    weighted = basis * grid.weights[:, None]
-    basis.setflags(write=False)
-    weighted.setflags(write=False)
-    return basis, weighted
+    p, n = grid.order, grid.n
+    nb, nt = grid.head.shape[0], grid.tail.shape[0]
+    correlate1d(f, grid.interior, axis=-1, output=out, mode="constant")
+    cells = out[:, 1:]
+    if nb:
+        cells[:, :nb] = np.einsum("bq,jq->bj", f[:, :p], grid.head)
+    if nt:
+        cells[:, n - 1 - nt :] = np.einsum("bq,jq->bj", f[:, n - p :], grid.tail)
+    out[:, 0] = 0.0
+    np.cumsum(cells, axis=-1, out=cells)
+
+
+def _moments_into(p: FloatArray, const: SolverGrid, out: FloatArray) -> None:
+    """``ν_j = sum_i p_i u_i^j / j!`` (B, J) of the weighted maternity p (B, n), into out.
+
+    ``u^j`` is even or odd in u about A/2, so each row is folded onto the nodes with
+    u > 0: sums ``p(u) + p(-u)`` for the even moments, differences for the odd ones, and
+    the centre node (u = 0, odd n) added to ν_0. Each moment is then one sum of products
+    along a contiguous row by ``np.einsum`` (numpy's own loop, never BLAS), whose order
+    depends on n alone: a sample's moments are the same bits at every batch size, block
+    and thread count, where a BLAS product's order is not.
+    """
+    n = p.shape[1]
+    half = n // 2
+    right, left = p[:, n - half :], p[:, half - 1 :: -1]
+    out[:, 0::2] = np.einsum("bi,ji->bj", right + left, const.even)
+    out[:, 1::2] = np.einsum("bi,ji->bj", right - left, const.odd)
+    if n % 2:
+        out[:, 0] += p[:, half]
 
 
 def _maternity_moments(
-    k: FloatArray, mu: FloatArray, grid: AgeGrid
+    k: FloatArray, mu: FloatArray, const: SolverGrid, centre: FloatArray | None = None
 ) -> tuple[FloatArray, bool]:
-    """Moments ``ν_j = sum_i w_i k_i Π_i u_i^j / j!`` of the net maternity, shape (B, J+1).
+    """Moments ``ν_j = sum_i w_i k_i Π_i e^{-ζc a_i} u_i^j / j!`` (B, J) of the net
+    maternity about ``ζc = centre`` (B,) (0 when None).
 
-    Per block of rows: one correlation and one cumulative sum for ``int μ``, one exp,
-    one product with k, and one matrix product with the weighted Taylor basis (the
-    weights w are folded into it). Working in blocks of ``_ROWS`` rows reuses one
-    (``_ROWS``, n) buffer, so memory stays bounded and the buffer stays warm in cache.
+    Per block of ``_ROWS`` rows: ``int μ`` (:func:`_cumulative_into`), one exp, the
+    products with k and w, and the moments (:func:`_moments_into`). One (``_ROWS``, n)
+    buffer is reused, so memory stays bounded and the buffer stays warm in cache. Every
+    step is per row: each sample's moments depend on its own k and μ alone.
 
     The values are checked on the way, on blocks already in cache: the second result is
     true when some k or μ is negative, or non-finite (which leaves ``int μ`` or a moment
     non-finite), and the caller then words the error.
     """
-    basis = _taylor_basis(grid)[1]
-    moments = np.empty((k.shape[0], _TAYLOR_TERMS))
-    buffer = np.empty((min(_ROWS, k.shape[0]), grid.n))
+    grid = const.grid
+    rows = k.shape[0]
+    moments = np.empty((rows, const.terms))
+    buffer = np.empty((min(_ROWS, rows), grid.n))
+    suspect = False
     # Bad values are caught below and reported by the caller; no warnings on the way.
     with np.errstate(invalid="ignore", over="ignore"):
-        return _sweep(k, mu, grid, basis, moments, buffer)
-
-
-def _sweep(k: FloatArray, mu: FloatArray, grid: AgeGrid, basis: FloatArray,
-           moments: FloatArray, buffer: FloatArray) -> tuple[FloatArray, bool]:
-    suspect = False
-    for start in range(0, k.shape[0], _ROWS):
-        rows = slice(start, start + _ROWS)
-        k_rows, mu_rows = k[rows], mu[rows]
-        suspect |= not (k_rows.min() >= 0 and mu_rows.min() >= 0)
-        log_survival = buffer[: k_rows.shape[0]]
-        grid.cumulative_into(mu_rows, log_survival)
-        suspect |= not np.isfinite(log_survival[:, -1]).all()
-        np.negative(log_survival, out=log_survival)
-        np.exp(log_survival, out=log_survival)
-        log_survival *= k_rows
-        np.matmul(log_survival, basis, out=moments[rows])
+        for start in range(0, rows, _ROWS):
+            block = slice(start, start + _ROWS)
+            k_rows, mu_rows = k[block], mu[block]
+            suspect |= not (k_rows.min() >= 0 and mu_rows.min() >= 0)
+            log_m = buffer[: k_rows.shape[0]]
+            _cumulative_into(mu_rows, grid, log_m)
+            suspect |= not np.isfinite(log_m[:, -1]).all()
+            np.negative(log_m, out=log_m)
+            if centre is not None:
+                log_m -= centre[block, None] * grid.a
+            np.exp(log_m, out=log_m)
+            log_m *= k_rows
+            log_m *= grid.weights
+            _moments_into(log_m, const, moments[block])
     return moments, suspect or not np.isfinite(moments).all()
 
 
@@ -304,42 +302,55 @@ class _SeriesRoot:
     accepted: NDArray[np.bool_]
 
 
-def _series_root(nu: FloatArray, d0: FloatArray, grid: AgeGrid, tol: float) -> _SeriesRoot:
+def _series_root(nu: FloatArray, d0: FloatArray, const: SolverGrid, tol: float) -> _SeriesRoot:
     """Root d of ``F(ζc + d) = e^{-d c} sum_j (-d)^j ν_j = 1``, by Newton on ``ln F``.
 
-    ``ν`` (B, J+1) are the Taylor moments of ``p_i = w_i k_i Π_i e^{-ζc a_i}`` about
+    ``ν`` (B, J) are the Taylor moments of ``p_i = w_i k_i Π_i e^{-ζc a_i}`` about
     ``c = A/2``. Steps stay in the trust region ``y = |d| A/2 <= 2``, where the
     truncated series differs from the discrete F by at most
     ``e^{-dc} ν_0 y^{J+1} / (J+1)! / (1 - y/(J+2))`` (all ``p_i >= 0``, ``|u_i| <= A/2``).
     ``residual_bound`` adds that and the rounding of the sum to ``|F_J(d) - 1|``, a
-    rigorous bound on the discrete ``|F(ζc + d) - 1|``.
+    rigorous bound on the discrete ``|F(ζc + d) - 1|``. Every operation is per row, and a
+    row stops moving once it meets the stopping rule: a sample's root is the same bits
+    whichever rows share its batch.
     """
-    c = grid.A / 2
-    reach = _TRUST / c
-    d = np.clip(d0, -reach, reach)
+    c, reach, terms = const.c, const.reach, const.terms
+    d = np.minimum(np.maximum(d0, -reach), reach)
     log_f = np.zeros_like(d)
-    scaled = nu[:, 1:] * np.arange(1, _TAYLOR_TERMS)
-    for _ in range(_MAX_ITER):
-        # S(x) = sum_j ν_j x^j and S'(x) at x = -d; the trust region keeps every
-        # term below ν_0 e^2, so plain powers lose nothing against Horner.
-        x_powers = np.vander(-d, _TAYLOR_TERMS, increasing=True)
-        series = np.einsum("bj,bj->b", nu, x_powers)
-        slope = np.einsum("bj,bj->b", scaled, x_powers[:, :-1])
+    rows = nu.shape[0]
+    # The coefficients of S(x) = sum_j ν_j x^j and of S'(x) on x^j, one row each per
+    # sample, so that one product and one sum give both.
+    coefficients = np.zeros((rows, 2, terms))
+    coefficients[:, 0] = nu
+    np.multiply(nu[:, 1:], np.arange(1, terms), out=coefficients[:, 1, :-1])
+    x_powers = np.ones((rows, 1, terms))
+    powers = x_powers[:, 0, 1:]
+    product = np.empty((rows, 2, terms))
+    sums = np.empty((rows, 2))
+    series, slope = sums[:, 0], sums[:, 1]
+    for _ in range(const.max_iter):
+        # S and S' at x = -d; the trust region keeps every term below ν_0 e^2, so plain
+        # powers (running products, as np.vander's) lose nothing against Horner. Each
+        # sum runs along one sample's contiguous row, as the moments' do.
+        powers[:] = -d[:, None]
+        np.multiply.accumulate(powers, axis=1, out=powers)
+        np.multiply(coefficients, x_powers, out=product)
+        np.add.reduce(product, axis=-1, out=sums)
         log_f = np.log(series) - d * c
         done = np.abs(np.expm1(log_f)) <= 0.25 * tol
         if done.all():
             break
         # g(d) = ln F = ln S(-d) - d c, so g'(d) = -S'/S - c.
         step = log_f / (c + slope / series)
-        d = np.clip(np.where(done, d, d + step), -reach, reach)
+        d = np.minimum(np.maximum(np.where(done, d, d + step), -reach), reach)
     y = np.abs(d) * c
     scale = np.exp(-d * c) * nu[:, 0]
     with np.errstate(divide="ignore"):
-        tail = scale * np.exp(_TAYLOR_TERMS * np.log(y) - _LOG_FACTORIAL)
-    tail /= 1 - y / (_TAYLOR_TERMS + 1)
-    rounding = 4 * _TAYLOR_TERMS * np.finfo(np.float64).eps * scale * np.exp(y)
+        tail = scale * np.exp(terms * np.log(y) - const.log_factorial)
+    tail /= 1 - y / (terms + 1)
+    rounding = const.rounding * scale * np.exp(y)
     bound = np.abs(np.expm1(log_f)) + tail + rounding
-    return _SeriesRoot(d=d, residual_bound=bound, accepted=(bound <= tol) & (y < _TRUST))
+    return _SeriesRoot(d=d, residual_bound=bound, accepted=(bound <= tol) & (y < const.trust))
 
 
 def _second_order_start(nu: FloatArray, grid: AgeGrid) -> FloatArray:
@@ -387,21 +398,24 @@ def check_net_maternity(r0: FloatArray, first_moment: FloatArray, offset: int = 
 
 
 def _solve_block(
-    k: FloatArray, mu: FloatArray, grid: AgeGrid, tol: float,
+    k: FloatArray, mu: FloatArray, const: SolverGrid, tol: float,
     originals: tuple[FloatArray, FloatArray], offset: int,
 ) -> tuple[FloatArray, FloatArray, FloatArray, int]:
     """ζ, R0, the residual bound and the number of expansions for samples (B, n).
 
     ``originals`` are the whole inputs in their own batch shape, for wording an error;
-    ``offset`` is the index of this block's first sample in them.
+    ``offset`` is the index of this block's first sample in them. Each sample's values
+    depend on its own k and μ alone: it is re-expanded round by round as it would be by
+    itself.
     """
-    nu, suspect = _maternity_moments(k, mu, grid)
+    grid = const.grid
+    nu, suspect = _maternity_moments(k, mu, const)
     if suspect:
         _profiles(grid, k=originals[0], mu=originals[1])
         raise ConvergenceError("F(ζ) overflows float64 for these profiles (k too large)")
     r0 = nu[:, 0].copy()
     check_net_maternity(r0, nu[:, 1] + (grid.A / 2) * nu[:, 0], offset)
-    root = _series_root(nu, _second_order_start(nu, grid), grid, tol)
+    root = _series_root(nu, _second_order_start(nu, grid), const, tol)
     zeta = root.d.copy()
     bound = root.residual_bound.copy()
     rounds = 1
@@ -418,24 +432,22 @@ def _solve_block(
                 f"the Lotka–Sharpe solver did not reach |F(ζ) - 1| <= {tol:g} in sample "
                 f"{offset + i} (ζ ≈ {zeta[i]:.6g}; |ζ| A must stay below {_EXP_LIMIT})"
             )
-        m = _net_maternity(k[pending], mu[pending], grid)
-        m *= np.exp(-centre[:, None] * grid.a)
-        again = _series_root(m @ _taylor_basis(grid)[0], np.zeros_like(centre), grid, tol)
+        shifted = _maternity_moments(k[pending], mu[pending], const, centre)[0]
+        again = _series_root(shifted, np.zeros_like(centre), const, tol)
         zeta[pending] = centre + again.d
         bound[pending] = again.residual_bound
         pending = pending[~again.accepted]
     return zeta, r0, bound, rounds
 
 
-# Batches of at most this many samples go to the small-batch path first: below 2 × _ROWS the
-# general path runs on one thread, and is slower there at every size (measured).
-_SMALL_BATCH_MAX = 2 * _ROWS - 1
 # Grids seen recently, by the bytes of their nodes: validating ``a`` costs about as much
-# as a small-batch solve, and the same array comes back call after call.
+# as a compiled solve of one sample, and the same array comes back call after call.
 _KNOWN_NODES: tuple[tuple[bytes, AgeGrid], ...] = ()
 _KNOWN_NODES_MAX = 8
-_SMALL_GRIDS: dict[int, SmallBatchGrid] = {}
-_SMALL_GRIDS_MAX = 32
+_SOLVER_GRIDS: dict[int, SolverGrid] = {}
+_SOLVER_GRIDS_MAX = 32
+# The threads a batch is split across (None: one per core this process may run on).
+_THREADS: int | None = None
 
 
 def _grid(a: ArrayLike | AgeGrid) -> AgeGrid:
@@ -458,17 +470,14 @@ def _grid(a: ArrayLike | AgeGrid) -> AgeGrid:
     return as_grid(a)
 
 
-def _small_batch_grid(grid: AgeGrid) -> SmallBatchGrid:
-    """The small-batch constants of ``grid``, built on first use."""
-    const = _SMALL_GRIDS.get(id(grid))
+def _solver_constants(grid: AgeGrid) -> SolverGrid:
+    """The solver's constants of ``grid`` (both paths read them), built on first use."""
+    const = _SOLVER_GRIDS.get(id(grid))
     if const is None or const.grid is not grid:
-        if len(_SMALL_GRIDS) >= _SMALL_GRIDS_MAX:
-            _SMALL_GRIDS.clear()
-        const = SmallBatchGrid.build(
-            grid, _taylor_basis(grid)[1], trust=_TRUST, max_iter=_MAX_ITER,
-            log_factorial=_LOG_FACTORIAL,
-        )
-        _SMALL_GRIDS[id(grid)] = const
+        if len(_SOLVER_GRIDS) >= _SOLVER_GRIDS_MAX:
+            _SOLVER_GRIDS.clear()
+        const = SolverGrid.build(grid, terms=_TAYLOR_TERMS, trust=_TRUST, max_iter=_MAX_ITER)
+        _SOLVER_GRIDS[id(grid)] = const
     return const
 
 
@@ -485,20 +494,23 @@ def solve_lotka_sharpe(
     Euler–Lotka start. Each returned ζ carries a rigorous bound on ``|F(ζ) - 1|``
     (truncation + rounding) of at most ``tol``; samples that miss it, or whose root lies
     outside the trust region, are re-expanded about their current estimate. Batches of
-    at least ``2 × 2048`` rows are split across the available cores (numpy releases the
-    GIL in every kernel of the sweep), each thread with one BLAS thread.
+    at least ``2 × 2048`` rows are split across :func:`solver_threads` threads (numpy
+    and the kernel release the GIL).
 
-    Every batch first runs the same algorithm in a compiled kernel
-    (:mod:`lsbench._compiled`, numba; about a twentieth of the general path's time at
-    batch 1, about half at 10,000), split across the cores likewise; each sample's ζ then
-    depends on its own k and μ alone, the same to the bit in every batch and chunking.
-    Samples it cannot vouch for (bad values, no root, re-expansion) go to the general
-    path, so errors and their messages are the same at every batch size. With
-    ``LSBENCH_NO_JIT=1``, or when numba cannot be imported or compile the kernel,
-    batches below 4096 samples try the numpy small-batch path (:mod:`lsbench._small_batch`,
-    about a sixth of the time at batch 1) instead. The kernel compiles on the first
-    call of a process, or loads from numba's on-disk cache
-    (``benchmarks/bench_jit_cache.py``).
+    On every grid with interior cells, a batch first runs the same algorithm in a compiled
+    kernel (:mod:`lsbench._compiled`, numba), split across the threads likewise. Samples
+    it cannot vouch for (bad values, no root, re-expansion) go to the numpy path, so
+    errors and their messages are the same at every batch size. With ``LSBENCH_NO_JIT=1``,
+    or when numba cannot be imported or compile the kernel, the numpy path solves the
+    whole batch. The kernel compiles on the first call of a process, or loads from
+    numba's on-disk cache.
+
+    Reproducibility: on one machine and one path (kernel or numpy), a sample's ζ, R0 and
+    bound are the same bits alone, in any batch, in any chunking and at any thread
+    count: every sum runs along one sample's row, in an order fixed by n alone (no BLAS
+    product). The two paths, and other CPUs, sum in other orders: they agree within the
+    bound on ``|F(ζ) - 1|`` (ζ to about 1e-13 on the paper's families), not to the bit.
+    Timings are in ``benchmarks/test_bench_lotka_sharpe.py``.
 
     Shapes: k, mu (..., n) on ``a`` (n,); returns arrays of shape (...).
     """
@@ -517,45 +529,26 @@ def _solve(
         k_, mu_ = broadcast_profiles(k=k_, mu=mu_)
     flat_k = np.ascontiguousarray(k_.reshape(-1, grid.n))
     flat_mu = np.ascontiguousarray(mu_.reshape(-1, grid.n))
-    if flat_k.shape[0] and small_batch.supported(grid):
+    if flat_k.shape[0] and _solver_grid.supported(grid):
         compiled = _compiled_solve()
         if compiled is not None:
             return _solve_compiled(compiled, flat_k, flat_mu, grid, tol, (k_, mu_))
-        if flat_k.shape[0] <= _SMALL_BATCH_MAX:
-            found = _solve_small(flat_k, flat_mu, _small_batch_grid(grid), tol)
-            if found is not None:
-                shape = k_.shape[:-1]
-                return (found[0].reshape(shape), found[1].reshape(shape),
-                        found[2].reshape(shape), 1)
     solution = _solve_general(flat_k, flat_mu, grid, tol, (k_, mu_))
     return solution.zeta, solution.R0, solution.residual, solution.iterations
-
-
-def _solve_small(
-    flat_k: FloatArray, flat_mu: FloatArray, const: SmallBatchGrid, tol: float
-) -> tuple[FloatArray, FloatArray, FloatArray] | None:
-    """The numpy small-batch path; None hands the batch to the general path."""
-    threads = (
-        _blas_threads(1) if small_batch.needs_serial_blas(flat_k.shape[0], const)
-        else nullcontext()
-    )
-    # Bad values are handed back to the general path, which words them; no warnings on
-    # the way.
-    with np.errstate(invalid="ignore", over="ignore"), threads:
-        return small_batch.solve(flat_k, flat_mu, const, tol, _second_order_start)
 
 
 def _solve_compiled(
     compiled: CompiledSolve, flat_k: FloatArray, flat_mu: FloatArray, grid: AgeGrid,
     tol: float, originals: tuple[FloatArray, FloatArray],
 ) -> tuple[FloatArray, FloatArray, FloatArray, int]:
-    """The compiled kernel on k, mu (B, n), split across the cores as the general path
-    (the kernels release the GIL); the samples it defers go to the general path.
+    """The compiled kernel on k, mu (B, n), split across the threads as the numpy path
+    (the kernels release the GIL); the samples it defers go to the numpy path, which
+    solves each of them as it would alone.
 
-    A deferred sample with bad values makes the general path raise; the whole batch is
+    A deferred sample with bad values makes the numpy path raise; the whole batch is
     then solved by it once more, so that the error names the caller's sample.
     """
-    const = _small_batch_grid(grid)
+    const = _solver_constants(grid)
     # The kernel is compiled for aligned arrays; buffers unpickled out of band (as Dask
     # sends them) may not be, and a copy is cheap next to a second code path.
     k, mu = _aligned(flat_k), _aligned(flat_mu)
@@ -587,12 +580,12 @@ def _aligned(values: FloatArray) -> FloatArray:
 
 
 CompiledSolve = Callable[
-    [FloatArray, FloatArray, SmallBatchGrid, float],
+    [FloatArray, FloatArray, SolverGrid, float],
     tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]],
 ]
 def _compiled_solve() -> CompiledSolve | None:
     """:func:`lsbench._compiled.solve`, imported (and compiled, or loaded from numba's
-    cache) on the first small-batch solve; None when ``LSBENCH_NO_JIT`` is set to
+    cache) on the first solve; None when ``LSBENCH_NO_JIT`` is set to
     anything but 0, or numba cannot be imported or compile the kernel
     (:func:`jit_unavailable` says why)."""
     from lsbench import jit
@@ -612,37 +605,39 @@ def _solve_general(
     flat_k: FloatArray, flat_mu: FloatArray, grid: AgeGrid, tol: float,
     originals: tuple[FloatArray, FloatArray],
 ) -> LotkaSharpeSolution:
-    """The general path of :func:`solve_lotka_sharpe` on k, mu (B, n), C-contiguous.
+    """The numpy path of :func:`solve_lotka_sharpe` on k, mu (B, n), C-contiguous.
 
     ``originals`` are the broadcast inputs (..., n): their batch shape is the result's,
     and the errors are worded on them.
     """
     k_, mu_ = originals
     shape = k_.shape[:-1]
+    const = _solver_constants(grid)
+    # Unaligned buffers (unpickled out of band) would make numpy's loops buffer them.
+    flat_k, flat_mu = _aligned(flat_k), _aligned(flat_mu)
     parts = _split(flat_k.shape[0])
 
     def solve(part: slice) -> tuple[FloatArray, FloatArray, FloatArray, int]:
-        return _solve_block(flat_k[part], flat_mu[part], grid, tol, (k_, mu_), part.start)
+        return _solve_block(flat_k[part], flat_mu[part], const, tol, (k_, mu_), part.start)
 
-    with _blas_threads(1):
-        if len(parts) == 1:
-            results = [solve(parts[0])]
-        else:
-            with ThreadPoolExecutor(max_workers=len(parts)) as pool:
-                results = list(pool.map(solve, parts))
-    zeta, r0, bound = (np.concatenate([r[i] for r in results]) for i in range(3))
+    if len(parts) == 1:
+        zeta, r0, bound, rounds = solve(parts[0])
+    else:
+        with ThreadPoolExecutor(max_workers=len(parts)) as pool:
+            results = list(pool.map(solve, parts))
+        zeta, r0, bound = (np.concatenate([r[i] for r in results]) for i in range(3))
+        rounds = max(r[3] for r in results)
     return LotkaSharpeSolution(
         zeta=zeta.reshape(shape), R0=r0.reshape(shape), residual=bound.reshape(shape),
-        iterations=max(r[3] for r in results),
+        iterations=rounds,
     )
 
 
 def _solve_lotka_sharpe_general(
     k: ArrayLike, mu: ArrayLike, a: ArrayLike | AgeGrid, *, tol: float = RESIDUAL_TOL
 ) -> LotkaSharpeSolution:
-    """:func:`solve_lotka_sharpe` by the general path alone, at any batch size.
-
-    The oracle of the small-batch path in tests, and its baseline in benchmarks.
+    """:func:`solve_lotka_sharpe` by the numpy path alone, at any batch size, whether
+    the kernel is loaded or not: its oracle in tests, and its baseline in benchmarks.
     """
     grid = as_grid(a)
     k_, mu_ = _profiles(grid, check_values=False, k=k, mu=mu)
@@ -652,11 +647,41 @@ def _solve_lotka_sharpe_general(
 
 
 def _split(batch: int) -> list[slice]:
-    """Contiguous row ranges, one per core, each at least one sweep block long."""
+    """Contiguous row ranges, one per thread, each at least one sweep block long."""
+    workers = 1 if batch < 2 * _ROWS else max(1, min(solver_threads(), batch // _ROWS))
+    edges = [batch * i // workers for i in range(workers + 1)]
+    return [slice(lo, hi) for lo, hi in itertools.pairwise(edges)]
+
+
+def solver_threads() -> int:
+    """The threads a large batch of the Lotka–Sharpe solve is split across: the count
+    :func:`limit_solver_threads` set, else one per core this process may run on.
+
+    Batches below ``2 × 2048`` samples run on the calling thread. The count decides
+    the time only, never a sample's bits.
+    """
+    if _THREADS is not None:
+        return _THREADS
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    workers = max(1, min(cores or 1, batch // _ROWS))
-    edges = np.linspace(0, batch, workers + 1).astype(int)
-    return [slice(int(lo), int(hi)) for lo, hi in itertools.pairwise(edges)]
+    return max(1, cores or 1)
+
+
+@contextmanager
+def limit_solver_threads(count: int) -> Iterator[None]:
+    """A block in which :func:`solver_threads` is ``count`` (>= 1), for this process.
+
+    Raises :class:`~lsbench.errors.InputError` for a count that is not a positive int.
+    """
+    global _THREADS
+    if isinstance(count, bool) or not isinstance(count, int | np.integer) or count < 1:
+        raise InputError(f"count must be a positive int, got {count!r}", argument="count",
+                         value=count, where="limit_solver_threads")
+    before = _THREADS
+    _THREADS = int(count)
+    try:
+        yield
+    finally:
+        _THREADS = before
 
 
 def lotka_sharpe(

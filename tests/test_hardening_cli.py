@@ -28,18 +28,6 @@ def one_line_error(code: int, err: str) -> None:
 
 # -- solve ----------------------------------------------------------------------------------
 
-def test_chunked_solving_is_bit_identical_to_one_shot(tmp_path: Path) -> None:
-    grid = age_grid()
-    sample = sample_paper_family(3 * 2048 + 517, 11, grid)
-    path = tmp_path / "d.npz"
-    np.savez_compressed(path, a=grid.a, k=sample.k, mu=sample.mu)
-    whole = solve_lotka_sharpe(sample.k, sample.mu, grid.a)
-    a, zeta, r0, residual, _ = solve_chunked(path, chunk_bytes=8 * grid.n * 2048)
-    assert np.array_equal(a, grid.a)
-    assert np.array_equal(zeta, whole.zeta) and np.array_equal(r0, whole.R0)
-    assert np.array_equal(residual, whole.residual)
-
-
 def test_solve_broadcasts_a_single_k_over_a_batch_of_mu(tmp_path: Path) -> None:
     grid = age_grid()
     sample = sample_paper_family(9, 2, grid)
@@ -47,7 +35,8 @@ def test_solve_broadcasts_a_single_k_over_a_batch_of_mu(tmp_path: Path) -> None:
     np.savez(path, a=grid.a, k=sample.k[0], mu=sample.mu)
     whole = solve_lotka_sharpe(sample.k[0], sample.mu, grid.a).zeta
     assert np.array_equal(solve_chunked(path)[1], whole)
-    # Chunks smaller than the solver's blocks meet other BLAS kernels: equal to rounding.
+    # Chunks smaller than the solver's blocks; bit for bit on one machine and solver path
+    # is tests/test_operators_determinism.py.
     tiny = solve_chunked(path, chunk_bytes=8 * grid.n * 2)[1]
     assert np.allclose(tiny, whole, rtol=0, atol=1e-13)
 

@@ -2,10 +2,15 @@
 
 Closed forms first (Lambert W for constant rates, exponential and linear
 fertility), then an adaptive-quadrature reference for smooth non-polynomial
-rates, then the order of convergence, then the error messages.
+rates, then the order of convergence, then the error messages, then the solver's
+compiled kernel against its numpy path (``_solve_lotka_sharpe_general``, the oracle):
+the same roots within the stated tolerance and the same errors word for word.
 """
 
 from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -15,8 +20,11 @@ from scipy.special import lambertw
 
 import lsbench
 from lsbench import (
+    ConvergenceError,
     GridError,
     InputError,
+    LsbenchError,
+    _solver_grid,
     age_grid,
     characteristic,
     lotka_sharpe,
@@ -24,6 +32,8 @@ from lsbench import (
     solve_lotka_sharpe,
     survival,
 )
+from lsbench.data.families import sample_paper_family
+from lsbench.operators import RESIDUAL_TOL, _solve_lotka_sharpe_general
 
 
 def constant_rate_zeta(k0: float, m: float, A: float = 1.0) -> float:
@@ -254,3 +264,163 @@ def test_errors_in_a_large_batch_name_the_sample_in_the_whole_batch() -> None:
     k[4999, 7] = -1.0
     with pytest.raises(InputError, match="index 7 of sample 4999"):
         lotka_sharpe(k, np.ones(a.size), a)
+
+
+# --- the compiled kernel against the numpy path -----------------------------------------
+# solve_lotka_sharpe runs the kernel (numba) and hands the samples it cannot vouch for to
+# the numpy path; under LSBENCH_NO_JIT=1 both sides below are the numpy path.
+
+GRID = age_grid()
+SAMPLE = sample_paper_family(600, seed=11, a=GRID)
+# Both roots are certified to |F(ζ) - 1| <= 1e-13, and |F'(ζ)| = κ >= 0.2 on the paper's
+# families, so they lie within 2e-13 / 0.2 = 1e-12 of each other. For the large roots of
+# the edge cases (k ≡ k0 >> 1) κ falls like 1 / ζ: the tolerance scales with max(1, |ζ|).
+ZETA_ATOL = 1e-12
+
+
+def assert_same_solution(k: np.ndarray, mu: np.ndarray, a: object) -> None:
+    new = solve_lotka_sharpe(k, mu, a)
+    old = _solve_lotka_sharpe_general(k, mu, a)
+    assert new.zeta.shape == old.zeta.shape == new.R0.shape == new.residual.shape
+    assert new.iterations == old.iterations
+    scale = np.maximum(1.0, np.abs(old.zeta))
+    assert np.max(np.abs(new.zeta - old.zeta) / scale, initial=0.0) <= ZETA_ATOL
+    # R0 = ν_0: a sum of n positive terms, in another order on each path.
+    assert np.allclose(new.R0, old.R0, rtol=1e-13, atol=0)
+    assert np.all(new.residual <= RESIDUAL_TOL) and np.all(old.residual <= RESIDUAL_TOL)
+
+
+@pytest.mark.parametrize("batch", [1, 2, 3, 7, 100, 600])
+def test_paper_families_match_the_numpy_path(batch: int) -> None:
+    k, mu = SAMPLE.k[:batch], SAMPLE.mu[:batch]
+    assert_same_solution(k, mu, GRID.a)
+    zeta = lotka_sharpe(k, mu, GRID.a)
+    assert np.max(np.abs(characteristic(k, mu, zeta, GRID.a) - 1)) <= RESIDUAL_TOL
+
+
+def test_single_profile_returns_a_scalar() -> None:
+    solution = solve_lotka_sharpe(SAMPLE.k[0], SAMPLE.mu[0], GRID.a)
+    assert solution.zeta.shape == solution.R0.shape == solution.residual.shape == ()
+    assert solution.iterations == 1
+    assert solution.zeta.dtype == np.float64
+
+
+@pytest.mark.parametrize("batch", [1, 2, 100])
+@pytest.mark.parametrize(
+    ("k0", "m"),
+    [(40.0, 0.0), (0.01, 3.0), (1e-3, 0.0), (1.0, 0.0), (0.9, 0.0), (5.0, 0.3), (150.0, 0.0)],
+)
+def test_edge_cases_match_the_numpy_path(batch: int, k0: float, m: float) -> None:
+    # Large |ζ| (re-expansion), R0 < 1 and R0 = 1, alone and among paper families.
+    k = SAMPLE.k[:batch].copy()
+    mu = SAMPLE.mu[:batch].copy()
+    k[-1], mu[-1] = k0, m
+    assert_same_solution(k, mu, GRID.a)
+    assert_same_solution(k[-1], mu[-1], GRID.a)
+
+
+def test_broadcast_mortality_and_batch_shapes_match_the_numpy_path() -> None:
+    k = SAMPLE.k[:6].reshape(2, 3, GRID.n)
+    mu = SAMPLE.mu[0]
+    assert_same_solution(k, mu, GRID.a)
+    assert lotka_sharpe(k, mu, GRID.a).shape == (2, 3)
+
+
+def test_other_grids_and_batches_split_across_threads() -> None:
+    grid = age_grid(3.0, 51)
+    sample = sample_paper_family(2 * 2048 + 1, seed=5, a=grid)
+    for batch in (1, 2, 50, 2 * 2048 - 1, 2 * 2048 + 1):
+        assert_same_solution(sample.k[:batch], sample.mu[:batch], grid.a)
+    tiny = age_grid(1.0, 9)  # too few nodes for the kernel: the numpy path alone
+    assert not _solver_grid.supported(tiny)
+    assert_same_solution(np.full(9, 2.0), np.full(9, 0.1), tiny.a)
+
+
+def test_the_grid_is_remembered_by_value_not_by_object() -> None:
+    a = np.linspace(0.0, 2.0, 201)
+    k, mu = np.full(201, 1.5), np.full(201, 0.2)
+    first = float(lotka_sharpe(k, mu, a))
+    assert float(lotka_sharpe(k, mu, list(a))) == first
+    assert float(lotka_sharpe(k, mu, age_grid(2.0, 201))) == first
+    a[-1] = 2.5  # the same array, now not uniform: it must be validated again
+    with pytest.raises(GridError, match="not uniform"):
+        lotka_sharpe(k, mu, a)
+    a[:] = np.linspace(0.0, 4.0, 201)
+    expected = float(_solve_lotka_sharpe_general(k, mu, np.linspace(0.0, 4.0, 201)).zeta)
+    assert abs(float(lotka_sharpe(k, mu, a)) - expected) <= ZETA_ATOL
+
+
+def _bad_cases(batch: int) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    k = SAMPLE.k[:batch].copy()
+    mu = SAMPLE.mu[:batch].copy()
+    last = batch - 1
+
+    def with_k(row: int, index: int | slice, value: float) -> tuple[np.ndarray, np.ndarray]:
+        out = k.copy()
+        out[row, index] = value
+        return out, mu
+
+    def with_mu(row: int, index: int | slice, value: float) -> tuple[np.ndarray, np.ndarray]:
+        out = mu.copy()
+        out[row, index] = value
+        return k, out
+
+    vanishing = k.copy()
+    vanishing[last, 1:] = 0.0
+    return [
+        ("negative k", *with_k(last, 17, -0.02)),
+        ("negative mu", *with_mu(last, 300, -1e-9)),
+        ("nan k", *with_k(last, 3, np.nan)),
+        ("nan mu", *with_mu(last, 9, np.nan)),
+        ("inf k", *with_k(last, 250, np.inf)),
+        ("inf mu", *with_mu(last, 500, np.inf)),
+        ("-inf mu", *with_mu(last, 0, -np.inf)),
+        ("huge k", *with_k(last, slice(None), 1e308)),
+        ("huge mu", *with_mu(last, slice(None), 1e308)),
+        ("zero k", *with_k(last, slice(None), 0.0)),
+        ("vanishing k", vanishing, mu),
+        ("short mu", k, mu[:, :400]),
+        ("mismatched", np.ones((batch + 2, GRID.n)), np.ones((batch + 1, GRID.n))),
+    ]
+
+
+def _raised(call: Callable[[], object]) -> tuple[type[BaseException], str, tuple[object, ...]]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(LsbenchError) as info:
+            call()
+    error = info.value
+    details = tuple(getattr(error, name, None) for name in ("argument", "value", "where"))
+    return type(error), str(error), details
+
+
+@pytest.mark.parametrize("batch", [1, 2, 100])
+def test_bad_input_raises_the_numpy_paths_errors_word_for_word(batch: int) -> None:
+    for name, k, mu in _bad_cases(batch):
+        # At batch 1, also as single profiles (..., n) = (n,), where shapes still differ.
+        single = batch == 1 and name != "mismatched"
+        for kk, mm in ((k, mu), (k[-1], mu[-1])) if single else ((k, mu),):
+            new = _raised(lambda kk=kk, mm=mm: lotka_sharpe(kk, mm, GRID.a))
+            old = _raised(lambda kk=kk, mm=mm: _solve_lotka_sharpe_general(kk, mm, GRID.a))
+            assert new[:2] == old[:2], name
+            assert repr(new[2]) == repr(old[2]), name
+            assert issubclass(new[0], InputError | ConvergenceError), name
+
+
+@pytest.mark.parametrize("batch", [1, 2, 100])
+def test_bad_values_are_located_in_the_callers_batch(batch: int) -> None:
+    k = SAMPLE.k[:batch].copy()
+    k[batch - 1, 42] = -3.0
+    with pytest.raises(InputError) as info:
+        lotka_sharpe(k, SAMPLE.mu[:batch], GRID.a)
+    assert f"index 42 of sample {batch - 1}" in str(info.value) or batch == 1
+    assert "-3" in str(info.value)
+
+
+def test_bad_grid_raises_the_same_error() -> None:
+    a = GRID.a.copy()
+    a[5] += 1e-4
+    k, mu = SAMPLE.k[:2], SAMPLE.mu[:2]
+    new = _raised(lambda: lotka_sharpe(k, mu, a))
+    old = _raised(lambda: _solve_lotka_sharpe_general(k, mu, a))
+    assert new[:2] == old[:2]

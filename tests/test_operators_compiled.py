@@ -1,10 +1,12 @@
-"""The compiled small-batch kernel against the numpy small-batch path and the general path.
+"""The compiled kernel against the numpy path of the Lotka–Sharpe solve, its oracle.
 
-:mod:`lsbench._compiled` runs the algorithm of :mod:`lsbench._small_batch` in two numba
-kernels. Both paths and the general path (the oracle) must agree to rounding, the kernel
-must defer exactly the samples for which the numpy path hands its batch back,
-``LSBENCH_NO_JIT=1`` must give the numpy path, and numba's on-disk cache must spare a
-second process the compile.
+:mod:`lsbench._compiled` runs the numpy path's algorithm in two numba kernels. The two
+must agree within the stated tolerance (never to the bit: they sum in other orders),
+the kernel must defer exactly the samples the numpy path's first expansion cannot
+certify, ``LSBENCH_NO_JIT=1`` must give the numpy path, and numba's on-disk cache must
+spare a second process the compile. That a sample's bits do not depend on its batch is
+``tests/test_operators_determinism.py``. The kernel is imported here directly, so these
+tests run under ``LSBENCH_NO_JIT=1`` too; the loader's answer is checked on its own.
 """
 
 from __future__ import annotations
@@ -19,68 +21,64 @@ import numba
 import numpy as np
 import pytest
 
-from lsbench import _compiled, _small_batch, operators
+from lsbench import _compiled, jit, operators
 from lsbench.data.families import sample_paper_family
 from lsbench.grid import age_grid
 from lsbench.operators import RESIDUAL_TOL, _solve_lotka_sharpe_general, lotka_sharpe
 
 GRID = age_grid()
 SAMPLE = sample_paper_family(600, seed=11, a=GRID)
-CONST = operators._small_batch_grid(GRID)
-EPS = float(np.finfo(np.float64).eps)
-# The kernel and BLAS sum the 501 terms of each moment in different orders: F differs by a
-# few ulps, ζ by that over F'(ζ) = -T; see test_operators_small_batch for the spread.
-ZETA_RTOL = 64 * EPS
-# Newton stops at |F - 1| <= tol / 4, not at rounding: where a step lands near that line,
-# one path takes one step more. Both roots are certified; the small-batch tests allow this.
-STOP_RTOL = 2e-14
+CONST = operators._solver_constants(GRID)
+# Both roots are certified to |F(ζ) - 1| <= 1e-13 and |F'(ζ)| = κ >= 0.2 on the paper's
+# families (tests/test_operators_determinism.py checks it), so they lie within
+# 2e-13 / 0.2 = 1e-12 of each other; in practice a few ulps of F over κ apart.
+ZETA_ATOL = 1e-12
 
 
 def _rows(batch: int) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(SAMPLE.k[:batch]), np.ascontiguousarray(SAMPLE.mu[:batch])
 
 
-def _numpy_small(k: np.ndarray, mu: np.ndarray) -> tuple[np.ndarray, ...] | None:
-    with np.errstate(invalid="ignore", over="ignore"):
-        return _small_batch.solve(k, mu, CONST, RESIDUAL_TOL, operators._second_order_start)
+@pytest.fixture(autouse=True)
+def kernel_in_use(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``solve_lotka_sharpe`` runs the kernel in every test, whatever LSBENCH_NO_JIT says."""
+    monkeypatch.setattr(operators, "_compiled_solve", lambda: _compiled.solve)
 
 
 def test_numba_compiles_the_kernel_under_this_numpy() -> None:
     # Fails, rather than falling back in silence, when the pinned numba cannot compile
     # against the installed numpy.
     assert numba.__version__ == "0.68.1"
-    assert operators._compiled_solve() is _compiled.solve, operators.jit_unavailable()
+    loaded = jit.kernels("lsbench._compiled")
+    if jit.jit_disabled():
+        assert loaded is None and jit.unavailable("lsbench._compiled") == "LSBENCH_NO_JIT is set"
+    else:
+        assert loaded is _compiled, jit.unavailable("lsbench._compiled")
 
 
 @pytest.mark.parametrize("batch", [1, 2, 3, 100, 600])
-def test_paper_families_match_the_numpy_path_and_the_oracle(batch: int) -> None:
+def test_paper_families_match_the_numpy_path(batch: int) -> None:
     k, mu = _rows(batch)
     found = _compiled.solve(k, mu, CONST, RESIDUAL_TOL)
-    numpy_found = _numpy_small(k, mu)
-    assert not found[3].any() and numpy_found is not None
+    assert not found[3].any()
     oracle = _solve_lotka_sharpe_general(k, mu, GRID)
-    for reference in (numpy_found, (oracle.zeta, oracle.R0, oracle.residual)):
-        zeta, r0, bound = reference
-        scale = np.maximum(1.0, np.abs(zeta))
-        assert np.max(np.abs(found[0] - zeta) / scale) <= ZETA_RTOL
-        assert np.allclose(found[1], r0, rtol=16 * EPS, atol=0)
-        assert np.max(np.abs(found[2] - bound)) <= 1e-15
-    assert np.all(found[2] <= RESIDUAL_TOL)
+    assert np.max(np.abs(found[0] - oracle.zeta)) <= ZETA_ATOL
+    # R0 = ν_0, a sum of 501 positive terms in another order: a few ulps apart.
+    assert np.allclose(found[1], oracle.R0, rtol=1e-13, atol=0)
+    assert np.all(found[2] <= RESIDUAL_TOL) and np.all(oracle.residual <= RESIDUAL_TOL)
     assert found[0].dtype == found[1].dtype == found[2].dtype == np.float64
 
 
-def test_a_sample_gets_the_same_root_alone_and_in_a_batch() -> None:
-    # Blocks of four share the moment product, the remainder is summed one sample at a
-    # time; the lanes are the same, so a root does not depend on its neighbours, and a
-    # chunked solve is the same to the bit as a one-shot one.
-    k, mu = _rows(9)
-    together = _compiled.solve(k, mu, CONST, RESIDUAL_TOL)
-    for i in range(9):
-        alone = _compiled.solve(k[i : i + 1], mu[i : i + 1], CONST, RESIDUAL_TOL)
-        for j in range(3):
-            assert alone[j][0] == together[j][i]
-    shifted = _compiled.solve(k[3:], mu[3:], CONST, RESIDUAL_TOL)
-    assert np.array_equal(shifted[0], together[0][3:])
+def test_the_kernels_start_is_the_numpy_start() -> None:
+    # _compiled._start transcribes operators._second_order_start for one sample; math.log
+    # and numpy's log may differ by an ulp, so the two agree to rounding.
+    k, mu = _rows(600)
+    k = np.concatenate([k, np.full((3, GRID.n), 40.0), np.full((1, GRID.n), 0.01)])
+    mu = np.concatenate([mu, np.zeros((3, GRID.n)), np.full((1, GRID.n), 3.0)])
+    nu, _ = operators._maternity_moments(k, mu, CONST)
+    numpy_start = operators._second_order_start(nu, GRID)
+    kernel_start = np.array([_compiled._start.py_func(*row[:3], CONST.c) for row in nu])
+    assert np.allclose(kernel_start, numpy_start, rtol=1e-14, atol=1e-300)
 
 
 @pytest.mark.parametrize("batch", [1, 2, 100])
@@ -88,7 +86,7 @@ def test_a_sample_gets_the_same_root_alone_and_in_a_batch() -> None:
     ("k0", "m"),
     [(40.0, 0.0), (0.01, 3.0), (1e-3, 0.0), (1.0, 0.0), (0.9, 0.0), (5.0, 0.3), (150.0, 0.0)],
 )
-def test_edge_cases_are_deferred_as_the_numpy_path_hands_them_back(
+def test_edge_cases_are_deferred_as_the_numpy_path_re_expands_them(
     batch: int, k0: float, m: float
 ) -> None:
     # Large |ζ| (re-expansion), R0 < 1 and R0 = 1, alone and among paper families.
@@ -96,17 +94,21 @@ def test_edge_cases_are_deferred_as_the_numpy_path_hands_them_back(
     k, mu = k.copy(), mu.copy()
     k[-1], mu[-1] = k0, m
     found = _compiled.solve(k, mu, CONST, RESIDUAL_TOL)
-    numpy_found = _numpy_small(k, mu)
-    # Only the edge sample can be deferred; the numpy path hands back its whole batch.
+    # Only the edge sample can be deferred: exactly when the numpy path's first
+    # expansion cannot certify it either.
     assert not found[3][:-1].any()
-    assert found[3][-1] == (numpy_found is None)
+    edge = _solve_lotka_sharpe_general(k[-1:], mu[-1:], GRID)
+    assert found[3][-1] == (edge.iterations > 1)
     oracle = _solve_lotka_sharpe_general(k, mu, GRID)
-    scale = np.maximum(1.0, np.abs(oracle.zeta))
     kept = ~found[3]
-    assert np.max(np.abs(found[0] - oracle.zeta)[kept] / scale[kept], initial=0.0) <= STOP_RTOL
+    assert np.max(np.abs(found[0] - oracle.zeta)[kept], initial=0.0) <= ZETA_ATOL
     solution = operators.solve_lotka_sharpe(k, mu, GRID.a)
     assert solution.iterations == oracle.iterations
-    assert np.max(np.abs(solution.zeta - oracle.zeta) / scale) <= STOP_RTOL
+    # A deferred sample is solved by the numpy path itself: the same bits.
+    assert np.array_equal(solution.zeta[~kept], oracle.zeta[~kept])
+    # κ = |F'(ζ)| falls like 1 / ζ for the large roots: the tolerance scales with |ζ|.
+    scale = np.maximum(1.0, np.abs(oracle.zeta))
+    assert np.max(np.abs(solution.zeta - oracle.zeta) / scale) <= ZETA_ATOL
     assert np.all(solution.residual <= RESIDUAL_TOL)
 
 
@@ -120,7 +122,7 @@ def test_edge_cases_are_deferred_as_the_numpy_path_hands_them_back(
 def test_bad_values_make_the_kernel_defer(
     batch: int, what: str, index: int | slice, value: float
 ) -> None:
-    # The general path then words the error; test_operators_small_batch checks the words.
+    # The numpy path then words the error; test_operators.py checks the words.
     k, mu = _rows(batch)
     k, mu = k.copy(), mu.copy()
     (k if what == "k" else mu)[-1, index] = value
@@ -195,15 +197,15 @@ def test_no_jit_environment_variable_gives_the_numpy_path(
     monkeypatch.setattr(operators, "_compiled_solve", lambda: None)
     for values, batch, with_jit in zip(zeta, (1, 2, 100), compiled, strict=True):
         numpy_path = lotka_sharpe(SAMPLE.k[:batch], SAMPLE.mu[:batch], GRID.a)
+        # The numpy path in another process on this machine: the same bits.
         assert np.array_equal(np.array(values), numpy_path)
-        assert np.max(np.abs(with_jit - numpy_path) / np.maximum(1, np.abs(numpy_path))) \
-            <= ZETA_RTOL
+        assert np.max(np.abs(with_jit - numpy_path)) <= ZETA_ATOL
 
 
 def test_a_second_process_loads_the_kernel_from_the_cache(tmp_path: Path) -> None:
     # NUMBA_CACHE_DIR is numba's first cache locator: an empty folder forces a compile.
-    cold = _run(_PROBE, NUMBA_CACHE_DIR=str(tmp_path))
-    warm = _run(_PROBE, NUMBA_CACHE_DIR=str(tmp_path))
+    cold = _run(_PROBE, NUMBA_CACHE_DIR=str(tmp_path), LSBENCH_NO_JIT="0")
+    warm = _run(_PROBE, NUMBA_CACHE_DIR=str(tmp_path), LSBENCH_NO_JIT="0")
     assert cold["jit"] is True and warm["jit"] is True
     cold_stats, warm_stats = cold["stats"], warm["stats"]
     assert isinstance(cold_stats, dict) and isinstance(warm_stats, dict)
