@@ -34,7 +34,7 @@ from lsbench.data.datasets import (
     spec_identity,
 )
 from lsbench.data.splits import build_splits, dataset_hash
-from lsbench.errors import InputError
+from lsbench.errors import InputError, PluginError
 from lsbench.execution.runner import FIT_CACHE, check_checkpoint, expand, run_cell, run_suite
 from lsbench.plugins import clear_registry_cache, get_registry
 from lsbench.report.leaderboard import board_rows
@@ -95,6 +95,8 @@ def test_the_identity_changes_with_every_part_of_the_spec(
     assert spec_identity(base, replace(info, version="2")) != spec_identity(base)
     assert spec_identity(base, replace(info, options={**info.options, "r0_min": 1.3})
                          ) != spec_identity(base)
+    with pytest.raises(PluginError, match="must hold JSON values"):
+        spec_identity(base, replace(info, options={"ranges": np.ones(2)}))
     before = spec_identity(base)
     monkeypatch.setattr(datasets, "GENERATOR_VERSION", datasets.GENERATOR_VERSION + 1)
     assert spec_identity(base) != before

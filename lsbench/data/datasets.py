@@ -490,9 +490,13 @@ def spec_identity(spec: DatasetSpec, info: SplitInfo | None = None) -> str:
     enters it, so it is the same on every machine and code path.
     """
     info = info if info is not None else _split_info(spec.split)
-    return _digest({"generator": GENERATOR_VERSION, "spec": spec.model_dump(mode="json"),
-                    "split": {"version": str(info.version),
-                              "options": info.identity_options()}})
+    try:
+        return _digest({"generator": GENERATOR_VERSION, "spec": spec.model_dump(mode="json"),
+                        "split": {"version": str(info.version),
+                                  "options": info.identity_options()}})
+    except (TypeError, ValueError) as exc:  # json.dumps: a value that is not JSON
+        raise PluginError(f"split {spec.split!r}: SplitInfo.options must hold JSON values "
+                          f"(strings, numbers, lists, dicts): {exc}") from None
 
 
 def build_dataset(spec: DatasetSpec) -> Dataset:

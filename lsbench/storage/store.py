@@ -512,7 +512,9 @@ class Store:
     def content_keyed_cells(self) -> int:
         """Stored attempts keyed by the content of their data, not its specification:
         those written before migration 3 (every one in a store not yet migrated). Their
-        records stay readable; their cells do not resume."""
+        records stay readable; their cells do not resume. (Records imported later from
+        an older ``results.json`` are content-keyed too: their record schema, below 3,
+        tells them apart.)"""
         if self.version < _SPEC_KEYED_VERSION:
             return self.count_cells()
         row = self._db.execute(
