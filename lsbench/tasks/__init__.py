@@ -28,22 +28,99 @@ from lsbench.storage.records import Metric
 from lsbench.suites import ApproximatorSpec, Suite, TaskSpec
 
 __all__ = [
+    "DEFAULT_TOLERANCE",
+    "LABEL_RTOL",
+    "LEARNED_RTOL",
+    "NOT_JUDGED",
+    "ZETA_ATOL",
     "MetricSpec",
     "Task",
     "TaskBase",
     "TaskContext",
     "TaskOptions",
+    "Tolerance",
     "batches",
     "checked_predict",
     "declared_metrics",
     "get_task",
     "make_task",
+    "metric_tolerance",
     "primary_metric",
     "task_names",
 ]
 
 FloatArray = NDArray[np.float64]
 
+
+@dataclass(frozen=True)
+class Tolerance:
+    """How far a reproduction of a metric may land from its published value.
+
+    ``lsbench reproduce`` (:mod:`lsbench.report.reproduce`) reruns a published board's
+    cells and passes a reproduced value ``x`` of the published ``p`` when
+
+        |x − p| <= atol + r · S,
+
+    with ``r = rtol`` for a numeric approximator and ``r = learned_rtol`` for a learned
+    one (``rtol`` when unset). ``S`` is, when ``scale`` names another metric of the same
+    cell, that metric's published ``|value|`` (``"{split}/max_abs"``: ``{split}`` is this
+    record's split; ``"name"``: the metric without a split): for a learned model, its own
+    error. Otherwise ``S = |p|``, and for a per-case array, compared case by case, its
+    largest published ``|p_i|``. A NaN (not measured) must stay a NaN.
+
+    ``flips`` is for 0/1 per-case values decided by a threshold (a closed-loop case
+    passes): the fraction of the cases, rounded down, that may differ beyond the above,
+    and the aggregate of such an array (its mean) may move by that many cases over its
+    count. ``judged=False``: reported, never judged (timings, memory, what the machine
+    decides). ``why``: where the numbers come from, in one line. ``atol`` is in the
+    metric's unit.
+    """
+
+    rtol: float = 0.0
+    atol: float = 0.0
+    learned_rtol: float | None = None
+    scale: str | None = None
+    flips: float = 0.0
+    judged: bool = True
+    why: str = ""
+
+    def __post_init__(self) -> None:
+        for name in ("rtol", "atol", "flips"):
+            value = getattr(self, name)
+            if not (value >= 0.0 and np.isfinite(value)):
+                raise InputError(f"Tolerance.{name} must be finite and >= 0, got {value!r}",
+                                 argument=f"tolerance.{name}", value=value)
+        if self.learned_rtol is not None and not (
+                self.learned_rtol >= 0.0 and np.isfinite(self.learned_rtol)):
+            raise InputError(f"Tolerance.learned_rtol must be finite and >= 0, got "
+                             f"{self.learned_rtol!r}", argument="tolerance.learned_rtol",
+                             value=self.learned_rtol)
+
+    def relative(self, learned: bool) -> float:
+        """``r``: the relative part for a learned or a numeric approximator."""
+        return self.learned_rtol if learned and self.learned_rtol is not None else self.rtol
+
+
+# Labels are Newton's roots to |F(ζ) − 1| <= 1e-13; the same specification labelled with
+# the JIT on and off differs by up to 7e-14 (1/time), and an error |ζ̂ − ζ| moves with
+# both of its terms: twice that, rounded up.
+ZETA_ATOL = 2e-13
+# A label-grade number computed in another summation order moves by a few ulps of the
+# values it sums; 1e-12 relative leaves a ~4,000-ulp margin.
+LABEL_RTOL = 1e-12
+# A learned model's per-case |e| moved between an AVX-512 and an AVX2 machine by up to
+# 4.6e-4 of its own largest |e| (krr-laplace; fno 2.8e-5, deeponet 3e-13): 2e-3 of its
+# own error is four times the worst seen, and still a hardware tremor, not a new model.
+LEARNED_RTOL = 2e-3
+NOT_JUDGED = Tolerance(judged=False, why="measures the machine (time, memory): reported, "
+                                         "never judged")
+# A metric that declares no tolerance: 1e-9 relative (a deterministic computation
+# reordered by another ISA moves few bits), 1e-12 absolute for values at zero, and
+# LEARNED_RTOL of the value for learned approximators. Times and memory (unit s, 1/s,
+# bytes) are not judged.
+DEFAULT_TOLERANCE = Tolerance(rtol=1e-9, atol=1e-12, learned_rtol=LEARNED_RTOL,
+                              why="the default of a metric that declares no tolerance")
+_MACHINE_UNITS = frozenset({"s", "1/s", "bytes"})
 
 
 @dataclass(frozen=True)
@@ -65,7 +142,9 @@ class MetricSpec:
     ``board``: whether it is a column of the task's board (``False``: stored only);
     ``other_splits``: also one column per other split the metric has; ``headline``:
     its position in the suite's headline table (lower first; ``None``: not there), with
-    ``headline_title`` its title there (empty: ``title``).
+    ``headline_title`` its title there (empty: ``title``); ``tolerance``: how far a
+    reproduction may land from the published value (:class:`Tolerance`; ``None``: the
+    default of :func:`metric_tolerance`).
     """
 
     name: str
@@ -80,6 +159,7 @@ class MetricSpec:
     other_splits: bool = False
     headline: int | None = None
     headline_title: str = ""
+    tolerance: Tolerance | None = None
 
     def column(self, split: str | None = None) -> str:
         """The column id (``split/name``, or ``name``) of this metric on ``split``
@@ -196,6 +276,18 @@ def declared_metrics(name: str) -> tuple[MetricSpec, ...]:
     except LsbenchError:
         return ()
     return tuple(getattr(task, "metrics", ()))
+
+
+def metric_tolerance(task: str, metric: str, unit: str = "1") -> Tolerance:
+    """The reproduction tolerance of ``metric`` of the registered task ``task``: the one its
+    :class:`MetricSpec` declares, else :data:`NOT_JUDGED` for a time, rate or memory
+    (``unit`` ``s``, ``1/s`` or ``bytes``) and :data:`DEFAULT_TOLERANCE` for the rest (a
+    task that declares none, or one not installed here)."""
+    spec = next((m for m in declared_metrics(task) if m.name == metric), None)
+    if spec is not None and spec.tolerance is not None:
+        return spec.tolerance
+    return NOT_JUDGED if (spec.unit if spec is not None else unit) in _MACHINE_UNITS \
+        else DEFAULT_TOLERANCE
 
 
 def make_task(spec: TaskSpec) -> Task:

@@ -29,10 +29,14 @@ from pydantic import Field
 from lsbench.approximator import Approximator
 from lsbench.storage.records import Metric, PerCase
 from lsbench.tasks import (
+    LABEL_RTOL,
+    LEARNED_RTOL,
+    ZETA_ATOL,
     MetricSpec,
     TaskBase,
     TaskContext,
     TaskOptions,
+    Tolerance,
     batches,
     checked_predict,
 )
@@ -42,6 +46,31 @@ __all__ = ["AccuracyOptions", "AccuracyTask", "ecdf_grid", "solved_fraction"]
 
 FloatArray = NDArray[np.float64]
 ZETA_UNIT = "1/time"
+
+# Reproduction tolerances (lsbench.tasks.Tolerance). An error |e| = |ζ̂ − ζ| of a numeric
+# approximator is label-grade: ZETA_ATOL absolute, LABEL_RTOL relative; a learned one's
+# moves with its kernels: LEARNED_RTOL of its own max |e| on the split.
+_ERROR = Tolerance(rtol=LABEL_RTOL, atol=ZETA_ATOL, learned_rtol=LEARNED_RTOL,
+                   scale="{split}/max_abs",
+                   why="|e| in 1/time: label and root each carry up to 1e-13 (JIT on/off 7e-14); "
+                       "learned: 2e-3 of its own max |e| (ISA: krr-laplace 4.6e-4, fno 2.8e-5)")
+# |e| / max(|ζ|, 1e-8): the |e| tolerance over the smallest |ζ| of the shipped splits
+# (3.8e-4, near-critical), rounded down to 1e-4.
+_RELATIVE = Tolerance(rtol=LABEL_RTOL, atol=ZETA_ATOL / 1e-4, learned_rtol=LEARNED_RTOL,
+                      scale="{split}/max_rel_error",
+                      why="|e| / |ζ|: the |e| tolerance over |ζ| >= 1e-4 (near-critical's "
+                          "smallest is 3.8e-4); learned: 2e-3 of its own max")
+# |F(ζ̂) − 1| moves by |F′| δζ̂ with |F′| = κ <= A = 1 at the root, plus the sum's own
+# rounding (~1e-15); a learned model's residual is its error times κ: relative to its own.
+_RESIDUAL = Tolerance(rtol=LABEL_RTOL, atol=ZETA_ATOL, learned_rtol=LEARNED_RTOL,
+                      scale="{split}/max_residual",
+                      why="|F(ζ̂)−1| moves by κ δζ̂ (κ <= A = 1): the |e| tolerance; learned: "
+                          "2e-3 of its own max residual")
+# The mean fraction over 45 ε of the cases with |e| <= ε: a case within its tolerance of a
+# grid ε may cross it (1/(45 B) of area each); 1e-3 lets 4.5 % of the cases cross one ε.
+_ECDF = Tolerance(atol=1e-3, why="cases within their |e| tolerance of a grid ε may cross it: "
+                                 "1e-3 of area is 4.5 % of the cases crossing one ε")
+_COUNT = Tolerance(why="a count of the suite's cases: exact")
 
 
 class AccuracyOptions(TaskOptions):
@@ -76,29 +105,30 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
     Options: ClassVar[type[TaskOptions]] = AccuracyOptions
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
         MetricSpec("max_abs", "max |e|", ZETA_UNIT, primary=True, split="test",
-                   other_splits=True, headline=10,
+                   other_splits=True, headline=10, tolerance=_ERROR,
                    help="largest |e| = |ζ̂ − ζ| over the {split} split"),
-        MetricSpec("mae", "MAE", ZETA_UNIT, split="test", headline=11,
+        MetricSpec("mae", "MAE", ZETA_UNIT, split="test", headline=11, tolerance=_ERROR,
                    help="mean |e| over the {split} split"),
-        MetricSpec("rmse", "RMSE", ZETA_UNIT, split="test",
+        MetricSpec("rmse", "RMSE", ZETA_UNIT, split="test", tolerance=_ERROR,
                    help="root mean square of e over the {split} split"),
-        MetricSpec("p95_abs", "P95 |e|", ZETA_UNIT, split="test",
+        MetricSpec("p95_abs", "P95 |e|", ZETA_UNIT, split="test", tolerance=_ERROR,
                    help="95th percentile of |e| over the {split} split"),
         # Recomputed from the per-case |e| on the boards, not returned by run.
-        MetricSpec("p99_abs", "P99 |e|", ZETA_UNIT, split="test",
+        MetricSpec("p99_abs", "P99 |e|", ZETA_UNIT, split="test", tolerance=_ERROR,
                    help="99th percentile of |e| over the {split} split"),
-        MetricSpec("max_rel_error", "max rel. e", split="test",
+        MetricSpec("max_rel_error", "max rel. e", split="test", tolerance=_RELATIVE,
                    help="largest |e| / max(|ζ|, floor) over the {split} split"),
-        MetricSpec("max_residual", "max |F(ζ̂)−1|", split="test",
+        MetricSpec("max_residual", "max |F(ζ̂)−1|", split="test", tolerance=_RESIDUAL,
                    help="largest |F(ζ̂) − 1| of the characteristic equation: needs no label"),
         MetricSpec("ecdf_abs_error", "ECDF area", better="higher", split="test",
-                   style="fraction",
+                   style="fraction", tolerance=_ECDF,
                    help="mean fraction of cases with |e| ≤ ε over ε from 1e-12 to 1e-1 "
                         "(the normalised area under the ECDF; 1: all within 1e-12)"),
-        MetricSpec("n_cases", "cases", better="none", board=False),
-        MetricSpec("mean_error", "mean e", ZETA_UNIT, better="none", board=False),
-        MetricSpec("mean_rel_error", "mean rel. e", board=False),
-        MetricSpec("mean_residual", "mean |F(ζ̂)−1|", board=False),
+        MetricSpec("n_cases", "cases", better="none", board=False, tolerance=_COUNT),
+        MetricSpec("mean_error", "mean e", ZETA_UNIT, better="none", board=False,
+                   tolerance=_ERROR),
+        MetricSpec("mean_rel_error", "mean rel. e", board=False, tolerance=_RELATIVE),
+        MetricSpec("mean_residual", "mean |F(ζ̂)−1|", board=False, tolerance=_RESIDUAL),
     )
 
 

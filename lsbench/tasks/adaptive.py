@@ -28,12 +28,36 @@ from lsbench.control import DEFAULT_X1STAR0, default_plant, figure5_ic, simulate
 from lsbench.control.scenarios import figure6_estimates
 from lsbench.grid import age_grid
 from lsbench.storage.records import Metric
-from lsbench.tasks import MetricSpec, TaskBase, TaskContext, TaskOptions, checked_predict
+from lsbench.tasks import (
+    LABEL_RTOL,
+    LEARNED_RTOL,
+    NOT_JUDGED,
+    MetricSpec,
+    TaskBase,
+    TaskContext,
+    TaskOptions,
+    Tolerance,
+    checked_predict,
+)
 from lsbench.tasks.timing import loop_time_metrics
 
 __all__ = ["AdaptiveOptions", "AdaptiveTask"]
 
 FloatArray = NDArray[np.float64]
+
+# Reproduction tolerances (lsbench.tasks.Tolerance). Shifting ζ̂ by δ moves the loop's
+# final errors and min u by G δ with G <= 1 (measured on the Figure 6 loop: final ζ̂ error
+# 1, |η(T)| 0.37, min u 0.40, |u(T) − u*| 0.25). Label-grade: G ZETA_ATOL and the loop's
+# own sums (2e-14 with the JIT on and off): 1e-12. Learned: ζ̂ moves by LEARNED_RTOL of
+# its error, which final_zeta_error measures at the end: 1e-2 of it, with margin.
+_LOOP = Tolerance(rtol=LABEL_RTOL, atol=1e-12, learned_rtol=5 * LEARNED_RTOL,
+                  scale="figure6/final_zeta_error",
+                  why="G δζ̂ with G <= 1: 1e-12 for label-grade ζ̂; learned: 1e-2 of its own "
+                      "final ζ̂ error")
+_PASSED = Tolerance(atol=1e-12, why="one loop's pass (0/1): exact; its final errors and min u "
+                                    "behind it are judged")
+_U_SAMPLES = Tolerance(rtol=1e-3, atol=2.0, why="samples with u < 0: a sample near 0 may "
+                                                 "cross it; 2 samples and 0.1 % of the count")
 
 
 class AdaptiveOptions(TaskOptions):
@@ -53,23 +77,28 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
     Options: ClassVar[type[TaskOptions]] = AdaptiveOptions
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
         MetricSpec("final_u_error", "|u(T) − u*|", "1/time", primary=True, split="figure6",
+                   tolerance=_LOOP,
                    help="|u(T) − u*| at the end of the adaptive loop"),
-        MetricSpec("final_eta", "max |η(T)|", split="figure6",
+        MetricSpec("final_eta", "max |η(T)|", split="figure6", tolerance=_LOOP,
                    help="largest |η_i(T)| at the end of the adaptive loop"),
         MetricSpec("final_zeta_error", "max |ζ̂(T) − ζ|", "1/time", split="figure6",
+                   tolerance=_LOOP,
                    help="largest |ζ̂_i(T) − ζ_i| at the end of the adaptive loop"),
         MetricSpec("min_u", "min u", "1/time", better="higher", split="figure6",
+                   tolerance=_LOOP,
                    help="smallest dilution u during the adaptive loop"),
         MetricSpec("passed", "passed", better="higher", split="figure6", style="fraction",
+                   tolerance=_PASSED,
                    help="1 when the loop completed with u ≥ 0 and both final errors within "
                         "tolerance"),
         MetricSpec("seconds_per_step", "time per step", "s", split="figure6", style="time",
+                   tolerance=NOT_JUDGED,
                    help="wall time of the loop per step, the approximator included"),
-        MetricSpec("u_violations", "u < 0 samples", board=False),
+        MetricSpec("u_violations", "u < 0 samples", board=False, tolerance=_U_SAMPLES),
         MetricSpec("predict_time_per_step", "predict time per step", "s", style="time",
-                   board=False),
+                   board=False, tolerance=NOT_JUDGED),
         MetricSpec("harness_time_per_step", "harness time per step", "s", style="time",
-                   board=False),
+                   board=False, tolerance=NOT_JUDGED),
     )
 
 

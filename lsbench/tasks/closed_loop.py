@@ -72,13 +72,72 @@ from lsbench.errors import LsbenchError
 from lsbench.grid import age_grid
 from lsbench.operators import gamma
 from lsbench.storage.records import Metric, PerCase
-from lsbench.tasks import MetricSpec, TaskBase, TaskContext, TaskOptions, checked_predict
+from lsbench.tasks import (
+    LABEL_RTOL,
+    LEARNED_RTOL,
+    NOT_JUDGED,
+    ZETA_ATOL,
+    MetricSpec,
+    TaskBase,
+    TaskContext,
+    TaskOptions,
+    Tolerance,
+    checked_predict,
+)
 from lsbench.tasks.timing import LoopClock
 
 __all__ = ["ClosedLoopOptions", "ClosedLoopTask", "certified_deltas", "closed_loop_cases"]
 
 FloatArray = NDArray[np.float64]
 RATE = "1/time"
+
+# Reproduction tolerances (lsbench.tasks.Tolerance). Shifting ζ̂ by δ moves the loops'
+# continuous outcomes by G δ with G <= 3 (measured on the quick suite's 204 cases: min u
+# 0.79, the ultimate bound 0.69, ISE 2.3, final rel. L2 2.7). A label-grade ζ moves by
+# ZETA_ATOL (G δ = 6e-13) and the loops' own sums by 5e-14 (JIT on and off): 1e-12. A
+# learned ζ̂ moves by LEARNED_RTOL of its error, which measured_delta bounds: G times that
+# is 6e-3 of measured_delta, 1e-2 with margin.
+_LOOP_ATOL = 1e-12
+_LOOP_LEARNED = 5 * LEARNED_RTOL
+_LOOP = Tolerance(rtol=LABEL_RTOL, atol=_LOOP_ATOL, learned_rtol=_LOOP_LEARNED,
+                  scale="certificate/measured_delta",
+                  why="G δζ̂ with G <= 3: 1e-12 for label-grade ζ; learned: 1e-2 of its own "
+                      "error on these plants (measured_delta)")
+_EXACT_LOOP = Tolerance(rtol=LABEL_RTOL, atol=_LOOP_ATOL,
+                        why="the exact-ζ controller's: G ZETA_ATOL and the loops' rounding")
+# The worst bound over the exact controller's (~0.02 on the suites' cases): the bound's
+# tolerance over 0.02.
+_BOUND_RATIO = Tolerance(rtol=LABEL_RTOL, atol=_LOOP_ATOL / 0.02,
+                         learned_rtol=_LOOP_LEARNED / 0.02, scale="certificate/measured_delta",
+                         why="the bound's tolerance over the exact controller's bound (~0.02)")
+# Pass/fail of a case (its ultimate bound against tol, u >= 0): a case within its
+# tolerance of the threshold may flip. A 3e-7 tremor of ζ̂ flips 0.03 of the paper's
+# 2,004 cases on average; 1 % (one in a hundred, rounded down) are allowed to.
+_PASS = Tolerance(atol=1e-12, flips=0.01,
+                  why="a case near the threshold may flip: 1 % of the cases (rounded down)")
+_EXACT_PASS = Tolerance(atol=0.01, why="the exact controller's pass rate: 1 % of the cases "
+                                       "may flip, as for pass_rate")
+# Samples with u < 0: a sample within its tolerance of 0 may cross it.
+_U_SAMPLES = Tolerance(rtol=1e-3, atol=2.0, why="samples with u < 0: a sample near 0 may "
+                                                 "cross it; 2 samples and 0.1 % of the count")
+# The first time after which r(η) <= tol for good: a crossing moves by a time sample
+# (dt = da <= 1/200 on the suites' grids); 0.05 is ten samples.
+_SETTLING = Tolerance(rtol=LABEL_RTOL, atol=0.05,
+                      why="a threshold crossing moves by a time sample (dt <= 1/200): ten")
+_CASES = Tolerance(why="loops that failed (diverged or stopped): a count, exact")
+# The largest |e1| + |e2|: twice a ζ̂'s tolerance.
+_DELTA = Tolerance(rtol=LABEL_RTOL, atol=2 * ZETA_ATOL, learned_rtol=2 * LEARNED_RTOL,
+                   why="|e1| + |e2|: twice ζ̂'s tolerance (learned: 2 x 2e-3 of itself)")
+# The certificate's δ: a bisection of c*_δ on the cases alone; a decision within its
+# tolerance of the level moves δ by a last bisection step (a bracket <= 0.1 over 2^12).
+_CERTIFIED = Tolerance(rtol=LABEL_RTOL, atol=0.1 / 2**12,
+                       why="a bisection on the cases alone: one last step (0.1 / 2^12)")
+_CERTIFIED_COUNT = Tolerance(why="cases with a positive certified δ: exact (cases only)")
+_CERTIFIED_SHARE = Tolerance(atol=1e-12, why="share of the cases whose certified δ exceeds "
+                                             "the measured error: a flip needs the error "
+                                             "within its tolerance of a δ")
+_TRAJECTORY = Tolerance(atol=1e-12, why="the Figure 5 case's pass (0/1); its curves are "
+                                        "not compared")
 
 
 class ClosedLoopOptions(TaskOptions):
@@ -250,37 +309,47 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
         MetricSpec("pass_rate", "pass rate", better="higher", primary=True, split="",
                    style="fraction", headline=30, headline_title="closed-loop pass rate",
+                   tolerance=_PASS,
                    help="fraction of plants and initial conditions that converge with u > 0"),
         MetricSpec("min_u", "min u", RATE, better="higher", split="", headline=31,
+                   tolerance=_LOOP,
                    help="smallest dilution u over all cases and times"),
         MetricSpec("ultimate_bound", "ultimate bound", RATE, split="", headline=32,
+                   tolerance=_LOOP,
                    help="worst ultimate bound of the state over the last fifth of the "
                         "horizon"),
         MetricSpec("ultimate_bound_ratio", "ultimate bound / exact", split="",
+                   tolerance=_BOUND_RATIO,
                    help="ultimate bound over that of the exact-ζ controller"),
-        MetricSpec("settling_time", "settling time", "time", split="",
+        MetricSpec("settling_time", "settling time", "time", split="", tolerance=_SETTLING,
                    help="worst settling time (the horizon when a case never settles)"),
-        MetricSpec("final_rel_l2", "final rel. L2 (PDE)", split="pde",
+        MetricSpec("final_rel_l2", "final rel. L2 (PDE)", split="pde", tolerance=_LOOP,
                    help="final relative L2 distance to the equilibrium of the PDE model"),
         MetricSpec("u_violations", "u < 0 samples", split="", style="count",
+                   tolerance=_U_SAMPLES,
                    help="time samples with u < 0"),
         MetricSpec("measured_delta", "measured δ", RATE, split="certificate",
+                   tolerance=_DELTA,
                    help="largest |e1| + |e2| of the approximator on these plants"),
         MetricSpec("certified_fraction", "cases certified", better="higher",
-                   split="certificate", style="fraction",
+                   split="certificate", style="fraction", tolerance=_CERTIFIED_SHARE,
                    help="share of cases whose certified δ exceeds the measured error"),
-        MetricSpec("exact_pass_rate", "exact pass rate", better="none", board=False),
-        MetricSpec("failed_cases", "failed cases", board=False),
+        MetricSpec("exact_pass_rate", "exact pass rate", better="none", board=False,
+                   tolerance=_EXACT_PASS),
+        MetricSpec("failed_cases", "failed cases", board=False, tolerance=_CASES),
         MetricSpec("exact_ultimate_bound", "exact ultimate bound", RATE, better="none",
-                   board=False),
-        MetricSpec("ise", "ISE", board=False),
-        MetricSpec("certifiable_cases", "certifiable cases", better="none", board=False),
-        MetricSpec("certified_delta", "certified δ", RATE, better="none", board=False),
+                   board=False, tolerance=_EXACT_LOOP),
+        MetricSpec("ise", "ISE", board=False, tolerance=_LOOP),
+        MetricSpec("certifiable_cases", "certifiable cases", better="none", board=False,
+                   tolerance=_CERTIFIED_COUNT),
+        MetricSpec("certified_delta", "certified δ", RATE, better="none", board=False,
+                   tolerance=_CERTIFIED),
         MetricSpec("predict_time_per_step", "predict time per step", "s", style="time",
-                   board=False),
+                   board=False, tolerance=NOT_JUDGED),
         MetricSpec("harness_time_per_step", "harness time per step", "s", style="time",
-                   board=False),
-        MetricSpec("trajectory", "trajectory passed", better="none", board=False),
+                   board=False, tolerance=NOT_JUDGED),
+        MetricSpec("trajectory", "trajectory passed", better="none", board=False,
+                   tolerance=_TRAJECTORY),
     )
 
     def cases(self, context: TaskContext) -> tuple[ClosedLoopCase, ...]:

@@ -39,11 +39,27 @@ from pydantic import Field
 
 from lsbench.approximator import Approximator
 from lsbench.storage.records import Metric
-from lsbench.tasks import MetricSpec, TaskBase, TaskContext, TaskOptions, checked_predict
+from lsbench.tasks import (
+    NOT_JUDGED,
+    MetricSpec,
+    TaskBase,
+    TaskContext,
+    TaskOptions,
+    Tolerance,
+    checked_predict,
+)
 
 __all__ = ["CostOptions", "CostTask", "parameter_count"]
 
 FloatArray = NDArray[np.float64]
+
+# Reproduction tolerances (lsbench.tasks.Tolerance): the cost task measures the machine.
+# Times, rates and memory are reported, never judged; the batch and repeat counts are
+# chosen from measured times, and the device is the machine's: neither is judged either.
+_CHOSEN_BY_TIME = Tolerance(judged=False, why="chosen from measured times: reported, never "
+                                              "judged")
+_MACHINE = Tolerance(judged=False, why="where predict ran: the machine's, not the model's")
+_PARAMETERS = Tolerance(why="the model's parameter count: exact")
 
 
 class CostOptions(TaskOptions):
@@ -91,26 +107,31 @@ class CostTask(TaskBase[CostOptions]):
     Options: ClassVar[type[TaskOptions]] = CostOptions
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
         MetricSpec("latency_batch1_s", "latency (batch 1)", "s", primary=True, style="time",
-                   headline=40, headline_title="latency",
+                   headline=40, headline_title="latency", tolerance=NOT_JUDGED,
                    help="median wall time of one predict call on a single case"),
         MetricSpec("throughput_per_s", "throughput", "1/s", better="higher", style="rate",
-                   headline=41,
+                   headline=41, tolerance=NOT_JUDGED,
                    help="cases per second of predict on a large batch (best of repeats; "
                         "a smaller batch for baselines whose cases the suite caps: see "
                         "throughput_batch in results.csv)"),
-        MetricSpec("fit_time_s", "fit time", "s", style="time",
+        MetricSpec("fit_time_s", "fit time", "s", style="time", tolerance=NOT_JUDGED,
                    help="wall time of fit (absent for an approximator loaded from a "
                         "checkpoint)"),
         MetricSpec("peak_traced_memory_bytes", "peak traced memory", "bytes", style="bytes",
+                   tolerance=NOT_JUDGED,
                    help="peak Python and numpy allocations of one batch call "
                         "(memory a native library allocates itself is not traced)"),
-        MetricSpec("parameter_count", "parameters", style="count",
+        MetricSpec("parameter_count", "parameters", style="count", tolerance=_PARAMETERS,
                    help="number of trained parameters, when the approximator exposes one"),
-        MetricSpec("latency_repeats", "latency repeats", better="none", board=False),
-        MetricSpec("throughput_batch", "throughput batch", better="none", board=False),
-        MetricSpec("throughput_repeats", "throughput repeats", better="none", board=False),
-        MetricSpec("max_rss_bytes", "max RSS", "bytes", style="bytes", board=False),
-        MetricSpec("device", "on CUDA", better="none", board=False),
+        MetricSpec("latency_repeats", "latency repeats", better="none", board=False,
+                   tolerance=_CHOSEN_BY_TIME),
+        MetricSpec("throughput_batch", "throughput batch", better="none", board=False,
+                   tolerance=_CHOSEN_BY_TIME),
+        MetricSpec("throughput_repeats", "throughput repeats", better="none", board=False,
+                   tolerance=_CHOSEN_BY_TIME),
+        MetricSpec("max_rss_bytes", "max RSS", "bytes", style="bytes", board=False,
+                   tolerance=NOT_JUDGED),
+        MetricSpec("device", "on CUDA", better="none", board=False, tolerance=_MACHINE),
     )
 
 

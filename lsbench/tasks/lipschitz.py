@@ -37,10 +37,14 @@ from lsbench.grid import AgeGrid, age_grid
 from lsbench.operators import lotka_sharpe
 from lsbench.storage.records import Metric, PerCase
 from lsbench.tasks import (
+    LABEL_RTOL,
+    LEARNED_RTOL,
+    ZETA_ATOL,
     MetricSpec,
     TaskBase,
     TaskContext,
     TaskOptions,
+    Tolerance,
     batches,
     checked_predict,
 )
@@ -55,6 +59,47 @@ __all__ = ["LipschitzOptions", "LipschitzTask", "quotients", "theorem_distance"]
 
 FloatArray = NDArray[np.float64]
 _QUANTILES = np.linspace(0.0, 1.0, 21)
+
+# Reproduction tolerances (lsbench.tasks.Tolerance). A quotient |Δζ| / D moves by at most
+# 2 δζ / D: with label-grade δζ = ZETA_ATOL and D >= 0.027 on the declared domain at
+# radius 0.05 (the smallest of the suites' pairs, rounded down to 0.02), 2e-11. A learned
+# model's ζ̂ moves by 2e-3 of its error, so its quotients by 2e-3 of its largest quotient.
+_Q_ATOL = 2 * ZETA_ATOL / 0.02
+_QUOTIENT = Tolerance(rtol=LABEL_RTOL, atol=_Q_ATOL, learned_rtol=LEARNED_RTOL,
+                      scale="{split}/max_quotient",
+                      why="2 δζ / D with D >= 0.027: 2e-11; learned: 2e-3 of its own max q")
+_EXACT_QUOTIENT = Tolerance(rtol=LABEL_RTOL, atol=_Q_ATOL,
+                            why="the exact operator's quotients: 2 δζ / D with D >= 0.027, "
+                                "whatever the approximator")
+# Over L1 = 292 (and L ~ 1.9e9) on the declared domain: the quotient's tolerance over it.
+_RATIO_L1 = Tolerance(rtol=LABEL_RTOL, atol=_Q_ATOL / 100.0, learned_rtol=LEARNED_RTOL,
+                      why="max q / L1: the quotient's tolerance over L1 (>= 100 on S); learned: "
+                          "2e-3 of its own value")
+_RATIO_L = Tolerance(rtol=LABEL_RTOL, atol=_Q_ATOL / 1e9, learned_rtol=LEARNED_RTOL,
+                     why="max q / L: the quotient's tolerance over L (~1.9e9 on S); learned: "
+                         "2e-3 of its own value")
+# max q̂ / max q with max q = 0.87: each maximum within 2e-11, so 2.5e-11 (1 + ratio);
+# the gap |max q̂ − max q| / max q the same, learned: 2e-3 of the ratio it is taken from.
+_RATIO_EXACT = Tolerance(rtol=2.5e-11, atol=2.5e-11, learned_rtol=LEARNED_RTOL,
+                         why="both maxima within 2e-11 over max q = 0.87; learned: 2e-3 of "
+                             "its own value")
+_GAP = Tolerance(rtol=2.5e-11, atol=5e-11, learned_rtol=LEARNED_RTOL,
+                 scale="{split}/ratio_to_exact",
+                 why="both maxima within 2e-11 over max q = 0.87; learned: 2e-3 of "
+                     "max q̂ / max q")
+# Pairs over L1, a count: a pair within its quotient tolerance of L1 may cross it (the
+# suites' quotients lie 300 times below L1, so none is near).
+_OVER_L1 = Tolerance(atol=1.0, why="a count: one pair within its tolerance of L1 may cross it")
+# Sign-gradient ascent: a gradient component whose sign a tremor flips is one near zero,
+# so it moves the quotient only to second order; the attack then follows a nearby path.
+_ADVERSARIAL = Tolerance(rtol=1e-9, atol=_Q_ATOL, learned_rtol=LEARNED_RTOL,
+                         why="sign-gradient ascent from the random pairs: a flipped sign is "
+                             "a near-zero component; learned: 2e-3 of its own value")
+_ADVERSARIAL_RATIO = Tolerance(rtol=1e-9, atol=_Q_ATOL / 100.0, learned_rtol=LEARNED_RTOL,
+                               why="the adversarial quotient's tolerance over L1 (>= 100)")
+# Theorem 1's constants and the raised domain: quadratures of the envelopes, no root.
+_CONSTANT = Tolerance(rtol=LABEL_RTOL,
+                      why="quadratures of the declared envelopes: label-grade, relative")
 
 
 class LipschitzOptions(TaskOptions):
@@ -105,37 +150,48 @@ class LipschitzTask(TaskBase[LipschitzOptions]):
     Options: ClassVar[type[TaskOptions]] = LipschitzOptions
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
         MetricSpec("quotient_gap", "|max q − exact max q| / exact", primary=True,
-                   split="random",
+                   split="random", tolerance=_GAP,
                    help="|max q̂ − max q| / max q: how far the approximator's largest "
                         "Lipschitz quotient is from the exact operator's (0 for G_LS)"),
         MetricSpec("ratio_to_L1", "max q / L1", split="random", headline=20,
+                   tolerance=_RATIO_L1,
                    headline_title="Lipschitz ratio (max q / L1)",
                    help="largest empirical quotient over Theorem 1's constant L1 "
                         "(≤ 1: no pair violates the bound)"),
-        MetricSpec("ratio_to_L", "max q / L", split="random",
+        MetricSpec("ratio_to_L", "max q / L", split="random", tolerance=_RATIO_L,
                    help="largest empirical quotient over the cruder constant L"),
         MetricSpec("ratio_to_exact", "max q / exact max q", better="none", split="random",
+                   tolerance=_RATIO_EXACT,
                    help="largest quotient over the exact operator's on the same pairs"),
-        MetricSpec("max_quotient", "max q", split="random",
+        MetricSpec("max_quotient", "max q", split="random", tolerance=_QUOTIENT,
                    help="largest empirical quotient |ΔG| / distance over random pairs"),
         MetricSpec("violations", "pairs over L1", split="random", style="count",
+                   tolerance=_OVER_L1,
                    help="pairs whose quotient exceeds L1"),
         MetricSpec("adversarial_ratio_to_L1", "adversarial max q / L1", split="adversarial",
+                   tolerance=_ADVERSARIAL_RATIO,
                    help="largest quotient found by gradient ascent over L1 "
                         "(differentiable approximators only)"),
         MetricSpec("adversarial_violations", "adversarial pairs over L1", split="adversarial",
-                   style="count", help="pairs found by gradient ascent that exceed L1"),
-        MetricSpec("median_quotient", "median q", board=False),
-        MetricSpec("exact_max_quotient", "exact max q", better="none", board=False),
-        MetricSpec("exact_violations", "exact pairs over L1", board=False),
-        MetricSpec("quotient_quantiles", "median q (quantiles)", better="none", board=False),
-        MetricSpec("adversarial_max_quotient", "adversarial max q", board=False),
-        MetricSpec("L", "L", better="none", board=False),
-        MetricSpec("L1", "L1", better="none", board=False),
-        MetricSpec("hypothesis_value", "hypothesis value", better="none", board=False),
+                   style="count", tolerance=_OVER_L1,
+                   help="pairs found by gradient ascent that exceed L1"),
+        MetricSpec("median_quotient", "median q", board=False, tolerance=_QUOTIENT),
+        MetricSpec("exact_max_quotient", "exact max q", better="none", board=False,
+                   tolerance=_EXACT_QUOTIENT),
+        MetricSpec("exact_violations", "exact pairs over L1", board=False,
+                   tolerance=_OVER_L1),
+        MetricSpec("quotient_quantiles", "median q (quantiles)", better="none", board=False,
+                   tolerance=_QUOTIENT),
+        MetricSpec("adversarial_max_quotient", "adversarial max q", board=False,
+                   tolerance=_ADVERSARIAL),
+        MetricSpec("L", "L", better="none", board=False, tolerance=_CONSTANT),
+        MetricSpec("L1", "L1", better="none", board=False, tolerance=_CONSTANT),
+        MetricSpec("hypothesis_value", "hypothesis value", better="none", board=False,
+                   tolerance=_CONSTANT),
         MetricSpec("paper_hypothesis_value", "paper's hypothesis value", better="none",
-                   board=False),
-        MetricSpec("k_base_shift", "k base shift", better="none", board=False),
+                   board=False, tolerance=_CONSTANT),
+        MetricSpec("k_base_shift", "k base shift", better="none", board=False,
+                   tolerance=_CONSTANT),
     )
 
 
