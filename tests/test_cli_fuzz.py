@@ -178,6 +178,10 @@ COMMANDS: dict[str, Callable[[], st.SearchStrategy[list[str]]]] = {
         {**STORE, "--suite": VALUES, "--task": VALUES, "--approximator": VALUES,
          "--alpha": VALUES, "--all-metrics": None,
          "--format": st.sampled_from(["table", "md", "csv", "json", "x"])})),
+    "reproduce": lambda: st.builds(lambda p, f: ["reproduce", p, "--quiet", *f], PATHS, flags(
+        {"--store": PATHS, "--suite": VALUES, "--task": VALUES, "--approximator": VALUES,
+         "--workers": VALUES, "--in-process": None, "--plugin": PATHS,
+         "--format": st.sampled_from(["table", "md", "csv", "json", "x"])})),
     "export": lambda: st.builds(lambda s, o, f: ["export", "--suite", s, "--out", o, *f],
                                 VALUES, PATHS, flags(STORE)),
     "serve": lambda: st.builds(lambda f: ["serve", *f], flags({"--dir": PATHS,

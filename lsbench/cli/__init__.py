@@ -30,7 +30,8 @@ __all__ = ["main"]
 # Subcommand modules, in the order `lsbench --help` lists them.
 COMMANDS: tuple[str, ...] = (
     "solve", "run", "leaderboard", "publish", "list", "check", "evaluate", "fit", "dataset",
-    "simulate", "serve", "import_results", "compare", "export", "store", "new", "suite",
+    "simulate", "serve", "import_results", "compare", "reproduce", "export", "store", "new",
+    "suite",
 )
 TRACEBACK_HELP = "print the full traceback of an error"
 

@@ -1,0 +1,346 @@
+"""`lsbench reproduce DIR`: a published board re-run here, compared within declared tolerances.
+
+One tiny board is made once for the module: a suite of two numeric approximators and a
+learned one (krr-laplace, fitted by the runner and saved as checkpoints), every built-in
+task at small sizes, published with `lsbench export` and shipped with the checkpoint of
+seed 0 only. Each test reproduces a copy of it, some with one published value altered.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from lsbench.cli import main
+from lsbench.report.reproduce import compare, summarise
+from lsbench.storage.records import MetricRecord, PerCase, ResultsFile
+from lsbench.tasks import (
+    DEFAULT_TOLERANCE,
+    NOT_JUDGED,
+    ZETA_ATOL,
+    declared_metrics,
+    metric_tolerance,
+    task_names,
+)
+
+SUITE_NAME = "tiny-repro"
+SUITE = {
+    "name": SUITE_NAME, "reference": "newton",
+    "dataset": {"seed": 3, "n": 101, "A": 1.0,
+                "splits": {"train": {"size": 48}, "val": {"size": 16}, "test": {"size": 24}},
+                "train_split": "train", "val_split": "val"},
+    "approximators": [{"name": "newton"}, {"name": "chebyshev"},
+                      {"name": "krr-laplace",
+                       "options": {"length_scales": [2.0], "alphas": [1e-8]}}],
+    "tasks": [
+        {"name": "accuracy", "splits": ["test"]},
+        {"name": "cost", "splits": ["test"],
+         "options": {"warmup": 0, "repeats": 2, "throughput_batch": 16,
+                     "throughput_repeats": 1, "time_budget_s": 0.05, "probe_batch": 4}},
+        {"name": "lipschitz", "options": {"n_pairs": 16, "adversarial_pairs": 0}},
+        {"name": "closed-loop", "options": {"plants": 0, "n": 21, "horizon": 2.0,
+                                            "certificate_cases": 1}},
+        {"name": "adaptive", "options": {"n": 21, "horizon": 2.0}},
+    ],
+    "seeds": [0, 1], "budget": {"preset": "test"},
+}
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("data")
+
+
+@pytest.fixture(autouse=True)
+def _data(monkeypatch: pytest.MonkeyPatch, data_dir: Path) -> None:
+    monkeypatch.setenv("LSBENCH_DATA", str(data_dir))
+
+
+@pytest.fixture(scope="module")
+def board(tmp_path_factory: pytest.TempPathFactory, data_dir: Path) -> Path:
+    """The tiny board: results.json, suite.json and krr-laplace's seed-0 checkpoint."""
+    from lsbench.api import run_suite
+
+    root = tmp_path_factory.mktemp("made")
+    suite = root / "suite.json"
+    suite.write_text(json.dumps(SUITE))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("LSBENCH_DATA", str(data_dir))
+        summary = run_suite(suite, store=root / "made.sqlite", in_process=True,
+                            reuse_checkpoints=root / "fitted")
+        assert summary.exit_code == 0, summary.failures
+        folder = root / "board"
+        folder.mkdir()
+        assert main(["export", "--suite", SUITE_NAME, "--store", str(root / "made.sqlite"),
+                     "--out", str(folder / "results.json")]) == 0
+    shutil.copy(suite, folder / "suite.json")
+    shutil.copytree(root / "fitted" / "krr-laplace" / "seed-0",
+                    folder / "checkpoints" / "krr-laplace" / "seed-0")
+    return folder
+
+
+@pytest.fixture
+def copy_board(board: Path, tmp_path: Path) -> Callable[..., Path]:
+    """A copy of the board, its records passed through ``edit(record) -> record``."""
+    def make(edit: Callable[[Any], Any] | None = None) -> Path:
+        folder = tmp_path / "board"
+        shutil.copytree(board, folder)
+        if edit is not None:
+            results = ResultsFile.model_validate_json((folder / "results.json").read_text())
+            edited = results.model_copy(update={"records": tuple(edit(r)
+                                                                 for r in results.records)})
+            (folder / "results.json").write_text(edited.model_dump_json(indent=2))
+        return folder
+
+    return make
+
+
+def reproduce(folder: Path, *flags: str,
+              capsys: pytest.CaptureFixture[str]) -> tuple[int, dict[str, Any]]:
+    code = main(["reproduce", str(folder), "--in-process", "--quiet", "--format", "json",
+                 *flags])
+    return code, json.loads(capsys.readouterr().out)
+
+
+def rows(payload: dict[str, Any], task: str, metric: str, kind: str = "value") -> list[Any]:
+    return [r for r in payload["metrics"]
+            if (r["task"], r["metric"], r["kind"]) == (task, metric, kind)]
+
+
+def _is(record: Any, task: str, approximator: str, seed: int, metric: str) -> bool:
+    return (isinstance(record, MetricRecord) and record.cell.task == task
+            and record.cell.approximator == approximator and record.cell.seed == seed
+            and record.metric.name == metric)
+
+
+def shift_per_case(approximator: str, by: Callable[[np.ndarray], float]) -> Callable[..., Any]:
+    """An edit adding ``by(|e|)`` to the third per-case |e| of ``approximator``'s test MAE."""
+    def edit(record: Any) -> Any:
+        if not _is(record, "accuracy", approximator, 0, "mae"):
+            return record
+        values = record.metric.per_case.values().copy()
+        values[2] += by(values)
+        per_case = PerCase.encode(record.metric.per_case.kind, values)
+        return record.model_copy(update={"metric": record.metric.model_copy(
+            update={"per_case": per_case})})
+
+    return edit
+
+
+# -- the command -------------------------------------------------------------------------
+
+
+def _listing(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file()}
+
+
+def test_a_board_reproduces_within_tolerance(board: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    before = _listing(board)
+    code, payload = reproduce(board, capsys=capsys)
+    assert code == 0 and payload["exit_code"] == 0, payload["failed_cells"]
+    # Every task and both kinds ran: numeric cells directly, the learned one from its
+    # checkpoint; the learned seed without a checkpoint is skipped, not failed.
+    assert {r["task"] for r in payload["metrics"]} == {t["name"] for t in SUITE["tasks"]}
+    assert payload["skipped"] == [{"approximator": "krr-laplace", "seed": 1, "reason":
+                                   "learned, no checkpoint in the board: it would need "
+                                   "training"}]
+    assert not payload["failed_cells"]
+    learned = [c for c in payload["checks"] if c["approximator"] == "krr-laplace"]
+    assert learned and {c["seed"] for c in learned} == {0}
+    per_case = rows(payload, "accuracy", "mae", "abs_error")
+    assert per_case and per_case[0]["values"] == 3 * 24 and per_case[0]["status"] == "ok"
+    assert all(r["ok"] for r in payload["metrics"])
+    assert {m["role"] for m in payload["machines"]} == {"board", "reproduction"}
+    assert _listing(board) == before  # nothing is written into the board
+
+
+def test_an_altered_per_case_value_fails_and_names_the_metric(
+        copy_board: Callable[..., Path], capsys: pytest.CaptureFixture[str]) -> None:
+    # Ten times krr-laplace's tolerance: 2e-3 of its own max |e| (and the label floor).
+    folder = copy_board(shift_per_case("krr-laplace",
+                                       lambda e: 10 * (ZETA_ATOL + 2e-3 * e.max())))
+    code = main(["reproduce", str(folder), "--in-process", "--quiet", "--task", "accuracy",
+                 "--format", "md"])
+    out = capsys.readouterr().out
+    assert code == 1
+    failing = [line for line in out.splitlines() if "| FAIL |" in line]
+    assert len(failing) == 1, out
+    assert "mae · abs\\_error (per case)" in failing[0]
+    assert "krr-laplace · seed 0 · test" in failing[0]
+    heading = next(line for line in out.splitlines() if line.startswith("## reproduce"))
+    assert "1 of " in heading and "metrics out of tolerance" in heading
+
+
+@pytest.mark.parametrize(("approximator", "factor", "code"), [
+    ("krr-laplace", 0.5, 0), ("krr-laplace", 2.0, 1),
+    # A numeric approximator's |e| is held to the label floor, ZETA_ATOL.
+    ("chebyshev", 0.5, 0), ("chebyshev", 2.0, 1),
+])
+def test_a_declared_tolerance_is_honoured(approximator: str, factor: float, code: int,
+                                          copy_board: Callable[..., Path],
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    learned = approximator == "krr-laplace"
+
+    def tolerance(e: np.ndarray) -> float:
+        return ZETA_ATOL + (2e-3 * float(e.max()) if learned else 1e-12 * float(e.max()))
+
+    shifts: list[float] = []
+
+    def shift(e: np.ndarray) -> float:
+        shifts.append(factor * tolerance(e))
+        return shifts[-1]
+
+    folder = copy_board(shift_per_case(approximator, shift))
+    got, payload = reproduce(folder, "--task", "accuracy", "--approximator", approximator,
+                             capsys=capsys)
+    assert got == code
+    (row,) = rows(payload, "accuracy", "mae", "abs_error")
+    # The shift is what it reports, within the rounding of the values' own noise.
+    assert row["deviation"] == pytest.approx(shifts[0], rel=1e-3, abs=ZETA_ATOL / 100)
+    assert row["allowed"] == pytest.approx(shifts[0] / factor, rel=1e-9)
+    assert row["status"] == ("ok" if code == 0 else "FAIL")
+
+
+def test_timings_and_memory_are_reported_never_judged(
+        copy_board: Callable[..., Path], capsys: pytest.CaptureFixture[str]) -> None:
+    def slower(record: Any) -> Any:
+        if not isinstance(record, MetricRecord) or record.cell.task != "cost":
+            return record
+        if record.metric.name in ("latency_batch1_s", "throughput_per_s",
+                                  "peak_traced_memory_bytes", "throughput_batch"):
+            metric = record.metric.model_copy(update={"value": record.metric.value * 1e3 + 1})
+            return record.model_copy(update={"metric": metric})
+        return record
+
+    code, payload = reproduce(copy_board(slower), "--task", "cost", capsys=capsys)
+    assert code == 0
+    for name in ("latency_batch1_s", "throughput_per_s", "peak_traced_memory_bytes",
+                 "throughput_batch"):
+        (row,) = rows(payload, "cost", name)
+        assert row["status"] == "not judged" and row["deviation"] > 0, row
+
+
+def test_a_kept_store_holds_the_reproduction_and_the_scratch_goes(
+        board: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    import tempfile
+
+    from lsbench.storage.store import Store
+
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    store = tmp_path / "kept.sqlite"
+    code, _ = reproduce(board, "--task", "accuracy", "--approximator", "newton", "--store",
+                        str(store), capsys=capsys)
+    assert code == 0
+    assert not list(scratch.iterdir())
+    with Store(store) as opened:
+        assert {(r.cell.task, r.cell.approximator) for r in opened.records()} == {
+            ("accuracy", "newton")}
+
+
+def _not_a_board(root: Path, what: str) -> Path:
+    """A path that is not a board: missing, a file, an empty folder, a bad results.json."""
+    path = root / what
+    if what == "file":
+        path.write_text("x")
+    elif what != "missing":
+        path.mkdir()
+    if what == "schema":
+        (path / "results.json").write_text('{"suite": "x", "records": 3}')
+    return path
+
+
+@pytest.mark.parametrize(("what", "message"), [
+    ("missing", "does not exist"), ("file", "is not a folder"),
+    ("empty", "no results.json"), ("schema", "does not match the results schema"),
+])
+def test_bad_input_exits_2_with_one_line(what: str, message: str, tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["reproduce", str(_not_a_board(tmp_path, what))]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.startswith("lsbench reproduce: error:")
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_a_board_of_an_unknown_suite_needs_its_suite_file(copy_board: Callable[..., Path],
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    folder = copy_board()
+    suite = (folder / "suite.json").rename(folder.parent / "elsewhere.json")
+    assert main(["reproduce", str(folder), "--quiet"]) == 2
+    assert "pass --suite FILE" in capsys.readouterr().err
+    given = ["reproduce", str(folder), "--suite", str(suite), "--quiet", "--in-process"]
+    assert main([*given, "--task", "nope"]) == 2
+    assert "board has no task 'nope'" in capsys.readouterr().err
+    assert main([*given, "--task", "accuracy", "--approximator", "newton"]) == 0
+
+
+# -- the comparison ------------------------------------------------------------------------
+
+QUICK = Path(__file__).resolve().parents[1] / "leaderboards" / "quick" / "results.json"
+
+
+@pytest.fixture(scope="module")
+def closed_loop_record() -> MetricRecord:
+    """A published closed-loop pass rate of the quick board (204 cases, 0/1 each)."""
+    results = ResultsFile.model_validate_json(QUICK.read_text())
+    return next(r for r in results.records
+                if _is(r, "closed-loop", "newton", 0, "pass_rate") and r.metric.split is None)
+
+
+def _with_cases(record: MetricRecord, values: np.ndarray) -> MetricRecord:
+    kind = record.metric.per_case.kind if record.metric.per_case else "passed"
+    metric = record.metric.model_copy(update={"value": float(np.nanmean(values)),
+                                              "per_case": PerCase.encode(kind, values)})
+    return record.model_copy(update={"metric": metric})
+
+
+@pytest.mark.parametrize(("flipped", "ok"), [(0, True), (2, True), (3, False)])
+def test_pass_fail_flips_are_allowed_up_to_the_declared_fraction(
+        closed_loop_record: MetricRecord, flipped: int, ok: bool) -> None:
+    published = closed_loop_record.metric.per_case.values()  # type: ignore[union-attr]
+    assert published.size == 204  # 1 % of 204, rounded down: two flips allowed
+    moved = published.copy()
+    moved[np.flatnonzero(published == 1.0)[:flipped]] = 0.0  # passes that now fail
+    checks = compare([closed_loop_record], [_with_cases(closed_loop_record, moved)])
+    assert [c.ok for c in checks] == [ok, ok]
+    assert checks[1].beyond == flipped and checks[1].allowed_beyond == 2
+
+
+def test_a_nan_where_a_number_was_published_is_beyond(closed_loop_record: MetricRecord) -> None:
+    moved = closed_loop_record.metric.per_case.values().copy()  # type: ignore[union-attr]
+    moved[0] = np.nan
+    (_, per_case) = compare([closed_loop_record], [_with_cases(closed_loop_record, moved)])
+    assert per_case.beyond == 1 and per_case.ok  # one of two allowed flips
+
+
+def test_a_metric_the_reproduction_lacks_is_missing(closed_loop_record: MetricRecord) -> None:
+    (check,) = compare([closed_loop_record], [])
+    assert check.problem == "missing" and not check.ok
+    (row,) = summarise([check])
+    assert row.status == "missing"
+
+
+def test_every_built_in_metric_declares_its_tolerance_and_why() -> None:
+    for task in ("accuracy", "cost", "lipschitz", "closed-loop", "adaptive"):
+        assert task in task_names()
+        for spec in declared_metrics(task):
+            assert spec.tolerance is not None, (task, spec.name)
+            assert spec.tolerance.why, (task, spec.name)
+            if spec.unit in ("s", "1/s", "bytes"):
+                assert not spec.tolerance.judged, (task, spec.name)
+
+
+def test_an_undeclared_metric_gets_the_documented_default() -> None:
+    assert metric_tolerance("no-such-task", "score") == DEFAULT_TOLERANCE
+    assert metric_tolerance("no-such-task", "wall", unit="s") == NOT_JUDGED
+    assert metric_tolerance("accuracy", "no_such_metric", unit="bytes") == NOT_JUDGED
