@@ -127,8 +127,9 @@ def iter_profiles(path: Path, chunk_bytes: int = CHUNK_BYTES) -> tuple[
     shape: tuple[int, ...] = (rows,) if len(members["k"].shape) == 2 or len(
         members["mu"].shape) == 2 else ()
     step = max(1, chunk_bytes // (8 * n))
-    # Whole blocks of the solver's 2048 rows where they fit: each row then meets the
-    # same kernels as in a one-shot solve, and the output is bit-identical.
+    # Whole blocks of the solver's 2048 rows where they fit (no short block per chunk).
+    # A row's result does not depend on its chunk: on one machine and one solver path
+    # the output is the one-shot solve's, bit for bit.
     step = step // 2048 * 2048 or step
     fixed = {name: members[name].rows(1, n) for name in ("k", "mu")
              if len(members[name].shape) == 1}

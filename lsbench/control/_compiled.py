@@ -15,7 +15,8 @@ zero weights are kept as a ``0 · x`` sum, so that a non-finite density poisons 
 functional exactly as the numpy product does (and the case stops at the same step).
 
 Results differ from the numpy path's only by the order of the weighted sums (rounding,
-about 1e-15 relative); a case's result depends on its own inputs alone.
+about 1e-15 relative); another CPU may vectorise those sums otherwise, so bits hold on
+one machine and one path only. A case's result depends on its own inputs alone.
 
 Shapes (B cases, n ages, S snapshot steps, T = steps + 1 samples): see :func:`run_pde`.
 Failure codes: 0 none, 1 the state is no longer finite, 2 or 3 ``|η_1|`` or ``|η_2|``
@@ -28,9 +29,9 @@ operations (sums aside); the caller keeps the failure bookkeeping, which runs on
 a kernel reports an unusable or escaped case.
 
 Importing this module imports numba and compiles each kernel for one signature, or
-loads it from numba's on-disk cache (cold: about 7 s; cached: about 0.5 s, numba's
-import included); :func:`lsbench.control.pde.compiled_kernels` imports it lazily and
-the loops fall back to the numpy path if that fails (or when ``LSBENCH_NO_JIT=1``).
+loads it from numba's on-disk cache; :func:`lsbench.control.pde.compiled_kernels`
+imports it lazily and the loops fall back to the numpy path if that fails (or when
+``LSBENCH_NO_JIT=1``).
 """
 
 from __future__ import annotations

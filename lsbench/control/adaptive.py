@@ -511,8 +511,10 @@ def adaptive_dataset(
         record.append(np.rint(rng.uniform(0, horizon, (2, times_per_triple)) / grid.h)
                       .astype(np.int64).clip(0, steps))
     index = [j for j in range(triples // 2) if j not in failures]
-    # The numpy path, not the kernels: the split's content (and its content hash) stays
-    # the same to the bit whether numba is installed or not.
+    # The loop's numpy path, not its kernels: one arithmetic for the loop whether numba
+    # is installed or not. The labels and exact estimates come from the solver, whose
+    # kernel and numpy path agree within its bound (ζ to about 1e-13), not to the bit:
+    # the split's bits hold on one machine and one solver path.
     runs = _simulate(plants, eqs, x0s, kh, mh, zeta_hat_fn, horizon, compiled=False,
                      gains=gains, record_steps=[r.ravel() for r in record])
     ks, mus, traj_id, species, times = [], [], [], [], []
