@@ -150,8 +150,12 @@ class AgeGrid:
         return cells
 
     def integrate(self, f: FloatArray) -> FloatArray:
-        """``int_0^A f(a) da`` for f of shape (..., n); returns shape (...)."""
-        return np.asarray(f @ self.weights, dtype=np.float64)
+        """``int_0^A f(a) da`` for f of shape (..., n); returns shape (...).
+
+        Summed along each row by einsum, never BLAS: a gemv sums the last rows of a
+        batch in another order, so a sample's integral would depend on its neighbours.
+        """
+        return np.asarray(np.einsum("...n,n->...", f, self.weights), dtype=np.float64)
 
     def cell_integrals(self, f: FloatArray) -> FloatArray:
         """``int_{a_j}^{a_{j+1}} f`` for f of shape (..., n); returns shape (..., n - 1)."""
@@ -163,8 +167,9 @@ class AgeGrid:
     def _cells_into(self, f: FloatArray, out: FloatArray) -> None:
         """Cell integrals of f (B, n) into ``out[:, 1:]`` (B, n); ``out[:, 0]`` is untouched.
 
-        The interior cells share one stencil, applied by one correlation pass; the
-        shifted cells at the ends are two small matrix products.
+        The interior cells share one stencil, applied by one correlation pass (row by
+        row); the shifted cells at the ends are two small products, by einsum rather than
+        BLAS so that each row's sums do not depend on the batch around it.
         """
         p, n = self.order, self.n
         nb, nt = _shifted_cells(p)
@@ -173,9 +178,9 @@ class AgeGrid:
         correlate1d(f, self.interior, axis=-1, output=out, mode="constant")
         cells = out[:, 1:]
         if nb:
-            cells[:, :nb] = f[:, :p] @ self.head.T
+            cells[:, :nb] = np.einsum("bq,jq->bj", f[:, :p], self.head)
         if nt:
-            cells[:, n - 1 - nt :] = f[:, n - p :] @ self.tail.T
+            cells[:, n - 1 - nt :] = np.einsum("bq,jq->bj", f[:, n - p :], self.tail)
 
     def cumulative(self, f: FloatArray) -> FloatArray:
         """``int_0^{a_i} f`` for f of shape (..., n); returns shape (..., n), zero at i = 0."""

@@ -153,7 +153,9 @@ def kappa(k: ArrayLike, mu: ArrayLike, zeta: ArrayLike, a: ArrayLike | AgeGrid) 
     grid = as_grid(a)
     k_, mu_ = _profiles(grid, k=k, mu=mu)
     n_ = _exp_checked(_log_profile(mu_, np.asarray(zeta, dtype=np.float64), grid), "n(a)")
-    return np.asarray((k_ * n_) @ grid.moment_weights, dtype=np.float64)
+    # einsum, not BLAS: each sample's sum in an order that does not depend on the batch.
+    return np.asarray(np.einsum("...n,n->...", k_ * n_, grid.moment_weights),
+                      dtype=np.float64)
 
 
 def gamma(g: ArrayLike, zeta: ArrayLike, mu: ArrayLike, a: ArrayLike | AgeGrid) -> FloatArray:

@@ -169,3 +169,25 @@ def test_the_thread_knob_is_explicit_and_checked() -> None:
     for bad in (0, -1, 1.5, True, "2"):
         with pytest.raises(InputError, match="count"), limit_solver_threads(bad):  # type: ignore[arg-type]
             pass
+
+
+@pytest.mark.parametrize("size", [1, 3, 5, 9, 2048 + 3])
+def test_the_other_operators_give_each_sample_its_own_bits(size: int) -> None:
+    # κ, γ, π0, Π and R0 sum along each sample's row too (no BLAS gemv, whose last rows
+    # of a batch are summed in another order): a sample's value is its value alone.
+    from lsbench.operators import gamma, kappa, net_reproduction, pi0, survival
+
+    k, mu, g = SAMPLE.k[:size], SAMPLE.mu[:size], SAMPLE.g[:size]
+    zeta = solve_lotka_sharpe(k, mu, GRID.a).zeta
+    batch = {"kappa": kappa(k, mu, zeta, GRID.a), "gamma": gamma(g, zeta, mu, GRID.a),
+             "pi0": pi0(k, mu, zeta, GRID.a), "survival": survival(mu, GRID.a),
+             "R0": net_reproduction(k, mu, GRID.a)}
+    for i in sorted({0, size // 2, size - 1}):
+        one = slice(i, i + 1)
+        alone = {"kappa": kappa(k[one], mu[one], zeta[one], GRID.a),
+                 "gamma": gamma(g[one], zeta[one], mu[one], GRID.a),
+                 "pi0": pi0(k[one], mu[one], zeta[one], GRID.a),
+                 "survival": survival(mu[one], GRID.a),
+                 "R0": net_reproduction(k[one], mu[one], GRID.a)}
+        for name, values in alone.items():
+            assert np.array_equal(values[0], batch[name][i]), (name, size, i)
