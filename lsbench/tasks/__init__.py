@@ -101,16 +101,20 @@ class Tolerance:
         return self.learned_rtol if learned and self.learned_rtol is not None else self.rtol
 
 
-# Labels are Newton's roots to |F(ζ) − 1| <= 1e-13; the same specification labelled with
-# the JIT on and off differs by up to 7e-14 (1/time), and an error |ζ̂ − ζ| moves with
-# both of its terms: twice that, rounded up.
-ZETA_ATOL = 2e-13
+# Labels are Newton's roots to |F(ζ) − 1| <= 1e-13, so within 1e-13 / κ of the root, with
+# κ = −F′(ζ) >= 0.19 on the shipped splits: 5e-13 (1/time). Seen: the same specification
+# labelled with the JIT on and off differs by up to 7e-14, and a label-grade |ζ̂ − ζ|
+# moved by up to 1.0e-13 (chebyshev, adaptive split, JIT off, labels rebuilt): five times
+# below this floor.
+ZETA_ATOL = 5e-13
 # A label-grade number computed in another summation order moves by a few ulps of the
 # values it sums; 1e-12 relative leaves a ~4,000-ulp margin.
 LABEL_RTOL = 1e-12
-# A learned model's per-case |e| moved between an AVX-512 and an AVX2 machine by up to
-# 4.6e-4 of its own largest |e| (krr-laplace; fno 2.8e-5, deeponet 3e-13): 2e-3 of its
-# own error is four times the worst seen, and still a hardware tremor, not a new model.
+# A learned model's per-case |e| moved between an AVX-512 and an AVX2 machine (the
+# paper board's checkpoints, every split) by up to 5.9e-4 of its own largest |e| on the
+# split (krr-laplace on grid-1001; 4.6e-4 on test), fno 4e-5, the MLPs 1e-10; torch's
+# SSE4.1 kernels (MKL_CBWR=COMPATIBLE ONEDNN_MAX_CPU_ISA=SSE41) the same. 2e-3 of its own
+# error is three times the worst seen, and a hardware tremor, not another model.
 LEARNED_RTOL = 2e-3
 NOT_JUDGED = Tolerance(judged=False, why="measures the machine (time, memory): reported, "
                                          "never judged")

@@ -52,19 +52,19 @@ ZETA_UNIT = "1/time"
 # moves with its kernels: LEARNED_RTOL of its own max |e| on the split.
 _ERROR = Tolerance(rtol=LABEL_RTOL, atol=ZETA_ATOL, learned_rtol=LEARNED_RTOL,
                    scale="{split}/max_abs",
-                   why="|e| in 1/time: label and root each carry up to 1e-13 (JIT on/off 7e-14); "
-                       "learned: 2e-3 of its own max |e| (ISA: krr-laplace 4.6e-4, fno 2.8e-5)")
+                   why="|e| in 1/time: labels are roots to 1e-13/κ <= 5e-13 (seen 1e-13); "
+                       "learned: 2e-3 of its own max |e| (ISA: krr-laplace 5.9e-4, fno 4e-5)")
 # |e| / max(|ζ|, 1e-8): the |e| tolerance over the smallest |ζ| of the shipped splits
 # (3.8e-4, near-critical), rounded down to 1e-4.
 _RELATIVE = Tolerance(rtol=LABEL_RTOL, atol=ZETA_ATOL / 1e-4, learned_rtol=LEARNED_RTOL,
                       scale="{split}/max_rel_error",
                       why="|e| / |ζ|: the |e| tolerance over |ζ| >= 1e-4 (near-critical's "
                           "smallest is 3.8e-4); learned: 2e-3 of its own max")
-# |F(ζ̂) − 1| moves by |F′| δζ̂ with |F′| = κ <= A = 1 at the root, plus the sum's own
+# |F(ζ̂) − 1| moves by |F′| δζ̂ with |F′| = κ <= 0.46 at the root, plus the sum's own
 # rounding (~1e-15); a learned model's residual is its error times κ: relative to its own.
 _RESIDUAL = Tolerance(rtol=LABEL_RTOL, atol=ZETA_ATOL, learned_rtol=LEARNED_RTOL,
                       scale="{split}/max_residual",
-                      why="|F(ζ̂)−1| moves by κ δζ̂ (κ <= A = 1): the |e| tolerance; learned: "
+                      why="|F(ζ̂)−1| moves by κ δζ̂ (κ < 1): the |e| tolerance; learned: "
                           "2e-3 of its own max residual")
 # The mean fraction over 45 ε of the cases with |e| <= ε: a case within its tolerance of a
 # grid ε may cross it (1/(45 B) of area each); 1e-3 lets 4.5 % of the cases cross one ε.

@@ -32,6 +32,7 @@ from lsbench.tasks import (
     LABEL_RTOL,
     LEARNED_RTOL,
     NOT_JUDGED,
+    ZETA_ATOL,
     MetricSpec,
     TaskBase,
     TaskContext,
@@ -48,9 +49,9 @@ FloatArray = NDArray[np.float64]
 # Reproduction tolerances (lsbench.tasks.Tolerance). Shifting ζ̂ by δ moves the loop's
 # final errors and min u by G δ with G <= 1 (measured on the Figure 6 loop: final ζ̂ error
 # 1, |η(T)| 0.37, min u 0.40, |u(T) − u*| 0.25). Label-grade: G ZETA_ATOL and the loop's
-# own sums (2e-14 with the JIT on and off): 1e-12. Learned: ζ̂ moves by LEARNED_RTOL of
-# its error, which final_zeta_error measures at the end: 1e-2 of it, with margin.
-_LOOP = Tolerance(rtol=LABEL_RTOL, atol=1e-12, learned_rtol=5 * LEARNED_RTOL,
+# own sums (2e-14 with the JIT on and off), doubled: 1e-12. Learned: ζ̂ moves by
+# LEARNED_RTOL of its error, which final_zeta_error measures at the end: 1e-2 of it.
+_LOOP = Tolerance(rtol=LABEL_RTOL, atol=2 * ZETA_ATOL, learned_rtol=5 * LEARNED_RTOL,
                   scale="figure6/final_zeta_error",
                   why="G δζ̂ with G <= 1: 1e-12 for label-grade ζ̂; learned: 1e-2 of its own "
                       "final ζ̂ error")

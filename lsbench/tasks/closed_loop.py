@@ -94,14 +94,14 @@ RATE = "1/time"
 # Reproduction tolerances (lsbench.tasks.Tolerance). Shifting ζ̂ by δ moves the loops'
 # continuous outcomes by G δ with G <= 3 (measured on the quick suite's 204 cases: min u
 # 0.79, the ultimate bound 0.69, ISE 2.3, final rel. L2 2.7). A label-grade ζ moves by
-# ZETA_ATOL (G δ = 6e-13) and the loops' own sums by 5e-14 (JIT on and off): 1e-12. A
+# ZETA_ATOL (G δ = 1.5e-12) and the loops' own sums by 5e-14 (JIT on and off): 2e-12. A
 # learned ζ̂ moves by LEARNED_RTOL of its error, which measured_delta bounds: G times that
 # is 6e-3 of measured_delta, 1e-2 with margin.
-_LOOP_ATOL = 1e-12
+_LOOP_ATOL = 2e-12
 _LOOP_LEARNED = 5 * LEARNED_RTOL
 _LOOP = Tolerance(rtol=LABEL_RTOL, atol=_LOOP_ATOL, learned_rtol=_LOOP_LEARNED,
                   scale="certificate/measured_delta",
-                  why="G δζ̂ with G <= 3: 1e-12 for label-grade ζ; learned: 1e-2 of its own "
+                  why="G δζ̂ with G <= 3: 2e-12 for label-grade ζ; learned: 1e-2 of its own "
                       "error on these plants (measured_delta)")
 _EXACT_LOOP = Tolerance(rtol=LABEL_RTOL, atol=_LOOP_ATOL,
                         why="the exact-ζ controller's: G ZETA_ATOL and the loops' rounding")

@@ -62,12 +62,12 @@ _QUANTILES = np.linspace(0.0, 1.0, 21)
 
 # Reproduction tolerances (lsbench.tasks.Tolerance). A quotient |Δζ| / D moves by at most
 # 2 δζ / D: with label-grade δζ = ZETA_ATOL and D >= 0.027 on the declared domain at
-# radius 0.05 (the smallest of the suites' pairs, rounded down to 0.02), 2e-11. A learned
+# radius 0.05 (the smallest of the suites' pairs, rounded down to 0.02), 5e-11. A learned
 # model's ζ̂ moves by 2e-3 of its error, so its quotients by 2e-3 of its largest quotient.
 _Q_ATOL = 2 * ZETA_ATOL / 0.02
 _QUOTIENT = Tolerance(rtol=LABEL_RTOL, atol=_Q_ATOL, learned_rtol=LEARNED_RTOL,
                       scale="{split}/max_quotient",
-                      why="2 δζ / D with D >= 0.027: 2e-11; learned: 2e-3 of its own max q")
+                      why="2 δζ / D with D >= 0.027: 5e-11; learned: 2e-3 of its own max q")
 _EXACT_QUOTIENT = Tolerance(rtol=LABEL_RTOL, atol=_Q_ATOL,
                             why="the exact operator's quotients: 2 δζ / D with D >= 0.027, "
                                 "whatever the approximator")
@@ -78,14 +78,15 @@ _RATIO_L1 = Tolerance(rtol=LABEL_RTOL, atol=_Q_ATOL / 100.0, learned_rtol=LEARNE
 _RATIO_L = Tolerance(rtol=LABEL_RTOL, atol=_Q_ATOL / 1e9, learned_rtol=LEARNED_RTOL,
                      why="max q / L: the quotient's tolerance over L (~1.9e9 on S); learned: "
                          "2e-3 of its own value")
-# max q̂ / max q with max q = 0.87: each maximum within 2e-11, so 2.5e-11 (1 + ratio);
-# the gap |max q̂ − max q| / max q the same, learned: 2e-3 of the ratio it is taken from.
-_RATIO_EXACT = Tolerance(rtol=2.5e-11, atol=2.5e-11, learned_rtol=LEARNED_RTOL,
-                         why="both maxima within 2e-11 over max q = 0.87; learned: 2e-3 of "
+# max q̂ / max q with max q = 0.87 (rounded down to 0.8): each maximum within _Q_ATOL, so
+# _Q_ATOL / 0.8 (1 + ratio); the gap |max q̂ − max q| / max q the same with both maxima
+# in the numerator; learned: 2e-3 of the ratio it is taken from.
+_RATIO_EXACT = Tolerance(rtol=_Q_ATOL / 0.8, atol=_Q_ATOL / 0.8, learned_rtol=LEARNED_RTOL,
+                         why="both maxima within 5e-11 over max q = 0.87; learned: 2e-3 of "
                              "its own value")
-_GAP = Tolerance(rtol=2.5e-11, atol=5e-11, learned_rtol=LEARNED_RTOL,
+_GAP = Tolerance(rtol=_Q_ATOL / 0.8, atol=2 * _Q_ATOL / 0.8, learned_rtol=LEARNED_RTOL,
                  scale="{split}/ratio_to_exact",
-                 why="both maxima within 2e-11 over max q = 0.87; learned: 2e-3 of "
+                 why="both maxima within 5e-11 over max q = 0.87; learned: 2e-3 of "
                      "max q̂ / max q")
 # Pairs over L1, a count: a pair within its quotient tolerance of L1 may cross it (the
 # suites' quotients lie 300 times below L1, so none is near).
