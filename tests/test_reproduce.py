@@ -272,8 +272,8 @@ def test_bad_input_exits_2_with_one_line(what: str, message: str, tmp_path: Path
     assert len(err.strip().splitlines()) == 1
 
 
-def test_a_board_of_an_unknown_suite_needs_its_suite_file(copy_board: Callable[..., Path],
-                                                     capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_board_of_an_unknown_suite_needs_its_suite_and_selections_must_exist(
+        copy_board: Callable[..., Path], capsys: pytest.CaptureFixture[str]) -> None:
     folder = copy_board()
     suite = (folder / "suite.json").rename(folder.parent / "elsewhere.json")
     assert main(["reproduce", str(folder), "--quiet"]) == 2
@@ -281,6 +281,8 @@ def test_a_board_of_an_unknown_suite_needs_its_suite_file(copy_board: Callable[.
     given = ["reproduce", str(folder), "--suite", str(suite), "--quiet", "--in-process"]
     assert main([*given, "--task", "nope"]) == 2
     assert "board has no task 'nope'" in capsys.readouterr().err
+    assert main([*given, "--task", "accuracy", "--split", "nope"]) == 2
+    assert "task 'accuracy' evaluates none of them" in capsys.readouterr().err
     assert main([*given, "--task", "accuracy", "--approximator", "newton"]) == 0
 
 

@@ -52,6 +52,9 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--approximator", dest="approximators", action="append",
                         metavar="NAME", help="reproduce only this approximator, a name or a "
                         "row label (repeatable)")
+    parser.add_argument("--split", dest="splits", action="append", metavar="NAME",
+                        help="evaluate only this dataset split of each task, and compare "
+                             "only its records (repeatable)")
     parser.add_argument("--workers", type=int, default=1, metavar="N",
                         help="worker processes; each (approximator, seed) runs in one")
     parser.add_argument("--in-process", action="store_true",
@@ -93,7 +96,8 @@ def _reproduce(args: argparse.Namespace) -> Reproduction:
 
     try:
         return reproduce(board, suite=suite, tasks=args.tasks,
-                         approximators=args.approximators, workers=args.workers,
+                         approximators=args.approximators, splits=args.splits,
+                         workers=args.workers,
                          in_process=args.in_process, store=args.store,
                          plugin_paths=args.plugins, on_start=start, on_done=done)
     finally:

@@ -154,7 +154,7 @@ def _checkpoint_of(board: Board, cell: Cell) -> Path | None:
         return None
 
 
-def _same_configuration(cell: Cell, record: Record) -> None:
+def _same_configuration(cell: Cell, record: Record, task_spec: dict[str, Any]) -> None:
     """Refuse a suite whose cell differs from what the board recorded for it.
 
     Options are compared where the board recorded them: one a later lsbench adds takes
@@ -168,8 +168,7 @@ def _same_configuration(cell: Cell, record: Record) -> None:
         ("fit", recorded.get("fit", cell.approximator.fit), cell.approximator.fit),
         ("max_cases", recorded.get("max_cases", cell.approximator.max_cases),
          cell.approximator.max_cases),
-        ("task", recorded.get("task", cell.task.model_dump(mode="json")),
-         cell.task.model_dump(mode="json")),
+        ("task", recorded.get("task", task_spec), task_spec),
     ]
     for name, published, suite in checks:
         if published != suite:
@@ -206,23 +205,54 @@ def _copy_checkpoint(source: Path, scratch: Path, cell: Cell) -> None:
         shutil.copytree(source, target, ignore=shutil.ignore_patterns(_RUNNER_MARK))
 
 
+def _narrowed(suite: Suite, splits: Sequence[str] | None, tasks: Sequence[str] | None
+              ) -> tuple[Suite, dict[str, set[str]]]:
+    """``suite`` with the splits of each of ``tasks`` (default: all) cut to ``splits``, and
+    the splits each task lost; :class:`InputError` for a task left with none."""
+    if not splits:
+        return suite, {}
+    specs, dropped = [], {}
+    for task in suite.tasks:
+        if tasks and task.name not in tasks:
+            specs.append(task)
+            continue
+        kept = tuple(s for s in task.splits if s in splits)
+        if not kept:
+            raise InputError(f"--split {', '.join(splits)}: task {task.name!r} evaluates none "
+                             f"of them (it evaluates {', '.join(task.splits)}); pick its "
+                             "splits or leave the task out with --task", argument="--split",
+                             value=splits[0], where=task.name)
+        specs.append(task.model_copy(update={"splits": kept}))
+        dropped[task.name] = set(task.splits) - set(kept)
+    return suite.model_copy(update={"tasks": tuple(specs)}), dropped
+
+
+def _compared(record: Record, dropped: dict[str, set[str]]) -> bool:
+    """Whether ``record`` is of a split the reproduction runs."""
+    split = getattr(getattr(record, "metric", None), "split", None)
+    return split is None or split not in dropped.get(record.cell.task, set())
+
+
 def plan_reproduction(board: Board, suite: Suite, scratch: Path, *,
                       tasks: Sequence[str] | None = None,
                       approximators: Sequence[str] | None = None,
+                      splits: Sequence[str] | None = None,
                       plugin_paths: Iterable[str | Path] = ()) -> Plan:
     """The cells of ``board`` that run without training (see the module docstring).
 
     Checkpoints are copied to ``scratch/<row>/seed-<seed>`` and the learned cells load
     them from there (:func:`lsbench.execution.runner.expand`'s ``checkpoint_dir``).
+    ``splits``: each task evaluates only those of its splits, and only their records
+    are compared.
     """
-    published = selected_records(board, tasks=tasks, approximators=approximators)
+    narrowed, dropped = _narrowed(suite, splits, tasks)
+    published = [r for r in selected_records(board, tasks=tasks, approximators=approximators)
+                 if _compared(r, dropped)]
     by_cell: dict[CellId, list[Record]] = {}
     for record in published:
         by_cell.setdefault(record_id(record), []).append(record)
-    chosen_tasks = sorted({task for task, _, _ in by_cell})
-    cells = expand(suite, tasks=chosen_tasks, plugin_paths=tuple(plugin_paths),
-                   checkpoint_dir=scratch)
-    plan = Plan(suite=suite, cells=[], published=published)
+    cells = expand(narrowed, tasks=sorted({task for task, _, _ in by_cell}),
+                   plugin_paths=tuple(plugin_paths), checkpoint_dir=scratch)
     expanded = {cell_id(c.info): c for c in cells}
     missing = sorted(set(by_cell) - set(expanded))
     if missing:
@@ -230,24 +260,31 @@ def plan_reproduction(board: Board, suite: Suite, scratch: Path, *,
         raise InputError(f"the board holds {row} · {task} · seed {seed}, which the suite does "
                          "not define: pass the --suite that made it", argument="--suite",
                          value=row)
+    plan = Plan(suite=suite, cells=[], published=published)
+    specs = {t.name: t.model_dump(mode="json") for t in suite.tasks}
     for identity, records in sorted(by_cell.items()):
-        cell = expanded[identity]
-        failure = next((r for r in records if isinstance(r, FailureRecord)), None)
-        if failure is not None:
-            plan.published_failed.append((*identity, failure.reason))
-            continue
-        source = _checkpoint_of(board, cell) if cell.factory.kind == "learned" else None
-        if cell.factory.kind == "learned" and source is None:
-            plan.skipped.append((cell.info.row_name, cell.seed,
-                                 "learned, no checkpoint in the board: it would need "
-                                 "training"))
-            continue
-        _same_configuration(cell, records[0])
-        if source is not None:
-            _copy_checkpoint(source, scratch, cell)
-        plan.cells.append(cell)
+        _place(plan, board, expanded[identity], records, scratch, specs[identity[0]])
     plan.skipped = sorted(set(plan.skipped))
     return plan
+
+
+def _place(plan: Plan, board: Board, cell: Cell, records: list[Record], scratch: Path,
+           task_spec: dict[str, Any]) -> None:
+    """Put ``cell`` in ``plan``: to run, skipped (learned, no checkpoint) or published as
+    failed; ``task_spec`` is the suite's own, which the board's records must name."""
+    failure = next((r for r in records if isinstance(r, FailureRecord)), None)
+    if failure is not None:
+        plan.published_failed.append((*cell_id(cell.info), failure.reason))
+        return
+    source = _checkpoint_of(board, cell) if cell.factory.kind == "learned" else None
+    if cell.factory.kind == "learned" and source is None:
+        plan.skipped.append((cell.info.row_name, cell.seed,
+                             "learned, no checkpoint in the board: it would need training"))
+        return
+    _same_configuration(cell, records[0], task_spec)
+    if source is not None:
+        _copy_checkpoint(source, scratch, cell)
+    plan.cells.append(cell)
 
 
 @dataclass
@@ -274,7 +311,8 @@ class Reproduction:
 
 def reproduce(folder: str | Path | Board, *, suite: str | Path | Suite | None = None,
               tasks: Sequence[str] | None = None,
-              approximators: Sequence[str] | None = None, workers: int = 1,
+              approximators: Sequence[str] | None = None,
+              splits: Sequence[str] | None = None, workers: int = 1,
               in_process: bool = False, store: str | Path | None = None,
               plugin_paths: Sequence[str | Path] = (),
               on_start: Callable[[Plan], None] | None = None,
@@ -282,7 +320,8 @@ def reproduce(folder: str | Path | Board, *, suite: str | Path | Suite | None = 
     """Re-run the board in ``folder`` (or a :class:`Board` read already) into a scratch
     store, deleted afterwards (``store``: kept there, its cells recomputed), in
     ``workers`` processes (``in_process``: in this one); ``suite`` as :func:`board_suite`
-    takes it, or a :class:`~lsbench.suites.Suite`. Raises :class:`InputError` for a folder
+    takes it, or a :class:`~lsbench.suites.Suite`; ``tasks``, ``approximators`` and
+    ``splits`` select (:func:`plan_reproduction`). Raises :class:`InputError` for a folder
     that is not a board or a suite that did not make it; a cell that fails here is in the
     summary."""
     start = time.perf_counter()
@@ -291,7 +330,8 @@ def reproduce(folder: str | Path | Board, *, suite: str | Path | Suite | None = 
     executor = SequentialExecutor() if in_process else ProcessExecutor(workers, plugin_paths)
     with tempfile.TemporaryDirectory(prefix="lsbench-reproduce-") as scratch:
         plan = plan_reproduction(board, made_by, Path(scratch) / "checkpoints", tasks=tasks,
-                                 approximators=approximators, plugin_paths=plugin_paths)
+                                 approximators=approximators, splits=splits,
+                                 plugin_paths=plugin_paths)
         if on_start is not None:
             on_start(plan)
         path = Path(store) if store is not None else Path(scratch) / "reproduced.sqlite"
