@@ -1,22 +1,27 @@
-"""The committed paper-budget checkpoints reproduce the committed paper board.
+"""The committed paper board reproduces from its committed checkpoints, within tolerance.
 
-For each learned approximator and each seed of the paper suite, the checkpoint under
-``leaderboards/paper/checkpoints/<name>/seed-<seed>`` is loaded (weights only, no code)
-and scored on the paper suite's test split, rebuilt from its seed; its per-case |e|, MAE
-and max |e| must equal what ``leaderboards/paper/results.json`` publishes, and the
-training-set hash it carries must be that of the data the records name.
+This is ``lsbench reproduce leaderboards/paper --task accuracy --split test
+--approximator <learned>`` (:func:`lsbench.execution.reproduce.reproduce`): for each
+learned approximator and each seed of the paper suite, the checkpoint under
+``leaderboards/paper/checkpoints/<name>/seed-<seed>`` is loaded (weights only, no code;
+its training set's identity checked against the suite's) and the accuracy task reruns
+on the test split, rebuilt from its seed (``make reproduce-check`` runs every split).
+Every published accuracy metric of it and every per-case |e| must lie within the
+tolerance the accuracy task declares
+(:class:`lsbench.tasks.Tolerance`): 2e-3 of the model's own max |e| on that split, so a
+checkpoint reproduces on another CPU or code path, and a wrong checkpoint, data set or
+model does not.
 """
 
 from __future__ import annotations
 
-from functools import lru_cache
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from lsbench.data.splits import build_splits, dataset_hash
+from lsbench.execution.reproduce import Reproduction, reproduce
 from lsbench.plugins import get_registry
+from lsbench.report.reproduce import Check, compare
 from lsbench.storage.records import MetricRecord, ResultsFile
 from lsbench.suites import load_suite
 
@@ -29,47 +34,39 @@ LEARNED = tuple(sorted(spec.name for spec in SUITE.approximators
 CASES = [(name, seed) for name in LEARNED for seed in SUITE.seeds]
 
 
-@lru_cache(maxsize=1)
-def results() -> ResultsFile:
-    return ResultsFile.model_validate_json((BOARD / "results.json").read_text())
-
-
-def published(name: str, seed: int) -> dict[str, MetricRecord]:
-    """The published test-split accuracy records of one (approximator, seed)."""
-    return {r.metric.name: r for r in results().records
-            if isinstance(r, MetricRecord) and r.cell.task == "accuracy"
-            and r.cell.approximator == name and r.cell.seed == seed
-            and r.metric.split == "test"}
-
-
 def test_every_learned_approximator_and_seed_has_a_committed_checkpoint() -> None:
     assert len(LEARNED) >= 3 and len(SUITE.seeds) >= 3
+    results = ResultsFile.model_validate_json((BOARD / "results.json").read_text())
+    published = {(r.cell.approximator, r.cell.seed) for r in results.records
+                 if isinstance(r, MetricRecord) and r.cell.task == "accuracy"}
     for name, seed in CASES:
         folder = CHECKPOINTS / name / f"seed-{seed}"
         assert folder.is_dir() and any(folder.iterdir()), folder
-        assert published(name, seed), (name, seed)  # and a published row of its own
+        assert (name, seed) in published  # and a published row of its own
+
+
+@pytest.fixture(scope="module")
+def reproduction() -> tuple[Reproduction, list[Check]]:
+    done = reproduce(BOARD, tasks=["accuracy"], approximators=LEARNED, splits=["test"],
+                     in_process=True)
+    return done, compare(done.published, done.records)
+
+
+def test_every_learned_checkpoint_ran_none_skipped(
+        reproduction: tuple[Reproduction, list[Check]]) -> None:
+    done, _ = reproduction
+    assert not done.plan.skipped
+    assert not done.failed, [reason for _, reason in done.summary.failures][:3]
+    assert {(c.info.row_name, c.seed) for c in done.plan.cells} == set(CASES)
 
 
 @pytest.mark.parametrize(("name", "seed"), CASES)
-def test_checkpoint_reproduces_the_published_accuracy(name: str, seed: int) -> None:
-    test = build_splits(SUITE.dataset)["test"]
-    approximator = get_registry().get(name).load(CHECKPOINTS / name / f"seed-{seed}")
-    error = np.abs(approximator.predict(test.k, test.mu, test.a) - test.zeta)
-    records = published(name, seed)
-    per_case = records["mae"].metric.per_case
-    assert per_case is not None
-    np.testing.assert_array_equal(per_case.values(), error)
-    assert float(error.mean()) == records["mae"].metric.value
-    assert float(error.max()) == records["max_abs"].metric.value
-
-
-@pytest.mark.parametrize(("name", "seed"), CASES)
-def test_checkpoint_was_trained_on_the_data_the_records_name(name: str, seed: int) -> None:
-    splits = build_splits(SUITE.dataset)
-    assert SUITE.dataset.train_split is not None
-    loaded = get_registry().get(name).load(CHECKPOINTS / name / f"seed-{seed}")
-    # The checkpoint's training set is the paper suite's train split, rebuilt from its seed ...
-    assert loaded.train_hash == splits[SUITE.dataset.train_split].content_hash
-    # ... and that split belongs to the dataset every published record of it names.
-    named = {r.cell.dataset_hash for r in results().records if r.cell.approximator == name}
-    assert named == {dataset_hash(splits)}
+def test_checkpoint_reproduces_the_published_accuracy_within_tolerance(
+        reproduction: tuple[Reproduction, list[Check]], name: str, seed: int) -> None:
+    _, checks = reproduction
+    mine = [c for c in checks if (c.row, c.seed) == (name, seed)]
+    assert {c.split for c in mine if c.kind == "abs_error"} == {"test"}
+    assert len({c.metric for c in mine}) >= 10  # every accuracy metric of the test split
+    outside = [(c.metric, c.kind, c.split, c.deviation, c.allowed, c.problem)
+               for c in mine if c.judged and not c.ok]
+    assert not outside
