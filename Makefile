@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run solve test bench bench-compare clean
+.PHONY: run solve test reproduce-check bench bench-compare clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -27,6 +27,22 @@ test: $(STAMP)
 	$(BIN)/python -m mypy lsbench plugins
 	# Two test processes, one per core (pytest-xdist); `make bench` stays serial.
 	$(BIN)/python -m pytest -n 2
+	$(MAKE) reproduce-check
+
+# Emulates other machines: the committed boards reproduce within their declared
+# tolerances on code paths this machine does not take by default. LSBENCH_NO_JIT=1 sums
+# the solver and the loops in numpy's order, and labels its own data (a fresh
+# LSBENCH_DATA), as another CPU would; MKL_CBWR=COMPATIBLE ONEDNN_MAX_CPU_ISA=SSE41 move
+# torch's MKL and oneDNN kernels to another instruction set. The paper board's accuracy
+# cells run from its checkpoints under both; the quick board's numeric cells (no cost
+# task: it only measures the machine) with the JIT off.
+REPRODUCE = $(BIN)/lsbench reproduce --quiet --format md --workers 2
+reproduce-check: $(STAMP)
+	data=$$(mktemp -d) && trap 'rm -rf "$$data"' EXIT && \
+	LSBENCH_NO_JIT=1 LSBENCH_DATA="$$data" $(REPRODUCE) leaderboards/paper --task accuracy && \
+	LSBENCH_NO_JIT=1 LSBENCH_DATA="$$data" $(REPRODUCE) leaderboards/quick \
+		--task accuracy --task lipschitz --task closed-loop --task adaptive
+	MKL_CBWR=COMPATIBLE ONEDNN_MAX_CPU_ISA=SSE41 $(REPRODUCE) leaderboards/paper --task accuracy
 
 bench: $(STAMP)
 	$(BIN)/python -m pytest benchmarks --benchmark-only --benchmark-enable -p no:cacheprovider
