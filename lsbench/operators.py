@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.ndimage import correlate1d
 
 from lsbench import _solver_grid
 from lsbench._solver_grid import SolverGrid
@@ -218,27 +217,6 @@ class LotkaSharpeSolution:
     iterations: int
 
 
-def _cumulative_into(f: FloatArray, grid: AgeGrid, out: FloatArray) -> None:
-    """``int_0^{a_i} f`` of f (B, n) into ``out`` (B, n): the grid's quadrature
-    (:meth:`AgeGrid.cumulative_into`), each value formed from its own row alone.
-
-    The interior cells are one correlation along the rows; the one-sided cells at the
-    ends are sums of products along each row by ``np.einsum`` (numpy's own loop), not a
-    matrix product, whose order of summation BLAS chooses by the batch size and the
-    thread count.
-    """
-    p, n = grid.order, grid.n
-    nb, nt = grid.head.shape[0], grid.tail.shape[0]
-    correlate1d(f, grid.interior, axis=-1, output=out, mode="constant")
-    cells = out[:, 1:]
-    if nb:
-        cells[:, :nb] = np.einsum("bq,jq->bj", f[:, :p], grid.head)
-    if nt:
-        cells[:, n - 1 - nt :] = np.einsum("bq,jq->bj", f[:, n - p :], grid.tail)
-    out[:, 0] = 0.0
-    np.cumsum(cells, axis=-1, out=cells)
-
-
 def _moments_into(p: FloatArray, const: SolverGrid, out: FloatArray) -> None:
     """``ν_j = sum_i p_i u_i^j / j!`` (B, J) of the weighted maternity p (B, n), into out.
 
@@ -264,10 +242,11 @@ def _maternity_moments(
     """Moments ``ν_j = sum_i w_i k_i Π_i e^{-ζc a_i} u_i^j / j!`` (B, J) of the net
     maternity about ``ζc = centre`` (B,) (0 when None).
 
-    Per block of ``_ROWS`` rows: ``int μ`` (:func:`_cumulative_into`), one exp, the
-    products with k and w, and the moments (:func:`_moments_into`). One (``_ROWS``, n)
-    buffer is reused, so memory stays bounded and the buffer stays warm in cache. Every
-    step is per row: each sample's moments depend on its own k and μ alone.
+    Per block of ``_ROWS`` rows: ``int μ`` (:meth:`AgeGrid.cumulative_into`, row by
+    row), one exp, the products with k and w, and the moments (:func:`_moments_into`).
+    One (``_ROWS``, n) buffer is reused, so memory stays bounded and the buffer stays
+    warm in cache. Every step is per row: each sample's moments depend on its own k and μ
+    alone.
 
     The values are checked on the way, on blocks already in cache: the second result is
     true when some k or μ is negative, or non-finite (which leaves ``int μ`` or a moment
@@ -285,7 +264,7 @@ def _maternity_moments(
             k_rows, mu_rows = k[block], mu[block]
             suspect |= not (k_rows.min() >= 0 and mu_rows.min() >= 0)
             log_m = buffer[: k_rows.shape[0]]
-            _cumulative_into(mu_rows, grid, log_m)
+            grid.cumulative_into(mu_rows, log_m)
             suspect |= not np.isfinite(log_m[:, -1]).all()
             np.negative(log_m, out=log_m)
             if centre is not None:
