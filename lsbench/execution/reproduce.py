@@ -12,9 +12,10 @@ cell the board published as failed has nothing to compare and is listed too.
 
 Cells are matched to the board by (task, row label, seed), never by cell key: keys
 carry the data's identity, which may legitimately differ between the lsbench that made
-the board and the one reproducing it. The suite is the board's own ``suite.json`` when
-the folder has one, else the shipped suite of the board's name, else ``--suite``; each
-cell's approximator options and key inputs must be the ones the board recorded.
+the board and the one reproducing it. The suite is the one given (``--suite``), else the
+board's own ``suite.json`` when the folder has one, else the shipped suite of the
+board's name; each cell's approximator options and key inputs must be the ones the
+board recorded. Reproducing never trains and never writes into the board's folder.
 """
 
 from __future__ import annotations

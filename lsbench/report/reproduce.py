@@ -345,7 +345,8 @@ def comparison_table(rows: Sequence[MetricRow], title: str, note: str = "") -> T
     for row in rows:
         w = row.worst
         metric = row.metric if row.kind == "value" else f"{row.metric} · {row.kind} (per case)"
-        flips = f"{row.beyond}" + (f" ({w.allowed_beyond} allowed)" if w.allowed_beyond else "")
+        flips = "–" if not row.judged else f"{row.beyond}" + (
+            f" ({w.allowed_beyond} allowed)" if w.allowed_beyond else "")
         table.add([row.task, metric, str(row.values),
                    w.problem or format_value(w.deviation),
                    "–" if not row.judged else format_value(w.allowed),
