@@ -128,13 +128,16 @@ def test_loaded_kernels_and_torch_are_recorded_with_their_isa() -> None:
     from llvmlite import binding
 
     env = _in_a_fresh_process(
-        "import numpy as np, torch\nfrom lsbench.operators import lotka_sharpe\n"
+        # A thread count set in that process, not this one's: the test runner's workers
+        # and their environment may set another.
+        "import numpy as np, torch\ntorch.set_num_threads(3)\n"
+        "from lsbench.operators import lotka_sharpe\n"
         "lotka_sharpe(np.full((3, 101), 2.0), np.zeros((3, 101)), np.linspace(0, 1, 101))",
         LSBENCH_NO_JIT="0")
     assert env["jit"] is True
     assert env["numba_cpu"] == (os.environ.get("NUMBA_CPU_NAME") or binding.get_host_cpu_name())
     assert env["torch_cpu_capability"] == torch.backends.cpu.get_cpu_capability()
-    assert env["torch_threads"] == torch.get_num_threads()
+    assert env["torch_threads"] == 3
 
 
 def test_variables_that_change_the_code_paths_are_recorded(
