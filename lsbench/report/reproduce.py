@@ -19,7 +19,6 @@ SIMD targets, torch's CPU capability, thread counts, the variables that steer th
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -31,16 +30,12 @@ from lsbench.report.render import Field, Table
 from lsbench.storage.records import FailureRecord, Metric, MetricRecord, PerCase
 from lsbench.tasks import Tolerance, metric_tolerance
 
-__all__ = ["Check", "MetricRow", "compare", "comparison_table", "live_isa", "machine_table",
+__all__ = ["Check", "MetricRow", "compare", "comparison_table", "machine_table",
            "machines", "summarise"]
 
 Record = MetricRecord | FailureRecord
 # (task, row label, seed, metric name, split)
 MetricId = tuple[str, str, int, str, str | None]
-# Environment variables that change which kernels run, shown for the reproducing machine.
-PATH_SETTINGS = ("LSBENCH_NO_JIT", "NUMBA_CPU_NAME", "NUMBA_NUM_THREADS", "MKL_CBWR",
-                 "MKL_ENABLE_INSTRUCTIONS", "ONEDNN_MAX_CPU_ISA", "OMP_NUM_THREADS",
-                 "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NPY_DISABLE_CPU_FEATURES")
 
 
 @dataclass(frozen=True)
@@ -242,52 +237,6 @@ def summarise(checks: Sequence[Check]) -> list[MetricRow]:
 # -- machines ------------------------------------------------------------------------
 
 
-def _numpy_simd() -> str | None:
-    import importlib
-
-    try:
-        umath = importlib.import_module("numpy._core._multiarray_umath")
-    except ImportError:  # numpy < 2
-        return None
-    features: dict[str, bool] = getattr(umath, "__cpu_features__", {})
-    dispatch = [f for f in getattr(umath, "__cpu_dispatch__", ()) if features.get(f)]
-    return (list(getattr(umath, "__cpu_baseline__", ())) + dispatch or [None])[-1]
-
-
-def live_isa() -> str:
-    """What decides this process's bits, read here for an environment record that does
-    not say (one written before it recorded them): numpy's best SIMD target, torch's CPU
-    capability and threads when torch is loaded, the JIT, and the variables among
-    :data:`PATH_SETTINGS` that are set."""
-    import sys
-
-    from lsbench.jit import jit_disabled
-
-    parts = [f"numpy {simd}"] if (simd := _numpy_simd()) else []
-    torch = sys.modules.get("torch")
-    if torch is not None:
-        parts.append(f"torch {torch.backends.cpu.get_cpu_capability()}, "
-                     f"{torch.get_num_threads()} threads")
-    parts.append("JIT off" if jit_disabled() else "JIT on")
-    parts += [f"{name}={os.environ[name]}" for name in PATH_SETTINGS if name in os.environ]
-    return ", ".join(parts)
-
-
-def _grouped(environments: Sequence[Any]) -> list[tuple[Any, str]]:
-    """The distinct machines among ``environments`` with what decides their bits, from
-    :func:`lsbench.storage.provenance.machines` where this lsbench has it (else each
-    distinct environment, with nothing said about its bits)."""
-    from lsbench.storage import provenance
-
-    grouping = getattr(provenance, "machines", None)
-    if grouping is not None:
-        return list(grouping(environments))
-    distinct: dict[str, Any] = {}
-    for env in environments:
-        distinct.setdefault(env.model_dump_json(), env)
-    return [(env, "") for env in distinct.values()]
-
-
 def _versions(env: Any) -> str:
     commit = (env.git_commit or "no commit")[:12] + ("+dirty" if str(
         env.git_commit).endswith("+dirty") else "")
@@ -298,19 +247,17 @@ def _versions(env: Any) -> str:
 def machines(published: Sequence[Record], reproduced: Sequence[Record]) -> list[dict[str, Any]]:
     """The machines that made the board (``role`` ``board``) and the one reproducing it
     (``role`` ``reproduction``): CPU, cores, what decides the bits (SIMD, BLAS, numba's
-    CPU, torch's capability, the JIT, threads, the variables that steer them: what the
-    records' environments hold; for the reproduction, what :func:`live_isa` reads when
-    they hold nothing), the versions, and the whole environment."""
+    CPU, torch's capability, the JIT, threads, the variables that steer them, as the
+    records' environments hold them), the versions, and the whole environment."""
     from lsbench.storage.provenance import environment
+    from lsbench.storage.provenance import machines as grouped
 
     out: list[dict[str, Any]] = []
     for role, records in (("board", published), ("reproduction", reproduced)):
         envs = [r.provenance.environment for r in records]
         if role == "reproduction" and not envs:
             envs = [environment()]
-        for env, isa in _grouped(envs):
-            if role == "reproduction" and not isa:
-                isa = live_isa()
+        for env, isa in grouped(envs):
             out.append({"role": role, "cpu": env.cpu, "cores": env.cpu_count,
                         "machine": env.machine, "isa": isa or "not recorded",
                         "versions": _versions(env),
