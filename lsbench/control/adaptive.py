@@ -23,7 +23,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -153,22 +153,13 @@ def _exact(k: FloatArray, mu: FloatArray, a: FloatArray) -> FloatArray:
 
 def _gradient(x: FloatArray, h: float, out: FloatArray) -> FloatArray:
     """``∂a x`` by second-order differences, as ``np.gradient(x, h, axis=-1,
-    edge_order=2)``, into ``out`` (written by hand: np.gradient allocates and costs as
-    much as the rest of a step)."""
+    edge_order=2)``, into ``out`` (written by hand: np.gradient allocates its result on
+    every call, and the loop calls it every step)."""
     np.subtract(x[..., 2:], x[..., :-2], out=out[..., 1:-1])
     out[..., 1:-1] *= 0.5 / h
     out[..., 0] = x[..., :3] @ (_EDGE / h)
     out[..., -1] = x[..., -3:] @ (-_EDGE[::-1] / h)
     return out
-
-
-def _mark_failed(ok: NDArray[np.bool_], end: NDArray[np.int64], failure: list[str | None],
-                 cases: NDArray[np.intp], step: int, reason: str) -> None:
-    for b in (int(i) for i in cases):
-        if ok[b]:
-            ok[b] = False
-            failure[b] = reason
-            end[b] = max(step - 1, 0)
 
 
 def _unusable(cases: NDArray[np.intp], k_hat: FloatArray, mu_hat: FloatArray,
@@ -221,6 +212,359 @@ def simulate_adaptive_batch(
                      gains=gains, record_steps=record_steps, blowup=blowup)
 
 
+@dataclass(eq=False)
+class _Loop:
+    """B adaptive loops side by side: what is fixed for the run, and the state the steps
+    advance in place. Profiles are (B, 2, n) unless said; ``x`` and ``x_next`` swap
+    every step."""
+
+    grid: AgeGrid
+    steps: int
+    gains: AdaptiveGains
+    beta: float
+    epsilon: float
+    blowup: float
+    k: FloatArray
+    g: FloatArray
+    decay: FloatArray  # exp(-∫ μ) over each cell, (B, 2, n - 1)
+    bc: FloatArray  # 1 - w_0 k(0), (B, 2): the implicit newborns
+    x1star0: FloatArray  # (B,)
+    pi: FloatArray  # the exact π0 of each species
+    norm: FloatArray  # x_i*(0) κ_i, (B, 2)
+    x_init: FloatArray
+    x: FloatArray
+    x_next: FloatArray
+    k_hat: FloatArray
+    mu_hat: FloatArray
+    flat_k: FloatArray  # views of k_hat, mu_hat as the (2 B, n) rows ζ̂ is asked for
+    flat_mu: FloatArray
+    sigma: FloatArray
+    rho: FloatArray
+    grad: FloatArray  # scratch
+    tmp: FloatArray
+    y: FloatArray
+
+    @property
+    def size(self) -> int:
+        return self.x.shape[0]
+
+    def swap(self) -> None:
+        self.x, self.x_next = self.x_next, self.x
+
+
+@dataclass(eq=False)
+class _Status:
+    """Which cases still run; a failed case keeps its reason and last good step."""
+
+    ok: NDArray[np.bool_]
+    end: NDArray[np.int64]
+    failure: list[str | None]
+    all_ok: bool = True
+
+    @classmethod
+    def start(cls, size: int, steps: int) -> _Status:
+        return cls(np.ones(size, dtype=bool), np.full(size, steps), [None] * size)
+
+    def fail(self, cases: NDArray[np.intp], step: int, reason: str) -> None:
+        """Stop those of ``cases`` still running at ``step``, for ``reason``."""
+        for b in (int(i) for i in cases):
+            if self.ok[b]:
+                self.ok[b] = False
+                self.failure[b] = reason
+                self.end[b] = max(step - 1, 0)
+        self.all_ok = bool(self.ok.all())
+
+
+@dataclass(eq=False)
+class _Log:
+    """u (T, B), η and ζ̂ (T, B, 2) at every step (NaN after a case stops), the estimates
+    at the requested steps, and the time spent inside the approximator."""
+
+    u: FloatArray
+    eta: FloatArray
+    zeta_hat: FloatArray
+    wanted: list[set[int]]
+    record_at: set[int]
+    recorded: list[list[tuple[float, FloatArray, FloatArray]]]
+    predict_seconds: float = 0.0
+
+    @classmethod
+    def start(cls, size: int, steps: int,
+              record_steps: Sequence[ArrayLike] | None) -> _Log:
+        wanted = [set(np.asarray(s, dtype=np.int64).tolist())
+                  for s in (record_steps or [[]] * size)]
+        return cls(u=np.full((steps + 1, size), np.nan),
+                   eta=np.full((steps + 1, size, 2), np.nan),
+                   zeta_hat=np.full((steps + 1, size, 2), np.nan), wanted=wanted,
+                   record_at=set().union(*wanted) if wanted else set(),
+                   recorded=[[] for _ in range(size)])
+
+    def keep_estimates(self, step: int, t: float, loop: _Loop, ok: NDArray[np.bool_]) -> None:
+        if step in self.record_at:
+            for b in range(loop.size):
+                if ok[b] and step in self.wanted[b]:
+                    self.recorded[b].append((t, loop.k_hat[b].copy(), loop.mu_hat[b].copy()))
+
+    def predict(self, fn: ZetaHatFn, loop: _Loop) -> FloatArray:
+        """ζ̂ (B, 2) at the current estimates, the call timed."""
+        called = time.perf_counter()
+        zeta_hat = np.ascontiguousarray(fn(loop.flat_k, loop.flat_mu, loop.grid.a),
+                                        dtype=np.float64).reshape(loop.size, 2)
+        self.predict_seconds += time.perf_counter() - called
+        return zeta_hat
+
+
+class _Gains(NamedTuple):
+    """κ̂, γ̂ (B, 2) and π̂0 (B, 2, n) at the current estimates; ``usable`` (B,)."""
+
+    kappa: FloatArray
+    gamma: FloatArray
+    pi0: FloatArray
+    usable: NDArray[np.bool_]
+
+
+def _checked_profiles(size: int, n: int, **named: Sequence[ArrayLike]) -> list[FloatArray]:
+    """Each of ``named`` stacked to (B, 2, n) float64 copies, refused unless finite and
+    non-negative."""
+    out = []
+    for name, values in named.items():
+        arr = np.stack([np.asarray(v, dtype=np.float64) for v in values]).copy()
+        if arr.shape != (size, 2, n) or not np.isfinite(arr).all() or (arr < 0).any():
+            raise InputError(f"{name} must hold finite, non-negative (2, {n}) profiles",
+                             argument=name, value=arr.shape)
+        out.append(arr)
+    return out
+
+
+def _setup(plants: Sequence[Plant], equilibria: Sequence[Equilibrium],
+           x0s: Sequence[ArrayLike], k_hat0s: Sequence[ArrayLike],
+           mu_hat0s: Sequence[ArrayLike], horizon: float, gains: AdaptiveGains,
+           beta: float, epsilon: float, blowup: float) -> _Loop:
+    """The loops' constants and their state at t = 0 (zero filters)."""
+    size, grid = len(plants), plants[0].grid
+    k, g = np.stack([p.k for p in plants]), np.stack([p.g for p in plants])
+    decay = np.exp(-grid.cell_integrals(np.stack([p.mu for p in plants])))
+    x, k_hat, mu_hat = _checked_profiles(size, grid.n, x0=x0s, k_hat0=k_hat0s,
+                                         mu_hat0=mu_hat0s)
+    x_next = np.empty_like(x)
+    x_next[..., 0] = 0.0
+    return _Loop(
+        grid=grid, steps=max(1, round(horizon / grid.h)), gains=gains, beta=beta,
+        epsilon=epsilon, blowup=blowup, k=k, g=g, decay=decay,
+        bc=1.0 - grid.weights[0] * k[:, :, 0],
+        x1star0=np.array([e.x1star0 for e in equilibria]),
+        pi=np.stack([np.stack([e.pi01, e.pi02]) for e in equilibria]),
+        norm=np.array([[e.x1star0 * e.kappa1, e.x2star0 * e.kappa2] for e in equilibria]),
+        x_init=x.copy(), x=x, x_next=x_next, k_hat=k_hat, mu_hat=mu_hat,
+        flat_k=k_hat.reshape(2 * size, grid.n), flat_mu=mu_hat.reshape(2 * size, grid.n),
+        sigma=np.zeros_like(x), rho=np.zeros_like(x), grad=np.empty_like(x),
+        tmp=np.empty_like(x), y=np.empty_like(x))
+
+
+class _NumpyPath:
+    """The steps around ``zeta_hat_fn`` in numpy: the fallback, and the kernels' oracle."""
+
+    def __init__(self, loop: _Loop) -> None:
+        self.workspace = _GainsWorkspace(loop.grid, loop.g)
+
+    def gains(self, loop: _Loop, zeta_hat: FloatArray) -> tuple[_Gains, bool]:
+        """The gains, and whether every case's ζ̂ and gains are usable."""
+        gains = _Gains(*self.workspace(loop.k_hat, loop.mu_hat, zeta_hat))
+        return gains, bool(gains.usable.all()) and bool(np.isfinite(zeta_hat).all())
+
+    def control(self, loop: _Loop, gains: _Gains, zeta_hat: FloatArray, status: _Status
+                ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_] | None]:
+        """û (B,) (eq. ``eq-eta-cont-PDE``), η (B, 2) of the exact π0, and the cases that
+        escaped (None when none did)."""
+        beta, epsilon, w, tmp = loop.beta, loop.epsilon, loop.grid.weights, loop.tmp
+        z1, z2 = zeta_hat[:, 0], zeta_hat[:, 1]
+        a_hat = 1.0 / (loop.x1star0 * gains.gamma[:, 1])
+        c0 = z2 - a_hat + beta * ((1 + epsilon) * (z2 - z1) - epsilon * a_hat)
+        np.multiply(loop.x, gains.pi0, out=tmp)
+        p_hat = tmp @ w
+        u = (c0 - beta * gains.kappa[:, 0] / gains.gamma[:, 1] / p_hat[:, 0]
+             + beta * (1 + epsilon) * gains.gamma[:, 0] / gains.kappa[:, 1] * p_hat[:, 1])
+        if not status.all_ok:
+            u[~status.ok] = 0.0
+        np.multiply(loop.x, loop.pi, out=tmp)
+        eta = np.log((tmp @ w) / loop.norm)
+        if np.abs(eta).max() < loop.blowup and np.isfinite(u).all():
+            return u, eta, None
+        return u, eta, ~(np.isfinite(u) & (np.abs(eta) < loop.blowup).all(1))
+
+    def advance(self, loop: _Loop, u: FloatArray, status: _Status, t: float) -> None:
+        """One explicit Euler step of the update laws, then of the plant, from t."""
+        np.multiply(loop.g, loop.x[:, ::-1], out=loop.tmp)
+        loss = loop.tmp @ loop.grid.weights  # ∫ g1 x2, ∫ g2 x1
+        loss[:, 1] = 1.0 / loss[:, 1]
+        rate = u[:, None] + loss
+        if not status.all_ok:
+            u[~status.ok], rate[~status.ok] = 0.0, 0.0
+        _update_k_hat(loop)
+        _update_mu_hat(loop, rate, t)
+        _advance_plant(loop, rate, status)
+        loop.swap()
+
+
+def _update_k_hat(loop: _Loop) -> None:
+    """eq. ``eq:khat-update``, at the current state, projected onto k̂ ≥ 0."""
+    x, tmp, w = loop.x, loop.tmp, loop.grid.weights
+    np.multiply(loop.k_hat, x, out=tmp)
+    excess = x[..., 0] - tmp @ w
+    np.multiply(x, x, out=tmp)
+    excess /= 1.0 + tmp @ w
+    np.multiply(x, (loop.grid.h * loop.gains.gamma_k * excess)[..., None], out=tmp)
+    loop.k_hat += tmp
+    np.maximum(loop.k_hat, 0.0, out=loop.k_hat)
+
+
+def _update_mu_hat(loop: _Loop, rate: FloatArray, t: float) -> None:
+    """The filters σ, ρ and eq. ``eq:uhat-update``, projected onto μ̂ ≥ 0; ``rate``
+    (B, 2) is ``u + ℓ_i``."""
+    x, tmp, grad, h = loop.x, loop.tmp, loop.grad, loop.grid.h
+    alpha = loop.gains.alpha
+    decay_filter = 1.0 - h * alpha
+    _gradient(x, h, grad)
+    np.multiply(rate[..., None], x, out=tmp)
+    grad += tmp  # r = -(∂a x + rate x)
+    loop.sigma *= decay_filter
+    np.multiply(x, h, out=tmp)
+    loop.sigma += tmp
+    loop.rho *= decay_filter
+    grad *= h
+    loop.rho -= grad
+    y = loop.y
+    np.multiply(loop.sigma, alpha, out=y)
+    y += loop.rho
+    y -= x
+    np.multiply(loop.x_init, math.exp(-alpha * (t + h)), out=tmp)
+    y += tmp
+    np.multiply(loop.mu_hat, loop.sigma, out=tmp)
+    y -= tmp  # y - μ̂ σ
+    np.multiply(loop.sigma, loop.sigma, out=tmp)
+    tmp += 1.0
+    np.divide(loop.sigma, tmp, out=tmp)
+    tmp *= h * loop.gains.gamma_mu
+    tmp *= y
+    loop.mu_hat += tmp
+    np.maximum(loop.mu_hat, 0.0, out=loop.mu_hat)
+
+
+def _advance_plant(loop: _Loop, rate: FloatArray, status: _Status) -> None:
+    """The plant into ``x_next``: exact transport, exponential losses, implicit newborns;
+    a stopped case keeps its state."""
+    x, x_next = loop.x, loop.x_next
+    np.multiply(x[..., :-1], loop.decay, out=x_next[..., 1:])
+    x_next[..., 1:] *= np.exp(-loop.grid.h * rate)[..., None]
+    x_next[..., 0] = 0.0
+    np.multiply(loop.k, x_next, out=loop.tmp)
+    x_next[..., 0] = (loop.tmp @ loop.grid.weights) / loop.bc
+    if not status.all_ok:
+        x_next[~status.ok] = x[~status.ok]
+
+
+class _CompiledPath:
+    """The same steps in the kernels of :mod:`lsbench.control._compiled`, on buffers
+    allocated once."""
+
+    def __init__(self, loop: _Loop, kernels: Any) -> None:
+        size, h, opts = loop.size, loop.grid.h, loop.gains
+        self.kernels = kernels
+        self.gains_ = _Gains(np.empty((size, 2)), np.empty((size, 2)), np.empty_like(loop.x),
+                             np.ones(size, dtype=bool))
+        self.log_n, self.survival = np.empty_like(loop.x), np.empty_like(loop.x)
+        self.u, self.eta = np.empty(size), np.empty((size, 2))
+        self.escaped = np.zeros(size, dtype=bool)
+        self.constants = np.array([h, h * opts.gamma_k, h * opts.gamma_mu, opts.alpha,
+                                   1.0 - h * opts.alpha, 0.0])
+
+    def gains(self, loop: _Loop, zeta_hat: FloatArray) -> tuple[_Gains, bool]:
+        grid, out = loop.grid, self.gains_
+        # Whether every ζ̂ is finite and every case's gains representable.
+        good = self.kernels.adaptive_log_survival(loop.mu_hat, zeta_hat, grid.a, grid.interior,
+                                                  grid.head, grid.tail, self.log_n, out.usable)
+        np.exp(self.log_n, out=self.survival)
+        good &= self.kernels.adaptive_gains(loop.k_hat, self.survival, loop.g, grid.interior,
+                                            grid.head, grid.tail, grid.moment_weights,
+                                            grid.weights, out.pi0, out.kappa, out.gamma,
+                                            out.usable)
+        return out, good
+
+    def control(self, loop: _Loop, gains: _Gains, zeta_hat: FloatArray, status: _Status
+                ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_] | None]:
+        inside = self.kernels.adaptive_control(
+            loop.x, gains.pi0, loop.pi, loop.grid.weights, zeta_hat, gains.kappa,
+            gains.gamma, loop.x1star0, loop.norm, loop.beta, loop.epsilon, loop.blowup,
+            status.ok, self.u, self.eta, self.escaped)
+        return self.u, self.eta, None if inside else self.escaped
+
+    def advance(self, loop: _Loop, u: FloatArray, status: _Status, t: float) -> None:
+        self.constants[5] = math.exp(-loop.gains.alpha * (t + loop.grid.h))
+        self.kernels.adaptive_advance(loop.x, loop.x_next, loop.k_hat, loop.mu_hat,
+                                      loop.sigma, loop.rho, loop.x_init, loop.k, loop.g,
+                                      loop.decay, loop.grid.weights, loop.bc, u, status.ok,
+                                      self.constants)
+        loop.swap()
+
+
+def _stop_unusable(loop: _Loop, status: _Status, gains: _Gains, zeta_hat: FloatArray,
+                   step: int, t: float) -> None:
+    """Fail the cases whose ζ̂ is not finite or whose gains are unusable, and give the
+    stopped cases harmless values so the batch's arithmetic stays finite."""
+    ok = status.ok
+    finite = np.isfinite(zeta_hat).all(axis=1)
+    for b in (int(i) for i in np.flatnonzero(ok & ~finite)):
+        status.fail(np.array([b]), step, f"at t = {t:.6g}: zeta_hat is {zeta_hat[b].tolist()}")
+    for b, why in _unusable(np.flatnonzero(ok & ~gains.usable), loop.k_hat, loop.mu_hat,
+                            loop.g, zeta_hat, loop.grid, t).items():
+        status.fail(np.array([b]), step, why)
+    dead = ~ok
+    zeta_hat[dead], gains.kappa[dead], gains.gamma[dead] = 1.0, 1.0, 1.0
+    gains.pi0[dead] = 1.0
+
+
+def _step(loop: _Loop, path: _NumpyPath | _CompiledPath, status: _Status, log: _Log, fn: ZetaHatFn,
+          step: int) -> bool:
+    """Record, ask for ζ̂, control, and advance to the next step; False when the run ends
+    here (the horizon reached, or every case stopped)."""
+    t = step * loop.grid.h
+    log.keep_estimates(step, t, loop, status.ok)
+    zeta_hat = log.predict(fn, loop)
+    gains, good = path.gains(loop, zeta_hat)
+    if not good:
+        _stop_unusable(loop, status, gains, zeta_hat, step, t)
+    u, eta, escaped = path.control(loop, gains, zeta_hat, status)
+    log.u[step], log.eta[step], log.zeta_hat[step] = u, eta, zeta_hat
+    if escaped is not None:
+        status.fail(np.flatnonzero(status.ok & escaped), step, f"plant blew up at t = {t:.6g}")
+    if step == loop.steps or not status.ok.any():
+        return False
+    path.advance(loop, u, status, t)
+    return True
+
+
+def _runs(loop: _Loop, status: _Status, log: _Log, seconds: float) -> list[AdaptiveRun]:
+    """One :class:`AdaptiveRun` per case, its logs cut at its last good step."""
+    n, size, h = loop.grid.n, loop.size, loop.grid.h
+    t_all = np.arange(loop.steps + 1, dtype=np.float64) * h
+    runs = []
+    for b in range(size):
+        stop = int(status.end[b]) + 1
+        rec = log.recorded[b]
+        traj = Trajectory(model="adaptive", actuation="raw", horizon=loop.steps * h,
+                          t=t_all[:stop], u=log.u[:stop, b].copy(),
+                          eta=log.eta[:stop, b].copy(), zeta_hat=log.zeta_hat[:stop, b].copy(),
+                          failure=status.failure[b])
+        runs.append(AdaptiveRun(
+            trajectory=traj, k_hat=loop.k_hat[b].copy(), mu_hat=loop.mu_hat[b].copy(),
+            recorded_t=np.array([r[0] for r in rec]),
+            recorded_k=np.array([r[1] for r in rec]).reshape(-1, 2, n),
+            recorded_mu=np.array([r[2] for r in rec]).reshape(-1, 2, n),
+            seconds=seconds / size, predict_seconds=log.predict_seconds / size,
+        ))
+    return runs
+
+
 def _simulate(
     plants: Sequence[Plant],
     equilibria: Sequence[Equilibrium],
@@ -237,185 +581,22 @@ def _simulate(
     blowup: float = 30.0,
     compiled: bool,
 ) -> list[AdaptiveRun]:
+    """:func:`simulate_adaptive_batch` on the kernels (``compiled``, when loaded) or numpy."""
     check_beta_epsilon(beta, epsilon)
-    opts = gains or AdaptiveGains()
-    fn = zeta_hat_fn or _exact
-    size = len(plants)
-    grid = plants[0].grid
-    n, h, w = grid.n, grid.h, grid.weights
-    steps = max(1, round(horizon / h))
-    k = np.stack([p.k for p in plants])
-    g = np.stack([p.g for p in plants])
-    decay = np.exp(-grid.cell_integrals(np.stack([p.mu for p in plants])))
-    x = np.stack([np.asarray(v, dtype=np.float64) for v in x0s])
-    x_init = x.copy()
-    k_hat = np.stack([np.asarray(v, dtype=np.float64) for v in k_hat0s]).copy()
-    mu_hat = np.stack([np.asarray(v, dtype=np.float64) for v in mu_hat0s]).copy()
-    for name, arr in (("x0", x), ("k_hat0", k_hat), ("mu_hat0", mu_hat)):
-        if arr.shape != (size, 2, n) or not np.isfinite(arr).all() or (arr < 0).any():
-            raise InputError(f"{name} must hold finite, non-negative (2, {n}) profiles",
-                             argument=name, value=arr.shape)
-    workspace = _GainsWorkspace(grid, g)
-    sigma, rho = np.zeros_like(x), np.zeros_like(x)
-    x_next, grad, tmp, y = (np.empty_like(x) for _ in range(4))
-    flat_k, flat_mu = k_hat.reshape(2 * size, n), mu_hat.reshape(2 * size, n)
-    x_next[..., 0] = 0.0
-    x1star0 = np.array([e.x1star0 for e in equilibria])
-    pi = np.stack([np.stack([e.pi01, e.pi02]) for e in equilibria])
-    norm = np.array([[e.x1star0 * e.kappa1, e.x2star0 * e.kappa2] for e in equilibria])
-    bc = 1.0 - w[0] * k[:, :, 0]
-    wanted = [set(np.asarray(s, dtype=np.int64).tolist()) for s in (record_steps or [[]] * size)]
-    record_at = set().union(*wanted) if wanted else set()
-    recorded: list[list[tuple[float, FloatArray, FloatArray]]] = [[] for _ in range(size)]
-    u_log = np.full((steps + 1, size), np.nan)
-    eta_log = np.full((steps + 1, size, 2), np.nan)
-    z_log = np.full((steps + 1, size, 2), np.nan)
-    ok = np.ones(size, dtype=bool)
-    end = np.full(size, steps)
-    failure: list[str | None] = [None] * size
-    decay_filter = 1.0 - h * opts.alpha
-    k_rate, mu_rate = h * opts.gamma_k, h * opts.gamma_mu
-    beta_eps = beta * (1 + epsilon)
-    all_ok = True
+    loop = _setup(plants, equilibria, x0s, k_hat0s, mu_hat0s, horizon,
+                  gains or AdaptiveGains(), beta, epsilon, blowup)
     kernels = compiled_kernels() if compiled else None
-    # The compiled path's per-step buffers (the numpy path allocates its own).
-    kappa_hat, gamma_hat = np.empty((size, 2)), np.empty((size, 2))
-    pihat, usable = np.empty_like(x), np.ones(size, dtype=bool)
-    log_n, survival = np.empty_like(x), np.empty_like(x)
-    u, eta, escaped = np.empty(size), np.empty((size, 2)), np.zeros(size, dtype=bool)
-    constants = np.array([h, k_rate, mu_rate, opts.alpha, decay_filter, 0.0])
-    predict_seconds = 0.0
-    clock = time.perf_counter
-    start = clock()
+    path: _NumpyPath | _CompiledPath = (_NumpyPath(loop) if kernels is None
+                                        else _CompiledPath(loop, kernels))
+    status = _Status.start(loop.size, loop.steps)
+    log = _Log.start(loop.size, loop.steps, record_steps)
+    fn = zeta_hat_fn or _exact
+    start = time.perf_counter()
     with np.errstate(all="ignore"):
-        for step in range(steps + 1):
-            t = step * h
-            if step in record_at:
-                for b in range(size):
-                    if ok[b] and step in wanted[b]:
-                        recorded[b].append((t, k_hat[b].copy(), mu_hat[b].copy()))
-            called = clock()
-            zeta_hat = np.ascontiguousarray(fn(flat_k, flat_mu, grid.a),
-                                            dtype=np.float64).reshape(size, 2)
-            predict_seconds += clock() - called
-            if kernels is None:
-                kappa_hat, gamma_hat, pihat, usable = workspace(k_hat, mu_hat, zeta_hat)
-                good = bool(usable.all())
-            else:
-                # Whether every ζ̂ is finite and every case's gains representable.
-                good = kernels.adaptive_log_survival(mu_hat, zeta_hat, grid.a, grid.interior,
-                                                     grid.head, grid.tail, log_n, usable)
-                np.exp(log_n, out=survival)
-                good &= kernels.adaptive_gains(k_hat, survival, g, grid.interior, grid.head,
-                                               grid.tail, grid.moment_weights, w, pihat,
-                                               kappa_hat, gamma_hat, usable)
-            if not (good and (kernels is not None or np.isfinite(zeta_hat).all())):
-                finite = np.isfinite(zeta_hat).all(axis=1)
-                for b in (int(i) for i in np.flatnonzero(ok & ~finite)):
-                    _mark_failed(ok, end, failure, np.array([b]), step,
-                                 f"at t = {t:.6g}: zeta_hat is {zeta_hat[b].tolist()}")
-                for b, why in _unusable(np.flatnonzero(ok & ~usable), k_hat, mu_hat, g,
-                                        zeta_hat, grid, t).items():
-                    _mark_failed(ok, end, failure, np.array([b]), step, why)
-                all_ok = bool(ok.all())
-                dead = ~ok
-                zeta_hat[dead], kappa_hat[dead], gamma_hat[dead] = 1.0, 1.0, 1.0
-                pihat[dead] = 1.0
-            if kernels is None:
-                z1, z2 = zeta_hat[:, 0], zeta_hat[:, 1]
-                a_hat = 1.0 / (x1star0 * gamma_hat[:, 1])
-                c0 = z2 - a_hat + beta * ((1 + epsilon) * (z2 - z1) - epsilon * a_hat)
-                np.multiply(x, pihat, out=tmp)
-                p_hat = tmp @ w
-                u = (c0 - beta * kappa_hat[:, 0] / gamma_hat[:, 1] / p_hat[:, 0]
-                     + beta_eps * gamma_hat[:, 0] / kappa_hat[:, 1] * p_hat[:, 1])
-                if not all_ok:
-                    u[~ok] = 0.0
-                np.multiply(x, pi, out=tmp)
-                eta = np.log((tmp @ w) / norm)
-                inside = bool(np.abs(eta).max() < blowup and np.isfinite(u).all())
-            else:
-                inside = kernels.adaptive_control(x, pihat, pi, w, zeta_hat, kappa_hat,
-                                                  gamma_hat, x1star0, norm, beta, epsilon,
-                                                  blowup, ok, u, eta, escaped)
-            u_log[step], eta_log[step], z_log[step] = u, eta, zeta_hat
-            if not inside:
-                if kernels is None:
-                    escaped = ~(np.isfinite(u) & (np.abs(eta) < blowup).all(1))
-                _mark_failed(ok, end, failure, np.flatnonzero(ok & escaped), step,
-                             f"plant blew up at t = {t:.6g}")
-                all_ok = bool(ok.all())
-            if step == steps or not ok.any():
+        for step in range(loop.steps + 1):
+            if not _step(loop, path, status, log, fn, step):
                 break
-            if kernels is not None:
-                constants[5] = math.exp(-opts.alpha * (t + h))
-                kernels.adaptive_advance(x, x_next, k_hat, mu_hat, sigma, rho, x_init, k, g,
-                                         decay, w, bc, u, ok, constants)
-                x, x_next = x_next, x
-                continue
-            np.multiply(g, x[:, ::-1], out=tmp)
-            loss = tmp @ w  # ∫ g1 x2, ∫ g2 x1
-            loss[:, 1] = 1.0 / loss[:, 1]
-            rate = u[:, None] + loss
-            if not all_ok:
-                u[~ok], rate[~ok] = 0.0, 0.0
-            # Update laws, evaluated at the current state (explicit Euler).
-            np.multiply(k_hat, x, out=tmp)
-            excess = x[..., 0] - tmp @ w
-            np.multiply(x, x, out=tmp)
-            excess /= 1.0 + tmp @ w
-            np.multiply(x, (k_rate * excess)[..., None], out=tmp)
-            k_hat += tmp
-            np.maximum(k_hat, 0.0, out=k_hat)
-            _gradient(x, h, grad)
-            np.multiply(rate[..., None], x, out=tmp)
-            grad += tmp  # r = -(∂a x + rate x)
-            sigma *= decay_filter
-            np.multiply(x, h, out=tmp)
-            sigma += tmp
-            rho *= decay_filter
-            grad *= h
-            rho -= grad
-            np.multiply(sigma, opts.alpha, out=y)
-            y += rho
-            y -= x
-            np.multiply(x_init, math.exp(-opts.alpha * (t + h)), out=tmp)
-            y += tmp
-            np.multiply(mu_hat, sigma, out=tmp)
-            y -= tmp  # y - μ̂ σ
-            np.multiply(sigma, sigma, out=tmp)
-            tmp += 1.0
-            np.divide(sigma, tmp, out=tmp)
-            tmp *= mu_rate
-            tmp *= y
-            mu_hat += tmp
-            np.maximum(mu_hat, 0.0, out=mu_hat)
-            # The plant: exact transport, exponential losses, implicit newborns.
-            np.multiply(x[..., :-1], decay, out=x_next[..., 1:])
-            x_next[..., 1:] *= np.exp(-h * rate)[..., None]
-            x_next[..., 0] = 0.0
-            np.multiply(k, x_next, out=tmp)
-            x_next[..., 0] = (tmp @ w) / bc
-            if not all_ok:
-                x_next[~ok] = x[~ok]
-            x, x_next = x_next, x
-    seconds = clock() - start
-    t_all = np.arange(steps + 1, dtype=np.float64) * h
-    runs = []
-    for b in range(size):
-        stop = int(end[b]) + 1
-        rec = recorded[b]
-        traj = Trajectory(model="adaptive", actuation="raw", horizon=steps * h,
-                          t=t_all[:stop], u=u_log[:stop, b].copy(), eta=eta_log[:stop, b].copy(),
-                          zeta_hat=z_log[:stop, b].copy(), failure=failure[b])
-        runs.append(AdaptiveRun(
-            trajectory=traj, k_hat=k_hat[b].copy(), mu_hat=mu_hat[b].copy(),
-            recorded_t=np.array([r[0] for r in rec]),
-            recorded_k=np.array([r[1] for r in rec]).reshape(-1, 2, n),
-            recorded_mu=np.array([r[2] for r in rec]).reshape(-1, 2, n),
-            seconds=seconds / size, predict_seconds=predict_seconds / size,
-        ))
-    return runs
+    return _runs(loop, status, log, time.perf_counter() - start)
 
 
 def simulate_adaptive(
