@@ -3,10 +3,10 @@
 In one process, on the quick suite's closed-loop case set (n = 501, T = 25) with one
 approximator (newton):
 
-- PDE cases per second: the per-case loop on the numpy path (the baseline the issue
-  names), the batched loop on the numpy path, and the batched loop with the compiled
-  kernel (both batched figures reuse the exact-ζ runs, as every approximator after the
-  first does); the per-case loop with the kernel too, for reference;
+- PDE cases per second: the per-case loop on the numpy path (the baseline), the batched
+  loop on the numpy path, and the batched loop with the compiled kernel (both batched
+  figures reuse the exact-ζ runs, as every approximator after the first does); the
+  per-case loop with the kernel too, for reference;
 - reduced-model cases per second: the per-case loop (LSODA) and the batched RK4;
 - the adaptive loop with the exact solver (default plant, T = 2): total, predict and
   harness time per step on both paths;
@@ -14,7 +14,8 @@ approximator (newton):
   paths.
 
 The numpy path is forced by hiding the kernels (as ``LSBENCH_NO_JIT=1`` would).
-Usage: ``python benchmarks/closed_loop_kernels.py [--baseline-cases 8]``.
+Usage, from the repository root (the per-case loop is the tests' oracle,
+:mod:`tests.oracles`): ``python -m benchmarks.closed_loop_kernels [--baseline-cases 8]``.
 """
 
 from __future__ import annotations
@@ -30,11 +31,12 @@ from lsbench_plugins.newton import Newton
 from lsbench import jit
 from lsbench.control import default_plant, figure5_ic, pde
 from lsbench.control.adaptive import simulate_adaptive_batch
-from lsbench.control.closed_loop import compare_with_exact, compare_with_exact_per_case
+from lsbench.control.closed_loop import compare_with_exact
 from lsbench.data.families import sample_paper_family
 from lsbench.suites import load_suite
 from lsbench.tasks import TaskContext, checked_predict
 from lsbench.tasks.closed_loop import ClosedLoopOptions, ClosedLoopTask
+from tests.oracles import compare_with_exact_per_case
 
 
 def numpy_path() -> AbstractContextManager[None]:

@@ -10,10 +10,9 @@ The bisection reference evaluates the residual the way eq. ``Lotkasharpe`` reads
 (trapezoid survival computed once per sample) is timed too, as a leaner baseline.
 
 ``lotka_sharpe`` runs the compiled kernel; role ``numpy path`` is the same call with the
-kernel hidden (:func:`lsbench.jit.hidden`, as under ``LSBENCH_NO_JIT=1``), role
-``general`` the numpy path alone (``_solve_lotka_sharpe_general``, without the grid
-lookup), and role ``compiled kernel`` :func:`lsbench._compiled.solve` alone. The kernel
-is compiled (or loaded from numba's cache) before any timing starts.
+kernel hidden (:func:`lsbench.jit.hidden`, as under ``LSBENCH_NO_JIT=1``), and role
+``compiled kernel`` :func:`lsbench._compiled.solve` alone. The kernel is compiled (or
+loaded from numba's cache) before any timing starts.
 """
 
 from __future__ import annotations
@@ -28,7 +27,7 @@ from scipy.integrate import cumulative_trapezoid, trapezoid
 from lsbench import _compiled, jit, lotka_sharpe, operators
 from lsbench.data.families import sample_paper_family
 from lsbench.grid import age_grid
-from lsbench.operators import RESIDUAL_TOL, _solve_lotka_sharpe_general
+from lsbench.operators import RESIDUAL_TOL
 
 GRID = age_grid()
 SAMPLE = sample_paper_family(10_000, seed=0, a=GRID)
@@ -97,15 +96,6 @@ def test_exact_solver(benchmark, batch: int) -> None:  # type: ignore[no-untyped
     k, mu = SAMPLE.k[:batch], SAMPLE.mu[:batch]
     zeta = benchmark(lotka_sharpe, k, mu, GRID.a)
     assert zeta.shape == (batch,)
-
-
-@pytest.mark.parametrize("batch", BATCHES)
-def test_general_path(benchmark, batch: int) -> None:  # type: ignore[no-untyped-def]
-    benchmark.group = f"batch {batch}"
-    benchmark.extra_info.update(role="general", batch=batch)
-    k, mu = SAMPLE.k[:batch], SAMPLE.mu[:batch]
-    solution = benchmark(_solve_lotka_sharpe_general, k, mu, GRID.a)
-    assert solution.zeta.shape == (batch,)
 
 
 def test_exact_solver_single_profile(benchmark) -> None:  # type: ignore[no-untyped-def]

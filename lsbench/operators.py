@@ -63,13 +63,8 @@ _TRUST = 2.0
 _EXP_LIMIT = 700.0
 
 
-def _profiles(
-    grid: AgeGrid, *, check_values: bool = True, **named: ArrayLike
-) -> tuple[FloatArray, ...]:
-    checked = {
-        name: as_profile(name, value, grid.n, check_values=check_values)
-        for name, value in named.items()
-    }
+def _profiles(grid: AgeGrid, **named: ArrayLike) -> tuple[FloatArray, ...]:
+    checked = {name: as_profile(name, value, grid.n) for name, value in named.items()}
     return broadcast_profiles(**checked)
 
 
@@ -612,19 +607,6 @@ def _solve_general(
         zeta=zeta.reshape(shape), R0=r0.reshape(shape), residual=bound.reshape(shape),
         iterations=rounds,
     )
-
-
-def _solve_lotka_sharpe_general(
-    k: ArrayLike, mu: ArrayLike, a: ArrayLike | AgeGrid, *, tol: float = RESIDUAL_TOL
-) -> LotkaSharpeSolution:
-    """:func:`solve_lotka_sharpe` by the numpy path alone, at any batch size, whether
-    the kernel is loaded or not: its oracle in tests, and its baseline in benchmarks.
-    """
-    grid = as_grid(a)
-    k_, mu_ = _profiles(grid, check_values=False, k=k, mu=mu)
-    flat_k = np.ascontiguousarray(k_.reshape(-1, grid.n))
-    flat_mu = np.ascontiguousarray(mu_.reshape(-1, grid.n))
-    return _solve_general(flat_k, flat_mu, grid, tol, (k_, mu_))
 
 
 def _split(batch: int) -> list[slice]:

@@ -183,7 +183,8 @@ def test_the_batched_loop_matches_the_per_case_loop():
     """The batch (PDE by characteristics, reduced model by fixed-step RK4) against the
     case-by-case path (reduced model by LSODA at rtol 1e-8): same pass/fail, and scores
     within 1e-6 relative (PDE: the same scheme, so to rounding)."""
-    from lsbench.control.closed_loop import compare_with_exact_per_case
+    from oracles import compare_with_exact_per_case
+
     from lsbench.tasks.closed_loop import closed_loop_cases
 
     cases = closed_loop_cases(2, 7, 101, 1.0, 2)

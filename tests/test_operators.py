@@ -3,7 +3,7 @@
 Closed forms first (Lambert W for constant rates, exponential and linear
 fertility), then an adaptive-quadrature reference for smooth non-polynomial
 rates, then the order of convergence, then the error messages, then the solver's
-compiled kernel against its numpy path (``_solve_lotka_sharpe_general``, the oracle):
+compiled kernel against its numpy path (``solve_lotka_sharpe_numpy``, the oracle):
 the same roots within the stated tolerance and the same errors word for word.
 """
 
@@ -14,6 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
+from oracles import solve_lotka_sharpe_numpy
 from scipy.integrate import quad
 from scipy.optimize import brentq
 from scipy.special import lambertw
@@ -33,7 +34,7 @@ from lsbench import (
     survival,
 )
 from lsbench.data.families import sample_paper_family
-from lsbench.operators import RESIDUAL_TOL, _solve_lotka_sharpe_general
+from lsbench.operators import RESIDUAL_TOL
 
 
 def constant_rate_zeta(k0: float, m: float, A: float = 1.0) -> float:
@@ -280,7 +281,7 @@ ZETA_ATOL = 1e-12
 
 def assert_same_solution(k: np.ndarray, mu: np.ndarray, a: object) -> None:
     new = solve_lotka_sharpe(k, mu, a)
-    old = _solve_lotka_sharpe_general(k, mu, a)
+    old = solve_lotka_sharpe_numpy(k, mu, a)
     assert new.zeta.shape == old.zeta.shape == new.R0.shape == new.residual.shape
     assert new.iterations == old.iterations
     scale = np.maximum(1.0, np.abs(old.zeta))
@@ -346,7 +347,7 @@ def test_the_grid_is_remembered_by_value_not_by_object() -> None:
     with pytest.raises(GridError, match="not uniform"):
         lotka_sharpe(k, mu, a)
     a[:] = np.linspace(0.0, 4.0, 201)
-    expected = float(_solve_lotka_sharpe_general(k, mu, np.linspace(0.0, 4.0, 201)).zeta)
+    expected = float(solve_lotka_sharpe_numpy(k, mu, np.linspace(0.0, 4.0, 201)).zeta)
     assert abs(float(lotka_sharpe(k, mu, a)) - expected) <= ZETA_ATOL
 
 
@@ -401,7 +402,7 @@ def test_bad_input_raises_the_numpy_paths_errors_word_for_word(batch: int) -> No
         single = batch == 1 and name != "mismatched"
         for kk, mm in ((k, mu), (k[-1], mu[-1])) if single else ((k, mu),):
             new = _raised(lambda kk=kk, mm=mm: lotka_sharpe(kk, mm, GRID.a))
-            old = _raised(lambda kk=kk, mm=mm: _solve_lotka_sharpe_general(kk, mm, GRID.a))
+            old = _raised(lambda kk=kk, mm=mm: solve_lotka_sharpe_numpy(kk, mm, GRID.a))
             assert new[:2] == old[:2], name
             assert repr(new[2]) == repr(old[2]), name
             assert issubclass(new[0], InputError | ConvergenceError), name
@@ -422,5 +423,5 @@ def test_bad_grid_raises_the_same_error() -> None:
     a[5] += 1e-4
     k, mu = SAMPLE.k[:2], SAMPLE.mu[:2]
     new = _raised(lambda: lotka_sharpe(k, mu, a))
-    old = _raised(lambda: _solve_lotka_sharpe_general(k, mu, a))
+    old = _raised(lambda: solve_lotka_sharpe_numpy(k, mu, a))
     assert new[:2] == old[:2]

@@ -20,11 +20,12 @@ from pathlib import Path
 import numba
 import numpy as np
 import pytest
+from oracles import solve_lotka_sharpe_numpy
 
 from lsbench import _compiled, jit, operators
 from lsbench.data.families import sample_paper_family
 from lsbench.grid import age_grid
-from lsbench.operators import RESIDUAL_TOL, _solve_lotka_sharpe_general, lotka_sharpe
+from lsbench.operators import RESIDUAL_TOL, lotka_sharpe
 
 GRID = age_grid()
 SAMPLE = sample_paper_family(600, seed=11, a=GRID)
@@ -61,7 +62,7 @@ def test_paper_families_match_the_numpy_path(batch: int) -> None:
     k, mu = _rows(batch)
     found = _compiled.solve(k, mu, CONST, RESIDUAL_TOL)
     assert not found[3].any()
-    oracle = _solve_lotka_sharpe_general(k, mu, GRID)
+    oracle = solve_lotka_sharpe_numpy(k, mu, GRID)
     assert np.max(np.abs(found[0] - oracle.zeta)) <= ZETA_ATOL
     # R0 = ν_0, a sum of 501 positive terms in another order: a few ulps apart.
     assert np.allclose(found[1], oracle.R0, rtol=1e-13, atol=0)
@@ -97,9 +98,9 @@ def test_edge_cases_are_deferred_as_the_numpy_path_re_expands_them(
     # Only the edge sample can be deferred: exactly when the numpy path's first
     # expansion cannot certify it either.
     assert not found[3][:-1].any()
-    edge = _solve_lotka_sharpe_general(k[-1:], mu[-1:], GRID)
+    edge = solve_lotka_sharpe_numpy(k[-1:], mu[-1:], GRID)
     assert found[3][-1] == (edge.iterations > 1)
-    oracle = _solve_lotka_sharpe_general(k, mu, GRID)
+    oracle = solve_lotka_sharpe_numpy(k, mu, GRID)
     kept = ~found[3]
     assert np.max(np.abs(found[0] - oracle.zeta)[kept], initial=0.0) <= ZETA_ATOL
     solution = operators.solve_lotka_sharpe(k, mu, GRID.a)
@@ -155,7 +156,7 @@ def test_the_newton_plugin_and_the_loops_reach_the_kernel(monkeypatch: pytest.Mo
     for batch in (1, 2):
         k, mu = _rows(batch)
         zeta = newton.predict(k, mu, GRID.a)
-        assert np.allclose(zeta, _solve_lotka_sharpe_general(k, mu, GRID).zeta, rtol=1e-13)
+        assert np.allclose(zeta, solve_lotka_sharpe_numpy(k, mu, GRID).zeta, rtol=1e-13)
     # The closed loop's species pair and the adaptive loop pass the grid itself.
     lotka_sharpe(SAMPLE.k[:2], SAMPLE.mu[:2], GRID)
     assert calls == [1, 2, 2]

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from oracles import solve_lotka_sharpe_numpy
 from threadpoolctl import threadpool_limits
 
 from lsbench import jit, operators
@@ -142,7 +143,7 @@ def test_the_two_paths_agree_within_the_stated_tolerance(
 ) -> None:
     k = np.concatenate([SAMPLE.k[:600], EDGE_K])
     mu = np.concatenate([SAMPLE.mu[:600], EDGE_MU])
-    numpy_path = operators._solve_lotka_sharpe_general(k, mu, GRID.a)
+    numpy_path = solve_lotka_sharpe_numpy(k, mu, GRID.a)
     _use_kernel(monkeypatch)
     kernel = solve_lotka_sharpe(k, mu, GRID.a)
     # κ = |F'(ζ)| falls like 1 / ζ for the edge cases' large roots: the tolerance

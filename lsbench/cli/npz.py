@@ -16,23 +16,7 @@ if TYPE_CHECKING:
     FloatArray = NDArray[np.float64]
 
 
-__all__ = ["iter_profiles", "load_profiles"]
-
-
-
-def load_profiles(path: Path) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """``a`` (n,), ``k`` and ``mu`` ((n,) or (B, n)) from an .npz file."""
-    from lsbench.data.npz import load_arrays
-
-    arrays = load_arrays(path, ("a", "k", "mu"), argument="DATA")
-    for name in ("k", "mu"):
-        if arrays[name].ndim not in (1, 2):
-            raise InputError(
-                f"{path}: {name} has shape {arrays[name].shape}, expected (n,) or (B, n)",
-                argument=name, value=arrays[name].shape, where=str(path),
-            )
-    return arrays["a"], arrays["k"], arrays["mu"]
-
+__all__ = ["iter_profiles"]
 
 # Rows per chunk are chosen so one chunk of k and of mu is about this many bytes.
 CHUNK_BYTES = 16 << 20

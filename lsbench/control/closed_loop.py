@@ -46,7 +46,6 @@ __all__ = [
     "ClosedLoopRun",
     "ZetaHatFn",
     "compare_with_exact",
-    "compare_with_exact_per_case",
     "eta_of_state",
     "predict_cases",
     "run_cases",
@@ -103,21 +102,6 @@ def eta_of_state(x: FloatArray, eq: Equilibrium, plant: Plant) -> FloatArray:
                      np.log(p2 / (eq.x2star0 * eq.kappa2))], axis=-1)
 
 
-def _zeta_hat_or_reason(
-    fn: ZetaHatFn | None, plant: Plant, eq: Equilibrium
-) -> tuple[FloatArray | None, str | None]:
-    if fn is None:
-        return np.array([eq.zeta1, eq.zeta2]), None
-    try:
-        values = np.asarray(fn(np.array(plant.k), np.array(plant.mu), plant.a),
-                            dtype=np.float64).reshape(-1)
-    except Exception as exc:  # an approximator is outside code: record, never crash
-        return None, f"approximator failed: {type(exc).__name__}: {exc}"
-    if values.shape != (2,):
-        return None, f"approximator returned shape {values.shape} for 2 profiles"
-    return values, None
-
-
 def run_closed_loop(
     case: ClosedLoopCase,
     zeta_hat: ArrayLike | None = None,
@@ -131,67 +115,32 @@ def run_closed_loop(
     tol: float = DEFAULT_TOL,
     c_star: float | None = None,
 ) -> ClosedLoopRun:
-    """Run and score one case with ``ζ̂`` (default: the exact ζ); ``model`` is ``"pde"`` or
-    ``"reduced"``. Never raises :class:`~lsbench.errors.LsbenchError`: the failure is
-    the record's ``failure``."""
-    return _run_many(case, [None if zeta_hat is None else np.asarray(zeta_hat, float)],
-                     [label], model=model, horizon=horizon, beta=beta, epsilon=epsilon,
-                     actuation=actuation, tol=tol, c_star=c_star)[0]
-
-
-def _run_many(
-    case: ClosedLoopCase, zeta_hats: Sequence[FloatArray | None], labels: Sequence[str], *,
-    model: str, horizon: float, beta: float, epsilon: float, actuation: Actuation,
-    tol: float, c_star: float | None, reasons: Sequence[str | None] | None = None,
-) -> list[ClosedLoopRun]:
-    """Several ζ̂ on one case; the PDE runs them as one batch."""
+    """Run and score one case with ``ζ̂`` (2,) (default: the exact ζ); ``model`` is
+    ``"pde"`` or ``"reduced"``. Never raises :class:`~lsbench.errors.LsbenchError`: the
+    failure is the record's ``failure``."""
+    given = None if zeta_hat is None else np.asarray(zeta_hat, float)
     if model not in ("pde", "reduced"):
         raise InputError(f"model must be 'pde' or 'reduced', got {model!r} (the adaptive "
                          "loop is lsbench.control.simulate_adaptive)", argument="model",
                          value=model)
-    def failed(label: str, reason: str) -> ClosedLoopRun:
-        return ClosedLoopRun(failed_metrics(label, model, actuation, case.ic, reason, tol))
-
     try:
         eq = case.plant.steady_state(case.x1star0)
         constants = stability_constants(eq, beta, epsilon)
         x0 = case.initial_state(eq)
+        z = np.array([eq.zeta1, eq.zeta2]) if given is None else given
+        law = approximate_controller(case.plant, case.x1star0, z, beta=beta, epsilon=epsilon)
+        if model == "pde":
+            traj = simulate_pde_batch([case.plant], [eq], [law], [x0], horizon,
+                                      actuation=actuation)[0]
+        else:
+            traj = simulate_reduced(eq, law.reduced(eq), case.reduced_start(eq), horizon,
+                                    actuation=actuation)
     except LsbenchError as exc:
-        return [failed(label, str(exc)) for label in labels]
-    results: list[ClosedLoopRun | None] = [None] * len(labels)
-    ready: list[tuple[int, ControlLaw, FloatArray]] = []
-    for i, (z, label) in enumerate(zip(zeta_hats, labels, strict=True)):
-        if reasons is not None and reasons[i] is not None:
-            results[i] = failed(label, str(reasons[i]))
-            continue
-        z_ = np.array([eq.zeta1, eq.zeta2]) if z is None else z
-        try:
-            law = approximate_controller(case.plant, case.x1star0, z_, beta=beta,
-                                         epsilon=epsilon)
-        except LsbenchError as exc:
-            results[i] = failed(label, str(exc))
-            continue
-        ready.append((i, law, z_))
-    trajectories: list[Trajectory] = []
-    try:
-        if model == "pde" and ready:
-            trajectories = simulate_pde_batch(
-                [case.plant] * len(ready), [eq] * len(ready), [law for _, law, _ in ready],
-                [x0] * len(ready), horizon, actuation=actuation)
-        elif ready:
-            eta0 = case.reduced_start(eq)
-            trajectories = [simulate_reduced(eq, law.reduced(eq), eta0, horizon,
-                                             actuation=actuation) for _, law, _ in ready]
-    except LsbenchError as exc:
-        for i, _, _ in ready:
-            results[i] = failed(labels[i], str(exc))
-        ready = []
-    for (i, law, z_), traj in zip(ready, trajectories, strict=True):
-        metrics = score(traj, eq, constants, label=labels[i], ic=case.ic,
-                        zeta_hat=(float(z_[0]), float(z_[1])), grid=case.plant.grid,
-                        tol=tol, c_star=c_star)
-        results[i] = ClosedLoopRun(metrics, traj, eq, law)
-    return [r for r in results if r is not None]
+        return ClosedLoopRun(failed_metrics(label, model, actuation, case.ic, str(exc), tol))
+    metrics = score(traj, eq, constants, label=label, ic=case.ic,
+                    zeta_hat=(float(z[0]), float(z[1])), grid=case.plant.grid, tol=tol,
+                    c_star=c_star)
+    return ClosedLoopRun(metrics, traj, eq, law)
 
 
 @dataclass
@@ -340,33 +289,3 @@ def compare_with_exact(
     if exact is None:
         exact = run_cases(cases, [None] * len(cases), label="exact", **options)  # type: ignore[arg-type]
     return [Comparison(a, e) for a, e in zip(approx, exact, strict=True)]
-
-
-def compare_with_exact_per_case(
-    cases: Sequence[ClosedLoopCase],
-    zeta_hat_fn: ZetaHatFn,
-    *,
-    label: str,
-    model: str = "pde",
-    horizon: float = 25.0,
-    tol: float = DEFAULT_TOL,
-) -> list[Comparison]:
-    """The case-by-case loop (one predict, one simulation per case, the reduced model by
-    LSODA): the baseline the batched :func:`compare_with_exact` is checked and timed
-    against."""
-    out = []
-    for case in cases:
-        try:
-            eq = case.plant.steady_state(case.x1star0)
-        except LsbenchError as exc:
-            out.append(Comparison(
-                failed_metrics(label, model, "raw", case.ic, str(exc), tol),
-                failed_metrics("exact", model, "raw", case.ic, str(exc), tol)))
-            continue
-        z, why = _zeta_hat_or_reason(zeta_hat_fn, case.plant, eq)
-        approx, exact = _run_many(
-            case, [z, None], [label, "exact"], model=model, horizon=horizon,
-            beta=DEFAULT_BETA, epsilon=DEFAULT_EPSILON, actuation="raw", tol=tol,
-            c_star=None, reasons=[why, None])
-        out.append(Comparison(approx.metrics, exact.metrics))
-    return out
