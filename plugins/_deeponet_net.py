@@ -4,15 +4,11 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
-from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from lsbench.learned.features import as_tensor
-
-if TYPE_CHECKING:
-    from .deeponet import DeepONetOptions
 
 __all__ = ["DeepONetNet"]
 
@@ -36,20 +32,26 @@ def _mlp(width_in: int, hidden: int, depth: int, width_out: int) -> torch.nn.Seq
 
 
 class DeepONetNet(torch.nn.Module):
-    """``(sensor values (B, 2m), ln y (B, 1)) ↦ Σ_p b_p t_p + b_0`` (B,)."""
+    """``(sensor values (B, 2m), ln y (B, 1)) ↦ Σ_p b_p t_p + b_0`` (B,).
+
+    ``sensors`` m ages per profile; a branch of ``depth`` hidden layers of ``hidden``
+    units and a trunk of two of ``trunk_hidden``, both to ``basis`` outputs (the
+    hyperparameters of ``deeponet.DeepONetOptions``).
+    """
 
     in_mean: torch.Tensor
     in_std: torch.Tensor
 
-    def __init__(self, options: DeepONetOptions) -> None:
+    def __init__(self, *, sensors: int, hidden: int, depth: int, trunk_hidden: int,
+                 basis: int) -> None:
         super().__init__()
-        m = 2 * options.sensors
+        m = 2 * sensors
         self.register_buffer("in_mean", torch.zeros(m, dtype=torch.float64))
         self.register_buffer("in_std", torch.ones(m, dtype=torch.float64))
-        self.branch = _mlp(m, options.hidden, options.depth, options.basis)
-        self.trunk = _mlp(1, options.trunk_hidden, 2, options.basis)
+        self.branch = _mlp(m, hidden, depth, basis)
+        self.trunk = _mlp(1, trunk_hidden, 2, basis)
         self.bias = torch.nn.Parameter(torch.zeros(()))
-        self.scale = 1.0 / math.sqrt(options.basis)
+        self.scale = 1.0 / math.sqrt(basis)
 
     def forward(self, sensors: torch.Tensor, log_level: torch.Tensor) -> torch.Tensor:
         b = self.branch((sensors - self.in_mean) / self.in_std)

@@ -4,15 +4,11 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
-from typing import TYPE_CHECKING
 
 import torch
 
 from lsbench.grid import age_grid
 from lsbench.learned.features import as_tensor
-
-if TYPE_CHECKING:
-    from .fno import FNOOptions
 
 __all__ = ["FNONet", "SpectralConv1d", "relative_ages"]
 
@@ -116,25 +112,29 @@ class SpectralConv1d(torch.nn.Module):
 
 
 class FNONet(torch.nn.Module):
-    """Lift, Fourier layers, mean pooling over age, MLP head: (B, C, n) ↦ (B,)."""
+    """Lift, Fourier layers, mean pooling over age, MLP head: (B, C, n) ↦ (B,).
+
+    ``channels`` C input channels lifted to ``width``; ``layers`` Fourier layers keeping
+    ``modes`` modes with the ``transform`` ``"dft"`` or ``"quadrature"``; a head of
+    ``head`` hidden units (the hyperparameters of ``fno.FNOOptions``).
+    """
 
     in_mean: torch.Tensor
     in_std: torch.Tensor
 
-    def __init__(self, channels: int, options: FNOOptions) -> None:
+    def __init__(self, channels: int, *, width: int, modes: int, layers: int, head: int,
+                 transform: str) -> None:
         super().__init__()
         self.register_buffer("in_mean", torch.zeros(1, channels, 1, dtype=torch.float64))
         self.register_buffer("in_std", torch.ones(1, channels, 1, dtype=torch.float64))
-        self.lift = torch.nn.Linear(channels, options.width)
+        self.lift = torch.nn.Linear(channels, width)
         self.spectral = torch.nn.ModuleList(
-            SpectralConv1d(options.width, options.modes, options.transform)
-            for _ in range(options.layers))
-        self.transform = options.transform
+            SpectralConv1d(width, modes, transform) for _ in range(layers))
+        self.transform = transform
         self.pointwise = torch.nn.ModuleList(
-            torch.nn.Linear(options.width, options.width) for _ in range(options.layers))
+            torch.nn.Linear(width, width) for _ in range(layers))
         self.head = torch.nn.Sequential(
-            torch.nn.Linear(options.width, options.head), torch.nn.GELU(),
-            torch.nn.Linear(options.head, 1))
+            torch.nn.Linear(width, head), torch.nn.GELU(), torch.nn.Linear(head, 1))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = self.lift(((x - self.in_mean) / self.in_std).transpose(1, 2))

@@ -2,12 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import torch
-
-if TYPE_CHECKING:
-    from .laplace_mlp import LaplaceMLPOptions
 
 __all__ = ["LaplaceNet", "quadratic_crossing"]
 
@@ -33,21 +28,24 @@ def quadratic_crossing(features: torch.Tensor, zeta_q: torch.Tensor) -> torch.Te
 
 
 class LaplaceNet(torch.nn.Module):
-    """Standardisation of the Q features, then an MLP with SiLU activations: (B, Q) ↦ (B,)."""
+    """Standardisation of the Q features, then an MLP with SiLU activations: (B, Q) ↦ (B,).
+
+    ``queries`` Q inputs, ``depth`` hidden layers of ``hidden`` units (the
+    hyperparameters of ``laplace_mlp.LaplaceMLPOptions``).
+    """
 
     in_mean: torch.Tensor
     in_std: torch.Tensor
 
-    def __init__(self, options: LaplaceMLPOptions) -> None:
+    def __init__(self, *, queries: int, hidden: int, depth: int) -> None:
         super().__init__()
-        q = options.queries
-        self.register_buffer("in_mean", torch.zeros(q, dtype=torch.float64))
-        self.register_buffer("in_std", torch.ones(q, dtype=torch.float64))
+        self.register_buffer("in_mean", torch.zeros(queries, dtype=torch.float64))
+        self.register_buffer("in_std", torch.ones(queries, dtype=torch.float64))
         layers: list[torch.nn.Module] = []
-        width = q
-        for _ in range(options.depth):
-            layers += [torch.nn.Linear(width, options.hidden), torch.nn.SiLU()]
-            width = options.hidden
+        width = queries
+        for _ in range(depth):
+            layers += [torch.nn.Linear(width, hidden), torch.nn.SiLU()]
+            width = hidden
         layers.append(torch.nn.Linear(width, 1))
         self.mlp = torch.nn.Sequential(*layers)
 

@@ -118,7 +118,9 @@ class DeepONet(TorchApproximator):
 
         from ._deeponet_net import DeepONetNet
 
-        net = DeepONetNet(self.options)
+        o = self.options
+        net = DeepONetNet(sensors=o.sensors, hidden=o.hidden, depth=o.depth,
+                          trunk_hidden=o.trunk_hidden, basis=o.basis)
         if inputs is not None:
             net.in_mean.copy_(inputs[0].mean(dim=0))
             net.in_std.copy_(torch.clamp(inputs[0].std(dim=0), min=1e-12))

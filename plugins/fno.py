@@ -91,8 +91,9 @@ class FNO(TorchApproximator):
 
         from ._fno_net import FNONet
 
-        width = 5 if self.options.channels == "laplace" else 3
-        net = FNONet(width, self.options)
+        o = self.options
+        net = FNONet(5 if o.channels == "laplace" else 3, width=o.width, modes=o.modes,
+                     layers=o.layers, head=o.head, transform=o.transform)
         if inputs is not None:
             x = inputs[0]
             net.in_mean.copy_(x.mean(dim=(0, 2), keepdim=True))

@@ -104,7 +104,8 @@ class LaplaceMLP(TorchApproximator):
 
         from ._laplace_net import LaplaceNet
 
-        net = LaplaceNet(self.options)
+        o = self.options
+        net = LaplaceNet(queries=o.queries, hidden=o.hidden, depth=o.depth)
         if inputs is not None:
             net.in_mean.copy_(inputs[0].mean(dim=0))
             net.in_std.copy_(torch.clamp(inputs[0].std(dim=0), min=1e-12))
