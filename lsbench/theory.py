@@ -25,7 +25,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from lsbench.data.families import merged_ranges
 from lsbench.errors import HypothesisError, InputError
 from lsbench.grid import AgeGrid, as_grid
 from lsbench.operators import (
@@ -33,6 +32,7 @@ from lsbench.operators import (
     net_reproduction,
     survival,
 )
+from lsbench.ranges import merged_ranges
 from lsbench.validation import as_profile, as_scalar_batch, broadcast_profiles, locate
 
 __all__ = [
@@ -306,7 +306,7 @@ def paper_envelopes(
     """The smallest envelopes holding every k, μ of the paper's families (section ``sec-sims``).
 
     Pointwise on the grid, each envelope is the exact extreme over the box of parameters
-    (:data:`lsbench.data.families.PAPER_RANGES`, with ``ranges`` overriding any of them): the
+    (:data:`lsbench.ranges.PAPER_RANGES`, with ``ranges`` overriding any of them): the
     terms of ``k`` and ``μ`` depend on disjoint parameters, each is monotone in its
     amplitude and rate (``a^s`` increases in ``s`` for ``a > 1`` and decreases for
     ``a < 1``), and the Gaussian bump is handled by :func:`_bump_range`. With

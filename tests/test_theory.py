@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -11,15 +14,11 @@ from numpy.typing import NDArray
 from scipy.optimize import brentq
 
 from lsbench.control.equilibrium import steady_state
-from lsbench.data.families import (
-    PAPER_RANGES,
-    fertility,
-    mortality,
-    sample_paper_family,
-)
+from lsbench.data.families import fertility, mortality, sample_paper_family
 from lsbench.errors import HypothesisError, InfeasibleSetpointError, InputError
 from lsbench.grid import AgeGrid, age_grid
 from lsbench.operators import gamma, kappa, lotka_sharpe, net_reproduction, pi0
+from lsbench.ranges import PAPER_RANGES
 from lsbench.theory import (
     HYPOTHESIS_QUANTITY,
     Envelopes,
@@ -425,3 +424,23 @@ def test_lemma_constants_closed_form_and_errors() -> None:
     assert float(c.L_pi) == pytest.approx(2.0 * 1.5 * e, rel=1e-15)
     with pytest.raises(InputError, match="zeta_max must be nonnegative"):
         operator_lipschitz_constants(g, k, -0.1, grid)
+
+
+def test_the_theory_reads_the_ranges_not_the_data_control_tasks_or_plugins() -> None:
+    """lsbench.theory sits below the data, the control code, the tasks and the registry:
+    importing it, in a fresh process, loads none of them (the ranges come from
+    lsbench.ranges), and the families still hand out the same range objects."""
+    code = ("import json, sys, lsbench.theory; "
+            "print(json.dumps(sorted(m for m in sys.modules if 'lsbench' in m)))")
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                         text=True).stdout
+    loaded = json.loads(out.splitlines()[-1])
+    assert "lsbench.theory" in loaded and "lsbench.ranges" in loaded
+    above = ("lsbench.data", "lsbench.control", "lsbench.tasks", "lsbench.plugins",
+             "lsbench_plugins")
+    assert [m for m in loaded if any(m == a or m.startswith(a + ".") for a in above)] == []
+    from lsbench import ranges
+    from lsbench.data import families
+
+    for name in ranges.__all__:
+        assert getattr(families, name) is getattr(ranges, name), name
