@@ -16,13 +16,13 @@ features) moves the predictions by well under a percent of the model's own error
 length scale and α are chosen from small grids by the validation MAE (``val``, else
 the last fifth of ``train``), then the model is refitted on ``train``. No iterative
 training: a fit on 1,000 families takes seconds. The state is JSON (floats written
-exactly), so loading executes no code. Errors are in 1/time; arrays float64.
+exactly; :class:`lsbench.learned.json_state.JsonStateMixin`), so loading executes no
+code. Errors are in 1/time; arrays float64.
 """
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
+from collections.abc import Mapping
 from typing import Any, ClassVar, Self
 
 import numpy as np
@@ -41,13 +41,13 @@ from lsbench.approximator import (
 from lsbench.errors import InputError
 from lsbench.grid import as_grid
 from lsbench.hookspecs import hookimpl
+from lsbench.learned.json_state import JsonStateMixin
 from lsbench.operators import survival
 from lsbench.validation import as_profile
 
 __all__ = ["KernelRidgeLaplace", "KernelRidgeOptions", "log_laplace_features"]
 
 FloatArray = NDArray[np.float64]
-STATE_FILE = "krr_laplace.json"
 _BATCH = 2048  # predict in blocks: the cross-kernel is (batch, n_train)
 
 
@@ -98,7 +98,7 @@ def _kernel(x: FloatArray, y: FloatArray, length_scale: float) -> FloatArray:
     return np.exp(-0.5 * cdist(x, y, "sqeuclidean") / length_scale**2)
 
 
-class KernelRidgeLaplace(Approximator):
+class KernelRidgeLaplace(JsonStateMixin, Approximator):
     """Kernel ridge regression of ζ on ``ln F(ζ_q)`` (see the module docstring)."""
 
     name: ClassVar[str] = "krr-laplace"
@@ -108,6 +108,9 @@ class KernelRidgeLaplace(Approximator):
     Options: ClassVar[type[KernelRidgeOptions]] = KernelRidgeOptions
     test_options: ClassVar[dict[str, Any]] = {"length_scales": (2.0,), "alphas": (1e-8,)}
     options: KernelRidgeOptions
+    state_file: ClassVar[str] = "krr_laplace.json"
+    _STATE_KEYS: ClassVar[tuple[str, ...]] = (
+        "mean", "scale", "inputs", "weights", "dual", "length_scale", "alpha", "train_hash")
 
     def __init__(self, options: ApproximatorOptions | None = None, **kwargs: Any) -> None:
         super().__init__(options, **kwargs)
@@ -190,30 +193,14 @@ class KernelRidgeLaplace(Approximator):
         return _predict(z, np.array(s["inputs"]), np.array(s["weights"]),
                         np.array(s["dual"]), float(s["length_scale"]))
 
-    def save(self, directory: str | Path) -> Path:
-        if self.state is None:
-            raise NotFittedError(f"{self.name} is not fitted: nothing to save")
-        target = Path(directory)
-        target.mkdir(parents=True, exist_ok=True)
-        record = {"name": self.name, "version": self.version,
-                  "options": self.options.model_dump(mode="json"), **self.state}
-        (target / STATE_FILE).write_text(json.dumps(record) + "\n", encoding="utf-8")
-        return target
+    def json_state(self) -> dict[str, Any]:
+        assert self.state is not None  # save() asks only a fitted model
+        return self.state
 
-    @classmethod
-    def load(cls, directory: str | Path) -> Self:
-        path = Path(directory) / STATE_FILE
-        try:
-            record = json.loads(path.read_text(encoding="utf-8"))
-            model = cls(cls.Options.model_validate(record["options"]))
-            model.state = {key: record[key] for key in (
-                "mean", "scale", "inputs", "weights", "dual", "length_scale", "alpha",
-                "train_hash")}
-            model.state["train_spec_hash"] = record.get("train_spec_hash")
-        except (OSError, ValueError, KeyError) as exc:
-            raise InputError(f"{path} is not a readable {cls.name} checkpoint: {exc}",
-                             argument="checkpoint", value=str(directory)) from None
-        return model
+    def restore_json_state(self, state: Mapping[str, Any]) -> None:
+        self.state = {key: state[key] for key in self._STATE_KEYS}
+        # None for a checkpoint saved before spec identity: --reuse-checkpoints refuses it.
+        self.state["train_spec_hash"] = state.get("train_spec_hash")
 
 
 def _affine(z: FloatArray) -> FloatArray:
