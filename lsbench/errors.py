@@ -23,6 +23,7 @@ __all__ = [
     "InfeasibleSetpointError",
     "InputError",
     "LsbenchError",
+    "MissingExtraError",
     "PluginError",
     "PluginFault",
     "ValidationProblem",
@@ -63,6 +64,19 @@ class GridError(InputError):
 
 class InfeasibleSetpointError(InputError):
     """A setpoint violates the feasibility conditions of Proposition 1 (``prop:steady``)."""
+
+
+class MissingExtraError(InputError):
+    """A feature needs a package of an optional extra that is not installed.
+
+    ``module`` is the missing top-level import (``"torch"``), ``extra`` the extra that
+    installs it (``"learned"``); :mod:`lsbench.extras` builds the message.
+    """
+
+    def __init__(self, message: str, *, module: str, extra: str, where: str = "") -> None:
+        super().__init__(message, argument="extra", value=extra, where=where)
+        self.module = module
+        self.extra = extra
 
 
 class HypothesisError(LsbenchError, ValueError):

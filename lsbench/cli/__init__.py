@@ -4,13 +4,14 @@ Each subcommand lives in its own module of this package, exposing
 ``register(subparsers)`` which adds its parser and sets ``handler`` (a function
 ``(argparse.Namespace) -> int``). Any :class:`~lsbench.errors.LsbenchError` becomes a
 one-line message on stderr, never a traceback; so do inputs that exhaust the interpreter
-(RecursionError, MemoryError): exit code 2 for bad input. Exit code 3 is a failure of a
-plugin or of lsbench, not of the input: an exception inside plugin code is one line
-naming the plugin and the method (:class:`~lsbench.errors.PluginError`, e.g.
-``krr-laplace.fit raised TypeError: ...``), an unexpected exception is one line naming
-it. ``--traceback`` (before or after the command) or ``LSBENCH_DEBUG=1`` shows the
-traceback. Messages are printed with their control characters escaped
-(:mod:`lsbench.cli.safe`).
+(RecursionError, MemoryError), and so does a missing optional extra (``fno.fit needs
+torch: pip install 'lsbench[learned]'``, :mod:`lsbench.extras`): exit code 2 for bad
+input. Exit code 3 is a failure of a plugin or of lsbench, not of the input: an
+exception inside plugin code is one line naming the plugin and the method
+(:class:`~lsbench.errors.PluginError`, e.g. ``krr-laplace.fit raised TypeError: ...``),
+an unexpected exception is one line naming it. ``--traceback`` (before or after the
+command) or ``LSBENCH_DEBUG=1`` shows the traceback. Messages are printed with their
+control characters escaped (:mod:`lsbench.cli.safe`).
 """
 
 from __future__ import annotations
@@ -92,6 +93,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _call(args: argparse.Namespace) -> int:
+    """Run the handler; a missing optional extra becomes its one-line
+    :class:`~lsbench.errors.MissingExtraError` (exit 2), naming what to install."""
+    from lsbench.extras import missing_extra
+
+    try:
+        return int(args.handler(args))
+    except Exception as exc:
+        missing = missing_extra(exc)
+        if missing is None:
+            raise
+        raise missing from exc
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``lsbench`` console script; returns the exit code."""
     from lsbench.cli.safe import escape_controls
@@ -109,7 +124,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
 
     try:
-        return int(args.handler(args))
+        return _call(args)
     except LsbenchError as exc:
         if args.traceback or os.environ.get("LSBENCH_DEBUG"):
             traceback.print_exc()

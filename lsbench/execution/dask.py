@@ -36,6 +36,7 @@ from lsbench.execution.runner import (
     group_cells,
     load_plugins,
 )
+from lsbench.extras import missing_extra
 
 __all__ = ["POOL_GRACE_S", "DaskExecutor"]
 
@@ -68,9 +69,11 @@ class DaskExecutor:
     def _client(self) -> tuple[Any, Any]:
         try:
             from distributed import Client, LocalCluster
-        except ImportError:  # pragma: no cover - distributed is a dependency
-            raise InputError("--executor dask needs the distributed package",
-                             argument="--executor", value="dask") from None
+        except ImportError as exc:  # distributed is the optional extra [dask]
+            missing = missing_extra(exc, "--executor dask")
+            if missing is None:
+                raise
+            raise missing from None
         if self.scheduler is not None:
             try:
                 return Client(self.scheduler, timeout=_CONNECT_TIMEOUT_S), None
