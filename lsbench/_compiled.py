@@ -5,8 +5,9 @@ per-grid constants (:class:`~lsbench._solver_grid.SolverGrid`): ``-int_0^a μ`` 
 grid's 6th-order cell weights and one running sum, the net maternity, the 24 Taylor
 moments, the second-order Euler–Lotka start, Newton on ``ln F`` with the same stopping
 rule and the same rigorous bound on ``|F(ζ) - 1|``. Samples are looped over inside two
-kernels; the one exp pass between them stays numpy's, whose SIMD exp is several times
-faster than the scalar libm exp a numba loop calls.
+kernels; the one exp pass between them stays numpy's: numpy vectorises exp on CPUs with
+AVX-512, while a numba loop calls the scalar libm exp (``benchmarks/test_bench_exp_pass.py``
+times the two).
 
 It computes only the happy path: a sample with a negative or non-finite value, a
 vanishing R0 or ``int a k Π``, a non-positive series or a root the first expansion

@@ -416,8 +416,8 @@ def _solve_block(
     return zeta, r0, bound, rounds
 
 
-# Grids seen recently, by the bytes of their nodes: validating ``a`` costs about as much
-# as a compiled solve of one sample, and the same array comes back call after call.
+# Grids seen recently, by the bytes of their nodes: ``as_grid`` checks every node of ``a``
+# (finite, from 0, uniform) on each call, and the same array comes back call after call.
 _KNOWN_NODES: tuple[tuple[bytes, AgeGrid], ...] = ()
 _KNOWN_NODES_MAX = 8
 _SOLVER_GRIDS: dict[int, SolverGrid] = {}

@@ -243,7 +243,7 @@ def adaptive_log_survival(
 ) -> bool:
     """``ln n̂ = -(int_0^a μ̂ + ζ̂ a)`` (B, 2, n) into ``log_n``; ``usable`` (B,) is False
     where some value is above exp's range (or NaN); returns whether every ζ̂ is finite.
-    The exp pass is numpy's, whose SIMD exp is faster than the scalar one a loop calls."""
+    The exp pass is left to numpy, as in :mod:`lsbench._compiled`."""
     size, _, n = mu_hat.shape
     cells = np.empty(n - 1)
     finite = True
