@@ -73,7 +73,7 @@ def test_installed_example_is_used_in_an_evaluation(
     train, test = tiny_labelled_set(64, seed=1), tiny_labelled_set(40, seed=2)
     try:
         model = get_approximator("example-ridge").fit(train)
-        assert type(model).__module__ == "lsbench_example"
+        assert type(model).__module__ == "lsbench_example.ridge"
         assert Path(sys.modules["lsbench_example"].__file__ or "").is_relative_to(installed)
         model.save(tmp_path / "ckpt")
         np.savez(tmp_path / "test.npz", a=test.a, k=test.k, mu=test.mu)

@@ -3,18 +3,21 @@
 Writes an installable distribution (``pyproject.toml`` with the ``lsbench`` entry
 point, the module, a README and a pytest file using
 :func:`lsbench.testing.parametrize_with_checks`) that passes ``lsbench check`` as
-written, for the author to change.
+written, for the author to change. ``--kind learned`` writes the example plugin's
+approximator (``example-ridge``, JSON state through
+:class:`lsbench.learned.json_state.JsonStateMixin`) under the new name.
 """
 
 from __future__ import annotations
 
 import argparse
 import re
+from importlib import resources
 from pathlib import Path
 
 from lsbench.errors import InputError
 
-__all__ = ["TEMPLATES", "register", "scaffold"]
+__all__ = ["KINDS", "learned_module", "register", "rename_example", "scaffold"]
 
 _NAME = re.compile(r"[a-z][a-z0-9-]*")
 
@@ -102,123 +105,35 @@ def register_approximators(register: Any) -> None:
     register({cls})
 '''
 
-LEARNED = '''"""``{name}``: ridge regression of ζ on log-Laplace features ln F(ζ_q) (numpy only)."""
-
-from __future__ import annotations
-
-import json
-from pathlib import Path
-from typing import Any, Self
-
-import numpy as np
-from numpy.typing import ArrayLike, NDArray
-from pydantic import Field
-
-from lsbench.approximator import (
-    Approximator,
-    ApproximatorOptions,
-    LabelledSet,
-    NotFittedError,
-    data_identity,
-)
-from lsbench.errors import InputError
-from lsbench.grid import as_grid
-from lsbench.hookspecs import hookimpl
-from lsbench.operators import characteristic
-from lsbench.validation import as_profile
-
-STATE_FILE = "{module}.json"
+# The learned scaffold is the example plugin's approximator module
+# (plugins/example/lsbench_example/ridge.py), shipped verbatim as package data so that an
+# installed lsbench writes it too, and renamed: one source, tested to be that file.
+LEARNED_TEMPLATE = "approximator_learned.py.tmpl"
+EXAMPLE_NAME, EXAMPLE_CLASS = "example-ridge", "ExampleRidge"
+KINDS = ("learned", "numeric")
 
 
-class {cls}Options(ApproximatorOptions):
-    alpha: float = Field(1e-8, ge=0.0, description="ridge penalty")
-    queries: int = Field(8, ge=2, le=64, description="query points zeta_q on [-1, 4]")
+def rename_example(text: str, name: str, cls: str) -> str:
+    """``text`` with the example's names replaced in one pass: ``example-ridge`` by
+    ``name``, ``ExampleRidge`` (and so ``ExampleRidgeOptions``) by ``cls``, and
+    ``example_ridge`` (the state file's) by ``name`` in snake case."""
+    names = {EXAMPLE_NAME: name, EXAMPLE_CLASS: cls,
+             EXAMPLE_NAME.replace("-", "_"): name.replace("-", "_")}
+    pattern = "|".join(re.escape(old) for old in names)
+    return re.sub(pattern, lambda found: names[found.group()], text)
 
 
-class {cls}(Approximator):
-    name = "{name}"
-    version = "1"
-    kind = "learned"
-    tags = frozenset({{"resolution-independent"}})
-    Options = {cls}Options
-    options: {cls}Options
-
-    def __init__(self, options: ApproximatorOptions | None = None, **kwargs: Any) -> None:
-        super().__init__(options, **kwargs)
-        self.state: dict[str, Any] | None = None
-
-    @property
-    def is_fitted(self) -> bool:
-        return self.state is not None
-
-    @property
-    def train_spec_hash(self) -> str | None:
-        """The training set's identity: `lsbench run --reuse-checkpoints` compares it."""
-        return None if self.state is None else self.state.get("train_spec_hash")
-
-    def features(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
-        grid = as_grid(a)
-        k_ = as_profile("k", k, grid.n, nonzero=True)
-        mu_ = as_profile("mu", mu, grid.n)
-        if k_.ndim != 2 or k_.shape != mu_.shape:
-            raise InputError(f"k {{k_.shape}} and mu {{mu_.shape}} must both be (B, {{grid.n}})",
-                             argument="mu", value=mu_.shape)
-        queries = np.linspace(-1.0, 4.0, self.options.queries)
-        return np.stack([np.log(characteristic(k_, mu_, np.full(len(k_), q), grid.a))
-                         for q in queries], axis=-1)
-
-    def fit(self, train: LabelledSet, *, val: LabelledSet | None = None,
-            **kwargs: Any) -> Self:
-        x = self.features(train.k, train.mu, train.a)
-        y = np.asarray(train.zeta, dtype=np.float64)
-        mean, scale = x.mean(axis=0), x.std(axis=0) + 1e-12
-        z = np.column_stack([(x - mean) / scale, np.ones(len(y))])
-        penalty = self.options.alpha * np.diag([1.0] * x.shape[1] + [0.0])
-        weights = np.linalg.solve(z.T @ z + penalty, z.T @ y)
-        self.state = {{"mean": mean.tolist(), "scale": scale.tolist(),
-                      "weights": weights.tolist(), "train_hash": train.content_hash,
-                      "train_spec_hash": data_identity(train)}}
-        return self
-
-    def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
-        if self.state is None:
-            raise NotFittedError(f"{{self.name}} is not fitted: call fit() or load() first")
-        x = (self.features(k, mu, a) - np.array(self.state["mean"])) / np.array(
-            self.state["scale"])
-        weights = np.array(self.state["weights"])
-        return np.asarray(x @ weights[:-1] + weights[-1], dtype=np.float64)
-
-    def save(self, directory: str | Path) -> Path:
-        if self.state is None:
-            raise NotFittedError(f"{{self.name}} is not fitted: nothing to save")
-        target = Path(directory)
-        target.mkdir(parents=True, exist_ok=True)
-        record = {{"name": self.name, "version": self.version,
-                  "options": self.options.model_dump(mode="json"), **self.state}}
-        (target / STATE_FILE).write_text(json.dumps(record, indent=2) + "\\n")
-        return target
-
-    @classmethod
-    def load(cls, directory: str | Path) -> Self:
-        path = Path(directory) / STATE_FILE
-        try:
-            record = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise InputError(f"{{path}} is not a readable {{cls.name}} checkpoint: {{exc}}",
-                             argument="checkpoint", value=str(directory)) from None
-        model = cls(cls.Options.model_validate(record["options"]))
-        model.state = {{key: record[key] for key in ("mean", "scale", "weights", "train_hash")}}
-        # None for a checkpoint saved before spec identity: --reuse-checkpoints refuses it.
-        model.state["train_spec_hash"] = record.get("train_spec_hash")
-        return model
+def learned_module(name: str, cls: str) -> str:
+    """The example's approximator module, renamed to ``name`` and ``cls``."""
+    template = resources.files("lsbench.cli") / LEARNED_TEMPLATE
+    return rename_example(template.read_text(encoding="utf-8"), name, cls)
 
 
-@hookimpl
-def register_approximators(register: Any) -> None:
-    register({cls})
-'''
-
-TEMPLATES = {"numeric": NUMERIC, "learned": LEARNED}
+def module_source(kind: str, values: dict[str, str]) -> str:
+    """The plugin module of a ``kind`` approximator named by ``values``."""
+    if kind == "learned":
+        return learned_module(values["name"], values["cls"])
+    return NUMERIC.format(**values)
 
 
 def scaffold(name: str, kind: str, directory: Path) -> list[Path]:
@@ -226,8 +141,8 @@ def scaffold(name: str, kind: str, directory: Path) -> list[Path]:
     if not _NAME.fullmatch(name):
         raise InputError(f"approximator name {name!r} must be lower-case letters, digits and "
                          "'-', starting with a letter", argument="NAME", value=name)
-    if kind not in TEMPLATES:
-        raise InputError(f"--kind {kind!r} is not one of {sorted(TEMPLATES)}",
+    if kind not in KINDS:
+        raise InputError(f"--kind {kind!r} is not one of {list(KINDS)}",
                          argument="--kind", value=kind)
     if directory.exists() and any(directory.iterdir()):
         raise InputError(f"--dir {directory} exists and is not empty", argument="--dir",
@@ -238,7 +153,7 @@ def scaffold(name: str, kind: str, directory: Path) -> list[Path]:
     files = {
         directory / "pyproject.toml": PYPROJECT.format(**values),
         directory / "README.md": README.format(**values),
-        directory / module / "__init__.py": TEMPLATES[kind].format(**values),
+        directory / module / "__init__.py": module_source(kind, values),
         directory / "tests" / f"test_{module}.py": TESTS.format(**values),
     }
     for path, text in files.items():
@@ -263,7 +178,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
                                  help="what to scaffold (approximator)")
     approximator = what.add_parser("approximator", help="a new approximator plugin")
     approximator.add_argument("name", help="registry name (lower-case, digits, '-')")
-    approximator.add_argument("--kind", choices=sorted(TEMPLATES), default="numeric",
+    approximator.add_argument("--kind", choices=KINDS, default="numeric",
                               help="numeric (no training) or learned [numeric]")
     approximator.add_argument("--dir", required=True, metavar="DIR",
                               help="where to write the distribution (new or empty)")
