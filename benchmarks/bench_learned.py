@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from lsbench.cli.options import parse_options
-from lsbench.data.datasets import SPLITS, Dataset, load_split
+from lsbench.data.datasets import Dataset, load_split
 from lsbench.errors import InputError
 from lsbench.learned.training import DEFAULT_BUDGETS
 from lsbench.operators import lotka_sharpe
@@ -51,7 +51,7 @@ def _splits(data: str | None) -> dict[str, Dataset]:
     out = {}
     for name in SPLIT_ORDER:
         try:
-            out[name] = load_split(name, directory=data)
+            out[name] = load_split(name, directory=data, splits=get_registry().splits())
         except InputError as exc:  # the adaptive split has no provider yet
             print(f"# skipping split {name}: {exc}", file=sys.stderr)
     return out
@@ -159,7 +159,7 @@ def main() -> int:
     if args.json:
         args.json.write_text(json.dumps({"exact": exact, "rows": rows, "splits": {
             name: {"hash": d.content_hash, "size": len(d)} for name, d in splits.items()},
-            "known_splits": list(SPLITS)}, indent=2))
+            "known_splits": get_registry().component_names("split")}, indent=2))
     return 0
 
 

@@ -24,7 +24,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from lsbench.approximator import Approximator
 from lsbench.data.families import sample_paper_family
-from lsbench.execution.runner import FIT_CACHE, Cell, expand, run_suite
+from lsbench.execution.fitting import FIT_CACHE
+from lsbench.execution.plan import Cell, expand
+from lsbench.execution.runner import run_suite
 from lsbench.grid import age_grid
 from lsbench.operators import lotka_sharpe
 from lsbench.storage.store import Store
@@ -77,7 +79,7 @@ def baseline(work: list[Cell]) -> None:
     for cell in work:
         context = TaskContext(suite=cell.suite, task=cell.task, approximator=cell.approximator,
                               splits=SPLITS, fit_time_s=0.0)
-        make_task(cell.task).run(Constant(seed=cell.seed), context, cell.seed)
+        make_task(cell.task, cell.task_class).run(Constant(seed=cell.seed), context, cell.seed)
 
 
 def through_runner(work: list[Cell], folder: Path) -> None:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from lsbench._version import __version__
 
 # name -> the module that defines it. One table instead of eager imports: every spawned
 # worker and every CLI start pays only for what it touches.
@@ -40,7 +40,7 @@ _EXPORTS: dict[str, str] = {
         "lsbench.operators"),
     **dict.fromkeys(("get_approximator", "get_registry"), "lsbench.plugins"),
     "publish": "lsbench.report.publish",
-    "expand": "lsbench.execution.runner",
+    "expand": "lsbench.execution.plan",
     # The high-level API (pandas loads inside these functions, not here).
     **dict.fromkeys(("board", "results", "run_suite"), "lsbench.api"),
     "Store": "lsbench.storage.store",
@@ -154,7 +154,7 @@ if TYPE_CHECKING:
         LsbenchError,
         PluginError,
     )
-    from lsbench.execution.runner import expand
+    from lsbench.execution.plan import expand
     from lsbench.grid import AgeGrid, age_grid
     from lsbench.hookspecs import hookimpl
     from lsbench.operators import (

@@ -25,7 +25,8 @@ from lsbench.errors import InputError
 if TYPE_CHECKING:
     import pandas as pd
 
-    from lsbench.execution.runner import Cell, Executor, RunSummary
+    from lsbench.execution.plan import Cell
+    from lsbench.execution.runner import Executor, RunSummary
     from lsbench.report.leaderboard import BoardRow
     from lsbench.storage.records import FailureRecord, MetricRecord
     from lsbench.storage.store import Store
@@ -219,6 +220,7 @@ def run_suite(
     low-level runner over explicit cells is :func:`lsbench.execution.runner.run_suite`.
     """
     from lsbench.execution import runner
+    from lsbench.execution.plan import expand
     from lsbench.suites import load_suite
 
     plugin_paths = tuple(str(p) for p in plugins)
@@ -226,9 +228,8 @@ def run_suite(
                            scheduler=scheduler, in_process=in_process, plugins=plugin_paths)
     loaded = load_suite(suite)
     checkpoints = Path(reuse_checkpoints) if reuse_checkpoints is not None else None
-    cells = runner.expand(loaded, approximators=approximators, tasks=tasks, seeds=seeds,
-                          plugin_paths=plugin_paths, checkpoint_dir=checkpoints,
-                          overrides=options)
+    cells = expand(loaded, approximators=approximators, tasks=tasks, seeds=seeds,
+                   plugin_paths=plugin_paths, checkpoint_dir=checkpoints, overrides=options)
     if on_start is not None:
         on_start(cells)
     with _opened(store, readonly=False) as opened:

@@ -181,7 +181,7 @@ def fit_approximator(approximator: Approximator, train: LabelledSet, *,
     ``fit(train, val=val, progress=progress, **extra)``, where ``val`` and ``progress``
     are passed only when ``fit`` accepts them (by name or through ``**kwargs``), and
     ``extra`` (a suite's ``fit`` mapping) always is: a key ``fit`` does not accept is
-    refused by :func:`lsbench.execution.runner.expand` before any work. Returns what
+    refused by :func:`lsbench.execution.plan.expand` before any work. Returns what
     ``fit`` returned (the contract says ``self``; callers check).
     """
     accepted = accepted_fit_keywords(type(approximator))

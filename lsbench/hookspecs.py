@@ -16,9 +16,7 @@ import pluggy
 
 if TYPE_CHECKING:
     from lsbench.approximator import Approximator
-    from lsbench.control.scenarios import Scenario
-    from lsbench.data.datasets import SplitInfo
-    from lsbench.tasks import Task
+    from lsbench.components import Scenario, SplitInfo, Task
 
 __all__ = [
     "PROJECT_NAME",
@@ -55,7 +53,7 @@ def register_approximators(register: Callable[[type[Approximator]], None]) -> No
 def register_tasks(register: Callable[[type[Task]], None]) -> None:
     """Register benchmark tasks: what is measured about one approximator.
 
-    Call ``register(cls)`` once per task class (:class:`lsbench.tasks.Task`: ``name``,
+    Call ``register(cls)`` once per task class (:class:`lsbench.components.Task`: ``name``,
     ``version``, ``Options``, ``metrics`` and ``run(approximator, context, seed)``).
     The built-in tasks (accuracy, cost, lipschitz, closed-loop, adaptive) come
     through this hook too.
@@ -69,7 +67,7 @@ def register_tasks(register: Callable[[type[Task]], None]) -> None:
 def register_splits(register: Callable[[SplitInfo, str], None]) -> None:
     """Register dataset splits: families of (k, μ) and out-of-distribution shifts.
 
-    Call ``register(info, name)`` with a :class:`lsbench.data.datasets.SplitInfo`
+    Call ``register(info, name)`` with a :class:`lsbench.components.SplitInfo`
     (default size, forced grid size or ``None``, a deterministic
     ``build(DatasetSpec) -> Dataset``, a description). Suites name splits by ``name``.
 
@@ -81,10 +79,10 @@ def register_splits(register: Callable[[SplitInfo, str], None]) -> None:
 def register_scenarios(register: Callable[[Scenario], None]) -> None:
     """Register closed-loop scenarios: plants and initial-condition sets.
 
-    Call ``register(scenario)`` with a :class:`lsbench.control.scenarios.Scenario`:
+    Call ``register(scenario)`` with a :class:`lsbench.components.Scenario`:
     ``kind="plant"`` builds a :class:`~lsbench.control.plant.Plant` from an age grid,
     ``kind="initial-condition"`` builds the (2, n) initial densities from the
     equilibrium, the grid and an optional η0 (``lsbench simulate --ic NAME``).
 
-    :param register: Callback taking a :class:`~lsbench.control.scenarios.Scenario`.
+    :param register: Callback taking a :class:`~lsbench.components.Scenario`.
     """

@@ -25,7 +25,9 @@ working. Two providers registering the same name is a *conflict*: both are liste
 (``lsbench list`` status ``conflict``) and only a use of that name is refused, naming
 both, so a local file can never silently replace a built-in.
 
-Nothing is imported before the first call to :func:`get_registry` (lazy loading).
+Nothing is imported before the first call to :func:`get_registry` (lazy loading), and
+there is no process-wide "current" registry: whoever needs a name resolved is handed the
+registry (or what was resolved in it) explicitly.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ import inspect
 import os
 import re
 import sys
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -48,6 +50,7 @@ from pydantic import ValidationError
 
 from lsbench import hookspecs
 from lsbench.approximator import TAGS, Approximator, ApproximatorOptions
+from lsbench.components import MetricSpec, Scenario, SplitInfo, Task
 from lsbench.errors import (
     InputError,
     LsbenchError,
@@ -67,10 +70,10 @@ __all__ = [
     "Registration",
     "Registry",
     "clear_registry_cache",
-    "current_registry",
     "get_approximator",
     "get_registry",
     "load_registry",
+    "registry_for",
     "selected_plugins",
 ]
 
@@ -139,9 +142,15 @@ class Component:
 
 @dataclass
 class Registry:
-    """The approximators available in one configuration, and the plugins that failed.
+    """The approximators, tasks, splits and scenarios of one configuration, and the
+    plugins that failed.
 
-    Iterating yields the :class:`Registration` records sorted by name.
+    Iterating yields the :class:`Registration` records sorted by name. The
+    approximators are collected when the registry is built; the tasks, splits and
+    scenarios on first use (:attr:`components`), so that listing approximators imports
+    no task's, split's or scenario's module (a plugin failing in those hooks is
+    recorded then). Every lookup of a name goes through one registry object passed
+    explicitly: the runner resolves a suite's names in it when the suite is expanded.
     """
 
     plugin_manager: pluggy.PluginManager
@@ -149,12 +158,17 @@ class Registry:
     failures: list[PluginFailure] = field(default_factory=list)
     # A name registered by several providers: each of them, and no entry above.
     conflicts: dict[str, list[Registration]] = field(default_factory=dict)
-    components: dict[str, dict[str, Component]] = field(
-        default_factory=lambda: {kind: {} for kind in COMPONENT_KINDS})
-    component_conflicts: dict[str, dict[str, list[Component]]] = field(
-        default_factory=lambda: {kind: {} for kind in COMPONENT_KINDS})
     # Entry points LSBENCH_PLUGINS filtered out, by normalized name (for the hint).
     filtered: dict[str, Provider] = field(default_factory=dict)
+    # What built this registry (LSBENCH_PLUGINS, local files): enough for a worker
+    # process to build the same one (get_registry(*config)).
+    config: tuple[str | None, tuple[str, ...]] = (None, ())
+    _collect_components: Callable[[], tuple[dict[str, dict[str, Component]],
+                                            dict[str, dict[str, list[Component]]]]] | None = \
+        field(default=None, repr=False)
+    _components: dict[str, dict[str, Component]] | None = field(default=None, repr=False)
+    _component_conflicts: dict[str, dict[str, list[Component]]] | None = field(
+        default=None, repr=False)
 
     def __iter__(self) -> Iterator[Registration]:
         return iter(sorted(self.registrations.values(), key=lambda r: r.cls.name))
@@ -164,6 +178,29 @@ class Registry:
 
     def __len__(self) -> int:
         return len(self.registrations)
+
+    def _ensure_components(self) -> None:
+        if self._components is None:
+            if self._collect_components is None:
+                self._components = {kind: {} for kind in COMPONENT_KINDS}
+                self._component_conflicts = {kind: {} for kind in COMPONENT_KINDS}
+            else:
+                self._components, self._component_conflicts = self._collect_components()
+                self._collect_components = None
+
+    @property
+    def components(self) -> dict[str, dict[str, Component]]:
+        """The registered tasks, splits and scenarios: kind -> name -> :class:`Component`."""
+        self._ensure_components()
+        assert self._components is not None
+        return self._components
+
+    @property
+    def component_conflicts(self) -> dict[str, dict[str, list[Component]]]:
+        """Component names registered by several providers: kind -> name -> each of them."""
+        self._ensure_components()
+        assert self._component_conflicts is not None
+        return self._component_conflicts
 
     def names(self) -> list[str]:
         return sorted(self.registrations)
@@ -211,6 +248,31 @@ class Registry:
     def component_names(self, kind: str) -> list[str]:
         """Names of the registered ``kind`` components (conflicting ones excluded), sorted."""
         return sorted(self.components[kind])
+
+    def task(self, name: str) -> type[Task]:
+        """The task class registered as ``name`` (the ``register_tasks`` hook)."""
+        cls: type[Task] = self.component("task", name)
+        return cls
+
+    def split(self, name: str) -> SplitInfo:
+        """The split registered as ``name`` (the ``register_splits`` hook)."""
+        info: SplitInfo = self.component("split", name)
+        return info
+
+    def splits(self) -> dict[str, SplitInfo]:
+        """Every registered split by name (conflicting names left out)."""
+        return {name: self.split(name) for name in self.component_names("split")}
+
+    def scenarios(self) -> dict[str, Scenario]:
+        """Every registered scenario (plant or initial condition) by name."""
+        return {name: self.component("scenario", name)
+                for name in self.component_names("scenario")}
+
+    def metric_declarations(self) -> dict[str, tuple[MetricSpec, ...]]:
+        """Each registered task's declared metrics (``Task.metrics``), by task name: what
+        the boards read to title, format, rank and judge a task's columns."""
+        return {name: tuple(getattr(self.task(name), "metrics", ()))
+                for name in self.component_names("task")}
 
     def create(
         self, name: str, *, checkpoint: str | Path | None = None, **options: Any
@@ -311,7 +373,9 @@ class _Builder:
         self.registry = Registry(plugin_manager=self.pm)
         self.warn = warn
         self.failed: set[str] = set()
-        # Filled by the guarded implementations while a hook runs (see _guard).
+        # The provider of each registered plugin, by its pluggy name.
+        self.providers: dict[str, Provider] = {}
+        # Filled while a hook implementation runs (see _call).
         self.calling: Provider | None = None
         self.pending: list[tuple[str, str, Any, Provider]] = []
 
@@ -334,32 +398,41 @@ class _Builder:
                 self.pm.unregister(plugin)
             self.fail(provider, exc)
             return
-        for caller in self.pm.get_hookcallers(plugin) or ():
-            for impl in caller.get_hookimpls():
-                if impl.plugin is plugin and not (impl.hookwrapper or impl.wrapper):
-                    impl.function = self._guard(impl.function, provider, key)  # type: ignore[misc]
+        self.providers[key] = provider
 
-    def _guard(self, function: Any, provider: Provider, key: str) -> Any:
-        # Hooks are called through pm.hook (so tryfirst, trylast and wrappers work), which
-        # runs every implementation in one call; wrapping each plain implementation keeps
-        # what a per-plugin loop gave: we know who is registering, and a plugin that
-        # raises is skipped as a whole (its registrations in this call are dropped)
-        # while the others run on.
-        def guarded(*args: Any) -> None:
+    def _call(self, hook: str, register: Callable[..., None]) -> None:
+        """Call each implementation of ``hook`` on its own, in pluggy's order.
+
+        One call per implementation (pluggy's public ``get_hookimpls``), not one
+        ``pm.hook`` call for all: lsbench knows which plugin is registering, and a
+        plugin that raises is skipped as a whole (its registrations in every hook are
+        dropped) while the others run on. A registration hook has nothing to wrap, so
+        a wrapper implementation is a failure of its plugin.
+        """
+        caller = getattr(self.pm.hook, hook)
+        # pluggy calls the last registered (and tryfirst) implementations first.
+        for impl in reversed(caller.get_hookimpls()):
+            key = impl.plugin_name
+            provider = self.providers.get(key, Provider(plugin=key))
             if key in self.failed:
-                return None
+                continue
+            if impl.hookwrapper or impl.wrapper:
+                self._drop(key, provider, f"{hook} is a registration hook: it cannot be a "
+                                          "wrapper")
+                continue
             self.calling, mark = provider, len(self.pending)
             try:
-                function(*args)
+                # As pluggy does: pass only the arguments the implementation declares.
+                impl.function(*({"register": register}[name] for name in impl.argnames))
             except Exception as exc:
                 del self.pending[mark:]
-                self.failed.add(key)
-                self.fail(provider, exc)
+                self._drop(key, provider, exc)
             finally:
                 self.calling = None
-            return None
 
-        return guarded
+    def _drop(self, key: str, provider: Provider, exc: BaseException | str) -> None:
+        self.failed.add(key)
+        self.fail(provider, exc)
 
     def _register(self, kind: str) -> Any:
         def register(obj: Any, name: str | None = None) -> None:
@@ -376,18 +449,27 @@ class _Builder:
         return register
 
     def collect(self) -> Registry:
-        self.pm.hook.register_approximators(register=self._register("approximator"))
-        for kind, hook in COMPONENT_KINDS.items():
-            getattr(self.pm.hook, hook)(register=self._register(kind))
+        """The approximators now; the components when the registry first needs them."""
+        self._call("register_approximators", self._register("approximator"))
         registry = self.registry
-        for kind, name, obj, provider in self.pending:
-            if kind == "approximator":
-                _add(registry.registrations, registry.conflicts, name,
-                     Registration(cls=obj, provider=provider))
-            else:
-                _add(registry.components[kind], registry.component_conflicts[kind], name,
-                     Component(kind=kind, name=name, obj=obj, provider=provider))
+        for _kind, name, obj, provider in self.pending:
+            _add(registry.registrations, registry.conflicts, name,
+                 Registration(cls=obj, provider=provider))
+        self.pending = []
+        registry._collect_components = self.collect_components
         return registry
+
+    def collect_components(self) -> tuple[dict[str, dict[str, Component]],
+                                          dict[str, dict[str, list[Component]]]]:
+        for kind, hook in COMPONENT_KINDS.items():
+            self._call(hook, self._register(kind))
+        unique: dict[str, dict[str, Component]] = {kind: {} for kind in COMPONENT_KINDS}
+        conflicts: dict[str, dict[str, list[Component]]] = {kind: {} for kind in COMPONENT_KINDS}
+        for kind, name, obj, provider in self.pending:
+            _add(unique[kind], conflicts[kind], name,
+                 Component(kind=kind, name=name, obj=obj, provider=provider))
+        self.pending = []
+        return unique, conflicts
 
 
 def _add(unique: dict[str, Any], conflicts: dict[str, list[Any]], name: str, entry: Any) -> None:
@@ -518,35 +600,32 @@ def get_registry(plugin_paths: Sequence[str | Path] = ()) -> Registry:
     """The registry for the current ``LSBENCH_PLUGINS`` and these local plugin files.
 
     Loaded on first use and cached per configuration, so plugins import (and warn)
-    once per process.
+    once per process. Its :attr:`Registry.config` rebuilds it elsewhere
+    (:func:`registry_for`).
     """
     # realpath, unlike Path.resolve, never raises (a symlink loop stays as it is).
     paths = tuple(os.path.realpath(os.path.expanduser(p)) for p in plugin_paths)
-    key = (os.environ.get(ENV_VAR), paths)
-    registry = _CACHE.get(key)
+    return registry_for((os.environ.get(ENV_VAR), paths))
+
+
+def registry_for(config: tuple[str | None, tuple[str, ...]]) -> Registry:
+    """The registry of ``config`` (an ``LSBENCH_PLUGINS`` value or ``None``, and local
+    plugin files): how a worker process builds the registry its cells were expanded in,
+    whatever its own environment says. Cached per configuration."""
+    registry = _CACHE.get(config)
     if registry is None:
-        registry = _CACHE[key] = load_registry(plugin_paths=plugin_paths)
-    _LAST[0] = registry
-    return registry
-
-
-_LAST: list[Registry | None] = [None]
-
-
-def current_registry() -> Registry:
-    """The registry this process used last (the one a command or worker loaded with its
-    ``--plugin`` files), else the default one: where tasks, splits and scenarios are
-    looked up by name."""
-    registry = _LAST[0]
-    if registry is None or not any(registry is cached for cached in _CACHE.values()):
-        registry = get_registry()
+        selection, paths = config
+        environ = {k: v for k, v in os.environ.items() if k != ENV_VAR}
+        if selection is not None:
+            environ[ENV_VAR] = selection
+        registry = _CACHE[config] = load_registry(plugin_paths=paths, environ=environ)
+        registry.config = config
     return registry
 
 
 def clear_registry_cache() -> None:
     """Forget cached registries (after installing a plugin, or changing ``LSBENCH_PLUGINS``)."""
     _CACHE.clear()
-    _LAST[0] = None
 
 
 def get_approximator(

@@ -741,7 +741,7 @@ def check_task(task: Any, *, options: Mapping[str, Any] | None = None,
         return list(instance.run(_ExactForTasks(), _task_context(task, splits), seed))
 
     def metrics() -> None:
-        from lsbench.storage.records import Metric
+        from lsbench.components import Metric
 
         out = run_once()
         if not out or not all(isinstance(m, Metric) for m in out):

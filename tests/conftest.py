@@ -25,7 +25,7 @@ def _fresh_fits() -> None:
     """No fit is shared between tests: each starts with an empty fit cache."""
     from runnerkit import Mean
 
-    from lsbench.execution.runner import FIT_CACHE
+    from lsbench.execution.fitting import FIT_CACHE
 
     FIT_CACHE.clear()
     Mean.fits.clear()

@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from lsbench.cli import main
+from lsbench.components import SplitInfo
 from lsbench.data.datasets import (
     DATA_ENV,
     Dataset,
@@ -20,10 +21,12 @@ from lsbench.data.datasets import (
     content_hash,
     data_dir,
     from_arrays,
+    labelled,
     load_dataset,
     load_split,
-    register_adaptive_provider,
     save_dataset,
+    spec_grid,
+    split_meta,
 )
 from lsbench.data.families import (
     NEAR_CRITICAL_R0,
@@ -158,18 +161,28 @@ def test_noise_is_nonnegative_and_vanishes_at_zero_amplitude(seed: int, amplitud
     np.testing.assert_array_equal(noisy_profiles(k, grid, seed, amplitude=0.0), k)
 
 
-def test_adaptive_split_labels_the_estimates_of_its_provider() -> None:
-    def provider(size: int, seed: int, grid: object) -> dict[str, np.ndarray]:
-        sample = sample_paper_family(size, seed, grid)  # type: ignore[arg-type]
-        return {"k": 0.9 * sample.k, "mu": sample.mu}
+def test_a_registered_split_is_built_from_the_mapping_it_is_given() -> None:
+    # No ambient registry: a split outside BUILTIN_SPLITS exists only where it is passed.
+    def build(spec: DatasetSpec) -> Dataset:
+        sample = sample_paper_family(spec.size, spec.seed, spec_grid(spec))
+        return labelled(sample.a, 0.9 * sample.k, sample.mu, sample.g, sample.params,
+                        split_meta(spec, "scaled"))
 
-    register_adaptive_provider(provider)
-    try:
-        data = small("adaptive")
-    finally:
-        register_adaptive_provider(None)
-    assert len(data) == SIZE and data.meta["provider"].endswith("provider")
+    splits = {"scaled": SplitInfo(SIZE, build, options={"scale": 0.9})}
+    with pytest.raises(InputError, match="unknown split 'scaled'"):
+        small("scaled")
+    data = load_split("scaled", size=SIZE, cache=False, splits=splits)
+    assert len(data) == SIZE and data.meta["family"] == "scaled"
     assert np.max(np.abs(characteristic(data.k, data.mu, data.zeta, data.a) - 1)) < 1e-12
+
+
+def test_the_adaptive_split_is_registered_by_the_core_plugin() -> None:
+    from lsbench.control.adaptive_split import ADAPTIVE_SPLIT
+    from lsbench.data.datasets import BUILTIN_SPLITS
+    from lsbench.plugins import load_registry
+
+    assert "adaptive" not in BUILTIN_SPLITS  # data/ does not run the closed loop
+    assert load_registry(warn=False).split("adaptive") is ADAPTIVE_SPLIT
 
 
 def test_samplers_are_pluggable() -> None:

@@ -14,7 +14,8 @@ from numpy.typing import ArrayLike, NDArray
 from lsbench.approximator import Approximator
 from lsbench.cli import main
 from lsbench.errors import InputError
-from lsbench.execution.runner import expand, run_suite
+from lsbench.execution.plan import expand
+from lsbench.execution.runner import run_suite
 from lsbench.operators import lotka_sharpe
 from lsbench.plugins import load_registry
 from lsbench.storage.store import Store

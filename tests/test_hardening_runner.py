@@ -16,14 +16,10 @@ from typing import Any
 import pytest
 
 from lsbench.cli import main
-from lsbench.execution.runner import (
-    FIT_CACHE,
-    Cell,
-    InfrastructureError,
-    expand,
-    run_cell,
-    run_suite,
-)
+from lsbench.execution.cells import run_cell
+from lsbench.execution.fitting import FIT_CACHE
+from lsbench.execution.plan import Cell, expand
+from lsbench.execution.runner import InfrastructureError, run_suite
 from lsbench.storage.records import FailureRecord
 from lsbench.storage.store import Holder, Store
 from tests.runnerkit import SPLITS, Exact, Mean, suite

@@ -15,7 +15,8 @@ import pytest
 
 from lsbench.cli import main
 from lsbench.errors import InputError
-from lsbench.execution.runner import Cell, run_suite
+from lsbench.execution.plan import Cell
+from lsbench.execution.runner import run_suite
 from lsbench.storage.provenance import environment
 from lsbench.storage.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
 from lsbench.storage.store import APPLICATION_ID, STORE_VERSION, Holder, Store, StoreError
@@ -178,7 +179,7 @@ class FullStore(Store):
 
 
 def test_a_full_disk_reports_every_unstored_cell_and_they_run_again(tmp_path: Path) -> None:
-    from lsbench.execution.runner import expand
+    from lsbench.execution.plan import expand
     from tests.runnerkit import SPLITS, Exact, suite
 
     cells: list[Cell] = expand(suite(), approximators=[Exact], splits=SPLITS, seeds=[0, 1],

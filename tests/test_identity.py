@@ -35,7 +35,10 @@ from lsbench.data.datasets import (
 )
 from lsbench.data.splits import build_splits, dataset_hash
 from lsbench.errors import InputError, PluginError
-from lsbench.execution.runner import FIT_CACHE, check_checkpoint, expand, run_cell, run_suite
+from lsbench.execution.cells import run_cell
+from lsbench.execution.fitting import FIT_CACHE, check_checkpoint
+from lsbench.execution.plan import expand
+from lsbench.execution.runner import run_suite
 from lsbench.plugins import clear_registry_cache, get_registry
 from lsbench.report.leaderboard import board_rows
 from lsbench.storage.exchange import verify_records
@@ -112,19 +115,18 @@ def test_labels_of_the_numpy_path_have_the_identity_of_the_compiled_ones() -> No
     assert numpy_path.spec_hash == compiled.spec_hash
 
 
-def test_the_adaptive_identity_names_its_provider() -> None:
+def test_the_identity_follows_the_split_registration() -> None:
+    from lsbench.control.adaptive_split import ADAPTIVE_SPLIT
+
     spec = DatasetSpec(split="adaptive", size=4, n=N)
-    default = spec_identity(spec)
-
-    def provider(size: int, seed: int, grid: Any) -> dict[str, FloatArray]:
-        return {"k": np.ones((size, grid.n)), "mu": np.full((size, grid.n), 0.1)}
-
-    datasets.register_adaptive_provider(provider)
-    try:
-        assert spec_identity(spec) != default
-    finally:
-        datasets.register_adaptive_provider(None)
-    assert spec_identity(spec) == default
+    default = spec_identity(spec, ADAPTIVE_SPLIT)
+    other = SplitInfo(ADAPTIVE_SPLIT.size, ADAPTIVE_SPLIT.build,
+                      options={**ADAPTIVE_SPLIT.options, "provider": "elsewhere"})
+    assert spec_identity(spec, other) != default
+    bumped = SplitInfo(ADAPTIVE_SPLIT.size, ADAPTIVE_SPLIT.build, version="2",
+                       options=ADAPTIVE_SPLIT.options)
+    assert spec_identity(spec, bumped) != default
+    assert spec_identity(spec, ADAPTIVE_SPLIT) == default
 
 
 def test_a_subset_derives_its_identity_from_its_parent_and_the_index() -> None:
@@ -195,7 +197,8 @@ def test_a_plugin_split_is_identified_by_its_registration(
         registry = get_registry([str(plugin)])
         info = registry.component("split", "sevens")
         assert isinstance(info, SplitInfo) and info.version == version
-        data = load_split("sevens", n=N, directory=tmp_path / "cache")
+        data = load_split("sevens", n=N, directory=tmp_path / "cache",
+                          splits=registry.splits())
         assert len(data) == 7
         assert data.spec_hash == spec_identity(DatasetSpec(split="sevens", size=7, n=N), info)
         identities.append(data.spec_hash)

@@ -51,11 +51,14 @@ def test_every_lazy_export_resolves() -> None:
         _ = lsbench.nope  # type: ignore[attr-defined]
 
 
-def test_lsbench_list_imports_neither_torch_nor_scipy_stats() -> None:
+@pytest.mark.parametrize("format_", ["md", "json", "table"])
+def test_lsbench_list_imports_no_control_report_scipy_or_torch(format_: str) -> None:
     loaded = _loaded_after("import contextlib, io\nfrom lsbench.cli import main\n"
                            "with contextlib.redirect_stdout(io.StringIO()):\n"
-                           "    assert main(['list', '--format', 'md']) == 0")
-    assert not loaded & {"torch", "scipy.stats", "matplotlib", "pandas"}
+                           f"    assert main(['list', '--format', '{format_}']) == 0")
+    heavy = {m for m in loaded if m.split(".")[0] in {"scipy", "torch", "matplotlib", "pandas"}
+             or m.startswith(("lsbench.control", "lsbench.report", "lsbench.tasks"))}
+    assert not heavy, sorted(heavy)
 
 
 def test_hidden_kernels_send_callers_to_the_numpy_path() -> None:

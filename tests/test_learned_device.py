@@ -9,7 +9,7 @@ from lsbench_plugins.laplace_mlp import LaplaceMLP
 
 from lsbench.data.families import sample_paper_family
 from lsbench.errors import InputError
-from lsbench.execution.runner import effective_options
+from lsbench.execution.plan import effective_options
 from lsbench.grid import age_grid
 from lsbench.learned.base import resolve_device
 from lsbench.operators import lotka_sharpe

@@ -15,7 +15,7 @@ from lsbench.grid import age_grid
 from lsbench.hookspecs import hookimpl
 from lsbench.plugins import clear_registry_cache, get_registry, load_registry
 from lsbench.storage.records import Metric
-from lsbench.tasks import MetricSpec, TaskBase, TaskOptions, get_task, primary_metric
+from lsbench.tasks import MetricSpec, TaskBase, TaskOptions, primary_metric
 
 
 class NoOptions(TaskOptions):
@@ -61,7 +61,7 @@ def test_built_in_tasks_splits_and_scenarios_come_from_the_core_entry_point() ->
     assert registry.names() == []
     assert registry.component_names("task") == ["accuracy", "adaptive", "closed-loop",
                                                 "cost", "lipschitz"]
-    assert set(registry.component_names("split")) == set(BUILTIN_SPLITS)
+    assert set(registry.component_names("split")) == {*BUILTIN_SPLITS, "adaptive"}
     assert {"default", "figure5", "manifold", "perturbed"} <= set(
         registry.component_names("scenario"))
     assert {c.provider.plugin for c in registry.components["task"].values()} == {"core"}
@@ -78,8 +78,7 @@ def test_hook_register_splits_adds_a_split_found_by_name() -> None:
     assert registry.component("split", "seven") is info
 
 
-def test_hook_register_scenarios_adds_an_initial_condition(
-        monkeypatch: pytest.MonkeyPatch) -> None:
+def test_hook_register_scenarios_adds_an_initial_condition() -> None:
     scenario = Scenario("flat", "initial-condition",
                         lambda eq, grid, eta0: np.stack([eq.x1star, eq.x2star]))
 
@@ -87,17 +86,19 @@ def test_hook_register_scenarios_adds_an_initial_condition(
         register(scenario)
 
     registry = load_registry(plugins=[_plugin("flats", register_scenarios=register_scenarios)])
-    monkeypatch.setattr("lsbench.plugins._LAST", [registry])
-    monkeypatch.setattr("lsbench.plugins._CACHE", {("x", ()): registry})
     grid = age_grid(1.0, 101)
     eq = default_plant(grid).steady_state(8.45)
-    np.testing.assert_array_equal(initial_condition("flat", eq, grid),
+    scenarios = registry.scenarios()
+    np.testing.assert_array_equal(initial_condition("flat", eq, grid, scenarios=scenarios),
                                   np.stack([eq.x1star, eq.x2star]))
     with pytest.raises(InputError, match=r"unknown initial condition 'nope'.*flat"):
-        initial_condition("nope", eq, grid)
+        initial_condition("nope", eq, grid, scenarios=scenarios)
+    # Passed explicitly: the default (lsbench's own scenarios) does not know it.
+    with pytest.raises(InputError, match="unknown initial condition 'flat'"):
+        initial_condition("flat", eq, grid)
 
 
-def test_hooks_are_called_through_pm_hook_so_tryfirst_and_wrappers_work() -> None:
+def test_hooks_run_in_pluggys_order_one_implementation_at_a_time() -> None:
     order: list[str] = []
 
     def late(register: Any) -> None:
@@ -117,8 +118,13 @@ def test_hooks_are_called_through_pm_hook_so_tryfirst_and_wrappers_work() -> Non
         SimpleNamespace(__name__="early", register_tasks=hookimpl(tryfirst=True)(early)),
         SimpleNamespace(__name__="wrap", register_tasks=hookimpl(wrapper=True)(wrapper)),
     ]
-    load_registry(plugins=plugins, entry_points=False)
-    assert order == ["wrapper-before", "early", "late", "wrapper-after"]
+    registry = load_registry(plugins=plugins, entry_points=False, warn=False)
+    assert order == []  # components are collected on first use
+    assert registry.component_names("task") == []
+    assert order == ["early", "late"]
+    # A registration hook has nothing to wrap: the wrapper's plugin fails, alone.
+    (failure,) = registry.failures
+    assert failure.provider.plugin == "wrap" and "cannot be a wrapper" in failure.error
 
 
 def test_a_raising_hook_is_skipped_whole_and_the_others_register() -> None:
@@ -156,6 +162,17 @@ def test_a_task_name_clash_is_refused_only_where_used() -> None:
     assert "plugin 'core' (distribution lsbench" in str(info.value)
 
 
-def test_get_task_reads_the_current_registry() -> None:
-    get_registry()
-    assert get_task("accuracy").name == "accuracy"
+def test_a_registry_resolves_tasks_splits_and_scenarios_by_name() -> None:
+    registry = get_registry()
+    assert registry.task("accuracy").name == "accuracy"
+    assert registry.split("test").size == 1000 and "adaptive" in registry.splits()
+    assert registry.scenarios()["figure5"].kind == "initial-condition"
+    assert "closed-loop" in registry.metric_declarations()
+
+
+def test_the_plugin_module_keeps_no_current_registry() -> None:
+    import lsbench.plugins as plugins
+
+    assert not hasattr(plugins, "current_registry")
+    assert not hasattr(plugins, "_LAST")
+

@@ -19,7 +19,10 @@ from runnerkit import (
 )
 from storeutil import count_attempts
 
-from lsbench.execution.runner import FIT_CACHE, expand, run_cell, run_suite
+from lsbench.execution.cells import run_cell
+from lsbench.execution.fitting import FIT_CACHE
+from lsbench.execution.plan import expand
+from lsbench.execution.runner import run_suite
 from lsbench.storage.records import FailureRecord, MetricRecord
 from lsbench.storage.store import Store
 
@@ -92,7 +95,7 @@ def test_a_checkpoint_of_another_version_or_training_set_is_refused(tmp_path: Pa
     import json
 
     from lsbench.errors import InputError
-    from lsbench.execution.runner import check_checkpoint
+    from lsbench.execution.fitting import check_checkpoint
 
     checkpoints = tmp_path / "checkpoints"
     folder = checkpoints / "mean" / "seed-0"

@@ -13,7 +13,7 @@ from runnerkit import (
 )
 
 from lsbench.errors import InputError
-from lsbench.execution.runner import expand
+from lsbench.execution.plan import expand
 
 # -- expansion -----------------------------------------------------------------------------
 

@@ -12,11 +12,11 @@ import pytest
 
 from lsbench.data.splits import build_splits, dataset_hash
 from lsbench.errors import InputError
-from lsbench.execution.runner import effective_options
+from lsbench.execution.plan import effective_options
 from lsbench.learned.budgets import DEFAULT_BUDGETS
 from lsbench.plugins import get_registry
 from lsbench.suites import Suite, load_suite, shipped_suites
-from lsbench.tasks import make_task, task_names
+from lsbench.tasks import make_task
 
 BUILT_INS = sorted(ep.name for ep in metadata.entry_points(group="lsbench")
                    if ep.dist is not None and ep.dist.name == "lsbench" and ep.name != "core")
@@ -43,10 +43,11 @@ def test_shipped_suites_run_every_built_in_approximator_and_task(name: str) -> N
     suite = load_suite(name)
     assert suite.name == name
     assert sorted(a.name for a in suite.approximators) == BUILT_INS
-    assert sorted(t.name for t in suite.tasks) == task_names()
+    registry = get_registry()
+    assert sorted(t.name for t in suite.tasks) == registry.component_names("task")
     assert suite.reference == "newton"
     for task in suite.tasks:
-        make_task(task)  # options valid for the task
+        make_task(task, registry.task(task.name))  # options valid for the task
 
 
 @pytest.mark.parametrize("name", ["quick", "paper"])

@@ -69,7 +69,7 @@ def version_line() -> str:
     """``lsbench 0.1.0 (commit abc…)``: the commit of the source tree lsbench runs from."""
     from pathlib import Path
 
-    from lsbench import __version__
+    from lsbench._version import __version__
     from lsbench.storage.provenance import git_commit
 
     commit = git_commit(Path(__file__).resolve().parent)

@@ -7,21 +7,29 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from lsbench.cli.options import add_plugin_argument
+
 if TYPE_CHECKING:
-    from lsbench.data.datasets import (
-        Dataset,
-    )
+    from lsbench.components import SplitInfo
+    from lsbench.data.datasets import Dataset
 
 
 
 __all__ = ["register"]
 
 
+def _registered(args: argparse.Namespace) -> dict[str, SplitInfo]:
+    """The splits of the registry of ``--plugin`` files (the built-in ones included)."""
+    from lsbench.plugins import get_registry
+
+    return get_registry(args.plugins).splits()
+
+
 def _split(args: argparse.Namespace) -> Dataset:
     from lsbench.data.datasets import load_split
 
     return load_split(args.split, size=args.size, seed=args.seed, n=args.n,
-                      directory=args.data)
+                      directory=args.data, splits=_registered(args))
 
 
 def _print(summary: dict[str, Any], as_json: bool, path: Path | None = None) -> None:
@@ -50,11 +58,11 @@ def build(args: argparse.Namespace) -> int:
 
 
 def info(args: argparse.Namespace) -> int:
-    from lsbench.data.datasets import SPLITS, data_dir, load_dataset
+    from lsbench.data.datasets import data_dir, load_dataset
 
     if args.target is None:
         rows = {name: {"size": s.size, "n": s.n or 501, "description": s.description}
-                for name, s in SPLITS.items()}
+                for name, s in _registered(args).items()}
         if args.json:
             print(json.dumps({"data_dir": str(data_dir(args.data)), "splits": rows}))
             return 0
@@ -79,6 +87,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", metavar="DIR", help="dataset cache [default: "
                         "$LSBENCH_DATA, else the user data directory]")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_plugin_argument(parser)
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

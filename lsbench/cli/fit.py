@@ -20,17 +20,20 @@ if TYPE_CHECKING:
 
     from lsbench.data.datasets import Dataset
     from lsbench.learned.budgets import TrainBudget
+    from lsbench.plugins import Registry
 
 
 __all__ = ["register"]
 
 
-def _data(args: argparse.Namespace, split: str, size: int, path: str | None) -> Dataset:
+def _data(args: argparse.Namespace, split: str, size: int, path: str | None,
+          registry: Registry) -> Dataset:
     from lsbench.data.datasets import load_dataset, load_split
 
     if path is not None:
         return load_dataset(path)
-    return load_split(split, size=size, seed=args.seed, directory=args.data)
+    return load_split(split, size=size, seed=args.seed, directory=args.data,
+                      splits=registry.splits())
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     from lsbench.approximator import data_identity, fit_approximator
     from lsbench.data.datasets import load_split
     from lsbench.errors import plugin_call
-    from lsbench.execution.runner import checkpoint_path
+    from lsbench.execution.fitting import checkpoint_path
     from lsbench.learned.budgets import DEFAULT_BUDGETS
     from lsbench.plugins import get_registry
 
@@ -54,8 +57,8 @@ def run(args: argparse.Namespace) -> int:
     approximator = registry.create(args.name, **options)
     budgets: dict[str, TrainBudget] = getattr(cls, "budgets", DEFAULT_BUDGETS)
     budget = budgets.get(args.budget, DEFAULT_BUDGETS[args.budget])
-    train = _data(args, "train", budget.train_size, args.train)
-    val = _data(args, "val", DEFAULT_BUDGETS["paper"].train_size // 5, args.val)
+    train = _data(args, "train", budget.train_size, args.train, registry)
+    val = _data(args, "val", DEFAULT_BUDGETS["paper"].train_size // 5, args.val, registry)
     progress = not args.quiet and sys.stderr.isatty()
     start = time.perf_counter()
     with plugin_call(args.name, "fit"):
@@ -66,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     # The layout `lsbench run --reuse-checkpoints DIR` reads: DIR/<name>/seed-<seed>/.
     with plugin_call(args.name, "save"):
         out = approximator.save(checkpoint_path(args.out, cls.name, args.seed))
-    test = load_split("test", seed=args.seed, directory=args.data)
+    test = load_split("test", seed=args.seed, directory=args.data, splits=registry.splits())
     with plugin_call(args.name, "predict"):
         error = np.abs(approximator.predict(test.k, test.mu, test.a) - test.zeta)
     summary = {"name": args.name, "budget": args.budget, "checkpoint": str(out),

@@ -78,8 +78,8 @@ def _progress(quiet: bool) -> Any:
 
 
 def _reproduce(args: argparse.Namespace) -> Reproduction:
+    from lsbench.execution.plan import Cell
     from lsbench.execution.reproduce import board_suite, read_board, reproduce
-    from lsbench.execution.runner import Cell
 
     board = read_board(args.folder)
     suite = board_suite(board, args.suite)

@@ -116,7 +116,7 @@ def handle(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from lsbench.api import board_rows, check_run_options, run_suite
-    from lsbench.execution.runner import Cell
+    from lsbench.execution.plan import Cell
     from lsbench.report.render import headline_table, render_tables, terminal_escape
     from lsbench.storage.store import resolve_store_path
     from lsbench.suites import load_suite

@@ -177,6 +177,7 @@ def _run(args: argparse.Namespace) -> int:
         stability_constants,
     )
     from lsbench.control.trajectory import Actuation
+    from lsbench.plugins import get_registry
 
     plant = load_plant(args.plant) if args.plant else default_plant()
     x1star0 = DEFAULT_X1STAR0 if args.x1star0 is None else args.x1star0
@@ -184,7 +185,8 @@ def _run(args: argparse.Namespace) -> int:
     constants = stability_constants(eq, args.beta, args.epsilon)
     fn = _zeta_hat_fn(args)
     ic = args.ic or ("manifold" if args.eta0 is not None else "figure5")
-    x0 = initial_condition(ic, eq, plant.grid, eta0=args.eta0)
+    x0 = initial_condition(ic, eq, plant.grid, eta0=args.eta0,
+                           scenarios=get_registry(args.plugins).scenarios())
     actuation: Actuation = "saturated" if args.saturate else "raw"
     zeta = np.array([eq.zeta1, eq.zeta2])
     zeta_hat = zeta

@@ -26,14 +26,14 @@ Initial conditions (:data:`IC_NAMES`)
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal
+from types import MappingProxyType
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from lsbench.components import Scenario
 from lsbench.control.equilibrium import Equilibrium
 from lsbench.control.plant import Plant
 from lsbench.data.families import PARAM_NAMES, profiles_from_params, sample_paper_family
@@ -43,6 +43,7 @@ from lsbench.validation import as_profile
 
 __all__ = [
     "BUILTIN_SCENARIOS",
+    "BUILTIN_SCENARIO_MAP",
     "DEFAULT_PREDATOR",
     "DEFAULT_PREY",
     "DEFAULT_X1STAR0",
@@ -164,65 +165,58 @@ def load_initial_condition(path: str | Path, grid: AgeGrid) -> FloatArray:
     return np.stack(x)
 
 
-@dataclass(frozen=True)
-class Scenario:
-    """A closed-loop scenario, registered through the ``register_scenarios`` hook.
-
-    ``kind="plant"``: ``build(grid) -> Plant``. ``kind="initial-condition"``:
-    ``build(eq, grid, eta0) -> (2, n)`` float64 initial densities (``eta0`` is ``None``
-    unless the user gave one).
-    """
-
-    name: str
-    kind: Literal["plant", "initial-condition"]
-    build: Callable[..., Any]
-    description: str = ""
-
-
 def _manifold(eq: Equilibrium, grid: AgeGrid, eta0: ArrayLike | None) -> FloatArray:
     if eta0 is None:
         raise InputError("the manifold initial condition needs eta0", argument="eta0")
     return manifold_ic(eq, eta0)
 
 
+def _figure5(eq: Equilibrium, grid: AgeGrid, eta0: ArrayLike | None) -> FloatArray:
+    return figure5_ic(eq, grid)
+
+
+def _perturbed(eq: Equilibrium, grid: AgeGrid, eta0: ArrayLike | None) -> FloatArray:
+    return perturbed_ic(eq, grid)
+
+
 # Registered by lsbench's core plugin through the hook, like any outside scenario.
 BUILTIN_SCENARIOS: tuple[Scenario, ...] = (
     Scenario("default", "plant", default_plant, "the documented default plant"),
-    Scenario("figure5", "initial-condition", lambda eq, grid, eta0: figure5_ic(eq, grid),
-             "prey-dominated start of Figure 5"),
-    Scenario("perturbed", "initial-condition", lambda eq, grid, eta0: perturbed_ic(eq, grid),
+    Scenario("figure5", "initial-condition", _figure5, "prey-dominated start of Figure 5"),
+    Scenario("perturbed", "initial-condition", _perturbed,
              "scaled equilibrium with a smooth perturbation"),
     Scenario("manifold", "initial-condition", _manifold, "on the manifold, eta(0) = eta0"),
 )
+# The default of the functions below; a run passes its registry's (Registry.scenarios()).
+BUILTIN_SCENARIO_MAP: Mapping[str, Scenario] = MappingProxyType(
+    {s.name: s for s in BUILTIN_SCENARIOS})
 
 
-def scenario(name: str, kind: str) -> Scenario:
-    """The registered scenario ``name`` of ``kind`` (:class:`InputError` if none)."""
-    from lsbench.plugins import current_registry
-
-    registry = current_registry()
-    found = registry.component("scenario", name) if name in registry.component_names(
-        "scenario") else None
+def scenario(name: str, kind: str,
+             scenarios: Mapping[str, Scenario] = BUILTIN_SCENARIO_MAP) -> Scenario:
+    """The scenario ``name`` of ``kind`` among ``scenarios`` (:class:`InputError` if none)."""
+    found = scenarios.get(name)
     if not isinstance(found, Scenario) or found.kind != kind:
-        known = [n for n in registry.component_names("scenario")
-                 if registry.component("scenario", n).kind == kind]
+        known = sorted(n for n, s in scenarios.items() if s.kind == kind)
         raise InputError(f"unknown {kind.replace('-', ' ')} {name!r}: use one of {', '.join(known)}"
                          + (" or a .npz file" if kind == "initial-condition" else ""),
                          argument="ic" if kind == "initial-condition" else "plant", value=name)
     return found
 
 
-def plant(name: str, grid: AgeGrid) -> Plant:
-    """The registered plant scenario ``name`` on ``grid``."""
-    built: Plant = scenario(name, "plant").build(grid)
+def plant(name: str, grid: AgeGrid,
+          scenarios: Mapping[str, Scenario] = BUILTIN_SCENARIO_MAP) -> Plant:
+    """The plant scenario ``name`` (among ``scenarios``) on ``grid``."""
+    built: Plant = scenario(name, "plant", scenarios).build(grid)
     return built
 
 
 def initial_condition(
     name: str, eq: Equilibrium, grid: AgeGrid, *, eta0: ArrayLike | None = None,
-    shape: ArrayLike | None = None,
+    shape: ArrayLike | None = None, scenarios: Mapping[str, Scenario] = BUILTIN_SCENARIO_MAP,
 ) -> FloatArray:
-    """A registered initial condition (e.g. :data:`IC_NAMES`) or an .npz file; shape (2, n).
+    """An initial condition of ``scenarios`` (e.g. :data:`IC_NAMES`; a run passes its
+    registry's) or an .npz file; shape (2, n).
 
     ``"manifold"`` needs ``eta0``; ``"random"`` needs ``eta0`` and ``shape``.
     """
@@ -235,7 +229,7 @@ def initial_condition(
         return random_ic(eq, grid, eta0, shape)
     if name.endswith(".npz"):
         return load_initial_condition(name, grid)
-    x0 = np.asarray(scenario(name, "initial-condition").build(eq, grid, eta0),
+    x0 = np.asarray(scenario(name, "initial-condition", scenarios).build(eq, grid, eta0),
                     dtype=np.float64)
     if x0.shape != (2, grid.n) or not np.isfinite(x0).all():
         raise InputError(f"initial condition {name!r} built shape {x0.shape} (or non-finite "

@@ -17,7 +17,8 @@ Identity and integrity are two hashes:
 - :attr:`Dataset.content_hash` (sha256 over the arrays and the metadata) checks the
   integrity of a stored ``.npz``: a cached or saved file is verified against it on load.
 
-Splits (:data:`SPLITS`), all built from one base seed with a distinct stream each:
+Splits (:data:`BUILTIN_SPLITS`, and ``adaptive``), all built from one base seed with a
+distinct stream each:
 
 ========================  ==========================================================
 ``train`` / ``val`` /     The paper's families (section ``sec-sims``): 1,000 / 200 /
@@ -31,8 +32,8 @@ Splits (:data:`SPLITS`), all built from one base seed with a distinct stream eac
 ``near-critical``         Paper families with k rescaled to R0 ~ U(0.9, 1.1): ζ near 0,
                           of either sign.
 ``adaptive``              2,000 (k̂, μ̂) along the adaptive closed loops of ``sec-adaptive``
-                          (:func:`closed_loop_estimates`; ``size=20000`` is the paper's
-                          set); :func:`register_adaptive_provider` replaces the source.
+                          (``size=20000`` is the paper's set); it runs the closed loop,
+                          so it lives with it: :mod:`lsbench.control.adaptive_split`.
 ========================  ==========================================================
 
 The cache lives under :func:`data_dir` (argument, else ``$LSBENCH_DATA``, else the user
@@ -46,9 +47,8 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import math
 import os
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -59,6 +59,7 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
 from lsbench.atomic import atomic_path
+from lsbench.components import SplitInfo
 from lsbench.data.families import (
     NEAR_CRITICAL_R0,
     PAPER_R0_MIN,
@@ -82,21 +83,22 @@ __all__ = [
     "DATA_ENV",
     "FORMAT_VERSION",
     "GENERATOR_VERSION",
-    "SPLITS",
-    "AdaptiveProvider",
     "Dataset",
     "DatasetSpec",
     "SplitInfo",
     "build_dataset",
-    "closed_loop_estimates",
     "content_hash",
     "data_dir",
     "from_arrays",
+    "labelled",
     "load_dataset",
     "load_split",
-    "register_adaptive_provider",
     "save_dataset",
+    "spec_grid",
     "spec_identity",
+    "split_info",
+    "split_meta",
+    "split_stream",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -214,8 +216,10 @@ class Dataset:
         }
 
 
-def _labelled(a: FloatArray, k: FloatArray, mu: FloatArray, g: FloatArray,
-              params: FloatArray, meta: dict[str, Any]) -> Dataset:
+def labelled(a: FloatArray, k: FloatArray, mu: FloatArray, g: FloatArray,
+             params: FloatArray, meta: dict[str, Any]) -> Dataset:
+    """A :class:`Dataset` of profiles (B, n) on ``a`` (n,), labelled by the exact operator
+    (eq. ``Lotkasharpe``): what every split's builder returns."""
     solution = solve_lotka_sharpe(k, mu, a)
     return Dataset(a=a, k=k, mu=mu, g=g, zeta=solution.zeta, R0=solution.R0,
                    params=params, meta=meta)
@@ -237,7 +241,7 @@ def from_arrays(a: ArrayLike, k: ArrayLike, mu: ArrayLike, g: ArrayLike | None =
         raise InputError(f"k has shape {k_.shape} but mu has shape {mu_.shape}",
                          argument="mu", value=mu_.shape)
     g_ = np.zeros_like(k_) if g is None else np.atleast_2d(as_profile("g", g, grid.n))
-    return _labelled(grid.a, k_, mu_, g_, np.zeros((k_.shape[0], 0)),
+    return labelled(grid.a, k_, mu_, g_, np.zeros((k_.shape[0], 0)),
                      {"split": "custom", "param_names": [], **(meta or {})})
 
 
@@ -260,84 +264,60 @@ class DatasetSpec(BaseModel):
 
 
 Builder = Callable[[DatasetSpec], Dataset]
-AdaptiveProvider = Callable[[int, int, AgeGrid], Mapping[str, ArrayLike]]
-"""``(size, seed, grid) -> {"k": (B, n), "mu": (B, n)[, "g": (B, n)]}`` of estimates."""
 
 
-@dataclass(frozen=True)
-class SplitInfo:
-    """A split: its default size, the grid size it forces (if any) and its builder.
-
-    ``version`` and ``options`` (JSON values) say what the builder makes, for the
-    identity of its datasets (:func:`spec_identity`): a plugin bumps ``version`` when
-    its sampling or labelling changes meaning, and lists in ``options`` the constants
-    it builds from (family, ranges, transforms). ``live_options``, when given, returns
-    more of them as they stand when the split is built (the ``adaptive`` split's
-    provider, which :func:`register_adaptive_provider` replaces).
-    """
-
-    size: int
-    build: Builder
-    n: int | None = None
-    description: str = ""
-    version: str = "1"
-    options: Mapping[str, Any] = field(default_factory=dict, hash=False)
-    live_options: Callable[[], Mapping[str, Any]] | None = field(default=None, hash=False)
-
-    def identity_options(self) -> dict[str, Any]:
-        """``options`` and ``live_options()`` together: what the identity hashes."""
-        return {**self.options, **(self.live_options() if self.live_options else {})}
-
-
-def _stream(seed: int, split: str) -> int:
+def split_stream(seed: int, split: str) -> int:
     """A seed of its own for each split, so that no two splits share draws."""
     words = [int.from_bytes(hashlib.sha256(split.encode()).digest()[:4], "little")]
     return int(np.random.SeedSequence([seed, *words]).generate_state(1)[0])
 
 
-def _meta(spec: DatasetSpec, family: str, **extra: Any) -> dict[str, Any]:
+def split_meta(spec: DatasetSpec, family: str, **extra: Any) -> dict[str, Any]:
+    """The metadata of a split's dataset: the spec, the family, the format."""
     return {**spec.model_dump(), "family": family, "param_names": list(PARAM_NAMES),
             "format": FORMAT_VERSION, **extra}
 
 
 def _from_sample(spec: DatasetSpec, sample: FamilySample, family: str,
                  **extra: Any) -> Dataset:
-    return _labelled(sample.a, sample.k, sample.mu, sample.g, sample.params,
-                     _meta(spec, family, **extra))
+    return labelled(sample.a, sample.k, sample.mu, sample.g, sample.params,
+                     split_meta(spec, family, **extra))
 
 
-def _grid(spec: DatasetSpec) -> AgeGrid:
+def spec_grid(spec: DatasetSpec) -> AgeGrid:
+    """The age grid of ``spec`` (A, n)."""
     return age_grid(spec.A, spec.n)
 
 
 def _paper(name: str) -> Builder:
     def build(spec: DatasetSpec) -> Dataset:
-        sample = sample_paper_family(spec.size, _stream(spec.seed, name), _grid(spec))
+        sample = sample_paper_family(spec.size, split_stream(spec.seed, name), spec_grid(spec))
         return _from_sample(spec, sample, "paper")
     return build
 
 
 def _shifted(spec: DatasetSpec) -> Dataset:
-    sample = sample_shifted_family(spec.size, _stream(spec.seed, "shifted"), _grid(spec))
+    sample = sample_shifted_family(spec.size, split_stream(spec.seed, "shifted"), spec_grid(spec))
     return _from_sample(spec, sample, "shifted", ranges=SHIFTED_RANGES)
 
 
 def _near_critical(spec: DatasetSpec) -> Dataset:
-    sample = sample_near_critical(spec.size, _stream(spec.seed, "near-critical"), _grid(spec))
+    sample = sample_near_critical(spec.size, split_stream(spec.seed, "near-critical"),
+                                  spec_grid(spec))
     return _from_sample(spec, sample, "near-critical", target_R0=list(NEAR_CRITICAL_R0))
 
 
 def _test_params(spec: DatasetSpec) -> FloatArray:
     """The test split's parameters (drawn on the default grid, where R0 is filtered)."""
-    base = sample_paper_family(spec.size, _stream(spec.seed, "test"), age_grid(spec.A))
+    base = sample_paper_family(spec.size, split_stream(spec.seed, "test"), age_grid(spec.A))
     return base.params
 
 
 def _regridded(spec: DatasetSpec) -> Dataset:
-    grid = _grid(spec)
+    grid = spec_grid(spec)
     params = _test_params(spec)
     k, mu, g = profiles_from_params(params, grid)
-    return _labelled(grid.a, k, mu, g, params, _meta(spec, "paper", same_params_as="test"))
+    return labelled(grid.a, k, mu, g, params, split_meta(spec, "paper", same_params_as="test"))
 
 
 _NOISE_AMPLITUDE = 0.1
@@ -345,67 +325,21 @@ _NOISE_MODES = 6
 
 
 def _noisy(spec: DatasetSpec) -> Dataset:
-    grid = _grid(spec)
+    grid = spec_grid(spec)
     params = _test_params(spec)
     k, mu, g = profiles_from_params(params, grid)
-    stream = _stream(spec.seed, "noisy")
+    stream = split_stream(spec.seed, "noisy")
     k = noisy_profiles(k, grid, stream, amplitude=_NOISE_AMPLITUDE, modes=_NOISE_MODES)
     mu = noisy_profiles(mu, grid, stream + 1, amplitude=_NOISE_AMPLITUDE, modes=_NOISE_MODES)
     noise = {"amplitude": _NOISE_AMPLITUDE, "modes": _NOISE_MODES, "profiles": ["k", "mu"]}
-    return _labelled(grid.a, k, mu, g, params,
-                     _meta(spec, "paper", same_params_as="test", noise=noise))
-
-
-def closed_loop_estimates(size: int, seed: int, grid: AgeGrid) -> dict[str, FloatArray]:
-    """The default ``adaptive`` provider: :func:`lsbench.control.adaptive.adaptive_dataset`.
-
-    Paper-family plants run the adaptive closed loop of ``sec-adaptive`` (mismatched
-    initial estimates, exact ζ̂ in the loop); (k̂, μ̂) is recorded at 200 random times per
-    triple, with ``2 ceil(size / 400)`` triples (at most 100, the paper's 20,000 pairs),
-    and ``size`` of the pairs are kept (a seeded random subset).
-    """
-    from lsbench.control.adaptive import adaptive_dataset
-
-    triples = min(100, max(2, 2 * math.ceil(size / 400)))
-    run = adaptive_dataset(triples, math.ceil(size / triples), seed=seed, a=grid)
-    keep = np.random.default_rng(seed).permutation(run.k.shape[0])[:size]
-    keep.sort()
-    return {"k": run.k[keep], "mu": run.mu[keep]}
-
-
-_ADAPTIVE: list[AdaptiveProvider] = [closed_loop_estimates]
-
-
-def register_adaptive_provider(provider: AdaptiveProvider | None) -> None:
-    """Install the source of the ``adaptive`` split: the closed-loop adaptive estimates.
-
-    ``provider(size, seed, grid)`` returns a mapping with ``k`` and ``mu`` (B, n) (and
-    optionally ``g``) sampled along adaptive trajectories (section ``sec-adaptive``);
-    labels come from the exact operator. It replaces the current provider; ``None``
-    restores the default, :func:`closed_loop_estimates`.
-    """
-    _ADAPTIVE[:] = [closed_loop_estimates if provider is None else provider]
-
-
-def _provider_name() -> dict[str, Any]:
-    provider = _ADAPTIVE[0]
-    name = getattr(provider, "__qualname__", type(provider).__qualname__)
-    return {"provider": f"{getattr(provider, '__module__', '?')}.{name}"}
-
-
-def _adaptive(spec: DatasetSpec) -> Dataset:
-    grid = _grid(spec)
-    arrays = _ADAPTIVE[0](spec.size, _stream(spec.seed, "adaptive"), grid)
-    k = as_profile("k", arrays["k"], grid.n, nonzero=True)
-    mu = as_profile("mu", arrays["mu"], grid.n)
-    g = as_profile("g", arrays["g"], grid.n) if "g" in arrays else np.zeros_like(k)
-    meta = {**_meta(spec, "adaptive"), "param_names": [],
-            "provider": getattr(_ADAPTIVE[0], "__qualname__", repr(_ADAPTIVE[0]))}
-    return _labelled(grid.a, k, mu, g, np.zeros((k.shape[0], 0)), meta)
+    return labelled(grid.a, k, mu, g, params,
+                     split_meta(spec, "paper", same_params_as="test", noise=noise))
 
 
 # Registered by lsbench's core plugin through the ``register_splits`` hook, like any
-# outside split; the functions below look splits up in the registry, never here.
+# outside split (the ``adaptive`` split with them, from lsbench.control.adaptive_split:
+# it runs the closed loop). The functions below take the splits they may build from
+# (a registry's, ``Registry.splits()``); these are their default.
 # Their options name what each builds from, so that changing a constant changes the
 # identity even where GENERATOR_VERSION was not bumped.
 _PAPER = {"family": "paper", "ranges": PAPER_RANGES, "r0_min": PAPER_R0_MIN}
@@ -429,44 +363,12 @@ BUILTIN_SPLITS: dict[str, SplitInfo] = {
     "near-critical": SplitInfo(1000, _near_critical, description="R0 in (0.9, 1.1)",
                                options={**_PAPER, "family": "near-critical",
                                         "target_R0": NEAR_CRITICAL_R0}),
-    "adaptive": SplitInfo(2000, _adaptive, description="adaptive closed-loop (k̂, μ̂), sec-adaptive",
-                          options={"family": "adaptive"}, live_options=_provider_name),
 }
 
 
-class _Splits(Mapping[str, SplitInfo]):
-    """The registered splits by name (the ``register_splits`` hook), read on each use."""
-
-    def _all(self) -> Mapping[str, SplitInfo]:
-        from lsbench.plugins import current_registry
-
-        registry = current_registry()
-        return {name: registry.component("split", name)
-                for name in registry.component_names("split")}
-
-    def __getitem__(self, name: str) -> SplitInfo:
-        from lsbench.plugins import current_registry
-
-        if name not in self._all():
-            raise KeyError(name)
-        info: SplitInfo = current_registry().component("split", name)
-        return info
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._all())
-
-    def __len__(self) -> int:
-        return len(self._all())
-
-
-SPLITS: Mapping[str, SplitInfo] = _Splits()
-
-
-def _spec(split: str, size: int | None, seed: int, n: int | None, A: float) -> DatasetSpec:
-    if split not in SPLITS:
-        raise InputError(f"unknown split {split!r}; known: {', '.join(SPLITS)}",
-                         argument="split", value=split)
-    info = SPLITS[split]
+def _spec(split: str, size: int | None, seed: int, n: int | None, A: float,
+          splits: Mapping[str, SplitInfo]) -> DatasetSpec:
+    info = split_info(split, splits)
     if info.n is not None and n is not None and n != info.n:
         raise InputError(f"split {split!r} is defined at n = {info.n}, got n = {n}",
                          argument="n", value=n)
@@ -474,22 +376,24 @@ def _spec(split: str, size: int | None, seed: int, n: int | None, A: float) -> D
                        n=info.n or n or 501, A=A)
 
 
-def _split_info(split: str) -> SplitInfo:
-    if split not in SPLITS:
-        raise InputError(f"unknown split {split!r}; known: {', '.join(SPLITS)}",
+def split_info(split: str, splits: Mapping[str, SplitInfo] = BUILTIN_SPLITS) -> SplitInfo:
+    """The registration of ``split`` among ``splits`` (:class:`InputError` listing the
+    known names when it is not there)."""
+    if split not in splits:
+        raise InputError(f"unknown split {split!r}; known: {', '.join(sorted(splits))}",
                          argument="split", value=split)
-    return SPLITS[split]
+    return splits[split]
 
 
 def spec_identity(spec: DatasetSpec, info: SplitInfo | None = None) -> str:
     """The identity of the dataset of ``spec`` (32 hex digits), from what defines it.
 
     A digest of canonical JSON: :data:`GENERATOR_VERSION`, the spec (split name, size,
-    seed, grid n and A) and the split's registration (``info``, by default the
-    registered one: its ``version`` and :meth:`SplitInfo.identity_options`). No array
+    seed, grid n and A) and the split's registration (``info``, by default the built-in
+    one of that name: its ``version`` and :meth:`SplitInfo.identity_options`). No array
     enters it, so it is the same on every machine and code path.
     """
-    info = info if info is not None else _split_info(spec.split)
+    info = info if info is not None else split_info(spec.split)
     try:
         return _digest({"generator": GENERATOR_VERSION, "spec": spec.model_dump(mode="json"),
                         "split": {"version": str(info.version),
@@ -499,10 +403,12 @@ def spec_identity(spec: DatasetSpec, info: SplitInfo | None = None) -> str:
                           f"(strings, numbers, lists, dicts): {exc}") from None
 
 
-def build_dataset(spec: DatasetSpec) -> Dataset:
-    """Build the dataset of ``spec`` from scratch (no cache); deterministic on one machine
-    and code path. Its ``meta["spec_hash"]`` is :func:`spec_identity` of ``spec``."""
-    info = _split_info(spec.split)
+def build_dataset(spec: DatasetSpec, splits: Mapping[str, SplitInfo] = BUILTIN_SPLITS
+                  ) -> Dataset:
+    """Build the dataset of ``spec`` from scratch (no cache) with its split's builder among
+    ``splits``; deterministic on one machine and code path. Its ``meta["spec_hash"]`` is
+    :func:`spec_identity` of ``spec``."""
+    info = split_info(spec.split, splits)
     dataset = info.build(spec)
     if not isinstance(dataset, Dataset):
         raise PluginError(f"split {spec.split!r}: build returned {type(dataset).__name__}, "
@@ -564,16 +470,19 @@ def load_dataset(path: str | os.PathLike[str]) -> Dataset:
 
 def load_split(split: str, *, size: int | None = None, seed: int = 0, n: int | None = None,
                A: float = 1.0, directory: str | os.PathLike[str] | None = None,
-               cache: bool = True) -> Dataset:
+               cache: bool = True, splits: Mapping[str, SplitInfo] = BUILTIN_SPLITS
+               ) -> Dataset:
     """The dataset of a split, from the cache when it is there and intact, else built.
 
-    ``size`` defaults to the split's (see :data:`SPLITS`), ``n`` to 501 (``grid-*``
+    ``split`` is looked up in ``splits`` (a registry's, :meth:`Registry.splits
+    <lsbench.plugins.Registry.splits>`, for plugins' splits and ``adaptive``; default:
+    :data:`BUILTIN_SPLITS`). ``size`` defaults to the split's, ``n`` to 501 (``grid-*``
     splits fix their own). With ``cache=False`` nothing is read or written.
     """
-    spec = _spec(split, size, seed, n, A)
+    spec = _spec(split, size, seed, n, A, splits)
     if not cache:
-        return build_dataset(spec)
-    identity = spec_identity(spec)
+        return build_dataset(spec, splits)
+    identity = spec_identity(spec, split_info(spec.split, splits))
     name = f"{spec.split}-n{spec.n}-{spec.size}-s{spec.seed}-{identity[:16]}.npz"
     path = data_dir(directory) / name
     if path.exists():
@@ -583,6 +492,6 @@ def load_split(split: str, *, size: int | None = None, seed: int = 0, n: int | N
                 return dataset
         except InputError as exc:
             _log.warning("rebuilding %s: %s", path, exc)
-    dataset = build_dataset(spec)
+    dataset = build_dataset(spec, splits)
     save_dataset(dataset, path)
     return dataset

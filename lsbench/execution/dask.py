@@ -26,16 +26,10 @@ from pathlib import Path
 from typing import Any
 
 from lsbench.errors import InputError
+from lsbench.execution.cells import failure_records
 from lsbench.execution.limits import check_workers
-from lsbench.execution.runner import (
-    Cell,
-    Claim,
-    InfrastructureError,
-    Record,
-    failure_records,
-    group_cells,
-    load_plugins,
-)
+from lsbench.execution.plan import Cell, Record, group_cells
+from lsbench.execution.runner import Claim, InfrastructureError, load_plugins
 from lsbench.extras import missing_extra
 
 __all__ = ["POOL_GRACE_S", "DaskExecutor"]

@@ -29,15 +29,9 @@ from pathlib import Path
 from typing import Any
 
 from lsbench.errors import InputError
-from lsbench.execution.runner import (
-    Cell,
-    ProcessExecutor,
-    RunSummary,
-    SequentialExecutor,
-    checkpoint_path,
-    expand,
-    run_suite,
-)
+from lsbench.execution.fitting import checkpoint_path
+from lsbench.execution.plan import Cell, expand
+from lsbench.execution.runner import ProcessExecutor, RunSummary, SequentialExecutor, run_suite
 from lsbench.storage.exchange import read_results_file
 from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile
 from lsbench.storage.store import Store
@@ -242,7 +236,7 @@ def plan_reproduction(board: Board, suite: Suite, scratch: Path, *,
     """The cells of ``board`` that run without training (see the module docstring).
 
     Checkpoints are copied to ``scratch/<row>/seed-<seed>`` and the learned cells load
-    them from there (:func:`lsbench.execution.runner.expand`'s ``checkpoint_dir``).
+    them from there (:func:`lsbench.execution.plan.expand`'s ``checkpoint_dir``).
     ``splits``: each task evaluates only those of its splits, and only their records
     are compared.
     """

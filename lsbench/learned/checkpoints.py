@@ -110,7 +110,7 @@ def _write(target: Path, *, name: str, version: str, options: BaseModel,
            metadata: dict[str, Any] | None) -> None:
     plain = {key: value.detach().cpu().contiguous().clone() for key, value in tensors.items()}
     torch.save(plain, target / WEIGHTS)
-    from lsbench import __version__
+    from lsbench._version import __version__
 
     manifest = {
         "format": FORMAT_VERSION,

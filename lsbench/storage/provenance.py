@@ -150,9 +150,8 @@ def git_commit(directory: str | Path | None = None) -> str | None:
 def _source_root() -> Path:
     """The folder above the imported ``lsbench`` package (a checkout's root when
     lsbench is installed editable, ``site-packages`` when installed from a wheel)."""
-    import lsbench
-
-    return Path(lsbench.__file__).resolve().parent.parent
+    # This file is lsbench/storage/provenance.py.
+    return Path(__file__).resolve().parent.parent.parent
 
 
 def lsbench_commit(root: str | Path | None = None) -> str | None:
@@ -310,7 +309,7 @@ def code_path_variables() -> tuple[str, ...]:
 @lru_cache(maxsize=1)
 def _static() -> dict[str, Any]:
     """What does not change while a process runs, read once (git, ``/proc``, metadata)."""
-    from lsbench import __version__
+    from lsbench._version import __version__
 
     return {
         "lsbench_version": __version__,

@@ -29,25 +29,13 @@ them. Record schema 2 added it; records of schema 1 have none and still parse.
 
 from __future__ import annotations
 
-import base64
-import binascii
-import math
 from datetime import datetime
 from typing import Annotated, Any, Final, Literal
 
-import numpy as np
-from numpy.typing import ArrayLike, NDArray
-from pydantic import (
-    AfterValidator,
-    BaseModel,
-    ConfigDict,
-    Field,
-    TypeAdapter,
-    field_validator,
-    model_validator,
-)
+from pydantic import AfterValidator, Field, TypeAdapter
 
 from lsbench.approximator import Kind
+from lsbench.components import FrozenModel, Identifier, Metric, Name, PerCase, finite
 from lsbench.storage.provenance import Environment, stable_hash
 
 __all__ = [
@@ -75,128 +63,12 @@ RECORD_SCHEMA_VERSION: Final = 3
 RecordVersion = Literal[1, 2, 3]
 # The first record schema whose dataset_hash is a specification identity.
 SPEC_IDENTITY_SCHEMA: Final = 3
-_PER_CASE_MAX = 10_000_000
 # Fields of CellInfo that identify a result; the others describe it.
 KEY_FIELDS: tuple[str, ...] = (
     "suite", "task", "task_version", "approximator", "approximator_version",
     "options_hash", "dataset_hash", "seed",
 )
-_NAME_MAX = 200
-
-
-def _finite(value: float) -> float:
-    if not math.isfinite(value):
-        raise ValueError(f"must be finite, got {value!r}")
-    return value
-
-
-def _finite_series(values: tuple[float, ...]) -> tuple[float, ...]:
-    for i, v in enumerate(values):
-        if not math.isfinite(v):
-            raise ValueError(f"must be finite, got {v!r} at index {i}")
-    return values
-
-
-Finite = Annotated[float, AfterValidator(_finite)]
-FiniteSeries = Annotated[tuple[float, ...], AfterValidator(_finite_series)]
-Name = Annotated[str, Field(min_length=1, max_length=_NAME_MAX)]
-# Suites and tasks name folders and files when published: no separators, no dot-dot.
-Identifier = Annotated[str, Field(min_length=1, max_length=_NAME_MAX,
-                                  pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")]
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class PerCase(_Model):
-    """Per-case values of an aggregate metric: ``count`` float64 values (little-endian,
-    base64 in ``data``), in case order; NaN marks a case where the value was not
-    measured (a closed-loop case that failed before it had a minimum of u).
-
-    ``kind`` says what they are (``"abs_error"``, ``"passed"`` as 0/1, ``"ultimate_bound"``,
-    ``"min_u"``, ``"quotient"``, ``"exact_quotient"``); ``seed`` is the seed that drew
-    the cases, when they depend on it.
-    """
-
-    kind: Name
-    count: Annotated[int, Field(ge=1, le=_PER_CASE_MAX)]
-    data: str
-    seed: int | None = None
-
-    @model_validator(mode="after")
-    def _decodes(self) -> PerCase:
-        try:
-            raw = base64.b64decode(self.data.encode("ascii"), validate=True)
-        except (binascii.Error, UnicodeEncodeError) as exc:
-            raise ValueError(f"per_case.data is not base64: {exc}") from None
-        if len(raw) != 8 * self.count:
-            raise ValueError(f"per_case.data holds {len(raw)} bytes, expected 8 x count = "
-                             f"{8 * self.count}")
-        if np.isinf(np.frombuffer(raw, dtype="<f8")).any():
-            raise ValueError("per_case values must be finite or NaN (not measured)")
-        return self
-
-    @classmethod
-    def encode(cls, kind: str, values: ArrayLike, seed: int | None = None) -> PerCase:
-        """Pack ``values`` (any shape, flattened to (count,)) as float64."""
-        arr = np.ascontiguousarray(np.asarray(values, dtype="<f8").reshape(-1))
-        return cls(kind=kind, count=arr.size, seed=seed,
-                   data=base64.b64encode(arr.tobytes()).decode("ascii"))
-
-    def values(self) -> NDArray[np.float64]:
-        """The values, shape (count,), float64."""
-        raw = base64.b64decode(self.data.encode("ascii"))
-        return np.frombuffer(raw, dtype="<f8").astype(np.float64)
-
-
-class Metric(_Model):
-    """One measured quantity, as a task returns it.
-
-    Attributes
-    ----------
-    name:
-        Metric name, e.g. ``"max_abs"``.
-    value:
-        A finite float (a task raises rather than returning NaN).
-    unit:
-        ``"1/time"`` for ζ errors, ``"s"``, ``"bytes"``, ``"1"`` for ratios and counts.
-    split:
-        The dataset split it was measured on, or ``None``.
-    better:
-        Which direction ranks higher on a leaderboard.
-    series:
-        Named equal-length arrays for curves (an ECDF, a trajectory), or ``None``.
-    per_case:
-        The per-case values the metric aggregates (:class:`PerCase`), or ``None``.
-    """
-
-    name: Name
-    value: Finite
-    unit: str = "1"
-    split: str | None = None
-    better: Literal["lower", "higher", "none"] = "lower"
-    series: dict[str, FiniteSeries] | None = None
-    per_case: PerCase | None = None
-
-    @field_validator("series")
-    @classmethod
-    def _same_length(
-        cls, series: dict[str, tuple[float, ...]] | None
-    ) -> dict[str, tuple[float, ...]] | None:
-        if series:
-            lengths = {name: len(v) for name, v in series.items()}
-            if len(set(lengths.values())) > 1:
-                raise ValueError(f"series must have equal lengths, got {lengths}")
-        return series
-
-    @property
-    def column(self) -> str:
-        """``split/name`` (or ``name``): the metric's column on a leaderboard."""
-        return f"{self.split}/{self.name}" if self.split else self.name
-
-
-class CellInfo(_Model):
+class CellInfo(FrozenModel):
     """Which cell a record belongs to; :data:`KEY_FIELDS` identify it.
 
     ``dataset_hash`` is the identity of the suite's data: in records of schema
@@ -230,7 +102,7 @@ class CellInfo(_Model):
         return stable_hash({name: getattr(self, name) for name in KEY_FIELDS}, length=32)
 
 
-class Provenance(_Model):
+class Provenance(FrozenModel):
     """Where, when and with what a cell was computed.
 
     ``plugin`` is the distribution (``"name version"``) that provides the
@@ -250,11 +122,11 @@ class Provenance(_Model):
     options: dict[str, Any]
     key_inputs: dict[str, Any] | None = None
     timestamp: datetime
-    wall_time_s: Annotated[float, Field(ge=0.0), AfterValidator(_finite)]
+    wall_time_s: Annotated[float, Field(ge=0.0), AfterValidator(finite)]
     checkpoint: str | None = None
 
 
-class MetricRecord(_Model):
+class MetricRecord(FrozenModel):
     """One stored result: a metric of a cell, with its provenance."""
 
     schema_version: RecordVersion = RECORD_SCHEMA_VERSION
@@ -264,7 +136,7 @@ class MetricRecord(_Model):
     metric: Metric
 
 
-class FailureRecord(_Model):
+class FailureRecord(FrozenModel):
     """A cell that did not complete, with the reason (and the exception's type)."""
 
     schema_version: RecordVersion = RECORD_SCHEMA_VERSION
@@ -294,7 +166,7 @@ def parse_record(data: str | bytes | dict[str, Any]) -> MetricRecord | FailureRe
     return _RECORD.validate_json(data)
 
 
-class ResultsFile(_Model):
+class ResultsFile(FrozenModel):
     """The ``results.json`` of a published suite: every latest record of the suite."""
 
     schema_version: RecordVersion = RECORD_SCHEMA_VERSION

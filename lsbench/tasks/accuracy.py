@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from lsbench.approximator import Approximator
-from lsbench.storage.records import Metric, PerCase
+from lsbench.components import Metric, PerCase
 from lsbench.tasks import (
     LABEL_RTOL,
     LEARNED_RTOL,

@@ -24,10 +24,10 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from lsbench.approximator import Approximator
+from lsbench.components import Metric
 from lsbench.control import DEFAULT_X1STAR0, default_plant, figure5_ic, simulate_adaptive
 from lsbench.control.scenarios import figure6_estimates
 from lsbench.grid import age_grid
-from lsbench.storage.records import Metric
 from lsbench.tasks import (
     LABEL_RTOL,
     LEARNED_RTOL,

@@ -52,6 +52,7 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from lsbench.approximator import Approximator
+from lsbench.components import Metric, PerCase
 from lsbench.control import (
     DEFAULT_X1STAR0,
     ClosedLoopCase,
@@ -71,7 +72,6 @@ from lsbench.data.families import sample_paper_family
 from lsbench.errors import LsbenchError
 from lsbench.grid import age_grid
 from lsbench.operators import gamma
-from lsbench.storage.records import Metric, PerCase
 from lsbench.tasks import (
     LABEL_RTOL,
     LEARNED_RTOL,

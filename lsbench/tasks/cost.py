@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from lsbench.approximator import Approximator
-from lsbench.storage.records import Metric
+from lsbench.components import Metric
 from lsbench.tasks import (
     NOT_JUDGED,
     MetricSpec,

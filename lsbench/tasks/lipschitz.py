@@ -31,11 +31,11 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from lsbench.approximator import Approximator
+from lsbench.components import Metric, PerCase
 from lsbench.data.families import PARAM_NAMES, profiles_from_params, sample_paper_family
 from lsbench.errors import HypothesisError
 from lsbench.grid import AgeGrid, age_grid
 from lsbench.operators import lotka_sharpe
-from lsbench.storage.records import Metric, PerCase
 from lsbench.tasks import (
     LABEL_RTOL,
     LEARNED_RTOL,

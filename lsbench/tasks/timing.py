@@ -15,7 +15,7 @@ from contextlib import contextmanager
 import numpy as np
 from numpy.typing import NDArray
 
-from lsbench.storage.records import Metric
+from lsbench.components import Metric
 
 __all__ = ["LoopClock", "loop_time_metrics"]
 

@@ -1,0 +1,108 @@
+"""Running one cell: fit (or reuse the fit), run its task, wrap the metrics as records.
+
+:func:`run_cell` returns the cell's records and never raises for a failure of the
+approximator or the task: it returns a :class:`~lsbench.storage.records.FailureRecord`
+with the reason. The cell's splits and scenarios are read in the registry it was
+expanded in (:attr:`Cell.registry_config`), in whichever process runs it.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from collections.abc import Iterator, Sequence
+from datetime import UTC, datetime
+
+from lsbench.data.splits import build_splits
+from lsbench.errors import PluginError
+from lsbench.execution.fitting import FIT_CACHE
+from lsbench.execution.isolation import Lost
+from lsbench.execution.plan import Cell, Record, key_inputs
+from lsbench.plugins import registry_for
+from lsbench.storage.provenance import environment, providing_distribution
+from lsbench.storage.records import (
+    FailureRecord,
+    Metric,
+    MetricRecord,
+    Provenance,
+)
+from lsbench.tasks import TaskContext, make_task
+
+__all__ = [
+    "failure_records",
+    "lost_records",
+    "run_cell",
+]
+
+_REASON_MAX = 2000
+_TRACEBACK_MAX = 4000
+
+
+def _provenance(cell: Cell, started: datetime, wall: float,
+                checkpoint: str | None = None) -> Provenance:
+    return Provenance(environment=environment(),
+                      plugin=providing_distribution(cell.factory.__module__),
+                      options=cell.options, key_inputs=key_inputs(cell.approximator, cell.task),
+                      timestamp=started, wall_time_s=wall, checkpoint=checkpoint)
+
+
+def _failure(cell: Cell, exc: BaseException, started: datetime, wall: float,
+             prefix: str = "") -> FailureRecord:
+    text = f"{prefix}{type(exc).__name__}: {exc}"
+    tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    return FailureRecord(cell=cell.info, provenance=_provenance(cell, started, wall),
+                         error_type=type(exc).__name__, reason=text[:_REASON_MAX],
+                         traceback=tb[-_TRACEBACK_MAX:])
+
+
+def run_cell(cell: Cell) -> list[Record]:
+    """Run one cell: fit (or reuse the fit), run the task, wrap its metrics as records.
+
+    Any exception of the approximator or the task becomes one failure record with
+    the reason; ``KeyboardInterrupt`` and ``SystemExit`` propagate.
+    """
+    started = datetime.now(UTC)
+    start = time.perf_counter()
+    try:
+        registry = (cell.registry if cell.registry is not None
+                    else registry_for(cell.registry_config))
+        splits = cell.splits if cell.splits is not None else build_splits(
+            cell.suite.dataset, splits=registry.splits(), cache=cell.cache)
+        fitted = FIT_CACHE.get(cell, splits)
+        if fitted.error is not None:
+            return [_failure(cell, fitted.error, started, time.perf_counter() - start,
+                             prefix="fit failed: ")]
+        assert fitted.approximator is not None
+        context = TaskContext(suite=cell.suite, task=cell.task, approximator=cell.approximator,
+                              splits=splits, fit_time_s=fitted.fit_time_s,
+                              scenarios=registry.scenarios())
+        metrics = make_task(cell.task, cell.task_class).run(fitted.approximator, context,
+                                                            cell.seed)
+        if not metrics or not all(isinstance(m, Metric) for m in metrics):
+            raise PluginError(f"task {cell.task.name!r} returned no metrics or a non-Metric")
+        names = [m.column for m in metrics]
+        if len(set(names)) != len(names):
+            raise PluginError(f"task {cell.task.name!r} returned a metric twice")
+    except Exception as exc:
+        return [_failure(cell, exc, started, time.perf_counter() - start)]
+    provenance = _provenance(cell, started, time.perf_counter() - start, fitted.checkpoint)
+    return [MetricRecord(cell=cell.info, provenance=provenance, metric=m) for m in metrics]
+
+
+def failure_records(cells: Sequence[Cell], exc: BaseException, started: datetime, *,
+                    prefix: str = "") -> Iterator[tuple[Cell, list[Record]]]:
+    """Each of ``cells`` as failed with the reason ``exc`` (a group that never ran)."""
+    for cell in cells:
+        yield cell, [_failure(cell, exc, started, 0.0, prefix=prefix)]
+
+
+_LOST_TYPES = {"timeout": "TimeoutError", "crash": "WorkerCrash",
+               "unpicklable": "PicklingError"}
+
+
+def lost_records(cell: Cell, lost: Lost) -> list[Record]:
+    return [FailureRecord(cell=cell.info, provenance=_provenance(cell, lost.started,
+                                                                  lost.wall_time_s),
+                          error_type=_LOST_TYPES[lost.cause], reason=lost.reason[:_REASON_MAX])]
+
+

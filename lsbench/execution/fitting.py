@@ -1,0 +1,184 @@
+"""Fitting a cell's approximator once per process, or loading it from a checkpoint.
+
+:class:`FitCache` keeps the fitted approximators of this process by (approximator,
+options, data): the tasks of one approximator and seed share one fit. A checkpoint
+directory (``--reuse-checkpoints DIR``) is read and written at
+:func:`checkpoint_path`; :func:`check_checkpoint` refuses one trained for another cell.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+from lsbench.approximator import (
+    Approximator,
+    LabelledSet,
+    data_identity,
+    fit_approximator,
+)
+from lsbench.errors import InputError, PluginError
+from lsbench.execution.plan import Cell
+from lsbench.storage.provenance import stable_hash
+
+__all__ = [
+    "FIT_CACHE",
+    "FitCache",
+    "check_checkpoint",
+    "checkpoint_path",
+]
+
+@dataclass
+class _Fitted:
+    approximator: Approximator | None
+    fit_time_s: float | None
+    error: BaseException | None = None
+    checkpoint: str | None = None
+
+
+def _predates_spec_identity(directory: Path, loaded: Approximator, cell: Cell) -> None:
+    """Refuse a checkpoint that names its training set by content only (``train_hash``
+    without ``train_spec_hash``): written before spec identity, it cannot be matched."""
+    if (getattr(loaded, "train_spec_hash", None) is None
+            and getattr(loaded, "train_hash", None) is not None):
+        raise InputError(f"checkpoint {directory} predates specification identity: it "
+                         "records its training set's content hash only (train_hash), no "
+                         "train_spec_hash; re-fit it (delete that folder, or `lsbench fit`)",
+                         argument="checkpoint.train_spec_hash", value=str(directory),
+                         where=cell.label())
+
+
+def check_checkpoint(directory: Path, loaded: Approximator, cell: Cell,
+                     train_identity: str | None) -> None:
+    """Refuse a checkpoint trained for another cell: the first of its approximator
+    version, options or training set that differs is named in a one-line error.
+
+    The version is read from ``checkpoint.json`` when the checkpoint has one; the
+    training set's identity from the loaded model's ``train_spec_hash`` when it records
+    one, compared with ``train_identity`` (:func:`~lsbench.approximator.data_identity`
+    of the suite's train split): the identity of a specification, so a checkpoint
+    trained on the same spec on another machine or code path is accepted. A checkpoint
+    that records only the content ``train_hash`` predates that identity and is refused.
+    """
+    import json
+
+    version: object = None
+    manifest = directory / "checkpoint.json"
+    if manifest.is_file():
+        try:
+            version = json.loads(manifest.read_text(encoding="utf-8")).get("version")
+        except (OSError, ValueError, AttributeError):
+            version = "unreadable"
+    checks: list[tuple[str, object, object]] = [
+        ("version", None if version is None else str(version),
+         str(cell.info.approximator_version)),
+        ("options", loaded.options.model_dump(mode="json"), cell.options),
+        ("train_spec_hash", getattr(loaded, "train_spec_hash", None), train_identity),
+    ]
+    for field_name, got, want in checks:
+        if field_name == "train_spec_hash":
+            _predates_spec_identity(directory, loaded, cell)
+        if got is None and field_name != "options":
+            continue  # not recorded by this checkpoint format
+        if got != want:
+            def shown(v: object) -> str:
+                return json.dumps(v, sort_keys=True, default=str)[:120]
+
+            raise InputError(f"checkpoint {directory} does not match the cell: {field_name} "
+                             f"is {shown(got)}, the suite needs {shown(want)}",
+                             argument=f"checkpoint.{field_name}", value=str(directory),
+                             where=cell.label())
+
+
+def checkpoint_path(directory: str | Path, name: str, seed: int) -> Path:
+    """Where ``--reuse-checkpoints DIR`` (and ``lsbench fit --out DIR``) keeps a checkpoint:
+    ``DIR/<name>/seed-<seed>``, ``name`` the configuration's label in a sweep."""
+    return Path(directory) / name / f"seed-{seed}"
+
+
+class FitCache:
+    """Fitted approximators of this process, by (approximator, options, data).
+
+    The tasks of one approximator and seed share one fit; a fit that failed fails
+    each of those cells with the same reason instead of being retried. With a
+    checkpoint directory, a learned approximator is loaded from
+    ``DIR/<name>/seed-<seed>`` when that exists and saved there after fitting.
+    """
+
+    def __init__(self, size: int = 2) -> None:
+        self.size = size
+        self._entries: OrderedDict[str, _Fitted] = OrderedDict()
+
+    def clear(self) -> None:
+        self._entries.clear()
+
+    def get(self, cell: Cell, splits: Mapping[str, LabelledSet]) -> _Fitted:
+        key = stable_hash([cell.info.approximator, cell.info.approximator_version,
+                           cell.options, cell.approximator.fit, cell.info.dataset_hash,
+                           str(cell.checkpoint_dir)])
+        entry = self._entries.get(key)
+        if entry is None:
+            entry = self._fit(cell, splits)
+            self._entries[key] = entry
+            while len(self._entries) > self.size:
+                self._entries.popitem(last=False)
+        self._entries.move_to_end(key)
+        return entry
+
+    def _fit(self, cell: Cell, splits: Mapping[str, LabelledSet]) -> _Fitted:
+        cls = cell.factory
+        checkpoint = (checkpoint_path(cell.checkpoint_dir, cell.info.row_name, cell.seed)
+                      if cell.checkpoint_dir is not None and cls.kind == "learned" else None)
+        try:
+            dataset = cell.suite.dataset
+            train = splits[dataset.train_split] if dataset.train_split else None
+            if checkpoint is not None and checkpoint.is_dir():
+                loaded = _load_checkpoint(cls, checkpoint)
+                if loaded is not None:
+                    check_checkpoint(checkpoint, loaded, cell,
+                                     data_identity(train) if train else None)
+                    return _Fitted(loaded, None, checkpoint=str(checkpoint))
+            approximator = cls(options=cls.Options(**cell.options))
+            val = splits[dataset.val_split] if dataset.val_split else None
+            if train is None and cls.kind == "learned":
+                raise InputError(f"{cls.name} is learned but the suite has no train_split",
+                                 argument="dataset.train_split", value=None)
+            start = time.perf_counter()
+            if train is not None:
+                # Unwrapped: the failure record keeps the plugin's own exception type.
+                approximator = fit_approximator(approximator, train, val=val,
+                                                extra=cell.approximator.fit)
+            elapsed = time.perf_counter() - start
+            if not isinstance(approximator, Approximator) or not approximator.is_fitted:
+                raise PluginError(f"{cls.name}.fit did not return a fitted approximator")
+            if checkpoint is not None:
+                approximator.save(checkpoint)
+                (checkpoint / _OWN_CHECKPOINT).write_text("written by lsbench run\n")
+            return _Fitted(approximator, elapsed)
+        except Exception as exc:
+            return _Fitted(None, None, exc)
+
+
+FIT_CACHE = FitCache()
+# Marks a checkpoint the runner saved itself: when it is corrupt, the runner refits it.
+_OWN_CHECKPOINT = ".lsbench-run"
+
+
+def _load_checkpoint(cls: type[Approximator], checkpoint: Path) -> Approximator | None:
+    """The approximator saved in ``checkpoint``, or None to refit over a corrupt one the
+    runner wrote; a corrupt checkpoint from elsewhere is a one-line InputError."""
+    try:
+        return cls.load(checkpoint)
+    except Exception as exc:
+        if (checkpoint / _OWN_CHECKPOINT).is_file():
+            return None  # the runner's own: refit, and the save replaces it atomically
+        reason = " ".join(str(exc).split())[:300]
+        raise InputError(f"checkpoint {checkpoint} cannot be loaded ({type(exc).__name__}: "
+                         f"{reason}); delete that folder to refit it, or pass another "
+                         "--reuse-checkpoints DIR", argument="checkpoint",
+                         value=str(checkpoint)) from None
+
+

@@ -1,0 +1,282 @@
+"""Planning a run: a suite expanded into :class:`Cell` s, every name resolved.
+
+A :class:`Cell` is pure data (the suite, one approximator spec and its class, one task
+spec and its class, one seed, the registry's configuration and the cell's
+:class:`~lsbench.storage.records.CellInfo`). :func:`expand` resolves every name of a
+suite in one registry (approximators, tasks, splits) before any work, and keys each
+cell by what determines its result: a key names the data by the identity of its
+specification (:func:`lsbench.data.splits.dataset_hash`), never by its floats, so a
+suite resumes on another machine and with the JIT on or off.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+from lsbench.approximator import (
+    Approximator,
+    LabelledSet,
+    accepted_fit_keywords,
+)
+from lsbench.data.splits import build_splits, dataset_hash
+from lsbench.errors import InputError, validation_problem
+from lsbench.plugins import Registry, get_registry
+from lsbench.storage.provenance import stable_hash
+from lsbench.storage.records import (
+    CellInfo,
+    FailureRecord,
+    MetricRecord,
+    options_hash,
+)
+from lsbench.suites import MAX_SEED, ApproximatorSpec, Suite, TaskSpec
+from lsbench.tasks import Task, make_task
+
+__all__ = [
+    "ApproximatorRef",
+    "Cell",
+    "Record",
+    "effective_options",
+    "expand",
+    "group_cells",
+    "key_inputs",
+]
+
+Record = MetricRecord | FailureRecord
+# An approximator given to the runner: a registry name or an Approximator subclass.
+ApproximatorRef = str | type[Approximator]
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One unit of work: approximator × task × seed of a suite (picklable data)."""
+
+    suite: Suite
+    approximator: ApproximatorSpec
+    factory: type[Approximator]
+    options: dict[str, Any]
+    task: TaskSpec
+    task_class: type[Task]
+    seed: int
+    info: CellInfo
+    # The registry the suite was expanded in (LSBENCH_PLUGINS, local files): where the
+    # cell's splits and scenarios are read, in whichever process runs it.
+    registry_config: tuple[str | None, tuple[str, ...]] = (None, ())
+    cache: bool = True
+    checkpoint_dir: Path | None = None
+    # Data given to expand() directly (tests, notebooks); otherwise built from the suite.
+    splits: Mapping[str, LabelledSet] | None = field(default=None, repr=False, compare=False)
+    # The registry itself, in the process that expanded the suite; another process
+    # rebuilds it from registry_config (it is not pickled: see __getstate__).
+    registry: Registry | None = field(default=None, repr=False, compare=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {**self.__dict__, "registry": None}
+
+    @cached_property
+    def key(self) -> str:
+        return self.info.key()
+
+    def label(self) -> str:
+        return f"{self.info.row_name} · {self.info.task} · seed {self.seed}"
+
+
+def group_cells(cells: Sequence[Cell]) -> list[list[Cell]]:
+    """The cells by (configuration, seed), in order: a group shares one fit."""
+    groups: dict[tuple[str, int], list[Cell]] = {}
+    for cell in cells:
+        groups.setdefault((cell.info.row_name, cell.seed), []).append(cell)
+    return list(groups.values())
+
+
+
+def effective_options(cls: type[Approximator], spec: ApproximatorSpec, suite: Suite,
+                       seed: int) -> dict[str, Any]:
+    """The validated options of ``spec`` for ``seed``, as JSON-ready values."""
+    options = dict(spec.options)
+    fields = cls.Options.model_fields
+    if "seed" in options:
+        raise InputError(f"approximator {spec.name!r} sets options.seed; seeds come from the "
+                         "suite's seeds", argument="options.seed", value=options["seed"],
+                         where=spec.name)
+    if "seed" in fields:
+        options["seed"] = seed
+    for option, value in (("budget", suite.budget.preset), ("epochs", suite.budget.epochs),
+                          ("device", suite.budget.device)):
+        if value is not None and option in fields and option not in options:
+            options[option] = value
+    try:
+        return cls.Options(**options).model_dump(mode="json")
+    except ValidationError as exc:
+        problem = validation_problem(exc, fallback="options")
+        raise InputError(f"approximator {spec.name!r} has an invalid option {problem.where!r}: "
+                         f"{problem.message} (got {problem.value!r})",
+                         argument=f"options.{problem.where}", value=problem.value,
+                         where=spec.name) from None
+
+
+def _resolve(ref: ApproximatorRef, registry: Registry) -> type[Approximator]:
+    if isinstance(ref, str):
+        return registry.get(ref)
+    if isinstance(ref, type) and issubclass(ref, Approximator):
+        return ref
+    raise InputError(f"not an approximator: {ref!r}", argument="approximator", value=repr(ref))
+
+
+def _configurations(suite: Suite, refs: Sequence[ApproximatorRef] | None,
+                    registry: Registry) -> list[tuple[ApproximatorSpec, type[Approximator]]]:
+    configurations = suite.configurations()
+    if refs is None:
+        chosen = list(configurations)
+    else:
+        chosen = []
+        for ref in refs:
+            name = ref if isinstance(ref, str) else getattr(ref, "name", None)
+            matches = [c for c in configurations if name in (c.label, c.name)]
+            chosen += matches or [ApproximatorSpec(name=_resolve(ref, registry).name,
+                                                   label=_resolve(ref, registry).name)]
+    if suite.reference not in {c.label for c in chosen}:
+        chosen.insert(0, suite.approximator(suite.reference))
+    out: dict[str, tuple[ApproximatorSpec, type[Approximator]]] = {}
+    for spec in chosen:
+        ref = next((r for r in refs or () if not isinstance(r, str)
+                    and getattr(r, "name", None) == spec.name), spec.name)
+        out.setdefault(str(spec.label), (spec, _resolve(ref, registry)))
+    return list(out.values())
+
+
+def _override(spec: ApproximatorSpec, overrides: Mapping[str, Mapping[str, Any]]
+              ) -> ApproximatorSpec:
+    extra = {**overrides.get(spec.name, {}), **overrides.get(str(spec.label), {})}
+    return spec.model_copy(update={"options": {**spec.options, **extra}}) if extra else spec
+
+
+def _check_fit_keywords(spec: ApproximatorSpec, cls: type[Approximator]) -> None:
+    accepted = accepted_fit_keywords(cls)
+    unknown = sorted(set(spec.fit) - accepted) if accepted is not None else []
+    if unknown:
+        raise InputError(f"approximator {spec.label!r}: fit does not accept {unknown[0]!r} "
+                         f"(its keywords: {', '.join(sorted(accepted or ())) or 'none'})",
+                         argument=f"fit.{unknown[0]}", value=spec.fit[unknown[0]],
+                         where=str(spec.label))
+
+
+def _refuse_identical(configurations: Sequence[tuple[ApproximatorSpec, type[Approximator]]],
+                      suite: Suite) -> None:
+    # Two labels with the same options share cell keys: the second would silently read
+    # the first one's results as its own.
+    seen: dict[str, str] = {}
+    for spec, cls in configurations:
+        key = stable_hash([cls.name, effective_options(cls, spec, suite, 0), spec.fit,
+                           spec.max_cases])
+        if key in seen:
+            raise InputError(f"approximators {seen[key]!r} and {spec.label!r} have the same "
+                             "options: one configuration is one board row, list it once",
+                             argument="approximators", value=spec.label)
+        seen[key] = str(spec.label)
+
+
+def expand(
+    suite: Suite,
+    *,
+    approximators: Sequence[ApproximatorRef] | None = None,
+    tasks: Sequence[str] | None = None,
+    seeds: Sequence[int] | None = None,
+    plugin_paths: Sequence[str | Path] = (),
+    splits: Mapping[str, LabelledSet] | None = None,
+    cache: bool = True,
+    checkpoint_dir: Path | None = None,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    registry: Registry | None = None,
+) -> list[Cell]:
+    """The cells of ``suite``: configurations × seeds × tasks, in that nesting order.
+
+    Learned approximators run on every seed; numeric ones, deterministic, on the first
+    seed only.
+
+    ``approximators`` (labels, names or classes; default: the suite's) selects or adds
+    approximators: a label selects that configuration, a name every configuration of
+    that name, and a name the suite does not list gets the default spec. The suite's
+    reference is always included, so every board has its reference row. ``overrides``
+    maps a name or label to options that replace the suite's (``--option
+    NAME.KEY=VALUE``). ``tasks`` and ``seeds`` select among the suite's. ``splits``
+    replaces the suite's data (tests); otherwise it is built by
+    :func:`lsbench.data.splits.build_splits`.
+
+    Every name is resolved here, in ``registry`` (default: :func:`~lsbench.plugins.get_registry`
+    of ``plugin_paths``): approximators, tasks and splits, so that an unknown or
+    conflicting one fails the expansion before any work. Each cell carries the classes
+    and the registry's configuration, where its worker reads splits and scenarios.
+    """
+    registry = registry if registry is not None else get_registry(plugin_paths)
+    configurations = [(_override(spec, overrides or {}), cls)
+                      for spec, cls in _configurations(suite, approximators, registry)]
+    task_specs = _select(suite.tasks, tasks, "task")
+    chosen_seeds = list(seeds) if seeds is not None else list(suite.seeds)
+
+    for seed in chosen_seeds:
+        if not 0 <= seed <= MAX_SEED:
+            raise InputError(f"a seed is between 0 and {MAX_SEED}, got {seed}",
+                             argument="seed", value=seed)
+    task_classes = {task.name: registry.task(task.name) for task in task_specs}
+    for task in task_specs:
+        make_task(task, task_classes[task.name])  # validate options before any work
+    for spec, cls in configurations:
+        _check_fit_keywords(spec, cls)
+    _refuse_identical(configurations, suite)
+    data = splits if splits is not None else build_splits(
+        suite.dataset, splits=registry.splits(), cache=cache)
+    data_hash = dataset_hash(data)
+    cells: list[Cell] = []
+    for spec, cls in configurations:
+        # A numeric approximator is deterministic: one seed per suite, not one per seed.
+        for seed in chosen_seeds if cls.kind == "learned" else chosen_seeds[:1]:
+            options = effective_options(cls, spec, suite, seed)
+            for task in task_specs:
+                configuration = {
+                    "options": {k: v for k, v in options.items() if k != "seed"},
+                    "fit": spec.fit, "max_cases": spec.max_cases,
+                    "task": task.model_dump(mode="json"),
+                    "versions": [str(cls.version), task_classes[task.name].version],
+                    "data": data_hash}
+                info = CellInfo(
+                    suite=suite.name, task=task.name,
+                    task_version=task_classes[task.name].version,
+                    approximator=cls.name, approximator_version=str(cls.version),
+                    approximator_kind=cls.kind,
+                    options_hash=options_hash(options, key_inputs(spec, task)),
+                    dataset_hash=data_hash, seed=seed,
+                    reference=(spec.label == suite.reference),
+                    config_hash=stable_hash(configuration),
+                    label=spec.label if spec.label != cls.name else None,
+                )
+                cells.append(Cell(suite=suite, approximator=spec, factory=cls, options=options,
+                                  task=task, task_class=task_classes[task.name], seed=seed,
+                                  info=info, registry_config=registry.config, cache=cache,
+                                  checkpoint_dir=checkpoint_dir, splits=splits,
+                                  registry=registry))
+    return cells
+
+
+def _select(specs: Iterable[TaskSpec], names: Sequence[str] | None, what: str) -> list[TaskSpec]:
+    available = {spec.name: spec for spec in specs}
+    if names is None:
+        return list(available.values())
+    unknown = [n for n in names if n not in available]
+    if unknown:
+        raise InputError(f"unknown {what} {unknown[0]!r} for this suite (it has "
+                         f"{', '.join(available)})", argument=what, value=unknown[0])
+    return [available[n] for n in names]
+
+
+def key_inputs(spec: ApproximatorSpec, task: TaskSpec) -> dict[str, Any]:
+    """What a cell's ``options_hash`` covers besides the options: ``fit``, ``max_cases``,
+    the task spec."""
+    return {"fit": spec.fit, "max_cases": spec.max_cases, "task": task.model_dump(mode="json")}
+
+
