@@ -22,7 +22,6 @@ from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import correlate1d
 
 from lsbench.errors import GridError
 
@@ -171,6 +170,10 @@ class AgeGrid:
         row); the shifted cells at the ends are two small products, by einsum rather than
         BLAS so that each row's sums do not depend on the batch around it.
         """
+        # Imported here: the grid is imported by every layer, scipy.ndimage only by what
+        # integrates cumulatively (listing plugins loads no scipy).
+        from scipy.ndimage import correlate1d
+
         p, n = self.order, self.n
         nb, nt = _shifted_cells(p)
         # With an even-length filter, correlate1d's output at i + 1 is the cell starting
