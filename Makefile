@@ -25,6 +25,7 @@ test: $(STAMP)
 	command -v chromium >/dev/null 2>&1 || (apt-get update && apt-get install -y chromium)
 	$(BIN)/python -m ruff check lsbench plugins tests benchmarks
 	$(BIN)/python -m mypy lsbench plugins
+	$(BIN)/lint-imports --no-cache --no-logo
 	# Two test processes, one per core (pytest-xdist); `make bench` stays serial.
 	$(BIN)/python -m pytest -n 2
 	$(MAKE) reproduce-check

@@ -46,6 +46,7 @@ from lsbench.approximator import (
 )
 from lsbench.data.families import sample_paper_family
 from lsbench.errors import InputError, LsbenchError
+from lsbench.extras import describe_missing
 from lsbench.grid import age_grid, as_grid
 from lsbench.operators import lotka_sharpe
 
@@ -623,8 +624,10 @@ def check_approximator(
         try:
             check(template, data)
         except Exception as exc:
-            results.append(CheckResult(template.name, check.name, False,
-                                       f"{type(exc).__name__}: {exc}", allowed.get(check.name)))
+            hint = describe_missing(exc)
+            reason = f"{type(exc).__name__}: {exc}" + (f" ({hint})" if hint else "")
+            results.append(CheckResult(template.name, check.name, False, reason,
+                                       allowed.get(check.name)))
         else:
             results.append(CheckResult(template.name, check.name, True,
                                        allowed=allowed.get(check.name)))

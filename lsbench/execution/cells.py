@@ -18,6 +18,7 @@ from lsbench.errors import PluginError
 from lsbench.execution.fitting import FIT_CACHE
 from lsbench.execution.isolation import Lost
 from lsbench.execution.plan import Cell, Record, key_inputs
+from lsbench.extras import describe_missing
 from lsbench.plugins import registry_for
 from lsbench.storage.provenance import environment, providing_distribution
 from lsbench.storage.records import (
@@ -48,7 +49,8 @@ def _provenance(cell: Cell, started: datetime, wall: float,
 
 def _failure(cell: Cell, exc: BaseException, started: datetime, wall: float,
              prefix: str = "") -> FailureRecord:
-    text = f"{prefix}{type(exc).__name__}: {exc}"
+    hint = describe_missing(exc)  # a missing extra names the one to install
+    text = f"{prefix}{type(exc).__name__}: {exc}" + (f" ({hint})" if hint else "")
     tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
     return FailureRecord(cell=cell.info, provenance=_provenance(cell, started, wall),
                          error_type=type(exc).__name__, reason=text[:_REASON_MAX],

@@ -280,7 +280,7 @@ def numba_cpu() -> str | None:
 
 def _torch_runtime() -> tuple[str | None, int | None]:
     """torch's CPU capability and intra-op threads, if torch is loaded (never imported
-    here: a numeric run must not pay seconds for it, and its kernels did not run)."""
+    here: a numeric run must not pay for importing it, and its kernels did not run)."""
     torch = sys.modules.get("torch")
     if torch is None:
         return None, None
@@ -315,7 +315,7 @@ def _static() -> dict[str, Any]:
         "lsbench_version": __version__,
         "python": platform.python_version(),
         "numpy": _package_version("numpy") or "unknown",
-        # Read from metadata: importing torch only to learn its version costs seconds.
+        # Read from metadata: a numeric run need not import torch to learn its version.
         "torch": _package_version("torch"),
         "platform": platform.platform(),
         "machine": platform.machine(),

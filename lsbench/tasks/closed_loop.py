@@ -34,8 +34,8 @@ The δ certificate (split ``certificate``): ``measured_delta`` is the largest
 ``|e1| + |e2|`` of the approximator on these plants. For each case, its certified δ is
 the largest δ for which ``c*_δ`` (eq. ``eq:cdelta-star``) still exceeds ``V1(η(0))``,
 0 when the start lies outside even ``Ω_{c*_0}`` (as the paper's Figure 5 start does).
-Certifying one case costs seconds (a bisection on ``c*_δ``), so the certificate covers
-the first ``certificate_cases`` cases (the named ones first).
+Certifying one case is a bisection on ``c*_δ``, each step a nonlinear programme, so the
+certificate covers the first ``certificate_cases`` cases (the named ones first).
 ``certifiable_cases`` counts the cases with a positive certified δ,
 ``certified_delta`` is the smallest of those, and ``certified_fraction`` is the share
 of all cases whose certified δ exceeds the measured error.
