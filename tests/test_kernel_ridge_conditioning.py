@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 from pydantic import ValidationError
 
 from lsbench.data.splits import build_splits
+from lsbench.plugins import get_registry
 from lsbench.suites import load_suite
 from plugins.kernel_ridge import KernelRidgeLaplace, _effective_alpha, _kernel
 
@@ -41,7 +42,7 @@ class _Set:
 
 @pytest.fixture(scope="module")
 def quick() -> dict[str, _Set]:
-    splits = build_splits(load_suite("quick").dataset)
+    splits = build_splits(load_suite("quick").dataset, splits=get_registry().splits())
     train = splits["train"]
     sets = {name: _Set(s.a, s.k, s.mu, s.zeta) for name, s in splits.items()
             if name in ("val", "test")}
