@@ -27,6 +27,7 @@ if TYPE_CHECKING:
 
     from lsbench.execution.plan import Cell
     from lsbench.execution.runner import Executor, RunSummary
+    from lsbench.plugins import Registry
     from lsbench.report.leaderboard import BoardRow
     from lsbench.storage.records import FailureRecord, MetricRecord
     from lsbench.storage.store import Store
@@ -60,14 +61,19 @@ def load_records(store: Store | str | Path | None = None, *, suite: str | None =
 
 
 def board_rows(store: Store | str | Path | None = None, *, suite: str | None = None,
-               task: str | None = None, latest: bool = False) -> list[BoardRow]:
+               task: str | None = None, latest: bool = False,
+               registry: Registry | None = None) -> list[BoardRow]:
     """The leaderboard rows of ``store`` (what ``lsbench leaderboard`` shows).
 
-    ``latest`` keeps, per approximator, only the configuration run last.
+    ``latest`` keeps, per approximator, only the configuration run last. Each task's
+    board is the one its declared metrics describe, read from ``registry`` (default:
+    :func:`lsbench.plugins.get_registry`).
     """
+    from lsbench.plugins import get_registry
     from lsbench.report.leaderboard import board_rows as rows_of
 
-    return rows_of(load_records(store, suite=suite, task=task), latest=latest)
+    declarations = (registry if registry is not None else get_registry()).metric_declarations()
+    return rows_of(load_records(store, suite=suite, task=task), declarations, latest=latest)
 
 
 _CELL_COLUMNS = ("suite", "task", "task_version", "approximator", "approximator_version",
@@ -121,16 +127,17 @@ def results(store: Store | str | Path | None = None, *, suite: str | None = None
 
 
 def board(store: Store | str | Path | None = None, *, suite: str | None = None,
-          task: str | None = None, latest: bool = False) -> pd.DataFrame:
+          task: str | None = None, latest: bool = False,
+          registry: Registry | None = None) -> pd.DataFrame:
     """The leaderboard rows as a DataFrame, ranked as on the leaderboard.
 
     One row per (suite, task, approximator): the row's fields (``rank``, ``kind``,
     ``status``, ``seeds``, ``failure`` …) then one float64 column per metric
-    (``split/name``), NaN where a row lacks it.
+    (``split/name``), NaN where a row lacks it. ``registry`` as for :func:`board_rows`.
     """
     import pandas as pd
 
-    rows = board_rows(store, suite=suite, task=task, latest=latest)
+    rows = board_rows(store, suite=suite, task=task, latest=latest, registry=registry)
     flat = []
     for row in rows:
         data = row.model_dump(mode="python")

@@ -8,12 +8,14 @@ import re
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 import lsbench
 from lsbench.errors import InputError
+from lsbench.plugins import get_registry
 from lsbench.report.leaderboard import board_rows
 from lsbench.storage.store import Store
 
@@ -46,7 +48,7 @@ def test_results_is_tidy_with_configuration_and_provenance(store: Path) -> None:
 def test_board_is_the_leaderboards_rows(store: Path) -> None:
     frame = lsbench.board(store)
     with Store(store, readonly=True) as s:
-        rows = board_rows(s.records())
+        rows = board_rows(s.records(), get_registry().metric_declarations())
     assert list(frame.approximator) == [r.approximator for r in rows]
     # The reference is never ranked: its rank is missing (NaN in the frame).
     assert [None if r != r else int(r) for r in frame["rank"]] == [r.rank for r in rows]
@@ -93,3 +95,17 @@ def test_the_examples_of_docs_api_md_print_what_they_say(store: Path, tmp_path: 
         with contextlib.redirect_stdout(out):
             exec(code, namespace)
         assert out.getvalue() == expected, code
+
+
+def test_board_reads_the_declarations_of_the_registry_it_is_given(store: Path) -> None:
+    class Counting:
+        calls = 0
+
+        def metric_declarations(self) -> dict[str, Any]:
+            self.calls += 1
+            return get_registry().metric_declarations()
+
+    registry = Counting()
+    frame = lsbench.board(store, registry=registry)  # type: ignore[arg-type]
+    assert registry.calls == 1
+    assert frame.equals(lsbench.board(store))

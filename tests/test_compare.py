@@ -11,6 +11,7 @@ import pytest
 from scipy.stats import wilcoxon
 
 from lsbench.cli import main
+from lsbench.components import MetricSpec
 from lsbench.report.compare import NOT_TESTED, compare_records, paired_test
 from lsbench.storage.provenance import environment
 from lsbench.storage.records import CellInfo, Metric, MetricRecord, Provenance
@@ -18,6 +19,9 @@ from lsbench.storage.store import Store
 
 PROVENANCE = Provenance(environment=environment(), options={}, wall_time_s=0.1,
                         timestamp=datetime(2026, 1, 1, tzinfo=UTC))
+# The accuracy task as it ships: its board shows (and so compares) test/max_abs.
+DECLARATIONS = {"accuracy": (MetricSpec("max_abs", "max |e|", unit="1/time", primary=True,
+                                        split="test"),)}
 
 
 def record(name: str, value: float, per_case: np.ndarray | None = None, seed: int = 0,
@@ -47,17 +51,17 @@ def test_per_case_values_are_paired_and_tested() -> None:
     a = [record("x", float(cases.max()), cases)]
     better = cases * 0.5
     b = [record("x", float(better.max()), better)]
-    (row,) = compare_records(a, b)
+    (row,) = compare_records(a, b, DECLARATIONS)
     assert row.ratio == pytest.approx(0.5) and row.pairs == 40
     assert row.p_value is not None and row.p_value < 0.05 and row.verdict == "B better"
-    (same,) = compare_records(a, a)
+    (same,) = compare_records(a, a, DECLARATIONS)
     assert same.verdict == "no significant difference" and same.p_value == 1.0
 
 
 def test_without_per_case_values_nothing_is_tested() -> None:
-    (row,) = compare_records([record("x", 2.0)], [record("x", 1.0)])
+    (row,) = compare_records([record("x", 2.0)], [record("x", 1.0)], DECLARATIONS)
     assert row.ratio == 0.5 and row.p_value is None and row.verdict == NOT_TESTED
-    rows = compare_records([record("x", 2.0)], [record("y", 1.0)])
+    rows = compare_records([record("x", 2.0)], [record("y", 1.0)], DECLARATIONS)
     assert [r.verdict for r in rows] == ["only in A", "only in B"]
 
 

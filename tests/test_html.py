@@ -17,6 +17,7 @@ import pytest
 from lsbench.cli import main
 from lsbench.cli.serve import make_server
 from lsbench.errors import InputError
+from lsbench.plugins import get_registry
 from lsbench.report.html import read_published, render_suite_page
 from lsbench.report.leaderboard import board_rows
 from lsbench.report.publish import publish
@@ -106,7 +107,9 @@ class Tree(HTMLParser):
 
 def page() -> tuple[str, Tree, list[Record]]:
     records = sample_records()
-    text = render_suite_page("s", records, board_rows(records, suite="s"), ["fig.png"])
+    declarations = get_registry().metric_declarations()
+    text = render_suite_page("s", records, board_rows(records, declarations, suite="s"),
+                             ["fig.png"], declarations)
     return text, Tree(text), records
 
 
@@ -129,7 +132,8 @@ def test_every_column_is_sortable_with_raw_values() -> None:
     _, tree, records = page()
     tables = [t for t in tree.root.find("table") if "board" in t.attrs.get("class", "")]
     assert {t.attrs["id"] for t in tables} == {"headline", "task-accuracy", "task-cost"}
-    rows = {(r.task, r.approximator): r for r in board_rows(records, suite="s")}
+    declarations = get_registry().metric_declarations()
+    rows = {(r.task, r.approximator): r for r in board_rows(records, declarations, suite="s")}
     for table in tables:
         heads = table.find("th")
         assert heads and all(h.find("button") and h.attrs["data-type"] in ("num", "text")

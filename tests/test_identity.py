@@ -372,7 +372,7 @@ def test_an_old_store_is_migrated_and_keeps_its_records(tmp_path: Path) -> None:
 def test_a_board_marks_a_row_whose_data_is_named_by_content() -> None:
     records = [metric(cell_info("12345678" * 4), schema=2),
                metric(cell_info("abcdef01" * 4), schema=3)]
-    labels = sorted(str(row.label) for row in board_rows(records))
+    labels = sorted(str(row.label) for row in board_rows(records, {}))  # labels need no ranks
     assert labels == ["data=12345678 (content)", "data=abcdef01"]
 
 

@@ -6,6 +6,7 @@ import csv
 import io
 import json
 import re
+from collections.abc import Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -16,16 +17,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from lsbench.cli import main
-from lsbench.report.leaderboard import (
-    BoardRow,
-    board_rows,
-    format_value,
-    md_escape,
-    render_csv,
-    render_json,
-    render_markdown,
-)
+from lsbench.plugins import get_registry
+from lsbench.report.format import format_value, md_escape
+from lsbench.report.leaderboard import BoardRow, board_rows
 from lsbench.report.publish import publish
+from lsbench.report.render import render_tables
+from lsbench.report.tables import board_tables
 from lsbench.storage.provenance import environment
 from lsbench.storage.records import (
     CellInfo,
@@ -103,9 +100,18 @@ def store(tmp_path: Path) -> Path:
     return path
 
 
+def ranked(records: Sequence[MetricRecord | FailureRecord], **filters: Any) -> list[BoardRow]:
+    """The board rows of ``records``, the built-in tasks declared as installed."""
+    return board_rows(records, get_registry().metric_declarations(), **filters)
+
+
+def rendered(rows: Sequence[BoardRow], fmt: str) -> str:
+    return render_tables(board_tables(rows, get_registry().metric_declarations()), fmt)
+
+
 def rows_of(path: Path, **filters: str) -> list[BoardRow]:
     with Store(path, readonly=True) as s:
-        return board_rows(s.records(), **filters)
+        return ranked(s.records(), **filters)
 
 
 def test_rows_are_ranked_by_the_board_metric_with_failures_last(store: Path) -> None:
@@ -133,7 +139,7 @@ def test_ranks_follow_the_values(values: list[float]) -> None:
     for i, v in enumerate(values):
         records += metrics(info(f"a{i}", "accuracy"), test__max_abs=v)
         records += metrics(info(f"a{i}", "custom"), score=v)
-    rows = board_rows(records)
+    rows = ranked(records)
     accuracy = [r for r in rows if r.task == "accuracy"]
     custom = [r for r in rows if r.task == "custom"]
     errors = [r.metrics["test/max_abs"] for r in accuracy]
@@ -149,7 +155,7 @@ def test_seeds_are_averaged_and_partial_failures_shown(tmp_path: Path) -> None:
         s.write_cell(metrics(info("a", "accuracy", seed=0), test__max_abs=1.0))
         s.write_cell(metrics(info("a", "accuracy", seed=1), test__max_abs=3.0))
         s.write_cell(failure(info("a", "accuracy", seed=2), "timeout"))
-        rows = board_rows(s.records())
+        rows = ranked(s.records())
     assert rows[0].metrics["test/max_abs"] == 2.0
     assert (rows[0].status, rows[0].seeds, rows[0].failed_seeds) == ("partial", 2, 1)
     assert rows[0].failure == "seed 2: timeout"
@@ -160,17 +166,17 @@ def test_configurations_are_rows_never_averaged(tmp_path: Path) -> None:
         s.write_cell(metrics(info("a", "accuracy", version="1"), test__max_abs=1.0))
         s.write_cell(failure(info("a", "accuracy", version="1", seed=3), "old timeout"))
         s.write_cell(metrics(info("a", "accuracy", version="2"), test__max_abs=5.0))
-        rows = board_rows(s.records())
+        rows = ranked(s.records())
         assert sorted((r.approximator_version, r.metrics["test/max_abs"], r.label,
                        r.status) for r in rows) == [
             ("1", 1.0, "version=1", "partial"), ("2", 5.0, "version=2", "ok")]
-        latest = board_rows(s.records(), latest=True)
+        latest = ranked(s.records(), latest=True)
         assert [(r.approximator_version, r.metrics["test/max_abs"], r.seeds, r.status)
                 for r in latest] == [("2", 5.0, 1, "ok")]
         # Back to version 1 on another seed: version 1 is the latest configuration again.
         s.write_cell(metrics(info("a", "accuracy", version="1", seed=1),
                              test__max_abs=3.0))
-        rows = board_rows(s.records(), latest=True)
+        rows = ranked(s.records(), latest=True)
     assert [(r.approximator_version, r.metrics["test/max_abs"], r.seeds)
             for r in rows] == [("1", 2.0, 2)]
 
@@ -180,7 +186,7 @@ def unescaped_pipes(line: str) -> int:
 
 
 def test_markdown_renders_plugin_strings_inert(store: Path) -> None:
-    text = render_markdown(rows_of(store))
+    text = rendered(rows_of(store), "md")
     assert "<script>" not in text and "&lt;script&gt;" in text
     sections = text.split("\n## ")
     assert len(sections) == 5
@@ -202,11 +208,11 @@ def test_md_escape() -> None:
 
 def test_csv_and_json_carry_the_raw_values(store: Path) -> None:
     rows = rows_of(store, task="accuracy")
-    parsed = list(csv.DictReader(io.StringIO(render_csv(rows))))
+    parsed = list(csv.DictReader(io.StringIO(rendered(rows, "csv"))))
     assert [p["approximator"] for p in parsed] == [r.approximator for r in rows]
     assert float(parsed[1]["test/max_abs"]) == 1e-9
     assert parsed[-1]["status"] == "failed" and parsed[-1]["test/max_abs"] == ""
-    objects = json.loads(render_json(rows))
+    objects = json.loads(rendered(rows, "json"))
     assert isinstance(objects, list) and len(objects) == len(rows)
     assert all({"approximator", "task", "rank", "metrics"} <= set(o) for o in objects)
     assert objects[0]["approximator"] == "ref" and objects[0]["task"] == "accuracy"
@@ -286,7 +292,7 @@ def test_board_statistics_are_recomputed_from_per_case_values() -> None:
                                  metric=Metric(name="mae", value=123.0, unit="1/time",
                                                split="test",
                                                per_case=PerCase.encode("abs_error", e)))]
-    rows = board_rows(records)
+    rows = ranked(records)
     by = {r.approximator: r for r in rows}
     assert by["close"].metrics["test/mae"] == pytest.approx(errors["close"].mean())
     lo, hi = by["close"].intervals["test/mae"]
@@ -294,15 +300,15 @@ def test_board_statistics_are_recomputed_from_per_case_values() -> None:
     assert by["close"].cases["test/max_abs"] == 200
     assert [(r.approximator, r.rank_group) for r in rows] == [
         ("ref", None), ("close", "1–2"), ("twin", "1–2"), ("shifted", "3")]
-    assert board_rows(records) == rows  # seeded: the same bytes every time
-    text = render_markdown(rows)
+    assert ranked(records) == rows  # seeded: the same bytes every time
+    text = rendered(rows, "md")
     assert f"\\[{format_value(lo)}, {format_value(hi)}\\]" in text
-    assert "test/mae_lo" in render_csv(rows).splitlines()[0]
+    assert "test/mae_lo" in rendered(rows, "csv").splitlines()[0]
 
 
 def test_rows_without_per_case_values_say_so() -> None:
-    rows = board_rows(metrics(info("a", "accuracy"), test__mae=1.0))
-    assert not rows[0].per_case and "no per-case values" in render_markdown(rows)
+    rows = ranked(metrics(info("a", "accuracy"), test__mae=1.0))
+    assert not rows[0].per_case and "no per-case values" in rendered(rows, "md")
 
 
 def test_leaderboard_latest_flag_keeps_the_last_configuration(

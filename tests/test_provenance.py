@@ -23,8 +23,8 @@ import pytest
 from threadpoolctl import threadpool_info
 
 from lsbench.report.contributed import hardware
+from lsbench.report.format import md_escape
 from lsbench.report.html import _hardware
-from lsbench.report.leaderboard import md_escape
 from lsbench.report.publish import _environments
 from lsbench.storage.exchange import read_results_file
 from lsbench.storage.provenance import (

@@ -49,7 +49,7 @@ def test_every_learned_approximator_and_seed_has_a_committed_checkpoint() -> Non
 def reproduction() -> tuple[Reproduction, list[Check]]:
     done = reproduce(BOARD, tasks=["accuracy"], approximators=LEARNED, splits=["test"],
                      in_process=True)
-    return done, compare(done.published, done.records)
+    return done, compare(done.published, done.records, get_registry().metric_declarations())
 
 
 def test_every_learned_checkpoint_ran_none_skipped(

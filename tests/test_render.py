@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import html
+import json
 import re
 import subprocess
 import sys
@@ -11,16 +13,20 @@ import pytest
 
 import lsbench
 from lsbench.cli import main
-from lsbench.report.leaderboard import board_columns, format_cell, grouped_rows, md_escape
+from lsbench.components import MetricSpec
+from lsbench.plugins import get_registry
+from lsbench.report.format import format_cell, md_escape
+from lsbench.report.html import html_table
+from lsbench.report.leaderboard import BoardRow, board_columns, grouped_rows
 from lsbench.report.render import (
     Field,
     Table,
-    board_tables,
-    headline_table,
+    render_md,
     render_tables,
     render_text,
     terminal_escape,
 )
+from lsbench.report.tables import board_tables, headline_table
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "docs" / "tutorial" / "tiny.json"
@@ -34,11 +40,17 @@ def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def _expected(rows: list) -> list[tuple[str, list[str]]]:  # type: ignore[type-arg]
+@pytest.fixture(scope="module")
+def declarations() -> dict[str, tuple[MetricSpec, ...]]:
+    return get_registry().metric_declarations()
+
+
+def _expected(rows: list[BoardRow], declarations: dict[str, tuple[MetricSpec, ...]]
+              ) -> list[tuple[str, list[str]]]:
     """(column title, every row's value) of each board, as the leaderboard formats them."""
     out = []
     for (_, task), group in grouped_rows(rows):
-        for column in board_columns(group, task):
+        for column in board_columns(group, task, declarations):
             out.append((column.title, [format_cell(r, column) for r in group]))
     return out
 
@@ -49,17 +61,17 @@ def _dropped(text: str) -> set[str]:
 
 
 @pytest.mark.parametrize("width", [80, 200])
-def test_every_board_fits_the_width_and_shows_every_value_whole(store: Path,
-                                                                width: int) -> None:
+def test_every_board_fits_the_width_and_shows_every_value_whole(
+        store: Path, width: int, declarations: dict[str, tuple[MetricSpec, ...]]) -> None:
     rows = lsbench.api.board_rows(store)
-    text = render_tables(board_tables(rows), "table", width=width)
+    text = render_tables(board_tables(rows, declarations), "table", width=width)
     assert "…" not in text
     dropped = _dropped(text)
     if width == 200:
         # Cells carry their intervals, so a wide board may drop its minor columns at
         # 200 too, but never the headline ones.
         assert not dropped & {"max |e|", "MAE", "RMSE", "P95 |e|", "latency (batch 1)"}
-    for title, values in _expected(rows):
+    for title, values in _expected(rows, declarations):
         if title in dropped:
             continue
         for value in values:
@@ -74,25 +86,27 @@ def test_every_board_fits_the_width_and_shows_every_value_whole(store: Path,
     assert "max |e|" not in dropped and "latency (batch 1)" not in dropped
 
 
-def test_every_board_in_a_pipe_is_markdown_with_every_value(store: Path) -> None:
+def test_every_board_in_a_pipe_is_markdown_with_every_value(
+        store: Path, declarations: dict[str, tuple[MetricSpec, ...]]) -> None:
     result = subprocess.run([sys.executable, "-m", "lsbench.cli", "leaderboard", "--store",
                              str(store)], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith("## tiny: accuracy")
     rows = lsbench.api.board_rows(store)
-    for title, values in _expected(rows):
+    for title, values in _expected(rows, declarations):
         for value in values:
             assert f"| {md_escape(value)} |" in result.stdout, (title, value)
 
 
 @pytest.mark.parametrize("width", [80, 200])
-def test_the_headline_board_keeps_its_key_columns(store: Path, width: int) -> None:
-    table = headline_table(lsbench.api.board_rows(store), "tiny")
+def test_the_headline_board_keeps_its_key_columns(
+        store: Path, width: int, declarations: dict[str, tuple[MetricSpec, ...]]) -> None:
+    table = headline_table(lsbench.api.board_rows(store), "tiny", declarations)
     text = render_text(table, width)
     for record in table.records:
         assert record["approximator"] in text
     for cells in table.cells:
-        for cell in cells[2:4]:  # max |e| and MAE
+        for cell in cells[3:5]:  # max |e| and MAE (after the rank, name and kind)
             assert re.search(rf"(^|\s){re.escape(cell)}(\s|$)", text, re.M)
 
 
@@ -142,3 +156,66 @@ def test_the_formats_carry_the_raw_values() -> None:
     assert render_tables([table], "csv") == f"v,who\n{0.1 + 2e-17!r},x\n"
     assert '"v": 0.1' in render_tables([table], "json")
     assert render_tables([table], "md").startswith("## t\n")
+
+
+def _html_cells(page: str) -> list[list[str]]:
+    """The text of every body cell of an HTML table, row by row."""
+    body = page.split("<tbody>", 1)[1]
+    return [[html.unescape(c) for c in re.findall(r"<td[^>]*>(.*?)</td>", row)]
+            for row in re.findall(r"<tr[^>]*>(.*?)</tr>", body)]
+
+
+def test_every_format_draws_the_same_board_table(
+        store: Path, declarations: dict[str, tuple[MetricSpec, ...]]) -> None:
+    rows = lsbench.api.board_rows(store)
+    tables = board_tables(rows, declarations)
+    assert [t.title for t in tables] == [f"{s}: {t}" for (s, t), _ in grouped_rows(rows)]
+    for table in tables:
+        # The page shows the very cells the README and the terminal show.
+        assert _html_cells(html_table(table, "t")) == table.cells
+        markdown = render_md(table).splitlines()
+        assert markdown[2].startswith("| rank | approximator | version | kind |")
+        assert markdown[3].startswith("|---:|---|---|---|---|")  # only the rank is aligned
+        assert markdown[-1].startswith("*rank") and markdown[-1].endswith("*")
+        assert md_escape(table.note) in markdown[-1]
+        terminal = render_text(table, 400).splitlines()
+        assert terminal[1].split()[:3] == ["#", "approximator", "kind"]  # no version
+        assert "ranked" not in render_text(table, 400)
+        assert terminal[-1] == table.note or not table.note
+    # CSV: one header for every board, each metric a column (with its interval), the
+    # failure last; JSON: the rows as they are.
+    header, *lines = render_tables(tables, "csv").splitlines()
+    columns = header.split(",")
+    metrics = sorted({k for r in rows for k in r.metrics})
+    assert columns[:12] == ["suite", "task", "rank", "rank_group", "approximator", "label",
+                            "approximator_version", "kind", "reference", "status", "seeds",
+                            "failed_seeds"]
+    assert [c for c in columns[12:-1] if not c.endswith(("_lo", "_hi"))] == metrics
+    assert columns[-1] == "failure" and len(lines) == len(rows)
+    assert {line.split(",")[8] for line in lines} == {"true", "false"}
+    assert json.loads(render_tables(tables, "json")) == [r.model_dump(mode="json")
+                                                         for r in rows]
+
+
+def test_the_headline_ranks_in_documents_not_on_the_terminal(
+        store: Path, declarations: dict[str, tuple[MetricSpec, ...]]) -> None:
+    table = headline_table(lsbench.api.board_rows(store), "tiny", declarations)
+    assert render_md(table).splitlines()[2].startswith("| accuracy rank | approximator |")
+    assert [c[0] for c in table.cells] == ["ref", "1", "2"]
+    assert render_text(table, 400).splitlines()[1].split()[0] == "approximator"
+
+
+def test_the_markdown_summary_is_emphasised_and_the_terminal_keeps_the_note() -> None:
+    table = Table(title="t", fields=[Field("x", "x", True)], note="Units: x in furlong.",
+                  summary="ranked by x_1, by value.")
+    table.add(["1"], {"x": 1.0})
+    assert render_md(table).endswith("\n\n*ranked by x\\_1, by value. Units: x in furlong.*\n")
+    text = render_text(table, 80)
+    assert text.endswith("Units: x in furlong.\n") and "ranked" not in text
+
+
+def test_no_csv_cell_starts_a_formula() -> None:
+    table = Table(title="", fields=[Field("name", "name")])
+    table.add(["=HYPERLINK()"], {"name": "=HYPERLINK()", "x": -1.5, "n": "-2", "at": "@x"})
+    assert render_tables([table], "csv").splitlines() == ["name,x,n,at",
+                                                         "'=HYPERLINK(),-1.5,-2,'@x"]

@@ -18,16 +18,17 @@ import numpy as np
 import pytest
 
 from lsbench.cli import main
-from lsbench.report.reproduce import compare, summarise
-from lsbench.storage.records import MetricRecord, PerCase, ResultsFile
-from lsbench.tasks import (
+from lsbench.components import (
     DEFAULT_TOLERANCE,
     NOT_JUDGED,
     ZETA_ATOL,
-    declared_metrics,
+    MetricSpec,
+    PerCase,
     metric_tolerance,
-    task_names,
 )
+from lsbench.plugins import get_registry
+from lsbench.report.reproduce import compare, summarise
+from lsbench.storage.records import MetricRecord, ResultsFile
 
 SUITE_NAME = "tiny-repro"
 SUITE = {
@@ -292,6 +293,11 @@ QUICK = Path(__file__).resolve().parents[1] / "leaderboards" / "quick" / "result
 
 
 @pytest.fixture(scope="module")
+def declarations() -> dict[str, tuple[MetricSpec, ...]]:
+    return get_registry().metric_declarations()
+
+
+@pytest.fixture(scope="module")
 def closed_loop_record() -> MetricRecord:
     """A published closed-loop pass rate of the quick board (204 cases, 0/1 each)."""
     results = ResultsFile.model_validate_json(QUICK.read_text())
@@ -308,41 +314,57 @@ def _with_cases(record: MetricRecord, values: np.ndarray) -> MetricRecord:
 
 @pytest.mark.parametrize(("flipped", "ok"), [(0, True), (2, True), (3, False)])
 def test_pass_fail_flips_are_allowed_up_to_the_declared_fraction(
-        closed_loop_record: MetricRecord, flipped: int, ok: bool) -> None:
+        closed_loop_record: MetricRecord, flipped: int, ok: bool,
+        declarations: dict[str, tuple[MetricSpec, ...]]) -> None:
     published = closed_loop_record.metric.per_case.values()  # type: ignore[union-attr]
     assert published.size == 204  # 1 % of 204, rounded down: two flips allowed
     moved = published.copy()
     moved[np.flatnonzero(published == 1.0)[:flipped]] = 0.0  # passes that now fail
-    checks = compare([closed_loop_record], [_with_cases(closed_loop_record, moved)])
+    checks = compare([closed_loop_record], [_with_cases(closed_loop_record, moved)],
+                     declarations)
     assert [c.ok for c in checks] == [ok, ok]
     assert checks[1].beyond == flipped and checks[1].allowed_beyond == 2
 
 
-def test_a_nan_where_a_number_was_published_is_beyond(closed_loop_record: MetricRecord) -> None:
+def test_a_nan_where_a_number_was_published_is_beyond(
+        closed_loop_record: MetricRecord, declarations: dict[str, tuple[MetricSpec, ...]]) -> None:
     moved = closed_loop_record.metric.per_case.values().copy()  # type: ignore[union-attr]
     moved[0] = np.nan
-    (_, per_case) = compare([closed_loop_record], [_with_cases(closed_loop_record, moved)])
+    (_, per_case) = compare([closed_loop_record], [_with_cases(closed_loop_record, moved)],
+                            declarations)
     assert per_case.beyond == 1 and per_case.ok  # one of two allowed flips
 
 
-def test_a_metric_the_reproduction_lacks_is_missing(closed_loop_record: MetricRecord) -> None:
-    (check,) = compare([closed_loop_record], [])
+def test_without_its_declarations_a_metric_gets_the_default_tolerance(
+        closed_loop_record: MetricRecord) -> None:
+    # No flips are allowed by default: one flip is beyond, though the task allows two.
+    moved = closed_loop_record.metric.per_case.values().copy()  # type: ignore[union-attr]
+    moved[np.flatnonzero(moved == 1.0)[:1]] = 0.0
+    checks = compare([closed_loop_record], [_with_cases(closed_loop_record, moved)], {})
+    assert [c.ok for c in checks] == [False, False]
+
+
+def test_a_metric_the_reproduction_lacks_is_missing(
+        closed_loop_record: MetricRecord, declarations: dict[str, tuple[MetricSpec, ...]]) -> None:
+    (check,) = compare([closed_loop_record], [], declarations)
     assert check.problem == "missing" and not check.ok
     (row,) = summarise([check])
     assert row.status == "missing"
 
 
-def test_every_built_in_metric_declares_its_tolerance_and_why() -> None:
+def test_every_built_in_metric_declares_its_tolerance_and_why(
+        declarations: dict[str, tuple[MetricSpec, ...]]) -> None:
     for task in ("accuracy", "cost", "lipschitz", "closed-loop", "adaptive"):
-        assert task in task_names()
-        for spec in declared_metrics(task):
+        assert declarations[task], task
+        for spec in declarations[task]:
             assert spec.tolerance is not None, (task, spec.name)
             assert spec.tolerance.why, (task, spec.name)
             if spec.unit in ("s", "1/s", "bytes"):
                 assert not spec.tolerance.judged, (task, spec.name)
 
 
-def test_an_undeclared_metric_gets_the_documented_default() -> None:
-    assert metric_tolerance("no-such-task", "score") == DEFAULT_TOLERANCE
-    assert metric_tolerance("no-such-task", "wall", unit="s") == NOT_JUDGED
-    assert metric_tolerance("accuracy", "no_such_metric", unit="bytes") == NOT_JUDGED
+def test_an_undeclared_metric_gets_the_documented_default(
+        declarations: dict[str, tuple[MetricSpec, ...]]) -> None:
+    assert metric_tolerance((), "score") == DEFAULT_TOLERANCE
+    assert metric_tolerance((), "wall", unit="s") == NOT_JUDGED
+    assert metric_tolerance(declarations["accuracy"], "no_such_metric", unit="bytes") == NOT_JUDGED

@@ -38,7 +38,7 @@ def register(subparsers: Any) -> None:
 
 
 def _table(rows: list[Comparison], a: str, b: str) -> Table:
-    from lsbench.report.leaderboard import format_value
+    from lsbench.report.format import format_value
     from lsbench.report.render import Field, Table
 
     table = Table(title=f"A = {a}, B = {b}", fields=[
@@ -57,6 +57,7 @@ def _table(rows: list[Comparison], a: str, b: str) -> Table:
 
 def handle(args: argparse.Namespace) -> int:
     from lsbench.api import load_records
+    from lsbench.plugins import get_registry
     from lsbench.report.compare import compare_records
 
     if not 0.0 < args.alpha < 1.0:
@@ -78,8 +79,8 @@ def handle(args: argparse.Namespace) -> int:
     for name, records in ((args.a, a), (args.b, b)):
         if not records:
             raise InputError(f"no results for {name!r}", argument="A B", value=name)
-    rows = compare_records(a, b, with_suite=with_suite, alpha=args.alpha,
-                           all_metrics=args.all_metrics)
+    rows = compare_records(a, b, get_registry().metric_declarations(), with_suite=with_suite,
+                           alpha=args.alpha, all_metrics=args.all_metrics)
     if args.approximator is not None:
         rows = [r for r in rows if r.approximator == args.approximator]
     emit([_table(rows, args.a, args.b)], args)

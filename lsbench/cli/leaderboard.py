@@ -26,32 +26,30 @@ def register(subparsers: Any) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
+    from lsbench.api import load_records
     from lsbench.cli.options import terminal_width
-    from lsbench.report.leaderboard import board_rows, render_csv, render_json, render_markdown
-    from lsbench.report.render import board_tables, render_tables
+    from lsbench.cli.safe import safe_records
+    from lsbench.plugins import get_registry
+    from lsbench.report.leaderboard import board_rows
+    from lsbench.report.render import render_tables
+    from lsbench.report.tables import board_tables
     from lsbench.storage.store import resolve_store_path
 
     fmt = output_format(args)
     path = resolve_store_path(args.store)
-    from lsbench.api import load_records
-    from lsbench.cli.safe import safe_records
-
     records = load_records(path, suite=args.suite, task=args.task)
     if fmt in ("md", "csv"):  # tables escape themselves, JSON escapes control characters
         records = safe_records(records)
-    rows = board_rows(records, latest=args.latest)
+    declarations = get_registry().metric_declarations()
+    rows = board_rows(records, declarations, latest=args.latest)
     if not rows:
         what = " and ".join(f"{k} {v!r}" for k, v in (("suite", args.suite),
                                                       ("task", args.task)) if v)
         print(f"lsbench leaderboard: no results in {path}{' for ' + what if what else ''}",
               file=sys.stderr)
         if fmt == "json":
-            sys.stdout.write(render_json(rows))
+            sys.stdout.write(render_tables([], "json"))
         return 1
-    if fmt == "table":
-        sys.stdout.write(render_tables(board_tables(rows), "table", width=terminal_width()))
-    else:
-        # The leaderboard's own renderers: every field its rows carry reaches the output.
-        render = {"md": render_markdown, "csv": render_csv, "json": render_json}[fmt]
-        sys.stdout.write(render(rows))
+    sys.stdout.write(render_tables(board_tables(rows, declarations), fmt,
+                                   width=terminal_width()))
     return 0

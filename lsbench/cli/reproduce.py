@@ -143,6 +143,7 @@ def _payload(args: argparse.Namespace, done: Reproduction, exit_code: int,
 
 def handle(args: argparse.Namespace) -> int:
     from lsbench.api import check_run_options
+    from lsbench.plugins import get_registry
     from lsbench.report.render import render_tables, terminal_escape
     from lsbench.report.reproduce import (
         compare,
@@ -155,7 +156,9 @@ def handle(args: argparse.Namespace) -> int:
     check_run_options(workers=args.workers, in_process=args.in_process)
     fmt = output_format(args)
     done = _reproduce(args)
-    checks = compare(done.published, done.records)
+    # The tolerances of the tasks as the plugins that reproduced them declare them.
+    checks = compare(done.published, done.records,
+                     get_registry(args.plugins).metric_declarations())
     rows = summarise(checks)
     exit_code = 1 if done.failed or any(r.judged and not r.ok for r in rows) else 0
     tables = [machine_table(machines(done.published or done.plan.published, done.records)),

@@ -117,7 +117,9 @@ def handle(args: argparse.Namespace) -> int:
 
     from lsbench.api import board_rows, check_run_options, run_suite
     from lsbench.execution.plan import Cell
-    from lsbench.report.render import headline_table, render_tables, terminal_escape
+    from lsbench.plugins import get_registry
+    from lsbench.report.render import render_tables, terminal_escape
+    from lsbench.report.tables import headline_table
     from lsbench.storage.store import resolve_store_path
     from lsbench.suites import load_suite
 
@@ -150,7 +152,9 @@ def handle(args: argparse.Namespace) -> int:
                             options=parse_scoped_options(args.options), on_start=start,
                             on_done=done)
         progress.update(bar, description=f"suite {suite_name}")
-    headline = headline_table(board_rows(path, suite=suite_name), suite_name)
+    registry = get_registry(args.plugins)
+    headline = headline_table(board_rows(path, suite=suite_name, registry=registry), suite_name,
+                              registry.metric_declarations())
     for cell, reason in summary.failures:
         print(terminal_escape(f"failed: {cell.label()}: {reason}"), file=sys.stderr)
     if summary.elsewhere:

@@ -12,8 +12,12 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from lsbench.storage.records import FailureRecord, MetricRecord
+
+if TYPE_CHECKING:
+    from lsbench.report.leaderboard import Declarations
 
 __all__ = ["ALPHA", "Comparison", "compare_records", "paired_test", "per_case_values"]
 
@@ -81,15 +85,15 @@ class _Side:
     better: str
 
 
-def _collect(records: Iterable[Record], with_suite: bool,
+def _collect(records: Iterable[Record], declarations: Declarations, with_suite: bool,
              all_metrics: bool) -> dict[tuple[str, str, str], _Side]:
     from lsbench.report.leaderboard import board_columns, board_rows, grouped_rows
 
     # Only what the leaderboard shows: the latest configuration of each approximator,
     # and (unless all_metrics) the columns of its board.
-    rows = board_rows(list(records))
+    rows = board_rows(list(records), declarations)
     shown = {(r.suite, r.task, r.approximator, r.approximator_version) for r in rows}
-    columns = {(suite, task): {c.metric for c in board_columns(group, task)}
+    columns = {(suite, task): {c.metric for c in board_columns(group, task, declarations)}
                for (suite, task), group in grouped_rows(rows)}
     sides: dict[tuple[str, str, str], _Side] = {}
     for r in records:
@@ -129,18 +133,20 @@ def _verdict(side_a: _Side, side_b: _Side, alpha: float) -> tuple[int, float | N
     return len(a_cases), p, "B better" if b_better else "B worse"
 
 
-def compare_records(a: Sequence[Record], b: Sequence[Record], *, with_suite: bool = True,
-                    alpha: float = ALPHA, all_metrics: bool = False) -> list[Comparison]:
+def compare_records(a: Sequence[Record], b: Sequence[Record], declarations: Declarations, *,
+                    with_suite: bool = True, alpha: float = ALPHA,
+                    all_metrics: bool = False) -> list[Comparison]:
     """Every (task, approximator, metric) of ``a`` or ``b``, sorted, with its comparison.
 
     ``with_suite=False`` matches cells across suites (two suites of one store); with
     it, the task is labelled ``suite: task`` when the records hold several suites.
-    Only the metrics the task's board shows are compared unless ``all_metrics``.
+    Only the metrics the task's board shows (as ``declarations`` say) are compared
+    unless ``all_metrics``.
     """
     suites = {r.cell.suite for r in (*a, *b)}
     with_suite = with_suite and len(suites) > 1
-    sides_a = _collect(a, with_suite, all_metrics)
-    sides_b = _collect(b, with_suite, all_metrics)
+    sides_a = _collect(a, declarations, with_suite, all_metrics)
+    sides_b = _collect(b, declarations, with_suite, all_metrics)
     out: list[Comparison] = []
     for key in sorted(set(sides_a) | set(sides_b)):
         task, approximator, metric = key

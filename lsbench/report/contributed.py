@@ -23,6 +23,7 @@ from lsbench.storage.provenance import machine_text, machines
 from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile
 
 if TYPE_CHECKING:
+    from lsbench.report.leaderboard import Declarations
     from lsbench.report.render import Table
 
 __all__ = ["COMMITTED", "Contribution", "community_table", "hardware", "publish_community",
@@ -79,16 +80,12 @@ def hardware(records: Sequence[Record]) -> str:
     return "; ".join(texts) or "unknown"
 
 
-def community_table(committed: Sequence[Record],
-                    contributions: Sequence[Contribution]) -> Table:
-    """The community board: the committed rows and every contribution's, with who and where."""
-    from lsbench.report.leaderboard import (
-        board_rows,
-        display_name,
-        format_value,
-        headline_columns,
-        headline_rows,
-    )
+def community_table(committed: Sequence[Record], contributions: Sequence[Contribution],
+                    declarations: Declarations) -> Table:
+    """The community board: the committed rows and every contribution's, with who and
+    where, their columns the accuracy and cost headline columns ``declarations`` declare."""
+    from lsbench.report.format import display_name, format_value
+    from lsbench.report.leaderboard import board_rows, headline_columns, headline_rows
     from lsbench.report.render import Field, Table
 
     sources: list[tuple[str, str, list[Record]]] = []
@@ -96,7 +93,7 @@ def community_table(committed: Sequence[Record],
         sources.append((COMMITTED, suite, [r for r in committed if r.cell.suite == suite]))
     for c in contributions:
         sources.append((c.who, c.results.suite, list(c.results.records)))
-    columns = headline_columns(("accuracy", "cost"))
+    columns = headline_columns(("accuracy", "cost"), declarations)
     table = Table(title="community board", fields=[
         Field("suite", "suite"), Field("approximator", "approximator"),
         Field("kind", "kind", priority=30), Field("who", "who ran it"),
@@ -104,7 +101,7 @@ def community_table(committed: Sequence[Record],
         *[Field(c.metric, c.title, True) for c in columns], Field("status", "status")])
     for who, suite, records in sorted(sources, key=lambda s: (s[1], s[0] != COMMITTED, s[0])):
         machine = hardware(records)
-        for e in headline_rows(board_rows(records), suite):
+        for e in headline_rows(board_rows(records, declarations), suite, declarations):
             name = display_name(e.approximator, e.reference)
             status = "ok" if not e.failed else "failed: " + ", ".join(e.failed)
             table.add([suite, name, e.kind, who, machine,
@@ -130,12 +127,12 @@ docs/contributing-results.md.
 
 
 def publish_community(committed: Sequence[Record], contributions: Sequence[Contribution],
-                      folder: Path) -> list[Path]:
+                      folder: Path, declarations: Declarations) -> list[Path]:
     """Write ``folder/README.md`` and ``folder/board.json``; returns them."""
     from lsbench.atomic import write_atomic
     from lsbench.report.render import render_md, render_tables
 
-    table = community_table(committed, contributions)
+    table = community_table(committed, contributions, declarations)
     readme, board = folder / "README.md", folder / "board.json"
     write_atomic(readme, _INTRO + render_md(table, heading_level=2))
     write_atomic(board, render_tables([table], "json"))

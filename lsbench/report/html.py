@@ -4,7 +4,9 @@
 :class:`~lsbench.report.leaderboard.BoardRow` rows as the suite's ``README.md``: the hardware,
 the headline table, one table per task, the failed cells, the figures (the PNGs
 beside the page, by relative link) and what every column means. :func:`render_index`
-renders ``OUT/index.html``: each published suite with its headline table.
+renders ``OUT/index.html``: each published suite with its headline table. The task
+tables are the boards' own tables (:mod:`lsbench.report.tables`), rendered by
+:func:`html_table`, so the page shows the cells the README and the terminal show.
 
 Every table is sortable by any column and every row can be filtered by approximator
 kind (numeric or learned), by a few lines of inline script; nothing is fetched from
@@ -24,26 +26,24 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from lsbench.errors import InputError
+from lsbench.report.format import display_name, format_value
 from lsbench.report.leaderboard import (
     LEGEND,
     BoardRow,
     Column,
+    Declarations,
     board_columns,
     board_rows,
-    display_name,
-    format_cell,
-    format_value,
     grouped_rows,
     headline_columns,
     headline_rows,
-    rank_text,
-    row_title,
-    status_text,
 )
+from lsbench.report.render import Field, RowMarks, Table
+from lsbench.report.tables import board_tables
 from lsbench.storage.provenance import machine_text, machines
 from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile
 
-__all__ = ["read_published", "render_index", "render_suite_page"]
+__all__ = ["html_table", "read_published", "render_index", "render_suite_page"]
 
 Record = MetricRecord | FailureRecord
 
@@ -154,21 +154,22 @@ def _num(value: float | None, style: str = "sci") -> str:
     return f'<td class="num" data-sort="{sort}">{_e(format_value(value, style))}</td>'
 
 
-def _cell(row: BoardRow, column: Column) -> str:
-    value = row.metrics.get(column.metric)
-    sort = "" if value is None else repr(float(value))
-    return f'<td class="num" data-sort="{sort}">{_e(format_cell(row, column))}</td>'
-
-
 def _text(text: str, css: str = "") -> str:
     cls = f' class="{css}"' if css else ""
     return f'<td{cls} data-sort="{_e(text)}">{_e(text)}</td>'
 
 
-def _row(kind: str, cells: Sequence[str], *, reference: bool, failed: bool) -> str:
-    classes = " ".join(c for c, on in (("reference", reference), ("failed", failed)) if on)
-    cls = f' class="{classes}"' if classes else ""
+def _row(kind: str, cells: Sequence[str], classes: Sequence[str]) -> str:
+    cls = f' class="{_e(" ".join(classes))}"' if classes else ""
     return f'<tr data-kind="{_e(kind)}"{cls}>' + "".join(cells) + "</tr>"
+
+
+def _td(f: Field, text: str, marks: RowMarks) -> str:
+    if f.numeric:
+        value = marks.sort.get(f.key)
+        sort = "" if value is None else repr(float(value))
+        return f'<td class="num" data-sort="{sort}">{_e(text)}</td>'
+    return _text(text, "status-bad" if marks.alert and f.key == "status" else "")
 
 
 def _table(table_id: str, caption: str, heads: Sequence[str], body: Sequence[str]) -> str:
@@ -177,14 +178,28 @@ def _table(table_id: str, caption: str, heads: Sequence[str], body: Sequence[str
             "\n<tbody>\n" + "\n".join(body) + "\n</tbody></table></div>\n")
 
 
+def html_table(table: Table, table_id: str, caption: str | None = None) -> str:
+    """``table`` as a sortable HTML table: a numeric column sorts by the rows' raw values
+    (:class:`~lsbench.report.render.RowMarks`), a text column by its text; every row
+    carries its approximator kind for the page's filter. ``caption`` (default: the
+    table's title) is for screen readers."""
+    heads = [_head(f.title, f.numeric, f.help) for f in table.fields]
+    body = [_row(marks.kind, [_td(f, text, marks)
+                              for f, text in zip(table.fields, cells, strict=True)],
+                 marks.classes)
+            for cells, marks in zip(table.cells, table.marks, strict=True)]
+    return _table(table_id, table.title if caption is None else caption, heads, body)
+
+
 def _help(column: Column) -> str:
     """What the column means, as its task declares it (its id when undeclared)."""
     return column.help or column.metric
 
 
-def _headline_table(rows: Sequence[BoardRow], suite: str, table_id: str) -> str:
-    entries = headline_rows(rows, suite)
-    columns = headline_columns(r.task for r in rows if r.suite == suite)
+def _headline_table(rows: Sequence[BoardRow], suite: str, table_id: str,
+                    declarations: Declarations) -> str:
+    entries = headline_rows(rows, suite, declarations)
+    columns = headline_columns((r.task for r in rows if r.suite == suite), declarations)
     present = [c for c in columns if any(c.title in e.values for e in entries)]
     heads = [_head("rank", True), _head("approximator", False), _head("kind", False),
              *[_head(c.title, True, _help(c)) for c in present], _head("status", False)]
@@ -195,30 +210,8 @@ def _headline_table(rows: Sequence[BoardRow], suite: str, table_id: str) -> str:
             _num(e.rank, "count"), _text(display_name(e.approximator, e.reference)), _text(e.kind),
             *[_num(e.values.get(c.title), c.style) for c in present],
             _text(status, "" if not e.failed else "status-bad")],
-            reference=e.reference, failed=bool(e.failed)))
+            [c for c, on in (("reference", e.reference), ("failed", bool(e.failed))) if on]))
     return _table(table_id, f"{suite}: headline", heads, body)
-
-
-def _task_table(task: str, group: Sequence[BoardRow]) -> tuple[str, list[Column]]:
-    columns = board_columns(group, task)
-    heads = [_head("rank", True), _head("approximator", False), _head("version", False),
-             _head("kind", False), *[_head(c.title, True, _help(c)) for c in columns],
-             _head("seeds", True), _head("status", False)]
-    body = []
-    for row in group:
-        status = status_text(row.status, row.failure)
-        if not row.per_case:
-            status += "; no per-case values"
-        name = row_title(row)
-        rank = "" if row.rank is None else repr(float(row.rank))
-        body.append(_row(row.kind, [
-            f'<td class="num" data-sort="{rank}">{_e(rank_text(row))}</td>',
-            _text(display_name(name, row.reference)),
-            _text(row.approximator_version), _text(row.kind),
-            *[_cell(row, c) for c in columns],
-            _num(row.seeds, "count"), _text(status, "" if row.status == "ok" else "status-bad")],
-            reference=row.reference, failed=row.status == "failed"))
-    return _table(f"task-{task}", task, heads, body), columns
 
 
 # -- page parts ----------------------------------------------------------------
@@ -275,21 +268,24 @@ def _explanations(tables: Sequence[tuple[str, list[Column], Sequence[BoardRow]]]
 
 
 def render_suite_page(suite: str, records: Sequence[Record], rows: Sequence[BoardRow],
-                      figures: Sequence[str], *, captions: Mapping[str, str] | None = None
-                      ) -> str:
+                      figures: Sequence[str], declarations: Declarations, *,
+                      captions: Mapping[str, str] | None = None) -> str:
     """The page of one suite: ``records`` its latest records, ``rows`` their board rows,
-    ``figures`` the PNG file names written beside the page (``captions`` by name)."""
+    ``figures`` the PNG file names written beside the page (``captions`` by name),
+    ``declarations`` the tasks' declared metrics, by task."""
     captions = captions or {}
     kinds = sorted({row.kind for row in rows})
     parts = [f'<header><nav><a href="../index.html">all suites</a></nav>'
              f"<h1>lsbench leaderboard: {_e(suite)}</h1>\n{_hardware(records)}</header>\n",
              _kind_filter(kinds), "<main>\n<h2>Headline</h2>\n",
-             _headline_table(rows, suite, "headline"), "<h2>Tasks</h2>\n"]
+             _headline_table(rows, suite, "headline", declarations), "<h2>Tasks</h2>\n"]
     tables = []
-    for (_, task), group in grouped_rows([r for r in rows if r.suite == suite]):
-        table, columns = _task_table(task, group)
+    shown = [r for r in rows if r.suite == suite]
+    for ((_, task), group), board in zip(grouped_rows(shown), board_tables(shown, declarations),
+                                         strict=True):
+        table = html_table(board, f"task-{task}", caption=task)
         parts.append(f'<section id="section-{_e(task)}"><h3>{_e(task)}</h3>\n{table}</section>\n')
-        tables.append((task, columns, group))
+        tables.append((task, board_columns(group, task, declarations), group))
     failures = sorted((r for r in records if isinstance(r, FailureRecord)),
                       key=lambda f: (f.cell.task, f.cell.approximator, f.cell.seed))
     if failures:
@@ -311,10 +307,10 @@ def render_suite_page(suite: str, records: Sequence[Record], rows: Sequence[Boar
     return _page(f"lsbench leaderboard: {suite}", "".join(parts))
 
 
-def render_index(suites: Mapping[str, Sequence[Record]]) -> str:
+def render_index(suites: Mapping[str, Sequence[Record]], declarations: Declarations) -> str:
     """The index page: every suite (name to its latest records) with its headline table,
     linking to ``<suite>/index.html``."""
-    rows_by_suite = {name: board_rows(records, suite=name)
+    rows_by_suite = {name: board_rows(records, declarations, suite=name)
                      for name, records in sorted(suites.items())}
     kinds = sorted({row.kind for rows in rows_by_suite.values() for row in rows})
     parts = ["<header><h1>lsbench leaderboards</h1>\n<p>Approximators of the Lotka–Sharpe "
@@ -326,7 +322,8 @@ def render_index(suites: Mapping[str, Sequence[Record]]) -> str:
     for name, rows in rows_by_suite.items():
         parts.append(f'<section id="suite-{_e(name)}"><h2><a href="{_e(name)}/index.html">'
                      f"{_e(name)}</a></h2>\n{_hardware(suites[name])}"
-                     f"{_headline_table(rows, name, f'headline-{name}')}</section>\n")
+                     f"{_headline_table(rows, name, f'headline-{name}', declarations)}"
+                     "</section>\n")
     parts.append("</main>\n")
     return _page("lsbench leaderboards", "".join(parts))
 

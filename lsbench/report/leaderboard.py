@@ -1,4 +1,4 @@
-"""Leaderboards: ranked tables read from the results store, and nothing else.
+"""Leaderboards: ranked rows read from the results store, and nothing else.
 
 :func:`board_rows` turns the latest records of a store into one :class:`BoardRow`
 per configuration (suite, task and its version, approximator, its version and
@@ -8,44 +8,43 @@ hidden). Configurations of one approximator are never averaged: each is a row,
 labelled by what differs (``latest=True`` keeps only the last one run).
 
 Every statistic that aggregates cases is recomputed from the records' per-case values
-(:class:`~lsbench.storage.records.PerCase`), with its 95 % interval
+(:class:`~lsbench.components.PerCase`), with its 95 % interval
 (:mod:`lsbench.report.stats`): the percentile bootstrap over cases (stratified over
 seeds when there are several) for MAE, RMSE, P95 and P99 |e|, the Wilson interval for
 pass rates; max |e| is shown with its case count. Rows are ranked by the task's
 primary metric with paired tests on the same cases (:data:`RANK_TESTS`) and Holm's
 correction: contestants not separated at α = 0.05 share a rank group (``2–3``). The
 reference row is pinned on top, marked, and never ranked. A row without per-case values
-(records of schema 1) keeps its stored means and says so. Each task's :class:`Board`
-is built from what the task declares (``Task.metrics``, :class:`lsbench.tasks.MetricSpec`,
-read through the task registry): its columns, their titles, units, styles and help
-texts, ranked by its primary metric; a task that declares none shows every metric,
-ranked by its first that has a direction, by value. The headline table's columns are
-the ones tasks mark ``headline``.
+(records of schema 1) keeps its stored means and says so.
 
-Renderers: :func:`render_table` (rich), :func:`render_markdown` (every
-plugin-supplied string escaped, so a name such as ``<script>`` or one containing
-``|`` renders inert), :func:`render_csv` and :func:`render_json`. Output is sorted
-and formatted deterministically: the same store gives the same bytes.
+Each task's :class:`Board` is built from what the task declares (``Task.metrics``,
+:class:`~lsbench.components.MetricSpec`), handed in as ``declarations`` (task name to
+its declared metrics; a task missing from it declares none): its columns, their
+titles, units, styles and help texts, ranked by its primary metric; a task that
+declares none shows every metric, ranked by its first that has a direction, by value.
+The headline table's columns are the ones tasks mark ``headline``. The faces build
+``declarations`` from the plugin registry (``Registry.metric_declarations()``).
+
+How the rows are written is :mod:`lsbench.report.format`; the tables every format
+renders are :mod:`lsbench.report.tables`. The same records give the same rows.
 """
 
 from __future__ import annotations
 
-import csv
-import html
-import io
 import json
 import math
-import re
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict
 
+from lsbench.components import MetricSpec
 from lsbench.report import stats
+from lsbench.report.format import row_title
 from lsbench.storage.provenance import stable_hash
 from lsbench.storage.records import SPEC_IDENTITY_SCHEMA, FailureRecord, MetricRecord
 
@@ -55,39 +54,26 @@ __all__ = [
     "Board",
     "BoardRow",
     "Column",
+    "Declarations",
     "HeadlineRow",
     "board_columns",
     "board_rows",
-    "csv_safe",
-    "display_name",
-    "format_cell",
     "grouped_rows",
     "headline_columns",
     "headline_rows",
-    "md_escape",
-    "metric_label",
-    "metric_spec",
-    "rank_text",
-    "render_csv",
-    "render_json",
-    "render_markdown",
-    "render_table",
-    "row_title",
-    "status_text",
-    "unit_suffix",
-    "units_note",
+    "ranking_summary",
+    "task_board",
 ]
 
 Record = MetricRecord | FailureRecord
-
-
-_UNIT_IN_CELL = ("time", "rate", "bytes")  # styles whose cells print their unit
+# Task name -> the metrics that task declares (``Task.metrics``); a task not in it has none.
+Declarations = Mapping[str, Sequence[MetricSpec]]
 
 
 @dataclass(frozen=True)
 class Column:
     """A leaderboard column: a metric column id (``split/name``) and how to show it, as
-    the task declares it (:class:`lsbench.tasks.MetricSpec`)."""
+    the task declares it (:class:`~lsbench.components.MetricSpec`)."""
 
     metric: str
     title: str
@@ -98,7 +84,6 @@ class Column:
     better: str | None = None
 
 
-
 @dataclass(frozen=True)
 class Board:
     """How a task's table is ranked and which columns it shows, in order."""
@@ -107,19 +92,13 @@ class Board:
     columns: tuple[Column, ...]
 
 
-def _declared(task: str) -> tuple[Any, ...]:
-    from lsbench.tasks import declared_metrics
-
-    return declared_metrics(task)
-
-
-def _spec_column(spec: Any, column: str, title: str, task: str | None = None) -> Column:
+def _spec_column(spec: MetricSpec, column: str, title: str, task: str | None = None) -> Column:
     split = column.rpartition("/")[0]
     return Column(column, title, spec.style, task=task, unit=spec.unit,
                   help=spec.help.replace("{split}", split or "its"), better=spec.better)
 
 
-def _spec_columns(spec: Any, present: set[str]) -> list[Column]:
+def _spec_columns(spec: MetricSpec, present: set[str]) -> list[Column]:
     """The board columns of one declared metric among the ``present`` column ids."""
     if spec.split is not None:
         return [_spec_column(spec, spec.column(), spec.title)]
@@ -131,11 +110,11 @@ def _spec_columns(spec: Any, present: set[str]) -> list[Column]:
             for c in found]
 
 
-def _board(task: str, better: Mapping[str, str]) -> Board:
-    """The board of ``task`` for rows whose metric columns (and directions) are ``better``:
-    the task's declared columns, ranked by its primary metric; an undeclared task shows
-    every column, ranked by its first with a direction."""
-    specs = [s for s in _declared(task) if s.board or s.primary]
+def task_board(declared: Sequence[MetricSpec], better: Mapping[str, str]) -> Board:
+    """The board of a task that declares ``declared``, for rows whose metric columns (and
+    directions) are ``better``: the declared columns, ranked by the primary metric; a task
+    that declares none shows every column, ranked by its first with a direction."""
+    specs = [s for s in declared if s.board or s.primary]
     present = set(better)
     if not specs:
         ranked = sorted(c for c, b in better.items() if b != "none")
@@ -156,49 +135,16 @@ def _board(task: str, better: Mapping[str, str]) -> Board:
     return Board(rank_by=rank_by, columns=tuple(columns))
 
 
-def headline_columns(tasks: Iterable[str]) -> list[Column]:
+def headline_columns(tasks: Iterable[str], declarations: Declarations) -> list[Column]:
     """The headline columns the ``tasks`` declare (``MetricSpec.headline``), in order."""
     found = []
     for task in sorted(set(tasks)):
-        for i, spec in enumerate(_declared(task)):
+        for i, spec in enumerate(declarations.get(task, ())):
             if spec.headline is not None:
                 column = _spec_column(spec, spec.column(), spec.headline_title or spec.title,
                                       task)
                 found.append(((spec.headline, task, i), column))
     return [c for _, c in sorted(found, key=lambda item: item[0])]
-
-
-def units_note(columns: Sequence[Column]) -> str:
-    """``Units: max |e|, MAE in 1/time.`` for the declared units of ``columns`` whose
-    cells do not print them (empty when there are none): every board's unit line."""
-    by_unit: dict[str, list[str]] = {}
-    for c in columns:
-        if c.unit and c.unit != "1" and c.style not in _UNIT_IN_CELL:
-            by_unit.setdefault(c.unit, []).append(c.title)
-    if not by_unit:
-        return ""
-    return "Units: " + "; ".join(f"{', '.join(titles)} in {unit}"
-                                 for unit, titles in by_unit.items()) + "."
-
-
-def metric_spec(task: str, name: str) -> Any:
-    """The :class:`lsbench.tasks.MetricSpec` of metric ``name`` of ``task``, or ``None``."""
-    return next((s for s in _declared(task) if s.name == name), None)
-
-
-def unit_suffix(unit: str | None) -> str:
-    """`` (unit)`` for a label, empty for no unit or unit ``1``."""
-    return f" ({unit})" if unit and unit != "1" else ""
-
-
-def metric_label(task: str, name: str, *, split: str | None = None) -> str:
-    """A figure's axis label for metric ``name`` of ``task``: its declared title (``on
-    split`` when given) and unit; the name when it is undeclared."""
-    spec = metric_spec(task, name)
-    where = f" on {split}" if split else ""
-    if spec is None:
-        return f"{name}{where}"
-    return f"{spec.title}{where}{unit_suffix(spec.unit)}"
 
 
 class BoardRow(BaseModel):
@@ -240,7 +186,7 @@ FloatArray = NDArray[np.float64]
 @dataclass(frozen=True)
 class RankTest:
     """How a task's contestants are compared: the per-case values of ``column`` (the
-    :class:`~lsbench.storage.records.PerCase` of that metric), with ``test``."""
+    :class:`~lsbench.components.PerCase` of that metric), with ``test``."""
 
     column: str
     test: Literal["wilcoxon", "mcnemar"]
@@ -496,10 +442,11 @@ def _rank(rows: list[BoardRow], evidence: Mapping[int, _Evidence], board: Board,
     return sorted(reference, key=key) + ranked + sorted(unrankable, key=key)
 
 
-def board_rows(records: Iterable[Record], *, suite: str | None = None,
-               task: str | None = None, latest: bool = False) -> list[BoardRow]:
+def board_rows(records: Iterable[Record], declarations: Declarations, *,
+               suite: str | None = None, task: str | None = None,
+               latest: bool = False) -> list[BoardRow]:
     """Ranked rows of every (suite, task) in ``records``, sorted by suite and task, the
-    reference first and then by rank group.
+    reference first and then by rank group; each task ranked as ``declarations`` say.
 
     One row per configuration (see the module docstring); ``latest`` keeps only the
     configuration of each approximator seen last in ``records`` (store order).
@@ -527,7 +474,8 @@ def board_rows(records: Iterable[Record], *, suite: str | None = None,
     for (_, task_name), group in sorted(by_board.items()):
         better = {k: v for row, _ in group for k, v in row.better.items()}
         found = {id(row): ev for row, ev in group}
-        rows += _rank([row for row, _ in group], found, _board(task_name, better), task_name)
+        board = task_board(declarations.get(task_name, ()), better)
+        rows += _rank([row for row, _ in group], found, board, task_name)
     return rows
 
 
@@ -547,13 +495,14 @@ class HeadlineRow:
     label: str | None = None
 
 
-def headline_rows(rows: Sequence[BoardRow], suite: str) -> list[HeadlineRow]:
+def headline_rows(rows: Sequence[BoardRow], suite: str,
+                  declarations: Declarations) -> list[HeadlineRow]:
     """One row per approximator of ``suite`` with its :func:`headline_columns` present.
 
     Ordered by the accuracy rank (then name); values are the per-task row means.
     """
     by_name: dict[str, HeadlineRow] = {}
-    headline = headline_columns(r.task for r in rows if r.suite == suite)
+    headline = headline_columns((r.task for r in rows if r.suite == suite), declarations)
     for row in rows:
         if row.suite != suite:
             continue
@@ -575,134 +524,29 @@ def headline_rows(rows: Sequence[BoardRow], suite: str) -> list[HeadlineRow]:
                                  e.approximator, e.label or ""))
 
 
-# -- formatting ------------------------------------------------------------------
-
-
-def format_value(value: float | None, style: str = "sci") -> str:
-    """A fixed, locale-free rendering of a metric (the same value gives the same text)."""
-    if value is None:
-        return "–"
-    if style == "count":
-        return f"{value:,.0f}"
-    if style == "fraction":
-        return f"{value:.3f}"
-    if style == "time":
-        for unit, scale in (("s", 1.0), ("ms", 1e-3), ("µs", 1e-6), ("ns", 1e-9)):
-            if abs(value) >= scale or unit == "ns":
-                return f"{value / scale:.3g} {unit}"
-    if style == "rate":
-        return f"{value:.3g}/s"
-    if style == "bytes":
-        for unit, scale in (("GiB", 2.0**30), ("MiB", 2.0**20), ("KiB", 2.0**10)):
-            if abs(value) >= scale:
-                return f"{value / scale:.3g} {unit}"
-        return f"{value:.0f} B"
-    return f"{value:.3g}" if value == 0 or 1e-3 <= abs(value) < 1e4 else f"{value:.2e}"
-
-
-# Characters that start Markdown syntax inside a table cell (HTML is escaped apart).
-_MD_SPECIAL = re.compile(r"([\\`*_{}\[\]#!|~])")
-
-
-def md_escape(text: object) -> str:
-    """``text`` made inert in Markdown tables: HTML-escaped, Markdown punctuation
-    backslash-escaped, newlines folded (a plugin's name can contain anything)."""
-    flat = " ".join(str(text).split())
-    # Markdown first: html.escape's entities must not have their '#' escaped.
-    return html.escape(_MD_SPECIAL.sub(r"\\\1", flat), quote=False)
-
-
-def board_columns(rows: Sequence[BoardRow], task: str) -> list[Column]:
-    """The columns a task's table shows for ``rows``: its declared ones present."""
-    present = {k for row in rows for k in row.metrics}
+def _group_board(rows: Sequence[BoardRow], task: str, declarations: Declarations) -> Board:
     better = {k: v for row in rows for k, v in row.better.items()}
-    return [c for c in _board(task, better).columns if c.metric in present]
+    return task_board(declarations.get(task, ()), better)
 
 
-def row_title(row: Any) -> str:
-    """A row's name: its suite label when it has one (``chebyshev[degree=8]``, which
-    names the approximator already), else ``approximator (what differs)``."""
-    if row.label and row.label.startswith(row.approximator):
-        return str(row.label)
-    return f"{row.approximator} ({row.label})" if row.label else str(row.approximator)
+def board_columns(rows: Sequence[BoardRow], task: str,
+                  declarations: Declarations) -> list[Column]:
+    """The columns the table of ``task`` shows for ``rows``: its declared ones present."""
+    present = {k for row in rows for k in row.metrics}
+    return [c for c in _group_board(rows, task, declarations).columns if c.metric in present]
 
 
-def display_name(approximator: str, reference: bool) -> str:
-    """A row's name as every board shows it: the reference is marked ``(reference)``."""
-    return f"{approximator} (reference)" if reference else approximator
-
-
-def status_text(status: str, failure: str | None) -> str:
-    """A row's status as every board shows it: ``ok``, or ``failed: <why>``."""
-    return "ok" if status == "ok" else f"{status}: {failure}"
-
-
-def _name(row: BoardRow) -> str:
-    name = row_title(row)
-    return display_name(name, row.reference)
-
-
-def _status(row: BoardRow) -> str:
-    notes = [] if row.per_case else ["no per-case values"]
-    if row.checkpoint:
-        notes.append("from checkpoint")
-    return "; ".join([status_text(row.status, row.failure), *notes])
-
-
-def rank_text(row: BoardRow) -> str:
-    """The rank cell: ``ref`` for the reference, the rank group, or ``–``."""
-    if row.reference:
-        return "ref"
-    return row.rank_group or (str(row.rank) if row.rank is not None else "–")
-
-
-def format_cell(row: BoardRow, column: Column) -> str:
-    """``value [lo, hi]`` where the row has an interval; max |e| with its case count."""
-    value = row.metrics.get(column.metric)
-    text = format_value(value, column.style)
-    interval = row.intervals.get(column.metric)
-    if value is not None and interval is not None:
-        lo, hi = (format_value(v, column.style) for v in interval)
-        text = f"{text} [{lo}, {hi}]"
-    cases = row.cases.get(column.metric)
-    if value is not None and cases is not None and interval is None:
-        text = f"{text} (n={cases:,})"
-    return text
-
-
-def render_markdown(rows: Sequence[BoardRow], *, heading_level: int = 2) -> str:
-    """Markdown tables, one per (suite, task), ranked; every plugin string escaped."""
-    out: list[str] = []
-    for (suite, task), group in grouped_rows(rows):
-        columns = board_columns(group, task)
-        out.append(f"{'#' * heading_level} {md_escape(suite)}: {md_escape(task)}\n")
-        header = ["rank", "approximator", "version", "kind", *[c.title for c in columns],
-                  "seeds", "status"]
-        out.append("| " + " | ".join(md_escape(h) for h in header) + " |")
-        out.append("|" + "|".join("---:" if i == 0 else "---" for i in range(len(header))) + "|")
-        for row in group:
-            # Names, versions, kinds and reasons come from plugins: all escaped.
-            cells = [rank_text(row), md_escape(_name(row)),
-                     md_escape(row.approximator_version), md_escape(row.kind),
-                     *[md_escape(format_cell(row, c)) for c in columns],
-                     str(row.seeds), md_escape(_status(row))]
-            out.append("| " + " | ".join(cells) + " |")
-        out.append("")
-        out.append(_ranked_by(task, group, columns))
-        out.append("")
-    return "\n".join(out)
-
-
-def _ranked_by(task: str, group: Sequence[BoardRow], columns: Sequence[Column]) -> str:
+def ranking_summary(rows: Sequence[BoardRow], task: str, declarations: Declarations) -> str:
+    """How the table of ``task`` is ranked, in one sentence (plain text): the paired test
+    behind its rank groups, or the metric it is ranked by; and, when every row has one
+    seed, that its intervals cover the cases only."""
     spec = RANK_TESTS.get(task)
-    tested = spec is not None and any(r.rank_test for r in group)
-    board = _board(task, {k: v for r in group for k, v in r.better.items()})
+    tested = spec is not None and any(r.rank_test for r in rows)
+    rank_by = _group_board(rows, task, declarations).rank_by
     how = (f"rank groups by {spec.description}, Holm-adjusted, α = 0.05" if tested and spec
-           else f"ranked by {board.rank_by or 'nothing'}, by value (no per-case test)")
-    seeds = sorted({r.seeds for r in group if r.status != "failed"})
-    note = " One seed: intervals cover cases only." if seeds == [1] else ""
-    units = units_note(columns)
-    return f"*{md_escape(how)}.{note}{' ' + md_escape(units) if units else ''}*"
+           else f"ranked by {rank_by or 'nothing'}, by value (no per-case test)")
+    seeds = sorted({r.seeds for r in rows if r.status != "failed"})
+    return f"{how}." + (" One seed: intervals cover cases only." if seeds == [1] else "")
 
 
 def grouped_rows(rows: Sequence[BoardRow]) -> list[tuple[tuple[str, str], list[BoardRow]]]:
@@ -712,77 +556,3 @@ def grouped_rows(rows: Sequence[BoardRow]) -> list[tuple[tuple[str, str], list[B
         groups[(row.suite, row.task)].append(row)
     return sorted(groups.items())
 
-
-def render_table(rows: Sequence[BoardRow]) -> list[object]:
-    """rich renderables (one table per (suite, task)) for the terminal."""
-    from rich.table import Table
-    from rich.text import Text
-
-    tables: list[object] = []
-    for (suite, task), group in grouped_rows(rows):
-        columns = board_columns(group, task)
-        table = Table(title=Text(f"{suite}: {task}"), title_justify="left",
-                      caption=Text(units_note(columns)) or None, caption_justify="left")
-        table.add_column("#", justify="right")
-        table.add_column("approximator", no_wrap=True)
-        for title in ("kind", *[c.title for c in columns], "status"):
-            table.add_column(title)
-        for row in group:
-            # Text() keeps rich from reading markup such as "[bold]" in a plugin's name.
-            table.add_row(
-                Text(rank_text(row)), Text(_name(row)),
-                Text(row.kind),
-                *[Text(format_cell(row, c)) for c in columns],
-                Text(_status(row), style="red" if row.status != "ok" else ""),
-            )
-        tables.append(table)
-    return tables
-
-
-_FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
-
-
-def csv_safe(value: object) -> object:
-    """A CSV cell a spreadsheet will not run: text starting with ``= + - @`` (or a tab or
-    carriage return) gets a leading ``'``, as OWASP advises; numbers stay numbers."""
-    if not isinstance(value, str) or not value.startswith(_FORMULA_START):
-        return value
-    try:
-        float(value)
-    except ValueError:
-        return "'" + value
-    return value
-
-
-def render_csv(rows: Sequence[BoardRow]) -> str:
-    """CSV of the rows: fixed columns, then every metric column (raw float64 values),
-    each followed by ``_lo``/``_hi`` where some row has an interval for it."""
-    metrics = sorted({k for row in rows for k in row.metrics})
-    bounded = {k for row in rows for k in row.intervals}
-    header = []
-    for m in metrics:
-        header += [m, f"{m}_lo", f"{m}_hi"] if m in bounded else [m]
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["suite", "task", "rank", "rank_group", "approximator", "label",
-                     "approximator_version", "kind", "reference", "status", "seeds",
-                     "failed_seeds", *header, "failure"])
-    for row in rows:
-        values: list[str] = []
-        for m in metrics:
-            values.append(repr(row.metrics[m]) if m in row.metrics else "")
-            if m in bounded:
-                lo_hi = row.intervals.get(m)
-                values += [repr(lo_hi[0]), repr(lo_hi[1])] if lo_hi else ["", ""]
-        writer.writerow([csv_safe(v) for v in (
-            row.suite, row.task, "" if row.rank is None else row.rank,
-            row.rank_group or "", row.approximator, row.label or "",
-            row.approximator_version, row.kind, str(row.reference).lower(),
-            row.status, row.seeds, row.failed_seeds, *values, row.failure or "")])
-    return buffer.getvalue()
-
-
-def render_json(rows: Sequence[BoardRow]) -> str:
-    """A JSON list of row objects, each naming its approximator and task."""
-    return json.dumps([row.model_dump(mode="json") for row in rows], indent=2,
-                      sort_keys=True, ensure_ascii=False) + "\n"

@@ -15,7 +15,8 @@ reproducible: inputs are sorted, text a plugin supplies is never parsed as matht
   :mod:`lsbench.report.stats`), one panel per task with tested ranks.
 
 Axis labels of metrics are their tasks' declarations (titles and units,
-:func:`lsbench.report.leaderboard.metric_label`).
+:func:`lsbench.report.format.metric_label`), handed in as ``declarations`` (task name
+to its declared metrics) by the figures that label a metric.
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from lsbench.report.leaderboard import metric_label, metric_spec, unit_suffix
+from lsbench.report.format import metric_label, metric_spec, unit_suffix
+from lsbench.report.leaderboard import Declarations
 from lsbench.storage.records import FailureRecord, MetricRecord
 
 __all__ = [
@@ -117,7 +119,8 @@ def _references(records: list[MetricRecord]) -> set[str]:
     return {r.cell.row_name for r in records if r.cell.reference}
 
 
-def pareto_figure(records: Sequence[Record], path: Path, *, split: str = "test") -> bool:
+def pareto_figure(records: Sequence[Record], path: Path, declarations: Declarations, *,
+                  split: str = "test") -> bool:
     """Accuracy against cost: mean test max |e| vs median batch-1 latency, log–log.
 
     Squares mark the reference, triangles learned approximators, circles numeric ones.
@@ -152,14 +155,15 @@ def pareto_figure(records: Sequence[Record], path: Path, *, split: str = "test")
                 alpha=0.6, label="Pareto front")
         ax.margins(x=0.2, y=0.1)
         ax.set(xscale="log", yscale="log",
-               xlabel=metric_label("cost", "latency_batch1_s"),
-               ylabel=metric_label("accuracy", "max_abs", split=split),
+               xlabel=metric_label(declarations.get("cost", ()), "latency_batch1_s"),
+               ylabel=metric_label(declarations.get("accuracy", ()), "max_abs", split=split),
                title="Accuracy against cost")
         _legend(ax, loc="best")
     return True
 
 
-def ecdf_figure(records: Sequence[Record], path: Path, *, split: str = "test") -> bool:
+def ecdf_figure(records: Sequence[Record], path: Path, declarations: Declarations, *,
+                split: str = "test") -> bool:
     """Fraction of cases with |e| <= ε against ε, one curve per approximator."""
     curves = [r for r in _first_seed(_ok(records))
               if r.cell.task == "accuracy" and r.metric.column == f"{split}/ecdf_abs_error"
@@ -176,7 +180,7 @@ def ecdf_figure(records: Sequence[Record], path: Path, *, split: str = "test") -
                      else {"linewidth": 1.4, "color": colors[r.cell.row_name]})
             ax.step(r.metric.series["eps"], r.metric.series["fraction"], where="post",
                     label=r.cell.row_name, **style)
-        error = metric_spec("accuracy", "max_abs")
+        error = metric_spec(declarations.get("accuracy", ()), "max_abs")
         ax.set(xscale="log", ylim=(-0.02, 1.02),
                xlabel="precision ε" + unit_suffix(error.unit if error else None),
                ylabel="fraction of cases with |e| ≤ ε", title=f"ECDF of |e| on {split}")
@@ -260,12 +264,14 @@ def lipschitz_figure(records: Sequence[Record], path: Path) -> bool:
     return True
 
 
-def rank_figure(records: Sequence[Record], path: Path) -> bool:
+def rank_figure(records: Sequence[Record], path: Path, declarations: Declarations) -> bool:
     """Rank intervals per task: a bar from each contestant's best to worst rank; bars
     that overlap are not separated by the paired tests (Holm, α = 0.05)."""
-    from lsbench.report.leaderboard import RANK_TESTS, board_rows, row_title
+    from lsbench.report.format import row_title
+    from lsbench.report.leaderboard import RANK_TESTS, board_rows
 
-    rows = [r for r in board_rows(records) if r.task in RANK_TESTS and r.rank_test]
+    rows = [r for r in board_rows(records, declarations)
+            if r.task in RANK_TESTS and r.rank_test]
     tasks = sorted({r.task for r in rows})
     if not tasks:
         return False

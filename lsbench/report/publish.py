@@ -20,44 +20,57 @@ first file is written; nothing is ever written outside ``OUT``.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pydantic import TypeAdapter, ValidationError
 
 from lsbench.atomic import write_atomic
 from lsbench.errors import InputError, validation_problem
 from lsbench.report import plots
+from lsbench.report.format import csv_safe, md_escape
 from lsbench.report.html import read_published, render_index, render_suite_page
 from lsbench.report.leaderboard import (
     LEGEND,
     BoardRow,
     Column,
+    Declarations,
     board_rows,
-    csv_safe,
-    display_name,
-    format_value,
     headline_columns,
     headline_rows,
-    md_escape,
-    render_markdown,
-    row_title,
-    status_text,
 )
+from lsbench.report.render import render_md
 from lsbench.report.sweeps import sweep_figure
+from lsbench.report.tables import board_tables, headline_table
 from lsbench.storage.provenance import machine_text, machines
 from lsbench.storage.records import FailureRecord, Identifier, MetricRecord, ResultsFile
 from lsbench.storage.store import Store
 
+if TYPE_CHECKING:
+    from lsbench.plugins import Registry
+
 __all__ = ["FIGURES", "publish", "publish_suite"]
 
 Record = MetricRecord | FailureRecord
-FIGURES: dict[str, tuple[str, Callable[[Sequence[Record], Path], bool]]] = {
+# Each figure: its caption, and how it is drawn from a suite's records into a PNG path
+# (with the tasks' declared metrics, for titles and units); False when nothing to draw.
+Draw = Callable[[Sequence[Record], Path, Declarations], bool]
+
+
+def _undeclared(draw: Callable[[Sequence[Record], Path], bool]) -> Draw:
+    """A figure that reads no declarations, as a :data:`Draw`."""
+    return lambda records, path, _: draw(records, path)
+
+
+FIGURES: dict[str, tuple[str, Draw]] = {
     "accuracy_cost_pareto.png": ("Accuracy against cost", plots.pareto_figure),
     "ecdf_abs_error.png": ("ECDF of |e|", plots.ecdf_figure),
-    "closed_loop_trajectories.png": ("Closed-loop trajectories", plots.trajectory_figure),
-    "lipschitz_quotients.png": ("Lipschitz quotients", plots.lipschitz_figure),
+    "closed_loop_trajectories.png": ("Closed-loop trajectories",
+                                     _undeclared(plots.trajectory_figure)),
+    "lipschitz_quotients.png": ("Lipschitz quotients", _undeclared(plots.lipschitz_figure)),
     "rank_groups.png": ("Rank groups (paired tests, Holm, α = 0.05)", plots.rank_figure),
     "sweeps.png": ("Sweeps: error against the swept option", sweep_figure),
 }
@@ -127,41 +140,25 @@ def _environments(records: Sequence[Record]) -> list[str]:
     return sorted(lines)
 
 
-def _headline_present(rows: Sequence[BoardRow], suite: str) -> list[Column]:
-    entries = headline_rows(rows, suite)
-    columns = headline_columns(r.task for r in rows if r.suite == suite)
+def _headline_present(rows: Sequence[BoardRow], suite: str,
+                      declarations: Declarations) -> list[Column]:
+    entries = headline_rows(rows, suite, declarations)
+    columns = headline_columns((r.task for r in rows if r.suite == suite), declarations)
     return [c for c in columns if any(c.title in e.values for e in entries)]
 
 
-def _headline_markdown(rows: Sequence[BoardRow], suite: str) -> str:
-    entries = headline_rows(rows, suite)
-    present = _headline_present(rows, suite)
-    header = ["accuracy rank", "approximator", "kind", *[c.title for c in present], "status"]
-    lines = ["| " + " | ".join(md_escape(h) for h in header) + " |",
-             "|" + "|".join("---" for _ in header) + "|"]
-    for e in entries:
-        name = display_name(row_title(e), e.reference)
-        rank = "ref" if e.reference else (e.rank_group or "–")
-        status = status_text("failed" if e.failed else "ok", ", ".join(e.failed))
-        values = []
-        for c in present:
-            text = format_value(e.values.get(c.title), c.style)
-            if c.title in e.intervals:
-                lo, hi = (format_value(v, c.style) for v in e.intervals[c.title])
-                text = f"{text} [{lo}, {hi}]"
-            values.append(md_escape(text))
-        lines.append("| " + " | ".join([rank, md_escape(name), md_escape(e.kind), *values,
-                                        md_escape(status)]) + " |")
-    return "\n".join(lines) + "\n"
-
-
 def _readme(suite: str, records: Sequence[Record], rows: Sequence[BoardRow],
-            figures: Sequence[str]) -> str:
+            figures: Sequence[str], declarations: Declarations) -> str:
+    # The headline under its own heading, its units in the legend below it.
+    headline = dataclasses.replace(headline_table(rows, suite, declarations), title="",
+                                   note="")
+    tasks = "\n".join(render_md(t, heading_level=3)
+                      for t in board_tables(rows, declarations))
     parts = [f"# lsbench leaderboard: {md_escape(suite)}\n",
              "Measured on:\n", *_environments(records), "",
-             "## Headline\n", _headline_markdown(rows, suite),
-             _how_to_read(_headline_present(rows, suite)), LEGEND + "\n",
-             "## Tasks\n", render_markdown(rows, heading_level=3)]
+             "## Headline\n", render_md(headline),
+             _how_to_read(_headline_present(rows, suite, declarations)), LEGEND + "\n",
+             "## Tasks\n", tasks]
     failures = sorted((r for r in records if isinstance(r, FailureRecord)), key=_sort_key)
     if failures:
         parts.append("## Failed cells\n")
@@ -220,42 +217,50 @@ def _results_text(records: Sequence[Record], suite: str) -> str:
     return text
 
 
-def publish_suite(records: Sequence[Record], suite: str, folder: Path) -> list[Path]:
-    """Write the leaderboard folder of one suite from its latest records."""
+def publish_suite(records: Sequence[Record], suite: str, folder: Path,
+                  declarations: Declarations) -> list[Path]:
+    """Write the leaderboard folder of one suite from its latest records, its boards and
+    figures as the tasks' ``declarations`` (task name to its declared metrics) say."""
     suite = _checked_suite(suite, "the caller")
     ordered = sorted(records, key=_sort_key)
     text = _results_text(ordered, suite)
-    rows = board_rows(ordered, suite=suite)
+    rows = board_rows(ordered, declarations, suite=suite)
     written: list[Path] = []
     figures: list[str] = []
     for name, (_, draw) in sorted(FIGURES.items()):
         path = folder / name
-        if draw(ordered, path):
+        if draw(ordered, path, declarations):
             figures.append(name)
             written.append(path)
         elif path.exists():
             path.unlink()  # a figure from an older store must not outlive its data
-    for name, content in (("README.md", _readme(suite, ordered, rows, figures)),
+    readme = _readme(suite, ordered, rows, figures, declarations)
+    for name, content in (("README.md", readme),
                           ("results.csv", _results_csv(ordered)),
                           ("results.json", text)):
         _write(folder / name, content)
         written.append(folder / name)
     # The web page: the same boards, sortable and filterable (lsbench.report.html).
     _write(folder / "index.html", render_suite_page(
-        suite, ordered, rows, figures, captions={n: FIGURES[n][0] for n in figures}))
+        suite, ordered, rows, figures, declarations,
+        captions={n: FIGURES[n][0] for n in figures}))
     written.append(folder / "index.html")
     return sorted(written)
 
 
 def publish(store: Store, out: Path, *, suites: Sequence[str] | None = None,
-            contributed: Path | None = None) -> list[Path]:
+            contributed: Path | None = None, registry: Registry | None = None) -> list[Path]:
     """Publish every suite of ``store`` (or those named) under ``out``; returns the files.
 
     With ``contributed`` (a folder of contributed result files), every file is verified
     first, nothing is written when one fails, and ``out/community/`` gets the community
-    board (:mod:`lsbench.report.contributed`).
+    board (:mod:`lsbench.report.contributed`). The boards read the tasks' declared
+    metrics from ``registry`` (default: :func:`lsbench.plugins.get_registry`).
     """
+    from lsbench.plugins import get_registry
     from lsbench.report.contributed import publish_community, verify_contributed
+
+    declarations = (registry if registry is not None else get_registry()).metric_declarations()
 
     contributions = verify_contributed(contributed) if contributed is not None else None
     if out.exists() and not out.is_dir():
@@ -271,8 +276,8 @@ def publish(store: Store, out: Path, *, suites: Sequence[str] | None = None,
     written: list[Path] = []
     try:
         for suite, records, folder in prepared:
-            written += publish_suite(records, suite, folder)
-        _write(out / "index.html", render_index(read_published(out)))
+            written += publish_suite(records, suite, folder, declarations)
+        _write(out / "index.html", render_index(read_published(out), declarations))
     except OSError as exc:
         raise InputError(f"cannot write under --out {out}: {exc}", argument="--out",
                          value=str(out)) from None
@@ -281,5 +286,6 @@ def publish(store: Store, out: Path, *, suites: Sequence[str] | None = None,
     if contributions is not None:
         chosen = suites if suites is not None else store.suites()
         committed = [r for suite in chosen for r in store.records(suite=suite)]
-        written += publish_community(committed, contributions, out / "community")
+        written += publish_community(committed, contributions, out / "community",
+                                     declarations)
     return written

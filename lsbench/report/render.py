@@ -2,11 +2,14 @@
 
 A command builds a :class:`Table` (a title, :class:`Field` columns and rows of cell
 strings already formatted, plus the raw values for CSV and JSON) and hands it to
-:func:`render`. The terminal table fits the given width: columns of low priority are
-dropped first, then text columns wrap at spaces; a numeric column is never narrowed,
-so a number is never cut or elided (when nothing fits, the line runs wider than the
-terminal instead). Every string shown on a terminal is escaped first
-(:func:`terminal_escape`): a plugin's name cannot move the cursor or recolour it.
+:func:`render`; the boards' tables come from :mod:`lsbench.report.tables`, and the web
+page renders the same tables (:func:`lsbench.report.html.html_table`). The terminal
+table fits the given width: columns of low priority are dropped first, then text
+columns wrap at spaces; a numeric column is never narrowed, so a number is never cut
+or elided (when nothing fits, the line runs wider than the terminal instead). Every
+string shown on a terminal is escaped first (:func:`terminal_escape`): a plugin's name
+cannot move the cursor or recolour it. Markdown cells are escaped (:func:`md_escape`),
+and CSV cells cannot start a spreadsheet formula (:func:`csv_safe`).
 """
 
 from __future__ import annotations
@@ -16,14 +19,15 @@ import io
 import json
 import re
 import textwrap
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from lsbench.report import FORMATS
-from lsbench.report.leaderboard import md_escape
+from lsbench.report.format import csv_safe, md_escape
 
-__all__ = ["FORMATS", "Field", "Table", "render", "render_tables", "terminal_escape"]
+__all__ = ["FORMATS", "Field", "RowMarks", "Table", "render", "render_md", "render_tables",
+           "render_text", "terminal_escape"]
 
 # C0 and C1 control characters and DEL, except the tab (folded to a space).
 _CONTROL = re.compile(r"[\x00-\x08\x0a-\x1f\x7f-\x9f]")
@@ -39,28 +43,65 @@ class Field:
     """A column: its key in the raw rows, its title, whether it is numeric, its priority.
 
     ``priority`` 0 is always shown; higher numbers are dropped first when the terminal
-    is too narrow.
+    is too narrow. ``short``: the title on a terminal (default ``title``); ``terminal``:
+    whether a terminal shows the column at all. ``right``: whether Markdown right-aligns
+    it (default: when numeric). ``help``: what the column means (the web page's tooltip).
     """
 
     key: str
     title: str
     numeric: bool = False
     priority: int = 0
+    short: str | None = None
+    terminal: bool = True
+    right: bool | None = None
+    help: str = ""
+
+
+@dataclass(frozen=True)
+class RowMarks:
+    """What a row carries beside its cells, for the formats that use it.
+
+    ``flat``: the row as CSV columns (``None``: its record); ``sort``: the raw value of
+    each numeric field by key, for sorting a web page's table (missing or ``None``:
+    none); ``kind``: the approximator kind the page filters by; ``classes``: the row's
+    classes on the page (``reference``, ``failed``); ``alert``: its ``status`` cell
+    is shown as a problem.
+    """
+
+    flat: Mapping[str, Any] | None = None
+    sort: Mapping[str, float | None] = field(default_factory=dict)
+    kind: str = ""
+    classes: tuple[str, ...] = ()
+    alert: bool = False
 
 
 @dataclass
 class Table:
-    """One table: formatted ``cells`` for table/md, raw ``records`` for csv/json."""
+    """One table: formatted ``cells`` for table/md/html, raw ``records`` for csv/json.
+
+    ``note`` follows the table in every text format (a units line); ``summary`` (how the
+    table is ranked) precedes it, emphasised, in Markdown only.
+    """
 
     title: str
     fields: list[Field]
     cells: list[list[str]] = field(default_factory=list)
     records: list[dict[str, Any]] = field(default_factory=list)
     note: str = ""
+    summary: str = ""
+    marks: list[RowMarks] = field(default_factory=list)
 
-    def add(self, cells: Sequence[str], record: dict[str, Any]) -> None:
+    def add(self, cells: Sequence[str], record: dict[str, Any],
+            marks: RowMarks | None = None) -> None:
         self.cells.append([str(c) for c in cells])
         self.records.append(record)
+        self.marks.append(marks if marks is not None else RowMarks())
+
+    def csv_rows(self) -> list[Mapping[str, Any]]:
+        """Each row as CSV columns: its ``flat`` mark, else its record."""
+        return [m.flat if m.flat is not None else r
+                for r, m in zip(self.records, self.marks, strict=True)]
 
 
 def _wrap(text: str, width: int) -> list[str]:
@@ -105,8 +146,18 @@ def _fit(table: Table, width: int) -> tuple[list[int], list[int]]:
     return kept, widths
 
 
+def _on_terminal(table: Table) -> Table:
+    """``table`` as a terminal shows it: its terminal fields, by their short titles."""
+    shown = [i for i, f in enumerate(table.fields) if f.terminal]
+    fields = [replace(table.fields[i], title=table.fields[i].short or table.fields[i].title)
+              for i in shown]
+    return Table(title=table.title, fields=fields, note=table.note,
+                 cells=[[row[i] for i in shown] for row in table.cells])
+
+
 def render_text(table: Table, width: int = 80) -> str:
     """The terminal table of ``table``, fitted to ``width`` columns."""
+    table = _on_terminal(table)
     kept, widths = _fit(table, width)
     fields = [table.fields[i] for i in kept]
     lines = [terminal_escape(table.title)] if table.title else []
@@ -133,32 +184,46 @@ def render_text(table: Table, width: int = 80) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _right(f: Field) -> bool:
+    return f.right if f.right is not None else f.numeric
+
+
 def render_md(table: Table, heading_level: int = 2) -> str:
-    """A Markdown table, every cell escaped (names come from plugins)."""
+    """A Markdown table, every cell escaped (names come from plugins); no heading when
+    the table has no title. The summary and the note follow it in one line, emphasised
+    when there is a summary."""
     out = [f"{'#' * heading_level} {md_escape(table.title)}\n"] if table.title else []
     out.append("| " + " | ".join(md_escape(f.title) for f in table.fields) + " |")
-    out.append("|" + "|".join("---:" if f.numeric else "---" for f in table.fields) + "|")
+    out.append("|" + "|".join("---:" if _right(f) else "---" for f in table.fields) + "|")
     for row in table.cells:
         out.append("| " + " | ".join(md_escape(c) for c in row) + " |")
-    if table.note:
-        out += ["", md_escape(table.note)]
+    after = md_escape(" ".join(x for x in (table.summary, table.note) if x))
+    if after:
+        out += ["", f"*{after}*" if table.summary else after]
     return "\n".join(out) + "\n"
 
 
+def _csv_cell(value: object) -> object:
+    """A raw value as CSV text: floats exactly (``repr``), lists and dicts as JSON."""
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, dict)):
+        return json.dumps(value)
+    return value
+
+
 def _csv(tables: Sequence[Table]) -> str:
+    rows = [row for table in tables for row in table.csv_rows()]
     keys: list[str] = []
-    for table in tables:
-        for record in table.records:
-            keys += [k for k in record if k not in keys]
+    for row in rows:
+        keys += [k for k in row if k not in keys]
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(keys)
-    for table in tables:
-        for record in table.records:
-            writer.writerow(["" if record.get(k) is None else
-                             repr(record[k]) if isinstance(record[k], float) else
-                             json.dumps(record[k]) if isinstance(record[k], (list, dict)) else
-                             record[k] for k in keys])
+    for row in rows:
+        writer.writerow([csv_safe(_csv_cell(row.get(k))) for k in keys])
     return buffer.getvalue()
 
 
@@ -182,131 +247,3 @@ def render(table: Table, fmt: str, *, width: int = 80) -> str:
     return render_tables([table], fmt, width=width)
 
 
-# -- boards ------------------------------------------------------------------------
-
-# BoardRow fields every board shows in its own way; any other field (one a later
-# version of the rows adds) is shown generically, so it reaches every format.
-# rank_group, label, intervals and cases enter the rank, name and metric cells; the
-# configuration hash, the test name and the flags are in the JSON and CSV formats.
-_KNOWN_ROW_FIELDS = frozenset({
-    "suite", "task", "rank", "approximator", "approximator_version", "kind", "reference",
-    "status", "seeds", "failed_seeds", "metrics", "better", "failure", "rank_group",
-    "config", "label", "intervals", "cases", "per_case", "checkpoint", "rank_test"})
-_KNOWN_HEADLINE_FIELDS = frozenset({"approximator", "kind", "reference", "rank", "failed",
-                                    "values", "intervals", "rank_group", "label"})
-
-
-def _shown(value: object, style: str = "sci") -> str:
-    from lsbench.report.leaderboard import format_value
-
-    if isinstance(value, bool) or value is None or isinstance(value, str):
-        return "–" if value is None else str(value)
-    if isinstance(value, (int, float)):
-        return format_value(float(value), style) if isinstance(value, float) else str(value)
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_shown(v, style) for v in value) + "]"
-    return str(value)
-
-
-def _extras(obj: Any, names: Sequence[str], columns: Sequence[Any],
-            key_of: Any) -> tuple[list[Field], list[str], dict[str, Any]]:
-    """Generic columns for the fields ``names`` of ``obj`` (per-metric dicts spread out)."""
-    fields: list[Field] = []
-    cells: list[str] = []
-    raw: dict[str, Any] = {}
-    for name in names:
-        value = getattr(obj, name)
-        raw[name] = value.model_dump(mode="json") if hasattr(value, "model_dump") else value
-        if isinstance(value, dict):
-            for column in columns:
-                key = key_of(column)
-                if key in value:
-                    fields.append(Field(f"{name}:{key}", f"{column.title} {name}", True, 50))
-                    cells.append(_shown(value[key], column.style))
-        else:
-            fields.append(Field(name, name.replace("_", " "), False, 40))
-            cells.append(_shown(value))
-    return fields, cells, raw
-
-
-def _row_extras(row: Any) -> list[str]:
-    return sorted(n for n in type(row).model_fields if n not in _KNOWN_ROW_FIELDS)
-
-
-def board_tables(rows: Sequence[Any]) -> list[Table]:
-    """One :class:`Table` per (suite, task) of board rows, columns as on the leaderboard."""
-    from lsbench.report.leaderboard import (
-        board_columns,
-        display_name,
-        format_cell,
-        grouped_rows,
-        rank_text,
-        row_title,
-        units_note,
-    )
-
-    tables: list[Table] = []
-    for (suite, task), group in grouped_rows(rows):
-        columns = board_columns(group, task)
-        extras = sorted({n for row in group for n in _row_extras(row)})
-        table = Table(title=f"{suite}: {task}", fields=[], note=units_note(columns))
-        for row in group:
-            name = display_name(row_title(row), row.reference)
-            status = "ok" if row.status == "ok" else f"{row.status}: {row.failure}"
-            if not row.per_case:
-                status += "; no per-case values"
-            extra_fields, extra_cells, _ = _extras(row, extras, columns,
-                                                           lambda c: c.metric)
-            fields = [Field("rank", "#", True), Field("approximator", "approximator"),
-                      Field("kind", "kind", priority=30),
-                      *[Field(c.metric, c.title, True, 0 if i < 2 else 2 + i)
-                        for i, c in enumerate(columns)],
-                      *extra_fields, Field("seeds", "seeds", True, 29),
-                      Field("status", "status")]
-            if len(fields) > len(table.fields):
-                table.fields = fields
-            table.add([rank_text(row), name, row.kind,
-                       *[format_cell(row, c) for c in columns],
-                       *extra_cells, str(row.seeds), status],
-                      row.model_dump(mode="json"))
-        tables.append(table)
-    return tables
-
-
-def headline_table(rows: Sequence[Any], suite: str) -> Table:
-    """The suite's headline board (one row per approximator, key columns across tasks)."""
-    from lsbench.report.leaderboard import (
-        display_name,
-        format_value,
-        headline_columns,
-        headline_rows,
-        row_title,
-        units_note,
-    )
-
-    entries = headline_rows(rows, suite)
-    columns = headline_columns(r.task for r in rows if r.suite == suite)
-    present = [c for c in columns if any(c.title in e.values for e in entries)]
-    extras = sorted({n for e in entries for n in vars(e) if n not in _KNOWN_HEADLINE_FIELDS})
-    table = Table(title=f"{suite}: headline", fields=[], note=units_note(present))
-    def cell(e: Any, c: Any) -> str:
-        text = format_value(e.values.get(c.title), c.style)
-        if c.title in e.intervals:
-            lo, hi = (format_value(v, c.style) for v in e.intervals[c.title])
-            text = f"{text} [{lo}, {hi}]"
-        return text
-
-    for e in entries:
-        name = display_name(row_title(e), e.reference)
-        status = "ok" if not e.failed else "failed: " + ", ".join(e.failed)
-        extra_fields, extra_cells, extra_raw = _extras(e, extras, present, lambda c: c.title)
-        table.fields = [Field("approximator", "approximator"),
-                        Field("kind", "kind", priority=30),
-                        *[Field(c.metric, c.title, True, 0 if i < 3 else 2 + i)
-                          for i, c in enumerate(present)],
-                        *extra_fields, Field("status", "status")]
-        table.add([name, e.kind, *[cell(e, c) for c in present], *extra_cells, status],
-                  {"suite": suite, "approximator": e.approximator, "kind": e.kind,
-                   "reference": e.reference, "rank": e.rank, "failed": list(e.failed),
-                   **{c.title: e.values.get(c.title) for c in present}, **extra_raw})
-    return table

@@ -1,10 +1,11 @@
 """Comparing a reproduction with the published board, within declared tolerances.
 
 Each published metric record is matched to the reproduced one by (task, row label, seed,
-metric name, split) and compared as its task declares (:class:`lsbench.tasks.Tolerance`,
-read through :func:`lsbench.tasks.metric_tolerance`): the value, and, where the record
-carries one, its per-case array (:class:`~lsbench.storage.records.PerCase`), case by
-case, of the same kind and count. One :class:`Check` per compared record and array;
+metric name, split) and compared as its task declares (a
+:class:`~lsbench.components.Tolerance`, read from the task's declared metrics by
+:func:`~lsbench.components.metric_tolerance`): the value, and, where the record carries
+one, its per-case array (:class:`~lsbench.components.PerCase`), case by case, of the
+same kind and count. One :class:`Check` per compared record and array;
 :func:`summarise` folds them into one :class:`MetricRow` per task × metric (× per-case
 kind): the largest deviation relative to its tolerance, that tolerance, and whether every
 value is within it. Series (ECDF curves, trajectories) are drawn from the same values
@@ -26,9 +27,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from lsbench.components import Metric, MetricSpec, PerCase, Tolerance, metric_tolerance
+from lsbench.report.format import format_value
 from lsbench.report.render import Field, Table
-from lsbench.storage.records import FailureRecord, Metric, MetricRecord, PerCase
-from lsbench.tasks import Tolerance, metric_tolerance
+from lsbench.storage.records import FailureRecord, MetricRecord
 
 __all__ = ["Check", "MetricRow", "compare", "comparison_table", "machine_table",
            "machines", "summarise"]
@@ -180,10 +182,14 @@ def _learned(record: Record) -> bool:
     return record.cell.approximator_kind == "learned"
 
 
-def compare(published: Sequence[Record], reproduced: Sequence[Record]) -> list[Check]:
+def compare(published: Sequence[Record], reproduced: Sequence[Record],
+            declarations: Mapping[str, Sequence[MetricSpec]]) -> list[Check]:
     """A :class:`Check` of every published metric record (and per-case array) against
-    the reproduced record of the same id; published failures are not compared, and a
-    published metric the reproduction lacks is a check with the problem ``missing``."""
+    the reproduced record of the same id, within the tolerance its task declares in
+    ``declarations`` (task name to its declared metrics; a task missing from it gets the
+    defaults of :func:`~lsbench.components.metric_tolerance`); published failures are
+    not compared, and a published metric the reproduction lacks is a check with the
+    problem ``missing``."""
     found = {_metric_id(r): r for r in reproduced if isinstance(r, MetricRecord)}
     values: dict[tuple[str, str, int], dict[str, float]] = {}
     for r in published:
@@ -195,7 +201,8 @@ def compare(published: Sequence[Record], reproduced: Sequence[Record]) -> list[C
             continue
         identity = _metric_id(record)
         metric = record.metric
-        tolerance = metric_tolerance(identity[0], metric.name, metric.unit)
+        tolerance = metric_tolerance(declarations.get(identity[0], ()), metric.name,
+                                     metric.unit)
         base: dict[str, Any] = {"task": identity[0], "metric": metric.name, "row": identity[1],
                                 "seed": identity[2], "split": metric.split,
                                 "judged": tolerance.judged, "why": tolerance.why}
@@ -281,8 +288,6 @@ def machine_table(entries: Sequence[Mapping[str, Any]]) -> Table:
 
 def comparison_table(rows: Sequence[MetricRow], title: str, note: str = "") -> Table:
     """One row per task × metric: the worst deviation, its tolerance, the verdict."""
-    from lsbench.report.leaderboard import format_value
-
     table = Table(title=title, note=note, fields=[
         Field("task", "task"), Field("metric", "metric"),
         Field("values", "values", True, 30), Field("deviation", "largest deviation", True),

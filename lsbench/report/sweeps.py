@@ -15,7 +15,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from lsbench.report.leaderboard import metric_spec, unit_suffix
+from lsbench.report.format import metric_spec, unit_suffix
+from lsbench.report.leaderboard import Declarations
 from lsbench.report.plots import _figure, _legend
 from lsbench.storage.records import FailureRecord, MetricRecord
 
@@ -46,8 +47,10 @@ def sweeps(records: Sequence[Record]) -> dict[str, tuple[str, dict[str, float]]]
     return out
 
 
-def sweep_figure(records: Sequence[Record], path: Path, *, split: str = "test") -> bool:
-    """One panel per swept approximator: MAE and max |e| on ``split`` against the option."""
+def sweep_figure(records: Sequence[Record], path: Path, declarations: Declarations, *,
+                 split: str = "test") -> bool:
+    """One panel per swept approximator: MAE and max |e| on ``split`` against the option,
+    titled as the accuracy task declares them in ``declarations``."""
     found = sweeps(records)
     if not found:
         return False
@@ -56,13 +59,14 @@ def sweep_figure(records: Sequence[Record], path: Path, *, split: str = "test") 
         if isinstance(r, MetricRecord) and r.cell.task == "accuracy" and r.metric.split == split:
             means[(r.cell.row_name, r.metric.name)].append(r.metric.value)
     floor = 1e-17  # an exact estimate has |e| = 0, which a log axis cannot show
-    specs = {m: metric_spec("accuracy", m) for m in _METRICS}
+    specs = {m: metric_spec(declarations.get("accuracy", ()), m) for m in _METRICS}
     unit = unit_suffix(specs["mae"].unit if specs["mae"] else None)
     with _figure(path, 1, len(found), size=(4.4 * len(found), 3.6)) as (_, axes):
         for ax, (name, (key, values)) in zip(axes[0], found.items(), strict=True):
             rows = sorted(values, key=lambda row: values[row])
             for metric in _METRICS:
-                title = specs[metric].title if specs[metric] else metric
+                spec = specs[metric]
+                title = spec.title if spec is not None else metric
                 ys = [max(sum(v) / len(v), floor) if (v := means.get((row, metric))) else
                       float("nan") for row in rows]
                 ax.plot([values[row] for row in rows], ys, marker="o", label=title)
