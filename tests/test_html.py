@@ -21,6 +21,7 @@ from lsbench.plugins import get_registry
 from lsbench.report.html import read_published, render_suite_page
 from lsbench.report.leaderboard import board_rows
 from lsbench.report.publish import publish
+from lsbench.report.tables import headline_table
 from lsbench.storage.provenance import environment
 from lsbench.storage.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
 from lsbench.storage.store import Store
@@ -222,3 +223,15 @@ def test_serve_answers_on_loopback_and_rejects_bad_folders(
     assert "is not a folder" in capsys.readouterr().err
     assert main(["serve", "--dir", str(tmp_path), "--port", "70000"]) == 2
     assert "between 0 and 65535" in capsys.readouterr().err
+
+
+def test_the_headline_on_the_page_reads_as_in_the_readme() -> None:
+    _, tree, records = page()
+    declarations = get_registry().metric_declarations()
+    table = headline_table(board_rows(records, declarations, suite="s"), "s", declarations)
+    headline = next(t for t in tree.root.find("table") if t.attrs.get("id") == "headline")
+    cells = [[td.all_text() for td in tr.find("td")]
+             for tr in headline.find("tbody")[0].find("tr")]
+    assert cells == table.cells
+    assert cells[0][0] == "ref"  # the reference, as the README marks it
+    assert headline.find("th")[0].all_text() == "accuracy rank"

@@ -4,8 +4,8 @@
 :class:`~lsbench.report.leaderboard.BoardRow` rows as the suite's ``README.md``: the hardware,
 the headline table, one table per task, the failed cells, the figures (the PNGs
 beside the page, by relative link) and what every column means. :func:`render_index`
-renders ``OUT/index.html``: each published suite with its headline table. The task
-tables are the boards' own tables (:mod:`lsbench.report.tables`), rendered by
+renders ``OUT/index.html``: each published suite with its headline table. The headline
+and task tables are the boards' own tables (:mod:`lsbench.report.tables`), rendered by
 :func:`html_table`, so the page shows the cells the README and the terminal show.
 
 Every table is sortable by any column and every row can be filtered by approximator
@@ -26,7 +26,6 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from lsbench.errors import InputError
-from lsbench.report.format import display_name, format_value
 from lsbench.report.leaderboard import (
     LEGEND,
     BoardRow,
@@ -35,11 +34,9 @@ from lsbench.report.leaderboard import (
     board_columns,
     board_rows,
     grouped_rows,
-    headline_columns,
-    headline_rows,
 )
 from lsbench.report.render import Field, RowMarks, Table
-from lsbench.report.tables import board_tables
+from lsbench.report.tables import board_tables, headline_table
 from lsbench.storage.provenance import machine_text, machines
 from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile
 
@@ -149,11 +146,6 @@ def _head(title: str, numeric: bool, help_text: str = "") -> str:
             f'<button type="button">{_e(title)}</button></th>')
 
 
-def _num(value: float | None, style: str = "sci") -> str:
-    sort = "" if value is None else repr(float(value))
-    return f'<td class="num" data-sort="{sort}">{_e(format_value(value, style))}</td>'
-
-
 def _text(text: str, css: str = "") -> str:
     cls = f' class="{css}"' if css else ""
     return f'<td{cls} data-sort="{_e(text)}">{_e(text)}</td>'
@@ -198,20 +190,7 @@ def _help(column: Column) -> str:
 
 def _headline_table(rows: Sequence[BoardRow], suite: str, table_id: str,
                     declarations: Declarations) -> str:
-    entries = headline_rows(rows, suite, declarations)
-    columns = headline_columns((r.task for r in rows if r.suite == suite), declarations)
-    present = [c for c in columns if any(c.title in e.values for e in entries)]
-    heads = [_head("rank", True), _head("approximator", False), _head("kind", False),
-             *[_head(c.title, True, _help(c)) for c in present], _head("status", False)]
-    body = []
-    for e in entries:
-        status = "ok" if not e.failed else "failed: " + ", ".join(e.failed)
-        body.append(_row(e.kind, [
-            _num(e.rank, "count"), _text(display_name(e.approximator, e.reference)), _text(e.kind),
-            *[_num(e.values.get(c.title), c.style) for c in present],
-            _text(status, "" if not e.failed else "status-bad")],
-            [c for c, on in (("reference", e.reference), ("failed", bool(e.failed))) if on]))
-    return _table(table_id, f"{suite}: headline", heads, body)
+    return html_table(headline_table(rows, suite, declarations), table_id)
 
 
 # -- page parts ----------------------------------------------------------------
