@@ -85,8 +85,8 @@ class SpectralConv1d(torch.nn.Module):
 
     Channels last: x is (B, n, width). With 16 of the n / 2 + 1 modes kept, the transform
     pair is two (n × 32) matrix products, computed on the native grid: no resampling or
-    padding, and its cost does not depend on n having small prime factors (an FFT of
-    501 = 3 · 167 points is several times slower than one of 512).
+    padding, and its cost does not depend on n having small prime factors (as an FFT's
+    does: 501 = 3 · 167).
     """
 
     def __init__(self, width: int, modes: int, transform: str = "dft") -> None:

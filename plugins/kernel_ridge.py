@@ -15,7 +15,7 @@ stays below ~1e13, so that a one-ulp change of the inputs (another CPU's labels 
 features) moves the predictions by well under a percent of the model's own error. The
 length scale and α are chosen from small grids by the validation MAE (``val``, else
 the last fifth of ``train``), then the model is refitted on ``train``. No iterative
-training: a fit on 1,000 families takes seconds. The state is JSON (floats written
+training: one factorisation per (length scale, α) on the grid. The state is JSON (floats written
 exactly; :class:`lsbench.learned.json_state.JsonStateMixin`), so loading executes no
 code. Errors are in 1/time; arrays float64.
 """
@@ -28,8 +28,6 @@ from typing import Any, ClassVar, Self
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import Field, model_validator
-from scipy.linalg import LinAlgError, cho_factor, cho_solve
-from scipy.spatial.distance import cdist
 
 from lsbench.approximator import (
     Approximator,
@@ -95,6 +93,9 @@ def log_laplace_features(k: ArrayLike, mu: ArrayLike, a: ArrayLike,
 
 
 def _kernel(x: FloatArray, y: FloatArray, length_scale: float) -> FloatArray:
+    # scipy is imported where the kernel is built: listing the plugins loads none of it.
+    from scipy.spatial.distance import cdist
+
     return np.exp(-0.5 * cdist(x, y, "sqeuclidean") / length_scale**2)
 
 
@@ -173,7 +174,7 @@ class KernelRidgeLaplace(JsonStateMixin, Approximator):
                 try:
                     weights, dual, _ = _solve(z, y, length_scale, alpha,
                                               self.options.alpha_floor)
-                except LinAlgError:
+                except np.linalg.LinAlgError:  # scipy.linalg raises numpy's class
                     continue  # too small an alpha for this length scale: not positive
                 guess = _predict(z_val, z, weights, dual, length_scale)
                 mae = float(np.mean(np.abs(guess - y_val)))
@@ -223,6 +224,8 @@ def _solve(z: FloatArray, y: FloatArray, length_scale: float, alpha: float,
            alpha_floor: float) -> tuple[FloatArray, FloatArray, float]:
     """The affine mean's weights (Q + 1,), the kernel's dual coefficients (N,) and the
     penalty used: ``alpha`` floored by :func:`_effective_alpha`."""
+    from scipy.linalg import cho_factor, cho_solve
+
     weights = np.asarray(np.linalg.lstsq(_affine(z), y, rcond=None)[0], dtype=np.float64)
     gram = _kernel(z, z, length_scale)
     used = _effective_alpha(alpha, alpha_floor, gram)

@@ -51,8 +51,8 @@ class TrainConfig:
     threads: int | None = 1
     progress: bool = False
     description: str = "training"
-    # Full-batch L-BFGS iterations after the AdamW epochs (0: none). For small float64
-    # networks it lowers the training error by orders of magnitude in seconds.
+    # Full-batch L-BFGS iterations after the AdamW epochs (0: none): a second-order polish
+    # that small float64 networks can afford where first-order steps stall.
     lbfgs_steps: int = 0
 
 
