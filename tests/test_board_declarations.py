@@ -21,10 +21,10 @@ import pytest
 
 from lsbench.components import MetricSpec
 from lsbench.plugins import get_registry
+from lsbench.render import render_tables
 from lsbench.report.html import render_suite_page
 from lsbench.report.leaderboard import board_columns, board_rows
 from lsbench.report.publish import publish_suite
-from lsbench.report.render import render_tables
 from lsbench.report.tables import board_tables
 from lsbench.storage.provenance import environment
 from lsbench.storage.records import CellInfo, Metric, MetricRecord, Provenance

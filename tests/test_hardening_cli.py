@@ -18,7 +18,7 @@ from lsbench.cli.solve import solve_chunked
 from lsbench.data.families import sample_paper_family
 from lsbench.grid import age_grid
 from lsbench.operators import solve_lotka_sharpe
-from lsbench.report.format import csv_safe
+from lsbench.render import csv_safe
 
 
 def one_line_error(code: int, err: str) -> None:

@@ -18,10 +18,10 @@ from hypothesis import strategies as st
 
 from lsbench.cli import main
 from lsbench.plugins import get_registry
-from lsbench.report.format import format_value, md_escape
+from lsbench.render import md_escape, render_tables
+from lsbench.report.format import format_value
 from lsbench.report.leaderboard import BoardRow, board_rows
 from lsbench.report.publish import publish
-from lsbench.report.render import render_tables
 from lsbench.report.tables import board_tables
 from lsbench.storage.provenance import environment
 from lsbench.storage.records import (

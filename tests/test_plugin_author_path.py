@@ -15,7 +15,7 @@ import pytest
 
 from lsbench.cli import main
 from lsbench.plugins import clear_registry_cache
-from lsbench.report.format import md_escape
+from lsbench.render import md_escape
 from lsbench.storage.store import Store
 from lsbench.suites import Suite, load_suite
 from lsbench.suites.reference import BEGIN, END, suite_reference

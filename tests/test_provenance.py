@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_info
 
+from lsbench.render import md_escape
 from lsbench.report.contributed import hardware
-from lsbench.report.format import md_escape
 from lsbench.report.html import _hardware
 from lsbench.report.publish import _environments
 from lsbench.storage.exchange import read_results_file

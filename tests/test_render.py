@@ -15,17 +15,18 @@ import lsbench
 from lsbench.cli import main
 from lsbench.components import MetricSpec
 from lsbench.plugins import get_registry
-from lsbench.report.format import format_cell, md_escape
-from lsbench.report.html import html_table
-from lsbench.report.leaderboard import BoardRow, board_columns, grouped_rows
-from lsbench.report.render import (
+from lsbench.render import (
     Field,
     Table,
+    md_escape,
     render_md,
     render_tables,
     render_text,
     terminal_escape,
 )
+from lsbench.report.format import format_cell
+from lsbench.report.html import html_table
+from lsbench.report.leaderboard import BoardRow, board_columns, grouped_rows
 from lsbench.report.tables import board_tables, headline_table
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     if output_format(args) == "json":
         print(json.dumps([asdict(r) for r in results], indent=2))
     else:
-        from lsbench.report.render import Field, Table
+        from lsbench.render import Field, Table
 
         table = Table(title="", fields=[Field("result", "result"), Field("check", "check"),
                                         Field("error", "error")],

@@ -10,8 +10,8 @@ from lsbench.cli.options import add_format_argument, add_store_argument, emit
 from lsbench.errors import InputError
 
 if TYPE_CHECKING:
+    from lsbench.render import Table
     from lsbench.report.compare import Comparison
-    from lsbench.report.render import Table
 
 __all__ = ["register"]
 
@@ -38,8 +38,8 @@ def register(subparsers: Any) -> None:
 
 
 def _table(rows: list[Comparison], a: str, b: str) -> Table:
+    from lsbench.render import Field, Table
     from lsbench.report.format import format_value
-    from lsbench.report.render import Field, Table
 
     table = Table(title=f"A = {a}, B = {b}", fields=[
         Field("task", "task"), Field("approximator", "approximator"),

@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps({key: (None if isinstance(v, float) and not math.isfinite(v) else v)
                           for key, v in values.items()}))
         return 0
-    from lsbench.report.render import Field, Table
+    from lsbench.render import Field, Table
 
     labels = "given" if data.labelled else "exact operator"
     table = Table(title=f"{args.name} on {args.data} ({scores.count} cases, labels: {labels})",

@@ -35,7 +35,7 @@ def handle(args: argparse.Namespace) -> int:
     path = resolve_store_path(args.store)
     with Store(path) as store:
         summary = import_results(results, store, source=args.results)
-    from lsbench.report.render import Field, Table
+    from lsbench.render import Field, Table
 
     table = Table(title="", fields=[Field("suite", "suite"),
                                     *[Field(k, k, True) for k in ("imported", "skipped",

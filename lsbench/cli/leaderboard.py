@@ -30,8 +30,8 @@ def handle(args: argparse.Namespace) -> int:
     from lsbench.cli.options import terminal_width
     from lsbench.cli.safe import safe_records
     from lsbench.plugins import get_registry
+    from lsbench.render import render_tables
     from lsbench.report.leaderboard import board_rows
-    from lsbench.report.render import render_tables
     from lsbench.report.tables import board_tables
     from lsbench.storage.store import resolve_store_path
 

@@ -87,7 +87,7 @@ def option_rows(cls: Any) -> list[dict[str, Any]]:
 
 def _emit_rows(args: argparse.Namespace, columns: tuple[str, ...],
                table: list[dict[str, Any]]) -> int:
-    from lsbench.report.render import Field, Table
+    from lsbench.render import Field, Table
 
     if output_format(args) == "json":
         print(json.dumps(table, indent=2, default=str))
@@ -132,7 +132,7 @@ def _describe(obj: Any) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from lsbench.plugins import get_registry
-    from lsbench.report.render import Field, Table
+    from lsbench.render import Field, Table
 
     if args.options_of is not None:
         return _options(args)

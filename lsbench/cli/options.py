@@ -15,10 +15,10 @@ from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING, Any
 
 from lsbench.errors import InputError
-from lsbench.report import FORMATS
+from lsbench.render import FORMATS
 
 if TYPE_CHECKING:
-    from lsbench.report.render import Table
+    from lsbench.render import Table
 
 __all__ = [
     "DefaultsHelpFormatter",
@@ -85,7 +85,7 @@ def terminal_width() -> int:
 
 def emit(tables: Sequence[Table], args: argparse.Namespace) -> None:
     """Write ``tables`` to stdout in the format of ``args`` (see :func:`output_format`)."""
-    from lsbench.report.render import render_tables
+    from lsbench.render import render_tables
 
     sys.stdout.write(render_tables(tables, output_format(args), width=terminal_width()))
 

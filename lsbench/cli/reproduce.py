@@ -26,7 +26,7 @@ from lsbench.cli.options import (
 
 if TYPE_CHECKING:
     from lsbench.execution.reproduce import Plan, Reproduction
-    from lsbench.report.render import Table
+    from lsbench.render import Table
     from lsbench.report.reproduce import Check, MetricRow
 
 __all__ = ["register"]
@@ -144,7 +144,7 @@ def _payload(args: argparse.Namespace, done: Reproduction, exit_code: int,
 def handle(args: argparse.Namespace) -> int:
     from lsbench.api import check_run_options
     from lsbench.plugins import get_registry
-    from lsbench.report.render import render_tables, terminal_escape
+    from lsbench.render import render_tables, terminal_escape
     from lsbench.report.reproduce import (
         compare,
         comparison_table,

@@ -25,7 +25,7 @@ from lsbench.cli.options import (
 
 if TYPE_CHECKING:
     from lsbench.execution.runner import RunSummary
-    from lsbench.report.render import Table
+    from lsbench.render import Table
 
 
 __all__ = ["register"]
@@ -83,7 +83,7 @@ def register(subparsers: Any) -> None:
 
 
 def _summary_table(summary: RunSummary) -> Table:
-    from lsbench.report.render import Field, Table
+    from lsbench.render import Field, Table
 
     counts: dict[tuple[str, str], Counter[str]] = defaultdict(Counter)
     seconds: dict[tuple[str, str], float] = defaultdict(float)
@@ -118,7 +118,7 @@ def handle(args: argparse.Namespace) -> int:
     from lsbench.api import board_rows, check_run_options, run_suite
     from lsbench.execution.plan import Cell
     from lsbench.plugins import get_registry
-    from lsbench.report.render import render_tables, terminal_escape
+    from lsbench.render import render_tables, terminal_escape
     from lsbench.report.tables import headline_table
     from lsbench.storage.store import resolve_store_path
     from lsbench.suites import load_suite

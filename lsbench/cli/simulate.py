@@ -245,7 +245,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _print_summary(report: dict[str, Any], args: argparse.Namespace) -> None:
-    from lsbench.report.render import Field, Table
+    from lsbench.render import Field, Table
 
     rows = [
         ("model", report["model"]), ("controller", report["label"]),

@@ -4,11 +4,9 @@
   the columns the tasks declare (handed in, never looked up);
 - :mod:`lsbench.report.format`: how values, names and states are written;
 - :mod:`lsbench.report.tables`: board rows as tables, the one adapter every format uses;
-- :mod:`lsbench.report.render`: the renderers: terminal, Markdown, CSV, JSON;
+- :mod:`lsbench.render` (below every layer, so that any command can print a table): the
+  renderers: terminal, Markdown, CSV, JSON;
 - :mod:`lsbench.report.html`: the self-contained web page of a suite, from the same tables;
 - :mod:`lsbench.report.plots`: the figures;
 - :mod:`lsbench.report.publish`: writes a suite's folder (byte-identical on republish).
 """
-
-# The output formats of the reporting commands (kept here, import-free, for the CLI).
-FORMATS = ("table", "md", "csv", "json")

@@ -23,8 +23,8 @@ from lsbench.storage.provenance import machine_text, machines
 from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile
 
 if TYPE_CHECKING:
+    from lsbench.render import Table
     from lsbench.report.leaderboard import Declarations
-    from lsbench.report.render import Table
 
 __all__ = ["COMMITTED", "Contribution", "community_table", "hardware", "publish_community",
            "verify_contributed"]
@@ -84,9 +84,9 @@ def community_table(committed: Sequence[Record], contributions: Sequence[Contrib
                     declarations: Declarations) -> Table:
     """The community board: the committed rows and every contribution's, with who and
     where, their columns the accuracy and cost headline columns ``declarations`` declare."""
+    from lsbench.render import Field, Table
     from lsbench.report.format import display_name, format_value
     from lsbench.report.leaderboard import board_rows, headline_columns, headline_rows
-    from lsbench.report.render import Field, Table
 
     sources: list[tuple[str, str, list[Record]]] = []
     for suite in sorted({r.cell.suite for r in committed}):
@@ -130,7 +130,7 @@ def publish_community(committed: Sequence[Record], contributions: Sequence[Contr
                       folder: Path, declarations: Declarations) -> list[Path]:
     """Write ``folder/README.md`` and ``folder/board.json``; returns them."""
     from lsbench.atomic import write_atomic
-    from lsbench.report.render import render_md, render_tables
+    from lsbench.render import render_md, render_tables
 
     table = community_table(committed, contributions, declarations)
     readme, board = folder / "README.md", folder / "board.json"

@@ -5,18 +5,15 @@
 - names and states: :func:`row_title`, :func:`display_name`, :func:`status_text`,
   :func:`row_status`, :func:`rank_text`;
 - declarations: :func:`metric_spec` and :func:`metric_label` (a figure's axis label),
-  read from a task's declared :class:`~lsbench.components.MetricSpec` tuple;
-- escaping of plugin-supplied text: :func:`md_escape` (Markdown tables) and
-  :func:`csv_safe` (spreadsheet formulas).
+  read from a task's declared :class:`~lsbench.components.MetricSpec` tuple.
 
-Only the standard library: every renderer imports this module, and none of it needs
-the statistics behind the rows.
+The escaping of plugin-supplied text (:func:`lsbench.render.md_escape`,
+:func:`lsbench.render.csv_safe`) lives with the renderers. Only the standard library:
+none of this needs the statistics behind the rows.
 """
 
 from __future__ import annotations
 
-import html
-import re
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -25,11 +22,9 @@ if TYPE_CHECKING:
     from lsbench.report.leaderboard import BoardRow, Column, HeadlineRow
 
 __all__ = [
-    "csv_safe",
     "display_name",
     "format_cell",
     "format_value",
-    "md_escape",
     "metric_label",
     "metric_spec",
     "rank_text",
@@ -63,33 +58,6 @@ def format_value(value: float | None, style: str = "sci") -> str:
                 return f"{value / scale:.3g} {unit}"
         return f"{value:.0f} B"
     return f"{value:.3g}" if value == 0 or 1e-3 <= abs(value) < 1e4 else f"{value:.2e}"
-
-
-# Characters that start Markdown syntax inside a table cell (HTML is escaped apart).
-_MD_SPECIAL = re.compile(r"([\\`*_{}\[\]#!|~])")
-
-
-def md_escape(text: object) -> str:
-    """``text`` made inert in Markdown tables: HTML-escaped, Markdown punctuation
-    backslash-escaped, newlines folded (a plugin's name can contain anything)."""
-    flat = " ".join(str(text).split())
-    # Markdown first: html.escape's entities must not have their '#' escaped.
-    return html.escape(_MD_SPECIAL.sub(r"\\\1", flat), quote=False)
-
-
-_FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
-
-
-def csv_safe(value: object) -> object:
-    """A CSV cell a spreadsheet will not run: text starting with ``= + - @`` (or a tab or
-    carriage return) gets a leading ``'``, as OWASP advises; numbers stay numbers."""
-    if not isinstance(value, str) or not value.startswith(_FORMULA_START):
-        return value
-    try:
-        float(value)
-    except ValueError:
-        return "'" + value
-    return value
 
 
 def unit_suffix(unit: str | None) -> str:

@@ -26,6 +26,7 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from lsbench.errors import InputError
+from lsbench.render import Field, RowMarks, Table
 from lsbench.report.leaderboard import (
     LEGEND,
     BoardRow,
@@ -35,7 +36,6 @@ from lsbench.report.leaderboard import (
     board_rows,
     grouped_rows,
 )
-from lsbench.report.render import Field, RowMarks, Table
 from lsbench.report.tables import board_tables, headline_table
 from lsbench.storage.provenance import machine_text, machines
 from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile
@@ -172,7 +172,7 @@ def _table(table_id: str, caption: str, heads: Sequence[str], body: Sequence[str
 
 def html_table(table: Table, table_id: str, caption: str | None = None) -> str:
     """``table`` as a sortable HTML table: a numeric column sorts by the rows' raw values
-    (:class:`~lsbench.report.render.RowMarks`), a text column by its text; every row
+    (:class:`~lsbench.render.RowMarks`), a text column by its text; every row
     carries its approximator kind for the page's filter. ``caption`` (default: the
     table's title) is for screen readers."""
     heads = [_head(f.title, f.numeric, f.help) for f in table.fields]

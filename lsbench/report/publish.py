@@ -30,8 +30,8 @@ from pydantic import TypeAdapter, ValidationError
 
 from lsbench.atomic import write_atomic
 from lsbench.errors import InputError, validation_problem
+from lsbench.render import csv_safe, md_escape, render_md
 from lsbench.report import plots
-from lsbench.report.format import csv_safe, md_escape
 from lsbench.report.html import read_published, render_index, render_suite_page
 from lsbench.report.leaderboard import (
     LEGEND,
@@ -42,7 +42,6 @@ from lsbench.report.leaderboard import (
     headline_columns,
     headline_rows,
 )
-from lsbench.report.render import render_md
 from lsbench.report.sweeps import sweep_figure
 from lsbench.report.tables import board_tables, headline_table
 from lsbench.storage.provenance import machine_text, machines

@@ -28,8 +28,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lsbench.components import Metric, MetricSpec, PerCase, Tolerance, metric_tolerance
+from lsbench.render import Field, Table
 from lsbench.report.format import format_value
-from lsbench.report.render import Field, Table
 from lsbench.storage.records import FailureRecord, MetricRecord
 
 __all__ = ["Check", "MetricRow", "compare", "comparison_table", "machine_table",

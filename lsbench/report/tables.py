@@ -1,9 +1,9 @@
 """Board rows as tables: the one adapter every format and command renders from.
 
-:func:`board_tables` makes one :class:`~lsbench.report.render.Table` per (suite, task)
+:func:`board_tables` makes one :class:`~lsbench.render.Table` per (suite, task)
 of :class:`~lsbench.report.leaderboard.BoardRow` rows, :func:`headline_table` the
 suite's headline (one row per approximator, the key columns the tasks declare). The
-terminal, Markdown, CSV and JSON renderers (:mod:`lsbench.report.render`) and the web
+terminal, Markdown, CSV and JSON renderers (:mod:`lsbench.render`) and the web
 page (:mod:`lsbench.report.html`) all draw these tables, so a board reads the same in
 each: the same columns, titles and cells, which a format may leave out (a terminal
 has no room for the version column) but never words differently.
@@ -19,6 +19,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from lsbench.render import Field, RowMarks, Table
 from lsbench.report.format import (
     display_name,
     format_cell,
@@ -40,7 +41,6 @@ from lsbench.report.leaderboard import (
     headline_rows,
     ranking_summary,
 )
-from lsbench.report.render import Field, RowMarks, Table
 
 __all__ = ["board_tables", "headline_table"]
 

@@ -1,4 +1,4 @@
-"""One rendering of tabular output for every reporting command: table, md, csv, json.
+"""One rendering of tabular output for every command: table, md, csv, json.
 
 A command builds a :class:`Table` (a title, :class:`Field` columns and rows of cell
 strings already formatted, plus the raw values for CSV and JSON) and hands it to
@@ -15,6 +15,7 @@ and CSV cells cannot start a spreadsheet formula (:func:`csv_safe`).
 from __future__ import annotations
 
 import csv
+import html
 import io
 import json
 import re
@@ -23,11 +24,39 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from lsbench.report import FORMATS
-from lsbench.report.format import csv_safe, md_escape
+__all__ = ["FORMATS", "Field", "RowMarks", "Table", "csv_safe", "md_escape", "render",
+           "render_md", "render_tables", "render_text", "terminal_escape"]
 
-__all__ = ["FORMATS", "Field", "RowMarks", "Table", "render", "render_md", "render_tables",
-           "render_text", "terminal_escape"]
+# The output formats of the commands that print tables.
+FORMATS = ("table", "md", "csv", "json")
+
+# Characters that start Markdown syntax inside a table cell (HTML is escaped apart).
+_MD_SPECIAL = re.compile(r"([\\`*_{}\[\]#!|~])")
+
+
+def md_escape(text: object) -> str:
+    """``text`` made inert in Markdown tables: HTML-escaped, Markdown punctuation
+    backslash-escaped, newlines folded (a plugin's name can contain anything)."""
+    flat = " ".join(str(text).split())
+    # Markdown first: html.escape's entities must not have their '#' escaped.
+    return html.escape(_MD_SPECIAL.sub(r"\\\1", flat), quote=False)
+
+
+_FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_safe(value: object) -> object:
+    """A CSV cell a spreadsheet will not run: text starting with ``= + - @`` (or a tab or
+    carriage return) gets a leading ``'``, as OWASP advises; numbers stay numbers."""
+    if not isinstance(value, str) or not value.startswith(_FORMULA_START):
+        return value
+    try:
+        float(value)
+    except ValueError:
+        return "'" + value
+    return value
+
+
 
 # C0 and C1 control characters and DEL, except the tab (folded to a space).
 _CONTROL = re.compile(r"[\x00-\x08\x0a-\x1f\x7f-\x9f]")
