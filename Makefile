@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run solve test reproduce-check bench bench-compare clean
+.PHONY: run solve test test-slow check reproduce-check bench bench-compare clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -28,7 +28,13 @@ test: $(STAMP)
 	$(BIN)/lint-imports --no-cache --no-logo
 	# Two test processes, one per core (pytest-xdist); `make bench` stays serial.
 	$(BIN)/python -m pytest -n 2
-	$(MAKE) reproduce-check
+
+# What `make test` leaves out, and CI runs after it: whole runs in subprocesses, a fresh
+# venv without extras (tests marked slow), and the committed boards reproduced.
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -n 2 -m slow
+
+check: test test-slow reproduce-check
 
 # Emulates other machines: the committed boards reproduce within their declared
 # tolerances on code paths this machine does not take by default. LSBENCH_NO_JIT=1 sums

@@ -179,7 +179,9 @@ class Registry:
     def __len__(self) -> int:
         return len(self.registrations)
 
-    def _ensure_components(self) -> None:
+    def load_components(self) -> None:
+        """Collect the tasks, splits and scenarios now (they are otherwise collected on
+        first use), e.g. in a worker before its first cell's clock starts."""
         if self._components is None:
             if self._collect_components is None:
                 self._components = {kind: {} for kind in COMPONENT_KINDS}
@@ -191,14 +193,14 @@ class Registry:
     @property
     def components(self) -> dict[str, dict[str, Component]]:
         """The registered tasks, splits and scenarios: kind -> name -> :class:`Component`."""
-        self._ensure_components()
+        self.load_components()
         assert self._components is not None
         return self._components
 
     @property
     def component_conflicts(self) -> dict[str, dict[str, list[Component]]]:
         """Component names registered by several providers: kind -> name -> each of them."""
-        self._ensure_components()
+        self.load_components()
         assert self._component_conflicts is not None
         return self._component_conflicts
 

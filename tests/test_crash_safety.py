@@ -76,6 +76,7 @@ def integrity(path: Path) -> str:
         return str(db.execute("PRAGMA integrity_check").fetchone()[0])
 
 
+@pytest.mark.slow  # a whole subprocess run: `make test-slow`, in CI
 def test_sigkill_mid_run_loses_and_recomputes_no_finished_cell(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     state = tmp_path / "state"

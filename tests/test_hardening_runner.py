@@ -100,6 +100,7 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+@pytest.mark.slow  # a whole subprocess run: `make test-slow`, in CI
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc")
 @pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM])
 def test_workers_die_with_a_runner_killed_during_a_fit(slow_env: dict[str, Path],

@@ -415,6 +415,7 @@ def _identities(folder: Path) -> set[str]:
     return {load_dataset(p).spec_hash for p in folder.glob("*.npz")}
 
 
+@pytest.mark.slow  # a whole subprocess run: `make test-slow`, in CI
 def test_a_suite_run_with_the_jit_resumes_whole_with_it_off(tmp_path: Path) -> None:
     (tmp_path / "s.json").write_text(json.dumps(RESUME_SUITE))
     checkpoints = ["--reuse-checkpoints", str(tmp_path / "checkpoints")]

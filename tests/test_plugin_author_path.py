@@ -212,6 +212,7 @@ def _pip_target(source: Path, target: Path) -> None:
                    timeout=300)
 
 
+@pytest.mark.slow  # a whole subprocess run: `make test-slow`, in CI
 @pytest.mark.parametrize("kind", ["numeric", "learned"])
 def test_scaffold_installs_passes_its_tests_check_and_a_tiny_suite(
         kind: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

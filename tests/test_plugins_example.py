@@ -115,6 +115,7 @@ def test_docs_plugin_example_runs(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert json.loads(capsys.readouterr().out)["max_abs"] < 1e-10
 
 
+@pytest.mark.slow  # a whole subprocess run: `make test-slow`, in CI
 def test_installed_example_task_and_scenario_run(installed: Path, tmp_path: Path) -> None:
     env = _environment(PYTHONPATH=str(installed), LSBENCH_PLUGINS="lsbench-example,newton",
                        LSBENCH_DATA=str(tmp_path / "data"))

@@ -15,6 +15,7 @@ tutorial = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(tutorial)
 
 
+@pytest.mark.slow  # a whole subprocess run: `make test-slow`, in CI
 @pytest.mark.skipif(shutil.which("bash") is None, reason="the tutorial's commands are bash")
 def test_the_tutorial_prints_what_it_shows() -> None:
     results = tutorial.run_tutorial()

@@ -86,8 +86,10 @@ def load_plugins(plugin_paths: tuple[str, ...]) -> None:
 
     Local plugin files get the same module names in every process (they derive from
     the path), so the cells' approximator and task classes unpickle in the workers.
+    The tasks, splits and scenarios are collected here too, before any cell's clock
+    starts (a cell's time limit covers the cell, not the worker's start).
     """
-    get_registry(plugin_paths)
+    get_registry(plugin_paths).load_components()
 
 
 class ProcessExecutor:
