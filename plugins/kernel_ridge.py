@@ -16,13 +16,12 @@ features) moves the predictions by well under a percent of the model's own error
 length scale and α are chosen from small grids by the validation MAE (``val``, else
 the last fifth of ``train``), then the model is refitted on ``train``. No iterative
 training: one factorisation per (length scale, α) on the grid. The state is JSON (floats written
-exactly; :class:`lsbench.learned.json_state.JsonStateMixin`), so loading executes no
+exactly; :class:`lsbench.learned.json_state.DictStateMixin`), so loading executes no
 code. Errors are in 1/time; arrays float64.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any, ClassVar, Self
 
 import numpy as np
@@ -39,7 +38,7 @@ from lsbench.approximator import (
 from lsbench.errors import InputError
 from lsbench.grid import as_grid
 from lsbench.hookspecs import hookimpl
-from lsbench.learned.json_state import JsonStateMixin
+from lsbench.learned.json_state import DictStateMixin
 from lsbench.operators import survival
 from lsbench.validation import as_profile
 
@@ -99,7 +98,7 @@ def _kernel(x: FloatArray, y: FloatArray, length_scale: float) -> FloatArray:
     return np.exp(-0.5 * cdist(x, y, "sqeuclidean") / length_scale**2)
 
 
-class KernelRidgeLaplace(JsonStateMixin, Approximator):
+class KernelRidgeLaplace(DictStateMixin, Approximator):
     """Kernel ridge regression of ζ on ``ln F(ζ_q)`` (see the module docstring)."""
 
     name: ClassVar[str] = "krr-laplace"
@@ -110,28 +109,8 @@ class KernelRidgeLaplace(JsonStateMixin, Approximator):
     test_options: ClassVar[dict[str, Any]] = {"length_scales": (2.0,), "alphas": (1e-8,)}
     options: KernelRidgeOptions
     state_file: ClassVar[str] = "krr_laplace.json"
-    _STATE_KEYS: ClassVar[tuple[str, ...]] = (
+    state_keys: ClassVar[tuple[str, ...]] = (
         "mean", "scale", "inputs", "weights", "dual", "length_scale", "alpha", "train_hash")
-
-    def __init__(self, options: ApproximatorOptions | None = None, **kwargs: Any) -> None:
-        super().__init__(options, **kwargs)
-        self.state: dict[str, Any] | None = None
-
-    @property
-    def is_fitted(self) -> bool:
-        return self.state is not None
-
-    @property
-    def train_hash(self) -> str | None:
-        """Content hash of the training set (information: it moves with the machine)."""
-        return None if self.state is None else str(self.state["train_hash"])
-
-    @property
-    def train_spec_hash(self) -> str | None:
-        """Identity of the training set (what ``--reuse-checkpoints`` checks); ``None``
-        for a checkpoint saved before spec identity."""
-        value = None if self.state is None else self.state.get("train_spec_hash")
-        return None if value is None else str(value)
 
     def _zeta_q(self) -> FloatArray:
         o = self.options
@@ -193,15 +172,6 @@ class KernelRidgeLaplace(JsonStateMixin, Approximator):
         z = self._standardised(k, mu, a, np.array(s["mean"]), np.array(s["scale"]))
         return _predict(z, np.array(s["inputs"]), np.array(s["weights"]),
                         np.array(s["dual"]), float(s["length_scale"]))
-
-    def json_state(self) -> dict[str, Any]:
-        assert self.state is not None  # save() asks only a fitted model
-        return self.state
-
-    def restore_json_state(self, state: Mapping[str, Any]) -> None:
-        self.state = {key: state[key] for key in self._STATE_KEYS}
-        # None for a checkpoint saved before spec identity: --reuse-checkpoints refuses it.
-        self.state["train_spec_hash"] = state.get("train_spec_hash")
 
 
 def _affine(z: FloatArray) -> FloatArray:

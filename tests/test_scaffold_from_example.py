@@ -41,7 +41,7 @@ def test_the_learned_scaffold_is_the_example_module_modulo_the_names(
             "my_learned": "example_ridge"}
     assert re.sub("|".join(back), lambda m: back[m.group()], written) == example
     for line in ('name = "my-learned"', 'state_file = "my_learned.json"',
-                 "class MyLearned(JsonStateMixin, Approximator):",
+                 "class MyLearned(DictStateMixin, Approximator):",
                  "class MyLearnedOptions(ApproximatorOptions):"):
         assert line in written
 

@@ -5,7 +5,7 @@ point, the module, a README and a pytest file using
 :func:`lsbench.testing.parametrize_with_checks`) that passes ``lsbench check`` as
 written, for the author to change. ``--kind learned`` writes the example plugin's
 approximator (``example-ridge``, JSON state through
-:class:`lsbench.learned.json_state.JsonStateMixin`) under the new name.
+:class:`lsbench.learned.json_state.DictStateMixin`) under the new name.
 """
 
 from __future__ import annotations

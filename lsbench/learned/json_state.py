@@ -29,7 +29,7 @@ from lsbench.errors import InputError, validation_problem
 if TYPE_CHECKING:
     from lsbench.approximator import ApproximatorOptions
 
-__all__ = ["JSON_STATE_FORMAT", "JsonStateMixin"]
+__all__ = ["JSON_STATE_FORMAT", "DictStateMixin", "JsonStateMixin"]
 
 # The layout of the file; a file without "format" (written before it was recorded) is 1.
 JSON_STATE_FORMAT = 1
@@ -115,6 +115,50 @@ class JsonStateMixin(ABC):
             _unreadable(path, cls.name, directory, str(exc))
         return model
 
+
+
+class DictStateMixin(JsonStateMixin):
+    """A :class:`JsonStateMixin` whose fitted state is one dict, ``self.state`` (``None``
+    until ``fit`` sets it): the common case, written once.
+
+    Provide ``state_file`` and ``state_keys`` (what a checkpoint must hold, besides the
+    optional ``train_spec_hash``); ``fit`` sets ``self.state`` to a JSON-able dict with
+    those keys (and ``train_hash``/``train_spec_hash`` from
+    :attr:`~lsbench.approximator.LabelledSet.content_hash` and
+    :func:`~lsbench.approximator.data_identity`, which ``--reuse-checkpoints`` compares).
+    """
+
+    state_keys: ClassVar[tuple[str, ...]]
+
+    def __init__(self, options: ApproximatorOptions | None = None, **kwargs: Any) -> None:
+        super().__init__(options, **kwargs)
+        self.state: dict[str, Any] | None = None
+
+    @property
+    def is_fitted(self) -> bool:
+        return self.state is not None
+
+    @property
+    def train_hash(self) -> str | None:
+        """Content hash of the training set (information: it moves with the machine)."""
+        value = None if self.state is None else self.state.get("train_hash")
+        return None if value is None else str(value)
+
+    @property
+    def train_spec_hash(self) -> str | None:
+        """Identity of the training set (what ``--reuse-checkpoints`` checks); ``None``
+        for a checkpoint saved before spec identity, which that refuses."""
+        value = None if self.state is None else self.state.get("train_spec_hash")
+        return None if value is None else str(value)
+
+    def json_state(self) -> dict[str, Any]:
+        assert self.state is not None  # save() asks only a fitted model
+        return self.state
+
+    def restore_json_state(self, state: Mapping[str, Any]) -> None:
+        restored = {key: state[key] for key in self.state_keys}
+        restored["train_spec_hash"] = state.get("train_spec_hash")
+        self.state = restored
 
 def _unreadable(path: Path, name: str, directory: str | Path, why: str) -> NoReturn:
     raise InputError(f"{path} is not a readable {name} checkpoint: {why}",

@@ -5,13 +5,12 @@ they come from, computed from the net maternity m = kΠ on the grid's quadrature
 ``ln R0 / T``, the second-order estimate ``2 ln R0 / (T + sqrt(T² - 2σ² ln R0))``,
 ``ln R0``, ``T`` and ``σ²``. Integrals do not depend on the grid size, so the model is
 resolution-independent. Fitting is one least-squares solve; the state is a few floats,
-saved and loaded as JSON by :class:`lsbench.learned.json_state.JsonStateMixin`, so
+saved and loaded as JSON by :class:`lsbench.learned.json_state.DictStateMixin`, so
 loading executes no code. Errors are in 1/time.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any, Self
 
 import numpy as np
@@ -28,7 +27,7 @@ from lsbench.approximator import (
 from lsbench.errors import InputError
 from lsbench.grid import as_grid
 from lsbench.hookspecs import hookimpl
-from lsbench.learned.json_state import JsonStateMixin
+from lsbench.learned.json_state import DictStateMixin
 from lsbench.operators import survival
 from lsbench.validation import as_profile
 
@@ -60,7 +59,7 @@ class ExampleRidgeOptions(ApproximatorOptions):
     alpha: float = Field(1e-6, ge=0.0, description="ridge penalty")
 
 
-class ExampleRidge(JsonStateMixin, Approximator):
+class ExampleRidge(DictStateMixin, Approximator):
     """ζ̂ = w · standardized features + b, fitted by ridge regression."""
 
     name = "example-ridge"
@@ -70,19 +69,7 @@ class ExampleRidge(JsonStateMixin, Approximator):
     Options = ExampleRidgeOptions
     options: ExampleRidgeOptions
     state_file = "example_ridge.json"
-
-    def __init__(self, options: ApproximatorOptions | None = None, **kwargs: Any) -> None:
-        super().__init__(options, **kwargs)
-        self.state: dict[str, Any] | None = None
-
-    @property
-    def is_fitted(self) -> bool:
-        return self.state is not None
-
-    @property
-    def train_spec_hash(self) -> str | None:
-        """The training set's identity: `lsbench run --reuse-checkpoints` compares it."""
-        return None if self.state is None else self.state.get("train_spec_hash")
+    state_keys = ("mean", "scale", "weights", "train_hash")
 
     def fit(self, train: LabelledSet, *, val: LabelledSet | None = None, **kwargs: Any) -> Self:
         x = features(train.k, train.mu, train.a)
@@ -102,15 +89,6 @@ class ExampleRidge(JsonStateMixin, Approximator):
         x = (features(k, mu, a) - np.array(self.state["mean"])) / np.array(self.state["scale"])
         weights = np.array(self.state["weights"])
         return np.asarray(x @ weights[:-1] + weights[-1], dtype=np.float64)
-
-    def json_state(self) -> dict[str, Any]:
-        assert self.state is not None  # save() asks only a fitted model
-        return self.state
-
-    def restore_json_state(self, state: Mapping[str, Any]) -> None:
-        self.state = {key: state[key] for key in ("mean", "scale", "weights", "train_hash")}
-        # None for a checkpoint saved before spec identity: --reuse-checkpoints refuses it.
-        self.state["train_spec_hash"] = state.get("train_spec_hash")
 
 
 @hookimpl
