@@ -32,10 +32,8 @@ from lsbench.data.families import (
     NEAR_CRITICAL_R0,
     PARAM_NAMES,
     SHIFTED_RANGES,
-    get_sampler,
     noisy_profiles,
     profiles_from_params,
-    register_sampler,
     rescale_fertility,
     sample_paper_family,
 )
@@ -183,14 +181,6 @@ def test_the_adaptive_split_is_registered_by_the_core_plugin() -> None:
 
     assert "adaptive" not in BUILTIN_SPLITS  # data/ does not run the closed loop
     assert load_registry(warn=False).split("adaptive") is ADAPTIVE_SPLIT
-
-
-def test_samplers_are_pluggable() -> None:
-    assert get_sampler("paper") is sample_paper_family
-    with pytest.raises(InputError, match="already registered"):
-        register_sampler("paper")(lambda size, seed, a: sample_paper_family(size, seed, a))
-    with pytest.raises(InputError, match="unknown family"):
-        get_sampler("no-such-family")
 
 
 def test_user_arrays_are_validated_and_labelled() -> None:

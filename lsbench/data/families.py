@@ -8,13 +8,12 @@ The ranges live in :mod:`lsbench.ranges` (re-exported here). Beyond the paper, f
 out-of-distribution tests: :data:`SHIFTED_RANGES` (older, more spread-out reproduction
 under heavier mortality), :func:`sample_near_critical` (k rescaled so that R0 is close
 to 1, hence ζ close to 0) and :func:`noisy_profiles` (smooth multiplicative noise).
-Samplers are pluggable: :func:`register_sampler` adds one under a name,
-:func:`get_sampler` looks it up.
+A new family reaches lsbench as a split, through the ``register_splits`` hook: there is
+one registry of names, the plugin registry.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Protocol
 
@@ -41,13 +40,11 @@ __all__ = [
     "FamilySample",
     "Sampler",
     "fertility",
-    "get_sampler",
     "interaction",
     "merged_ranges",
     "mortality",
     "noisy_profiles",
     "profiles_from_params",
-    "register_sampler",
     "rescale_fertility",
     "sample_near_critical",
     "sample_paper_family",
@@ -163,35 +160,8 @@ class Sampler(Protocol):
     def __call__(self, size: int, seed: int, a: ArrayLike | AgeGrid) -> FamilySample: ...
 
 
-_SAMPLERS: dict[str, Sampler] = {}
 
 
-def register_sampler(name: str) -> Callable[[Sampler], Sampler]:
-    """Decorator registering a :class:`Sampler` under ``name`` (a clash is an error)."""
-
-    def decorate(sampler: Sampler) -> Sampler:
-        if name in _SAMPLERS and _SAMPLERS[name] is not sampler:
-            raise InputError(f"a sampler named {name!r} is already registered",
-                             argument="name", value=name)
-        _SAMPLERS[name] = sampler
-        return sampler
-
-    return decorate
-
-
-def get_sampler(name: str) -> Sampler:
-    """The sampler registered under ``name``; unknown names list the known ones."""
-    try:
-        return _SAMPLERS[name]
-    except KeyError:
-        raise InputError(f"unknown family {name!r}; known: {', '.join(sorted(_SAMPLERS))}",
-                         argument="family", value=name) from None
-
-
-register_sampler("paper")(sample_paper_family)
-
-
-@register_sampler("shifted")
 def sample_shifted_family(size: int, seed: int, a: ArrayLike | AgeGrid) -> FamilySample:
     """The paper's families with :data:`SHIFTED_RANGES` replacing five of the ranges."""
     return sample_paper_family(size, seed, a, ranges=SHIFTED_RANGES)
@@ -213,7 +183,6 @@ def rescale_fertility(sample: FamilySample, target_R0: ArrayLike) -> FamilySampl
     return replace(sample, k=sample.k * scale[:, None], R0=target.copy(), params=params)
 
 
-@register_sampler("near-critical")
 def sample_near_critical(size: int, seed: int, a: ArrayLike | AgeGrid) -> FamilySample:
     """Paper families rescaled to R0 ~ U(:data:`NEAR_CRITICAL_R0`), so that ζ is near 0.
 
