@@ -15,7 +15,6 @@ one registry of names, the plugin registry.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -38,7 +37,6 @@ __all__ = [
     "PARAM_NAMES",
     "SHIFTED_RANGES",
     "FamilySample",
-    "Sampler",
     "fertility",
     "interaction",
     "merged_ranges",
@@ -152,14 +150,6 @@ def sample_paper_family(
 # Target R0 range of the near-critical family.
 NEAR_CRITICAL_R0: tuple[float, float] = (0.9, 1.1)
 _K_LINEAR = (PARAM_NAMES.index("k_base"), PARAM_NAMES.index("k_amp"))
-
-
-class Sampler(Protocol):
-    """A family sampler: ``size`` draws, deterministic given (size, seed, grid)."""
-
-    def __call__(self, size: int, seed: int, a: ArrayLike | AgeGrid) -> FamilySample: ...
-
-
 
 
 def sample_shifted_family(size: int, seed: int, a: ArrayLike | AgeGrid) -> FamilySample:
