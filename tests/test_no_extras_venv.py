@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+from lsbench.cli.new import module_source
+
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,43 +26,9 @@ HEAVY = ("torch", "matplotlib", "distributed", "dask")
 INSTALL_TIMEOUT_S = 900
 COMMAND_TIMEOUT_S = 300
 
-# A numeric approximator as a plugin author writes one: numpy and lsbench only.
-PLUGIN = '''
-from typing import Any
-
-import numpy as np
-from numpy.typing import ArrayLike, NDArray
-
-from lsbench.approximator import Approximator, ApproximatorOptions
-from lsbench.hookspecs import hookimpl
-from lsbench.operators import characteristic, kappa, net_reproduction
-
-
-class ThreeStepsOptions(ApproximatorOptions):
-    steps: int = 3
-
-
-class ThreeSteps(Approximator):
-    """The Euler-Lotka start ln R0 / T, then three Newton steps on F(zeta) = 1."""
-
-    name = "three-newton-steps"
-    version = "1"
-    kind = "numeric"
-    tags = frozenset({"resolution-independent"})
-    Options = ThreeStepsOptions
-
-    def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
-        R0 = net_reproduction(k, mu, a)
-        zeta = np.log(R0) * R0 / kappa(k, mu, np.zeros_like(R0), a)
-        for _ in range(self.options.steps):
-            zeta = zeta + (characteristic(k, mu, zeta, a) - 1.0) / kappa(k, mu, zeta, a)
-        return np.asarray(zeta, dtype=np.float64)
-
-
-@hookimpl
-def register_approximators(register: Any) -> None:
-    register(ThreeSteps)
-'''
+# A numeric approximator as a plugin author starts one (numpy and lsbench only):
+# `lsbench new approximator --kind numeric`'s module.
+PLUGIN = module_source("numeric", {"name": "three-newton-steps", "cls": "ThreeSteps"})
 
 SUITE = {
     "name": "numeric-tiny",
