@@ -26,9 +26,14 @@ def register(subparsers: Any) -> None:
 
 def handle(args: argparse.Namespace) -> int:
     from lsbench.api import _opened
+    from lsbench.cli.outputs import check_output_file, store_inputs
     from lsbench.storage.export import export_suite, write_export
+    from lsbench.storage.store import resolve_store_path
 
-    with _opened(args.store) as store:
+    store_path = resolve_store_path(args.store)
+    # Before the store is read: `--out` naming the store would replace it with JSON.
+    check_output_file(args.out, "--out", inputs=store_inputs(store_path))
+    with _opened(store_path) as store:
         results = export_suite(store, args.suite)
     write_export(results, args.out)
     cells = len({r.cell.key() for r in results.records})

@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from lsbench.cli.options import (
@@ -36,6 +37,16 @@ def _data(args: argparse.Namespace, split: str, size: int, path: str | None,
                       splits=registry.splits())
 
 
+def _check_out(args: argparse.Namespace, target: Path) -> None:
+    """Refuse, before any training, an --out that is a file or whose checkpoint folder
+    ``target`` (replaced as a whole by the save) holds an input of this fit."""
+    from lsbench.cli.outputs import check_output_folder
+
+    inputs = [("--train", args.train), ("--val", args.val), ("--data", args.data),
+              *(("--plugin", plugin) for plugin in args.plugins)]
+    check_output_folder(args.out, "--out", inputs=inputs, written=[target])
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -51,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
     if cls.kind != "learned":
         raise InputError(f"{args.name} is a numeric approximator: it has nothing to fit",
                          argument="NAME", value=args.name)
+    _check_out(args, checkpoint_path(args.out, cls.name, args.seed))
     options = parse_options(args.options)
     if "budget" in cls.Options.model_fields:
         options.setdefault("budget", args.budget)

@@ -30,6 +30,17 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(handler=handle)
 
 
+def _check_out(args: argparse.Namespace, store: Path, suites: list[str]) -> None:
+    """Refuse an --out that is a file, or under which publish would write over the
+    store or the contributed folder it reads (OUT/<suite>/, OUT/community/, the index)."""
+    from lsbench.cli.outputs import check_output_folder, store_inputs
+
+    out = Path(args.out)
+    check_output_folder(out, "--out", written=[out / "community", *(out / s for s in suites)],
+                        files=[out / "index.html"],
+                        inputs=[*store_inputs(store), ("--contributed", args.contributed)])
+
+
 def handle(args: argparse.Namespace) -> int:
     from lsbench.report.publish import publish
     from lsbench.storage.store import Store, resolve_store_path
@@ -45,6 +56,7 @@ def handle(args: argparse.Namespace) -> int:
         if not available:
             raise InputError(f"the store {path} holds no results yet", argument="--store",
                              value=str(path))
+        _check_out(args, path, args.suites or available)
         written = publish(store, args.out, suites=args.suites, contributed=args.contributed)
     for file in written:
         print(file)

@@ -101,11 +101,22 @@ def _zeta_hat_fn(args: argparse.Namespace) -> Any:
     return shifted
 
 
-def _check_path(path: Path | None, option: str, suffixes: tuple[str, ...] = ()) -> None:
+def _inputs(args: argparse.Namespace) -> list[tuple[str, Any]]:
+    """The files this simulation reads, which no output may replace."""
+    ic = args.ic if args.ic is not None and args.ic.endswith(".npz") else None
+    return [("--plant", args.plant), ("--ic", ic),
+            *(("--plugin", plugin) for plugin in args.plugins)]
+
+
+def _check_path(path: Path | None, option: str, args: argparse.Namespace,
+                suffixes: tuple[str, ...] = ()) -> None:
+    from lsbench.cli.outputs import check_output_file
+
     if path is None:
         return
-    if path.is_dir():
-        raise InputError(f"{option} {path} is a folder", argument=option, value=str(path))
+    other = ("--out", args.out if option == "--plot" else None)
+    check_output_file(path, option, inputs=[*_inputs(args), other],
+                      folders=[("--checkpoint", args.checkpoint)])
     if not path.parent.is_dir():
         raise InputError(f"{option} {path}: the folder {path.parent} does not exist",
                          argument=option, value=str(path))
@@ -141,8 +152,8 @@ def _check(args: argparse.Namespace) -> None:
     if args.checkpoint is not None and not args.approximator:
         raise InputError("--checkpoint needs --approximator", argument="checkpoint")
     _check_bounded(args)
-    _check_path(args.out, "--out")
-    _check_path(args.plot, "--plot", _PLOT_SUFFIXES)
+    _check_path(args.out, "--out", args)
+    _check_path(args.plot, "--plot", args, _PLOT_SUFFIXES)
     if args.eta0 is not None and args.ic not in (None, "manifold") and args.model != "reduced":
         raise InputError("--eta0 starts the PDE on the manifold; it conflicts with --ic "
                          f"{args.ic}", argument="eta0", value=args.eta0)
@@ -227,10 +238,7 @@ def _run(args: argparse.Namespace) -> int:
         "in_theorem_region": None if c_value is None else bool(report["omega_c"] < c_value),
     })
     try:
-        if args.out is not None:
-            traj.save(args.out)
-        if args.plot is not None:
-            _plot(traj, eq, args.plot)
+        _write(traj, eq, args)
     except OSError as exc:
         raise InputError(f"cannot write the output: {exc}", argument="--out/--plot",
                          value=str(args.out or args.plot)) from None
@@ -242,6 +250,19 @@ def _run(args: argparse.Namespace) -> int:
         print(f"lsbench simulate: error: {traj.failure}", file=sys.stderr)
         return 2
     return 0
+
+
+def _write(traj: Any, eq: Any, args: argparse.Namespace) -> None:
+    """The trajectory and the plot, each written atomically at exactly its path (np.savez
+    would append .npz to another name)."""
+    from lsbench.atomic import atomic_path
+
+    if args.out is not None:
+        with atomic_path(args.out, suffix=".npz") as tmp:
+            traj.save(tmp)
+    if args.plot is not None:
+        with atomic_path(args.plot, suffix=args.plot.suffix) as tmp:
+            _plot(traj, eq, tmp)
 
 
 def _print_summary(report: dict[str, Any], args: argparse.Namespace) -> None:

@@ -54,12 +54,13 @@ def summary(
     }
 
 
-def _check_out(path: Path | None) -> None:
-    """Refuse an --out the solve could not write, before solving."""
+def _check_out(path: Path | None, data: Path) -> None:
+    """Refuse an --out the solve could not write, or that is its input, before solving."""
+    from lsbench.cli.outputs import check_output_file
+
     if path is None:
         return
-    if path.is_dir():
-        raise InputError(f"--out {path} is a folder", argument="--out", value=str(path))
+    check_output_file(path, "--out", inputs=[("DATA.npz", data)])
     if not path.parent.is_dir():
         raise InputError(f"--out {path}: the folder {path.parent} does not exist",
                          argument="--out", value=str(path))
@@ -98,14 +99,18 @@ def solve_chunked(path: Path, chunk_bytes: int | None = None) -> tuple[
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    _check_out(args.out)
+    _check_out(args.out, args.data)
     a, zeta_all, r0_all, residual, seconds = solve_chunked(args.data)
     zeta = np.atleast_1d(zeta_all)
     report = summary(zeta, np.atleast_1d(r0_all), np.atleast_1d(residual), seconds,
                      int(a.size))
     if args.out is not None:
+        from lsbench.atomic import atomic_path
+
         try:
-            np.savez(args.out, zeta=zeta_all, R0=r0_all)
+            # At exactly --out (np.savez would append .npz to another name), atomically.
+            with atomic_path(args.out, suffix=".npz") as tmp:
+                np.savez(tmp, zeta=zeta_all, R0=r0_all)
         except OSError as exc:
             raise InputError(f"cannot write --out {args.out}: {exc.strerror or exc}",
                              argument="--out", value=str(args.out)) from None
