@@ -49,8 +49,11 @@ def _print(summary: dict[str, Any], as_json: bool, path: Path | None = None) -> 
 
 
 def build(args: argparse.Namespace) -> int:
+    from lsbench.cli.outputs import check_output_file
     from lsbench.data.datasets import save_dataset
 
+    if args.out:
+        check_output_file(args.out, "--out", inputs=[("--plugin", p) for p in args.plugins])
     dataset = _split(args)
     path = save_dataset(dataset, args.out) if args.out else None
     _print(dataset.summary(), args.json, path)
