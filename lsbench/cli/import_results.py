@@ -28,13 +28,16 @@ def register(subparsers: Any) -> None:
 
 def handle(args: argparse.Namespace) -> int:
     # Validate before opening (and so creating) the store.
+    from lsbench.plugins import get_registry
     from lsbench.storage.exchange import import_results, read_results_file
     from lsbench.storage.store import Store, resolve_store_path
 
     results = read_results_file(args.results)
+    declarations = get_registry().metric_declarations()
     path = resolve_store_path(args.store)
     with Store(path) as store:
-        summary = import_results(results, store, source=args.results)
+        summary = import_results(results, store, source=args.results,
+                                 declarations=declarations)
     from lsbench.render import Field, Table
 
     table = Table(title="", fields=[Field("suite", "suite"),

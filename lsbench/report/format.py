@@ -115,6 +115,8 @@ def row_status(row: BoardRow) -> str:
     """A board row's status cell: :func:`status_text`, then what its values rest on
     (no per-case values, a checkpoint)."""
     notes = [] if row.per_case else ["no per-case values"]
+    if getattr(row, "no_finite", ()):
+        notes.append(f"no finite values ({', '.join(row.no_finite)})")
     if row.checkpoint:
         notes.append("from checkpoint")
     return "; ".join([status_text(row.status, row.failure), *notes])

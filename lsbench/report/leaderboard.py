@@ -40,7 +40,7 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
 
 from lsbench.components import MetricSpec
 from lsbench.report import stats
@@ -178,6 +178,9 @@ class BoardRow(BaseModel):
     checkpoint: bool = False
     # The paired test behind rank_group ("wilcoxon", "mcnemar"); None: ranked by value.
     rank_test: str | None = None
+    # Columns whose per-case values are all NaN: shown as "no finite values", nothing
+    # recomputed from them. Not in the row's JSON, which keeps its published shape.
+    no_finite: tuple[str, ...] = Field(default=(), exclude=True)
 
 
 FloatArray = NDArray[np.float64]
@@ -285,6 +288,8 @@ def _recompute(evidence: _Evidence) -> tuple[dict[str, float], dict[str, tuple[f
         split, _, name = column.rpartition("/")
         pooled = np.concatenate(arrays)
         finite = pooled[np.isfinite(pooled)]
+        if not finite.size:
+            continue  # nothing to recompute from: the row says so (_no_finite_values)
         if kind == "abs_error" and name == "mae":
             v, i, c = _accuracy_columns(split, arrays)
             values.update(v)
@@ -304,6 +309,12 @@ def _recompute(evidence: _Evidence) -> tuple[dict[str, float], dict[str, tuple[f
     if hat in values and exact in values and values[exact] > 0:
         values["random/quotient_gap"] = abs(values[hat] - values[exact]) / values[exact]
     return values, intervals, cases
+
+
+def _no_finite_values(evidence: _Evidence) -> tuple[str, ...]:
+    """The columns whose per-case values hold no finite value (every case NaN)."""
+    return tuple(column for column, arrays in sorted(evidence.arrays.items())
+                 if not any(np.isfinite(a).any() for a in arrays))
 
 
 def _row(records: Sequence[Record]) -> tuple[BoardRow, _Evidence]:
@@ -329,8 +340,9 @@ def _row(records: Sequence[Record]) -> tuple[BoardRow, _Evidence]:
     failures = {s: r for s, r in failures.items() if s not in ok_seeds}
     status = "failed" if not ok_seeds else ("partial" if failures else "ok")
     failure = "; ".join(f"seed {s}: {r}" for s, r in sorted(failures.items())) or None
-    metrics = {k: math.fsum(v) / len(v) for k, v in sorted(values.items())}
+    metrics = {k: stats.safe_mean(v) for k, v in sorted(values.items())}
     recomputed, intervals, cases = _recompute(evidence)
+    unmeasured = _no_finite_values(evidence)
     metrics.update(recomputed)
     for column in recomputed:
         better.setdefault(column, "lower")
@@ -343,6 +355,7 @@ def _row(records: Sequence[Record]) -> tuple[BoardRow, _Evidence]:
         better=dict(sorted(better.items())), failure=failure, config=_config_hash(records[0]),
         intervals=dict(sorted(intervals.items())), cases=dict(sorted(cases.items())),
         per_case=bool(aggregates) or not expects or not ok_seeds, checkpoint=checkpoint,
+        no_finite=unmeasured,
     )
     return row, evidence
 

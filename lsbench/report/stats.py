@@ -64,13 +64,49 @@ WILSON_METHOD = "Wilson score interval"
 
 
 def _quantile(q: float) -> Statistic:
-    return lambda x: float(np.quantile(x, q))
+    reduce = _scaled(lambda x, axis: np.quantile(x, q, axis=axis))
+    return lambda x: float(reduce(np.asarray(x, dtype=np.float64), -1))
+
+
+def _scaled(reduce: Callable[[FloatArray, int], object]) -> Callable[[FloatArray, int],
+                                                                    FloatArray]:
+    """``reduce`` (positively homogeneous: a mean, an RMS, a quantile, a maximum) that
+    cannot overflow: where values near float64's limit (1.7e308, in a store an older
+    import let in) make it overflow, it is computed on the values over their largest
+    magnitude and scaled back. Values that do not overflow take the plain path, bit for
+    bit."""
+    def apply(x: FloatArray, axis: int = -1) -> FloatArray:
+        with np.errstate(over="ignore", invalid="ignore"):
+            out = np.asarray(reduce(x, axis), dtype=np.float64)
+        if np.all(np.isfinite(out)) or not x.size:
+            return out
+        scale = float(np.max(np.abs(x)))
+        if not (math.isfinite(scale) and scale > 0):
+            return out
+        with np.errstate(over="ignore", invalid="ignore"):
+            return np.asarray(reduce(x / scale, axis), dtype=np.float64) * scale
+
+    return apply
+
+
+_MEAN = _scaled(lambda x, axis: np.mean(x, axis=axis))
+_RMS = _scaled(lambda x, axis: np.sqrt(np.mean(np.square(x), axis=axis)))
+
+
+def safe_mean(values: Sequence[float]) -> float:
+    """The exactly rounded mean of ``values`` (``math.fsum``), also for values whose sum
+    overflows float64 (then summed over their largest magnitude and scaled back)."""
+    try:
+        return math.fsum(values) / len(values)
+    except OverflowError:
+        scale = max(abs(v) for v in values)
+        return math.fsum(v / scale for v in values) / len(values) * scale
 
 
 # Statistics of per-case |e| the boards show, by name.
 STATISTICS: dict[str, Statistic] = {
-    "mean": lambda x: float(np.mean(x)),
-    "rms": lambda x: float(np.sqrt(np.mean(np.square(x)))),
+    "mean": lambda x: float(_MEAN(x, -1)),
+    "rms": lambda x: float(_RMS(x, -1)),
     "p95": _quantile(0.95),
     "p99": _quantile(0.99),
     "max": lambda x: float(np.max(x)),
@@ -198,11 +234,11 @@ def _vectorised_fast(fn: Statistic, name: Statistic | str) -> Callable[..., Floa
     """numpy's own axis-aware reductions for the named statistics (thousands of
     resamples in one call), a Python loop over rows otherwise."""
     reductions: dict[str, Callable[[FloatArray, int], object]] = {
-        "mean": lambda x, axis: np.mean(x, axis=axis),
-        "rms": lambda x, axis: np.sqrt(np.mean(np.square(x), axis=axis)),
+        "mean": _MEAN,
+        "rms": _RMS,
         "max": lambda x, axis: np.max(x, axis=axis),
-        "p95": lambda x, axis: np.quantile(x, 0.95, axis=axis),
-        "p99": lambda x, axis: np.quantile(x, 0.99, axis=axis),
+        "p95": _scaled(lambda x, axis: np.quantile(x, 0.95, axis=axis)),
+        "p99": _scaled(lambda x, axis: np.quantile(x, 0.99, axis=axis)),
     }
     if isinstance(name, str) and name in reductions:
         reduce = reductions[name]
@@ -231,7 +267,11 @@ def wilcoxon_pvalue(a: ArrayLike, b: ArrayLike) -> float:
     """
     x, y = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     keep = np.isfinite(x) & np.isfinite(y)
-    d = x[keep] - y[keep]
+    with np.errstate(over="ignore"):
+        d = x[keep] - y[keep]
+    # Values near float64's limit: their difference overflows; halved, it cannot.
+    if not np.all(np.isfinite(d)):
+        d = x[keep] / 2 - y[keep] / 2
     if not d.size or not np.any(d != 0):
         return 1.0
     from scipy import stats
@@ -304,7 +344,7 @@ def pairwise_tests(
         n = min(x.size, y.size)
         x, y = x[:n], y[:n]
         keep = np.isfinite(x) & np.isfinite(y)
-        mx, my = (float(np.mean(v[keep])) if keep.any() else math.nan for v in (x, y))
+        mx, my = (float(_MEAN(v[keep], -1)) if keep.any() else math.nan for v in (x, y))
         winner = None
         if keep.any() and mx != my:
             first = (mx < my) if better == "lower" else (mx > my)

@@ -9,8 +9,11 @@ provenance (options and key inputs) and must match, all records share one datase
 identity (one by specification among records of schema 3 and later, one by content
 among older ones: a store migrated to spec identity publishes both), the cell key is
 computed here (the file carries none), every string is bounded
-in length and names hold no control characters. Anything else is refused, naming the
-record's index and field, before a single cell is written. Cells are appended one
+in length and names hold no control characters, and every value is one its metric can
+have (:mod:`lsbench.storage.bounds`: finite and bounded, in its unit's and declared
+style's range, per-case arrays as long as the cell's cases, aggregates that their own
+per-case values give). Anything else is refused, naming the record's index and field,
+before a single cell is written. Cells are appended one
 transaction each, like ``lsbench run``'s; cells already stored are skipped (see
 :func:`import_results`), so importing twice is harmless.
 """
@@ -18,14 +21,16 @@ transaction each, like ``lsbench run``'s; cells already stored are skipped (see
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
 
+from lsbench.components import MetricSpec
 from lsbench.errors import InputError, validation_problem
+from lsbench.storage.bounds import verify_values
 from lsbench.storage.records import (
     SPEC_IDENTITY_SCHEMA,
     FailureRecord,
@@ -149,8 +154,13 @@ def _verify_dataset(record: Record, index: int, path: Path,
                       f"{first[0]}'s: one suite has one dataset")
 
 
-def verify_records(results: ResultsFile, path: Path) -> None:
-    """Refuse a file whose records do not prove what they claim (see the module doc)."""
+def verify_records(results: ResultsFile, path: Path, *,
+                   declarations: Mapping[str, Sequence[MetricSpec]] | None = None) -> None:
+    """Refuse a file whose records do not prove what they claim (see the module doc).
+
+    ``declarations`` (task name to its declared metrics, from the registry) add each
+    metric's declared style and tolerance to the bounds of its values.
+    """
     datasets: dict[bool, tuple[int, str]] = {}
     for index, record in enumerate(results.records):
         _verify_strings(record, index, path)
@@ -161,6 +171,9 @@ def verify_records(results: ResultsFile, path: Path) -> None:
         else:
             _verify_options_hash(record, index, path)
         _verify_dataset(record, index, path, datasets)
+    problem = verify_values(results.records, declarations or {})
+    if problem is not None:
+        raise _refuse(path, *problem)
 
 
 def _cells(results: ResultsFile, path: Path) -> dict[str, list[Record]]:
@@ -187,17 +200,19 @@ def _cells(results: ResultsFile, path: Path) -> dict[str, list[Record]]:
     return groups
 
 
-def import_results(results: ResultsFile, store: Store, *,
-                   source: str | Path = "results") -> ImportSummary:
+def import_results(results: ResultsFile, store: Store, *, source: str | Path = "results",
+                   declarations: Mapping[str, Sequence[MetricSpec]] | None = None
+                   ) -> ImportSummary:
     """Append the cells of ``results`` (from :func:`read_results_file`) to ``store``.
 
-    Nothing is written unless every cell is whole and of the file's suite (else
+    Nothing is written unless every record verifies (:func:`verify_records`, with the
+    tasks' ``declarations``) and every cell is whole and of the file's suite (else
     :class:`InputError` naming ``source``). A cell whose key is stored as a success
     is skipped, and so is an imported failure of a key stored at all; a stored
     failure is superseded by an imported success (the store keeps both attempts, as
     for a rerun).
     """
-    verify_records(results, Path(source))
+    verify_records(results, Path(source), declarations=declarations)
     groups = _cells(results, Path(source))
     done = store.completed_keys()
     seen = {r.cell.key() for r in store.records()}

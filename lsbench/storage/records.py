@@ -37,6 +37,7 @@ from pydantic import AfterValidator, Field, TypeAdapter
 from lsbench.approximator import Kind
 from lsbench.components import FrozenModel, Identifier, Metric, Name, PerCase, finite
 from lsbench.storage.provenance import Environment, stable_hash
+from lsbench.suites import MAX_SEED
 
 __all__ = [
     "RECORD_SCHEMA_VERSION",
@@ -84,7 +85,9 @@ class CellInfo(FrozenModel):
     approximator_kind: Kind
     options_hash: str
     dataset_hash: str
-    seed: int
+    # Bounded as a suite's seeds are (numpy's 32-bit seeds), so an imported seed fits
+    # the store's integer column and every seed a run can be given.
+    seed: Annotated[int, Field(ge=0, le=MAX_SEED)]
     reference: bool = False
     # Hash of the configuration without the seed (version, options, fit, max_cases, task
     # spec, data): the seeds of one board row share it. None in schema 1 records.

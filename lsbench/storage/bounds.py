@@ -1,0 +1,196 @@
+"""What an imported value may be: bounded by its metric, consistent with its cell.
+
+An untrusted results file could carry values no task computes (1.7e308, a negative
+count, a fraction of 3, per-case arrays of another length than the cell's cases, an
+aggregate its own per-case values do not give). Boards then overflow or show what was
+never measured, and the store is append-only, so :func:`verify_values` refuses such a
+file before a cell is written. The bounds come from the metric itself (its unit), from
+its task's declaration (:class:`~lsbench.components.MetricSpec`: style and tolerance)
+and from the per-case kinds the shipped tasks write; an aggregate is recomputed from its
+per-case values and must agree within the metric's declared tolerance
+(:func:`~lsbench.components.metric_tolerance`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import TypeAlias
+
+import numpy as np
+from numpy.typing import NDArray
+
+from lsbench.components import (
+    DEFAULT_TOLERANCE,
+    LABEL_RTOL,
+    MetricSpec,
+    metric_tolerance,
+)
+from lsbench.storage.records import FailureRecord, MetricRecord
+
+__all__ = ["MAX_MAGNITUDE", "Declarations", "Problem", "verify_values"]
+
+Record = MetricRecord | FailureRecord
+Declarations: TypeAlias = Mapping[str, Sequence[MetricSpec]]
+# (record index, field, message): the caller words the refusal.
+Problem: TypeAlias = tuple[int, str, str]
+FloatArray: TypeAlias = NDArray[np.float64]
+
+# No task measures anything near float64's range; a sum of a few such values overflows.
+MAX_MAGNITUDE = 1e300
+# Units whose values cannot be negative (a time, a rate, a size).
+_NON_NEGATIVE_UNITS = frozenset({"s", "1/s", "bytes"})
+_NON_NEGATIVE_STYLES = frozenset({"count", "time", "rate", "bytes"})
+# Per-case kinds the shipped tasks write, with the interval their values lie in.
+_KIND_RANGE: dict[str, tuple[float, float]] = {
+    "abs_error": (0.0, MAX_MAGNITUDE), "passed": (0.0, 1.0),
+    "quotient": (0.0, MAX_MAGNITUDE), "exact_quotient": (0.0, MAX_MAGNITUDE),
+}
+# The cell's number of cases on a split, which its per-case arrays must have.
+_CASES = "n_cases"
+
+
+def _quantile(q: float) -> Callable[[FloatArray], float]:
+    return lambda x: float(np.quantile(x, q))
+
+
+def _rms(x: FloatArray) -> float:
+    scale = float(np.max(np.abs(x)))
+    return scale * float(np.sqrt(np.mean(np.square(x / scale)))) if scale > 0 else 0.0
+
+
+# (per-case kind, metric name) -> how the metric aggregates the per-case values of its
+# cell and split (finite values only), as the shipped tasks compute it.
+_AGGREGATES: dict[tuple[str, str], Callable[[FloatArray], float]] = {
+    ("abs_error", "mae"): lambda x: float(np.mean(x)),
+    ("abs_error", "rmse"): _rms,
+    ("abs_error", "max_abs"): lambda x: float(np.max(x)),
+    ("abs_error", "p95_abs"): _quantile(0.95),
+    ("abs_error", "p99_abs"): _quantile(0.99),
+    ("passed", "pass_rate"): lambda x: float(np.mean(x)),
+    ("min_u", "min_u"): lambda x: float(np.min(x)),
+    ("ultimate_bound", "ultimate_bound"): lambda x: float(np.max(x)),
+    ("quotient", "max_quotient"): lambda x: float(np.max(x)),
+    ("exact_quotient", "exact_max_quotient"): lambda x: float(np.max(x)),
+}
+
+
+def _spec(declarations: Declarations, task: str, name: str) -> MetricSpec | None:
+    return next((m for m in declarations.get(task, ()) if m.name == name), None)
+
+
+def _value_problem(record: MetricRecord, declarations: Declarations) -> str | None:
+    """Why ``record``'s value cannot be what its metric measures, or None."""
+    m = record.metric
+    if not abs(m.value) <= MAX_MAGNITUDE:
+        return f"{m.name} = {m.value!r} is beyond ±{MAX_MAGNITUDE:g}, which no metric measures"
+    spec = _spec(declarations, record.cell.task, m.name)
+    style = spec.style if spec is not None else None
+    if style == "fraction" and not 0.0 <= m.value <= 1.0:
+        return f"{m.name} = {m.value!r} is a fraction, so lies in [0, 1]"
+    counts = style == "count" or m.name == _CASES
+    if counts and not (m.value >= 0 and float(m.value).is_integer()):
+        return f"{m.name} = {m.value!r} is a count, so a whole number at least 0"
+    if (m.unit in _NON_NEGATIVE_UNITS or style in _NON_NEGATIVE_STYLES) and m.value < 0:
+        return f"{m.name} = {m.value!r} is in {m.unit!r}, so at least 0"
+    return None
+
+
+def _per_case_problem(record: MetricRecord) -> str | None:
+    """Why ``record``'s per-case values cannot be what their kind is, or None."""
+    pc = record.metric.per_case
+    if pc is None:
+        return None
+    values = pc.values()
+    measured = values[~np.isnan(values)]
+    if measured.size and not float(np.max(np.abs(measured))) <= MAX_MAGNITUDE:
+        return f"a value is beyond ±{MAX_MAGNITUDE:g}, which no metric measures"
+    lo, hi = _KIND_RANGE.get(pc.kind, (-MAX_MAGNITUDE, MAX_MAGNITUDE))
+    if measured.size and float(measured.min()) < lo:
+        return f"{pc.kind} values are at least {lo:g}, got {float(measured.min())!r}"
+    if measured.size and float(measured.max()) > hi:
+        return f"{pc.kind} values are at most {hi:g}, got {float(measured.max())!r}"
+    return None
+
+
+def _own_problems(records: Sequence[Record], declarations: Declarations) -> list[Problem]:
+    out: list[Problem] = []
+    for index, record in enumerate(records):
+        if not isinstance(record, MetricRecord):
+            continue
+        if (why := _value_problem(record, declarations)) is not None:
+            out.append((index, "metric.value", why))
+        if (why := _per_case_problem(record)) is not None:
+            out.append((index, "metric.per_case", why))
+    return out
+
+
+def _by_cell_split(records: Sequence[Record]) -> dict[tuple[str, str], list[int]]:
+    groups: dict[tuple[str, str], list[int]] = {}
+    for index, record in enumerate(records):
+        if isinstance(record, MetricRecord):
+            groups.setdefault((record.cell.key(), record.metric.split or ""), []).append(index)
+    return groups
+
+
+def _length_problems(records: Sequence[Record], indices: Sequence[int]) -> list[Problem]:
+    """Per-case arrays of one cell and split have one length: the split's ``n_cases``."""
+    metrics = {i: records[i] for i in indices}
+    cases = next((float(r.metric.value) for r in metrics.values()
+                  if isinstance(r, MetricRecord) and r.metric.name == _CASES), None)
+    first: tuple[int, int] | None = None
+    out: list[Problem] = []
+    for index, record in metrics.items():
+        pc = record.metric.per_case if isinstance(record, MetricRecord) else None
+        if pc is None:
+            continue
+        if cases is not None and pc.count != cases:
+            out.append((index, "metric.per_case.count", f"{pc.count} per-case values, but the "
+                        f"cell reports {_CASES} = {cases:g} on this split"))
+        elif first is not None and pc.count != first[1]:
+            out.append((index, "metric.per_case.count", f"{pc.count} per-case values, but "
+                        f"record {first[0]} of the same cell and split has {first[1]}"))
+        first = first or (index, pc.count)
+    return out
+
+
+def _aggregate_problems(records: Sequence[Record], indices: Sequence[int],
+                        declarations: Declarations) -> list[Problem]:
+    """Each aggregate recomputed from the per-case values of its cell and split."""
+    metrics = [(i, r) for i in indices if isinstance(r := records[i], MetricRecord)]
+    arrays = {r.metric.per_case.kind: r.metric.per_case.values()
+              for _, r in metrics if r.metric.per_case is not None}
+    out: list[Problem] = []
+    for index, record in metrics:
+        for kind, values in arrays.items():
+            statistic = _AGGREGATES.get((kind, record.metric.name))
+            finite = values[np.isfinite(values)]
+            if statistic is None or not finite.size:
+                continue
+            with np.errstate(all="ignore"):
+                expected = statistic(finite)
+            tolerance = metric_tolerance(declarations.get(record.cell.task, ()),
+                                         record.metric.name, record.metric.unit)
+            if not tolerance.judged:
+                tolerance = DEFAULT_TOLERANCE
+            allowed = tolerance.atol + max(tolerance.rtol, LABEL_RTOL) * abs(expected)
+            if not abs(record.metric.value - expected) <= allowed:
+                out.append((index, "metric.value", f"{record.metric.name} = "
+                            f"{record.metric.value!r}, but recomputed from the cell's "
+                            f"{kind} per-case values it is {expected!r} (tolerance "
+                            f"{allowed:.3g})"))
+    return out
+
+
+def verify_values(records: Sequence[Record], declarations: Declarations) -> Problem | None:
+    """The first value of ``records`` that its metric cannot have (see the module doc),
+    or None: every record's own bounds first, then each cell's consistency."""
+    own = _own_problems(records, declarations)
+    if own:
+        return own[0]
+    for indices in _by_cell_split(records).values():
+        found = (_length_problems(records, indices)
+                 or _aggregate_problems(records, indices, declarations))
+        if found:
+            return min(found)
+    return None
+
