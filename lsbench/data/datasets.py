@@ -423,7 +423,13 @@ def data_dir(directory: str | os.PathLike[str] | None = None) -> Path:
         return Path(directory)
     env = os.environ.get(DATA_ENV)
     if env:
-        return Path(env)
+        # "~/x" is the user's folder, as a shell would read it; "~nouser/x" is refused
+        # rather than made a literal "./~nouser" folder.
+        expanded = os.path.expanduser(env)
+        if expanded.startswith("~"):
+            raise InputError(f"{DATA_ENV}={env!r} names the home folder of an unknown user",
+                             argument=DATA_ENV, value=env)
+        return Path(expanded)
     return Path(platformdirs.user_data_dir("lsbench")) / "datasets"
 
 
@@ -468,6 +474,32 @@ def load_dataset(path: str | os.PathLike[str]) -> Dataset:
     return dataset
 
 
+# Cached labels re-solved on load, and how far they may be from the solver's: labels are
+# roots to 5e-13 (lsbench.components.ZETA_ATOL), so 1e-10 is no rounding but an edit.
+SPOT_CHECKS = 4
+SPOT_TOLERANCE = 1e-10
+
+
+def _labels_agree(dataset: Dataset) -> bool:
+    """Whether a few of ``dataset``'s labels, drawn at random, are the exact solver's.
+
+    A cache file's hash proves it is whole, not that it is right: a file rewritten with
+    its hash recomputed (labels shifted by 0.01, say) verifies. The samples are drawn
+    afresh on each load, so an edit of some labels cannot pick the ones checked.
+    """
+    size = len(dataset)
+    if size == 0:
+        return True
+    index = np.sort(np.random.default_rng().choice(size, min(SPOT_CHECKS, size),
+                                                   replace=False))
+    try:
+        solution = solve_lotka_sharpe(dataset.k[index], dataset.mu[index], dataset.a)
+    except (InputError, ValueError, FloatingPointError):
+        return False
+    return bool(np.allclose(solution.zeta, dataset.zeta[index], rtol=SPOT_TOLERANCE,
+                            atol=SPOT_TOLERANCE, equal_nan=True))
+
+
 def load_split(split: str, *, size: int | None = None, seed: int = 0, n: int | None = None,
                A: float = 1.0, directory: str | os.PathLike[str] | None = None,
                cache: bool = True, splits: Mapping[str, SplitInfo] = BUILTIN_SPLITS
@@ -489,7 +521,10 @@ def load_split(split: str, *, size: int | None = None, seed: int = 0, n: int | N
         try:
             dataset = load_dataset(path)
             if dataset.meta.get("format") == FORMAT_VERSION and dataset.spec_hash == identity:
-                return dataset
+                if _labels_agree(dataset):
+                    return dataset
+                _log.warning("rebuilding %s: its labels disagree with the exact solver",
+                             path)
         except InputError as exc:
             _log.warning("rebuilding %s: %s", path, exc)
     dataset = build_dataset(spec, splits)
