@@ -16,6 +16,7 @@ from __future__ import annotations
 import base64
 import binascii
 import math
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, Protocol, runtime_checkable
@@ -167,6 +168,13 @@ class MetricSpec:
     headline_title: str = ""
     tolerance: Tolerance | None = None
 
+    def __post_init__(self) -> None:
+        try:
+            printable(self.name)
+        except ValueError as exc:
+            raise InputError(f"MetricSpec.name {exc}: a metric's name is shown on every "
+                             "board", argument="MetricSpec.name", value=self.name) from None
+
     def column(self, split: str | None = None) -> str:
         """The column id (``split/name``, or ``name``) of this metric on ``split``
         (default: its declared one)."""
@@ -235,9 +243,24 @@ def _finite_series(values: tuple[float, ...]) -> tuple[float, ...]:
     return values
 
 
+# C0 and C1 control characters, DEL and the bidirectional overrides: a name holding one
+# would reach a terminal, a README, a web page or a spreadsheet as a command, not text.
+_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
+
+
+def printable(name: str) -> str:
+    """``name`` if it holds no control character (see ``_CONTROL``), else ValueError."""
+    if (bad := _CONTROL.search(name)) is not None:
+        raise ValueError(f"{name!r} holds the control character U+{ord(bad.group()):04X}")
+    return name
+
+
 Finite = Annotated[float, AfterValidator(finite)]
 FiniteSeries = Annotated[tuple[float, ...], AfterValidator(_finite_series)]
 Name = Annotated[str, Field(min_length=1, max_length=_NAME_MAX)]
+# A metric's or a per-case kind's name: shown on every board, so printable.
+MetricName = Annotated[str, Field(min_length=1, max_length=_NAME_MAX),
+                       AfterValidator(printable)]
 # Suites and tasks name folders and files when published: no separators, no dot-dot.
 Identifier = Annotated[str, Field(min_length=1, max_length=_NAME_MAX,
                                   pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")]
@@ -257,7 +280,7 @@ class PerCase(FrozenModel):
     the cases, when they depend on it.
     """
 
-    kind: Name
+    kind: MetricName
     count: Annotated[int, Field(ge=1, le=_PER_CASE_MAX)]
     data: str
     seed: int | None = None
@@ -309,10 +332,10 @@ class Metric(FrozenModel):
         The per-case values the metric aggregates (:class:`PerCase`), or ``None``.
     """
 
-    name: Name
+    name: MetricName
     value: Finite
-    unit: str = "1"
-    split: str | None = None
+    unit: Annotated[str, AfterValidator(printable)] = "1"
+    split: MetricName | None = None
     better: Literal["lower", "higher", "none"] = "lower"
     series: dict[str, FiniteSeries] | None = None
     per_case: PerCase | None = None
