@@ -8,6 +8,8 @@ exit code 3 and every other :class:`LsbenchError` (bad input) to exit code 2.
 
 from __future__ import annotations
 
+import signal
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -27,6 +29,8 @@ __all__ = [
     "PluginError",
     "PluginFault",
     "ValidationProblem",
+    "interrupt_mark",
+    "is_plugin_exit",
     "plugin_call",
     "validation_problem",
 ]
@@ -134,6 +138,8 @@ def validation_problem(exc: ValidationError, fallback: str = "(top level)") -> V
         count=len(errors),
         kind=str(first["type"]),
     )
+
+
 class PluginFault(PluginError):
     """Plugin code raised: ``"krr-laplace.fit raised TypeError: ..."`` (the cause chained).
 
@@ -144,9 +150,55 @@ class PluginFault(PluginError):
     """
 
     def __init__(self, plugin: str, method: str, exc: BaseException) -> None:
-        super().__init__(f"{plugin}.{method} raised {type(exc).__name__}: {exc}")
+        detail = f": {exc}" if str(exc) else ""
+        super().__init__(f"{plugin}.{method} raised {type(exc).__name__}{detail}")
         self.plugin = plugin
         self.method = method
+
+
+# Who owns a SystemExit or a KeyboardInterrupt raised while plugin code runs. A plugin
+# that calls sys.exit() (or raises KeyboardInterrupt itself) has failed: lsbench must
+# neither stop with the plugin's exit code nor pass a CI gate on it. The user's Ctrl-C
+# must still stop lsbench. The rule: SystemExit from plugin code is always the plugin's;
+# a KeyboardInterrupt is the user's only when SIGINT delivered it. In the main thread,
+# Python's default SIGINT handler is replaced by one that raises the same
+# KeyboardInterrupt and counts the signals; a KeyboardInterrupt met while the count has
+# not moved since the plugin call began was raised synchronously by code, so it is the
+# plugin's. Where SIGINT is ignored, or outside the main thread (signals reach only the
+# main thread), no signal can raise it, so it is the plugin's too. Under a SIGINT
+# handler of somebody else's, lsbench cannot tell and treats it as the user's.
+_SIGINTS = 0
+
+
+def _count_sigint(signum: int, frame: object) -> None:
+    global _SIGINTS
+    _SIGINTS += 1
+    raise KeyboardInterrupt
+
+
+def interrupt_mark() -> int | None:
+    """The SIGINTs counted so far (installing the counting handler in place of Python's
+    default one), or ``None`` when a KeyboardInterrupt cannot be attributed."""
+    in_main = threading.current_thread() is threading.main_thread()
+    handler = signal.getsignal(signal.SIGINT)
+    if in_main and handler is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _count_sigint)
+        handler = _count_sigint
+    if not in_main or handler in (_count_sigint, signal.SIG_IGN, signal.SIG_DFL):
+        return _SIGINTS
+    return None
+
+
+def is_plugin_exit(exc: BaseException, mark: int | None) -> bool:
+    """Whether ``exc``, raised by plugin code called after :func:`interrupt_mark` gave
+    ``mark``, is a failure of the plugin: any ``SystemExit`` (code 0 included), and a
+    ``KeyboardInterrupt`` that no SIGINT of the user's delivered."""
+    if isinstance(exc, SystemExit):
+        return True
+    if isinstance(exc, KeyboardInterrupt):
+        in_main = threading.current_thread() is threading.main_thread()
+        return mark is not None and (not in_main or mark == _SIGINTS)
+    return False
 
 
 @contextmanager
@@ -154,11 +206,18 @@ def plugin_call(plugin: str, method: str) -> Iterator[None]:
     """Turn an exception of plugin code into one :class:`PluginFault` line.
 
     lsbench's own errors (an :class:`InputError` the plugin raised on bad input, on
-    purpose) pass through unchanged.
+    purpose) pass through unchanged. ``SystemExit`` and a ``KeyboardInterrupt`` the
+    plugin raised itself are faults of the plugin too; the user's Ctrl-C passes
+    (:func:`is_plugin_exit`).
     """
+    mark = interrupt_mark()
     try:
         yield
     except LsbenchError:
         raise
     except Exception as exc:
+        raise PluginFault(plugin, method, exc) from exc
+    except (SystemExit, KeyboardInterrupt) as exc:
+        if not is_plugin_exit(exc, mark):
+            raise
         raise PluginFault(plugin, method, exc) from exc

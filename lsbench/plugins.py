@@ -56,6 +56,8 @@ from lsbench.errors import (
     LsbenchError,
     PluginError,
     PluginFault,
+    interrupt_mark,
+    is_plugin_exit,
     plugin_call,
     validation_problem,
 )
@@ -298,7 +300,19 @@ def _conflict_error(kind: str, name: str, providers: Sequence[Provider]) -> Plug
                        f"of them ({ENV_VAR} selects entry points, --plugin adds files)")
 
 
+# What plugin code may raise and lsbench catches: any Exception, and the SystemExit or
+# KeyboardInterrupt that is the plugin's own (lsbench.errors.is_plugin_exit); each site
+# re-raises a user's Ctrl-C.
+_PLUGIN_RAISES = (Exception, SystemExit, KeyboardInterrupt)
+
+
+def _reraise_user_interrupt(exc: BaseException, mark: int | None) -> None:
+    if not isinstance(exc, Exception) and not is_plugin_exit(exc, mark):
+        raise exc
+
+
 def _construct(cls: type[Approximator], options: Mapping[str, Any]) -> Approximator:
+    mark = interrupt_mark()
     try:
         return cls(**options)
     except LsbenchError:
@@ -311,7 +325,8 @@ def _construct(cls: type[Approximator], options: Mapping[str, Any]) -> Approxima
             f"(got {problem.value!r}; options: {known})",
             argument=problem.where, value=problem.value, where=cls.name,
         ) from None
-    except Exception as exc:
+    except _PLUGIN_RAISES as exc:
+        _reraise_user_interrupt(exc, mark)
         raise PluginFault(cls.name, "__init__", exc) from exc
 
 
@@ -423,10 +438,12 @@ class _Builder:
                                           "wrapper")
                 continue
             self.calling, mark = provider, len(self.pending)
+            interrupts = interrupt_mark()
             try:
                 # As pluggy does: pass only the arguments the implementation declares.
                 impl.function(*({"register": register}[name] for name in impl.argnames))
-            except Exception as exc:
+            except _PLUGIN_RAISES as exc:
+                _reraise_user_interrupt(exc, interrupts)
                 del self.pending[mark:]
                 self._drop(key, provider, exc)
             finally:
@@ -446,6 +463,7 @@ class _Builder:
                 name = obj.name
             else:
                 name = _component_name(kind, obj, name, provider)
+                _validate_component(kind, obj, name, provider)
             self.pending.append((kind, str(name), obj, provider))
 
         return register
@@ -491,6 +509,60 @@ def _component_name(kind: str, obj: Any, name: str | None, provider: Provider) -
     return name
 
 
+def _validate_component(kind: str, obj: Any, name: str, provider: Provider) -> None:
+    """Check a task, split or scenario against its contract when it is registered, so that
+    a bad one is one line naming its plugin instead of an error far from it."""
+    problem = {"task": _task_problem, "split": _split_problem,
+               "scenario": _scenario_problem}[kind](obj)
+    if problem:
+        raise PluginError(f"{provider.describe()} registered the {kind} {name!r}: {problem}")
+
+
+def _task_problem(cls: Any) -> str:
+    from lsbench.components import TaskOptions
+
+    if not inspect.isclass(cls):
+        return f"a task is a class, got {type(cls).__name__}"
+    names = ("name", "version", "Options", "metrics", "run")
+    found: dict[str, Any] = {a: getattr(cls, a) for a in names if hasattr(cls, a)}
+    missing = [a for a in names if a not in found]
+    if missing:
+        return f"it has no attribute {missing[0]!r}"
+    if not isinstance(found["version"], str):
+        return f"version is {found['version']!r}, not a string"
+    if not (inspect.isclass(found["Options"]) and issubclass(found["Options"], TaskOptions)):
+        return "Options does not subclass lsbench.components.TaskOptions"
+    metrics = found["metrics"]
+    if not (isinstance(metrics, tuple) and all(isinstance(m, MetricSpec) for m in metrics)):
+        return "metrics is not a tuple of MetricSpec"
+    if not callable(found["run"]):
+        return "run is not callable"
+    return ""
+
+
+def _split_problem(info: Any) -> str:
+    if not isinstance(info, SplitInfo):
+        return f"a split is a SplitInfo, got {type(info).__name__}"
+    if isinstance(info.size, bool) or not isinstance(info.size, int) or info.size <= 0:
+        return f"size is {info.size!r}, not a positive integer"
+    if info.n is not None and (isinstance(info.n, bool) or not isinstance(info.n, int)
+                               or info.n < 3):
+        return f"n is {info.n!r}, not None or an integer of at least 3"
+    if not callable(info.build):
+        return f"build is {info.build!r}, not callable"
+    return ""
+
+
+def _scenario_problem(scenario: Any) -> str:
+    if not isinstance(scenario, Scenario):
+        return f"a scenario is a Scenario, got {type(scenario).__name__}"
+    if scenario.kind not in ("plant", "initial-condition"):
+        return f"kind is {scenario.kind!r}, not 'plant' or 'initial-condition'"
+    if not callable(scenario.build):
+        return f"build is {scenario.build!r}, not callable"
+    return ""
+
+
 def _entry_point_provider(ep: metadata.EntryPoint) -> Provider:
     dist = ep.dist
     return Provider(
@@ -514,9 +586,11 @@ def _load_entry_points(builder: _Builder, selection: frozenset[str] | None,
                 builder.registry.filtered[_normalize(ep.name)] = provider
                 continue
             matched |= names & selection
+        mark = interrupt_mark()
         try:
             module = ep.load()
-        except Exception as exc:
+        except _PLUGIN_RAISES as exc:
+            _reraise_user_interrupt(exc, mark)
             builder.fail(provider, exc)
             continue
         builder.add(module, provider)
@@ -558,9 +632,11 @@ def _load_files(builder: _Builder, plugin_paths: Iterable[str | Path]) -> None:
                 f"--plugin {raw}: no such file", argument="--plugin", value=str(raw)
             )
         provider = Provider(plugin=path.name, path=str(path))
+        mark = interrupt_mark()
         try:
             module = _import_file(path)
-        except Exception as exc:
+        except _PLUGIN_RAISES as exc:
+            _reraise_user_interrupt(exc, mark)
             builder.fail(provider, exc)
             continue
         builder.add(module, provider)

@@ -45,7 +45,7 @@ from lsbench.approximator import (
     fit_approximator,
 )
 from lsbench.data.families import sample_paper_family
-from lsbench.errors import InputError, LsbenchError
+from lsbench.errors import InputError, LsbenchError, interrupt_mark, is_plugin_exit
 from lsbench.extras import describe_missing
 from lsbench.grid import age_grid, as_grid
 from lsbench.operators import lotka_sharpe
@@ -621,11 +621,13 @@ def check_approximator(
     allowed = dict(allowed_failures or {})
     results = []
     for check in applicable_checks(template):
+        mark = interrupt_mark()
         try:
             check(template, data)
-        except Exception as exc:
+        except (Exception, SystemExit, KeyboardInterrupt) as exc:
+            _reraise_user_interrupt(exc, mark)
             hint = describe_missing(exc)
-            reason = f"{type(exc).__name__}: {exc}" + (f" ({hint})" if hint else "")
+            reason = _reason(template.name, exc) + (f" ({hint})" if hint else "")
             results.append(CheckResult(template.name, check.name, False, reason,
                                        allowed.get(check.name)))
         else:
@@ -814,13 +816,29 @@ def check_split(name: str, info: Any, *, size: int = 8, n: int = 101) -> list[Ch
     return _run_named(name, {"check_split_labels": labels, "check_split_stable_hash": stable_hash})
 
 
+def _reraise_user_interrupt(exc: BaseException, mark: int | None) -> None:
+    # A SystemExit or KeyboardInterrupt of the plugin's own fails the check like any
+    # exception (a CI gate must not pass on sys.exit(0)); the user's Ctrl-C stops the kit.
+    if not isinstance(exc, Exception) and not is_plugin_exit(exc, mark):
+        raise exc
+
+
+def _reason(subject: str, exc: BaseException) -> str:
+    if isinstance(exc, Exception):
+        return f"{type(exc).__name__}: {exc}"
+    return (f"{subject} raised {type(exc).__name__}({exc}): plugin code must not exit or "
+            "interrupt the process")
+
+
 def _run_named(subject: str, checks: Mapping[str, Callable[[], None]]) -> list[CheckResult]:
     results = []
     for check_name, check in checks.items():
+        mark = interrupt_mark()
         try:
             check()
-        except Exception as exc:
-            results.append(CheckResult(subject, check_name, False, f"{type(exc).__name__}: {exc}"))
+        except (Exception, SystemExit, KeyboardInterrupt) as exc:
+            _reraise_user_interrupt(exc, mark)
+            results.append(CheckResult(subject, check_name, False, _reason(subject, exc)))
         else:
             results.append(CheckResult(subject, check_name, True))
     return results

@@ -9,7 +9,9 @@ torch: pip install 'lsbench[learned]'``, :mod:`lsbench.extras`): exit code 2 for
 input. Exit code 3 is a failure of a plugin or of lsbench, not of the input: an
 exception inside plugin code is one line naming the plugin and the method
 (:class:`~lsbench.errors.PluginError`, e.g. ``krr-laplace.fit raised TypeError: ...``),
-an unexpected exception is one line naming it. ``--traceback`` (before or after the
+an unexpected exception is one line naming it, and so is a ``SystemExit`` or
+``KeyboardInterrupt`` raised by plugin code (never lsbench's exit status; only the user's
+Ctrl-C is exit 130, :func:`~lsbench.errors.is_plugin_exit`). ``--traceback`` (before or after the
 command) or ``LSBENCH_DEBUG=1`` shows the traceback. Messages are printed with their
 control characters escaped (:mod:`lsbench.cli.safe`).
 """
@@ -24,7 +26,7 @@ import traceback
 from collections.abc import Sequence
 from typing import Any
 
-from lsbench.errors import LsbenchError, PluginError
+from lsbench.errors import LsbenchError, PluginError, interrupt_mark, is_plugin_exit
 
 __all__ = ["main"]
 
@@ -123,6 +125,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(escape_controls(f"lsbench {args.command}: {message}", one_line=True),
               file=sys.stderr)
 
+    mark = interrupt_mark()  # from here on, a Ctrl-C of the user's is counted
     try:
         return _call(args)
     except LsbenchError as exc:
@@ -136,9 +139,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MemoryError:
         say("error: the input needs more memory than this machine has")
         return 2
-    except KeyboardInterrupt:
-        print(f"lsbench {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except (SystemExit, KeyboardInterrupt) as exc:
+        if not is_plugin_exit(exc, mark):
+            print(f"lsbench {args.command}: interrupted", file=sys.stderr)
+            return 130
+        # No lsbench handler exits or raises KeyboardInterrupt itself: this came from
+        # plugin code that no plugin_call wrapped, and must not end lsbench with its code.
+        say(f"error: plugin code raised {type(exc).__name__}({exc}): a plugin must not "
+            "exit or interrupt the process (rerun with --traceback for where)")
+        if args.traceback:
+            traceback.print_exc()
+        return 3
     except BrokenPipeError:
         # The reader went away (`lsbench list --json | head`): stop quietly, and point
         # stdout at devnull so the interpreter's final flush does not raise again.

@@ -20,6 +20,7 @@ __all__ = ["register"]
 
 
 def _results(args: argparse.Namespace) -> tuple[str, list[Any]]:
+    from lsbench.errors import plugin_call
     from lsbench.plugins import get_registry
     from lsbench.testing import check_approximator, check_split, check_task, instance_for_tests
 
@@ -29,8 +30,12 @@ def _results(args: argparse.Namespace) -> tuple[str, list[Any]]:
         return args.name, check_task(registry.component("task", args.name), options=options)
     if args.what == "split":
         return args.name, check_split(args.name, registry.component("split", args.name))
-    template = (registry.create(args.name, **options) if options
-                else instance_for_tests(registry.get(args.name)))
+    if options:
+        template = registry.create(args.name, **options)
+    else:
+        cls = registry.get(args.name)
+        with plugin_call(args.name, "for_tests"):
+            template = instance_for_tests(cls)
     return template.name, check_approximator(template)
 
 
@@ -58,7 +63,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         description="Run every applicable check of lsbench.testing on the approximator "
         "NAME (built with its test options unless --option is given). Exit code 0 when "
         "every check passes, 1 when one fails, 2 on bad input, 3 when the plugin fails "
-        "outside a check.",
+        "outside a check. Plugin code that raises SystemExit (any code) or "
+        "KeyboardInterrupt fails the check it runs in (exit 1), or outside a check is a "
+        "plugin failure (exit 3); only the user's Ctrl-C stops the kit.",
     )
     parser.add_argument("name", help="registry name of the approximator (or task, split)")
     kind = parser.add_mutually_exclusive_group()

@@ -122,6 +122,9 @@ def _components(args: argparse.Namespace, kind: str) -> int:
                "description": _describe(c.obj)}
               for clashing in registry.component_conflicts[kind].values() for c in clashing]
     table.sort(key=lambda row: (row["name"], row["provider"]))
+    # A plugin whose hook raised (or exited) is listed too, after what did register.
+    table += [{"name": "-", "provider": f.provider.describe(), "status": "failed",
+               "description": f.error} for f in registry.failures]
     return _emit_rows(args, ("name", "status", "provider", "description"), table)
 
 

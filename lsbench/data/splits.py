@@ -9,13 +9,17 @@ split (tasks read ``a``, ``k``, ``mu``, ``zeta`` and, for closed loops, ``g``);
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Mapping
+import signal
+import threading
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from functools import lru_cache
 from types import MappingProxyType
 
 from lsbench.approximator import LabelledSet, data_identity
 from lsbench.components import SplitInfo
 from lsbench.data.datasets import BUILTIN_SPLITS, load_split
+from lsbench.errors import PluginError, plugin_call
 from lsbench.suites import SuiteData
 
 __all__ = ["build_splits", "dataset_hash"]
@@ -32,26 +36,72 @@ def _cached(spec_json: str, cache: bool,
         info = splits.get(name)
         return n if n is not None else (None if info is not None and info.n else spec.n)
 
-    return {
-        name: load_split(split.split or name, size=split.size, seed=spec.seed,
-                         n=grid_size(split.split or name, split.n), A=spec.A, cache=cache,
-                         splits=splits)
-        for name, split in sorted(spec.splits.items())
-    }
+    built: dict[str, LabelledSet] = {}
+    for name, split in sorted(spec.splits.items()):
+        registered = split.split or name
+        # A plugin's builder raising names its split (a wrong return type is named by
+        # build_dataset); a timeout is attributed to the split being built.
+        try:
+            with plugin_call(f"split {registered!r}", "build"):
+                built[name] = load_split(registered, size=split.size, seed=spec.seed,
+                                         n=grid_size(registered, split.n), A=spec.A,
+                                         cache=cache, splits=splits)
+        except _Expired as expired:
+            raise PluginError(f"split {registered!r}: building it took longer than "
+                              f"{expired.seconds:g} s (--cell-timeout)") from None
+    return built
+
+
+class _Expired(BaseException):
+    """The time limit of :func:`build_splits` ran out. A BaseException, so that a plugin's
+    ``except Exception`` around its own work cannot swallow it."""
+
+    def __init__(self, seconds: float) -> None:
+        super().__init__(seconds)
+        self.seconds = seconds
+
+
+@contextmanager
+def _time_limit(seconds: float | None) -> Iterator[None]:
+    """Interrupt the builders after ``seconds`` (SIGALRM, so only in the main thread; a
+    builder inside one long compiled call is interrupted when it returns to Python)."""
+    if (seconds is None or not hasattr(signal, "setitimer")
+            or threading.current_thread() is not threading.main_thread()):
+        yield
+        return
+
+    def expire(signum: int, frame: object) -> None:
+        raise _Expired(seconds)
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    except _Expired:  # between two builders: no split to name
+        raise PluginError(f"building the splits took longer than {seconds:g} s "
+                          "(--cell-timeout)") from None
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def build_splits(spec: SuiteData, *, splits: Mapping[str, SplitInfo] = BUILTIN_SPLITS,
-                 cache: bool = True) -> Mapping[str, LabelledSet]:
+                 cache: bool = True, timeout: float | None = None
+                 ) -> Mapping[str, LabelledSet]:
     """Every split of ``spec`` by name, built from their registrations in ``splits`` (a
     registry's :meth:`~lsbench.plugins.Registry.splits`; default: the built-in ones);
     kept per process so that cells share their data.
 
-    ``cache=False`` neither reads nor writes the on-disk dataset cache.
+    ``cache=False`` neither reads nor writes the on-disk dataset cache. ``timeout``
+    (seconds; a run's ``--cell-timeout``) bounds the building: a builder past it is a
+    :class:`~lsbench.errors.PluginError` naming its split.
     """
     wanted = {split.split or name for name, split in spec.splits.items()}
     # Only the registrations this suite uses enter the key (a SplitInfo hashes by value).
     infos = tuple(sorted((name, info) for name, info in splits.items() if name in wanted))
-    return MappingProxyType(_cached(spec.model_dump_json(), cache, infos))
+    with _time_limit(timeout):
+        built = _cached(spec.model_dump_json(), cache, infos)
+    return MappingProxyType(built)
 
 
 def dataset_hash(splits: Mapping[str, LabelledSet]) -> str:

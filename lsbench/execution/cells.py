@@ -14,7 +14,7 @@ from collections.abc import Iterator, Sequence
 from datetime import UTC, datetime
 
 from lsbench.data.splits import build_splits
-from lsbench.errors import PluginError
+from lsbench.errors import PluginError, interrupt_mark, is_plugin_exit
 from lsbench.execution.fitting import FIT_CACHE
 from lsbench.execution.isolation import Lost
 from lsbench.execution.plan import Cell, Record, key_inputs
@@ -61,10 +61,13 @@ def run_cell(cell: Cell) -> list[Record]:
     """Run one cell: fit (or reuse the fit), run the task, wrap its metrics as records.
 
     Any exception of the approximator or the task becomes one failure record with
-    the reason; ``KeyboardInterrupt`` and ``SystemExit`` propagate.
+    the reason. So does a ``SystemExit`` (any code) or a ``KeyboardInterrupt`` raised by
+    that code, which must neither end the run nor set its exit status; the user's Ctrl-C
+    (a SIGINT) propagates (:func:`lsbench.errors.is_plugin_exit`).
     """
     started = datetime.now(UTC)
     start = time.perf_counter()
+    mark = interrupt_mark()
     try:
         registry = (cell.registry if cell.registry is not None
                     else registry_for(cell.registry_config))
@@ -85,7 +88,9 @@ def run_cell(cell: Cell) -> list[Record]:
         names = [m.column for m in metrics]
         if len(set(names)) != len(names):
             raise PluginError(f"task {cell.task.name!r} returned a metric twice")
-    except Exception as exc:
+    except (Exception, SystemExit, KeyboardInterrupt) as exc:
+        if not isinstance(exc, Exception) and not is_plugin_exit(exc, mark):
+            raise
         return [_failure(cell, exc, started, time.perf_counter() - start)]
     provenance = _provenance(cell, started, time.perf_counter() - start, fitted.checkpoint)
     return [MetricRecord(cell=cell.info, provenance=provenance, metric=m) for m in metrics]

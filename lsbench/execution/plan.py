@@ -11,6 +11,7 @@ suite resumes on another machine and with the JIT on or off.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -38,6 +39,8 @@ from lsbench.suites import MAX_SEED, ApproximatorSpec, Suite, TaskSpec
 from lsbench.tasks import Task, make_task
 
 __all__ = [
+    "DEFAULT_MAX_CELLS",
+    "MAX_CELLS_ENV",
     "ApproximatorRef",
     "Cell",
     "Record",
@@ -45,9 +48,15 @@ __all__ = [
     "expand",
     "group_cells",
     "key_inputs",
+    "max_cells_cap",
 ]
 
 Record = MetricRecord | FailureRecord
+# A suite that expands to more cells than this is refused before any work (a typo in a
+# grid or the seeds must not queue a month of cells); max_cells or $LSBENCH_MAX_CELLS
+# raises the cap.
+DEFAULT_MAX_CELLS = 100_000
+MAX_CELLS_ENV = "LSBENCH_MAX_CELLS"
 # An approximator given to the runner: a registry name or an Approximator subclass.
 ApproximatorRef = str | type[Approximator]
 
@@ -150,6 +159,49 @@ def _configurations(suite: Suite, refs: Sequence[ApproximatorRef] | None,
     return list(out.values())
 
 
+def _check_override_targets(
+        configurations: Sequence[tuple[ApproximatorSpec, type[Approximator]]],
+        overrides: Mapping[str, Mapping[str, Any]]) -> None:
+    # A misspelt target (--option chebychev.degree=3) would otherwise run the defaults.
+    known = sorted({str(spec.label) for spec, _ in configurations}
+                   | {spec.name for spec, _ in configurations})
+    for target in overrides:
+        if target not in known:
+            raise InputError(f"--option {target}.KEY=VALUE: no approximator {target!r} in this "
+                             f"run (its approximators and labels: {', '.join(known)})",
+                             argument="--option", value=target)
+
+
+def max_cells_cap(max_cells: int | None = None) -> int:
+    """The cap on a run's cells: ``max_cells``, else ``$LSBENCH_MAX_CELLS``, else
+    :data:`DEFAULT_MAX_CELLS`."""
+    if max_cells is None:
+        raw = os.environ.get(MAX_CELLS_ENV, "").strip()
+        if not raw:
+            return DEFAULT_MAX_CELLS
+        try:
+            max_cells = int(raw)
+        except ValueError:
+            raise InputError(f"{MAX_CELLS_ENV} must be a positive integer, got {raw!r}",
+                             argument=MAX_CELLS_ENV, value=raw) from None
+    if isinstance(max_cells, bool) or max_cells < 1:
+        raise InputError(f"max_cells must be a positive integer, got {max_cells!r}",
+                         argument="max_cells", value=max_cells)
+    return max_cells
+
+
+def _check_cell_count(configurations: Sequence[tuple[ApproximatorSpec, type[Approximator]]],
+                      seeds: int, tasks: int, max_cells: int | None) -> None:
+    count = sum(seeds if cls.kind == "learned" else min(seeds, 1)
+                for _, cls in configurations) * tasks
+    cap = max_cells_cap(max_cells)
+    if count > cap:
+        raise InputError(f"the run expands to {count:,} cells, over the cap of {cap:,}: "
+                         f"select fewer approximators, tasks or seeds, or raise the cap "
+                         f"({MAX_CELLS_ENV}={count}, or max_cells)",
+                         argument="max_cells", value=count)
+
+
 def _override(spec: ApproximatorSpec, overrides: Mapping[str, Mapping[str, Any]]
               ) -> ApproximatorSpec:
     extra = {**overrides.get(spec.name, {}), **overrides.get(str(spec.label), {})}
@@ -193,6 +245,8 @@ def expand(
     checkpoint_dir: Path | None = None,
     overrides: Mapping[str, Mapping[str, Any]] | None = None,
     registry: Registry | None = None,
+    max_cells: int | None = None,
+    split_timeout: float | None = None,
 ) -> list[Cell]:
     """The cells of ``suite``: configurations × seeds × tasks, in that nesting order.
 
@@ -212,10 +266,16 @@ def expand(
     of ``plugin_paths``): approximators, tasks and splits, so that an unknown or
     conflicting one fails the expansion before any work. Each cell carries the classes
     and the registry's configuration, where its worker reads splits and scenarios.
+
+    An ``overrides`` target that names no approximator or label of the run is refused,
+    as is a run of more than ``max_cells`` cells (:func:`max_cells_cap`). The splits are
+    built here, in this process, within ``split_timeout`` seconds (a run's
+    ``--cell-timeout``; none by default).
     """
     registry = registry if registry is not None else get_registry(plugin_paths)
-    configurations = [(_override(spec, overrides or {}), cls)
-                      for spec, cls in _configurations(suite, approximators, registry)]
+    chosen = _configurations(suite, approximators, registry)
+    _check_override_targets(chosen, overrides or {})
+    configurations = [(_override(spec, overrides or {}), cls) for spec, cls in chosen]
     task_specs = _select(suite.tasks, tasks, "task")
     chosen_seeds = list(seeds) if seeds is not None else list(suite.seeds)
 
@@ -223,6 +283,7 @@ def expand(
         if not 0 <= seed <= MAX_SEED:
             raise InputError(f"a seed is between 0 and {MAX_SEED}, got {seed}",
                              argument="seed", value=seed)
+    _check_cell_count(configurations, len(chosen_seeds), len(task_specs), max_cells)
     task_classes = {task.name: registry.task(task.name) for task in task_specs}
     for task in task_specs:
         make_task(task, task_classes[task.name])  # validate options before any work
@@ -230,7 +291,7 @@ def expand(
         _check_fit_keywords(spec, cls)
     _refuse_identical(configurations, suite)
     data = splits if splits is not None else build_splits(
-        suite.dataset, splits=registry.splits(), cache=cache)
+        suite.dataset, splits=registry.splits(), cache=cache, timeout=split_timeout)
     data_hash = dataset_hash(data)
     cells: list[Cell] = []
     for spec, cls in configurations:
