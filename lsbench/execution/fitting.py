@@ -8,6 +8,8 @@ directory (``--reuse-checkpoints DIR``) is read and written at
 
 from __future__ import annotations
 
+import os
+import re
 import time
 from collections import OrderedDict
 from collections.abc import Mapping
@@ -28,6 +30,7 @@ __all__ = [
     "FIT_CACHE",
     "FitCache",
     "check_checkpoint",
+    "checkpoint_folder",
     "checkpoint_path",
 ]
 
@@ -93,10 +96,41 @@ def check_checkpoint(directory: Path, loaded: Approximator, cell: Cell,
                              where=cell.label())
 
 
+# A registry name (the committed layout, DIR/<name>/seed-<seed>) is one safe component.
+_PLAIN = re.compile(r"[a-z0-9][a-z0-9._-]{0,99}")
+
+
+def checkpoint_folder(label: str) -> str:
+    """The folder name of configuration ``label`` under a checkpoint directory.
+
+    A plain name (the registry's name pattern) is its own folder, as ``lsbench fit``
+    and the committed checkpoints name them. Any other label (``chebyshev[degree=8]``,
+    a grid value holding ``../``) becomes a slug of its safe characters plus a hash of
+    the whole label, so that no option value is ever a path component and two labels
+    that slug alike stay apart.
+    """
+    if _PLAIN.fullmatch(label):
+        return label
+    slug = re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-")[:60] or "config"
+    return f"{slug}-{stable_hash(label, length=12)}"
+
+
 def checkpoint_path(directory: str | Path, name: str, seed: int) -> Path:
     """Where ``--reuse-checkpoints DIR`` (and ``lsbench fit --out DIR``) keeps a checkpoint:
-    ``DIR/<name>/seed-<seed>``, ``name`` the configuration's label in a sweep."""
-    return Path(directory) / name / f"seed-{seed}"
+    ``DIR/<folder>/seed-<seed>``, the folder :func:`checkpoint_folder` of ``name`` (the
+    configuration's label in a sweep)."""
+    return Path(directory) / checkpoint_folder(name) / f"seed-{seed}"
+
+
+def _inside(checkpoint: Path, directory: Path) -> None:
+    """Refuse a checkpoint whose path resolves outside ``directory`` (a symbolic link out
+    of it): it is neither loaded nor written over."""
+    root = Path(os.path.realpath(directory))
+    real = Path(os.path.realpath(checkpoint))
+    if root not in real.parents:
+        raise InputError(f"checkpoint {checkpoint} resolves to {real}, outside the checkpoint "
+                         f"folder {directory}: refused (replace the link with a folder)",
+                         argument="checkpoint", value=str(checkpoint))
 
 
 class FitCache:
@@ -135,6 +169,8 @@ class FitCache:
         try:
             dataset = cell.suite.dataset
             train = splits[dataset.train_split] if dataset.train_split else None
+            if checkpoint is not None and cell.checkpoint_dir is not None:
+                _inside(checkpoint, cell.checkpoint_dir)
             if checkpoint is not None and checkpoint.is_dir():
                 loaded = _load_checkpoint(cls, checkpoint)
                 if loaded is not None:
