@@ -197,3 +197,29 @@ def test_a_run_of_too_many_cells_is_refused_with_the_count_and_the_cap(
     monkeypatch.setenv("LSBENCH_MAX_CELLS", "lots")
     with pytest.raises(InputError, match=r"LSBENCH_MAX_CELLS must be a positive integer"):
         expand(small, approximators=[Exact, Mean], splits=SPLITS)
+
+
+def test_compare_refuses_runs_on_different_datasets(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    import numpy as np
+    from test_compare import DECLARATIONS, record
+
+    from lsbench.cli import main
+    from lsbench.report.compare import compare_records
+    from lsbench.storage.store import Store
+
+    cases = np.linspace(1e-4, 1e-3, 25)
+    a = [record("x", 1e-3, cases)]
+    other = record("x", 2e-3, cases * 2)
+    b = [other.model_copy(update={"cell": other.cell.model_copy(
+        update={"dataset_hash": "e" * 32})})]
+    with pytest.raises(InputError, match=r"A and B ran 'accuracy' on different datasets "
+                                         r"\(dataset_hash d in A, eeeeeeeeeeee in B"):
+        compare_records(a, b, DECLARATIONS)
+    a_path, b_path = tmp_path / "a.sqlite", tmp_path / "b.sqlite"
+    with Store(a_path) as sa, Store(b_path) as sb:
+        sa.write_cell(a)
+        sb.write_cell(b)
+    assert main(["compare", str(a_path), str(b_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "different datasets" in err[0]

@@ -5,6 +5,8 @@ values are the leaderboard's (the mean over seeds that succeeded). Where the rec
 carry per-case values (one value per test case, in case order), the per-case values
 of the seeds both runs have are paired and tested with the Wilcoxon signed-rank test
 (:func:`paired_test`); where they do not, the row says so and nothing is tested.
+Cases pair only on one dataset: runs of one task on different datasets (another
+``dataset_hash``: another dataset seed, size or split) are refused, naming both.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from lsbench.errors import InputError
 from lsbench.storage.records import FailureRecord, MetricRecord
 
 if TYPE_CHECKING:
@@ -83,6 +86,7 @@ class _Side:
     values: dict[int, float]
     per_case: dict[int, tuple[float, ...] | None]
     better: str
+    datasets: dict[int, str]
 
 
 def _collect(records: Iterable[Record], declarations: Declarations, with_suite: bool,
@@ -105,14 +109,17 @@ def _collect(records: Iterable[Record], declarations: Declarations, with_suite: 
             continue
         task = f"{c.suite}: {c.task}" if with_suite else c.task
         side = sides.setdefault((task, c.approximator, r.metric.column),
-                                _Side({}, {}, r.metric.better))
+                                _Side({}, {}, r.metric.better, {}))
         side.values[c.seed] = r.metric.value
         side.per_case[c.seed] = per_case_values(r)
+        side.datasets[c.seed] = c.dataset_hash
     return sides
 
 
 def _verdict(side_a: _Side, side_b: _Side, alpha: float) -> tuple[int, float | None, str]:
-    seeds = sorted(set(side_a.per_case) & set(side_b.per_case))
+    # Only seeds run on one dataset pair their cases (case i is then the same profile).
+    seeds = sorted(seed for seed in set(side_a.per_case) & set(side_b.per_case)
+                   if side_a.datasets[seed] == side_b.datasets[seed])
     a_cases: list[float] = []
     b_cases: list[float] = []
     for seed in seeds:
@@ -133,6 +140,18 @@ def _verdict(side_a: _Side, side_b: _Side, alpha: float) -> tuple[int, float | N
     return len(a_cases), p, "B better" if b_better else "B worse"
 
 
+def _refuse_other_datasets(key: tuple[str, str, str], side_a: _Side, side_b: _Side) -> None:
+    a_data, b_data = set(side_a.datasets.values()), set(side_b.datasets.values())
+    if a_data.isdisjoint(b_data):
+        def shown(hashes: set[str]) -> str:
+            return ", ".join(sorted(h[:12] for h in hashes))
+
+        raise InputError(f"A and B ran {key[0]!r} on different datasets (dataset_hash "
+                         f"{shown(a_data)} in A, {shown(b_data)} in B: another dataset seed, "
+                         "size or split): their cases cannot be paired; compare two runs of "
+                         "one dataset", argument="A B", value=key[0])
+
+
 def compare_records(a: Sequence[Record], b: Sequence[Record], declarations: Declarations, *,
                     with_suite: bool = True, alpha: float = ALPHA,
                     all_metrics: bool = False) -> list[Comparison]:
@@ -141,7 +160,8 @@ def compare_records(a: Sequence[Record], b: Sequence[Record], declarations: Decl
     ``with_suite=False`` matches cells across suites (two suites of one store); with
     it, the task is labelled ``suite: task`` when the records hold several suites.
     Only the metrics the task's board shows (as ``declarations`` say) are compared
-    unless ``all_metrics``.
+    unless ``all_metrics``. Raises :class:`~lsbench.errors.InputError` when a task of
+    both was run on different datasets (no seed shares a ``dataset_hash``).
     """
     suites = {r.cell.suite for r in (*a, *b)}
     with_suite = with_suite and len(suites) > 1
@@ -157,6 +177,7 @@ def compare_records(a: Sequence[Record], b: Sequence[Record], declarations: Decl
         if side_a is None or side_b is None:
             pairs, p, verdict = 0, None, f"only in {'B' if side_a is None else 'A'}"
         else:
+            _refuse_other_datasets(key, side_a, side_b)
             pairs, p, verdict = _verdict(side_a, side_b, alpha)
         better = (side_a or side_b).better  # type: ignore[union-attr]
         out.append(Comparison(task, approximator, metric, better, mean_a, mean_b, ratio,
