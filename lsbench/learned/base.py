@@ -28,6 +28,7 @@ only when they differ, and no autograd state is kept (``torch.no_grad``: not
 from __future__ import annotations
 
 from abc import abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Literal, Self
@@ -354,6 +355,7 @@ class TorchApproximator(Approximator):
         except (KeyError, TypeError, ValueError):
             raise InputError(f"checkpoint {directory} does not record its training grid",
                              argument="directory", value=str(directory)) from None
+        _check_shapes(obj, grid, checkpoint.tensors, directory)
         model = NormalisedModel(obj._make_core(grid, None), None).to(obj.torch_dtype)
         try:
             model.load_state_dict(checkpoint.tensors, strict=True)
@@ -369,6 +371,31 @@ class TorchApproximator(Approximator):
         history = checkpoint.metadata.get("history")
         obj.history = TrainResult(**history) if isinstance(history, dict) else None
         return obj
+
+
+def _check_shapes(obj: TorchApproximator, grid: AgeGrid, tensors: Mapping[str, Any],
+                  directory: str | Path) -> None:
+    """Refuse a checkpoint whose options describe another network than its weights hold,
+    before that network is allocated: the options are the manifest's, which can be edited
+    (``hidden: 100000`` would allocate tens of GB). The network is built on torch's
+    ``meta`` device, which records shapes and allocates nothing."""
+    import torch
+
+    from lsbench.learned.model import NormalisedModel
+
+    try:
+        with torch.device("meta"):
+            shapes = {name: tuple(value.shape) for name, value in NormalisedModel(
+                obj._make_core(grid, None), None).state_dict().items()}
+    except Exception:  # a core that cannot be built on meta is loaded as it was
+        return
+    stored = {name: tuple(value.shape) for name, value in tensors.items()}
+    for name in sorted(shapes.keys() | stored.keys()):
+        if shapes.get(name) != stored.get(name):
+            raise InputError(f"checkpoint {directory} does not fit {obj.name}'s network with "
+                             f"its recorded options: {name} is {stored.get(name)} in the "
+                             f"weights, {shapes.get(name)} by the options",
+                             argument="directory", value=str(directory), where=name)
 
 
 def _check_set(data: LabelledSet, argument: str) -> AgeGrid:

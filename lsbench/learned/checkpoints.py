@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shutil
 import tempfile
 from dataclasses import dataclass, field
@@ -141,6 +142,20 @@ def _spec_hash(manifest: dict[str, Any], source: Path) -> str | None:
     return value
 
 
+def _load_failure(exc: BaseException) -> str:
+    """torch's reason in one line, without its advice to retry with ``weights_only=False``
+    or to allowlist the file's globals: either would run the file's code."""
+    text = str(exc)
+    refused = re.search(r"WeightsUnpickler error: ([^.\n]*)", text)
+    if refused:
+        return (f"it holds more than plain tensors ({refused.group(1).strip()[:200]}); "
+                "lsbench never unpickles anything else")
+    first = " ".join(text.split("\n", 1)[0].split())
+    if "weights_only" in first or "safe_globals" in first:
+        return type(exc).__name__
+    return first[:300] or type(exc).__name__
+
+
 def load_checkpoint(directory: str | os.PathLike[str], *, name: str | None = None) -> Checkpoint:
     """Read a checkpoint written by :func:`save_checkpoint`, executing no code from it.
 
@@ -174,8 +189,9 @@ def load_checkpoint(directory: str | os.PathLike[str], *, name: str | None = Non
     try:
         tensors = torch.load(weights_path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several unrelated types on bad files
-        raise InputError(f"{weights_path} is not a readable weights file: {exc}",
-                         argument="directory", value=str(source)) from None
+        raise InputError(f"{weights_path} is not a readable weights file: "
+                         f"{_load_failure(exc)}", argument="directory",
+                         value=str(source)) from None
     if not (isinstance(tensors, dict)
             and all(isinstance(k, str) and isinstance(v, torch.Tensor)
                     for k, v in tensors.items())):
