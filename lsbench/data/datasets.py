@@ -530,3 +530,26 @@ def load_split(split: str, *, size: int | None = None, seed: int = 0, n: int | N
     dataset = build_dataset(spec, splits)
     save_dataset(dataset, path)
     return dataset
+
+
+def suite_data_identity(splits_spec: Mapping[str, tuple[str, int | None, int | None]],
+                        seed: int, n: int, A: float,
+                        splits: Mapping[str, SplitInfo] = BUILTIN_SPLITS) -> str:
+    """The ``dataset_hash`` a suite's cells carry, from its data section alone (nothing
+    built): ``splits_spec`` maps each of the suite's split names to (registered split,
+    size, n) as the suite gives them.
+
+    The same digest as :func:`lsbench.data.splits.dataset_hash` of the built splits
+    (their spec identities, by name), so a results file's claim to a suite's data can be
+    checked without labelling it. A split of the ``grid-*`` kind fixes its own ``n``;
+    every other takes the suite's.
+    """
+    digest = hashlib.sha256()
+    for name in sorted(splits_spec):
+        registered, size, split_n = splits_spec[name]
+        info = split_info(registered, splits)
+        grid = split_n if split_n is not None else (None if info.n else n)
+        identity = spec_identity(_spec(registered, size, seed, grid, A, splits), info)
+        digest.update(f"{name}={identity};".encode())
+    return digest.hexdigest()[:32]
+

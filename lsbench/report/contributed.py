@@ -11,18 +11,25 @@ board: one row per (suite, who, approximator) with the hardware the rows were ru
 
 from __future__ import annotations
 
+import hashlib
 import re
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from lsbench.errors import InputError
 from lsbench.storage.provenance import machine_text, machines
-from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile
+from lsbench.storage.records import (
+    SPEC_IDENTITY_SCHEMA,
+    FailureRecord,
+    MetricRecord,
+    ResultsFile,
+)
 
 if TYPE_CHECKING:
+    from lsbench.components import SplitInfo
     from lsbench.render import Table
     from lsbench.report.leaderboard import Declarations
 
@@ -43,10 +50,55 @@ class Contribution:
     results: ResultsFile
 
 
-def _verify(path: Path, folder: Path) -> Contribution:
+def _refuse(path: Path, message: str) -> InputError:
+    return InputError(f"{path}: {message}; refusing the file", argument="--contributed",
+                      value=str(path))
+
+
+def _inside(path: Path, folder: Path) -> None:
+    """Refuse a file, or a contributor's folder, that is a link leading out of ``folder``."""
+    root = folder.resolve()
+    for link in (path.parent, path):
+        if link.is_symlink() and root not in link.resolve().parents:
+            raise _refuse(link, f"a link to {link.resolve()}, outside {folder}")
+
+
+def _verify_suite(results: ResultsFile, path: Path, splits: Mapping[str, SplitInfo]) -> None:
+    """A file naming a shipped suite holds that suite's data and reference; any file
+    holds exactly one reference configuration."""
+    from lsbench.data.datasets import suite_data_identity
+    from lsbench.suites import load_suite, shipped_suites
+
+    references = sorted({r.cell.row_name for r in results.records if r.cell.reference})
+    if len(references) != 1:
+        raise _refuse(path, f"{len(references)} reference configurations "
+                      f"({', '.join(references) or 'none'}); a suite has exactly one")
+    if results.suite not in shipped_suites():
+        return
+    suite = load_suite(results.suite)
+    data = suite.dataset
+    expected = suite_data_identity({k: (v.split or k, v.size, v.n) for k, v in
+                                    data.splits.items()}, data.seed, data.n, data.A, splits)
+    for index, record in enumerate(results.records):
+        if record.schema_version < SPEC_IDENTITY_SCHEMA:
+            raise _refuse(path, f"record {index}, field schema_version: "
+                          f"{record.schema_version} names its data by content, which cannot "
+                          f"be checked against the shipped suite {results.suite!r}")
+        if record.cell.dataset_hash != expected:
+            raise _refuse(path, f"record {index}, field cell.dataset_hash: "
+                          f"{record.cell.dataset_hash} is not the data of the shipped suite "
+                          f"{results.suite!r} ({expected})")
+    if references != [suite.reference]:
+        raise _refuse(path, f"the reference is {references[0]!r}, but the shipped suite "
+                      f"{results.suite!r} is measured against {suite.reference!r}")
+
+
+def _verify(path: Path, folder: Path, declarations: Declarations,
+            splits: Mapping[str, SplitInfo]) -> Contribution:
     from lsbench.storage.exchange import import_results, read_results_file
     from lsbench.storage.store import Store
 
+    _inside(path, folder)
     relative = path.relative_to(folder)
     if len(relative.parts) != 2 or not _WHO.match(relative.parts[0]):
         raise InputError(f"{path}: a contributed file goes in a folder named after its "
@@ -56,20 +108,40 @@ def _verify(path: Path, folder: Path) -> Contribution:
         results = read_results_file(path)
         # The import's own checks, on a scratch store: exactly what `lsbench import` does.
         with tempfile.TemporaryDirectory() as scratch, Store(Path(scratch) / "s.sqlite") as s:
-            import_results(results, s, source=path)
+            import_results(results, s, source=path, declarations=declarations)
+        _verify_suite(results, path, splits)
     except InputError as exc:
         message = str(exc) if str(path) in str(exc) else f"{path}: {exc}"
         raise InputError(message, argument="--contributed", value=str(path)) from None
     return Contribution(relative.parts[0], path, results)
 
 
-def verify_contributed(folder: Path) -> list[Contribution]:
-    """Every ``*.json`` under ``folder``, verified (sorted by path); :class:`InputError`
-    names the first file that fails and why."""
+def verify_contributed(folder: Path, *, declarations: Declarations | None = None,
+                       splits: Mapping[str, SplitInfo] | None = None) -> list[Contribution]:
+    """Every ``*.json`` under ``folder``, verified (sorted by path), each content once (a
+    copy under another name is left out); :class:`InputError` names the first file that
+    fails and why. ``declarations`` and ``splits`` (default: the registry's) bound the
+    values and name the shipped suites' data."""
+    from lsbench.plugins import get_registry
+
     if not folder.is_dir():
         raise InputError(f"{folder} is not a folder", argument="--contributed",
                          value=str(folder))
-    return [_verify(path, folder) for path in sorted(folder.rglob("*.json"))]
+    if declarations is None or splits is None:
+        registry = get_registry()
+        declarations = registry.metric_declarations() if declarations is None else declarations
+        splits = registry.splits() if splits is None else splits
+    for entry in sorted(folder.iterdir()):
+        _inside(entry / "x.json", folder)
+    out: list[Contribution] = []
+    seen: set[str] = set()
+    for path in sorted(folder.rglob("*.json")):
+        contribution = _verify(path, folder, declarations, splits)
+        content = hashlib.sha256(contribution.results.model_dump_json().encode()).hexdigest()
+        if content not in seen:
+            seen.add(content)
+            out.append(contribution)
+    return out
 
 
 def hardware(records: Sequence[Record]) -> str:
@@ -118,7 +190,7 @@ _INTRO = """\
 # lsbench community board
 
 One row per suite, contributor and approximator: the published store's results ("this
-store"), then every verified file under `leaderboards/contributed/`. Values are as on
+store"), then every verified file under `{folder}/`. Values are as on
 the suite boards (means over the seeds that succeeded, on the contributor's hardware:
 latency and throughput compare machines as much as approximators). How to contribute:
 docs/contributing-results.md.
@@ -126,14 +198,25 @@ docs/contributing-results.md.
 """
 
 
+def _folder_text(source: Path) -> str:
+    """``source`` as the README names it: POSIX separators, no backtick or control
+    character to break out of its code span."""
+    from lsbench.render import terminal_escape
+
+    return terminal_escape(source.as_posix().rstrip("/") or "/").replace("`", "'")
+
+
 def publish_community(committed: Sequence[Record], contributions: Sequence[Contribution],
-                      folder: Path, declarations: Declarations) -> list[Path]:
-    """Write ``folder/README.md`` and ``folder/board.json``; returns them."""
+                      folder: Path, declarations: Declarations, *,
+                      source: Path = Path("leaderboards/contributed")) -> list[Path]:
+    """Write ``folder/README.md`` and ``folder/board.json``; returns them. The README
+    names ``source``, the folder the contributions were read from, as it was given."""
     from lsbench.atomic import write_atomic
     from lsbench.render import render_md, render_tables
 
     table = community_table(committed, contributions, declarations)
     readme, board = folder / "README.md", folder / "board.json"
-    write_atomic(readme, _INTRO + render_md(table, heading_level=2))
+    intro = _INTRO.replace("{folder}", _folder_text(source))
+    write_atomic(readme, intro + render_md(table, heading_level=2))
     write_atomic(board, render_tables([table], "json"))
     return [readme, board]

@@ -40,7 +40,7 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, PrivateAttr
 
 from lsbench.components import MetricSpec
 from lsbench.report import stats
@@ -179,8 +179,13 @@ class BoardRow(BaseModel):
     # The paired test behind rank_group ("wilcoxon", "mcnemar"); None: ranked by value.
     rank_test: str | None = None
     # Columns whose per-case values are all NaN: shown as "no finite values", nothing
-    # recomputed from them. Not in the row's JSON, which keeps its published shape.
-    no_finite: tuple[str, ...] = Field(default=(), exclude=True)
+    # recomputed from them. Private, so the row's fields and JSON keep their shape.
+    _no_finite: tuple[str, ...] = PrivateAttr(default=())
+
+    @property
+    def no_finite(self) -> tuple[str, ...]:
+        """The columns whose per-case values hold no finite value (every case NaN)."""
+        return self._no_finite
 
 
 FloatArray = NDArray[np.float64]
@@ -355,8 +360,8 @@ def _row(records: Sequence[Record]) -> tuple[BoardRow, _Evidence]:
         better=dict(sorted(better.items())), failure=failure, config=_config_hash(records[0]),
         intervals=dict(sorted(intervals.items())), cases=dict(sorted(cases.items())),
         per_case=bool(aggregates) or not expects or not ok_seeds, checkpoint=checkpoint,
-        no_finite=unmeasured,
     )
+    row._no_finite = unmeasured
     return row, evidence
 
 

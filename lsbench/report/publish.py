@@ -261,12 +261,15 @@ def publish(store: Store, out: Path, *, suites: Sequence[str] | None = None,
 
     declarations = (registry if registry is not None else get_registry()).metric_declarations()
 
-    contributions = verify_contributed(contributed) if contributed is not None else None
+    names = [_checked_suite(name, f"the results store {store.path}")
+             for name in (suites if suites is not None else store.suites())]
+    if contributed is not None:
+        _refuse_reading_outputs(out, contributed, names)
+    contributions = (verify_contributed(contributed, declarations=declarations)
+                     if contributed is not None else None)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} is a file, not a folder", argument="--out",
                          value=str(out))
-    names = [_checked_suite(name, f"the results store {store.path}")
-             for name in (suites if suites is not None else store.suites())]
     prepared = []
     for suite in names:
         records = sorted(store.records(suite=suite), key=_sort_key)
@@ -282,9 +285,22 @@ def publish(store: Store, out: Path, *, suites: Sequence[str] | None = None,
                          value=str(out)) from None
     # The index page (written above) lists every suite published under out.
     written.append(out / "index.html")
-    if contributions is not None:
+    if contributions is not None and contributed is not None:
         chosen = suites if suites is not None else store.suites()
         committed = [r for suite in chosen for r in store.records(suite=suite)]
         written += publish_community(committed, contributions, out / "community",
-                                     declarations)
+                                     declarations, source=contributed)
     return written
+
+
+def _refuse_reading_outputs(out: Path, contributed: Path, suites: Sequence[str]) -> None:
+    """Refuse a ``contributed`` folder that holds what this publish writes: it would read
+    its own ``community/board.json`` and ``<suite>/results.json`` as contributions."""
+    folder = contributed.resolve()
+    root = out.resolve()
+    for target in (root / "community", *(root / suite for suite in suites)):
+        if target == folder or folder in target.parents:
+            raise InputError(f"--contributed {contributed} holds {target}, which this publish "
+                             f"writes (--out {out}): give the contributed files a folder of "
+                             f"their own, such as {out / 'contributed'}",
+                             argument="--contributed", value=str(contributed))
