@@ -20,6 +20,9 @@ from lsbench.errors import InputError
 __all__ = ["KINDS", "learned_module", "register", "rename_example", "scaffold"]
 
 _NAME = re.compile(r"[a-z][a-z0-9-]*")
+# Longest name: test_lsbench_<name>.py must fit in a file name (255 bytes) with room to
+# spare, and the name is typed on command lines and shown in every board.
+MAX_NAME = 64
 
 PYPROJECT = '''[build-system]
 requires = ["setuptools>=68"]
@@ -138,6 +141,9 @@ def module_source(kind: str, values: dict[str, str]) -> str:
 
 def scaffold(name: str, kind: str, directory: Path) -> list[Path]:
     """Write the distribution of approximator ``name`` into ``directory``; the files."""
+    if len(name) > MAX_NAME:
+        raise InputError(f"approximator name {name[:40]!r}... is {len(name)} characters long, "
+                         f"more than {MAX_NAME}", argument="NAME", value=name)
     if not _NAME.fullmatch(name):
         raise InputError(f"approximator name {name!r} must be lower-case letters, digits and "
                          "'-', starting with a letter", argument="NAME", value=name)
@@ -156,10 +162,29 @@ def scaffold(name: str, kind: str, directory: Path) -> list[Path]:
         directory / module / "__init__.py": module_source(kind, values),
         directory / "tests" / f"test_{module}.py": TESTS.format(**values),
     }
-    for path, text in files.items():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text, encoding="utf-8")
+    _write_all(files)
     return list(files)
+
+
+def _write_all(files: dict[Path, str]) -> None:
+    """Write ``files``, all or none: when one cannot be written (a full disk, a name the
+    file system refuses), what was written already is removed."""
+    made: list[Path] = []
+    try:
+        for path, text in files.items():
+            for folder in reversed(path.parents):
+                if not folder.exists():
+                    folder.mkdir()
+                    made.append(folder)
+            made.append(path)
+            path.write_text(text, encoding="utf-8")
+    except OSError:
+        for written in reversed(made):
+            if written.is_dir() and not written.is_symlink():
+                written.rmdir()
+            else:
+                written.unlink(missing_ok=True)
+        raise
 
 
 def run(args: argparse.Namespace) -> int:

@@ -3,7 +3,9 @@
 Only files inside the folder are served: a path that resolves outside it (a
 symlink, a ``..``) is answered 404, a path the file system cannot represent (a NUL
 byte) 400, and a request whose ``Host`` is not the loopback 403, so that a web page
-elsewhere cannot read the folder through DNS rebinding.
+elsewhere cannot read the folder through DNS rebinding. Only regular files are read: a
+FIFO or device in the folder is answered 404 instead of blocking a request thread, and a
+connection that sends nothing is closed after :data:`CONNECTION_TIMEOUT` seconds.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import argparse
 import functools
 import http.server
 import os
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +23,8 @@ from lsbench.errors import InputError
 __all__ = ["QuietHandler", "SafeHandler", "make_server", "register"]
 
 HOST = "127.0.0.1"
+# Seconds a connection may stay silent (a half-open one) before it is closed.
+CONNECTION_TIMEOUT = 30.0
 
 
 _LOCAL_HOSTS = frozenset({"localhost", "127.0.0.1", "[::1]", "::1"})
@@ -48,10 +53,29 @@ class SafeHandler(http.server.SimpleHTTPRequestHandler):
             self.send_error(400, "bad path")
             return None
         root = os.path.realpath(self.directory)
-        if os.path.commonpath([root, real]) != root:
+        if os.path.commonpath([root, real]) != root or not _readable(real):
             self.send_error(404, "File not found")
             return None
         return super().send_head()
+
+
+def _not_special(path: str) -> bool:
+    """True for a regular file, a folder or nothing at ``path`` (then the handler answers
+    404 itself); False for a FIFO, device or socket."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return True
+    return stat.S_ISREG(mode) or stat.S_ISDIR(mode)
+
+
+def _readable(path: str) -> bool:
+    """Whether serving ``path`` opens only regular files (for a folder, its index pages
+    are what is opened): opening a FIFO would block the request thread."""
+    if os.path.isdir(path):
+        return all(_not_special(os.path.join(path, index))
+                   for index in ("index.html", "index.htm"))
+    return _not_special(path)
 
 
 class QuietHandler(SafeHandler):
@@ -61,17 +85,20 @@ class QuietHandler(SafeHandler):
         pass
 
 
-def make_server(directory: Path, port: int = 0, *, quiet: bool = False
-                ) -> http.server.ThreadingHTTPServer:
+def make_server(directory: Path, port: int = 0, *, quiet: bool = False,
+                timeout: float = CONNECTION_TIMEOUT) -> http.server.ThreadingHTTPServer:
     """A server for ``directory`` on 127.0.0.1 (``port`` 0: any free port; read
-    ``server.server_address[1]``). Only the loopback interface is bound."""
+    ``server.server_address[1]``). Only the loopback interface is bound; a connection
+    silent for ``timeout`` seconds is closed."""
     if not directory.is_dir():
         raise InputError(f"{directory} is not a folder (run `lsbench publish` first, or pass "
                          "--dir DIR)", argument="--dir", value=str(directory))
     if not 0 <= port <= 65535:
         raise InputError(f"a port is between 0 and 65535, got {port}", argument="--port",
                          value=port)
-    handler_class = QuietHandler if quiet else SafeHandler
+    base = QuietHandler if quiet else SafeHandler
+    # The socket timeout is read from the class when a connection is set up.
+    handler_class = type(base.__name__, (base,), {"timeout": timeout})
     handler = functools.partial(handler_class, directory=str(directory))
     try:
         return http.server.ThreadingHTTPServer((HOST, port), handler)

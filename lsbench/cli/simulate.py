@@ -20,6 +20,8 @@ from lsbench.errors import InputError
 if TYPE_CHECKING:
     import numpy as np
 
+    from lsbench.plugins import Registry
+
 
 __all__ = ["register"]
 
@@ -159,6 +161,27 @@ def _check(args: argparse.Namespace) -> None:
                          f"{args.ic}", argument="eta0", value=args.eta0)
 
 
+def _initial_state(ic: str, eq: Any, grid: Any, args: argparse.Namespace,
+                   registry: Registry) -> np.ndarray:
+    """The start ``ic`` (a registered scenario of ``registry``, the ``--plugin`` files
+    included, or an .npz file); a scenario that raises or builds an unusable state is a
+    one-line error naming the plugin that registered it."""
+    from lsbench.control import initial_condition
+    from lsbench.errors import LsbenchError
+
+    scenarios = registry.scenarios()
+    entry = registry.components["scenario"].get(ic)
+    try:
+        return initial_condition(ic, eq, grid, eta0=args.eta0, scenarios=scenarios)
+    except Exception as exc:
+        if entry is None or ic == "random":
+            raise  # a file, an unknown name or a built-in parametrised start: as it is
+        reason = str(exc) if isinstance(exc, LsbenchError) else (
+            f"its builder raised {type(exc).__name__}: {' '.join(str(exc).split())[:200]}")
+        raise InputError(f"initial condition {ic!r} of {entry.provider.describe()} is "
+                         f"unusable: {reason}", argument="--ic", value=ic) from None
+
+
 def run(args: argparse.Namespace) -> int:
     _check(args)
     try:
@@ -179,7 +202,6 @@ def _run(args: argparse.Namespace) -> int:
         default_plant,
         eta_of_state,
         figure6_estimates,
-        initial_condition,
         load_plant,
         score,
         simulate_adaptive,
@@ -196,8 +218,7 @@ def _run(args: argparse.Namespace) -> int:
     constants = stability_constants(eq, args.beta, args.epsilon)
     fn = _zeta_hat_fn(args)
     ic = args.ic or ("manifold" if args.eta0 is not None else "figure5")
-    x0 = initial_condition(ic, eq, plant.grid, eta0=args.eta0,
-                           scenarios=get_registry(args.plugins).scenarios())
+    x0 = _initial_state(ic, eq, plant.grid, args, get_registry(args.plugins))
     actuation: Actuation = "saturated" if args.saturate else "raw"
     zeta = np.array([eq.zeta1, eq.zeta2])
     zeta_hat = zeta
