@@ -49,7 +49,7 @@ def special_kind(path: str | os.PathLike[str]) -> str | None:
 
 
 def _real(path: str | os.PathLike[str]) -> Path:
-    return Path(os.path.realpath(Path(path).expanduser()))
+    return Path(os.path.realpath(path))
 
 
 def _within(path: Path, folder: Path) -> bool:
@@ -76,7 +76,7 @@ def check_output_file(path: str | os.PathLike[str], argument: str, *, inputs: Na
     if kind is not None:
         _refuse(argument, path, f"is {kind}, not a regular file: an output replaces "
                 "the file at its path, so it is refused")
-    if Path(path).expanduser().is_dir():
+    if Path(path).is_dir():
         _refuse(argument, path, "is a folder")
     real = _real(path)
     for name, value, resolved in _given(inputs):
@@ -110,15 +110,15 @@ def check_output_folder(path: str | os.PathLike[str], argument: str, *, inputs: 
     FIFO, socket) at one of ``files``; and an input of ``inputs`` that lies in one of
     them. Checked before any work, so that a long fit is not lost to a bad path.
     """
-    target = Path(path).expanduser()
+    target = Path(path)
     given = _given(inputs)
     if target.exists() and not target.is_dir():
         same = [f"{name} {value}, " for name, value, resolved in given
                 if resolved == _real(target)]
         _refuse(argument, path, f"is {''.join(same[:1])}{special_kind(target) or 'a file'}, "
                 "not a folder")
-    outputs = [(Path(p).expanduser(), True) for p in written]
-    outputs += [(Path(p).expanduser(), False) for p in files]
+    outputs = [(Path(p), True) for p in written]
+    outputs += [(Path(p), False) for p in files]
     for part, is_folder in outputs:
         blocked = _blocked(part, leaf=is_folder)
         if blocked is not None:
