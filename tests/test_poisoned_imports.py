@@ -148,6 +148,8 @@ def test_boards_survive_huge_values_already_stored(
     out = capsys.readouterr()
     assert "internal error" not in out.err
     assert main(["publish", "--store", str(store), "--out", str(tmp_path / "out")]) == 0
+    assert main(["compare", str(published["store"]), str(store)]) in (0, 1)
+    assert "internal error" not in capsys.readouterr().err
 
 
 def test_all_nan_per_case_values_show_no_finite_values(

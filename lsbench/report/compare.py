@@ -11,7 +11,6 @@ Cases pair only on one dataset: runs of one task on different datasets (another
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -135,7 +134,10 @@ def _verdict(side_a: _Side, side_b: _Side, alpha: float) -> tuple[int, float | N
     p = paired_test(a_cases, b_cases)
     if p >= alpha or side_a.better == "none":
         return len(a_cases), p, "no significant difference"
-    b_lower = math.fsum(b_cases) < math.fsum(a_cases)
+    from lsbench.report.stats import safe_mean
+
+    # Paired cases, one count: the means order as the sums do, and cannot overflow.
+    b_lower = safe_mean(b_cases) < safe_mean(a_cases)
     b_better = b_lower == (side_a.better == "lower")
     return len(a_cases), p, "B better" if b_better else "B worse"
 
@@ -167,12 +169,14 @@ def compare_records(a: Sequence[Record], b: Sequence[Record], declarations: Decl
     with_suite = with_suite and len(suites) > 1
     sides_a = _collect(a, declarations, with_suite, all_metrics)
     sides_b = _collect(b, declarations, with_suite, all_metrics)
+    from lsbench.report.stats import safe_mean
+
     out: list[Comparison] = []
     for key in sorted(set(sides_a) | set(sides_b)):
         task, approximator, metric = key
         side_a, side_b = sides_a.get(key), sides_b.get(key)
-        mean_a = math.fsum(side_a.values.values()) / len(side_a.values) if side_a else None
-        mean_b = math.fsum(side_b.values.values()) / len(side_b.values) if side_b else None
+        mean_a = safe_mean(list(side_a.values.values())) if side_a else None
+        mean_b = safe_mean(list(side_b.values.values())) if side_b else None
         ratio = mean_b / mean_a if mean_a not in (None, 0.0) and mean_b is not None else None
         if side_a is None or side_b is None:
             pairs, p, verdict = 0, None, f"only in {'B' if side_a is None else 'A'}"
