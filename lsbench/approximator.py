@@ -9,8 +9,11 @@ attributes set by ``fit`` (or ``load``).
 from __future__ import annotations
 
 import inspect
+import types
+import typing
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol, Self, runtime_checkable
 
@@ -24,6 +27,7 @@ if TYPE_CHECKING:
     FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "FIT_CALL",
     "FIT_KEYWORDS",
     "TAGS",
     "Approximator",
@@ -31,9 +35,13 @@ __all__ = [
     "Kind",
     "LabelledSet",
     "NotFittedError",
+    "OptionField",
     "accepted_fit_keywords",
     "data_identity",
     "fit_approximator",
+    "fit_signature_problem",
+    "format_annotation",
+    "option_fields",
 ]
 
 Kind = Literal["numeric", "learned"]
@@ -189,3 +197,102 @@ def fit_approximator(approximator: Approximator, train: LabelledSet, *,
     if accepted is not None:
         keywords = {key: value for key, value in keywords.items() if key in accepted}
     return approximator.fit(train, **keywords, **dict(extra or {}))
+
+
+# The call lsbench makes, as the error for a fit that cannot take it states it.
+FIT_CALL = "fit(train, *, val=..., progress=...)"
+
+
+def fit_signature_problem(cls: type[Approximator]) -> str:
+    """Why ``cls.fit`` cannot take the call :func:`fit_approximator` makes, or ``""``.
+
+    lsbench passes the training set as the one positional argument and ``val`` and
+    ``progress`` only by name (and only where ``fit`` accepts them), so a ``fit`` that
+    needs a second positional argument (scikit-learn's ``fit(self, X, y)``) or takes
+    none fails every call: this says so once, with the call lsbench makes, instead of
+    the ``TypeError`` each call would raise.
+    """
+    try:
+        signature = inspect.signature(cls.fit)
+    except (TypeError, ValueError):
+        return ""  # a builtin or C callable: nothing to read, the call will tell
+    accepted = accepted_fit_keywords(cls)
+    keywords = {key: None for key in FIT_KEYWORDS if accepted is None or key in accepted}
+    try:
+        # Placeholders stand in for self and train: only the binding is checked.
+        signature.bind(object(), object(), **keywords)
+    except TypeError:
+        bare = signature.replace(
+            parameters=[p.replace(annotation=inspect.Parameter.empty)
+                        for p in signature.parameters.values()],
+            return_annotation=inspect.Signature.empty)
+        name = getattr(cls, "name", None) or cls.__name__
+        return f"{name}.fit{bare} does not accept the call lsbench makes: {FIT_CALL}"
+    return ""
+
+
+@dataclass(frozen=True)
+class OptionField:
+    """One field of an options model, as ``lsbench list --options`` and docs show it.
+
+    ``type`` is the annotation in words with its bounds (``"int (>= 1)"``, ``"float
+    (> 0) | None"``); ``default`` is ``None`` when the field is required.
+    """
+
+    name: str
+    type: str
+    required: bool
+    default: Any
+    description: str
+
+    def summary(self) -> str:
+        """``"name: type = default"`` (``"name: type (required)"``), for one-line errors."""
+        tail = " (required)" if self.required else f" = {self.default!r}"
+        return f"{self.name}: {self.type}{tail}"
+
+
+def option_fields(model: type[BaseModel]) -> list[OptionField]:
+    """The fields of a pydantic options model, in declaration order."""
+    out = []
+    for name, info in model.model_fields.items():
+        default = None if info.is_required() else info.get_default(call_default_factory=True)
+        out.append(OptionField(
+            name=name, type=format_annotation(info.annotation, info.metadata),
+            required=info.is_required(), default=default,
+            description=" ".join((info.description or "").split())))
+    return out
+
+
+_BOUNDS = (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<"),
+           ("min_length", "length >="), ("max_length", "length <="))
+
+
+def _bounds(metadata: typing.Iterable[Any]) -> str:
+    parts = [f"{word} {getattr(item, attr)!r}" for item in metadata
+             for attr, word in _BOUNDS if getattr(item, attr, None) is not None]
+    return f" ({', '.join(parts)})" if parts else ""
+
+
+def format_annotation(annotation: Any, metadata: typing.Iterable[Any] = ()) -> str:
+    """An annotation in words: ``int (>= 1)``, ``float | None``, ``tuple['a' | 'b', ...]``.
+
+    ``metadata`` holds the constraints pydantic moved out of an ``Annotated`` field.
+    """
+    origin = typing.get_origin(annotation)
+    args = typing.get_args(annotation)
+    if origin is typing.Annotated:
+        inner = [m for item in args[1:] for m in (getattr(item, "metadata", None) or [item])]
+        return format_annotation(args[0], [*inner, *metadata])
+    if origin in (typing.Union, types.UnionType):
+        return " | ".join(format_annotation(a) for a in args) + _bounds(metadata)
+    if origin is Literal:
+        return " | ".join(repr(a) for a in args)
+    if annotation is type(None):
+        return "None"
+    if origin is not None:
+        name = getattr(origin, "__name__", str(origin))
+        inner_text = ", ".join("..." if a is Ellipsis else format_annotation(a) for a in args)
+        return f"{name}[{inner_text}]" + _bounds(metadata)
+    if isinstance(annotation, type):
+        return annotation.__name__ + _bounds(metadata)
+    return str(annotation).replace("typing.", "") + _bounds(metadata)

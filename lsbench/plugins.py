@@ -49,7 +49,7 @@ import pluggy
 from pydantic import ValidationError
 
 from lsbench import hookspecs
-from lsbench.approximator import TAGS, Approximator, ApproximatorOptions
+from lsbench.approximator import TAGS, Approximator, ApproximatorOptions, fit_signature_problem
 from lsbench.components import MetricSpec, Scenario, SplitInfo, Task
 from lsbench.errors import (
     InputError,
@@ -378,6 +378,9 @@ def _validate(cls: object, provider: Provider) -> type[Approximator]:
         raise PluginError(f"{what}: {name!r}.Options does not subclass ApproximatorOptions")
     if options.model_config.get("extra") != "forbid":
         raise PluginError(f"{what}: {name!r}.Options must reject unknown fields (extra='forbid')")
+    problem = fit_signature_problem(cls)
+    if problem:
+        raise PluginError(f"{what}: {problem}")
     return cls
 
 

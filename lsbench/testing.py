@@ -43,6 +43,7 @@ from lsbench.approximator import (
     NotFittedError,
     data_identity,
     fit_approximator,
+    fit_signature_problem,
 )
 from lsbench.data.families import sample_paper_family
 from lsbench.errors import InputError, LsbenchError, interrupt_mark, is_plugin_exit
@@ -136,6 +137,9 @@ def _fit(model: Approximator, train: LabelledSet) -> Any:
     Through :func:`lsbench.approximator.fit_approximator`, with a validation set and
     ``progress=False``: a plugin that passes the kit cannot fail on the keywords there.
     """
+    problem = fit_signature_problem(type(model))
+    if problem:
+        _fail(problem)
     return fit_approximator(model, train, val=train, progress=False)
 
 
@@ -619,6 +623,11 @@ def check_approximator(
     template = _template(approximator)
     data = train if train is not None else _default_train()
     allowed = dict(allowed_failures or {})
+    problem = fit_signature_problem(type(template))
+    if problem:
+        # Every check fits: one line for the signature, not the same TypeError per check.
+        return [CheckResult(template.name, "check_fit_signature", False, problem,
+                            allowed.get("check_fit_signature"))]
     results = []
     for check in applicable_checks(template):
         mark = interrupt_mark()
