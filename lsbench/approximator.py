@@ -235,20 +235,26 @@ def fit_signature_problem(cls: type[Approximator]) -> str:
 class OptionField:
     """One field of an options model, as ``lsbench list --options`` and docs show it.
 
-    ``type`` is the annotation in words with its bounds (``"int (>= 1)"``, ``"float
-    (> 0) | None"``); ``default`` is ``None`` when the field is required.
+    ``type`` is the annotation in words (``"int"``, ``"float | None"``), ``bounds`` its
+    constraints (``">= 2, <= 200"``, ``""`` when none); ``default`` is ``None`` when
+    the field is required.
     """
 
     name: str
     type: str
+    bounds: str
     required: bool
     default: Any
     description: str
 
+    def typed(self) -> str:
+        """The type with its bounds: ``"int (>= 2, <= 200)"``."""
+        return f"{self.type} ({self.bounds})" if self.bounds else self.type
+
     def summary(self) -> str:
         """``"name: type = default"`` (``"name: type (required)"``), for one-line errors."""
         tail = " (required)" if self.required else f" = {self.default!r}"
-        return f"{self.name}: {self.type}{tail}"
+        return f"{self.name}: {self.typed()}{tail}"
 
 
 def option_fields(model: type[BaseModel]) -> list[OptionField]:
@@ -256,10 +262,11 @@ def option_fields(model: type[BaseModel]) -> list[OptionField]:
     out = []
     for name, info in model.model_fields.items():
         default = None if info.is_required() else info.get_default(call_default_factory=True)
+        bounds: list[str] = _bounds(info.metadata)
+        kind = format_annotation(info.annotation, bounds)
         out.append(OptionField(
-            name=name, type=format_annotation(info.annotation, info.metadata),
-            required=info.is_required(), default=default,
-            description=" ".join((info.description or "").split())))
+            name=name, type=kind, bounds=", ".join(bounds), required=info.is_required(),
+            default=default, description=" ".join((info.description or "").split())))
     return out
 
 
@@ -267,32 +274,34 @@ _BOUNDS = (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<"),
            ("min_length", "length >="), ("max_length", "length <="))
 
 
-def _bounds(metadata: typing.Iterable[Any]) -> str:
-    parts = [f"{word} {getattr(item, attr)!r}" for item in metadata
-             for attr, word in _BOUNDS if getattr(item, attr, None) is not None]
-    return f" ({', '.join(parts)})" if parts else ""
+def _bounds(metadata: typing.Iterable[Any]) -> list[str]:
+    return [f"{word} {getattr(item, attr)!r}" for item in metadata
+            for attr, word in _BOUNDS if getattr(item, attr, None) is not None]
 
 
-def format_annotation(annotation: Any, metadata: typing.Iterable[Any] = ()) -> str:
-    """An annotation in words: ``int (>= 1)``, ``float | None``, ``tuple['a' | 'b', ...]``.
+def format_annotation(annotation: Any, bounds: list[str] | None = None) -> str:
+    """An annotation in words: ``int``, ``float | None``, ``tuple['a' | 'b', ...]``.
 
-    ``metadata`` holds the constraints pydantic moved out of an ``Annotated`` field.
+    The constraints of an ``Annotated`` part (``>= 1``) are appended to ``bounds``
+    when it is given, and left out of the text.
     """
+    found = bounds if bounds is not None else []
     origin = typing.get_origin(annotation)
     args = typing.get_args(annotation)
     if origin is typing.Annotated:
-        inner = [m for item in args[1:] for m in (getattr(item, "metadata", None) or [item])]
-        return format_annotation(args[0], [*inner, *metadata])
+        found.extend(_bounds(m for item in args[1:]
+                             for m in (getattr(item, "metadata", None) or [item])))
+        return format_annotation(args[0], found)
     if origin in (typing.Union, types.UnionType):
-        return " | ".join(format_annotation(a) for a in args) + _bounds(metadata)
+        return " | ".join(format_annotation(a, found) for a in args)
     if origin is Literal:
         return " | ".join(repr(a) for a in args)
     if annotation is type(None):
         return "None"
     if origin is not None:
         name = getattr(origin, "__name__", str(origin))
-        inner_text = ", ".join("..." if a is Ellipsis else format_annotation(a) for a in args)
-        return f"{name}[{inner_text}]" + _bounds(metadata)
+        inner = ", ".join("..." if a is Ellipsis else format_annotation(a, found) for a in args)
+        return f"{name}[{inner}]"
     if isinstance(annotation, type):
-        return annotation.__name__ + _bounds(metadata)
-    return str(annotation).replace("typing.", "") + _bounds(metadata)
+        return annotation.__name__
+    return str(annotation).replace("typing.", "")

@@ -1,14 +1,18 @@
 """``lsbench list``: every registered approximator, its provider, and the plugins that failed.
 
-``--options NAME`` prints one approximator's options instead (type, default and
-description, from its pydantic model); ``--tasks``, ``--splits`` and ``--scenarios``
-list the other registered components.
+``--options NAME`` prints one component's options instead: an approximator's or a
+task's (type, default and description, from its pydantic model), a split's size, grid,
+version and options, a scenario's kind and description. ``--tasks``, ``--splits`` and
+``--scenarios`` list the other registered components, one clean line each.
 """
 
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
+import re
+import sys
 from typing import TYPE_CHECKING, Any
 
 from lsbench.cli.options import add_format_argument, add_plugin_argument, emit, output_format
@@ -17,7 +21,7 @@ if TYPE_CHECKING:
     from lsbench.plugins import Registry
 
 
-__all__ = ["register", "rows"]
+__all__ = ["describe", "option_rows", "register", "resolve", "rows"]
 
 COLUMNS = ("name", "version", "kind", "tags", "provider", "distribution", "status")
 
@@ -73,26 +77,23 @@ def _cell(row: dict[str, Any], column: str) -> str:
 
 
 def option_rows(cls: Any) -> list[dict[str, Any]]:
-    """One object per option of approximator class ``cls``: name, type, default, description."""
-    out = []
-    for name, info in cls.Options.model_fields.items():
-        annotation = info.annotation
-        kind = (annotation.__name__ if isinstance(annotation, type)
-                else str(annotation).replace("typing.", ""))
-        default = None if info.is_required() else info.get_default(call_default_factory=True)
-        out.append({"name": name, "type": kind, "required": info.is_required(),
-                    "default": default, "description": info.description or ""})
-    return out
+    """One object per option of ``cls`` (an approximator or task class): name, type (with
+    its bounds, e.g. ``int``), bounds, required, default, description."""
+    from lsbench.approximator import option_fields
+
+    return [{"name": f.name, "type": f.type, "bounds": f.bounds, "required": f.required,
+             "default": f.default, "description": f.description}
+            for f in option_fields(cls.Options)]
 
 
 def _emit_rows(args: argparse.Namespace, columns: tuple[str, ...],
-               table: list[dict[str, Any]]) -> int:
+               table: list[dict[str, Any]], note: str = "") -> int:
     from lsbench.render import Field, Table
 
     if output_format(args) == "json":
         print(json.dumps(table, indent=2, default=str))
         return 0
-    out = Table(title="", fields=[Field(c, c) for c in columns])
+    out = Table(title="", fields=[Field(c, c) for c in columns], note=note)
     for row in table:
         out.add([_text(row[c]) for c in columns], row)
     emit([out], args)
@@ -103,13 +104,80 @@ def _text(value: Any) -> str:
     return value if isinstance(value, str) else json.dumps(value, default=str)
 
 
+KINDS = ("approximator", "task", "split", "scenario")
+
+
+def resolve(registry: Registry, name: str) -> tuple[str, list[str]]:
+    """The kind ``name`` is looked up as, and every kind that has it, in the order
+    approximator, task, split, scenario. ``KIND:NAME`` (``split:adaptive``) picks one.
+
+    :class:`InputError` lists the known names when no kind has it.
+    """
+    from lsbench.errors import InputError
+
+    wanted, _, bare = name.rpartition(":")
+    if wanted and wanted not in KINDS:
+        raise InputError(f"--options {name!r}: {wanted!r} is not one of {', '.join(KINDS)}",
+                         argument="--options", value=name)
+    found = [kind for kind in KINDS if _has(registry, kind, bare)]
+    if wanted:
+        if wanted not in found:
+            _lookup(registry, wanted, bare)  # raises, listing the known names
+        return wanted, found
+    if not found:
+        known = "; ".join(f"{kind}s: {', '.join(_names(registry, kind)) or 'none'}"
+                          for kind in KINDS)
+        raise InputError(f"unknown name {bare!r}: no approximator, task, split or scenario "
+                         f"has it ({known})", argument="--options", value=name)
+    return found[0], found
+
+
+def _has(registry: Registry, kind: str, name: str) -> bool:
+    if kind == "approximator":
+        return name in registry or name in registry.conflicts
+    return name in registry.components[kind] or name in registry.component_conflicts[kind]
+
+
+def _names(registry: Registry, kind: str) -> list[str]:
+    return registry.names() if kind == "approximator" else registry.component_names(kind)
+
+
+def _lookup(registry: Registry, kind: str, name: str) -> Any:
+    return registry.get(name) if kind == "approximator" else registry.component(kind, name)
+
+
 def _options(args: argparse.Namespace) -> int:
     from lsbench.plugins import get_registry
 
-    table = option_rows(get_registry(args.plugins).get(args.options_of))
-    for row in table:
-        row["default"] = "required" if row["required"] else row["default"]
-    return _emit_rows(args, ("name", "type", "default", "description"), table)
+    registry = get_registry(args.plugins)
+    kind, found = resolve(registry, args.options_of)
+    bare = args.options_of.rpartition(":")[2]
+    obj = _lookup(registry, kind, bare)
+    others = [k for k in found if k != kind]
+    note = (f"{bare!r} is also a {' and a '.join(others)} ("
+            + ", ".join(f"--options {k}:{bare}" for k in others) + ")" if others else "")
+    if others and output_format(args) == "json":
+        print(f"lsbench list: note: {note}", file=sys.stderr)
+    if kind in ("approximator", "task"):
+        table = option_rows(obj)
+        for row in table:
+            if row["bounds"] and output_format(args) != "json":
+                row["type"] = f"{row['type']} ({row['bounds']})"
+            row["default"] = "required" if row["required"] else row["default"]
+        head = f"{kind} {bare}: {describe(obj)}" if kind == "task" else ""
+        return _emit_rows(args, ("name", "type", "default", "description"), table,
+                          note="; ".join(t for t in (head, note) if t))
+    fields = (("size", "n", "version", "options", "description") if kind == "split"
+              else ("kind", "description"))
+    table = [{"field": f, "value": getattr(obj, f) if f != "options" else dict(obj.options)}
+             for f in fields]
+    if output_format(args) == "json":
+        print(json.dumps({"name": bare, "component": kind,
+                          **{row["field"]: row["value"] for row in table}},
+                         indent=2, default=str))
+        return 0
+    return _emit_rows(args, ("field", "value"), table,
+                      note="; ".join(t for t in (f"{kind} {bare}", note) if t))
 
 
 def _components(args: argparse.Namespace, kind: str) -> int:
@@ -117,9 +185,9 @@ def _components(args: argparse.Namespace, kind: str) -> int:
 
     registry = get_registry(args.plugins)
     table = [{"name": c.name, "provider": c.provider.describe(), "status": "ok",
-              "description": _describe(c.obj)} for c in registry.components[kind].values()]
+              "description": describe(c.obj)} for c in registry.components[kind].values()]
     table += [{"name": c.name, "provider": c.provider.describe(), "status": "conflict",
-               "description": _describe(c.obj)}
+               "description": describe(c.obj)}
               for clashing in registry.component_conflicts[kind].values() for c in clashing]
     table.sort(key=lambda row: (row["name"], row["provider"]))
     # A plugin whose hook raised (or exited) is listed too, after what did register.
@@ -128,9 +196,26 @@ def _components(args: argparse.Namespace, kind: str) -> int:
     return _emit_rows(args, ("name", "status", "provider", "description"), table)
 
 
-def _describe(obj: Any) -> str:
-    text = getattr(obj, "description", "") or (obj.__doc__ or "").strip()
-    return str(text).splitlines()[0] if text else ""
+# :class:`~a.b.C` -> C, :meth:`f` -> f: the role and the path go, the name stays.
+_ROLE = re.compile(r":[a-z]+(?::[a-z]+)?:`~?(?:[\w.]*\.)?([^`]+)`")
+_LITERAL = re.compile(r"``([^`]*)``|`([^`]*)`")
+_POINTER = re.compile(r"\s*\((?:see )?(?:the )?module docstring\)", re.I)
+_SENTENCE_END = re.compile(r"(?<!e\.g)(?<!i\.e)\.(?:\s|$)")
+
+
+def describe(obj: Any) -> str:
+    """One clean line about a task, split or scenario: its ``description`` when set, else
+    the first sentence of its docstring, without reStructuredText markup or a pointer to
+    a docstring the reader of a terminal cannot see."""
+    text = getattr(obj, "description", "")
+    if not (isinstance(text, str) and text.strip()):
+        text = (inspect.getdoc(obj) or "").split("\n\n")[0]
+    text = " ".join(str(text).split())
+    text = _LITERAL.sub(lambda m: m.group(1) if m.group(1) is not None else m.group(2),
+                        _ROLE.sub(r"\1", text))
+    text = _POINTER.sub("", text)
+    end = _SENTENCE_END.search(text)
+    return text[:end.start()] if end else text.rstrip(".")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -164,7 +249,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     add_format_argument(parser)
     what = parser.add_mutually_exclusive_group()
     what.add_argument("--options", dest="options_of", metavar="NAME",
-                      help="print approximator NAME's options: type, default, description")
+                      help="print NAME's options: an approximator's or task's fields (type, "
+                      "default, description), a split's size, n, version and options, a "
+                      "scenario's kind and description; NAME is looked up as an "
+                      "approximator, task, split, scenario in that order (KIND:NAME picks "
+                      "one, e.g. split:adaptive)")
     for kind in ("tasks", "splits", "scenarios"):
         what.add_argument(f"--{kind}", action="store_true",
                           help=f"list the registered {kind} instead")

@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import ValidationError
 
-from lsbench.approximator import Approximator, LabelledSet
+from lsbench.approximator import Approximator, LabelledSet, option_fields
 from lsbench.components import (
     DEFAULT_TOLERANCE,
     LABEL_RTOL,
@@ -137,8 +137,16 @@ def make_task(spec: TaskSpec, cls: type[Task]) -> Task:
         options = cls.Options(**spec.options)
     except ValidationError as exc:
         problem = validation_problem(exc, fallback="options")
-        raise InputError(f"task {spec.name!r} has an invalid option {problem.where!r}: "
-                         f"{problem.message}", argument=f"tasks.{spec.name}.options",
+        fields = {f.name: f for f in option_fields(cls.Options)}
+        listed = ", ".join(f.summary() for f in fields.values()) or "none"
+        if problem.kind == "extra_forbidden":
+            message = f"task {spec.name!r} has no option {problem.where!r} (options: {listed})"
+        else:
+            known = fields.get(problem.where.split(".")[0])
+            message = (f"task {spec.name!r} has an invalid option {problem.where!r}: "
+                       f"{problem.message}"
+                       + (f" ({known.summary()})" if known else f" (options: {listed})"))
+        raise InputError(message, argument=f"tasks.{spec.name}.options",
                          value=problem.value, where=problem.where) from None
     return cls(options)
 
