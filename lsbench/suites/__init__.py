@@ -165,7 +165,10 @@ class TaskSpec(_Spec):
 
     name: Name
     splits: tuple[str, ...] = ("test",)
-    options: dict[str, Any] = Field(default_factory=dict)
+    options: dict[str, Any] = Field(
+        default_factory=dict, json_schema_extra={"x-lsbench-type": "task options"},
+        description="fields of the task's Options model (Task options above; "
+                    "lsbench list --options TASK)")
 
 
 class Budget(_Spec):

@@ -18,6 +18,8 @@ END = "<!-- suite-schema: end -->"
 
 
 def _type(prop: dict[str, Any]) -> str:
+    if "x-lsbench-type" in prop:  # a field whose schema says less than its model
+        return str(prop["x-lsbench-type"])
     if "$ref" in prop:
         return f"`{prop['$ref'].rsplit('/', 1)[-1]}`"
     if "anyOf" in prop:
