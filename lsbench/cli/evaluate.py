@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from pathlib import Path
 
 from lsbench.cli.options import (
     add_format_argument,
@@ -16,9 +17,43 @@ from lsbench.cli.options import (
 )
 from lsbench.errors import InputError, LsbenchError, PluginError
 
-__all__ = ["register"]
+__all__ = ["checkpoint_leaf", "register"]
 
 KEYS = ("mae", "rmse", "max_abs", "p95_abs", "mean_residual", "max_residual", "count")
+
+
+def _seed_folders(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.glob("seed-*") if p.is_dir())
+
+
+def checkpoint_leaf(directory: str | Path, name: str, seed: int | None = None) -> Path:
+    """The checkpoint folder to load for approximator ``name`` from ``directory``.
+
+    ``directory`` is either the folder ``lsbench fit NAME --out DIR`` (and ``run
+    --reuse-checkpoints DIR``) fills, ``DIR/<name>/seed-<seed>/`` as
+    :func:`lsbench.execution.fitting.checkpoint_path` lays it out, or that leaf folder
+    itself. ``seed`` (default 0) picks the seed in the first case; given for a folder
+    without that seed it is an :class:`InputError` naming the seeds there.
+    """
+    from lsbench.execution.fitting import checkpoint_path
+
+    root = Path(directory)
+    leaf = checkpoint_path(root, name, 0 if seed is None else seed)
+    if leaf.is_dir():
+        return leaf
+    seeds = _seed_folders(leaf.parent) if leaf.parent.is_dir() else []
+    if seeds or seed is not None:
+        there = (f"seeds there: {', '.join(seeds)}" if seeds
+                 else f"no {leaf.parent.relative_to(root)}/seed-* folder in it")
+        raise InputError(f"--checkpoint {root} has no {leaf.relative_to(root)} ({there}): "
+                         "pass --seed N, or the checkpoint's own folder",
+                         argument="--checkpoint", value=str(root))
+    others = sorted(p.parent.name for p in root.glob("*/seed-*") if p.is_dir())
+    if others and root.is_dir():
+        raise InputError(f"--checkpoint {root} holds checkpoints of "
+                         f"{', '.join(dict.fromkeys(others))}, not of {name}: pass the "
+                         "folder of its own fit", argument="--checkpoint", value=str(root))
+    return root
 
 
 def run(args: argparse.Namespace) -> int:
@@ -27,7 +62,12 @@ def run(args: argparse.Namespace) -> int:
 
     data = load_evaluation_data(args.data)
     registry = get_registry(args.plugins)
-    approximator = registry.create(args.name, checkpoint=args.checkpoint,
+    if args.checkpoint is None and args.seed is not None:
+        raise InputError("--seed picks a checkpoint: it needs --checkpoint DIR",
+                         argument="--seed", value=args.seed)
+    checkpoint = (None if args.checkpoint is None
+                  else checkpoint_leaf(args.checkpoint, registry.get(args.name).name, args.seed))
+    approximator = registry.create(args.name, checkpoint=checkpoint,
                                    **parse_options(args.options))
     if not approximator.is_fitted:
         raise InputError(
@@ -70,7 +110,12 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument("name", help="registry name of the approximator")
     parser.add_argument("--data", required=True, metavar="DATA.npz", help="the cases")
     parser.add_argument("--checkpoint", metavar="DIR",
-                        help="trained state of a learned approximator (from its save)")
+                        help="trained state of a learned approximator: the folder `lsbench "
+                        "fit NAME --out DIR` wrote (DIR/NAME/seed-<seed>/ is loaded) or "
+                        "the checkpoint's own folder")
+    parser.add_argument("--seed", type=int, default=None, metavar="N",
+                        help="with --checkpoint, the seed-N checkpoint of the folder "
+                        "`lsbench fit --seed N --out DIR` wrote [default: 0]")
     add_format_argument(parser)
     add_option_argument(parser)
     add_plugin_argument(parser)
