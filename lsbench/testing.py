@@ -343,9 +343,13 @@ def check_batch_invariance(approximator: Approximator, train: LabelledSet) -> No
         worst = float(np.max(np.abs(part - full[index])))
         _fail(f"a reordered subset predicts differently from the full batch (by {worst:.3g})")
     single = _predict(model, np.asarray(train.k)[:1], np.asarray(train.mu)[:1], train.a)
-    if single.shape != (1,) or not np.allclose(single, full[:1], rtol=_BATCH_RTOL,
-                                               atol=_BATCH_ATOL):
-        _fail(f"a batch of one predicts {single!r}, not {full[:1]!r}")
+    if single.shape != (1,):
+        _fail(f"a batch of one predicts shape {single.shape}, not (1,)")
+    if not np.allclose(single, full[:1], rtol=_BATCH_RTOL, atol=_BATCH_ATOL):
+        alone, within = float(single[0]), float(full[0])
+        _fail(f"a batch of one predicts {alone!r} for case 0, the full batch {within!r} "
+              f"(difference {alone - within:.3g}; allowed {_BATCH_ATOL:.3g} + "
+              f"{_BATCH_RTOL:.3g} x |value|)")
 
 
 @_check()
@@ -514,6 +518,20 @@ def _other_resolution(train: LabelledSet, n: int) -> tuple[FloatArray, FloatArra
     return sample.k, sample.mu, sample.a
 
 
+def _output_problem(out: FloatArray, size: int) -> str:
+    """What is wrong with ``out`` as a prediction for ``size`` cases, in one line ("" if
+    nothing): an array's repr spans lines, which a one-line report cannot show."""
+    if out.shape != (size,):
+        return f"shape {out.shape}, not ({size},)"
+    if out.dtype != np.float64:
+        return f"dtype {out.dtype}, not float64"
+    bad = np.flatnonzero(~np.isfinite(out))
+    if bad.size:
+        return (f"{bad.size} non-finite values of {size}, e.g. {float(out[bad[0]])!r} for "
+                f"case {int(bad[0])}")
+    return ""
+
+
 @_check(_tagged("resolution-independent"))
 def check_resolution_independent(approximator: Approximator, train: LabelledSet) -> None:
     """Tag resolution-independent: predicts on n = 251 and n = 1001 grids, finite (B,)."""
@@ -525,8 +543,10 @@ def check_resolution_independent(approximator: Approximator, train: LabelledSet)
         except Exception as exc:
             _fail(f"declared resolution-independent, but n = {n} raised "
                   f"{type(exc).__name__}: {exc}")
-        if out.shape != (k.shape[0],) or out.dtype != np.float64 or not np.isfinite(out).all():
-            _fail(f"on n = {n}, predict returned {out!r} (shape {out.shape}, {out.dtype})")
+        problem = _output_problem(out, k.shape[0])
+        if problem:
+            _fail(f"declared resolution-independent, but on n = {n} predict returned "
+                  f"{problem}")
 
 
 @_check(_tagged("differentiable"))
