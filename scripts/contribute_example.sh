@@ -14,5 +14,5 @@ rm -rf "$scratch/source/build" "$scratch/source"/*.egg-info
 export PYTHONPATH="$scratch/site" LSBENCH_STORE="$scratch/store.sqlite"
 "$python" -m lsbench.cli run --suite "$root/docs/tutorial/tiny.json" --quiet \
     --approximator example-ridge --approximator euler-lotka --format md
-"$python" -m lsbench.cli export --suite tiny \
+"$python" -m lsbench.cli export --suite "$root/docs/tutorial/tiny.json" \
     --out "$root/leaderboards/contributed/lsbench-example/tiny.json"

@@ -45,7 +45,7 @@ def test_publish_merges_contributions_with_who_and_hardware(store: Path, tmp_pat
                                                             capsys: pytest.CaptureFixture[str]
                                                             ) -> None:
     folder = tmp_path / "contributed"
-    assert main(["export", "--suite", "tiny", "--store", str(store), "--out",
+    assert main(["export", "--suite", str(TINY), "--store", str(store), "--out",
                  str(folder / "alice" / "tiny.json")]) == 0
     shutil.copytree(CONTRIBUTED / "lsbench-example", folder / "lsbench-example")
     assert main(["publish", "--store", str(store), "--out", str(tmp_path / "out"),
@@ -64,7 +64,8 @@ def test_a_failing_file_stops_the_publish_with_its_name_and_reason(
         store: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], damage: str) -> None:
     folder = tmp_path / "contributed"
     good = folder / "alice" / "tiny.json"
-    assert main(["export", "--suite", "tiny", "--store", str(store), "--out", str(good)]) == 0
+    assert main(["export", "--suite", str(TINY), "--store", str(store), "--out",
+                 str(good)]) == 0
     data = json.loads(good.read_text())
     if damage == "schema":
         data["records"][0]["metric"]["value"] = "0.0"

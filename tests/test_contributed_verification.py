@@ -24,7 +24,7 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     tmp = tmp_path_factory.mktemp("contributed")
     store = tmp / "s.sqlite"
     assert lsbench.run_suite(TINY, store=store, in_process=True).exit_code == 0
-    assert main(["export", "--suite", "tiny", "--store", str(store), "--out",
+    assert main(["export", "--suite", str(TINY), "--store", str(store), "--out",
                  str(tmp / "tiny.json")]) == 0
     return {"store": store, "file": tmp / "tiny.json"}
 
@@ -53,6 +53,8 @@ def refused(folder: Path, store: Path, tmp_path: Path, capsys: pytest.CaptureFix
 def test_a_file_claiming_a_shipped_suite_with_other_data_is_refused(
         exported: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     def as_quick(data: dict[str, Any]) -> None:
+        # Claims the shipped suite by name alone: its data is then the shipped suite's.
+        del data["suite_definition"], data["suite_hash"]
         data["suite"] = "quick"
         for record in data["records"]:
             record["cell"]["suite"] = "quick"

@@ -33,11 +33,12 @@ def handle(args: argparse.Namespace) -> int:
     from lsbench.storage.store import Store, resolve_store_path
 
     results = read_results_file(args.results)
-    declarations = get_registry().metric_declarations()
+    registry = get_registry()
+    declarations = registry.metric_declarations()
     path = resolve_store_path(args.store)
     with Store(path) as store:
         summary = import_results(results, store, source=args.results,
-                                 declarations=declarations)
+                                 declarations=declarations, splits=registry.splits())
     from lsbench.render import Field, Table
 
     table = Table(title="", fields=[Field("suite", "suite"),

@@ -4,8 +4,10 @@ A contributed file is what ``lsbench export`` writes, placed at
 ``leaderboards/contributed/<who>/<name>.json`` (``<who>``: the contributor, as the
 board shows them). :func:`verify_contributed` checks every file exactly as ``lsbench
 import`` does (:func:`lsbench.storage.exchange.read_results_file`, then
-:func:`~lsbench.storage.exchange.import_results` into a scratch store) and stops at
-the first file that fails, naming it and the reason. :func:`community_table` is the
+:func:`~lsbench.storage.exchange.import_results` into a scratch store), and further: its
+suite must be shipped or embedded in the file (:func:`~lsbench.storage.exchange.verify_suite`),
+and its records of that suite's data and reference. It stops at the first file that
+fails, naming it and the reason. :func:`community_table` is the
 board: one row per (suite, who, approximator) with the hardware the rows were run on.
 """
 
@@ -21,12 +23,7 @@ from typing import TYPE_CHECKING
 
 from lsbench.errors import InputError
 from lsbench.storage.provenance import machine_text, machines
-from lsbench.storage.records import (
-    SPEC_IDENTITY_SCHEMA,
-    FailureRecord,
-    MetricRecord,
-    ResultsFile,
-)
+from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile
 
 if TYPE_CHECKING:
     from lsbench.components import SplitInfo
@@ -64,32 +61,26 @@ def _inside(path: Path, folder: Path) -> None:
 
 
 def _verify_suite(results: ResultsFile, path: Path, splits: Mapping[str, SplitInfo]) -> None:
-    """A file naming a shipped suite holds that suite's data and reference; any file
-    holds exactly one reference configuration."""
-    from lsbench.data.datasets import suite_data_identity
-    from lsbench.suites import load_suite, shipped_suites
+    """A file's suite is shipped or embedded, its records hold that suite's data and
+    reference, and it holds exactly one reference configuration."""
+    from lsbench.storage.exchange import verify_suite, verify_suite_data
+    from lsbench.suites import shipped_suites
 
     references = sorted({r.cell.row_name for r in results.records if r.cell.reference})
     if len(references) != 1:
         raise _refuse(path, f"{len(references)} reference configurations "
                       f"({', '.join(references) or 'none'}); a suite has exactly one")
-    if results.suite not in shipped_suites():
-        return
-    suite = load_suite(results.suite)
-    data = suite.dataset
-    expected = suite_data_identity({k: (v.split or k, v.size, v.n) for k, v in
-                                    data.splits.items()}, data.seed, data.n, data.A, splits)
-    for index, record in enumerate(results.records):
-        if record.schema_version < SPEC_IDENTITY_SCHEMA:
-            raise _refuse(path, f"record {index}, field schema_version: "
-                          f"{record.schema_version} names its data by content, which cannot "
-                          f"be checked against the shipped suite {results.suite!r}")
-        if record.cell.dataset_hash != expected:
-            raise _refuse(path, f"record {index}, field cell.dataset_hash: "
-                          f"{record.cell.dataset_hash} is not the data of the shipped suite "
-                          f"{results.suite!r} ({expected})")
+    suite = verify_suite(results, path, splits=splits)
+    if suite is None:
+        raise _refuse(path, f"suite {results.suite!r} is neither shipped "
+                      f"({', '.join(shipped_suites())}) nor embedded in the file: export it "
+                      "with `lsbench export --suite FILE.json`, the suite file it was run "
+                      "from, which embeds its definition")
+    what = "the embedded suite" if results.suite_definition is not None else "the shipped suite"
+    if results.suite_definition is None:  # an embedded one's data was checked with it
+        verify_suite_data(results, suite, path, what, splits)
     if references != [suite.reference]:
-        raise _refuse(path, f"the reference is {references[0]!r}, but the shipped suite "
+        raise _refuse(path, f"the reference is {references[0]!r}, but {what} "
                       f"{results.suite!r} is measured against {suite.reference!r}")
 
 
@@ -108,7 +99,8 @@ def _verify(path: Path, folder: Path, declarations: Declarations,
         results = read_results_file(path)
         # The import's own checks, on a scratch store: exactly what `lsbench import` does.
         with tempfile.TemporaryDirectory() as scratch, Store(Path(scratch) / "s.sqlite") as s:
-            import_results(results, s, source=path, declarations=declarations)
+            import_results(results, s, source=path, declarations=declarations,
+                           splits=splits)
         _verify_suite(results, path, splits)
     except InputError as exc:
         message = str(exc) if str(path) in str(exc) else f"{path}: {exc}"

@@ -16,6 +16,13 @@ per-case values give). Anything else is refused, naming the record's index and f
 before a single cell is written. Cells are appended one
 transaction each, like ``lsbench run``'s; cells already stored are skipped (see
 :func:`import_results`), so importing twice is harmless.
+
+A file that embeds its suite (``suite_definition`` and ``suite_hash``, as ``lsbench
+export`` writes them) is checked against it (:func:`verify_suite`): the hash must be the
+definition's, the definition must be named as the file's suite and, for a shipped suite,
+be the shipped one, and every record's ``dataset_hash`` must be the data that definition
+specifies. A file without a definition names its suite only; ``lsbench publish
+--contributed`` refuses it unless the suite is shipped.
 """
 
 from __future__ import annotations
@@ -24,23 +31,30 @@ import re
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pydantic import ValidationError
 
 from lsbench.components import MetricSpec
 from lsbench.errors import InputError, validation_problem
 from lsbench.storage.bounds import verify_values
+from lsbench.storage.labels import label_clash
 from lsbench.storage.records import (
     SPEC_IDENTITY_SCHEMA,
     FailureRecord,
     MetricRecord,
     ResultsFile,
     options_hash,
+    suite_hash,
 )
 from lsbench.storage.store import Store
+from lsbench.suites import Suite, load_suite, shipped_suites
 
-__all__ = ["ImportSummary", "import_results", "read_results_file", "verify_records"]
+if TYPE_CHECKING:
+    from lsbench.components import SplitInfo
+
+__all__ = ["ImportSummary", "import_results", "read_results_file", "verify_records",
+           "verify_suite", "verify_suite_data"]
 
 Record = MetricRecord | FailureRecord
 # A published suite is ~2 MB; this bounds what an untrusted file can make us read.
@@ -154,12 +168,92 @@ def _verify_dataset(record: Record, index: int, path: Path,
                       f"{first[0]}'s: one suite has one dataset")
 
 
+def _refuse_field(path: Path, field: str, message: str) -> InputError:
+    return InputError(f"{path}: field {field}: {message}; refusing the file",
+                      argument="results", value=str(path), where=field)
+
+
+def _first_difference(given: Suite, expected: Suite) -> str:
+    """The first top-level field of the suite definition where ``given`` differs."""
+    a, b = given.model_dump(mode="json"), expected.model_dump(mode="json")
+    return next((key for key in b if a.get(key) != b[key]), "name")
+
+
+def verify_suite_data(results: ResultsFile, suite: Suite, path: Path, what: str,
+                      splits: Mapping[str, SplitInfo] | None = None) -> None:
+    """Refuse a record whose ``dataset_hash`` is not the data ``suite`` specifies
+    (:func:`~lsbench.data.datasets.suite_data_identity`); ``what`` says which suite it
+    is ("the shipped suite", "the embedded suite"). Records of schema 1 and 2 name their
+    data by content, which no definition gives: they are refused too."""
+    from lsbench.data.datasets import BUILTIN_SPLITS, suite_data_identity
+
+    data = suite.dataset
+    try:
+        expected = suite_data_identity({k: (v.split or k, v.size, v.n) for k, v in
+                                        data.splits.items()}, data.seed, data.n, data.A,
+                                       BUILTIN_SPLITS if splits is None else splits)
+    except InputError as exc:  # a split no plugin of this installation registers
+        raise _refuse_field(path, "suite_definition.dataset.splits", str(exc)) from None
+    for index, record in enumerate(results.records):
+        if record.schema_version < SPEC_IDENTITY_SCHEMA:
+            raise _refuse(path, index, "schema_version", f"{record.schema_version} names its "
+                          f"data by content, which cannot be checked against {what} "
+                          f"{suite.name!r}")
+        if record.cell.dataset_hash != expected:
+            raise _refuse(path, index, "cell.dataset_hash", f"{record.cell.dataset_hash} is "
+                          f"not the data of {what} {suite.name!r} ({expected})")
+
+
+def _verify_definition_strings(definition: Suite, path: Path) -> None:
+    """No control character in the embedded definition (its description may break lines)."""
+    for where, text in _strings(definition.model_dump(mode="json")):
+        pattern = _CONTROL_IN_TEXT if where == ("description",) else _CONTROL
+        if (bad := pattern.search(text)) is not None:
+            raise _refuse_field(path, ".".join(("suite_definition", *where)),
+                                f"holds the control character U+{ord(bad.group()):04X}")
+
+
+def verify_suite(results: ResultsFile, path: Path, *,
+                 splits: Mapping[str, SplitInfo] | None = None) -> Suite | None:
+    """The suite the records of ``results`` were run from: the embedded definition, once
+    verified (see the module doc), else the shipped suite of that name, else ``None``.
+
+    ``splits`` (default: the built-in ones) are the registered splits that the
+    definition's data section names.
+    """
+    definition, claimed = results.suite_definition, results.suite_hash
+    if definition is None and claimed is None:
+        return load_suite(results.suite) if results.suite in shipped_suites() else None
+    if definition is None or claimed is None:
+        present, absent = (("suite_hash", "suite_definition") if definition is None
+                           else ("suite_definition", "suite_hash"))
+        raise _refuse_field(path, absent, f"missing, although {present} is given: an "
+                            "export embeds both")
+    if (actual := suite_hash(definition)) != claimed:
+        raise _refuse_field(path, "suite_hash", f"{claimed} is not the hash of the embedded "
+                            f"suite_definition ({actual}): one of them was changed")
+    _verify_definition_strings(definition, path)
+    if definition.name != results.suite:
+        raise _refuse_field(path, "suite_definition.name", f"{definition.name!r} is not the "
+                            f"file's suite {results.suite!r}")
+    if results.suite in shipped_suites():
+        shipped = load_suite(results.suite)
+        if definition != shipped:
+            field = _first_difference(definition, shipped)
+            raise _refuse_field(path, f"suite_definition.{field}", "differs from the shipped "
+                                f"suite {results.suite!r} the file names")
+    verify_suite_data(results, definition, path, "the embedded suite", splits)
+    return definition
+
+
 def verify_records(results: ResultsFile, path: Path, *,
-                   declarations: Mapping[str, Sequence[MetricSpec]] | None = None) -> None:
+                   declarations: Mapping[str, Sequence[MetricSpec]] | None = None,
+                   splits: Mapping[str, SplitInfo] | None = None) -> None:
     """Refuse a file whose records do not prove what they claim (see the module doc).
 
     ``declarations`` (task name to its declared metrics, from the registry) add each
-    metric's declared style and tolerance to the bounds of its values.
+    metric's declared style and tolerance to the bounds of its values; ``splits`` (the
+    registry's) name the data of an embedded suite definition (:func:`verify_suite`).
     """
     datasets: dict[bool, tuple[int, str]] = {}
     for index, record in enumerate(results.records):
@@ -174,6 +268,7 @@ def verify_records(results: ResultsFile, path: Path, *,
     problem = verify_values(results.records, declarations or {})
     if problem is not None:
         raise _refuse(path, *problem)
+    verify_suite(results, path, splits=splits)
 
 
 def _cells(results: ResultsFile, path: Path) -> dict[str, list[Record]]:
@@ -201,19 +296,23 @@ def _cells(results: ResultsFile, path: Path) -> dict[str, list[Record]]:
 
 
 def import_results(results: ResultsFile, store: Store, *, source: str | Path = "results",
-                   declarations: Mapping[str, Sequence[MetricSpec]] | None = None
-                   ) -> ImportSummary:
+                   declarations: Mapping[str, Sequence[MetricSpec]] | None = None,
+                   splits: Mapping[str, SplitInfo] | None = None) -> ImportSummary:
     """Append the cells of ``results`` (from :func:`read_results_file`) to ``store``.
 
     Nothing is written unless every record verifies (:func:`verify_records`, with the
-    tasks' ``declarations``) and every cell is whole and of the file's suite (else
-    :class:`InputError` naming ``source``). A cell whose key is stored as a success
-    is skipped, and so is an imported failure of a key stored at all; a stored
-    failure is superseded by an imported success (the store keeps both attempts, as
-    for a rerun).
+    tasks' ``declarations`` and the registered ``splits``) and every cell is whole and
+    of the file's suite (else :class:`InputError` naming ``source``). A cell whose key
+    is stored as a success is skipped, and so is an imported failure of a key stored at
+    all; a stored failure is superseded by an imported success (the store keeps both
+    attempts, as for a rerun).
     """
-    verify_records(results, Path(source), declarations=declarations)
+    verify_records(results, Path(source), declarations=declarations, splits=splits)
     groups = _cells(results, Path(source))
+    clash = label_clash(results.records, before=store.records(suite=results.suite))
+    if clash is not None:
+        raise InputError(f"{source}: {clash}; refusing the file", argument="results",
+                         value=str(source))
     done = store.completed_keys()
     seen = {r.cell.key() for r in store.records()}
     imported = skipped = 0

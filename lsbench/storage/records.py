@@ -32,12 +32,19 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Final, Literal
 
-from pydantic import AfterValidator, Field, TypeAdapter
+from pydantic import (
+    AfterValidator,
+    Field,
+    SerializationInfo,
+    SerializerFunctionWrapHandler,
+    TypeAdapter,
+    model_serializer,
+)
 
 from lsbench.approximator import Kind
 from lsbench.components import FrozenModel, Identifier, Metric, Name, PerCase, finite
 from lsbench.storage.provenance import Environment, stable_hash
-from lsbench.suites import MAX_SEED
+from lsbench.suites import MAX_SEED, Suite
 
 __all__ = [
     "RECORD_SCHEMA_VERSION",
@@ -53,6 +60,7 @@ __all__ = [
     "ResultsFile",
     "options_hash",
     "parse_record",
+    "suite_hash",
 ]
 
 # The store's layout version (lsbench.storage.store and its migrations): per-case values
@@ -169,9 +177,38 @@ def parse_record(data: str | bytes | dict[str, Any]) -> MetricRecord | FailureRe
     return _RECORD.validate_json(data)
 
 
+def suite_hash(suite: Suite) -> str:
+    """The hash of a suite's definition (32 hex digits): :func:`stable_hash` of its
+    validated JSON, defaults included, so two spellings of one suite hash alike."""
+    return stable_hash(suite.model_dump(mode="json"), length=32)
+
+
+# The optional fields of a results file, left out of its JSON when absent, so that a file
+# without them (every ``lsbench publish`` results.json) keeps its bytes.
+_OPTIONAL_FIELDS: Final = ("suite_hash", "suite_definition")
+
+
 class ResultsFile(FrozenModel):
-    """The ``results.json`` of a published suite: every latest record of the suite."""
+    """The ``results.json`` of a published suite: every latest record of the suite.
+
+    ``lsbench export`` also embeds the suite's definition (``suite_definition``, the
+    validated :class:`~lsbench.suites.Suite`) and its hash (``suite_hash``, see
+    :func:`suite_hash`), so that a file of a suite that is not shipped can be checked
+    against the suite it was run from. Both are optional: a file without them (as
+    ``lsbench publish`` writes) reads as before.
+    """
 
     schema_version: RecordVersion = RECORD_SCHEMA_VERSION
     suite: Identifier
+    suite_hash: str | None = None
+    suite_definition: Suite | None = None
     records: tuple[AnyRecord, ...]
+
+    @model_serializer(mode="wrap")
+    def _without_absent(self, handler: SerializerFunctionWrapHandler,
+                        info: SerializationInfo) -> dict[str, Any]:
+        data: dict[str, Any] = handler(self)
+        for name in _OPTIONAL_FIELDS:
+            if data.get(name, ...) is None:
+                del data[name]
+        return data
