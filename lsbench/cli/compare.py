@@ -37,18 +37,32 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(handler=handle)
 
 
+# The verdict as the table prints it: short enough for one line at 80 columns (JSON and
+# CSV keep the verdict as compare_records words it).
+SHORT_VERDICT = {"no significant difference": "not significant"}
+
+
 def _table(rows: list[Comparison], a: str, b: str) -> Table:
     from lsbench.render import Field, Table
     from lsbench.report.format import format_value
 
-    table = Table(title=f"A = {a}, B = {b}", fields=[
-        Field("task", "task"), Field("approximator", "approximator"),
+    tasks = sorted({r.task for r in rows})
+    # One task: named in the title, so that its column does not cost the verdict a line.
+    one_task = len(tasks) == 1
+    title = f"A = {a}, B = {b}" + (f"; task {tasks[0]}" if one_task else "")
+    fields = [] if one_task else [Field("task", "task")]
+    table = Table(title=title, fields=[
+        *fields, Field("approximator", "approximator"),
         Field("metric", "metric"), Field("a", "A", True), Field("b", "B", True),
-        Field("ratio", "B / A", True), Field("p_value", "p", True, 2),
+        # At 80 columns the count of pairs goes first, then B / A (A and B are shown):
+        # p is what the verdict rests on, so it stays.
+        Field("ratio", "B / A", True, 2), Field("p_value", "p", True),
         Field("pairs", "pairs", True, 3), Field("verdict", "verdict")])
     for r in rows:
-        table.add([r.task, r.approximator, r.metric, format_value(r.a), format_value(r.b),
-                   format_value(r.ratio), format_value(r.p_value), str(r.pairs), r.verdict],
+        cells = [r.approximator, r.metric, format_value(r.a), format_value(r.b),
+                 format_value(r.ratio), format_value(r.p_value), str(r.pairs),
+                 SHORT_VERDICT.get(r.verdict, r.verdict)]
+        table.add([*([] if one_task else [r.task]), *cells],
                   {"task": r.task, "approximator": r.approximator, "metric": r.metric,
                    "better": r.better, "a": r.a, "b": r.b, "ratio": r.ratio,
                    "p_value": r.p_value, "pairs": r.pairs, "verdict": r.verdict})

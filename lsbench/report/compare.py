@@ -99,20 +99,43 @@ def _collect(records: Iterable[Record], declarations: Declarations, with_suite: 
     columns = {(suite, task): {c.metric for c in board_columns(group, task, declarations)}
                for (suite, task), group in grouped_rows(rows)}
     sides: dict[tuple[str, str, str], _Side] = {}
+    errors: dict[tuple[str, str, str, int], tuple[float, ...] | None] = {}
     for r in records:
         c = r.cell
         if not isinstance(r, MetricRecord) or (c.suite, c.task, c.approximator,
                                                 c.approximator_version) not in shown:
             continue
+        task = f"{c.suite}: {c.task}" if with_suite else c.task
+        if getattr(r.metric.per_case, "kind", None) == "abs_error":
+            errors[(task, c.approximator, r.metric.split, c.seed)] = per_case_values(r)
         if not all_metrics and r.metric.column not in columns[(c.suite, c.task)]:
             continue
-        task = f"{c.suite}: {c.task}" if with_suite else c.task
         side = sides.setdefault((task, c.approximator, r.metric.column),
                                 _Side({}, {}, r.metric.better, {}))
         side.values[c.seed] = r.metric.value
         side.per_case[c.seed] = per_case_values(r)
         side.datasets[c.seed] = c.dataset_hash
+    _borrow_errors(sides, errors)
     return sides
+
+
+# Statistics of a split's |e| that the boards recompute from the per-case |e| one record
+# of that split carries (the accuracy task's ``mae``): their cases are those values.
+FROM_ERRORS = frozenset({"mae", "rmse", "max_abs", "p95_abs", "p99_abs"})
+
+
+def _borrow_errors(sides: dict[tuple[str, str, str], _Side],
+                   errors: dict[tuple[str, str, str, int], tuple[float, ...] | None]) -> None:
+    """Give a statistic of |e| without per-case values of its own (``max_abs``) the
+    per-case |e| its split's records carry, seed by seed, so that it is paired and tested
+    on those cases instead of reported as having none."""
+    for (task, approximator, column), side in sides.items():
+        split, _, name = column.rpartition("/")
+        if name not in FROM_ERRORS:
+            continue
+        for seed, values in side.per_case.items():
+            if values is None:
+                side.per_case[seed] = errors.get((task, approximator, split, seed))
 
 
 def _verdict(side_a: _Side, side_b: _Side, alpha: float) -> tuple[int, float | None, str]:
