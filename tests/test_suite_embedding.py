@@ -15,7 +15,7 @@ from lsbench.cli import main
 from lsbench.storage.exchange import read_results_file
 from lsbench.storage.provenance import stable_hash
 from lsbench.storage.records import ResultsFile, suite_hash
-from lsbench.suites import load_suite
+from lsbench.suites import Suite, load_suite
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "docs" / "tutorial" / "tiny.json"
@@ -50,7 +50,7 @@ def edited(source: Path, folder: Path, change: Any) -> Path:
 
 def rehash(data: dict[str, Any]) -> None:
     """Recompute the embedded hash, as a forger who edits the definition would."""
-    data["suite_hash"] = stable_hash(data["suite_definition"], length=32)
+    data["suite_hash"] = suite_hash(Suite.model_validate(data["suite_definition"]))
 
 
 def refused_both_ways(path: Path, store: Path, tmp_path: Path,
@@ -72,8 +72,13 @@ def test_an_export_embeds_the_validated_suite_and_its_hash(exported: dict[str, P
     data = json.loads(exported["file"].read_text())
     suite = load_suite(TINY)
     assert data["suite_definition"] == suite.model_dump(mode="json")
-    assert data["suite_hash"] == stable_hash(suite.model_dump(mode="json"), length=32)
-    assert data["suite_hash"] == suite_hash(suite)
+    # The hash of the definition's JSON, fields at their defaults left out: a field
+    # written out at its default (or one the schema gains later) leaves it as it was.
+    assert data["suite_hash"] == suite_hash(suite) == stable_hash(
+        suite.model_dump(mode="json", exclude_defaults=True), length=32)
+    without_defaults = json.loads(TINY.read_text())
+    del without_defaults["reference"], without_defaults["seeds"]
+    assert suite_hash(Suite.model_validate(without_defaults)) == data["suite_hash"]
     results = read_results_file(exported["file"])
     assert results.suite_definition == suite and results.suite == suite.name
 

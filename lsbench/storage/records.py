@@ -179,8 +179,10 @@ def parse_record(data: str | bytes | dict[str, Any]) -> MetricRecord | FailureRe
 
 def suite_hash(suite: Suite) -> str:
     """The hash of a suite's definition (32 hex digits): :func:`stable_hash` of its
-    validated JSON, defaults included, so two spellings of one suite hash alike."""
-    return stable_hash(suite.model_dump(mode="json"), length=32)
+    validated JSON without the fields at their defaults, so that two spellings of one
+    suite hash alike, and a field the suite schema gains later (with a default) leaves
+    the hash of an earlier file as it was."""
+    return stable_hash(suite.model_dump(mode="json", exclude_defaults=True), length=32)
 
 
 # The optional fields of a results file, left out of its JSON when absent, so that a file
