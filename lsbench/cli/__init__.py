@@ -78,8 +78,14 @@ def version_line() -> str:
     return f"lsbench {__version__} (commit {commit or 'unknown: not a git checkout'})"
 
 
+# What `lsbench --help` opens with: for the user (the module docstring is for maintainers).
+DESCRIPTION = ("Benchmark approximators of the Lotka–Sharpe operator G_LS: (k, mu) -> zeta: "
+               "run suites of tasks on built-in and plugin approximators, and compare, "
+               "rank and publish the results.")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="lsbench", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="lsbench", description=DESCRIPTION)
     parser.add_argument("--version", action=_Version,
                         help="print the version and the commit, then exit")
     parser.add_argument("--traceback", action="store_true", help=TRACEBACK_HELP)
