@@ -78,6 +78,8 @@ class Comparison:
     pairs: int  # paired per-case values tested (0: none)
     p_value: float | None
     verdict: str  # "B better" | "B worse" | "no significant difference" | NOT_TESTED | …
+    # The configuration's label (its board row's name; the name when it has one).
+    label: str = ""
 
 
 @dataclass
@@ -86,10 +88,13 @@ class _Side:
     per_case: dict[int, tuple[float, ...] | None]
     better: str
     datasets: dict[int, str]
+    approximator: str = ""
 
 
 def _collect(records: Iterable[Record], declarations: Declarations, with_suite: bool,
-             all_metrics: bool) -> dict[tuple[str, str, str], _Side]:
+             all_metrics: bool, row: str | None = None) -> dict[tuple[str, str, str], _Side]:
+    # Keyed by configuration label (row, when given, names every record's configuration):
+    # the configurations of a sweep are compared one by one, never pooled.
     from lsbench.report.leaderboard import board_columns, board_rows, grouped_rows
 
     # Only what the leaderboard shows: the latest configuration of each approximator,
@@ -106,12 +111,13 @@ def _collect(records: Iterable[Record], declarations: Declarations, with_suite: 
                                                 c.approximator_version) not in shown:
             continue
         task = f"{c.suite}: {c.task}" if with_suite else c.task
+        name = row or c.row_name
         if getattr(r.metric.per_case, "kind", None) == "abs_error":
-            errors[(task, c.approximator, r.metric.split, c.seed)] = per_case_values(r)
+            errors[(task, name, r.metric.split, c.seed)] = per_case_values(r)
         if not all_metrics and r.metric.column not in columns[(c.suite, c.task)]:
             continue
-        side = sides.setdefault((task, c.approximator, r.metric.column),
-                                _Side({}, {}, r.metric.better, {}))
+        side = sides.setdefault((task, name, r.metric.column),
+                                _Side({}, {}, r.metric.better, {}, c.approximator))
         side.values[c.seed] = r.metric.value
         side.per_case[c.seed] = per_case_values(r)
         side.datasets[c.seed] = c.dataset_hash
@@ -179,7 +185,7 @@ def _refuse_other_datasets(key: tuple[str, str, str], side_a: _Side, side_b: _Si
 
 def compare_records(a: Sequence[Record], b: Sequence[Record], declarations: Declarations, *,
                     with_suite: bool = True, alpha: float = ALPHA,
-                    all_metrics: bool = False) -> list[Comparison]:
+                    all_metrics: bool = False, row: str | None = None) -> list[Comparison]:
     """Every (task, approximator, metric) of ``a`` or ``b``, sorted, with its comparison.
 
     ``with_suite=False`` matches cells across suites (two suites of one store); with
@@ -187,17 +193,22 @@ def compare_records(a: Sequence[Record], b: Sequence[Record], declarations: Decl
     Only the metrics the task's board shows (as ``declarations`` say) are compared
     unless ``all_metrics``. Raises :class:`~lsbench.errors.InputError` when a task of
     both was run on different datasets (no seed shares a ``dataset_hash``).
+
+    Rows are configurations, by label (:attr:`~lsbench.storage.records.CellInfo.row_name`);
+    ``row`` names the one configuration of ``a`` and of ``b`` alike, to compare two
+    configurations of one store case by case.
     """
     suites = {r.cell.suite for r in (*a, *b)}
     with_suite = with_suite and len(suites) > 1
-    sides_a = _collect(a, declarations, with_suite, all_metrics)
-    sides_b = _collect(b, declarations, with_suite, all_metrics)
+    sides_a = _collect(a, declarations, with_suite, all_metrics, row)
+    sides_b = _collect(b, declarations, with_suite, all_metrics, row)
     from lsbench.report.stats import safe_mean
 
     out: list[Comparison] = []
     for key in sorted(set(sides_a) | set(sides_b)):
-        task, approximator, metric = key
+        task, label, metric = key
         side_a, side_b = sides_a.get(key), sides_b.get(key)
+        approximator = (side_a or side_b).approximator  # type: ignore[union-attr]
         mean_a = safe_mean(list(side_a.values.values())) if side_a else None
         mean_b = safe_mean(list(side_b.values.values())) if side_b else None
         ratio = mean_b / mean_a if mean_a not in (None, 0.0) and mean_b is not None else None
@@ -208,5 +219,5 @@ def compare_records(a: Sequence[Record], b: Sequence[Record], declarations: Decl
             pairs, p, verdict = _verdict(side_a, side_b, alpha)
         better = (side_a or side_b).better  # type: ignore[union-attr]
         out.append(Comparison(task, approximator, metric, better, mean_a, mean_b, ratio,
-                              pairs, p, verdict))
+                              pairs, p, verdict, label))
     return out
