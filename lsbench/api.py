@@ -87,6 +87,7 @@ def _tidy_row(record: Record) -> dict[str, Any]:
 
     cell, prov = record.cell, record.provenance
     row: dict[str, Any] = {name: getattr(cell, name) for name in _CELL_COLUMNS}
+    row["label"] = cell.row_name
     row["cell_key"] = cell.key()
     row["status"] = record.status
     if isinstance(record, MetricRecord):
@@ -104,7 +105,8 @@ def _tidy_row(record: Record) -> dict[str, Any]:
 
 
 TIDY_COLUMNS: tuple[str, ...] = (
-    *_CELL_COLUMNS, "cell_key", "status", "split", "metric", "value", "unit", "better",
+    *_CELL_COLUMNS[:4], "label", *_CELL_COLUMNS[4:], "cell_key", "status", "split",
+    "metric", "value", "unit", "better",
     "reason", *_ENVIRONMENT_COLUMNS, "plugin", "options", "timestamp", "wall_time_s")
 
 
@@ -112,7 +114,8 @@ def results(store: Store | str | Path | None = None, *, suite: str | None = None
             task: str | None = None) -> pd.DataFrame:
     """The latest results as a tidy DataFrame: one row per (cell, metric, split).
 
-    Columns: the cell's configuration (suite, task, approximator, versions, kind,
+    Columns: the cell's configuration (suite, task, approximator, its ``label``: the
+    suite's configuration label, the name for an unswept approximator; versions, kind,
     reference, seed, hashes, ``cell_key``), the metric (``status``, ``split``,
     ``metric``, ``value`` float64, ``unit``, ``better``) and the provenance (the
     environment's versions and hardware, ``plugin``, ``options`` as JSON,
@@ -131,9 +134,11 @@ def board(store: Store | str | Path | None = None, *, suite: str | None = None,
           registry: Registry | None = None) -> pd.DataFrame:
     """The leaderboard rows as a DataFrame, ranked as on the leaderboard.
 
-    One row per (suite, task, approximator): the row's fields (``rank``, ``kind``,
-    ``status``, ``seeds``, ``failure`` …) then one float64 column per metric
-    (``split/name``), NaN where a row lacks it. ``registry`` as for :func:`board_rows`.
+    One row per (suite, task, configuration): the row's fields (``rank``, ``label``:
+    the row's name, the approximator's for an unswept one; ``kind``, ``status``,
+    ``seeds``, ``failure`` …, ``options`` as JSON, like :func:`results`'s) then one
+    float64 column per metric (``split/name``), NaN where a row lacks it. ``registry``
+    as for :func:`board_rows`.
     """
     import pandas as pd
 
@@ -143,6 +148,7 @@ def board(store: Store | str | Path | None = None, *, suite: str | None = None,
         data = row.model_dump(mode="python")
         metrics = data.pop("metrics")
         data.pop("better")
+        data["options"] = json.dumps(data["options"], sort_keys=True)
         flat.append({**data, **metrics})
     metric_names = sorted({k for row in rows for k in row.metrics})
     from lsbench.report.leaderboard import BoardRow
@@ -213,6 +219,7 @@ def run_suite(
     options: Mapping[str, Mapping[str, Any]] | None = None,
     on_start: Callable[[Sequence[Cell]], None] | None = None,
     on_done: Callable[[Cell, str], None] | None = None,
+    on_wait: Callable[[str], None] | None = None,
 ) -> RunSummary:
     """Run a suite into a store, as ``lsbench run`` does, with the same options.
 
@@ -223,7 +230,8 @@ def run_suite(
     ``force``. Returns the
     :class:`~lsbench.execution.runner.RunSummary` (``exit_code`` 1 when a cell
     failed). ``on_start(cells)`` is called once the suite is expanded and
-    ``on_done(cell, status)`` after each cell is stored (a progress bar). The
+    ``on_done(cell, status)`` after each cell is stored (a progress bar);
+    ``on_wait(message)`` when the run waits for cells another run holds. The
     low-level runner over explicit cells is :func:`lsbench.execution.runner.run_suite`.
     """
     from lsbench.execution import runner
@@ -236,8 +244,30 @@ def run_suite(
     loaded = load_suite(suite)
     checkpoints = Path(reuse_checkpoints) if reuse_checkpoints is not None else None
     cells = expand(loaded, approximators=approximators, tasks=tasks, seeds=seeds,
-                   plugin_paths=plugin_paths, checkpoint_dir=checkpoints, overrides=options)
+                   plugin_paths=plugin_paths, checkpoint_dir=checkpoints, overrides=options,
+                   split_timeout=cell_timeout)
     if on_start is not None:
         on_start(cells)
     with _opened(store, readonly=False) as opened:
-        return runner.run_suite(cells, opened, executor=chosen, force=force, on_done=on_done)
+        _refuse_label_clash(cells, opened)
+        return runner.run_suite(cells, opened, executor=chosen, force=force, on_done=on_done,
+                                on_wait=on_wait)
+
+
+def _refuse_label_clash(cells: Sequence[Cell], store: Store) -> None:
+    """Refuse a run whose label the store holds for another configuration (a suite entry
+    whose options were edited under its old label): one board row, two configurations."""
+    from lsbench.execution.plan import key_inputs
+    from lsbench.storage.labels import configuration, first_clash, record_configuration
+
+    suites = {cell.info.suite for cell in cells}
+    stored = [(r.cell, record_configuration(r)) for suite in sorted(suites)
+              for r in store.records(suite=suite)]
+    clash = first_clash(((cell.info, configuration(cell.info.approximator, cell.options,
+                                                   key_inputs(cell.approximator, cell.task)))
+                         for cell in cells), before=stored)
+    if clash is not None:
+        raise InputError(f"{clash} (the second is this run's, the first in the store "
+                         f"{store.path}): give the configuration another label, or drop "
+                         "the stored one from the store", argument="--store",
+                         value=str(store.path))

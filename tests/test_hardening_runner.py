@@ -137,16 +137,23 @@ def test_two_runners_on_one_store_split_the_cells(tmp_path: Path) -> None:
     Store(path).close()
     rival = Holder(tag="rival")
     with Store(path) as store:
-        # Another run holds the leases of the first group (live: its process is us).
+        # Another run holds the leases of the first group (live: its process is us), and
+        # stores them while this run waits for them.
         first = [c for c in cells if c.info.approximator == cells[0].info.approximator
                  and c.seed == cells[0].seed]
         assert store.claim([c.key for c in first], rival) == [c.key for c in first]
-        summary = run_suite(cells, store)
+
+        def rival_stores(message: str) -> None:
+            with Store(path) as other:
+                for cell in first:
+                    other.write_cell(run_cell(cell))
+
+        summary = run_suite(cells, store, on_wait=rival_stores)
         assert summary.elsewhere == len(first) and summary.ran == len(cells) - len(first)
-        assert {c.key for c in first}.isdisjoint(store.completed_keys())
-        store.release(rival)
+        assert summary.exit_code == 0
+        assert {c.key for c in cells} <= store.completed_keys()
         again = run_suite(cells, store)
-    assert again.ran == len(first) and again.skipped == len(cells) - len(first)
+    assert again.ran == 0 and again.skipped == len(cells)
 
 
 def test_concurrent_runs_compute_each_cell_once(tmp_path: Path) -> None:

@@ -36,8 +36,9 @@ def register(subparsers: Any) -> None:
         "run", help="run a benchmark suite and store the results",
         description="Run every (approximator × task × seed) cell of a suite. Cells already "
         "stored with the same provenance keys are skipped (use --force to recompute them). "
-        "Ends with the suite's headline board. Exit code 1 if any cell failed; the other "
-        "cells are stored all the same.")
+        "Cells another run on the same store is computing are waited for (and run here if "
+        "its lease lapses). Ends with the suite's headline board. Exit code 1 if any cell "
+        "failed or is left unstored; the other cells are stored all the same.")
     parser.add_argument("--suite", default="quick",
                         help="a shipped suite (quick, paper) or a suite JSON file")
     parser.add_argument("--approximator", dest="approximators", action="append",
@@ -69,7 +70,8 @@ def register(subparsers: Any) -> None:
                              "without it a LocalCluster of --workers processes is started")
     parser.add_argument("--in-process", action="store_true",
                         help="run the cells in this process, unisolated (for debugging)")
-    parser.add_argument("--force", action="store_true", help="recompute stored cells")
+    parser.add_argument("--force", action="store_true",
+                        help="recompute stored cells (and drop stale leases first)")
     parser.add_argument("--reuse-checkpoints", type=Path, metavar="DIR",
                         help="load learned approximators from DIR/<name>/seed-<seed> (the "
                         "layout `lsbench fit --out DIR` writes) when present, and save there "
@@ -80,6 +82,15 @@ def register(subparsers: Any) -> None:
                         help=argparse.SUPPRESS)
     add_format_argument(parser)
     parser.set_defaults(handler=handle)
+
+
+def _elsewhere_note(summary: RunSummary) -> str:
+    parts = []
+    if summary.elsewhere:
+        parts.append(f"{summary.elsewhere} stored by another run")
+    if summary.missing:
+        parts.append(f"{len(summary.missing)} NOT STORED")
+    return "".join(f", {part}" for part in parts)
 
 
 def _summary_table(summary: RunSummary) -> Table:
@@ -93,7 +104,8 @@ def _summary_table(summary: RunSummary) -> Table:
         seconds[key] += wall
     table = Table(
         title=f"{summary.total} cells: {summary.ran} ran, {summary.skipped} already stored, "
-              f"{summary.failed} failed ({summary.wall_time_s:.1f} s)",
+              f"{summary.failed} failed{_elsewhere_note(summary)} "
+              f"({summary.wall_time_s:.1f} s)",
         fields=[Field("approximator", "approximator"), Field("task", "task"),
                 *[Field(s, s, True) for s in ("ok", "failed", "skipped")],
                 Field("seconds", "time (s)", True)])
@@ -104,6 +116,14 @@ def _summary_table(summary: RunSummary) -> Table:
                    "failed": count["failed"], "skipped": count["skipped"],
                    "seconds": seconds[(name, task)]})
     return table
+
+
+def _missing_line(summary: RunSummary) -> str:
+    """One line for the cells asked for that are neither stored nor in progress."""
+    shown = "; ".join(f"{cell.label()}: {reason}" for cell, reason in summary.missing[:5])
+    more = f"; and {len(summary.missing) - 5} more" if len(summary.missing) > 5 else ""
+    return (f"{len(summary.missing)} cells not stored: {shown}{more} (rerun to compute "
+            "them; `lsbench store leases --clear` drops stale leases)")
 
 
 def _publish_hint(path: Path) -> str:
@@ -127,6 +147,10 @@ def handle(args: argparse.Namespace) -> int:
     check_run_options(workers=args.workers, cell_timeout=args.cell_timeout,
                       executor=args.executor, scheduler=args.scheduler,
                       in_process=args.in_process)
+    if args.reuse_checkpoints is not None:
+        from lsbench.cli.outputs import check_output_folder
+
+        check_output_folder(args.reuse_checkpoints, "--reuse-checkpoints")
     fmt = output_format(args)
     suite_name = load_suite(args.suite).name
     path = resolve_store_path(args.store)
@@ -143,6 +167,12 @@ def handle(args: argparse.Namespace) -> int:
         def done(cell: Cell, status: str) -> None:
             progress.update(bar, advance=1, description=f"{cell.label()}: {status}")
 
+        def waiting(message: str) -> None:
+            # A line of its own (a non-terminal shows no bar), and the bar's caption.
+            if not args.quiet:
+                progress.console.print(terminal_escape(message), markup=False, soft_wrap=True)
+            progress.update(bar, description=terminal_escape(message))
+
         summary = run_suite(args.suite, store=path, approximators=args.approximators,
                             tasks=args.tasks, seeds=args.seeds, plugins=args.plugins,
                             workers=args.workers, cell_timeout=args.cell_timeout,
@@ -150,7 +180,7 @@ def handle(args: argparse.Namespace) -> int:
                             in_process=args.in_process, force=args.force,
                             reuse_checkpoints=args.reuse_checkpoints,
                             options=parse_scoped_options(args.options), on_start=start,
-                            on_done=done)
+                            on_done=done, on_wait=waiting)
         progress.update(bar, description=f"suite {suite_name}")
     registry = get_registry(args.plugins)
     headline = headline_table(board_rows(path, suite=suite_name, registry=registry), suite_name,
@@ -158,8 +188,10 @@ def handle(args: argparse.Namespace) -> int:
     for cell, reason in summary.failures:
         print(terminal_escape(f"failed: {cell.label()}: {reason}"), file=sys.stderr)
     if summary.elsewhere:
-        print(f"{summary.elsewhere} cells were being computed by another run on this store: "
-              "left to it", file=sys.stderr)
+        print(f"{summary.elsewhere} cells were computed and stored by another run on this "
+              "store", file=sys.stderr)
+    if summary.missing:
+        print(terminal_escape(_missing_line(summary)), file=sys.stderr)
     for cell, reason in summary.unstored:
         print(terminal_escape(f"not stored: {cell.label()} (cell {cell.key}): {reason}; it "
                               "runs again next time"), file=sys.stderr)

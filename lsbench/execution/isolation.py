@@ -217,6 +217,10 @@ class _Pool(Generic[T, R]):
         try:
             while self.pending or any(w.group for w in self.workers):
                 yield from self._assign()
+                if not any(w.group for w in self.workers):
+                    # Nothing in flight (claim withheld the groups, or one did not
+                    # pickle): hand out the rest, or end; no worker will report.
+                    continue
                 self._wait()
                 for worker in list(self.workers):
                     yield from self._service(worker)
@@ -371,7 +375,9 @@ def run_isolated(
     kills every child, and so does the death of this process. ``claim``, when given,
     is called with each group right before it is handed to a child; only the items
     it returns run (the runner's leases); the rest of a group sent again after a
-    crash is claimed again, which its own claimant is granted.
+    crash is claimed again, which its own claimant is granted. Once every group is
+    handed out or withheld and no child has work, the iterator ends: waiting for
+    withheld items is the caller's business.
     """
     check_workers(workers)
     check_cell_timeout(timeout, "timeout")

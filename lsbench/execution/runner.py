@@ -6,13 +6,17 @@ An :class:`Executor` maps :func:`~lsbench.execution.cells.run_cell` over cells
 loses only cells in flight. Cells whose key is already stored (latest attempt
 succeeded) are skipped unless ``force`` is set: rerunning a suite resumes it. Each
 group of cells is claimed in the store (a lease per cell) right before it runs, so two
-runs of one suite on one store split its cells.
+runs of one suite on one store split its cells. A run whose remaining cells are all
+held by other runs waits for them, looking again at each lease's expiry: it runs a
+cell itself once the holder's lease lapses, and ends when every cell is stored (or
+only cells another run stored as failed remain).
 """
 
 from __future__ import annotations
 
 import contextlib
 import inspect
+import os
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -20,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
-from lsbench.errors import LsbenchError
+from lsbench.errors import InputError, LsbenchError
 from lsbench.execution.cells import lost_records, run_cell
 from lsbench.execution.isolation import Lost, run_isolated
 from lsbench.execution.limits import check_cell_timeout, check_workers
@@ -29,9 +33,10 @@ from lsbench.plugins import get_registry
 from lsbench.storage.records import (
     FailureRecord,
 )
-from lsbench.storage.store import Holder, Store, StoreError
+from lsbench.storage.store import LEASE_CAP_FACTOR, Attempt, Holder, Lease, Store, StoreError
 
 __all__ = [
+    "LEASE_TTL_ENV",
     "LEASE_TTL_S",
     "Claim",
     "Executor",
@@ -39,6 +44,7 @@ __all__ = [
     "ProcessExecutor",
     "RunSummary",
     "SequentialExecutor",
+    "lease_ttl",
     "load_plugins",
     "run_suite",
 ]
@@ -46,6 +52,11 @@ __all__ = [
 # A lease outlives a crashed holder on another host by at most this; a live runner
 # renews its leases every third of it.
 LEASE_TTL_S = 120.0
+# Overrides LEASE_TTL_S (seconds): shorter on one machine, longer on a cluster whose
+# store sits on a slow file system; the tests of concurrent runs use a few seconds.
+LEASE_TTL_ENV = "LSBENCH_LEASE_TTL_S"
+# A waiting run looks at the store at least this often for cells stored meanwhile.
+_MAX_POLL_S = 5.0
 # Called with a group of cells just before it runs; returns those this runner may
 # compute (the others are done or being computed by another run).
 Claim = Callable[[Sequence["Cell"]], list["Cell"]]
@@ -121,9 +132,29 @@ class ProcessExecutor:
             yield cell, (lost_records(cell, result) if isinstance(result, Lost) else result)
 
 
+def lease_ttl() -> float:
+    """The lease TTL in seconds: ``$LSBENCH_LEASE_TTL_S``, else :data:`LEASE_TTL_S`."""
+    raw = os.environ.get(LEASE_TTL_ENV)
+    if not raw:
+        return LEASE_TTL_S
+    try:
+        ttl = float(raw)
+    except ValueError:
+        ttl = -1.0
+    if not 0.5 <= ttl <= 86_400:
+        raise InputError(f"${LEASE_TTL_ENV} is seconds between 0.5 and 86400, got {raw!r}",
+                         argument=LEASE_TTL_ENV, value=raw)
+    return ttl
+
+
 @dataclass
 class RunSummary:
-    """What a run did: cells ran, skipped (already stored) and failed (with reasons)."""
+    """What a run did: cells ran, skipped (already stored) and failed (with reasons).
+
+    ``missing`` lists cells the run was asked for that it leaves neither stored nor
+    being computed by a live run, with the reason (for instance held by a runner that
+    stopped): they make the run incomplete (exit code 1).
+    """
 
     total: int = 0
     ran: int = 0
@@ -133,8 +164,10 @@ class RunSummary:
     by_cell: list[tuple[Cell, str, float]] = field(default_factory=list)
     # Cells computed (or due) that the store refused, with the reason: they run again.
     unstored: list[tuple[Cell, str]] = field(default_factory=list)
-    # Cells another run was computing (its lease was live): left to it.
+    # Cells another run computed and stored while this one waited for them.
     elsewhere: int = 0
+    # Cells asked for and at the end neither stored nor in progress, with the reason.
+    missing: list[tuple[Cell, str]] = field(default_factory=list)
     # What the executor lost (a Dask scheduler, the worker pool), if it did.
     lost: str | None = None
 
@@ -144,13 +177,13 @@ class RunSummary:
 
     @property
     def exit_code(self) -> int:
-        """0 when every cell is stored as a success, 1 when any failed, 2 when the store
-        refused a cell, 3 when the executor lost its workers."""
+        """0 when every cell is stored as a success, 1 when any failed or is missing, 2
+        when the store refused a cell, 3 when the executor lost its workers."""
         if self.lost is not None:
             return 3
         if self.unstored:
             return 2
-        return 1 if self.failures else 0
+        return 1 if self.failures or self.missing else 0
 
 
 class _Heartbeat:
@@ -179,6 +212,122 @@ class _Heartbeat:
         self._thread.join()
 
 
+class _Run:
+    """One call of :func:`run_suite`: its cells, store, leases and summary."""
+
+    def __init__(self, cells: Sequence[Cell], store: Store, *, force: bool, ttl: float,
+                 on_done: Callable[[Cell, str], None] | None,
+                 on_wait: Callable[[str], None] | None) -> None:
+        self.store, self.force, self.ttl = store, force, ttl
+        self.on_done, self.on_wait = on_done, on_wait
+        self.summary = RunSummary(total=len(cells))
+        self.holder = Holder()
+        self.refused: set[str] = set()  # keys the store refused (reported as unstored)
+        self.withheld: list[Cell] = []  # cells other runs held at this round's claims
+        self.since = store.last_cell_id()  # attempts after it were written during the run
+        self._waiting_for = ""
+
+    def report(self, cell: Cell, status: str, wall: float = 0.0) -> None:
+        self.summary.by_cell.append((cell, status, wall))
+        if self.on_done is not None:
+            self.on_done(cell, status)
+
+    def claim(self, group: Sequence[Cell]) -> list[Cell]:
+        try:
+            held = set(self.store.claim([c.key for c in group], self.holder, ttl=self.ttl,
+                                        force=self.force,
+                                        labels={c.key: c.label() for c in group}))
+        except StoreError as exc:
+            for cell in group:
+                self.refused.add(cell.key)
+                self.summary.unstored.append((cell, str(exc)))
+                self.report(cell, "unstored")
+            return []
+        self.withheld += [c for c in group if c.key not in held]
+        return [c for c in group if c.key in held]
+
+    def settle(self, cells: Sequence[Cell]) -> list[Cell]:
+        """Report the cells other runs stored meanwhile; return the others."""
+        latest = self.store.latest_attempts([c.key for c in cells])
+        left = []
+        for cell in cells:
+            attempt = latest.get(cell.key)
+            if attempt is not None and self._settled(attempt):
+                self._stored_elsewhere(cell, attempt)
+            else:
+                left.append(cell)
+        return left
+
+    def _settled(self, attempt: Attempt) -> bool:
+        """Whether a cell's latest attempt is all this run wants of it: written during
+        the run (by another one), or a success stored before it (unless ``force``)."""
+        return attempt.id > self.since or (attempt.status == "ok" and not self.force)
+
+    def _stored_elsewhere(self, cell: Cell, attempt: Attempt) -> None:
+        if attempt.status == "ok":
+            self.summary.elsewhere += 1
+            self.report(cell, "stored by another run")
+            return
+        self.summary.failures.append(
+            (cell, f"failed in another run on this store: {attempt.reason or 'no reason'}"))
+        self.report(cell, "failed in another run")
+
+    def wait(self, cells: Sequence[Cell]) -> list[Cell]:
+        """Wait while other runs hold every one of ``cells``; return those still to do
+        (some now free to claim) or ``[]`` once every one is stored."""
+        while True:
+            left = self.settle(cells)
+            if not left:
+                return []
+            leases = {lease.key: lease for lease in self.store.leases([c.key for c in left])}
+            held = {k: v for k, v in leases.items() if v.live and v.holder != self.holder.name}
+            if len(held) < len(left):
+                return left
+            self._announce(left, held)
+            time.sleep(self._pause(held))
+
+    def _pause(self, held: dict[str, Lease]) -> float:
+        now = time.time()
+        # Leases are capped at claim; the earliest expiry is when one may lapse.
+        soonest = min(min(v.expires for v in held.values()),
+                      now + LEASE_CAP_FACTOR * self.ttl)
+        return max(0.05, min(soonest - now + 0.05, _MAX_POLL_S, self.ttl / 4))
+
+    def _announce(self, left: Sequence[Cell], held: dict[str, Lease]) -> None:
+        holders = sorted({f"{v.host}:{v.pid}" for v in held.values()})
+        soonest = min(v.expires for v in held.values())
+        first = left[0].label()
+        more = f" and {len(left) - 1} more" if len(left) > 1 else ""
+        cells = f"{len(left)} cell{'s' if len(left) != 1 else ''}"
+        message = (f"waiting for {cells} ({first}{more}) held by another run "
+                   f"({', '.join(holders)}); next lease expiry in "
+                   f"{max(0.0, soonest - time.time()):.0f} s")
+        key = f"{len(left)} {holders}"
+        if key != self._waiting_for and self.on_wait is not None:
+            self.on_wait(message)
+        self._waiting_for = key
+
+    def finish(self, cells: Sequence[Cell]) -> None:
+        """Note the cells asked for that are neither stored nor in progress, and why."""
+        keys = [c.key for c in cells if c.key not in self.refused]
+        latest = self.store.latest_attempts(keys)
+        leases = {lease.key: lease for lease in self.store.leases(keys)}
+        for cell in cells:
+            if cell.key in self.refused:
+                continue
+            attempt = latest.get(cell.key)
+            if attempt is not None and self._settled(attempt):
+                continue
+            lease = leases.get(cell.key)
+            if lease is None or lease.holder == self.holder.name:
+                reason = "no run computed it"
+            elif lease.live:
+                reason = f"still being computed by {lease.host}:{lease.pid}"
+            else:
+                reason = f"held by a runner that stopped ({lease.host}:{lease.pid})"
+            self.summary.missing.append((cell, reason))
+
+
 def run_suite(
     cells: Sequence[Cell],
     store: Store,
@@ -186,67 +335,70 @@ def run_suite(
     executor: Executor | None = None,
     force: bool = False,
     on_done: Callable[[Cell, str], None] | None = None,
+    on_wait: Callable[[str], None] | None = None,
 ) -> RunSummary:
     """Run ``cells`` (skipping stored ones unless ``force``), writing each as it finishes.
 
-    ``on_done(cell, status)`` is called after each cell is stored (status ``"ok"``,
-    ``"failed"``, ``"skipped"``, ``"elsewhere"``: another run holds its lease, or
-    ``"unstored"``: the store refused it): the CLI's progress bar.
+    ``on_done(cell, status)`` is called once per cell, once it is settled (status
+    ``"ok"``, ``"failed"``, ``"skipped"``, ``"stored by another run"``, ``"failed in
+    another run"`` or ``"unstored"``: the store refused it): the CLI's progress bar.
+    ``on_wait(message)`` says what the run waits for, when it waits.
 
-    Each group of cells is claimed in the store (a lease per cell) right before it
-    runs, so two runs of one suite on one store split its cells. A cell the store
-    refuses is reported in :attr:`RunSummary.unstored` and the run goes on; an
-    executor that loses its workers ends the run with :attr:`RunSummary.lost` set,
-    and nothing is stored for the cells it did not finish.
+    Each group of cells is claimed in the store (a lease per cell, of
+    :func:`lease_ttl` seconds) right before it runs, so two runs of one suite on one
+    store split its cells. Cells other runs hold are waited for once this run has no
+    other work: each is run here once its holder's lease lapses, or taken as stored
+    by the other run. ``force`` recomputes stored cells and first drops every stale
+    lease. A cell the store refuses is reported in :attr:`RunSummary.unstored` and
+    the run goes on; an executor that loses its workers ends the run with
+    :attr:`RunSummary.lost` set, and nothing is stored for the cells it did not
+    finish. Cells left neither stored nor in progress are in
+    :attr:`RunSummary.missing`.
     """
     start = time.perf_counter()
-    summary = RunSummary(total=len(cells))
+    run = _Run(cells, store, force=force, ttl=lease_ttl(), on_done=on_done, on_wait=on_wait)
     done = set() if force else store.completed_keys()
     todo = [cell for cell in cells if cell.key not in done]
-
-    def report(cell: Cell, status: str, wall: float = 0.0) -> None:
-        summary.by_cell.append((cell, status, wall))
-        if on_done is not None:
-            on_done(cell, status)
-
     for cell in cells:
         if cell.key in done:
-            summary.skipped += 1
-            report(cell, "skipped")
-    holder = Holder()
-
-    def claim(group: Sequence[Cell]) -> list[Cell]:
-        try:
-            held = set(store.claim([c.key for c in group], holder, ttl=LEASE_TTL_S,
-                                   force=force))
-        except StoreError as exc:
-            for cell in group:
-                summary.unstored.append((cell, str(exc)))
-                report(cell, "unstored")
-            return []
-        for cell in group:
-            if cell.key not in held:
-                summary.elsewhere += 1
-                report(cell, "elsewhere")
-        return [c for c in group if c.key in held]
-
+            run.summary.skipped += 1
+            run.report(cell, "skipped")
+    if force:
+        store.clear_stale_leases()
     chosen = executor or SequentialExecutor()
     try:
-        with _Heartbeat(store.path, holder, LEASE_TTL_S):
-            if "claim" in inspect.signature(chosen.map).parameters:
-                results = chosen.map(run_cell, todo, claim=claim)
-            else:  # an executor written before leases: claim its cells up front
-                results = chosen.map(run_cell, claim(todo))
-            for cell, records in results:
-                _store(cell, records, store, summary, report)
+        with _Heartbeat(store.path, run.holder, run.ttl):
+            _rounds(run, chosen, todo)
+            run.finish(todo)
     except InfrastructureError as exc:
-        summary.lost = str(exc)
+        run.summary.lost = str(exc)
+    except StoreError as exc:
+        # The store broke while waiting or checking: the cells not settled are unstored.
+        settled = {c.key for c, _, _ in run.summary.by_cell}
+        for cell in todo:
+            if cell.key not in settled:
+                run.summary.unstored.append((cell, str(exc)))
+                run.report(cell, "unstored")
     finally:
         # On a store error the leases lapse on their own once this process is gone.
         with contextlib.suppress(StoreError):
-            store.release(holder)
-    summary.wall_time_s = time.perf_counter() - start
-    return summary
+            store.release(run.holder)
+    run.summary.wall_time_s = time.perf_counter() - start
+    return run.summary
+
+
+def _rounds(run: _Run, executor: Executor, todo: list[Cell]) -> None:
+    """Run ``todo`` on ``executor``, then, round after round, what other runs held."""
+    pending = todo
+    while pending:
+        run.withheld = []
+        if "claim" in inspect.signature(executor.map).parameters:
+            results = executor.map(run_cell, pending, claim=run.claim)
+        else:  # an executor written before leases: claim its cells up front
+            results = executor.map(run_cell, run.claim(pending))
+        for cell, records in results:
+            _store(cell, records, run.store, run.summary, run.report)
+        pending = run.wait(run.withheld) if run.withheld else []
 
 
 def _store(cell: Cell, records: list[Record], store: Store, summary: RunSummary,

@@ -5,8 +5,11 @@ the time it was written) and a ``records`` table with the validated JSON of each
 record of that attempt (the payload is the record's JSON, whatever fields the
 results schema gives it: the store does not look inside). Nothing is ever updated
 or deleted (triggers refuse it): ``--force`` appends a new attempt, and readers take
-the latest attempt of each key. A ``leases`` table says which runner is computing
-which cell, so that two runs of one suite split the work (:meth:`Store.claim`).
+the latest attempt of each key. The one exception is :meth:`Store.prune` (``lsbench
+store prune``), which deletes the cells a user names in one transaction and notes it
+in the ``prunes`` table. A ``leases`` table says which runner is computing which
+cell, so that two runs of one suite split the work (:meth:`Store.claim`); an
+``imports`` table says which ``lsbench import`` each imported attempt came from.
 
 The database runs in WAL mode and each cell is written by one ``BEGIN IMMEDIATE``
 transaction, so a run killed at any instant leaves every finished cell intact and
@@ -23,11 +26,12 @@ The default location is ``results.sqlite`` in the user's data directory
 from __future__ import annotations
 
 import functools
+import json
 import os
 import socket
 import sqlite3
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -42,10 +46,16 @@ from lsbench.storage.records import FailureRecord, MetricRecord, parse_record
 
 __all__ = [
     "APPLICATION_ID",
+    "BUSY_TIMEOUT_ENV",
     "ENV_VAR",
+    "LEASE_CAP_FACTOR",
     "MIGRATIONS",
     "STORE_VERSION",
+    "Attempt",
     "Holder",
+    "Lease",
+    "PruneSelection",
+    "PrunedCell",
     "Store",
     "StoreError",
     "default_store_path",
@@ -53,7 +63,13 @@ __all__ = [
 ]
 
 ENV_VAR = "LSBENCH_STORE"
+# How long a writer waits for another's write lock before the store error; overridable
+# (seconds) for stores on slow shared file systems, and by tests of a locked store.
+BUSY_TIMEOUT_ENV = "LSBENCH_STORE_BUSY_TIMEOUT_S"
 _BUSY_TIMEOUT_MS = 60_000
+# A lease counts as expiring at most this many TTLs after it is first seen, whatever
+# expiry its row claims (another host's clock, a hand-written row).
+LEASE_CAP_FACTOR = 3.0
 # "LSBn" in ASCII: marks the file as an lsbench results store.
 APPLICATION_ID = 0x4C53426E
 
@@ -102,6 +118,33 @@ CREATE INDEX IF NOT EXISTS leases_holder ON leases (holder);
 """
 
 
+_V4_SCHEMA = """
+CREATE TABLE IF NOT EXISTS imports (
+    id          INTEGER PRIMARY KEY AUTOINCREMENT,
+    source      TEXT NOT NULL,
+    suite       TEXT NOT NULL,
+    imported_at TEXT NOT NULL
+);
+ALTER TABLE cells ADD COLUMN import_id INTEGER REFERENCES imports (id);
+CREATE INDEX IF NOT EXISTS cells_import ON cells (import_id);
+ALTER TABLE leases ADD COLUMN label TEXT;
+CREATE TABLE IF NOT EXISTS prunes (
+    id        INTEGER PRIMARY KEY AUTOINCREMENT,
+    pruned_at TEXT NOT NULL,
+    criteria  TEXT NOT NULL,
+    cells     INTEGER NOT NULL,
+    records   INTEGER NOT NULL
+)
+"""
+# Recreated by Store.prune around its deletes, in the same transaction.
+_DELETE_TRIGGERS = {
+    "cells_append_only_d": "CREATE TRIGGER cells_append_only_d BEFORE DELETE ON cells "
+    "BEGIN SELECT RAISE(ABORT, 'the results store is append-only'); END",
+    "records_append_only_d": "CREATE TRIGGER records_append_only_d BEFORE DELETE ON "
+    "records BEGIN SELECT RAISE(ABORT, 'the results store is append-only'); END",
+}
+
+
 def _statements(db: sqlite3.Connection, script: str) -> None:
     # Statement by statement: executescript would commit the open transaction.
     for statement in script.split(";\n"):
@@ -143,9 +186,21 @@ def _migrate_to_3(db: sqlite3.Connection) -> None:
                (str(int(last)),))
 
 
+def _migrate_to_4(db: sqlite3.Connection) -> None:
+    """Version 4: where imported cells came from, lease labels, and pruning.
+
+    An ``imports`` table gets a row per ``lsbench import`` and each cell attempt it
+    wrote names it (``cells.import_id``; NULL for cells a run computed, and for every
+    cell written before this version), so that one import can be dropped again
+    (:meth:`Store.prune`). Leases carry the cell's label, for ``lsbench store leases``.
+    The ``prunes`` table notes every prune: when, what it selected, how many cells.
+    """
+    _statements(db, _V4_SCHEMA)
+
+
 # MIGRATIONS[v] brings a store from user_version v to v + 1; append, never edit.
 MIGRATIONS: tuple[Callable[[sqlite3.Connection], None], ...] = (
-    _migrate_to_1, _migrate_to_2, _migrate_to_3)
+    _migrate_to_1, _migrate_to_2, _migrate_to_3, _migrate_to_4)
 STORE_VERSION = len(MIGRATIONS)
 # The store version from which new cells are keyed by the specification of their data.
 _SPEC_KEYED_VERSION = 3
@@ -193,31 +248,154 @@ class Holder:
 
 
 def _alive(host: str, pid: int) -> bool:
-    """Whether a lease holder may still run (only a process of this host can be asked)."""
+    """Whether a lease holder may still run (only a process of this host can be asked).
+
+    A pid no process can have (0 and below address process groups; one past the
+    platform's ``pid_t`` overflows) is not alive.
+    """
     if host != socket.gethostname():
         return True
+    if pid <= 0:
+        return False
     try:
         os.kill(pid, 0)
-    except ProcessLookupError:
+    except (ProcessLookupError, OverflowError, ValueError):
         return False
     except PermissionError:
         return True
     return True
 
 
+@dataclass(frozen=True)
+class Lease:
+    """A row of the ``leases`` table: who computes which cell, until when.
+
+    ``live`` says whether it still withholds its cell from other runners: unexpired,
+    and its process alive where this host can tell (:func:`_alive`).
+    """
+
+    key: str
+    holder: str
+    host: str
+    pid: int
+    expires: float
+    label: str | None
+    live: bool
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """The latest stored attempt at a cell key: its row id, status and failure reason."""
+
+    id: int
+    status: str
+    reason: str | None = None
+
+
+@dataclass(frozen=True)
+class PruneSelection:
+    """Which cells :meth:`Store.prune` drops: every attempt matching all given fields.
+
+    ``labels`` matches a board row's name (a configuration's label, else the
+    approximator's name); ``keep_keys`` with ``keep_suite`` drops the attempts of that
+    suite whose key is not among them (``--not-in-suite-file``); ``import_id`` the
+    attempts one ``lsbench import`` wrote.
+    """
+
+    suites: tuple[str, ...] = ()
+    approximators: tuple[str, ...] = ()
+    labels: tuple[str, ...] = ()
+    keep_suite: str | None = None
+    keep_keys: frozenset[str] | None = None
+    import_id: int | None = None
+
+    def describe(self) -> str:
+        parts = [f"suite={s}" for s in self.suites]
+        parts += [f"approximator={a}" for a in self.approximators]
+        parts += [f"label={lb}" for lb in self.labels]
+        if self.keep_suite is not None:
+            parts.append(f"not-in-suite-file={self.keep_suite}")
+        if self.import_id is not None:
+            parts.append(f"import={self.import_id}")
+        return ", ".join(parts)
+
+
+@dataclass(frozen=True)
+class PrunedCell:
+    """One attempt :meth:`Store.prune` selects (and drops unless ``dry_run``)."""
+
+    id: int
+    key: str
+    suite: str
+    task: str
+    row_name: str
+    seed: int
+    status: str
+    records: int
+    import_id: int | None
+
+
+def _busy_timeout_ms() -> int:
+    raw = os.environ.get(BUSY_TIMEOUT_ENV)
+    if not raw:
+        return _BUSY_TIMEOUT_MS
+    try:
+        seconds = float(raw)
+    except ValueError:
+        seconds = -1.0
+    if not 0 <= seconds <= 86_400:
+        raise InputError(f"${BUSY_TIMEOUT_ENV} is seconds between 0 and 86400, got {raw!r}",
+                         argument=BUSY_TIMEOUT_ENV, value=raw)
+    return int(seconds * 1000)
+
+
+def _payload_field(payload: str | None) -> dict[str, Any]:
+    try:
+        value = json.loads(payload) if payload else {}
+    except ValueError:
+        return {}
+    return value if isinstance(value, dict) else {}
+
+
+def _row_name(payload: str | None, approximator: str) -> str:
+    """A stored cell's board row name (its label, else its approximator's name)."""
+    cell = _payload_field(payload).get("cell")
+    label = cell.get("label") if isinstance(cell, dict) else None
+    return label if isinstance(label, str) and label else approximator
+
+
+def _reason(payload: str | None) -> str | None:
+    reason = _payload_field(payload).get("reason")
+    return reason if isinstance(reason, str) else None
+
+
+@contextmanager
+def _nothing() -> Iterator[None]:
+    yield
+
+
 def default_store_path() -> Path:
     """``$LSBENCH_STORE`` if set, else ``results.sqlite`` in the user data directory."""
     env = os.environ.get(ENV_VAR)
     if env:
-        return Path(env).expanduser()
+        return _expanded(env, f"${ENV_VAR}")
     from platformdirs import user_data_path
 
     return user_data_path("lsbench", appauthor=False) / "results.sqlite"
 
 
+def _expanded(path: str | Path, argument: str) -> Path:
+    """``path`` with ``~`` expanded; a ``~user`` with no home is a one-line InputError."""
+    try:
+        return Path(path).expanduser()
+    except RuntimeError:
+        raise InputError(f"{argument} {path}: its '~' names no user with a home directory",
+                         argument=argument, value=str(path)) from None
+
+
 def resolve_store_path(path: str | Path | None) -> Path:
     """An explicit ``--store`` path, or :func:`default_store_path`."""
-    return Path(path).expanduser() if path else default_store_path()
+    return _expanded(path, "--store") if path else default_store_path()
 
 
 def _readonly_uri(path: Path) -> str:
@@ -273,7 +451,7 @@ class Store:
 
     @_guarded("opening it")
     def _open(self) -> None:
-        self._db.execute(f"PRAGMA busy_timeout = {_BUSY_TIMEOUT_MS}")
+        self._db.execute(f"PRAGMA busy_timeout = {_busy_timeout_ms()}")
         version = self._version()
         if self._run_quick_check:
             self._quick_check()
@@ -364,12 +542,13 @@ class Store:
     # -- writing ---------------------------------------------------------------
 
     @_guarded("writing a cell")
-    def write_cell(self, records: Sequence[Record]) -> int:
+    def write_cell(self, records: Sequence[Record], *, import_id: int | None = None) -> int:
         """Append one cell's records (all of one cell) in one transaction; returns its id.
 
         Every record is re-validated before anything is written; a cell is either
         ``ok`` (metric records only) or ``failed`` (exactly one failure record). The
-        cell's lease, if any, is released in the same transaction.
+        cell's lease, if any, is released in the same transaction. ``import_id`` (from
+        :meth:`begin_import`) notes the import the cell came from.
         """
         self._writable()
         if not records:
@@ -387,10 +566,10 @@ class Store:
         key = cell.key()
         with self._transaction():
             cursor = self._db.execute(
-                "INSERT INTO cells (key, suite, task, approximator, seed, status, written_at)"
-                " VALUES (?, ?, ?, ?, ?, ?, ?)",
+                "INSERT INTO cells (key, suite, task, approximator, seed, status, written_at,"
+                " import_id) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
                 (key, cell.suite, cell.task, cell.approximator, cell.seed,
-                 "failed" if failed else "ok", datetime.now(UTC).isoformat()),
+                 "failed" if failed else "ok", datetime.now(UTC).isoformat(), import_id),
             )
             cell_id = int(cursor.lastrowid or 0)
             self._db.executemany(
@@ -402,18 +581,42 @@ class Store:
 
     # -- leases ------------------------------------------------------------------
 
+    @_guarded("recording an import")
+    def begin_import(self, source: str, suite: str) -> int:
+        """Note an ``lsbench import`` of ``source`` (a file) into ``suite``; returns its
+        id, which :meth:`write_cell` records with each cell the import writes."""
+        self._writable()
+        with self._transaction():
+            cursor = self._db.execute(
+                "INSERT INTO imports (source, suite, imported_at) VALUES (?, ?, ?)",
+                (source, suite, datetime.now(UTC).isoformat()))
+        return int(cursor.lastrowid or 0)
+
+    @_guarded("reading")
+    def imports(self) -> list[tuple[int, str, str, str, int]]:
+        """Every recorded import: ``(id, source, suite, imported_at, cells it wrote)``."""
+        return [(int(r[0]), r[1], r[2], r[3], int(r[4])) for r in self._db.execute(
+            "SELECT i.id, i.source, i.suite, i.imported_at, COUNT(c.id) FROM imports AS i "
+            "LEFT JOIN cells AS c ON c.import_id = i.id GROUP BY i.id ORDER BY i.id")]
+
+    # -- leases ------------------------------------------------------------------
+
     @_guarded("claiming cells")
     def claim(self, keys: Sequence[str], holder: Holder, *, ttl: float = 120.0,
-              force: bool = False) -> list[str]:
+              force: bool = False, labels: Mapping[str, str] | None = None) -> list[str]:
         """Lease those of ``keys`` nobody else computes; returns the keys now held.
 
         A key is skipped when its latest attempt succeeded (unless ``force``: a
         concurrent run stored it meanwhile) or when another holder's lease on it is
         live: unexpired, and its process alive where this host can tell. A lease
-        lapses ``ttl`` seconds after it was taken or last renewed (:meth:`renew`).
+        lapses ``ttl`` seconds after it was taken or last renewed (:meth:`renew`); one
+        whose row claims more than :data:`LEASE_CAP_FACTOR` TTLs from now is cut to
+        that, here and for every later claimant. ``labels`` names the cells of
+        ``keys`` for ``lsbench store leases``.
         """
         self._writable()
         now = time.time()
+        cap = now + LEASE_CAP_FACTOR * ttl
         held: list[str] = []
         with self._transaction():
             done = set() if force else self._completed(keys)
@@ -422,14 +625,40 @@ class Store:
                     continue
                 row = self._db.execute("SELECT holder, host, pid, expires FROM leases "
                                        "WHERE key = ?", (key,)).fetchone()
-                if (row is not None and row[0] != holder.name and row[3] > now
-                        and _alive(row[1], int(row[2]))):
-                    continue
+                if row is not None and row[0] != holder.name:
+                    if row[3] > cap:
+                        self._db.execute("UPDATE leases SET expires = ? WHERE key = ?",
+                                         (cap, key))
+                    if min(row[3], cap) > now and _alive(row[1], int(row[2])):
+                        continue
                 self._db.execute("INSERT OR REPLACE INTO leases (key, holder, host, pid, "
-                                 "expires) VALUES (?, ?, ?, ?, ?)",
-                                 (key, holder.name, holder.host, holder.pid, now + ttl))
+                                 "expires, label) VALUES (?, ?, ?, ?, ?, ?)",
+                                 (key, holder.name, holder.host, holder.pid, now + ttl,
+                                  (labels or {}).get(key)))
                 held.append(key)
         return held
+
+    @_guarded("reading leases")
+    def leases(self, keys: Sequence[str] | None = None) -> list[Lease]:
+        """The leases (on ``keys``, or all of them), soonest to expire first."""
+        now = time.time()
+        rows = self._db.execute("SELECT key, holder, host, pid, expires, label FROM leases "
+                                "ORDER BY expires, key").fetchall()
+        wanted = set(keys) if keys is not None else None
+        return [Lease(r[0], r[1], r[2], int(r[3]), float(r[4]), r[5],
+                      float(r[4]) > now and _alive(r[2], int(r[3])))
+                for r in rows if wanted is None or r[0] in wanted]
+
+    @_guarded("clearing leases")
+    def clear_stale_leases(self) -> list[Lease]:
+        """Drop every lease that is no longer live (expired, or its process gone);
+        returns the leases dropped."""
+        self._writable()
+        with self._transaction():
+            stale = [lease for lease in self.leases() if not lease.live]
+            self._db.executemany("DELETE FROM leases WHERE key = ? AND holder = ?",
+                                 [(lease.key, lease.holder) for lease in stale])
+        return stale
 
     @_guarded("renewing leases")
     def renew(self, holder: Holder, *, ttl: float = 120.0) -> None:
@@ -450,7 +679,98 @@ class Store:
                 self._db.executemany("DELETE FROM leases WHERE holder = ? AND key = ?",
                                      [(holder.name, k) for k in keys])
 
+    # -- pruning -----------------------------------------------------------------
+
+    def _prune_rows(self, selection: PruneSelection) -> list[PrunedCell]:
+        where: list[str] = []
+        params: list[Any] = []
+        for column, values in (("suite", selection.suites),
+                               ("approximator", selection.approximators)):
+            if values:
+                where.append(f"c.{column} IN ({', '.join('?' * len(values))})")
+                params += list(values)
+        if selection.keep_suite is not None:
+            where.append("c.suite = ?")
+            params.append(selection.keep_suite)
+        if selection.import_id is not None:
+            where.append("c.import_id = ?")
+            params.append(selection.import_id)
+        query = ("SELECT c.id, c.key, c.suite, c.task, c.approximator, c.seed, c.status, "
+                 "c.import_id, COUNT(r.id), MIN(r.payload) FROM cells AS c "
+                 "LEFT JOIN records AS r ON r.cell_id = c.id")
+        if where:
+            query += " WHERE " + " AND ".join(where)
+        query += " GROUP BY c.id ORDER BY c.id"
+        out: list[PrunedCell] = []
+        for row in self._db.execute(query, params):
+            if selection.keep_keys is not None and row[1] in selection.keep_keys:
+                continue
+            row_name = _row_name(row[9], row[4])
+            if selection.labels and row_name not in selection.labels:
+                continue
+            out.append(PrunedCell(int(row[0]), row[1], row[2], row[3], row_name, int(row[5]),
+                                  row[6], int(row[8]), row[7]))
+        return out
+
+    @_guarded("pruning")
+    def prune(self, selection: PruneSelection, *, dry_run: bool = False,
+              announce: Callable[[list[PrunedCell]], None] | None = None) -> list[PrunedCell]:
+        """Delete every attempt ``selection`` matches, with its records; returns them.
+
+        The one exception to the store's append-only rule, for results a user no longer
+        wants (a configuration dropped from its suite, a bad import). The attempts are
+        selected, handed to ``announce`` (the CLI prints their count) and, unless
+        ``dry_run``, deleted in the same transaction: the append-only triggers are
+        dropped and created again inside it, so no other connection ever sees the store
+        without them. Every prune is noted in the ``prunes`` table. An empty selection
+        (no criterion) is refused.
+        """
+        if selection == PruneSelection():
+            raise InputError("prune needs at least one criterion (--suite, --approximator, "
+                             "--label, --not-in-suite-file or --import)", argument="prune",
+                             value="")
+        if not dry_run:
+            self._writable()
+        with self._transaction() if not dry_run else _nothing():
+            chosen = self._prune_rows(selection)
+            if announce is not None:
+                announce(chosen)
+            if dry_run or not chosen:
+                return chosen
+            ids = [(c.id,) for c in chosen]
+            for name in _DELETE_TRIGGERS:
+                self._db.execute(f"DROP TRIGGER IF EXISTS {name}")
+            self._db.executemany("DELETE FROM records WHERE cell_id = ?", ids)
+            self._db.executemany("DELETE FROM cells WHERE id = ?", ids)
+            for statement in _DELETE_TRIGGERS.values():
+                self._db.execute(statement)
+            self._db.execute("INSERT INTO prunes (pruned_at, criteria, cells, records) "
+                             "VALUES (?, ?, ?, ?)",
+                             (datetime.now(UTC).isoformat(), selection.describe(), len(chosen),
+                              sum(c.records for c in chosen)))
+        return chosen
+
     # -- reading ---------------------------------------------------------------
+
+    @_guarded("reading")
+    def last_cell_id(self) -> int:
+        """The id of the latest stored attempt (0 for an empty store): later attempts
+        were written after this call."""
+        return int(self._db.execute("SELECT COALESCE(MAX(id), 0) FROM cells").fetchone()[0])
+
+    @_guarded("reading")
+    def latest_attempts(self, keys: Sequence[str]) -> dict[str, Attempt]:
+        """The latest attempt at each of ``keys`` that has one (a failure with its reason)."""
+        wanted = set(keys)
+        out: dict[str, Attempt] = {}
+        rows = self._db.execute(
+            f"SELECT c.key, c.id, c.status, (SELECT payload FROM records WHERE cell_id = c.id "
+            f"LIMIT 1) FROM cells AS c WHERE c.id IN ({_LATEST})")
+        for key, cell_id, status, payload in rows:
+            if key in wanted:
+                out[key] = Attempt(int(cell_id), status,
+                                   _reason(payload) if status == "failed" else None)
+        return out
 
     def _completed(self, keys: Sequence[str]) -> set[str]:
         wanted = set(keys)
