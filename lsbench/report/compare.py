@@ -113,7 +113,7 @@ def _collect(records: Iterable[Record], declarations: Declarations, with_suite: 
         task = f"{c.suite}: {c.task}" if with_suite else c.task
         name = row or c.row_name
         if getattr(r.metric.per_case, "kind", None) == "abs_error":
-            errors[(task, name, r.metric.split, c.seed)] = per_case_values(r)
+            errors[(task, name, r.metric.split or "", c.seed)] = per_case_values(r)
         if not all_metrics and r.metric.column not in columns[(c.suite, c.task)]:
             continue
         side = sides.setdefault((task, name, r.metric.column),
