@@ -204,7 +204,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     approximator = what.add_parser("approximator", help="a new approximator plugin")
     approximator.add_argument("name", help="registry name (lower-case, digits, '-')")
     approximator.add_argument("--kind", choices=KINDS, default="numeric",
-                              help="numeric (no training) or learned [numeric]")
+                              help="numeric (no training) or learned")
     approximator.add_argument("--dir", required=True, metavar="DIR",
                               help="where to write the distribution (new or empty)")
     approximator.set_defaults(handler=run)
