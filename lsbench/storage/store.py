@@ -202,8 +202,10 @@ def _migrate_to_4(db: sqlite3.Connection) -> None:
 MIGRATIONS: tuple[Callable[[sqlite3.Connection], None], ...] = (
     _migrate_to_1, _migrate_to_2, _migrate_to_3, _migrate_to_4)
 STORE_VERSION = len(MIGRATIONS)
-# The store version from which new cells are keyed by the specification of their data.
+# The store versions that brought leases, spec-keyed cells, and imports with pruning.
+_LEASES_VERSION = 2
 _SPEC_KEYED_VERSION = 3
+_IMPORTS_VERSION = 4
 
 # The latest attempt of each cell key.
 _LATEST = """
@@ -595,6 +597,8 @@ class Store:
     @_guarded("reading")
     def imports(self) -> list[tuple[int, str, str, str, int]]:
         """Every recorded import: ``(id, source, suite, imported_at, cells it wrote)``."""
+        if self.version < _IMPORTS_VERSION:
+            return []
         return [(int(r[0]), r[1], r[2], r[3], int(r[4])) for r in self._db.execute(
             "SELECT i.id, i.source, i.suite, i.imported_at, COUNT(c.id) FROM imports AS i "
             "LEFT JOIN cells AS c ON c.import_id = i.id GROUP BY i.id ORDER BY i.id")]
@@ -642,7 +646,10 @@ class Store:
     def leases(self, keys: Sequence[str] | None = None) -> list[Lease]:
         """The leases (on ``keys``, or all of them), soonest to expire first."""
         now = time.time()
-        rows = self._db.execute("SELECT key, holder, host, pid, expires, label FROM leases "
+        if self.version < _LEASES_VERSION:
+            return []
+        label = "label" if self.version >= _IMPORTS_VERSION else "NULL"
+        rows = self._db.execute(f"SELECT key, holder, host, pid, expires, {label} FROM leases "
                                 "ORDER BY expires, key").fetchall()
         wanted = set(keys) if keys is not None else None
         return [Lease(r[0], r[1], r[2], int(r[3]), float(r[4]), r[5],
@@ -692,11 +699,12 @@ class Store:
         if selection.keep_suite is not None:
             where.append("c.suite = ?")
             params.append(selection.keep_suite)
+        imported = "c.import_id" if self.version >= _IMPORTS_VERSION else "NULL"
         if selection.import_id is not None:
-            where.append("c.import_id = ?")
+            where.append(f"{imported} = ?")
             params.append(selection.import_id)
         query = ("SELECT c.id, c.key, c.suite, c.task, c.approximator, c.seed, c.status, "
-                 "c.import_id, COUNT(r.id), MIN(r.payload) FROM cells AS c "
+                 f"{imported}, COUNT(r.id), MIN(r.payload) FROM cells AS c "
                  "LEFT JOIN records AS r ON r.cell_id = c.id")
         if where:
             query += " WHERE " + " AND ".join(where)
