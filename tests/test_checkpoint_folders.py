@@ -12,9 +12,8 @@ import numpy as np
 import pytest
 
 from lsbench.cli import main
-from lsbench.cli.evaluate import checkpoint_leaf
 from lsbench.errors import InputError
-from lsbench.execution.fitting import checkpoint_path
+from lsbench.execution.fitting import checkpoint_leaf, checkpoint_path
 from lsbench.plugins import clear_registry_cache
 from lsbench.testing import tiny_labelled_set
 
@@ -96,3 +95,18 @@ def test_seed_without_a_checkpoint_is_refused(tmp_path: Path,
                                               capsys: pytest.CaptureFixture[str]) -> None:
     code = main(["evaluate", "newton", "--seed", "1", "--data", str(_cases(tmp_path))])
     assert code == 2 and "--seed picks a checkpoint" in capsys.readouterr().err
+
+
+def test_simulate_reads_the_folder_fit_out_wrote(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "ck"
+    _fit(tmp_path, out, 1)
+    capsys.readouterr()
+    base = ["simulate", "--approximator", "krr-laplace", "--model", "reduced",
+            "--horizon", "0.5", "--json"]
+    assert main([*base, "--checkpoint", str(out), "--seed", "1"]) == 0
+    from_folder = json.loads(capsys.readouterr().out)
+    assert main([*base, "--checkpoint", str(checkpoint_path(out, "krr-laplace", 1))]) == 0
+    assert json.loads(capsys.readouterr().out) == from_folder
+    assert main([*base, "--checkpoint", str(out)]) == 2  # seed 0 was never fitted
+    assert "seeds there: seed-1" in capsys.readouterr().err

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
 
 from lsbench.cli.options import (
     add_format_argument,
@@ -17,46 +16,13 @@ from lsbench.cli.options import (
 )
 from lsbench.errors import InputError, LsbenchError, PluginError
 
-__all__ = ["checkpoint_leaf", "register"]
+__all__ = ["register"]
 
 KEYS = ("mae", "rmse", "max_abs", "p95_abs", "mean_residual", "max_residual", "count")
 
 
-def _seed_folders(folder: Path) -> list[str]:
-    return sorted(p.name for p in folder.glob("seed-*") if p.is_dir())
-
-
-def checkpoint_leaf(directory: str | Path, name: str, seed: int | None = None) -> Path:
-    """The checkpoint folder to load for approximator ``name`` from ``directory``.
-
-    ``directory`` is either the folder ``lsbench fit NAME --out DIR`` (and ``run
-    --reuse-checkpoints DIR``) fills, ``DIR/<name>/seed-<seed>/`` as
-    :func:`lsbench.execution.fitting.checkpoint_path` lays it out, or that leaf folder
-    itself. ``seed`` (default 0) picks the seed in the first case; given for a folder
-    without that seed it is an :class:`InputError` naming the seeds there.
-    """
-    from lsbench.execution.fitting import checkpoint_path
-
-    root = Path(directory)
-    leaf = checkpoint_path(root, name, 0 if seed is None else seed)
-    if leaf.is_dir():
-        return leaf
-    seeds = _seed_folders(leaf.parent) if leaf.parent.is_dir() else []
-    if seeds or seed is not None:
-        there = (f"seeds there: {', '.join(seeds)}" if seeds
-                 else f"no {leaf.parent.relative_to(root)}/seed-* folder in it")
-        raise InputError(f"--checkpoint {root} has no {leaf.relative_to(root)} ({there}): "
-                         "pass --seed N, or the checkpoint's own folder",
-                         argument="--checkpoint", value=str(root))
-    others = sorted(p.parent.name for p in root.glob("*/seed-*") if p.is_dir())
-    if others and root.is_dir():
-        raise InputError(f"--checkpoint {root} holds checkpoints of "
-                         f"{', '.join(dict.fromkeys(others))}, not of {name}: pass the "
-                         "folder of its own fit", argument="--checkpoint", value=str(root))
-    return root
-
-
 def run(args: argparse.Namespace) -> int:
+    from lsbench.execution.fitting import checkpoint_leaf
     from lsbench.plugins import get_registry
     from lsbench.tasks.evaluate import evaluate, load_evaluation_data
 

@@ -44,7 +44,12 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument("--approximator", metavar="NAME", help="registered approximator")
     parser.add_argument("--checkpoint", type=Path, metavar="DIR",
-                        help="load the approximator's saved state from DIR")
+                        help="the approximator's trained state: the folder `lsbench fit NAME "
+                        "--out DIR` wrote (DIR/NAME/seed-<seed>/ is loaded) or the "
+                        "checkpoint's own folder")
+    parser.add_argument("--seed", type=int, default=None, metavar="N",
+                        help="with --checkpoint, the seed-N checkpoint of the folder "
+                        "`lsbench fit --seed N --out DIR` wrote [default: 0]")
     add_plugin_argument(parser)
     parser.add_argument("--error", nargs=2, type=float, metavar=("E1", "E2"),
                         help="inject ζ̂_i = ζ_i - e_i")
@@ -80,10 +85,14 @@ def _zeta_hat_fn(args: argparse.Namespace) -> Any:
 
     fn = None
     if args.approximator:
-        from lsbench.plugins import get_approximator
+        from lsbench.execution.fitting import checkpoint_leaf
+        from lsbench.plugins import get_registry
 
-        approx = get_approximator(args.approximator, plugin_paths=args.plugins,
-                                  checkpoint=args.checkpoint)
+        registry = get_registry(args.plugins)
+        checkpoint = (None if args.checkpoint is None else
+                      checkpoint_leaf(args.checkpoint, registry.get(args.approximator).name,
+                                      args.seed))
+        approx = registry.create(args.approximator, checkpoint=checkpoint)
         if not approx.is_fitted:
             raise InputError(f"approximator {args.approximator!r} is not fitted: pass "
                              "--checkpoint DIR", argument="approximator",
@@ -153,6 +162,9 @@ def _check_bounded(args: argparse.Namespace) -> None:
 def _check(args: argparse.Namespace) -> None:
     if args.checkpoint is not None and not args.approximator:
         raise InputError("--checkpoint needs --approximator", argument="checkpoint")
+    if args.seed is not None and args.checkpoint is None:
+        raise InputError("--seed picks a checkpoint: it needs --checkpoint DIR",
+                         argument="--seed", value=args.seed)
     _check_bounded(args)
     _check_path(args.out, "--out", args)
     _check_path(args.plot, "--plot", args, _PLOT_SUFFIXES)

@@ -31,6 +31,7 @@ __all__ = [
     "FitCache",
     "check_checkpoint",
     "checkpoint_folder",
+    "checkpoint_leaf",
     "checkpoint_path",
 ]
 
@@ -218,3 +219,33 @@ def _load_checkpoint(cls: type[Approximator], checkpoint: Path) -> Approximator 
                          value=str(checkpoint)) from None
 
 
+def _seed_folders(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.glob("seed-*") if p.is_dir())
+
+
+def checkpoint_leaf(directory: str | Path, name: str, seed: int | None = None) -> Path:
+    """The checkpoint folder to load for approximator ``name`` from ``directory``.
+
+    ``directory`` is either the folder ``lsbench fit NAME --out DIR`` (and ``run
+    --reuse-checkpoints DIR``) fills, ``DIR/<name>/seed-<seed>/`` as
+    :func:`lsbench.execution.fitting.checkpoint_path` lays it out, or that leaf folder
+    itself. ``seed`` (default 0) picks the seed in the first case; given for a folder
+    without that seed it is an :class:`InputError` naming the seeds there.
+    """
+    root = Path(directory)
+    leaf = checkpoint_path(root, name, 0 if seed is None else seed)
+    if leaf.is_dir():
+        return leaf
+    seeds = _seed_folders(leaf.parent) if leaf.parent.is_dir() else []
+    if seeds or seed is not None:
+        there = (f"seeds there: {', '.join(seeds)}" if seeds
+                 else f"no {leaf.parent.relative_to(root)}/seed-* folder in it")
+        raise InputError(f"--checkpoint {root} has no {leaf.relative_to(root)} ({there}): "
+                         "pass --seed N, or the checkpoint's own folder",
+                         argument="--checkpoint", value=str(root))
+    others = sorted(p.parent.name for p in root.glob("*/seed-*") if p.is_dir())
+    if others and root.is_dir():
+        raise InputError(f"--checkpoint {root} holds checkpoints of "
+                         f"{', '.join(dict.fromkeys(others))}, not of {name}: pass the "
+                         "folder of its own fit", argument="--checkpoint", value=str(root))
+    return root
