@@ -47,7 +47,10 @@ def handle(args: argparse.Namespace) -> int:
                                     Field("store", "store")],
                   note=f"suite {summary.suite}: imported {summary.imported} cells "
                   f"({summary.records} records in the file), {summary.skipped} already "
-                  f"stored, into {path}")
+                  f"stored, into {path}"
+                  + (f" (import {summary.import_id}: `lsbench store prune --import "
+                     f"{summary.import_id}` drops it)" if summary.import_id is not None
+                     else ""))
     table.add([summary.suite, str(summary.imported), str(summary.skipped),
                str(summary.records), str(path)],
               {"suite": summary.suite, "imported": summary.imported,

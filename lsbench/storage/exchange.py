@@ -80,6 +80,7 @@ class ImportSummary:
     imported: int
     skipped: int
     records: int
+    import_id: int | None = None  # the store's id of this import (None: nothing written)
 
 
 def read_results_file(path: Path) -> ResultsFile:
@@ -311,12 +312,15 @@ def import_results(results: ResultsFile, store: Store, *, source: str | Path = "
     done = store.completed_keys()
     seen = {r.cell.key() for r in store.records()}
     imported = skipped = 0
+    import_id: int | None = None
     for key, records in groups.items():
         failed = isinstance(records[0], FailureRecord)
         # A failure adds nothing to a key already stored (as a success or a failure).
         if key in done or (failed and key in seen):
             skipped += 1
             continue
-        store.write_cell(records)
+        if import_id is None:  # noted with its cells, so that `store prune --import` can
+            import_id = store.begin_import(str(source), results.suite)  # drop them again
+        store.write_cell(records, import_id=import_id)
         imported += 1
-    return ImportSummary(results.suite, imported, skipped, len(results.records))
+    return ImportSummary(results.suite, imported, skipped, len(results.records), import_id)
