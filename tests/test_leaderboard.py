@@ -169,7 +169,7 @@ def test_configurations_are_rows_never_averaged(tmp_path: Path) -> None:
         rows = ranked(s.records())
         assert sorted((r.approximator_version, r.metrics["test/max_abs"], r.label,
                        r.status) for r in rows) == [
-            ("1", 1.0, "version=1", "partial"), ("2", 5.0, "version=2", "ok")]
+            ("1", 1.0, "a (version=1)", "partial"), ("2", 5.0, "a (version=2)", "ok")]
         latest = ranked(s.records(), latest=True)
         assert [(r.approximator_version, r.metrics["test/max_abs"], r.seeds, r.status)
                 for r in latest] == [("2", 5.0, 1, "ok")]

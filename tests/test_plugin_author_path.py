@@ -134,7 +134,9 @@ def test_a_grid_sweep_gives_one_labelled_board_row_per_configuration(
         records = s.records()
     options = {r.cell.row_name: r.provenance.options["degree"] for r in records
                if r.cell.approximator == "chebyshev"}
-    assert options == {"chebyshev[degree=6]": 6, "chebyshev[degree=24]": 24, "cheb-12": 10}
+    # An --option override is another configuration: its label says what it changed.
+    assert options == {"chebyshev[degree=6]": 6, "chebyshev[degree=24]": 24,
+                       "cheb-12[degree=10]": 10}
     errors = {r.cell.row_name: r.metric.value for r in records
               if r.metric.column == "test/max_abs"}
     assert errors["chebyshev[degree=24]"] < errors["chebyshev[degree=6]"]
@@ -142,7 +144,8 @@ def test_a_grid_sweep_gives_one_labelled_board_row_per_configuration(
     assert (tmp_path / "board" / "tiny" / "sweeps.png").stat().st_size > 0
     board = (tmp_path / "board" / "tiny" / "README.md").read_text()
     # A label naming the approximator is the row's name; another is shown beside it.
-    for name in ("chebyshev[degree=6]", "chebyshev[degree=24]", "chebyshev (cheb-12)"):
+    for name in ("chebyshev[degree=6]", "chebyshev[degree=24]",
+                 "chebyshev (cheb-12[degree=10])"):
         assert f"| {md_escape(name)} |" in board
 
 

@@ -191,8 +191,8 @@ def test_every_format_draws_the_same_board_table(
     assert columns[:12] == ["suite", "task", "rank", "rank_group", "approximator", "label",
                             "approximator_version", "kind", "reference", "status", "seeds",
                             "failed_seeds"]
-    assert [c for c in columns[12:-1] if not c.endswith(("_lo", "_hi"))] == metrics
-    assert columns[-1] == "failure" and len(lines) == len(rows)
+    assert [c for c in columns[12:-2] if not c.endswith(("_lo", "_hi"))] == metrics
+    assert columns[-2:] == ["options", "failure"] and len(lines) == len(rows)
     assert {line.split(",")[8] for line in lines} == {"true", "false"}
     assert json.loads(render_tables(tables, "json")) == [r.model_dump(mode="json")
                                                          for r in rows]

@@ -1,4 +1,5 @@
-"""``lsbench compare A B``: two stores, or two suites of one store, side by side."""
+"""``lsbench compare A B``: two stores, or two suites of one store, side by side; or two
+configurations of one store (``--a LABEL --b LABEL``)."""
 
 from __future__ import annotations
 
@@ -22,13 +23,23 @@ def register(subparsers: Any) -> None:
         description="Per approximator and metric: the value in A, in B, B / A, and whether "
         "the difference is significant (Wilcoxon signed-rank test on the paired per-case "
         "values, where the records carry them). A and B are results stores (files), or, "
-        "when they are not files, two suites of --store.")
-    parser.add_argument("a", metavar="A", help="the baseline: a store file or a suite name")
-    parser.add_argument("b", metavar="B", help="the new run: a store file or a suite name")
+        "when they are not files, two suites of --store. With --a LABEL --b LABEL, two "
+        "configurations of one store (A, else --store) are compared instead. Each "
+        "configuration of a sweep is a row of its own, named by its label.")
+    parser.add_argument("a", metavar="A", nargs="?",
+                        help="the baseline: a store file or a suite name")
+    parser.add_argument("b", metavar="B", nargs="?",
+                        help="the new run: a store file or a suite name")
+    parser.add_argument("--a", dest="a_label", metavar="LABEL",
+                        help="the baseline configuration (its label) in one store")
+    parser.add_argument("--b", dest="b_label", metavar="LABEL",
+                        help="the configuration compared with --a, in the same store")
     add_store_argument(parser)
     parser.add_argument("--suite", metavar="NAME", help="with two stores: only this suite")
     parser.add_argument("--task", metavar="NAME", help="only this task")
-    parser.add_argument("--approximator", metavar="NAME", help="only this approximator")
+    parser.add_argument("--approximator", metavar="NAME",
+                        help="only this approximator (every configuration of it) or this "
+                        "configuration label, e.g. 'chebyshev[degree=8]'")
     parser.add_argument("--all-metrics", action="store_true",
                         help="compare every stored metric, not only the board's columns")
     parser.add_argument("--alpha", type=float, default=0.05,
@@ -59,13 +70,14 @@ def _table(rows: list[Comparison], a: str, b: str) -> Table:
         Field("ratio", "B / A", True, 2), Field("p_value", "p", True),
         Field("pairs", "pairs", True, 3), Field("verdict", "verdict")])
     for r in rows:
-        cells = [r.approximator, r.metric, format_value(r.a), format_value(r.b),
+        cells = [r.label or r.approximator, r.metric, format_value(r.a), format_value(r.b),
                  format_value(r.ratio), format_value(r.p_value), str(r.pairs),
                  SHORT_VERDICT.get(r.verdict, r.verdict)]
         table.add([*([] if one_task else [r.task]), *cells],
                   {"task": r.task, "approximator": r.approximator, "metric": r.metric,
                    "better": r.better, "a": r.a, "b": r.b, "ratio": r.ratio,
-                   "p_value": r.p_value, "pairs": r.pairs, "verdict": r.verdict})
+                   "p_value": r.p_value, "pairs": r.pairs, "verdict": r.verdict,
+                   "label": r.label or r.approximator})
     return table
 
 
@@ -77,6 +89,12 @@ def handle(args: argparse.Namespace) -> int:
     if not 0.0 < args.alpha < 1.0:
         raise InputError(f"--alpha must be between 0 and 1, got {args.alpha}",
                          argument="--alpha", value=args.alpha)
+    if args.a_label is not None or args.b_label is not None:
+        return _configurations(args)
+    if args.a is None or args.b is None:
+        raise InputError("compare needs A and B (two stores or two suites), or --a LABEL "
+                         "--b LABEL (two configurations of one store)", argument="A B",
+                         value=args.a)
     a_file, b_file = Path(args.a).is_file(), Path(args.b).is_file()
     if a_file != b_file:
         missing = args.b if a_file else args.a
@@ -93,9 +111,52 @@ def handle(args: argparse.Namespace) -> int:
     for name, records in ((args.a, a), (args.b, b)):
         if not records:
             raise InputError(f"no results for {name!r}", argument="A B", value=name)
+    if args.approximator is not None:
+        a, b = (_only(records, args.approximator, "--approximator", a + b) for records in (a, b))
     rows = compare_records(a, b, get_registry().metric_declarations(), with_suite=with_suite,
                            alpha=args.alpha, all_metrics=args.all_metrics)
-    if args.approximator is not None:
-        rows = [r for r in rows if r.approximator == args.approximator]
     emit([_table(rows, args.a, args.b)], args)
+    return 0
+
+
+def _only(records: list[Any], chosen: str, option: str, known: list[Any]) -> list[Any]:
+    """The records of the configuration labelled ``chosen``, or of every configuration of
+    the approximator ``chosen``; an unknown one is an InputError listing the labels of
+    ``known``."""
+    picked = [r for r in records if chosen in (r.cell.row_name, r.cell.approximator)]
+    if not any(chosen in (r.cell.row_name, r.cell.approximator) for r in known):
+        labels = sorted({r.cell.row_name for r in known})
+        raise InputError(f"{option} {chosen!r}: no such configuration in the results (their "
+                         f"labels: {', '.join(labels)})", argument=option, value=chosen)
+    return picked
+
+
+def _configurations(args: argparse.Namespace) -> int:
+    """``--a LABEL --b LABEL``: two configurations of one store, case by case."""
+    from lsbench.api import load_records
+    from lsbench.plugins import get_registry
+    from lsbench.report.compare import compare_records
+
+    if args.a_label is None or args.b_label is None:
+        given = "--a" if args.a_label is not None else "--b"
+        raise InputError(f"{given} needs {'--b' if given == '--a' else '--a'}: two "
+                         "configurations of one store", argument=given,
+                         value=args.a_label or args.b_label)
+    if args.b is not None:
+        raise InputError(f"with --a and --b, give one store (A, or --store), not also "
+                         f"{args.b!r}", argument="B", value=args.b)
+    store = args.a if args.a is not None else args.store
+    records = load_records(store, suite=args.suite, task=args.task)
+    a = _only(records, args.a_label, "--a", records)
+    b = _only(records, args.b_label, "--b", records)
+    for option, chosen, picked in (("--a", args.a_label, a), ("--b", args.b_label, b)):
+        labels = sorted({r.cell.row_name for r in picked})
+        if len(labels) > 1:
+            raise InputError(f"{option} {chosen!r} names {len(labels)} configurations "
+                             f"({', '.join(labels)}): give one label", argument=option,
+                             value=chosen)
+    row = f"{args.a_label} vs {args.b_label}"
+    rows = compare_records(a, b, get_registry().metric_declarations(), row=row,
+                           alpha=args.alpha, all_metrics=args.all_metrics)
+    emit([_table(rows, args.a_label, args.b_label)], args)
     return 0

@@ -28,6 +28,7 @@ from lsbench.approximator import (
 from lsbench.data.splits import build_splits, dataset_hash
 from lsbench.errors import InputError, validation_problem
 from lsbench.plugins import Registry, get_registry
+from lsbench.storage.labels import configuration, describe_configuration
 from lsbench.storage.provenance import stable_hash
 from lsbench.storage.records import (
     CellInfo,
@@ -35,7 +36,7 @@ from lsbench.storage.records import (
     MetricRecord,
     options_hash,
 )
-from lsbench.suites import MAX_SEED, ApproximatorSpec, Suite, TaskSpec
+from lsbench.suites import MAX_SEED, ApproximatorSpec, Suite, TaskSpec, override_label
 from lsbench.tasks import Task, make_task
 
 __all__ = [
@@ -202,10 +203,37 @@ def _check_cell_count(configurations: Sequence[tuple[ApproximatorSpec, type[Appr
                          argument="max_cells", value=count)
 
 
-def _override(spec: ApproximatorSpec, overrides: Mapping[str, Mapping[str, Any]]
-              ) -> ApproximatorSpec:
+def _override(spec: ApproximatorSpec, cls: type[Approximator], suite: Suite,
+              overrides: Mapping[str, Mapping[str, Any]]) -> ApproximatorSpec:
+    """``spec`` with its ``--option`` overrides, labelled by what they change
+    (:func:`lsbench.suites.override_label`): another configuration, another label."""
     extra = {**overrides.get(spec.name, {}), **overrides.get(str(spec.label), {})}
-    return spec.model_copy(update={"options": {**spec.options, **extra}}) if extra else spec
+    if not extra:
+        return spec
+    overridden = spec.model_copy(update={"options": {**spec.options, **extra}})
+    after = effective_options(cls, overridden, suite, 0)
+    try:
+        before = effective_options(cls, spec, suite, 0)
+    except InputError:  # the suite's own value is invalid and the override replaces it
+        before = {}
+    # An override that sets an option to the value it has changes nothing, not the label.
+    changed = {k: after.get(k, v) for k, v in extra.items() if before.get(k) != after.get(k)}
+    return overridden.model_copy(update={"label": override_label(spec, changed)})
+
+
+def _refuse_label_clash(configurations: Sequence[tuple[ApproximatorSpec, type[Approximator]]],
+                        suite: Suite) -> None:
+    # After overrides two configurations may share a label: one row, two configurations.
+    seen: dict[str, dict[str, Any]] = {}
+    for spec, cls in configurations:
+        config = configuration(cls.name, effective_options(cls, spec, suite, 0),
+                               {"fit": spec.fit, "max_cases": spec.max_cases})
+        first = seen.setdefault(str(spec.label), config)
+        if first != config:
+            raise InputError(f"label {spec.label!r} names two configurations: "
+                             f"{describe_configuration(first)} and "
+                             f"{describe_configuration(config)}; give one another label",
+                             argument="approximators", value=spec.label)
 
 
 def _check_fit_keywords(spec: ApproximatorSpec, cls: type[Approximator]) -> None:
@@ -275,7 +303,11 @@ def expand(
     registry = registry if registry is not None else get_registry(plugin_paths)
     chosen = _configurations(suite, approximators, registry)
     _check_override_targets(chosen, overrides or {})
-    configurations = [(_override(spec, overrides or {}), cls) for spec, cls in chosen]
+    configurations = [(_override(spec, cls, suite, overrides or {}), cls)
+                      for spec, cls in chosen]
+    # The reference is the configuration the suite names, overridden or not.
+    references = {id(new) for (new, _), (old, _) in zip(configurations, chosen, strict=True)
+                  if old.label == suite.reference}
     task_specs = _select(suite.tasks, tasks, "task")
     chosen_seeds = list(seeds) if seeds is not None else list(suite.seeds)
 
@@ -290,6 +322,7 @@ def expand(
     for spec, cls in configurations:
         _check_fit_keywords(spec, cls)
     _refuse_identical(configurations, suite)
+    _refuse_label_clash(configurations, suite)
     data = splits if splits is not None else build_splits(
         suite.dataset, splits=registry.splits(), cache=cache, timeout=split_timeout)
     data_hash = dataset_hash(data)
@@ -312,7 +345,7 @@ def expand(
                     approximator_kind=cls.kind,
                     options_hash=options_hash(options, key_inputs(spec, task)),
                     dataset_hash=data_hash, seed=seed,
-                    reference=(spec.label == suite.reference),
+                    reference=id(spec) in references,
                     config_hash=stable_hash(configuration),
                     label=spec.label if spec.label != cls.name else None,
                 )

@@ -149,7 +149,7 @@ def community_table(committed: Sequence[Record], contributions: Sequence[Contrib
     """The community board: the committed rows and every contribution's, with who and
     where, their columns the accuracy and cost headline columns ``declarations`` declare."""
     from lsbench.render import Field, Table
-    from lsbench.report.format import display_name, format_value
+    from lsbench.report.format import display_name, format_value, row_title
     from lsbench.report.leaderboard import board_rows, headline_columns, headline_rows
 
     sources: list[tuple[str, str, list[Record]]] = []
@@ -166,12 +166,13 @@ def community_table(committed: Sequence[Record], contributions: Sequence[Contrib
     for who, suite, records in sorted(sources, key=lambda s: (s[1], s[0] != COMMITTED, s[0])):
         machine = hardware(records)
         for e in headline_rows(board_rows(records, declarations), suite, declarations):
-            name = display_name(e.approximator, e.reference)
+            name = display_name(row_title(e), e.reference)
             status = "ok" if not e.failed else "failed: " + ", ".join(e.failed)
             table.add([suite, name, e.kind, who, machine,
                        *[format_value(e.values.get(c.title), c.style) for c in columns],
                        status],
-                      {"suite": suite, "approximator": e.approximator, "kind": e.kind,
+                      {"suite": suite, "approximator": e.approximator,
+                       "label": e.label or e.approximator, "kind": e.kind,
                        "reference": e.reference, "who": who, "hardware": machine,
                        **{c.title: e.values.get(c.title) for c in columns},
                        "status": status})

@@ -94,8 +94,8 @@ def units_note(columns: Sequence[Column]) -> str:
 
 
 def row_title(row: Any) -> str:
-    """A row's name: its suite label when it has one (``chebyshev[degree=8]``, which
-    names the approximator already), else ``approximator (what differs)``."""
+    """A row's name: its label when it names the approximator already (``chebyshev``,
+    ``chebyshev[degree=8]``), else ``approximator (label)``."""
     if row.label and row.label.startswith(row.approximator):
         return str(row.label)
     return f"{row.approximator} ({row.label})" if row.label else str(row.approximator)

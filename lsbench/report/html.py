@@ -266,9 +266,9 @@ def render_suite_page(suite: str, records: Sequence[Record], rows: Sequence[Boar
         parts.append(f'<section id="section-{_e(task)}"><h3>{_e(task)}</h3>\n{table}</section>\n')
         tables.append((task, board_columns(group, task, declarations), group))
     failures = sorted((r for r in records if isinstance(r, FailureRecord)),
-                      key=lambda f: (f.cell.task, f.cell.approximator, f.cell.seed))
+                      key=lambda f: (f.cell.task, f.cell.row_name, f.cell.seed))
     if failures:
-        items = "".join(f"<li>{_e(f.cell.approximator)} · {_e(f.cell.task)} · seed "
+        items = "".join(f"<li>{_e(f.cell.row_name)} · {_e(f.cell.task)} · seed "
                         f"{f.cell.seed}: {_e(f.reason)}</li>" for f in failures)
         parts.append(f'<h2>Failed cells</h2><ul class="failures">{items}</ul>\n')
     if figures:

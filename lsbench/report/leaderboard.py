@@ -36,15 +36,17 @@ import math
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, PrivateAttr
 
 from lsbench.components import MetricSpec
+from lsbench.errors import InputError
 from lsbench.report import stats
 from lsbench.report.format import row_title
+from lsbench.storage.labels import label_clash
 from lsbench.storage.provenance import stable_hash
 from lsbench.storage.records import SPEC_IDENTITY_SCHEMA, FailureRecord, MetricRecord
 
@@ -167,10 +169,13 @@ class BoardRow(BaseModel):
     failure: str | None = None
     # Rank group ("1", "2–3"); None for the reference and unranked rows.
     rank_group: str | None = None
-    # The configuration: its hash, and a label of what differs from the approximator's
-    # other configurations on this board (None when it has one).
+    # The configuration: its hash, and the row's name: the suite's label of the
+    # configuration, the approximator's name when it has one configuration, else what
+    # differs from its other configurations on this board (None only in rows built by
+    # hand); and its options (the seed aside).
     config: str = ""
     label: str | None = None
+    options: dict[str, Any] = {}
     # 95 % intervals [lo, hi] and case counts of recomputed columns.
     intervals: dict[str, tuple[float, float]] = {}
     cases: dict[str, int] = {}
@@ -391,6 +396,27 @@ def _labels(records_by_config: Mapping[str, Sequence[Record]]) -> dict[str, str]
     return out
 
 
+def _row_names(configs: Mapping[tuple[str, str], Sequence[Record]]
+               ) -> dict[tuple[str, str], str]:
+    """Each configuration's row name on one board: its label (:attr:`CellInfo.row_name`),
+    with what differs (:func:`_labels`) when configurations share it, e.g. the label run
+    at two approximator versions. A label naming two configurations is refused."""
+    by_label: dict[str, dict[tuple[str, str], Sequence[Record]]] = defaultdict(dict)
+    for config, records in configs.items():
+        by_label[records[0].cell.row_name][config] = records
+    names: dict[tuple[str, str], str] = {}
+    for label, shared in by_label.items():
+        clash = label_clash([r for records in shared.values() for r in records[:1]])
+        if clash is not None:
+            raise InputError(clash, argument="store", value=label)
+        if len(shared) == 1:
+            names.update(dict.fromkeys(shared, label))
+            continue
+        differs = _labels({config[1]: records for config, records in shared.items()})
+        names.update({config: f"{label} ({differs[config[1]]})" for config in shared})
+    return names
+
+
 def _order_by_value(rows: list[BoardRow], board: Board) -> list[BoardRow]:
     """Competition ranks by the rank metric's value (exact ties share a rank)."""
     def value(row: BoardRow) -> float:
@@ -480,13 +506,21 @@ def board_rows(records: Iterable[Record], declarations: Declarations, *,
             entries.append(record)
             configs[config] = entries
     by_board: dict[tuple[str, str], list[tuple[BoardRow, _Evidence]]] = defaultdict(list)
-    for (suite_name, task_name, _), configs in groups.items():
+    # Configurations by (approximator, configuration hash): one row each.
+    chosen_by_board: dict[tuple[str, str], dict[tuple[str, str], list[Record]]] = (
+        defaultdict(dict))
+    for (suite_name, task_name, approximator), configs in groups.items():
         chosen = dict(list(configs.items())[-1:]) if latest else configs
-        labels = _labels(chosen) if len(chosen) > 1 else {}
-        for config, entries in chosen.items():
+        chosen_by_board[(suite_name, task_name)].update(
+            {(approximator, config): entries for config, entries in chosen.items()})
+    for board_key, on_board in chosen_by_board.items():
+        names = _row_names(on_board)
+        for config_key, entries in on_board.items():
             row, evidence = _row(entries)
-            by_board[(suite_name, task_name)].append(
-                (row.model_copy(update={"label": entries[0].cell.label or labels.get(config)}),
+            options = {k: v for k, v in entries[0].provenance.options.items()
+                       if k not in _SEED_FREE}
+            by_board[board_key].append(
+                (row.model_copy(update={"label": names[config_key], "options": options}),
                  evidence))
     rows: list[BoardRow] = []
     for (_, task_name), group in sorted(by_board.items()):

@@ -285,8 +285,9 @@ def rank_figure(records: Sequence[Record], path: Path, declarations: Declaration
                 best, _, worst = (row.rank_group or "").partition("–")
                 lo, hi = int(best), int(worst or best)
                 # Padded so that a single rank still shows as a bar.
-                ax.plot([lo - 0.2, hi + 0.2], [y, y], color=colors.get(row.approximator, "grey"),
-                        linewidth=6, solid_capstyle="butt")
+                color = colors.get(row.label or row.approximator, "grey")
+                ax.plot([lo - 0.2, hi + 0.2], [y, y], color=color, linewidth=6,
+                        solid_capstyle="butt")
             labels = [row_title(r) for r in reversed(group)]
             ax.set_yticks(range(count), labels)
             for tick in ax.get_yticklabels():

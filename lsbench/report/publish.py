@@ -5,7 +5,8 @@ For each suite in the store, ``OUT/<suite>/`` receives:
 - ``README.md``: the hardware and software the results were measured on, the
   headline table (one row per approximator, key columns across tasks), how to read
   it, a ranked table per task, the failures with their reasons, and the figures;
-- ``results.csv``: every latest record, one row per (cell, metric);
+- ``results.csv``: every latest record, one row per (cell, metric), with its
+  configuration's label and options (JSON);
 - ``results.json``: the same records as a :class:`~lsbench.storage.records.ResultsFile`,
   validated against the schema before it is written;
 - PNG figures (:mod:`lsbench.report.plots`) for what the store holds.
@@ -22,6 +23,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -44,6 +46,7 @@ from lsbench.report.leaderboard import (
 )
 from lsbench.report.sweeps import sweep_figure
 from lsbench.report.tables import board_tables, headline_table
+from lsbench.storage.labels import label_clash
 from lsbench.storage.provenance import machine_text, machines
 from lsbench.storage.records import FailureRecord, Identifier, MetricRecord, ResultsFile
 from lsbench.storage.store import Store
@@ -102,26 +105,31 @@ def _write(path: Path, data: str | bytes) -> None:
     write_atomic(path, data)
 
 
-def _sort_key(record: Record) -> tuple[str, str, int, str, str]:
+def _sort_key(record: Record) -> tuple[str, str, str, int, str, str]:
     metric = record.metric.column if isinstance(record, MetricRecord) else ""
-    return (record.cell.task, record.cell.approximator, record.cell.seed, record.status, metric)
+    return (record.cell.task, record.cell.approximator, record.cell.row_name, record.cell.seed,
+            record.status, metric)
 
 
 def _results_csv(records: Sequence[Record]) -> str:
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["suite", "task", "approximator", "approximator_version", "kind",
+    # The options are one JSON column: the header is the same whatever options the
+    # plugins have, and a value keeps its JSON type.
+    writer.writerow(["suite", "task", "approximator", "label", "approximator_version", "kind",
                      "reference", "seed", "status", "split", "metric", "value", "unit",
-                     "better", "reason"])
+                     "better", "reason", "options"])
     for r in records:
         c = r.cell
-        head = [c.suite, c.task, c.approximator, c.approximator_version, c.approximator_kind,
-                str(c.reference).lower(), c.seed, r.status]
+        head = [c.suite, c.task, c.approximator, c.row_name, c.approximator_version,
+                c.approximator_kind, str(c.reference).lower(), c.seed, r.status]
+        options = json.dumps({k: v for k, v in r.provenance.options.items() if k != "seed"},
+                             sort_keys=True)
         if isinstance(r, MetricRecord):
             m = r.metric
-            row = [*head, m.split or "", m.name, repr(m.value), m.unit, m.better, ""]
+            row = [*head, m.split or "", m.name, repr(m.value), m.unit, m.better, "", options]
         else:
-            row = [*head, "", "", "", "", "", r.reason]
+            row = [*head, "", "", "", "", "", r.reason, options]
         writer.writerow([csv_safe(v) for v in row])
     return buffer.getvalue()
 
@@ -161,7 +169,7 @@ def _readme(suite: str, records: Sequence[Record], rows: Sequence[BoardRow],
     failures = sorted((r for r in records if isinstance(r, FailureRecord)), key=_sort_key)
     if failures:
         parts.append("## Failed cells\n")
-        parts += [f"- {md_escape(f.cell.approximator)} · {md_escape(f.cell.task)} · seed "
+        parts += [f"- {md_escape(f.cell.row_name)} · {md_escape(f.cell.task)} · seed "
                   f"{f.cell.seed}: {md_escape(f.reason)}" for f in failures]
         parts.append("")
     if figures:
@@ -274,6 +282,7 @@ def publish(store: Store, out: Path, *, suites: Sequence[str] | None = None,
     for suite in names:
         records = sorted(store.records(suite=suite), key=_sort_key)
         _results_text(records, suite)
+        _refuse_label_clash(records, store)
         prepared.append((suite, records, _folder(out, suite)))
     written: list[Path] = []
     try:
@@ -291,6 +300,15 @@ def publish(store: Store, out: Path, *, suites: Sequence[str] | None = None,
         written += publish_community(committed, contributions, out / "community",
                                      declarations, source=contributed)
     return written
+
+
+def _refuse_label_clash(records: Sequence[Record], store: Store) -> None:
+    """Refuse, before anything is written, a label that names two configurations: it
+    would be two board rows no reader can tell apart."""
+    clash = label_clash(records)
+    if clash is not None:
+        raise InputError(f"the results store {store.path}: {clash}; refusing to publish it",
+                         argument="--store", value=str(store.path))
 
 
 def _refuse_reading_outputs(out: Path, contributed: Path, suites: Sequence[str]) -> None:

@@ -16,6 +16,7 @@ generically, so it reaches every format.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -51,7 +52,8 @@ __all__ = ["board_tables", "headline_table"]
 _KNOWN_ROW_FIELDS = frozenset({
     "suite", "task", "rank", "approximator", "approximator_version", "kind", "reference",
     "status", "seeds", "failed_seeds", "metrics", "better", "failure", "rank_group",
-    "config", "label", "intervals", "cases", "per_case", "checkpoint", "rank_test"})
+    "config", "label", "options", "intervals", "cases", "per_case", "checkpoint",
+    "rank_test"})
 _KNOWN_HEADLINE_FIELDS = frozenset({"approximator", "kind", "reference", "rank", "failed",
                                     "values", "intervals", "rank_group", "label"})
 
@@ -107,7 +109,7 @@ def _row_extras(rows: Sequence[BoardRow]) -> list[str]:
 
 def _flat(row: BoardRow, metrics: Sequence[str], bounded: set[str]) -> dict[str, Any]:
     """The row as CSV columns: its fields, every metric of the board (with ``_lo`` and
-    ``_hi`` where some row has an interval), then the failure."""
+    ``_hi`` where some row has an interval), the options (JSON), then the failure."""
     flat: dict[str, Any] = {
         "suite": row.suite, "task": row.task, "rank": row.rank, "rank_group": row.rank_group,
         "approximator": row.approximator, "label": row.label,
@@ -118,6 +120,8 @@ def _flat(row: BoardRow, metrics: Sequence[str], bounded: set[str]) -> dict[str,
         flat[m] = row.metrics.get(m)
         if m in bounded:
             flat[f"{m}_lo"], flat[f"{m}_hi"] = row.intervals.get(m, (None, None))
+    # One JSON column: the header stays the same whatever options the plugins have.
+    flat["options"] = json.dumps(row.options, sort_keys=True)
     flat["failure"] = row.failure
     return flat
 
@@ -201,7 +205,8 @@ def headline_table(rows: Sequence[BoardRow], suite: str, declarations: Declarati
                                         ("failed", bool(e.failed))) if on)
         table.add([rank_text(e), display_name(row_title(e), e.reference), e.kind,
                    *[_headline_cell(e, c) for c in present], *cells, status],
-                  {"suite": suite, "approximator": e.approximator, "kind": e.kind,
+                  {"suite": suite, "approximator": e.approximator,
+                   "label": e.label or e.approximator, "kind": e.kind,
                    "reference": e.reference, "rank": e.rank, "failed": list(e.failed),
                    **{c.title: e.values.get(c.title) for c in present}, **raw},
                   RowMarks(sort=sort, kind=e.kind, classes=classes, alert=bool(e.failed)))

@@ -38,6 +38,7 @@ from pydantic import ValidationError
 from lsbench.components import MetricSpec
 from lsbench.errors import InputError, validation_problem
 from lsbench.storage.bounds import verify_values
+from lsbench.storage.labels import label_clash
 from lsbench.storage.records import (
     SPEC_IDENTITY_SCHEMA,
     FailureRecord,
@@ -309,6 +310,10 @@ def import_results(results: ResultsFile, store: Store, *, source: str | Path = "
     """
     verify_records(results, Path(source), declarations=declarations, splits=splits)
     groups = _cells(results, Path(source))
+    clash = label_clash(results.records, before=store.records(suite=results.suite))
+    if clash is not None:
+        raise InputError(f"{source}: {clash}; refusing the file", argument="results",
+                         value=str(source))
     done = store.completed_keys()
     seen = {r.cell.key() for r in store.records()}
     imported = skipped = 0

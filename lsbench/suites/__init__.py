@@ -28,6 +28,7 @@ __all__ = [
     "SuiteData",
     "TaskSpec",
     "load_suite",
+    "override_label",
     "shipped_suite_text",
     "shipped_suites",
 ]
@@ -144,6 +145,28 @@ class ApproximatorSpec(_Spec):
 def _describe(options: dict[str, Any]) -> str:
     return ",".join(f"{key}={json.dumps(value) if not isinstance(value, str) else value}"
                     for key, value in sorted(options.items()))
+
+
+def override_label(spec: ApproximatorSpec, changed: dict[str, Any]) -> str:
+    """The label of ``spec`` once the options ``changed`` override its own (``--option``).
+
+    The options a label already shows are kept and the changed ones added or replaced:
+    ``gp-profile[nu=2.5]`` with ``points=16`` is ``gp-profile[nu=2.5,points=16]``, an
+    unswept ``chebyshev`` with ``degree=8`` is ``chebyshev[degree=8]``, and a label of the
+    suite's own (``cheb-12``) gains them in brackets: a label never names options that
+    the configuration does not have.
+    """
+    label = str(spec.label or spec.name)
+    if not changed:
+        return label
+    prefix, shown = label, {}
+    if label.endswith("]") and "[" in label:
+        head, _, inner = label[:-1].partition("[")
+        keys = [item.partition("=")[0] for item in inner.split(",")]
+        candidate = {k: spec.options[k] for k in keys if k in spec.options}
+        if _describe(candidate) == inner:
+            prefix, shown = head, candidate
+    return f"{prefix}[{_describe({**shown, **changed})}]"
 
 
 def _labelled(specs: tuple[ApproximatorSpec, ...]) -> list[ApproximatorSpec]:
