@@ -20,7 +20,7 @@ RMSE, P95, P99 and max |e| with their intervals.
 
 from __future__ import annotations
 
-from typing import Annotated, ClassVar
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -76,11 +76,12 @@ _COUNT = Tolerance(why="a count of the suite's cases: exact")
 class AccuracyOptions(TaskOptions):
     """Options of :class:`AccuracyTask`."""
 
-    batch_size: Annotated[int, Field(ge=1)] = 1000
-    relative_floor: Annotated[float, Field(gt=0.0)] = 1e-8
-    eps_min: Annotated[float, Field(gt=0.0)] = 1e-12
-    eps_max: Annotated[float, Field(gt=0.0)] = 1e-1
-    points_per_decade: Annotated[int, Field(ge=1)] = 4
+    batch_size: int = Field(1000, ge=1, description="cases per predict call")
+    relative_floor: float = Field(1e-8, gt=0.0, description="floor of |ζ| in the relative "
+                                  "error |e| / max(|ζ|, floor)")
+    eps_min: float = Field(1e-12, gt=0.0, description="smallest ε of the ECDF grid (1/time)")
+    eps_max: float = Field(1e-1, gt=0.0, description="largest ε of the ECDF grid (1/time)")
+    points_per_decade: int = Field(4, ge=1, description="ECDF grid points per decade of ε")
 
 
 def ecdf_grid(eps_min: float = 1e-12, eps_max: float = 1e-1,

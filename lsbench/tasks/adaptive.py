@@ -64,10 +64,12 @@ _U_SAMPLES = Tolerance(rtol=1e-3, atol=2.0, why="samples with u < 0: a sample ne
 class AdaptiveOptions(TaskOptions):
     """Options of :class:`AdaptiveTask` (``n``, ``A``: the suite's grid when unset)."""
 
-    n: Annotated[int, Field(ge=7)] | None = None
-    A: Annotated[float, Field(gt=0.0)] | None = None
-    horizon: Annotated[float, Field(gt=0.0)] = 25.0
-    tol: Annotated[float, Field(gt=0.0)] = 1e-2
+    n: Annotated[int, Field(ge=7)] | None = Field(None, description="grid points "
+                                                  "(default: the suite's)")
+    A: Annotated[float, Field(gt=0.0)] | None = Field(None, description="largest age "
+                                                      "(default: the suite's)")
+    horizon: float = Field(25.0, gt=0.0, description="simulated time")
+    tol: float = Field(1e-2, gt=0.0, description="bound on the tail of r(η) for a pass")
 
 
 class AdaptiveTask(TaskBase[AdaptiveOptions]):

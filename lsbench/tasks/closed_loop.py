@@ -143,19 +143,26 @@ _TRAJECTORY = Tolerance(atol=1e-12, why="the Figure 5 case's pass (0/1); its cur
 class ClosedLoopOptions(TaskOptions):
     """Options of :class:`ClosedLoopTask` (``n``, ``A``: the suite's grid when unset)."""
 
-    plants: Annotated[int, Field(ge=0)] = 20
-    plant_seed: int = 7
-    random_starts: Annotated[int, Field(ge=0)] = 3
-    start_radius: Annotated[float, Field(gt=0.0)] = 0.5
-    start_amplitude: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.2
-    n: Annotated[int, Field(ge=7)] | None = None
-    A: Annotated[float, Field(gt=0.0)] | None = None
-    horizon: Annotated[float, Field(gt=0.0)] = 25.0
-    models: tuple[Literal["reduced", "pde"], ...] = ("reduced", "pde")
-    tol: Annotated[float, Field(gt=0.0)] = 1e-2
-    trajectory_points: Annotated[int, Field(ge=2)] = 200
-    certificate: bool = True
-    certificate_cases: Annotated[int, Field(ge=1)] = 4
+    plants: int = Field(20, ge=0, description="predator–prey pairs drawn from the "
+                        "paper's families")
+    plant_seed: int = Field(7, description="seed of those draws")
+    random_starts: int = Field(3, ge=0, description="random initial conditions per plant")
+    start_radius: float = Field(0.5, gt=0.0, description="a random start's η0 is uniform "
+                                "in [-radius, radius]²")
+    start_amplitude: float = Field(0.2, ge=0.0, lt=1.0, description="bound of a random "
+                                   "start's age-profile perturbation")
+    n: Annotated[int, Field(ge=7)] | None = Field(None, description="grid points "
+                                                  "(default: the suite's)")
+    A: Annotated[float, Field(gt=0.0)] | None = Field(None, description="largest age "
+                                                      "(default: the suite's)")
+    horizon: float = Field(25.0, gt=0.0, description="simulated time")
+    models: tuple[Literal["reduced", "pde"], ...] = Field(
+        ("reduced", "pde"), description="the closed loops run: reduced η-model, full PDE")
+    tol: float = Field(1e-2, gt=0.0, description="bound on the tail of r(η) for a pass")
+    trajectory_points: int = Field(200, ge=2, description="points of the stored trajectory")
+    certificate: bool = Field(True, description="certify δ (c*_δ > V1(η(0))) on the first "
+                              "cases")
+    certificate_cases: int = Field(4, ge=1, description="cases the δ certificate covers")
 
 
 def _setpoint(plant: Plant, fraction: float = 0.5) -> float:

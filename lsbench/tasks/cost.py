@@ -31,7 +31,7 @@ import sys
 import time
 import tracemalloc
 from collections.abc import Callable
-from typing import Annotated, ClassVar
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -65,12 +65,16 @@ _PARAMETERS = Tolerance(why="the model's parameter count: exact")
 class CostOptions(TaskOptions):
     """Options of :class:`CostTask`."""
 
-    warmup: Annotated[int, Field(ge=0)] = 3
-    repeats: Annotated[int, Field(ge=1)] = 25
-    throughput_batch: Annotated[int, Field(ge=1)] = 10_000
-    throughput_repeats: Annotated[int, Field(ge=1)] = 3
-    time_budget_s: Annotated[float, Field(gt=0.0)] = 5.0
-    probe_batch: Annotated[int, Field(ge=1)] = 64
+    warmup: int = Field(3, ge=0, description="predict calls before the latency is timed")
+    repeats: int = Field(25, ge=1, description="at most this many timed batch-1 calls "
+                         "(their median is the latency)")
+    throughput_batch: int = Field(10_000, ge=1, description="at most this many cases per "
+                                  "throughput call")
+    throughput_repeats: int = Field(3, ge=1, description="throughput calls (the best counts)")
+    time_budget_s: float = Field(5.0, gt=0.0, description="seconds the latency calls, and "
+                                 "the throughput calls, may each take")
+    probe_batch: int = Field(64, ge=1, description="cases of the probe call that sizes the "
+                             "throughput batch")
 
 
 def parameter_count(approximator: Approximator) -> int | None:

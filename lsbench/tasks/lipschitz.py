@@ -107,14 +107,20 @@ class LipschitzOptions(TaskOptions):
     """Options of :class:`LipschitzTask` (``n``, ``A``: the suite's grid when unset;
     ``n_pairs`` is capped by the approximator's ``max_cases``)."""
 
-    n_pairs: Annotated[int, Field(ge=2)] = 400
-    radius: Annotated[float, Field(gt=0.0, le=1.0)] = 0.05
-    hypothesis_value: Annotated[float, Field(gt=1.0)] = 1.25
-    n: Annotated[int, Field(ge=3)] | None = None
-    A: Annotated[float, Field(gt=0.0)] | None = None
-    adversarial_pairs: Annotated[int, Field(ge=0)] = 8
-    adversarial_steps: Annotated[int, Field(ge=0)] = 25
-    batch_size: Annotated[int, Field(ge=1)] = 1000
+    n_pairs: int = Field(400, ge=2, description="random pairs of family members (capped "
+                         "by the spec's max_cases)")
+    radius: float = Field(0.05, gt=0.0, le=1.0, description="a pair's largest parameter "
+                          "offset, as a fraction of each parameter's range")
+    hypothesis_value: float = Field(1.25, gt=1.0, description="Theorem 1's hypothesis H "
+                                    "that the widened domain is built to meet")
+    n: Annotated[int, Field(ge=3)] | None = Field(None, description="grid points "
+                                                  "(default: the suite's)")
+    A: Annotated[float, Field(gt=0.0)] | None = Field(None, description="largest age "
+                                                      "(default: the suite's)")
+    adversarial_pairs: int = Field(8, ge=0, description="worst random pairs the gradient "
+                                   "search starts from (differentiable approximators)")
+    adversarial_steps: int = Field(25, ge=0, description="sign-gradient ascent steps")
+    batch_size: int = Field(1000, ge=1, description="cases per predict call")
 
 
 def theorem_distance(k: FloatArray, mu: FloatArray, k_t: FloatArray, mu_t: FloatArray,
