@@ -187,9 +187,10 @@ def test_concurrent_runs_all_finish_with_every_cell_stored(
     assert set(keys.values()) <= _completed(env)
 
 
-def _hold_the_gate(env: dict[str, Path], ttl: str = "2", **extra: str) -> subprocess.Popen[str]:
+def _hold_the_gate(env: dict[str, Path], ttl: str = "2", *more: str,
+                   **extra: str) -> subprocess.Popen[str]:
     """A run that is computing the gate cell (and blocks in it) when this returns."""
-    holder = _run(env, "--quiet", LSBENCH_LEASE_TTL_S=ttl, GATE_DIR=str(env["gate"]),
+    holder = _run(env, "--quiet", *more, LSBENCH_LEASE_TTL_S=ttl, GATE_DIR=str(env["gate"]),
                   **extra)
     _wait_for(lambda: any(env["gate"].glob("started-*")), "the gate cell to start")
     return holder
@@ -218,14 +219,15 @@ def test_a_run_beside_a_stopped_one_finishes_every_cell(
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("mode", [(), ("--in-process",)], ids=["pool", "in-process"])
 def test_a_run_beside_a_killed_one_takes_its_cells_over(
-        env: dict[str, Path], monkeypatch: pytest.MonkeyPatch) -> None:
+        env: dict[str, Path], monkeypatch: pytest.MonkeyPatch, mode: tuple[str, ...]) -> None:
     keys = _keys(env, monkeypatch)
-    holder = _hold_the_gate(env)
-    holder.kill()  # the runner alone: its worker follows it (PR_SET_PDEATHSIG)
+    holder = _hold_the_gate(env, "60", *mode)
+    holder.kill()  # the runner alone: a worker follows it (PR_SET_PDEATHSIG)
     holder.communicate()
-    # Its lease is live for 2 s more by the clock, but its process is gone.
-    code, err = _finish(_run(env, "--quiet"))
+    # Its lease is live for a minute more by the clock, but its process is gone.
+    code, err = _finish(_run(env, "--quiet", *mode))
     assert code == 0, err
     assert set(keys.values()) <= _completed(env)
 
