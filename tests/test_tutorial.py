@@ -19,10 +19,28 @@ spec.loader.exec_module(tutorial)
 @pytest.mark.skipif(shutil.which("bash") is None, reason="the tutorial's commands are bash")
 def test_the_tutorial_prints_what_it_shows() -> None:
     results = tutorial.run_tutorial()
-    assert len(results) >= 10
+    assert len(results) >= 14  # the sweep and its compare included
     for command, documented, actual in results:
         assert tutorial.matches(documented, actual), (
             command, tutorial.normalise(documented), tutorial.normalise(actual))
+
+
+def test_the_tutorial_sweeps_an_option_and_compares_two_configurations() -> None:
+    import json
+
+    text = tutorial.TUTORIAL.read_text(encoding="utf-8")
+    commands = [m["command"] for m in tutorial.BLOCK.finditer(text)]
+    outputs = {m["command"]: m["output"] for m in tutorial.BLOCK.finditer(text)}
+    sweep = json.loads((ROOT / "docs" / "tutorial" / "sweep.json").read_text())
+    grid = next(a["grid"] for a in sweep["approximators"] if "grid" in a)
+    assert grid == {"degree": [8, 16]}
+    assert "lsbench run --suite docs/tutorial/sweep.json --quiet" in commands
+    compare = next(c for c in commands if c.startswith("lsbench compare --a"))
+    assert "'chebyshev[degree=8]'" in compare and "'chebyshev[degree=16]'" in compare
+    # Each configuration is a row of its own, and the compare pairs their cases.
+    run = outputs["lsbench run --suite docs/tutorial/sweep.json --quiet"]
+    assert "chebyshev[degree=8] " in run and "chebyshev[degree=16] " in run
+    assert "test/mae" in outputs[compare] and "B better" in outputs[compare]
 
 
 def test_the_normalisation_keeps_values_and_drops_timings() -> None:

@@ -53,7 +53,7 @@ def register(subparsers: Any) -> None:
 SHORT_VERDICT = {"no significant difference": "not significant"}
 
 
-def _table(rows: list[Comparison], a: str, b: str) -> Table:
+def _table(rows: list[Comparison], a: str, b: str, *, configurations: bool = False) -> Table:
     from lsbench.render import Field, Table
     from lsbench.report.format import format_value
 
@@ -62,15 +62,19 @@ def _table(rows: list[Comparison], a: str, b: str) -> Table:
     one_task = len(tasks) == 1
     title = f"A = {a}, B = {b}" + (f"; task {tasks[0]}" if one_task else "")
     fields = [] if one_task else [Field("task", "task")]
+    # Two configurations of one store: the title names both, so no row repeats them.
+    if not configurations:
+        fields.append(Field("approximator", "approximator"))
     table = Table(title=title, fields=[
-        *fields, Field("approximator", "approximator"),
+        *fields,
         Field("metric", "metric"), Field("a", "A", True), Field("b", "B", True),
         # At 80 columns the count of pairs goes first, then B / A (A and B are shown):
         # p is what the verdict rests on, so it stays.
         Field("ratio", "B / A", True, 2), Field("p_value", "p", True),
         Field("pairs", "pairs", True, 3), Field("verdict", "verdict")])
     for r in rows:
-        cells = [r.label or r.approximator, r.metric, format_value(r.a), format_value(r.b),
+        cells = [*([] if configurations else [r.label or r.approximator]), r.metric,
+                 format_value(r.a), format_value(r.b),
                  format_value(r.ratio), format_value(r.p_value), str(r.pairs),
                  SHORT_VERDICT.get(r.verdict, r.verdict)]
         table.add([*([] if one_task else [r.task]), *cells],
@@ -158,5 +162,5 @@ def _configurations(args: argparse.Namespace) -> int:
     row = f"{args.a_label} vs {args.b_label}"
     rows = compare_records(a, b, get_registry().metric_declarations(), row=row,
                            alpha=args.alpha, all_metrics=args.all_metrics)
-    emit([_table(rows, args.a_label, args.b_label)], args)
+    emit([_table(rows, args.a_label, args.b_label, configurations=True)], args)
     return 0
