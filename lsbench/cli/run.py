@@ -115,6 +115,11 @@ def _summary_table(summary: RunSummary) -> Table:
                   {"approximator": name, "task": task, "ok": count["ok"],
                    "failed": count["failed"], "skipped": count["skipped"],
                    "seconds": seconds[(name, task)]})
+    # A fit is shared by its configuration's tasks: its own line, not the first task's.
+    for name, fit in summary.fit_seconds.items():
+        table.add([name, "(fit)", "", "", "", f"{fit:.2f}"],
+                  {"approximator": name, "task": "(fit)", "ok": None, "failed": None,
+                   "skipped": None, "seconds": fit})
     return table
 
 

@@ -40,11 +40,12 @@ _TRACEBACK_MAX = 4000
 
 
 def _provenance(cell: Cell, started: datetime, wall: float,
-                checkpoint: str | None = None) -> Provenance:
+                checkpoint: str | None = None, fit_time_s: float | None = None) -> Provenance:
     return Provenance(environment=environment(),
                       plugin=providing_distribution(cell.factory.__module__),
                       options=cell.options, key_inputs=key_inputs(cell.approximator, cell.task),
-                      timestamp=started, wall_time_s=wall, checkpoint=checkpoint)
+                      timestamp=started, wall_time_s=wall, fit_time_s=fit_time_s,
+                      checkpoint=checkpoint)
 
 
 def _failure(cell: Cell, exc: BaseException, started: datetime, wall: float,
@@ -92,7 +93,10 @@ def run_cell(cell: Cell) -> list[Record]:
         if not isinstance(exc, Exception) and not is_plugin_exit(exc, mark):
             raise
         return [_failure(cell, exc, started, time.perf_counter() - start)]
-    provenance = _provenance(cell, started, time.perf_counter() - start, fitted.checkpoint)
+    # A numeric approximator's fit is a no-op: there is no fit time to speak of.
+    fit_time = fitted.take_fit_time() if cell.factory.kind == "learned" else None
+    provenance = _provenance(cell, started, time.perf_counter() - start, fitted.checkpoint,
+                             fit_time)
     return [MetricRecord(cell=cell.info, provenance=provenance, metric=m) for m in metrics]
 
 

@@ -41,6 +41,16 @@ class _Fitted:
     fit_time_s: float | None
     error: BaseException | None = None
     checkpoint: str | None = None
+    # Whether a cell's records already carry this fit's time: only the first cell that
+    # used the fit (the one whose wall time includes it) reports it.
+    reported: bool = False
+
+    def take_fit_time(self) -> float | None:
+        """The fit's wall time for the first cell that asks, ``None`` afterwards."""
+        if self.reported:
+            return None
+        self.reported = True
+        return self.fit_time_s
 
 
 def _predates_spec_identity(directory: Path, loaded: Approximator, cell: Cell) -> None:

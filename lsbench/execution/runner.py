@@ -168,6 +168,9 @@ class RunSummary:
     elsewhere: int = 0
     # Cells asked for and at the end neither stored nor in progress, with the reason.
     missing: list[tuple[Cell, str]] = field(default_factory=list)
+    # Wall time of the fits this run did, by configuration (board row): part of the wall
+    # time of the cell that triggered each fit (by_cell holds the cells' time without it).
+    fit_seconds: dict[str, float] = field(default_factory=dict)
     # What the executor lost (a Dask scheduler, the worker pool), if it did.
     lost: str | None = None
 
@@ -403,7 +406,8 @@ def _rounds(run: _Run, executor: Executor, todo: list[Cell]) -> None:
 
 def _store(cell: Cell, records: list[Record], store: Store, summary: RunSummary,
            report: Callable[[Cell, str, float], None]) -> None:
-    wall = records[0].provenance.wall_time_s
+    fit = records[0].provenance.fit_time_s or 0.0
+    wall = records[0].provenance.wall_time_s - fit
     try:
         store.write_cell(records)
     except StoreError as exc:
@@ -411,6 +415,9 @@ def _store(cell: Cell, records: list[Record], store: Store, summary: RunSummary,
         report(cell, "unstored", wall)
         return
     summary.ran += 1
+    if fit:
+        row = cell.info.row_name
+        summary.fit_seconds[row] = summary.fit_seconds.get(row, 0.0) + fit
     failure = next((r for r in records if isinstance(r, FailureRecord)), None)
     if failure is not None:
         summary.failures.append((cell, failure.reason))

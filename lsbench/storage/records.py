@@ -68,8 +68,9 @@ __all__ = [
 SCHEMA_VERSION: Final = 1
 # The version of one record's JSON: 2 added Metric.per_case and the cell's config_hash;
 # 3 made cell.dataset_hash the specification identity of the data (was: its content).
-RECORD_SCHEMA_VERSION: Final = 3
-RecordVersion = Literal[1, 2, 3]
+# 4 added provenance.fit_time_s.
+RECORD_SCHEMA_VERSION: Final = 4
+RecordVersion = Literal[1, 2, 3, 4]
 # The first record schema whose dataset_hash is a specification identity.
 SPEC_IDENTITY_SCHEMA: Final = 3
 # Fields of CellInfo that identify a result; the others describe it.
@@ -122,8 +123,9 @@ class Provenance(FrozenModel):
     ``key_inputs`` the rest of what that hash covers (the spec's ``fit`` and
     ``max_cases``, the task spec), so that an imported record's hash can be
     recomputed (:func:`options_hash`); ``wall_time_s`` is the cell's own wall time,
-    the fit included when this cell was the one that triggered it (the cost task
-    reports the fit time on its own); ``checkpoint`` is the checkpoint directory the
+    the fit included when this cell was the one that triggered it, and ``fit_time_s``
+    that fit's part of it (``None``: this cell fitted nothing; records before schema 4
+    do not say); ``checkpoint`` is the checkpoint directory the
     model was loaded from instead of being fitted (``None``: fitted in this run, or
     nothing to fit).
     """
@@ -134,6 +136,7 @@ class Provenance(FrozenModel):
     key_inputs: dict[str, Any] | None = None
     timestamp: datetime
     wall_time_s: Annotated[float, Field(ge=0.0), AfterValidator(finite)]
+    fit_time_s: Annotated[float, Field(ge=0.0), AfterValidator(finite)] | None = None
     checkpoint: str | None = None
 
 
