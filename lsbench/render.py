@@ -32,14 +32,20 @@ FORMATS = ("table", "md", "csv", "json")
 
 # Characters that start Markdown syntax inside a table cell (HTML is escaped apart).
 _MD_SPECIAL = re.compile(r"([\\`*_{}\[\]#!|~])")
+# A comparison sign between spaces, digits, '=' or '(' (``u < 0``, ``(>= 1)``) can start
+# no tag, comment or autolink (those need a letter, '/', '!' or '?' after the '<'): it
+# stays as written, where an entity would show as ``&lt;`` in the raw file.
+_COMPARISON = re.compile(r"(?<=[\s(])&(lt|gt);(?=[\s=\d])")
 
 
 def md_escape(text: object) -> str:
-    """``text`` made inert in Markdown tables: HTML-escaped, Markdown punctuation
-    backslash-escaped, newlines folded (a plugin's name can contain anything)."""
+    """``text`` made inert in Markdown tables: HTML-escaped (comparison signs apart),
+    Markdown punctuation backslash-escaped, newlines folded (a plugin's name can contain
+    anything)."""
     flat = " ".join(str(text).split())
     # Markdown first: html.escape's entities must not have their '#' escaped.
-    return html.escape(_MD_SPECIAL.sub(r"\\\1", flat), quote=False)
+    escaped = html.escape(_MD_SPECIAL.sub(r"\\\1", flat), quote=False)
+    return _COMPARISON.sub(lambda m: "<" if m.group(1) == "lt" else ">", escaped)
 
 
 _FORMULA_START = ("=", "+", "-", "@", "\t", "\r")

@@ -45,7 +45,7 @@ def test_list_options_of_a_task_gives_its_fields(capsys: pytest.CaptureFixture[s
 def test_list_options_of_a_task_as_a_table(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["list", "--options", "cost", "--format", "md"]) == 0
     out = capsys.readouterr().out
-    assert "| repeats | int (&gt;= 1) | 25 |" in out
+    assert "| repeats | int (>= 1) | 25 |" in out
     assert "task cost: Fit time, latency, throughput, memory and size" in out
 
 

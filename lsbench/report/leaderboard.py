@@ -594,9 +594,11 @@ def ranking_summary(rows: Sequence[BoardRow], task: str, declarations: Declarati
     seed, that its intervals cover the cases only."""
     spec = RANK_TESTS.get(task)
     tested = spec is not None and any(r.rank_test for r in rows)
-    rank_by = _group_board(rows, task, declarations).rank_by
+    board = _group_board(rows, task, declarations)
+    # Named by its column's title, as the table shows it, not by the metric's id.
+    title = next((c.title for c in board.columns if c.metric == board.rank_by), board.rank_by)
     how = (f"rank groups by {spec.description}, Holm-adjusted, α = 0.05" if tested and spec
-           else f"ranked by {rank_by or 'nothing'}, by value (no per-case test)")
+           else f"ranked by {title or 'nothing'}, by value (no per-case test)")
     seeds = sorted({r.seeds for r in rows if r.status != "failed"})
     return f"{how}." + (" One seed: intervals cover cases only." if seeds == [1] else "")
 

@@ -123,9 +123,10 @@ def pareto_figure(records: Sequence[Record], path: Path, declarations: Declarati
                   split: str = "test") -> bool:
     """Accuracy against cost: mean test max |e| vs median batch-1 latency, log–log.
 
-    Squares mark the reference, triangles learned approximators, circles numeric ones.
-    Points on the Pareto front (no other point is both faster and more accurate)
-    are joined by a step line. Written only when both tasks have results.
+    Squares mark the reference, triangles learned approximators, circles numeric ones;
+    the legend beside the axes names each point. Points on the Pareto front (no other
+    point is both faster and more accurate) are joined by a dashed step line. Written
+    only when both tasks have results.
     """
     ok = _ok(records)
     error = _mean(ok, "accuracy", f"{split}/max_abs")
@@ -143,22 +144,23 @@ def pareto_figure(records: Sequence[Record], path: Path, declarations: Declarati
         if y < best:
             front.append((x, y))
             best = y
-    with _figure(path, 1, 1, size=(6.4, 4.4)) as (_, axes):
+    with _figure(path, 1, 1, size=(7.6, 4.4)) as (_, axes):
         ax = axes[0][0]
+        # Named in a legend beside the axes, not by labels at the points: points of
+        # close cost and accuracy would print their names over each other.
         for x, y, n in points:
             marker = "s" if n in references else ("^" if kinds[n] == "learned" else "o")
-            ax.scatter([x], [y], s=40, color=colors[n], marker=marker, zorder=3)
-            label = f"{n} (|e| = 0)" if y <= floor else n
-            ax.annotate(label, (x, y), textcoords="offset points", xytext=(5, 4), fontsize=8,
-                        parse_math=False)
+            ax.scatter([x], [y], s=40, color=colors[n], marker=marker, zorder=3,
+                       label=f"{n} (|e| = 0)" if y <= floor else n)
         ax.step([p[0] for p in front], [p[1] for p in front], where="post", color="grey",
-                alpha=0.6, label="Pareto front")
+                linestyle="--", linewidth=1.5, label="Pareto front", zorder=2)
         ax.margins(x=0.2, y=0.1)
         ax.set(xscale="log", yscale="log",
                xlabel=metric_label(declarations.get("cost", ()), "latency_batch1_s"),
                ylabel=metric_label(declarations.get("accuracy", ()), "max_abs", split=split),
                title="Accuracy against cost")
-        _legend(ax, loc="best")
+        _legend(ax, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8,
+                borderaxespad=0.0)
     return True
 
 
