@@ -107,7 +107,7 @@ def test_a_plugin_task_declaration_drives_every_board(
     markdown = render_tables(board_tables(rows, declarations), "md")
     header = next(line for line in markdown.splitlines() if line.startswith("| rank"))
     assert "| worst gap | spread |" in header
-    assert "ranked by test/worst\\_gap, by value" in markdown
+    assert "ranked by worst gap, by value" in markdown
     assert "Units: worst gap, spread in furlong." in markdown
 
     terminal = render_tables(board_tables(rows, declarations), "table", width=200)
