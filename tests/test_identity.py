@@ -373,7 +373,7 @@ def test_a_board_marks_a_row_whose_data_is_named_by_content() -> None:
     records = [metric(cell_info("12345678" * 4), schema=2),
                metric(cell_info("abcdef01" * 4), schema=3)]
     labels = sorted(str(row.label) for row in board_rows(records, {}))  # labels need no ranks
-    assert labels == ["data=12345678 (content)", "data=abcdef01"]
+    assert labels == ["a (data=12345678 (content))", "a (data=abcdef01)"]
 
 
 def test_an_import_takes_one_dataset_per_kind_of_identity(tmp_path: Path) -> None:

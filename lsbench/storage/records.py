@@ -139,6 +139,15 @@ class Provenance(FrozenModel):
     fit_time_s: Annotated[float, Field(ge=0.0), AfterValidator(finite)] | None = None
     checkpoint: str | None = None
 
+    @model_serializer(mode="wrap")
+    def _without_unsaid_fit_time(self, handler: SerializerFunctionWrapHandler) -> Any:
+        # A record that fitted nothing (or predates schema 4) is written without the
+        # field, so re-publishing older records leaves their JSON as it was.
+        data = handler(self)
+        if isinstance(data, dict) and data.get("fit_time_s") is None:
+            data.pop("fit_time_s", None)
+        return data
+
 
 class MetricRecord(FrozenModel):
     """One stored result: a metric of a cell, with its provenance."""
