@@ -35,8 +35,11 @@ def test_the_pareto_figure_names_its_points_in_a_legend(tmp_path: Path,
     assert len(ax.texts) == 0  # no name printed at a point
     entries = [t.get_text() for t in ax.get_legend().get_texts()]
     names = {r.cell.row_name for r in records if r.cell.task == "cost"}
-    assert {e.removesuffix(" (|e| = 0)") for e in entries} == names | {"Pareto front"}
-    (front,) = [line for line in ax.get_lines() if line.get_label() == "Pareto front"]
+    front_label = "Pareto front (reference aside)"
+    assert {e.removesuffix(" (|e| = 0)") for e in entries} == names | {front_label}
+    (front,) = [line for line in ax.get_lines() if line.get_label() == front_label]
     assert front.get_linewidth() >= 1.0 and (front.get_alpha() or 1.0) == 1.0
+    # A line, not one point: the exact reference does not make the front alone.
+    assert len(front.get_xdata()) >= 2
     # The legend lies outside the axes, beside them, so it hides no point.
     assert ax.get_legend().get_window_extent().x0 >= ax.get_window_extent().x1

@@ -124,9 +124,9 @@ def pareto_figure(records: Sequence[Record], path: Path, declarations: Declarati
     """Accuracy against cost: mean test max |e| vs median batch-1 latency, log–log.
 
     Squares mark the reference, triangles learned approximators, circles numeric ones;
-    the legend beside the axes names each point. Points on the Pareto front (no other
-    point is both faster and more accurate) are joined by a dashed step line. Written
-    only when both tasks have results.
+    the legend beside the axes names each point. The approximators on the Pareto front
+    (no other is both faster and more accurate; the exact reference aside) are joined
+    by a dashed step line. Written only when both tasks have results.
     """
     ok = _ok(records)
     error = _mean(ok, "accuracy", f"{split}/max_abs")
@@ -139,9 +139,11 @@ def pareto_figure(records: Sequence[Record], path: Path, declarations: Declarati
     kinds = {r.cell.row_name: r.cell.approximator_kind for r in ok}
     floor = 1e-17  # exact estimates have |e| = 0, which a log axis cannot show
     points = sorted((latency[n], max(error[n], floor), n) for n in names)
+    # The front of the approximators: the exact reference would dominate every point and
+    # leave a front of one point, which draws no line.
     front, best = [], float("inf")
-    for x, y, _ in points:
-        if y < best:
+    for x, y, n in points:
+        if n not in references and y < best:
             front.append((x, y))
             best = y
     with _figure(path, 1, 1, size=(7.6, 4.4)) as (_, axes):
@@ -153,7 +155,7 @@ def pareto_figure(records: Sequence[Record], path: Path, declarations: Declarati
             ax.scatter([x], [y], s=40, color=colors[n], marker=marker, zorder=3,
                        label=f"{n} (|e| = 0)" if y <= floor else n)
         ax.step([p[0] for p in front], [p[1] for p in front], where="post", color="grey",
-                linestyle="--", linewidth=1.5, label="Pareto front", zorder=2)
+                linestyle="--", linewidth=1.5, label="Pareto front (reference aside)", zorder=2)
         ax.margins(x=0.2, y=0.1)
         ax.set(xscale="log", yscale="log",
                xlabel=metric_label(declarations.get("cost", ()), "latency_batch1_s"),
