@@ -124,7 +124,7 @@ def _failure_with_metrics(data: dict[str, Any]) -> None:
 @pytest.mark.parametrize(("tamper", "message"), [
     (_metric_value, "does not match the results schema"),
     (_set(("records", 0, "status"), "maybe"), "does not match the results schema: at records.0"),
-    (_set(("schema_version",), 4), "at schema_version"),
+    (_set(("schema_version",), 5), "at schema_version"),
     (_set(("records",), {}), "at records"),
     (_extra_field, "at records.0.failed.cell.payload: Extra inputs are not permitted"),
     (_other_suite, "record 0 belongs to suite 'elsewhere', not the file's suite 'imp'"),
