@@ -131,6 +131,7 @@ def test_workers_die_with_a_runner_killed_during_a_fit(slow_env: dict[str, Path]
         assert len(store.completed_keys()) == 3  # numeric: one seed; learned: two
 
 
+@pytest.mark.slow  # a whole subprocess run: `make test-slow`, in CI
 def test_two_runners_on_one_store_split_the_cells(tmp_path: Path) -> None:
     cells = expand(suite(), approximators=[Exact, Mean], splits=SPLITS, tasks=["accuracy"])
     path = tmp_path / "r.sqlite"
@@ -156,6 +157,7 @@ def test_two_runners_on_one_store_split_the_cells(tmp_path: Path) -> None:
     assert again.ran == 0 and again.skipped == len(cells)
 
 
+@pytest.mark.slow  # a whole subprocess run: `make test-slow`, in CI
 def test_concurrent_runs_compute_each_cell_once(tmp_path: Path) -> None:
     cells = expand(suite(), approximators=[Exact, Mean], splits=SPLITS, tasks=["accuracy"])
     path = tmp_path / "r.sqlite"
@@ -204,6 +206,7 @@ def test_a_lost_dask_scheduler_is_not_stored_as_failed_cells(tmp_path: Path) -> 
     assert not isinstance(first[1][0], FailureRecord)
 
 
+@pytest.mark.slow  # a whole subprocess run: `make test-slow`, in CI
 def test_cli_run_exits_3_naming_the_lost_scheduler(tmp_path: Path,
                                                    monkeypatch: pytest.MonkeyPatch,
                                                    capsys: pytest.CaptureFixture[str]) -> None:

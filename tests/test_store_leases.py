@@ -152,6 +152,7 @@ def test_a_run_waits_for_a_held_cell_and_runs_it_once_the_lease_lapses(
         f"waiting for 1 cell ({cells[0].label()}) held by another run")
 
 
+@pytest.mark.slow  # a whole subprocess run: `make test-slow`, in CI
 def test_a_cell_that_failed_in_another_run_is_not_run_again(tmp_path: Path) -> None:
     cells = _cells()
     path = tmp_path / "r.sqlite"
