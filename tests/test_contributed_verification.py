@@ -10,23 +10,15 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from tinykit import export_tiny
 
-import lsbench
 from lsbench.cli import main
 from lsbench.report.contributed import verify_contributed
-
-ROOT = Path(__file__).resolve().parents[1]
-TINY = ROOT / "docs" / "tutorial" / "tiny.json"
 
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    tmp = tmp_path_factory.mktemp("contributed")
-    store = tmp / "s.sqlite"
-    assert lsbench.run_suite(TINY, store=store, in_process=True).exit_code == 0
-    assert main(["export", "--suite", str(TINY), "--store", str(store), "--out",
-                 str(tmp / "tiny.json")]) == 0
-    return {"store": store, "file": tmp / "tiny.json"}
+    return export_tiny(tmp_path_factory.mktemp("contributed"))
 
 
 def contribute(source: Path, folder: Path, who: str, change: Any = None) -> Path:

@@ -9,26 +9,18 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from tinykit import ROOT, TINY, export_tiny
 
-import lsbench
 from lsbench.cli import main
 from lsbench.storage.exchange import read_results_file
 from lsbench.storage.provenance import stable_hash
 from lsbench.storage.records import ResultsFile, suite_hash
 from lsbench.suites import Suite, load_suite
 
-ROOT = Path(__file__).resolve().parents[1]
-TINY = ROOT / "docs" / "tutorial" / "tiny.json"
-
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    tmp = tmp_path_factory.mktemp("embedding")
-    store = tmp / "s.sqlite"
-    assert lsbench.run_suite(TINY, store=store, in_process=True).exit_code == 0
-    assert main(["export", "--suite", str(TINY), "--store", str(store), "--out",
-                 str(tmp / "tiny.json")]) == 0
-    return {"store": store, "file": tmp / "tiny.json"}
+    return export_tiny(tmp_path_factory.mktemp("embedding"))
 
 
 def one_line(code: int, err: str, *needles: str) -> None:

@@ -7,6 +7,7 @@ import json
 import math
 
 from lsbench.cli.options import (
+    add_checkpoint_arguments,
     add_format_argument,
     add_option_argument,
     add_plugin_argument,
@@ -75,13 +76,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     parser.add_argument("name", help="registry name of the approximator")
     parser.add_argument("--data", required=True, metavar="DATA.npz", help="the cases")
-    parser.add_argument("--checkpoint", metavar="DIR",
-                        help="trained state of a learned approximator: the folder `lsbench "
-                        "fit NAME --out DIR` wrote (DIR/NAME/seed-<seed>/ is loaded) or "
-                        "the checkpoint's own folder")
-    parser.add_argument("--seed", type=int, default=None, metavar="N",
-                        help="with --checkpoint, the seed-N checkpoint of the folder "
-                        "`lsbench fit --seed N --out DIR` wrote [default: 0]")
+    add_checkpoint_arguments(parser)
     add_format_argument(parser)
     add_option_argument(parser)
     add_plugin_argument(parser)

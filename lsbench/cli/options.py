@@ -12,6 +12,7 @@ import json
 import shutil
 import sys
 from collections.abc import Iterable, Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from lsbench.errors import InputError
@@ -22,6 +23,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "DefaultsHelpFormatter",
+    "add_checkpoint_arguments",
     "add_format_argument",
     "add_option_argument",
     "add_plugin_argument",
@@ -96,6 +98,19 @@ def add_plugin_argument(parser: argparse.ArgumentParser) -> None:
         "--plugin", dest="plugins", action="append", default=[], metavar="PATH",
         help="load a local .py file as a plugin (repeatable)",
     )
+
+
+def add_checkpoint_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--checkpoint DIR`` and ``--seed N``: a learned approximator's trained state,
+    the folder ``lsbench fit --out DIR`` wrote or a checkpoint's own folder
+    (:func:`lsbench.execution.fitting.checkpoint_leaf` resolves them)."""
+    parser.add_argument("--checkpoint", type=Path, metavar="DIR",
+                        help="a learned approximator's trained state: the folder `lsbench "
+                        "fit NAME --out DIR` wrote (DIR/NAME/seed-<seed>/ is loaded) or "
+                        "the checkpoint's own folder")
+    parser.add_argument("--seed", type=int, default=None, metavar="N",
+                        help="with --checkpoint, the seed-N checkpoint of the folder "
+                        "`lsbench fit --seed N --out DIR` wrote [default: 0]")
 
 
 def add_option_argument(parser: argparse.ArgumentParser) -> None:

@@ -14,7 +14,13 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from lsbench.cli.options import add_format_argument, add_plugin_argument, emit, output_format
+from lsbench.cli.options import (
+    add_checkpoint_arguments,
+    add_format_argument,
+    add_plugin_argument,
+    emit,
+    output_format,
+)
 from lsbench.errors import InputError
 
 if TYPE_CHECKING:
@@ -43,13 +49,7 @@ def register(subparsers: Any) -> None:
         "stability, and optionally save the trajectory and a Figure-5-style plot.",
     )
     parser.add_argument("--approximator", metavar="NAME", help="registered approximator")
-    parser.add_argument("--checkpoint", type=Path, metavar="DIR",
-                        help="the approximator's trained state: the folder `lsbench fit NAME "
-                        "--out DIR` wrote (DIR/NAME/seed-<seed>/ is loaded) or the "
-                        "checkpoint's own folder")
-    parser.add_argument("--seed", type=int, default=None, metavar="N",
-                        help="with --checkpoint, the seed-N checkpoint of the folder "
-                        "`lsbench fit --seed N --out DIR` wrote [default: 0]")
+    add_checkpoint_arguments(parser)
     add_plugin_argument(parser)
     parser.add_argument("--error", nargs=2, type=float, metavar=("E1", "E2"),
                         help="inject ζ̂_i = ζ_i - e_i")
