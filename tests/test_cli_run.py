@@ -118,6 +118,7 @@ def test_cli_run_with_worker_processes_stores_what_in_process_stores(
     assert store_contents(pooled) == _in_process_baseline(cli_env, base)
 
 
+@pytest.mark.slow  # whole runs in worker processes: `make test-slow`, in CI
 def test_cli_run_on_its_own_dask_local_cluster_stores_what_in_process_stores(
         cli_env: dict[str, Path], tmp_path: Path) -> None:
     # Without --scheduler, lsbench starts (and closes) a LocalCluster of its own.

@@ -158,6 +158,7 @@ def stored(path: Path) -> dict[tuple[str, str], list[MetricRecord | FailureRecor
 # a crash, an exception) at once, which is what concurrency adds.
 @pytest.mark.parametrize(("workers", "faults"), [
     (1, tuple(EXPECTED_REASONS)), (3, ("hangs", "segfaults", "raises"))])
+@pytest.mark.slow  # whole runs in worker processes: `make test-slow`, in CI
 def test_each_hostile_plugin_fails_only_its_own_cell(
         hostile: dict[str, Path], workers: int, faults: tuple[str, ...],
         capsys: pytest.CaptureFixture[str]) -> None:
@@ -185,6 +186,7 @@ def test_each_hostile_plugin_fails_only_its_own_cell(
     assert hung.error_type == "TimeoutError"
 
 
+@pytest.mark.slow  # whole runs in worker processes: `make test-slow`, in CI
 def test_a_crash_fails_the_cell_in_flight_and_the_rest_of_its_group_runs_again(
         hostile: dict[str, Path]) -> None:
     suite = write_suite(hostile["tmp"], ["good", "crash-once"],

@@ -203,6 +203,7 @@ def test_no_jit_environment_variable_gives_the_numpy_path(
         assert np.max(np.abs(with_jit - numpy_path)) <= ZETA_ATOL
 
 
+@pytest.mark.slow  # whole runs in worker processes: `make test-slow`, in CI
 def test_a_second_process_loads_the_kernel_from_the_cache(tmp_path: Path) -> None:
     # NUMBA_CACHE_DIR is numba's first cache locator: an empty folder forces a compile.
     cold = _run(_PROBE, NUMBA_CACHE_DIR=str(tmp_path), LSBENCH_NO_JIT="0")

@@ -52,6 +52,7 @@ def reproduction() -> tuple[Reproduction, list[Check]]:
     return done, compare(done.published, done.records, get_registry().metric_declarations())
 
 
+@pytest.mark.slow  # every committed checkpoint loaded and run: `make test-slow`, in CI
 def test_every_learned_checkpoint_ran_none_skipped(
         reproduction: tuple[Reproduction, list[Check]]) -> None:
     done, _ = reproduction
@@ -60,6 +61,7 @@ def test_every_learned_checkpoint_ran_none_skipped(
     assert {(c.info.row_name, c.seed) for c in done.plan.cells} == set(CASES)
 
 
+@pytest.mark.slow  # every committed checkpoint loaded and run: `make test-slow`, in CI
 @pytest.mark.parametrize(("name", "seed"), CASES)
 def test_checkpoint_reproduces_the_published_accuracy_within_tolerance(
         reproduction: tuple[Reproduction, list[Check]], name: str, seed: int) -> None:
