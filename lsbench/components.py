@@ -37,6 +37,7 @@ __all__ = [
     "LEARNED_RTOL",
     "NOT_JUDGED",
     "ZETA_ATOL",
+    "Declarations",
     "Finite",
     "FrozenModel",
     "Identifier",
@@ -206,6 +207,11 @@ class Task(Protocol):
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
         """Measure ``approximator``; raise on failure (the runner records the reason)."""
         ...
+
+
+# Each task's declared metrics by task name (Registry.metric_declarations()): what the
+# boards and the import checks read.
+Declarations = Mapping[str, Sequence[MetricSpec]]
 
 
 def metric_tolerance(declared: Sequence[MetricSpec], metric: str, unit: str = "1") -> Tolerance:

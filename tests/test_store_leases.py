@@ -18,8 +18,9 @@ import pytest
 from lsbench.cli import main
 from lsbench.execution.cells import lost_records
 from lsbench.execution.isolation import Lost
-from lsbench.execution.plan import Cell, Record, expand
+from lsbench.execution.plan import Cell, expand
 from lsbench.execution.runner import run_suite
+from lsbench.storage.records import Record
 from lsbench.storage.store import Holder, Store
 from tests.runnerkit import SPLITS, Exact, Mean, suite
 

@@ -17,7 +17,7 @@ from lsbench.data.splits import build_splits
 from lsbench.errors import PluginError, interrupt_mark, is_plugin_exit
 from lsbench.execution.fitting import FIT_CACHE
 from lsbench.execution.isolation import Lost
-from lsbench.execution.plan import Cell, Record, key_inputs
+from lsbench.execution.plan import Cell, key_inputs
 from lsbench.extras import describe_missing
 from lsbench.plugins import registry_for
 from lsbench.storage.provenance import environment, providing_distribution
@@ -26,6 +26,7 @@ from lsbench.storage.records import (
     Metric,
     MetricRecord,
     Provenance,
+    Record,
 )
 from lsbench.tasks import TaskContext, make_task
 

@@ -28,9 +28,10 @@ from typing import Any
 from lsbench.errors import InputError
 from lsbench.execution.cells import failure_records
 from lsbench.execution.limits import check_workers
-from lsbench.execution.plan import Cell, Record, group_cells
+from lsbench.execution.plan import Cell, group_cells
 from lsbench.execution.runner import Claim, InfrastructureError, load_plugins
 from lsbench.extras import missing_extra
+from lsbench.storage.records import Record
 
 __all__ = ["POOL_GRACE_S", "DaskExecutor"]
 

@@ -32,8 +32,6 @@ from lsbench.storage.labels import configuration, describe_configuration
 from lsbench.storage.provenance import stable_hash
 from lsbench.storage.records import (
     CellInfo,
-    FailureRecord,
-    MetricRecord,
     options_hash,
 )
 from lsbench.suites import MAX_SEED, ApproximatorSpec, Suite, TaskSpec, override_label
@@ -44,7 +42,6 @@ __all__ = [
     "MAX_CELLS_ENV",
     "ApproximatorRef",
     "Cell",
-    "Record",
     "effective_options",
     "expand",
     "group_cells",
@@ -52,7 +49,6 @@ __all__ = [
     "max_cells_cap",
 ]
 
-Record = MetricRecord | FailureRecord
 # A suite that expands to more cells than this is refused before any work (a typo in a
 # grid or the seeds must not queue a month of cells); max_cells or $LSBENCH_MAX_CELLS
 # raises the cap.

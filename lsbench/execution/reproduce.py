@@ -33,14 +33,13 @@ from lsbench.execution.fitting import checkpoint_path
 from lsbench.execution.plan import Cell, expand
 from lsbench.execution.runner import ProcessExecutor, RunSummary, SequentialExecutor, run_suite
 from lsbench.storage.exchange import read_results_file
-from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile
+from lsbench.storage.records import FailureRecord, Record, ResultsFile
 from lsbench.storage.store import Store
 from lsbench.suites import Suite, load_suite, shipped_suites
 
 __all__ = ["Board", "Plan", "Reproduction", "board_suite", "cell_id", "plan_reproduction",
            "read_board", "record_id", "reproduce", "selected_records"]
 
-Record = MetricRecord | FailureRecord
 # (task, row label, seed): how a reproduced cell finds its published counterpart.
 CellId = tuple[str, str, int]
 _RUNNER_MARK = ".lsbench-run"  # a runner-written checkpoint may be refitted: never copied

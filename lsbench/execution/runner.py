@@ -28,10 +28,11 @@ from lsbench.errors import InputError, LsbenchError
 from lsbench.execution.cells import lost_records, run_cell
 from lsbench.execution.isolation import Lost, run_isolated
 from lsbench.execution.limits import check_cell_timeout, check_workers
-from lsbench.execution.plan import Cell, Record, group_cells
+from lsbench.execution.plan import Cell, group_cells
 from lsbench.plugins import get_registry
 from lsbench.storage.records import (
     FailureRecord,
+    Record,
 )
 from lsbench.storage.store import LEASE_CAP_FACTOR, Attempt, Holder, Lease, Store, StoreError
 

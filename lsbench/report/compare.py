@@ -16,14 +16,13 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from lsbench.errors import InputError
-from lsbench.storage.records import FailureRecord, MetricRecord
+from lsbench.storage.records import MetricRecord, Record
 
 if TYPE_CHECKING:
-    from lsbench.report.leaderboard import Declarations
+    from lsbench.components import Declarations
 
 __all__ = ["ALPHA", "Comparison", "compare_records", "paired_test", "per_case_values"]
 
-Record = MetricRecord | FailureRecord
 ALPHA = 0.05
 NOT_TESTED = "no per-case values: not tested"
 

@@ -23,17 +23,15 @@ from typing import TYPE_CHECKING
 
 from lsbench.errors import InputError
 from lsbench.storage.provenance import machine_text, machines
-from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile
+from lsbench.storage.records import Record, ResultsFile
 
 if TYPE_CHECKING:
-    from lsbench.components import SplitInfo
+    from lsbench.components import Declarations, SplitInfo
     from lsbench.render import Table
-    from lsbench.report.leaderboard import Declarations
 
 __all__ = ["COMMITTED", "Contribution", "community_table", "hardware", "publish_community",
            "verify_contributed"]
 
-Record = MetricRecord | FailureRecord
 COMMITTED = "this store"
 _WHO = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,99}$")
 

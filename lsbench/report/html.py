@@ -38,11 +38,10 @@ from lsbench.report.leaderboard import (
 )
 from lsbench.report.tables import board_tables, headline_table
 from lsbench.storage.provenance import machine_text, machines
-from lsbench.storage.records import FailureRecord, MetricRecord, ResultsFile
+from lsbench.storage.records import FailureRecord, MetricRecord, Record, ResultsFile
 
 __all__ = ["html_table", "read_published", "render_index", "render_suite_page"]
 
-Record = MetricRecord | FailureRecord
 
 _STYLE = """\
 body{font:14px/1.45 system-ui,-apple-system,"Segoe UI",sans-serif;margin:0;color:#1b1f24;

@@ -42,13 +42,13 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, PrivateAttr
 
-from lsbench.components import MetricSpec
+from lsbench.components import Declarations, MetricSpec
 from lsbench.errors import InputError
 from lsbench.report import stats
 from lsbench.report.format import row_title
 from lsbench.storage.labels import label_clash
 from lsbench.storage.provenance import stable_hash
-from lsbench.storage.records import SPEC_IDENTITY_SCHEMA, FailureRecord, MetricRecord
+from lsbench.storage.records import SPEC_IDENTITY_SCHEMA, FailureRecord, MetricRecord, Record
 
 __all__ = [
     "LEGEND",
@@ -67,9 +67,7 @@ __all__ = [
     "task_board",
 ]
 
-Record = MetricRecord | FailureRecord
 # Task name -> the metrics that task declares (``Task.metrics``); a task not in it has none.
-Declarations = Mapping[str, Sequence[MetricSpec]]
 
 
 @dataclass(frozen=True)

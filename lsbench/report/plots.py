@@ -27,9 +27,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from lsbench.components import Declarations
 from lsbench.report.format import metric_label, metric_spec, unit_suffix
-from lsbench.report.leaderboard import Declarations
-from lsbench.storage.records import FailureRecord, MetricRecord
+from lsbench.storage.records import MetricRecord, Record
 
 __all__ = [
     "TRAJECTORY_METRIC",
@@ -40,7 +40,6 @@ __all__ = [
     "trajectory_figure",
 ]
 
-Record = MetricRecord | FailureRecord
 # Conventions for tasks that report curves (the metric's series):
 # closed-loop: metric "trajectory", split naming the plant, series t, x1, x2, u;
 # lipschitz: any metric whose series has "quotient" (raw, or quantiles at levels "q")

@@ -48,7 +48,7 @@ from lsbench.report.sweeps import sweep_figure
 from lsbench.report.tables import board_tables, headline_table
 from lsbench.storage.labels import label_clash
 from lsbench.storage.provenance import machine_text, machines
-from lsbench.storage.records import FailureRecord, Identifier, MetricRecord, ResultsFile
+from lsbench.storage.records import FailureRecord, Identifier, MetricRecord, Record, ResultsFile
 from lsbench.storage.store import Store
 
 if TYPE_CHECKING:
@@ -56,7 +56,6 @@ if TYPE_CHECKING:
 
 __all__ = ["FIGURES", "publish", "publish_suite"]
 
-Record = MetricRecord | FailureRecord
 # Each figure: its caption, and how it is drawn from a suite's records into a PNG path
 # (with the tasks' declared metrics, for titles and units); False when nothing to draw.
 Draw = Callable[[Sequence[Record], Path, Declarations], bool]

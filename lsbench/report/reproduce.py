@@ -30,12 +30,11 @@ from numpy.typing import NDArray
 from lsbench.components import Metric, MetricSpec, PerCase, Tolerance, metric_tolerance
 from lsbench.render import Field, Table
 from lsbench.report.format import format_value
-from lsbench.storage.records import FailureRecord, MetricRecord
+from lsbench.storage.records import MetricRecord, Record
 
 __all__ = ["Check", "MetricRow", "compare", "comparison_table", "machine_table",
            "machines", "summarise"]
 
-Record = MetricRecord | FailureRecord
 # (task, row label, seed, metric name, split)
 MetricId = tuple[str, str, int, str, str | None]
 

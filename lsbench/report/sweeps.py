@@ -15,14 +15,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from lsbench.components import Declarations
 from lsbench.report.format import metric_spec, unit_suffix
-from lsbench.report.leaderboard import Declarations
 from lsbench.report.plots import _figure, _legend
-from lsbench.storage.records import FailureRecord, MetricRecord
+from lsbench.storage.records import MetricRecord, Record
 
 __all__ = ["sweep_figure", "sweeps"]
 
-Record = MetricRecord | FailureRecord
 _METRICS = ("mae", "max_abs")  # accuracy metrics; titles and unit as the task declares
 
 

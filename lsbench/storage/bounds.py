@@ -13,7 +13,7 @@ per-case values and must agree within the metric's declared tolerance
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from typing import TypeAlias
 
 import numpy as np
@@ -22,15 +22,14 @@ from numpy.typing import NDArray
 from lsbench.components import (
     DEFAULT_TOLERANCE,
     LABEL_RTOL,
+    Declarations,
     MetricSpec,
     metric_tolerance,
 )
-from lsbench.storage.records import FailureRecord, MetricRecord
+from lsbench.storage.records import MetricRecord, Record
 
-__all__ = ["MAX_MAGNITUDE", "Declarations", "Problem", "verify_values"]
+__all__ = ["MAX_MAGNITUDE", "Problem", "verify_values"]
 
-Record = MetricRecord | FailureRecord
-Declarations: TypeAlias = Mapping[str, Sequence[MetricSpec]]
 # (record index, field, message): the caller words the refusal.
 Problem: TypeAlias = tuple[int, str, str]
 FloatArray: TypeAlias = NDArray[np.float64]

@@ -43,6 +43,7 @@ from lsbench.storage.records import (
     SPEC_IDENTITY_SCHEMA,
     FailureRecord,
     MetricRecord,
+    Record,
     ResultsFile,
     options_hash,
     suite_hash,
@@ -56,7 +57,6 @@ if TYPE_CHECKING:
 __all__ = ["ImportSummary", "import_results", "read_results_file", "verify_records",
            "verify_suite", "verify_suite_data"]
 
-Record = MetricRecord | FailureRecord
 # A published suite is ~2 MB; this bounds what an untrusted file can make us read.
 MAX_BYTES = 64 << 20
 # The runner cuts reasons and tracebacks to these; an import may not carry more.

@@ -17,12 +17,11 @@ import json
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-from lsbench.storage.records import CellInfo, FailureRecord, MetricRecord
+from lsbench.storage.records import CellInfo, Record
 
 __all__ = ["configuration", "describe_configuration", "first_clash", "label_clash",
            "record_configuration"]
 
-Record = MetricRecord | FailureRecord
 
 
 def configuration(approximator: str, options: Mapping[str, Any],

@@ -57,6 +57,7 @@ __all__ = [
     "MetricRecord",
     "PerCase",
     "Provenance",
+    "Record",
     "ResultsFile",
     "options_hash",
     "parse_record",
@@ -169,6 +170,10 @@ class FailureRecord(FrozenModel):
     error_type: str
     reason: Annotated[str, Field(min_length=1)]
     traceback: str = ""
+
+
+# Either kind of stored record: what the store, the exchange and every report read.
+Record = MetricRecord | FailureRecord
 
 
 def options_hash(options: dict[str, Any], key_inputs: dict[str, Any]) -> str:

@@ -42,7 +42,7 @@ from typing import Any, Concatenate, ParamSpec, Self, TypeVar
 from pydantic import ValidationError
 
 from lsbench.errors import InputError, validation_problem
-from lsbench.storage.records import FailureRecord, MetricRecord, parse_record
+from lsbench.storage.records import FailureRecord, Record, parse_record
 
 __all__ = [
     "APPLICATION_ID",
@@ -213,7 +213,6 @@ SELECT c.id FROM cells AS c
 WHERE c.id = (SELECT MAX(id) FROM cells WHERE key = c.key)
 """
 
-Record = MetricRecord | FailureRecord
 P = ParamSpec("P")
 R = TypeVar("R")
 
