@@ -15,6 +15,9 @@ from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
+
+import numpy as np
 
 from lsbench.approximator import (
     Approximator,
@@ -162,8 +165,8 @@ class FitCache:
 
     def get(self, cell: Cell, splits: Mapping[str, LabelledSet]) -> _Fitted:
         key = stable_hash([cell.info.approximator, cell.info.approximator_version,
-                           cell.options, cell.approximator.fit, cell.info.dataset_hash,
-                           str(cell.checkpoint_dir)])
+                           cell.options, *cell.approximator.key_inputs().values(),
+                           cell.info.dataset_hash, str(cell.checkpoint_dir)])
         entry = self._entries.get(key)
         if entry is None:
             entry = self._fit(cell, splits)
@@ -178,8 +181,7 @@ class FitCache:
         checkpoint = (checkpoint_path(cell.checkpoint_dir, cell.info.row_name, cell.seed)
                       if cell.checkpoint_dir is not None and cls.kind == "learned" else None)
         try:
-            dataset = cell.suite.dataset
-            train = splits[dataset.train_split] if dataset.train_split else None
+            train = _training_set(cell, splits)
             if checkpoint is not None and cell.checkpoint_dir is not None:
                 _inside(checkpoint, cell.checkpoint_dir)
             if checkpoint is not None and checkpoint.is_dir():
@@ -189,6 +191,7 @@ class FitCache:
                                      data_identity(train) if train else None)
                     return _Fitted(loaded, None, checkpoint=str(checkpoint))
             approximator = cls(options=cls.Options(**cell.options))
+            dataset = cell.suite.dataset
             val = splits[dataset.val_split] if dataset.val_split else None
             if train is None and cls.kind == "learned":
                 raise InputError(f"{cls.name} is learned but the suite has no train_split",
@@ -207,6 +210,27 @@ class FitCache:
             return _Fitted(approximator, elapsed)
         except Exception as exc:
             return _Fitted(None, None, exc)
+
+
+def _training_set(cell: Cell, splits: Mapping[str, LabelledSet]) -> LabelledSet | None:
+    """The cases ``cell``'s configuration fits on: its own ``train_split`` or the suite's,
+    the first ``train_size`` of them when it sets one (an InputError past the split's end)."""
+    spec = cell.approximator
+    name = spec.train_split or cell.suite.dataset.train_split
+    if not name:
+        return None
+    train = splits[name]
+    if spec.train_size is None:
+        return train
+    size = int(np.asarray(train.zeta).shape[0])
+    subset = getattr(train, "subset", None)
+    if spec.train_size > size or subset is None:
+        raise InputError(f"approximator {spec.label!r} asks train_size = {spec.train_size} "
+                         f"but split {name!r} has {size} cases" if subset is not None else
+                         f"approximator {spec.label!r} asks train_size but split {name!r} "
+                         "cannot be subset", argument="train_size", value=spec.train_size,
+                         where=str(spec.label))
+    return cast(LabelledSet, subset(slice(0, spec.train_size)))
 
 
 FIT_CACHE = FitCache()

@@ -223,7 +223,7 @@ def _refuse_label_clash(configurations: Sequence[tuple[ApproximatorSpec, type[Ap
     seen: dict[str, dict[str, Any]] = {}
     for spec, cls in configurations:
         config = configuration(cls.name, effective_options(cls, spec, suite, 0),
-                               {"fit": spec.fit, "max_cases": spec.max_cases})
+                               spec.key_inputs())
         first = seen.setdefault(str(spec.label), config)
         if first != config:
             raise InputError(f"label {spec.label!r} names two configurations: "
@@ -248,8 +248,8 @@ def _refuse_identical(configurations: Sequence[tuple[ApproximatorSpec, type[Appr
     # the first one's results as its own.
     seen: dict[str, str] = {}
     for spec, cls in configurations:
-        key = stable_hash([cls.name, effective_options(cls, spec, suite, 0), spec.fit,
-                           spec.max_cases])
+        key = stable_hash([cls.name, effective_options(cls, spec, suite, 0),
+                           *spec.key_inputs().values()])
         if key in seen:
             raise InputError(f"approximators {seen[key]!r} and {spec.label!r} have the same "
                              "options: one configuration is one board row, list it once",
@@ -330,7 +330,7 @@ def expand(
             for task in task_specs:
                 configuration = {
                     "options": {k: v for k, v in options.items() if k != "seed"},
-                    "fit": spec.fit, "max_cases": spec.max_cases,
+                    **spec.key_inputs(),
                     "task": task.model_dump(mode="json"),
                     "versions": [str(cls.version), task_classes[task.name].version],
                     "data": data_hash}
@@ -366,7 +366,7 @@ def _select(specs: Iterable[TaskSpec], names: Sequence[str] | None, what: str) -
 
 def key_inputs(spec: ApproximatorSpec, task: TaskSpec) -> dict[str, Any]:
     """What a cell's ``options_hash`` covers besides the options: ``fit``, ``max_cases``,
-    the task spec."""
-    return {"fit": spec.fit, "max_cases": spec.max_cases, "task": task.model_dump(mode="json")}
+    the training data when a configuration chooses its own, the task spec."""
+    return {**spec.key_inputs(), "task": task.model_dump(mode="json")}
 
 

@@ -115,6 +115,12 @@ class ApproximatorSpec(_Spec):
                                 description="extra keyword arguments of fit")
     max_cases: Annotated[int, Field(ge=1, le=MAX_SIZE)] | None = Field(
         default=None, description="cap on the cases each task evaluates")
+    train_split: Name | None = Field(default=None, description=(
+        "the split this configuration fits on (default: the suite's train_split), e.g. "
+        "the adaptive split for an operator trained on adaptive trajectories"))
+    train_size: Annotated[int, Field(ge=1, le=MAX_SIZE)] | None = Field(
+        default=None, description="fit on the first train_size cases of the train split "
+                                  "only (a data-efficiency sweep)")
 
     @model_validator(mode="after")
     def _grid_apart_from_options(self) -> Self:
@@ -127,6 +133,17 @@ class ApproximatorSpec(_Spec):
         if combinations > MAX_ITEMS:
             raise ValueError(f"grid gives {combinations} configurations, more than {MAX_ITEMS}")
         return self
+
+    def key_inputs(self) -> dict[str, Any]:
+        """What, besides its options, makes this configuration's cells what they are:
+        ``fit``, ``max_cases`` and, when set, ``train_split`` and ``train_size`` (left out
+        when unset, so that configurations without them keep their keys)."""
+        out: dict[str, Any] = {"fit": self.fit, "max_cases": self.max_cases}
+        if self.train_split is not None:
+            out["train_split"] = self.train_split
+        if self.train_size is not None:
+            out["train_size"] = self.train_size
+        return out
 
     def configurations(self) -> list[ApproximatorSpec]:
         """This spec without its grid: one spec per combination, each with its label."""
@@ -238,6 +255,10 @@ class Suite(_Spec):
         if self.reference not in labels:
             raise ValueError(f"the reference {self.reference!r} is not one of the approximators' "
                              f"labels ({', '.join(str(x) for x in labels)})")
+        for spec in self.approximators:
+            if spec.train_split is not None and spec.train_split not in self.dataset.splits:
+                raise ValueError(f"approximator {spec.label or spec.name!r} names an unknown "
+                                 f"train_split {spec.train_split!r}")
         for task in self.tasks:
             for split in task.splits:
                 if split not in self.dataset.splits:

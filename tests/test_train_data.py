@@ -1,0 +1,66 @@
+"""A configuration may fit on its own split and on the first N cases of it."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from lsbench.data.datasets import Dataset
+from lsbench.errors import InputError
+from lsbench.execution.fitting import _training_set
+from lsbench.suites import ApproximatorSpec, Suite
+
+
+def _dataset(size: int, offset: float = 0.0) -> Dataset:
+    a = np.linspace(0.0, 1.0, 5)
+    k = np.ones((size, 5)) + offset
+    mu = np.full((size, 5), 0.1)
+    zeta = np.arange(size, dtype=float) + offset
+    return Dataset(a=a, k=k, mu=mu, g=k, zeta=zeta, R0=zeta, params=np.zeros((size, 0)),
+                   meta={"spec_hash": f"spec-{size}-{offset}"})
+
+
+def _cell(spec: ApproximatorSpec, train_split: str = "train") -> SimpleNamespace:
+    return SimpleNamespace(approximator=spec,
+                           suite=SimpleNamespace(dataset=SimpleNamespace(train_split=train_split)))
+
+
+SPLITS = {"train": _dataset(10), "adaptive": _dataset(6, offset=100.0)}
+
+
+def test_the_suite_train_split_by_default() -> None:
+    train = _training_set(_cell(ApproximatorSpec(name="fno")), SPLITS)
+    assert train is SPLITS["train"]
+
+
+def test_a_configuration_fits_on_its_own_split_and_size() -> None:
+    spec = ApproximatorSpec(name="fno", train_split="adaptive", train_size=4)
+    train = _training_set(_cell(spec), SPLITS)
+    assert train is not None
+    np.testing.assert_array_equal(train.zeta, [100.0, 101.0, 102.0, 103.0])
+    # Its identity names the subset, not the whole split.
+    assert getattr(train, "spec_hash", "") not in ("", "spec-6-100.0")
+
+
+def test_a_train_size_past_the_split_is_refused_by_name() -> None:
+    spec = ApproximatorSpec(name="fno", label="fno-big", train_size=11)
+    with pytest.raises(InputError, match=r"train_size = 11 but split 'train' has 10") as info:
+        _training_set(_cell(spec), SPLITS)
+    assert info.value.argument == "train_size"
+
+
+def test_key_inputs_unchanged_without_training_choices() -> None:
+    # Configurations that choose nothing keep their cell keys (the committed boards').
+    assert ApproximatorSpec(name="fno").key_inputs() == {"fit": {}, "max_cases": None}
+    chosen = ApproximatorSpec(name="fno", train_split="adaptive", train_size=250).key_inputs()
+    assert chosen["train_split"] == "adaptive" and chosen["train_size"] == 250
+
+
+def test_an_unknown_train_split_is_refused() -> None:
+    with pytest.raises(ValueError, match="unknown train_split 'nope'"):
+        Suite.model_validate({
+            "name": "s", "dataset": {"splits": {"train": {}, "val": {}, "test": {}}},
+            "approximators": [{"name": "newton"}, {"name": "fno", "train_split": "nope"}],
+            "tasks": [{"name": "accuracy"}]})
