@@ -11,7 +11,10 @@ Every statistic that aggregates cases is recomputed from the records' per-case v
 (:class:`~lsbench.components.PerCase`), with its 95 % interval
 (:mod:`lsbench.report.stats`): the percentile bootstrap over cases (stratified over
 seeds when there are several) for MAE, RMSE, P95 and P99 |e|, the Wilson interval for
-pass rates; max |e| is shown with its case count. Rows are ranked by the task's
+pass rates; max |e| is shown with its case count. The generic kinds (``mean``,
+``median``, ``p5``, ``p95``: that statistic, bootstrapped; ``share``: the mean, with the
+Wilson interval when every value is a 0/1 outcome, else bootstrapped over its units, e.g.
+one fraction per plant) serve any task's metric. Rows are ranked by the task's
 primary metric with paired tests on the same cases (:data:`RANK_TESTS`) and Holm's
 correction: contestants not separated at α = 0.05 share a rank group (``2–3``). The
 reference row is pinned on top, marked, and never ranked. A row without per-case values
@@ -285,6 +288,22 @@ def _accuracy_columns(split: str, arrays: list[FloatArray]) -> tuple[
     return values, intervals, cases
 
 
+# Generic per-case kinds (``PerCase.kind``) and the statistic each is recomputed with.
+LOCATION_KINDS: dict[str, str] = {"mean": "mean", "median": "median", "p5": "p5", "p95": "p95"}
+
+
+def _generic_column(kind: str, arrays: list[FloatArray], finite: FloatArray
+                    ) -> tuple[float, tuple[float, float]]:
+    """The value and 95 % interval of a generic kind (contract: mean, median, p5, p95,
+    share). A share whose every value is 0 or 1 is a count of per-case outcomes (Wilson);
+    a share of fractions (one per plant) is bootstrapped over its units, the clusters."""
+    if kind == "share" and np.all((finite == 0.0) | (finite == 1.0)):
+        ci = stats.wilson_interval(int(np.sum(finite)), int(finite.size))
+    else:
+        ci = stats.bootstrap_interval(arrays, LOCATION_KINDS.get(kind, "mean"))
+    return ci.estimate, (ci.lo, ci.hi)
+
+
 def _recompute(evidence: _Evidence) -> tuple[dict[str, float], dict[str, tuple[float, float]],
                                              dict[str, int]]:
     """Every statistic the per-case values determine, with intervals and case counts."""
@@ -303,6 +322,9 @@ def _recompute(evidence: _Evidence) -> tuple[dict[str, float], dict[str, tuple[f
             values.update(v)
             intervals.update(i)
             cases.update(c)
+        elif kind in LOCATION_KINDS or kind == "share":
+            values[column], intervals[column] = _generic_column(kind, arrays, finite)
+            cases[column] = int(finite.size)
         elif kind == "passed":
             successes, trials = int(np.sum(finite > 0.5)), int(finite.size)
             ci = stats.wilson_interval(successes, trials)

@@ -103,10 +103,12 @@ def safe_mean(values: Sequence[float]) -> float:
         return math.fsum(v / scale for v in values) / len(values) * scale
 
 
-# Statistics of per-case |e| the boards show, by name.
+# Statistics of per-case values the boards show, by name (|e|, per-plant offsets, ratios).
 STATISTICS: dict[str, Statistic] = {
     "mean": lambda x: float(_MEAN(x, -1)),
     "rms": lambda x: float(_RMS(x, -1)),
+    "median": _quantile(0.5),
+    "p5": _quantile(0.05),
     "p95": _quantile(0.95),
     "p99": _quantile(0.99),
     "max": lambda x: float(np.max(x)),
@@ -237,6 +239,8 @@ def _vectorised_fast(fn: Statistic, name: Statistic | str) -> Callable[..., Floa
         "mean": _MEAN,
         "rms": _RMS,
         "max": lambda x, axis: np.max(x, axis=axis),
+        "median": _scaled(lambda x, axis: np.quantile(x, 0.5, axis=axis)),
+        "p5": _scaled(lambda x, axis: np.quantile(x, 0.05, axis=axis)),
         "p95": _scaled(lambda x, axis: np.quantile(x, 0.95, axis=axis)),
         "p99": _scaled(lambda x, axis: np.quantile(x, 0.99, axis=axis)),
     }

@@ -1,0 +1,103 @@
+"""The generic per-case kinds the board recomputes (mean, median, p5, p95, share) and the
+rank tests a task declares (MetricSpec.rank_test / rank_on)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from datetime import UTC, datetime
+
+import numpy as np
+import pytest
+
+from lsbench.components import MetricSpec
+from lsbench.report import stats
+from lsbench.report.leaderboard import BoardRow, board_rows
+from lsbench.storage.provenance import environment
+from lsbench.storage.records import CellInfo, Metric, MetricRecord, PerCase, Provenance
+
+PROVENANCE = Provenance(environment=environment(), options={}, wall_time_s=0.1,
+                        timestamp=datetime(2026, 1, 1, tzinfo=UTC))
+
+
+def cell(approximator: str, task: str = "t", seed: int = 0) -> CellInfo:
+    return CellInfo(suite="s", task=task, task_version="1", approximator=approximator,
+                    approximator_version="1", approximator_kind="numeric",
+                    options_hash="o", dataset_hash="d", seed=seed,
+                    reference=approximator == "ref")
+
+
+def record(approximator: str, name: str, kind: str | None, values: Sequence[float] | float,
+           *, task: str = "t", split: str | None = None, better: str = "lower",
+           seed: int = 0, value: float = 123.0) -> MetricRecord:
+    per_case = None if kind is None else PerCase.encode(kind, np.asarray(values, float))
+    return MetricRecord(cell=cell(approximator, task, seed), provenance=PROVENANCE,
+                        metric=Metric(name=name, value=value, split=split, better=better,
+                                      per_case=per_case))
+
+
+def rows(records: Sequence[MetricRecord], declared: Sequence[MetricSpec] = (),
+         task: str = "t") -> list[BoardRow]:
+    return board_rows(records, {task: tuple(declared)})
+
+
+VALUES = np.array([0.1, 0.4, 0.2, 0.9, 0.5, 0.3, 0.8, 0.05, 0.6, 0.7, np.nan])
+
+
+@pytest.mark.parametrize(("kind", "expected"), [
+    ("mean", float(np.nanmean(VALUES))),
+    ("median", float(np.nanmedian(VALUES))),
+    ("p5", float(np.nanquantile(VALUES, 0.05))),
+    ("p95", float(np.nanquantile(VALUES, 0.95))),
+])
+def test_location_kinds_are_recomputed_with_a_bootstrap_interval(kind: str,
+                                                                 expected: float) -> None:
+    (row,) = rows([record("a", "m", kind, VALUES)])
+    # The stored value (123) is not what the board shows: the per-case values are.
+    assert row.metrics["m"] == pytest.approx(expected)
+    lo, hi = row.intervals["m"]
+    assert lo <= expected <= hi and lo < hi
+    assert row.cases["m"] == 10  # the NaN is not a case
+    statistic = {"mean": "mean", "median": "median", "p5": "p5", "p95": "p95"}[kind]
+    ci = stats.bootstrap_interval([VALUES], statistic)
+    assert (lo, hi) == (ci.lo, ci.hi)
+
+
+def test_median_and_p5_are_named_statistics() -> None:
+    x = np.arange(1.0, 101.0)
+    assert stats.STATISTICS["median"](x) == pytest.approx(50.5)
+    assert stats.STATISTICS["p5"](x) == pytest.approx(np.quantile(x, 0.05))
+    ci = stats.bootstrap_interval([x], "median")
+    assert ci.lo < 50.5 < ci.hi
+
+
+def test_a_share_of_outcomes_gets_the_wilson_interval() -> None:
+    outcomes = [1.0] * 17 + [0.0] * 3 + [np.nan]
+    (row,) = rows([record("a", "agreement", "share", outcomes, better="higher")])
+    wilson = stats.wilson_interval(17, 20)
+    assert row.metrics["agreement"] == pytest.approx(0.85)
+    assert row.intervals["agreement"] == (wilson.lo, wilson.hi)
+    assert row.cases["agreement"] == 20
+
+
+def test_a_share_of_fractions_bootstraps_over_the_units() -> None:
+    fractions = [1.0, 0.8, 0.6, 1.0, 0.4, 1.0, 0.2, 1.0]  # per plant: not 0/1
+    (row,) = rows([record("a", "agreement", "share", fractions, better="higher")])
+    ci = stats.bootstrap_interval([np.asarray(fractions)], "mean")
+    assert row.metrics["agreement"] == pytest.approx(np.mean(fractions))
+    assert row.intervals["agreement"] == (ci.lo, ci.hi)
+    wilson = stats.wilson_interval(6, 8)  # what treating them as outcomes would claim
+    assert row.intervals["agreement"] != (wilson.lo, wilson.hi)
+
+
+def test_several_seeds_bootstrap_stratified_over_seeds() -> None:
+    a, b = np.linspace(0.0, 1.0, 12), np.linspace(0.5, 2.0, 12)
+    (row,) = rows([record("x", "m", "median", a, seed=0), record("x", "m", "median", b, seed=1)])
+    ci = stats.bootstrap_interval([a, b], "median")
+    assert row.metrics["m"] == pytest.approx(np.median(np.concatenate([a, b])))
+    assert row.intervals["m"] == (ci.lo, ci.hi)
+    assert row.seeds == 2
+
+
+def test_a_kind_the_board_does_not_know_keeps_the_stored_value() -> None:
+    (row,) = rows([record("a", "m", "something-else", VALUES, value=7.0)])
+    assert row.metrics["m"] == 7.0 and "m" not in row.intervals
