@@ -152,7 +152,11 @@ class MetricSpec:
     its position in the suite's headline table (lower first; ``None``: not there), with
     ``headline_title`` its title there (empty: ``title``); ``tolerance``: how far a
     reproduction may land from the published value (:class:`Tolerance`; ``None``: the
-    default of :func:`metric_tolerance`).
+    default of :func:`metric_tolerance`); ``rank_test`` (on the primary): the paired
+    test behind the board's rank groups (``"wilcoxon"``, ``"mcnemar"``; ``None``: the
+    board's fallback for the task, else by value), on the per-case values of the metric
+    named ``rank_on`` (same split as the primary's column; ``None``: the primary's own),
+    in the direction that metric declares ``better``.
     """
 
     name: str
@@ -168,6 +172,8 @@ class MetricSpec:
     headline: int | None = None
     headline_title: str = ""
     tolerance: Tolerance | None = None
+    rank_test: Literal["wilcoxon", "mcnemar"] | None = None
+    rank_on: str | None = None
 
     def __post_init__(self) -> None:
         try:
