@@ -11,7 +11,7 @@ import pytest
 
 from lsbench.components import MetricSpec
 from lsbench.report import stats
-from lsbench.report.leaderboard import BoardRow, board_rows
+from lsbench.report.leaderboard import BoardRow, board_rows, ranking_summary
 from lsbench.storage.provenance import environment
 from lsbench.storage.records import CellInfo, Metric, MetricRecord, PerCase, Provenance
 
@@ -101,3 +101,63 @@ def test_several_seeds_bootstrap_stratified_over_seeds() -> None:
 def test_a_kind_the_board_does_not_know_keeps_the_stored_value() -> None:
     (row,) = rows([record("a", "m", "something-else", VALUES, value=7.0)])
     assert row.metrics["m"] == 7.0 and "m" not in row.intervals
+
+
+# -- rank tests a task declares ----------------------------------------------------
+
+LIPSCHITZ = (
+    MetricSpec("sensitivity_ratio", "q̂/q", better="none", primary=True,
+               split="in-distribution", rank_test="wilcoxon",
+               rank_on="log_sensitivity_error"),
+    MetricSpec("log_sensitivity_error", "|log(q̂/q)|", split="in-distribution"),
+)
+
+
+def sensitivity(name: str, ratios: np.ndarray) -> list[MetricRecord]:
+    split = "in-distribution"
+    return [record(name, "sensitivity_ratio", "median", ratios, task="lipschitz",
+                   split=split, better="none"),
+            record(name, "log_sensitivity_error", "median",
+                   np.abs(np.log(np.maximum(ratios, 1e-6))), task="lipschitz", split=split)]
+
+
+def test_a_declared_test_ranks_on_the_named_metric_in_its_direction() -> None:
+    rng = np.random.default_rng(1)
+    base = rng.uniform(0.9, 1.1, 40)
+    records = (sensitivity("ref", np.ones(40)) + sensitivity("exact-twin", np.ones(40))
+               + sensitivity("close", base) + sensitivity("constant", np.zeros(40))
+               + sensitivity("loud", 3.0 * base))
+    ranked = rows(records, LIPSCHITZ, task="lipschitz")
+    order = [(r.approximator, r.rank_group) for r in ranked]
+    # A constant map has the smallest ratio (0), yet the largest |log(q̂/q)|: last.
+    assert order[0] == ("ref", None)
+    assert [name for name, _ in order[1:]] == ["exact-twin", "close", "loud", "constant"]
+    assert order[-1] == ("constant", "4")
+    assert all(r.rank_test == "wilcoxon" for r in ranked[1:])
+    summary = ranking_summary(ranked, "lipschitz", {"lipschitz": LIPSCHITZ})
+    assert "Wilcoxon signed-rank over pairs on the per-pair |log(q̂/q)|" in summary
+
+
+def test_the_direction_is_the_rank_on_metrics_declared_better() -> None:
+    declared = (MetricSpec("score", "score", better="lower", primary=True,
+                           rank_test="wilcoxon", rank_on="agreement"),
+                MetricSpec("agreement", "agreement", better="higher"))
+    rng = np.random.default_rng(2)
+    records = []
+    for name, level in (("a", 0.2), ("b", 0.5), ("c", 0.9)):
+        records += [record(name, "score", "median", np.full(30, 1.0)),
+                    record(name, "agreement", "median",
+                           np.clip(level + rng.normal(0, 0.02, 30), 0, 1), better="higher")]
+    ranked = rows(records, declared)
+    assert [(r.approximator, r.rank_group) for r in ranked] == [
+        ("c", "1"), ("b", "2"), ("a", "3")]
+
+
+def test_a_task_that_declares_no_test_falls_back_to_the_built_in_ones() -> None:
+    passed = {"a": [1.0] * 30, "b": [0.0] * 30}
+    records = [record(n, "pass_rate", "passed", v, task="closed-loop", better="higher")
+               for n, v in passed.items()]
+    ranked = rows(records, (), task="closed-loop")
+    assert [(r.approximator, r.rank_test, r.rank_group) for r in ranked] == [
+        ("a", "mcnemar", "1"), ("b", "mcnemar", "2")]
+    assert "McNemar" in ranking_summary(ranked, "closed-loop", {})

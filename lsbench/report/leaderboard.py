@@ -63,10 +63,13 @@ __all__ = [
     "HeadlineRow",
     "board_columns",
     "board_rows",
+    "declared_rank_test",
     "grouped_rows",
     "headline_columns",
     "headline_rows",
+    "rank_test_for",
     "ranking_summary",
+    "ranking_test",
     "task_board",
 ]
 
@@ -206,6 +209,8 @@ class RankTest:
     test: Literal["wilcoxon", "mcnemar"]
     better: Literal["lower", "higher"]
     description: str
+    # Rows in one rank group are ordered by this column's value ("": the board's rank_by).
+    order_by: str = ""
 
 
 # Paired tests behind the rank groups, by task.
@@ -217,18 +222,59 @@ RANK_TESTS: dict[str, RankTest] = {
     "lipschitz": RankTest("random/max_quotient", "wilcoxon", "lower",
                           "Wilcoxon signed-rank on per-pair |q̂ − q|"),
 }
+_TEST_NAMES = {"wilcoxon": "Wilcoxon signed-rank", "mcnemar": "McNemar's exact test"}
+# What one per-case value of a task stands for: its unit of evidence, for the captions.
+_UNITS: dict[str, str] = {"closed-loop": "plant", "lipschitz": "pair"}
+
+
+def declared_rank_test(task: str, declared: Sequence[MetricSpec],
+                       rank_by: str) -> RankTest | None:
+    """The paired test the primary of ``declared`` names (``MetricSpec.rank_test``), on
+    the per-case values of its ``rank_on`` metric in ``rank_by``'s split, in that
+    metric's declared direction; ``None`` when it names none, or when that metric has no
+    direction (nothing a one-sided ranking could mean)."""
+    primary = next((s for s in declared if s.primary), None)
+    if primary is None or primary.rank_test is None:
+        return None
+    name = primary.rank_on or primary.name
+    on = next((s for s in declared if s.name == name), primary)
+    if on.better == "none":
+        return None
+    split = rank_by.rpartition("/")[0]
+    column = f"{split}/{name}" if split else name
+    unit = _UNITS.get(task, "case")
+    return RankTest(column, primary.rank_test, on.better,
+                    f"{_TEST_NAMES[primary.rank_test]} over {unit}s on the per-{unit} "
+                    f"{on.title}", order_by=column)
+
+
+def rank_test_for(task: str, declared: Sequence[MetricSpec], rank_by: str) -> RankTest | None:
+    """The test behind ``task``'s rank groups: the one its primary declares, else the
+    built-in fallback of :data:`RANK_TESTS` (tasks and records that declare none)."""
+    primary = next((s for s in declared if s.primary), None)
+    if primary is not None and primary.rank_test is not None:
+        return declared_rank_test(task, declared, rank_by)
+    return RANK_TESTS.get(task)
+
+
 LEGEND = (
-    "Cells read `value [lo, hi]`: a 95 % interval, by percentile bootstrap over cases "
-    f"({stats.RESAMPLES} resamples, seeded; stratified over seeds, then cases, when a row "
-    "has several seeds) for MAE, RMSE, P95 and P99 |e|, and the Wilson score interval "
-    "for pass rates. With one seed an interval covers the cases only, not retraining. "
-    "Max |e| is the largest of the cases counted under `cases`. Rank groups come from "
-    "pairwise paired tests on the same cases (accuracy: Wilcoxon signed-rank on |e| of "
-    "the test split; closed loop: McNemar's exact test on pass/fail, or Wilcoxon on "
-    "per-case pass fractions when rows have several seeds; Lipschitz: Wilcoxon on "
-    "per-pair |q̂ − q|) with Holm's correction at α = 0.05: rows not separated share a "
-    "group (`2–3`), exact ties share a rank. Tasks without per-case values are ranked "
-    "by value. The reference row is pinned on top and not ranked."
+    "Cells read `value [lo, hi]`: a 95 % interval, by percentile bootstrap over the units "
+    f"of evidence ({stats.RESAMPLES} resamples, seeded; stratified over seeds, then units, "
+    "when a row has several seeds) for MAE, RMSE, P95 and P99 |e|, means, medians and "
+    "quantiles, and the Wilson score interval for shares of 0/1 outcomes (pass rates). A "
+    "share of per-unit fractions (the closed loop's agreement, one fraction per plant) is "
+    "bootstrapped over its units. The unit is the case, the pair for Lipschitz, and the "
+    "plant for the closed loop: its intervals bootstrap over plants, since the cases of "
+    "one plant share its errors (e1, e2). With one seed an interval covers the units "
+    "only, not retraining. Max |e| is the largest of the cases counted under `cases`. "
+    "Rank groups come from pairwise paired tests on the same units, the test each task "
+    "declares (accuracy: Wilcoxon signed-rank on |e| of the test split; closed loop: "
+    "Wilcoxon signed-rank over plants on the per-plant offset; Lipschitz: Wilcoxon on "
+    "per-pair |log(q̂/q)|; records of older task versions: McNemar's exact test on "
+    "pass/fail, Wilcoxon on per-pair |q̂ − q|), with Holm's correction at α = 0.05: rows "
+    "not separated share a group (`2–3`), exact ties share a rank. Each table's caption "
+    "names its test. Tasks without per-case values are ranked by value. The reference "
+    "row is pinned on top and not ranked."
 )
 
 _SEED_FREE = ("seed",)
@@ -468,9 +514,12 @@ def _order_by_tests(rows: list[BoardRow], evidence: Mapping[int, _Evidence],
     tests = stats.pairwise_tests(present, better=spec.better, test=test)
     groups = stats.rank_groups(list(present), tests)
 
+    order_by = spec.order_by or board.rank_by
+
     def value(row: BoardRow) -> float:
-        sign = -1.0 if row.better.get(board.rank_by) == "higher" else 1.0
-        return sign * row.metrics.get(board.rank_by, math.inf)
+        direction = spec.better if spec.order_by else row.better.get(board.rank_by)
+        sign = -1.0 if direction == "higher" else 1.0
+        return sign * row.metrics.get(order_by, math.inf)
 
     ranked = []
     for i, row in enumerate(rows):
@@ -487,7 +536,7 @@ def _order_by_tests(rows: list[BoardRow], evidence: Mapping[int, _Evidence],
 
 
 def _rank(rows: list[BoardRow], evidence: Mapping[int, _Evidence], board: Board,
-          task: str) -> list[BoardRow]:
+          task: str, declared: Sequence[MetricSpec] = ()) -> list[BoardRow]:
     """Reference first (unranked), then contestants by rank group, then failed rows."""
     reference = [r.model_copy(update={"rank": None, "rank_group": None})
                  for r in rows if r.reference]
@@ -496,7 +545,7 @@ def _rank(rows: list[BoardRow], evidence: Mapping[int, _Evidence], board: Board,
                   and (r.status == "failed" or board.rank_by not in r.metrics)]
     contestants = [r for r in rows if not r.reference and r.status != "failed"
                    and board.rank_by in r.metrics]
-    spec = RANK_TESTS.get(task)
+    spec = rank_test_for(task, declared, board.rank_by)
     if spec is not None and any(evidence[id(r)].paired(spec.column) is not None
                                 for r in contestants):
         ranked = _order_by_tests(contestants, evidence, board, spec)
@@ -546,8 +595,9 @@ def board_rows(records: Iterable[Record], declarations: Declarations, *,
     for (_, task_name), group in sorted(by_board.items()):
         better = {k: v for row, _ in group for k, v in row.better.items()}
         found = {id(row): ev for row, ev in group}
-        board = task_board(declarations.get(task_name, ()), better)
-        rows += _rank([row for row, _ in group], found, board, task_name)
+        declared = declarations.get(task_name, ())
+        board = task_board(declared, better)
+        rows += _rank([row for row, _ in group], found, board, task_name, declared)
     return rows
 
 
@@ -608,19 +658,30 @@ def board_columns(rows: Sequence[BoardRow], task: str,
     return [c for c in _group_board(rows, task, declarations).columns if c.metric in present]
 
 
+def ranking_test(rows: Sequence[BoardRow], task: str,
+                 declarations: Declarations) -> RankTest | None:
+    """The test behind the rank groups of the table of ``task`` (:func:`rank_test_for`)."""
+    board = _group_board(rows, task, declarations)
+    return rank_test_for(task, declarations.get(task, ()), board.rank_by)
+
+
 def ranking_summary(rows: Sequence[BoardRow], task: str, declarations: Declarations) -> str:
     """How the table of ``task`` is ranked, in one sentence (plain text): the paired test
     behind its rank groups, or the metric it is ranked by; and, when every row has one
     seed, that its intervals cover the cases only."""
-    spec = RANK_TESTS.get(task)
-    tested = spec is not None and any(r.rank_test for r in rows)
     board = _group_board(rows, task, declarations)
+    spec = ranking_test(rows, task, declarations)
+    tested = spec is not None and any(r.rank_test for r in rows)
     # Named by its column's title, as the table shows it, not by the metric's id.
     title = next((c.title for c in board.columns if c.metric == board.rank_by), board.rank_by)
     how = (f"rank groups by {spec.description}, Holm-adjusted, α = 0.05" if tested and spec
            else f"ranked by {title or 'nothing'}, by value (no per-case test)")
+    unit = _UNITS.get(task, "case")
+    over = (f" Intervals bootstrap over {unit}s, the unit of evidence."
+            if unit != "case" else "")
     seeds = sorted({r.seeds for r in rows if r.status != "failed"})
-    return f"{how}." + (" One seed: intervals cover cases only." if seeds == [1] else "")
+    one = f" One seed: intervals cover {unit}s only." if seeds == [1] else ""
+    return f"{how}.{over}{one}"
 
 
 def grouped_rows(rows: Sequence[BoardRow]) -> list[tuple[tuple[str, str], list[BoardRow]]]:

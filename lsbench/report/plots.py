@@ -271,11 +271,13 @@ def rank_figure(records: Sequence[Record], path: Path, declarations: Declaration
     """Rank intervals per task: a bar from each contestant's best to worst rank; bars
     that overlap are not separated by the paired tests (Holm, α = 0.05)."""
     from lsbench.report.format import row_title
-    from lsbench.report.leaderboard import RANK_TESTS, board_rows
+    from lsbench.report.leaderboard import board_rows, ranking_test
 
-    rows = [r for r in board_rows(records, declarations)
-            if r.task in RANK_TESTS and r.rank_test]
-    tasks = sorted({r.task for r in rows})
+    rows = [r for r in board_rows(records, declarations) if r.rank_test]
+    tests = {t: ranking_test([r for r in rows if r.task == t], t, declarations)
+             for t in {r.task for r in rows}}
+    tasks = sorted(t for t, spec in tests.items() if spec is not None)
+    rows = [r for r in rows if r.task in tasks]
     if not tasks:
         return False
     colors = _colors(records)
@@ -298,7 +300,9 @@ def rank_figure(records: Sequence[Record], path: Path, declarations: Declaration
             ax.set_xlim(0.5, count + 0.5)
             ax.set_xticks(range(1, count + 1))
             ax.set_xlabel("rank (1 = best)")
-            how = RANK_TESTS[task].description.replace(" on ", "\non ", 1)
+            spec = tests[task]
+            assert spec is not None
+            how = spec.description.replace(" on ", "\non ", 1)
             title = ax.set_title(f"{task}: {how}", fontsize=8)
             title.set_parse_math(False)
     return True
