@@ -2,7 +2,16 @@
 
 For each split the task reports, with ``e = ζ̂ − ζ`` in 1/time:
 
-- ``mae``, ``rmse``, ``max_abs``, ``p95_abs`` and ``mean_error`` (the bias);
+- ``mae``, ``rmse``, ``max_abs``, ``p95_abs``;
+- ``bias``: the mean signed error, mean of ``e`` (``mean_error``, its older name, is
+  kept unshown); positive means ζ̂ overestimates ζ;
+- ``frac_within_1e-3``: the share of cases with ``|e| <= 1e-3``, the paper's own
+  statistic for its FNO ("the error of the FNO residuals remains concentrated between
+  ±0.001", the section on learning G_LS of eq. ``Lotkasharpe``);
+- ``mae_ratio`` on every split but ``test``: MAE of the split over MAE of the test
+  split, how many times worse the approximator is out of distribution. It is left out
+  when the test MAE is label-grade (below ``RATIO_FLOOR``): a ratio of two roundings
+  says nothing of the approximator and would not reproduce;
 - ``mean_rel_error``, ``max_rel_error``: ``|e| / max(|ζ|, relative_floor)``;
 - ``mean_residual``, ``max_residual``: ``|F(ζ̂) − 1|`` with F the characteristic
   function of eq. ``Lotkasharpe`` (:func:`lsbench.tasks.evaluate.residuals`), which
@@ -15,7 +24,9 @@ For each split the task reports, with ``e = ζ̂ − ζ`` in 1/time:
 
 ``mae`` carries the per-case ``|e|`` of its split (:class:`~lsbench.storage.records.PerCase`,
 kind ``"abs_error"``, in the split's case order), from which the boards recompute MAE,
-RMSE, P95, P99 and max |e| with their intervals.
+RMSE, P95, P99 and max |e| with their intervals; ``bias`` carries the signed ``e`` (kind
+``"mean"``) and ``frac_within_1e-3`` the 0/1 outcome of each case (kind ``"share"``), from
+which they recompute those two with theirs. Every array is (B,) for a split of B cases.
 """
 
 from __future__ import annotations
@@ -42,10 +53,18 @@ from lsbench.tasks import (
 )
 from lsbench.tasks.evaluate import error_scores, residuals
 
-__all__ = ["AccuracyOptions", "AccuracyTask", "ecdf_grid", "solved_fraction"]
+__all__ = ["RATIO_FLOOR", "WITHIN", "AccuracyOptions", "AccuracyTask", "ecdf_grid", "mae_ratios",
+           "solved_fraction"]
 
 FloatArray = NDArray[np.float64]
 ZETA_UNIT = "1/time"
+# The paper's band of the FNO's errors, ±0.001 (1/time): a case is within it when |e| <= WITHIN.
+WITHIN = 1e-3
+# The in-distribution split that mae_ratio divides by.
+REFERENCE_SPLIT = "test"
+# A test MAE at most this (1/time) is label-grade, 100 x the labels' own tolerance: no
+# mae_ratio is computed from it (and above it the labels move the ratio by < 1 %).
+RATIO_FLOOR = 100 * ZETA_ATOL
 
 # Reproduction tolerances (lsbench.tasks.Tolerance). An error |e| = |ζ̂ − ζ| of a numeric
 # approximator is label-grade: ZETA_ATOL absolute, LABEL_RTOL relative; a learned one's
@@ -71,6 +90,23 @@ _RESIDUAL = Tolerance(rtol=LABEL_RTOL, atol=ZETA_ATOL, learned_rtol=LEARNED_RTOL
 _ECDF = Tolerance(atol=1e-3, why="cases within their |e| tolerance of a grid ε may cross it: "
                                  "1e-3 of area is 4.5 % of the cases crossing one ε")
 _COUNT = Tolerance(why="a count of the suite's cases: exact")
+# Mean signed e: each e moves as |e| does, so the mean by at most as much as max |e|'s.
+_BIAS = Tolerance(rtol=LABEL_RTOL, atol=ZETA_ATOL, learned_rtol=LEARNED_RTOL,
+                  scale="{split}/max_abs",
+                  why="mean of e, each moving as |e| does: the |e| tolerance, as mean_error")
+# A case whose |e| lies within its own tolerance of 1e-3 may cross it. A learned model's
+# |e| moves by 2e-3 of its max |e| (fno: 2.6e-5 around 1e-3, where ~1 % of its test
+# cases lie); 2 % of the cases (rounded down) may flip.
+_WITHIN = Tolerance(flips=0.02, why="a case within its |e| tolerance of 1e-3 may cross it: "
+                                    "2 % of the cases (rounded down) may flip")
+# MAE_s / MAE_t. Each MAE moves by at most r times its split's max |e| (the |e| tolerance),
+# so the ratio by r S, S = (max_s + ratio max_t) / MAE_t (mae_ratio_scale); the labels' own
+# 5e-13 moves it by less than 1 % of (1 + ratio) as MAE_t > RATIO_FLOOR.
+_RATIO = Tolerance(rtol=1e-2, atol=1e-2, learned_rtol=LEARNED_RTOL,
+                   scale="{split}/mae_ratio_scale",
+                   why="each MAE moves by its |e| tolerance (scale: mae_ratio_scale); the "
+                       "labels' 5e-13 is < 1 % of a test MAE above RATIO_FLOOR")
+_RATIO_SCALE = Tolerance(judged=False, why="the scale of mae_ratio's tolerance, not a score")
 
 
 class AccuracyOptions(TaskOptions):
@@ -102,14 +138,25 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
     """Errors of ``predict`` on each split of the task spec (see the module docstring)."""
 
     name: ClassVar[str] = "accuracy"
-    version: ClassVar[str] = "3"
+    version: ClassVar[str] = "4"
     Options: ClassVar[type[TaskOptions]] = AccuracyOptions
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
         MetricSpec("max_abs", "max |e|", ZETA_UNIT, primary=True, split="test",
                    other_splits=True, headline=10, tolerance=_ERROR,
                    help="largest |e| = |ζ̂ − ζ| over the {split} split"),
-        MetricSpec("mae", "MAE", ZETA_UNIT, split="test", headline=11, tolerance=_ERROR,
-                   help="mean |e| over the {split} split"),
+        MetricSpec("mae", "MAE", ZETA_UNIT, split="test", other_splits=True, headline=11,
+                   tolerance=_ERROR, help="mean |e| over the {split} split"),
+        MetricSpec("frac_within_1e-3", "share |e| ≤ 1e-3", better="higher", split="test",
+                   style="fraction", other_splits=True, headline=12, tolerance=_WITHIN,
+                   help="share of the {split} split's cases with |e| ≤ 1e-3, the paper's "
+                        "band of the FNO's errors (±0.001)"),
+        MetricSpec("bias", "bias", ZETA_UNIT, better="none", split="test", other_splits=True,
+                   headline=13, tolerance=_BIAS,
+                   help="mean signed error e = ζ̂ − ζ over the {split} split (> 0: ζ̂ "
+                        "overestimates ζ)"),
+        MetricSpec("mae_ratio", "MAE ratio", split=None, tolerance=_RATIO,
+                   help="MAE of the {split} split over MAE of the test split (1: as accurate "
+                        "as in distribution; absent when the test MAE is label-grade)"),
         MetricSpec("rmse", "RMSE", ZETA_UNIT, split="test", tolerance=_ERROR,
                    help="root mean square of e over the {split} split"),
         MetricSpec("p95_abs", "P95 |e|", ZETA_UNIT, split="test", tolerance=_ERROR,
@@ -130,6 +177,8 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
                    tolerance=_ERROR),
         MetricSpec("mean_rel_error", "mean rel. e", board=False, tolerance=_RELATIVE),
         MetricSpec("mean_residual", "mean |F(ζ̂)−1|", board=False, tolerance=_RESIDUAL),
+        MetricSpec("mae_ratio_scale", "MAE ratio scale", better="none", board=False,
+                   tolerance=_RATIO_SCALE),
     )
 
 
@@ -145,7 +194,7 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
             # so that the case counts as unsolved instead of failing the whole cell.
             residual = np.minimum(residuals(k, mu, zeta_hat, a), np.finfo(np.float64).max)
             metrics += self.split_metrics(split, zeta_hat, zeta, residual)
-        return metrics
+        return metrics + mae_ratios(metrics)
 
     def split_metrics(self, split: str, zeta_hat: FloatArray, zeta: FloatArray,
                       residual: FloatArray) -> list[Metric]:
@@ -157,6 +206,7 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
         eps = ecdf_grid(self.options.eps_min, self.options.eps_max,
                         self.options.points_per_decade)
         fraction = solved_fraction(abs_e, eps)
+        within = (abs_e <= WITHIN).astype(np.float64)
 
         def m(name: str, value: float, unit: str = ZETA_UNIT, better: str = "lower",
               series: dict[str, tuple[float, ...]] | None = None) -> Metric:
@@ -171,6 +221,10 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
             m("max_abs", scores["max_abs"]),
             m("p95_abs", scores["p95_abs"]),
             m("mean_error", e.mean(), better="none"),
+            Metric(name="bias", value=float(e.mean()), unit=ZETA_UNIT, split=split,
+                   better="none", per_case=PerCase.encode("mean", e)),
+            Metric(name="frac_within_1e-3", value=float(np.mean(within)), unit="1",
+                   split=split, better="higher", per_case=PerCase.encode("share", within)),
             m("mean_rel_error", rel.mean(), unit="1"),
             m("max_rel_error", rel.max(), unit="1"),
             m("mean_residual", residual.mean(), unit="1"),
@@ -178,3 +232,23 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
             m("ecdf_abs_error", fraction.mean(), unit="1", better="higher",
               series={"eps": tuple(eps.tolist()), "fraction": tuple(fraction.tolist())}),
         ]
+
+
+def mae_ratios(metrics: list[Metric]) -> list[Metric]:
+    """``mae_ratio`` (and its tolerance's ``mae_ratio_scale``) of every split but the test
+    split, from the ``mae`` and ``max_abs`` of ``metrics``; none when there is no test
+    split or its MAE is label-grade (at most :data:`RATIO_FLOOR`)."""
+    value = {(m.split, m.name): m.value for m in metrics}
+    mae_t = value.get((REFERENCE_SPLIT, "mae"), 0.0)
+    if mae_t <= RATIO_FLOOR:
+        return []
+    max_t = value[(REFERENCE_SPLIT, "max_abs")]
+    out: list[Metric] = []
+    for split in dict.fromkeys(m.split for m in metrics):
+        if split == REFERENCE_SPLIT or (split, "mae") not in value:
+            continue
+        ratio = value[(split, "mae")] / mae_t
+        scale = (value[(split, "max_abs")] + ratio * max_t) / mae_t
+        out += [Metric(name="mae_ratio", value=ratio, split=split),
+                Metric(name="mae_ratio_scale", value=scale, split=split, better="none")]
+    return out
