@@ -31,6 +31,7 @@ def handle(args: argparse.Namespace) -> int:
     from lsbench.cli.safe import safe_records
     from lsbench.plugins import get_registry
     from lsbench.render import render_tables
+    from lsbench.report.captions import task_notes
     from lsbench.report.leaderboard import board_rows
     from lsbench.report.tables import board_tables
     from lsbench.storage.store import resolve_store_path
@@ -40,7 +41,8 @@ def handle(args: argparse.Namespace) -> int:
     records = load_records(path, suite=args.suite, task=args.task)
     if fmt in ("md", "csv"):  # tables escape themselves, JSON escapes control characters
         records = safe_records(records)
-    declarations = get_registry().metric_declarations()
+    registry = get_registry()
+    declarations = registry.metric_declarations()
     rows = board_rows(records, declarations, latest=args.latest)
     if not rows:
         what = " and ".join(f"{k} {v!r}" for k, v in (("suite", args.suite),
@@ -50,6 +52,6 @@ def handle(args: argparse.Namespace) -> int:
         if fmt == "json":
             sys.stdout.write(render_tables([], "json"))
         return 1
-    sys.stdout.write(render_tables(board_tables(rows, declarations), fmt,
-                                   width=terminal_width()))
+    sys.stdout.write(render_tables(board_tables(rows, declarations, task_notes(registry)),
+                                   fmt, width=terminal_width()))
     return 0

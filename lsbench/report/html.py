@@ -27,6 +27,7 @@ from pydantic import ValidationError
 
 from lsbench.errors import InputError
 from lsbench.render import Field, RowMarks, Table
+from lsbench.report.captions import Notes
 from lsbench.report.leaderboard import (
     LEGEND,
     BoardRow,
@@ -69,6 +70,7 @@ dl.help dt{font-weight:600;margin-top:.4rem}dl.help dd{margin-left:1.2rem}
 figure{display:inline-block;margin:.6rem 1rem .6rem 0;vertical-align:top;max-width:100%}
 figure img{max-width:100%;height:auto;border:1px solid #d0d7de;background:#fff}
 figcaption{font-size:.9rem;color:#444}
+p.summary{font-style:italic;margin:.2rem 0}p.note{color:#444;margin:.2rem 0}
 """
 
 _SCRIPT = """\
@@ -245,12 +247,25 @@ def _explanations(tables: Sequence[tuple[str, list[Column], Sequence[BoardRow]]]
     return "".join(parts)
 
 
+def _under(table: Table) -> str:
+    """What follows a task's table: how it is ranked, then its note (units, sample size,
+    listed cases, the task's notes), as on the README."""
+    return "".join(f'<p class="{css}">{_e(text)}</p>\n'
+                   for css, text in (("summary", table.summary), ("note", table.note))
+                   if text)
+
+
 def render_suite_page(suite: str, records: Sequence[Record], rows: Sequence[BoardRow],
                       figures: Sequence[str], declarations: Declarations, *,
-                      captions: Mapping[str, str] | None = None) -> str:
+                      captions: Mapping[str, str] | None = None,
+                      notes: Notes | None = None,
+                      findings: Sequence[str] = (), links: Mapping[str, str] | None = None,
+                      ) -> str:
     """The page of one suite: ``records`` its latest records, ``rows`` their board rows,
     ``figures`` the PNG file names written beside the page (``captions`` by name),
-    ``declarations`` the tasks' declared metrics, by task."""
+    ``declarations`` the tasks' declared metrics, by task, ``notes`` their notes;
+    ``findings``: sentences for its notes section; ``links``: further files beside the
+    page (name to title), such as the claims table."""
     captions = captions or {}
     kinds = sorted({row.kind for row in rows})
     parts = [f'<header><nav><a href="../index.html">all suites</a></nav>'
@@ -259,10 +274,11 @@ def render_suite_page(suite: str, records: Sequence[Record], rows: Sequence[Boar
              _headline_table(rows, suite, "headline", declarations), "<h2>Tasks</h2>\n"]
     tables = []
     shown = [r for r in rows if r.suite == suite]
-    for ((_, task), group), board in zip(grouped_rows(shown), board_tables(shown, declarations),
-                                         strict=True):
+    boards = board_tables(shown, declarations, notes)
+    for ((_, task), group), board in zip(grouped_rows(shown), boards, strict=True):
         table = html_table(board, f"task-{task}", caption=task)
-        parts.append(f'<section id="section-{_e(task)}"><h3>{_e(task)}</h3>\n{table}</section>\n')
+        parts.append(f'<section id="section-{_e(task)}"><h3>{_e(task)}</h3>\n{table}'
+                     f"{_under(board)}</section>\n")
         tables.append((task, board_columns(group, task, declarations), group))
     failures = sorted((r for r in records if isinstance(r, FailureRecord)),
                       key=lambda f: (f.cell.task, f.cell.row_name, f.cell.seed))
@@ -278,6 +294,13 @@ def render_suite_page(suite: str, records: Sequence[Record], rows: Sequence[Boar
                          f'alt="{_e(caption)}"></a><figcaption>{_e(caption)}</figcaption>'
                          "</figure>")
         parts.append("</div>\n")
+    if findings:
+        items = "".join(f"<li>{_e(f)}</li>" for f in findings)
+        parts.append(f'<h2>Notes</h2><ul class="notes">{items}</ul>\n')
+    if links:
+        items = "".join(f'<li><a href="{_e(name)}">{_e(title)}</a></li>'
+                        for name, title in sorted(links.items()))
+        parts.append(f"<ul>{items}</ul>\n")
     parts.append(_explanations(tables, _units(records)))
     parts.append('</main>\n<footer><p>Files: <a href="results.csv">results.csv</a> (one row '
                  'per cell and metric), <a href="results.json">results.json</a> (the same '

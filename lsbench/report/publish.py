@@ -34,6 +34,7 @@ from lsbench.atomic import write_atomic
 from lsbench.errors import InputError, validation_problem
 from lsbench.render import csv_safe, md_escape, render_md
 from lsbench.report import plots
+from lsbench.report.captions import Notes, filled_notes, task_notes
 from lsbench.report.html import read_published, render_index, render_suite_page
 from lsbench.report.leaderboard import (
     LEGEND,
@@ -41,6 +42,7 @@ from lsbench.report.leaderboard import (
     Column,
     Declarations,
     board_rows,
+    grouped_rows,
     headline_columns,
     headline_rows,
 )
@@ -153,18 +155,32 @@ def _headline_present(rows: Sequence[BoardRow], suite: str,
     return [c for c in columns if any(c.title in e.values for e in entries)]
 
 
+def _legend_notes(rows: Sequence[BoardRow], notes: Notes) -> list[str]:
+    """The tasks' filled notes, one bullet each (``- task: sentence``), for the legend."""
+    lines = []
+    for (_, task), group in grouped_rows(rows):
+        lines += [f"- {md_escape(task)}: {md_escape(text)}"
+                  for text in filled_notes(notes.get(task, ()), group)]
+    return ["Notes, by task:\n", *lines, ""] if lines else []
+
+
 def _readme(suite: str, records: Sequence[Record], rows: Sequence[BoardRow],
-            figures: Sequence[str], declarations: Declarations) -> str:
+            figures: Sequence[str], declarations: Declarations, notes: Notes,
+            findings: Sequence[str] = (), links: Sequence[tuple[str, str]] = ()) -> str:
     # The headline under its own heading, its units in the legend below it.
     headline = dataclasses.replace(headline_table(rows, suite, declarations), title="",
                                    note="")
     tasks = "\n".join(render_md(t, heading_level=3)
-                      for t in board_tables(rows, declarations))
+                      for t in board_tables(rows, declarations, notes))
     parts = [f"# lsbench leaderboard: {md_escape(suite)}\n",
              "Measured on:\n", *_environments(records), "",
+             *[f"See [{md_escape(title)}]({name}).\n" for name, title in links],
              "## Headline\n", render_md(headline),
              _how_to_read(_headline_present(rows, suite, declarations)), LEGEND + "\n",
-             "## Tasks\n", tasks]
+             *_legend_notes(rows, notes)]
+    if findings:
+        parts += ["## Notes\n", *[f"- {md_escape(f)}" for f in findings], ""]
+    parts += ["## Tasks\n", tasks]
     failures = sorted((r for r in records if isinstance(r, FailureRecord)), key=_sort_key)
     if failures:
         parts.append("## Failed cells\n")
@@ -224,9 +240,11 @@ def _results_text(records: Sequence[Record], suite: str) -> str:
 
 
 def publish_suite(records: Sequence[Record], suite: str, folder: Path,
-                  declarations: Declarations) -> list[Path]:
+                  declarations: Declarations, notes: Notes | None = None) -> list[Path]:
     """Write the leaderboard folder of one suite from its latest records, its boards and
-    figures as the tasks' ``declarations`` (task name to its declared metrics) say."""
+    figures as the tasks' ``declarations`` (task name to its declared metrics) say, with
+    the tasks' ``notes`` (task name to its ``Task.notes``) under their tables."""
+    notes = notes or {}
     suite = _checked_suite(suite, "the caller")
     ordered = sorted(records, key=_sort_key)
     text = _results_text(ordered, suite)
@@ -240,7 +258,7 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path,
             written.append(path)
         elif path.exists():
             path.unlink()  # a figure from an older store must not outlive its data
-    readme = _readme(suite, ordered, rows, figures, declarations)
+    readme = _readme(suite, ordered, rows, figures, declarations, notes)
     for name, content in (("README.md", readme),
                           ("results.csv", _results_csv(ordered)),
                           ("results.json", text)):
@@ -249,7 +267,7 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path,
     # The web page: the same boards, sortable and filterable (lsbench.report.html).
     _write(folder / "index.html", render_suite_page(
         suite, ordered, rows, figures, declarations,
-        captions={n: FIGURES[n][0] for n in figures}))
+        captions={n: FIGURES[n][0] for n in figures}, notes=notes))
     written.append(folder / "index.html")
     return sorted(written)
 
@@ -266,7 +284,9 @@ def publish(store: Store, out: Path, *, suites: Sequence[str] | None = None,
     from lsbench.plugins import get_registry
     from lsbench.report.contributed import publish_community, verify_contributed
 
-    declarations = (registry if registry is not None else get_registry()).metric_declarations()
+    registry = registry if registry is not None else get_registry()
+    declarations = registry.metric_declarations()
+    notes = task_notes(registry)
 
     names = [_checked_suite(name, f"the results store {store.path}")
              for name in (suites if suites is not None else store.suites())]
@@ -286,7 +306,7 @@ def publish(store: Store, out: Path, *, suites: Sequence[str] | None = None,
     written: list[Path] = []
     try:
         for suite, records, folder in prepared:
-            written += publish_suite(records, suite, folder, declarations)
+            written += publish_suite(records, suite, folder, declarations, notes)
         _write(out / "index.html", render_index(read_published(out), declarations))
     except OSError as exc:
         raise InputError(f"cannot write under --out {out}: {exc}", argument="--out",

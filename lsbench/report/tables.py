@@ -21,6 +21,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from lsbench.render import Field, RowMarks, Table
+from lsbench.report.captions import Notes, table_captions
 from lsbench.report.format import (
     display_name,
     format_cell,
@@ -138,12 +139,14 @@ def _board_fields(columns: Sequence[Column], extras: Sequence[Field]) -> list[Fi
 
 def _board_table(suite: str, task: str, group: Sequence[BoardRow],
                  declarations: Declarations, metrics: Sequence[str],
-                 bounded: set[str]) -> Table:
+                 bounded: set[str], notes: Notes) -> Table:
     columns = board_columns(group, task, declarations)
     extra_fields, extra_cells, extra_raws = _extras(group, _row_extras(group), columns,
                                                     lambda c: c.metric)
+    # Under the table: the units, then its sample size, listed cases and notes.
+    captions = table_captions(group, declarations.get(task, ()), notes.get(task, ()))
     table = Table(title=f"{suite}: {task}", fields=_board_fields(columns, extra_fields),
-                  note=units_note(columns),
+                  note=" ".join(x for x in (units_note(columns), *captions) if x),
                   summary=ranking_summary(group, task, declarations))
     for row, cells, raw in zip(group, extra_cells, extra_raws, strict=True):
         flat = _flat(row, metrics, bounded) | raw
@@ -161,12 +164,14 @@ def _board_table(suite: str, task: str, group: Sequence[BoardRow],
     return table
 
 
-def board_tables(rows: Sequence[BoardRow], declarations: Declarations) -> list[Table]:
+def board_tables(rows: Sequence[BoardRow], declarations: Declarations,
+                 notes: Notes | None = None) -> list[Table]:
     """One :class:`Table` per (suite, task) of ``rows``, in :func:`grouped_rows` order:
-    ranked as on the leaderboard, its columns as ``declarations`` say."""
+    ranked as on the leaderboard, its columns as ``declarations`` say; its note the units,
+    then the captions of :mod:`lsbench.report.captions` (with the tasks' ``notes``)."""
     metrics = sorted({k for row in rows for k in row.metrics})
     bounded = {k for row in rows for k in row.intervals}
-    return [_board_table(suite, task, group, declarations, metrics, bounded)
+    return [_board_table(suite, task, group, declarations, metrics, bounded, notes or {})
             for (suite, task), group in grouped_rows(rows)]
 
 
