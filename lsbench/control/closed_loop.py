@@ -30,6 +30,7 @@ from lsbench.control.metrics import (
     DEFAULT_TOL,
     ClosedLoopMetrics,
     Comparison,
+    StateBound,
     failed_metrics,
     score,
 )
@@ -191,13 +192,16 @@ def run_cases(
     reasons: Sequence[str | None] | None = None,
     batch: int = 256,
     snapshots: int = 26,
+    bounds: Sequence[StateBound | None] | None = None,
 ) -> list[ClosedLoopMetrics]:
     """Score one ζ̂ (2,) per case (``None``: the exact ζ) on every case, simulated in
     batches of at most ``batch`` cases that share a grid; one
     :class:`~lsbench.control.metrics.ClosedLoopMetrics` per case, in order. A case
     that cannot start (``reasons[i]`` set, an infeasible setpoint, an unusable ζ̂) or
     that blows up is a failed record; the others are unaffected. ``snapshots`` PDE
-    states are kept per case (for the final L2 distance and ``ise_x``)."""
+    states are kept per case (for the final L2 distance and ``ise_x``). ``bounds[i]``:
+    Theorem ``thm-spas``'s bound on case i, checked along its run (``theorem_held``,
+    :func:`~lsbench.control.metrics.score`); None: not checked."""
     if model not in ("pde", "reduced"):
         raise InputError(f"model must be 'pde' or 'reduced', got {model!r}",
                          argument="model", value=model)
@@ -232,7 +236,8 @@ def run_cases(
             for r, traj in zip(part, trajectories, strict=True):
                 out[r.index] = score(traj, r.eq, r.constants, label=label, ic=r.case.ic,
                                      zeta_hat=(float(r.zeta_hat[0]), float(r.zeta_hat[1])),
-                                     grid=r.case.plant.grid, tol=tol)
+                                     grid=r.case.plant.grid, tol=tol,
+                                     bounds=None if bounds is None else bounds[r.index])
     return [m for m in out if m is not None]
 
 

@@ -14,25 +14,47 @@ A run *passes* (practical stability with admissible control) iff
 Staying in ``Ω_c`` with ``c = V1(η(0))`` is reported but not required: the theorem
 proves invariance only for ``c < c*_δ``, and the PDE's transient may leave a level set
 the reduced model would keep.
+
+The theorem's own check
+-----------------------
+Given the bounds of Theorem ``thm-spas`` for the case (``bounds``: ``β_c`` and ``μ_c(δ)``
+of its proof at ``c = V1(η(0))``, for a start the theorem covers, ``c < c*_δ`` of eq.
+``eq:cdelta-star``), :func:`score` also checks what the theorem promises along the
+trajectory: ``theorem_held`` iff the commanded û ≥ 0 at every sample and
+``r(η(t)) <= β_c(r(η(0)), t) + μ_c(δ)`` at every sample (up to a relative 1e-9 and an
+absolute 1e-12 for the rounding of r); ``stays_in_omega_c`` is the invariance of
+``Ω_c``, reported apart.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from lsbench.control.equilibrium import Equilibrium
 from lsbench.control.stability import StabilityConstants, lyapunov_v1, r_eta
 from lsbench.control.trajectory import Trajectory
 from lsbench.grid import AgeGrid
 
-__all__ = ["DEFAULT_TOL", "ClosedLoopMetrics", "Comparison", "failed_metrics", "score"]
+__all__ = ["DEFAULT_TOL", "ClosedLoopMetrics", "Comparison", "StateBound", "failed_metrics",
+           "score"]
 
 DEFAULT_TOL = 1e-2
 # Relative slack on "η stays in Ω_c": V1 is recomputed from sampled η.
 _OMEGA_RTOL = 1e-9
+# Slack on "r(η(t)) <= β_c(r(η(0)), t) + μ_c": r and the bound are each rounded.
+_BOUND_RTOL = 1e-9
+_BOUND_ATOL = 1e-12
+
+
+class StateBound(Protocol):
+    """The bound of Theorem ``thm-spas`` on a case (``TheoremBounds`` of
+    :mod:`lsbench.control.certificate`): ``bound(r0, t)`` (1/time) for times ``t`` (T,)."""
+
+    def bound(self, r0: ArrayLike, t: ArrayLike) -> NDArray[np.float64]: ...
 
 
 @dataclass(frozen=True)
@@ -50,7 +72,10 @@ class ClosedLoopMetrics:
     horizon. ``settling_time``: first t after which r(η) <= ``tol`` for good (None: never).
     ``final_rel_l2``: PDE only, ``‖x_i(T) - x_i*‖ / ‖x_i*‖`` (L2 in age) per species.
     ``ise``: ``∫ |η|² dt``; ``ise_x``: PDE only, ``∫ Σ_i (‖x_i - x_i*‖ / ‖x_i*‖)² dt``
-    over the snapshots. ``passed``: the module's pass rule.
+    over the snapshots. ``passed``: the module's pass rule. ``r0``: ``r(η(0))``.
+    ``theorem_held``: the theorem's promise held along the run (the module's check;
+    None: no bound given); ``bound_excess``: ``max_t r(η(t)) - bound(r(η(0)), t)``
+    (negative when the bound held with room).
     """
 
     label: str
@@ -76,6 +101,9 @@ class ClosedLoopMetrics:
     ise: float | None = None
     ise_x: float | None = None
     final_u: float | None = None
+    r0: float | None = None
+    theorem_held: bool | None = None
+    bound_excess: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (tuples become lists, non-finite floats ``None``)."""
@@ -123,10 +151,12 @@ def score(
     tol: float = DEFAULT_TOL,
     u_tol: float = 0.0,
     c_star: float | None = None,
+    bounds: StateBound | None = None,
 ) -> ClosedLoopMetrics:
     """Score a trajectory (see :class:`ClosedLoopMetrics` and the module's pass rule).
 
-    ``grid`` is needed for the PDE's L2 distances.
+    ``grid`` is needed for the PDE's L2 distances; ``bounds``, the theorem's bound on
+    this case, for ``theorem_held`` (the module's check).
     """
     t, u, eta = traj.t, traj.u, traj.eta
     r = r_eta(eta, constants)
@@ -148,6 +178,7 @@ def score(
     min_u = float(u.min()) if u.size else None
     positive = traj.actuation == "saturated" or (min_u is not None and min_u >= -u_tol)
     passed = bool(traj.completed and positive and ultimate is not None and ultimate <= tol)
+    held, excess = _theorem_check(t, u, r, bounds)
     return ClosedLoopMetrics(
         label=label, model=traj.model, actuation=traj.actuation, ic=ic,
         completed=traj.completed, failure=traj.failure, passed=passed, tol=tol,
@@ -160,7 +191,19 @@ def score(
         settling_time=_settling_time(t, r, tol) if traj.completed else None,
         final_rel_l2=final_rel, ise=_trapezoid((eta**2).sum(axis=1), t), ise_x=ise_x,
         final_u=float(u[-1]) if u.size else None,
+        r0=float(r[0]) if r.size else None, theorem_held=held, bound_excess=excess,
     )
+
+
+def _theorem_check(t: np.ndarray, u: np.ndarray, r: np.ndarray,
+                   bounds: StateBound | None) -> tuple[bool | None, float | None]:
+    """``(theorem_held, bound_excess)`` of the module's check; ``(None, None)`` without
+    bounds or samples."""
+    if bounds is None or not r.size:
+        return None, None
+    limit = np.asarray(bounds.bound(float(r[0]), t), dtype=np.float64)
+    within = bool(np.all(r <= limit * (1 + _BOUND_RTOL) + _BOUND_ATOL))
+    return bool(within and np.all(u >= 0)), float(np.max(r - limit))
 
 
 @dataclass(frozen=True)
