@@ -23,6 +23,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -51,12 +52,15 @@ _EXP_LIMIT = 700.0
 _EDGE = np.array([-1.5, 2.0, -0.5])
 
 __all__ = [
+    "AdaptiveCase",
     "AdaptiveDataset",
     "AdaptiveGains",
     "AdaptiveRun",
+    "adaptive_cases",
     "adaptive_dataset",
     "simulate_adaptive",
     "simulate_adaptive_batch",
+    "simulate_adaptive_cases",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -638,6 +642,69 @@ def _feasible_setpoint(plant: Plant, fraction: float) -> float:
     u_star = fraction * min(z1, z2)
     gamma2 = float(gamma(plant.g[1], z1, plant.mu[0], plant.grid))
     return 1.0 / ((z2 - u_star) * gamma2)
+
+
+@dataclass(frozen=True, eq=False)
+class AdaptiveCase:
+    """One adaptive closed loop to run: a predator–prey ``plant`` at its ``equilibrium``,
+    started from ``x0`` (2, n) with the initial estimates ``k_hat0``, ``mu_hat0`` (2, n).
+    Compared and hashed by identity: :func:`adaptive_cases` returns the same objects for
+    the same options, so a case set can key a cache."""
+
+    name: str
+    plant: Plant
+    equilibrium: Equilibrium
+    x0: FloatArray
+    k_hat0: FloatArray
+    mu_hat0: FloatArray
+
+
+def _estimate_seed(seed: int) -> int:
+    """The seed of the estimates' draw: a stream independent of the plants' (``seed``)."""
+    return int(np.random.SeedSequence([seed, 6]).generate_state(1)[0])
+
+
+@lru_cache(maxsize=8)
+def adaptive_cases(plants: int, estimates: int, seed: int, n: int, A: float = 1.0,
+                   u_star_fraction: float = 0.5) -> tuple[AdaptiveCase, ...]:
+    """``plants × estimates`` adaptive cases drawn from the paper's family (``sec-adaptive``).
+
+    The plants are the closed-loop task's draws: ``sample_paper_family(2 plants, seed)``
+    paired into (prey, predator), each at the setpoint with ``u* = u_star_fraction ·
+    min(ζ1, ζ2)`` (Proposition ``prop:steady``) and started from the prey-dominated
+    Figure 5 initial condition. Each plant is run from ``estimates`` mismatched initial
+    estimates ``(k̂(0), μ̂(0))``: further, independent draws of the family (seeded from
+    ``seed`` on their own stream), as :func:`~lsbench.control.scenarios.figure6_estimates`
+    draws the Figure 6 case's. Case ``i · estimates + j`` is plant i from estimate j,
+    named ``plant-i-estimate-j``.
+    """
+    for name, value in (("plants", plants), ("estimates", estimates)):
+        if value < 1:
+            raise InputError(f"{name} must be >= 1, got {value}", argument=name, value=value)
+    grid = age_grid(A, n)
+    draw = sample_paper_family(2 * plants, seed, grid)
+    start = sample_paper_family(2 * plants * estimates, _estimate_seed(seed), grid)
+    cases = []
+    for i in range(plants):
+        pair = slice(2 * i, 2 * i + 2)
+        plant = Plant.from_profiles(grid, draw.k[pair][0], draw.mu[pair][0], draw.g[pair][0],
+                                    draw.k[pair][1], draw.mu[pair][1], draw.g[pair][1])
+        eq = plant.steady_state(_feasible_setpoint(plant, u_star_fraction))
+        x0 = figure5_ic(eq, grid)
+        for j in range(estimates):
+            row = slice(2 * (i * estimates + j), 2 * (i * estimates + j) + 2)
+            cases.append(AdaptiveCase(f"plant-{i}-estimate-{j}", plant, eq, x0,
+                                      start.k[row].copy(), start.mu[row].copy()))
+    return tuple(cases)
+
+
+def simulate_adaptive_cases(cases: Sequence[AdaptiveCase], zeta_hat_fn: ZetaHatFn | None = None,
+                            horizon: float = 25.0, **kwargs: Any) -> list[AdaptiveRun]:
+    """:func:`simulate_adaptive_batch` on ``cases``, all of them in one batch (one call of
+    ``zeta_hat_fn`` per step covers every case's estimates)."""
+    return simulate_adaptive_batch([c.plant for c in cases], [c.equilibrium for c in cases],
+                                   [c.x0 for c in cases], [c.k_hat0 for c in cases],
+                                   [c.mu_hat0 for c in cases], zeta_hat_fn, horizon, **kwargs)
 
 
 def adaptive_dataset(

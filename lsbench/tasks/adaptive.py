@@ -13,21 +13,49 @@ Metrics (split ``figure6``): ``final_u_error`` ``|u(T) − u*|`` and ``final_eta
 ``seconds_per_step`` (wall time of the loop over its steps, the approximator included),
 split into ``predict_time_per_step`` (inside ``predict``) and ``harness_time_per_step``
 (lsbench's own code: plant, update laws, controller gains).
+
+Split ``cases``: ``plants × estimates`` adaptive loops drawn from the paper's family with
+seed ``case_seed`` (:func:`lsbench.control.adaptive.adaptive_cases`: the closed-loop
+task's plants at ``u* = ½ min(ζ1, ζ2)``, Figure 5 starts, mismatched estimates drawn
+from the family), run as one batch: one ``predict`` call per step covers every case's
+``(k̂, μ̂)``. Per case (``per_case`` one value per case, in case order):
+
+- ``online_error_max`` (primary) and ``online_error_mean``: ``|Ĝ(k̂(t), μ̂(t)) −
+  G_LS(k̂(t), μ̂(t))|`` over both species at ``online_samples`` evenly spaced steps of
+  the case's own trajectory (the exact operator is evaluated there only, not at every
+  step: a subsample keeps it cheap, and consecutive steps differ by ``dt`` only);
+- ``final_u_error`` ``|u(T) − u*|`` and ``final_eta`` ``max_i |η_i(T)|`` (NaN where the
+  case stopped early), beside ``exact_final_u_error`` and ``exact_final_eta`` of the
+  exact-G_LS adaptive loop on the same case (computed once per case set and process);
+- ``min_u`` (min of û over the run), ``passed`` (completed, both final errors ≤ ``tol``;
+  û ≥ 0 is not asked: the exact loop's raw û dips below 0 on many family plants,
+  which ``min_u`` reports) and ``seconds_per_step`` (the batch's wall time per step and
+  case, the approximator included).
 """
 
 from __future__ import annotations
 
-from typing import Annotated, ClassVar
+from collections.abc import Sequence
+from functools import lru_cache
+from typing import Annotated, ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
 from lsbench.approximator import Approximator
-from lsbench.components import Metric
+from lsbench.components import Metric, PerCase
 from lsbench.control import DEFAULT_X1STAR0, default_plant, figure5_ic, simulate_adaptive
+from lsbench.control.adaptive import (
+    AdaptiveCase,
+    AdaptiveRun,
+    adaptive_cases,
+    simulate_adaptive_cases,
+)
+from lsbench.control.closed_loop import ZetaHatFn
 from lsbench.control.scenarios import figure6_estimates
-from lsbench.grid import age_grid
+from lsbench.grid import AgeGrid, age_grid
+from lsbench.operators import lotka_sharpe
 from lsbench.tasks import (
     LABEL_RTOL,
     LEARNED_RTOL,
@@ -59,6 +87,21 @@ _PASSED = Tolerance(atol=1e-12, why="one loop's pass (0/1): exact; its final err
                                     "behind it are judged")
 _U_SAMPLES = Tolerance(rtol=1e-3, atol=2.0, why="samples with u < 0: a sample near 0 may "
                                                  "cross it; 2 samples and 0.1 % of the count")
+# Split "cases". The online error is |ζ̂ − ζ| at the loop's estimates: label-grade ζ̂
+# moves by ZETA_ATOL and the estimates it is asked at by G ZETA_ATOL, doubled: 1e-12;
+# learned: ζ̂ moves by LEARNED_RTOL of its error, 5x that of the value itself.
+_ONLINE = Tolerance(rtol=LABEL_RTOL, atol=2 * ZETA_ATOL, learned_rtol=5 * LEARNED_RTOL,
+                    why="|ζ̂ − ζ| moves by ζ̂'s tolerance: 1e-12 label-grade; learned: 1e-2 "
+                        "of itself")
+_CASE_LOOP = Tolerance(rtol=LABEL_RTOL, atol=2 * ZETA_ATOL, learned_rtol=5 * LEARNED_RTOL,
+                       scale="cases/online_error_max",
+                       why="G δζ̂ with G <= 1: 1e-12 label-grade; learned: 1e-2 of the "
+                           "largest online error")
+_EXACT_LOOP = Tolerance(rtol=LABEL_RTOL, atol=2 * ZETA_ATOL,
+                        why="the exact-ζ loop's: G ZETA_ATOL and the loop's own rounding")
+_CASE_PASSED = Tolerance(atol=1e-12, flips=0.05,
+                         why="a case whose final error lies near tol may flip: 5 % of the "
+                             "cases (rounded down)")
 
 
 class AdaptiveOptions(TaskOptions):
@@ -69,17 +112,142 @@ class AdaptiveOptions(TaskOptions):
     A: Annotated[float, Field(gt=0.0)] | None = Field(None, description="largest age "
                                                       "(default: the suite's)")
     horizon: float = Field(25.0, gt=0.0, description="simulated time")
-    tol: float = Field(1e-2, gt=0.0, description="bound on the tail of r(η) for a pass")
+    tol: float = Field(1e-2, gt=0.0, description="bound on |u(T) − u*| and max |η(T)| "
+                       "for a pass")
+    plants: int = Field(5, ge=1, description="predator–prey pairs drawn from the paper's "
+                        "families (split cases)")
+    estimates: int = Field(4, ge=1, description="mismatched initial estimates drawn per "
+                           "plant (split cases)")
+    case_seed: int = Field(7, description="seed of the plants' and estimates' draws")
+    online_samples: int = Field(50, ge=2, description="steps at which the online error "
+                                "is evaluated against the exact operator")
+
+
+def _case_spec(name: str, title: str, unit: str = "1",
+               better: Literal["lower", "higher", "none"] = "lower",
+               tolerance: Tolerance = _CASE_LOOP, *, primary: bool = False,
+               rank_test: Literal["wilcoxon"] | None = None,
+               style: Literal["sci", "time", "fraction"] = "sci", help: str = ""
+               ) -> MetricSpec:
+    """A metric of the split ``cases``."""
+    return MetricSpec(name, title, unit, better=better, split="cases", tolerance=tolerance,
+                      primary=primary, rank_test=rank_test, style=style, help=help)
+
+
+_CASE_SPECS: tuple[MetricSpec, ...] = (
+    _case_spec("online_error_max", "online |ζ̂ − ζ| max", "1/time", tolerance=_ONLINE,
+               primary=True, rank_test="wilcoxon",
+               help="median over cases of the largest |Ĝ(k̂, μ̂) − G_LS(k̂, μ̂)| along the "
+                    "case's adaptive trajectory"),
+    _case_spec("online_error_mean", "online |ζ̂ − ζ| mean", "1/time", tolerance=_ONLINE,
+               help="median over cases of the mean online error along the trajectory"),
+    _case_spec("final_u_error", "|u(T) − u*|", "1/time",
+               help="median over cases of |u(T) − u*| at the end of the adaptive loop"),
+    _case_spec("final_eta", "max |η(T)|",
+               help="median over cases of max_i |η_i(T)| at the end of the adaptive loop"),
+    _case_spec("exact_final_u_error", "exact |u(T) − u*|", "1/time", better="none",
+               tolerance=_EXACT_LOOP,
+               help="the same for the exact-G_LS adaptive loop on the same cases"),
+    _case_spec("exact_final_eta", "exact max |η(T)|", better="none", tolerance=_EXACT_LOOP,
+               help="the same for the exact-G_LS adaptive loop on the same cases"),
+    _case_spec("min_u", "mean min u", "1/time", better="higher",
+               help="mean over cases of the smallest dilution û during the loop"),
+    _case_spec("passed", "passed", better="higher", tolerance=_CASE_PASSED, style="fraction",
+               help="share of the cases completed with both final errors within tolerance"),
+    _case_spec("seconds_per_step", "time per step", "s", tolerance=NOT_JUDGED, style="time",
+               help="wall time of the batched loop per step and case, the approximator "
+                    "included"),
+)
+
+# Bump when the simulation or the case draw changes: keys the cache of the exact runs.
+_EXACT_CODE_VERSION = "1"
+
+
+@lru_cache(maxsize=8)
+def _exact_finals(key: tuple[object, ...], cases: tuple[AdaptiveCase, ...],
+                  horizon: float) -> tuple[FloatArray, FloatArray]:
+    """The exact-ζ adaptive loop's final errors on ``cases`` (``key``: the case set's
+    options and :data:`_EXACT_CODE_VERSION`), computed once per process."""
+    finals = [_finals(case, run) for case, run in
+              zip(cases, simulate_adaptive_cases(cases, None, horizon), strict=True)]
+    return (np.array([f[0] for f in finals]), np.array([f[1] for f in finals]))
+
+
+def _finals(case: AdaptiveCase, run: AdaptiveRun) -> tuple[float, float]:
+    """``|u(T) − u*|`` and ``max_i |η_i(T)|`` of ``run`` (NaN when it stopped early)."""
+    traj = run.trajectory
+    if not traj.completed:
+        return float("nan"), float("nan")
+    return (abs(float(traj.u[-1]) - case.equilibrium.u_star),
+            float(np.max(np.abs(traj.eta[-1]))))
+
+
+def _sample_steps(steps: int, samples: int) -> NDArray[np.int64]:
+    """``samples`` evenly spaced step indices in ``[0, steps]`` (both ends included)."""
+    return np.unique(np.rint(np.linspace(0, steps, samples))).astype(np.int64)
+
+
+class _Sampled:
+    """``zeta_hat_fn`` that keeps its answers (B, 2) at the ``wanted`` steps (call i is
+    step i): the values the approximator gave, before the loop overwrites a stopped
+    case's."""
+
+    def __init__(self, fn: ZetaHatFn, wanted: NDArray[np.int64], size: int) -> None:
+        self.fn, self.wanted, self.size = fn, {int(s) for s in wanted}, size
+        self.calls = 0
+        self.answers: dict[int, FloatArray] = {}
+
+    def __call__(self, k: FloatArray, mu: FloatArray, a: FloatArray) -> FloatArray:
+        out = np.asarray(self.fn(k, mu, a), dtype=np.float64)
+        if self.calls in self.wanted:
+            self.answers[self.calls] = out.reshape(self.size, 2).copy()
+        self.calls += 1
+        return out
+
+
+def online_errors(runs: Sequence[AdaptiveRun], answers: dict[int, FloatArray],
+                  grid: AgeGrid) -> list[FloatArray]:
+    """Per run b, ``|ζ̂_i(t) − G_LS(k̂_i(t), μ̂_i(t))|`` (R, 2) at its recorded steps (the
+    steps it was still running at): ζ̂ the approximator's answer there
+    (``answers[step][b]``), the exact operator evaluated on every run's recorded
+    estimates in one call."""
+    used = []
+    for b, run in enumerate(runs):
+        index = np.rint(run.recorded_t / grid.h).astype(np.int64)
+        used.append(np.array([answers[int(s)][b] for s in index]).reshape(-1, 2))
+    k = np.concatenate([r.recorded_k for r in runs]).reshape(-1, grid.n)
+    mu = np.concatenate([r.recorded_mu for r in runs]).reshape(-1, grid.n)
+    exact = lotka_sharpe(k, mu, grid).reshape(-1, 2) if k.shape[0] else np.zeros((0, 2))
+    out, at = [], 0
+    for zeta_hat in used:
+        out.append(np.abs(zeta_hat - exact[at:at + zeta_hat.shape[0]]))
+        at += zeta_hat.shape[0]
+    return out
+
+
+def _median(values: FloatArray) -> float:
+    finite = values[np.isfinite(values)]
+    return float(np.median(finite)) if finite.size else float("nan")
+
+
+def _min(values: FloatArray) -> float:
+    finite = values[np.isfinite(values)]
+    return float(np.min(finite)) if finite.size else float("nan")
+
+
+def _mean(values: FloatArray) -> float:
+    finite = values[np.isfinite(values)]
+    return float(np.mean(finite)) if finite.size else float("nan")
 
 
 class AdaptiveTask(TaskBase[AdaptiveOptions]):
     """The adaptive closed loop with the approximator in it (see the module docstring)."""
 
     name: ClassVar[str] = "adaptive"
-    version: ClassVar[str] = "2"
+    version: ClassVar[str] = "3"
     Options: ClassVar[type[TaskOptions]] = AdaptiveOptions
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
-        MetricSpec("final_u_error", "|u(T) − u*|", "1/time", primary=True, split="figure6",
+        MetricSpec("final_u_error", "|u(T) − u*|", "1/time", split="figure6",
                    tolerance=_LOOP,
                    help="|u(T) − u*| at the end of the adaptive loop"),
         MetricSpec("final_eta", "max |η(T)|", split="figure6", tolerance=_LOOP,
@@ -97,6 +265,7 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
         MetricSpec("seconds_per_step", "time per step", "s", split="figure6", style="time",
                    tolerance=NOT_JUDGED,
                    help="wall time of the loop per step, the approximator included"),
+        *_CASE_SPECS,
         MetricSpec("u_violations", "u < 0 samples", board=False, tolerance=_U_SAMPLES),
         MetricSpec("predict_time_per_step", "predict time per step", "s", style="time",
                    board=False, tolerance=NOT_JUDGED),
@@ -109,13 +278,57 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
         opts = self.options
         grid = age_grid(opts.A if opts.A is not None else context.suite.dataset.A,
                         opts.n if opts.n is not None else context.suite.dataset.n)
-        plant = default_plant(grid)
-        eq = plant.steady_state(DEFAULT_X1STAR0)
-        k_hat0, mu_hat0 = figure6_estimates(grid)
 
         def zeta_hat(k: FloatArray, mu: FloatArray, a: FloatArray) -> FloatArray:
             return checked_predict(approximator, k, mu, a)
 
+        return [*self._figure6(zeta_hat, grid), *self._cases(zeta_hat, grid)]
+
+    def _cases(self, zeta_hat: ZetaHatFn, grid: AgeGrid) -> list[Metric]:
+        """The split ``cases`` (module docstring): the batch of family cases."""
+        opts = self.options
+        cases = adaptive_cases(opts.plants, opts.estimates, opts.case_seed, grid.n, grid.A)
+        key = (opts.plants, opts.estimates, opts.case_seed, grid.n, grid.A, opts.horizon,
+               _EXACT_CODE_VERSION)
+        exact_u, exact_eta = _exact_finals(key, cases, opts.horizon)
+        steps = max(1, round(opts.horizon / grid.h))
+        sampled = _sample_steps(steps, opts.online_samples)
+        sampler = _Sampled(zeta_hat, sampled, len(cases))
+        runs = simulate_adaptive_cases(cases, sampler, opts.horizon,
+                                       record_steps=[sampled] * len(cases))
+        errors = online_errors(runs, sampler.answers, grid)
+        finals = np.array([_finals(c, r) for c, r in zip(cases, runs, strict=True)])
+        values = {
+            "online_error_max": np.array([e.max() if e.size else np.nan for e in errors]),
+            "online_error_mean": np.array([e.mean() if e.size else np.nan for e in errors]),
+            "final_u_error": finals[:, 0], "final_eta": finals[:, 1],
+            "exact_final_u_error": exact_u, "exact_final_eta": exact_eta,
+            "min_u": np.array([_min(r.trajectory.u) for r in runs]),
+            "passed": np.array([float(bool(np.isfinite(f).all() and f.max() <= opts.tol))
+                                for f in finals]),
+        }
+        metrics = [self._case_metric(name, v) for name, v in values.items()]
+        seconds = sum(r.seconds for r in runs)
+        metrics.append(Metric(name="seconds_per_step", value=seconds / (steps * len(runs)),
+                              unit="s", split="cases", better="lower"))
+        return [m for m in metrics if m is not None]
+
+    def _case_metric(self, name: str, values: FloatArray) -> Metric | None:
+        """``name`` over the cases by its declared kind, or None when no case measured it."""
+        spec = next(m for m in _CASE_SPECS if m.name == name)
+        kind = {"min_u": "mean", "passed": "share"}.get(name, "median")
+        value = _mean(values) if kind in ("mean", "share") else _median(values)
+        if not np.isfinite(value):
+            return None
+        return Metric(name=name, value=value, unit=spec.unit, split="cases",
+                      better=spec.better, per_case=PerCase.encode(kind, values))
+
+    def _figure6(self, zeta_hat: ZetaHatFn, grid: AgeGrid) -> list[Metric]:
+        """The split ``figure6`` (module docstring): the one Figure 6 loop."""
+        opts = self.options
+        plant = default_plant(grid)
+        eq = plant.steady_state(DEFAULT_X1STAR0)
+        k_hat0, mu_hat0 = figure6_estimates(grid)
         run = simulate_adaptive(plant, eq, figure5_ic(eq, grid), k_hat0, mu_hat0, zeta_hat,
                                 opts.horizon)
         traj = run.trajectory

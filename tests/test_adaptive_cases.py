@@ -1,0 +1,141 @@
+"""The adaptive task's family cases (split ``cases``): the draw, the batch, the scores."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+import pytest
+from numpy.typing import ArrayLike, NDArray
+
+from lsbench.approximator import Approximator
+from lsbench.components import Metric
+from lsbench.control.adaptive import adaptive_cases, simulate_adaptive_cases
+from lsbench.data.families import sample_paper_family
+from lsbench.grid import age_grid
+from lsbench.operators import lotka_sharpe
+from lsbench.tasks import TaskContext
+from lsbench.tasks.adaptive import AdaptiveOptions, AdaptiveTask, _exact_finals
+
+N, HORIZON = 51, 2.0  # 100 steps of dt = 0.02
+OPTIONS = AdaptiveOptions(n=N, horizon=HORIZON, plants=3, estimates=2, online_samples=10)
+
+
+class Exact(Approximator):
+    """The exact operator under another name, counting its calls and rows."""
+
+    name: ClassVar[str] = "exact-again"
+
+    def __init__(self, shift: float = 0.0) -> None:
+        super().__init__()
+        self.shift = shift
+        self.rows: list[int] = []
+
+    def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
+        self.rows.append(np.shape(k)[0])
+        return lotka_sharpe(k, mu, a) + self.shift
+
+
+def _cases(metrics: list[Metric]) -> dict[str, Metric]:
+    return {m.name: m for m in metrics if m.split == "cases"}
+
+
+@pytest.fixture
+def exact_metrics(task_context: TaskContext) -> dict[str, Metric]:
+    return _cases(AdaptiveTask(OPTIONS).run(Exact(), task_context, 0))
+
+
+class Poisoned(Exact):
+    """Exact, but case 1 (rows 2 and 3 of the batch) gets a ζ̂ its gains cannot use."""
+
+    def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
+        z = super().predict(k, mu, a)
+        if z.size == 2 * OPTIONS.plants * OPTIONS.estimates:
+            z[2:4] = -800.0
+        return z
+
+
+def test_cases_are_plants_times_estimates_from_the_closed_loop_draw() -> None:
+    cases = adaptive_cases(3, 2, 7, N)
+    assert len(cases) == 6 and adaptive_cases(3, 2, 7, N) is cases
+    assert [c.name for c in cases[:3]] == ["plant-0-estimate-0", "plant-0-estimate-1",
+                                           "plant-1-estimate-0"]
+    # The closed-loop task's plants: sample_paper_family(2 plants, seed), paired.
+    draw = sample_paper_family(6, 7, age_grid(1.0, N))
+    np.testing.assert_array_equal(cases[2].plant.k[1], draw.k[3])
+    np.testing.assert_array_equal(cases[2].plant.mu[0], draw.mu[2])
+    assert cases[2].plant is cases[3].plant
+    # Mismatched: each case's estimates are other draws, different from case to case.
+    assert not np.allclose(cases[0].k_hat0, cases[0].plant.k)
+    assert not np.allclose(cases[0].mu_hat0, cases[1].mu_hat0)
+    for case in cases:
+        assert case.equilibrium.u_star == pytest.approx(0.5 * min(case.plant.zeta()),
+                                                        rel=1e-9)
+    other = adaptive_cases(3, 2, 8, N)
+    assert not np.allclose(other[0].k_hat0, cases[0].k_hat0)
+
+
+def test_one_predict_call_per_step_covers_every_case() -> None:
+    cases = adaptive_cases(3, 2, 7, N)
+    fn = Exact()
+    simulate_adaptive_cases(cases, fn.predict, 0.1)  # 5 steps, 6 calls
+    assert fn.rows == [2 * len(cases)] * 6
+
+
+def test_exact_zeta_under_another_name_matches_the_exact_loop(exact_metrics) -> None:
+    m = exact_metrics
+    assert m["online_error_max"].per_case.count == 6
+    assert np.max(m["online_error_max"].per_case.values()) <= 1e-12
+    assert np.max(m["online_error_mean"].per_case.values()) <= 1e-12
+    for name in ("final_u_error", "final_eta"):
+        np.testing.assert_allclose(m[name].per_case.values(),
+                                   m[f"exact_{name}"].per_case.values(), rtol=0, atol=1e-9)
+        assert np.isfinite(m[name].per_case.values()).all()
+
+
+def test_a_shifted_operator_has_its_shift_as_online_error(task_context, exact_metrics) -> None:
+    m = _cases(AdaptiveTask(OPTIONS).run(Exact(shift=1e-3), task_context, 0))
+    np.testing.assert_allclose(m["online_error_max"].per_case.values(), 1e-3, rtol=1e-9)
+    np.testing.assert_allclose(m["online_error_mean"].per_case.values(), 1e-3, rtol=1e-9)
+    assert m["online_error_max"].value == pytest.approx(1e-3, rel=1e-9)
+    # The exact loop's finals are the same numbers whatever approximator asked for them.
+    np.testing.assert_array_equal(m["exact_final_eta"].per_case.values(),
+                                  exact_metrics["exact_final_eta"].per_case.values())
+    assert not np.allclose(m["final_eta"].per_case.values(),
+                           exact_metrics["final_eta"].per_case.values(), rtol=1e-6, atol=0)
+
+
+def test_the_exact_runs_are_computed_once_per_case_set(task_context) -> None:
+    AdaptiveTask(OPTIONS).run(Exact(), task_context, 0)
+    hits = _exact_finals.cache_info().hits
+    AdaptiveTask(OPTIONS).run(Exact(), task_context, 0)
+    assert _exact_finals.cache_info().hits == hits + 1
+
+
+def test_the_cases_split_is_primary_ranked_by_wilcoxon_with_per_case_kinds(
+        exact_metrics) -> None:
+    primary = [s for s in AdaptiveTask.metrics if s.primary]
+    assert [(s.name, s.split, s.rank_test) for s in primary] == [
+        ("online_error_max", "cases", "wilcoxon")]
+    kinds = {name: m.per_case.kind for name, m in exact_metrics.items()
+             if m.per_case is not None}
+    assert kinds == {"online_error_max": "median", "online_error_mean": "median",
+                     "final_u_error": "median", "final_eta": "median",
+                     "exact_final_u_error": "median", "exact_final_eta": "median",
+                     "min_u": "mean", "passed": "share"}
+    m = exact_metrics
+    assert m["min_u"].value == pytest.approx(np.mean(m["min_u"].per_case.values()))
+    assert m["final_eta"].value == pytest.approx(np.median(m["final_eta"].per_case.values()))
+    assert m["seconds_per_step"].value > 0
+    assert AdaptiveTask.version == "3"
+
+
+def test_a_case_that_stops_is_not_measured_and_fails(task_context) -> None:
+    lenient = OPTIONS.model_copy(update={"tol": 10.0})  # every completed case passes
+    m = _cases(AdaptiveTask(lenient).run(Poisoned(), task_context, 0))
+    final = m["final_u_error"].per_case.values()
+    assert np.isnan(final[1]) and np.isfinite(np.delete(final, 1)).all()
+    assert m["passed"].per_case.values().tolist() == [1.0, 0.0, 1.0, 1.0, 1.0, 1.0]
+    assert m["final_u_error"].value == pytest.approx(np.median(np.delete(final, 1)))
+    # Its online error is measured at the steps it reached (step 0: ζ̂ = -800).
+    assert m["online_error_max"].per_case.values()[1] > 100
