@@ -11,7 +11,10 @@ Every board format (Markdown README, terminal, web page) prints them after the t
   plants and cases per plant the table rests on;
 - :func:`violation_captions`: the cases each row reports as ``theorem_violation`` or
   ``invariance_violation`` (one metric per case, the split naming the case), "none"
-  when the task declares them and no row has one.
+  when the task declares them and no row has one;
+- :func:`delta_findings`: for the suite's notes, which error measure predicts the closed
+  loop's per-plant offset, δ = |e1| + |e2| or |e1 − e2| (split ``delta``: Spearman rank
+  correlations with their intervals, the fitted slopes, how loose μ_c is).
 
 :func:`task_notes` reads every registered task's notes from a registry, for the faces.
 """
@@ -32,6 +35,7 @@ if TYPE_CHECKING:
 __all__ = [
     "VIOLATIONS",
     "Notes",
+    "delta_findings",
     "filled_notes",
     "plants_caption",
     "table_captions",
@@ -44,8 +48,8 @@ Notes = Mapping[str, Sequence[str]]
 
 # The per-case violation metrics the closed loop reports, and how a caption names them.
 VIOLATIONS: dict[str, str] = {
-    "theorem_violation": "Covered cases where Theorem 1's bound failed (u < 0 or r(η) "
-                         "above β_c + μ_c)",
+    "theorem_violation": "Covered cases where Theorem 2's promise failed (u < 0, or r(η) "
+                         "above β_c + μ_c; thm-spas)",
     "invariance_violation": "Covered cases that left Ω_c (η(t) outside the level set of "
                             "V1(η0))",
 }
@@ -137,3 +141,58 @@ def table_captions(rows: Sequence[BoardRow], declared: Sequence[MetricSpec],
     plants = plants_caption(rows)
     return ([plants] if plants else []) + violation_captions(rows, declared) \
         + filled_notes(notes, rows)
+
+
+# The closed loop's split "delta", and the two error measures it correlates the offset with.
+DELTA_SPLIT = "delta"
+_MEASURES = (("delta", "δ = |e1| + |e2|"), ("ediff", "|e1 − e2|"))
+
+
+def _rho(row: BoardRow, measure: str) -> tuple[float, float, float] | None:
+    key = f"{DELTA_SPLIT}/spearman_{measure}"
+    found = [row.metrics.get(k) for k in (key, f"{key}_lo", f"{key}_hi")]
+    if any(v is None for v in found):
+        return None
+    rho, lo, hi = (float(v) for v in found if v is not None)
+    return rho, lo, hi
+
+
+def _verdict(rhos: dict[str, tuple[float, float, float]]) -> str:
+    """Which measure predicts the offset: the one whose interval lies wholly above the
+    other's; "not separated" when the intervals overlap (the larger ρ is named)."""
+    (a, (ra, la, ha)), (b, (rb, lb, hb)) = rhos.items()
+    names = dict(_MEASURES)
+    if la > hb:
+        return f"{names[a]} predicts the offset better (the intervals do not overlap)"
+    if lb > ha:
+        return f"{names[b]} predicts the offset better (the intervals do not overlap)"
+    larger = names[a] if ra >= rb else names[b]
+    return f"the two are not separated (the intervals overlap; ρ is larger for {larger})"
+
+
+def delta_findings(rows: Sequence[BoardRow]) -> list[str]:
+    """One sentence per closed-loop approximator row that reports both Spearman
+    correlations of split ``delta``: ρ of the per-plant offset with δ and with |e1 − e2|
+    and their 95 % intervals (bootstrap over plants), which one predicts the offset, the
+    slopes through 0, and μ_c's looseness (``mu_c_looseness``) where measured."""
+    out = []
+    for row in rows:
+        if row.task != "closed-loop" or row.reference:
+            continue
+        rhos = {m: r for m, _ in _MEASURES if (r := _rho(row, m)) is not None}
+        if len(rhos) != len(_MEASURES):
+            continue
+        said = "; ".join(f"with {label}: ρ = {rhos[m][0]:.2f} [{rhos[m][1]:.2f}, "
+                         f"{rhos[m][2]:.2f}]" for m, label in _MEASURES)
+        text = (f"Closed loop, {display_name(row_title(row), row.reference)}: Spearman "
+                f"correlation of the per-plant offset {said}: {_verdict(rhos)}.")
+        slopes = [(label, row.metrics.get(f"{DELTA_SPLIT}/slope_{m}")) for m, label in _MEASURES]
+        if all(v is not None for _, v in slopes):
+            text += " Slopes through 0: " + ", ".join(
+                f"{v:.3g} on {label}" for label, v in slopes) + "."
+        loose = row.metrics.get(f"{DELTA_SPLIT}/mu_c_looseness")
+        if loose is not None:
+            text += (f" The theorem's μ_c(δ_i) is a median {loose:.3g}× the measured "
+                     "offset.")
+        out.append(text)
+    return out

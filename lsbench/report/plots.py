@@ -7,6 +7,8 @@ reproducible: inputs are sorted, text a plugin supplies is never parsed as matht
 
 - :func:`pareto_figure`: test max |e| against batch-1 latency, with the Pareto front;
 - :func:`ecdf_figure`: COCO-style fraction of cases solved to precision ε;
+- :func:`delta_figure`: the closed loop's per-plant offset against δ = |e1| + |e2| and
+  against |e1 − e2|, with the theorem's μ_c(δ) and the fitted slopes;
 - :func:`trajectory_figure`: closed-loop x1, x2 and u over time for one plant (the
   reference's trajectory against each approximator's, like the paper's Figure 5);
 - :func:`lipschitz_figure`: distribution of empirical Lipschitz quotients against
@@ -32,7 +34,10 @@ from lsbench.report.format import metric_label, metric_spec, unit_suffix
 from lsbench.storage.records import MetricRecord, Record
 
 __all__ = [
+    "DELTA_METRIC",
+    "MU_C_METRIC",
     "TRAJECTORY_METRIC",
+    "delta_figure",
     "ecdf_figure",
     "lipschitz_figure",
     "pareto_figure",
@@ -213,6 +218,79 @@ def trajectory_figure(records: Sequence[Record], path: Path) -> bool:
             ax.set(xlabel="t", ylabel=label)
         _legend(axes[0][0], loc="best", fontsize=7)
         fig.suptitle(f"Closed loop, {plant or 'plant'}: reference against each approximator",
+                     parse_math=False)
+    return True
+
+
+# Closed loop, split "delta": one point per plant, and the theorem's μ_c on a δ grid.
+DELTA_METRIC, MU_C_METRIC = "delta_effect", "mu_c_curve"
+_DELTA_PANELS = (("delta", "slope_delta", "δ = |e1| + |e2|"),
+                 ("e_diff", "slope_ediff", "|e1 − e2|"))
+
+
+def _positive(xs: Sequence[float], ys: Sequence[float]) -> tuple[list[float], list[float]]:
+    """The points a log–log axis can show (both coordinates > 0)."""
+    kept = [(x, y) for x, y in zip(xs, ys, strict=True) if x > 0 and y > 0]
+    return [x for x, _ in kept], [y for _, y in kept]
+
+
+def _mu_c_curve(ok: list[MetricRecord]) -> dict[str, tuple[float, ...]] | None:
+    """The ``mu_c_curve`` series of the reference's row, else of the first that has one."""
+    curves = sorted((r for r in ok if r.cell.task == "closed-loop"
+                     and r.metric.name == MU_C_METRIC and r.metric.series
+                     and {"delta", "mu_c"} <= set(r.metric.series)),
+                    key=lambda r: (not r.cell.reference, r.cell.row_name))
+    return curves[0].metric.series if curves else None
+
+
+def delta_figure(records: Sequence[Record], path: Path) -> bool:
+    """The closed loop's offset against the approximator's errors, per plant (practical
+    stability, Theorem 2, thm-spas, with δ = |e1| + |e2|): two log–log panels, the
+    per-plant offset (the
+    tail of r(η) under the approximate controller minus the exact one's, 1/time) against
+    δ_i = |e1| + |e2| (left) and against |e1 − e2| (right), one colour per approximator
+    row (the reference has δ = 0 and is left out), each with its least-squares slope
+    through 0 (``slope_delta``, ``slope_ediff``) drawn and named in the legend. The left
+    panel overlays the theorem's μ_c(δ) on the default plant (``mu_c_curve``) and, dotted,
+    the offset predicted there from the closed-loop equilibrium. Points with a
+    coordinate <= 0 cannot be drawn on a log axis and are left out."""
+    ok = _first_seed(_ok(records))
+    points = [r for r in ok if r.cell.task == "closed-loop" and not r.cell.reference
+              and r.metric.name == DELTA_METRIC and r.metric.series
+              and {"delta", "e_diff", "offset"} <= set(r.metric.series)]
+    if not any(_positive(r.metric.series["delta"], r.metric.series["offset"])[0]
+               for r in points if r.metric.series):
+        return False
+    slopes = {key: _mean(_ok(records), "closed-loop", f"delta/{key}")
+              for _, key, _ in _DELTA_PANELS}
+    colors = _colors(records)
+    curve = _mu_c_curve(ok)
+    with _figure(path, 1, 2, size=(11.0, 4.4)) as (fig, axes):
+        for ax, (x_key, slope_key, label) in zip(axes[0], _DELTA_PANELS, strict=True):
+            for r in points:
+                series = r.metric.series
+                assert series is not None
+                xs, ys = _positive(series[x_key], series["offset"])
+                name = r.cell.row_name
+                slope = slopes[slope_key].get(name)
+                ax.scatter(xs, ys, s=14, color=colors[name], alpha=0.8, zorder=3,
+                           label=name if slope is None else f"{name} (slope {slope:.3g})")
+                if slope is not None and slope > 0 and xs:
+                    ends = [min(xs), max(xs)]
+                    ax.plot(ends, [slope * x for x in ends], color=colors[name],
+                            linewidth=1.0, zorder=2)
+            if x_key == "delta" and curve is not None:
+                xs, ys = _positive(curve["delta"], curve["mu_c"])
+                ax.plot(xs, ys, label="μ_c(δ) of Theorem 2 (default plant)", **_REFERENCE)
+                if "offset" in curve:
+                    xs, ys = _positive(curve["delta"], curve["offset"])
+                    ax.plot(xs, ys, color="grey", linestyle=":", linewidth=1.6,
+                            label="predicted offset (default plant)")
+            ax.set(xscale="log", yscale="log", xlabel=f"{label} (1/time)",
+                   ylabel="offset: tail r(η), approximate − exact (1/time)",
+                   title=f"offset against {label}")
+            _legend(ax, loc="best", fontsize=7)
+        fig.suptitle("Closed loop: offset per plant against the approximation error",
                      parse_math=False)
     return True
 

@@ -34,7 +34,7 @@ from lsbench.atomic import write_atomic
 from lsbench.errors import InputError, validation_problem
 from lsbench.render import csv_safe, md_escape, render_md
 from lsbench.report import plots
-from lsbench.report.captions import Notes, filled_notes, task_notes
+from lsbench.report.captions import Notes, delta_findings, filled_notes, task_notes
 from lsbench.report.html import read_published, render_index, render_suite_page
 from lsbench.report.leaderboard import (
     LEGEND,
@@ -73,6 +73,8 @@ FIGURES: dict[str, tuple[str, Draw]] = {
     "ecdf_abs_error.png": ("ECDF of |e|", plots.ecdf_figure),
     "closed_loop_trajectories.png": ("Closed-loop trajectories",
                                      _undeclared(plots.trajectory_figure)),
+    "delta_effect.png": ("Closed loop: offset per plant against δ = |e1| + |e2| and "
+                         "|e1 − e2|, with μ_c(δ)", _undeclared(plots.delta_figure)),
     "lipschitz_quotients.png": ("Lipschitz quotients", _undeclared(plots.lipschitz_figure)),
     "rank_groups.png": ("Rank groups (paired tests, Holm, α = 0.05)", plots.rank_figure),
     "sweeps.png": ("Sweeps: error against the swept option", sweep_figure),
@@ -258,7 +260,8 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path,
             written.append(path)
         elif path.exists():
             path.unlink()  # a figure from an older store must not outlive its data
-    readme = _readme(suite, ordered, rows, figures, declarations, notes)
+    findings = delta_findings(rows)
+    readme = _readme(suite, ordered, rows, figures, declarations, notes, findings)
     for name, content in (("README.md", readme),
                           ("results.csv", _results_csv(ordered)),
                           ("results.json", text)):
@@ -267,7 +270,7 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path,
     # The web page: the same boards, sortable and filterable (lsbench.report.html).
     _write(folder / "index.html", render_suite_page(
         suite, ordered, rows, figures, declarations,
-        captions={n: FIGURES[n][0] for n in figures}, notes=notes))
+        captions={n: FIGURES[n][0] for n in figures}, notes=notes, findings=findings))
     written.append(folder / "index.html")
     return sorted(written)
 
