@@ -64,3 +64,18 @@ def test_an_unknown_train_split_is_refused() -> None:
             "name": "s", "dataset": {"splits": {"train": {}, "val": {}, "test": {}}},
             "approximators": [{"name": "newton"}, {"name": "fno", "train_split": "nope"}],
             "tasks": [{"name": "accuracy"}]})
+
+
+def test_training_choices_enter_the_cell_key() -> None:
+    # Two sizes of one approximator are two cells; a configuration without them keeps
+    # the key it had before they existed.
+    from lsbench.execution.plan import key_inputs
+    from lsbench.storage.records import options_hash
+    from lsbench.suites import TaskSpec
+
+    task = TaskSpec(name="accuracy")
+    plain, small, big = (ApproximatorSpec(name="fno", train_size=n) for n in (None, 250, 500))
+    hashes = {options_hash({}, key_inputs(s, task)) for s in (plain, small, big)}
+    assert len(hashes) == 3
+    before = options_hash({}, {"fit": {}, "max_cases": None, "task": task.model_dump(mode="json")})
+    assert options_hash({}, key_inputs(plain, task)) == before

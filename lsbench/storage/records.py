@@ -176,11 +176,18 @@ class FailureRecord(FrozenModel):
 Record = MetricRecord | FailureRecord
 
 
+# Key inputs a configuration sets only when it chooses its own training data: present,
+# they enter the hash; absent, the hash is the one cells had before they existed.
+_TRAINING_INPUTS = ("train_split", "train_size")
+
+
 def options_hash(options: dict[str, Any], key_inputs: dict[str, Any]) -> str:
-    """The ``options_hash`` of a cell: approximator options, ``fit``, ``max_cases``, task."""
-    return stable_hash({"options": options, "fit": key_inputs.get("fit"),
-                        "max_cases": key_inputs.get("max_cases"),
-                        "task": key_inputs.get("task")})
+    """The ``options_hash`` of a cell: approximator options, ``fit``, ``max_cases``, task,
+    and ``train_split``/``train_size`` when the configuration sets them."""
+    hashed = {"options": options, "fit": key_inputs.get("fit"),
+              "max_cases": key_inputs.get("max_cases"), "task": key_inputs.get("task")}
+    hashed.update({k: key_inputs[k] for k in _TRAINING_INPUTS if key_inputs.get(k) is not None})
+    return stable_hash(hashed)
 
 
 AnyRecord = Annotated[MetricRecord | FailureRecord, Field(discriminator="status")]
