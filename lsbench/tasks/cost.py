@@ -11,12 +11,22 @@ Metrics (the hardware is in every record's provenance):
   ``throughput_batch`` cases (the best of up to ``throughput_repeats`` calls, as timeit
   advises: slower calls measure interference, not the code). A probe call on a small
   batch estimates the cost per case, and the batch is cut so that the repeats fit in
-  ``time_budget_s``; ``throughput_batch`` and ``throughput_repeats`` record what was
-  used (the batch is smaller too when the approximator spec caps cases);
+  ``time_budget_s`` together with the exact solver's calls beside them;
+  ``throughput_batch`` and ``throughput_repeats`` record what was used (the batch is
+  smaller too when the approximator spec caps cases);
 - ``peak_traced_memory_bytes``: peak of Python and numpy allocations during one
   such call (tracemalloc; memory a native library allocates itself, such as
   torch's, is not traced), and ``max_rss_bytes``: the process's resident-set high-water
   mark after it (``getrusage``; process-wide, so an upper bound);
+- ``speedup_batch1`` and ``speedup_large``: the exact solver's time over the
+  approximator's, on one case (the medians, as the latency) and on the throughput batch
+  (the bests, as the throughput); above 1 the approximator is faster than solving
+  eq. ``Lotkasharpe``, which is the point of learning G_LS. The exact solver is lsbench's
+  labeller, :func:`lsbench.operators.lotka_sharpe`, timed in the same cell on the same
+  inputs (k, mu (B, n) on the split's grid; B = 1 and B = ``throughput_batch``), each
+  of its calls right after the approximator's: whatever else the machine does then
+  slows both, so the ratio measures the two solvers, not the moment.
+  ``exact_latency_batch1_s`` and ``exact_throughput_per_s`` are its own times;
 - ``parameter_count``: when the approximator exposes one (an integer attribute or
   method ``parameter_count``, or a torch module in ``module``, ``model`` or ``net``);
 - ``device``: where predict ran, 1 on a CUDA device and 0 on the CPU, with the device's
@@ -34,11 +44,12 @@ from collections.abc import Callable
 from typing import ClassVar
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from pydantic import Field
 
 from lsbench.approximator import Approximator
 from lsbench.components import Metric
+from lsbench.operators import lotka_sharpe
 from lsbench.tasks import (
     NOT_JUDGED,
     MetricSpec,
@@ -72,7 +83,8 @@ class CostOptions(TaskOptions):
                                   "throughput call")
     throughput_repeats: int = Field(3, ge=1, description="throughput calls (the best counts)")
     time_budget_s: float = Field(5.0, gt=0.0, description="seconds the latency calls, and "
-                                 "the throughput calls, may each take")
+                                 "the throughput calls, may each take (with the exact "
+                                 "solver's calls beside them)")
     probe_batch: int = Field(64, ge=1, description="cases of the probe call that sizes the "
                              "throughput batch")
 
@@ -97,6 +109,22 @@ def _max_rss_bytes() -> int:
     return int(usage if sys.platform == "darwin" else usage * 1024)
 
 
+class _ExactSolver(Approximator):
+    """lsbench's labeller, :func:`lsbench.operators.lotka_sharpe` (eq. ``Lotkasharpe``), as
+    an approximator: timed through :func:`checked_predict` like the one it is compared
+    with, so that both pay the same output checks."""
+
+    name = "lotka-sharpe"
+    kind = "numeric"
+
+    def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> FloatArray:
+        """ζ (B,) for k, mu (B, n) on the grid ``a`` (n,), in 1/time."""
+        return lotka_sharpe(k, mu, a)
+
+
+_EXACT = _ExactSolver()
+
+
 def _timed(call: Callable[[], object]) -> float:
     start = time.perf_counter()
     call()
@@ -104,17 +132,28 @@ def _timed(call: Callable[[], object]) -> float:
 
 
 class CostTask(TaskBase[CostOptions]):
-    """Fit time, latency, throughput, memory and size (see the module docstring)."""
+    """Fit time, latency, throughput, speed-ups over the exact solver, memory and size (see
+    the module docstring)."""
 
     name: ClassVar[str] = "cost"
-    version: ClassVar[str] = "2"
+    version: ClassVar[str] = "3"
     Options: ClassVar[type[TaskOptions]] = CostOptions
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
+        MetricSpec("speedup_batch1", "speed-up (batch 1)", better="higher", headline=40,
+                   tolerance=NOT_JUDGED,
+                   help="the exact solver's batch-1 latency over the approximator's, timed "
+                        "in the same cell on the same case: > 1 means faster than the "
+                        "exact solver"),
+        MetricSpec("speedup_large", "speed-up (large batch)", better="higher", headline=41,
+                   tolerance=NOT_JUDGED,
+                   help="the exact solver's time on the throughput batch over the "
+                        "approximator's, same cell, same cases: > 1 means faster than the "
+                        "exact solver"),
         MetricSpec("latency_batch1_s", "latency (batch 1)", "s", primary=True, style="time",
-                   headline=40, headline_title="latency", tolerance=NOT_JUDGED,
+                   headline=42, headline_title="latency", tolerance=NOT_JUDGED,
                    help="median wall time of one predict call on a single case"),
         MetricSpec("throughput_per_s", "throughput", "1/s", better="higher", style="rate",
-                   headline=41, tolerance=NOT_JUDGED,
+                   headline=43, tolerance=NOT_JUDGED,
                    help="cases per second of predict on a large batch (best of repeats; "
                         "a smaller batch for baselines whose cases the suite caps: see "
                         "throughput_batch in results.csv)"),
@@ -136,15 +175,19 @@ class CostTask(TaskBase[CostOptions]):
         MetricSpec("max_rss_bytes", "max RSS", "bytes", style="bytes", board=False,
                    tolerance=NOT_JUDGED),
         MetricSpec("device", "on CUDA", better="none", board=False, tolerance=_MACHINE),
+        MetricSpec("exact_latency_batch1_s", "exact latency (batch 1)", "s", style="time",
+                   board=False, tolerance=NOT_JUDGED),
+        MetricSpec("exact_throughput_per_s", "exact throughput", "1/s", better="higher",
+                   style="rate", board=False, tolerance=NOT_JUDGED),
     )
 
 
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
         opts = self.options
         a, k, mu, _ = context.cases(context.task.splits[0])
-        latencies = self._latencies(approximator, k[:1], mu[:1], a)
+        latencies, exact_latencies = self._latencies(approximator, k[:1], mu[:1], a)
         cap = min(opts.throughput_batch, context.approximator.max_cases or opts.throughput_batch)
-        batch, times = self._throughput(approximator, k, mu, a, cap)
+        batch, times, exact_times = self._throughput(approximator, k, mu, a, cap)
         big_k, big_mu = _filled(k, mu, batch)
         tracemalloc.start()
         try:
@@ -153,11 +196,18 @@ class CostTask(TaskBase[CostOptions]):
         finally:
             tracemalloc.stop()
         device = str(getattr(approximator, "device_name", "cpu"))
+        latency, exact_latency = float(np.median(latencies)), float(np.median(exact_latencies))
+        best, exact_best = max(min(times), 1e-12), max(min(exact_times), 1e-12)
         metrics = [
-            Metric(name="latency_batch1_s", value=float(np.median(latencies)), unit="s"),
-            Metric(name="latency_repeats", value=float(len(latencies)), better="none"),
-            Metric(name="throughput_per_s", value=batch / max(min(times), 1e-12), unit="1/s",
+            Metric(name="speedup_batch1", value=exact_latency / max(latency, 1e-12),
                    better="higher"),
+            Metric(name="speedup_large", value=exact_best / best, better="higher"),
+            Metric(name="exact_latency_batch1_s", value=exact_latency, unit="s"),
+            Metric(name="exact_throughput_per_s", value=batch / exact_best, unit="1/s",
+                   better="higher"),
+            Metric(name="latency_batch1_s", value=latency, unit="s"),
+            Metric(name="latency_repeats", value=float(len(latencies)), better="none"),
+            Metric(name="throughput_per_s", value=batch / best, unit="1/s", better="higher"),
             Metric(name="throughput_batch", value=float(batch), better="none"),
             Metric(name="throughput_repeats", value=float(len(times)), better="none"),
             Metric(name="peak_traced_memory_bytes", value=float(peak), unit="bytes"),
@@ -173,33 +223,46 @@ class CostTask(TaskBase[CostOptions]):
         return metrics
 
     def _latencies(self, approximator: Approximator, k: FloatArray, mu: FloatArray,
-                   a: FloatArray) -> list[float]:
-        """Batch-1 call times: up to ``repeats`` within the budget (at least one)."""
+                   a: FloatArray) -> tuple[list[float], list[float]]:
+        """Batch-1 call times of the approximator and of the exact solver, in pairs: up to
+        ``repeats`` pairs within the budget (at least one)."""
         opts = self.options
+        # The exact solver is the yardstick, not the subject: one untimed call, whatever
+        # the warmup, so that its JIT compilation never enters its time.
+        checked_predict(_EXACT, k, mu, a)
         for _ in range(opts.warmup):
             checked_predict(approximator, k, mu, a)
+            checked_predict(_EXACT, k, mu, a)
         deadline = time.perf_counter() + opts.time_budget_s
         times: list[float] = []
+        exact: list[float] = []
+        # Each exact call right after the approximator's: a load on the machine (other
+        # processes, frequency scaling) then slows both, and their ratio stays fair.
         while len(times) < opts.repeats and (not times or time.perf_counter() < deadline):
             times.append(_timed(lambda: checked_predict(approximator, k, mu, a)))
-        return times
+            exact.append(_timed(lambda: checked_predict(_EXACT, k, mu, a)))
+        return times, exact
 
     def _throughput(self, approximator: Approximator, k: FloatArray, mu: FloatArray,
-                    a: FloatArray, cap: int) -> tuple[int, list[float]]:
-        """The batch that fits ``throughput_repeats`` calls in the budget, and its times."""
+                    a: FloatArray, cap: int) -> tuple[int, list[float], list[float]]:
+        """The batch that fits ``throughput_repeats`` pairs of calls (the approximator's,
+        then the exact solver's) in the budget, and both's times on it."""
         opts = self.options
         probe = min(cap, opts.probe_batch)
         probe_k, probe_mu = _filled(k, mu, probe)
-        per_case = _timed(lambda: checked_predict(approximator, probe_k, probe_mu, a)) / probe
+        per_case = (_timed(lambda: checked_predict(approximator, probe_k, probe_mu, a))
+                    + _timed(lambda: checked_predict(_EXACT, probe_k, probe_mu, a))) / probe
         fits = int(opts.time_budget_s / max(per_case * opts.throughput_repeats, 1e-12))
         batch = max(probe, min(cap, fits))
         big_k, big_mu = _filled(k, mu, batch)
         deadline = time.perf_counter() + opts.time_budget_s
         times: list[float] = []
+        exact: list[float] = []
         while len(times) < opts.throughput_repeats and (
-                not times or time.perf_counter() + times[-1] <= deadline):
+                not times or time.perf_counter() + times[-1] + exact[-1] <= deadline):
             times.append(_timed(lambda: checked_predict(approximator, big_k, big_mu, a)))
-        return batch, times
+            exact.append(_timed(lambda: checked_predict(_EXACT, big_k, big_mu, a)))
+        return batch, times, exact
 
 
 def _filled(k: FloatArray, mu: FloatArray, batch: int) -> tuple[FloatArray, FloatArray]:
