@@ -8,6 +8,11 @@
 - :func:`lipschitz_constants`, :func:`lipschitz_bound`, :func:`check_in_domain`: the
   theorem's hypothesis (eq. ``eq-int>1``), ``ζ_min``, ``ζ_max`` (eq. ``eq-LS-map-1-2``),
   ``L`` (eq. ``eq-Lip-const``), the sharper ``L1`` (eq. ``eq:L1``) and the bound itself.
+- :func:`local_constants`: the theorem on each pair's own envelopes (``H``, ``L``, ``L1``
+  per pair), for domains where the hypothesis holds only locally.
+- :func:`zeta_gradient`, :func:`sharp_constant`: the Fréchet derivative of ``G_LS`` (implicit
+  function theorem on ``F(ζ; k, μ) = 1``) and its norm, the operator's sharp local
+  Lipschitz constant in the theorem's distance.
 - :func:`zeta_lower_bound`, :func:`zeta_upper_bound`: the a-priori bounds of the proof
   (eqs. ``eq:zeta_estimate1``, ``eq:zeta_estimate2``).
 - :func:`operator_lipschitz_constants`: ``L_γ``, ``L_κ``, ``L_π`` of Lemma ``lem-Lip-other``.
@@ -21,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -39,14 +45,18 @@ __all__ = [
     "HYPOTHESIS_QUANTITY",
     "Envelopes",
     "LipschitzConstants",
+    "LocalConstants",
     "OperatorLipschitzConstants",
     "RaisedDomain",
     "check_in_domain",
     "lipschitz_bound",
     "lipschitz_constants",
+    "local_constants",
     "operator_lipschitz_constants",
     "paper_envelopes",
     "raised_fertility_domain",
+    "sharp_constant",
+    "zeta_gradient",
     "zeta_lower_bound",
     "zeta_upper_bound",
 ]
@@ -381,6 +391,136 @@ def raised_fertility_domain(
     env = paper_envelopes(grid, raised, constant=constant)
     return RaisedDomain(ranges=raised, shift=shift, envelopes=env,
                         constants=lipschitz_constants(env))
+
+
+# ---------------------------------------------------------------------------------------
+# Local envelopes: Theorem 1 pair by pair
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class LocalConstants:
+    """Theorem ``thm-LS-Lip`` on each pair's own envelopes, arrays of shape (B,).
+
+    The envelopes of pair i are ``k_min = min(k, k̃)``, ``k_max = max(k, k̃)``,
+    ``mu_min = min(μ, μ̃)``, ``mu_max = max(μ, μ̃)`` pointwise: the smallest domain ``S``
+    holding both members. ``hypothesis_value`` is H of eq. ``eq-int>1`` on it, ``L`` and
+    ``L1`` the constants of eqs. ``eq-Lip-const`` and ``eq:L1`` (NaN where ``H <= 1``:
+    the theorem says nothing of that pair; ``inf`` past float64), ``k_max_sup`` the
+    pair's ``||k_max||_inf`` (1 / time).
+    """
+
+    hypothesis_value: FloatArray
+    L: FloatArray
+    L1: FloatArray
+    k_max_sup: FloatArray
+
+    @property
+    def holds(self) -> NDArray[np.bool_]:
+        """Where the hypothesis ``H > 1`` holds, shape (B,)."""
+        return np.asarray(self.hypothesis_value > 1.0)
+
+
+def local_constants(k: ArrayLike, mu: ArrayLike, k_tilde: ArrayLike, mu_tilde: ArrayLike,
+                    a: ArrayLike | AgeGrid) -> LocalConstants:
+    """:class:`LocalConstants` of the pairs ``(k, μ), (k̃, μ̃)``, each (B, n) on grid ``a``.
+
+    The same formulas as :func:`lipschitz_constants`, batched: one Lotka–Sharpe solve of
+    the 2B corner profiles ``(k_min, μ_max)`` and ``(k_max, μ_min)``.
+    """
+    grid = as_grid(a)
+    k_, mu_, kt_, mut_ = broadcast_profiles(
+        k=as_profile("k", k, grid.n), mu=as_profile("mu", mu, grid.n),
+        k_tilde=as_profile("k_tilde", k_tilde, grid.n),
+        mu_tilde=as_profile("mu_tilde", mu_tilde, grid.n))
+    k_min, k_max = np.minimum(k_, kt_), np.maximum(k_, kt_)
+    mu_min, mu_max = np.minimum(mu_, mut_), np.maximum(mu_, mut_)
+    survival_max = survival(mu_max, grid)
+    H = np.asarray(grid.integrate(k_min * survival_max), dtype=np.float64)
+    K = np.asarray(k_max.max(axis=-1), dtype=np.float64)
+    nan = np.full(H.shape, np.nan)
+    holds = H > 1.0
+    if not holds.any():
+        return LocalConstants(hypothesis_value=H, L=nan, L1=nan.copy(), k_max_sup=K)
+    roots = lotka_sharpe(np.concatenate([k_min[holds], k_max[holds]]),
+                         np.concatenate([mu_max[holds], mu_min[holds]]), grid)
+    zeta_min, zeta_max = np.split(roots, 2)
+    A = grid.A
+    M = grid.integrate(grid.a * k_min[holds] * survival_max[holds])
+    c = 2.0 * A * K[holds]
+    log_L = np.log(A) + (c - 1.0) * np.log(c) - np.log(M) - np.log(np.log(H[holds]))
+    x = zeta_max * A
+    log_L1 = x + np.log(-np.expm1(-x)) - np.log(zeta_min) - np.log(M)
+    L, L1 = nan.copy(), nan.copy()
+    with np.errstate(over="ignore"):
+        L[holds], L1[holds] = np.exp(log_L), np.exp(log_L1)
+    return LocalConstants(hypothesis_value=H, L=L, L1=L1, k_max_sup=K)
+
+
+# ---------------------------------------------------------------------------------------
+# The Fréchet derivative of G_LS and the sharp local constant
+# ---------------------------------------------------------------------------------------
+
+
+@lru_cache(maxsize=8)
+def _cumulative_matrix(grid: AgeGrid) -> FloatArray:
+    """``C`` (n, n) with ``grid.cumulative(f) = f @ C``: row i is the cumulative of e_i."""
+    matrix = grid.cumulative(np.eye(grid.n))
+    matrix.setflags(write=False)
+    return matrix
+
+
+def zeta_gradient(k: ArrayLike, mu: ArrayLike, a: ArrayLike | AgeGrid, *,
+                  zeta: ArrayLike | None = None) -> tuple[FloatArray, FloatArray]:
+    """The gradient of the discretised ``G_LS`` at ``(k, μ)``: ``(∂ζ/∂k_i, ∂ζ/∂μ_i)``.
+
+    From the implicit function theorem on ``F(ζ; k, μ) = int k e^{-ζa} Π = 1``
+    (eq. ``Lotkasharpe``), with ``p = e^{-ζa} Π`` and ``M = -∂F/∂ζ = int a k p > 0``:
+
+        Dζ · (h_k, h_μ) = ( int h_k p  -  int h_μ(s) T(s) ds ) / M,
+        T(s) = int_s^A k p  (the net maternity beyond age s).
+
+    On the grid both integrals are the grid's own quadrature (weights ``w``, the
+    cumulative integral a linear map ``C``), so the gradients are exact for
+    :func:`~lsbench.operators.lotka_sharpe`: ``∂ζ/∂k = w p / M`` and
+    ``∂ζ/∂μ = -C (w k p) / M``. Shapes: k, mu (..., n); ``zeta`` (...) the roots, solved
+    for when omitted; returns two (..., n) arrays, in units of ``1 / (time · rate)`` per
+    node (``Dζ · h`` is the plain dot product with the nodal values of ``h``).
+    """
+    grid = as_grid(a)
+    k_, mu_ = broadcast_profiles(k=as_profile("k", k, grid.n),
+                                 mu=as_profile("mu", mu, grid.n))
+    root = lotka_sharpe(k_, mu_, grid) if zeta is None else as_scalar_batch("zeta", zeta)
+    p = survival(mu_, grid) * np.exp(-np.asarray(root)[..., None] * grid.a)
+    weighted = grid.weights * p
+    M = np.sum(weighted * grid.a * k_, axis=-1)[..., None]
+    d_k = weighted / M
+    d_mu = -((weighted * k_) @ _cumulative_matrix(grid).T) / M
+    return np.asarray(d_k, dtype=np.float64), np.asarray(d_mu, dtype=np.float64)
+
+
+def sharp_constant(k: ArrayLike, mu: ArrayLike, a: ArrayLike | AgeGrid,
+                   k_max_sup: ArrayLike, *, zeta: ArrayLike | None = None) -> FloatArray:
+    """The operator's sharp local Lipschitz constant at ``(k, μ)`` in Theorem 1's distance.
+
+    The norm of the Fréchet derivative (:func:`zeta_gradient`) dual to the distance of
+    Theorem ``thm-LS-Lip``, ``||h_k||_inf + K A ||h_μ||_inf`` with ``K = k_max_sup``: a
+    linear map on that weighted sup-norm ball peaks at a vertex (all of the budget on
+    h_k, or all on h_μ), so
+
+        sup |Dζ · h| = max( ||∂ζ/∂k||_1 ,  ||∂ζ/∂μ||_1 / (K A) ),
+
+    a weighted L1 norm of the derivative's densities. In the continuum
+    ``||∂ζ/∂k||_1 = int e^{-ζa} Π / int a k e^{-ζa} Π`` and ``||∂ζ/∂μ||_1 = 1``. The
+    quotient of a pair whose segment stays near ``(k, μ)`` is at most this; the
+    theorem's L1 bounds the same quotient uniformly over S. Shapes: k, mu (..., n),
+    ``k_max_sup`` broadcast to (...); returns (...), dimensionless.
+    """
+    grid = as_grid(a)
+    d_k, d_mu = zeta_gradient(k, mu, grid, zeta=zeta)
+    weight = np.asarray(k_max_sup, dtype=np.float64) * grid.A
+    return np.asarray(np.maximum(np.abs(d_k).sum(axis=-1),
+                                 np.abs(d_mu).sum(axis=-1) / weight), dtype=np.float64)
 
 
 # ---------------------------------------------------------------------------------------

@@ -70,6 +70,19 @@ def ecdf(level: float) -> tuple[float, dict[str, tuple[float, ...]]]:
     return (level, {"eps": (1e-12, 1e-6, 1e-1), "fraction": (0.0, level, 1.0)})
 
 
+def lipschitz_metrics(name: str, ratio: float, log_error: float) -> list[MetricRecord]:
+    """A Lipschitz row's ranked metrics, with per-pair values (the board ranks by the
+    paired test on the log error the task declares)."""
+    from lsbench.storage.records import PerCase
+
+    cell = info(name, "lipschitz")
+    return [MetricRecord(cell=cell, provenance=PROVENANCE, metric=Metric(
+                name=metric, value=value, split="in-distribution", better=better,
+                per_case=PerCase.encode("median", [value] * 3)))
+            for metric, value, better in (("sensitivity_ratio", ratio, "none"),
+                                          ("log_sensitivity_error", log_error, "lower"))]
+
+
 @pytest.fixture
 def store(tmp_path: Path) -> Path:
     path = tmp_path / "r.sqlite"
@@ -82,14 +95,14 @@ def store(tmp_path: Path) -> Path:
             s.write_cell(metrics(info(name, "cost"), latency_batch1_s=latency,
                                  throughput_per_s=1 / latency))
         s.write_cell(failure(info("broken", "accuracy"), "predict returned NaN | twice"))
-        s.write_cell(metrics(info("lip", "lipschitz"), random__ratio_to_L1=0.5,
-                             random__quotient_gap=0.4,
+        s.write_cell(lipschitz_metrics("lip", 0.6, 0.4) + metrics(
+                             info("lip", "lipschitz"), random__ratio_to_L1=0.5,
                              random__quotients=(0.5, {"q": (0.0, 0.5, 1.0),
                                                       "quotient": (0.1, 0.5, 0.9),
                                                       "exact": (0.1, 0.4, 0.8)}),
                              domain__L1=2.0))
-        s.write_cell(metrics(info("lip2", "lipschitz"), random__ratio_to_L1=0.25,
-                             random__quotient_gap=0.1))
+        s.write_cell(lipschitz_metrics("lip2", 0.9, 0.1) + metrics(
+            info("lip2", "lipschitz"), random__ratio_to_L1=0.25))
         s.write_cell(metrics(info("other", "custom"), score=2.0, size=5.0))
         s.write_cell(metrics(info("other2", "custom"), score=3.0, size=1.0))
         for name in ("ref", "good"):
@@ -227,7 +240,7 @@ def test_publish_is_byte_identical_and_complete(store: Path, tmp_path: Path) -> 
     assert names == sorted(p.name for p in second) == [
         "README.md", "accuracy_cost_pareto.png", "closed_loop_trajectories.png",
         "ecdf_abs_error.png", "index.html", "index.html", "lipschitz_quotients.png",
-        "results.csv", "results.json"]
+        "rank_groups.png", "results.csv", "results.json"]  # lipschitz ranks by a test
     for a, b in zip(sorted(first), sorted(second), strict=True):
         assert a.read_bytes() == b.read_bytes(), a.name
         assert a.stat().st_size > 0

@@ -47,24 +47,30 @@ def test_theorem_distance_is_the_weighted_sup_norm() -> None:
 
 def test_exact_operator_obeys_the_theorem_on_S(task_context: TaskContext) -> None:
     metrics = by_name(LipschitzTask(LipschitzOptions(**OPTIONS)).run(Newton(), task_context, 0))
-    assert metrics["random:violations"].value == 0
-    assert metrics["random:exact_violations"].value == 0
-    assert metrics["random:ratio_to_exact"].value == pytest.approx(1.0, rel=1e-6)
-    assert 0 < metrics["random:ratio_to_L1"].value < 1
-    assert metrics["domain:L1"].value < metrics["domain:L"].value
-    # The finding: the paper's own ranges violate the hypothesis, the declared S does not.
-    assert metrics["domain:paper_hypothesis_value"].value < 1
-    assert metrics["domain:hypothesis_value"].value == pytest.approx(1.25)
-    # The attack starts from the worst random pairs, so it can only go up.
-    assert metrics["adversarial:adversarial_max_quotient"].value >= (
-        metrics["random:max_quotient"].value * (1 - 1e-9))
-    assert metrics["adversarial:adversarial_violations"].value == 0
-    series = metrics["random:quotient_quantiles"].series
-    assert series is not None and np.all(np.diff(series["quotient"]) >= 0)
+    for split in ("in-distribution", "out-of-distribution"):
+        # In distribution the constants are each pair's own (local envelopes).
+        assert metrics[f"{split}:violations"].value == 0
+        assert metrics[f"{split}:exact_violations"].value == 0
+        assert metrics[f"{split}:sensitivity_ratio"].value == pytest.approx(1.0, rel=1e-6)
+        assert 0 < metrics[f"{split}:ratio_to_L1"].value < 1
+        assert metrics[f"{split}:L1"].value < metrics[f"{split}:L"].value
+        # The sharp constant lies between the quotients seen and Theorem 1's L1.
+        assert (metrics[f"{split}:exact_max_quotient"].value
+                < metrics[f"{split}:sharp_constant"].value < metrics[f"{split}:L1"].value)
+        # The attack starts from the worst random pairs, so it can only go up.
+        assert metrics[f"{split}:adversarial_quotient"].value >= (
+            metrics[f"{split}:max_quotient"].value * (1 - 1e-9))
+        series = metrics[f"{split}:quotient_quantiles"].series
+        assert series is not None and np.all(np.diff(series["quotient"]) >= 0)
+    # The finding: the paper's own ranges violate the hypothesis, the widened domain does not.
+    assert metrics["in-distribution:paper_hypothesis_value"].value < 1
+    assert metrics["out-of-distribution:hypothesis_value"].value == pytest.approx(1.25)
 
 
 def test_a_steep_approximator_violates_the_bound(task_context: TaskContext) -> None:
     metrics = by_name(LipschitzTask(LipschitzOptions(**OPTIONS)).run(Steep(), task_context, 0))
-    assert metrics["random:violations"].value > 0
-    assert metrics["random:ratio_to_L1"].value > 1
-    assert "adversarial:adversarial_max_quotient" not in metrics
+    for split in ("in-distribution", "out-of-distribution"):
+        assert metrics[f"{split}:violations"].value > 0
+        assert metrics[f"{split}:ratio_to_L1"].value > 1
+        assert metrics[f"{split}:sensitivity_ratio"].value > 100
+        assert f"{split}:adversarial_quotient" not in metrics
