@@ -127,6 +127,7 @@ def test_the_cases_split_is_primary_ranked_by_wilcoxon_with_per_case_kinds(
     assert m["min_u"].value == pytest.approx(np.mean(m["min_u"].per_case.values()))
     assert m["final_eta"].value == pytest.approx(np.median(m["final_eta"].per_case.values()))
     assert m["seconds_per_step"].value > 0
+    assert m["online_error_worst"].value == np.max(m["online_error_max"].per_case.values())
     assert AdaptiveTask.version == "3"
 
 

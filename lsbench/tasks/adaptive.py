@@ -93,10 +93,14 @@ _U_SAMPLES = Tolerance(rtol=1e-3, atol=2.0, why="samples with u < 0: a sample ne
 _ONLINE = Tolerance(rtol=LABEL_RTOL, atol=2 * ZETA_ATOL, learned_rtol=5 * LEARNED_RTOL,
                     why="|ζ̂ − ζ| moves by ζ̂'s tolerance: 1e-12 label-grade; learned: 1e-2 "
                         "of itself")
-_CASE_LOOP = Tolerance(rtol=LABEL_RTOL, atol=2 * ZETA_ATOL, learned_rtol=5 * LEARNED_RTOL,
-                       scale="cases/online_error_max",
-                       why="G δζ̂ with G <= 1: 1e-12 label-grade; learned: 1e-2 of the "
-                           "largest online error")
+# Shifting ζ̂ by δ moves the cases' final errors and min u by G δ with G <= 1.2
+# (measured on the 20 default cases, n = 201: |u(T) − u*| 0.51, max |η(T)| 1.17, min u
+# 0.63). Label-grade: G ZETA_ATOL and the loop's sums, doubled: 2e-12. Learned: ζ̂ moves
+# by LEARNED_RTOL of its error, at most the worst case's online error (online_error_worst).
+_CASE_LOOP = Tolerance(rtol=LABEL_RTOL, atol=4 * ZETA_ATOL, learned_rtol=5 * LEARNED_RTOL,
+                       scale="cases/online_error_worst",
+                       why="G δζ̂ with G <= 1.2: 2e-12 label-grade; learned: 1e-2 of the "
+                           "worst case's online error")
 _EXACT_LOOP = Tolerance(rtol=LABEL_RTOL, atol=2 * ZETA_ATOL,
                         why="the exact-ζ loop's: G ZETA_ATOL and the loop's own rounding")
 _CASE_PASSED = Tolerance(atol=1e-12, flips=0.05,
@@ -127,11 +131,12 @@ def _case_spec(name: str, title: str, unit: str = "1",
                better: Literal["lower", "higher", "none"] = "lower",
                tolerance: Tolerance = _CASE_LOOP, *, primary: bool = False,
                rank_test: Literal["wilcoxon"] | None = None,
-               style: Literal["sci", "time", "fraction"] = "sci", help: str = ""
-               ) -> MetricSpec:
+               style: Literal["sci", "time", "fraction"] = "sci", help: str = "",
+               board: bool = True) -> MetricSpec:
     """A metric of the split ``cases``."""
     return MetricSpec(name, title, unit, better=better, split="cases", tolerance=tolerance,
-                      primary=primary, rank_test=rank_test, style=style, help=help)
+                      primary=primary, rank_test=rank_test, style=style, help=help,
+                      board=board)
 
 
 _CASE_SPECS: tuple[MetricSpec, ...] = (
@@ -139,6 +144,8 @@ _CASE_SPECS: tuple[MetricSpec, ...] = (
                primary=True, rank_test="wilcoxon",
                help="median over cases of the largest |Ĝ(k̂, μ̂) − G_LS(k̂, μ̂)| along the "
                     "case's adaptive trajectory"),
+    _case_spec("online_error_worst", "worst online |ζ̂ − ζ|", "1/time", tolerance=_ONLINE,
+               board=False, help="largest online error over the cases and their trajectories"),
     _case_spec("online_error_mean", "online |ζ̂ − ζ| mean", "1/time", tolerance=_ONLINE,
                help="median over cases of the mean online error along the trajectory"),
     _case_spec("final_u_error", "|u(T) − u*|", "1/time",
@@ -308,6 +315,10 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
                                 for f in finals]),
         }
         metrics = [self._case_metric(name, v) for name, v in values.items()]
+        worst = values["online_error_max"]
+        if np.isfinite(worst).any():
+            metrics.append(Metric(name="online_error_worst", value=float(np.nanmax(worst)),
+                                  unit="1/time", split="cases"))
         seconds = sum(r.seconds for r in runs)
         metrics.append(Metric(name="seconds_per_step", value=seconds / (steps * len(runs)),
                               unit="s", split="cases", better="lower"))
