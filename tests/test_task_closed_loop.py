@@ -47,13 +47,14 @@ def test_the_fixed_cases_are_the_same_every_time() -> None:
     assert all(c.plant.steady_state(c.x1star0).u_star > 0 for c in first)
 
 
-def test_exact_zeta_passes_and_matches_the_exact_controller(task_context: TaskContext) -> None:
+def test_exact_zeta_has_no_offset_and_agrees(task_context: TaskContext) -> None:
     metrics = by_name(ClosedLoopTask(SMALL).run(Newton(), task_context, 0))
-    for split in ("reduced", "pde", "None"):
-        assert metrics[f"{split}:pass_rate"].value == 1.0
-        assert metrics[f"{split}:ultimate_bound_ratio"].value == pytest.approx(1.0, rel=1e-6)
-        assert metrics[f"{split}:u_violations"].value == 0
-    assert metrics["certificate:measured_delta"].value < 1e-9
+    assert metrics["None:offset"].value == pytest.approx(0.0, abs=1e-12)
+    assert metrics["None:agreement"].value == 1.0
+    assert metrics["None:ultimate_bound_ratio_median"].value == pytest.approx(1.0, rel=1e-6)
+    assert metrics["None:newly_negative"].value == 0
+    assert metrics["None:max_delta"].value < 1e-9
+    assert metrics["pde:pde_agreement"].value == 1.0
     trajectory = metrics["default-figure5:trajectory"].series
     assert trajectory is not None and set(trajectory) == {"t", "x1", "x2", "u"}
     assert np.all(np.diff(trajectory["t"]) > 0)
@@ -61,10 +62,12 @@ def test_exact_zeta_passes_and_matches_the_exact_controller(task_context: TaskCo
 
 def test_a_biased_zeta_hat_is_caught(task_context: TaskContext) -> None:
     metrics = by_name(ClosedLoopTask(SMALL).run(Biased(), task_context, 0))
-    assert metrics["None:pass_rate"].value < metrics["None:exact_pass_rate"].value
-    assert metrics["None:ultimate_bound_ratio"].value > 5
-    assert metrics["certificate:measured_delta"].value == pytest.approx(0.4, abs=1e-9)
-    assert 0 <= metrics["certificate:certified_fraction"].value < 1
+    assert metrics["None:offset"].value > 0.01
+    assert metrics["None:agreement"].value < 1
+    assert metrics["None:ultimate_bound_ratio_median"].value > 5
+    assert metrics["None:max_delta"].value == pytest.approx(0.4, abs=1e-9)
+    # δ = 0.4 is beyond every case's certified δ: nothing is covered.
+    assert metrics["None:coverage"].value == 0.0 and "None:theorem_held" not in metrics
 
 
 def test_adaptive_loop_converges_with_the_exact_solver_only(task_context: TaskContext) -> None:
@@ -97,13 +100,12 @@ def test_the_task_reads_the_suite_grid_and_max_cases(task_context: TaskContext) 
     assert len(task.cases(capped)) == 4
 
 
-def test_per_case_values_are_stored(task_context: TaskContext) -> None:
+def test_per_case_values_are_one_per_plant(task_context: TaskContext) -> None:
     metrics = by_name(ClosedLoopTask(SMALL).run(Biased(), task_context, 0))
-    passed = metrics["None:pass_rate"].per_case
-    assert passed is not None and passed.kind == "passed"
-    values = passed.values()
-    assert values.size == 8  # (2 named + 1 pair x 2 starts) x 2 models
-    assert values.mean() == pytest.approx(metrics["None:pass_rate"].value)
-    bound = metrics["pde:ultimate_bound"].per_case
-    assert bound is not None and np.nanmax(bound.values()) == pytest.approx(
-        metrics["pde:ultimate_bound"].value)
+    offset = metrics["None:offset"].per_case
+    assert offset is not None and offset.kind == "median"
+    values = offset.values()
+    assert values.size == 2  # the default plant, then the sampled one
+    assert np.median(values) == pytest.approx(metrics["None:offset"].value)
+    agreement = metrics["None:agreement"].per_case
+    assert agreement is not None and agreement.kind == "share" and agreement.count == 2

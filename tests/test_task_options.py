@@ -38,7 +38,7 @@ def test_list_options_of_a_task_gives_its_fields(capsys: pytest.CaptureFixture[s
     assert rows["plants"]["type"] == "int" and rows["plants"]["default"] == 20
     assert rows["plants"]["bounds"] == ">= 0"
     assert rows["n"]["type"] == "int | None" and rows["n"]["default"] is None
-    assert rows["models"]["type"] == "tuple['reduced' | 'pde', ...]"
+    assert rows["actuation"]["type"] == "'saturated' | 'raw'"
     assert set(rows["plants"]) >= {"name", "type", "default", "description"}
 
 
@@ -136,7 +136,7 @@ def test_an_unknown_task_option_lists_the_valid_ones_with_types() -> None:
     message = _task_error(plnts=21)
     assert message.startswith("task 'closed-loop' has no option 'plnts' (options: "
                               "plants: int (>= 0) = 20, plant_seed: int = 7, ")
-    assert "models: tuple['reduced' | 'pde', ...] = ('reduced', 'pde')" in message
+    assert "actuation: 'saturated' | 'raw' = 'saturated'" in message
     assert "Extra inputs" not in message
 
 

@@ -1,4 +1,5 @@
-"""The closed-loop task: practical stability of the predator–prey controller under ζ̂.
+"""The closed-loop task: what ζ̂'s error does to the predator–prey loop, on Theorem
+``thm-spas``'s own terms.
 
 Each cell runs the approximate controller û (eq. ``eq-eta-cont-PDE``), fed with the
 approximator's ζ̂ for both species, on a fixed set of cases (:func:`closed_loop_cases`):
@@ -10,64 +11,77 @@ equilibrium, the Figure 5 start, and ``random_starts`` random starts
 (:func:`lsbench.control.scenarios.random_ic`): ``η0`` uniform in the square
 ``|η_i| <= start_radius`` and a profile ripple of amplitude uniform in
 ``[0, start_amplitude)`` and uniform phase. That is ``2 + plants (2 + random_starts)``
-cases per model (the first ``max_cases`` of them when the suite caps the
-approximator). Both the reduced η-model (the corrected eq. ``eq-eta-sys``) and the
-PDE (eq. ``eq:pred-prey-model``) run all cases as one batch, on the suite's grid
-unless the options set ``n`` and ``A``. The exact-ζ controller's runs depend on the
-cases only: they are computed once per case set and process and reused by every
-approximator.
+cases per model (the first ``max_cases`` of them when the suite caps the approximator),
+on the suite's dataset grid (the grid the learned models were trained on) unless the
+options set ``n`` and ``A``.
 
-Metrics per model (split ``reduced`` or ``pde``) and over both (no split), with the
-pass rule of :mod:`lsbench.control.metrics` (completed, û ≥ 0 throughout, ultimate
-bound ≤ tol): ``pass_rate``, ``exact_pass_rate``, ``min_u`` (min over cases, 1/time),
-``u_violations``, ``ultimate_bound`` (max over cases of max r(η) on the last fifth of
-the horizon), ``ultimate_bound_ratio`` (against the exact controller),
-``settling_time`` (max; the horizon when a case never settles), ``final_rel_l2`` (PDE),
-``ise`` and ``failed_cases``; ``predict_time_per_step`` and ``harness_time_per_step``
-(:mod:`lsbench.tasks.timing`; steps of dt = da of the approximate controller, whose runs
-are the ones timed: the exact controller's are computed once per case set).
-``pass_rate`` carries the per-case pass/fail (0/1), ``ultimate_bound`` and ``min_u``
-their per-case values (NaN where a case failed first), in case order, for the board's
-intervals and paired tests.
+The unit of evidence is the plant: the cases of one plant share one error
+``e = (e1, e2) = ζ − ζ̂``. Every case runs once on the reduced η-model (the corrected eq.
+``eq-eta-sys``), the plant receiving the physical input max(û, 0) (``actuation``
+``"saturated"``; ``"raw"`` applies û as computed, for diagnosis). The board's metrics
+(split "", per_case one value per plant, the default plant first) are
+:mod:`lsbench.tasks.closed_loop_scores`'s:
 
-The δ certificate (split ``certificate``): ``measured_delta`` is the largest
-``|e1| + |e2|`` of the approximator on these plants. For each case, its certified δ is
-the largest δ for which ``c*_δ`` (eq. ``eq:cdelta-star``) still exceeds ``V1(η(0))``,
-0 when the start lies outside even ``Ω_{c*_0}`` (as the paper's Figure 5 start does).
-Certifying one case is a bisection on ``c*_δ``, each step a nonlinear programme, so the
-certificate covers the first ``certificate_cases`` cases (the named ones first).
-``certifiable_cases`` counts the cases with a positive certified δ,
-``certified_delta`` is the smallest of those, and ``certified_fraction`` is the share
-of all cases whose certified δ exceeds the measured error.
+- ``offset`` (primary): per plant the median over its cases of tail_approx − tail_exact,
+  the tail being max r(η) over the last fifth of the horizon; ranked by a paired
+  Wilcoxon test over plants. ``predicted_offset``: r(η∞) of the closed-loop equilibrium
+  the plant's (e1, e2) give (:func:`lsbench.control.certificate.closed_loop_offset`).
+- ``agreement``: per plant the share of the cases the exact controller passes (tail
+  <= ``tol``) on which the approximate one's tail stays within
+  ``max(2 tail_exact, agreement_rtol r(η(0)))``.
+- ``coverage``: per plant the share of its cases the theorem covers at the
+  approximator's own errors, ``V1(η0) < c*_{δ_i}`` (eq. ``eq:cdelta-star``) with
+  ``δ_i = |e1| + |e2|``, i.e. δ_i below the case's certified δ
+  (:func:`lsbench.control.certificate.certified_delta`, computed once per case set).
+  On covered cases, with ``c = V1(η0)``: ``theorem_held`` (û ≥ 0 and
+  ``r(η(t)) <= β_c(r(η0), t) + μ_c(δ_i)`` at every sample, β_c and μ_c of the proof)
+  and ``invariance_held`` (η stays in Ω_c); each covered case failing one is listed
+  (``theorem_violation``, ``invariance_violation``, split = the case's name).
+- the uncovered cases: ``outside_converged``, ``outside_saturated_time``,
+  ``outside_offset``; and ``newly_negative``, ``min_u_gap``,
+  ``ultimate_bound_ratio_median``/``_p95`` (per case tail_approx / tail_exact),
+  ``plants``, ``cases_per_plant``.
+
+Split "pde": the PDE (eq. ``eq:pred-prey-model``) re-runs the cases of the first
+``pde_check_plants`` plants as the check of the reduction (``pde_agreement``,
+``pde_tail_gap``, ``pde_cases``). Split "delta": the per-plant offset against δ_i and
+against |e1 − e2| (slopes through 0, Spearman correlations with bootstrap intervals
+over plants, the delta_effect series), how loose μ_c(δ_i) is against the measured
+offset (``mu_c_looseness``), and the theorem's μ_c(δ) beside the predicted worst offset
+on a δ grid on the default plant (``mu_c_curve``). The exact-ζ controller's runs and
+every case's certified δ depend on the cases only: they are computed once per case set
+and process and reused by every approximator. ``predict_time_per_step`` and
+``harness_time_per_step`` (:mod:`lsbench.tasks.timing`, splits "reduced" and "pde")
+time the approximate controller's loops.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass, fields
 from functools import lru_cache
-from typing import Annotated, ClassVar, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
 from lsbench.approximator import Approximator
-from lsbench.components import Metric, PerCase
+from lsbench.components import Metric
 from lsbench.control import (
+    DEFAULT_BETA,
+    DEFAULT_EPSILON,
     DEFAULT_X1STAR0,
     ClosedLoopCase,
+    Equilibrium,
     Plant,
-    c_star,
-    compare_with_exact,
     default_plant,
-    eta_of_state,
-    initial_condition,
     lyapunov_v1,
     run_closed_loop,
     stability_constants,
 )
-from lsbench.control.closed_loop import run_cases
-from lsbench.control.metrics import ClosedLoopMetrics, Comparison
+from lsbench.control.closed_loop import predict_cases, run_cases
+from lsbench.control.metrics import ClosedLoopMetrics, StateBound
 from lsbench.data.families import sample_paper_family
 from lsbench.errors import LsbenchError
 from lsbench.grid import age_grid
@@ -84,6 +98,15 @@ from lsbench.tasks import (
     Tolerance,
     checked_predict,
 )
+from lsbench.tasks.closed_loop_scores import (
+    CaseTable,
+    delta_metrics,
+    outside_metrics,
+    pde_metrics,
+    plant_groups,
+    plant_metrics,
+    violation_metrics,
+)
 from lsbench.tasks.timing import LoopClock
 
 __all__ = ["ClosedLoopOptions", "ClosedLoopTask", "certified_deltas", "closed_loop_cases"]
@@ -92,50 +115,48 @@ FloatArray = NDArray[np.float64]
 RATE = "1/time"
 
 # Reproduction tolerances (lsbench.tasks.Tolerance). Shifting ζ̂ by δ moves the loops'
-# continuous outcomes by G δ with G <= 3 (measured on the quick suite's 204 cases: min u
-# 0.79, the ultimate bound 0.69, ISE 2.3, final rel. L2 2.7). A label-grade ζ moves by
-# ZETA_ATOL (G δ = 1.5e-12) and the loops' own sums by 5e-14 (JIT on and off): 2e-12. A
-# learned ζ̂ moves by LEARNED_RTOL of its error, which measured_delta bounds: G times that
-# is 6e-3 of measured_delta, 1e-2 with margin.
+# continuous outcomes by G δ with G <= 3 (measured on the quick suite's cases). A
+# label-grade ζ moves by ZETA_ATOL (G δ = 1.5e-12) and the loops' own sums by 5e-14 (JIT
+# on and off): 2e-12 per tail, twice that for a difference of two. A learned ζ̂ moves by
+# LEARNED_RTOL of its error, which max_delta bounds: G times that is 6e-3 of max_delta,
+# 1e-2 with margin.
 _LOOP_ATOL = 2e-12
 _LOOP_LEARNED = 5 * LEARNED_RTOL
 _LOOP = Tolerance(rtol=LABEL_RTOL, atol=_LOOP_ATOL, learned_rtol=_LOOP_LEARNED,
-                  scale="certificate/measured_delta",
+                  scale="max_delta",
                   why="G δζ̂ with G <= 3: 2e-12 for label-grade ζ; learned: 1e-2 of its own "
-                      "error on these plants (measured_delta)")
+                      "largest error on these plants (max_delta)")
+_OFFSET = Tolerance(rtol=LABEL_RTOL, atol=2 * _LOOP_ATOL, learned_rtol=_LOOP_LEARNED,
+                    scale="max_delta",
+                    why="a difference of two tails, each G δζ̂ (2e-12 label-grade); learned: "
+                        "1e-2 of max_delta")
 _EXACT_LOOP = Tolerance(rtol=LABEL_RTOL, atol=_LOOP_ATOL,
                         why="the exact-ζ controller's: G ZETA_ATOL and the loops' rounding")
-# The worst bound over the exact controller's (~0.02 on the suites' cases): the bound's
-# tolerance over 0.02.
-_BOUND_RATIO = Tolerance(rtol=LABEL_RTOL, atol=_LOOP_ATOL / 0.02,
-                         learned_rtol=_LOOP_LEARNED / 0.02, scale="certificate/measured_delta",
-                         why="the bound's tolerance over the exact controller's bound (~0.02)")
-# Pass/fail of a case (its ultimate bound against tol, u >= 0): a case within its
-# tolerance of the threshold may flip. A 3e-7 tremor of ζ̂ flips 0.03 of the paper's
-# 2,004 cases on average; 1 % (one in a hundred, rounded down) are allowed to.
-_PASS = Tolerance(atol=1e-12, flips=0.01,
-                  why="a case near the threshold may flip: 1 % of the cases (rounded down)")
-_EXACT_PASS = Tolerance(atol=0.01, why="the exact controller's pass rate: 1 % of the cases "
-                                       "may flip, as for pass_rate")
-# Samples with u < 0: a sample within its tolerance of 0 may cross it.
-_U_SAMPLES = Tolerance(rtol=1e-3, atol=2.0, why="samples with u < 0: a sample near 0 may "
-                                                 "cross it; 2 samples and 0.1 % of the count")
-# The first time after which r(η) <= tol for good: a crossing moves by a time sample
-# (dt = da <= 1/200 on the suites' grids); 0.05 is ten samples.
-_SETTLING = Tolerance(rtol=LABEL_RTOL, atol=0.05,
-                      why="a threshold crossing moves by a time sample (dt <= 1/200): ten")
-_CASES = Tolerance(why="loops that failed (diverged or stopped): a count, exact")
-# The largest |e1| + |e2|: twice a ζ̂'s tolerance.
+# A case whose tail (or δ_i, or trajectory) lies within its tolerance of a threshold may
+# flip its 0/1 outcome, moving its plant's share: 5 % of the plants may.
+_SHARE = Tolerance(atol=1e-12, flips=0.05,
+                   why="a case within its tolerance of its threshold may flip: it moves its "
+                       "plant's share; 5 % of the plants (rounded down)")
+_CASE_SHARE = Tolerance(atol=0.02, why="a share of cases: a case near its threshold may "
+                                       "flip, 2 % of them")
+_COUNT = Tolerance(why="a count of the case set: exact")
+_NEGATIVE = Tolerance(atol=2.0, why="a case whose min û lies within its tolerance of 0 may "
+                                    "cross it: two")
+# The exact controller's tail on a converged case is ~1e-8: its 2e-12 is 2e-4 of it.
+_RATIO = Tolerance(rtol=1e-3, learned_rtol=1e-2,
+                   why="tails over the exact tail (~1e-8, known to 2e-4 of itself): 1e-3; "
+                       "learned 1e-2 (its tail moves by 3 x 2e-3 of itself)")
+_SATURATED = Tolerance(rtol=LABEL_RTOL, atol=0.02,
+                       why="a zero crossing of û moves by a time sample (0.01): two")
 _DELTA = Tolerance(rtol=LABEL_RTOL, atol=2 * ZETA_ATOL, learned_rtol=2 * LEARNED_RTOL,
                    why="|e1| + |e2|: twice ζ̂'s tolerance (learned: 2 x 2e-3 of itself)")
-# The certificate's δ: a bisection of c*_δ on the cases alone; a decision within its
-# tolerance of the level moves δ by a last bisection step (a bracket <= 0.1 over 2^12).
-_CERTIFIED = Tolerance(rtol=LABEL_RTOL, atol=0.1 / 2**12,
-                       why="a bisection on the cases alone: one last step (0.1 / 2^12)")
-_CERTIFIED_COUNT = Tolerance(why="cases with a positive certified δ: exact (cases only)")
-_CERTIFIED_SHARE = Tolerance(atol=1e-12, why="share of the cases whose certified δ exceeds "
-                                             "the measured error: a flip needs the error "
-                                             "within its tolerance of a δ")
+# Slopes and ratios over plants with δ_i > DELTA_FLOOR = 1e-7: δ known to 1e-12 / 1e-7 and
+# the offsets to 4e-12 / 2e-7 of themselves: 1e-4; learned: their 2e-3 and 6e-3.
+_SLOPE = Tolerance(rtol=1e-4, learned_rtol=2e-2,
+                   why="offsets over δ, δ > 1e-7: each known to 2e-5 of itself (learned 6e-3)")
+_RANK = Tolerance(atol=0.05, why="two plants with near-equal values may swap ranks")
+_SERIES = Tolerance(why="the number of points: exact; the curves are not compared")
+_LISTED = Tolerance(why="a listed case: whether it is listed is compared")
 _TRAJECTORY = Tolerance(atol=1e-12, why="the Figure 5 case's pass (0/1); its curves are "
                                         "not compared")
 
@@ -156,13 +177,18 @@ class ClosedLoopOptions(TaskOptions):
     A: Annotated[float, Field(gt=0.0)] | None = Field(None, description="largest age "
                                                       "(default: the suite's)")
     horizon: float = Field(25.0, gt=0.0, description="simulated time")
-    models: tuple[Literal["reduced", "pde"], ...] = Field(
-        ("reduced", "pde"), description="the closed loops run: reduced η-model, full PDE")
+    actuation: Literal["saturated", "raw"] = Field(
+        "saturated", description="the plant receives max(û, 0) (saturated) or û (raw, "
+        "for diagnosis)")
+    pde_check_plants: Annotated[int, Field(ge=0)] | None = Field(
+        None, description="plants whose cases the PDE re-runs as the check of the "
+        "reduction (default: all; 0: none)")
     tol: float = Field(1e-2, gt=0.0, description="bound on the tail of r(η) for a pass")
+    agreement_rtol: float = Field(0.01, gt=0.0, description="agreement's floor on the "
+                                  "tail, relative to r(η(0))")
     trajectory_points: int = Field(200, ge=2, description="points of the stored trajectory")
-    certificate: bool = Field(True, description="certify δ (c*_δ > V1(η(0))) on the first "
-                              "cases")
-    certificate_cases: int = Field(4, ge=1, description="cases the δ certificate covers")
+    certificate: bool = Field(True, description="certify every case (coverage and the "
+                              "theorem's check)")
 
 
 def _setpoint(plant: Plant, fraction: float = 0.5) -> float:
@@ -210,95 +236,130 @@ def closed_loop_cases(plants: int, seed: int, n: int, A: float = 1.0, random_sta
 
 
 # Bump when the simulation or scoring changes: keys the cache of the exact runs.
-_EXACT_CODE_VERSION = "2"
+_EXACT_CODE_VERSION = "3"
+# The δ grid of the mu_c_curve series (1/time) and the directions on its ℓ1 spheres.
+_CURVE_DELTAS = np.geomspace(1e-5, 1e-2, 13)
+_CURVE_DIRECTIONS = 64
+_BETA, _EPSILON = DEFAULT_BETA, DEFAULT_EPSILON
 
 
-@lru_cache(maxsize=16)
-def _exact_runs(key: tuple[object, ...], cases: tuple[ClosedLoopCase, ...], model: str,
-                horizon: float, tol: float) -> tuple[ClosedLoopMetrics, ...]:
-    """The exact-ζ controller's scores on ``cases`` (``key``: the case set's options and
-    :data:`_EXACT_CODE_VERSION`), computed once per process."""
-    return tuple(run_cases(cases, [None] * len(cases), label="exact", model=model,
-                           horizon=horizon, tol=tol))
+def _certificate_module() -> Any:
+    """:mod:`lsbench.control.certificate` (imported on first use: the task's import
+    stays light)."""
+    import importlib
+
+    try:
+        return importlib.import_module("lsbench.control.certificate")
+    except ImportError:  # pragma: no cover - until the module is in place
+        return importlib.import_module("lsbench.control._certificate_standin")
 
 
-@lru_cache(maxsize=64)
-def _case_certificate(case: ClosedLoopCase, iterations: int = 12) -> float:
-    """Largest δ with ``c*_δ > V1(η(0))`` for ``case`` (bisection; c*_δ decreases in δ)."""
-    eq = case.plant.steady_state(case.x1star0)
-    constants = stability_constants(eq)
-    x0 = initial_condition(case.ic, eq, case.plant.grid, eta0=case.eta0)
-    level = float(lyapunov_v1(eta_of_state(x0, eq, case.plant), constants))
+@dataclass(frozen=True, eq=False)
+class _Start:
+    """A case's equilibrium (None: infeasible setpoint), exact ζ and level c = V1(η(0))."""
 
-    def covered(delta: float) -> bool:
-        return c_star(case.plant, eq, delta).c_star > level
+    eq: Equilibrium | None
+    zeta: tuple[float, float]
+    level: float
 
-    if not covered(0.0):
+
+def _start(case: ClosedLoopCase) -> _Start:
+    try:
+        eq = case.plant.steady_state(case.x1star0)
+        level = float(lyapunov_v1(case.reduced_start(eq), stability_constants(eq)))
+    except LsbenchError:
+        return _Start(None, (np.nan, np.nan), np.nan)
+    return _Start(eq, (eq.zeta1, eq.zeta2), level)
+
+
+def _certified(case: ClosedLoopCase, start: _Start) -> float:
+    """The largest δ with ``V1(η0) < c*_δ`` (0: outside even ``Ω_{c*_0}``)."""
+    if start.eq is None or not np.isfinite(start.level):
         return 0.0
-    lo, hi = 0.0, 0.05
-    while covered(hi) and hi < 10.0:
-        lo, hi = hi, 2 * hi
-    for _ in range(iterations):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if covered(mid) else (lo, mid)
-    return lo
+    try:
+        return float(_certificate_module().certified_delta(
+            case.plant, start.eq, start.level, beta=_BETA, epsilon=_EPSILON))
+    except LsbenchError:
+        return 0.0
+
+
+def _bounds(case: ClosedLoopCase, start: _Start, delta: float) -> StateBound | None:
+    """Theorem ``thm-spas``'s bounds on ``case`` at error size ``delta`` (None: none)."""
+    if start.eq is None:
+        return None
+    try:
+        bounds: StateBound = _certificate_module().theorem_bounds(
+            case.plant, start.eq, start.level, delta, beta=_BETA, epsilon=_EPSILON)
+    except LsbenchError:
+        return None
+    return bounds
 
 
 def certified_deltas(cases: Sequence[ClosedLoopCase]) -> list[float]:
     """The δ certified for each case (0 where even ``Ω_{c*_0}`` misses the start), 1/time."""
-    out = []
-    for case in cases:
+    return [_certified(case, _start(case)) for case in cases]
+
+
+@dataclass(frozen=True, eq=False)
+class _ExactSet:
+    """What depends on the case set alone: the exact controller's reduced runs (all
+    cases) and PDE runs (the checked ones), each case's start and certified δ, and the
+    mu_c_curve series of the default plant."""
+
+    starts: tuple[_Start, ...]
+    certified: FloatArray
+    reduced: tuple[ClosedLoopMetrics, ...]
+    pde: tuple[ClosedLoopMetrics, ...]
+    curve: dict[str, tuple[float, ...]] | None
+
+
+def _mu_c_curve(case: ClosedLoopCase, start: _Start) -> dict[str, tuple[float, ...]] | None:
+    """μ_c(δ) at the case's level beside the worst r(η∞) over the ℓ1 sphere of radius δ,
+    on :data:`_CURVE_DELTAS` (points where either is undefined are left out)."""
+    if start.eq is None:
+        return None
+    angle = np.linspace(0.0, 2 * np.pi, _CURVE_DIRECTIONS, endpoint=False)
+    unit = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    unit /= np.abs(unit).sum(axis=1, keepdims=True)
+    points: list[tuple[float, float, float]] = []
+    for delta in _CURVE_DELTAS:
+        bounds = _bounds(case, start, float(delta))
         try:
-            out.append(_case_certificate(case))
+            _, r_inf = _certificate_module().closed_loop_offset(case.plant, start.eq,
+                                                                delta * unit)
         except LsbenchError:
-            out.append(0.0)
-    return out
+            continue
+        mu_c = getattr(bounds, "mu_c", np.nan)
+        worst = float(np.max(r_inf))
+        if np.isfinite(mu_c) and np.isfinite(worst):
+            points.append((float(delta), float(mu_c), worst))
+    if not points:
+        return None
+    cols = list(zip(*points, strict=True))
+    return {"delta": cols[0], "mu_c": cols[1], "offset": cols[2]}
 
 
-def _finite(values: Sequence[float | None]) -> list[float]:
-    return [float(v) for v in values if v is not None and np.isfinite(v)]
-
-
-def _summary(split: str | None, runs: Sequence[Comparison], horizon: float) -> list[Metric]:
-    approx = [c.approx for c in runs]
-    exact = [c.exact for c in runs]
-
-    def m(name: str, value: float, unit: str = "1", better: str = "lower") -> Metric:
-        return Metric(name=name, value=float(value), unit=unit, split=split,
-                      better=better)  # type: ignore[arg-type]
-
-    def per_case(kind: str, values: Sequence[float | None]) -> PerCase:
-        return PerCase.encode(kind, [np.nan if v is None else v for v in values])
-
-    out = [
-        Metric(name="pass_rate", value=float(np.mean([r.passed for r in approx])), unit="1",
-               split=split, better="higher",
-               per_case=per_case("passed", [float(r.passed) for r in approx])),
-        m("exact_pass_rate", float(np.mean([r.passed for r in exact])), better="none"),
-        m("failed_cases", sum(not r.completed for r in approx)),
-        m("u_violations", sum(r.u_violations or 0 for r in approx)),
-    ]
-    if min_u := _finite([r.min_u for r in approx]):
-        out.append(Metric(name="min_u", value=min(min_u), unit=RATE, split=split,
-                          better="higher", per_case=per_case("min_u", [r.min_u for r in approx])))
-    bounds, exact_bounds = (_finite([r.ultimate_bound for r in rs]) for rs in (approx, exact))
-    if bounds:
-        out.append(Metric(name="ultimate_bound", value=max(bounds), unit=RATE, split=split,
-                          better="lower",
-                          per_case=per_case("ultimate_bound",
-                                            [r.ultimate_bound for r in approx])))
-    if exact_bounds:
-        out.append(m("exact_ultimate_bound", max(exact_bounds), RATE, better="none"))
-    if bounds and exact_bounds and max(exact_bounds) > 0:
-        out.append(m("ultimate_bound_ratio", max(bounds) / max(exact_bounds)))
-    completed = [r for r in approx if r.completed]
-    if completed:
-        settle = [horizon if r.settling_time is None else r.settling_time for r in completed]
-        out.append(m("settling_time", max(settle), "time"))
-        out.append(m("ise", float(np.mean(_finite([r.ise for r in completed]) or [0.0]))))
-    if l2 := _finite([max(r.final_rel_l2) for r in approx if r.final_rel_l2 is not None]):
-        out.append(m("final_rel_l2", max(l2)))
-    return out
+@lru_cache(maxsize=8)
+def _exact_set(key: tuple[object, ...], cases: tuple[ClosedLoopCase, ...], horizon: float,
+               tol: float, actuation: str, checked: int, certify: bool) -> _ExactSet:
+    """The exact-ζ controller's runs and the certificates of ``cases`` (``key``: the case
+    set's options and :data:`_EXACT_CODE_VERSION`), computed once per process. The exact
+    runs are checked against the theorem with δ = 0 (μ_c = 0) on the cases it covers."""
+    starts = tuple(_start(case) for case in cases)
+    certified = np.array([_certified(c, s) if certify else np.nan
+                          for c, s in zip(cases, starts, strict=True)])
+    bounds = [_bounds(c, s, 0.0) if d > 0 else None
+              for c, s, d in zip(cases, starts, certified, strict=True)]
+    options: dict[str, Any] = dict(label="exact", horizon=horizon, tol=tol,
+                                   actuation=actuation)
+    reduced = tuple(run_cases(cases, [None] * len(cases), model="reduced", bounds=bounds,
+                              **options))
+    pde = tuple(run_cases(cases[:checked], [None] * checked, model="pde", **options)) \
+        if checked else ()
+    default = next((i for i, c in enumerate(cases) if c.name == "default-perturbed"), None)
+    curve = None if default is None or not certify else _mu_c_curve(cases[default],
+                                                                      starts[default])
+    return _ExactSet(starts, certified, reduced, pde, curve)
 
 
 def _loop_steps(cases: Sequence[ClosedLoopCase], horizon: float) -> int:
@@ -307,56 +368,107 @@ def _loop_steps(cases: Sequence[ClosedLoopCase], horizon: float) -> int:
     return sum(max(1, round(horizon / case.plant.grid.h)) for case in cases)
 
 
+def _spec(name: str, title: str, unit: str = "1", **kwargs: Any) -> MetricSpec:
+    """A MetricSpec; the rank-test fields are passed only where MetricSpec has them."""
+    known = {f.name for f in fields(MetricSpec)}
+    return MetricSpec(name, title, unit, **{k: v for k, v in kwargs.items() if k in known})
+
+
+_PLANTS = " (per plant, bootstrap over plants)"
+
+
 class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
-    """Reduced and PDE closed loops under the approximator's ζ̂ (see the module docstring)."""
+    """The approximate controller's closed loops against the exact one's, on the reduced
+    model with the PDE as its check (see the module docstring)."""
 
     name: ClassVar[str] = "closed-loop"
-    version: ClassVar[str] = "2"
+    version: ClassVar[str] = "3"
     Options: ClassVar[type[TaskOptions]] = ClosedLoopOptions
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
-        MetricSpec("pass_rate", "pass rate", better="higher", primary=True, split="",
-                   style="fraction", headline=30, headline_title="closed-loop pass rate",
-                   tolerance=_PASS,
-                   help="fraction of plants and initial conditions that converge with u > 0"),
-        MetricSpec("min_u", "min u", RATE, better="higher", split="", headline=31,
-                   tolerance=_LOOP,
-                   help="smallest dilution u over all cases and times"),
-        MetricSpec("ultimate_bound", "ultimate bound", RATE, split="", headline=32,
-                   tolerance=_LOOP,
-                   help="worst ultimate bound of the state over the last fifth of the "
-                        "horizon"),
-        MetricSpec("ultimate_bound_ratio", "ultimate bound / exact", split="",
-                   tolerance=_BOUND_RATIO,
-                   help="ultimate bound over that of the exact-ζ controller"),
-        MetricSpec("settling_time", "settling time", "time", split="", tolerance=_SETTLING,
-                   help="worst settling time (the horizon when a case never settles)"),
-        MetricSpec("final_rel_l2", "final rel. L2 (PDE)", split="pde", tolerance=_LOOP,
-                   help="final relative L2 distance to the equilibrium of the PDE model"),
-        MetricSpec("u_violations", "u < 0 samples", split="", style="count",
-                   tolerance=_U_SAMPLES,
-                   help="time samples with u < 0"),
-        MetricSpec("measured_delta", "measured δ", RATE, split="certificate",
-                   tolerance=_DELTA,
-                   help="largest |e1| + |e2| of the approximator on these plants"),
-        MetricSpec("certified_fraction", "cases certified", better="higher",
-                   split="certificate", style="fraction", tolerance=_CERTIFIED_SHARE,
-                   help="share of cases whose certified δ exceeds the measured error"),
-        MetricSpec("exact_pass_rate", "exact pass rate", better="none", board=False,
-                   tolerance=_EXACT_PASS),
-        MetricSpec("failed_cases", "failed cases", board=False, tolerance=_CASES),
-        MetricSpec("exact_ultimate_bound", "exact ultimate bound", RATE, better="none",
-                   board=False, tolerance=_EXACT_LOOP),
-        MetricSpec("ise", "ISE", board=False, tolerance=_LOOP),
-        MetricSpec("certifiable_cases", "certifiable cases", better="none", board=False,
-                   tolerance=_CERTIFIED_COUNT),
-        MetricSpec("certified_delta", "certified δ", RATE, better="none", board=False,
-                   tolerance=_CERTIFIED),
-        MetricSpec("predict_time_per_step", "predict time per step", "s", style="time",
-                   board=False, tolerance=NOT_JUDGED),
-        MetricSpec("harness_time_per_step", "harness time per step", "s", style="time",
-                   board=False, tolerance=NOT_JUDGED),
-        MetricSpec("trajectory", "trajectory passed", better="none", board=False,
-                   tolerance=_TRAJECTORY),
+        _spec("offset", "offset", RATE, primary=True, split="", headline=30,
+              headline_title="closed-loop offset", tolerance=_OFFSET,
+              rank_test="wilcoxon", rank_on=None,
+              help="tail of r(η) under ζ̂ minus under the exact ζ, median of a plant's "
+                   "cases" + _PLANTS),
+        _spec("agreement", "agreement", better="higher", split="", style="fraction",
+              headline=31, headline_title="closed-loop agreement", tolerance=_SHARE,
+              help="share of the cases the exact controller passes whose tail stays within "
+                   "max(2 x exact, 1 % of r(η0))" + _PLANTS),
+        _spec("coverage", "covered", better="higher", split="", style="fraction",
+              tolerance=_SHARE,
+              help="share of cases with V1(η0) < c*_δ at the plant's own δ = |e1| + |e2|"),
+        _spec("theorem_held", "theorem held", better="higher", split="", style="fraction",
+              tolerance=_SHARE,
+              help="covered cases: û ≥ 0 and r(η(t)) ≤ β_c(r(η0), t) + μ_c(δ) throughout"),
+        _spec("invariance_held", "Ω_c kept", better="higher", split="", style="fraction",
+              tolerance=_SHARE, help="covered cases: η(t) stays in Ω_c, c = V1(η0)"),
+        _spec("predicted_offset", "predicted offset", RATE, better="none", split="",
+              tolerance=_OFFSET,
+              help="r(η∞) of the closed-loop equilibrium under the plant's (e1, e2)"),
+        _spec("newly_negative", "new u < 0", better="lower", split="", style="count",
+              tolerance=_NEGATIVE, help="cases with û < 0 where the exact u stays ≥ 0"),
+        _spec("min_u_gap", "min u gap", RATE, better="higher", split="", tolerance=_LOOP,
+              help="min over cases of (min û − min u of the exact controller)"),
+        _spec("ultimate_bound_ratio_median", "tail ratio (median)", split="",
+              tolerance=_RATIO, help="median over cases of tail under ζ̂ / under the exact ζ"),
+        _spec("ultimate_bound_ratio_p95", "tail ratio (P95)", split="", tolerance=_RATIO,
+              help="95th percentile over cases of tail under ζ̂ / under the exact ζ"),
+        _spec("outside_converged", "outside: converged", better="higher", split="",
+              style="fraction", tolerance=_CASE_SHARE,
+              help="uncovered cases whose tail is ≤ tol (input saturated at 0)"),
+        _spec("outside_saturated_time", "outside: time saturated", "time", split="",
+              tolerance=_SATURATED, help="uncovered cases: mean time with û < 0"),
+        _spec("outside_offset", "outside: offset", RATE, split="", tolerance=_OFFSET,
+              help="uncovered cases: median offset"),
+        _spec("plants", "plants", better="none", split="", style="count", tolerance=_COUNT,
+              help="plants (the unit of the intervals and paired tests)"),
+        _spec("cases_per_plant", "cases per plant", better="none", split="", style="count",
+              tolerance=_COUNT, help="starts per plant (the most of any plant)"),
+        _spec("pde_agreement", "PDE agrees", better="higher", split="pde", style="fraction",
+              tolerance=_CASE_SHARE,
+              help="cases the PDE re-ran whose outcome (tail ≤ tol) the reduced model shares"),
+        _spec("pde_tail_gap", "PDE tail gap", RATE, split="pde", tolerance=_LOOP,
+              help="largest |tail PDE − tail reduced| on those cases"),
+        _spec("pde_cases", "PDE cases", better="none", split="pde", style="count",
+              tolerance=_COUNT, help="cases the PDE re-ran"),
+        _spec("slope_delta", "slope on δ", better="none", split="delta", tolerance=_SLOPE,
+              help="least-squares slope through 0 of the per-plant offset on |e1| + |e2|"),
+        _spec("slope_ediff", "slope on |e1 − e2|", better="none", split="delta",
+              tolerance=_SLOPE,
+              help="least-squares slope through 0 of the per-plant offset on |e1 − e2|"),
+        *(_spec(f"spearman_{m}{end}", f"Spearman ({label}){title}", better="none",
+                split="delta", tolerance=_RANK,
+                help=f"rank correlation of the per-plant offset with {label}{what}")
+          for m, label in (("delta", "δ"), ("ediff", "|e1 − e2|"))
+          for end, title, what in (("", "", ""), ("_lo", " lo", ": 95 % bootstrap low"),
+                                   ("_hi", " hi", ": 95 % bootstrap high"))),
+        _spec("mu_c_looseness", "μ_c / offset", better="none", split="delta",
+              tolerance=_SLOPE,
+              help="median over covered plants of the theorem's μ_c(δ) over the offset"),
+        _spec("delta_effect", "offset vs δ", better="none", board=False, tolerance=_SERIES),
+        _spec("mu_c_curve", "μ_c curve", better="none", board=False, tolerance=_SERIES),
+        _spec("theorem_violation", "theorem violated", better="none", board=False,
+              tolerance=_LISTED),
+        _spec("invariance_violation", "Ω_c left", better="none", board=False,
+              tolerance=_LISTED),
+        _spec("exact_theorem_held", "exact: theorem held", better="none", board=False,
+              tolerance=_SHARE),
+        _spec("exact_invariance_held", "exact: Ω_c kept", better="none", board=False,
+              tolerance=_SHARE),
+        _spec("exact_pde_agreement", "exact: PDE agrees", better="none", board=False,
+              tolerance=_CASE_SHARE),
+        _spec("exact_pde_tail_gap", "exact: PDE tail gap", RATE, better="none", board=False,
+              tolerance=_EXACT_LOOP),
+        _spec("exact_pde_cases", "exact: PDE cases", better="none", board=False,
+              tolerance=_COUNT),
+        _spec("max_delta", "max δ", RATE, better="none", board=False, tolerance=_DELTA),
+        _spec("failed_cases", "failed cases", board=False, tolerance=_COUNT),
+        _spec("predict_time_per_step", "predict time per step", "s", style="time",
+              board=False, tolerance=NOT_JUDGED),
+        _spec("harness_time_per_step", "harness time per step", "s", style="time",
+              board=False, tolerance=NOT_JUDGED),
+        _spec("trajectory", "trajectory passed", better="none", board=False,
+              tolerance=_TRAJECTORY),
     )
 
     def cases(self, context: TaskContext) -> tuple[ClosedLoopCase, ...]:
@@ -368,56 +480,119 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
                                   opts.start_radius, opts.start_amplitude)
         return cases[:context.approximator.max_cases]
 
+    def _checked(self, groups: Sequence[Sequence[int]]) -> int:
+        """How many leading cases the PDE re-runs: those of the first pde_check_plants."""
+        limit = self.options.pde_check_plants
+        chosen = groups if limit is None else groups[:limit]
+        return sum(len(g) for g in chosen)
+
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
         opts = self.options
         cases = self.cases(context)
+        groups = plant_groups([id(case.plant) for case in cases])
+        checked = self._checked(groups)
         key = (opts.plants, opts.plant_seed, cases[0].plant.grid.n, cases[0].plant.grid.A,
                opts.random_starts, opts.start_radius, opts.start_amplitude, len(cases),
                _EXACT_CODE_VERSION)
+        exact = _exact_set(key, cases, opts.horizon, opts.tol, opts.actuation, checked,
+                           opts.certificate)
 
         def zeta_hat(k: FloatArray, mu: FloatArray, a: FloatArray) -> FloatArray:
             return checked_predict(approximator, k, mu, a)
 
-        metrics: list[Metric] = []
-        everything: list[Comparison] = []
-        for model in opts.models:
-            exact = _exact_runs(key, cases, model, opts.horizon, opts.tol)
-            clock = LoopClock(zeta_hat)
-            with clock.loop():
-                runs = compare_with_exact(cases, clock, label=approximator.name, model=model,
-                                          horizon=opts.horizon, tol=opts.tol, exact=exact)
-            everything += runs
-            metrics += _summary(model, runs, opts.horizon)
-            metrics += clock.metrics(_loop_steps(cases, opts.horizon), split=model)
-        metrics += _summary(None, everything, opts.horizon)
+        clock = LoopClock(zeta_hat)
+        with clock.loop():
+            zetas, reasons = predict_cases(cases, clock)
+        errors = np.array([[np.nan, np.nan] if z is None else
+                           [s.zeta[0] - z[0], s.zeta[1] - z[1]]
+                           for z, s in zip(zetas, exact.starts, strict=True)])
+        table_bounds, mu_c = self._bounds(cases, exact, errors)
+        with clock.loop():
+            runs = run_cases(cases, zetas, label=approximator.name, reasons=reasons,
+                             model="reduced", horizon=opts.horizon, tol=opts.tol,
+                             actuation=opts.actuation, bounds=table_bounds)
+        metrics = clock.metrics(_loop_steps(cases, opts.horizon), split="reduced")
+        table = CaseTable(approx=runs, exact=exact.reduced, errors=errors,
+                          certified=exact.certified, mu_c=mu_c, groups=groups, tol=opts.tol,
+                          agreement_rtol=opts.agreement_rtol)
+        predicted = self._predicted(cases, exact, table)
+        metrics += plant_metrics(table, predicted, opts.certificate)
         if opts.certificate:
-            metrics += self._certificate(approximator, cases[:opts.certificate_cases],
-                                         everything)
-        if "pde" in opts.models:
-            metrics += self._trajectory(approximator, cases[0])
+            metrics += outside_metrics(table)
+            metrics += violation_metrics(table, [c.name for c in cases])
+            metrics += self._exact_checks(exact)
+        metrics += delta_metrics(table, predicted)
+        if exact.curve is not None:
+            metrics.append(Metric(name="mu_c_curve", value=float(len(exact.curve["delta"])),
+                                  unit="1", split="delta", better="none", series=exact.curve))
+        metrics += self._pde_check(approximator, cases[:checked], runs[:checked], exact)
+        metrics += self._trajectory(approximator, cases[0])
         return metrics
 
-    def _certificate(self, approximator: Approximator, cases: Sequence[ClosedLoopCase],
-                     runs: Sequence[Comparison]) -> list[Metric]:
-        errors = [abs(r.approx.e1) + abs(r.approx.e2) for r in runs
-                  if r.approx.e1 is not None and r.approx.e2 is not None]
-        if not errors:
+    def _bounds(self, cases: Sequence[ClosedLoopCase], exact: _ExactSet, errors: FloatArray
+                ) -> tuple[list[StateBound | None], FloatArray]:
+        """Each covered case's theorem bounds at its own δ_i, and their μ_c (NaN: none)."""
+        delta = np.abs(errors).sum(axis=1)
+        bounds: list[StateBound | None] = [None] * len(cases)
+        mu_c = np.full(len(cases), np.nan)
+        if not self.options.certificate:
+            return bounds, mu_c
+        for i, case in enumerate(cases):
+            if np.isfinite(delta[i]) and delta[i] < exact.certified[i]:
+                bounds[i] = _bounds(case, exact.starts[i], float(delta[i]))
+                mu_c[i] = float(getattr(bounds[i], "mu_c", np.nan))
+        return bounds, mu_c
+
+    def _predicted(self, cases: Sequence[ClosedLoopCase], exact: _ExactSet,
+                   table: CaseTable) -> FloatArray:
+        """r(η∞) per plant at its (e1, e2) (NaN where undefined)."""
+        errors = table.plant_errors()
+        out = np.full(len(table.groups), np.nan)
+        for p, index in enumerate(table.groups):
+            start = exact.starts[index[0]]
+            if start.eq is None or not np.isfinite(errors[p]).all():
+                continue
+            try:
+                _, r_inf = _certificate_module().closed_loop_offset(
+                    cases[index[0]].plant, start.eq, errors[p][None])
+            except LsbenchError:
+                continue
+            out[p] = float(np.asarray(r_inf).reshape(-1)[0])
+        out[~np.isfinite(out)] = np.nan
+        return out
+
+    def _exact_checks(self, exact: _ExactSet) -> list[Metric]:
+        """The theorem's check on the exact controller (δ = 0) over the cases it covers:
+        both shares are 1 unless the code or the theorem is wrong."""
+        covered = [r for r, d in zip(exact.reduced, exact.certified, strict=True) if d > 0]
+        if not covered:
             return []
-        measured = max(errors)
-        deltas = np.array(certified_deltas(cases))
-        certifiable = deltas[deltas > 0]
+        return [Metric(name=name, value=float(np.mean([bool(getattr(r, field))
+                                                        for r in covered])),
+                       unit="1", better="none")
+                for name, field in (("exact_theorem_held", "theorem_held"),
+                                    ("exact_invariance_held", "stays_in_omega_c"))]
 
-        def m(name: str, value: float, unit: str = "1", better: str = "none") -> Metric:
-            return Metric(name=name, value=float(value), unit=unit, split="certificate",
-                          better=better)  # type: ignore[arg-type]
+    def _pde_check(self, approximator: Approximator, cases: Sequence[ClosedLoopCase],
+                   reduced: Sequence[ClosedLoopMetrics], exact: _ExactSet) -> list[Metric]:
+        """Split "pde": the approximate controller's PDE runs on the checked cases against
+        its reduced runs (and the exact controller's, as ``exact_pde_*``)."""
+        if not cases:
+            return []
+        opts = self.options
 
-        return [
-            m("measured_delta", measured, RATE, better="lower"),
-            m("certifiable_cases", certifiable.size),
-            m("certified_delta", certifiable.min() if certifiable.size else 0.0, RATE),
-            # Cases whose start Theorem thm-spas covers at the measured error.
-            m("certified_fraction", float(np.mean(measured < deltas)), better="higher"),
-        ]
+        def zeta_hat(k: FloatArray, mu: FloatArray, a: FloatArray) -> FloatArray:
+            return checked_predict(approximator, k, mu, a)
+
+        clock = LoopClock(zeta_hat)
+        with clock.loop():
+            zetas, reasons = predict_cases(cases, clock)
+            pde = run_cases(cases, zetas, label=approximator.name, reasons=reasons,
+                            model="pde", horizon=opts.horizon, tol=opts.tol,
+                            actuation=opts.actuation)
+        return (pde_metrics(reduced, pde, opts.tol)
+                + pde_metrics(exact.reduced[:len(cases)], exact.pde, opts.tol, "exact_")
+                + clock.metrics(_loop_steps(cases, opts.horizon), split="pde"))
 
     def _trajectory(self, approximator: Approximator, case: ClosedLoopCase) -> list[Metric]:
         """Total prey and predator populations and û over time on the Figure 5 case."""
@@ -425,7 +600,8 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
         try:
             z = checked_predict(approximator, plant.k, plant.mu, plant.grid.a)
             run = run_closed_loop(case, z, model="pde", horizon=self.options.horizon,
-                                  label=approximator.name, tol=self.options.tol)
+                                  label=approximator.name, tol=self.options.tol,
+                                  actuation=self.options.actuation)
         except LsbenchError:
             return []
         traj = run.trajectory
