@@ -7,6 +7,8 @@ For each suite in the store, ``OUT/<suite>/`` receives:
   it, a ranked table per task, the failures with their reasons, and the figures;
 - ``results.csv``: every latest record, one row per (cell, metric), with its
   configuration's label and options (JSON);
+- ``CLAIMS.md``: the paper's claims, each with lsbench's number and a verdict
+  (:mod:`lsbench.report.claims`), linked from the README;
 - ``results.json``: the same records as a :class:`~lsbench.storage.records.ResultsFile`,
   validated against the schema before it is written;
 - PNG figures (:mod:`lsbench.report.plots`) for what the store holds.
@@ -35,6 +37,7 @@ from lsbench.errors import InputError, validation_problem
 from lsbench.render import csv_safe, md_escape, render_md
 from lsbench.report import plots
 from lsbench.report.captions import Notes, delta_findings, filled_notes, task_notes
+from lsbench.report.claims import claims, claims_markdown
 from lsbench.report.html import read_published, render_index, render_suite_page
 from lsbench.report.leaderboard import (
     LEGEND,
@@ -79,6 +82,9 @@ FIGURES: dict[str, tuple[str, Draw]] = {
     "rank_groups.png": ("Rank groups (paired tests, Holm, α = 0.05)", plots.rank_figure),
     "sweeps.png": ("Sweeps: error against the swept option", sweep_figure),
 }
+
+# The claims table beside each suite's README (lsbench.report.claims).
+CLAIMS_FILE = "CLAIMS.md"
 
 _HOW_TO_READ = """\
 How to read it: each row is one configuration of an approximator, its values
@@ -261,8 +267,11 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path,
         elif path.exists():
             path.unlink()  # a figure from an older store must not outlive its data
     findings = delta_findings(rows)
-    readme = _readme(suite, ordered, rows, figures, declarations, notes, findings)
+    links = {CLAIMS_FILE: "the paper's claims, checked on this suite"}
+    readme = _readme(suite, ordered, rows, figures, declarations, notes, findings,
+                     tuple(links.items()))
     for name, content in (("README.md", readme),
+                          (CLAIMS_FILE, claims_markdown(suite, claims(rows, ordered))),
                           ("results.csv", _results_csv(ordered)),
                           ("results.json", text)):
         _write(folder / name, content)
@@ -270,7 +279,8 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path,
     # The web page: the same boards, sortable and filterable (lsbench.report.html).
     _write(folder / "index.html", render_suite_page(
         suite, ordered, rows, figures, declarations,
-        captions={n: FIGURES[n][0] for n in figures}, notes=notes, findings=findings))
+        captions={n: FIGURES[n][0] for n in figures}, notes=notes, findings=findings,
+        links=links))
     written.append(folder / "index.html")
     return sorted(written)
 
