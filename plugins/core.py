@@ -28,10 +28,10 @@ def register_tasks(register: Any) -> None:
 
 @hookimpl
 def register_splits(register: Any) -> None:
-    from lsbench.control.adaptive_split import ADAPTIVE_SPLIT
+    from lsbench.control.adaptive_split import ADAPTIVE_SPLITS
     from lsbench.data.datasets import BUILTIN_SPLITS
 
-    for name, info in {**BUILTIN_SPLITS, "adaptive": ADAPTIVE_SPLIT}.items():
+    for name, info in {**BUILTIN_SPLITS, **ADAPTIVE_SPLITS}.items():
         register(info, name)
 
 

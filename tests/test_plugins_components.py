@@ -61,7 +61,7 @@ def test_built_in_tasks_splits_and_scenarios_come_from_the_core_entry_point() ->
     assert registry.names() == []
     assert registry.component_names("task") == ["accuracy", "adaptive", "closed-loop",
                                                 "cost", "lipschitz"]
-    assert set(registry.component_names("split")) == {*BUILTIN_SPLITS, "adaptive"}
+    assert set(registry.component_names("split")) == {*BUILTIN_SPLITS, "adaptive", "adaptive-train"}
     assert {"default", "figure5", "manifold", "perturbed"} <= set(
         registry.component_names("scenario"))
     assert {c.provider.plugin for c in registry.components["task"].values()} == {"core"}
