@@ -48,6 +48,7 @@ __all__ = [
     "delta_u",
     "ell1_ball_samples",
     "in_d_star",
+    "level_scales",
     "lyapunov_v1",
     "omega_c_boundary",
     "phi1",
@@ -313,6 +314,16 @@ class UltimateBound:
     mu_c: float | None
 
 
+def level_scales(c: float, k: StabilityConstants) -> tuple[float, float]:
+    """``(M_c, m_c)`` of the proof of Theorem ``thm-spas`` for the level ``c``:
+    ``M_c = ½ max{e^{3B1}/a, (1+ε) e^{3B2}/b}``, ``m_c = ½ min{e^{-3B1}/a, (1+ε) e^{-3B2}/b}``
+    with ``B1 = 1 + c/a``, ``B2 = 1 + c/((1+ε) b)`` (time)."""
+    b1, b2 = 1.0 + c / k.a, 1.0 + c / ((1.0 + k.epsilon) * k.b)
+    m_c = 0.5 * min(np.exp(-3 * b1) / k.a, (1 + k.epsilon) * np.exp(-3 * b2) / k.b)
+    big_m = 0.5 * max(np.exp(3 * b1) / k.a, (1 + k.epsilon) * np.exp(3 * b2) / k.b)
+    return float(big_m), float(m_c)
+
+
 def ultimate_bound(
     plant: Plant, eq: Equilibrium, delta: float, R: float, *, c: float | None = None,
     beta: float = DEFAULT_BETA, epsilon: float = DEFAULT_EPSILON, directions: int = 64,
@@ -344,9 +355,7 @@ def ultimate_bound(
     if c is None:
         return UltimateBound(R=R, delta=delta, C_R=c_r, radius=radius, c=None, M_c=None,
                              m_c=None, mu_c=None)
-    b1, b2 = 1.0 + c / k.a, 1.0 + c / ((1.0 + k.epsilon) * k.b)
-    m_c = 0.5 * min(np.exp(-3 * b1) / k.a, (1 + k.epsilon) * np.exp(-3 * b2) / k.b)
-    big_m = 0.5 * max(np.exp(3 * b1) / k.a, (1 + k.epsilon) * np.exp(3 * b2) / k.b)
+    big_m, m_c = level_scales(c, k)
     mu_c = k.c_eps / k.lambda_min * np.sqrt(big_m / m_c) * c_r * delta
     return UltimateBound(R=R, delta=delta, C_R=c_r, radius=radius, c=c, M_c=float(big_m),
                          m_c=float(m_c), mu_c=float(mu_c))
