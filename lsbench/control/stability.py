@@ -5,7 +5,7 @@
   :func:`omega_c_boundary`: the functions and sets of the theorem.
 - :func:`c_star`: ``c*_δ`` of eq. ``eq:cdelta-star``, by bisection on ``c``.
 - :func:`ultimate_bound`: ``C_R`` of Lemma ``lem-Delta_u`` by sampling the errors, and
-  the ultimate-bound estimates of the theorem's proof.
+  the ultimate-bound estimates of the theorem's proof; :func:`level_scales`: ``M_c``, ``m_c``.
 
 Two facts make the sampling sound. (1) ``û(η; e) = d0 - d1 e^{-η1} + d2 e^{η2}`` with
 ``d1, d2 > 0`` has a nowhere-vanishing gradient in η, and ``r`` has its only critical
