@@ -215,7 +215,8 @@ def render_text(table: Table, width: int = 80) -> str:
         lines.append(f"(not shown at {width} columns: {', '.join(dropped)}; "
                      "--format md or a wider terminal shows them)")
     if table.note:
-        lines.append(terminal_escape(table.note))
+        # A board with many split columns has a long units line: it wraps like a cell.
+        lines.extend(_wrap(terminal_escape(table.note), width))
     return "\n".join(lines) + "\n"
 
 

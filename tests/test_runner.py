@@ -158,7 +158,7 @@ def test_any_executor_order_stores_the_same_results(tmp_path: Path) -> None:
             return {(r.cell.approximator, r.cell.seed, r.metric.column): r.metric.value
                     for r in store.records(task="accuracy") if isinstance(r, MetricRecord)}
 
-        assert accuracy(a) == accuracy(b) and len(accuracy(a)) == 2 * 1 * 11
+        assert accuracy(a) == accuracy(b) and len(accuracy(a)) == 2 * 1 * 13
         assert a.completed_keys() == b.completed_keys()
 
 

@@ -146,6 +146,13 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
                    help="largest |e| = |ζ̂ − ζ| over the {split} split"),
         MetricSpec("mae", "MAE", ZETA_UNIT, split="test", other_splits=True, headline=11,
                    tolerance=_ERROR, help="mean |e| over the {split} split"),
+        MetricSpec("rmse", "RMSE", ZETA_UNIT, split="test", tolerance=_ERROR,
+                   help="root mean square of e over the {split} split"),
+        MetricSpec("p95_abs", "P95 |e|", ZETA_UNIT, split="test", tolerance=_ERROR,
+                   help="95th percentile of |e| over the {split} split"),
+        # Recomputed from the per-case |e| on the boards, not returned by run.
+        MetricSpec("p99_abs", "P99 |e|", ZETA_UNIT, split="test", tolerance=_ERROR,
+                   help="99th percentile of |e| over the {split} split"),
         MetricSpec("frac_within_1e-3", "share |e| ≤ 1e-3", better="higher", split="test",
                    style="fraction", other_splits=True, headline=12, tolerance=_WITHIN,
                    help="share of the {split} split's cases with |e| ≤ 1e-3, the paper's "
@@ -157,13 +164,6 @@ class AccuracyTask(TaskBase[AccuracyOptions]):
         MetricSpec("mae_ratio", "MAE ratio", split=None, tolerance=_RATIO,
                    help="MAE of the {split} split over MAE of the test split (1: as accurate "
                         "as in distribution; absent when the test MAE is label-grade)"),
-        MetricSpec("rmse", "RMSE", ZETA_UNIT, split="test", tolerance=_ERROR,
-                   help="root mean square of e over the {split} split"),
-        MetricSpec("p95_abs", "P95 |e|", ZETA_UNIT, split="test", tolerance=_ERROR,
-                   help="95th percentile of |e| over the {split} split"),
-        # Recomputed from the per-case |e| on the boards, not returned by run.
-        MetricSpec("p99_abs", "P99 |e|", ZETA_UNIT, split="test", tolerance=_ERROR,
-                   help="99th percentile of |e| over the {split} split"),
         MetricSpec("max_rel_error", "max rel. e", split="test", tolerance=_RELATIVE,
                    help="largest |e| / max(|ζ|, floor) over the {split} split"),
         MetricSpec("max_residual", "max |F(ζ̂)−1|", split="test", tolerance=_RESIDUAL,

@@ -132,13 +132,21 @@ def _timed(call: Callable[[], object]) -> float:
 
 
 class CostTask(TaskBase[CostOptions]):
-    """Fit time, latency, throughput, speed-ups over the exact solver, memory and size (see
-    the module docstring)."""
+    """Fit time, latency, throughput, memory and size, and the speed-ups over the exact
+    solver (see the module docstring)."""
 
     name: ClassVar[str] = "cost"
     version: ClassVar[str] = "3"
     Options: ClassVar[type[TaskOptions]] = CostOptions
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
+        MetricSpec("latency_batch1_s", "latency (batch 1)", "s", primary=True, style="time",
+                   headline=42, headline_title="latency", tolerance=NOT_JUDGED,
+                   help="median wall time of one predict call on a single case"),
+        MetricSpec("throughput_per_s", "throughput", "1/s", better="higher", style="rate",
+                   headline=43, tolerance=NOT_JUDGED,
+                   help="cases per second of predict on a large batch (best of repeats; "
+                        "a smaller batch for baselines whose cases the suite caps: see "
+                        "throughput_batch in results.csv)"),
         MetricSpec("speedup_batch1", "speed-up (batch 1)", better="higher", headline=40,
                    tolerance=NOT_JUDGED,
                    help="the exact solver's batch-1 latency over the approximator's, timed "
@@ -149,14 +157,6 @@ class CostTask(TaskBase[CostOptions]):
                    help="the exact solver's time on the throughput batch over the "
                         "approximator's, same cell, same cases: > 1 means faster than the "
                         "exact solver"),
-        MetricSpec("latency_batch1_s", "latency (batch 1)", "s", primary=True, style="time",
-                   headline=42, headline_title="latency", tolerance=NOT_JUDGED,
-                   help="median wall time of one predict call on a single case"),
-        MetricSpec("throughput_per_s", "throughput", "1/s", better="higher", style="rate",
-                   headline=43, tolerance=NOT_JUDGED,
-                   help="cases per second of predict on a large batch (best of repeats; "
-                        "a smaller batch for baselines whose cases the suite caps: see "
-                        "throughput_batch in results.csv)"),
         MetricSpec("fit_time_s", "fit time", "s", style="time", tolerance=NOT_JUDGED,
                    help="wall time of fit (absent for an approximator loaded from a "
                         "checkpoint)"),
