@@ -246,12 +246,9 @@ _BETA, _EPSILON = DEFAULT_BETA, DEFAULT_EPSILON
 def _certificate_module() -> Any:
     """:mod:`lsbench.control.certificate` (imported on first use: the task's import
     stays light)."""
-    import importlib
+    from lsbench.control import certificate
 
-    try:
-        return importlib.import_module("lsbench.control.certificate")
-    except ImportError:  # pragma: no cover - until the module is in place
-        return importlib.import_module("lsbench.control._certificate_standin")
+    return certificate
 
 
 @dataclass(frozen=True, eq=False)
