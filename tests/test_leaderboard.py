@@ -238,7 +238,7 @@ def test_publish_is_byte_identical_and_complete(store: Path, tmp_path: Path) -> 
         publish(s, tmp_path / "one")
     names = sorted(p.name for p in first)
     assert names == sorted(p.name for p in second) == [
-        "README.md", "accuracy_cost_pareto.png", "closed_loop_trajectories.png",
+        "CLAIMS.md", "README.md", "accuracy_cost_pareto.png", "closed_loop_trajectories.png",
         "ecdf_abs_error.png", "index.html", "index.html", "lipschitz_quotients.png",
         "rank_groups.png", "results.csv", "results.json"]  # lipschitz ranks by a test
     for a, b in zip(sorted(first), sorted(second), strict=True):
@@ -252,7 +252,8 @@ def test_publish_is_byte_identical_and_complete(store: Path, tmp_path: Path) -> 
     readme = (folder / "README.md").read_text()
     assert environment().cpu in readme.replace("\\", "")
     assert "<script>" not in readme and "## Failed cells" in readme
-    assert "closed-loop pass rate" in readme
+    # Old closed-loop records (pass_rate) keep their table under the task's new columns.
+    assert "### s: closed-loop" in readme and "(CLAIMS.md)" in readme
 
 
 def test_publish_drops_figures_whose_data_is_gone(store: Path, tmp_path: Path) -> None:
@@ -263,8 +264,8 @@ def test_publish_drops_figures_whose_data_is_gone(store: Path, tmp_path: Path) -
         s.write_cell(metrics(info("ref", "accuracy", suite="t"), test__max_abs=0.0))
         written = publish(s, tmp_path / "out")
     assert not stale.exists()
-    assert {p.name for p in written} == {"README.md", "index.html", "results.csv",
-                                         "results.json"}
+    assert {p.name for p in written} == {"CLAIMS.md", "README.md", "index.html",
+                                         "results.csv", "results.json"}
 
 
 def test_cli_leaderboard_and_publish(store: Path, tmp_path: Path,
