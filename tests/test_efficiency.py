@@ -68,3 +68,13 @@ def test_numeric_rows_and_unsized_cells_are_not_points(tmp_path: Path) -> None:
                _record("fno", None, np.ones(5))]
     assert efficiency_points(records) == []
     assert efficiency_figure(records, tmp_path / "x.png") is None
+
+
+def test_publish_draws_the_efficiency_figure_and_states_the_slope(tmp_path: Path) -> None:
+    from lsbench.report.publish import publish_suite
+
+    written = publish_suite(_records(-0.5), "data-efficiency", tmp_path, {})
+    assert tmp_path / "data_efficiency.png" in written
+    readme = (tmp_path / "README.md").read_text()
+    assert "data efficiency, fno: test MAE ∝ N\\_train^s with s = -0.5" in readme \
+        or "data efficiency, fno: test MAE ∝ N_train^s with s = -0.5" in readme

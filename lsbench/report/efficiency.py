@@ -24,8 +24,8 @@ from lsbench.report import stats
 from lsbench.report.plots import _figure, _legend
 from lsbench.storage.records import MetricRecord, Record
 
-__all__ = ["EfficiencyFit", "EfficiencyPoint", "efficiency_figure", "efficiency_fits",
-           "efficiency_points", "efficiency_table"]
+__all__ = ["EfficiencyFit", "EfficiencyPoint", "efficiency_drawn", "efficiency_figure",
+           "efficiency_findings", "efficiency_fits", "efficiency_points", "efficiency_table"]
 
 _COLUMN = "test/mae"
 
@@ -90,6 +90,22 @@ def efficiency_fits(points: Sequence[EfficiencyPoint]) -> list[EfficiencyFit]:
     return fits
 
 
+def efficiency_findings(records: Sequence[Record]) -> list[str]:
+    """One sentence per approximator with a fitted slope: how its test MAE scales with
+    N_train, the slope's interval and the sizes it spans."""
+    points = efficiency_points(records)
+    out = []
+    for fit in efficiency_fits(points):
+        mine = [p for p in points if p.approximator == fit.approximator]
+        sizes = sorted(p.train_size for p in mine)
+        first, last = (next(p for p in mine if p.train_size == n) for n in (sizes[0], sizes[-1]))
+        out.append(f"data efficiency, {fit.approximator}: test MAE ∝ N_train^s with s = "
+                   f"{fit.slope:.2f} [{fit.lo:.2f}, {fit.hi:.2f}] over N_train = "
+                   f"{sizes[0]:,} … {sizes[-1]:,} (MAE {first.mae:.3g} → {last.mae:.3g}; "
+                   "s = −0.5 is the Monte Carlo rate, 0 no gain from more data)")
+    return out
+
+
 def efficiency_table(points: Sequence[EfficiencyPoint]) -> str:
     """A Markdown table: per approximator, MAE [lo, hi] at each N and the fitted slope."""
     if not points:
@@ -137,3 +153,8 @@ def efficiency_figure(records: Sequence[Record], path: Path) -> Path | None:
         ax.set_title("data efficiency: test MAE against N_train (95 % intervals)")
         _legend(ax, fontsize=8)
     return path
+
+
+def efficiency_drawn(records: Sequence[Record], path: Path, _: object = None) -> bool:
+    """:func:`efficiency_figure` as a publish figure: whether it drew one."""
+    return efficiency_figure(records, path) is not None

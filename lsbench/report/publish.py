@@ -38,6 +38,7 @@ from lsbench.render import csv_safe, md_escape, render_md
 from lsbench.report import plots
 from lsbench.report.captions import Notes, delta_findings, filled_notes, task_notes
 from lsbench.report.claims import claims, claims_markdown
+from lsbench.report.efficiency import efficiency_drawn, efficiency_findings
 from lsbench.report.html import read_published, render_index, render_suite_page
 from lsbench.report.leaderboard import (
     LEGEND,
@@ -81,6 +82,8 @@ FIGURES: dict[str, tuple[str, Draw]] = {
     "lipschitz_quotients.png": ("Lipschitz quotients", _undeclared(plots.lipschitz_figure)),
     "rank_groups.png": ("Rank groups (paired tests, Holm, α = 0.05)", plots.rank_figure),
     "sweeps.png": ("Sweeps: error against the swept option", sweep_figure),
+    "data_efficiency.png": ("Data efficiency: test MAE against N_train, with the log–log "
+                            "slopes", efficiency_drawn),
 }
 
 # The claims table beside each suite's README (lsbench.report.claims).
@@ -266,7 +269,7 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path,
             written.append(path)
         elif path.exists():
             path.unlink()  # a figure from an older store must not outlive its data
-    findings = delta_findings(rows)
+    findings = [*delta_findings(rows), *efficiency_findings(ordered)]
     links = {CLAIMS_FILE: "the paper's claims, checked on this suite"}
     readme = _readme(suite, ordered, rows, figures, declarations, notes, findings,
                      tuple(links.items()))
