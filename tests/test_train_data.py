@@ -79,3 +79,20 @@ def test_training_choices_enter_the_cell_key() -> None:
     assert len(hashes) == 3
     before = options_hash({}, {"fit": {}, "max_cases": None, "task": task.model_dump(mode="json")})
     assert options_hash({}, key_inputs(plain, task)) == before
+
+
+def test_a_configuration_runs_only_its_own_seeds() -> None:
+    from runnerkit import SPLITS as KIT_SPLITS
+    from runnerkit import Exact, Mean, suite
+
+    from lsbench.execution.plan import expand
+
+    chosen = suite(approximators=[{"name": "exact"}, {"name": "mean", "label": "all-seeds"},
+                                  {"name": "mean", "label": "one-seed", "seeds": [1],
+                                   "options": {"epochs": 3}}])
+    cells = expand(chosen, approximators=[Exact, Mean], splits=KIT_SPLITS, tasks=["accuracy"])
+    seeds = {label: sorted(c.seed for c in cells if c.info.row_name == label)
+             for label in ("exact", "all-seeds", "one-seed")}
+    assert seeds == {"exact": [0], "all-seeds": [0, 1], "one-seed": [1]}
+    with pytest.raises(ValueError, match=r"names seeds \[5\] that are not the suite's"):
+        suite(approximators=[{"name": "exact"}, {"name": "mean", "seeds": [5]}])

@@ -187,10 +187,17 @@ def max_cells_cap(max_cells: int | None = None) -> int:
     return max_cells
 
 
+def _seeds_of(spec: ApproximatorSpec, cls: type[Approximator], chosen: Sequence[int]
+              ) -> list[int]:
+    """The seeds a configuration runs: the chosen ones it keeps (its own ``seeds``, when
+    it sets them, are a subset); a numeric approximator is deterministic, so one."""
+    kept = [s for s in chosen if spec.seeds is None or s in spec.seeds]
+    return kept if cls.kind == "learned" else kept[:1]
+
+
 def _check_cell_count(configurations: Sequence[tuple[ApproximatorSpec, type[Approximator]]],
-                      seeds: int, tasks: int, max_cells: int | None) -> None:
-    count = sum(seeds if cls.kind == "learned" else min(seeds, 1)
-                for _, cls in configurations) * tasks
+                      seeds: Sequence[int], tasks: int, max_cells: int | None) -> None:
+    count = sum(len(_seeds_of(spec, cls, seeds)) for spec, cls in configurations) * tasks
     cap = max_cells_cap(max_cells)
     if count > cap:
         raise InputError(f"the run expands to {count:,} cells, over the cap of {cap:,}: "
@@ -311,7 +318,7 @@ def expand(
         if not 0 <= seed <= MAX_SEED:
             raise InputError(f"a seed is between 0 and {MAX_SEED}, got {seed}",
                              argument="seed", value=seed)
-    _check_cell_count(configurations, len(chosen_seeds), len(task_specs), max_cells)
+    _check_cell_count(configurations, chosen_seeds, len(task_specs), max_cells)
     task_classes = {task.name: registry.task(task.name) for task in task_specs}
     for task in task_specs:
         make_task(task, task_classes[task.name])  # validate options before any work
@@ -325,7 +332,7 @@ def expand(
     cells: list[Cell] = []
     for spec, cls in configurations:
         # A numeric approximator is deterministic: one seed per suite, not one per seed.
-        for seed in chosen_seeds if cls.kind == "learned" else chosen_seeds[:1]:
+        for seed in _seeds_of(spec, cls, chosen_seeds):
             options = effective_options(cls, spec, suite, seed)
             for task in task_specs:
                 configuration = {

@@ -118,6 +118,10 @@ class ApproximatorSpec(_Spec):
     train_split: Name | None = Field(default=None, description=(
         "the split this configuration fits on (default: the suite's train_split), e.g. "
         "the adaptive split for an operator trained on adaptive trajectories"))
+    seeds: tuple[Annotated[int, Field(ge=0, le=MAX_SEED)], ...] | None = Field(
+        default=None, min_length=1, max_length=MAX_ITEMS, description=(
+            "the suite's seeds this configuration runs (default: all of them), e.g. one "
+            "seed of a configuration that is costly to train"))
     train_size: Annotated[int, Field(ge=1, le=MAX_SIZE)] | None = Field(
         default=None, description="fit on the first train_size cases of the train split "
                                   "only (a data-efficiency sweep)")
@@ -256,6 +260,10 @@ class Suite(_Spec):
             raise ValueError(f"the reference {self.reference!r} is not one of the approximators' "
                              f"labels ({', '.join(str(x) for x in labels)})")
         for spec in self.approximators:
+            if spec.seeds is not None and not set(spec.seeds) <= set(self.seeds):
+                raise ValueError(f"approximator {spec.label or spec.name!r} names seeds "
+                                 f"{sorted(set(spec.seeds) - set(self.seeds))} that are not "
+                                 f"the suite's ({list(self.seeds)})")
             if spec.train_split is not None and spec.train_split not in self.dataset.splits:
                 raise ValueError(f"approximator {spec.label or spec.name!r} names an unknown "
                                  f"train_split {spec.train_split!r}")
