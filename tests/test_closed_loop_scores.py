@@ -141,3 +141,26 @@ def test_the_exact_controller_keeps_the_theorem_inside_omega_c_star_0() -> None:
         assert run.completed and run.min_u is not None and run.min_u >= 0
         assert run.stays_in_omega_c and run.theorem_held
         assert run.bound_excess is not None and run.bound_excess < 0
+
+
+class GridBiased(Approximator):
+    """Exact on a 101-point grid, ζ + 1e-3 on any other: a model that does not transfer."""
+
+    name: ClassVar[str] = "grid-biased"
+
+    def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
+        shift = 0.0 if np.asarray(a).size == 101 else 1e-3
+        return lotka_sharpe(k, mu, a) + shift
+
+
+def test_grid_transfer_is_its_own_split(task_context: TaskContext) -> None:
+    options = OPTIONS.model_copy(update={"transfer_grids": (61,), "pde_check_plants": 0})
+    metrics = by_name(ClosedLoopTask(options).run(GridBiased(), task_context, 0))
+    # On the grid of its cases it is exact; on the 61-point grid its loop is offset, and
+    # that shows under grid-61 only.
+    assert metrics["None:offset"].value == pytest.approx(0.0, abs=1e-12)
+    assert metrics["grid-61:offset"].value > 1e-5
+    assert metrics["grid-61:agreement"].per_case is not None
+    assert metrics["grid-61:plants"].value == 7
+    newton = by_name(ClosedLoopTask(options).run(Newton(), task_context, 0))
+    assert newton["grid-61:offset"].value == pytest.approx(0.0, abs=1e-12)

@@ -42,6 +42,11 @@ The unit of evidence is the plant: the cases of one plant share one error
   ``ultimate_bound_ratio_median``/``_p95`` (per case tail_approx / tail_exact),
   ``plants``, ``cases_per_plant``.
 
+Splits ``grid-<n>`` (option ``transfer_grids``, never the default): the same cases built
+on an n-point grid, scored as the main split (offset, agreement, predicted offset, without
+the certificates): grid transfer in the loop, apart from the approximation on the grid
+the learned models were trained on.
+
 Split "pde": the PDE (eq. ``eq:pred-prey-model``) re-runs the cases of the first
 ``pde_check_plants`` plants as the check of the reduction (``pde_agreement``,
 ``pde_tail_gap``, ``pde_cases``). Split "delta": the per-plant offset against δ_i and
@@ -189,6 +194,9 @@ class ClosedLoopOptions(TaskOptions):
     trajectory_points: int = Field(200, ge=2, description="points of the stored trajectory")
     certificate: bool = Field(True, description="certify every case (coverage and the "
                               "theorem's check)")
+    transfer_grids: tuple[Annotated[int, Field(ge=7)], ...] = Field(
+        (), description="grid sizes on which the closed loop also runs as its own split "
+        "grid-<n>: grid transfer in the loop (never the default)")
 
 
 def _setpoint(plant: Plant, fraction: float = 0.5) -> float:
@@ -382,12 +390,13 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
     version: ClassVar[str] = "3"
     Options: ClassVar[type[TaskOptions]] = ClosedLoopOptions
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
-        _spec("offset", "offset", RATE, primary=True, split="", headline=30,
+        _spec("offset", "offset", RATE, primary=True, split="", headline=30, other_splits=True,
               headline_title="closed-loop offset", tolerance=_OFFSET,
               rank_test="wilcoxon", rank_on=None,
               help="tail of r(η) under ζ̂ minus under the exact ζ, median of a plant's "
                    "cases" + _PLANTS),
         _spec("agreement", "agreement", better="higher", split="", style="fraction",
+              other_splits=True,
               headline=31, headline_title="closed-loop agreement", tolerance=_SHARE,
               help="share of the cases the exact controller passes whose tail stays within "
                    "max(2 x exact, 1 % of r(η0))" + _PLANTS),
@@ -524,7 +533,43 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
                                   unit="1", split="delta", better="none", series=exact.curve))
         metrics += self._pde_check(approximator, cases[:checked], runs[:checked], exact)
         metrics += self._trajectory(approximator, cases[0])
+        for n in opts.transfer_grids:
+            metrics += self._grid_transfer(approximator, context, n)
         return metrics
+
+    def _grid_transfer(self, approximator: Approximator, context: TaskContext, n: int
+                       ) -> list[Metric]:
+        """Split ``grid-<n>``: offset and agreement (and the predicted offset) of the same
+        cases built on an n-point grid: what a model trained on the dataset grid does to
+        the loop on another one. Scored as the main split, without the certificates."""
+        opts = self.options
+        A = opts.A if opts.A is not None else context.suite.dataset.A
+        cases = closed_loop_cases(opts.plants, opts.plant_seed, n, A, opts.random_starts,
+                                  opts.start_radius, opts.start_amplitude
+                                  )[:context.approximator.max_cases]
+        groups = plant_groups([id(case.plant) for case in cases])
+        key = (opts.plants, opts.plant_seed, n, A, opts.random_starts, opts.start_radius,
+               opts.start_amplitude, len(cases), _EXACT_CODE_VERSION)
+        exact = _exact_set(key, cases, opts.horizon, opts.tol, opts.actuation, 0, False)
+
+        def zeta_hat(k: FloatArray, mu: FloatArray, a: FloatArray) -> FloatArray:
+            return checked_predict(approximator, k, mu, a)
+
+        zetas, reasons = predict_cases(cases, zeta_hat)
+        errors = np.array([[np.nan, np.nan] if z is None else
+                           [s.zeta[0] - z[0], s.zeta[1] - z[1]]
+                           for z, s in zip(zetas, exact.starts, strict=True)])
+        runs = run_cases(cases, zetas, label=approximator.name, reasons=reasons,
+                         model="reduced", horizon=opts.horizon, tol=opts.tol,
+                         actuation=opts.actuation)
+        table = CaseTable(approx=runs, exact=exact.reduced, errors=errors,
+                          certified=exact.certified, mu_c=np.full(len(cases), np.nan),
+                          groups=groups, tol=opts.tol, agreement_rtol=opts.agreement_rtol)
+        kept = {"offset", "agreement", "predicted_offset", "max_delta", "plants",
+                "cases_per_plant", "failed_cases"}
+        return [m.model_copy(update={"split": f"grid-{n}"})
+                for m in plant_metrics(table, self._predicted(cases, exact, table), False)
+                if m.name in kept]
 
     def _bounds(self, cases: Sequence[ClosedLoopCase], exact: _ExactSet, errors: FloatArray
                 ) -> tuple[list[StateBound | None], FloatArray]:
