@@ -164,3 +164,16 @@ def test_grid_transfer_is_its_own_split(task_context: TaskContext) -> None:
     assert metrics["grid-61:plants"].value == 7
     newton = by_name(ClosedLoopTask(options).run(Newton(), task_context, 0))
     assert newton["grid-61:offset"].value == pytest.approx(0.0, abs=1e-12)
+
+
+def test_no_level_set_below_the_shifted_equilibrium_is_invariant(
+        task_context: TaskContext) -> None:
+    # With e != 0 the loop settles at eta_inf != 0: Omega_c with c < V1(eta_inf) cannot
+    # hold it, whatever the theorem states for every c in (0, c*_delta).
+    newton = run(Newton(), task_context)
+    shifted = run(Shifted(1e-2), task_context)
+    assert newton["delta:equilibrium_level_max"].value < 1e-20
+    floor = shifted["delta:equilibrium_level_max"].value
+    assert 1e-7 < floor < 1e-2
+    assert shifted["delta:min_covered_level"].value > 0
+    assert shifted["delta:invariance_counterexamples"].value >= 0

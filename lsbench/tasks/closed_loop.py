@@ -161,6 +161,13 @@ _SLOPE = Tolerance(rtol=1e-4, learned_rtol=2e-2,
                    why="offsets over δ, δ > 1e-7: each known to 2e-5 of itself (learned 6e-3)")
 _RANK = Tolerance(atol=0.05, why="two plants with near-equal values may swap ranks")
 _SERIES = Tolerance(why="the number of points: exact; the curves are not compared")
+# V1(η∞) is quadratic in e near 0: a label-grade e (1e-12) gives ~1e-24; a learned one's
+# relative tolerance doubles.
+_LEVEL = Tolerance(rtol=LABEL_RTOL, atol=1e-20, learned_rtol=2 * LEARNED_RTOL,
+                   why="V1(η∞) is quadratic in e: ~1e-24 label-grade; learned: twice ζ̂'s "
+                       "relative tolerance")
+_FLIP_COUNT = Tolerance(atol=1.0, why="a case whose level lies within its tolerance of its "
+                                      "plant's V1(η∞), or of being covered, may cross: one")
 _LISTED = Tolerance(why="a listed case: whether it is listed is compared")
 _TRAJECTORY = Tolerance(atol=1e-12, why="the Figure 5 case's pass (0/1); its curves are "
                                         "not compared")
@@ -451,6 +458,15 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
         _spec("mu_c_looseness", "μ_c / offset", better="none", split="delta",
               tolerance=_SLOPE,
               help="median over covered plants of the theorem's μ_c(δ) over the offset"),
+        _spec("equilibrium_level_max", "max V1(η∞)", RATE, better="none", board=False,
+              tolerance=_LEVEL,
+              help="largest level V1 of the closed-loop equilibrium at a plant's own errors: "
+                   "no Ω_c below it is invariant"),
+        _spec("invariance_counterexamples", "cases below V1(η∞)", better="none",
+              board=False, tolerance=_FLIP_COUNT,
+              help="covered cases whose level V1(η0) lies below their plant's V1(η∞)"),
+        _spec("min_covered_level", "least covered level", RATE, better="none", board=False,
+              tolerance=_LEVEL, help="the smallest V1(η0) of a covered case"),
         _spec("delta_effect", "offset vs δ", better="none", board=False, tolerance=_SERIES),
         _spec("mu_c_curve", "μ_c curve", better="none", board=False, tolerance=_SERIES),
         _spec("theorem_violation", "theorem violated", better="none", board=False,
@@ -528,6 +544,8 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
             metrics += violation_metrics(table, [c.name for c in cases])
             metrics += self._exact_checks(exact)
         metrics += delta_metrics(table, predicted)
+        if opts.certificate:
+            metrics += self._invariance_floor(cases, exact, table)
         if exact.curve is not None:
             metrics.append(Metric(name="mu_c_curve", value=float(len(exact.curve["delta"])),
                                   unit="1", split="delta", better="none", series=exact.curve))
@@ -601,6 +619,43 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
                 continue
             out[p] = float(np.asarray(r_inf).reshape(-1)[0])
         out[~np.isfinite(out)] = np.nan
+        return out
+
+    def _invariance_floor(self, cases: Sequence[ClosedLoopCase], exact: _ExactSet,
+                          table: CaseTable) -> list[Metric]:
+        """Split "delta": with e ≠ 0 the loop settles at η∞ ≠ 0, so no level set Ω_c with
+        c < V1(η∞) can be invariant, although Theorem ``thm-spas`` states invariance for
+        every c ∈ (0, c*_δ). ``equilibrium_level_max``: the largest V1(η∞) over the plants
+        at their own (e1, e2) (1/time; 0 for the exact ζ); ``invariance_counterexamples``:
+        the covered cases whose level V1(η0) lies below their plant's V1(η∞);
+        ``min_covered_level``: the smallest V1(η0) of a covered case."""
+        errors = table.plant_errors()
+        floor = np.full(len(cases), np.nan)
+        for p, index in enumerate(table.groups):
+            start = exact.starts[index[0]]
+            if start.eq is None or not np.isfinite(errors[p]).all():
+                continue
+            try:
+                eta_inf, _ = _certificate_module().closed_loop_offset(
+                    cases[index[0]].plant, start.eq, errors[p][None])
+            except LsbenchError:
+                continue
+            v1 = float(np.asarray(lyapunov_v1(np.asarray(eta_inf).reshape(-1, 2),
+                                              stability_constants(start.eq))).reshape(-1)[0])
+            floor[list(index)] = v1
+        covered = table.covered
+        levels = [exact.starts[i].level for i in np.flatnonzero(covered)]
+        out = []
+        if np.isfinite(floor).any():
+            out.append(Metric(name="equilibrium_level_max", value=float(np.nanmax(floor)),
+                              unit=RATE, split="delta", better="none"))
+            below = [i for i in np.flatnonzero(covered)
+                     if np.isfinite(floor[i]) and exact.starts[i].level < floor[i]]
+            out.append(Metric(name="invariance_counterexamples", value=float(len(below)),
+                              unit="1", split="delta", better="none"))
+        if levels:
+            out.append(Metric(name="min_covered_level", value=float(min(levels)), unit=RATE,
+                              split="delta", better="none"))
         return out
 
     def _exact_checks(self, exact: _ExactSet) -> list[Metric]:
