@@ -28,7 +28,9 @@ def ok_records(data: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def with_per_case(data: dict[str, Any]) -> dict[str, Any]:
-    return next(r for r in ok_records(data) if r["metric"]["per_case"])
+    """The first record whose per-case values are |e| (bounded below by 0)."""
+    return next(r for r in ok_records(data) if r["metric"]["per_case"]
+                and r["metric"]["per_case"]["kind"] == "abs_error")
 
 
 def packed(values: list[float]) -> str:
@@ -160,3 +162,36 @@ def test_all_nan_per_case_values_show_no_finite_values(
     assert main(["leaderboard", "--store", str(store), "--suite", "imp"]) == 0
     out = capsys.readouterr()
     assert "internal error" not in out.err and "no finite values" in out.out, out
+
+
+def test_a_generic_kind_aggregate_is_its_own_values_statistic() -> None:
+    # Two metrics of one kind in one cell and split (offset and predicted_offset are both
+    # medians over plants): each is checked against its own per-case values.
+    from datetime import UTC, datetime
+
+    from lsbench.components import Metric, PerCase
+    from lsbench.storage.bounds import verify_values
+    from lsbench.storage.provenance import environment
+    from lsbench.storage.records import CellInfo, MetricRecord, Provenance
+
+    cell = CellInfo(suite="s", task="closed-loop", task_version="3", approximator="a",
+                    approximator_version="1", approximator_kind="numeric", options_hash="o",
+                    dataset_hash="d", seed=0, reference=False)
+    provenance = Provenance(environment=environment(), options={}, wall_time_s=0.1,
+                            timestamp=datetime(2026, 1, 1, tzinfo=UTC))
+
+    def record(name: str, value: float, values: list[float], kind: str) -> MetricRecord:
+        metric = Metric(name=name, value=value, unit="1/time", better="none",
+                        per_case=PerCase.encode(kind, values))
+        return MetricRecord(cell=cell, provenance=provenance, metric=metric)
+
+    honest = [record("offset", 2.0, [1.0, 2.0, 9.0], "median"),
+              record("predicted_offset", 5.0, [4.0, 5.0, 6.0], "median"),
+              record("agreement", 0.5, [0.0, 1.0, float("nan")], "share")]
+    assert verify_values(honest, {}) is None
+    inflated = [*honest[:2], record("agreement", 0.75, [0.0, 1.0, float("nan")], "share")]
+    problem = verify_values(inflated, {})
+    assert problem is not None and problem[0] == 2 and "recomputed" in problem[2]
+    beyond = [record("agreement", 1.5, [1.5, 1.5], "share")]
+    problem = verify_values(beyond, {})
+    assert problem is not None and "share values are at most 1" in problem[2]

@@ -43,6 +43,7 @@ _NON_NEGATIVE_STYLES = frozenset({"count", "time", "rate", "bytes"})
 _KIND_RANGE: dict[str, tuple[float, float]] = {
     "abs_error": (0.0, MAX_MAGNITUDE), "passed": (0.0, 1.0),
     "quotient": (0.0, MAX_MAGNITUDE), "exact_quotient": (0.0, MAX_MAGNITUDE),
+    "share": (0.0, 1.0),
 }
 # The cell's number of cases on a split, which its per-case arrays must have.
 _CASES = "n_cases"
@@ -70,6 +71,14 @@ _AGGREGATES: dict[tuple[str, str], Callable[[FloatArray], float]] = {
     ("ultimate_bound", "ultimate_bound"): lambda x: float(np.max(x)),
     ("quotient", "max_quotient"): lambda x: float(np.max(x)),
     ("exact_quotient", "exact_max_quotient"): lambda x: float(np.max(x)),
+}
+
+
+# The generic per-case kinds (lsbench.components.PerCase): the metric is that statistic
+# of its own per-case values, whatever its name.
+_OWN_AGGREGATES: dict[str, Callable[[FloatArray], float]] = {
+    "mean": lambda x: float(np.mean(x)), "share": lambda x: float(np.mean(x)),
+    "median": lambda x: float(np.median(x)), "p5": _quantile(0.05), "p95": _quantile(0.95),
 }
 
 
@@ -160,8 +169,12 @@ def _aggregate_problems(records: Sequence[Record], indices: Sequence[int],
               for _, r in metrics if r.metric.per_case is not None}
     out: list[Problem] = []
     for index, record in metrics:
-        for kind, values in arrays.items():
-            statistic = _AGGREGATES.get((kind, record.metric.name))
+        own = record.metric.per_case
+        pairs = [(kind, _AGGREGATES.get((kind, record.metric.name)), values)
+                 for kind, values in arrays.items()]
+        if own is not None and own.kind in _OWN_AGGREGATES:
+            pairs = [(own.kind, _OWN_AGGREGATES[own.kind], own.values())]
+        for kind, statistic, values in pairs:
             finite = values[np.isfinite(values)]
             if statistic is None or not finite.size:
                 continue
