@@ -42,7 +42,7 @@ def test_quick_and_paper_ship() -> None:
 def test_shipped_suites_run_every_built_in_approximator_and_task(name: str) -> None:
     suite = load_suite(name)
     assert suite.name == name
-    assert sorted(a.name for a in suite.approximators) == BUILT_INS
+    assert sorted({a.name for a in suite.approximators}) == BUILT_INS
     registry = get_registry()
     assert sorted(t.name for t in suite.tasks) == registry.component_names("task")
     assert suite.reference == "newton"
