@@ -22,6 +22,7 @@ from lsbench.components import (
     DEFAULT_TOLERANCE,
     NOT_JUDGED,
     ZETA_ATOL,
+    Metric,
     MetricSpec,
     PerCase,
     metric_tolerance,
@@ -298,31 +299,37 @@ def declarations() -> dict[str, tuple[MetricSpec, ...]]:
 
 @pytest.fixture(scope="module")
 def closed_loop_record() -> MetricRecord:
-    """A published closed-loop pass rate of the quick board (204 cases, 0/1 each)."""
+    """A per-case 0/1 share of 500 cases, 450 of them 1: the accuracy task's
+    ``frac_within_1e-3`` of the test split, on a cell of the quick board."""
     results = ResultsFile.model_validate_json(QUICK.read_text())
-    return next(r for r in results.records
-                if _is(r, "closed-loop", "newton", 0, "pass_rate") and r.metric.split is None)
+    base = next(r for r in results.records
+                if _is(r, "accuracy", "newton", 0, "max_abs") and r.metric.split == "test")
+    values = np.ones(500)
+    values[::10] = 0.0
+    metric = Metric(name="frac_within_1e-3", value=float(values.mean()), unit="1",
+                    split="test", better="higher", per_case=PerCase.encode("share", values))
+    return base.model_copy(update={"metric": metric})
 
 
 def _with_cases(record: MetricRecord, values: np.ndarray) -> MetricRecord:
-    kind = record.metric.per_case.kind if record.metric.per_case else "passed"
+    kind = record.metric.per_case.kind if record.metric.per_case else "share"
     metric = record.metric.model_copy(update={"value": float(np.nanmean(values)),
                                               "per_case": PerCase.encode(kind, values)})
     return record.model_copy(update={"metric": metric})
 
 
-@pytest.mark.parametrize(("flipped", "ok"), [(0, True), (2, True), (3, False)])
+@pytest.mark.parametrize(("flipped", "ok"), [(0, True), (10, True), (11, False)])
 def test_pass_fail_flips_are_allowed_up_to_the_declared_fraction(
         closed_loop_record: MetricRecord, flipped: int, ok: bool,
         declarations: dict[str, tuple[MetricSpec, ...]]) -> None:
     published = closed_loop_record.metric.per_case.values()  # type: ignore[union-attr]
-    assert published.size == 204  # 1 % of 204, rounded down: two flips allowed
+    assert published.size == 500  # 2 % of 500: ten flips allowed
     moved = published.copy()
-    moved[np.flatnonzero(published == 1.0)[:flipped]] = 0.0  # passes that now fail
+    moved[np.flatnonzero(published == 1.0)[:flipped]] = 0.0  # cases now outside
     checks = compare([closed_loop_record], [_with_cases(closed_loop_record, moved)],
                      declarations)
     assert [c.ok for c in checks] == [ok, ok]
-    assert checks[1].beyond == flipped and checks[1].allowed_beyond == 2
+    assert checks[1].beyond == flipped and checks[1].allowed_beyond == 10
 
 
 def test_a_nan_where_a_number_was_published_is_beyond(
@@ -331,7 +338,7 @@ def test_a_nan_where_a_number_was_published_is_beyond(
     moved[0] = np.nan
     (_, per_case) = compare([closed_loop_record], [_with_cases(closed_loop_record, moved)],
                             declarations)
-    assert per_case.beyond == 1 and per_case.ok  # one of two allowed flips
+    assert per_case.beyond == 1 and per_case.ok  # one of ten allowed flips
 
 
 def test_without_its_declarations_a_metric_gets_the_default_tolerance(
