@@ -53,6 +53,9 @@ def paper_records(*, within: int = 990, u_low: float = 0.4, hypothesis: float = 
         metric("exact", "closed-loop", "invariance_held", 1.0),
         metric("fno", "closed-loop", "invariance_held", 0.9),
         metric("fno", "closed-loop", "invariance_violation", 1.0, "plant-2/ic-4"),
+        metric("fno", "closed-loop", "equilibrium_level_max", 3.06e-6, "delta"),
+        metric("fno", "closed-loop", "min_covered_level", 0.002, "delta"),
+        metric("fno", "closed-loop", "invariance_counterexamples", 0.0, "delta"),
         metric("fno", "closed-loop", "spearman_delta", 0.3, "delta"),
         metric("fno", "closed-loop", "spearman_delta_lo", 0.05, "delta"),
         metric("fno", "closed-loop", "spearman_delta_hi", 0.5, "delta"),
@@ -89,6 +92,9 @@ def test_the_claims_of_the_paper_get_verdicts_from_the_records() -> None:
         "reproduced"]
     assert found["practical stability: the offset shrinks with δ = |e1| + |e2|"] == [
         "reproduced"]
+    assert found["η(t) stays in Ω_c, c = V1(η(0)), on the suite's covered cases"] == [
+        "refuted"]
+    # As printed, for every c: the shifted equilibrium's level is a counterexample.
     assert found["η(t) stays in Ω_c for every c ∈ (0, c*_δ)"] == ["refuted"]
 
 
@@ -103,8 +109,10 @@ def test_the_numbers_and_their_sources_are_shown() -> None:
     assert "L1/sharp = 176×" in constant.measured
     (figure5,) = found["Figure 5's equilibrium"]
     assert "fitted" in figure5.why and "u(T) = 0.83" in figure5.measured
-    (invariance,) = found["η(t) stays in Ω_c for every c ∈ (0, c*_δ)"]
+    (invariance,) = found["η(t) stays in Ω_c, c = V1(η(0)), on the suite's covered cases"]
     assert "plant-2/ic-4" in invariance.why
+    (printed,) = found["η(t) stays in Ω_c for every c ∈ (0, c*_δ)"]
+    assert "3.06e-06" in printed.measured and "V1(η0) ≥ 0.002" in printed.why
 
 
 def test_a_claim_that_fails_is_refuted_and_a_straddling_one_inconclusive() -> None:

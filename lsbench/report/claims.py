@@ -1,8 +1,8 @@
 """The paper's claims, each checked against a suite's records: ``CLAIMS.md``.
 
 :func:`claims` reads only the board rows and records of one suite (never a typed
-number, except the paper's own, quoted with where the paper states them:
-/work/shared/paper/lotka-sharpe-neural-operators.tex, by its labels) and gives per claim
+number, except the paper's own, quoted with where the paper states them, by the labels
+of lotka-sharpe-neural-operators.tex) and gives per claim
 the paper's statement and number, lsbench's number with its 95 % interval, and a verdict
 with why. :func:`claims_markdown` renders them; ``lsbench publish`` writes it beside each
 suite's README (meaningful for the ``paper`` suite; harmless elsewhere).
@@ -63,7 +63,9 @@ RULES = (
     "practical stability: reproduced when the exact controller's theorem_held is 1 and "
     "when the Spearman correlation of the per-plant offset with δ has its interval above "
     "0; refuted when theorem_held < 1 or the interval lies below 0",
-    "invariance: reproduced when every row's invariance_held is 1, refuted otherwise",
+    "invariance: on the covered cases, reproduced when every row's invariance_held is 1; "
+    "as printed (every c ∈ (0, c*_δ)), refuted when some row's closed-loop equilibrium "
+    "has V1(η∞) > 0, since no Ω_c below it is invariant",
 )
 
 
@@ -298,6 +300,9 @@ def _stability(rows: Sequence[BoardRow], _: Sequence[MetricRecord]) -> list[Clai
 
 
 def _invariance(rows: Sequence[BoardRow], source: str) -> list[Claim]:
+    """Two readings: on the suite's covered cases (invariance_held), and as printed, for
+    *every* c ∈ (0, c*_δ): with e ≠ 0 the loop settles at η∞ ≠ 0, so no Ω_c with
+    c < V1(η∞) is invariant (delta/equilibrium_level_max > 0 is a counterexample)."""
     statement = "η(t) stays in Ω_c for every c ∈ (0, c*_δ)"
     found = _find(rows, "closed-loop", "invariance_held")
     if not found:
@@ -305,12 +310,30 @@ def _invariance(rows: Sequence[BoardRow], source: str) -> list[Claim]:
                          "closed-loop invariance_held")]
     failing = [f for f in found if f.value < 1.0]
     measured = "; ".join(_shown(f, "fraction") for f in (failing or found)[:4])
-    return [Claim(statement, "invariance_held = 1", source, measured,
-                  "refuted" if failing else "reproduced",
-                  ("false as printed for some starts: "
-                   + "; ".join(f"{_who(f.row)}{_violations(f.row, 'invariance_violation')}"
-                               for f in failing)) if failing
-                  else "every covered case stayed in its level set")]
+    out = [Claim("η(t) stays in Ω_c, c = V1(η(0)), on the suite's covered cases",
+                 "invariance_held = 1", source, measured,
+                 "refuted" if failing else "reproduced",
+                 ("false for some starts: "
+                  + "; ".join(f"{_who(f.row)}{_violations(f.row, 'invariance_violation')}"
+                              for f in failing)) if failing
+                 else "every covered case stayed in its level set")]
+    floors = [f for f in _find(rows, "closed-loop", "delta/equilibrium_level_max")
+              if not f.row.reference and f.value > 0]
+    if floors:
+        worst = max(floors, key=lambda f: f.value)
+        least = worst.row.metrics.get("delta/min_covered_level")
+        below = int(sum(f.row.metrics.get("delta/invariance_counterexamples", 0)
+                        for f in floors))
+        out.append(Claim(
+            statement, "for every c ∈ (0, c*_δ)", source,
+            f"V1(η∞) up to {_shown(worst)}",
+            "refuted",
+            "with e ≠ 0 the loop settles at η∞ ≠ 0, so Ω_c with c < V1(η∞) cannot hold it "
+            "although c < c*_δ; the statement needs c above V1(η∞) (of order δ²). "
+            + (f"The suite's covered starts lie at V1(η0) ≥ {format_value(least)}, above "
+               f"that floor, so {below} of its cases fall below it"
+               if least is not None else "")))
+    return out
 
 
 def _violations(row: BoardRow, name: str) -> str:
