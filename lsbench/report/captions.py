@@ -25,9 +25,13 @@ import string
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from lsbench.components import MetricSpec
 from lsbench.report.format import display_name, row_title
 from lsbench.report.leaderboard import BoardRow
+from lsbench.report.plots import mu_c_curve
+from lsbench.storage.records import MetricRecord, Record
 
 if TYPE_CHECKING:
     from lsbench.plugins import Registry
@@ -37,6 +41,7 @@ __all__ = [
     "Notes",
     "delta_findings",
     "filled_notes",
+    "mu_c_findings",
     "plants_caption",
     "table_captions",
     "task_notes",
@@ -168,6 +173,25 @@ def _verdict(rhos: dict[str, tuple[float, float, float]]) -> str:
         return f"{names[b]} predicts the offset better (the intervals do not overlap)"
     larger = names[a] if ra >= rb else names[b]
     return f"the two are not separated (the intervals overlap; ρ is larger for {larger})"
+
+
+def mu_c_findings(records: Sequence[Record], at: float = 1e-3) -> list[str]:
+    """How loose Theorem ``thm-spas``'s gain is on the default plant: μ_c(δ) over the
+    worst closed-loop offset r(η∞) over the ℓ1 sphere of radius δ, at δ = ``at`` (read on
+    the ``mu_c_curve`` series, log-interpolated; none when it does not span ``at``)."""
+    curve = mu_c_curve([r for r in records if isinstance(r, MetricRecord)])
+    if curve is None or "offset" not in curve:
+        return []
+    delta = np.asarray(curve["delta"], dtype=float)
+    mu_c, offset = (np.asarray(curve[k], dtype=float) for k in ("mu_c", "offset"))
+    keep = (delta > 0) & (mu_c > 0) & (offset > 0)
+    if keep.sum() < 2 or not delta[keep].min() <= at <= delta[keep].max():
+        return []
+    x = np.log(delta[keep])
+    mu, r = (float(np.exp(np.interp(np.log(at), x, np.log(v[keep])))) for v in (mu_c, offset))
+    return [f"how loose the theorem is: on the default plant at δ = {at:g}, μ_c(δ) = "
+            f"{mu:.3g} against a worst closed-loop offset r(η∞) = {r:.3g} over |e1| + |e2| = "
+            f"δ, {mu / r:.0f}× the offset the error actually causes"]
 
 
 def delta_findings(rows: Sequence[BoardRow]) -> list[str]:

@@ -234,7 +234,7 @@ def _positive(xs: Sequence[float], ys: Sequence[float]) -> tuple[list[float], li
     return [x for x, _ in kept], [y for _, y in kept]
 
 
-def _mu_c_curve(ok: list[MetricRecord]) -> dict[str, tuple[float, ...]] | None:
+def mu_c_curve(ok: list[MetricRecord]) -> dict[str, tuple[float, ...]] | None:
     """The ``mu_c_curve`` series of the reference's row, else of the first that has one."""
     curves = sorted((r for r in ok if r.cell.task == "closed-loop"
                      and r.metric.name == MU_C_METRIC and r.metric.series
@@ -264,7 +264,7 @@ def delta_figure(records: Sequence[Record], path: Path) -> bool:
     slopes = {key: _mean(_ok(records), "closed-loop", f"delta/{key}")
               for _, key, _ in _DELTA_PANELS}
     colors = _colors(records)
-    curve = _mu_c_curve(ok)
+    curve = mu_c_curve(ok)
     with _figure(path, 1, 2, size=(11.0, 4.4)) as (fig, axes):
         for ax, (x_key, slope_key, label) in zip(axes[0], _DELTA_PANELS, strict=True):
             for r in points:

@@ -36,7 +36,13 @@ from lsbench.atomic import write_atomic
 from lsbench.errors import InputError, validation_problem
 from lsbench.render import csv_safe, md_escape, render_md
 from lsbench.report import plots
-from lsbench.report.captions import Notes, delta_findings, filled_notes, task_notes
+from lsbench.report.captions import (
+    Notes,
+    delta_findings,
+    filled_notes,
+    mu_c_findings,
+    task_notes,
+)
 from lsbench.report.claims import claims, claims_markdown
 from lsbench.report.efficiency import efficiency_drawn, efficiency_findings
 from lsbench.report.html import read_published, render_index, render_suite_page
@@ -269,7 +275,8 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path,
             written.append(path)
         elif path.exists():
             path.unlink()  # a figure from an older store must not outlive its data
-    findings = [*delta_findings(rows), *efficiency_findings(ordered)]
+    findings = [*delta_findings(rows), *mu_c_findings(ordered),
+                *efficiency_findings(ordered)]
     links = {CLAIMS_FILE: "the paper's claims, checked on this suite"}
     readme = _readme(suite, ordered, rows, figures, declarations, notes, findings,
                      tuple(links.items()))
