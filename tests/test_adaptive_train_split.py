@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lsbench.control.adaptive_split import ADAPTIVE_SPLITS, adaptive_sizes
+from lsbench.control.adaptive_split import ADAPTIVE_SPLITS, adaptive_sizes, training_sizes
 from lsbench.data.datasets import DatasetSpec
 from lsbench.data.splits import build_splits
 from lsbench.operators import lotka_sharpe
@@ -20,6 +20,19 @@ def test_the_default_size_is_the_papers_training_set() -> None:
     assert adaptive_sizes(20000) == (100, 200)  # 100 triples x 200 random times
     assert adaptive_sizes(400) == (2, 200)
     assert ADAPTIVE_SPLITS["adaptive"].size == 2000
+
+
+def test_a_smaller_training_split_keeps_many_trajectories() -> None:
+    # 1,000 pairs from 6 trajectories (the test split's sizing) cannot cover the plants a
+    # model meets; the training split keeps up to the paper's 100 at >= 20 times each.
+    assert training_sizes(20000) == (100, 200)
+    assert training_sizes(1000) == (50, 20)
+    assert training_sizes(2000) == (100, 20)
+    assert adaptive_sizes(1000)[0] == 6
+    spec = DatasetSpec(split="adaptive-train", size=60, n=N, seed=0)
+    train = ADAPTIVE_SPLITS["adaptive-train"].build(spec)
+    # 4 triples at 15 times: at least 3 distinct plants' k among the pairs kept.
+    assert len({tuple(np.round(row, 6)) for row in train.k[:, :1]}) >= 3
 
 
 def test_the_training_split_shares_no_pair_with_the_test_split() -> None:
