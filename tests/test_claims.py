@@ -112,7 +112,7 @@ def test_the_numbers_and_their_sources_are_shown() -> None:
     (invariance,) = found["η(t) stays in Ω_c, c = V1(η(0)), on the suite's covered cases"]
     assert "plant-2/ic-4" in invariance.why
     (printed,) = found["η(t) stays in Ω_c for every c ∈ (0, c*_δ)"]
-    assert "3.06e-06" in printed.measured and "V1(η0) ≥ 0.002" in printed.why
+    assert "3.06e-06" in printed.measured and "V1(η0) = 0.002" in printed.why
 
 
 def test_a_claim_that_fails_is_refuted_and_a_straddling_one_inconclusive() -> None:

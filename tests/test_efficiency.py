@@ -76,5 +76,5 @@ def test_publish_draws_the_efficiency_figure_and_states_the_slope(tmp_path: Path
     written = publish_suite(_records(-0.5), "data-efficiency", tmp_path, {})
     assert tmp_path / "data_efficiency.png" in written
     readme = (tmp_path / "README.md").read_text()
-    assert "data efficiency, fno: test MAE ∝ N\\_train^s with s = -0.5" in readme \
-        or "data efficiency, fno: test MAE ∝ N_train^s with s = -0.5" in readme
+    assert "Data efficiency, fno: test MAE ∝ N\\_train^s with s = -0.5" in readme \
+        or "Data efficiency, fno: test MAE ∝ N_train^s with s = -0.5" in readme

@@ -161,3 +161,12 @@ def test_a_task_that_declares_no_test_falls_back_to_the_built_in_ones() -> None:
     assert [(r.approximator, r.rank_test, r.rank_group) for r in ranked] == [
         ("a", "mcnemar", "1"), ("b", "mcnemar", "2")]
     assert "McNemar" in ranking_summary(ranked, "closed-loop", {})
+
+
+def test_a_statistic_with_its_own_interval_shows_it() -> None:
+    from lsbench.report.leaderboard import _sibling_intervals
+
+    metrics = {"delta/spearman_delta": 0.5, "delta/spearman_delta_lo": 0.2,
+               "delta/spearman_delta_hi": 0.7, "offset": 1.0}
+    assert _sibling_intervals(metrics, {"offset": (0.0, 2.0)}) == {
+        "delta/spearman_delta": (0.2, 0.7)}

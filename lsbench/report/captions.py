@@ -189,7 +189,7 @@ def mu_c_findings(records: Sequence[Record], at: float = 1e-3) -> list[str]:
         return []
     x = np.log(delta[keep])
     mu, r = (float(np.exp(np.interp(np.log(at), x, np.log(v[keep])))) for v in (mu_c, offset))
-    return [f"how loose the theorem is: on the default plant at δ = {at:g}, μ_c(δ) = "
+    return [f"How loose the theorem is: on the default plant at δ = {at:g}, μ_c(δ) = "
             f"{mu:.3g} against a worst closed-loop offset r(η∞) = {r:.3g} over |e1| + |e2| = "
             f"δ, {mu / r:.0f}× the offset the error actually causes"]
 

@@ -330,8 +330,8 @@ def _invariance(rows: Sequence[BoardRow], source: str) -> list[Claim]:
             "refuted",
             "with e ≠ 0 the loop settles at η∞ ≠ 0, so Ω_c with c < V1(η∞) cannot hold it "
             "although c < c*_δ; the statement needs c above V1(η∞) (of order δ²). "
-            + (f"The suite's covered starts lie at V1(η0) ≥ {format_value(least)}, above "
-               f"that floor, so {below} of its cases fall below it"
+            + (f"The suite's least covered start has V1(η0) = {format_value(least)}; "
+               f"{below} covered case(s) over the rows start below their plant's V1(η∞)"
                if least is not None else "")))
     return out
 

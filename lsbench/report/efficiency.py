@@ -99,7 +99,7 @@ def efficiency_findings(records: Sequence[Record]) -> list[str]:
         mine = [p for p in points if p.approximator == fit.approximator]
         sizes = sorted(p.train_size for p in mine)
         first, last = (next(p for p in mine if p.train_size == n) for n in (sizes[0], sizes[-1]))
-        out.append(f"data efficiency, {fit.approximator}: test MAE ∝ N_train^s with s = "
+        out.append(f"Data efficiency, {fit.approximator}: test MAE ∝ N_train^s with s = "
                    f"{fit.slope:.2f} [{fit.lo:.2f}, {fit.hi:.2f}] over N_train = "
                    f"{sizes[0]:,} … {sizes[-1]:,} (MAE {first.mae:.3g} → {last.mae:.3g}; "
                    "s = −0.5 is the Monte Carlo rate, 0 no gain from more data)")

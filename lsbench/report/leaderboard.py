@@ -387,6 +387,15 @@ def _recompute(evidence: _Evidence) -> tuple[dict[str, float], dict[str, tuple[f
     return values, intervals, cases
 
 
+def _sibling_intervals(metrics: Mapping[str, float], known: Mapping[str, tuple[float, float]]
+                       ) -> dict[str, tuple[float, float]]:
+    """Intervals a task computed itself (a statistic without per-case values, e.g. a rank
+    correlation bootstrapped over plants): metric ``X`` with siblings ``X_lo`` and ``X_hi``
+    on the same split shows ``[X_lo, X_hi]``."""
+    return {column: (metrics[f"{column}_lo"], metrics[f"{column}_hi"]) for column in metrics
+            if column not in known and f"{column}_lo" in metrics and f"{column}_hi" in metrics}
+
+
 def _no_finite_values(evidence: _Evidence) -> tuple[str, ...]:
     """The columns whose per-case values hold no finite value (every case NaN)."""
     return tuple(column for column, arrays in sorted(evidence.arrays.items())
@@ -420,6 +429,7 @@ def _row(records: Sequence[Record]) -> tuple[BoardRow, _Evidence]:
     recomputed, intervals, cases = _recompute(evidence)
     unmeasured = _no_finite_values(evidence)
     metrics.update(recomputed)
+    intervals.update(_sibling_intervals(metrics, intervals))
     for column in recomputed:
         better.setdefault(column, "lower")
     expects = first.task in RANK_TESTS

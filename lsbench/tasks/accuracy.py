@@ -98,8 +98,9 @@ _BIAS = Tolerance(rtol=LABEL_RTOL, atol=ZETA_ATOL, learned_rtol=LEARNED_RTOL,
 # |e| moves by 2e-3 of its max |e| (fno: 2.6e-5 around 1e-3, where ~1 % of its test
 # cases lie); 2 % of the cases (rounded down) may flip. The share's own rounding (1e-12)
 # must not eat an allowed flip: 0.9 - 0.88 is 0.02 plus an ulp.
-_WITHIN = Tolerance(atol=1e-12, flips=0.02, why="a case within its |e| tolerance of 1e-3 may cross it: "
-                                    "2 % of the cases (rounded down) may flip")
+_WITHIN = Tolerance(atol=1e-12, flips=0.02,
+                    why="a case within its |e| tolerance of 1e-3 may cross it: 2 % of the "
+                        "cases (rounded down) may flip")
 # MAE_s / MAE_t. Each MAE moves by at most r times its split's max |e| (the |e| tolerance),
 # so the ratio by r S, S = (max_s + ratio max_t) / MAE_t (mae_ratio_scale); the labels' own
 # 5e-13 moves it by less than 1 % of (1 + ratio) as MAE_t > RATIO_FLOOR.

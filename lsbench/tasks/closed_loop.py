@@ -450,8 +450,9 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
               tolerance=_SLOPE,
               help="least-squares slope through 0 of the per-plant offset on |e1 − e2|"),
         *(_spec(f"spearman_{m}{end}", f"Spearman ({label}){title}", better="none",
-                split="delta", tolerance=_RANK,
-                help=f"rank correlation of the per-plant offset with {label}{what}")
+                split="delta", tolerance=_RANK, board=not end,
+                help=f"rank correlation of the per-plant offset with {label}{what}"
+                     + ("" if end else " (its interval: a bootstrap over plants)"))
           for m, label in (("delta", "δ"), ("ediff", "|e1 − e2|"))
           for end, title, what in (("", "", ""), ("_lo", " lo", ": 95 % bootstrap low"),
                                    ("_hi", " hi", ": 95 % bootstrap high"))),
