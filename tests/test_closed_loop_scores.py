@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from lsbench_plugins.newton import Newton
 from numpy.typing import ArrayLike, NDArray
+from runnerkit import Exact as Renamed  # the exact ζ under another name
 
 from lsbench.approximator import Approximator
 from lsbench.control.closed_loop import run_cases
@@ -33,15 +34,6 @@ from lsbench.tasks.closed_loop_scores import CaseTable, plant_groups
 # two-sided Wilcoxon test to reach p < 0.05 (its least p at 7 pairs is 1/64).
 OPTIONS = ClosedLoopOptions(plants=6, random_starts=0, n=101,
                             pde_check_plants=2)
-
-
-class Renamed(Approximator):
-    """The exact ζ under another name."""
-
-    name: ClassVar[str] = "renamed"
-
-    def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
-        return lotka_sharpe(k, mu, a)
 
 
 class Shifted(Approximator):

@@ -97,22 +97,16 @@ def test_publish_writes_the_delta_figure_and_the_finding(tmp_path: Path) -> None
 
 
 def test_the_notes_say_how_loose_mu_c_is_at_1e_3() -> None:
-    from datetime import UTC, datetime
+    from storeutil import metric_record
 
     from lsbench.components import Metric
     from lsbench.report.captions import mu_c_findings
-    from lsbench.storage.provenance import environment
-    from lsbench.storage.records import CellInfo, MetricRecord, Provenance
 
-    cell = CellInfo(suite="s", task="closed-loop", task_version="3", approximator="newton",
-                    approximator_version="1", approximator_kind="numeric", options_hash="o",
-                    dataset_hash="d", seed=0, reference=True)
-    provenance = Provenance(environment=environment(), options={}, wall_time_s=0.1,
-                            timestamp=datetime(2026, 1, 1, tzinfo=UTC))
     series = {"delta": (1e-4, 1e-3, 1e-2), "mu_c": (0.2, 2.0, 20.0),
               "offset": (2e-4, 2e-3, 2e-2)}
-    record = MetricRecord(cell=cell, provenance=provenance, metric=Metric(
-        name="mu_c_curve", value=3.0, split="delta", better="none", series=series))
+    record = metric_record(Metric(name="mu_c_curve", value=3.0, split="delta",
+                                  better="none", series=series),
+                           approximator="newton", reference=True)
     (sentence,) = mu_c_findings([record])
     assert "μ_c(δ) = 2" in sentence and "1000×" in sentence
     assert mu_c_findings([record], at=1.0) == []  # outside the curve: nothing said

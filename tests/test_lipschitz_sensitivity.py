@@ -11,6 +11,7 @@ from typing import Any, ClassVar
 import numpy as np
 import pytest
 from numpy.typing import ArrayLike, NDArray
+from runnerkit import Exact as Oracle  # G_LS itself under another name
 
 from lsbench.approximator import Approximator
 from lsbench.data.families import sample_paper_family
@@ -41,15 +42,6 @@ from lsbench.theory import (
 GRID = age_grid(1.0, 201)
 OPTIONS: dict[str, Any] = {"n_pairs": 40, "n": 201, "adversarial_pairs": 0}
 SPLITS = (IN_DISTRIBUTION, OUT_OF_DISTRIBUTION)
-
-
-class Oracle(Approximator):
-    """G_LS itself under another name."""
-
-    name: ClassVar[str] = "oracle"
-
-    def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
-        return lotka_sharpe(k, mu, a)
 
 
 class Scaled(Approximator):
@@ -122,7 +114,7 @@ def records(approximator: Approximator, context: TaskContext) -> list[MetricReco
     cell = CellInfo(suite="s", task="lipschitz", task_version=LipschitzTask.version,
                     approximator=approximator.name, approximator_version="1",
                     approximator_kind="numeric", options_hash="o", dataset_hash="d", seed=0,
-                    reference=approximator.name == "oracle")
+                    reference=approximator.name == Oracle.name)
     task = LipschitzTask(LipschitzOptions(**OPTIONS))
     return [MetricRecord(cell=cell, provenance=PROVENANCE, metric=m)
             for m in task.run(approximator, context, 0)]

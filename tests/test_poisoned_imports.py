@@ -167,23 +167,14 @@ def test_all_nan_per_case_values_show_no_finite_values(
 def test_a_generic_kind_aggregate_is_its_own_values_statistic() -> None:
     # Two metrics of one kind in one cell and split (offset and predicted_offset are both
     # medians over plants): each is checked against its own per-case values.
-    from datetime import UTC, datetime
+    from storeutil import metric_record
 
     from lsbench.components import Metric, PerCase
     from lsbench.storage.bounds import verify_values
-    from lsbench.storage.provenance import environment
-    from lsbench.storage.records import CellInfo, MetricRecord, Provenance
-
-    cell = CellInfo(suite="s", task="closed-loop", task_version="3", approximator="a",
-                    approximator_version="1", approximator_kind="numeric", options_hash="o",
-                    dataset_hash="d", seed=0, reference=False)
-    provenance = Provenance(environment=environment(), options={}, wall_time_s=0.1,
-                            timestamp=datetime(2026, 1, 1, tzinfo=UTC))
 
     def record(name: str, value: float, values: list[float], kind: str) -> MetricRecord:
-        metric = Metric(name=name, value=value, unit="1/time", better="none",
-                        per_case=PerCase.encode(kind, values))
-        return MetricRecord(cell=cell, provenance=provenance, metric=metric)
+        return metric_record(Metric(name=name, value=value, unit="1/time", better="none",
+                                    per_case=PerCase.encode(kind, values)))
 
     honest = [record("offset", 2.0, [1.0, 2.0, 9.0], "median"),
               record("predicted_offset", 5.0, [4.0, 5.0, 6.0], "median"),

@@ -604,23 +604,31 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
                 mu_c[i] = float(getattr(bounds[i], "mu_c", np.nan))
         return bounds, mu_c
 
-    def _predicted(self, cases: Sequence[ClosedLoopCase], exact: _ExactSet,
-                   table: CaseTable) -> FloatArray:
-        """r(η∞) per plant at its (e1, e2) (NaN where undefined)."""
+    def _equilibria(self, cases: Sequence[ClosedLoopCase], exact: _ExactSet,
+                    table: CaseTable) -> tuple[FloatArray, FloatArray]:
+        """Per plant at its (e1, e2): r(η∞) and V1(η∞) of the closed-loop equilibrium
+        (NaN where undefined)."""
         errors = table.plant_errors()
-        out = np.full(len(table.groups), np.nan)
+        r, v1 = (np.full(len(table.groups), np.nan) for _ in range(2))
         for p, index in enumerate(table.groups):
             start = exact.starts[index[0]]
             if start.eq is None or not np.isfinite(errors[p]).all():
                 continue
             try:
-                _, r_inf = _certificate_module().closed_loop_offset(
+                eta_inf, r_inf = _certificate_module().closed_loop_offset(
                     cases[index[0]].plant, start.eq, errors[p][None])
             except LsbenchError:
                 continue
-            out[p] = float(np.asarray(r_inf).reshape(-1)[0])
-        out[~np.isfinite(out)] = np.nan
-        return out
+            r[p] = float(np.asarray(r_inf).reshape(-1)[0])
+            v1[p] = float(np.asarray(lyapunov_v1(np.asarray(eta_inf).reshape(-1, 2),
+                                                 stability_constants(start.eq))).reshape(-1)[0])
+        r[~np.isfinite(r)] = np.nan
+        return r, v1
+
+    def _predicted(self, cases: Sequence[ClosedLoopCase], exact: _ExactSet,
+                   table: CaseTable) -> FloatArray:
+        """r(η∞) per plant at its (e1, e2) (NaN where undefined)."""
+        return self._equilibria(cases, exact, table)[0]
 
     def _invariance_floor(self, cases: Sequence[ClosedLoopCase], exact: _ExactSet,
                           table: CaseTable) -> list[Metric]:
@@ -630,20 +638,10 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
         at their own (e1, e2) (1/time; 0 for the exact ζ); ``invariance_counterexamples``:
         the covered cases whose level V1(η0) lies below their plant's V1(η∞);
         ``min_covered_level``: the smallest V1(η0) of a covered case."""
-        errors = table.plant_errors()
+        per_plant = self._equilibria(cases, exact, table)[1]
         floor = np.full(len(cases), np.nan)
         for p, index in enumerate(table.groups):
-            start = exact.starts[index[0]]
-            if start.eq is None or not np.isfinite(errors[p]).all():
-                continue
-            try:
-                eta_inf, _ = _certificate_module().closed_loop_offset(
-                    cases[index[0]].plant, start.eq, errors[p][None])
-            except LsbenchError:
-                continue
-            v1 = float(np.asarray(lyapunov_v1(np.asarray(eta_inf).reshape(-1, 2),
-                                              stability_constants(start.eq))).reshape(-1)[0])
-            floor[list(index)] = v1
+            floor[list(index)] = per_plant[p]
         covered = table.covered
         levels = [exact.starts[i].level for i in np.flatnonzero(covered)]
         out = []
