@@ -42,13 +42,16 @@ check: test test-slow reproduce-check
 # LSBENCH_DATA), as another CPU would; MKL_CBWR=COMPATIBLE ONEDNN_MAX_CPU_ISA=SSE41 move
 # torch's MKL and oneDNN kernels to another instruction set. The paper board's accuracy
 # cells run from its checkpoints under both; the quick board's numeric cells (no cost
-# task: it only measures the machine) with the JIT off.
+# task: it only measures the machine) with the JIT off, the adaptive task on its two
+# cheapest solvers (bisection's and chebyshev's adaptive loops take minutes each).
 REPRODUCE = $(BIN)/lsbench reproduce --quiet --format md --workers 2
 reproduce-check: $(STAMP)
 	data=$$(mktemp -d) && trap 'rm -rf "$$data"' EXIT && \
 	LSBENCH_NO_JIT=1 LSBENCH_DATA="$$data" $(REPRODUCE) leaderboards/paper --task accuracy && \
 	LSBENCH_NO_JIT=1 LSBENCH_DATA="$$data" $(REPRODUCE) leaderboards/quick \
-		--task accuracy --task lipschitz --task closed-loop --task adaptive
+		--task accuracy --task lipschitz --task closed-loop && \
+	LSBENCH_NO_JIT=1 LSBENCH_DATA="$$data" $(REPRODUCE) leaderboards/quick \
+		--task adaptive --approximator newton --approximator euler-lotka
 	MKL_CBWR=COMPATIBLE ONEDNN_MAX_CPU_ISA=SSE41 $(REPRODUCE) leaderboards/paper --task accuracy
 
 bench: $(STAMP)
