@@ -75,9 +75,10 @@ def test_every_figure_survives_new_records_and_draws_what_they_hold(tmp_path: Pa
     records = new_records()
     for name, (_, draw) in sorted(FIGURES.items()):
         # New records hold no pass_rate, max_quotient, latency or trajectories: a figure
-        # that needs them draws nothing, and none raises.
+        # that needs them draws nothing, and none raises; the Lipschitz figure draws the
+        # per-pair sensitivity ratios they hold.
         drawn = draw(records, tmp_path / name, DECLARED)
-        assert drawn == (name == "rank_groups.png"), name
+        assert drawn == (name in ("rank_groups.png", "lipschitz_quotients.png")), name
     written = publish_suite(records, "s", tmp_path / "s", DECLARED)
     assert tmp_path / "s" / "rank_groups.png" in written
 

@@ -29,6 +29,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from lsbench.components import Declarations
 from lsbench.report.format import metric_label, metric_spec, unit_suffix
 from lsbench.storage.records import MetricRecord, Record
@@ -308,14 +310,45 @@ def _distribution(series: dict[str, tuple[float, ...]], key: str
     return ordered, [(i + 1) / len(ordered) for i in range(len(ordered))]
 
 
-def lipschitz_figure(records: Sequence[Record], path: Path) -> bool:
-    """Distribution of empirical Lipschitz quotients: one cumulative curve per approximator.
+_RATIO_METRIC = "sensitivity_ratio"
 
-    Reads the lipschitz task's metrics whose series hold ``quotient`` (raw quotients,
-    or their quantiles at levels ``q``), draws the exact operator's (series ``exact``)
-    once as the reference, and marks the theorem's constant ``L1`` (metric ``L1``).
-    """
+
+def _ratio_figure(ok: list[MetricRecord], path: Path) -> bool:
+    """One panel per split: the ECDF of per-pair q̂/q (kind ``median`` of
+    ``sensitivity_ratio``) of every contestant, 1 (G_LS's own) marked."""
+    samples = [r for r in ok if r.cell.task == "lipschitz" and r.metric.name == _RATIO_METRIC
+               and r.metric.per_case is not None and not r.cell.reference]
+    if not samples:
+        return False
+    splits = sorted({r.metric.split or "" for r in samples})
+    colors = _colors(ok)
+    with _figure(path, 1, len(splits), size=(5.2 * len(splits), 4.2)) as (_, axes):
+        for ax, split in zip(axes[0], splits, strict=True):
+            for r in (r for r in samples if (r.metric.split or "") == split):
+                assert r.metric.per_case is not None
+                values = np.sort(r.metric.per_case.values())
+                values = values[np.isfinite(values) & (values > 0)]
+                if not values.size:
+                    continue
+                ax.step(values, np.arange(1, values.size + 1) / values.size, where="post",
+                        linewidth=1.4, color=colors[r.cell.row_name], label=r.cell.row_name)
+            ax.axvline(1.0, label="1: as sensitive as G_LS", **_REFERENCE)
+            ax.set(xscale="log", ylim=(-0.02, 1.02), xlabel="q̂ / q per pair",
+                   ylabel="fraction of pairs", title=f"sensitivity ratio, {split or 'pairs'}")
+            _legend(ax, loc="best", fontsize=7)
+    return True
+
+
+def lipschitz_figure(records: Sequence[Record], path: Path) -> bool:
+    """The Lipschitz task's figure: per split, the distribution over pairs of the
+    sensitivity ratio q̂/q (the approximator's difference quotient over the exact
+    operator's on the same pair; 1 marked), from the per-pair values of
+    ``sensitivity_ratio``. Records from before it (per-pair quotients in a series
+    ``quotient``) draw the quotients' distribution, with the exact operator's and
+    Theorem 1's ``L1``."""
     ok = _first_seed(_ok(records))
+    if _ratio_figure(ok, path):
+        return True
     samples = [r for r in ok if r.cell.task == "lipschitz" and r.metric.series
                and "quotient" in r.metric.series]
     if not samples:

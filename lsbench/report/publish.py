@@ -85,7 +85,8 @@ FIGURES: dict[str, tuple[str, Draw]] = {
                                      _undeclared(plots.trajectory_figure)),
     "delta_effect.png": ("Closed loop: offset per plant against δ = |e1| + |e2| and "
                          "|e1 − e2|, with μ_c(δ)", _undeclared(plots.delta_figure)),
-    "lipschitz_quotients.png": ("Lipschitz quotients", _undeclared(plots.lipschitz_figure)),
+    "lipschitz_quotients.png": ("Lipschitz: the sensitivity ratio q̂/q per pair",
+                                _undeclared(plots.lipschitz_figure)),
     "rank_groups.png": ("Rank groups (paired tests, Holm, α = 0.05)", plots.rank_figure),
     "sweeps.png": ("Sweeps: error against the swept option", sweep_figure),
     "data_efficiency.png": ("Data efficiency: test MAE against N_train, with the log–log "
