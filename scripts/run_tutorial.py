@@ -37,6 +37,9 @@ _RULES: list[tuple[str, str]] = [
     (r"\d+(\.\d+)?(e[+-]\d+)? ?(ns|µs|ms|s)\b", "<time>"),   # latencies, fit times
     (r"\d+(\.\d+)?(e[+-]\d+)?/s\b", "<rate>"),
     (r"\d+(\.\d+)? ?(B|KiB|MiB|GiB)\b", "<bytes>"),
+    # The speed-ups over the exact solver, just before latency and throughput: timings.
+    (r"\| -?\d[\d.e+-]* \| -?\d[\d.e+-]* (\| <time> \| <rate> \|)",
+     r"| <speed-up> | <speed-up> \1"),
     (r"(?<![\w.])\d+\.\d\d(?![\w.])", "<seconds>"),          # the run table's time (s)
     (r"[-─━]{3,}", "---"),                                   # rules scale with widths
     (r"[ \t]+", " "),
