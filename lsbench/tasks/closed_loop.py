@@ -161,11 +161,16 @@ _SLOPE = Tolerance(rtol=1e-4, learned_rtol=2e-2,
                    why="offsets over δ, δ > 1e-7: each known to 2e-5 of itself (learned 6e-3)")
 _RANK = Tolerance(atol=0.05, why="two plants with near-equal values may swap ranks")
 _SERIES = Tolerance(why="the number of points: exact; the curves are not compared")
-# V1(η∞) is quadratic in e near 0: a label-grade e (1e-12) gives ~1e-24; a learned one's
-# relative tolerance doubles.
-_LEVEL = Tolerance(rtol=LABEL_RTOL, atol=1e-20, learned_rtol=2 * LEARNED_RTOL,
-                   why="V1(η∞) is quadratic in e: ~1e-24 label-grade; learned: twice ζ̂'s "
-                       "relative tolerance")
+# V1(η∞) ≈ c δ² near e = 0 (c <= 10 on the suites' plants), so it moves by 2 c δ Δδ. A
+# label-grade δ moves by 2 ZETA_ATOL: 40 ZETA_ATOL of max_delta, 100 with margin. A
+# learned δ moves by 2 LEARNED_RTOL of itself: 4 c LEARNED_RTOL δ² <= 1e-2 max_delta for
+# δ <= 0.125.
+_LEVEL = Tolerance(rtol=100 * ZETA_ATOL, atol=1e-20, learned_rtol=1e-2, scale="max_delta",
+                   why="V1(η∞) ≈ c δ², c <= 10: 2 c δ Δδ, with Δδ = 2 ZETA_ATOL (learned: "
+                       "2e-3 of δ), over max_delta")
+_COVERED_LEVEL = Tolerance(rtol=LABEL_RTOL, atol=1e-15,
+                           why="V1(η0) depends on the cases alone; the covered set changes "
+                               "only when a δ_i lies within its tolerance of a certified δ")
 _FLIP_COUNT = Tolerance(atol=1.0, why="a case whose level lies within its tolerance of its "
                                       "plant's V1(η∞), or of being covered, may cross: one")
 _LISTED = Tolerance(why="a listed case: whether it is listed is compared")
@@ -467,7 +472,7 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
               board=False, tolerance=_FLIP_COUNT,
               help="covered cases whose level V1(η0) lies below their plant's V1(η∞)"),
         _spec("min_covered_level", "least covered level", RATE, better="none", board=False,
-              tolerance=_LEVEL, help="the smallest V1(η0) of a covered case"),
+              tolerance=_COVERED_LEVEL, help="the smallest V1(η0) of a covered case"),
         _spec("delta_effect", "offset vs δ", better="none", board=False, tolerance=_SERIES),
         _spec("mu_c_curve", "μ_c curve", better="none", board=False, tolerance=_SERIES),
         _spec("theorem_violation", "theorem violated", better="none", board=False,
