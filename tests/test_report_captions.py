@@ -107,3 +107,22 @@ def test_notes_reach_the_readme_the_terminal_and_the_web_page(tmp_path: Path) ->
     # Under the table and once more in the legend, by task.
     assert readme.count(md_escape(sentence)) == 2
     assert "- closed-loop: " + md_escape(sentence) in readme
+
+
+def test_the_notes_say_plainly_whether_learned_rows_beat_the_exact_solver() -> None:
+    from lsbench.report.captions import speedup_findings
+    from lsbench.report.leaderboard import BoardRow
+
+    def row(name: str, kind: str, b1: float, large: float) -> BoardRow:
+        return BoardRow(suite="s", task="cost", rank=None, approximator=name,
+                        approximator_version="1", kind=kind, reference=False, status="ok",
+                        seeds=1, failed_seeds=0,
+                        metrics={"speedup_batch1": b1, "speedup_large": large},
+                        better={"speedup_batch1": "higher", "speedup_large": "higher"})
+
+    rows = [row("fno", "learned", 0.04, 0.003), row("mlp", "learned", 0.14, 2.0),
+            row("chebyshev", "numeric", 5.0, 5.0)]
+    batch1, large = speedup_findings(rows)
+    assert "every learned row (2) is slower than the exact solver" in batch1
+    assert "0.14× (mlp)" in batch1
+    assert "1 of 2 learned rows are faster than the exact solver (mlp)" in large

@@ -43,6 +43,7 @@ __all__ = [
     "filled_notes",
     "mu_c_findings",
     "plants_caption",
+    "speedup_findings",
     "table_captions",
     "task_notes",
     "violation_captions",
@@ -192,6 +193,30 @@ def mu_c_findings(records: Sequence[Record], at: float = 1e-3) -> list[str]:
     return [f"How loose the theorem is: on the default plant at δ = {at:g}, μ_c(δ) = "
             f"{mu:.3g} against a worst closed-loop offset r(η∞) = {r:.3g} over |e1| + |e2| = "
             f"δ, {mu / r:.0f}× the offset the error actually causes"]
+
+
+_SPEEDUPS = (("speedup_batch1", "at batch 1"), ("speedup_large", "at the large batch"))
+
+
+def speedup_findings(rows: Sequence[BoardRow]) -> list[str]:
+    """One sentence per speed-up column of the cost task: which learned rows beat the
+    exact solver on the machine that made the board, said plainly (the reason to learn
+    G_LS at all is to be faster than solving for it)."""
+    learned = [r for r in rows if r.task == "cost" and r.kind == "learned"]
+    out = []
+    for column, where in _SPEEDUPS:
+        measured = [(r.metrics[column], display_name(row_title(r), r.reference))
+                    for r in learned if column in r.metrics]
+        if not measured:
+            continue
+        faster = [name for value, name in measured if value > 1.0]
+        best, name = max(measured)
+        verdict = (f"{len(faster)} of {len(measured)} learned rows are faster than the exact "
+                   f"solver ({', '.join(faster)})" if faster else
+                   f"every learned row ({len(measured)}) is slower than the exact solver")
+        out.append(f"Speed-up {where}, on the machine above: {verdict}; the best is "
+                   f"{best:.3g}× ({name}).")
+    return out
 
 
 def delta_findings(rows: Sequence[BoardRow]) -> list[str]:

@@ -212,7 +212,8 @@ def _adaptive(rows: Sequence[BoardRow], _: Sequence[MetricRecord]) -> list[Claim
     target = _find(rows, "adaptive", "figure6/passed", "fno")
     out += [Claim(statement, "u → u*, η → 0", "sec-adaptive, fig:adaptive",
                   _shown(f, "fraction"), "reproduced" if f.value >= 1.0 else "refuted",
-                  "the Figure 6 case passed" + _cases_share(rows, f.row)) for f in target]
+                  "whether the Figure 6 case ends within tol of u* and η = 0 (1: it does)"
+                  + _cases_share(rows, f.row)) for f in target]
     if not target:
         out.append(_missing(statement, "u → u*, η → 0", "sec-adaptive, fig:adaptive",
                             "adaptive figure6/passed of fno"))

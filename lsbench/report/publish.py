@@ -41,6 +41,7 @@ from lsbench.report.captions import (
     delta_findings,
     filled_notes,
     mu_c_findings,
+    speedup_findings,
     task_notes,
 )
 from lsbench.report.claims import claims, claims_markdown
@@ -276,7 +277,7 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path,
             written.append(path)
         elif path.exists():
             path.unlink()  # a figure from an older store must not outlive its data
-    findings = [*delta_findings(rows), *mu_c_findings(ordered),
+    findings = [*speedup_findings(rows), *delta_findings(rows), *mu_c_findings(ordered),
                 *efficiency_findings(ordered)]
     links = {CLAIMS_FILE: "the paper's claims, checked on this suite"}
     readme = _readme(suite, ordered, rows, figures, declarations, notes, findings,
