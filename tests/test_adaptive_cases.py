@@ -7,11 +7,13 @@ from typing import ClassVar
 import numpy as np
 import pytest
 from numpy.typing import ArrayLike, NDArray
+from pydantic import ValidationError
 
 from lsbench.approximator import Approximator
 from lsbench.components import Metric
 from lsbench.control.adaptive import adaptive_cases, simulate_adaptive_cases
 from lsbench.data.families import sample_paper_family
+from lsbench.errors import InputError
 from lsbench.grid import age_grid
 from lsbench.operators import lotka_sharpe
 from lsbench.tasks import TaskContext
@@ -82,6 +84,40 @@ def test_one_predict_call_per_step_covers_every_case() -> None:
     assert fn.rows == [2 * len(cases)] * 6
 
 
+def test_the_trigger_asks_only_the_rows_that_moved_and_every_row_where_recorded() -> None:
+    cases = adaptive_cases(3, 2, 7, N)
+    every, held = Exact(), Exact()
+    recorded = [np.array([0, 50, 100])] * len(cases)
+    full = simulate_adaptive_cases(cases, every.predict, HORIZON, record_steps=recorded)
+    runs = simulate_adaptive_cases(cases, held.predict, HORIZON, record_steps=recorded,
+                                   query_tolerance=1e-3)
+    rows = 2 * len(cases)
+    assert every.rows == [rows] * 101
+    # Step 0 and the recorded steps ask every row; the others only the rows that moved.
+    asked = np.array(held.rows)
+    assert asked[0] == rows and (asked <= rows).all() and sum(asked) < 0.9 * sum(every.rows)
+    assert (asked == rows).sum() >= 3
+    for run, ref in zip(runs, full, strict=True):
+        # The answers kept are fresh ones, asked at the recorded estimates themselves.
+        k = run.recorded_k.reshape(-1, N)
+        exact = lotka_sharpe(k, run.recorded_mu.reshape(-1, N), age_grid(1.0, N))
+        np.testing.assert_allclose(run.recorded_zeta_hat.reshape(-1), exact, rtol=0,
+                                   atol=1e-13)
+        # The held ζ̂ lags by about the operator's Lipschitz constant times the tolerance.
+        lag = np.abs(run.trajectory.zeta_hat - ref.trajectory.zeta_hat)
+        assert 0 < lag.max() <= 1e-2
+
+
+def test_a_query_tolerance_must_be_finite_and_non_negative() -> None:
+    cases = adaptive_cases(3, 2, 7, N)
+    for bad in (-1e-5, float("nan")):
+        with pytest.raises(InputError, match="query_tolerance") as caught:
+            simulate_adaptive_cases(cases, None, 0.1, query_tolerance=bad)
+        assert caught.value.argument == "query_tolerance"
+    with pytest.raises(ValidationError, match="query_tolerance"):
+        AdaptiveOptions(query_tolerance=-1.0)
+
+
 def test_exact_zeta_under_another_name_matches_the_exact_loop(exact_metrics) -> None:
     m = exact_metrics
     assert m["online_error_max"].per_case.count == 6
@@ -128,7 +164,7 @@ def test_the_cases_split_is_primary_ranked_by_wilcoxon_with_per_case_kinds(
     assert m["final_eta"].value == pytest.approx(np.median(m["final_eta"].per_case.values()))
     assert m["seconds_per_step"].value > 0
     assert m["online_error_worst"].value == np.max(m["online_error_max"].per_case.values())
-    assert AdaptiveTask.version == "3"
+    assert AdaptiveTask.version == "4"
 
 
 def test_a_case_that_stops_is_not_measured_and_fails(task_context) -> None:

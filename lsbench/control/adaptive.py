@@ -86,7 +86,9 @@ class AdaptiveGains:
 class AdaptiveRun:
     """One adaptive closed loop: its trajectory (with ``zeta_hat``), the final estimates
     ``k_hat``, ``mu_hat`` (2, n), and the estimates at the requested ``record_steps``
-    (``recorded_k``, ``recorded_mu`` (R, 2, n), ``recorded_t`` (R,))."""
+    (``recorded_k``, ``recorded_mu`` (R, 2, n), ``recorded_t`` (R,)), with ``zeta_hat_fn``'s
+    own answers there (``recorded_zeta_hat`` (R, 2): queried at those estimates, before
+    a stopped case's are overwritten)."""
 
     trajectory: Trajectory
     k_hat: FloatArray
@@ -94,6 +96,7 @@ class AdaptiveRun:
     recorded_t: FloatArray
     recorded_k: FloatArray
     recorded_mu: FloatArray
+    recorded_zeta_hat: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     seconds: float = field(default=0.0)
     predict_seconds: float = field(default=0.0)
 
@@ -197,12 +200,19 @@ def simulate_adaptive_batch(
     gains: AdaptiveGains | None = None,
     record_steps: Sequence[ArrayLike] | None = None,
     blowup: float = 30.0,
+    query_tolerance: float = 0.0,
 ) -> list[AdaptiveRun]:
     """Run B adaptive closed loops side by side (see module doc).
 
     ``zeta_hat_fn(k (M, n), mu (M, n), a) -> (M,)`` with ``M = 2 B`` (rows: case 0 prey,
     case 0 predator, case 1 prey, ...) is called once per step; default: the exact
-    operator. ``record_steps[b]`` lists step indices at which case b's estimates are kept.
+    operator. With ``query_tolerance`` > 0 it is asked only for the rows whose estimates
+    moved by more than that (``sup |Δk̂| + sup |Δμ̂|``) since their last query (``M ≤ 2 B``
+    rows), every row at step 0 and at recorded steps, and a row's ζ̂ is held in between:
+    an event-triggered sampled-data controller, whose ζ̂ lags the exact one by about the
+    operator's Lipschitz constant times the tolerance (measured on the default 20
+    cases: 1.5e-5 at 1e-5). The gains κ̂, γ̂, π̂0 follow the estimates at every step.
+    ``record_steps[b]`` lists step indices at which case b's estimates are kept.
     A case stops with a ``failure`` reason when ζ̂ is unusable or the plant blows up.
     Each run's ``seconds`` is its share of the loop's wall time and ``predict_seconds``
     its share of the time spent inside ``zeta_hat_fn``.
@@ -213,7 +223,8 @@ def simulate_adaptive_batch(
     """
     return _simulate(plants, equilibria, x0s, k_hat0s, mu_hat0s, zeta_hat_fn, horizon,
                      compiled=compiled_kernels() is not None, beta=beta, epsilon=epsilon,
-                     gains=gains, record_steps=record_steps, blowup=blowup)
+                     gains=gains, record_steps=record_steps, blowup=blowup,
+                     query_tolerance=query_tolerance)
 
 
 @dataclass(eq=False)
@@ -289,7 +300,7 @@ class _Log:
     zeta_hat: FloatArray
     wanted: list[set[int]]
     record_at: set[int]
-    recorded: list[list[tuple[float, FloatArray, FloatArray]]]
+    recorded: list[list[tuple[float, FloatArray, FloatArray, FloatArray]]]
     predict_seconds: float = 0.0
 
     @classmethod
@@ -303,19 +314,54 @@ class _Log:
                    record_at=set().union(*wanted) if wanted else set(),
                    recorded=[[] for _ in range(size)])
 
-    def keep_estimates(self, step: int, t: float, loop: _Loop, ok: NDArray[np.bool_]) -> None:
+    def keep_estimates(self, step: int, t: float, loop: _Loop, ok: NDArray[np.bool_],
+                       zeta_hat: FloatArray) -> None:
         if step in self.record_at:
             for b in range(loop.size):
                 if ok[b] and step in self.wanted[b]:
-                    self.recorded[b].append((t, loop.k_hat[b].copy(), loop.mu_hat[b].copy()))
+                    self.recorded[b].append((t, loop.k_hat[b].copy(), loop.mu_hat[b].copy(),
+                                             zeta_hat[b].copy()))
 
-    def predict(self, fn: ZetaHatFn, loop: _Loop) -> FloatArray:
-        """ζ̂ (B, 2) at the current estimates, the call timed."""
+    def predict(self, fn: ZetaHatFn, loop: _Loop, rows: NDArray[np.intp] | None = None
+                ) -> FloatArray:
+        """ζ̂ at the current estimates of ``rows`` of the (2 B, n) batch (default: all,
+        shaped (B, 2)), the call timed."""
+        k, mu = (loop.flat_k, loop.flat_mu) if rows is None else (loop.flat_k[rows],
+                                                                  loop.flat_mu[rows])
         called = time.perf_counter()
-        zeta_hat = np.ascontiguousarray(fn(loop.flat_k, loop.flat_mu, loop.grid.a),
-                                        dtype=np.float64).reshape(loop.size, 2)
+        zeta_hat = np.ascontiguousarray(fn(k, mu, loop.grid.a), dtype=np.float64)
         self.predict_seconds += time.perf_counter() - called
-        return zeta_hat
+        return zeta_hat.reshape(loop.size, 2) if rows is None else zeta_hat.reshape(-1)
+
+
+@dataclass(eq=False)
+class _Queries:
+    """The event trigger of ``query_tolerance``: each row's ζ̂ (2 B,) and the estimates
+    (2 B, n) it was last asked at."""
+
+    tolerance: float
+    held: FloatArray | None = None
+    k: FloatArray | None = None
+    mu: FloatArray | None = None
+
+    def zeta_hat(self, fn: ZetaHatFn, loop: _Loop, log: _Log, status: _Status,
+                 every_row: bool) -> FloatArray:
+        """ζ̂ (B, 2) for this step: asked afresh for every row (the first step, a
+        recorded one, or no tolerance), else for the running rows that moved."""
+        if every_row or self.tolerance <= 0 or self.held is None:
+            fresh = log.predict(fn, loop)
+            if self.tolerance > 0:
+                self.held = fresh.reshape(-1).copy()
+                self.k, self.mu = loop.flat_k.copy(), loop.flat_mu.copy()
+            return fresh
+        assert self.k is not None and self.mu is not None
+        moved = (np.max(np.abs(loop.flat_k - self.k), axis=1)
+                 + np.max(np.abs(loop.flat_mu - self.mu), axis=1)) > self.tolerance
+        rows = np.flatnonzero(moved & np.repeat(status.ok, 2))
+        if rows.size:
+            self.held[rows] = log.predict(fn, loop, rows)
+            self.k[rows], self.mu[rows] = loop.flat_k[rows], loop.flat_mu[rows]
+        return self.held.reshape(loop.size, 2).copy()
 
 
 class _Gains(NamedTuple):
@@ -528,12 +574,12 @@ def _stop_unusable(loop: _Loop, status: _Status, gains: _Gains, zeta_hat: FloatA
 
 
 def _step(loop: _Loop, path: _NumpyPath | _CompiledPath, status: _Status, log: _Log, fn: ZetaHatFn,
-          step: int) -> bool:
-    """Record, ask for ζ̂, control, and advance to the next step; False when the run ends
+          step: int, queries: _Queries) -> bool:
+    """Ask for ζ̂, record, control, and advance to the next step; False when the run ends
     here (the horizon reached, or every case stopped)."""
     t = step * loop.grid.h
-    log.keep_estimates(step, t, loop, status.ok)
-    zeta_hat = log.predict(fn, loop)
+    zeta_hat = queries.zeta_hat(fn, loop, log, status, step == 0 or step in log.record_at)
+    log.keep_estimates(step, t, loop, status.ok, zeta_hat)
     gains, good = path.gains(loop, zeta_hat)
     if not good:
         _stop_unusable(loop, status, gains, zeta_hat, step, t)
@@ -564,6 +610,7 @@ def _runs(loop: _Loop, status: _Status, log: _Log, seconds: float) -> list[Adapt
             recorded_t=np.array([r[0] for r in rec]),
             recorded_k=np.array([r[1] for r in rec]).reshape(-1, 2, n),
             recorded_mu=np.array([r[2] for r in rec]).reshape(-1, 2, n),
+            recorded_zeta_hat=np.array([r[3] for r in rec]).reshape(-1, 2),
             seconds=seconds / size, predict_seconds=log.predict_seconds / size,
         ))
     return runs
@@ -583,10 +630,15 @@ def _simulate(
     gains: AdaptiveGains | None = None,
     record_steps: Sequence[ArrayLike] | None = None,
     blowup: float = 30.0,
+    query_tolerance: float = 0.0,
     compiled: bool,
 ) -> list[AdaptiveRun]:
     """:func:`simulate_adaptive_batch` on the kernels (``compiled``, when loaded) or numpy."""
     check_beta_epsilon(beta, epsilon)
+    if not (np.isfinite(query_tolerance) and query_tolerance >= 0):
+        raise InputError(f"query_tolerance must be a finite number >= 0, got "
+                         f"{query_tolerance}", argument="query_tolerance",
+                         value=query_tolerance)
     loop = _setup(plants, equilibria, x0s, k_hat0s, mu_hat0s, horizon,
                   gains or AdaptiveGains(), beta, epsilon, blowup)
     kernels = compiled_kernels() if compiled else None
@@ -595,10 +647,11 @@ def _simulate(
     status = _Status.start(loop.size, loop.steps)
     log = _Log.start(loop.size, loop.steps, record_steps)
     fn = zeta_hat_fn or _exact
+    queries = _Queries(query_tolerance)
     start = time.perf_counter()
     with np.errstate(all="ignore"):
         for step in range(loop.steps + 1):
-            if not _step(loop, path, status, log, fn, step):
+            if not _step(loop, path, status, log, fn, step, queries):
                 break
     return _runs(loop, status, log, time.perf_counter() - start)
 

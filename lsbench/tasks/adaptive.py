@@ -17,8 +17,17 @@ split into ``predict_time_per_step`` (inside ``predict``) and ``harness_time_per
 Split ``cases``: ``plants × estimates`` adaptive loops drawn from the paper's family with
 seed ``case_seed`` (:func:`lsbench.control.adaptive.adaptive_cases`: the closed-loop
 task's plants at ``u* = ½ min(ζ1, ζ2)``, Figure 5 starts, mismatched estimates drawn
-from the family), run as one batch: one ``predict`` call per step covers every case's
-``(k̂, μ̂)``. Per case (``per_case`` one value per case, in case order):
+from the family), run as one batch: one ``predict`` call per step covers the cases'
+``(k̂, μ̂)``. A species' ζ̂ is asked afresh only when its estimates moved by more than
+``query_tolerance`` (``sup |Δk̂| + sup |Δμ̂|``, default 1e-5) since its last query, and
+held in between, for the approximator and the exact-G_LS loop alike: an event-triggered
+sampled-data controller. Querying all 2 × 200 rows at each of the 12,500 steps would take
+fno about 3 hours per seed on two cores; the trigger asks about 6 % of them (most during
+the estimates' first transient), and the held ζ̂ lags the exact one by at most 1.5e-5 on
+the default cases (about G_LS's Lipschitz constant times the tolerance), below every
+learned approximator's error and the same in both loops of a pair. Every species is
+asked afresh at the ``online_samples`` steps, where the online error is read. Per case
+(``per_case`` one value per case, in case order):
 
 - ``online_error_max`` (primary) and ``online_error_mean``: ``|Ĝ(k̂(t), μ̂(t)) −
   G_LS(k̂(t), μ̂(t))|`` over both species at ``online_samples`` evenly spaced steps of
@@ -125,6 +134,11 @@ class AdaptiveOptions(TaskOptions):
     case_seed: int = Field(7, description="seed of the plants' and estimates' draws")
     online_samples: int = Field(50, ge=2, description="steps at which the online error "
                                 "is evaluated against the exact operator")
+    query_tolerance: float = Field(1e-5, ge=0.0, allow_inf_nan=False,
+                                   description="split cases: a species' ζ̂ is asked afresh "
+                                   "when its estimates moved by more than this (sup |Δk̂| "
+                                   "+ sup |Δμ̂|) since its last query, and held in between "
+                                   "(0: every step)")
 
 
 def _case_spec(name: str, title: str, unit: str = "1",
@@ -167,16 +181,17 @@ _CASE_SPECS: tuple[MetricSpec, ...] = (
 )
 
 # Bump when the simulation or the case draw changes: keys the cache of the exact runs.
-_EXACT_CODE_VERSION = "1"
+_EXACT_CODE_VERSION = "2"
 
 
 @lru_cache(maxsize=8)
 def _exact_finals(key: tuple[object, ...], cases: tuple[AdaptiveCase, ...],
-                  horizon: float) -> tuple[FloatArray, FloatArray]:
-    """The exact-ζ adaptive loop's final errors on ``cases`` (``key``: the case set's
-    options and :data:`_EXACT_CODE_VERSION`), computed once per process."""
-    finals = [_finals(case, run) for case, run in
-              zip(cases, simulate_adaptive_cases(cases, None, horizon), strict=True)]
+                  horizon: float, query_tolerance: float) -> tuple[FloatArray, FloatArray]:
+    """The exact-ζ adaptive loop's final errors on ``cases``, ζ̂ asked under the same
+    ``query_tolerance`` as the approximator's (``key``: the case set's options and
+    :data:`_EXACT_CODE_VERSION`), computed once per process."""
+    runs = simulate_adaptive_cases(cases, None, horizon, query_tolerance=query_tolerance)
+    finals = [_finals(case, run) for case, run in zip(cases, runs, strict=True)]
     return (np.array([f[0] for f in finals]), np.array([f[1] for f in finals]))
 
 
@@ -194,34 +209,12 @@ def _sample_steps(steps: int, samples: int) -> NDArray[np.int64]:
     return np.unique(np.rint(np.linspace(0, steps, samples))).astype(np.int64)
 
 
-class _Sampled:
-    """``zeta_hat_fn`` that keeps its answers (B, 2) at the ``wanted`` steps (call i is
-    step i): the values the approximator gave, before the loop overwrites a stopped
-    case's."""
-
-    def __init__(self, fn: ZetaHatFn, wanted: NDArray[np.int64], size: int) -> None:
-        self.fn, self.wanted, self.size = fn, {int(s) for s in wanted}, size
-        self.calls = 0
-        self.answers: dict[int, FloatArray] = {}
-
-    def __call__(self, k: FloatArray, mu: FloatArray, a: FloatArray) -> FloatArray:
-        out = np.asarray(self.fn(k, mu, a), dtype=np.float64)
-        if self.calls in self.wanted:
-            self.answers[self.calls] = out.reshape(self.size, 2).copy()
-        self.calls += 1
-        return out
-
-
-def online_errors(runs: Sequence[AdaptiveRun], answers: dict[int, FloatArray],
-                  grid: AgeGrid) -> list[FloatArray]:
-    """Per run b, ``|ζ̂_i(t) − G_LS(k̂_i(t), μ̂_i(t))|`` (R, 2) at its recorded steps (the
-    steps it was still running at): ζ̂ the approximator's answer there
-    (``answers[step][b]``), the exact operator evaluated on every run's recorded
-    estimates in one call."""
-    used = []
-    for b, run in enumerate(runs):
-        index = np.rint(run.recorded_t / grid.h).astype(np.int64)
-        used.append(np.array([answers[int(s)][b] for s in index]).reshape(-1, 2))
+def online_errors(runs: Sequence[AdaptiveRun], grid: AgeGrid) -> list[FloatArray]:
+    """Per run, ``|ζ̂_i(t) − G_LS(k̂_i(t), μ̂_i(t))|`` (R, 2) at its recorded steps (the
+    steps it was still running at): ζ̂ the approximator's answer there, asked at those
+    very estimates (``recorded_zeta_hat``), the exact operator evaluated on every run's
+    recorded estimates in one call."""
+    used = [run.recorded_zeta_hat for run in runs]
     k = np.concatenate([r.recorded_k for r in runs]).reshape(-1, grid.n)
     mu = np.concatenate([r.recorded_mu for r in runs]).reshape(-1, grid.n)
     exact = lotka_sharpe(k, mu, grid).reshape(-1, 2) if k.shape[0] else np.zeros((0, 2))
@@ -251,7 +244,7 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
     """The adaptive closed loop with the approximator in it (see the module docstring)."""
 
     name: ClassVar[str] = "adaptive"
-    version: ClassVar[str] = "3"
+    version: ClassVar[str] = "4"
     Options: ClassVar[type[TaskOptions]] = AdaptiveOptions
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
         MetricSpec("final_u_error", "|u(T) − u*|", "1/time", split="figure6",
@@ -295,15 +288,16 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
         """The split ``cases`` (module docstring): the batch of family cases."""
         opts = self.options
         cases = adaptive_cases(opts.plants, opts.estimates, opts.case_seed, grid.n, grid.A)
-        key = (opts.plants, opts.estimates, opts.case_seed, grid.n, grid.A, opts.horizon,
-               _EXACT_CODE_VERSION)
-        exact_u, exact_eta = _exact_finals(key, cases, opts.horizon)
         steps = max(1, round(opts.horizon / grid.h))
+        tolerance = opts.query_tolerance
+        key = (opts.plants, opts.estimates, opts.case_seed, grid.n, grid.A, opts.horizon,
+               tolerance, _EXACT_CODE_VERSION)
+        exact_u, exact_eta = _exact_finals(key, cases, opts.horizon, tolerance)
         sampled = _sample_steps(steps, opts.online_samples)
-        sampler = _Sampled(zeta_hat, sampled, len(cases))
-        runs = simulate_adaptive_cases(cases, sampler, opts.horizon,
-                                       record_steps=[sampled] * len(cases))
-        errors = online_errors(runs, sampler.answers, grid)
+        runs = simulate_adaptive_cases(cases, zeta_hat, opts.horizon,
+                                       record_steps=[sampled] * len(cases),
+                                       query_tolerance=tolerance)
+        errors = online_errors(runs, grid)
         finals = np.array([_finals(c, r) for c, r in zip(cases, runs, strict=True)])
         values = {
             "online_error_max": np.array([e.max() if e.size else np.nan for e in errors]),
