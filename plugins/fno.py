@@ -59,6 +59,10 @@ class FNO(TorchApproximator):
     version: ClassVar[str] = "1"
     tags: ClassVar[frozenset[str]] = frozenset({"differentiable", "resolution-independent"})
     Options: ClassVar[type[FNOOptions]] = FNOOptions
+    # The spectral layers' (B, width, n) activations fall out of cache past about 64 rows:
+    # a forward pass of 400 rows took 0.83 s whole and 0.42 s in chunks of 64 (n = 501,
+    # paper channels), and the adaptive loops ask hundreds of rows at a step.
+    predict_chunk: ClassVar[int] = 64
     budgets: ClassVar[dict[str, TrainBudget]] = {
         "test": TrainBudget(train_size=32, epochs=2, batch_size=16),
         "quick": TrainBudget(train_size=1000, epochs=30, batch_size=32, patience=10),

@@ -60,7 +60,7 @@ __all__ = ["DEVICES", "Device", "LearnedOptions", "TorchApproximator", "resolve_
 
 FloatArray = NDArray[np.float64]
 # Rows per forward pass at inference: bounds memory for the (B, C, n) activations.
-_CHUNK = 2048
+CHUNK = 2048
 
 Device = Literal["cpu", "cuda", "auto"]
 DEVICES: tuple[Device, ...] = ("cpu", "cuda", "auto")
@@ -116,6 +116,8 @@ class TorchApproximator(Approximator):
     kind: ClassVar[Literal["numeric", "learned"]] = "learned"
     Options: ClassVar[type[ApproximatorOptions]] = LearnedOptions
     budgets: ClassVar[dict[str, TrainBudget]] = DEFAULT_BUDGETS
+    # Rows per forward pass in ``predict`` (results agree across chunkings to rounding).
+    predict_chunk: ClassVar[int] = CHUNK
     # Options for a fit of a second or two: what the conformance kit uses.
     test_options: ClassVar[dict[str, Any]] = {"budget": "test"}
     # True for architectures that only accept the training grid's n.
@@ -310,11 +312,12 @@ class TorchApproximator(Approximator):
         flat_mu = torch.from_numpy(np.array(mu_.reshape(-1, grid.n), dtype=np.float64))
         rows = flat_k.shape[0]
         with torch.no_grad(), torch_threads(self.threads):
-            if rows <= _CHUNK:
+            chunk = self.predict_chunk
+            if rows <= chunk:
                 return self._forward(flat_k, flat_mu, grid).numpy().reshape(shape)
             out = np.empty(rows, dtype=np.float64)
-            for start in range(0, rows, _CHUNK):
-                part = slice(start, start + _CHUNK)
+            for start in range(0, rows, chunk):
+                part = slice(start, start + chunk)
                 out[part] = self._forward(flat_k[part], flat_mu[part], grid).numpy()
         return out.reshape(shape)
 
