@@ -64,7 +64,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
-from functools import lru_cache
+from functools import lru_cache, partial
 from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
@@ -379,6 +379,12 @@ def _exact_set(key: tuple[object, ...], cases: tuple[ClosedLoopCase, ...], horiz
     return _ExactSet(starts, certified, reduced, pde, curve)
 
 
+def _errors(zetas: Sequence[FloatArray | None], exact: _ExactSet) -> FloatArray:
+    """e_i = ζ_i − ζ̂_i (cases, 2) of each case's prediction (NaN where it has none)."""
+    return np.array([[np.nan, np.nan] if z is None else [s.zeta[0] - z[0], s.zeta[1] - z[1]]
+                     for z, s in zip(zetas, exact.starts, strict=True)])
+
+
 def _loop_steps(cases: Sequence[ClosedLoopCase], horizon: float) -> int:
     """Steps of dt = da over ``horizon`` for each case under the approximate controller:
     the denominator of the per-step times (nominal for the reduced model)."""
@@ -525,24 +531,17 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
         exact = _exact_set(key, cases, opts.horizon, opts.tol, opts.actuation, checked,
                            opts.certificate)
 
-        def zeta_hat(k: FloatArray, mu: FloatArray, a: FloatArray) -> FloatArray:
-            return checked_predict(approximator, k, mu, a)
-
-        clock = LoopClock(zeta_hat)
+        clock = LoopClock(partial(checked_predict, approximator))
         with clock.loop():
             zetas, reasons = predict_cases(cases, clock)
-        errors = np.array([[np.nan, np.nan] if z is None else
-                           [s.zeta[0] - z[0], s.zeta[1] - z[1]]
-                           for z, s in zip(zetas, exact.starts, strict=True)])
+        errors = _errors(zetas, exact)
         table_bounds, mu_c = self._bounds(cases, exact, errors)
         with clock.loop():
             runs = run_cases(cases, zetas, label=approximator.name, reasons=reasons,
                              model="reduced", horizon=opts.horizon, tol=opts.tol,
                              actuation=opts.actuation, bounds=table_bounds)
         metrics = clock.metrics(_loop_steps(cases, opts.horizon), split="reduced")
-        table = CaseTable(approx=runs, exact=exact.reduced, errors=errors,
-                          certified=exact.certified, mu_c=mu_c, groups=groups, tol=opts.tol,
-                          agreement_rtol=opts.agreement_rtol)
+        table = self._table(runs, exact, errors, mu_c, groups)
         predicted = self._predicted(cases, exact, table)
         metrics += plant_metrics(table, predicted, opts.certificate)
         if opts.certificate:
@@ -576,24 +575,24 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
                opts.start_amplitude, len(cases), _EXACT_CODE_VERSION)
         exact = _exact_set(key, cases, opts.horizon, opts.tol, opts.actuation, 0, False)
 
-        def zeta_hat(k: FloatArray, mu: FloatArray, a: FloatArray) -> FloatArray:
-            return checked_predict(approximator, k, mu, a)
-
-        zetas, reasons = predict_cases(cases, zeta_hat)
-        errors = np.array([[np.nan, np.nan] if z is None else
-                           [s.zeta[0] - z[0], s.zeta[1] - z[1]]
-                           for z, s in zip(zetas, exact.starts, strict=True)])
+        zetas, reasons = predict_cases(cases, partial(checked_predict, approximator))
+        errors = _errors(zetas, exact)
         runs = run_cases(cases, zetas, label=approximator.name, reasons=reasons,
                          model="reduced", horizon=opts.horizon, tol=opts.tol,
                          actuation=opts.actuation)
-        table = CaseTable(approx=runs, exact=exact.reduced, errors=errors,
-                          certified=exact.certified, mu_c=np.full(len(cases), np.nan),
-                          groups=groups, tol=opts.tol, agreement_rtol=opts.agreement_rtol)
+        table = self._table(runs, exact, errors, np.full(len(cases), np.nan), groups)
         kept = {"offset", "agreement", "predicted_offset", "max_delta", "plants",
                 "cases_per_plant", "failed_cases"}
         return [m.model_copy(update={"split": f"grid-{n}"})
                 for m in plant_metrics(table, self._predicted(cases, exact, table), False)
                 if m.name in kept]
+
+    def _table(self, runs: Sequence[ClosedLoopMetrics], exact: _ExactSet, errors: FloatArray,
+               mu_c: FloatArray, groups: Sequence[Sequence[int]]) -> CaseTable:
+        """The per-case table of ``runs`` against the exact runs, on the task's rules."""
+        return CaseTable(approx=runs, exact=exact.reduced, errors=errors,
+                         certified=exact.certified, mu_c=mu_c, groups=groups,
+                         tol=self.options.tol, agreement_rtol=self.options.agreement_rtol)
 
     def _bounds(self, cases: Sequence[ClosedLoopCase], exact: _ExactSet, errors: FloatArray
                 ) -> tuple[list[StateBound | None], FloatArray]:
