@@ -42,8 +42,8 @@ check: test test-slow reproduce-check
 # LSBENCH_DATA), as another CPU would; MKL_CBWR=COMPATIBLE ONEDNN_MAX_CPU_ISA=SSE41 move
 # torch's MKL and oneDNN kernels to another instruction set. The paper board's accuracy
 # cells run from its checkpoints under both; the quick board's numeric cells (no cost
-# task: it only measures the machine) with the JIT off, the adaptive task on its two
-# cheapest solvers (bisection's and chebyshev's adaptive loops take minutes each).
+# task: it only measures the machine) with the JIT off, the adaptive task included for the
+# four numeric rows (the learned ones would be refitted: quick ships no checkpoints).
 REPRODUCE = $(BIN)/lsbench reproduce --quiet --format md --workers 2
 reproduce-check: $(STAMP)
 	data=$$(mktemp -d) && trap 'rm -rf "$$data"' EXIT && \
@@ -51,7 +51,8 @@ reproduce-check: $(STAMP)
 	LSBENCH_NO_JIT=1 LSBENCH_DATA="$$data" $(REPRODUCE) leaderboards/quick \
 		--task accuracy --task lipschitz --task closed-loop && \
 	LSBENCH_NO_JIT=1 LSBENCH_DATA="$$data" $(REPRODUCE) leaderboards/quick \
-		--task adaptive --approximator newton --approximator euler-lotka
+		--task adaptive --approximator newton --approximator euler-lotka \
+		--approximator bisection --approximator chebyshev
 	MKL_CBWR=COMPATIBLE ONEDNN_MAX_CPU_ISA=SSE41 $(REPRODUCE) leaderboards/paper --task accuracy
 
 bench: $(STAMP)
