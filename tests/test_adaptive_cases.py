@@ -129,6 +129,19 @@ def test_exact_zeta_under_another_name_matches_the_exact_loop(exact_metrics) -> 
         assert np.isfinite(m[name].per_case.values()).all()
 
 
+def test_exact_zeta_matches_the_exact_loop_when_the_trigger_holds_answers(task_context) -> None:
+    # A tolerance that holds ζ̂ over many steps: both loops must ask at the same steps.
+    held = OPTIONS.model_copy(update={"query_tolerance": 1e-3})
+    m = _cases(AdaptiveTask(held).run(Exact(), task_context, 0))
+    for name in ("final_u_error", "final_eta"):
+        np.testing.assert_allclose(m[name].per_case.values(),
+                                   m[f"exact_{name}"].per_case.values(), rtol=0, atol=1e-9)
+    every = _cases(AdaptiveTask(OPTIONS.model_copy(update={"query_tolerance": 0.0})).run(
+        Exact(), task_context, 0))
+    assert not np.allclose(m["final_eta"].per_case.values(),
+                           every["final_eta"].per_case.values(), rtol=1e-6, atol=0)
+
+
 def test_a_shifted_operator_has_its_shift_as_online_error(task_context, exact_metrics) -> None:
     m = _cases(AdaptiveTask(OPTIONS).run(Exact(shift=1e-3), task_context, 0))
     np.testing.assert_allclose(m["online_error_max"].per_case.values(), 1e-3, rtol=1e-9)
@@ -164,7 +177,7 @@ def test_the_cases_split_is_primary_ranked_by_wilcoxon_with_per_case_kinds(
     assert m["final_eta"].value == pytest.approx(np.median(m["final_eta"].per_case.values()))
     assert m["seconds_per_step"].value > 0
     assert m["online_error_worst"].value == np.max(m["online_error_max"].per_case.values())
-    assert AdaptiveTask.version == "4"
+    assert AdaptiveTask.version == "5"
 
 
 def test_a_case_that_stops_is_not_measured_and_fails(task_context) -> None:

@@ -181,16 +181,20 @@ _CASE_SPECS: tuple[MetricSpec, ...] = (
 )
 
 # Bump when the simulation or the case draw changes: keys the cache of the exact runs.
-_EXACT_CODE_VERSION = "2"
+_EXACT_CODE_VERSION = "3"
 
 
 @lru_cache(maxsize=8)
 def _exact_finals(key: tuple[object, ...], cases: tuple[AdaptiveCase, ...],
-                  horizon: float, query_tolerance: float) -> tuple[FloatArray, FloatArray]:
-    """The exact-ζ adaptive loop's final errors on ``cases``, ζ̂ asked under the same
-    ``query_tolerance`` as the approximator's (``key``: the case set's options and
+                  horizon: float, query_tolerance: float, samples: int
+                  ) -> tuple[FloatArray, FloatArray]:
+    """The exact-ζ adaptive loop's final errors on ``cases``, ζ̂ asked as the
+    approximator's is: under the same ``query_tolerance``, and afresh at the same
+    ``samples`` recorded steps (``key``: the case set's options and
     :data:`_EXACT_CODE_VERSION`), computed once per process."""
-    runs = simulate_adaptive_cases(cases, None, horizon, query_tolerance=query_tolerance)
+    record = [_sample_steps(max(1, round(horizon / cases[0].plant.grid.h)), samples)]
+    runs = simulate_adaptive_cases(cases, None, horizon, query_tolerance=query_tolerance,
+                                   record_steps=record * len(cases))
     finals = [_finals(case, run) for case, run in zip(cases, runs, strict=True)]
     return (np.array([f[0] for f in finals]), np.array([f[1] for f in finals]))
 
@@ -244,7 +248,7 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
     """The adaptive closed loop with the approximator in it (see the module docstring)."""
 
     name: ClassVar[str] = "adaptive"
-    version: ClassVar[str] = "4"
+    version: ClassVar[str] = "5"
     Options: ClassVar[type[TaskOptions]] = AdaptiveOptions
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
         MetricSpec("final_u_error", "Fig. 6 |u(T) − u*|", "1/time", split="figure6",
@@ -292,8 +296,9 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
         steps = max(1, round(opts.horizon / grid.h))
         tolerance = opts.query_tolerance
         key = (opts.plants, opts.estimates, opts.case_seed, grid.n, grid.A, opts.horizon,
-               tolerance, _EXACT_CODE_VERSION)
-        exact_u, exact_eta = _exact_finals(key, cases, opts.horizon, tolerance)
+               tolerance, opts.online_samples, _EXACT_CODE_VERSION)
+        exact_u, exact_eta = _exact_finals(key, cases, opts.horizon, tolerance,
+                                           opts.online_samples)
         sampled = _sample_steps(steps, opts.online_samples)
         runs = simulate_adaptive_cases(cases, zeta_hat, opts.horizon,
                                        record_steps=[sampled] * len(cases),
