@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 
+from lsbench.execution.fitting import checkpoint_folder
 from lsbench.execution.reproduce import Reproduction, reproduce
 from lsbench.plugins import get_registry
 from lsbench.report.reproduce import Check, compare
@@ -29,18 +30,23 @@ ROOT = Path(__file__).resolve().parents[1]
 BOARD = ROOT / "leaderboards" / "paper"
 CHECKPOINTS = BOARD / "checkpoints"
 SUITE = load_suite("paper")
-LEARNED = tuple(sorted(spec.name for spec in SUITE.approximators
-                       if get_registry().get(spec.name).kind == "learned"))
-CASES = [(name, seed) for name in LEARNED for seed in SUITE.seeds]
+_SPECS = [spec for spec in SUITE.approximators
+          if get_registry().get(spec.name).kind == "learned"]
+LEARNED = tuple(sorted({spec.name for spec in _SPECS}))
+# (board row, seed) of every learned configuration: its label (fno-adaptive) or its
+# name, at its own seeds when it names them.
+CASES = sorted((spec.label or spec.name, seed) for spec in _SPECS
+               for seed in (spec.seeds or SUITE.seeds))
 
 
 def test_every_learned_approximator_and_seed_has_a_committed_checkpoint() -> None:
     assert len(LEARNED) >= 3 and len(SUITE.seeds) >= 3
     results = ResultsFile.model_validate_json((BOARD / "results.json").read_text())
-    published = {(r.cell.approximator, r.cell.seed) for r in results.records
+    published = {(r.cell.row_name, r.cell.seed) for r in results.records
                  if isinstance(r, MetricRecord) and r.cell.task == "accuracy"}
+    assert ("fno-adaptive", 0) in CASES
     for name, seed in CASES:
-        folder = CHECKPOINTS / name / f"seed-{seed}"
+        folder = CHECKPOINTS / checkpoint_folder(name) / f"seed-{seed}"
         assert folder.is_dir() and any(folder.iterdir()), folder
         assert (name, seed) in published  # and a published row of its own
 
