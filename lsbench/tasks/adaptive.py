@@ -186,15 +186,14 @@ _EXACT_CODE_VERSION = "3"
 
 @lru_cache(maxsize=8)
 def _exact_finals(key: tuple[object, ...], cases: tuple[AdaptiveCase, ...],
-                  horizon: float, query_tolerance: float, samples: int
+                  horizon: float, query_tolerance: float, sampled: tuple[int, ...]
                   ) -> tuple[FloatArray, FloatArray]:
     """The exact-ζ adaptive loop's final errors on ``cases``, ζ̂ asked as the
     approximator's is: under the same ``query_tolerance``, and afresh at the same
-    ``samples`` recorded steps (``key``: the case set's options and
-    :data:`_EXACT_CODE_VERSION`), computed once per process."""
-    record = [_sample_steps(max(1, round(horizon / cases[0].plant.grid.h)), samples)]
+    ``sampled`` steps (``key``: the case set's options and :data:`_EXACT_CODE_VERSION`),
+    computed once per process."""
     runs = simulate_adaptive_cases(cases, None, horizon, query_tolerance=query_tolerance,
-                                   record_steps=record * len(cases))
+                                   record_steps=[sampled] * len(cases))
     finals = [_finals(case, run) for case, run in zip(cases, runs, strict=True)]
     return (np.array([f[0] for f in finals]), np.array([f[1] for f in finals]))
 
@@ -297,9 +296,10 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
         tolerance = opts.query_tolerance
         key = (opts.plants, opts.estimates, opts.case_seed, grid.n, grid.A, opts.horizon,
                tolerance, opts.online_samples, _EXACT_CODE_VERSION)
-        exact_u, exact_eta = _exact_finals(key, cases, opts.horizon, tolerance,
-                                           opts.online_samples)
+        # One schedule of fresh queries for both loops of a pair: they must not drift apart.
         sampled = _sample_steps(steps, opts.online_samples)
+        exact_u, exact_eta = _exact_finals(key, cases, opts.horizon, tolerance,
+                                           tuple(sampled.tolist()))
         runs = simulate_adaptive_cases(cases, zeta_hat, opts.horizon,
                                        record_steps=[sampled] * len(cases),
                                        query_tolerance=tolerance)
