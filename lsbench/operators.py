@@ -534,7 +534,12 @@ def _solve_compiled(
     else:
         with ThreadPoolExecutor(max_workers=len(parts)) as pool:
             results = list(pool.map(lambda p: compiled(k[p], mu[p], const, tol), parts))
-        zeta, r0, bound, defer = (np.concatenate([r[i] for r in results]) for i in range(4))
+        # One concatenate per output by its literal index: a loop index would type them
+        # all as the union of the four dtypes.
+        zeta = np.concatenate([r[0] for r in results])
+        r0 = np.concatenate([r[1] for r in results])
+        bound = np.concatenate([r[2] for r in results])
+        defer = np.concatenate([r[3] for r in results])
     rounds = 1
     if defer.any():
         pending = np.flatnonzero(defer)

@@ -306,8 +306,8 @@ class _Log:
     @classmethod
     def start(cls, size: int, steps: int,
               record_steps: Sequence[ArrayLike] | None) -> _Log:
-        wanted = [set(np.asarray(s, dtype=np.int64).tolist())
-                  for s in (record_steps or [[]] * size)]
+        none: list[ArrayLike] = [[] for _ in range(size)]
+        wanted = [set(np.asarray(s, dtype=np.int64).tolist()) for s in (record_steps or none)]
         return cls(u=np.full((steps + 1, size), np.nan),
                    eta=np.full((steps + 1, size, 2), np.nan),
                    zeta_hat=np.full((steps + 1, size, 2), np.nan), wanted=wanted,
