@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from lsbench.approximator import Approximator
+from lsbench.control.scenarios import BUILTIN_SCENARIO_MAP
 from lsbench.data.families import sample_paper_family
 from lsbench.execution.fitting import FIT_CACHE
 from lsbench.execution.plan import Cell, expand
@@ -78,7 +79,8 @@ def cells() -> list[Cell]:
 def baseline(work: list[Cell]) -> None:
     for cell in work:
         context = TaskContext(suite=cell.suite, task=cell.task, approximator=cell.approximator,
-                              splits=SPLITS, fit_time_s=0.0)
+                              splits=SPLITS, scenarios=BUILTIN_SCENARIO_MAP,
+                              fit_time_s=0.0)
         make_task(cell.task, cell.task_class).run(Constant(seed=cell.seed), context, cell.seed)
 
 

@@ -32,6 +32,7 @@ from lsbench import jit
 from lsbench.control import default_plant, figure5_ic, pde
 from lsbench.control.adaptive import simulate_adaptive_batch
 from lsbench.control.closed_loop import compare_with_exact
+from lsbench.control.scenarios import BUILTIN_SCENARIO_MAP
 from lsbench.data.families import sample_paper_family
 from lsbench.suites import load_suite
 from lsbench.tasks import TaskContext, checked_predict
@@ -69,7 +70,7 @@ def main() -> None:
     suite = load_suite("quick")
     spec = next(t for t in suite.tasks if t.name == "closed-loop")
     context = TaskContext(suite=suite, task=spec, approximator=suite.approximator("newton"),
-                          splits={})
+                          splits={}, scenarios=BUILTIN_SCENARIO_MAP)
     task = ClosedLoopTask(ClosedLoopOptions(**spec.options))
     cases = task.cases(context)
     approximator = Newton()

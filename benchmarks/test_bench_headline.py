@@ -62,6 +62,7 @@ def test_adaptive_step(benchmark: Any, case: Any) -> None:
 def test_quick_closed_loop_cell(benchmark: Any) -> None:
     from lsbench_plugins.newton import Newton
 
+    from lsbench.control.scenarios import BUILTIN_SCENARIO_MAP
     from lsbench.suites import load_suite
     from lsbench.tasks import TaskContext
     from lsbench.tasks.closed_loop import ClosedLoopOptions, ClosedLoopTask
@@ -69,7 +70,7 @@ def test_quick_closed_loop_cell(benchmark: Any) -> None:
     suite = load_suite("quick")
     spec = next(t for t in suite.tasks if t.name == "closed-loop")
     context = TaskContext(suite=suite, task=spec, approximator=suite.approximator("newton"),
-                          splits={})
+                          splits={}, scenarios=BUILTIN_SCENARIO_MAP)
     task = ClosedLoopTask(ClosedLoopOptions(**spec.options))
     metrics = benchmark.pedantic(task.run, args=(Newton(), context, 0), rounds=1,
                                  iterations=1)

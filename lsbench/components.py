@@ -8,7 +8,9 @@ the boards all read one definition, and none of them imports another to learn it
   declarations :class:`MetricSpec` and their reproduction :class:`Tolerance`;
 - what a task returns: :class:`Metric`, with its per-case values :class:`PerCase`;
 - a dataset split (:class:`SplitInfo`, the ``register_splits`` hook) and a closed-loop
-  scenario (:class:`Scenario`, the ``register_scenarios`` hook).
+  scenario (:class:`Scenario`, the ``register_scenarios`` hook);
+- what a task reads about its cell: :class:`TaskContext` (the suite's specs, its labelled
+  splits and the run's registry's scenarios, each passed in, none defaulted).
 """
 
 from __future__ import annotations
@@ -28,8 +30,8 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validat
 from lsbench.errors import InputError
 
 if TYPE_CHECKING:
-    from lsbench.approximator import Approximator
-    from lsbench.tasks import TaskContext
+    from lsbench.approximator import Approximator, LabelledSet
+    from lsbench.suites import ApproximatorSpec, Suite, TaskSpec
 
 __all__ = [
     "DEFAULT_TOLERANCE",
@@ -48,6 +50,7 @@ __all__ = [
     "Scenario",
     "SplitInfo",
     "Task",
+    "TaskContext",
     "TaskOptions",
     "Tolerance",
     "finite",
@@ -213,6 +216,49 @@ class Task(Protocol):
     def run(self, approximator: Approximator, context: TaskContext, seed: int) -> list[Metric]:
         """Measure ``approximator``; raise on failure (the runner records the reason)."""
         ...
+
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, kw_only=True)
+class TaskContext:
+    """What a task may read about its cell besides the approximator.
+
+    Every field is passed by keyword; the splits and the scenarios have no default, so
+    a context always holds those of the run's registry (``Registry.splits()`` built by
+    the suite, ``Registry.scenarios()``), a plugin's included.
+
+    Attributes
+    ----------
+    suite, task, approximator:
+        The specs of the suite, of this task and of this approximator.
+    splits:
+        The suite's labelled splits by name (each a :class:`LabelledSet`).
+    scenarios:
+        The closed-loop scenarios of the run's registry by name (plants and initial
+        conditions, :class:`Scenario`).
+    fit_time_s:
+        Wall time ``fit`` took for this approximator and seed (``0.0`` when it had
+        nothing to fit, ``None`` when it was loaded from a checkpoint).
+    """
+
+    suite: Suite
+    task: TaskSpec
+    approximator: ApproximatorSpec
+    splits: Mapping[str, LabelledSet]
+    scenarios: Mapping[str, Scenario]
+    fit_time_s: float | None = None
+
+    def cases(self, split: str) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(a, k, mu, zeta)`` of ``split``, the first ``max_cases`` when the spec caps them."""
+        if split not in self.splits:
+            raise InputError(f"task {self.task.name!r} needs split {split!r}, which the suite "
+                             f"does not define", argument="split", value=split)
+        data = self.splits[split]
+        stop = self.approximator.max_cases
+        return (np.asarray(data.a), np.asarray(data.k)[:stop], np.asarray(data.mu)[:stop],
+                np.asarray(data.zeta)[:stop])
 
 
 # Each task's declared metrics by task name (Registry.metric_declarations()): what the

@@ -30,7 +30,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -50,6 +50,9 @@ from lsbench.errors import InputError, LsbenchError, interrupt_mark, is_plugin_e
 from lsbench.extras import describe_missing
 from lsbench.grid import age_grid, as_grid
 from lsbench.operators import lotka_sharpe
+
+if TYPE_CHECKING:
+    from lsbench.plugins import Registry
 
 __all__ = [
     "RESOLUTIONS",
@@ -735,9 +738,10 @@ class _ExactForTasks(Approximator):
         return lotka_sharpe(k, mu, a)
 
 
-def _task_context(task: Any, splits: Mapping[str, LabelledSet]) -> Any:
+def _task_context(task: Any, splits: Mapping[str, LabelledSet],
+                  scenarios: Mapping[str, Any]) -> Any:
+    from lsbench.components import TaskContext
     from lsbench.suites import ApproximatorSpec, Suite, TaskSpec
-    from lsbench.tasks import TaskContext
 
     suite = Suite.model_validate({
         "name": "kit", "reference": "exact-for-checks",
@@ -747,12 +751,15 @@ def _task_context(task: Any, splits: Mapping[str, LabelledSet]) -> Any:
         "tasks": [{"name": task.name, "splits": ["test"]}]})
     return TaskContext(suite=suite, task=TaskSpec(name=task.name, splits=("test",)),
                        approximator=ApproximatorSpec(name="exact-for-checks"),
-                       splits=splits, fit_time_s=0.0)
+                       splits=splits, scenarios=scenarios, fit_time_s=0.0)
 
 
-def check_task(task: Any, *, options: Mapping[str, Any] | None = None,
+def check_task(task: Any, *, registry: Registry, options: Mapping[str, Any] | None = None,
                seed: int = 0) -> list[CheckResult]:
     """Checks of a task class (``register_tasks``): one :class:`CheckResult` per check.
+
+    The task runs with the scenarios of ``registry`` (a :class:`~lsbench.plugins.Registry`,
+    the one the task is registered in: a plugin's own scenarios included).
 
     ``contract``: ``name``, ``version`` and ``Options`` (a pydantic model); ``metrics``
     returns :class:`~lsbench.storage.records.Metric` values, finite, named, each column
@@ -772,7 +779,8 @@ def check_task(task: Any, *, options: Mapping[str, Any] | None = None,
 
     def run_once() -> list[Any]:
         instance = task(task.Options(**dict(options or {})))
-        return list(instance.run(_ExactForTasks(), _task_context(task, splits), seed))
+        context = _task_context(task, splits, registry.scenarios())
+        return list(instance.run(_ExactForTasks(), context, seed))
 
     def metrics() -> None:
         from lsbench.components import Metric

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from lsbench.control.scenarios import BUILTIN_SCENARIO_MAP
 from lsbench.suites import Suite
 from lsbench.tasks import TaskContext
 
@@ -17,7 +18,7 @@ def task_context() -> TaskContext:
         "approximators": [{"name": "newton"}], "tasks": [{"name": "accuracy"}],
     })
     return TaskContext(suite=suite, task=suite.tasks[0], approximator=suite.approximators[0],
-                       splits={})
+                       splits={}, scenarios=BUILTIN_SCENARIO_MAP)
 
 
 @pytest.fixture(autouse=True)

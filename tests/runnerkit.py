@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from lsbench.approximator import Approximator, ApproximatorOptions, LabelledSet
+from lsbench.control.scenarios import BUILTIN_SCENARIO_MAP
 from lsbench.data.families import sample_paper_family
 from lsbench.grid import age_grid
 from lsbench.operators import lotka_sharpe
@@ -161,7 +162,7 @@ def suite(**overrides: Any) -> Suite:
 def context(approximator: str = "exact", splits: Any = SPLITS) -> TaskContext:
     s = suite()
     return TaskContext(suite=s, task=s.tasks[0], approximator=s.approximator(approximator),
-                       splits=splits, fit_time_s=0.25)
+                       splits=splits, scenarios=BUILTIN_SCENARIO_MAP, fit_time_s=0.25)
 
 
 def exact_and_broken_plugin(prefix: str) -> str:

@@ -11,6 +11,7 @@ from runnerkit import SPLITS, Exact, FloatArray, Offset, Split, context
 
 from lsbench.approximator import Approximator
 from lsbench.components import Metric
+from lsbench.control.scenarios import BUILTIN_SCENARIO_MAP
 from lsbench.operators import lotka_sharpe
 from lsbench.report.leaderboard import task_board
 from lsbench.suites import Suite
@@ -47,7 +48,7 @@ def _context(approximator: str = "exact") -> TaskContext:
         "approximators": [{"name": approximator}],
         "tasks": [{"name": "accuracy", "splits": ["far", "test"]}]})
     return TaskContext(suite=suite, task=suite.tasks[0], approximator=suite.approximators[0],
-                       splits={**SPLITS, "far": _far()})
+                       splits={**SPLITS, "far": _far()}, scenarios=BUILTIN_SCENARIO_MAP)
 
 
 def _by_column(approximator: Approximator, ctx: TaskContext) -> dict[str, Metric]:

@@ -20,6 +20,7 @@ from runnerkit import (
 )
 
 from lsbench.approximator import Approximator
+from lsbench.control.scenarios import BUILTIN_SCENARIO_MAP
 from lsbench.errors import PluginError
 from lsbench.tasks import TaskContext, checked_predict
 from lsbench.tasks.accuracy import AccuracyOptions, AccuracyTask, ecdf_grid, solved_fraction
@@ -95,7 +96,8 @@ def test_error_metrics_are_ordered_and_the_ecdf_is_monotone(errors: FloatArray) 
 
 def test_max_cases_caps_evaluated_cases() -> None:
     s = suite(approximators=[{"name": "exact", "max_cases": 5}])
-    ctx = TaskContext(suite=s, task=s.tasks[0], approximator=s.approximators[0], splits=SPLITS)
+    ctx = TaskContext(suite=s, task=s.tasks[0], approximator=s.approximators[0], splits=SPLITS,
+                      scenarios=BUILTIN_SCENARIO_MAP)
     metrics = {m.name: m.value for m in AccuracyTask(AccuracyOptions()).run(Exact(), ctx, 0)}
     assert metrics["n_cases"] == 5
 

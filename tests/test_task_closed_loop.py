@@ -96,7 +96,8 @@ def test_the_task_reads_the_suite_grid_and_max_cases(task_context: TaskContext) 
     assert len(cases) == 2 + 3 * 3 and cases[0].plant.grid.n == task_context.suite.dataset.n
     capped = TaskContext(suite=task_context.suite, task=task_context.task,
                          approximator=task_context.approximator.model_copy(
-                             update={"max_cases": 4}), splits={})
+                             update={"max_cases": 4}), splits={},
+                         scenarios=task_context.scenarios)
     assert len(task.cases(capped)) == 4
 
 

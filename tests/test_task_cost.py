@@ -10,6 +10,7 @@ from runnerkit import (
     suite,
 )
 
+from lsbench.control.scenarios import BUILTIN_SCENARIO_MAP
 from lsbench.tasks import TaskContext
 from lsbench.tasks.cost import CostOptions, CostTask, parameter_count
 
@@ -32,6 +33,7 @@ def test_cost_task_reports_timings_memory_and_parameters() -> None:
 
 def test_cost_throughput_batch_respects_max_cases() -> None:
     s = suite(approximators=[{"name": "exact", "max_cases": 7}])
-    ctx = TaskContext(suite=s, task=s.tasks[1], approximator=s.approximators[0], splits=SPLITS)
+    ctx = TaskContext(suite=s, task=s.tasks[1], approximator=s.approximators[0], splits=SPLITS,
+                      scenarios=BUILTIN_SCENARIO_MAP)
     metrics = {m.name: m.value for m in CostTask(CostOptions(repeats=1)).run(Exact(), ctx, 0)}
     assert metrics["throughput_batch"] == 7

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from lsbench.approximator import Approximator
+from lsbench.control.scenarios import BUILTIN_SCENARIO_MAP
 from lsbench.operators import lotka_sharpe
 from lsbench.suites import Suite
 from lsbench.tasks import TaskContext
@@ -47,7 +48,7 @@ def _context(max_cases: int | None = None) -> TaskContext:
         content_hash = "x"
 
     return TaskContext(suite=suite, task=suite.tasks[0], approximator=suite.approximators[0],
-                       splits={"test": Split()})
+                       splits={"test": Split()}, scenarios=BUILTIN_SCENARIO_MAP)
 
 
 def test_the_throughput_batch_is_cut_to_fit_the_budget() -> None:

@@ -27,7 +27,8 @@ def _results(args: argparse.Namespace) -> tuple[str, list[Any]]:
     registry = get_registry(args.plugins)
     options = parse_options(args.options)
     if args.what == "task":
-        return args.name, check_task(registry.component("task", args.name), options=options)
+        return args.name, check_task(registry.component("task", args.name),
+                                      registry=registry, options=options)
     if args.what == "split":
         return args.name, check_split(args.name, registry.component("split", args.name))
     if options:

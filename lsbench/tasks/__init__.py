@@ -1,7 +1,9 @@
 """Benchmark tasks: what is measured about one approximator.
 
 A task takes an approximator (already fitted if it is learned), a
-:class:`TaskContext` (the suite's splits and specs) and a seed, and returns
+:class:`~lsbench.components.TaskContext` (the suite's specs, its splits and the run's
+scenarios; defined with the value types a plugin sees, and re-exported here) and a
+seed, and returns
 :class:`~lsbench.components.Metric` values. It knows nothing about storage, tables or
 other approximators: the runner stores what it returns, the leaderboard ranks it.
 
@@ -16,15 +18,14 @@ types a plugin sees in :mod:`lsbench.components`).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 from typing import Any, ClassVar, Generic, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import ValidationError
 
-from lsbench.approximator import Approximator, LabelledSet, option_fields
+from lsbench.approximator import Approximator, option_fields
 from lsbench.components import (
     DEFAULT_TOLERANCE,
     LABEL_RTOL,
@@ -32,15 +33,15 @@ from lsbench.components import (
     NOT_JUDGED,
     ZETA_ATOL,
     MetricSpec,
-    Scenario,
     Task,
+    TaskContext,
     TaskOptions,
     Tolerance,
     metric_tolerance,
     primary_metric,
 )
 from lsbench.errors import InputError, PluginError, validation_problem
-from lsbench.suites import ApproximatorSpec, Suite, TaskSpec
+from lsbench.suites import TaskSpec
 
 __all__ = [
     "DEFAULT_TOLERANCE",
@@ -65,50 +66,6 @@ FloatArray = NDArray[np.float64]
 
 
 OptionsT = TypeVar("OptionsT", bound=TaskOptions)
-
-
-def _builtin_scenarios() -> Mapping[str, Scenario]:
-    # Imported here: the tasks package stays importable without the closed loop's
-    # modules, which a task that needs no scenario never loads.
-    from lsbench.control.scenarios import BUILTIN_SCENARIO_MAP
-
-    return BUILTIN_SCENARIO_MAP
-
-
-@dataclass(frozen=True)
-class TaskContext:
-    """What a task may read about its cell besides the approximator.
-
-    Attributes
-    ----------
-    suite, task, approximator:
-        The specs of the suite, of this task and of this approximator.
-    splits:
-        The suite's labelled splits by name (each a :class:`LabelledSet`).
-    scenarios:
-        The closed-loop scenarios of the run's registry by name (plants and initial
-        conditions, :class:`~lsbench.components.Scenario`); by default lsbench's own.
-    fit_time_s:
-        Wall time ``fit`` took for this approximator and seed (``0.0`` when it had
-        nothing to fit, ``None`` when it was loaded from a checkpoint).
-    """
-
-    suite: Suite
-    task: TaskSpec
-    approximator: ApproximatorSpec
-    splits: Mapping[str, LabelledSet]
-    fit_time_s: float | None = None
-    scenarios: Mapping[str, Scenario] = field(default_factory=_builtin_scenarios)
-
-    def cases(self, split: str) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """``(a, k, mu, zeta)`` of ``split``, the first ``max_cases`` when the spec caps them."""
-        if split not in self.splits:
-            raise InputError(f"task {self.task.name!r} needs split {split!r}, which the suite "
-                             f"does not define", argument="split", value=split)
-        data = self.splits[split]
-        stop = self.approximator.max_cases
-        return (np.asarray(data.a), np.asarray(data.k)[:stop], np.asarray(data.mu)[:stop],
-                np.asarray(data.zeta)[:stop])
 
 
 class TaskBase(Generic[OptionsT]):
