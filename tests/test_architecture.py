@@ -66,9 +66,11 @@ def _cycles(graph: Any) -> list[list[str]]:
 
 
 def test_no_module_of_lsbench_or_its_plugins_is_in_an_import_cycle() -> None:
-    # Imports inside functions count (they run); annotations under TYPE_CHECKING do not.
+    # Imports inside functions count (they run), and so do those under TYPE_CHECKING: an
+    # annotation that needs a module above its own is a layer in the wrong place (the
+    # layers contract of pyproject.toml excludes them; this test does not).
     graph = grimp.build_graph("lsbench", "lsbench_plugins", include_external_packages=False,
-                              exclude_type_checking_imports=True)
+                              exclude_type_checking_imports=False)
     assert _cycles(graph) == []
 
 

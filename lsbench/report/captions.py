@@ -28,8 +28,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from lsbench.components import MetricSpec
-from lsbench.report.format import display_name, row_title
-from lsbench.report.leaderboard import BoardRow
+from lsbench.report.format import display_name
+from lsbench.report.leaderboard import BoardRow, row_title
 from lsbench.report.plots import mu_c_curve
 from lsbench.storage.records import MetricRecord, Record
 

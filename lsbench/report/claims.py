@@ -27,8 +27,8 @@ from dataclasses import dataclass
 from typing import Literal
 
 from lsbench.render import md_escape
-from lsbench.report.format import display_name, format_value, row_title
-from lsbench.report.leaderboard import BoardRow
+from lsbench.report.format import display_name, format_value
+from lsbench.report.leaderboard import BoardRow, row_title
 from lsbench.storage.records import MetricRecord, Record
 
 __all__ = ["CONCENTRATED", "RULES", "Claim", "claims", "claims_markdown"]

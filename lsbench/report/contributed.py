@@ -147,8 +147,8 @@ def community_table(committed: Sequence[Record], contributions: Sequence[Contrib
     """The community board: the committed rows and every contribution's, with who and
     where, their columns the accuracy and cost headline columns ``declarations`` declare."""
     from lsbench.render import Field, Table
-    from lsbench.report.format import display_name, format_value, row_title
-    from lsbench.report.leaderboard import board_rows, headline_columns, headline_rows
+    from lsbench.report.format import display_name, format_value
+    from lsbench.report.leaderboard import board_rows, headline_columns, headline_rows, row_title
 
     sources: list[tuple[str, str, list[Record]]] = []
     for suite in sorted({r.cell.suite for r in committed}):

@@ -2,8 +2,9 @@
 
 - values: :func:`format_value` (by a column's declared style), :func:`format_cell` (a
   row's value with its 95 % interval or case count), :func:`units_note`;
-- names and states: :func:`row_title`, :func:`display_name`, :func:`status_text`,
-  :func:`row_status`, :func:`rank_text`;
+- names and states: :func:`display_name`, :func:`status_text`, :func:`row_status`,
+  :func:`rank_text` (a row's name, ``row_title``, is defined beside
+  :class:`~lsbench.report.leaderboard.BoardRow`);
 - declarations: :func:`metric_spec` and :func:`metric_label` (a figure's axis label),
   read from a task's declared :class:`~lsbench.components.MetricSpec` tuple.
 
@@ -15,7 +16,7 @@ none of this needs the statistics behind the rows.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from lsbench.components import MetricSpec
@@ -29,7 +30,6 @@ __all__ = [
     "metric_spec",
     "rank_text",
     "row_status",
-    "row_title",
     "status_text",
     "unit_suffix",
     "units_note",
@@ -91,14 +91,6 @@ def units_note(columns: Sequence[Column]) -> str:
         return ""
     return "Units: " + "; ".join(f"{', '.join(titles)} in {unit}"
                                  for unit, titles in by_unit.items()) + "."
-
-
-def row_title(row: Any) -> str:
-    """A row's name: its label when it names the approximator already (``chebyshev``,
-    ``chebyshev[degree=8]``), else ``approximator (label)``."""
-    if row.label and row.label.startswith(row.approximator):
-        return str(row.label)
-    return f"{row.approximator} ({row.label})" if row.label else str(row.approximator)
 
 
 def display_name(approximator: str, reference: bool) -> str:

@@ -39,7 +39,7 @@ import math
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,7 +48,6 @@ from pydantic import BaseModel, ConfigDict, PrivateAttr
 from lsbench.components import Declarations, MetricSpec
 from lsbench.errors import InputError
 from lsbench.report import stats
-from lsbench.report.format import row_title
 from lsbench.storage.labels import label_clash
 from lsbench.storage.provenance import stable_hash
 from lsbench.storage.records import SPEC_IDENTITY_SCHEMA, FailureRecord, MetricRecord, Record
@@ -70,6 +69,7 @@ __all__ = [
     "rank_test_for",
     "ranking_summary",
     "ranking_test",
+    "row_title",
     "task_board",
 ]
 
@@ -195,6 +195,20 @@ class BoardRow(BaseModel):
     def no_finite(self) -> tuple[str, ...]:
         """The columns whose per-case values hold no finite value (every case NaN)."""
         return self._no_finite
+
+
+class _Named(Protocol):
+    approximator: str
+    label: str | None
+
+
+def row_title(row: _Named) -> str:
+    """A row's name (a :class:`BoardRow`'s, a :class:`HeadlineRow`'s, a contributed
+    entry's): its label when it names the approximator already (``chebyshev``,
+    ``chebyshev[degree=8]``), else ``approximator (label)``."""
+    if row.label and row.label.startswith(row.approximator):
+        return str(row.label)
+    return f"{row.approximator} ({row.label})" if row.label else str(row.approximator)
 
 
 FloatArray = NDArray[np.float64]

@@ -381,8 +381,7 @@ def lipschitz_figure(records: Sequence[Record], path: Path) -> bool:
 def rank_figure(records: Sequence[Record], path: Path, declarations: Declarations) -> bool:
     """Rank intervals per task: a bar from each contestant's best to worst rank; bars
     that overlap are not separated by the paired tests (Holm, α = 0.05)."""
-    from lsbench.report.format import row_title
-    from lsbench.report.leaderboard import board_rows, ranking_test
+    from lsbench.report.leaderboard import board_rows, ranking_test, row_title
 
     rows = [r for r in board_rows(records, declarations) if r.rank_test]
     tests = {t: ranking_test([r for r in rows if r.task == t], t, declarations)

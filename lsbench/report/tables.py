@@ -28,7 +28,6 @@ from lsbench.report.format import (
     format_value,
     rank_text,
     row_status,
-    row_title,
     status_text,
     units_note,
 )
@@ -42,6 +41,7 @@ from lsbench.report.leaderboard import (
     headline_columns,
     headline_rows,
     ranking_summary,
+    row_title,
 )
 
 __all__ = ["board_tables", "headline_table"]
