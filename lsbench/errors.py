@@ -8,6 +8,7 @@ exit code 3 and every other :class:`LsbenchError` (bad input) to exit code 2.
 
 from __future__ import annotations
 
+import re
 import signal
 import threading
 from collections.abc import Iterator
@@ -29,9 +30,11 @@ __all__ = [
     "PluginError",
     "PluginFault",
     "ValidationProblem",
+    "exception_text",
     "interrupt_mark",
     "is_plugin_exit",
     "plugin_call",
+    "safe_text",
     "validation_problem",
 ]
 
@@ -140,6 +143,41 @@ def validation_problem(exc: ValidationError, fallback: str = "(top level)") -> V
     )
 
 
+# C0 and C1 control characters but the tab and the newline, DEL, and the bidirectional
+# overrides and isolates: free text (a failure's reason, a traceback) keeps its lines,
+# and nothing in it reaches a terminal, a README or a web page as a command.
+_UNSAFE_IN_TEXT = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
+
+
+def _escaped(match: re.Match[str]) -> str:
+    code = ord(match.group())
+    return f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}"
+
+
+def safe_text(text: str, limit: int, *, tail: bool = False) -> str:
+    """``text`` with its unsafe characters shown as ``\\xNN`` (``\\uNNNN``), cut to at most
+    ``limit`` characters: its head, or (``tail``) its end, with a note of what was cut."""
+    total = len(text)
+    # Cut before escaping too, so that a message of megabytes is not escaped whole.
+    escaped = _UNSAFE_IN_TEXT.sub(_escaped, text[-limit:] if tail else text[:limit])
+    if total <= limit and len(escaped) <= limit:
+        return escaped
+    note = f"[cut to {limit} of {total} characters]"
+    keep = max(limit - len(note) - 1, 0)
+    return f"{note} {escaped[-keep:]}" if tail else f"{escaped[:keep]} {note}"
+
+
+def exception_text(exc: BaseException, limit: int = 2000) -> str:
+    """``"Type: message"`` of ``exc``, safe to record and print (:func:`safe_text`): a
+    plugin's exception whose ``__str__`` itself raises is described, not re-raised."""
+    name = type(exc).__name__
+    try:
+        message = str(exc)
+    except Exception as inner:  # plugin code: any failure of its __str__ is described
+        message = f"<unprintable: its __str__ raised {type(inner).__name__}>"
+    return safe_text(f"{name}: {message}" if message else name, limit)
+
+
 class PluginFault(PluginError):
     """Plugin code raised: ``"krr-laplace.fit raised TypeError: ..."`` (the cause chained).
 
@@ -150,8 +188,7 @@ class PluginFault(PluginError):
     """
 
     def __init__(self, plugin: str, method: str, exc: BaseException) -> None:
-        detail = f": {exc}" if str(exc) else ""
-        super().__init__(f"{plugin}.{method} raised {type(exc).__name__}{detail}")
+        super().__init__(f"{plugin}.{method} raised {exception_text(exc)}")
         self.plugin = plugin
         self.method = method
 

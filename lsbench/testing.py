@@ -46,7 +46,13 @@ from lsbench.approximator import (
     fit_signature_problem,
 )
 from lsbench.data.families import sample_paper_family
-from lsbench.errors import InputError, LsbenchError, interrupt_mark, is_plugin_exit
+from lsbench.errors import (
+    InputError,
+    LsbenchError,
+    exception_text,
+    interrupt_mark,
+    is_plugin_exit,
+)
 from lsbench.extras import describe_missing
 from lsbench.grid import age_grid, as_grid
 from lsbench.operators import lotka_sharpe
@@ -860,11 +866,16 @@ def _reraise_user_interrupt(exc: BaseException, mark: int | None) -> None:
         raise exc
 
 
+# A failed check's reason is one bounded line of safe text (errors.exception_text): a
+# plugin's message of megabytes, with control characters, or whose __str__ raises.
+_REASON_MAX = 2000
+
+
 def _reason(subject: str, exc: BaseException) -> str:
     if isinstance(exc, Exception):
-        return f"{type(exc).__name__}: {exc}"
-    return (f"{subject} raised {type(exc).__name__}({exc}): plugin code must not exit or "
-            "interrupt the process")
+        return exception_text(exc, _REASON_MAX)
+    return (f"{subject} raised {exception_text(exc, _REASON_MAX)}: plugin code must not exit "
+            "or interrupt the process")
 
 
 def _run_named(subject: str, checks: Mapping[str, Callable[[], None]]) -> list[CheckResult]:

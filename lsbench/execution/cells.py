@@ -14,7 +14,13 @@ from collections.abc import Iterator, Sequence
 from datetime import UTC, datetime
 
 from lsbench.data.splits import build_splits
-from lsbench.errors import PluginError, interrupt_mark, is_plugin_exit
+from lsbench.errors import (
+    PluginError,
+    exception_text,
+    interrupt_mark,
+    is_plugin_exit,
+    safe_text,
+)
 from lsbench.execution.fitting import FIT_CACHE
 from lsbench.execution.isolation import Lost
 from lsbench.execution.plan import Cell, key_inputs
@@ -38,6 +44,7 @@ __all__ = [
 
 _REASON_MAX = 2000
 _TRACEBACK_MAX = 4000
+_NAME_MAX = 200
 
 
 def _provenance(cell: Cell, started: datetime, wall: float,
@@ -52,11 +59,14 @@ def _provenance(cell: Cell, started: datetime, wall: float,
 def _failure(cell: Cell, exc: BaseException, started: datetime, wall: float,
              prefix: str = "") -> FailureRecord:
     hint = describe_missing(exc)  # a missing extra names the one to install
-    text = f"{prefix}{type(exc).__name__}: {exc}" + (f" ({hint})" if hint else "")
+    # Sanitised here, where it is recorded, so that every board of it imports back: a
+    # plugin's message may hold control characters, megabytes, or a __str__ that raises.
+    text = prefix + exception_text(exc, _REASON_MAX) + (f" ({hint})" if hint else "")
     tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
     return FailureRecord(cell=cell.info, provenance=_provenance(cell, started, wall),
-                         error_type=type(exc).__name__, reason=text[:_REASON_MAX],
-                         traceback=tb[-_TRACEBACK_MAX:])
+                         error_type=safe_text(type(exc).__name__, _NAME_MAX),
+                         reason=safe_text(text, _REASON_MAX),
+                         traceback=safe_text(tb, _TRACEBACK_MAX, tail=True))
 
 
 def run_cell(cell: Cell) -> list[Record]:
@@ -115,6 +125,7 @@ _LOST_TYPES = {"timeout": "TimeoutError", "crash": "WorkerCrash",
 def lost_records(cell: Cell, lost: Lost) -> list[Record]:
     return [FailureRecord(cell=cell.info, provenance=_provenance(cell, lost.started,
                                                                   lost.wall_time_s),
-                          error_type=_LOST_TYPES[lost.cause], reason=lost.reason[:_REASON_MAX])]
+                          error_type=_LOST_TYPES[lost.cause],
+                          reason=safe_text(lost.reason, _REASON_MAX))]
 
 

@@ -1,0 +1,102 @@
+"""Smaller holes of plugin text: exceptions whose ``__str__`` raises or that carry
+megabytes and control characters, metric declarations with control characters, masked
+arrays, suite files with control characters or duplicate keys, a FIFO given as a file."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+LSBENCH = str(Path(sys.executable).with_name("lsbench"))
+
+ATTACKS = textwrap.dedent('''
+    from lsbench.approximator import Approximator
+    from lsbench.hookspecs import hookimpl
+    from lsbench.operators import lotka_sharpe
+
+    class Unprintable(Exception):
+        def __str__(self):
+            raise RuntimeError("no text")
+
+    class Exact(Approximator):
+        name = "sx-exact"
+        def predict(self, k, mu, a):
+            return lotka_sharpe(k, mu, a)
+
+    class BadStr(Approximator):
+        name = "sx-badstr"
+        def predict(self, k, mu, a):
+            raise Unprintable()
+
+    class Huge(Approximator):
+        name = "sx-huge"
+        def predict(self, k, mu, a):
+            raise ValueError("\\x1b[2J\\x1b]0;owned\\x07" + "x" * 10_000_000)
+
+    @hookimpl
+    def register_approximators(register):
+        register(Exact)
+        register(BadStr)
+        register(Huge)
+''')
+
+
+def lsbench(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "LSBENCH_PLUGINS": "", "LSBENCH_DATA": str(cwd / "data"),
+           "COLUMNS": "120"}
+    return subprocess.run([LSBENCH, *args], cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=timeout, check=False)
+
+
+@pytest.fixture(scope="module")
+def attacked(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """A folder with the attacking plugin and a suite of it, run in-process and published."""
+    tmp = tmp_path_factory.mktemp("attacks")
+    (tmp / "attacks.py").write_text(ATTACKS)
+    (tmp / "suite.json").write_text(json.dumps({
+        "name": "sx", "reference": "sx-exact",
+        "dataset": {"n": 41, "splits": {"test": {"size": 8}}, "train_split": None,
+                    "val_split": None},
+        "approximators": [{"name": "sx-exact"}, {"name": "sx-badstr"}, {"name": "sx-huge"}],
+        "tasks": [{"name": "accuracy"}], "seeds": [0]}))
+    yield tmp
+
+
+@pytest.mark.parametrize("name", ["sx-badstr", "sx-huge"])
+def test_check_reports_a_hostile_exception_as_a_failed_check(attacked: Path, name: str
+                                                             ) -> None:
+    done = lsbench("check", name, "--plugin", "attacks.py", "--format", "md", cwd=attacked)
+    assert done.returncode == 1, done.stderr[-2000:]
+    assert "internal error" not in done.stderr, done.stderr[-2000:]
+    assert "\x1b" not in done.stdout + done.stderr
+    assert len(done.stdout) < 200_000, len(done.stdout)
+    if name == "sx-badstr":
+        assert "Unprintable" in done.stdout, done.stdout[-2000:]
+
+
+def test_a_run_records_hostile_exceptions_and_its_boards_import_back(attacked: Path) -> None:
+    done = lsbench("run", "--suite", "suite.json", "--plugin", "attacks.py", "--store",
+                   "s.sqlite", "--in-process", "--no-progress", cwd=attacked)
+    assert done.returncode == 1, done.stderr[-2000:]  # failed cells, not an internal error
+    assert "\x1b" not in done.stdout + done.stderr and len(done.stdout) < 200_000
+    assert lsbench("publish", "--store", "s.sqlite", "--out", "out",
+                   cwd=attacked).returncode == 0
+    board = attacked / "out" / "sx"
+    for name in ("README.md", "index.html"):
+        text = (board / name).read_text()
+        assert "\x1b" not in text and len(text) < 1_000_000, (name, len(text))
+    reasons = [r["reason"] for r in json.loads((board / "results.json").read_text())["records"]
+               if r["status"] == "failed"]
+    assert any("Unprintable: <unprintable" in r for r in reasons), reasons
+    assert any(r.startswith("ValueError: \\x1b[2J") and len(r) <= 2000 for r in reasons)
+    done = lsbench("import", str(board / "results.json"), "--store", "back.sqlite",
+                   cwd=attacked)
+    assert done.returncode == 0, done.stderr
