@@ -53,7 +53,11 @@ def run(args: argparse.Namespace) -> int:
                       note=f"{name}: {len(results) - len(failed)} of {len(results)} "
                       "checks passed")
         for r in results:
-            table.add(["PASS" if r.passed else "FAIL", r.check, r.error or ""], asdict(r))
+            # A multi-line error (torch's state-dict messages) as one readable line:
+            # the table would show each newline as an escaped control character.
+            error = "; ".join(line.strip() for line in (r.error or "").splitlines()
+                               if line.strip())
+            table.add(["PASS" if r.passed else "FAIL", r.check, error], asdict(r))
         emit([table], args)
     return 1 if failed else 0
 

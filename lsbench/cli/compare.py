@@ -7,7 +7,12 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from lsbench.cli.options import add_format_argument, add_store_argument, emit
+from lsbench.cli.options import (
+    add_format_argument,
+    add_plugin_argument,
+    add_store_argument,
+    emit,
+)
 from lsbench.errors import InputError
 
 if TYPE_CHECKING:
@@ -45,6 +50,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--alpha", type=float, default=0.05,
                         help="significance level of the paired test")
     add_format_argument(parser)
+    add_plugin_argument(parser)
     parser.set_defaults(handler=handle)
 
 
@@ -117,7 +123,8 @@ def handle(args: argparse.Namespace) -> int:
             raise InputError(f"no results for {name!r}", argument="A B", value=name)
     if args.approximator is not None:
         a, b = (_only(records, args.approximator, "--approximator", a + b) for records in (a, b))
-    rows = compare_records(a, b, get_registry().metric_declarations(), with_suite=with_suite,
+    rows = compare_records(a, b, get_registry(args.plugins).metric_declarations(),
+                           with_suite=with_suite,
                            alpha=args.alpha, all_metrics=args.all_metrics)
     emit([_table(rows, args.a, args.b)], args)
     return 0
@@ -160,7 +167,7 @@ def _configurations(args: argparse.Namespace) -> int:
                              f"({', '.join(labels)}): give one label", argument=option,
                              value=chosen)
     row = f"{args.a_label} vs {args.b_label}"
-    rows = compare_records(a, b, get_registry().metric_declarations(), row=row,
+    rows = compare_records(a, b, get_registry(args.plugins).metric_declarations(), row=row,
                            alpha=args.alpha, all_metrics=args.all_metrics)
     emit([_table(rows, args.a_label, args.b_label, configurations=True)], args)
     return 0

@@ -221,7 +221,7 @@ class TorchApproximator(Approximator):
         with torch.random.fork_rng(devices=[]), torch_threads(threads):
             torch.manual_seed(self.options.seed)
             inputs, target = self._training_data(train, grid)
-            model = NormalisedModel(self._make_core(grid, inputs), target).to(self.torch_dtype)
+            model = NormalisedModel(self._make_core(grid, inputs), target).cast(self.torch_dtype)
             validation = None
             if val is not None:
                 val_inputs, val_target = self._evaluation_data(val, _check_set(val, "val"))
@@ -359,7 +359,7 @@ class TorchApproximator(Approximator):
             raise InputError(f"checkpoint {directory} does not record its training grid",
                              argument="directory", value=str(directory)) from None
         _check_shapes(obj, grid, checkpoint.tensors, directory)
-        model = NormalisedModel(obj._make_core(grid, None), None).to(obj.torch_dtype)
+        model = NormalisedModel(obj._make_core(grid, None), None).cast(obj.torch_dtype)
         try:
             model.load_state_dict(checkpoint.tensors, strict=True)
         except RuntimeError as exc:

@@ -14,7 +14,6 @@ and ``paper`` (section ``sec-sims``: 1,000 samples, 100 epochs).
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -91,6 +90,13 @@ def torch_threads(threads: int | None) -> Iterator[None]:
         torch.set_num_threads(before)
 
 
+def _snapshot(model: torch.nn.Module) -> dict[str, torch.Tensor]:
+    """A copy of the model's tensors: a library's non-tensor state entries (neuraloperator's
+    ``_metadata``) are left out, since ``load_state_dict`` would refuse them as unexpected."""
+    return {key: value.detach().clone() for key, value in model.state_dict().items()
+            if isinstance(value, torch.Tensor)}
+
+
 def _cosine(total_steps: int) -> Callable[[int], float]:
     return lambda step: 0.5 * (1.0 + math.cos(math.pi * min(step, total_steps) / total_steps))
 
@@ -137,7 +143,7 @@ def train_model(model: torch.nn.Module, inputs: Sequence[torch.Tensor], target: 
     order = torch.Generator().manual_seed(config.seed)
     result = TrainResult()
     best = math.inf
-    best_state = model.state_dict()
+    best_state = _snapshot(model)
     with torch_threads(config.threads), _progress(config) as bar:
         task = bar.add_task(config.description, total=config.epochs, loss=math.nan, val=math.nan)
         for epoch in range(config.epochs):
@@ -158,16 +164,16 @@ def train_model(model: torch.nn.Module, inputs: Sequence[torch.Tensor], target: 
             if score < best:
                 best, result.best_epoch = score, epoch
                 if val is not None:
-                    best_state = copy.deepcopy(model.state_dict())
+                    best_state = _snapshot(model)
             bar.update(task, advance=1, loss=result.train_loss[-1],
                        val=result.val_loss[-1] if val is not None else math.nan)
             if config.patience is not None and epoch - result.best_epoch >= config.patience:
                 result.stopped_early = True
                 break
         if config.lbfgs_steps:
-            model.load_state_dict(best_state if val is not None else model.state_dict())
+            model.load_state_dict(best_state if val is not None else _snapshot(model))
             best = _polish(model, inputs, target, config, val, result, best)
-            best_state = copy.deepcopy(model.state_dict())
+            best_state = _snapshot(model)
     if val is not None:
         model.load_state_dict(best_state)
     model.eval()
@@ -179,7 +185,7 @@ def _polish(model: torch.nn.Module, inputs: Sequence[torch.Tensor], target: torc
             config: TrainConfig, val: tuple[Sequence[torch.Tensor], torch.Tensor] | None,
             result: TrainResult, best: float) -> float:
     """Full-batch L-BFGS from the current weights; keeps them only if validation improves."""
-    before = copy.deepcopy(model.state_dict())
+    before = _snapshot(model)
     optimizer = torch.optim.LBFGS(model.parameters(), lr=1.0, max_iter=config.lbfgs_steps,
                                   history_size=50, line_search_fn="strong_wolfe",
                                   tolerance_grad=1e-14, tolerance_change=1e-16)
