@@ -75,9 +75,11 @@ def _data() -> Any:
     from types import SimpleNamespace
 
     from lsbench.data.datasets import load_split
+    from lsbench.plugins import get_registry
 
-    return SimpleNamespace(train=load_split("test", size=24, seed=0),
-                           val=load_split("test", size=12, seed=1))
+    splits = get_registry().splits()
+    return SimpleNamespace(train=load_split("test", size=24, seed=0, splits=splits),
+                           val=load_split("test", size=12, seed=1, splits=splits))
 
 
 @pytest.mark.parametrize(("dtype", "complex_dtype"),
