@@ -19,8 +19,8 @@ from lsbench.storage.store import Store
 
 PROVENANCE = Provenance(environment=environment(), options={}, wall_time_s=0.1,
                         timestamp=datetime(2026, 1, 1, tzinfo=UTC))
-# The accuracy task as it ships: its board shows (and so compares) test/max_abs.
-DECLARATIONS = {"accuracy": (MetricSpec("max_abs", "max |e|", unit="1/time", primary=True,
+# A mean of per-case values (MAE): compared by the Wilcoxon signed-rank test.
+DECLARATIONS = {"accuracy": (MetricSpec("mae", "MAE", unit="1/time", primary=True,
                                         split="test"),)}
 
 
@@ -30,7 +30,7 @@ def record(name: str, value: float, per_case: np.ndarray | None = None, seed: in
                     approximator_version="1", approximator_kind="numeric", options_hash="o",
                     dataset_hash="d", seed=seed, reference=False)
     series = None if per_case is None else {"per_case": tuple(per_case.tolist())}
-    metric = Metric(name="max_abs", value=value, split="test", series=series)
+    metric = Metric(name="mae", value=value, split="test", series=series)
     return MetricRecord(cell=cell, provenance=PROVENANCE, metric=metric)
 
 
@@ -48,9 +48,9 @@ def test_paired_test_is_scipys_wilcoxon() -> None:
 def test_per_case_values_are_paired_and_tested() -> None:
     rng = np.random.default_rng(1)
     cases = rng.random(40) * 1e-3
-    a = [record("x", float(cases.max()), cases)]
+    a = [record("x", float(cases.mean()), cases)]
     better = cases * 0.5
-    b = [record("x", float(better.max()), better)]
+    b = [record("x", float(better.mean()), better)]
     (row,) = compare_records(a, b, DECLARATIONS)
     assert row.ratio == pytest.approx(0.5) and row.pairs == 40
     assert row.p_value is not None and row.p_value < 0.05 and row.verdict == "B better"

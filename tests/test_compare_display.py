@@ -41,12 +41,14 @@ def records(name: str, scale: float, *, seed: int = 0,
                 name="mae", value=float(cases.mean()), split="test", per_case=per_case))]
 
 
-def test_max_abs_is_tested_on_the_splits_per_case_errors() -> None:
+def test_max_abs_is_compared_exactly_on_the_splits_per_case_errors() -> None:
     rows = {r.metric: r for r in compare_records(records("krr-laplace", 1.0),
                                                  records("krr-laplace", 0.5), DECLARATIONS)}
     row = rows["test/max_abs"]
-    assert row.verdict == "B better" and row.pairs == 30
-    assert row.p_value == rows["test/mae"].p_value and row.p_value is not None
+    # A max is one case's value: the two maxima of the same 30 cases, no rank test.
+    assert row.verdict == "B better" and row.pairs == 30 and row.p_value is None
+    assert row.test.startswith("exact")
+    assert rows["test/mae"].p_value is not None
     assert row.ratio == pytest.approx(0.5)
 
 
@@ -68,16 +70,18 @@ def test_at_80_columns_p_is_kept_and_the_verdict_is_one_line() -> None:
     lines = _text(80, "gp-profile[nu=2.5]", "krr-laplace")
     header = lines[1].split()
     assert "p" in header and "verdict" in header
-    body = [line for line in lines[3:] if line and not line.startswith("(")]
+    body = [line for line in lines[3:] if line.startswith(("gp-profile", "krr-laplace"))]
     assert len(body) == 4, lines  # one line per row: nothing wrapped
-    assert all(len(line) <= 80 for line in lines[:-1])
+    assert any(line.startswith("Tests: Wilcoxon") for line in lines)  # named in the note
+    assert all(len(line) <= 80 for line in lines if not line.startswith("(not shown"))
     assert any(line.endswith("not significant") for line in body)
     assert "task accuracy" in lines[0]
 
 
 def test_pairs_and_the_ratio_go_before_p() -> None:
     lines = _text(80, "gp-profile[nu=2.5]", "krr-laplace")
-    assert lines[-1].startswith("(not shown at 80 columns: B / A, pairs;")
+    assert any(line.startswith("(not shown at 80 columns: B / A, pairs;")
+               for line in lines)
     wide = _text(140, "gp-profile[nu=2.5]", "krr-laplace")
     assert {"p", "pairs", "B", "/", "A"} <= set(wide[1].split())
 
@@ -90,5 +94,6 @@ def test_json_keeps_the_verdict_as_worded(tmp_path: Path,
         b.write_cell(records("krr-laplace", 1.0))
     assert main(["compare", str(a_path), str(b_path), "--json", "--all-metrics"]) == 0
     rows = json.loads(capsys.readouterr().out)
-    assert {r["verdict"] for r in rows} == {"no significant difference"}
+    assert {r["metric"]: r["verdict"] for r in rows} == {
+        "test/mae": "no significant difference", "test/max_abs": "same"}
     assert {r["metric"]: r["pairs"] for r in rows} == {"test/mae": 30, "test/max_abs": 30}

@@ -25,10 +25,14 @@ __all__ = ["register"]
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser(
         "compare", help="compare two runs: two stores, or two suites of one store",
-        description="Per approximator and metric: the value in A, in B, B / A, and whether "
-        "the difference is significant (Wilcoxon signed-rank test on the paired per-case "
-        "values, where the records carry them). A and B are results stores (files), or, "
-        "when they are not files, two suites of --store. With --a LABEL --b LABEL, two "
+        description="Per approximator and metric: the value in A, in B, B / A, and a "
+        "verdict from the test that fits the metric, on the paired per-case values where "
+        "the records carry them: Wilcoxon signed-rank for means (McNemar's exact test for "
+        "0/1 outcomes), a paired bootstrap for quantiles, and for a maximum or minimum the "
+        "two extremes of the same cases, compared exactly (no p-value). Better is the "
+        "direction the task declares; a metric without one (a bias) differs or not. A "
+        "and B are results stores (files), or, when they are not files, two suites of "
+        "--store. With --a LABEL --b LABEL, two "
         "configurations of one store (A, else --store) are compared instead. Each "
         "configuration of a sweep is a row of its own, named by its label.")
     parser.add_argument("a", metavar="A", nargs="?",
@@ -87,7 +91,10 @@ def _table(rows: list[Comparison], a: str, b: str, *, configurations: bool = Fal
                   {"task": r.task, "approximator": r.approximator, "metric": r.metric,
                    "better": r.better, "a": r.a, "b": r.b, "ratio": r.ratio,
                    "p_value": r.p_value, "pairs": r.pairs, "verdict": r.verdict,
-                   "label": r.label or r.approximator})
+                   "label": r.label or r.approximator, "test": r.test})
+    tests = sorted({r.test for r in rows if r.test})
+    table.note = " ".join(x for x in (table.note, "Tests: " + "; ".join(tests) + "."
+                                      if tests else "") if x)
     return table
 
 
