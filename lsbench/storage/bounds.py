@@ -9,6 +9,16 @@ its task's declaration (:class:`~lsbench.components.MetricSpec`: style and toler
 and from the per-case kinds the shipped tasks write; an aggregate is recomputed from its
 per-case values and must agree within the metric's declared tolerance
 (:func:`~lsbench.components.metric_tolerance`).
+
+A NaN per-case value marks a case that was not measured (a closed-loop case that failed
+before it had the value), so it must match what the cell records: kinds measured on
+every case a cell ran (|e|, pass/fail, quotients) hold none, no array of a cell and split
+holds one at a case that such an array, or the cell's ``passed`` values, show ran to
+the end, and a metric whose per-case values are all NaN has nothing to be computed
+from. Series (curves) are bounded in length (:data:`MAX_SERIES_POINTS`, the cap the
+runner applies when it records them) and magnitude, an ECDF's fractions lie in [0, 1],
+a per-case seed is one a suite can have, and a wall time is at most
+:data:`MAX_WALL_TIME_S`.
 """
 
 from __future__ import annotations
@@ -27,8 +37,10 @@ from lsbench.components import (
     metric_tolerance,
 )
 from lsbench.storage.records import MetricRecord, Record
+from lsbench.suites import MAX_SEED
 
-__all__ = ["MAX_MAGNITUDE", "Problem", "verify_values"]
+__all__ = ["MAX_MAGNITUDE", "MAX_SERIES_POINTS", "MAX_WALL_TIME_S", "Problem", "series_points",
+           "verify_values"]
 
 # (record index, field, message): the caller words the refusal.
 Problem: TypeAlias = tuple[int, str, str]
@@ -47,6 +59,17 @@ _KIND_RANGE: dict[str, tuple[float, float]] = {
 }
 # The cell's number of cases on a split, which its per-case arrays must have.
 _CASES = "n_cases"
+# Per-case kinds a cell that succeeded measured on every one of its cases.
+_EVERY_CASE_KINDS = frozenset({"abs_error", "passed", "quotient", "exact_quotient"})
+# The metric whose 0/1 per-case values say which cases passed (ran to the end).
+_PASSED = "passed"
+# Values of all the series of one metric: the longest shipped curve has 4 x 201; a curve
+# of millions of points is no figure, and its board would outgrow what import reads.
+MAX_SERIES_POINTS = 100_000
+# A cell's wall time: 115 days, far beyond any run, far below what overflows a sum.
+MAX_WALL_TIME_S = 1e7
+# Series whose values are fractions of cases (an ECDF's).
+_FRACTION_SERIES = frozenset({"fraction"})
 
 
 def _quantile(q: float) -> Callable[[FloatArray], float]:
@@ -103,12 +126,51 @@ def _value_problem(record: MetricRecord, declarations: Declarations) -> str | No
     return None
 
 
+def series_points(series: dict[str, tuple[float, ...]] | None) -> int:
+    """How many values a metric's ``series`` hold in all."""
+    return sum(len(v) for v in (series or {}).values())
+
+
+def _series_problem(record: MetricRecord) -> str | None:
+    """Why ``record``'s series cannot be a curve a task draws, or None."""
+    series = record.metric.series or {}
+    if (points := series_points(series)) > MAX_SERIES_POINTS:
+        return f"{points} values in all, more than a metric may hold ({MAX_SERIES_POINTS})"
+    for name, values in series.items():
+        arr = np.asarray(values, dtype=np.float64)
+        if arr.size and not float(np.max(np.abs(arr))) <= MAX_MAGNITUDE:
+            return f"{name!r} has a value beyond ±{MAX_MAGNITUDE:g}, which no curve holds"
+        if name in _FRACTION_SERIES and arr.size and not (
+                float(arr.min()) >= 0.0 and float(arr.max()) <= 1.0):
+            bad = float(arr[(arr < 0.0) | (arr > 1.0)][0])
+            return f"{name!r} holds {bad!r}; fractions of cases lie in [0, 1]"
+    return None
+
+
+def _provenance_problem(record: Record) -> tuple[str, str] | None:
+    """(field, why) when ``record``'s wall or fit time cannot be a cell's, else None."""
+    p = record.provenance
+    if not p.wall_time_s <= MAX_WALL_TIME_S:
+        return "provenance.wall_time_s", (f"{p.wall_time_s!r} s, more than a cell may take "
+                                          f"({MAX_WALL_TIME_S:g} s)")
+    if p.fit_time_s is not None and not p.fit_time_s <= p.wall_time_s:
+        return "provenance.fit_time_s", (f"{p.fit_time_s!r} s, more than the cell's wall "
+                                         f"time {p.wall_time_s!r} s that includes it")
+    return None
+
+
 def _per_case_problem(record: MetricRecord) -> str | None:
     """Why ``record``'s per-case values cannot be what their kind is, or None."""
     pc = record.metric.per_case
     if pc is None:
         return None
+    if pc.seed is not None and not 0 <= pc.seed <= MAX_SEED:
+        return f"seed {_short(pc.seed)} is not a seed a suite can have (0 to {MAX_SEED})"
     values = pc.values()
+    missing = int(np.isnan(values).sum())
+    if missing and pc.kind in _EVERY_CASE_KINDS:
+        return (f"{missing} of {pc.count} {pc.kind} values are NaN, but {pc.kind} is "
+                "measured on every case a cell ran")
     measured = values[~np.isnan(values)]
     if measured.size and not float(np.max(np.abs(measured))) <= MAX_MAGNITUDE:
         return f"a value is beyond ±{MAX_MAGNITUDE:g}, which no metric measures"
@@ -120,15 +182,25 @@ def _per_case_problem(record: MetricRecord) -> str | None:
     return None
 
 
+def _short(number: int) -> str:
+    """``number`` in at most a few dozen characters (an import may hold 10**4000)."""
+    text = str(number) if abs(number) < 10**30 else f"of {len(str(abs(number)))} digits"
+    return text
+
+
 def _own_problems(records: Sequence[Record], declarations: Declarations) -> list[Problem]:
     out: list[Problem] = []
     for index, record in enumerate(records):
+        if (found := _provenance_problem(record)) is not None:
+            out.append((index, *found))
         if not isinstance(record, MetricRecord):
             continue
         if (why := _value_problem(record, declarations)) is not None:
             out.append((index, "metric.value", why))
         if (why := _per_case_problem(record)) is not None:
             out.append((index, "metric.per_case", why))
+        if (why := _series_problem(record)) is not None:
+            out.append((index, "metric.series", why))
     return out
 
 
@@ -161,6 +233,34 @@ def _length_problems(records: Sequence[Record], indices: Sequence[int]) -> list[
     return out
 
 
+def _nan_problems(records: Sequence[Record], indices: Sequence[int]) -> list[Problem]:
+    """A NaN (a case not measured) only where the cell and split show the case did not
+    run to the end: never where a kind measured on every case, or ``passed`` = 1, says
+    it did."""
+    metrics = [(i, r) for i in indices if isinstance(r := records[i], MetricRecord)
+               and r.metric.per_case is not None]
+    ran: tuple[str, NDArray[np.bool_]] | None = None
+    for _, r in metrics:
+        pc = r.metric.per_case
+        assert pc is not None
+        if pc.kind in _EVERY_CASE_KINDS:
+            ran = (f"the cell's {pc.kind} values", np.ones(pc.count, dtype=bool))
+            break
+        if r.metric.name == _PASSED:
+            ran = ("the cell's passed values", pc.values() == 1.0)
+    if ran is None:
+        return []
+    out: list[Problem] = []
+    for index, r in metrics:
+        values = r.metric.per_case.values() if r.metric.per_case is not None else None
+        if values is None or values.shape != ran[1].shape:
+            continue  # another length is refused by the length check
+        if (bad := np.flatnonzero(np.isnan(values) & ran[1])).size:
+            out.append((index, "metric.per_case", f"{bad.size} NaN values (not measured), "
+                        f"the first at case {int(bad[0])}, where {ran[0]} show the case ran"))
+    return out
+
+
 def _aggregate_problems(records: Sequence[Record], indices: Sequence[int],
                         declarations: Declarations) -> list[Problem]:
     """Each aggregate recomputed from the per-case values of its cell and split."""
@@ -176,7 +276,12 @@ def _aggregate_problems(records: Sequence[Record], indices: Sequence[int],
             pairs = [(own.kind, _OWN_AGGREGATES[own.kind], own.values())]
         for kind, statistic, values in pairs:
             finite = values[np.isfinite(values)]
-            if statistic is None or not finite.size:
+            if statistic is None:
+                continue
+            if not finite.size:  # nothing was measured, so nothing gives the value
+                out.append((index, "metric.value", f"{record.metric.name} = "
+                            f"{record.metric.value!r}, but every one of the cell's {kind} "
+                            "per-case values is NaN (not measured)"))
                 continue
             with np.errstate(all="ignore"):
                 expected = statistic(finite)
@@ -200,7 +305,7 @@ def verify_values(records: Sequence[Record], declarations: Declarations) -> Prob
     if own:
         return own[0]
     for indices in _by_cell_split(records).values():
-        found = (_length_problems(records, indices)
+        found = (_length_problems(records, indices) or _nan_problems(records, indices)
                  or _aggregate_problems(records, indices, declarations))
         if found:
             return min(found)
