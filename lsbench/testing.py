@@ -699,7 +699,9 @@ def parametrize_with_checks(
 
     ``allowed_failures`` maps ``"check_name"`` (every approximator) or
     ``"name:check_name"`` (one approximator) to a reason; those cases are marked
-    ``xfail`` with that reason. Classes are instantiated with :func:`instance_for_tests`.
+    ``xfail`` with that reason, strictly: a listed check that passes fails the test, so
+    that a fixed failure is noticed and its entry removed. Classes are instantiated with
+    :func:`instance_for_tests`.
     """
     import pytest
 
@@ -710,7 +712,7 @@ def parametrize_with_checks(
         label = _label(template)
         for check in applicable_checks(template):
             reason = allowed.get(f"{template.name}:{check.name}", allowed.get(check.name))
-            marks = [pytest.mark.xfail(reason=reason)] if reason else []
+            marks = [pytest.mark.xfail(reason=reason, strict=True)] if reason else []
             bound = _Bound(check, train)
             params.append(pytest.param(template, bound, id=f"{label}-{check.name}", marks=marks))
     return pytest.mark.parametrize(("approximator", "check"), params)
