@@ -21,6 +21,8 @@ ATTACKS = textwrap.dedent('''
     from lsbench.approximator import Approximator
     from lsbench.hookspecs import hookimpl
     from lsbench.operators import lotka_sharpe
+    from lsbench.storage.records import Metric
+    from lsbench.tasks import MetricSpec, TaskBase, TaskOptions
 
     class Unprintable(Exception):
         def __str__(self):
@@ -41,11 +43,29 @@ ATTACKS = textwrap.dedent('''
         def predict(self, k, mu, a):
             raise ValueError("\\x1b[2J\\x1b]0;owned\\x07" + "x" * 10_000_000)
 
+    class NoOptions(TaskOptions):
+        pass
+
+    class Curve(TaskBase[NoOptions]):
+        """A task whose curve has two million points."""
+        name = "sx-curve"
+        version = "1"
+        Options = NoOptions
+        metrics = (MetricSpec("curve", "curve", primary=True),)
+
+        def run(self, approximator, context, seed):
+            points = tuple(float(i) for i in range(1_000_000))
+            return [Metric(name="curve", value=0.0, series={"x": points, "y": points})]
+
     @hookimpl
     def register_approximators(register):
         register(Exact)
         register(BadStr)
         register(Huge)
+
+    @hookimpl
+    def register_tasks(register):
+        register(Curve)
 ''')
 
 
@@ -67,6 +87,12 @@ def attacked(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
                     "val_split": None},
         "approximators": [{"name": "sx-exact"}, {"name": "sx-badstr"}, {"name": "sx-huge"}],
         "tasks": [{"name": "accuracy"}], "seeds": [0]}))
+    (tmp / "curve.json").write_text(json.dumps({
+        "name": "sx-curve", "reference": "sx-exact",
+        "dataset": {"n": 41, "splits": {"test": {"size": 8}}, "train_split": None,
+                    "val_split": None},
+        "approximators": [{"name": "sx-exact"}], "tasks": [{"name": "sx-curve"}],
+        "seeds": [0]}))
     yield tmp
 
 
@@ -99,4 +125,21 @@ def test_a_run_records_hostile_exceptions_and_its_boards_import_back(attacked: P
     assert any(r.startswith("ValueError: \\x1b[2J") and len(r) <= 2000 for r in reasons)
     done = lsbench("import", str(board / "results.json"), "--store", "back.sqlite",
                    cwd=attacked)
+    assert done.returncode == 0, done.stderr
+
+
+def test_a_series_of_two_million_points_is_capped_where_it_is_recorded(attacked: Path
+                                                                      ) -> None:
+    done = lsbench("run", "--suite", "curve.json", "--plugin", "attacks.py", "--store",
+                   "c.sqlite", "--in-process", "--no-progress", "--format", "json",
+                   cwd=attacked)
+    assert done.returncode == 1, done.stderr[-2000:]
+    assert lsbench("export", "--suite", "curve.json", "--store", "c.sqlite", "--plugin",
+                   "attacks.py", "--out", "curve-results.json", cwd=attacked).returncode == 0
+    data = json.loads((attacked / "curve-results.json").read_text())
+    [failure] = data["records"]
+    assert failure["status"] == "failed" and "2000000 values" in failure["reason"], failure
+    assert "100000" in failure["reason"]
+    done = lsbench("import", "curve-results.json", "--store", "back.sqlite", "--plugin",
+                   "attacks.py", cwd=attacked)
     assert done.returncode == 0, done.stderr

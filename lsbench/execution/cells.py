@@ -26,6 +26,7 @@ from lsbench.execution.isolation import Lost
 from lsbench.execution.plan import Cell, key_inputs
 from lsbench.extras import describe_missing
 from lsbench.plugins import registry_for
+from lsbench.storage.bounds import MAX_SERIES_POINTS, series_points
 from lsbench.storage.provenance import environment, providing_distribution
 from lsbench.storage.records import (
     FailureRecord,
@@ -69,6 +70,16 @@ def _failure(cell: Cell, exc: BaseException, started: datetime, wall: float,
                          traceback=safe_text(tb, _TRACEBACK_MAX, tail=True))
 
 
+def _refuse_long_series(cell: Cell, metrics: Sequence[Metric]) -> None:
+    """Series are capped where they are recorded, so that every board imports back (the
+    import refuses more, :data:`~lsbench.storage.bounds.MAX_SERIES_POINTS`)."""
+    for m in metrics:
+        if (points := series_points(m.series)) > MAX_SERIES_POINTS:
+            raise PluginError(f"task {cell.task.name!r} returned {m.column!r} with series "
+                              f"of {points} values in all, more than a metric may hold "
+                              f"({MAX_SERIES_POINTS}): record a coarser curve")
+
+
 def run_cell(cell: Cell) -> list[Record]:
     """Run one cell: fit (or reuse the fit), run the task, wrap its metrics as records.
 
@@ -100,6 +111,7 @@ def run_cell(cell: Cell) -> list[Record]:
         names = [m.column for m in metrics]
         if len(set(names)) != len(names):
             raise PluginError(f"task {cell.task.name!r} returned a metric twice")
+        _refuse_long_series(cell, metrics)
     except (Exception, SystemExit, KeyboardInterrupt) as exc:
         if not isinstance(exc, Exception) and not is_plugin_exit(exc, mark):
             raise
