@@ -85,8 +85,8 @@ def run_one(name: str, options: dict[str, Any], budget: str, splits: dict[str, D
     cls = registry.get(name)
     model: Any = registry.create(name, budget=budget, **options)
     size = train_size or getattr(cls, "budgets", DEFAULT_BUDGETS)[budget].train_size
-    train = load_split("train", size=size, directory=data)
-    val = load_split("val", directory=data)
+    train = load_split("train", size=size, directory=data, splits=registry.splits())
+    val = load_split("val", directory=data, splits=registry.splits())
     start = time.perf_counter()
     model.fit(train, val=val, progress=sys.stderr.isatty())
     fit_s = time.perf_counter() - start

@@ -30,6 +30,7 @@ from lsbench.execution.plan import Cell, expand
 from lsbench.execution.runner import run_suite
 from lsbench.grid import age_grid
 from lsbench.operators import lotka_sharpe
+from lsbench.plugins import get_registry
 from lsbench.storage.store import Store
 from lsbench.suites import Suite
 from lsbench.tasks import TaskContext, make_task
@@ -73,7 +74,7 @@ SUITE = Suite.model_validate({
 
 
 def cells() -> list[Cell]:
-    return expand(SUITE, approximators=[Constant], splits=SPLITS)
+    return expand(SUITE, registry=get_registry(), approximators=[Constant], splits=SPLITS)
 
 
 def baseline(work: list[Cell]) -> None:

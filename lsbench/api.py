@@ -236,6 +236,7 @@ def run_suite(
     """
     from lsbench.execution import runner
     from lsbench.execution.plan import expand
+    from lsbench.plugins import get_registry
     from lsbench.suites import load_suite
 
     plugin_paths = tuple(str(p) for p in plugins)
@@ -243,8 +244,8 @@ def run_suite(
                            scheduler=scheduler, in_process=in_process, plugins=plugin_paths)
     loaded = load_suite(suite)
     checkpoints = Path(reuse_checkpoints) if reuse_checkpoints is not None else None
-    cells = expand(loaded, approximators=approximators, tasks=tasks, seeds=seeds,
-                   plugin_paths=plugin_paths, checkpoint_dir=checkpoints, overrides=options,
+    cells = expand(loaded, registry=get_registry(plugin_paths), approximators=approximators,
+                   tasks=tasks, seeds=seeds, checkpoint_dir=checkpoints, overrides=options,
                    split_timeout=cell_timeout)
     if on_start is not None:
         on_start(cells)

@@ -18,6 +18,7 @@ import pytest
 from playwright.sync_api import Page, sync_playwright
 
 from lsbench.cli.serve import make_server
+from lsbench.plugins import get_registry
 from lsbench.report.publish import publish
 from lsbench.storage.provenance import environment
 from lsbench.storage.records import CellInfo, Metric, MetricRecord, Provenance
@@ -49,7 +50,7 @@ def site(tmp_path: Path) -> Iterator[str]:
     with Store(tmp_path / "r.sqlite") as store:
         for entry in APPROXIMATORS:
             store.write_cell(records_of(*entry))
-        publish(store, tmp_path / "site")
+        publish(store, tmp_path / "site", registry=get_registry())
     server = make_server(tmp_path / "site", 0, quiet=True)
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()

@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 
 from lsbench.execution.plan import expand
+from lsbench.plugins import get_registry
 from lsbench.storage.store import Store
 from lsbench.suites import load_suite
 
@@ -108,7 +109,7 @@ def _keys(env: dict[str, Path], monkeypatch: pytest.MonkeyPatch) -> dict[str, st
     """The suite's cell keys by approximator, expanded as the runs expand them."""
     monkeypatch.setenv("LSBENCH_PLUGINS", "")
     monkeypatch.setenv("LSBENCH_DATA", str(env["tmp"] / "data"))
-    cells = expand(load_suite(env["suite"]), plugin_paths=[env["plugin"]])
+    cells = expand(load_suite(env["suite"]), registry=get_registry([env["plugin"]]))
     return {cell.info.approximator: cell.key for cell in cells}
 
 

@@ -10,6 +10,7 @@ import pytest
 
 import lsbench
 from lsbench.cli import main
+from lsbench.plugins import get_registry
 from lsbench.report.contributed import verify_contributed
 from lsbench.storage.exchange import read_results_file
 
@@ -21,7 +22,9 @@ TINY = ROOT / "docs" / "tutorial" / "tiny.json"
 def test_every_contributed_file_verifies_as_an_import_does() -> None:
     files = sorted(CONTRIBUTED.rglob("*.json"))
     assert files, "leaderboards/contributed/ ships at least the example plugin's file"
-    contributions = verify_contributed(CONTRIBUTED)
+    contributions = verify_contributed(CONTRIBUTED,
+                                       declarations=get_registry().metric_declarations(),
+                                       splits=get_registry().splits())
     assert [c.path for c in contributions] == files
     for c in contributions:
         assert c.who == c.path.parent.name
@@ -29,7 +32,10 @@ def test_every_contributed_file_verifies_as_an_import_does() -> None:
 
 
 def test_the_example_contribution_comes_from_the_installed_plugin() -> None:
-    (example,) = [c for c in verify_contributed(CONTRIBUTED) if c.who == "lsbench-example"]
+    registry = get_registry()
+    verified = verify_contributed(CONTRIBUTED, declarations=registry.metric_declarations(),
+                                  splits=registry.splits())
+    (example,) = [c for c in verified if c.who == "lsbench-example"]
     plugins = {r.cell.approximator: r.provenance.plugin for r in example.results.records}
     assert plugins["example-ridge"] == "lsbench-example 0.1.0"
 

@@ -13,6 +13,7 @@ import pytest
 from tinykit import export_tiny
 
 from lsbench.cli import main
+from lsbench.plugins import get_registry
 from lsbench.report.contributed import verify_contributed
 
 
@@ -89,7 +90,8 @@ def test_the_same_content_under_two_names_is_shown_once(
     folder = tmp_path / "c"
     contribute(exported["file"], folder, "alice")
     contribute(exported["file"], folder, "alice-again")
-    contributions = verify_contributed(folder)
+    contributions = verify_contributed(folder, declarations=get_registry().metric_declarations(),
+                                       splits=get_registry().splits())
     assert [c.who for c in contributions] == ["alice"]
     out = tmp_path / "out"
     assert main(["publish", "--store", str(exported["store"]), "--out", str(out),

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from lsbench.cli import main
 from lsbench.components import SplitInfo
 from lsbench.data.datasets import (
+    BUILTIN_SPLITS,
     DATA_ENV,
     Dataset,
     DatasetSpec,
@@ -45,7 +46,7 @@ SIZE = 24
 
 
 def small(split: str) -> Dataset:
-    return load_split(split, size=SIZE, cache=False)
+    return load_split(split, size=SIZE, cache=False, splits=BUILTIN_SPLITS)
 
 
 # -- exact identities ------------------------------------------------------------------
@@ -92,10 +93,12 @@ def test_content_hash_sees_every_bit_and_the_metadata() -> None:
 def test_a_dataset_is_deterministic_given_its_spec() -> None:
     spec = DatasetSpec(split="train", size=SIZE, seed=5)
     # One machine and code path, twice: bit for bit.
-    assert build_dataset(spec).content_hash == build_dataset(spec).content_hash
-    other = build_dataset(DatasetSpec(split="train", size=SIZE, seed=6))
-    assert other.content_hash != build_dataset(spec).content_hash
-    assert other.spec_hash != build_dataset(spec).spec_hash
+    assert build_dataset(spec,
+                         splits=BUILTIN_SPLITS).content_hash == build_dataset(spec,
+                                                             splits=BUILTIN_SPLITS).content_hash
+    other = build_dataset(DatasetSpec(split="train", size=SIZE, seed=6), splits=BUILTIN_SPLITS)
+    assert other.content_hash != build_dataset(spec, splits=BUILTIN_SPLITS).content_hash
+    assert other.spec_hash != build_dataset(spec, splits=BUILTIN_SPLITS).spec_hash
 
 
 def test_splits_draw_from_distinct_streams() -> None:
@@ -198,9 +201,10 @@ def test_user_arrays_are_validated_and_labelled() -> None:
 
 def test_cache_round_trip_and_rebuild_of_a_corrupt_file(
         tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
-    first = load_split("val", size=SIZE, directory=tmp_path)
+    first = load_split("val", size=SIZE, directory=tmp_path, splits=BUILTIN_SPLITS)
     (path,) = tmp_path.glob("val-*.npz")
-    assert load_split("val", size=SIZE, directory=tmp_path).content_hash == first.content_hash
+    assert load_split("val", size=SIZE, directory=tmp_path,
+                      splits=BUILTIN_SPLITS).content_hash == first.content_hash
     with np.load(path) as stored:
         payload = dict(stored)
     payload["zeta"] = payload["zeta"] + 1e-15
@@ -208,12 +212,13 @@ def test_cache_round_trip_and_rebuild_of_a_corrupt_file(
     with pytest.raises(InputError, match="corrupt"):
         load_dataset(path)
     with caplog.at_level(logging.WARNING, logger="lsbench.data.datasets"):
-        again = load_split("val", size=SIZE, directory=tmp_path)
+        again = load_split("val", size=SIZE, directory=tmp_path, splits=BUILTIN_SPLITS)
     assert "rebuilding" in caplog.text
     assert again.content_hash == first.content_hash
     assert again.spec_hash == first.spec_hash == first.meta["spec_hash"]
     path.write_bytes(b"not a zip file")
-    assert load_split("val", size=SIZE, directory=tmp_path).content_hash == first.content_hash
+    assert load_split("val", size=SIZE, directory=tmp_path,
+                      splits=BUILTIN_SPLITS).content_hash == first.content_hash
     assert load_dataset(path).content_hash == first.content_hash
 
 
@@ -222,7 +227,7 @@ def test_data_dir_prefers_the_argument_then_the_environment(
     monkeypatch.setenv(DATA_ENV, str(tmp_path / "env"))
     assert data_dir() == tmp_path / "env"
     assert data_dir(tmp_path / "arg") == tmp_path / "arg"
-    load_split("test", size=8)
+    load_split("test", size=8, splits=BUILTIN_SPLITS)
     assert list((tmp_path / "env").glob("test-*.npz"))
     monkeypatch.delenv(DATA_ENV)
     assert data_dir().name == "datasets"
@@ -230,9 +235,9 @@ def test_data_dir_prefers_the_argument_then_the_environment(
 
 def test_bad_split_arguments_are_input_errors() -> None:
     with pytest.raises(InputError, match="unknown split"):
-        load_split("nope", cache=False)
+        load_split("nope", cache=False, splits=BUILTIN_SPLITS)
     with pytest.raises(InputError, match="n = 251"):
-        load_split("grid-251", n=501, cache=False)
+        load_split("grid-251", n=501, cache=False, splits=BUILTIN_SPLITS)
 
 
 # -- the CLI ----------------------------------------------------------------------------

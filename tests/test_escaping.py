@@ -17,7 +17,7 @@ from lsbench.errors import InputError
 from lsbench.execution.plan import expand
 from lsbench.execution.runner import run_suite
 from lsbench.operators import lotka_sharpe
-from lsbench.plugins import load_registry
+from lsbench.plugins import get_registry, load_registry
 from lsbench.storage.store import Store
 from lsbench.suites import Suite
 
@@ -95,7 +95,7 @@ def test_hostile_names_versions_and_reasons_render_inert(
         "approximators": [{"name": "exact"}, {"name": SCRIPT}, {"name": "pipe|name"}],
         "tasks": [{"name": "accuracy"}], "seeds": [0],
     })
-    cells = expand(suite, approximators=[Exact, Script, Pipe], cache=False)
+    cells = expand(suite, approximators=[Exact, Script, Pipe], cache=False, registry=get_registry())
     store = tmp_path / "r.sqlite"
     with Store(store) as s:
         summary = run_suite(cells, s)

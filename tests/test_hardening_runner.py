@@ -20,6 +20,7 @@ from lsbench.execution.cells import run_cell
 from lsbench.execution.fitting import FIT_CACHE
 from lsbench.execution.plan import Cell, expand
 from lsbench.execution.runner import InfrastructureError, run_suite
+from lsbench.plugins import get_registry
 from lsbench.storage.records import FailureRecord
 from lsbench.storage.store import Holder, Store
 from tests.runnerkit import SPLITS, Exact, Mean, suite
@@ -133,7 +134,8 @@ def test_workers_die_with_a_runner_killed_during_a_fit(slow_env: dict[str, Path]
 
 @pytest.mark.slow  # a whole subprocess run: `make test-slow`, in CI
 def test_two_runners_on_one_store_split_the_cells(tmp_path: Path) -> None:
-    cells = expand(suite(), approximators=[Exact, Mean], splits=SPLITS, tasks=["accuracy"])
+    cells = expand(suite(), approximators=[Exact, Mean], splits=SPLITS, tasks=["accuracy"],
+                   registry=get_registry())
     path = tmp_path / "r.sqlite"
     Store(path).close()
     rival = Holder(tag="rival")
@@ -159,7 +161,8 @@ def test_two_runners_on_one_store_split_the_cells(tmp_path: Path) -> None:
 
 @pytest.mark.slow  # a whole subprocess run: `make test-slow`, in CI
 def test_concurrent_runs_compute_each_cell_once(tmp_path: Path) -> None:
-    cells = expand(suite(), approximators=[Exact, Mean], splits=SPLITS, tasks=["accuracy"])
+    cells = expand(suite(), approximators=[Exact, Mean], splits=SPLITS, tasks=["accuracy"],
+                   registry=get_registry())
     path = tmp_path / "r.sqlite"
     Store(path).close()
     summaries: list[Any] = []
@@ -193,7 +196,8 @@ def test_a_lost_dask_scheduler_is_not_stored_as_failed_cells(tmp_path: Path) -> 
 
     from lsbench.execution.dask import DaskExecutor
 
-    cells: list[Cell] = expand(suite(), approximators=[Exact, Mean], splits=SPLITS)
+    cells: list[Cell] = expand(suite(), approximators=[Exact, Mean], splits=SPLITS,
+                               registry=get_registry())
     cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                            dashboard_address=None)
     executor = DaskExecutor(cluster.scheduler_address, workers=1)
@@ -245,7 +249,7 @@ def test_huge_seeds_are_refused_before_any_work(capsys: pytest.CaptureFixture[st
 
 def _mean_cells(checkpoints: Path) -> list[Cell]:
     return expand(suite(), approximators=[Exact, Mean], splits=SPLITS, seeds=[0],
-                  tasks=["accuracy"], checkpoint_dir=checkpoints)
+                  tasks=["accuracy"], checkpoint_dir=checkpoints, registry=get_registry())
 
 
 def test_a_corrupt_checkpoint_the_runner_wrote_is_refitted(tmp_path: Path) -> None:

@@ -17,6 +17,7 @@ from lsbench.cli import main
 from lsbench.errors import InputError
 from lsbench.execution.plan import Cell
 from lsbench.execution.runner import run_suite
+from lsbench.plugins import get_registry
 from lsbench.storage.provenance import environment
 from lsbench.storage.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
 from lsbench.storage.store import APPLICATION_ID, STORE_VERSION, Holder, Store, StoreError
@@ -183,7 +184,7 @@ def test_a_full_disk_reports_every_unstored_cell_and_they_run_again(tmp_path: Pa
     from tests.runnerkit import SPLITS, Exact, suite
 
     cells: list[Cell] = expand(suite(), approximators=[Exact], splits=SPLITS, seeds=[0, 1],
-                               tasks=["accuracy"])
+                               tasks=["accuracy"], registry=get_registry())
     path = tmp_path / "r.sqlite"
     Store(path).close()
     with FullStore(path, room_pages=3) as store:

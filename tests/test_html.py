@@ -185,9 +185,9 @@ def store_of(tmp_path: Path) -> Path:
 
 def test_publish_writes_pages_byte_identically(tmp_path: Path) -> None:
     with Store(store_of(tmp_path), readonly=True) as s:
-        publish(s, tmp_path / "one")
-        publish(s, tmp_path / "two")
-        publish(s, tmp_path / "one")
+        publish(s, tmp_path / "one", registry=get_registry())
+        publish(s, tmp_path / "two", registry=get_registry())
+        publish(s, tmp_path / "one", registry=get_registry())
     for name in ("index.html", "s/index.html"):
         one, two = (tmp_path / d / name for d in ("one", "two"))
         assert one.read_bytes() == two.read_bytes(), name

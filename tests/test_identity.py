@@ -79,11 +79,12 @@ def nudged(data: Dataset) -> Dataset:
 # -- datasets -------------------------------------------------------------------------------
 
 def test_the_identity_is_the_spec_not_the_bits() -> None:
-    data = load_split("val", size=12, n=N, cache=False)
+    data = load_split("val", size=12, n=N, cache=False, splits=BUILTIN_SPLITS)
     other = nudged(data)
     assert other.content_hash != data.content_hash
     assert other.spec_hash == data.spec_hash == data.meta["spec_hash"]
-    assert data.spec_hash == spec_identity(DatasetSpec(split="val", size=12, n=N))
+    assert data.spec_hash == spec_identity(DatasetSpec(split="val", size=12, n=N),
+                                           BUILTIN_SPLITS["val"])
     assert dataset_hash({"val": other}) == dataset_hash({"val": data})
 
 
@@ -92,24 +93,24 @@ def test_the_identity_changes_with_every_part_of_the_spec(
     base = DatasetSpec(split="test", size=10, seed=0, n=N, A=1.0)
     variants = [base.model_copy(update=change) for change in (
         {"split": "val"}, {"size": 11}, {"seed": 1}, {"n": N + 2}, {"A": 2.0})]
-    identities = {spec_identity(s) for s in [base, *variants]}
+    identities = {spec_identity(s, BUILTIN_SPLITS[s.split]) for s in [base, *variants]}
     assert len(identities) == 6
     info = BUILTIN_SPLITS["test"]
-    assert spec_identity(base, replace(info, version="2")) != spec_identity(base)
+    assert spec_identity(base, replace(info, version="2")) != spec_identity(base, info)
     assert spec_identity(base, replace(info, options={**info.options, "r0_min": 1.3})
-                         ) != spec_identity(base)
+                         ) != spec_identity(base, info)
     with pytest.raises(PluginError, match="must hold JSON values"):
         spec_identity(base, replace(info, options={"ranges": np.ones(2)}))
-    before = spec_identity(base)
+    before = spec_identity(base, info)
     monkeypatch.setattr(datasets, "GENERATOR_VERSION", datasets.GENERATOR_VERSION + 1)
-    assert spec_identity(base) != before
+    assert spec_identity(base, info) != before
 
 
 def test_labels_of_the_numpy_path_have_the_identity_of_the_compiled_ones() -> None:
     spec = DatasetSpec(split="test", size=64, n=101)
-    compiled = build_dataset(spec)
+    compiled = build_dataset(spec, splits=BUILTIN_SPLITS)
     with jit.hidden("lsbench._compiled"):
-        numpy_path = build_dataset(spec)
+        numpy_path = build_dataset(spec, splits=BUILTIN_SPLITS)
     # Across paths the labels agree within the solver's tolerance, not bit for bit.
     np.testing.assert_allclose(numpy_path.zeta, compiled.zeta, rtol=1e-12, atol=1e-13)
     assert numpy_path.spec_hash == compiled.spec_hash
@@ -130,19 +131,19 @@ def test_the_identity_follows_the_split_registration() -> None:
 
 
 def test_a_subset_derives_its_identity_from_its_parent_and_the_index() -> None:
-    data = load_split("test", size=12, n=N, cache=False)
+    data = load_split("test", size=12, n=N, cache=False, splits=BUILTIN_SPLITS)
     part = data.subset(np.arange(0, 12, 3))
     assert part.spec_hash == data.subset(slice(0, 12, 3)).spec_hash
     assert part.spec_hash == nudged(data).subset([0, 3, 6, 9]).spec_hash
     assert part.spec_hash != data.subset([0, 3, 6, 10]).spec_hash
     assert part.spec_hash != data.subset([3, 0, 6, 9]).spec_hash
-    other = load_split("test", size=12, seed=1, n=N, cache=False)
+    other = load_split("test", size=12, seed=1, n=N, cache=False, splits=BUILTIN_SPLITS)
     assert part.spec_hash != other.subset([0, 3, 6, 9]).spec_hash
     assert part.meta["parent"] == data.spec_hash
 
 
 def test_arrays_without_a_spec_are_identified_by_their_content() -> None:
-    data = load_split("test", size=6, n=N, cache=False)
+    data = load_split("test", size=6, n=N, cache=False, splits=BUILTIN_SPLITS)
     custom = from_arrays(data.a, data.k, data.mu)
     assert custom.spec_hash == custom.content_hash
     assert data_identity(custom) == custom.content_hash
@@ -157,7 +158,7 @@ def test_a_set_without_spec_hash_enters_by_content() -> None:
 
 
 def test_the_cache_is_keyed_by_identity_and_verified(tmp_path: Path) -> None:
-    data = load_split("val", size=8, n=N, directory=tmp_path)
+    data = load_split("val", size=8, n=N, directory=tmp_path, splits=BUILTIN_SPLITS)
     (path,) = tmp_path.glob("val-*.npz")
     assert data.spec_hash[:16] in path.name
     assert load_dataset(path).spec_hash == data.spec_hash
@@ -210,10 +211,10 @@ def test_a_plugin_split_is_identified_by_its_registration(
 # -- cells ------------------------------------------------------------------------------------
 
 def test_cell_keys_do_not_move_with_the_labels_last_bits() -> None:
-    data = build_splits(suite().dataset, cache=False)
+    data = build_splits(suite().dataset, cache=False, splits=BUILTIN_SPLITS)
     moved = {name: nudged(d) for name, d in data.items()}  # type: ignore[arg-type]
-    first = expand(suite(), approximators=[Exact, Mean], splits=data)
-    second = expand(suite(), approximators=[Exact, Mean], splits=moved)
+    first = expand(suite(), approximators=[Exact, Mean], splits=data, registry=get_registry())
+    second = expand(suite(), approximators=[Exact, Mean], splits=moved, registry=get_registry())
     assert [c.key for c in first] == [c.key for c in second]
     assert {c.info.config_hash for c in first} == {c.info.config_hash for c in second}
     assert {c.info.dataset_hash for c in first} == {dataset_hash(data)}
@@ -235,7 +236,7 @@ def krr_suite() -> Suite:
 
 def _krr_cell(tmp_path: Path) -> tuple[Any, Path]:
     checkpoints = tmp_path / "checkpoints"
-    cells = expand(krr_suite(), cache=False, checkpoint_dir=checkpoints)
+    cells = expand(krr_suite(), cache=False, checkpoint_dir=checkpoints, registry=get_registry())
     with Store(tmp_path / "r.sqlite") as store:
         assert run_suite(cells, store).exit_code == 0
     state = checkpoints / "krr-laplace" / "seed-0" / "krr_laplace.json"
@@ -256,7 +257,7 @@ def _rewrite(state: Path, **changes: Any) -> None:
 def test_a_checkpoint_of_the_same_spec_with_another_content_hash_is_accepted(
         tmp_path: Path) -> None:
     cell, state = _krr_cell(tmp_path)
-    train = build_splits(krr_suite().dataset, cache=False)["train"]
+    train = build_splits(krr_suite().dataset, cache=False, splits=BUILTIN_SPLITS)["train"]
     recorded = json.loads(state.read_text())
     assert recorded["train_spec_hash"] == train.spec_hash  # type: ignore[attr-defined]
     assert recorded["train_hash"] == train.content_hash
@@ -289,7 +290,7 @@ def test_a_checkpoint_from_before_spec_identity_is_refused_in_one_line(tmp_path:
 
 def test_check_checkpoint_compares_the_spec_identity(tmp_path: Path) -> None:
     cells = expand(suite(), approximators=[Exact, Mean], splits=SPLITS, seeds=[0],
-                   tasks=["accuracy"])
+                   tasks=["accuracy"], registry=get_registry())
     mean = next(c for c in cells if c.info.approximator == "mean")
     loaded = Mean(**mean.options).fit(SPLITS["train"])
     loaded.train_spec_hash = "spec-a"  # type: ignore[attr-defined]
@@ -380,11 +381,12 @@ def test_an_import_takes_one_dataset_per_kind_of_identity(tmp_path: Path) -> Non
     old, new = "12345678" * 4, "abcdef01" * 4
     mixed = ResultsFile(suite="s", records=(metric(cell_info(old), schema=2),
                                             metric(cell_info(new, seed=1))))
-    verify_records(mixed, tmp_path / "results.json")  # a migrated store publishes both
+    verify_records(mixed, tmp_path / "results.json",
+                   declarations={}, splits=BUILTIN_SPLITS)  # a migrated store publishes both
     two = ResultsFile(suite="s", records=(metric(cell_info(new)),
                                           metric(cell_info("ff" * 16, seed=1))))
     with pytest.raises(InputError, match="one suite has one dataset"):
-        verify_records(two, tmp_path / "results.json")
+        verify_records(two, tmp_path / "results.json", declarations={}, splits=BUILTIN_SPLITS)
 
 
 # -- the JIT switch: a suite resumes --------------------------------------------------------

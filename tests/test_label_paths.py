@@ -12,6 +12,7 @@ from runnerkit import SPLITS, Exact, Mean, suite
 from lsbench.execution.fitting import checkpoint_path
 from lsbench.execution.plan import Cell, expand
 from lsbench.execution.runner import run_suite
+from lsbench.plugins import get_registry
 from lsbench.storage.store import Store
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,7 +49,7 @@ def _escaping_cells(checkpoints: Path) -> list[Cell]:
     grid = suite(approximators=[{"name": "exact"},
                                 {"name": "mean", "grid": {"budget": ["../../../escaped"]}}])
     return expand(grid, approximators=[Exact, Mean], splits=SPLITS, seeds=[0],
-                  tasks=["accuracy"], checkpoint_dir=checkpoints)
+                  tasks=["accuracy"], checkpoint_dir=checkpoints, registry=get_registry())
 
 
 def test_a_grid_value_cannot_write_a_checkpoint_outside_the_folder(tmp_path: Path) -> None:
@@ -68,7 +69,7 @@ def test_a_checkpoint_that_resolves_outside_the_folder_is_refused(tmp_path: Path
     Mean(budget="quick", epochs=7, seed=0).fit(SPLITS["train"]).save(outside)
     checkpoints = tmp_path / "ck"
     cells = expand(suite(), approximators=[Exact, Mean], splits=SPLITS, seeds=[0],
-                   tasks=["accuracy"], checkpoint_dir=checkpoints)
+                   tasks=["accuracy"], checkpoint_dir=checkpoints, registry=get_registry())
     link = checkpoint_path(checkpoints, "mean", 0)
     link.parent.mkdir(parents=True)
     link.symlink_to(outside)

@@ -233,9 +233,9 @@ def test_csv_and_json_carry_the_raw_values(store: Path) -> None:
 
 def test_publish_is_byte_identical_and_complete(store: Path, tmp_path: Path) -> None:
     with Store(store, readonly=True) as s:
-        first = publish(s, tmp_path / "one")
-        second = publish(s, tmp_path / "two")
-        publish(s, tmp_path / "one")
+        first = publish(s, tmp_path / "one", registry=get_registry())
+        second = publish(s, tmp_path / "two", registry=get_registry())
+        publish(s, tmp_path / "one", registry=get_registry())
     names = sorted(p.name for p in first)
     assert names == sorted(p.name for p in second) == [
         "CLAIMS.md", "README.md", "accuracy_cost_pareto.png", "closed_loop_trajectories.png",
@@ -262,7 +262,7 @@ def test_publish_drops_figures_whose_data_is_gone(store: Path, tmp_path: Path) -
     stale.write_bytes(b"old")
     with Store(tmp_path / "other.sqlite") as s:
         s.write_cell(metrics(info("ref", "accuracy", suite="t"), test__max_abs=0.0))
-        written = publish(s, tmp_path / "out")
+        written = publish(s, tmp_path / "out", registry=get_registry())
     assert not stale.exists()
     assert {p.name for p in written} == {"CLAIMS.md", "README.md", "index.html",
                                          "results.csv", "results.json"}

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from lsbench.data.datasets import load_split
+from lsbench.data.datasets import BUILTIN_SPLITS, load_split
 from lsbench.errors import InputError
 from lsbench.grid import age_grid
 from lsbench.learned.checkpoints import MANIFEST, WEIGHTS, load_checkpoint, save_checkpoint
@@ -25,7 +25,7 @@ from lsbench.learned.features import (
 from lsbench.learned.training import TrainBudget, TrainConfig, train_model
 from lsbench.operators import survival
 
-DATA = load_split("train", size=16, cache=False)
+DATA = load_split("train", size=16, cache=False, splits=BUILTIN_SPLITS)
 
 
 def _t(x: np.ndarray) -> torch.Tensor:
@@ -199,7 +199,7 @@ def test_a_fixed_grid_architecture_names_the_argument_and_both_sizes() -> None:
 
     model = FixedGrid(budget="test", queries=4, hidden=8, depth=1).fit(DATA)
     assert model.predict(DATA.k, DATA.mu, DATA.a).shape == (len(DATA),)
-    other = load_split("train", size=4, n=251, cache=False)
+    other = load_split("train", size=4, n=251, cache=False, splits=BUILTIN_SPLITS)
     with pytest.raises(InputError, match=r"a has 251 points .* trained on 501 points") as info:
         model.predict(other.k, other.mu, other.a)
     assert info.value.argument == "a"

@@ -7,12 +7,12 @@ import torch
 from lsbench_plugins._deeponet_net import _interpolation
 from lsbench_plugins.deeponet import DeepONet
 
-from lsbench.data.datasets import load_split
+from lsbench.data.datasets import BUILTIN_SPLITS, load_split
 from lsbench.grid import age_grid
 from lsbench.operators import characteristic
 
 TINY = {"sensors": 16, "hidden": 16, "depth": 2, "trunk_hidden": 8, "basis": 8}
-TRAIN = load_split("train", size=32, n=101, cache=False)
+TRAIN = load_split("train", size=32, n=101, cache=False, splits=BUILTIN_SPLITS)
 
 
 def test_sensors_interpolate_linear_functions_exactly() -> None:
@@ -41,6 +41,6 @@ def test_fit_learns_and_accepts_other_grids() -> None:
     model = DeepONet(epochs=40, batch_size=16, **TINY).fit(TRAIN)
     assert model.history is not None
     assert model.history.train_loss[-1] < 0.5 * model.history.train_loss[0]
-    fine = load_split("train", size=32, n=1001, cache=False)
+    fine = load_split("train", size=32, n=1001, cache=False, splits=BUILTIN_SPLITS)
     out = model.predict(fine.k, fine.mu, fine.a)
     np.testing.assert_allclose(out, model.predict(TRAIN.k, TRAIN.mu, TRAIN.a), atol=1e-3)

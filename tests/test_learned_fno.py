@@ -10,13 +10,13 @@ import torch
 from lsbench_plugins._fno_net import SpectralConv1d
 from lsbench_plugins.fno import FNO
 
-from lsbench.data.datasets import load_split
+from lsbench.data.datasets import BUILTIN_SPLITS, load_split
 from lsbench.data.families import profiles_from_params
 from lsbench.errors import InputError
 from lsbench.grid import age_grid
 
 TINY = {"width": 8, "modes": 4, "layers": 2, "head": 16}
-TRAIN = load_split("train", size=48, n=101, cache=False)
+TRAIN = load_split("train", size=48, n=101, cache=False, splits=BUILTIN_SPLITS)
 
 
 def _reference(layer: SpectralConv1d, x: torch.Tensor) -> torch.Tensor:

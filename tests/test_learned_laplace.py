@@ -11,11 +11,11 @@ from lsbench_plugins._laplace_net import quadratic_crossing
 from lsbench_plugins.laplace_mlp import LaplaceMLP
 
 from lsbench.cli import main
-from lsbench.data.datasets import load_dataset, load_split
+from lsbench.data.datasets import BUILTIN_SPLITS, load_dataset, load_split
 from lsbench.learned.features import log_laplace
 
-TRAIN = load_split("train", size=200, n=201, cache=False)
-TEST = load_split("test", size=100, n=201, cache=False)
+TRAIN = load_split("train", size=200, n=201, cache=False, splits=BUILTIN_SPLITS)
+TEST = load_split("test", size=100, n=201, cache=False, splits=BUILTIN_SPLITS)
 
 
 def test_quadratic_crossing_is_exact_for_a_parabola() -> None:
@@ -42,7 +42,7 @@ def test_a_short_fit_inverts_the_features() -> None:
     baseline = np.abs(TEST.zeta - TRAIN.zeta.mean()).mean()
     assert error.mean() < 1e-2 * baseline
     # Features are integrals: the same functions on a finer grid predict the same.
-    fine = load_split("test", size=100, n=801, cache=False)
+    fine = load_split("test", size=100, n=801, cache=False, splits=BUILTIN_SPLITS)
     np.testing.assert_allclose(model.predict(fine.k, fine.mu, fine.a),
                                model.predict(TEST.k, TEST.mu, TEST.a), atol=1e-6)
 
@@ -55,7 +55,8 @@ def test_cli_fit_saves_a_checkpoint_that_evaluate_scores(tmp_path: Path) -> None
     assert (out / "laplace-mlp" / "seed-0").is_dir()
     out = out / "laplace-mlp" / "seed-0"
     loaded = LaplaceMLP.load(out)
-    train = load_split("train", size=LaplaceMLP.budgets["test"].train_size, directory=tmp_path)
+    train = load_split("train", size=LaplaceMLP.budgets["test"].train_size, directory=tmp_path,
+                       splits=BUILTIN_SPLITS)
     assert loaded.train_hash == train.content_hash
     assert loaded.train_spec_hash == train.spec_hash
     assert main(["dataset", "build", "near-critical", "--size", "20", "--data", str(tmp_path),

@@ -11,13 +11,15 @@ from lsbench.cli.run import _summary_table
 from lsbench.execution.fitting import FIT_CACHE
 from lsbench.execution.plan import expand
 from lsbench.execution.runner import run_suite
+from lsbench.plugins import get_registry
 from lsbench.storage.records import MetricRecord
 from lsbench.storage.store import Store
 
 
 def test_the_fit_time_is_recorded_once_and_summarised_on_its_own_line(tmp_path: Path) -> None:
     FIT_CACHE.clear()
-    cells = expand(suite(), approximators=[Exact, Mean], splits=SPLITS, seeds=[0, 1])
+    cells = expand(suite(), approximators=[Exact, Mean], splits=SPLITS, seeds=[0, 1],
+                   registry=get_registry())
     with Store(tmp_path / "r.sqlite") as store:
         summary = run_suite(cells, store)
         records = [r for r in store.records() if isinstance(r, MetricRecord)]

@@ -23,6 +23,7 @@ from lsbench.execution.cells import run_cell
 from lsbench.execution.fitting import FIT_CACHE
 from lsbench.execution.plan import expand
 from lsbench.execution.runner import run_suite
+from lsbench.plugins import get_registry
 from lsbench.storage.records import FailureRecord, MetricRecord
 from lsbench.storage.store import Store
 
@@ -31,7 +32,8 @@ from lsbench.storage.store import Store
 
 def test_failures_are_recorded_and_other_cells_survive(tmp_path: Path) -> None:
     s = suite(approximators=[{"name": "exact"}, {"name": "nans"}, {"name": "fit-fails"}])
-    cells = expand(s, approximators=[Exact, NaNs, FitFails], splits=SPLITS, seeds=[0])
+    cells = expand(s, approximators=[Exact, NaNs, FitFails], splits=SPLITS, seeds=[0],
+                   registry=get_registry())
     with Store(tmp_path / "r.sqlite") as store:
         summary = run_suite(cells, store)
         records = store.records()
@@ -48,7 +50,8 @@ def test_failures_are_recorded_and_other_cells_survive(tmp_path: Path) -> None:
 
 
 def test_resume_skips_stored_cells_and_force_recomputes(tmp_path: Path) -> None:
-    cells = expand(suite(), approximators=[Exact, Offset, Mean], splits=SPLITS)
+    cells = expand(suite(), approximators=[Exact, Offset, Mean], splits=SPLITS,
+                   registry=get_registry())
     with Store(tmp_path / "r.sqlite") as store:
         first = run_suite(cells, store)
         assert (first.ran, first.skipped, first.exit_code) == (8, 0, 0)
@@ -62,7 +65,7 @@ def test_resume_skips_stored_cells_and_force_recomputes(tmp_path: Path) -> None:
 
 
 def test_a_fit_is_shared_by_the_tasks_of_one_seed(tmp_path: Path) -> None:
-    cells = expand(suite(), approximators=[Exact, Mean], splits=SPLITS)
+    cells = expand(suite(), approximators=[Exact, Mean], splits=SPLITS, registry=get_registry())
     with Store(tmp_path / "r.sqlite") as store:
         run_suite(cells, store)
     # Two seeds, two tasks each: two fits, each on the train split with the val split.
@@ -72,7 +75,7 @@ def test_a_fit_is_shared_by_the_tasks_of_one_seed(tmp_path: Path) -> None:
 def test_checkpoints_are_saved_then_reused(tmp_path: Path) -> None:
     checkpoints = tmp_path / "checkpoints"
     cells = expand(suite(), approximators=[Exact, Mean], splits=SPLITS, seeds=[0],
-                   checkpoint_dir=checkpoints)
+                   checkpoint_dir=checkpoints, registry=get_registry())
     with Store(tmp_path / "r.sqlite") as store:
         run_suite(cells, store)
         assert (checkpoints / "mean" / "seed-0" / "state.json").is_file()
@@ -100,7 +103,7 @@ def test_a_checkpoint_of_another_version_or_training_set_is_refused(tmp_path: Pa
     checkpoints = tmp_path / "checkpoints"
     folder = checkpoints / "mean" / "seed-0"
     cells = expand(suite(), approximators=[Exact, Mean], splits=SPLITS, seeds=[0],
-                   tasks=["accuracy"], checkpoint_dir=checkpoints)
+                   tasks=["accuracy"], checkpoint_dir=checkpoints, registry=get_registry())
     mean = next(c for c in cells if c.info.approximator == "mean")
     Mean(**mean.options).fit(SPLITS["train"]).save(folder)
     (folder / "checkpoint.json").write_text(json.dumps({"version": "999"}))
@@ -121,14 +124,15 @@ def test_a_checkpoint_with_other_options_is_refused(tmp_path: Path) -> None:
     checkpoints = tmp_path / "checkpoints"
     Mean(epochs=99, seed=0).fit(SPLITS["train"]).save(checkpoints / "mean" / "seed-0")
     cells = expand(suite(), approximators=[Exact, Mean], splits=SPLITS, seeds=[0],
-                   tasks=["accuracy"], checkpoint_dir=checkpoints)
+                   tasks=["accuracy"], checkpoint_dir=checkpoints, registry=get_registry())
     records = run_cell(cells[-1])
     assert isinstance(records[0], FailureRecord)
     assert "does not match the cell: options is" in records[0].reason
 
 
 def test_cells_are_picklable_data() -> None:
-    cells = expand(suite(), approximators=[Exact, Offset], splits=SPLITS, seeds=[0])
+    cells = expand(suite(), approximators=[Exact, Offset], splits=SPLITS, seeds=[0],
+                   registry=get_registry())
     for cell in cells:
         clone = pickle.loads(pickle.dumps(cell))
         assert clone.key == cell.key and clone.options == cell.options
@@ -148,7 +152,7 @@ class ReversedExecutor:
 
 
 def test_any_executor_order_stores_the_same_results(tmp_path: Path) -> None:
-    cells = expand(suite(), approximators=[Exact, Offset], splits=SPLITS)
+    cells = expand(suite(), approximators=[Exact, Offset], splits=SPLITS, registry=get_registry())
     with Store(tmp_path / "a.sqlite") as a, Store(tmp_path / "b.sqlite") as b:
         run_suite(cells, a)
         summary = run_suite(cells, b, executor=ReversedExecutor())
@@ -163,7 +167,7 @@ def test_any_executor_order_stores_the_same_results(tmp_path: Path) -> None:
 
 
 def test_progress_callback_sees_every_cell(tmp_path: Path) -> None:
-    cells = expand(suite(), approximators=[Exact], splits=SPLITS)
+    cells = expand(suite(), approximators=[Exact], splits=SPLITS, registry=get_registry())
     seen: list[str] = []
     with Store(tmp_path / "r.sqlite") as store:
         run_suite(cells, store, on_done=lambda cell, status: seen.append(status))

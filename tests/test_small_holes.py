@@ -19,7 +19,7 @@ from lsbench.data.splits import build_splits
 from lsbench.errors import InputError, PluginError
 from lsbench.execution.plan import expand
 from lsbench.hookspecs import hookimpl
-from lsbench.plugins import clear_registry_cache, load_registry
+from lsbench.plugins import clear_registry_cache, get_registry, load_registry
 from lsbench.suites import SuiteData
 
 
@@ -152,9 +152,9 @@ def test_an_option_for_no_approximator_of_the_run_is_refused() -> None:
     with pytest.raises(InputError, match=r"--option ofset.KEY=VALUE: no approximator "
                                          r"'ofset' in this run"):
         expand(s, approximators=[Exact, Offset], splits=SPLITS, seeds=[0],
-               overrides={"ofset": {"offset": 1.0}})
+               overrides={"ofset": {"offset": 1.0}}, registry=get_registry())
     cells = expand(s, approximators=[Exact, Offset], splits=SPLITS, seeds=[0],
-                   overrides={"offset": {"offset": 1.0}})
+                   overrides={"offset": {"offset": 1.0}}, registry=get_registry())
     assert {c.options.get("offset") for c in cells if c.info.approximator == "offset"} == {1.0}
 
 
@@ -185,18 +185,20 @@ def test_a_run_of_too_many_cells_is_refused_with_the_count_and_the_cap(
     monkeypatch.delenv("LSBENCH_MAX_CELLS", raising=False)
     big = _grid_suite(100, 100, entries=6)  # 600 learned configurations x 100 seeds x 2 + 2
     with pytest.raises(InputError, match=r"expands to 120,002 cells, over the cap of 100,000"):
-        expand(big, approximators=[Exact, Mean], splits=SPLITS)
+        expand(big, approximators=[Exact, Mean], splits=SPLITS, registry=get_registry())
     small = _grid_suite(3, 2)  # 3 x 2 x 2 + 2 = 14 cells
     with pytest.raises(InputError, match=r"expands to 14 cells, over the cap of 10"):
-        expand(small, approximators=[Exact, Mean], splits=SPLITS, max_cells=10)
+        expand(small, approximators=[Exact, Mean], splits=SPLITS, max_cells=10,
+               registry=get_registry())
     monkeypatch.setenv("LSBENCH_MAX_CELLS", "13")
     with pytest.raises(InputError, match=r"over the cap of 13"):
-        expand(small, approximators=[Exact, Mean], splits=SPLITS)
+        expand(small, approximators=[Exact, Mean], splits=SPLITS, registry=get_registry())
     monkeypatch.setenv("LSBENCH_MAX_CELLS", "14")
-    assert len(expand(small, approximators=[Exact, Mean], splits=SPLITS)) == 14
+    assert len(expand(small, approximators=[Exact, Mean], splits=SPLITS,
+                      registry=get_registry())) == 14
     monkeypatch.setenv("LSBENCH_MAX_CELLS", "lots")
     with pytest.raises(InputError, match=r"LSBENCH_MAX_CELLS must be a positive integer"):
-        expand(small, approximators=[Exact, Mean], splits=SPLITS)
+        expand(small, approximators=[Exact, Mean], splits=SPLITS, registry=get_registry())
 
 
 def test_compare_refuses_runs_on_different_datasets(tmp_path: Path,

@@ -20,13 +20,15 @@ from lsbench.execution.cells import lost_records
 from lsbench.execution.isolation import Lost
 from lsbench.execution.plan import Cell, expand
 from lsbench.execution.runner import run_suite
+from lsbench.plugins import get_registry
 from lsbench.storage.records import Record
 from lsbench.storage.store import Holder, Store
 from tests.runnerkit import SPLITS, Exact, Mean, suite
 
 
 def _cells() -> list[Cell]:
-    return expand(suite(), approximators=[Exact, Mean], splits=SPLITS, tasks=["accuracy"])
+    return expand(suite(), approximators=[Exact, Mean], splits=SPLITS, tasks=["accuracy"],
+                  registry=get_registry())
 
 
 def _lease(path: Path, key: str, *, host: str, pid: int, ahead: float,

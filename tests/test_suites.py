@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from lsbench.data.datasets import BUILTIN_SPLITS
 from lsbench.data.splits import build_splits, dataset_hash
 from lsbench.errors import InputError
 from lsbench.execution.plan import effective_options
@@ -137,12 +138,12 @@ def test_unreadable_suites_are_input_errors(tmp_path: Path) -> None:
 
 def test_splits_are_labelled_deterministic_and_hashed() -> None:
     suite = Suite.model_validate(minimal())
-    splits = build_splits(suite.dataset, cache=False)
+    splits = build_splits(suite.dataset, cache=False, splits=BUILTIN_SPLITS)
     assert sorted(splits) == ["test", "train", "val"]
     test = splits["test"]
     assert test.k.shape == (6, 41) and test.zeta.shape == (6,)
     assert np.all(test.zeta > 0)  # paper families have R0 > 1.2
     digest = dataset_hash(splits)
     changed = Suite.model_validate(minimal(dataset={**minimal()["dataset"], "seed": 1}))
-    assert dataset_hash(build_splits(changed.dataset, cache=False)) != digest
-    assert dataset_hash(build_splits(suite.dataset, cache=False)) == digest
+    assert dataset_hash(build_splits(changed.dataset, cache=False, splits=BUILTIN_SPLITS)) != digest
+    assert dataset_hash(build_splits(suite.dataset, cache=False, splits=BUILTIN_SPLITS)) == digest

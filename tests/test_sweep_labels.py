@@ -16,7 +16,7 @@ import pytest
 import lsbench
 from lsbench.cli import main
 from lsbench.execution.plan import expand
-from lsbench.plugins import clear_registry_cache
+from lsbench.plugins import clear_registry_cache, get_registry
 from lsbench.render import md_escape
 from lsbench.storage.store import Store
 from lsbench.suites import Suite
@@ -250,8 +250,8 @@ def test_an_unknown_label_is_exit_2_listing_the_known_ones(
 
 
 def _labels(env: Env, suite: dict[str, Any], **overrides: dict[str, Any]) -> list[str]:
-    cells = expand(Suite.model_validate(suite), plugin_paths=[env.plugin], overrides=overrides,
-                   splits=None)
+    cells = expand(Suite.model_validate(suite), registry=get_registry([env.plugin]),
+                   overrides=overrides, splits=None)
     return [str(c.info.row_name) for c in cells]
 
 
@@ -269,8 +269,9 @@ def test_an_override_changes_the_label(env: Env) -> None:
 
 def test_an_override_keeps_the_reference_and_the_keys_of_the_rest(env: Env) -> None:
     suite = Suite.model_validate(tiny_suite())
-    plain = expand(suite, plugin_paths=[env.plugin])
-    overridden = expand(suite, plugin_paths=[env.plugin], overrides={"newton": {"tol": 1e-12}})
+    plain = expand(suite, registry=get_registry([env.plugin]))
+    overridden = expand(suite, registry=get_registry([env.plugin]),
+                        overrides={"newton": {"tol": 1e-12}})
     assert overridden[0].info.reference and overridden[0].info.row_name != "newton"
     assert [c.key for c in plain[1:]] == [c.key for c in overridden[1:]]
     assert [c.info.label for c in plain] == [None, None, *LABELS]

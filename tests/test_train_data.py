@@ -10,6 +10,7 @@ import pytest
 from lsbench.data.datasets import Dataset
 from lsbench.errors import InputError
 from lsbench.execution.fitting import _training_set
+from lsbench.plugins import get_registry
 from lsbench.suites import ApproximatorSpec, Suite
 
 
@@ -90,7 +91,8 @@ def test_a_configuration_runs_only_its_own_seeds() -> None:
     chosen = suite(approximators=[{"name": "exact"}, {"name": "mean", "label": "all-seeds"},
                                   {"name": "mean", "label": "one-seed", "seeds": [1],
                                    "options": {"epochs": 3}}])
-    cells = expand(chosen, approximators=[Exact, Mean], splits=KIT_SPLITS, tasks=["accuracy"])
+    cells = expand(chosen, approximators=[Exact, Mean], splits=KIT_SPLITS, tasks=["accuracy"],
+                   registry=get_registry())
     seeds = {label: sorted(c.seed for c in cells if c.info.row_name == label)
              for label in ("exact", "all-seeds", "one-seed")}
     assert seeds == {"exact": [0], "all-seeds": [0, 1], "one-seed": [1]}

@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from lsbench.cli.options import add_store_argument
+from lsbench.cli.options import add_plugin_argument, add_store_argument
 
 __all__ = ["register"]
 
@@ -26,6 +26,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--out", required=True, type=Path, metavar="FILE.json",
                         help="the file to write")
     add_store_argument(parser)
+    add_plugin_argument(parser)
     parser.set_defaults(handler=handle)
 
 
@@ -42,11 +43,11 @@ def handle(args: argparse.Namespace) -> int:
     # Before the store is read: `--out` naming the store would replace it with JSON.
     check_output_file(args.out, "--out", inputs=store_inputs(store_path))
     definition = resolve_suite(args.suite)
+    # The definition's data is checked against the records by the registered splits.
+    splits = get_registry(args.plugins).splits()
     with _opened(store_path) as store:
-        if definition is None:
-            results = export_suite(store, args.suite)
-        else:  # the definition's data is checked against the records, by the registered splits
-            results = export_suite(store, definition, splits=get_registry().splits())
+        results = export_suite(store, args.suite if definition is None else definition,
+                               splits=splits)
     write_export(results, args.out)
     cells = len({r.cell.key() for r in results.records})
     print(f"suite {results.suite}: {cells} cells, {len(results.records)} records written "

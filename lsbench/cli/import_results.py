@@ -9,7 +9,12 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from lsbench.cli.options import add_format_argument, add_store_argument, emit
+from lsbench.cli.options import (
+    add_format_argument,
+    add_plugin_argument,
+    add_store_argument,
+    emit,
+)
 
 __all__ = ["register"]
 
@@ -23,6 +28,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument("results", type=Path, help="the results.json file")
     add_store_argument(parser)
     add_format_argument(parser)
+    add_plugin_argument(parser)
     parser.set_defaults(handler=handle)
 
 
@@ -33,7 +39,7 @@ def handle(args: argparse.Namespace) -> int:
     from lsbench.storage.store import Store, resolve_store_path
 
     results = read_results_file(args.results)
-    registry = get_registry()
+    registry = get_registry(args.plugins)
     declarations = registry.metric_declarations()
     path = resolve_store_path(args.store)
     with Store(path) as store:

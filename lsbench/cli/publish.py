@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from lsbench.cli.options import add_store_argument
+from lsbench.cli.options import add_plugin_argument, add_store_argument
 from lsbench.errors import InputError
 
 __all__ = ["register"]
@@ -27,6 +27,7 @@ def register(subparsers: Any) -> None:
                         "(DIR/<who>/<name>.json, as `lsbench import` does) and publish the "
                         "community board to OUT/community/; a file that fails stops the "
                         "publish before anything is written")
+    add_plugin_argument(parser)
     parser.set_defaults(handler=handle)
 
 
@@ -42,6 +43,7 @@ def _check_out(args: argparse.Namespace, store: Path, suites: list[str]) -> None
 
 
 def handle(args: argparse.Namespace) -> int:
+    from lsbench.plugins import get_registry
     from lsbench.report.publish import publish
     from lsbench.storage.store import Store, resolve_store_path
 
@@ -57,7 +59,8 @@ def handle(args: argparse.Namespace) -> int:
             raise InputError(f"the store {path} holds no results yet", argument="--store",
                              value=str(path))
         _check_out(args, path, args.suites or available)
-        written = publish(store, args.out, suites=args.suites, contributed=args.contributed)
+        written = publish(store, args.out, registry=get_registry(args.plugins),
+                          suites=args.suites, contributed=args.contributed)
     for file in written:
         print(file)
     return 0

@@ -161,11 +161,12 @@ def _selection(args: argparse.Namespace, store: Store) -> PruneSelection:
     keep_suite, keep_keys = None, None
     if args.not_in_suite_file is not None:
         from lsbench.execution.plan import expand
+        from lsbench.plugins import get_registry
         from lsbench.suites import load_suite
 
         suite = load_suite(args.not_in_suite_file)
         keep_suite = suite.name
-        keep_keys = frozenset(c.key for c in expand(suite, plugin_paths=args.plugins))
+        keep_keys = frozenset(c.key for c in expand(suite, registry=get_registry(args.plugins)))
     if args.import_id is not None:
         known = [number for number, *_ in store.imports()]
         if args.import_id not in known:

@@ -339,7 +339,8 @@ def _noisy(spec: DatasetSpec) -> Dataset:
 # Registered by lsbench's core plugin through the ``register_splits`` hook, like any
 # outside split (the ``adaptive`` split with them, from lsbench.control.adaptive_split:
 # it runs the closed loop). The functions below take the splits they may build from
-# (a registry's, ``Registry.splits()``); these are their default.
+# (a registry's, ``Registry.splits()``, which the ``core`` plugin fills with these),
+# always passed: none defaults to these, so a plugin's split is never missed.
 # Their options name what each builds from, so that changing a constant changes the
 # identity even where GENERATOR_VERSION was not bumped.
 _PAPER = {"family": "paper", "ranges": PAPER_RANGES, "r0_min": PAPER_R0_MIN}
@@ -368,7 +369,7 @@ BUILTIN_SPLITS: dict[str, SplitInfo] = {
 
 def _spec(split: str, size: int | None, seed: int, n: int | None, A: float,
           splits: Mapping[str, SplitInfo]) -> DatasetSpec:
-    info = split_info(split, splits)
+    info = split_info(split, splits=splits)
     if info.n is not None and n is not None and n != info.n:
         raise InputError(f"split {split!r} is defined at n = {info.n}, got n = {n}",
                          argument="n", value=n)
@@ -376,7 +377,7 @@ def _spec(split: str, size: int | None, seed: int, n: int | None, A: float,
                        n=info.n or n or 501, A=A)
 
 
-def split_info(split: str, splits: Mapping[str, SplitInfo] = BUILTIN_SPLITS) -> SplitInfo:
+def split_info(split: str, *, splits: Mapping[str, SplitInfo]) -> SplitInfo:
     """The registration of ``split`` among ``splits`` (:class:`InputError` listing the
     known names when it is not there)."""
     if split not in splits:
@@ -385,15 +386,14 @@ def split_info(split: str, splits: Mapping[str, SplitInfo] = BUILTIN_SPLITS) -> 
     return splits[split]
 
 
-def spec_identity(spec: DatasetSpec, info: SplitInfo | None = None) -> str:
+def spec_identity(spec: DatasetSpec, info: SplitInfo) -> str:
     """The identity of the dataset of ``spec`` (32 hex digits), from what defines it.
 
     A digest of canonical JSON: :data:`GENERATOR_VERSION`, the spec (split name, size,
-    seed, grid n and A) and the split's registration (``info``, by default the built-in
-    one of that name: its ``version`` and :meth:`SplitInfo.identity_options`). No array
-    enters it, so it is the same on every machine and code path.
+    seed, grid n and A) and the split's registration (``info``: its ``version`` and
+    :meth:`SplitInfo.identity_options`). No array enters it, so it is the same on every
+    machine and code path.
     """
-    info = info if info is not None else split_info(spec.split)
     try:
         return _digest({"generator": GENERATOR_VERSION, "spec": spec.model_dump(mode="json"),
                         "split": {"version": str(info.version),
@@ -403,12 +403,11 @@ def spec_identity(spec: DatasetSpec, info: SplitInfo | None = None) -> str:
                           f"(strings, numbers, lists, dicts): {exc}") from None
 
 
-def build_dataset(spec: DatasetSpec, splits: Mapping[str, SplitInfo] = BUILTIN_SPLITS
-                  ) -> Dataset:
+def build_dataset(spec: DatasetSpec, *, splits: Mapping[str, SplitInfo]) -> Dataset:
     """Build the dataset of ``spec`` from scratch (no cache) with its split's builder among
     ``splits``; deterministic on one machine and code path. Its ``meta["spec_hash"]`` is
     :func:`spec_identity` of ``spec``."""
-    info = split_info(spec.split, splits)
+    info = split_info(spec.split, splits=splits)
     dataset = info.build(spec)
     if not isinstance(dataset, Dataset):
         raise PluginError(f"split {spec.split!r}: build returned {type(dataset).__name__}, "
@@ -502,19 +501,18 @@ def _labels_agree(dataset: Dataset) -> bool:
 
 def load_split(split: str, *, size: int | None = None, seed: int = 0, n: int | None = None,
                A: float = 1.0, directory: str | os.PathLike[str] | None = None,
-               cache: bool = True, splits: Mapping[str, SplitInfo] = BUILTIN_SPLITS
-               ) -> Dataset:
+               cache: bool = True, splits: Mapping[str, SplitInfo]) -> Dataset:
     """The dataset of a split, from the cache when it is there and intact, else built.
 
     ``split`` is looked up in ``splits`` (a registry's, :meth:`Registry.splits
-    <lsbench.plugins.Registry.splits>`, for plugins' splits and ``adaptive``; default:
-    :data:`BUILTIN_SPLITS`). ``size`` defaults to the split's, ``n`` to 501 (``grid-*``
+    <lsbench.plugins.Registry.splits>`: the built-in ones, ``adaptive`` and the
+    plugins'). ``size`` defaults to the split's, ``n`` to 501 (``grid-*``
     splits fix their own). With ``cache=False`` nothing is read or written.
     """
     spec = _spec(split, size, seed, n, A, splits)
     if not cache:
-        return build_dataset(spec, splits)
-    identity = spec_identity(spec, split_info(spec.split, splits))
+        return build_dataset(spec, splits=splits)
+    identity = spec_identity(spec, split_info(spec.split, splits=splits))
     name = f"{spec.split}-n{spec.n}-{spec.size}-s{spec.seed}-{identity[:16]}.npz"
     path = data_dir(directory) / name
     if path.exists():
@@ -527,14 +525,14 @@ def load_split(split: str, *, size: int | None = None, seed: int = 0, n: int | N
                              path)
         except InputError as exc:
             _log.warning("rebuilding %s: %s", path, exc)
-    dataset = build_dataset(spec, splits)
+    dataset = build_dataset(spec, splits=splits)
     save_dataset(dataset, path)
     return dataset
 
 
 def suite_data_identity(splits_spec: Mapping[str, tuple[str, int | None, int | None]],
-                        seed: int, n: int, A: float,
-                        splits: Mapping[str, SplitInfo] = BUILTIN_SPLITS) -> str:
+                        seed: int, n: int, A: float, *,
+                        splits: Mapping[str, SplitInfo]) -> str:
     """The ``dataset_hash`` a suite's cells carry, from its data section alone (nothing
     built): ``splits_spec`` maps each of the suite's split names to (registered split,
     size, n) as the suite gives them.
@@ -547,7 +545,7 @@ def suite_data_identity(splits_spec: Mapping[str, tuple[str, int | None, int | N
     digest = hashlib.sha256()
     for name in sorted(splits_spec):
         registered, size, split_n = splits_spec[name]
-        info = split_info(registered, splits)
+        info = split_info(registered, splits=splits)
         grid = split_n if split_n is not None else (None if info.n else n)
         identity = spec_identity(_spec(registered, size, seed, grid, A, splits), info)
         digest.update(f"{name}={identity};".encode())

@@ -18,7 +18,7 @@ from types import MappingProxyType
 
 from lsbench.approximator import LabelledSet, data_identity
 from lsbench.components import SplitInfo
-from lsbench.data.datasets import BUILTIN_SPLITS, load_split
+from lsbench.data.datasets import load_split
 from lsbench.errors import PluginError, plugin_call
 from lsbench.suites import SuiteData
 
@@ -85,11 +85,11 @@ def _time_limit(seconds: float | None) -> Iterator[None]:
         signal.signal(signal.SIGALRM, previous)
 
 
-def build_splits(spec: SuiteData, *, splits: Mapping[str, SplitInfo] = BUILTIN_SPLITS,
+def build_splits(spec: SuiteData, *, splits: Mapping[str, SplitInfo],
                  cache: bool = True, timeout: float | None = None
                  ) -> Mapping[str, LabelledSet]:
     """Every split of ``spec`` by name, built from their registrations in ``splits`` (a
-    registry's :meth:`~lsbench.plugins.Registry.splits`; default: the built-in ones);
+    registry's :meth:`~lsbench.plugins.Registry.splits`);
     kept per process so that cells share their data.
 
     ``cache=False`` neither reads nor writes the on-disk dataset cache. ``timeout``

@@ -27,7 +27,7 @@ from lsbench.approximator import (
 )
 from lsbench.data.splits import build_splits, dataset_hash
 from lsbench.errors import InputError, validation_problem
-from lsbench.plugins import Registry, get_registry
+from lsbench.plugins import Registry
 from lsbench.storage.labels import configuration, describe_configuration
 from lsbench.storage.provenance import stable_hash
 from lsbench.storage.records import (
@@ -267,15 +267,14 @@ def _refuse_identical(configurations: Sequence[tuple[ApproximatorSpec, type[Appr
 def expand(
     suite: Suite,
     *,
+    registry: Registry,
     approximators: Sequence[ApproximatorRef] | None = None,
     tasks: Sequence[str] | None = None,
     seeds: Sequence[int] | None = None,
-    plugin_paths: Sequence[str | Path] = (),
     splits: Mapping[str, LabelledSet] | None = None,
     cache: bool = True,
     checkpoint_dir: Path | None = None,
     overrides: Mapping[str, Mapping[str, Any]] | None = None,
-    registry: Registry | None = None,
     max_cells: int | None = None,
     split_timeout: float | None = None,
 ) -> list[Cell]:
@@ -293,8 +292,9 @@ def expand(
     replaces the suite's data (tests); otherwise it is built by
     :func:`lsbench.data.splits.build_splits`.
 
-    Every name is resolved here, in ``registry`` (default: :func:`~lsbench.plugins.get_registry`
-    of ``plugin_paths``): approximators, tasks and splits, so that an unknown or
+    Every name is resolved here, in ``registry`` (the face's: ``lsbench run`` builds it
+    from ``--plugin`` and ``LSBENCH_PLUGINS``, :func:`~lsbench.plugins.get_registry`):
+    approximators, tasks and splits, so that an unknown or
     conflicting one fails the expansion before any work. Each cell carries the classes
     and the registry's configuration, where its worker reads splits and scenarios.
 
@@ -303,7 +303,6 @@ def expand(
     built here, in this process, within ``split_timeout`` seconds (a run's
     ``--cell-timeout``; none by default).
     """
-    registry = registry if registry is not None else get_registry(plugin_paths)
     chosen = _configurations(suite, approximators, registry)
     _check_override_targets(chosen, overrides or {})
     configurations = [(_override(spec, cls, suite, overrides or {}), cls)

@@ -32,6 +32,7 @@ from lsbench.errors import InputError
 from lsbench.execution.fitting import checkpoint_path
 from lsbench.execution.plan import Cell, expand
 from lsbench.execution.runner import ProcessExecutor, RunSummary, SequentialExecutor, run_suite
+from lsbench.plugins import get_registry
 from lsbench.storage.exchange import read_results_file
 from lsbench.storage.records import FailureRecord, Record, ResultsFile
 from lsbench.storage.store import Store
@@ -245,8 +246,8 @@ def plan_reproduction(board: Board, suite: Suite, scratch: Path, *,
     by_cell: dict[CellId, list[Record]] = {}
     for record in published:
         by_cell.setdefault(record_id(record), []).append(record)
-    cells = expand(narrowed, tasks=sorted({task for task, _, _ in by_cell}),
-                   plugin_paths=tuple(plugin_paths), checkpoint_dir=scratch)
+    cells = expand(narrowed, registry=get_registry(tuple(plugin_paths)),
+                   tasks=sorted({task for task, _, _ in by_cell}), checkpoint_dir=scratch)
     expanded = {cell_id(c.info): c for c in cells}
     missing = sorted(set(by_cell) - set(expanded))
     if missing:

@@ -76,7 +76,7 @@ def _verify_suite(results: ResultsFile, path: Path, splits: Mapping[str, SplitIn
                       "from, which embeds its definition")
     what = "the embedded suite" if results.suite_definition is not None else "the shipped suite"
     if results.suite_definition is None:  # an embedded one's data was checked with it
-        verify_suite_data(results, suite, path, what, splits)
+        verify_suite_data(results, suite, path, what, splits=splits)
     if references != [suite.reference]:
         raise _refuse(path, f"the reference is {references[0]!r}, but {what} "
                       f"{results.suite!r} is measured against {suite.reference!r}")
@@ -106,21 +106,16 @@ def _verify(path: Path, folder: Path, declarations: Declarations,
     return Contribution(relative.parts[0], path, results)
 
 
-def verify_contributed(folder: Path, *, declarations: Declarations | None = None,
-                       splits: Mapping[str, SplitInfo] | None = None) -> list[Contribution]:
+def verify_contributed(folder: Path, *, declarations: Declarations,
+                       splits: Mapping[str, SplitInfo]) -> list[Contribution]:
     """Every ``*.json`` under ``folder``, verified (sorted by path), each content once (a
     copy under another name is left out); :class:`InputError` names the first file that
-    fails and why. ``declarations`` and ``splits`` (default: the registry's) bound the
-    values and name the shipped suites' data."""
-    from lsbench.plugins import get_registry
-
+    fails and why. ``declarations`` and ``splits`` (a registry's
+    :meth:`~lsbench.plugins.Registry.metric_declarations` and
+    :meth:`~lsbench.plugins.Registry.splits`) bound the values and name the suites' data."""
     if not folder.is_dir():
         raise InputError(f"{folder} is not a folder", argument="--contributed",
                          value=str(folder))
-    if declarations is None or splits is None:
-        registry = get_registry()
-        declarations = registry.metric_declarations() if declarations is None else declarations
-        splits = registry.splits() if splits is None else splits
     for entry in sorted(folder.iterdir()):
         _inside(entry / "x.json", folder)
     out: list[Contribution] = []

@@ -297,19 +297,20 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path,
     return sorted(written)
 
 
-def publish(store: Store, out: Path, *, suites: Sequence[str] | None = None,
-            contributed: Path | None = None, registry: Registry | None = None) -> list[Path]:
+def publish(store: Store, out: Path, *, registry: Registry,
+            suites: Sequence[str] | None = None,
+            contributed: Path | None = None) -> list[Path]:
     """Publish every suite of ``store`` (or those named) under ``out``; returns the files.
 
     With ``contributed`` (a folder of contributed result files), every file is verified
     first, nothing is written when one fails, and ``out/community/`` gets the community
     board (:mod:`lsbench.report.contributed`). The boards read the tasks' declared
-    metrics from ``registry`` (default: :func:`lsbench.plugins.get_registry`).
+    metrics from ``registry`` (``lsbench publish`` builds it from ``--plugin`` and
+    ``LSBENCH_PLUGINS``: :func:`lsbench.plugins.get_registry`), and the contributed files'
+    data its splits.
     """
-    from lsbench.plugins import get_registry
     from lsbench.report.contributed import publish_community, verify_contributed
 
-    registry = registry if registry is not None else get_registry()
     declarations = registry.metric_declarations()
     notes = task_notes(registry)
 
@@ -317,7 +318,8 @@ def publish(store: Store, out: Path, *, suites: Sequence[str] | None = None,
              for name in (suites if suites is not None else store.suites())]
     if contributed is not None:
         _refuse_reading_outputs(out, contributed, names)
-    contributions = (verify_contributed(contributed, declarations=declarations)
+    contributions = (verify_contributed(contributed, declarations=declarations,
+                                        splits=registry.splits())
                      if contributed is not None else None)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} is a file, not a folder", argument="--out",

@@ -180,19 +180,20 @@ def _first_difference(given: Suite, expected: Suite) -> str:
     return next((key for key in b if a.get(key) != b[key]), "name")
 
 
-def verify_suite_data(results: ResultsFile, suite: Suite, path: Path, what: str,
-                      splits: Mapping[str, SplitInfo] | None = None) -> None:
+def verify_suite_data(results: ResultsFile, suite: Suite, path: Path, what: str, *,
+                      splits: Mapping[str, SplitInfo]) -> None:
     """Refuse a record whose ``dataset_hash`` is not the data ``suite`` specifies
     (:func:`~lsbench.data.datasets.suite_data_identity`); ``what`` says which suite it
-    is ("the shipped suite", "the embedded suite"). Records of schema 1 and 2 name their
-    data by content, which no definition gives: they are refused too."""
-    from lsbench.data.datasets import BUILTIN_SPLITS, suite_data_identity
+    is ("the shipped suite", "the embedded suite"); ``splits`` are the registry's
+    (:meth:`~lsbench.plugins.Registry.splits`), a plugin's included. Records of schema 1
+    and 2 name their data by content, which no definition gives: they are refused too."""
+    from lsbench.data.datasets import suite_data_identity
 
     data = suite.dataset
     try:
         expected = suite_data_identity({k: (v.split or k, v.size, v.n) for k, v in
                                         data.splits.items()}, data.seed, data.n, data.A,
-                                       BUILTIN_SPLITS if splits is None else splits)
+                                       splits=splits)
     except InputError as exc:  # a split no plugin of this installation registers
         raise _refuse_field(path, "suite_definition.dataset.splits", str(exc)) from None
     for index, record in enumerate(results.records):
@@ -215,11 +216,11 @@ def _verify_definition_strings(definition: Suite, path: Path) -> None:
 
 
 def verify_suite(results: ResultsFile, path: Path, *,
-                 splits: Mapping[str, SplitInfo] | None = None) -> Suite | None:
+                 splits: Mapping[str, SplitInfo]) -> Suite | None:
     """The suite the records of ``results`` were run from: the embedded definition, once
     verified (see the module doc), else the shipped suite of that name, else ``None``.
 
-    ``splits`` (default: the built-in ones) are the registered splits that the
+    ``splits`` (the registry's, a plugin's included) are the registered splits that the
     definition's data section names.
     """
     definition, claimed = results.suite_definition, results.suite_hash
@@ -243,13 +244,13 @@ def verify_suite(results: ResultsFile, path: Path, *,
             field = _first_difference(definition, shipped)
             raise _refuse_field(path, f"suite_definition.{field}", "differs from the shipped "
                                 f"suite {results.suite!r} the file names")
-    verify_suite_data(results, definition, path, "the embedded suite", splits)
+    verify_suite_data(results, definition, path, "the embedded suite", splits=splits)
     return definition
 
 
 def verify_records(results: ResultsFile, path: Path, *,
-                   declarations: Mapping[str, Sequence[MetricSpec]] | None = None,
-                   splits: Mapping[str, SplitInfo] | None = None) -> None:
+                   declarations: Mapping[str, Sequence[MetricSpec]],
+                   splits: Mapping[str, SplitInfo]) -> None:
     """Refuse a file whose records do not prove what they claim (see the module doc).
 
     ``declarations`` (task name to its declared metrics, from the registry) add each
@@ -266,7 +267,7 @@ def verify_records(results: ResultsFile, path: Path, *,
         else:
             _verify_options_hash(record, index, path)
         _verify_dataset(record, index, path, datasets)
-    problem = verify_values(results.records, declarations or {})
+    problem = verify_values(results.records, declarations)
     if problem is not None:
         raise _refuse(path, *problem)
     verify_suite(results, path, splits=splits)
@@ -297,8 +298,8 @@ def _cells(results: ResultsFile, path: Path) -> dict[str, list[Record]]:
 
 
 def import_results(results: ResultsFile, store: Store, *, source: str | Path = "results",
-                   declarations: Mapping[str, Sequence[MetricSpec]] | None = None,
-                   splits: Mapping[str, SplitInfo] | None = None) -> ImportSummary:
+                   declarations: Mapping[str, Sequence[MetricSpec]],
+                   splits: Mapping[str, SplitInfo]) -> ImportSummary:
     """Append the cells of ``results`` (from :func:`read_results_file`) to ``store``.
 
     Nothing is written unless every record verifies (:func:`verify_records`, with the

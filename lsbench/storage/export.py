@@ -43,7 +43,7 @@ def resolve_suite(given: str) -> Suite | None:
 
 
 def export_suite(store: Store, suite: str | Suite, *,
-                 splits: Mapping[str, SplitInfo] | None = None) -> ResultsFile:
+                 splits: Mapping[str, SplitInfo]) -> ResultsFile:
     """The latest records of ``suite`` in ``store`` as a results file.
 
     A :class:`Suite` is embedded with its hash and its records are those of its
