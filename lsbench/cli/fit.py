@@ -38,13 +38,21 @@ def _data(args: argparse.Namespace, split: str, size: int, path: str | None,
 
 
 def _check_out(args: argparse.Namespace, target: Path) -> None:
-    """Refuse, before any training, an --out that is a file or whose checkpoint folder
-    ``target`` (replaced as a whole by the save) holds an input of this fit."""
+    """Refuse, before any training, an --out that is a file, whose checkpoint folder
+    ``target`` (replaced as a whole by the save) holds an input of this fit, or that
+    resolves outside --out (a symbolic link out of it, as ``run`` refuses)."""
+    import os
+
     from lsbench.cli.outputs import check_output_folder
 
     inputs = [("--train", args.train), ("--val", args.val), ("--data", args.data),
               *(("--plugin", plugin) for plugin in args.plugins)]
     check_output_folder(args.out, "--out", inputs=inputs, written=[target])
+    root, real = Path(os.path.realpath(args.out)), Path(os.path.realpath(target))
+    if root not in real.parents:
+        raise InputError(f"--out {args.out}: the checkpoint folder {target} resolves to "
+                         f"{real}, outside {args.out}: refused (replace the link with a "
+                         "folder)", argument="--out", value=str(args.out))
 
 
 def run(args: argparse.Namespace) -> int:
