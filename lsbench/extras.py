@@ -1,13 +1,14 @@
 """The optional dependencies of lsbench, and the one message that names the missing one.
 
 ``pip install lsbench`` gives the numeric core (the exact solver, the numeric
-approximators, the tasks, the store). Three groups of features need a heavy package
+approximators, the tasks, the store). Four groups of features need a heavy package
 that is an extra of the distribution (``[project.optional-dependencies]``):
 
 - ``learned`` (torch): the learned approximators, ``torch_forward`` and the gradient
   attack of the Lipschitz task;
 - ``dask`` (distributed): ``lsbench run --executor dask``;
-- ``publish`` (matplotlib): the figures of ``lsbench publish`` and ``simulate --plot``.
+- ``publish`` (matplotlib): the figures of ``lsbench publish`` and ``simulate --plot``;
+- ``neuralop`` (neuraloperator): the ``neuralop-fno`` approximator.
 
 Those packages are imported inside the functions that use them, so a missing one
 surfaces as a :class:`ModuleNotFoundError` when a feature is used, not on
@@ -33,6 +34,7 @@ EXTRAS: Mapping[str, str] = MappingProxyType({
     "distributed": "dask",
     "dask": "dask",
     "matplotlib": "publish",
+    "neuralop": "neuralop",
 })
 DISTRIBUTION = "lsbench"
 

@@ -126,6 +126,8 @@ class TorchApproximator(Approximator):
     # default: on a shared 2-core machine a second thread made training steps 5 to 50
     # times slower (threads spin at every barrier while the other core is busy).
     threads: int | None = 1
+    # The validation score that picks the epoch kept: "mse" (the training loss) or "mae".
+    select_on: ClassVar[Literal["mse", "mae"]] = "mse"
 
     options: LearnedOptions
 
@@ -193,8 +195,9 @@ class TorchApproximator(Approximator):
         """Train from scratch on ``train`` (early stopping on ``val``); returns ``self``.
 
         Deterministic given the options' seed, the data and ``threads`` (torch
-        intra-op threads during the fit; default :attr:`threads`). ``progress`` shows a
-        bar with the losses.
+        intra-op threads during the fit; default :attr:`threads`). ``progress`` shows the
+        epoch and the losses as it goes: a bar on a terminal, else a line every few
+        seconds (:func:`~lsbench.learned.training.train_model`).
         """
         import torch
 
@@ -217,7 +220,8 @@ class TorchApproximator(Approximator):
                              lr=self.options.lr, weight_decay=self.options.weight_decay,
                              patience=budget.patience if val is not None else None,
                              seed=self.options.seed, threads=threads, progress=progress,
-                             description=f"fit {self.name}", lbfgs_steps=budget.lbfgs_steps)
+                             description=f"fit {self.name}", lbfgs_steps=budget.lbfgs_steps,
+                             select=self.select_on)
         with torch.random.fork_rng(devices=[]), torch_threads(threads):
             torch.manual_seed(self.options.seed)
             inputs, target = self._training_data(train, grid)

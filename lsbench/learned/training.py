@@ -15,10 +15,12 @@ and ``paper`` (section ``sec-sims``: 1,000 samples, 100 epochs).
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import Literal
 
 import torch
 from rich.console import Console
@@ -53,6 +55,12 @@ class TrainConfig:
     # Full-batch L-BFGS iterations after the AdamW epochs (0: none): a second-order polish
     # that small float64 networks can afford where first-order steps stall.
     lbfgs_steps: int = 0
+    # The validation score that picks the kept epoch: "mse" (the loss) or "mae" (the
+    # paper's released code keeps its best-validation-MAE checkpoint).
+    select: Literal["mse", "mae"] = "mse"
+    # Where stderr is not a terminal, progress is one line per epoch at most this often
+    # (seconds), the first and last epoch always.
+    log_interval_s: float = 5.0
 
 
 @dataclass
@@ -101,26 +109,65 @@ def _cosine(total_steps: int) -> Callable[[int], float]:
     return lambda step: 0.5 * (1.0 + math.cos(math.pi * min(step, total_steps) / total_steps))
 
 
-def _mse(model: torch.nn.Module, inputs: Sequence[torch.Tensor], target: torch.Tensor,
-         batch_size: int) -> float:
-    """Mean squared error over a whole set, evaluated in chunks without gradients."""
+def _errors(model: torch.nn.Module, inputs: Sequence[torch.Tensor], target: torch.Tensor,
+            batch_size: int) -> tuple[float, float]:
+    """Mean squared and mean absolute error over a whole set, in chunks, without gradients."""
     model.eval()
-    total = 0.0
+    squared = absolute = 0.0
     with torch.no_grad():
         for start in range(0, target.shape[0], batch_size):
             chunk = slice(start, start + batch_size)
-            out = model(*(x[chunk] for x in inputs))
-            total += float(((out - target[chunk]) ** 2).sum())
-    return total / max(1, target.shape[0])
+            error = model(*(x[chunk] for x in inputs)) - target[chunk]
+            squared += float((error ** 2).sum())
+            absolute += float(error.abs().sum())
+    rows = max(1, target.shape[0])
+    return squared / rows, absolute / rows
 
 
-def _progress(config: TrainConfig) -> Progress:
-    return Progress(
-        TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-        TextColumn("loss {task.fields[loss]:.3e}  val {task.fields[val]:.3e}"),
-        TimeElapsedColumn(), console=Console(stderr=True), transient=True,
-        disable=not config.progress,
-    )
+def _mse(model: torch.nn.Module, inputs: Sequence[torch.Tensor], target: torch.Tensor,
+         batch_size: int) -> float:
+    """Mean squared error over a whole set, evaluated in chunks without gradients."""
+    return _errors(model, inputs, target, batch_size)[0]
+
+
+class _Reporter:
+    """Training progress on stderr: a bar with the losses on a terminal; elsewhere (a log
+    file, CI) one line per epoch at most every ``log_interval_s`` seconds."""
+
+    def __init__(self, config: TrainConfig) -> None:
+        self.config = config
+        self.lines = config.progress and not sys.stderr.isatty()
+        self.bar = Progress(
+            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+            TextColumn("loss {task.fields[loss]:.3e}  val {task.fields[val]:.3e}"),
+            TimeElapsedColumn(), console=Console(stderr=True), transient=True,
+            disable=not config.progress or self.lines)
+        self.start = time.perf_counter()
+        self.last: float | None = None
+
+    def __enter__(self) -> _Reporter:
+        self.bar.__enter__()
+        self.task = self.bar.add_task(self.config.description, total=self.config.epochs,
+                                      loss=math.nan, val=math.nan)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.bar.__exit__(None, None, None)
+
+    def epoch(self, epoch: int, result: TrainResult, last: bool) -> None:
+        val = result.val_loss[-1] if result.val_loss else math.nan
+        self.bar.update(self.task, advance=1, loss=result.train_loss[-1], val=val)
+        if not self.lines:
+            return
+        now = time.perf_counter()
+        if not (last or self.last is None or now - self.last >= self.config.log_interval_s):
+            return
+        self.last = now
+        shown = (f"  val {val:.3e} (best epoch {result.best_epoch + 1})" if result.val_loss
+                 else "")
+        print(f"{self.config.description}: epoch {epoch + 1}/{self.config.epochs}  train "
+              f"{result.train_loss[-1]:.3e}{shown}  {now - self.start:.0f} s",
+              file=sys.stderr, flush=True)
 
 
 def train_model(model: torch.nn.Module, inputs: Sequence[torch.Tensor], target: torch.Tensor,
@@ -130,8 +177,9 @@ def train_model(model: torch.nn.Module, inputs: Sequence[torch.Tensor], target: 
 
     ``inputs`` are tensors with the batch on their first axis; targets are already
     normalised. With ``val`` the weights of the epoch with the lowest validation MSE
-    are restored at the end, and training stops after ``patience`` epochs without a
-    new best. Returns the loss history; the model is modified in place.
+    (or MAE: ``config.select``) are restored at the end, and training stops after
+    ``patience`` epochs without a new best. Returns the loss history; the model is
+    modified in place. ``config.progress`` reports each epoch's losses (:class:`_Reporter`).
     """
     start = time.perf_counter()
     size = int(target.shape[0])
@@ -144,8 +192,7 @@ def train_model(model: torch.nn.Module, inputs: Sequence[torch.Tensor], target: 
     result = TrainResult()
     best = math.inf
     best_state = _snapshot(model)
-    with torch_threads(config.threads), _progress(config) as bar:
-        task = bar.add_task(config.description, total=config.epochs, loss=math.nan, val=math.nan)
+    with torch_threads(config.threads), _Reporter(config) as report:
         for epoch in range(config.epochs):
             model.train()
             running = 0.0
@@ -159,15 +206,16 @@ def train_model(model: torch.nn.Module, inputs: Sequence[torch.Tensor], target: 
             result.train_loss.append(running / size)
             score = result.train_loss[-1]
             if val is not None:
-                score = _mse(model, val[0], val[1], 1024)
-                result.val_loss.append(score)
+                mse, mae = _errors(model, val[0], val[1], 1024)
+                result.val_loss.append(mse)
+                score = mae if config.select == "mae" else mse
             if score < best:
                 best, result.best_epoch = score, epoch
                 if val is not None:
                     best_state = _snapshot(model)
-            bar.update(task, advance=1, loss=result.train_loss[-1],
-                       val=result.val_loss[-1] if val is not None else math.nan)
-            if config.patience is not None and epoch - result.best_epoch >= config.patience:
+            stop = config.patience is not None and epoch - result.best_epoch >= config.patience
+            report.epoch(epoch, result, last=stop or epoch == config.epochs - 1)
+            if stop:
                 result.stopped_early = True
                 break
         if config.lbfgs_steps:
@@ -201,8 +249,9 @@ def _polish(model: torch.nn.Module, inputs: Sequence[torch.Tensor], target: torc
     score = _mse(model, inputs, target, 4096)
     result.train_loss.append(score)
     if val is not None:
-        score = _mse(model, val[0], val[1], 4096)
-        result.val_loss.append(score)
+        mse, mae = _errors(model, val[0], val[1], 4096)
+        result.val_loss.append(mse)
+        score = mae if config.select == "mae" else mse
     if score < best and math.isfinite(score):
         result.best_epoch = len(result.train_loss) - 1
         return score
