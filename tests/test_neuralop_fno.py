@@ -13,14 +13,15 @@ pytest.importorskip("torch", reason="the learned extra (torch) is not installed"
 pytest.importorskip("neuralop", reason="the neuralop extra (neuraloperator) is not installed: "
                     "pip install 'lsbench[neuralop]'")
 
-from lsbench.data.datasets import load_split  # noqa: E402
-from lsbench.plugins import get_registry  # noqa: E402
-from lsbench.testing import check_approximator  # noqa: E402
-from lsbench_plugins.neuralop_fno import (  # noqa: E402
+from lsbench_plugins.neuralop_fno import (
     CONFIGURATIONS,
     NeuralopFNO,
     NeuralopFNOOptions,
 )
+
+from lsbench.data.datasets import load_split
+from lsbench.plugins import get_registry
+from lsbench.testing import check_approximator
 
 
 def test_defaults_are_the_papers_text_and_paper_code_its_entry_point() -> None:
