@@ -179,11 +179,15 @@ class MetricSpec:
     rank_on: str | None = None
 
     def __post_init__(self) -> None:
-        try:
-            printable(self.name)
-        except ValueError as exc:
-            raise InputError(f"MetricSpec.name {exc}: a metric's name is shown on every "
-                             "board", argument="MetricSpec.name", value=self.name) from None
+        # Every text a declaration gives reaches the boards (README, HTML, terminal, md).
+        for attribute in ("name", "title", "unit", "help", "headline_title"):
+            value = getattr(self, attribute)
+            try:
+                printable(value)
+            except ValueError as exc:
+                raise InputError(f"MetricSpec.{attribute} {exc}: a metric's {attribute} is "
+                                 "shown on every board", argument=f"MetricSpec.{attribute}",
+                                 value=value) from None
 
     def column(self, split: str | None = None) -> str:
         """The column id (``split/name``, or ``name``) of this metric on ``split``

@@ -174,6 +174,8 @@ def _predict(model: Approximator, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> 
     out = model.predict(np.array(k), np.array(mu), np.array(a))
     if not isinstance(out, np.ndarray):
         _fail(f"predict returned {type(out).__name__}, not a numpy array")
+    if isinstance(out, np.ma.MaskedArray):  # its mask would hide NaNs from every check
+        _fail("predict returned a masked array, not a plain float64 array (numpy.ma.filled)")
     return out
 
 

@@ -7,7 +7,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from lsbench.errors import InputError
 
-__all__ = ["as_profile", "as_scalar_batch", "broadcast_profiles", "locate"]
+__all__ = ["as_profile", "as_scalar_batch", "broadcast_profiles", "locate", "refuse_masked"]
 
 FloatArray = NDArray[np.float64]
 
@@ -21,6 +21,16 @@ def locate(flat_index: int, shape: tuple[int, ...]) -> str:
     elif len(shape) > 2:
         where += f" of sample {tuple(int(i) for i in idx[:-1])}"
     return where
+
+
+def refuse_masked(name: str, values: object) -> None:
+    """Refuse a numpy masked array by name: its mask would be dropped silently (a NaN under
+    the mask then surfaces far away as a confusing non-finite value)."""
+    if isinstance(values, np.ma.MaskedArray):
+        raise InputError(f"{name} is a masked array ({int(np.ma.count_masked(values))} values "
+                         "masked); lsbench takes plain arrays: fill or drop the masked "
+                         "values first (numpy.ma.filled, numpy.ma.compressed)",
+                         argument=name, value="masked array")
 
 
 def _sample_word(index: tuple[int, ...]) -> str:
@@ -43,6 +53,7 @@ def as_profile(
     checks the shape only, for callers that check the values on the fly and come back
     here to word the error.
     """
+    refuse_masked(name, values)
     try:
         arr = np.asarray(values, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -82,6 +93,7 @@ def as_profile(
 
 def as_scalar_batch(name: str, values: ArrayLike) -> FloatArray:
     """Return a float64 array of scalars (any shape), checked finite."""
+    refuse_masked(name, values)
     try:
         arr = np.asarray(values, dtype=np.float64)
     except (TypeError, ValueError) as exc:

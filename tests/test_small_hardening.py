@@ -11,8 +11,15 @@ import sys
 import textwrap
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
+
+from lsbench.components import MetricSpec
+from lsbench.errors import InputError
+from lsbench.grid import age_grid
+from lsbench.operators import lotka_sharpe
 
 ROOT = Path(__file__).resolve().parents[1]
 LSBENCH = str(Path(sys.executable).with_name("lsbench"))
@@ -43,6 +50,14 @@ ATTACKS = textwrap.dedent('''
         def predict(self, k, mu, a):
             raise ValueError("\\x1b[2J\\x1b]0;owned\\x07" + "x" * 10_000_000)
 
+    class Masked(Approximator):
+        name = "sx-masked"
+        def predict(self, k, mu, a):
+            import numpy as np
+            z = lotka_sharpe(k, mu, a)
+            z[0] = np.nan
+            return np.ma.masked_invalid(z)
+
     class NoOptions(TaskOptions):
         pass
 
@@ -62,6 +77,7 @@ ATTACKS = textwrap.dedent('''
         register(Exact)
         register(BadStr)
         register(Huge)
+        register(Masked)
 
     @hookimpl
     def register_tasks(register):
@@ -143,3 +159,40 @@ def test_a_series_of_two_million_points_is_capped_where_it_is_recorded(attacked:
     done = lsbench("import", "curve-results.json", "--store", "back.sqlite", "--plugin",
                    "attacks.py", cwd=attacked)
     assert done.returncode == 0, done.stderr
+
+
+@pytest.mark.parametrize("text", [{"title": "a\x1b[31mred"}, {"help": "x\u202ey"},
+                                  {"unit": "s\x07"}, {"headline_title": "\x1b]0;t\x07"}])
+def test_a_metric_declaration_with_control_characters_is_refused(text: dict[str, str]
+                                                                 ) -> None:
+    [attribute] = text
+    with pytest.raises(InputError, match=f"MetricSpec.{attribute} .* U\\+00|U\\+202E"):
+        MetricSpec("m", **{"title": "t", **text})
+
+
+def test_a_masked_prediction_fails_its_cell_by_name(attacked: Path) -> None:
+    done = lsbench("check", "sx-masked", "--plugin", "attacks.py", "--format", "json",
+                   cwd=attacked)
+    assert done.returncode == 1, done.stderr[-2000:]
+    errors = [r["error"] for r in json.loads(done.stdout) if not r["passed"]]
+    assert errors and all("masked array" in e for e in errors), errors
+    done = lsbench("run", "--suite", "suite.json", "--plugin", "attacks.py", "--store",
+                   "m.sqlite", "--in-process", "--no-progress", "--approximator",
+                   "sx-masked", cwd=attacked)
+    assert done.returncode == 1, done.stderr[-2000:]
+    assert lsbench("export", "--suite", "suite.json", "--store", "m.sqlite", "--plugin",
+                   "attacks.py", "--out", "m.json", cwd=attacked).returncode == 0
+    [reason] = [r["reason"] for r in json.loads((attacked / "m.json").read_text())["records"]
+                if r["cell"]["approximator"] == "sx-masked"]
+    assert "masked array" in reason and "ValidationError" not in reason, reason
+
+
+@pytest.mark.parametrize("argument", ["k", "mu"])
+def test_a_masked_profile_is_refused_by_name(argument: str) -> None:
+    grid = age_grid(1.0, 41)
+    profiles: dict[str, Any] = {"k": np.ones(41), "mu": np.full(41, 0.1)}
+    values = profiles[argument].copy()
+    values[2] = np.nan
+    profiles[argument] = np.ma.masked_invalid(values)
+    with pytest.raises(InputError, match=f"{argument} is a masked array"):
+        lotka_sharpe(profiles["k"], profiles["mu"], grid.a)

@@ -120,6 +120,9 @@ def checked_predict(approximator: Approximator, k: FloatArray, mu: FloatArray,
     expected = (k.shape[0],)
     if not isinstance(out, np.ndarray):
         raise PluginError(f"{name}.predict returned {type(out).__name__}, not a numpy array")
+    if isinstance(out, np.ma.MaskedArray):  # its mask would hide NaNs from the checks below
+        raise PluginError(f"{name}.predict returned a masked array; return a plain float64 "
+                          "array (numpy.ma.filled)")
     if out.shape != expected:
         raise PluginError(f"{name}.predict returned shape {out.shape}, expected {expected}")
     if out.dtype != np.float64:
