@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Callable
+from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, ClassVar
 
@@ -93,3 +94,108 @@ def test_a_context_without_scenarios_is_refused() -> None:
     with pytest.raises(TypeError, match="scenarios"):
         TaskContext(suite=suite, task=TaskSpec(name="accuracy"),  # type: ignore[call-arg]
                     approximator=ApproximatorSpec(name="newton"), splits={})
+
+
+# -- the faces that read declarations take --plugin -----------------------------------------
+
+GAP_PLUGIN = '''
+from typing import Any
+
+import numpy as np
+
+from lsbench.components import Metric
+from lsbench.hookspecs import hookimpl
+from lsbench.tasks import MetricSpec, TaskBase, TaskOptions, checked_predict
+
+
+class GapTask(TaskBase[TaskOptions]):
+    name = "gap-demo"
+    version = "1"
+    Options = TaskOptions
+    metrics = (
+        MetricSpec("worst_gap", "worst gap", unit="1/time", primary=True, split="test"),
+        MetricSpec("a_spread", "spread", unit="1/time", split="test"),
+        MetricSpec("internal", "internal", unit="1", split="test", board=False),
+    )
+
+    def run(self, approximator: Any, context: Any, seed: int) -> list[Metric]:
+        a, k, mu, zeta = context.cases("test")
+        gap = float(np.max(np.abs(checked_predict(approximator, k, mu, a) - zeta)))
+        # a_spread ranks the rows the other way round, and is the first directed column by
+        # name: what a board that lacks the declarations ranks by.
+        return [Metric(name="worst_gap", value=gap, unit="1/time", split="test"),
+                Metric(name="a_spread", value=1.0 / (1.0 + gap), unit="1/time", split="test"),
+                Metric(name="internal", value=1.0, split="test")]
+
+
+@hookimpl
+def register_tasks(register: Any) -> None:
+    register(GapTask)
+'''
+GAP_SUITE = {
+    "name": "gaps", "reference": "newton", "seeds": [0],
+    "dataset": {"seed": 0, "n": 101, "splits": {"test": {"size": 12}}, "train_split": None,
+                "val_split": None},
+    "approximators": [{"name": "newton"}, {"name": "chebyshev"}, {"name": "euler-lotka"}],
+    "tasks": [{"name": "gap-demo"}],
+}
+
+
+@pytest.fixture(scope="module")
+def gap_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    import json
+
+    from lsbench.cli import main
+
+    folder = tmp_path_factory.mktemp("gaps")
+    plugin, suite, store = folder / "gap_demo.py", folder / "gaps.json", folder / "s.sqlite"
+    plugin.write_text(GAP_PLUGIN)
+    suite.write_text(json.dumps(GAP_SUITE))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("LSBENCH_DATA", str(folder / "data"))
+        assert main(["run", "--suite", str(suite), "--plugin", str(plugin), "--store",
+                     str(store), "--in-process", "--no-progress"]) == 0
+    return plugin, store
+
+
+def _json(capsys: pytest.CaptureFixture[str], argv: list[str]) -> Any:
+    import json
+
+    from lsbench.cli import main
+
+    capsys.readouterr()
+    assert main(argv) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_leaderboard_ranks_a_plugins_task_by_its_declared_primary_with_plugin(
+        gap_run: tuple[Path, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    plugin, store = gap_run
+    argv = ["leaderboard", "--store", str(store), "--format", "json"]
+
+    def ranked(rows: list[dict[str, Any]]) -> list[str]:
+        return [row["approximator"] for row in rows
+                if row.get("task") == "gap-demo" and row.get("rank") is not None]
+
+    # By the worst gap, lower first; without the declarations, by the spread.
+    assert ranked(_json(capsys, [*argv, "--plugin", str(plugin)])) == ["chebyshev",
+                                                                        "euler-lotka"]
+    assert ranked(_json(capsys, argv)) == ["euler-lotka", "chebyshev"]
+
+
+def test_publish_and_compare_read_a_plugins_declarations_with_plugin(
+        gap_run: tuple[Path, Path], capsys: pytest.CaptureFixture[str],
+        tmp_path: Path) -> None:
+    from lsbench.cli import main
+
+    plugin, store = gap_run
+    assert main(["publish", "--store", str(store), "--out", str(tmp_path / "out"),
+                 "--plugin", str(plugin)]) == 0
+    readme = (tmp_path / "out" / "gaps" / "README.md").read_text()
+    assert "| worst gap |" in readme and "ranked by worst gap" in readme
+    argv = ["compare", "--store", str(store), "--a", "chebyshev", "--b", "euler-lotka",
+            "--format", "json"]
+    # The board's columns, as the task declares them: `internal` is stored, not shown.
+    declared = {row["metric"] for row in _json(capsys, [*argv, "--plugin", str(plugin)])}
+    assert declared == {"test/worst_gap", "test/a_spread"}
+    assert "test/internal" in {row["metric"] for row in _json(capsys, argv)}

@@ -6,7 +6,12 @@ import argparse
 import sys
 from typing import Any
 
-from lsbench.cli.options import add_format_argument, add_store_argument, output_format
+from lsbench.cli.options import (
+    add_format_argument,
+    add_plugin_argument,
+    add_store_argument,
+    output_format,
+)
 
 __all__ = ["register"]
 
@@ -22,6 +27,7 @@ def register(subparsers: Any) -> None:
                         help="per approximator, only the configuration run last (else one "
                              "row per configuration)")
     add_format_argument(parser)
+    add_plugin_argument(parser)
     parser.set_defaults(handler=handle)
 
 
@@ -41,7 +47,7 @@ def handle(args: argparse.Namespace) -> int:
     records = load_records(path, suite=args.suite, task=args.task)
     if fmt in ("md", "csv"):  # tables escape themselves, JSON escapes control characters
         records = safe_records(records)
-    registry = get_registry()
+    registry = get_registry(args.plugins)
     declarations = registry.metric_declarations()
     rows = board_rows(records, declarations, latest=args.latest)
     if not rows:
