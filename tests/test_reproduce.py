@@ -104,8 +104,9 @@ def copy_board(board: Path, tmp_path: Path) -> Callable[..., Path]:
 
 def reproduce(folder: Path, *flags: str,
               capsys: pytest.CaptureFixture[str]) -> tuple[int, dict[str, Any]]:
+    # The board ships krr-laplace's seed 0 only: its seed 1 is skipped, and accepted.
     code = main(["reproduce", str(folder), "--in-process", "--quiet", "--format", "json",
-                 *flags])
+                 "--allow-skip", *flags])
     return code, json.loads(capsys.readouterr().out)
 
 

@@ -3,10 +3,12 @@
 The cells that run without training (numeric approximators, and learned ones from the
 board's ``checkpoints/``) run into a scratch store (:mod:`lsbench.execution.reproduce`);
 every published metric value and per-case array is then compared with the reproduced
-one within the tolerance its task declares (:mod:`lsbench.report.reproduce`). Above the
-table: the machine that made the board and the one reproducing it. Exit code 0 when
-everything is within tolerance, 1 when something is not (or a cell failed here), 2 for
-bad input.
+one within the tolerance its task declares (:mod:`lsbench.report.reproduce`). The first
+line says how many of the board's rows were checked and how many skipped (a learned
+row without its checkpoint would need training); above the table, the machine that
+made the board and the one reproducing it. Exit code 0 when everything is within
+tolerance and nothing was skipped (``--allow-skip``: skipped rows are accepted), 1 when
+something is not (a cell failed here, or a row was skipped), 2 for bad input.
 """
 
 from __future__ import annotations
@@ -40,8 +42,9 @@ def register(subparsers: Any) -> None:
         "the board's checkpoints/ (learned cells without one are listed as skipped). "
         "Compare every published metric value and per-case array with the reproduced one, "
         "within the tolerance each task declares for it (timings and memory are reported, "
-        "never judged). Exit code 0 when everything is within tolerance, 1 otherwise, 2 "
-        "for bad input.")
+        "never judged). The first line says how many rows were checked and skipped. Exit "
+        "code 0 when everything is within tolerance and no row was skipped, 1 otherwise "
+        "(--allow-skip: skipped rows do not fail it), 2 for bad input.")
     parser.add_argument("folder", metavar="DIR",
                         help="the board's folder: results.json and, if any, checkpoints/")
     parser.add_argument("--suite", metavar="NAME|FILE",
@@ -62,6 +65,9 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--store", metavar="PATH",
                         help="keep the reproduced results in this store (its cells are "
                              "recomputed) [default: a scratch store, deleted afterwards]")
+    parser.add_argument("--allow-skip", action="store_true",
+                        help="exit 0 although rows were skipped (learned rows whose "
+                             "checkpoint the board does not ship) [default: exit 1]")
     add_plugin_argument(parser)
     add_quiet_argument(parser)
     add_format_argument(parser)
@@ -117,6 +123,28 @@ def _note(plan: Plan) -> str:
     return "; ".join(parts)
 
 
+def coverage(plan: Plan) -> tuple[list[str], list[str]]:
+    """The board rows (configuration labels) the reproduction checks, and those it skips
+    a seed of, each sorted."""
+    checked = sorted({c.info.row_name for c in plan.cells})
+    skipped = sorted({row for row, _, _ in plan.skipped})
+    return checked, skipped
+
+
+def headline(args: argparse.Namespace, plan: Plan) -> str:
+    """The first line: how many rows were checked and skipped, and what that means for
+    the exit code."""
+    checked, skipped = coverage(plan)
+    line = (f"reproduce {args.folder}: {len(checked)} row{'s' * (len(checked) != 1)} "
+            f"checked, {len(skipped)} skipped")
+    if not skipped:
+        return line
+    seeds = ", ".join(f"{row} seed {seed}" for row, seed, _ in plan.skipped)
+    verdict = ("accepted (--allow-skip)" if args.allow_skip else
+               "exit code 1; --allow-skip accepts them")
+    return f"{line} ({seeds}: learned, no checkpoint in the board): {verdict}"
+
+
 def _title(args: argparse.Namespace, done: Reproduction, rows: list[MetricRow]) -> str:
     bad = [r for r in rows if r.judged and not r.ok]
     verdict = (f"{len(bad)} of {len(rows)} metrics out of tolerance" if bad else
@@ -129,7 +157,10 @@ def _payload(args: argparse.Namespace, done: Reproduction, exit_code: int,
              tables: list[Table], checks: list[Check]) -> dict[str, Any]:
     machines, comparison = tables
     plan = done.plan
+    checked, skipped = coverage(plan)
     return {"board": str(args.folder), "suite": plan.suite.name, "exit_code": exit_code,
+            "rows_checked": len(checked), "rows_skipped": len(skipped),
+            "allow_skip": bool(args.allow_skip),
             "seconds": done.seconds, "cells": len(plan.cells), "failed_cells": [
                 {"cell": cell.label(), "reason": reason}
                 for cell, reason in done.summary.failures],
@@ -143,6 +174,7 @@ def _payload(args: argparse.Namespace, done: Reproduction, exit_code: int,
 
 def handle(args: argparse.Namespace) -> int:
     from lsbench.api import check_run_options
+    from lsbench.execution.reproduce import Terminated
     from lsbench.plugins import get_registry
     from lsbench.render import render_tables, terminal_escape
     from lsbench.report.reproduce import (
@@ -155,12 +187,17 @@ def handle(args: argparse.Namespace) -> int:
 
     check_run_options(workers=args.workers, in_process=args.in_process)
     fmt = output_format(args)
-    done = _reproduce(args)
+    try:
+        done = _reproduce(args)
+    except Terminated:  # the scratch folder is gone already: only the exit code is left
+        print("lsbench reproduce: terminated (SIGTERM)", file=sys.stderr)
+        return Terminated.code
     # The tolerances of the tasks as the plugins that reproduced them declare them.
     checks = compare(done.published, done.records,
                      get_registry(args.plugins).metric_declarations())
     rows = summarise(checks)
-    exit_code = 1 if done.failed or any(r.judged and not r.ok for r in rows) else 0
+    skipped = bool(done.plan.skipped) and not args.allow_skip
+    exit_code = 1 if (done.failed or skipped or any(r.judged and not r.ok for r in rows)) else 0
     tables = [machine_table(machines(done.published or done.plan.published, done.records)),
               comparison_table(rows, _title(args, done, rows), _note(done.plan))]
     for cell, reason in done.summary.failures:
@@ -171,5 +208,9 @@ def handle(args: argparse.Namespace) -> int:
                                     default=str) + "\n")
     else:
         shown = tables if fmt != "csv" else tables[1:]
+        if fmt != "csv":  # CSV stays one table a reader can parse
+            sys.stdout.write(terminal_escape(headline(args, done.plan)) + "\n\n")
         sys.stdout.write(render_tables(shown, fmt, width=terminal_width()))
+    if fmt == "csv":  # JSON has rows_checked and rows_skipped
+        print(terminal_escape(headline(args, done.plan)), file=sys.stderr)
     return exit_code

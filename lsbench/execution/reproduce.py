@@ -16,16 +16,29 @@ the board and the one reproducing it. The suite is the one given (``--suite``), 
 board's own ``suite.json`` when the folder has one, else the shipped suite of the
 board's name; each cell's approximator options and key inputs must be the ones the
 board recorded. Reproducing never trains and never writes into the board's folder.
+
+A board is not trusted: of a checkpoint folder only the regular files its manifest
+names are copied (``checkpoint.json`` and the weights it describes; a checkpoint without
+a manifest, every file it holds), each opened without following a link; a symbolic
+link, FIFO, device or folder there, or a checkpoint folder that is itself a link, is
+refused with one line. The scratch folder (``lsbench-reproduce-*`` in the temporary
+directory) goes on every way out, a SIGTERM included.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
 import shutil
+import signal
+import stat
 import tempfile
+import threading
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 from lsbench.errors import InputError
@@ -38,12 +51,17 @@ from lsbench.storage.records import FailureRecord, Record, ResultsFile
 from lsbench.storage.store import Store
 from lsbench.suites import Suite, load_suite, shipped_suites
 
-__all__ = ["Board", "Plan", "Reproduction", "board_suite", "cell_id", "plan_reproduction",
-           "read_board", "record_id", "reproduce", "selected_records"]
+__all__ = ["Board", "Plan", "Reproduction", "Terminated", "board_suite", "cell_id",
+           "checkpoint_files", "plan_reproduction", "read_board", "record_id", "reproduce",
+           "selected_records"]
 
 # (task, row label, seed): how a reproduced cell finds its published counterpart.
 CellId = tuple[str, str, int]
 _RUNNER_MARK = ".lsbench-run"  # a runner-written checkpoint may be refitted: never copied
+# A torch checkpoint's manifest and the weights it describes (lsbench.learned.checkpoints'
+# MANIFEST and WEIGHTS, named here because that module imports torch).
+_MANIFEST = "checkpoint.json"
+_WEIGHTS = "weights.pt"
 
 
 @dataclass(frozen=True)
@@ -139,14 +157,68 @@ def selected_records(board: Board, *, tasks: Sequence[str] | None = None,
     return records
 
 
+def _what(mode: int) -> str:
+    """What a file of ``mode`` (``os.lstat``) is, in words."""
+    for test, name in ((stat.S_ISLNK, "a symbolic link"), (stat.S_ISFIFO, "a FIFO"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISSOCK, "a socket"), (stat.S_ISDIR, "a folder")):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def _refuse(path: Path, what: str) -> InputError:
+    return InputError(f"checkpoint file {path} is {what}: refused (a published checkpoint "
+                      "holds regular files only)", argument="DIR", value=str(path))
+
+
 def _checkpoint_of(board: Board, cell: Cell) -> Path | None:
+    """The board's checkpoint folder of ``cell``, or None; a folder on the way that is a
+    symbolic link (or anything but a folder) is refused, never followed."""
     if board.checkpoints is None:
         return None
     folder = checkpoint_path(board.checkpoints, cell.info.row_name, cell.seed)
+    for part in (board.checkpoints, folder.parent, folder):
+        try:
+            mode = os.lstat(part).st_mode
+        except OSError:
+            return None
+        if not stat.S_ISDIR(mode):
+            raise _refuse(part, _what(mode))
     try:
-        return folder if folder.is_dir() and any(folder.iterdir()) else None
+        return folder if any(folder.iterdir()) else None
     except OSError:
         return None
+
+
+def checkpoint_files(folder: Path) -> list[str]:
+    """The names of the files a checkpoint folder consists of: those its manifest names
+    (``checkpoint.json`` and the weights), else every entry but the runner's mark; each
+    must be a regular file, not a link (:class:`InputError` names the first that is
+    not)."""
+    names = sorted(n for n in os.listdir(folder) if n != _RUNNER_MARK)
+    if _MANIFEST in names:
+        names = [n for n in (_MANIFEST, _WEIGHTS) if n in names]
+    for name in names:
+        mode = os.lstat(folder / name).st_mode
+        if not stat.S_ISREG(mode):
+            raise _refuse(folder / name, _what(mode))
+    return names
+
+
+def _copy_regular(source: Path, target: Path) -> None:
+    """Copy ``source`` to ``target`` if it is, when opened, a regular file that is not a
+    link (a link swapped in after the listing is refused too)."""
+    try:
+        fd = os.open(source, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except OSError as exc:
+        raise _refuse(source, f"unreadable ({exc.strerror or exc})") from None
+    with os.fdopen(fd, "rb") as reader:
+        mode = os.fstat(reader.fileno()).st_mode
+        if not stat.S_ISREG(mode):
+            raise _refuse(source, _what(mode))
+        with open(target, "xb") as writer:
+            shutil.copyfileobj(reader, writer)
 
 
 def _same_configuration(cell: Cell, record: Record, task_spec: dict[str, Any]) -> None:
@@ -196,8 +268,12 @@ _ABSENT = _Absent()
 
 def _copy_checkpoint(source: Path, scratch: Path, cell: Cell) -> None:
     target = checkpoint_path(scratch, cell.info.row_name, cell.seed)
-    if not target.exists():
-        shutil.copytree(source, target, ignore=shutil.ignore_patterns(_RUNNER_MARK))
+    if target.exists():
+        return
+    names = checkpoint_files(source)
+    target.mkdir(parents=True)
+    for name in names:
+        _copy_regular(source / name, target / name)
 
 
 def _narrowed(suite: Suite, splits: Sequence[str] | None, tasks: Sequence[str] | None
@@ -323,7 +399,8 @@ def reproduce(folder: str | Path | Board, *, suite: str | Path | Suite | None = 
     board = folder if isinstance(folder, Board) else read_board(folder)
     made_by = suite if isinstance(suite, Suite) else board_suite(board, suite)
     executor = SequentialExecutor() if in_process else ProcessExecutor(workers, plugin_paths)
-    with tempfile.TemporaryDirectory(prefix="lsbench-reproduce-") as scratch:
+    with _terminated_as_exit(), tempfile.TemporaryDirectory(
+            prefix="lsbench-reproduce-") as scratch:
         plan = plan_reproduction(board, made_by, Path(scratch) / "checkpoints", tasks=tasks,
                                  approximators=approximators, splits=splits,
                                  plugin_paths=plugin_paths)
@@ -338,3 +415,30 @@ def reproduce(folder: str | Path | Board, *, suite: str | Path | Suite | None = 
             records = [r for r in opened.records(suite=made_by.name) if r.cell.key() in keys]
     return Reproduction(plan=plan, summary=summary, records=records,
                         seconds=time.perf_counter() - start)
+
+
+class Terminated(BaseException):
+    """A SIGTERM delivered while reproducing. Not an :class:`Exception`, nor the
+    ``SystemExit`` a plugin's failure is recognised by, so that no handler of plugin
+    failures takes it for one: it unwinds to the command, which exits 143."""
+
+    code = 128 + signal.SIGTERM
+
+
+@contextlib.contextmanager
+def _terminated_as_exit() -> Iterator[None]:
+    """While reproducing, a SIGTERM unwinds (:class:`Terminated`), so that the scratch
+    folder and the workers are cleaned up as on any other way out; the previous handler
+    is restored after. Only the main thread can set a handler: off it, nothing changes."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def terminate(signum: int, frame: FrameType | None) -> None:
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
