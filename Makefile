@@ -43,12 +43,13 @@ check: test test-slow reproduce-check
 # torch's MKL and oneDNN kernels to another instruction set. The paper board's accuracy
 # cells run from its checkpoints under both; the quick board's numeric cells (no cost
 # task: it only measures the machine) with the JIT off, the adaptive task included for the
-# four numeric rows (the learned ones would be refitted: quick ships no checkpoints).
+# four numeric rows (the learned ones would be refitted: quick ships no checkpoints, so
+# its learned rows are skipped there, which --allow-skip accepts).
 REPRODUCE = $(BIN)/lsbench reproduce --quiet --format md --workers 2
 reproduce-check: $(STAMP)
 	data=$$(mktemp -d) && trap 'rm -rf "$$data"' EXIT && \
 	LSBENCH_NO_JIT=1 LSBENCH_DATA="$$data" $(REPRODUCE) leaderboards/paper --task accuracy && \
-	LSBENCH_NO_JIT=1 LSBENCH_DATA="$$data" $(REPRODUCE) leaderboards/quick \
+	LSBENCH_NO_JIT=1 LSBENCH_DATA="$$data" $(REPRODUCE) leaderboards/quick --allow-skip \
 		--task accuracy --task lipschitz --task closed-loop && \
 	LSBENCH_NO_JIT=1 LSBENCH_DATA="$$data" $(REPRODUCE) leaderboards/quick \
 		--task adaptive --approximator newton --approximator euler-lotka \
