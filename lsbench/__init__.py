@@ -5,7 +5,8 @@ the theory constants (:mod:`lsbench.theory`), the approximator contract and regi
 (:mod:`lsbench.approximator`, :mod:`lsbench.plugins`), the closed loop
 (:mod:`lsbench.control`), and the suite runner, store and publishing
 (:mod:`lsbench.execution`, :mod:`lsbench.storage`, :mod:`lsbench.report`), and the
-results API on pandas (:mod:`lsbench.api`: ``run_suite``, ``results``, ``board``). A name's
+results API on pandas (:mod:`lsbench.api`: ``run_suite``, ``results``, ``board``,
+``per_case``). A name's
 module is imported on first access, so ``import lsbench`` (and ``import
 lsbench.approximator``, which a plugin needs) loads no scipy, torch or matplotlib.
 """
@@ -42,7 +43,7 @@ _EXPORTS: dict[str, str] = {
     "publish": "lsbench.report.publish",
     "expand": "lsbench.execution.plan",
     # The high-level API (pandas loads inside these functions, not here).
-    **dict.fromkeys(("board", "results", "run_suite"), "lsbench.api"),
+    **dict.fromkeys(("board", "per_case", "results", "run_suite"), "lsbench.api"),
     "Store": "lsbench.storage.store",
     **dict.fromkeys(("Suite", "load_suite"), "lsbench.suites"),
     **dict.fromkeys(
@@ -96,6 +97,7 @@ __all__ = [
     "net_reproduction",
     "nominal_controller",
     "paper_envelopes",
+    "per_case",
     "pi0",
     "publish",
     "raised_fertility_domain",
@@ -115,7 +117,7 @@ __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
 
 
 if TYPE_CHECKING:
-    from lsbench.api import board, results, run_suite
+    from lsbench.api import board, per_case, results, run_suite
     from lsbench.approximator import Approximator, ApproximatorOptions, NotFittedError
     from lsbench.control import (
         ClosedLoopMetrics,

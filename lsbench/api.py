@@ -5,6 +5,8 @@
   with the cell's configuration and provenance columns;
 - :func:`board`: the leaderboard rows as a DataFrame (one row per suite, task and
   approximator, one column per metric), the rows ``lsbench leaderboard`` prints;
+- :func:`per_case`: the per-case values the aggregates rest on, one row per case (a
+  long frame, for a per-case plot or a test of one's own);
 - :func:`board_rows` and :func:`load_records`: the same, as the library's objects.
 
 pandas is imported inside the functions that return DataFrames: ``import lsbench``
@@ -35,7 +37,7 @@ if TYPE_CHECKING:
     Record = MetricRecord | FailureRecord
 
 __all__ = ["board", "board_rows", "check_run_options", "load_records", "make_executor",
-           "results", "run_suite"]
+           "per_case", "results", "run_suite", "series"]
 
 
 @contextmanager
@@ -62,17 +64,20 @@ def load_records(store: Store | str | Path | None = None, *, suite: str | None =
 
 def board_rows(store: Store | str | Path | None = None, *, suite: str | None = None,
                task: str | None = None, latest: bool = False,
-               registry: Registry | None = None) -> list[BoardRow]:
+               registry: Registry | None = None,
+               plugins: Sequence[str | Path] = ()) -> list[BoardRow]:
     """The leaderboard rows of ``store`` (what ``lsbench leaderboard`` shows).
 
     ``latest`` keeps, per approximator, only the configuration run last. Each task's
-    board is the one its declared metrics describe, read from ``registry`` (default:
-    :func:`lsbench.plugins.get_registry`).
+    board is the one its declared metrics describe, read from ``registry``; without one,
+    from the registry of the installed plugins and the ``plugins`` files, as
+    ``lsbench leaderboard --plugin`` builds it (:func:`lsbench.plugins.get_registry`).
     """
     from lsbench.plugins import get_registry
     from lsbench.report.leaderboard import board_rows as rows_of
 
-    declarations = (registry if registry is not None else get_registry()).metric_declarations()
+    declarations = (registry if registry is not None
+                    else get_registry(plugins)).metric_declarations()
     return rows_of(load_records(store, suite=suite, task=task), declarations, latest=latest)
 
 
@@ -129,20 +134,95 @@ def results(store: Store | str | Path | None = None, *, suite: str | None = None
     return frame.astype({"value": "float64"})
 
 
+def series(store: Store | str | Path | None = None, *, metric: str = "train_loss",
+           suite: str | None = None, task: str | None = None) -> pd.DataFrame:
+    """The series of metric ``metric`` (default ``train_loss``: the cost task's per-epoch
+    training history) as a tidy DataFrame: one row per point, with the cell's ``suite``,
+    ``task``, ``approximator``, ``label``, ``seed`` and ``split``, then one column per
+    named array of the series (for ``train_loss``: ``epoch``, ``train_loss`` and
+    ``val_loss``, normalised MSEs). Records of the metric without a series give no rows.
+    """
+    import pandas as pd
+
+    from lsbench.storage.records import MetricRecord
+
+    rows: list[dict[str, Any]] = []
+    for record in load_records(store, suite=suite, task=task):
+        if not isinstance(record, MetricRecord) or record.metric.name != metric:
+            continue
+        arrays = record.metric.series or {}
+        cell = record.cell
+        head = {"suite": cell.suite, "task": cell.task, "approximator": cell.approximator,
+                "label": cell.row_name, "seed": cell.seed, "split": record.metric.split}
+        length = len(next(iter(arrays.values()), ()))
+        rows.extend(head | {name: values[i] for name, values in arrays.items()}
+                    for i in range(length))
+    return pd.DataFrame(rows, columns=None if rows else
+                        ["suite", "task", "approximator", "label", "seed", "split"])
+
+
+def per_case(store: Store | str | Path | None = None, *, suite: str | None = None,
+             task: str | None = None, split: str | None = None,
+             metric: str | None = None) -> pd.DataFrame:
+    """The per-case values of the latest results as a long DataFrame: one row per case.
+
+    A task stores the values each aggregate rests on with one metric per kind (the
+    accuracy task: ``abs_error`` = |ζ̂ − ζ| per case, in 1/time, on ``mae``; the signed
+    error on ``bias``; 0/1 on ``frac_within_1e-3``). Columns: ``suite``, ``task``,
+    ``label`` (the configuration's row name), ``approximator``, ``reference``, ``seed``,
+    ``split``, ``metric`` (the name it is stored on), ``kind``, ``case`` (the case's
+    index in its split, int64), ``value`` (float64, NaN where the case was not measured),
+    ``unit`` and ``cell_key``. ``split`` and ``metric`` select, like ``suite`` and
+    ``task``; records without per-case values give no rows.
+    """
+    import numpy as np
+    import pandas as pd
+
+    from lsbench.storage.records import MetricRecord
+
+    parts = []
+    for record in load_records(store, suite=suite, task=task):
+        if not isinstance(record, MetricRecord) or record.metric.per_case is None:
+            continue
+        m, cell, cases = record.metric, record.cell, record.metric.per_case
+        if (split is not None and m.split != split) or (metric is not None
+                                                        and m.name != metric):
+            continue
+        values = cases.values()
+        parts.append(pd.DataFrame({
+            "suite": cell.suite, "task": cell.task, "label": cell.row_name,
+            "approximator": cell.approximator, "reference": cell.reference,
+            "seed": cell.seed, "split": m.split, "metric": m.name, "kind": cases.kind,
+            "case": np.arange(values.size, dtype=np.int64), "value": values,
+            "unit": m.unit, "cell_key": cell.key()}))
+    if not parts:
+        dtypes = {"reference": "bool", "seed": "int64", "case": "int64", "value": "float64"}
+        return pd.DataFrame({name: pd.Series(dtype=dtypes.get(name, "object"))
+                             for name in PER_CASE_COLUMNS})
+    return pd.concat(parts, ignore_index=True)
+
+
+PER_CASE_COLUMNS: tuple[str, ...] = (
+    "suite", "task", "label", "approximator", "reference", "seed", "split", "metric",
+    "kind", "case", "value", "unit", "cell_key")
+
+
 def board(store: Store | str | Path | None = None, *, suite: str | None = None,
           task: str | None = None, latest: bool = False,
-          registry: Registry | None = None) -> pd.DataFrame:
+          registry: Registry | None = None,
+          plugins: Sequence[str | Path] = ()) -> pd.DataFrame:
     """The leaderboard rows as a DataFrame, ranked as on the leaderboard.
 
     One row per (suite, task, configuration): the row's fields (``rank``, ``label``:
     the row's name, the approximator's for an unswept one; ``kind``, ``status``,
     ``seeds``, ``failure`` …, ``options`` as JSON, like :func:`results`'s) then one
     float64 column per metric (``split/name``), NaN where a row lacks it. ``registry``
-    as for :func:`board_rows`.
+    and ``plugins`` as for :func:`board_rows`.
     """
     import pandas as pd
 
-    rows = board_rows(store, suite=suite, task=task, latest=latest, registry=registry)
+    rows = board_rows(store, suite=suite, task=task, latest=latest, registry=registry,
+                      plugins=plugins)
     flat = []
     for row in rows:
         data = row.model_dump(mode="python")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -79,7 +78,9 @@ def run(args: argparse.Namespace) -> int:
     budget = budgets.get(args.budget, DEFAULT_BUDGETS[args.budget])
     train = _data(args, "train", budget.train_size, args.train, registry)
     val = _data(args, "val", DEFAULT_BUDGETS["paper"].train_size // 5, args.val, registry)
-    progress = not args.quiet and sys.stderr.isatty()
+    # Epoch and losses on stderr as the fit goes: a bar on a terminal, else a line every
+    # few seconds (a log file, CI); --quiet silences it.
+    progress = not args.quiet
     start = time.perf_counter()
     with plugin_call(args.name, "fit"):
         fitted = fit_approximator(approximator, train, val=val, progress=progress)
@@ -102,7 +103,9 @@ def run(args: argparse.Namespace) -> int:
         summary |= {"epochs": len(history.train_loss), "best_epoch": history.best_epoch,
                     "train_loss": history.train_loss[-1],
                     "val_loss": history.val_loss[history.best_epoch] if history.val_loss
-                    else None}
+                    else None,
+                    "loss_history": {"train_loss": list(history.train_loss),
+                                     "val_loss": list(history.val_loss)}}
     if args.json:
         print(json.dumps(summary, sort_keys=True))
         return 0
@@ -114,7 +117,24 @@ def run(args: argparse.Namespace) -> int:
             value = summary[key]
             print(f"  {key:<13}{value:.4g}" if isinstance(value, float)
                   else f"  {key:<13}{value}")
+    if history is not None and history.train_loss:
+        print("\n".join(history_lines(history.train_loss, history.val_loss,
+                                       history.best_epoch)))
     return 0
+
+
+def history_lines(train: list[float], val: list[float], best: int, rows: int = 10) -> list[str]:
+    """The loss history (normalised MSE per epoch) as a small table: at most ``rows``
+    epochs, evenly spaced, the first, the best (marked) and the last included."""
+    count = len(train)
+    shown = sorted({0, best, count - 1,
+                    *(round(i * (count - 1) / max(rows - 1, 1)) for i in range(rows))})
+    lines = ["  loss history (normalised MSE)", "    epoch   train       val"]
+    for epoch in shown:
+        v = f"{val[epoch]:.3e}" if epoch < len(val) else "-"
+        mark = "  best" if epoch == best else ""
+        lines.append(f"    {epoch + 1:>5}   {train[epoch]:.3e}   {v}{mark}")
+    return lines
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

@@ -27,6 +27,19 @@ Metrics (the hardware is in every record's provenance):
   of its calls right after the approximator's: whatever else the machine does then
   slows both, so the ratio measures the two solvers, not the moment.
   ``exact_latency_batch1_s`` and ``exact_throughput_per_s`` are its own times;
+- intervals over the repeats (the machine's noise, which one number hides):
+  ``latency_batch1_low_s`` and ``latency_batch1_high_s``, the 25th and 75th percentiles
+  of the batch-1 calls; ``speedup_batch1_low`` and ``speedup_batch1_high``, those of the
+  per-pair ratios (each exact call over the approximator's call before it);
+  ``speedup_large_low`` and ``speedup_large_high``, the smallest and largest per-pair
+  ratio of the throughput calls (three by default: too few for percentiles). The
+  latency record carries every timed pair as its series (``latency_s``,
+  ``exact_latency_s``);
+- ``train_loss`` and ``val_loss``: for an approximator that records a training history
+  (``history`` with per-epoch ``train_loss`` and ``val_loss`` lists, as the torch ones
+  do), the normalised MSEs at the epoch kept (``best_epoch``); ``train_loss``'s series
+  holds the whole history (``epoch`` from 1, ``train_loss``, and ``val_loss`` when
+  there was a validation set), readable with :func:`lsbench.api.series`;
 - ``parameter_count``: when the approximator exposes one (an integer attribute or
   method ``parameter_count``, or a torch module in ``module``, ``model`` or ``net``);
 - ``device``: where predict ran, 1 on a CUDA device and 0 on the CPU, with the device's
@@ -71,6 +84,8 @@ _CHOSEN_BY_TIME = Tolerance(judged=False, why="chosen from measured times: repor
                                               "judged")
 _MACHINE = Tolerance(judged=False, why="where predict ran: the machine's, not the model's")
 _PARAMETERS = Tolerance(why="the model's parameter count: exact")
+_TRAINING = Tolerance(judged=False, why="a training loss: its last bits follow the machine's "
+                                        "float arithmetic over every step")
 
 
 class CostOptions(TaskOptions):
@@ -175,6 +190,23 @@ class CostTask(TaskBase[CostOptions]):
         MetricSpec("max_rss_bytes", "max RSS", "bytes", style="bytes", board=False,
                    tolerance=NOT_JUDGED),
         MetricSpec("device", "on CUDA", better="none", board=False, tolerance=_MACHINE),
+        MetricSpec("latency_batch1_low_s", "latency (batch 1), 25th percentile", "s",
+                   style="time", board=False, tolerance=NOT_JUDGED),
+        MetricSpec("latency_batch1_high_s", "latency (batch 1), 75th percentile", "s",
+                   style="time", board=False, tolerance=NOT_JUDGED),
+        MetricSpec("speedup_batch1_low", "speed-up (batch 1), 25th percentile",
+                   better="higher", board=False, tolerance=NOT_JUDGED),
+        MetricSpec("speedup_batch1_high", "speed-up (batch 1), 75th percentile",
+                   better="higher", board=False, tolerance=NOT_JUDGED),
+        MetricSpec("speedup_large_low", "speed-up (large batch), smallest", better="higher",
+                   board=False, tolerance=NOT_JUDGED),
+        MetricSpec("speedup_large_high", "speed-up (large batch), largest", better="higher",
+                   board=False, tolerance=NOT_JUDGED),
+        MetricSpec("train_loss", "train loss (normalised MSE)", board=False,
+                   tolerance=_TRAINING,
+                   help="training loss at the epoch kept; its series is the per-epoch history"),
+        MetricSpec("val_loss", "validation loss (normalised MSE)", board=False,
+                   tolerance=_TRAINING, help="validation loss at the epoch kept"),
         MetricSpec("exact_latency_batch1_s", "exact latency (batch 1)", "s", style="time",
                    board=False, tolerance=NOT_JUDGED),
         MetricSpec("exact_throughput_per_s", "exact throughput", "1/s", better="higher",
@@ -205,7 +237,9 @@ class CostTask(TaskBase[CostOptions]):
             Metric(name="exact_latency_batch1_s", value=exact_latency, unit="s"),
             Metric(name="exact_throughput_per_s", value=batch / exact_best, unit="1/s",
                    better="higher"),
-            Metric(name="latency_batch1_s", value=latency, unit="s"),
+            Metric(name="latency_batch1_s", value=latency, unit="s",
+                   series={"latency_s": tuple(latencies),
+                           "exact_latency_s": tuple(exact_latencies)}),
             Metric(name="latency_repeats", value=float(len(latencies)), better="none"),
             Metric(name="throughput_per_s", value=batch / best, unit="1/s", better="higher"),
             Metric(name="throughput_batch", value=float(batch), better="none"),
@@ -215,6 +249,8 @@ class CostTask(TaskBase[CostOptions]):
             Metric(name="device", value=float(device.startswith("cuda")), split=device,
                    better="none"),
         ]
+        metrics += _intervals(latencies, exact_latencies, times, exact_times)
+        metrics += _training_history(getattr(approximator, "history", None))
         if context.fit_time_s is not None:
             metrics.append(Metric(name="fit_time_s", value=context.fit_time_s, unit="s"))
         count = parameter_count(approximator)
@@ -270,3 +306,43 @@ def _filled(k: FloatArray, mu: FloatArray, batch: int) -> tuple[FloatArray, Floa
     which families it holds."""
     index = np.arange(batch) % k.shape[0]
     return k[index], mu[index]
+
+
+def _intervals(latencies: list[float], exact_latencies: list[float], times: list[float],
+               exact_times: list[float]) -> list[Metric]:
+    """The spread over the repeats: quartiles of the batch-1 times and of their per-pair
+    speed-ups, and the range of the throughput calls' per-pair speed-ups."""
+    calls = np.asarray(latencies, dtype=np.float64)
+    ratios = np.asarray(exact_latencies) / np.maximum(calls, 1e-12)
+    large = np.asarray(exact_times) / np.maximum(np.asarray(times, dtype=np.float64), 1e-12)
+    low, high = np.quantile(calls, [0.25, 0.75])
+    ratio_low, ratio_high = np.quantile(ratios, [0.25, 0.75])
+    return [
+        Metric(name="latency_batch1_low_s", value=float(low), unit="s"),
+        Metric(name="latency_batch1_high_s", value=float(high), unit="s"),
+        Metric(name="speedup_batch1_low", value=float(ratio_low), better="higher"),
+        Metric(name="speedup_batch1_high", value=float(ratio_high), better="higher"),
+        Metric(name="speedup_large_low", value=float(large.min()), better="higher"),
+        Metric(name="speedup_large_high", value=float(large.max()), better="higher"),
+    ]
+
+
+def _training_history(history: object) -> list[Metric]:
+    """``train_loss`` (with the per-epoch history as its series) and ``val_loss`` at the
+    epoch kept, from a ``history`` holding ``train_loss``, ``val_loss`` and
+    ``best_epoch``; none when there is no such history or a loss is not finite."""
+    train = list(getattr(history, "train_loss", None) or [])
+    val = list(getattr(history, "val_loss", None) or [])
+    best = getattr(history, "best_epoch", None)
+    if not train or not isinstance(best, int) or not 0 <= best < len(train):
+        return []
+    if not np.isfinite(train).all() or not np.isfinite(val).all():
+        return []
+    series = {"epoch": tuple(float(e) for e in range(1, len(train) + 1)),
+              "train_loss": tuple(float(v) for v in train)}
+    if len(val) == len(train):
+        series["val_loss"] = tuple(float(v) for v in val)
+    metrics = [Metric(name="train_loss", value=float(train[best]), series=series)]
+    if best < len(val):
+        metrics.append(Metric(name="val_loss", value=float(val[best])))
+    return metrics
