@@ -224,6 +224,8 @@ class _Run:
                  on_wait: Callable[[str], None] | None) -> None:
         self.store, self.force, self.ttl = store, force, ttl
         self.on_done, self.on_wait = on_done, on_wait
+        # A callback with a ``seconds`` parameter is also told the cell's own wall time.
+        self._timed = on_done is not None and "seconds" in inspect.signature(on_done).parameters
         self.summary = RunSummary(total=len(cells))
         self.holder = Holder()
         self.refused: set[str] = set()  # keys the store refused (reported as unstored)
@@ -233,7 +235,10 @@ class _Run:
 
     def report(self, cell: Cell, status: str, wall: float = 0.0) -> None:
         self.summary.by_cell.append((cell, status, wall))
-        if self.on_done is not None:
+        if self._timed:
+            timed: Callable[..., None] = self.on_done  # type: ignore[assignment]
+            timed(cell, status, seconds=wall)
+        elif self.on_done is not None:
             self.on_done(cell, status)
 
     def claim(self, group: Sequence[Cell]) -> list[Cell]:
@@ -346,6 +351,9 @@ def run_suite(
     ``on_done(cell, status)`` is called once per cell, once it is settled (status
     ``"ok"``, ``"failed"``, ``"skipped"``, ``"stored by another run"``, ``"failed in
     another run"`` or ``"unstored"``: the store refused it): the CLI's progress bar.
+    A callback that has a ``seconds`` parameter is called as ``on_done(cell, status,
+    seconds=wall)``, with the cell's own wall time (its fit excluded; 0 when it did not
+    run here).
     ``on_wait(message)`` says what the run waits for, when it waits.
 
     Each group of cells is claimed in the store (a lease per cell, of
