@@ -8,8 +8,10 @@ exit code 3 and every other :class:`LsbenchError` (bad input) to exit code 2.
 
 from __future__ import annotations
 
+import os
 import re
 import signal
+import stat
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -31,6 +33,7 @@ __all__ = [
     "PluginFault",
     "ValidationProblem",
     "exception_text",
+    "input_file_problem",
     "interrupt_mark",
     "is_plugin_exit",
     "plugin_call",
@@ -176,6 +179,24 @@ def exception_text(exc: BaseException, limit: int = 2000) -> str:
     except Exception as inner:  # plugin code: any failure of its __str__ is described
         message = f"<unprintable: its __str__ raised {type(inner).__name__}>"
     return safe_text(f"{name}: {message}" if message else name, limit)
+
+
+def input_file_problem(path: str | os.PathLike[str]) -> str | None:
+    """Why ``path`` cannot be read as an input file, in a few words (``"no such file"``,
+    ``"a FIFO (named pipe), not a regular file"``, ...), or None for a regular file (links
+    followed). Reading a FIFO would block, and a device may never end."""
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        return "no such file"
+    except (OSError, ValueError) as exc:
+        return f"cannot be read ({getattr(exc, 'strerror', None) or exc})"
+    for test, what in ((stat.S_ISREG, ""), (stat.S_ISDIR, "a folder"),
+                       (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISSOCK, "a socket"),
+                       (stat.S_ISCHR, "a device node"), (stat.S_ISBLK, "a device node")):
+        if test(mode):
+            return f"{what}, not a regular file" if what else None
+    return "not a regular file"
 
 
 class PluginFault(PluginError):

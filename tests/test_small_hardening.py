@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from lsbench.cli import main
 from lsbench.components import MetricSpec
 from lsbench.errors import InputError
 from lsbench.grid import age_grid
@@ -196,3 +197,65 @@ def test_a_masked_profile_is_refused_by_name(argument: str) -> None:
     profiles[argument] = np.ma.masked_invalid(values)
     with pytest.raises(InputError, match=f"{argument} is a masked array"):
         lotka_sharpe(profiles["k"], profiles["mu"], grid.a)
+
+
+def tiny_suite(**changes: Any) -> dict[str, Any]:
+    data: dict[str, Any] = json.loads((ROOT / "docs" / "tutorial" / "tiny.json").read_text())
+    data.update(changes)
+    return data
+
+
+@pytest.mark.parametrize("where", ["description", "option"])
+def test_a_suite_with_control_characters_is_refused_by_its_validation(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], where: str) -> None:
+    from lsbench.suites import load_suite
+
+    data = tiny_suite(description="ok\nalso ok\tand \x1b[2J not")
+    if where == "option":
+        data = tiny_suite()
+        data["approximators"][1]["options"] = {"degree": "cheb\u202eyshev"}
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(InputError, match=r"holds the control character U\+(001B|202E)"):
+        load_suite(path)
+    assert main(["run", "--suite", str(path), "--store", str(tmp_path / "s.sqlite"),
+                 "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "control character" in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "s.sqlite").exists()
+
+
+def test_newlines_and_tabs_stay_allowed_in_a_description(tmp_path: Path) -> None:
+    from lsbench.suites import load_suite
+
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps(tiny_suite(description="two\nlines\tand a tab")))
+    assert load_suite(path).description == "two\nlines\tand a tab"
+
+
+def test_duplicate_keys_in_a_suite_file_are_refused(tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    text = json.dumps(tiny_suite()).replace('"name": "tiny"', '"name": "tiny", "name": "other"')
+    path = tmp_path / "dup.json"
+    path.write_text(text)
+    assert main(["suite", "show", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "'name' twice" in err and len(err.strip().splitlines()) == 1, err
+    nested = json.dumps(tiny_suite()).replace('"size": 200}', '"size": 200, "size": 3}')
+    path.write_text(nested)
+    assert main(["suite", "show", str(path)]) == 2
+    assert "'size' twice" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", [["import", "{fifo}"], ["run", "--suite", "{fifo}"],
+                                     ["solve", "{fifo}"],
+                                     ["evaluate", "newton", "--data", "{fifo}"]])
+def test_a_fifo_given_as_an_input_file_says_what_it_is(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], command: list[str]) -> None:
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    store = ["--store", str(tmp_path / "s.sqlite")] if command[0] in ("import", "run") else []
+    assert main([part.format(fifo=fifo) for part in command] + store) == 2
+    err = capsys.readouterr().err
+    assert "FIFO" in err and "no such file" not in err, err
+    assert len(err.strip().splitlines()) == 1, err

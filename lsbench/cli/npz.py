@@ -7,7 +7,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from lsbench.errors import InputError
+from lsbench.errors import InputError, input_file_problem
 
 if TYPE_CHECKING:
     import numpy as np
@@ -67,8 +67,8 @@ def iter_profiles(path: Path, chunk_bytes: int = CHUNK_BYTES) -> tuple[
     whole, so memory does not grow with B. Never unpickles."""
     import numpy as np
 
-    if not path.is_file():
-        raise InputError(f"{path}: no such file", argument="DATA", value=str(path))
+    if (problem := input_file_problem(path)) is not None:
+        raise InputError(f"{path}: {problem}", argument="DATA", value=str(path))
     try:
         archive = zipfile.ZipFile(path)
         names = {n.removesuffix(".npy") for n in archive.namelist()}

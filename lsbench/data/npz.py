@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from lsbench.errors import InputError
+from lsbench.errors import InputError, input_file_problem
 
 __all__ = ["load_arrays"]
 
@@ -25,8 +25,8 @@ def load_arrays(
     ``argument`` (the CLI's name for the path).
     """
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"data file {path}: no such file", argument=argument, value=str(path))
+    if (problem := input_file_problem(path)) is not None:
+        raise InputError(f"data file {path}: {problem}", argument=argument, value=str(path))
     try:
         with np.load(path, allow_pickle=False) as data:
             present = set(data.files)

@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Any
 from pydantic import ValidationError
 
 from lsbench.components import MetricSpec
-from lsbench.errors import InputError, validation_problem
+from lsbench.errors import InputError, input_file_problem, validation_problem
 from lsbench.storage.bounds import verify_values
 from lsbench.storage.labels import label_clash
 from lsbench.storage.records import (
@@ -87,8 +87,8 @@ class ImportSummary:
 def read_results_file(path: Path) -> ResultsFile:
     """Parse and validate ``path``; raises :class:`InputError` with a one-line reason."""
     try:
-        if not path.is_file():
-            raise InputError(f"{path}: no such file", argument="results", value=str(path))
+        if (problem := input_file_problem(path)) is not None:
+            raise InputError(f"{path}: {problem}", argument="results", value=str(path))
         size = path.stat().st_size
     except OSError as exc:
         raise InputError(f"cannot read {path}: {exc.strerror or exc}", argument="results",

@@ -11,14 +11,16 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import re
 from collections import Counter
+from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from lsbench.errors import InputError, validation_problem
+from lsbench.errors import InputError, input_file_problem, validation_problem
 
 __all__ = [
     "ApproximatorSpec",
@@ -229,6 +231,25 @@ class Budget(_Spec):
     device: Literal["cpu", "cuda", "auto"] | None = None
 
 
+# C0 and C1 control characters, DEL and the bidirectional overrides and isolates; free
+# text may break lines with a newline or a tab.
+_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
+_CONTROL_IN_TEXT = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
+
+
+def _texts(value: Any, where: tuple[str, ...] = ()) -> Iterator[tuple[tuple[str, ...], str]]:
+    """Every string of a suite's fields (keys included), with its field path."""
+    if isinstance(value, str):
+        yield where, value
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            yield (*where, str(key)), str(key)
+            yield from _texts(item, (*where, str(key)))
+    elif isinstance(value, list | tuple):
+        for index, item in enumerate(value):
+            yield from _texts(item, (*where, str(index)))
+
+
 class Suite(_Spec):
     """A benchmark suite: the cells are approximators × tasks × seeds."""
 
@@ -243,6 +264,17 @@ class Suite(_Spec):
     seeds: tuple[Annotated[int, Field(ge=0, le=MAX_SEED)], ...] = Field(
         default=(0,), min_length=1, max_length=MAX_ITEMS)
     budget: Budget = Budget()
+
+    @model_validator(mode="after")
+    def _printable(self) -> Self:
+        # One rule for every consumer (run, boards, export, import): no control or
+        # bidirectional character in any text, but a tab or a newline in the description.
+        for where, text in _texts(self.model_dump()):
+            pattern = _CONTROL_IN_TEXT if where == ("description",) else _CONTROL
+            if (bad := pattern.search(text)) is not None:
+                raise ValueError(f"{'.'.join(where) or 'a key'} holds the control character "
+                                 f"U+{ord(bad.group()):04X}")
+        return self
 
     @model_validator(mode="after")
     def _consistent(self) -> Self:
@@ -302,6 +334,23 @@ def shipped_suite_text(name: str) -> str | None:
     return resources.files(__name__).joinpath(f"{name}.json").read_text(encoding="utf-8")
 
 
+class DuplicateKeyError(ValueError):
+    """A JSON object of a suite file names one key twice."""
+
+    def __init__(self, key: str) -> None:
+        super().__init__(f"duplicate key {key!r}")
+        self.key = key
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise DuplicateKeyError(key)
+        out[key] = value
+    return out
+
+
 def load_suite(name_or_path: str | Path) -> Suite:
     """A shipped suite by name (``"quick"``, ``"paper"``) or a suite JSON file by path."""
     text: str
@@ -310,10 +359,11 @@ def load_suite(name_or_path: str | Path) -> Suite:
         text = resources.files(__name__).joinpath(f"{source}.json").read_text(encoding="utf-8")
     else:
         path = Path(source)
-        if not path.is_file():
+        if (problem := input_file_problem(path)) is not None:
+            what = "not a file" if problem == "no such file" else f"{problem}"
             raise InputError(
                 f"no suite {source!r}: not a shipped suite ({', '.join(shipped_suites())}) "
-                "and not a file", argument="suite", value=source)
+                f"and {what}", argument="suite", value=source)
         if path.stat().st_size > MAX_SUITE_BYTES:
             raise InputError(f"suite file {source!r} is larger than {MAX_SUITE_BYTES} bytes",
                              argument="suite", value=source)
@@ -323,7 +373,11 @@ def load_suite(name_or_path: str | Path) -> Suite:
             raise InputError(f"cannot read suite {source!r}: {exc}", argument="suite",
                              value=source) from None
     try:
-        return Suite.model_validate(json.loads(text))
+        return Suite.model_validate(json.loads(text, object_pairs_hook=_unique_keys))
+    except DuplicateKeyError as exc:
+        raise InputError(f"suite {source!r} has the key {exc.key!r} twice in one object "
+                         "(JSON would keep the last silently): remove one", argument="suite",
+                         value=source, where=exc.key) from None
     except RecursionError:
         raise InputError(f"suite {source!r} nests too deeply to be a suite", argument="suite",
                          value=source) from None
