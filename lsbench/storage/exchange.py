@@ -87,8 +87,8 @@ class ImportSummary:
 def read_results_file(path: Path) -> ResultsFile:
     """Parse and validate ``path``; raises :class:`InputError` with a one-line reason."""
     try:
-        if (problem := input_file_problem(path)) is not None:
-            raise InputError(f"{path}: {problem}", argument="results", value=str(path))
+        if (unreadable := input_file_problem(path)) is not None:
+            raise InputError(f"{path}: {unreadable}", argument="results", value=str(path))
         size = path.stat().st_size
     except OSError as exc:
         raise InputError(f"cannot read {path}: {exc.strerror or exc}", argument="results",
