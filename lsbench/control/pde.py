@@ -215,7 +215,10 @@ def _simulate(
     logs = (_run_compiled(c, x, **options) if compiled  # type: ignore[arg-type]
             else _run_numpy(c, x, equilibria, **options))  # type: ignore[arg-type]
     t = np.arange(steps + 1, dtype=np.float64) * h
-    eta = np.log(logs.p / c.eta_norm)
+    # A case that blew up logs a vanishing or non-finite p at its last step: its η is then
+    # -inf or NaN there, which is the record of the failure, not an error.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        eta = np.log(logs.p / c.eta_norm)
     out = []
     for b in range(size):
         stop = int(logs.end[b]) + 1
@@ -238,6 +241,13 @@ def _reason(code: int, t: float, blowup: float) -> str:
             "(a species dies out or explodes)")
 
 
+def _blowup_limit(blowup: float) -> float:
+    """The bound e^blowup on p_i / p_i* that ``|η_i| > blowup`` means; +inf (never) for a
+    blowup past float64's range, where the overflow is the intended outcome."""
+    with np.errstate(over="ignore"):
+        return float(np.exp(blowup))
+
+
 def _run_compiled(c: _Batch, x: FloatArray, *, steps: int, every: int, snaps: int,
                   saturate: bool, ab2: bool, blowup: float) -> _Logs:
     size, n = x.shape[0], c.grid.n
@@ -257,7 +267,7 @@ def _run_compiled(c: _Batch, x: FloatArray, *, steps: int, every: int, snaps: in
     code = np.empty(size, dtype=np.int64)
     _compiled_kernel()(
         x, np.ascontiguousarray(c.decay), kernels, c.newborn, c.bc_denominator, c.c0, c.c1,
-        c.c2, c.eta_norm, c.grid.h, steps, every, saturate, ab2, float(np.exp(blowup)),
+        c.c2, c.eta_norm, c.grid.h, steps, every, saturate, ab2, _blowup_limit(blowup),
         u_log, p_log, x_log, end, failed_at, code)
     failure = [None if code[b] == 0 else _reason(int(code[b]), int(failed_at[b]) * c.grid.h,
                                                  blowup) for b in range(size)]
@@ -278,7 +288,7 @@ def _run_numpy(c: _Batch, x: FloatArray, equilibria: Sequence[Equilibrium], *, s
     previous = np.empty((size, 2))
     end = np.full(size, steps, dtype=np.int64)
     failure: list[str | None] = [None] * size
-    limit = float(np.exp(blowup))
+    limit = _blowup_limit(blowup)
     snap = 0
     with np.errstate(all="ignore"):
         for step in range(steps + 1):
