@@ -28,10 +28,7 @@ directory) goes on every way out, a SIGTERM included.
 from __future__ import annotations
 
 import contextlib
-import os
-import shutil
 import signal
-import stat
 import tempfile
 import threading
 import time
@@ -45,6 +42,7 @@ from lsbench.errors import InputError
 from lsbench.execution.fitting import checkpoint_path
 from lsbench.execution.plan import Cell, expand
 from lsbench.execution.runner import ProcessExecutor, RunSummary, SequentialExecutor, run_suite
+from lsbench.learned.checkpoint_files import checkpoint_files, copy_checkpoint, real_folder
 from lsbench.plugins import get_registry
 from lsbench.storage.exchange import read_results_file
 from lsbench.storage.records import FailureRecord, Record, ResultsFile
@@ -57,11 +55,6 @@ __all__ = ["Board", "Plan", "Reproduction", "Terminated", "board_suite", "cell_i
 
 # (task, row label, seed): how a reproduced cell finds its published counterpart.
 CellId = tuple[str, str, int]
-_RUNNER_MARK = ".lsbench-run"  # a runner-written checkpoint may be refitted: never copied
-# A torch checkpoint's manifest and the weights it describes (lsbench.learned.checkpoints'
-# MANIFEST and WEIGHTS, named here because that module imports torch).
-_MANIFEST = "checkpoint.json"
-_WEIGHTS = "weights.pt"
 
 
 @dataclass(frozen=True)
@@ -157,68 +150,18 @@ def selected_records(board: Board, *, tasks: Sequence[str] | None = None,
     return records
 
 
-def _what(mode: int) -> str:
-    """What a file of ``mode`` (``os.lstat``) is, in words."""
-    for test, name in ((stat.S_ISLNK, "a symbolic link"), (stat.S_ISFIFO, "a FIFO"),
-                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
-                       (stat.S_ISSOCK, "a socket"), (stat.S_ISDIR, "a folder")):
-        if test(mode):
-            return name
-    return "not a regular file"
-
-
-def _refuse(path: Path, what: str) -> InputError:
-    return InputError(f"checkpoint file {path} is {what}: refused (a published checkpoint "
-                      "holds regular files only)", argument="DIR", value=str(path))
-
-
 def _checkpoint_of(board: Board, cell: Cell) -> Path | None:
     """The board's checkpoint folder of ``cell``, or None; a folder on the way that is a
     symbolic link (or anything but a folder) is refused, never followed."""
     if board.checkpoints is None:
         return None
     folder = checkpoint_path(board.checkpoints, cell.info.row_name, cell.seed)
-    for part in (board.checkpoints, folder.parent, folder):
-        try:
-            mode = os.lstat(part).st_mode
-        except OSError:
-            return None
-        if not stat.S_ISDIR(mode):
-            raise _refuse(part, _what(mode))
+    if not all(real_folder(part) for part in (board.checkpoints, folder.parent, folder)):
+        return None
     try:
         return folder if any(folder.iterdir()) else None
     except OSError:
         return None
-
-
-def checkpoint_files(folder: Path) -> list[str]:
-    """The names of the files a checkpoint folder consists of: those its manifest names
-    (``checkpoint.json`` and the weights), else every entry but the runner's mark; each
-    must be a regular file, not a link (:class:`InputError` names the first that is
-    not)."""
-    names = sorted(n for n in os.listdir(folder) if n != _RUNNER_MARK)
-    if _MANIFEST in names:
-        names = [n for n in (_MANIFEST, _WEIGHTS) if n in names]
-    for name in names:
-        mode = os.lstat(folder / name).st_mode
-        if not stat.S_ISREG(mode):
-            raise _refuse(folder / name, _what(mode))
-    return names
-
-
-def _copy_regular(source: Path, target: Path) -> None:
-    """Copy ``source`` to ``target`` if it is, when opened, a regular file that is not a
-    link (a link swapped in after the listing is refused too)."""
-    try:
-        fd = os.open(source, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
-    except OSError as exc:
-        raise _refuse(source, f"unreadable ({exc.strerror or exc})") from None
-    with os.fdopen(fd, "rb") as reader:
-        mode = os.fstat(reader.fileno()).st_mode
-        if not stat.S_ISREG(mode):
-            raise _refuse(source, _what(mode))
-        with open(target, "xb") as writer:
-            shutil.copyfileobj(reader, writer)
 
 
 def _same_configuration(cell: Cell, record: Record, task_spec: dict[str, Any]) -> None:
@@ -268,12 +211,8 @@ _ABSENT = _Absent()
 
 def _copy_checkpoint(source: Path, scratch: Path, cell: Cell) -> None:
     target = checkpoint_path(scratch, cell.info.row_name, cell.seed)
-    if target.exists():
-        return
-    names = checkpoint_files(source)
-    target.mkdir(parents=True)
-    for name in names:
-        _copy_regular(source / name, target / name)
+    if not target.exists():
+        copy_checkpoint(source, target)
 
 
 def _narrowed(suite: Suite, splits: Sequence[str] | None, tasks: Sequence[str] | None
