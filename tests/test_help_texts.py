@@ -13,5 +13,6 @@ def test_new_approximator_states_its_kind_default_once(capsys: pytest.CaptureFix
         main(["new", "approximator", "--help"])
     assert done.value.code == 0
     text = " ".join(capsys.readouterr().out.split())
-    assert "numeric (no training) or learned [default: numeric]" in text
+    assert ("numeric (no training), learned (a ridge regression with JSON state) or torch "
+            "(a small network on TorchApproximator) [default: numeric]") in text
     assert "[numeric]" not in text

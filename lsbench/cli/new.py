@@ -1,11 +1,13 @@
-"""``lsbench new approximator NAME [--kind numeric|learned] --dir DIR``: a plugin distribution.
+"""``lsbench new approximator NAME [--kind numeric|learned|torch] --dir DIR``: a plugin.
 
 Writes an installable distribution (``pyproject.toml`` with the ``lsbench`` entry
 point, the module, a README and a pytest file using
 :func:`lsbench.testing.parametrize_with_checks`) that passes ``lsbench check`` as
-written, for the author to change. ``--kind learned`` writes the example plugin's
-approximator (``example-ridge``, JSON state through
-:class:`lsbench.learned.json_state.DictStateMixin`) under the new name.
+written, for the author to change, and says what it wrote and the command to run next.
+``--kind learned`` writes the example plugin's approximator (``example-ridge``, JSON
+state through :class:`lsbench.learned.json_state.DictStateMixin`) under the new name;
+``--kind torch`` a small network on :class:`lsbench.learned.base.TorchApproximator`
+(it needs ``lsbench[learned]``).
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ name = "lsbench-{name}"
 version = "0.1.0"
 description = "An lsbench plugin: the {kind} approximator {name}"
 requires-python = ">=3.11"
-dependencies = ["lsbench", "numpy>=1.26"]
+dependencies = ["{requirement}", "numpy>=1.26"]
 
 # This entry point in the group "lsbench" is what makes the distribution a plugin.
 [project.entry-points.lsbench]
@@ -113,7 +115,8 @@ def register_approximators(register: Any) -> None:
 # installed lsbench writes it too, and renamed: one source, tested to be that file.
 LEARNED_TEMPLATE = "approximator_learned.py.tmpl"
 EXAMPLE_NAME, EXAMPLE_CLASS = "example-ridge", "ExampleRidge"
-KINDS = ("learned", "numeric")
+TORCH_TEMPLATE = "approximator_torch.py.tmpl"
+KINDS = ("learned", "numeric", "torch")
 
 
 def rename_example(text: str, name: str, cls: str) -> str:
@@ -136,6 +139,11 @@ def module_source(kind: str, values: dict[str, str]) -> str:
     """The plugin module of a ``kind`` approximator named by ``values``."""
     if kind == "learned":
         return learned_module(values["name"], values["cls"])
+    if kind == "torch":
+        template = resources.files("lsbench.cli") / TORCH_TEMPLATE
+        # Placeholders, not str.format: the module's own braces stay as written.
+        return (template.read_text(encoding="utf-8").replace("__NAME__", values["name"])
+                .replace("__CLASS__", values["cls"]))
     return NUMERIC.format(**values)
 
 
@@ -155,7 +163,8 @@ def scaffold(name: str, kind: str, directory: Path) -> list[Path]:
                          value=str(directory))
     module = "lsbench_" + name.replace("-", "_")
     cls = "".join(part.capitalize() for part in name.split("-"))
-    values = {"name": name, "kind": kind, "module": module, "cls": cls}
+    values = {"name": name, "kind": kind, "module": module, "cls": cls,
+              "requirement": "lsbench[learned]" if kind == "torch" else "lsbench"}
     files = {
         directory / "pyproject.toml": PYPROJECT.format(**values),
         directory / "README.md": README.format(**values),
@@ -188,8 +197,12 @@ def _write_all(files: dict[Path, str]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    for path in scaffold(args.name, args.kind, Path(args.dir)):
-        print(path)
+    directory = Path(args.dir)
+    files = scaffold(args.name, args.kind, directory)
+    print(f"wrote the {args.kind} approximator plugin {args.name!r} to {directory}/:")
+    for path in files:
+        print(f"  {path.relative_to(directory)}")
+    print(f"next: pip install -e {directory} && lsbench check {args.name}")
     return 0
 
 
@@ -204,7 +217,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     approximator = what.add_parser("approximator", help="a new approximator plugin")
     approximator.add_argument("name", help="registry name (lower-case, digits, '-')")
     approximator.add_argument("--kind", choices=KINDS, default="numeric",
-                              help="numeric (no training) or learned")
+                              help="numeric (no training), learned (a ridge regression "
+                              "with JSON state) or torch (a small network on "
+                              "TorchApproximator)")
     approximator.add_argument("--dir", required=True, metavar="DIR",
                               help="where to write the distribution (new or empty)")
     approximator.set_defaults(handler=run)

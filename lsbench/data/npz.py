@@ -28,7 +28,9 @@ def load_arrays(
     if (problem := input_file_problem(path)) is not None:
         raise InputError(f"data file {path}: {problem}", argument=argument, value=str(path))
     try:
-        with np.load(path, allow_pickle=False) as data:
+        # The handle is opened here: np.load leaks the one it opens itself when the zip
+        # is unreadable (numpy 2.4, a truncated .npz).
+        with path.open("rb") as handle, np.load(handle, allow_pickle=False) as data:
             present = set(data.files)
             missing = [name for name in required if name not in present]
             if missing:
