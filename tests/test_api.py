@@ -12,11 +12,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+from PIL import Image
 
 import lsbench
 from lsbench.errors import InputError
 from lsbench.plugins import get_registry
 from lsbench.report.leaderboard import board_rows
+from lsbench.storage.records import MetricRecord
 from lsbench.storage.store import Store
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,13 +90,46 @@ def test_the_examples_of_docs_api_md_print_what_they_say(store: Path, tmp_path: 
     monkeypatch.chdir(ROOT)
     text = DOCS.read_text(encoding="utf-8")
     pairs = re.findall(r"```python\n(.*?)```\n\n```text\n(.*?)```", text, re.S)
-    assert len(pairs) == 3
-    namespace = {"STORE": tmp_path / "docs.sqlite"}
+    assert len(pairs) == 5
+    namespace: dict[str, Any] = {"STORE": tmp_path / "docs.sqlite"}
     for code, expected in pairs:
         out = io.StringIO()
         with contextlib.redirect_stdout(out):
             exec(code, namespace)
         assert out.getvalue() == expected, code
+    # The plot draws each configuration's per-case errors: its ECDF steps through them.
+    cases, ax = namespace["cases"], namespace["ax"]
+    for line in ax.get_lines():
+        drawn = np.unique(np.asarray(line.get_xdata(), dtype=np.float64))
+        values = cases[cases.label == line.get_label()].value.to_numpy()
+        np.testing.assert_array_equal(drawn[np.isfinite(drawn)], np.unique(values))
+    with Image.open(tmp_path / "abs_error_ecdf.png") as image:
+        assert image.format == "PNG" and np.unique(np.asarray(image.convert("L"))).size > 2
+
+
+def test_per_case_is_one_row_per_case_of_every_stored_per_case_array(store: Path) -> None:
+    frame = lsbench.per_case(store)
+    with Store(store, readonly=True) as s:
+        arrays = [r for r in s.records()
+                  if isinstance(r, MetricRecord) and r.metric.per_case is not None]
+    total = sum(r.metric.per_case.count for r in arrays if r.metric.per_case is not None)
+    assert len(frame) == total > 0
+    assert list(frame.columns) == list(lsbench.api.PER_CASE_COLUMNS)
+    assert (frame.value.dtype, frame.case.dtype) == (np.float64, np.int64)
+    record = next(r for r in arrays if r.cell.approximator == "euler-lotka"
+                  and r.metric.name == "mae" and r.metric.split == "test")
+    rows = frame[(frame.cell_key == record.cell.key()) & (frame.metric == "mae")
+                 & (frame.split == "test")]
+    cases = record.metric.per_case
+    assert cases is not None
+    np.testing.assert_array_equal(rows.value, cases.values())
+    assert list(rows.case) == list(range(cases.count))
+    assert set(rows.kind) == {"abs_error"} and set(rows.label) == {"euler-lotka"}
+    # The mean of the per-case values is the stored aggregate they rest on.
+    assert rows.value.mean() == pytest.approx(record.metric.value, rel=1e-12)
+    chosen = lsbench.per_case(store, task="accuracy", split="shifted", metric="bias")
+    assert set(chosen.metric) == {"bias"} and set(chosen.split) == {"shifted"}
+    assert len(lsbench.per_case(store, task="cost")) == 0
 
 
 def test_board_reads_the_declarations_of_the_registry_it_is_given(store: Path) -> None:
