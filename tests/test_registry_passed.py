@@ -199,3 +199,12 @@ def test_publish_and_compare_read_a_plugins_declarations_with_plugin(
     declared = {row["metric"] for row in _json(capsys, [*argv, "--plugin", str(plugin)])}
     assert declared == {"test/worst_gap", "test/a_spread"}
     assert "test/internal" in {row["metric"] for row in _json(capsys, argv)}
+
+
+def test_the_pandas_board_reads_a_plugins_declarations_from_plugins(
+        gap_run: tuple[Path, Path]) -> None:
+    import lsbench
+
+    plugin, store = gap_run
+    frame = lsbench.board(store, task="gap-demo", plugins=[plugin])
+    assert list(frame[frame["rank"].notna()].approximator) == ["chebyshev", "euler-lotka"]
