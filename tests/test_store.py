@@ -179,12 +179,12 @@ WRITER = textwrap.dedent("""
 
 def test_sigkill_mid_run_leaves_only_whole_cells(tmp_path: Path) -> None:
     path = tmp_path / "r.sqlite"
-    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(path)], stdout=subprocess.PIPE,
-                            text=True)
-    assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
-    time.sleep(0.3)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+    with subprocess.Popen([sys.executable, "-c", WRITER, str(path)], stdout=subprocess.PIPE,
+                          text=True) as proc:  # closes the pipe: no ResourceWarning
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+        time.sleep(0.3)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
     with Store(path) as store:
         records = store.records()
         cells = count_attempts(store)
