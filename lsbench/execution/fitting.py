@@ -1,7 +1,9 @@
 """Fitting a cell's approximator once per process, or loading it from a checkpoint.
 
 :class:`FitCache` keeps the fitted approximators of this process by (approximator,
-options, data): the tasks of one approximator and seed share one fit. A checkpoint
+options, data): the tasks of one approximator and seed share one fit. It holds the fits
+of one run only (:meth:`FitCache.begin_run`): a long-lived process, such as a Dask
+worker, refits for the next run, ``--force`` or not. A checkpoint
 directory (``--reuse-checkpoints DIR``) is read and written at
 :func:`checkpoint_path`; :func:`check_checkpoint` refuses one trained for another cell.
 """
@@ -9,7 +11,6 @@ directory (``--reuse-checkpoints DIR``) is read and written at
 from __future__ import annotations
 
 import os
-import re
 import time
 from collections import OrderedDict
 from collections.abc import Mapping
@@ -27,6 +28,7 @@ from lsbench.approximator import (
 )
 from lsbench.errors import InputError, PluginError
 from lsbench.execution.plan import Cell
+from lsbench.storage.labels import checkpoint_folder
 from lsbench.storage.provenance import stable_hash
 
 __all__ = [
@@ -54,6 +56,11 @@ class _Fitted:
             return None
         self.reported = True
         return self.fit_time_s
+
+    @property
+    def reused(self) -> bool:
+        """Whether a cell asking now runs on a fit an earlier cell made (not a checkpoint)."""
+        return self.reported and self.checkpoint is None and self.fit_time_s is not None
 
 
 def _predates_spec_identity(directory: Path, loaded: Approximator, cell: Cell) -> None:
@@ -110,25 +117,6 @@ def check_checkpoint(directory: Path, loaded: Approximator, cell: Cell,
                              where=cell.label())
 
 
-# A registry name (the committed layout, DIR/<name>/seed-<seed>) is one safe component.
-_PLAIN = re.compile(r"[a-z0-9][a-z0-9._-]{0,99}")
-
-
-def checkpoint_folder(label: str) -> str:
-    """The folder name of configuration ``label`` under a checkpoint directory.
-
-    A plain name (the registry's name pattern) is its own folder, as ``lsbench fit``
-    and the committed checkpoints name them. Any other label (``chebyshev[degree=8]``,
-    a grid value holding ``../``) becomes a slug of its safe characters plus a hash of
-    the whole label, so that no option value is ever a path component and two labels
-    that slug alike stay apart.
-    """
-    if _PLAIN.fullmatch(label):
-        return label
-    slug = re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-")[:60] or "config"
-    return f"{slug}-{stable_hash(label, length=12)}"
-
-
 def checkpoint_path(directory: str | Path, name: str, seed: int) -> Path:
     """Where ``--reuse-checkpoints DIR`` (and ``lsbench fit --out DIR``) keeps a checkpoint:
     ``DIR/<folder>/seed-<seed>``, the folder :func:`checkpoint_folder` of ``name`` (the
@@ -159,9 +147,17 @@ class FitCache:
     def __init__(self, size: int = 2) -> None:
         self.size = size
         self._entries: OrderedDict[str, _Fitted] = OrderedDict()
+        self.run: str | None = None
 
     def clear(self) -> None:
         self._entries.clear()
+
+    def begin_run(self, run: str) -> None:
+        """Serve the cells of run ``run`` (an id unique to it): the fits of any other run
+        are forgotten, so a worker that outlives a run never hands its fit to the next."""
+        if run != self.run:
+            self._entries.clear()
+            self.run = run
 
     def get(self, cell: Cell, splits: Mapping[str, LabelledSet]) -> _Fitted:
         key = stable_hash([cell.info.approximator, cell.info.approximator_version,

@@ -14,13 +14,34 @@ again after an upgrade, not a clash (its board rows say which version is which).
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+from lsbench.storage.provenance import stable_hash
 from lsbench.storage.records import CellInfo, Record
 
-__all__ = ["configuration", "describe_configuration", "first_clash", "label_clash",
-           "record_configuration"]
+__all__ = ["checkpoint_folder", "configuration", "describe_configuration", "first_clash",
+           "label_clash", "record_configuration"]
+
+# A registry name (the committed layout, DIR/<name>/seed-<seed>) is one safe component.
+_PLAIN = re.compile(r"[a-z0-9][a-z0-9._-]{0,99}")
+
+
+def checkpoint_folder(label: str) -> str:
+    """The folder name of configuration ``label`` under a checkpoint directory.
+
+    A plain name (the registry's name pattern) is its own folder, as ``lsbench fit``
+    and the committed checkpoints name them. Any other label (``chebyshev[degree=8]``,
+    a grid value holding ``../``) becomes a slug of its safe characters plus a hash of
+    the whole label, so that no option value is ever a path component and two labels
+    that slug alike stay apart. Here, below the runner, so that publishing a board lays
+    its checkpoints out as the runner and ``lsbench reproduce`` read them.
+    """
+    if _PLAIN.fullmatch(label):
+        return label
+    slug = re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-")[:60] or "config"
+    return f"{slug}-{stable_hash(label, length=12)}"
 
 
 
