@@ -1,7 +1,8 @@
 """``lsbench run``: run a suite's cells, storing each as it finishes (resumable).
 
 It ends with the suite's headline board (the rows of the README's headline table) and
-how to publish it.
+how to publish it. Progress goes to stderr: a bar on a terminal, else one line per
+finished cell with an estimate of the time left (a log or a CI job shows it as it comes).
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from collections import Counter, defaultdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -131,9 +133,83 @@ def _missing_line(summary: RunSummary) -> str:
             "them; `lsbench store leases --clear` drops stale leases)")
 
 
+def _checkout(folder: Path) -> Path | None:
+    """The git work tree ``folder`` lies in (itself or an ancestor holding ``.git``)."""
+    for parent in (folder, *folder.parents):
+        if (parent / ".git").exists():
+            return parent
+    return None
+
+
+def _board_folder(path: Path) -> tuple[Path, Path | None]:
+    """Where to suggest publishing the board of the store at ``path``, and the checkout
+    it would still lie in (None when outside every one): ``leaderboards`` beside the
+    store, unless that is inside a git checkout, whose committed ``leaderboards/`` the
+    publish would overwrite; then the user data folder's."""
+    from platformdirs import user_data_path
+
+    beside = path.parent / "leaderboards"
+    if _checkout(beside.resolve()) is None:
+        return beside, None
+    elsewhere = user_data_path("lsbench", appauthor=False) / "leaderboards"
+    return elsewhere, _checkout(elsewhere.resolve())
+
+
 def _publish_hint(path: Path) -> str:
-    return (f"publish this board: lsbench publish --store {path} --out leaderboards; "
+    out, checkout = _board_folder(path)
+    note = (f" (inside the checkout {checkout}: this updates its committed "
+            f"{out.name}/index.html)" if checkout is not None else "")
+    return (f"publish this board: lsbench publish --store {path} --out {out}{note}; "
             f"the results store is {path}")
+
+
+def _duration(seconds: float) -> str:
+    """``seconds`` as ``1 h 02 min``, ``3 min 05 s`` or ``42 s``."""
+    whole = max(0, round(seconds))
+    hours, rest = divmod(whole, 3600)
+    minutes, secs = divmod(rest, 60)
+    if hours:
+        return f"{hours} h {minutes:02d} min"
+    return f"{minutes} min {secs:02d} s" if minutes else f"{secs} s"
+
+
+class _CellLines:
+    """One line per settled cell, for a stream that is not a terminal (no bar there):
+    ``[n/N] approximator · task · seed s: status in 1.2 s (elapsed ..., ETA ...)``.
+
+    The ETA assumes the cells still to run take, on average, what the cells run so far
+    took (wall time since the start per cell run; cells skipped or stored elsewhere
+    are not counted): a rough figure while the costly first fits are still running.
+    """
+
+    def __init__(self, write: Any, clock: Any = time.monotonic) -> None:
+        self.write, self.clock = write, clock
+        self.start = clock()
+        self.total = 0
+        self.settled = 0
+        self.ran = 0
+        self.free = 0  # settled without running here: skipped, stored by another run
+
+    def begin(self, total: int) -> None:
+        self.total, self.start = total, self.clock()
+
+    def done(self, label: str, status: str, seconds: float) -> None:
+        self.settled += 1
+        if status in ("ok", "failed"):
+            self.ran += 1
+        else:
+            self.free += 1
+        elapsed = self.clock() - self.start
+        left = self.total - self.settled
+        if left <= 0:
+            eta = "done"
+        elif self.ran:
+            eta = f"ETA {_duration(elapsed / self.ran * left)}"
+        else:
+            eta = "ETA unknown"
+        took = f" in {seconds:.1f} s" if status in ("ok", "failed") else ""
+        self.write(f"[{self.settled}/{self.total}] {label}: {status}{took} "
+                   f"(elapsed {_duration(elapsed)}, {eta})")
 
 
 def handle(args: argparse.Namespace) -> int:
@@ -160,17 +236,25 @@ def handle(args: argparse.Namespace) -> int:
     suite_name = load_suite(args.suite).name
     path = resolve_store_path(args.store)
     errors = Console(stderr=True, highlight=False)
+    # A bar on a terminal; elsewhere (a log, a pipe, CI) a line per cell as it settles.
+    lines = (None if args.quiet or errors.is_terminal else
+             _CellLines(lambda text: print(terminal_escape(text), file=sys.stderr,
+                                           flush=True)))
     progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                        TimeElapsedColumn(), console=errors, disable=args.quiet,
-                        transient=False)
+                        TimeElapsedColumn(), console=errors,
+                        disable=args.quiet or lines is not None, transient=False)
     with progress:
         bar = progress.add_task(f"suite {suite_name}", total=None)
 
         def start(cells: Any) -> None:
             progress.update(bar, total=len(cells))
+            if lines is not None:
+                lines.begin(len(cells))
 
-        def done(cell: Cell, status: str) -> None:
+        def done(cell: Cell, status: str, seconds: float = 0.0) -> None:
             progress.update(bar, advance=1, description=f"{cell.label()}: {status}")
+            if lines is not None:
+                lines.done(cell.label(), status, seconds)
 
         def waiting(message: str) -> None:
             # A line of its own (a non-terminal shows no bar), and the bar's caption.
