@@ -266,8 +266,10 @@ def check_run_options(*, workers: int = 1, cell_timeout: float | None = None,
 
 def make_executor(*, workers: int = 1, cell_timeout: float | None = None,
                   executor: str = "local", scheduler: str | None = None,
-                  in_process: bool = False, plugins: Sequence[str | Path] = ()) -> Executor:
-    """The executor ``lsbench run``'s options describe (checked; :class:`InputError`)."""
+                  in_process: bool = False, plugins: Sequence[str | Path] = (),
+                  on_notice: Callable[[str], None] | None = None) -> Executor:
+    """The executor ``lsbench run``'s options describe (checked; :class:`InputError`).
+    ``on_notice(message)``: what the executor says as it runs (a lost Dask worker)."""
     from lsbench.execution.runner import ProcessExecutor, SequentialExecutor
 
     check_run_options(workers=workers, cell_timeout=cell_timeout, executor=executor,
@@ -275,7 +277,8 @@ def make_executor(*, workers: int = 1, cell_timeout: float | None = None,
     if executor == "dask":
         from lsbench.execution.dask import DaskExecutor
 
-        return DaskExecutor(scheduler, workers=max(workers, 2), plugin_paths=plugins)
+        return DaskExecutor(scheduler, workers=max(workers, 2), plugin_paths=plugins,
+                            on_notice=on_notice)
     if in_process:
         return SequentialExecutor()
     return ProcessExecutor(workers, plugins, cell_timeout=cell_timeout)
@@ -311,7 +314,8 @@ def run_suite(
     :class:`~lsbench.execution.runner.RunSummary` (``exit_code`` 1 when a cell
     failed). ``on_start(cells)`` is called once the suite is expanded and
     ``on_done(cell, status)`` after each cell is stored (a progress bar);
-    ``on_wait(message)`` when the run waits for cells another run holds. The
+    ``on_wait(message)`` when the run waits for cells another run holds, or loses a
+    Dask worker. The
     low-level runner over explicit cells is :func:`lsbench.execution.runner.run_suite`.
     """
     from lsbench.execution import runner
@@ -321,7 +325,8 @@ def run_suite(
 
     plugin_paths = tuple(str(p) for p in plugins)
     chosen = make_executor(workers=workers, cell_timeout=cell_timeout, executor=executor,
-                           scheduler=scheduler, in_process=in_process, plugins=plugin_paths)
+                           scheduler=scheduler, in_process=in_process, plugins=plugin_paths,
+                           on_notice=on_wait)
     loaded = load_suite(suite)
     checkpoints = Path(reuse_checkpoints) if reuse_checkpoints is not None else None
     cells = expand(loaded, registry=get_registry(plugin_paths), approximators=approximators,

@@ -49,12 +49,13 @@ _NAME_MAX = 200
 
 
 def _provenance(cell: Cell, started: datetime, wall: float,
-                checkpoint: str | None = None, fit_time_s: float | None = None) -> Provenance:
+                checkpoint: str | None = None, fit_time_s: float | None = None,
+                fit_reused: bool = False) -> Provenance:
     return Provenance(environment=environment(),
                       plugin=providing_distribution(cell.factory.__module__),
                       options=cell.options, key_inputs=key_inputs(cell.approximator, cell.task),
                       timestamp=started, wall_time_s=wall, fit_time_s=fit_time_s,
-                      checkpoint=checkpoint)
+                      checkpoint=checkpoint, fit_reused=fit_reused)
 
 
 def _failure(cell: Cell, exc: BaseException, started: datetime, wall: float,
@@ -117,9 +118,11 @@ def run_cell(cell: Cell) -> list[Record]:
             raise
         return [_failure(cell, exc, started, time.perf_counter() - start)]
     # A numeric approximator's fit is a no-op: there is no fit time to speak of.
-    fit_time = fitted.take_fit_time() if cell.factory.kind == "learned" else None
+    learned = cell.factory.kind == "learned"
+    reused = learned and fitted.reused
+    fit_time = fitted.take_fit_time() if learned else None
     provenance = _provenance(cell, started, time.perf_counter() - start, fitted.checkpoint,
-                             fit_time)
+                             fit_time, fit_reused=reused)
     return [MetricRecord(cell=cell.info, provenance=provenance, metric=m) for m in metrics]
 
 

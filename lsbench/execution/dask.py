@@ -13,6 +13,12 @@ stored for the unfinished cells (they run again next time).
 
 Groups are submitted a few at a time, each claimed (the runner's leases) as it is
 submitted, so two runs on one store split the cells here too.
+
+Workers outlive runs: each run has an id of its own, and a worker forgets the fits of
+any other run before it runs a group (:meth:`~lsbench.execution.fitting.FitCache.begin_run`),
+so a second run (``--force`` or not) fits again and records its own fit time. A worker
+that leaves the cluster during the run is said through ``on_notice`` (``lsbench run``'s
+progress line), with the groups Dask retries elsewhere.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from __future__ import annotations
 import asyncio
 import pickle
 import time
+import uuid
 from collections.abc import Callable, Iterator, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
@@ -41,8 +48,11 @@ POOL_GRACE_S = 30.0
 
 
 def _run_group(fn: Callable[[Cell], list[Record]], payload: bytes,
-               plugin_paths: tuple[str, ...]) -> list[tuple[Cell, list[Record]]]:
+               plugin_paths: tuple[str, ...], run: str) -> list[tuple[Cell, list[Record]]]:
+    from lsbench.execution.fitting import FIT_CACHE
+
     load_plugins(plugin_paths)
+    FIT_CACHE.begin_run(run)
     cells: list[Cell] = pickle.loads(payload)
     return [(cell, fn(cell)) for cell in cells]
 
@@ -55,11 +65,15 @@ class DaskExecutor:
     """
 
     def __init__(self, scheduler: str | None = None, *, workers: int = 2,
-                 plugin_paths: Sequence[str | Path] = ()) -> None:
+                 plugin_paths: Sequence[str | Path] = (),
+                 on_notice: Callable[[str], None] | None = None) -> None:
         check_workers(workers)
         self.scheduler = scheduler
         self.workers = workers
         self.plugin_paths = tuple(str(p) for p in plugin_paths)
+        self.on_notice = on_notice
+        self.run = ""  # this run's id, set by map()
+        self._seen: set[str] = set()
 
     def _client(self) -> tuple[Any, Any]:
         try:
@@ -88,6 +102,8 @@ class DaskExecutor:
         groups = group_cells(cells)
         if not groups:
             return
+        self.run = uuid.uuid4().hex
+        self._seen = set()
         client, cluster = self._client()
         try:
             yield from self._run(client, fn, groups, claim)
@@ -111,7 +127,7 @@ class DaskExecutor:
                 group = claim(group) if claim is not None else group
                 if group:
                     future = client.submit(_run_group, fn, pickle.dumps(group),
-                                           self.plugin_paths, pure=False)
+                                           self.plugin_paths, self.run, pure=False)
                     futures[future] = group
             if not futures:
                 continue
@@ -149,6 +165,7 @@ class DaskExecutor:
             workers = client.scheduler_info().get("workers", {})
         except Exception as exc:
             raise self._lost(client, exc) from None
+        self._say_lost(set(workers))
         if workers:
             return None
         now = time.monotonic()
@@ -158,6 +175,16 @@ class DaskExecutor:
                 f"{POOL_GRACE_S:g} s: the worker pool was lost; the unfinished cells were "
                 "not stored and run again next time")
         return since if since is not None else now
+
+    def _say_lost(self, workers: set[str]) -> None:
+        """Say, once each, the workers that left the cluster since the last poll."""
+        gone = sorted(self._seen - workers)
+        self._seen = workers
+        if gone and self.on_notice is not None:
+            left = len(workers)
+            self.on_notice(f"dask: lost worker {', '.join(gone)}; {left} worker"
+                           f"{'' if left == 1 else 's'} left, its cells are retried "
+                           "on the others")
 
     def _where(self, client: Any) -> str:
         return self.scheduler or str(getattr(client, "scheduler", None) and

@@ -82,12 +82,18 @@ class Executor(Protocol):
 
 
 class SequentialExecutor:
-    """Runs cells one after another in this process (fitted approximators are shared)."""
+    """Runs cells one after another in this process (fitted approximators are shared
+    within the run; a later run in this process fits again)."""
 
     def map(
         self, fn: Callable[[Cell], list[Record]], cells: Sequence[Cell], *,
         claim: Claim | None = None,
     ) -> Iterator[tuple[Cell, list[Record]]]:
+        import uuid
+
+        from lsbench.execution.fitting import FIT_CACHE
+
+        FIT_CACHE.begin_run(uuid.uuid4().hex)
         for group in group_cells(cells):
             for cell in claim(group) if claim is not None else group:
                 yield cell, fn(cell)

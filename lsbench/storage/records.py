@@ -126,7 +126,9 @@ class Provenance(FrozenModel):
     recomputed (:func:`options_hash`); ``wall_time_s`` is the cell's own wall time,
     the fit included when this cell was the one that triggered it, and ``fit_time_s``
     that fit's part of it (``None``: this cell fitted nothing; records before schema 4
-    do not say); ``checkpoint`` is the checkpoint directory the
+    do not say); ``fit_reused`` is true when the cell ran on a fit an earlier cell of the
+    same run and process made (the other tasks of its approximator and seed), never a
+    fit of an earlier run; ``checkpoint`` is the checkpoint directory the
     model was loaded from instead of being fitted (``None``: fitted in this run, or
     nothing to fit).
     """
@@ -139,6 +141,7 @@ class Provenance(FrozenModel):
     wall_time_s: Annotated[float, Field(ge=0.0), AfterValidator(finite)]
     fit_time_s: Annotated[float, Field(ge=0.0), AfterValidator(finite)] | None = None
     checkpoint: str | None = None
+    fit_reused: bool = False
 
     @model_serializer(mode="wrap")
     def _without_unsaid_fit_time(self, handler: SerializerFunctionWrapHandler) -> Any:
@@ -147,6 +150,8 @@ class Provenance(FrozenModel):
         data = handler(self)
         if isinstance(data, dict) and data.get("fit_time_s") is None:
             data.pop("fit_time_s", None)
+        if isinstance(data, dict) and not data.get("fit_reused"):
+            data.pop("fit_reused", None)  # likewise: only a reused fit says so
         return data
 
 
