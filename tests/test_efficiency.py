@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -55,12 +56,39 @@ def test_slope_recovers_a_known_rate() -> None:
     assert steeper.hi < fit.lo
 
 
-def test_table_and_figure(tmp_path: Path) -> None:
+def test_table_and_figure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from matplotlib.figure import Figure
+    from PIL import Image
+
     records = _records(-0.5)
-    table = efficiency_table(efficiency_points(records))
+    points = efficiency_points(records)
+    table = efficiency_table(points)
     assert "N = 4,000" in table and "| fno |" in table and "-0.5" in table
+    saved: list[Figure] = []
+    savefig = Figure.savefig
+
+    def keep(figure: Figure, *args: Any, **kwargs: Any) -> None:
+        saved.append(figure)
+        savefig(figure, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
     path = efficiency_figure(records, tmp_path / "efficiency.png")
-    assert path is not None and path.stat().st_size > 1000
+    assert path is not None
+    with Image.open(path) as image:
+        assert image.format == "PNG"
+    # What is drawn: each point's MAE at its N_train, on log–log axes, with the slope.
+    (figure,) = saved
+    (ax,) = figure.axes
+    (line,) = [line for line in ax.get_lines() if line.get_marker() == "o"]  # not the caps
+    np.testing.assert_array_equal(np.asarray(line.get_xdata(), dtype=np.float64),
+                                  [p.train_size for p in points])
+    np.testing.assert_allclose(np.asarray(line.get_ydata(), dtype=np.float64),
+                               [p.mae for p in points], rtol=1e-12)
+    assert (ax.get_xscale(), ax.get_yscale()) == ("log", "log")
+    (fit,) = efficiency_fits(points)
+    legend = ax.get_legend()
+    assert legend is not None
+    assert [t.get_text() for t in legend.get_texts()] == [f"fno (slope {fit.slope:.2f})"]
 
 
 def test_numeric_rows_and_unsized_cells_are_not_points(tmp_path: Path) -> None:

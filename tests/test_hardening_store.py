@@ -251,7 +251,12 @@ def test_readonly_store_refuses_an_empty_file(tmp_path: Path) -> None:
 
 
 def test_failed_records_are_stored_as_before(tmp_path: Path) -> None:
+    failure = FailureRecord(cell=info(), provenance=PROVENANCE, error_type="E", reason="boom")
     with Store(tmp_path / "r.sqlite") as store:
-        store.write_cell([FailureRecord(cell=info(), provenance=PROVENANCE, error_type="E",
-                                        reason="boom")])
+        store.write_cell([failure])
+        # Stored, and not a completed cell: a rerun tries it again.
         assert store.completed_keys() == frozenset()
+    with Store(tmp_path / "r.sqlite", readonly=True) as store:
+        (stored,) = store.records()
+    assert isinstance(stored, FailureRecord)
+    assert (stored.cell, stored.error_type, stored.reason) == (info(), "E", "boom")

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from lsbench.cli import main
-from lsbench.plugins import clear_registry_cache, get_approximator
-from lsbench.testing import tiny_labelled_set
+from lsbench.plugins import clear_registry_cache, get_approximator, get_registry
+from lsbench.testing import applicable_checks, tiny_labelled_set
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE_DIR = ROOT / "plugins" / "example"
@@ -105,8 +105,14 @@ def test_docs_plugin_example_runs(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert main(["list", "--json", "--plugin", str(path)]) == 0
     (row,) = json.loads(capsys.readouterr().out)
     assert (row["name"], row["path"]) == ("one-newton-step", str(path))
+    assert main(["check", "one-newton-step", "--plugin", str(path), "--format", "json"]) == 0
+    results = json.loads(capsys.readouterr().out)
+    # Every check that applies to a numeric approximator with its tags ran, and passed.
+    expected = [c.name for c in applicable_checks(get_registry([path]).get("one-newton-step"))]
+    assert [(r["check"], r["passed"]) for r in results] == [(n, True) for n in expected]
+    assert len(expected) > 10
     assert main(["check", "one-newton-step", "--plugin", str(path)]) == 0
-    assert "13 of 13 checks passed" in capsys.readouterr().out
+    assert f"{len(expected)} of {len(expected)} checks passed" in capsys.readouterr().out
     test = tiny_labelled_set(20, seed=3)
     np.savez(tmp_path / "cases.npz", a=test.a, k=test.k, mu=test.mu, zeta=test.zeta)
     assert main(["evaluate", "one-newton-step", "--plugin", str(path), "--data",
