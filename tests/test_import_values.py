@@ -155,3 +155,101 @@ def test_the_untampered_export_imports(exported: dict[str, Path], tmp_path: Path
     with Store(store, readonly=True) as s:
         assert s.count_cells() == 6
     assert json.loads(exported["file"].read_text())["suite"] == "tiny"
+
+
+def rows_of(data: dict[str, Any], approximator: str) -> list[dict[str, Any]]:
+    return [r for r in data["records"] if r["cell"]["approximator"] == approximator]
+
+
+def test_two_reference_rows_are_refused_by_import(
+        exported: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    def two(data: dict[str, Any]) -> None:
+        for r in rows_of(data, "chebyshev"):
+            r["cell"]["reference"] = True
+
+    err = refused(tampered(exported["file"], tmp_path / "two.json", two), tmp_path, capsys)
+    assert "2 reference configurations" in err and "chebyshev" in err, err
+
+
+def test_a_reference_moved_to_another_row_is_refused_by_import(
+        exported: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    def moved(data: dict[str, Any]) -> None:
+        for r in data["records"]:
+            r["cell"]["reference"] = r["cell"]["approximator"] == "chebyshev"
+
+    err = refused(tampered(exported["file"], tmp_path / "moved.json", moved), tmp_path, capsys)
+    assert "'chebyshev'" in err and "'newton'" in err, err
+
+
+def test_a_reference_other_than_the_stored_one_is_refused(
+        exported: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A file without its suite names its reference freely: the store's must agree."""
+    def anonymous(data: dict[str, Any]) -> None:
+        del data["suite_definition"], data["suite_hash"]
+        for r in data["records"]:
+            r["cell"]["reference"] = r["cell"]["approximator"] == "chebyshev"
+
+    store = tmp_path / "target.sqlite"
+    assert main(["import", str(exported["file"]), "--store", str(store)]) == 0
+    capsys.readouterr()
+    with Store(store, readonly=True) as s:
+        before = s.count_cells()
+    path = tampered(exported["file"], tmp_path / "anon.json", anonymous)
+    assert main(["import", str(path), "--store", str(store)]) == 2
+    err = capsys.readouterr().err
+    assert "store measures suite 'tiny' against newton" in err, err
+    with Store(store, readonly=True) as s:
+        assert s.count_cells() == before
+
+
+def test_a_kind_forged_to_learned_is_refused(
+        exported: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    def learned(data: dict[str, Any]) -> None:
+        for r in rows_of(data, "euler-lotka"):
+            r["cell"]["approximator_kind"] = "learned"
+
+    err = refused(tampered(exported["file"], tmp_path / "kind.json", learned), tmp_path,
+                  capsys)
+    assert "field cell.approximator_kind" in err and "numeric approximator" in err, err
+
+
+@pytest.mark.parametrize(("field", "value"), [("approximator_version", "999"),
+                                              ("task_version", "999"),
+                                              ("approximator_version", "1-forged")])
+def test_a_version_no_release_has_is_refused(
+        exported: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        field: str, value: str) -> None:
+    def bump(data: dict[str, Any]) -> None:
+        for r in rows_of(data, "chebyshev"):
+            r["cell"][field] = value
+
+    err = refused(tampered(exported["file"], tmp_path / "v.json", bump), tmp_path, capsys)
+    assert f"field cell.{field}" in err and ("'999'" in err or "not comparable" in err), err
+
+
+def test_an_older_task_version_still_imports(exported: dict[str, Path], tmp_path: Path
+                                             ) -> None:
+    """Rows of an earlier release (a contribution made before a task's bump) are fine:
+    their cells have keys of their own."""
+    def older(data: dict[str, Any]) -> None:
+        for r in data["records"]:
+            if r["cell"]["task"] == "accuracy":
+                r["cell"]["task_version"] = "1"
+
+    path = tampered(exported["file"], tmp_path / "older.json", older)
+    assert main(["import", str(path), "--store", str(tmp_path / "s.sqlite")]) == 0
+
+
+def test_a_forged_kind_is_refused_as_a_contribution(
+        exported: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    def learned(data: dict[str, Any]) -> None:
+        for r in rows_of(data, "euler-lotka"):
+            r["cell"]["approximator_kind"] = "learned"
+
+    target = tmp_path / "c" / "mallory" / "tiny.json"
+    target.parent.mkdir(parents=True)
+    tampered(exported["file"], target, learned)
+    assert main(["publish", "--store", str(exported["store"]), "--out", str(tmp_path / "out"),
+                 "--contributed", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err
+    assert "cell.approximator_kind" in err and "mallory" in err, err

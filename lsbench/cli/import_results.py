@@ -35,7 +35,7 @@ def register(subparsers: Any) -> None:
 def handle(args: argparse.Namespace) -> int:
     # Validate before opening (and so creating) the store.
     from lsbench.plugins import get_registry
-    from lsbench.storage.exchange import import_results, read_results_file
+    from lsbench.storage.exchange import Installed, import_results, read_results_file
     from lsbench.storage.store import Store, resolve_store_path
 
     results = read_results_file(args.results)
@@ -44,7 +44,8 @@ def handle(args: argparse.Namespace) -> int:
     path = resolve_store_path(args.store)
     with Store(path) as store:
         summary = import_results(results, store, source=args.results,
-                                 declarations=declarations, splits=registry.splits())
+                                 declarations=declarations, splits=registry.splits(),
+                                 installed=Installed.of(registry))
     from lsbench.render import Field, Table
 
     table = Table(title="", fields=[Field("suite", "suite"),

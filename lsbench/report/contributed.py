@@ -28,6 +28,7 @@ from lsbench.storage.records import Record, ResultsFile
 if TYPE_CHECKING:
     from lsbench.components import Declarations, SplitInfo
     from lsbench.render import Table
+    from lsbench.storage.exchange import Installed
 
 __all__ = ["COMMITTED", "Contribution", "community_table", "hardware", "publish_community",
            "verify_contributed"]
@@ -83,7 +84,7 @@ def _verify_suite(results: ResultsFile, path: Path, splits: Mapping[str, SplitIn
 
 
 def _verify(path: Path, folder: Path, declarations: Declarations,
-            splits: Mapping[str, SplitInfo]) -> Contribution:
+            splits: Mapping[str, SplitInfo], installed: Installed | None) -> Contribution:
     from lsbench.storage.exchange import import_results, read_results_file
     from lsbench.storage.store import Store
 
@@ -98,7 +99,7 @@ def _verify(path: Path, folder: Path, declarations: Declarations,
         # The import's own checks, on a scratch store: exactly what `lsbench import` does.
         with tempfile.TemporaryDirectory() as scratch, Store(Path(scratch) / "s.sqlite") as s:
             import_results(results, s, source=path, declarations=declarations,
-                           splits=splits)
+                           splits=splits, installed=installed)
         _verify_suite(results, path, splits)
     except InputError as exc:
         message = str(exc) if str(path) in str(exc) else f"{path}: {exc}"
@@ -107,12 +108,15 @@ def _verify(path: Path, folder: Path, declarations: Declarations,
 
 
 def verify_contributed(folder: Path, *, declarations: Declarations,
-                       splits: Mapping[str, SplitInfo]) -> list[Contribution]:
+                       splits: Mapping[str, SplitInfo],
+                       installed: Installed | None = None) -> list[Contribution]:
     """Every ``*.json`` under ``folder``, verified (sorted by path), each content once (a
     copy under another name is left out); :class:`InputError` names the first file that
     fails and why. ``declarations`` and ``splits`` (a registry's
     :meth:`~lsbench.plugins.Registry.metric_declarations` and
-    :meth:`~lsbench.plugins.Registry.splits`) bound the values and name the suites' data."""
+    :meth:`~lsbench.plugins.Registry.splits`) bound the values and name the suites' data;
+    ``installed`` (:meth:`~lsbench.storage.exchange.Installed.of` the registry) the kinds
+    and versions of the rows of what is installed here."""
     if not folder.is_dir():
         raise InputError(f"{folder} is not a folder", argument="--contributed",
                          value=str(folder))
@@ -121,7 +125,7 @@ def verify_contributed(folder: Path, *, declarations: Declarations,
     out: list[Contribution] = []
     seen: set[str] = set()
     for path in sorted(folder.rglob("*.json")):
-        contribution = _verify(path, folder, declarations, splits)
+        contribution = _verify(path, folder, declarations, splits, installed)
         content = hashlib.sha256(contribution.results.model_dump_json().encode()).hexdigest()
         if content not in seen:
             seen.add(content)

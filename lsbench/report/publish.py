@@ -310,6 +310,7 @@ def publish(store: Store, out: Path, *, registry: Registry,
     data its splits.
     """
     from lsbench.report.contributed import publish_community, verify_contributed
+    from lsbench.storage.exchange import Installed
 
     declarations = registry.metric_declarations()
     notes = task_notes(registry)
@@ -319,7 +320,8 @@ def publish(store: Store, out: Path, *, registry: Registry,
     if contributed is not None:
         _refuse_reading_outputs(out, contributed, names)
     contributions = (verify_contributed(contributed, declarations=declarations,
-                                        splits=registry.splits())
+                                        splits=registry.splits(),
+                                        installed=Installed.of(registry))
                      if contributed is not None else None)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} is a file, not a folder", argument="--out",

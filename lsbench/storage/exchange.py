@@ -53,8 +53,9 @@ from lsbench.suites import Suite, load_suite, shipped_suites
 
 if TYPE_CHECKING:
     from lsbench.components import SplitInfo
+    from lsbench.plugins import Registry
 
-__all__ = ["ImportSummary", "import_results", "read_results_file", "verify_records",
+__all__ = ["ImportSummary", "Installed", "import_results", "read_results_file", "verify_records",
            "verify_suite", "verify_suite_data"]
 
 # A published suite is ~2 MB; this bounds what an untrusted file can make us read.
@@ -125,6 +126,90 @@ def _strings(value: Any, where: tuple[str, ...] = ()) -> Iterator[tuple[tuple[st
     elif isinstance(value, list | tuple):
         for index, item in enumerate(value):
             yield from _strings(item, (*where, str(index)))
+
+
+@dataclass(frozen=True)
+class Installed:
+    """What this installation registers, that an imported row must agree with: each
+    approximator's kind and version, each task's version (by registry name)."""
+
+    approximators: Mapping[str, tuple[str, str]]
+    tasks: Mapping[str, str]
+
+    @classmethod
+    def of(cls, registry: Registry) -> Installed:
+        """The approximators and tasks of ``registry`` (a conflicting name is left out)."""
+        approximators = {name: (r.cls.kind, str(r.cls.version))
+                         for name, r in registry.registrations.items()}
+        tasks = {name: str(registry.task(name).version)
+                 for name in registry.component_names("task")}
+        return cls(approximators, tasks)
+
+
+def _dotted(version: str) -> tuple[int, ...] | None:
+    """``"2.10"`` as (2, 10), or None for a version that is not dotted numbers. By hand:
+    packaging is no dependency of lsbench, and its tasks' versions are dotted numbers."""
+    parts = version.split(".")
+    if not all(p.isdigit() and len(p) <= 9 for p in parts):
+        return None
+    return tuple(int(p) for p in parts)
+
+
+def _version_problem(recorded: str, installed: str) -> str | None:
+    """Why a row's ``recorded`` version cannot come from a release up to the ``installed``
+    one (an older release's rows are fine: their cells have keys of their own)."""
+    if recorded == installed:
+        return None
+    mine, here = _dotted(recorded), _dotted(installed)
+    if mine is None or here is None:
+        return f"{_quoted(recorded)}, which is not comparable with {installed!r} installed here"
+    if mine > here:
+        return f"{_quoted(recorded)}, newer than {installed!r} installed here: no release has it"
+    return None
+
+
+def _verify_installed(record: Record, index: int, path: Path, installed: Installed) -> None:
+    """A row of an approximator or task installed here has its kind, and a version of a
+    release up to the installed one: a kind forged to ``learned`` or a version no release
+    has would show on a board as measured."""
+    cell = record.cell
+    if (known := installed.approximators.get(cell.approximator)) is not None:
+        kind, version = known
+        if cell.approximator_kind != kind:
+            raise _refuse(path, index, "cell.approximator_kind", f"{cell.approximator_kind!r}, "
+                          f"but {cell.approximator!r} is a {kind} approximator")
+        if (why := _version_problem(cell.approximator_version, version)) is not None:
+            raise _refuse(path, index, "cell.approximator_version",
+                          f"{why} ({cell.approximator!r})")
+    task_version = installed.tasks.get(cell.task)
+    if task_version is not None and (
+            why := _version_problem(cell.task_version, task_version)) is not None:
+        raise _refuse(path, index, "cell.task_version", f"{why} (task {cell.task!r})")
+
+
+def _quoted(text: str) -> str:
+    return repr(text if len(text) <= 40 else text[:40] + "...")
+
+
+def reference_problem(results: ResultsFile, suite: Suite | None) -> str | None:
+    """Why the rows of ``results`` cannot be one suite's, as to its reference: more than
+    one reference configuration, or (the suite known) another than the suite's, or the
+    suite's reference configuration in a row not marked as the reference."""
+    references = sorted({r.cell.row_name for r in results.records if r.cell.reference})
+    if len(references) > 1:
+        return (f"{len(references)} reference configurations ({', '.join(references)}); a "
+                "suite has exactly one")
+    if suite is None:
+        return None
+    if references and references != [suite.reference]:
+        return (f"the reference is {references[0]!r}, but suite {suite.name!r} is measured "
+                f"against {suite.reference!r}")
+    unmarked = next((i for i, r in enumerate(results.records)
+                     if r.cell.row_name == suite.reference and not r.cell.reference), None)
+    if unmarked is not None:
+        return (f"record {unmarked} is of {suite.reference!r}, the reference of suite "
+                f"{suite.name!r}, but not marked as the reference")
+    return None
 
 
 def _refuse(path: Path, index: int, field: str, message: str) -> InputError:
@@ -250,16 +335,22 @@ def verify_suite(results: ResultsFile, path: Path, *,
 
 def verify_records(results: ResultsFile, path: Path, *,
                    declarations: Mapping[str, Sequence[MetricSpec]],
-                   splits: Mapping[str, SplitInfo]) -> None:
+                   splits: Mapping[str, SplitInfo],
+                   installed: Installed | None = None) -> Suite | None:
     """Refuse a file whose records do not prove what they claim (see the module doc).
 
     ``declarations`` (task name to its declared metrics, from the registry) add each
     metric's declared style and tolerance to the bounds of its values; ``splits`` (the
-    registry's) name the data of an embedded suite definition (:func:`verify_suite`).
+    registry's) name the data of an embedded suite definition (:func:`verify_suite`);
+    ``installed`` (:meth:`Installed.of` the registry) the kinds and versions a row of an
+    approximator or task installed here must have. Returns the suite the records were
+    run from, when it is known (:func:`verify_suite`).
     """
     datasets: dict[bool, tuple[int, str]] = {}
     for index, record in enumerate(results.records):
         _verify_strings(record, index, path)
+        if installed is not None:
+            _verify_installed(record, index, path, installed)
         if record.provenance.key_inputs is None:
             raise _refuse(path, index, "provenance.key_inputs", "missing, so the options "
                           "hash cannot be verified (publish the results again with this "
@@ -270,7 +361,11 @@ def verify_records(results: ResultsFile, path: Path, *,
     problem = verify_values(results.records, declarations)
     if problem is not None:
         raise _refuse(path, *problem)
-    verify_suite(results, path, splits=splits)
+    suite = verify_suite(results, path, splits=splits)
+    if (why := reference_problem(results, suite)) is not None:
+        raise InputError(f"{path}: {why}; refusing the file", argument="results",
+                         value=str(path))
+    return suite
 
 
 def _cells(results: ResultsFile, path: Path) -> dict[str, list[Record]]:
@@ -297,21 +392,37 @@ def _cells(results: ResultsFile, path: Path) -> dict[str, list[Record]]:
     return groups
 
 
+def _reference_clash(results: ResultsFile, stored: Sequence[Record]) -> str | None:
+    """The file's reference configuration against the one stored for its suite."""
+    mine = {r.cell.row_name for r in results.records if r.cell.reference}
+    theirs = {r.cell.row_name for r in stored if r.cell.reference}
+    if mine and theirs and mine != theirs:
+        return (f"its reference is {', '.join(sorted(mine))}, but the store measures suite "
+                f"{results.suite!r} against {', '.join(sorted(theirs))}")
+    return None
+
+
 def import_results(results: ResultsFile, store: Store, *, source: str | Path = "results",
                    declarations: Mapping[str, Sequence[MetricSpec]],
-                   splits: Mapping[str, SplitInfo]) -> ImportSummary:
+                   splits: Mapping[str, SplitInfo],
+                   installed: Installed | None = None) -> ImportSummary:
     """Append the cells of ``results`` (from :func:`read_results_file`) to ``store``.
 
     Nothing is written unless every record verifies (:func:`verify_records`, with the
-    tasks' ``declarations`` and the registered ``splits``) and every cell is whole and
+    tasks' ``declarations``, the registered ``splits`` and what is ``installed``), its
+    reference is the one the store holds for the suite, and every cell is whole and
     of the file's suite (else :class:`InputError` naming ``source``). A cell whose key
     is stored as a success is skipped, and so is an imported failure of a key stored at
     all; a stored failure is superseded by an imported success (the store keeps both
     attempts, as for a rerun).
     """
-    verify_records(results, Path(source), declarations=declarations, splits=splits)
+    verify_records(results, Path(source), declarations=declarations, splits=splits,
+                   installed=installed)
     groups = _cells(results, Path(source))
-    clash = label_clash(results.records, before=store.records(suite=results.suite))
+    stored = store.records(suite=results.suite)
+    clash = label_clash(results.records, before=stored)
+    if clash is None:
+        clash = _reference_clash(results, stored)
     if clash is not None:
         raise InputError(f"{source}: {clash}; refusing the file", argument="results",
                          value=str(source))
