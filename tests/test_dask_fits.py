@@ -11,10 +11,10 @@ import pytest
 
 pytest.importorskip("distributed", reason="the dask extra (distributed) is not installed")
 
-from lsbench.api import run_suite  # noqa: E402
-from lsbench.execution.dask import DaskExecutor  # noqa: E402
-from lsbench.storage.records import MetricRecord  # noqa: E402
-from lsbench.storage.store import Store  # noqa: E402
+from lsbench.api import run_suite
+from lsbench.execution.dask import DaskExecutor
+from lsbench.storage.records import MetricRecord
+from lsbench.storage.store import Store
 
 SUITE = {
     "name": "dask-fits", "description": "a learned row with two tasks", "reference": "newton",
