@@ -1,18 +1,51 @@
 # Two commands do all the set-up: `make run` (the main job) and `make test`.
-# Both create or reuse the project-local virtual environment in .venv/.
+# Both create or reuse the project-local virtual environment in .venv/, installed from the
+# lock (requirements/lock.txt: every extra and the dev tools, exact versions, hashes).
+# docs/development.md says when to run `make lock`.
 PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+LOCK := requirements/lock.txt
+# torch's CPU build lies in this local wheel folder on the machines lsbench targets (the
+# index serves CUDA builds only); the lock names it with --find-links.
+WHEELS ?= /opt/wheels
+PIP_VERSION := 26.3.1
+# The lock tool, in a throwaway venv of its own: nothing of it enters .venv.
+UV_VERSION := 0.13.15
+LOCKTOOL ?= /tmp/lsbench-locktool-$(UV_VERSION)
+UV := $(LOCKTOOL)/bin/uv
+# One resolution for Linux x86-64 and Python 3.11, torch held to the CPU build.
+RESOLVE = --python-version 3.11 --python-platform x86_64-manylinux_2_28 \
+	--find-links $(WHEELS) --constraint requirements/torch-cpu.txt
 
-.PHONY: run solve test test-slow check reproduce-check bench bench-compare clean
+.PHONY: run solve test test-slow test-latest test-floor lock check reproduce-check bench \
+	bench-compare clean
 
-$(STAMP): pyproject.toml
+$(STAMP): $(LOCK) pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet torch==2.13.0
-	$(BIN)/python -m pip install --quiet -e '.[all,dev]'
+	$(BIN)/python -m pip install --quiet pip==$(PIP_VERSION)
+	$(BIN)/python -m pip install --quiet --require-hashes -r $(LOCK)
+	$(BIN)/python -m pip install --quiet --no-deps -e .
 	touch $(STAMP)
+
+$(UV):
+	$(PYTHON) -m venv $(LOCKTOOL)
+	$(LOCKTOOL)/bin/python -m pip install --quiet uv==$(UV_VERSION)
+
+# Re-resolves pyproject.toml (every extra, the dev tools), keeping the locked versions
+# that still fit; UPGRADE=1 moves every package to its newest allowed version. The new
+# lock replaces the old only when scripts/check_lock.py passes it: no nvidia-* package,
+# torch the local CPU wheel (by hash), every package hashed, the dev tools as pinned.
+lock: $(UV)
+	test ! -f $(LOCK) || cp $(LOCK) $(LOCK).new
+	$(UV) pip compile pyproject.toml --all-extras $(RESOLVE) --generate-hashes \
+		--emit-find-links --custom-compile-command 'make lock' $(if $(UPGRADE),--upgrade) \
+		--quiet -o $(LOCK).new
+	$(PYTHON) scripts/check_lock.py $(LOCK).new --wheels $(WHEELS) || \
+		{ echo "make lock: REFUSED, $(LOCK) is unchanged (see above)" >&2; \
+		  rm -f $(LOCK).new; exit 1; }
+	mv $(LOCK).new $(LOCK)
 
 run: $(STAMP)
 	$(BIN)/lsbench run --suite quick --workers 2
@@ -35,6 +68,37 @@ test-slow: $(STAMP)
 	$(BIN)/python -m pytest -n 2 -m slow
 
 check: test test-slow reproduce-check
+
+# The checks of `make test` on the newest versions pyproject.toml allows (the dev tools
+# unpinned), in a throwaway venv: where a new mypy's or ruff's complaints show up first.
+# Non-blocking: nothing depends on it, and `make test` never installs from it. torch stays
+# the local CPU build (a newer torch would come from the index as a CUDA build).
+LATEST := .venv-latest
+test-latest: $(UV)
+	rm -rf $(LATEST) && $(PYTHON) -m venv $(LATEST)
+	$(UV) pip install --python $(LATEST)/bin/python --quiet --upgrade \
+		--find-links $(WHEELS) --constraint requirements/torch-cpu.txt \
+		-e '.[all]' $$($(PYTHON) scripts/check_lock.py --dev-tools)
+	@echo "test-latest: where the newest allowed versions differ from the lock:"
+	@$(LATEST)/bin/python scripts/check_lock.py --installed | sed 's/^/  /'
+	status=0; \
+	$(LATEST)/bin/python -m ruff check lsbench plugins tests benchmarks || status=1; \
+	$(LATEST)/bin/python -m mypy --cache-dir $(LATEST)/mypy-cache lsbench plugins || status=1; \
+	$(LATEST)/bin/lint-imports --no-cache --no-logo || status=1; \
+	$(LATEST)/bin/python -m pytest -n 2 -p no:cacheprovider || status=1; \
+	exit $$status
+
+# The test suite at the floors of pyproject.toml's ranges (each direct requirement at its
+# lowest allowed version: uv's lowest-direct resolution, written to $(FLOOR)/floor.txt).
+FLOOR := .venv-floor
+test-floor: $(UV)
+	rm -rf $(FLOOR) && $(PYTHON) -m venv $(FLOOR)
+	$(UV) pip compile pyproject.toml --all-extras $(RESOLVE) --resolution lowest-direct \
+		--quiet --no-header -o $(FLOOR)/floor.txt
+	$(UV) pip install --python $(FLOOR)/bin/python --quiet --find-links $(WHEELS) \
+		-r $(FLOOR)/floor.txt
+	$(UV) pip install --python $(FLOOR)/bin/python --quiet --no-deps -e .
+	$(FLOOR)/bin/python -m pytest -n 2 -p no:cacheprovider
 
 # Emulates other machines: the committed boards reproduce within their declared
 # tolerances on code paths this machine does not take by default. LSBENCH_NO_JIT=1 sums
@@ -67,4 +131,4 @@ bench-compare: $(STAMP)
 	$(BIN)/python scripts/bench_compare.py $(BASE) --rounds $(ROUNDS) $(if $(BENCH),--bench $(BENCH))
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) $(LATEST) $(FLOOR) build *.egg-info
