@@ -72,7 +72,7 @@ def solve_chunked(path: Path, chunk_bytes: int | None = None) -> tuple[
     chunk (memory independent of B); the float is the solver's wall time in seconds."""
     import numpy as np
 
-    from lsbench.cli.npz import CHUNK_BYTES, iter_profiles
+    from lsbench.data.npz import CHUNK_BYTES, iter_profiles
     from lsbench.operators import solve_lotka_sharpe
 
     a, shape, chunks = iter_profiles(path, chunk_bytes or CHUNK_BYTES)
