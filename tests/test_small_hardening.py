@@ -259,3 +259,39 @@ def test_a_fifo_given_as_an_input_file_says_what_it_is(
     err = capsys.readouterr().err
     assert "FIFO" in err and "no such file" not in err, err
     assert len(err.strip().splitlines()) == 1, err
+
+
+WANDER = textwrap.dedent('''
+    import os
+    from lsbench.approximator import Approximator
+    from lsbench.hookspecs import hookimpl
+    from lsbench.operators import lotka_sharpe
+
+    class Wander(Approximator):
+        name = "sx-wander"
+        def predict(self, k, mu, a):
+            os.chdir("/")
+            return lotka_sharpe(k, mu, a)
+
+    @hookimpl
+    def register_approximators(register):
+        register(Wander)
+''')
+
+
+def test_an_in_process_plugin_that_changes_directory_leaves_the_paths_given(
+        tmp_path: Path) -> None:
+    (tmp_path / "wander.py").write_text(WANDER)
+    (tmp_path / "suite.json").write_text(json.dumps({
+        "name": "sxw", "reference": "sx-wander",
+        "dataset": {"n": 41, "splits": {"test": {"size": 8}}, "train_split": None,
+                    "val_split": None},
+        "approximators": [{"name": "sx-wander"}],
+        "tasks": [{"name": "accuracy"}], "seeds": [0]}))
+    done = lsbench("run", "--suite", "suite.json", "--plugin", "wander.py", "--store",
+                   "s.sqlite", "--in-process", "--no-progress", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "sx-wander" in done.stdout
+    assert (tmp_path / "s.sqlite").exists() and not Path("/s.sqlite").exists()
+    help_text = lsbench("run", "--help", cwd=tmp_path).stdout
+    assert "not isolated" in " ".join(help_text.split())

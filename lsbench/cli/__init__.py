@@ -24,6 +24,7 @@ import os
 import sys
 import traceback
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from lsbench.errors import LsbenchError, PluginError, interrupt_mark, is_plugin_exit
@@ -115,6 +116,16 @@ def _call(args: argparse.Namespace) -> int:
         raise missing from exc
 
 
+def _absolute_paths(args: argparse.Namespace) -> None:
+    """Plugin files and the store as absolute paths, resolved once at the start: plugin
+    code run in this process (``run --in-process``) may change the working directory."""
+    if getattr(args, "plugins", None):
+        args.plugins = [os.path.abspath(os.path.expanduser(p)) for p in args.plugins]
+    store = getattr(args, "store", None)
+    if isinstance(store, str | Path) and str(store):
+        args.store = type(store)(os.path.abspath(os.path.expanduser(store)))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``lsbench`` console script; returns the exit code."""
     from lsbench.cli.safe import escape_controls
@@ -126,6 +137,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"lsbench {args.command}: error: an argument holds a NUL character: "
                   f"{escape_controls(value, one_line=True)[:100]}", file=sys.stderr)
             return 2
+
+    _absolute_paths(args)
 
     def say(message: str) -> None:
         print(escape_controls(f"lsbench {args.command}: {message}", one_line=True),

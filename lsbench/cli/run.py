@@ -71,7 +71,9 @@ def register(subparsers: Any) -> None:
                         help="with --executor dask: an existing scheduler (tcp://host:port); "
                              "without it a LocalCluster of --workers processes is started")
     parser.add_argument("--in-process", action="store_true",
-                        help="run the cells in this process, unisolated (for debugging)")
+                        help="run the cells in this process, for debugging: plugin code "
+                             "is not isolated (a crash, a chdir, a closed stdout or a hang "
+                             "past --cell-timeout affects the whole run)")
     parser.add_argument("--force", action="store_true",
                         help="recompute stored cells (and drop stale leases first)")
     parser.add_argument("--reuse-checkpoints", type=Path, metavar="DIR",
