@@ -22,6 +22,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+from pathlib import Path
 
 _FIRST_CALL = """
 import json, time
@@ -42,10 +43,12 @@ for _ in range(200):
     times.append(time.perf_counter() - start)
 out = {"first": first, "then": sorted(times)[100], "jit": operators._compiled_solve() is not None}
 if out["jit"]:
-    from lsbench import _compiled
-    out["stats"] = _compiled.cache_stats()
+    import sys
+    sys.path.insert(0, TESTS)
+    from jitkit import cache_stats
+    out["stats"] = cache_stats()
 print(json.dumps(out))
-"""
+""".replace("TESTS", repr(str(Path(__file__).resolve().parents[1] / "tests")))
 
 _IMPORT_NUMBA = """
 import json, time

@@ -66,7 +66,7 @@ def main() -> None:
     parser.add_argument("--baseline-cases", type=int, default=8)
     args = parser.parse_args()
     if pde.compiled_kernels() is None:
-        raise SystemExit(f"the compiled kernels are unavailable: {pde.jit_unavailable()}")
+        raise SystemExit(f"the compiled kernels are unavailable: {jit.unavailable(pde.KERNELS)}")
     suite = load_suite("quick")
     spec = next(t for t in suite.tasks if t.name == "closed-loop")
     context = TaskContext(suite=suite, task=spec, approximator=suite.approximator("newton"),

@@ -64,7 +64,7 @@ BATCHES = [1, 2, 100, 10_000]
 @pytest.fixture(scope="module", autouse=True)
 def compiled_kernel() -> None:
     """Compile (or load) the kernel and run it once, so that no timing includes either."""
-    assert operators._compiled_solve() is not None, operators.jit_unavailable()
+    assert operators._compiled_solve() is not None, jit.unavailable(operators.KERNELS)
     lotka_sharpe(SAMPLE.k[:3], SAMPLE.mu[:3], GRID.a)
 
 

@@ -311,13 +311,3 @@ def _chunk(
         k, survival, const.basis_t, const.c, const.reach, const.trust, const.log_factorial,
         const.rounding, const.max_iter, tol, zeta, r0, bound, defer,
     )
-
-
-def cache_stats() -> dict[str, object]:
-    """Where numba caches the kernels, and the hits and misses of this process."""
-    kernels = {"log_survival": _log_survival, "roots": _roots}
-    return {
-        name: {"path": kernel.stats.cache_path, "hits": sum(kernel.stats.cache_hits.values()),
-               "misses": sum(kernel.stats.cache_misses.values())}
-        for name, kernel in kernels.items()
-    }

@@ -564,22 +564,19 @@ CompiledSolve = Callable[
     [FloatArray, FloatArray, SolverGrid, float],
     tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]],
 ]
+# The solver's kernel module; ``lsbench.jit.unavailable(KERNELS)`` says why it is not in use.
+KERNELS = "lsbench._compiled"
+
+
 def _compiled_solve() -> CompiledSolve | None:
     """:func:`lsbench._compiled.solve`, imported (and compiled, or loaded from numba's
     cache) on the first solve; None when ``LSBENCH_NO_JIT`` is set to
     anything but 0, or numba cannot be imported or compile the kernel
-    (:func:`jit_unavailable` says why)."""
+    (``lsbench.jit.unavailable(KERNELS)`` says why)."""
     from lsbench import jit
 
-    module = jit.kernels("lsbench._compiled")
+    module = jit.kernels(KERNELS)
     return None if module is None else module.solve
-
-
-def jit_unavailable() -> str | None:
-    """Why the solver's compiled kernel is not in use (None when it is)."""
-    from lsbench import jit
-
-    return jit.unavailable("lsbench._compiled")
 
 
 def _solve_general(

@@ -5,6 +5,8 @@
 - :func:`compare_with_exact_per_case`: the closed-loop comparison case by case (one
   ``zeta_hat_fn`` call and one simulation per case and ζ̂, the reduced model by LSODA),
   the reference of the batched :func:`lsbench.control.closed_loop.compare_with_exact`.
+- :func:`law_from_state`: a control law's û from the densities themselves, by quadrature
+  (eq. ``eq-eta-cont-PDE``), the reference of the loops' ⟨π̂0, x⟩ updates.
 
 Benchmarks import this module as ``tests.oracles`` (run them from the repository root).
 """
@@ -18,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from lsbench import operators
 from lsbench.control.closed_loop import ClosedLoopCase, ZetaHatFn, run_closed_loop
+from lsbench.control.controller import ControlLaw
 from lsbench.control.metrics import DEFAULT_TOL, ClosedLoopMetrics, Comparison, failed_metrics
 from lsbench.control.plant import Plant
 from lsbench.errors import LsbenchError
@@ -88,3 +91,12 @@ def compare_with_exact_per_case(
                                   tol=tol).metrics)
         out.append(Comparison(approx, exact))
     return out
+
+
+def law_from_state(law: ControlLaw, x1: ArrayLike, x2: ArrayLike) -> FloatArray:
+    """``û`` of ``law`` from the densities ``x_i`` of shape (..., n) (eq.
+    ``eq-eta-cont-PDE``): ``⟨π̂_{0,i}, x_i⟩`` by the grid's quadrature, then the law."""
+    w = law.grid.weights
+    p1 = (np.asarray(x1) * law.gains.pi0_hat[..., 0, :]) @ w
+    p2 = (np.asarray(x2) * law.gains.pi0_hat[..., 1, :]) @ w
+    return law(p1, p2)

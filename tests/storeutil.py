@@ -16,6 +16,23 @@ def count_attempts(store: Store) -> int:
         return int(db.execute("SELECT COUNT(*) FROM cells").fetchone()[0])
 
 
+def content_keyed_cells(store: Store) -> int:
+    """Stored attempts keyed by the content of their data, not its specification: those
+    written before migration 3 (every one in a store not yet migrated). Their records
+    stay readable; their cells do not resume."""
+    db = sqlite3.connect(f"file:{store.path}?mode=ro", uri=True)
+    try:
+        if int(db.execute("PRAGMA user_version").fetchone()[0]) < 3:
+            return int(db.execute("SELECT COUNT(*) FROM cells").fetchone()[0])
+        row = db.execute(
+            "SELECT value FROM meta WHERE name = 'content_keyed_through'").fetchone()
+        last = int(row[0]) if row is not None else 0
+        return int(db.execute("SELECT COUNT(*) FROM cells WHERE id <= ?",
+                              (last,)).fetchone()[0])
+    finally:
+        db.close()
+
+
 def metric_record(metric: Metric, *, task: str = "closed-loop", approximator: str = "a",
                   kind: str = "numeric", reference: bool = False) -> MetricRecord:
     """``metric`` as a stored record of a minimal cell (suite ``s``, seed 0)."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracles import law_from_state
 
 from lsbench.control import (
     approximate_controller,
@@ -54,7 +55,7 @@ def test_nominal_law_matches_the_first_printed_form(setup):
         p1 = grid.integrate(eq.pi01 * x1)
         p2 = grid.integrate(eq.pi02 * x2)
         first = eq.u_star + BETA * ((1 - ak1 / p1) / lam1 - (1 + EPS) * lam2 * (1 - p2 / ak2))
-        assert law.from_state(x1, x2) == pytest.approx(first, rel=1e-8)
+        assert law_from_state(law, x1, x2) == pytest.approx(first, rel=1e-8)
         as_printed = eq.u_star + BETA * ((1 - ak1 / p1) / lam2
                                          - (1 + EPS) * lam1 * (1 - p2 / ak2))
         assert abs(as_printed - first) > 1e-6

@@ -127,7 +127,8 @@ def test_no_jit_falls_back_to_numpy():
             "from lsbench.control import simulate_adaptive\n"
             "r = simulate_adaptive(p, eq, figure5_ic(eq, p.grid), p.k, p.mu, None, 0.05)\n"
             "assert r.trajectory.completed\n"
-            "print(pde.jit_unavailable(), 'numba' in sys.modules)")
+            "from lsbench import jit\n"
+            "print(jit.unavailable(pde.KERNELS), 'numba' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
                          text=True, env={**os.environ, "LSBENCH_NO_JIT": "1"}).stdout
     assert out.strip() == "LSBENCH_NO_JIT is set False"

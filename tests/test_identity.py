@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 from runnerkit import SPLITS, Exact, Mean, suite
+from storeutil import content_keyed_cells
 
 from lsbench import jit
 from lsbench.approximator import data_identity
@@ -352,22 +353,22 @@ def test_an_old_store_is_migrated_and_keeps_its_records(tmp_path: Path) -> None:
     shutil.copy(ROOT / "tests" / "fixtures" / "store_v1.sqlite", path)
     with Store(path, readonly=True) as store:
         old_records = store.records()
-        assert store.content_keyed_cells() == store.count_cells() > 0
+        assert content_keyed_cells(store) == store.count_cells() > 0
     with Store(path) as store:
         assert store.version == STORE_VERSION >= 3
         assert store.records() == old_records  # readable, unchanged
         old_cells = store.count_cells()
-        assert store.content_keyed_cells() == old_cells
+        assert content_keyed_cells(store) == old_cells
         store.write_cell([metric(cell_info("ab" * 16))])
         assert store.count_cells() == old_cells + 1
-        assert store.content_keyed_cells() == old_cells
+        assert content_keyed_cells(store) == old_cells
     db = sqlite3.connect(path)
     meta = dict(db.execute("SELECT name, value FROM meta").fetchall())
     db.close()
     assert meta["cell_identity"] == "spec" and meta["content_keyed_through"] == str(old_cells)
     with Store(tmp_path / "new.sqlite") as store:
         store.write_cell([metric(cell_info("ab" * 16))])
-        assert store.content_keyed_cells() == 0
+        assert content_keyed_cells(store) == 0
 
 
 def test_a_board_marks_a_row_whose_data_is_named_by_content() -> None:

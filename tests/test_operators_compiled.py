@@ -181,10 +181,11 @@ zeta = [operators.lotka_sharpe(sample.k[:b], sample.mu[:b], grid.a).tolist() for
 out = {"zeta": zeta, "numba": "numba" in sys.modules,
        "jit": operators._compiled_solve() is not None}
 if out["jit"]:
-    from lsbench import _compiled
-    out["stats"] = _compiled.cache_stats()
+    sys.path.insert(0, TESTS)
+    from jitkit import cache_stats
+    out["stats"] = cache_stats()
 print(json.dumps(out))
-"""
+""".replace("TESTS", repr(str(Path(__file__).resolve().parent)))
 
 
 def test_no_jit_environment_variable_gives_the_numpy_path(

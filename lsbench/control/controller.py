@@ -204,13 +204,6 @@ class ControlLaw:
         p2 = np.asarray(pihat_x2, dtype=np.float64)
         return np.asarray(self.c0 - self.c1 / p1 + self.c2 * p2, dtype=np.float64)
 
-    def from_state(self, x1: ArrayLike, x2: ArrayLike) -> FloatArray:
-        """``û`` from the densities ``x_i`` of shape (..., n) (eq. ``eq-eta-cont-PDE``)."""
-        w = self.grid.weights
-        p1 = (np.asarray(x1) * self.gains.pi0_hat[..., 0, :]) @ w
-        p2 = (np.asarray(x2) * self.gains.pi0_hat[..., 1, :]) @ w
-        return self(p1, p2)
-
     def reduced(self, eq: Equilibrium) -> ReducedLaw:
         """The law as a function of η on the manifold ``x_i = x_i*(0) e^{η_i} n_i``
         (eq. ``eq-eta-cont``): ``⟨π̂_{0,i}, x_i⟩ = ⟨π̂_{0,i}, n_i⟩ x_i*(0) e^{η_i}``."""

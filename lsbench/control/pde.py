@@ -160,21 +160,19 @@ def _compiled_kernel() -> Any:
     return None if kernels is None else kernels.run_pde
 
 
+# The closed loops' kernel module; ``lsbench.jit.unavailable(KERNELS)`` says why it is not
+# in use.
+KERNELS = "lsbench.control._compiled"
+
+
 def compiled_kernels() -> Any:
     """The module :mod:`lsbench.control._compiled`, imported (compiled, or loaded from
     numba's cache) on the first closed-loop run; None when ``LSBENCH_NO_JIT`` is set to
     anything but 0 or numba cannot be imported or compile the kernels
-    (:func:`jit_unavailable` says why)."""
+    (``lsbench.jit.unavailable(KERNELS)`` says why)."""
     from lsbench import jit
 
-    return jit.kernels("lsbench.control._compiled")
-
-
-def jit_unavailable() -> str | None:
-    """Why the closed loops' compiled kernels are not in use (None when they are)."""
-    from lsbench import jit
-
-    return jit.unavailable("lsbench.control._compiled")
+    return jit.kernels(KERNELS)
 
 
 @dataclass

@@ -836,21 +836,6 @@ class Store:
         return out
 
     @_guarded("reading")
-    def content_keyed_cells(self) -> int:
-        """Stored attempts keyed by the content of their data, not its specification:
-        those written before migration 3 (every one in a store not yet migrated). Their
-        records stay readable; their cells do not resume. (Records imported later from
-        an older ``results.json`` are content-keyed too: their record schema, below 3,
-        tells them apart.)"""
-        if self.version < _SPEC_KEYED_VERSION:
-            return self.count_cells()
-        row = self._db.execute(
-            "SELECT value FROM meta WHERE name = 'content_keyed_through'").fetchone()
-        last = int(row[0]) if row is not None else 0
-        return int(self._db.execute("SELECT COUNT(*) FROM cells WHERE id <= ?",
-                                    (last,)).fetchone()[0])
-
-    @_guarded("reading")
     def count_cells(self) -> int:
         """Number of stored attempts (all statuses, all history)."""
         return int(self._db.execute("SELECT COUNT(*) FROM cells").fetchone()[0])
