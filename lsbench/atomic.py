@@ -16,7 +16,8 @@ __all__ = ["atomic_path", "write_atomic"]
 @contextmanager
 def atomic_path(path: str | os.PathLike[str], *, suffix: str = "",
                 mode: int = 0o644) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success it replaces ``path``.
+    """Yield a temporary path beside ``path``; on success it replaces ``path``, durably:
+    the temporary file is fsynced before the rename and the folder after it.
 
     The caller writes the temporary file by any means (``np.savez``, ``open``); an
     exception leaves ``path`` untouched and removes the temporary. ``mode`` is applied
@@ -32,10 +33,34 @@ def atomic_path(path: str | os.PathLike[str], *, suffix: str = "",
     try:
         yield Path(tmp)
         os.chmod(tmp, mode)
+        # The data reach the disk before the name does, and the name after the rename: a
+        # power cut leaves the old file or the whole new one, never an empty file.
+        _fsync(tmp)
         os.replace(tmp, target)
+        _fsync(target.parent, folder=True)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def _fsync(path: str | os.PathLike[str], *, folder: bool = False) -> None:
+    """Flush ``path`` (a file, or with ``folder`` a folder's entries) to the disk."""
+    flags = os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if folder else 0)
+    try:
+        fd = os.open(path, flags)
+    except OSError:
+        if folder:  # a platform that cannot open a folder (Windows) cannot fsync one
+            return
+        raise
+    try:
+        os.fsync(fd)
+    except OSError as exc:
+        # A folder on a filesystem that cannot flush one (some network mounts): the
+        # rename is done; there is nothing more to ask of it.
+        if not (folder and exc.errno in (errno.EINVAL, errno.ENOTSUP, errno.EBADF)):
+            raise
+    finally:
+        os.close(fd)
 
 
 def _refuse_special(target: Path) -> None:
