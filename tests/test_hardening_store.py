@@ -91,6 +91,7 @@ def test_damaged_middle_pages_are_refused_at_open(tmp_path: Path,
                                                   capsys: pytest.CaptureFixture[str]) -> None:
     sound = filled(tmp_path / "sound.sqlite", cells=2)
     assert main(["publish", "--store", str(sound), "--out", str(tmp_path / "pub")]) == 0
+    capsys.readouterr()  # its notes (no suite.json for suite s) are not the errors below
     results = tmp_path / "pub" / "s" / "results.json"
     path = filled(tmp_path / "r.sqlite")
     page = 4096

@@ -11,7 +11,16 @@ For each suite in the store, ``OUT/<suite>/`` receives:
   (:mod:`lsbench.report.claims`), linked from the README;
 - ``results.json``: the same records as a :class:`~lsbench.storage.records.ResultsFile`,
   validated against the schema before it is written;
-- PNG figures (:mod:`lsbench.report.plots`) for what the store holds.
+- PNG figures (:mod:`lsbench.report.plots`) for what the store holds;
+- ``suite.json``, the suite that made the results (a suite file given, else the shipped
+  suite of the name), and ``checkpoints/<row>/seed-<seed>/``, the checkpoint of each
+  learned row whose folder is known, so that ``lsbench reproduce`` of the folder re-runs
+  the board (:mod:`lsbench.report.board_files`).
+
+Each suite's folder is written whole into a temporary folder beside it and then swapped
+in, so that a publish that fails leaves the previous board as it was. A suite named as
+something publish writes beside the suites (``community``, ``index.html``) and a suite
+whose records span two datasets (two suite files of one name in one store) are refused.
 
 Everything is sorted and nothing depends on the clock, so publishing the same store
 twice gives byte-identical files. The store is not trusted: every suite name read from
@@ -26,7 +35,9 @@ import csv
 import dataclasses
 import io
 import json
-from collections.abc import Callable, Sequence
+import os
+import shutil
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -36,6 +47,17 @@ from lsbench.atomic import write_atomic
 from lsbench.errors import InputError, validation_problem
 from lsbench.render import csv_safe, md_escape, render_md
 from lsbench.report import plots
+from lsbench.report.board_files import (
+    CHECKPOINTS,
+    SUITE_FILE,
+    Shipped,
+    copy_checkpoints,
+    refuse_mixed_datasets,
+    refuse_reserved,
+    suite_for,
+    suite_text,
+    swap_folder,
+)
 from lsbench.report.captions import (
     Notes,
     delta_findings,
@@ -66,6 +88,7 @@ from lsbench.storage.store import Store
 
 if TYPE_CHECKING:
     from lsbench.plugins import Registry
+    from lsbench.suites import Suite
 
 __all__ = ["FIGURES", "publish", "publish_suite"]
 
@@ -222,12 +245,14 @@ _SUITE_NAME: TypeAdapter[str] = TypeAdapter(Identifier)
 def _checked_suite(name: object, source: str) -> str:
     """``name`` if it is a valid suite name (it becomes a folder), else InputError."""
     try:
-        return _SUITE_NAME.validate_python(name, strict=True)
+        checked = _SUITE_NAME.validate_python(name, strict=True)
     except ValidationError:
         raise InputError(f"{source} names a suite {str(name)[:80]!r}, which is not a valid "
                          "suite name (letters, digits, '_', '.', '-'; no separators): "
                          "refusing to publish it", argument="suite", value=str(name)[:80],
                          where=source) from None
+    refuse_reserved(checked, source)
+    return checked
 
 
 def _folder(out: Path, suite: str) -> Path:
@@ -297,9 +322,35 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path,
     return sorted(written)
 
 
+def _publish_folder(records: Sequence[Record], suite: str, folder: Path,
+                    declarations: Declarations, notes: Notes, *, checkpoints: Path | None,
+                    found: Shipped) -> list[Path]:
+    """:func:`publish_suite` with ``suite.json`` and the checkpoints, written into a
+    temporary folder beside ``folder`` and swapped in whole; returns the files at their
+    final paths. On any failure the temporary folder goes and ``folder`` stays as it was."""
+    staged = folder.with_name(f".{folder.name}.publishing-{os.getpid()}")
+    if staged.exists():
+        shutil.rmtree(staged)
+    staged.mkdir(parents=True)
+    try:
+        written = publish_suite(records, suite, staged, declarations, notes)
+        if found.suite is not None:
+            _write(staged / SUITE_FILE, suite_text(found.suite))
+            written.append(staged / SUITE_FILE)
+        written += copy_checkpoints(records, staged, checkpoints, folder / CHECKPOINTS, found)
+        swap_folder(staged, folder)
+    except BaseException:
+        shutil.rmtree(staged, ignore_errors=True)
+        raise
+    return sorted(folder / path.relative_to(staged) for path in written)
+
+
 def publish(store: Store, out: Path, *, registry: Registry,
             suites: Sequence[str] | None = None,
-            contributed: Path | None = None) -> list[Path]:
+            contributed: Path | None = None,
+            suite_files: Mapping[str, Suite] | None = None,
+            checkpoints: Path | None = None,
+            say: Callable[[str], None] | None = None) -> list[Path]:
     """Publish every suite of ``store`` (or those named) under ``out``; returns the files.
 
     With ``contributed`` (a folder of contributed result files), every file is verified
@@ -308,6 +359,14 @@ def publish(store: Store, out: Path, *, registry: Registry,
     metrics from ``registry`` (``lsbench publish`` builds it from ``--plugin`` and
     ``LSBENCH_PLUGINS``: :func:`lsbench.plugins.get_registry`), and the contributed files'
     data its splits.
+
+    ``suite_files`` (suite name to the suite it was run from; a shipped suite needs none)
+    become each folder's ``suite.json``; ``checkpoints`` is the folder ``run
+    --reuse-checkpoints`` kept the fitted models in
+    (:func:`~lsbench.report.board_files.copy_checkpoints` says where else they are looked
+    for). ``say`` receives, once everything is written,
+    a line for each thing not published (a suite.json, a learned row's checkpoint) and how
+    to publish it.
     """
     from lsbench.report.contributed import publish_community, verify_contributed
     from lsbench.storage.exchange import Installed
@@ -331,17 +390,25 @@ def publish(store: Store, out: Path, *, registry: Registry,
         records = sorted(store.records(suite=suite), key=_sort_key)
         _results_text(records, suite)
         _refuse_label_clash(records, store)
-        prepared.append((suite, records, _folder(out, suite)))
+        refuse_mixed_datasets(records, suite, f"the results store {store.path}")
+        found = Shipped()
+        suite_for(suite, records, suite_files or {}, found)
+        prepared.append((suite, records, _folder(out, suite), found))
     written: list[Path] = []
     try:
-        for suite, records, folder in prepared:
-            written += publish_suite(records, suite, folder, declarations, notes)
+        for suite, records, folder, found in prepared:
+            written += _publish_folder(records, suite, folder, declarations, notes,
+                                       checkpoints=checkpoints, found=found)
         _write(out / "index.html", render_index(read_published(out), declarations))
     except OSError as exc:
         raise InputError(f"cannot write under --out {out}: {exc}", argument="--out",
                          value=str(out)) from None
     # The index page (written above) lists every suite published under out.
     written.append(out / "index.html")
+    # What was not published (a suite.json, checkpoints), once everything else was.
+    for note in (n for *_, found in prepared for n in found.notes):
+        if say is not None:
+            say(note)
     if contributions is not None and contributed is not None:
         chosen = suites if suites is not None else store.suites()
         committed = [r for suite in chosen for r in store.records(suite=suite)]
