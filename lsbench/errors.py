@@ -32,6 +32,7 @@ __all__ = [
     "PluginError",
     "PluginFault",
     "ValidationProblem",
+    "escape_text",
     "exception_text",
     "input_file_problem",
     "interrupt_mark",
@@ -157,12 +158,18 @@ def _escaped(match: re.Match[str]) -> str:
     return f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}"
 
 
+def escape_text(text: str) -> str:
+    """``text`` with its unsafe characters (see ``_UNSAFE_IN_TEXT``) shown as ``\\xNN``
+    (``\\uNNNN``), its length otherwise kept."""
+    return _UNSAFE_IN_TEXT.sub(_escaped, text)
+
+
 def safe_text(text: str, limit: int, *, tail: bool = False) -> str:
     """``text`` with its unsafe characters shown as ``\\xNN`` (``\\uNNNN``), cut to at most
     ``limit`` characters: its head, or (``tail``) its end, with a note of what was cut."""
     total = len(text)
     # Cut before escaping too, so that a message of megabytes is not escaped whole.
-    escaped = _UNSAFE_IN_TEXT.sub(_escaped, text[-limit:] if tail else text[:limit])
+    escaped = escape_text(text[-limit:] if tail else text[:limit])
     if total <= limit and len(escaped) <= limit:
         return escaped
     note = f"[cut to {limit} of {total} characters]"

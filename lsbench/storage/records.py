@@ -43,6 +43,7 @@ from pydantic import (
 
 from lsbench.approximator import Kind
 from lsbench.components import FrozenModel, Identifier, Metric, Name, PerCase, finite
+from lsbench.errors import escape_text
 from lsbench.storage.provenance import Environment, stable_hash
 from lsbench.suites import MAX_SEED, Suite
 
@@ -172,9 +173,11 @@ class FailureRecord(FrozenModel):
     status: Literal["failed"] = "failed"
     cell: CellInfo
     provenance: Provenance
-    error_type: str
-    reason: Annotated[str, Field(min_length=1)]
-    traceback: str = ""
+    # Free text of plugin code, escaped whenever a record is made or read (a store written
+    # by an older lsbench): a control character reaches no board, terminal or page raw.
+    error_type: Annotated[str, AfterValidator(escape_text)]
+    reason: Annotated[str, Field(min_length=1), AfterValidator(escape_text)]
+    traceback: Annotated[str, AfterValidator(escape_text)] = ""
 
 
 # Either kind of stored record: what the store, the exchange and every report read.
