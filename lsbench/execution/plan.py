@@ -34,7 +34,14 @@ from lsbench.storage.records import (
     CellInfo,
     options_hash,
 )
-from lsbench.suites import MAX_SEED, ApproximatorSpec, Suite, TaskSpec, override_label
+from lsbench.suites import (
+    MAX_SEED,
+    ApproximatorSpec,
+    Suite,
+    TaskSpec,
+    override_label,
+    parse_label,
+)
 from lsbench.tasks import Task, make_task
 
 __all__ = [
@@ -134,6 +141,22 @@ def _resolve(ref: ApproximatorRef, registry: Registry) -> type[Approximator]:
     raise InputError(f"not an approximator: {ref!r}", argument="approximator", value=repr(ref))
 
 
+def _labelled_configuration(label: str, suite: Suite, registry: Registry) -> ApproximatorSpec:
+    """The configuration a label the suite does not list names, ``HEAD[KEY=VALUE,...]``
+    (:func:`~lsbench.suites.parse_label`): the suite's configuration labelled HEAD, or
+    named HEAD when the suite lists that name once, else the registry's defaults of
+    approximator HEAD; with those options set as ``--option`` sets them
+    (:func:`_override`), so that ``--approximator 'chebyshev[degree=8]'`` and
+    ``--approximator chebyshev --option chebyshev.degree=8`` are one board row."""
+    head, options = parse_label(label)
+    configurations = suite.configurations()
+    base = [c for c in configurations if c.label == head] or [
+        c for c in configurations if c.name == head]
+    spec = (base[0] if len(base) == 1
+            else ApproximatorSpec(name=registry.get(head).name, label=head))
+    return _override(spec, registry.get(spec.name), suite, {str(spec.label): options})
+
+
 def _configurations(suite: Suite, refs: Sequence[ApproximatorRef] | None,
                     registry: Registry) -> list[tuple[ApproximatorSpec, type[Approximator]]]:
     configurations = suite.configurations()
@@ -144,6 +167,8 @@ def _configurations(suite: Suite, refs: Sequence[ApproximatorRef] | None,
         for ref in refs:
             name = ref if isinstance(ref, str) else getattr(ref, "name", None)
             matches = [c for c in configurations if name in (c.label, c.name)]
+            if not matches and isinstance(ref, str) and "[" in ref:
+                matches = [_labelled_configuration(ref, suite, registry)]
             chosen += matches or [ApproximatorSpec(name=_resolve(ref, registry).name,
                                                    label=_resolve(ref, registry).name)]
     if suite.reference not in {c.label for c in chosen}:
@@ -285,7 +310,9 @@ def expand(
 
     ``approximators`` (labels, names or classes; default: the suite's) selects or adds
     approximators: a label selects that configuration, a name every configuration of
-    that name, and a name the suite does not list gets the default spec. The suite's
+    that name, a name the suite does not list gets the default spec, and a label it
+    does not list, ``NAME[KEY=VALUE,...]``, is NAME's configuration with those options
+    (:func:`_labelled_configuration`). The suite's
     reference is always included, so every board has its reference row. ``overrides``
     maps a name or label to options that replace the suite's (``--option
     NAME.KEY=VALUE``). ``tasks`` and ``seeds`` select among the suite's. ``splits``

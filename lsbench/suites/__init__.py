@@ -31,6 +31,7 @@ __all__ = [
     "TaskSpec",
     "load_suite",
     "override_label",
+    "parse_label",
     "shipped_suite_text",
     "shipped_suites",
 ]
@@ -190,6 +191,62 @@ def override_label(spec: ApproximatorSpec, changed: dict[str, Any]) -> str:
         if _describe(candidate) == inner:
             prefix, shown = head, candidate
     return f"{prefix}[{_describe({**shown, **changed})}]"
+
+
+def _top_level_items(inner: str) -> list[str]:
+    """``inner`` split at the commas outside brackets, braces and quotes (a JSON value
+    such as ``[1,2]`` or ``"a,b"`` keeps its commas)."""
+    items, depth, quote, start = [], 0, False, 0
+    for index, char in enumerate(inner):
+        if char == '"' and (index == 0 or inner[index - 1] != "\\"):
+            quote = not quote
+        elif not quote and char in "[{":
+            depth += 1
+        elif not quote and char in "]}":
+            depth -= 1
+        elif not quote and depth == 0 and char == ",":
+            items.append(inner[start:index])
+            start = index + 1
+    items.append(inner[start:])
+    return items
+
+
+def parse_label(label: str) -> tuple[str, dict[str, Any]]:
+    """A configuration label read back: ``chebyshev[degree=8]`` -> ``("chebyshev",
+    {"degree": 8})``; a plain name -> ``(name, {})``.
+
+    The inverse of the labels :meth:`ApproximatorSpec.configurations` and
+    :func:`override_label` write: ``NAME[KEY=VALUE,...]``, each VALUE read as JSON when
+    it parses, else as a string. The head may be a registry name or a suite's own label
+    (``cheb-12[degree=10]``). A label with a ``[`` that is not of this form is an
+    :class:`InputError` naming it.
+    """
+    text = label.strip()
+    if "[" not in text and "]" not in text:
+        return text, {}
+    head, _, rest = text.partition("[")
+
+    def refuse(why: str) -> InputError:
+        return InputError(f"approximator {label!r} is not NAME or NAME[KEY=VALUE,...]: {why}",
+                          argument="approximator", value=label)
+
+    if not head.strip():
+        raise refuse("no name before '['")
+    if not rest.endswith("]"):
+        raise refuse("no closing ']'")
+    options: dict[str, Any] = {}
+    for item in _top_level_items(rest[:-1]):
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise refuse(f"{item.strip()!r} is not KEY=VALUE")
+        try:
+            value: Any = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw.strip()
+        if key.strip() in options:
+            raise refuse(f"option {key.strip()!r} is given twice")
+        options[key.strip()] = value
+    return head.strip(), options
 
 
 def _labelled(specs: tuple[ApproximatorSpec, ...]) -> list[ApproximatorSpec]:
