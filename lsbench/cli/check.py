@@ -8,13 +8,17 @@ from dataclasses import asdict
 from typing import Any
 
 from lsbench.cli.options import (
+    add_approximator_argument,
     add_format_argument,
     add_option_argument,
     add_plugin_argument,
+    approximator_label,
     emit,
     output_format,
     parse_options,
+    selected_approximator,
 )
+from lsbench.errors import InputError
 
 __all__ = ["register"]
 
@@ -24,6 +28,11 @@ def _results(args: argparse.Namespace) -> tuple[str, list[Any]]:
     from lsbench.plugins import get_registry
     from lsbench.testing import check_approximator, check_split, check_task, instance_for_tests
 
+    if args.what != "approximator" and args.approximator_flag is not None:
+        raise InputError(f"--approximator names an approximator; with --{args.what} give "
+                         f"the {args.what} as NAME", argument="--approximator",
+                         value=args.approximator_flag)
+    args.name = selected_approximator(args)
     registry = get_registry(args.plugins)
     options = parse_options(args.options)
     if args.what == "task":
@@ -31,11 +40,12 @@ def _results(args: argparse.Namespace) -> tuple[str, list[Any]]:
                                       registry=registry, options=options)
     if args.what == "split":
         return args.name, check_split(args.name, registry.component("split", args.name))
+    name, options, _ = approximator_label(args.name, options)
     if options:
-        template = registry.create(args.name, **options)
+        template = registry.create(name, **options)
     else:
-        cls = registry.get(args.name)
-        with plugin_call(args.name, "for_tests"):
+        cls = registry.get(name)
+        with plugin_call(name, "for_tests"):
             template = instance_for_tests(cls)
     return template.name, check_approximator(template)
 
@@ -72,7 +82,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "KeyboardInterrupt fails the check it runs in (exit 1), or outside a check is a "
         "plugin failure (exit 3); only the user's Ctrl-C stops the kit.",
     )
-    parser.add_argument("name", help="registry name of the approximator (or task, split)")
+    add_approximator_argument(parser, what="the approximator (with --task or --split: the "
+                              "task or split)")
     kind = parser.add_mutually_exclusive_group()
     kind.add_argument("--task", dest="what", action="store_const", const="task",
                       default="approximator", help="NAME is a task: run the task checks "

@@ -7,13 +7,17 @@ import json
 import math
 
 from lsbench.cli.options import (
+    add_approximator_argument,
     add_checkpoint_arguments,
     add_format_argument,
     add_option_argument,
     add_plugin_argument,
+    approximator_label,
+    check_label_options,
     emit,
     output_format,
     parse_options,
+    selected_approximator,
 )
 from lsbench.errors import InputError, LsbenchError, PluginError
 
@@ -27,15 +31,23 @@ def run(args: argparse.Namespace) -> int:
     from lsbench.plugins import get_registry
     from lsbench.tasks.evaluate import evaluate, load_evaluation_data
 
+    args.name = selected_approximator(args)
     data = load_evaluation_data(args.data)
     registry = get_registry(args.plugins)
-    if args.checkpoint is None and args.seed is not None:
-        raise InputError("--seed picks a checkpoint: it needs --checkpoint DIR",
-                         argument="--seed", value=args.seed)
-    checkpoint = (None if args.checkpoint is None
-                  else checkpoint_leaf(args.checkpoint, registry.get(args.name).name, args.seed))
-    approximator = registry.create(args.name, checkpoint=checkpoint,
-                                   **parse_options(args.options))
+    if args.checkpoint is None and args.checkpoint_seed is not None:
+        raise InputError("--checkpoint-seed picks a checkpoint: it needs --checkpoint DIR",
+                         argument="--checkpoint-seed", value=args.checkpoint_seed)
+    name, label_options, label = approximator_label(args.name)
+    options = parse_options(args.options)
+    if args.checkpoint is None:
+        approximator = registry.create(name, **label_options, **options)
+    else:
+        registry.get(name)  # an unknown name is said before the folder is looked at
+        folder = label if label_options else registry.get(name).name
+        approximator = registry.create(
+            name, checkpoint=checkpoint_leaf(args.checkpoint, folder, args.checkpoint_seed),
+            **options)
+        check_label_options(approximator, label_options, args.name)
     if not approximator.is_fitted:
         raise InputError(
             f"{args.name} is a learned approximator: pass --checkpoint DIR with its trained "
@@ -74,7 +86,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "zeta; without zeta the exact operator labels the cases). Prints mae, rmse, "
         "max_abs, p95_abs, the residual |F(zeta_hat) - 1| and the count.",
     )
-    parser.add_argument("name", help="registry name of the approximator")
+    add_approximator_argument(parser)
     parser.add_argument("--data", required=True, metavar="DATA.npz", help="the cases")
     add_checkpoint_arguments(parser)
     add_format_argument(parser)

@@ -6,21 +6,27 @@ import argparse
 import json
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from lsbench.cli.options import (
+    DeprecatedAlias,
+    add_approximator_argument,
+    add_format_argument,
     add_option_argument,
     add_plugin_argument,
     add_quiet_argument,
+    approximator_label,
+    emit,
     parse_options,
+    selected_approximator,
 )
 from lsbench.errors import InputError, PluginError
 
 if TYPE_CHECKING:
-
     from lsbench.data.datasets import Dataset
     from lsbench.learned.budgets import TrainBudget
     from lsbench.plugins import Registry
+    from lsbench.render import Table
 
 
 __all__ = ["register"]
@@ -32,7 +38,7 @@ def _data(args: argparse.Namespace, split: str, size: int, path: str | None,
 
     if path is not None:
         return load_dataset(path)
-    return load_split(split, size=size, seed=args.seed, directory=args.data,
+    return load_split(split, size=size, seed=args.data_seed, directory=args.data,
                       splits=registry.splits())
 
 
@@ -64,16 +70,19 @@ def run(args: argparse.Namespace) -> int:
     from lsbench.learned.budgets import DEFAULT_BUDGETS
     from lsbench.plugins import get_registry
 
+    args.name = selected_approximator(args)
     registry = get_registry(args.plugins)
-    cls = registry.get(args.name)
+    name, options, label = approximator_label(args.name, parse_options(args.options))
+    cls = registry.get(name)
     if cls.kind != "learned":
         raise InputError(f"{args.name} is a numeric approximator: it has nothing to fit",
                          argument="NAME", value=args.name)
-    _check_out(args, checkpoint_path(args.out, cls.name, args.seed))
-    options = parse_options(args.options)
+    # A label names its own folder, the one `run --reuse-checkpoints` reads for that row.
+    folder = label if label != name else cls.name
+    _check_out(args, checkpoint_path(args.out, folder, args.data_seed))
     if "budget" in cls.Options.model_fields:
         options.setdefault("budget", args.budget)
-    approximator = registry.create(args.name, **options)
+    approximator = registry.create(name, **options)
     budgets: dict[str, TrainBudget] = getattr(cls, "budgets", DEFAULT_BUDGETS)
     budget = budgets.get(args.budget, DEFAULT_BUDGETS[args.budget])
     train = _data(args, "train", budget.train_size, args.train, registry)
@@ -89,8 +98,9 @@ def run(args: argparse.Namespace) -> int:
         raise PluginError(f"{args.name}.fit returned {type(fitted).__name__}, not self")
     # The layout `lsbench run --reuse-checkpoints DIR` reads: DIR/<name>/seed-<seed>/.
     with plugin_call(args.name, "save"):
-        out = approximator.save(checkpoint_path(args.out, cls.name, args.seed))
-    test = load_split("test", seed=args.seed, directory=args.data, splits=registry.splits())
+        out = approximator.save(checkpoint_path(args.out, folder, args.data_seed))
+    test = load_split("test", seed=args.data_seed, directory=args.data,
+                      splits=registry.splits())
     with plugin_call(args.name, "predict"):
         error = np.abs(approximator.predict(test.k, test.mu, test.a) - test.zeta)
     summary = {"name": args.name, "budget": args.budget, "checkpoint": str(out),
@@ -106,21 +116,56 @@ def run(args: argparse.Namespace) -> int:
                     else None,
                     "loss_history": {"train_loss": list(history.train_loss),
                                      "val_loss": list(history.val_loss)}}
-    if args.json:
+    if args.format == "json":
         print(json.dumps(summary, sort_keys=True))
+        return 0
+    if args.format is not None:
+        emit(summary_tables(summary), args)
         return 0
     print(f"{args.name} ({args.budget}) trained on {len(train)} samples in {seconds:.1f} s, "
           f"saved to {out}")
-    for key in ("train_spec_hash", "epochs", "best_epoch", "train_loss", "val_loss", "test_mae",
-                "test_max_abs"):
-        if summary.get(key) is not None:
-            value = summary[key]
-            print(f"  {key:<13}{value:.4g}" if isinstance(value, float)
-                  else f"  {key:<13}{value}")
+    shown = [key for key in SHOWN if summary.get(key) is not None]
+    # The widest key and a space: train_spec_hash is longer than the others.
+    width = max((len(key) for key in shown), default=0) + 1
+    for key in shown:
+        value = summary[key]
+        print(f"  {key:<{width}}{value:.4g}" if isinstance(value, float)
+              else f"  {key:<{width}}{value}")
     if history is not None and history.train_loss:
         print("\n".join(history_lines(history.train_loss, history.val_loss,
                                        history.best_epoch)))
     return 0
+
+
+# The summary's fields the text output shows, in order.
+SHOWN = ("train_spec_hash", "epochs", "best_epoch", "train_loss", "val_loss", "test_mae",
+         "test_max_abs")
+
+
+def summary_tables(summary: dict[str, Any]) -> list[Table]:
+    """``--format table|md|csv``: the summary's fields (one row each) and, for a fit
+    with a history, the loss per epoch (normalised MSE)."""
+    from lsbench.render import Field, Table
+
+    fields = Table(title=f"{summary['name']} ({summary['budget']})",
+                   fields=[Field("field", "field"), Field("value", "value")])
+    for key, value in summary.items():
+        if key != "loss_history":
+            fields.add([key, format(value, ".4g") if isinstance(value, float) else str(value)],
+                       {"field": key, "value": value})
+    tables = [fields]
+    history = summary.get("loss_history")
+    if history and history["train_loss"]:
+        losses = Table(title="loss history (normalised MSE)",
+                       fields=[Field("epoch", "epoch", True), Field("train", "train", True),
+                               Field("val", "val", True)])
+        val = history["val_loss"]
+        for epoch, train in enumerate(history["train_loss"]):
+            v = val[epoch] if epoch < len(val) else None
+            losses.add([str(epoch + 1), f"{train:.3e}", "-" if v is None else f"{v:.3e}"],
+                       {"epoch": epoch + 1, "train": train, "val": v})
+        tables.append(losses)
+    return tables
 
 
 def history_lines(train: list[float], val: list[float], best: int, rows: int = 10) -> list[str]:
@@ -145,20 +190,25 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         description="Train approximator NAME on the train split (early stopping on val), "
         "save weights, options and the training set's identity (of its specification, "
         "the same on every machine) to --out, and report the test split's MAE and max |e|.")
-    parser.add_argument("name", help="registry name of a learned approximator")
+    add_approximator_argument(parser, what="a learned approximator")
     parser.add_argument("--budget", choices=BUDGET_NAMES, default="quick",
                         help="training budget (paper = 1,000 samples, 100 epochs)")
-    parser.add_argument("--out", required=True, metavar="DIR",
-                        help="checkpoint folder: the weights go to DIR/<name>/seed-<seed>/, "
-                        "the layout `lsbench run --reuse-checkpoints DIR` reads")
+    parser.add_argument("-o", "--out", required=True, metavar="DIR",
+                        help="checkpoint folder: the weights go to DIR/<name>/seed-<seed>/ "
+                        "(a label's own folder for a label), the layout `lsbench run "
+                        "--reuse-checkpoints DIR` reads")
     parser.add_argument("--data", metavar="DIR", help="dataset cache [default: "
                         "$LSBENCH_DATA, else the user data directory]")
-    parser.add_argument("--seed", type=int, default=0,
-                        help="dataset base seed; also names the checkpoint's seed-<seed> folder")
+    parser.add_argument("--data-seed", dest="data_seed", type=int, default=0, metavar="N",
+                        help="base seed of the train, val and test splits; also names the "
+                        "checkpoint's seed-<N> folder (`evaluate --checkpoint-seed N` loads it)")
+    parser.add_argument("--seed", dest="data_seed", type=int, metavar="N",
+                        action=DeprecatedAlias, new="--data-seed")
     parser.add_argument("--train", metavar="FILE.npz", help="train on this dataset file")
     parser.add_argument("--val", metavar="FILE.npz", help="validate on this dataset file")
     add_quiet_argument(parser)
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_format_argument(parser, default="a text summary and the loss history; json: one "
+                        "JSON object")
     add_option_argument(parser)
     add_plugin_argument(parser)
     parser.set_defaults(handler=run)

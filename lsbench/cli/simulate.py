@@ -1,9 +1,10 @@
 """``lsbench simulate``: one predator–prey closed loop under the (approximate) controller.
 
 The default approximator is the exact operator; ``--error E1 E2`` injects
-``ζ̂_i = ζ_i - e_i`` instead; ``--approximator NAME`` uses a registered approximator's
-``predict``. An infeasible setpoint, an unusable ζ̂ and a plant that blows up exit
-with code 2 and one line on stderr (the trajectory so far is still written).
+``ζ̂_i = ζ_i - e_i`` instead; ``NAME`` (or ``--approximator NAME``, a name or a
+configuration label) uses a registered approximator's ``predict``. An infeasible
+setpoint, an unusable ζ̂ and a plant that blows up exit with code 2 and one line on
+stderr (the trajectory so far is still written).
 """
 
 from __future__ import annotations
@@ -15,11 +16,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from lsbench.cli.options import (
+    add_approximator_argument,
     add_checkpoint_arguments,
     add_format_argument,
     add_plugin_argument,
+    approximator_label,
+    check_label_options,
     emit,
     output_format,
+    selected_approximator,
 )
 from lsbench.errors import InputError
 
@@ -48,7 +53,8 @@ def register(subparsers: Any) -> None:
         "(exact, exact minus --error, or an approximator's), score its practical "
         "stability, and optionally save the trajectory and a Figure-5-style plot.",
     )
-    parser.add_argument("--approximator", metavar="NAME", help="registered approximator")
+    add_approximator_argument(parser, required=False,
+                              what="the approximator whose predict feeds ζ̂ to the controller")
     add_checkpoint_arguments(parser)
     add_plugin_argument(parser)
     parser.add_argument("--error", nargs=2, type=float, metavar=("E1", "E2"),
@@ -89,10 +95,14 @@ def _zeta_hat_fn(args: argparse.Namespace) -> Any:
         from lsbench.plugins import get_registry
 
         registry = get_registry(args.plugins)
-        checkpoint = (None if args.checkpoint is None else
-                      checkpoint_leaf(args.checkpoint, registry.get(args.approximator).name,
-                                      args.seed))
-        approx = registry.create(args.approximator, checkpoint=checkpoint)
+        name, label_options, label = approximator_label(args.approximator)
+        if args.checkpoint is None:
+            approx = registry.create(name, **label_options)
+        else:
+            folder = label if label_options else registry.get(name).name
+            approx = registry.create(name, checkpoint=checkpoint_leaf(
+                args.checkpoint, folder, args.checkpoint_seed))
+            check_label_options(approx, label_options, args.approximator)
         if not approx.is_fitted:
             raise InputError(f"approximator {args.approximator!r} is not fitted: pass "
                              "--checkpoint DIR", argument="approximator",
@@ -160,11 +170,12 @@ def _check_bounded(args: argparse.Namespace) -> None:
 
 
 def _check(args: argparse.Namespace) -> None:
+    args.approximator = selected_approximator(args, required=False)
     if args.checkpoint is not None and not args.approximator:
         raise InputError("--checkpoint needs --approximator", argument="checkpoint")
-    if args.seed is not None and args.checkpoint is None:
-        raise InputError("--seed picks a checkpoint: it needs --checkpoint DIR",
-                         argument="--seed", value=args.seed)
+    if args.checkpoint_seed is not None and args.checkpoint is None:
+        raise InputError("--checkpoint-seed picks a checkpoint: it needs --checkpoint DIR",
+                         argument="--checkpoint-seed", value=args.checkpoint_seed)
     _check_bounded(args)
     _check_path(args.out, "--out", args)
     _check_path(args.plot, "--plot", args, _PLOT_SUFFIXES)

@@ -8,10 +8,13 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from lsbench.cli.options import add_format_argument, emit
 from lsbench.errors import InputError
 
 if TYPE_CHECKING:
     import numpy as np
+
+    from lsbench.render import Table
 
 
 __all__ = ["register"]
@@ -27,8 +30,10 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument("data", type=Path, metavar="DATA.npz",
                         help="arrays a (n,), k and mu ((n,) or (B, n))")
-    parser.add_argument("--out", type=Path, metavar="OUT.npz", help="write zeta and R0 here")
-    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument("-o", "--out", type=Path, metavar="OUT.npz",
+                        help="write zeta and R0 here")
+    add_format_argument(parser, default="a text summary; table, md, csv: its fields as a "
+                        "table; json: one JSON object")
     parser.set_defaults(handler=run)
 
 
@@ -52,6 +57,18 @@ def summary(
         "seconds": seconds,
         "us_per_sample": 1e6 * seconds / count,
     }
+
+
+def summary_table(report: dict[str, Any]) -> Table:
+    """``--format table|md|csv``: the summary's fields, one row each."""
+    from lsbench.render import Field, Table
+
+    table = Table(title=f"{report['count']} profiles on n = {report['n']} ages",
+                  fields=[Field("field", "field"), Field("value", "value")])
+    for key, value in report.items():
+        table.add([key, format(value, ".6g") if isinstance(value, float) else str(value)],
+                  {"field": key, "value": value})
+    return table
 
 
 def _check_out(path: Path | None, data: Path) -> None:
@@ -115,8 +132,10 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"cannot write --out {args.out}: {exc.strerror or exc}",
                              argument="--out", value=str(args.out)) from None
         report["out"] = str(args.out)
-    if args.json:
+    if args.format == "json":
         print(json.dumps(report, sort_keys=True))
+    elif args.format is not None:
+        emit([summary_table(report)], args)
     else:
         print(
             f"solved {report['count']} profiles on n = {report['n']} ages in "

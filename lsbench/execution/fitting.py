@@ -271,7 +271,7 @@ def checkpoint_leaf(directory: str | Path, name: str, seed: int | None = None) -
         there = (f"seeds there: {', '.join(seeds)}" if seeds
                  else f"no {leaf.parent.relative_to(root)}/seed-* folder in it")
         raise InputError(f"--checkpoint {root} has no {leaf.relative_to(root)} ({there}): "
-                         "pass --seed N, or the checkpoint's own folder",
+                         "pass --checkpoint-seed N, or the checkpoint's own folder",
                          argument="--checkpoint", value=str(root))
     others = sorted(p.parent.name for p in root.glob("*/seed-*") if p.is_dir())
     if others and root.is_dir():
