@@ -44,11 +44,13 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--b", dest="b_label", metavar="LABEL",
                         help="the configuration compared with --a, in the same store")
     add_store_argument(parser)
-    parser.add_argument("--suite", metavar="NAME", help="with two stores: only this suite")
-    parser.add_argument("--task", metavar="NAME", help="only this task")
+    parser.add_argument("-s", "--suite", metavar="NAME",
+                        help="with two stores: only this suite")
+    parser.add_argument("-t", "--task", metavar="NAME", help="only this task")
     parser.add_argument("--approximator", metavar="NAME",
                         help="only this approximator (every configuration of it) or this "
-                        "configuration label, e.g. 'chebyshev[degree=8]'")
+                        "configuration label, e.g. 'chebyshev[degree=8]' (no -a here: --a "
+                        "and --b name the two configurations)")
     parser.add_argument("--all-metrics", action="store_true",
                         help="compare every stored metric, not only the board's columns")
     parser.add_argument("--alpha", type=float, default=0.05,

@@ -84,7 +84,10 @@ def info(args: argparse.Namespace) -> int:
 
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--size", type=int, help="number of samples [default: the split's]")
-    parser.add_argument("--seed", type=int, default=0, help="base seed")
+    parser.add_argument("--data-seed", dest="seed", type=int, default=0, metavar="N",
+                        help="base seed of the split, as `lsbench fit --data-seed N` builds "
+                        "it (--seed is the same)")
+    parser.add_argument("--seed", dest="seed", type=int, metavar="N", help=argparse.SUPPRESS)
     parser.add_argument("--n", type=int,
                         help="grid points [default: 501; grid-* splits fix theirs]")
     parser.add_argument("--data", metavar="DIR", help="dataset cache [default: "
@@ -107,7 +110,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     # Checked by load_split, not argparse: the split names live with the data, which
     # the parser does not import (the CLI starts without scipy).
     build_parser.add_argument("split", help="which split (see `lsbench dataset info`)")
-    build_parser.add_argument("--out", metavar="FILE.npz",
+    build_parser.add_argument("-o", "--out", metavar="FILE.npz",
                               help="also write it here (input of lsbench evaluate)")
     _common(build_parser)
     build_parser.set_defaults(handler=build)

@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from lsbench.cli.options import add_plugin_argument, add_store_argument
+from lsbench.cli.options import add_plugin_argument, add_store_argument, shipped_suites_text
 
 __all__ = ["register"]
 
@@ -18,12 +18,13 @@ def register(subparsers: Any) -> None:
         description="Write the latest records of one suite of the store, with their "
         "provenance and per-case values, as a results file that `lsbench import` and "
         "`lsbench publish --contributed` verify. See docs/contributing-results.md.")
-    parser.add_argument("--suite", required=True, metavar="NAME|FILE.json",
+    parser.add_argument("-s", "--suite", required=True, metavar="NAME|FILE.json",
                         help="the suite to export, as `lsbench run` was given it: a shipped "
-                        "suite (quick, paper) or the suite file, whose definition and hash "
+                        f"suite ({shipped_suites_text()}) or the suite file, whose definition "
+                        "and hash "
                         "the file embeds; a bare name of the store's exports the records "
                         "alone, which `publish --contributed` refuses")
-    parser.add_argument("--out", required=True, type=Path, metavar="FILE.json",
+    parser.add_argument("-o", "--out", required=True, type=Path, metavar="FILE.json",
                         help="the file to write")
     add_store_argument(parser)
     add_plugin_argument(parser)

@@ -21,8 +21,8 @@ def register(subparsers: Any) -> None:
         "leaderboard", help="print ranked tables from the results store",
         description="Print one ranked table per (suite, task) from the results store.")
     add_store_argument(parser)
-    parser.add_argument("--suite", metavar="NAME", help="only this suite")
-    parser.add_argument("--task", metavar="NAME", help="only this task")
+    parser.add_argument("-s", "--suite", metavar="NAME", help="only this suite")
+    parser.add_argument("-t", "--task", metavar="NAME", help="only this task")
     parser.add_argument("--latest", action="store_true",
                         help="per approximator, only the configuration run last (else one "
                              "row per configuration)")

@@ -22,9 +22,9 @@ def register(subparsers: Any) -> None:
         "it). Each suite's folder is written into a temporary folder and swapped in whole. "
         "Publishing the same store twice gives byte-identical files.")
     add_store_argument(parser)
-    parser.add_argument("--out", type=Path, default=Path("leaderboards"), metavar="DIR",
+    parser.add_argument("-o", "--out", type=Path, default=Path("leaderboards"), metavar="DIR",
                         help="output folder")
-    parser.add_argument("--suite", dest="suites", action="append", metavar="NAME",
+    parser.add_argument("-s", "--suite", dest="suites", action="append", metavar="NAME",
                         help="only this suite (repeatable)")
     parser.add_argument("--contributed", type=Path, metavar="DIR",
                         help="also verify every contributed results file under DIR "

@@ -47,18 +47,18 @@ def register(subparsers: Any) -> None:
         "(--allow-skip: skipped rows do not fail it), 2 for bad input.")
     parser.add_argument("folder", metavar="DIR",
                         help="the board's folder: results.json and, if any, checkpoints/")
-    parser.add_argument("--suite", metavar="NAME|FILE",
+    parser.add_argument("-s", "--suite", metavar="NAME|FILE",
                         help="the suite that made the board [default: DIR/suite.json, else "
                              "the shipped suite of the board's name]")
-    parser.add_argument("--task", dest="tasks", action="append", metavar="NAME",
+    parser.add_argument("-t", "--task", dest="tasks", action="append", metavar="NAME",
                         help="reproduce only this task (repeatable)")
-    parser.add_argument("--approximator", dest="approximators", action="append",
+    parser.add_argument("-a", "--approximator", dest="approximators", action="append",
                         metavar="NAME", help="reproduce only this approximator, a name or a "
                         "row label (repeatable)")
     parser.add_argument("--split", dest="splits", action="append", metavar="NAME",
                         help="evaluate only this dataset split of each task, and compare "
                              "only its records (repeatable)")
-    parser.add_argument("--workers", type=int, default=1, metavar="N",
+    parser.add_argument("-j", "--workers", type=int, default=1, metavar="N",
                         help="worker processes; each (approximator, seed) runs in one")
     parser.add_argument("--in-process", action="store_true",
                         help="run the cells in this process, unisolated (for debugging)")

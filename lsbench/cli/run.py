@@ -22,6 +22,7 @@ from lsbench.cli.options import (
     add_store_argument,
     output_format,
     parse_scoped_options,
+    shipped_suites_text,
     terminal_width,
 )
 
@@ -40,23 +41,28 @@ def register(subparsers: Any) -> None:
         "stored with the same provenance keys are skipped (use --force to recompute them). "
         "Cells another run on the same store is computing are waited for (and run here if "
         "its lease lapses). Ends with the suite's headline board. Exit code 1 if any cell "
-        "failed or is left unstored; the other cells are stored all the same.")
-    parser.add_argument("--suite", default="quick",
-                        help="a shipped suite (quick, paper) or a suite JSON file")
-    parser.add_argument("--approximator", dest="approximators", action="append",
-                        metavar="NAME", help="run only this approximator (repeatable); the "
-                        "suite's reference always runs")
+        "failed or is left unstored; the other cells are stored all the same. The "
+        "approximators are options (-a NAME), not positional arguments as in check, "
+        "evaluate and fit: a run's subject is its suite, and `lsbench run quick` would "
+        "otherwise read the suite as an approximator.")
+    parser.add_argument("-s", "--suite", default="quick",
+                        help=f"a shipped suite ({shipped_suites_text()}) or a suite JSON file")
+    parser.add_argument("-a", "--approximator", dest="approximators", action="append",
+                        metavar="NAME", help="run only this approximator: a name (every "
+                        "configuration of it), a label of the suite's, or a configuration "
+                        "label such as 'chebyshev[degree=8]' (repeatable); the suite's "
+                        "reference always runs")
     parser.add_argument("--option", dest="options", action="append", default=[],
                         metavar="NAME.KEY=VALUE",
                         help="override option KEY of approximator NAME (a name or a label; "
                         "VALUE read as JSON when it parses; repeatable)")
-    parser.add_argument("--task", dest="tasks", action="append", metavar="NAME",
+    parser.add_argument("-t", "--task", dest="tasks", action="append", metavar="NAME",
                         help="run only this task (repeatable)")
     parser.add_argument("--seed", dest="seeds", action="append", type=int, metavar="N",
                         help="run only this seed (repeatable)")
     add_store_argument(parser)
     add_plugin_argument(parser)
-    parser.add_argument("--workers", type=int, default=1, metavar="N",
+    parser.add_argument("-j", "--workers", type=int, default=1, metavar="N",
                         help="worker processes; each (approximator, seed) runs in one of "
                              "them, fitted once, so a crash fails only its cell")
     parser.add_argument("--cell-timeout", type=float, metavar="SECONDS",

@@ -66,9 +66,9 @@ def register(subparsers: Any) -> None:
     prune = actions.add_parser("prune", help="delete cells (the append-only exception)",
                                description=PRUNE_HELP)
     add_store_argument(prune)
-    prune.add_argument("--suite", dest="suites", action="append", default=[], metavar="NAME",
+    prune.add_argument("-s", "--suite", dest="suites", action="append", default=[], metavar="NAME",
                        help="cells of this suite (repeatable)")
-    prune.add_argument("--approximator", dest="approximators", action="append", default=[],
+    prune.add_argument("-a", "--approximator", dest="approximators", action="append", default=[],
                        metavar="NAME", help="cells of this approximator, every configuration "
                        "of it (repeatable)")
     prune.add_argument("--label", dest="labels", action="append", default=[],

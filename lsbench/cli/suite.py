@@ -33,13 +33,16 @@ def schema(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from lsbench.cli.options import shipped_suites_text
+
     parser = subparsers.add_parser(
         "suite", help="show a shipped suite or the suite format",
         description="Show a shipped suite (or a suite file) and the suite file format.")
     commands = parser.add_subparsers(dest="suite_command", required=True, metavar="ACTION",
                                      help="show a suite, or print the suite format")
     show_parser = commands.add_parser("show", help="print a shipped suite or a suite file")
-    show_parser.add_argument("name", help="a shipped suite (quick, paper) or a suite JSON file")
+    show_parser.add_argument("name", help=f"a shipped suite ({shipped_suites_text()}) or a "
+                             "suite JSON file")
     show_parser.add_argument("--expanded", action="store_true",
                              help="print every configuration (grids expanded, labels set)")
     show_parser.set_defaults(handler=show)
