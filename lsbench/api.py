@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     from lsbench.report.leaderboard import BoardRow
     from lsbench.storage.records import FailureRecord, MetricRecord
     from lsbench.storage.store import Store
+    from lsbench.suites import Suite
 
     Record = MetricRecord | FailureRecord
 
@@ -308,9 +309,13 @@ def run_suite(
 
     ``suite`` is a shipped suite's name or a suite JSON file; ``store`` a
     :class:`Store`, a path, or ``None`` (``$LSBENCH_STORE``, else the user data
-    directory). ``options`` maps an approximator name or label to options replacing the
+    directory). ``approximators`` are names, labels of the suite's or configuration
+    labels such as ``chebyshev[degree=8]`` (:func:`lsbench.execution.plan.expand`).
+    ``options`` maps an approximator name or label to options replacing the
     suite's (``--option NAME.KEY=VALUE``). Cells already stored are skipped unless
-    ``force``. Returns the
+    ``force``; with ``approximators`` that do not name the reference, ``force``
+    recomputes theirs only: the reference, added for its board row, is run only where
+    it is not stored (name it to recompute it too). Returns the
     :class:`~lsbench.execution.runner.RunSummary` (``exit_code`` 1 when a cell
     failed). ``on_start(cells)`` is called once the suite is expanded and
     ``on_done(cell, status)`` after each cell is stored (a progress bar);
@@ -336,8 +341,22 @@ def run_suite(
         on_start(cells)
     with _opened(store, readonly=False) as opened:
         _refuse_label_clash(cells, opened)
-        return runner.run_suite(cells, opened, executor=chosen, force=force, on_done=on_done,
-                                on_wait=on_wait)
+        return runner.run_suite(cells, opened, executor=chosen, force=force,
+                                unforced=_added_reference(cells, loaded, approximators),
+                                on_done=on_done, on_wait=on_wait)
+
+
+def _added_reference(cells: Sequence[Cell], suite: Suite,
+                     approximators: Sequence[str] | None) -> set[str]:
+    """The keys of the reference's cells when the run chose approximators that do not
+    name it (its label or its name): the run adds the reference for its board row, and
+    ``force`` leaves those cells as stored."""
+    if approximators is None:
+        return set()
+    reference = suite.approximator(suite.reference)
+    if {str(reference.label), reference.name} & {str(a) for a in approximators}:
+        return set()
+    return {cell.key for cell in cells if cell.info.reference}
 
 
 def _refuse_label_clash(cells: Sequence[Cell], store: Store) -> None:

@@ -81,7 +81,10 @@ def register(subparsers: Any) -> None:
                              "is not isolated (a crash, a chdir, a closed stdout or a hang "
                              "past --cell-timeout affects the whole run)")
     parser.add_argument("--force", action="store_true",
-                        help="recompute stored cells (and drop stale leases first)")
+                        help="recompute stored cells (and drop stale leases first); with "
+                        "--approximator, only those approximators' cells: the reference, "
+                        "which always runs for its board row, is recomputed only when "
+                        "named too (-a newton) or not yet stored")
     parser.add_argument("--reuse-checkpoints", type=Path, metavar="DIR",
                         help="load learned approximators from DIR/<name>/seed-<seed> (the "
                         "layout `lsbench fit --out DIR` writes) when present, and save there "

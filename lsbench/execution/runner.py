@@ -19,7 +19,7 @@ import inspect
 import os
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
@@ -349,10 +349,14 @@ def run_suite(
     *,
     executor: Executor | None = None,
     force: bool = False,
+    unforced: Collection[str] = (),
     on_done: Callable[[Cell, str], None] | None = None,
     on_wait: Callable[[str], None] | None = None,
 ) -> RunSummary:
     """Run ``cells`` (skipping stored ones unless ``force``), writing each as it finishes.
+
+    ``unforced`` are the keys of cells that ``force`` leaves as they are when stored (the
+    reference a run of chosen approximators adds: its row, not its recomputation).
 
     ``on_done(cell, status)`` is called once per cell, once it is settled (status
     ``"ok"``, ``"failed"``, ``"skipped"``, ``"stored by another run"``, ``"failed in
@@ -375,7 +379,7 @@ def run_suite(
     """
     start = time.perf_counter()
     run = _Run(cells, store, force=force, ttl=lease_ttl(), on_done=on_done, on_wait=on_wait)
-    done = set() if force else store.completed_keys()
+    done = set(unforced) & store.completed_keys() if force else store.completed_keys()
     todo = [cell for cell in cells if cell.key not in done]
     for cell in cells:
         if cell.key in done:
