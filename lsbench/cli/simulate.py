@@ -79,7 +79,8 @@ def register(subparsers: Any) -> None:
                         help="the controller's ε")
     parser.add_argument("--saturate", action="store_true",
                         help="apply max(û, 0) instead of û (labelled 'saturated')")
-    parser.add_argument("--out", type=Path, metavar="TRAJ.npz", help="write the trajectory")
+    parser.add_argument("-o", "--out", type=Path, metavar="TRAJ.npz",
+                        help="write the trajectory")
     parser.add_argument("--plot", type=Path, metavar="FIG.png", help="plot x1, x2 and u")
     add_format_argument(parser)
     parser.set_defaults(handler=run)

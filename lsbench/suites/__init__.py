@@ -217,7 +217,8 @@ def parse_label(label: str) -> tuple[str, dict[str, Any]]:
 
     The inverse of the labels :meth:`ApproximatorSpec.configurations` and
     :func:`override_label` write: ``NAME[KEY=VALUE,...]``, each VALUE read as JSON when
-    it parses, else as a string. The head may be a registry name or a suite's own label
+    it parses, else as a string (a string may hold commas: ``b=c,d`` is ``"c,d"``). The
+    head may be a registry name or a suite's own label
     (``cheb-12[degree=10]``). A label with a ``[`` that is not of this form is an
     :class:`InputError` naming it.
     """
@@ -234,8 +235,15 @@ def parse_label(label: str) -> tuple[str, dict[str, Any]]:
         raise refuse("no name before '['")
     if not rest.endswith("]"):
         raise refuse("no closing ']'")
-    options: dict[str, Any] = {}
+    items: list[str] = []
     for item in _top_level_items(rest[:-1]):
+        # A string value is written as it is (``b=c,d``): a piece without "=" continues it.
+        if "=" not in item and items:
+            items[-1] += f",{item}"
+        else:
+            items.append(item)
+    options: dict[str, Any] = {}
+    for item in items:
         key, sep, raw = item.partition("=")
         if not sep or not key.strip():
             raise refuse(f"{item.strip()!r} is not KEY=VALUE")
