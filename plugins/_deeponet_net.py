@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 import math
-from functools import lru_cache
 
 import numpy as np
 import torch
 
-from lsbench.learned.features import as_tensor
+from lsbench.learned.features import as_tensor, constant_cache
 
 __all__ = ["DeepONetNet"]
 
 
-@lru_cache(maxsize=16)
+@constant_cache(maxsize=16)
 def _interpolation(A: float, n: int, sensors: int) -> torch.Tensor:
     """(n, sensors) matrix S with ``f @ S`` = f linearly interpolated at the sensor ages."""
     ages = np.linspace(0.0, A, n)

@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 import math
-from functools import lru_cache
 
 import torch
 
 from lsbench.grid import age_grid
-from lsbench.learned.features import as_tensor
+from lsbench.learned.features import as_tensor, constant_cache
 
 __all__ = ["FNONet", "SpectralConv1d", "relative_ages"]
 
 
-@lru_cache(maxsize=16)
+@constant_cache(maxsize=16)
 def _dft_bases(points: int, modes: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Truncated real DFT pair on ``points`` samples for the first ``modes`` frequencies.
 
@@ -33,7 +32,7 @@ def _dft_bases(points: int, modes: int) -> tuple[torch.Tensor, torch.Tensor]:
     return forward, inverse
 
 
-@lru_cache(maxsize=16)
+@constant_cache(maxsize=16)
 def _quadrature_bases(points: int, modes: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Fourier pair of period exactly A, with the grid's 6th-order quadrature weights.
 
@@ -52,20 +51,20 @@ def _quadrature_bases(points: int, modes: int) -> tuple[torch.Tensor, torch.Tens
     return forward, inverse
 
 
-@lru_cache(maxsize=16)
+@constant_cache(maxsize=16)
 def relative_ages(A: float, n: int) -> torch.Tensor:
     """The channel a / A (n,), float64, built once per grid."""
     grid = age_grid(A, n)
     return as_tensor(grid.a / grid.A)
 
 
-@lru_cache(maxsize=16)
+@constant_cache(maxsize=16)
 def _pooling_weights(points: int) -> torch.Tensor:
     """Quadrature weights of the mean over [0, A] (they sum to 1), shape (n, 1)."""
     return as_tensor(age_grid(1.0, points).weights)[:, None]
 
 
-@lru_cache(maxsize=64)
+@constant_cache(maxsize=64)
 def _bases_as(points: int, modes: int, transform: str, dtype: torch.dtype,
               device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
     """The transform pair in the network's dtype and on its device, converted once (a
@@ -75,7 +74,7 @@ def _bases_as(points: int, modes: int, transform: str, dtype: torch.dtype,
     return forward.to(device, dtype), inverse.to(device, dtype)
 
 
-@lru_cache(maxsize=64)
+@constant_cache(maxsize=64)
 def _pooling_as(points: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
     return _pooling_weights(points).to(device, dtype)
 

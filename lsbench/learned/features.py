@@ -3,11 +3,18 @@
 The explicit steps of the paper's Figure 1: the survival Π, the net maternity kΠ, its
 Laplace transform ``F(ζ) = L{kΠ}(ζ)`` and the first-order Euler–Lotka estimate. All
 float64, differentiable, on profiles of shape (B, n).
+
+Grid constants (the cumulative-integral matrix, the quadrature nodes and weights, the
+Laplace kernel) are built once per grid by :func:`constant_cache`, which builds them
+outside ``torch.inference_mode`` so that a constant first asked for by ``predict`` (which
+runs under it) can still enter a later gradient (a fit, ``torch_forward``).
 """
 
 from __future__ import annotations
 
-from functools import lru_cache
+from collections.abc import Callable
+from functools import lru_cache, wraps
+from typing import ParamSpec, TypeVar
 
 import numpy as np
 import torch
@@ -18,6 +25,7 @@ from lsbench.grid import AgeGrid, age_grid
 __all__ = [
     "Tensors",
     "as_tensor",
+    "constant_cache",
     "cumulative_matrix",
     "euler_lotka_estimate",
     "log_laplace",
@@ -25,6 +33,29 @@ __all__ = [
 ]
 
 Tensors = tuple[torch.Tensor, ...]
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+def constant_cache(maxsize: int = 16) -> Callable[[Callable[P, R]], Callable[P, R]]:
+    """``functools.lru_cache`` for functions that build torch constants, built outside
+    inference mode.
+
+    A tensor created under ``torch.inference_mode()`` is an inference tensor: autograd
+    refuses to save it for backward ("Inference tensors cannot be saved for backward"). A
+    cache first filled during ``predict`` would then break every later fit or
+    ``torch_forward`` on that grid; built under ``inference_mode(False)``, the cached
+    tensors are ordinary ones. The arguments must be hashable, as for ``lru_cache``.
+    """
+    def decorate(build: Callable[P, R]) -> Callable[P, R]:
+        @wraps(build)
+        def outside_inference(*args: P.args, **kwargs: P.kwargs) -> R:
+            with torch.inference_mode(False):
+                return build(*args, **kwargs)
+
+        return lru_cache(maxsize=maxsize)(outside_inference)  # type: ignore[return-value]
+
+    return decorate
 
 
 def as_tensor(values: ArrayLike) -> torch.Tensor:
@@ -32,18 +63,18 @@ def as_tensor(values: ArrayLike) -> torch.Tensor:
     return torch.from_numpy(np.array(values, dtype=np.float64))
 
 
-@lru_cache(maxsize=16)
+@constant_cache(maxsize=16)
 def _cumulative(A: float, n: int) -> torch.Tensor:
     return as_tensor(age_grid(A, n).cumulative(np.eye(n)))
 
 
-@lru_cache(maxsize=16)
+@constant_cache(maxsize=16)
 def _nodes_and_weights(A: float, n: int) -> tuple[torch.Tensor, torch.Tensor]:
     grid = age_grid(A, n)
     return as_tensor(grid.a), as_tensor(grid.weights)
 
 
-@lru_cache(maxsize=16)
+@constant_cache(maxsize=16)
 def _laplace_kernel(A: float, n: int, zeta_q: tuple[float, ...]) -> torch.Tensor:
     a, _ = _nodes_and_weights(A, n)
     return torch.exp(-a[:, None] * torch.tensor(zeta_q, dtype=torch.float64)[None, :])
