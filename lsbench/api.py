@@ -73,13 +73,17 @@ def board_rows(store: Store | str | Path | None = None, *, suite: str | None = N
     board is the one its declared metrics describe, read from ``registry``; without one,
     from the registry of the installed plugins and the ``plugins`` files, as
     ``lsbench leaderboard --plugin`` builds it (:func:`lsbench.plugins.get_registry`).
+    Each row's ``configuration`` is its options in force (the training budget applied)
+    and ``changed`` those set away from the approximator's defaults.
     """
     from lsbench.plugins import get_registry
+    from lsbench.report.configuration import option_info
     from lsbench.report.leaderboard import board_rows as rows_of
 
-    declarations = (registry if registry is not None
-                    else get_registry(plugins)).metric_declarations()
-    return rows_of(load_records(store, suite=suite, task=task), declarations, latest=latest)
+    chosen = registry if registry is not None else get_registry(plugins)
+    return rows_of(load_records(store, suite=suite, task=task),
+                   chosen.metric_declarations(), latest=latest,
+                   approximators=option_info(chosen))
 
 
 _CELL_COLUMNS = ("suite", "task", "task_version", "approximator", "approximator_version",
@@ -216,7 +220,9 @@ def board(store: Store | str | Path | None = None, *, suite: str | None = None,
 
     One row per (suite, task, configuration): the row's fields (``rank``, ``label``:
     the row's name, the approximator's for an unswept one; ``kind``, ``status``,
-    ``seeds``, ``failure`` …, ``options`` as JSON, like :func:`results`'s) then one
+    ``seeds``, ``failure`` …, ``options`` as JSON, like :func:`results`'s, and as JSON
+    too ``configuration``, the options in force, and ``changed``, those set away from
+    the approximator's defaults) then one
     float64 column per metric (``split/name``), NaN where a row lacks it. ``registry``
     and ``plugins`` as for :func:`board_rows`.
     """
@@ -229,7 +235,8 @@ def board(store: Store | str | Path | None = None, *, suite: str | None = None,
         data = row.model_dump(mode="python")
         metrics = data.pop("metrics")
         data.pop("better")
-        data["options"] = json.dumps(data["options"], sort_keys=True)
+        for name in ("options", "configuration", "changed"):
+            data[name] = json.dumps(data[name], sort_keys=True)
         flat.append({**data, **metrics})
     metric_names = sorted({k for row in rows for k in row.metrics})
     from lsbench.report.leaderboard import BoardRow
@@ -244,12 +251,13 @@ def board(store: Store | str | Path | None = None, *, suite: str | None = None,
 
 def check_run_options(*, workers: int = 1, cell_timeout: float | None = None,
                       executor: str = "local", scheduler: str | None = None,
-                      in_process: bool = False) -> None:
+                      in_process: bool = False, cell_memory: int | None = None) -> None:
     """Refuse options of ``lsbench run`` that do not go together (:class:`InputError`)."""
-    from lsbench.execution.limits import check_cell_timeout, check_workers
+    from lsbench.execution.limits import check_cell_memory, check_cell_timeout, check_workers
 
     check_workers(workers, "--workers")
     check_cell_timeout(cell_timeout, "--cell-timeout")
+    check_cell_memory(cell_memory, "--cell-memory")
     if executor not in ("local", "dask"):
         raise InputError(f"--executor is local or dask, got {executor!r}",
                          argument="--executor", value=executor)
@@ -259,22 +267,30 @@ def check_run_options(*, workers: int = 1, cell_timeout: float | None = None,
     if executor == "dask" and cell_timeout is not None:
         raise InputError("--cell-timeout is for the local executor; Dask has its own "
                          "worker lifetimes", argument="--cell-timeout", value=cell_timeout)
+    if executor == "dask" and cell_memory is not None:
+        raise InputError("--cell-memory is for the local executor; Dask has its own "
+                         "worker memory limits", argument="--cell-memory", value=cell_memory)
     if in_process and (workers > 1 or cell_timeout is not None):
         raise InputError("--in-process runs one cell at a time with no time limit: "
                          "drop --workers and --cell-timeout", argument="--in-process",
+                         value=True)
+    if in_process and cell_memory is not None:
+        raise InputError("--in-process runs the cells in this process, with no memory "
+                         "limit of their own: drop --cell-memory", argument="--in-process",
                          value=True)
 
 
 def make_executor(*, workers: int = 1, cell_timeout: float | None = None,
                   executor: str = "local", scheduler: str | None = None,
                   in_process: bool = False, plugins: Sequence[str | Path] = (),
-                  on_notice: Callable[[str], None] | None = None) -> Executor:
+                  on_notice: Callable[[str], None] | None = None,
+                  cell_memory: int | None = None) -> Executor:
     """The executor ``lsbench run``'s options describe (checked; :class:`InputError`).
     ``on_notice(message)``: what the executor says as it runs (a lost Dask worker)."""
     from lsbench.execution.runner import ProcessExecutor, SequentialExecutor
 
     check_run_options(workers=workers, cell_timeout=cell_timeout, executor=executor,
-                      scheduler=scheduler, in_process=in_process)
+                      scheduler=scheduler, in_process=in_process, cell_memory=cell_memory)
     if executor == "dask":
         from lsbench.execution.dask import DaskExecutor
 
@@ -282,7 +298,8 @@ def make_executor(*, workers: int = 1, cell_timeout: float | None = None,
                             on_notice=on_notice)
     if in_process:
         return SequentialExecutor()
-    return ProcessExecutor(workers, plugins, cell_timeout=cell_timeout)
+    return ProcessExecutor(workers, plugins, cell_timeout=cell_timeout,
+                           cell_memory=cell_memory)
 
 
 def run_suite(
@@ -304,6 +321,7 @@ def run_suite(
     on_start: Callable[[Sequence[Cell]], None] | None = None,
     on_done: Callable[[Cell, str], None] | None = None,
     on_wait: Callable[[str], None] | None = None,
+    cell_memory: int | None = None,
 ) -> RunSummary:
     """Run a suite into a store, as ``lsbench run`` does, with the same options.
 
@@ -320,7 +338,11 @@ def run_suite(
     failed). ``on_start(cells)`` is called once the suite is expanded and
     ``on_done(cell, status)`` after each cell is stored (a progress bar);
     ``on_wait(message)`` when the run waits for cells another run holds, or loses a
-    Dask worker. The
+    Dask worker. ``cell_timeout`` (seconds) and ``cell_memory`` (bytes of address space,
+    RLIMIT_AS) bound each cell's worker process, and the worker that builds the suite's
+    plugin splits; unless ``in_process``, plugin code runs only in worker processes,
+    whose output is kept out of this one's and whose every process is killed when it
+    ends. The
     low-level runner over explicit cells is :func:`lsbench.execution.runner.run_suite`.
     """
     from lsbench.execution import runner
@@ -331,12 +353,13 @@ def run_suite(
     plugin_paths = tuple(str(p) for p in plugins)
     chosen = make_executor(workers=workers, cell_timeout=cell_timeout, executor=executor,
                            scheduler=scheduler, in_process=in_process, plugins=plugin_paths,
-                           on_notice=on_wait)
+                           on_notice=on_wait, cell_memory=cell_memory)
     loaded = load_suite(suite)
     checkpoints = Path(reuse_checkpoints) if reuse_checkpoints is not None else None
     cells = expand(loaded, registry=get_registry(plugin_paths), approximators=approximators,
                    tasks=tasks, seeds=seeds, checkpoint_dir=checkpoints, overrides=options,
-                   split_timeout=cell_timeout)
+                   split_timeout=cell_timeout, split_memory=cell_memory,
+                   isolate_splits=not in_process)
     if on_start is not None:
         on_start(cells)
     with _opened(store, readonly=False) as opened:

@@ -100,6 +100,31 @@ def _table(rows: list[Comparison], a: str, b: str, *, configurations: bool = Fal
     return table
 
 
+def _configurations_table(a: list[Any], b: list[Any], a_name: str, b_name: str,
+                          registry: Any, pairs: list[tuple[str, str]] | None = None) -> Table:
+    """The options in force of each configuration compared (its training budget applied),
+    in A and in B: what the verdicts compare. ``pairs`` (A's label, B's label) for two
+    configurations of one store; else every label of A or B, matched by label."""
+    from lsbench.render import Field, Table
+    from lsbench.report.configuration import describe, option_info, record_configurations
+
+    info = option_info(registry)
+    in_a, in_b = record_configurations(a, info), record_configurations(b, info)
+    table = Table(title=f"options in force: A = {a_name}, B = {b_name}", fields=[
+        Field("approximator", "approximator"), Field("a", "A"), Field("b", "B")],
+        note="The options each configuration ran with, its training budget applied "
+             "(epochs, batch size, patience, grid stride, L-BFGS steps); the seed aside.")
+    for label_a, label_b in pairs or [(x, x) for x in sorted(set(in_a) | set(in_b))]:
+        options_a = in_a[label_a][0] if label_a in in_a else None
+        options_b = in_b[label_b][0] if label_b in in_b else None
+        name = label_a if label_a == label_b else f"{label_a} vs {label_b}"
+        shown_b = ("same as A" if options_b is not None and options_b == options_a
+                   else "–" if options_b is None else describe(options_b))
+        table.add([name, "–" if options_a is None else describe(options_a), shown_b],
+                  {"label": name, "a": options_a, "b": options_b})
+    return table
+
+
 def handle(args: argparse.Namespace) -> int:
     from lsbench.api import load_records
     from lsbench.plugins import get_registry
@@ -132,11 +157,22 @@ def handle(args: argparse.Namespace) -> int:
             raise InputError(f"no results for {name!r}", argument="A B", value=name)
     if args.approximator is not None:
         a, b = (_only(records, args.approximator, "--approximator", a + b) for records in (a, b))
-    rows = compare_records(a, b, get_registry(args.plugins).metric_declarations(),
+    registry = get_registry(args.plugins)
+    rows = compare_records(a, b, registry.metric_declarations(),
                            with_suite=with_suite,
                            alpha=args.alpha, all_metrics=args.all_metrics)
-    emit([_table(rows, args.a, args.b)], args)
+    emit(_with_configurations(args, [_table(rows, args.a, args.b)],
+                              _configurations_table(a, b, args.a, args.b, registry)), args)
     return 0
+
+
+def _with_configurations(args: argparse.Namespace, tables: list[Table],
+                         configurations: Table) -> list[Table]:
+    """``tables``, then (on a terminal and in Markdown) the options in force of A and B;
+    JSON and CSV keep the comparison's rows alone, one record shape."""
+    from lsbench.cli.options import output_format
+
+    return [*tables, configurations] if output_format(args) in ("table", "md") else tables
 
 
 def _only(records: list[Any], chosen: str, option: str, known: list[Any]) -> list[Any]:
@@ -176,7 +212,11 @@ def _configurations(args: argparse.Namespace) -> int:
                              f"({', '.join(labels)}): give one label", argument=option,
                              value=chosen)
     row = f"{args.a_label} vs {args.b_label}"
-    rows = compare_records(a, b, get_registry(args.plugins).metric_declarations(), row=row,
+    registry = get_registry(args.plugins)
+    rows = compare_records(a, b, registry.metric_declarations(), row=row,
                            alpha=args.alpha, all_metrics=args.all_metrics)
-    emit([_table(rows, args.a_label, args.b_label, configurations=True)], args)
+    emit(_with_configurations(
+        args, [_table(rows, args.a_label, args.b_label, configurations=True)],
+        _configurations_table(a, b, args.a_label, args.b_label, registry,
+                              pairs=[(args.a_label, args.b_label)])), args)
     return 0

@@ -19,7 +19,9 @@ __all__ = ["register"]
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser(
         "leaderboard", help="print ranked tables from the results store",
-        description="Print one ranked table per (suite, task) from the results store.")
+        description="Print one ranked table per (suite, task) from the results store, "
+        "then every configuration's options in force (its training budget applied); a row "
+        "whose options differ from the approximator's defaults says which beside its name.")
     add_store_argument(parser)
     parser.add_argument("-s", "--suite", metavar="NAME", help="only this suite")
     parser.add_argument("-t", "--task", metavar="NAME", help="only this task")
@@ -38,8 +40,9 @@ def handle(args: argparse.Namespace) -> int:
     from lsbench.plugins import get_registry
     from lsbench.render import render_tables
     from lsbench.report.captions import task_notes
+    from lsbench.report.configuration import option_info
     from lsbench.report.leaderboard import board_rows
-    from lsbench.report.tables import board_tables
+    from lsbench.report.tables import board_tables, configuration_table
     from lsbench.storage.store import resolve_store_path
 
     fmt = output_format(args)
@@ -49,7 +52,8 @@ def handle(args: argparse.Namespace) -> int:
         records = safe_records(records)
     registry = get_registry(args.plugins)
     declarations = registry.metric_declarations()
-    rows = board_rows(records, declarations, latest=args.latest)
+    rows = board_rows(records, declarations, latest=args.latest,
+                      approximators=option_info(registry))
     if not rows:
         what = " and ".join(f"{k} {v!r}" for k, v in (("suite", args.suite),
                                                       ("task", args.task)) if v)
@@ -58,6 +62,10 @@ def handle(args: argparse.Namespace) -> int:
         if fmt == "json":
             sys.stdout.write(render_tables([], "json"))
         return 1
-    sys.stdout.write(render_tables(board_tables(rows, declarations, task_notes(registry)),
-                                   fmt, width=terminal_width()))
+    # The boards, then every row's options in force: the details of its non-default mark
+    # (JSON and CSV rows carry them as the configuration and changed fields).
+    tables = board_tables(rows, declarations, task_notes(registry))
+    if fmt in ("table", "md"):
+        tables.append(configuration_table(rows))
+    sys.stdout.write(render_tables(tables, fmt, width=terminal_width()))
     return 0

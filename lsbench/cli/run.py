@@ -27,6 +27,7 @@ from lsbench.cli.options import (
 )
 
 if TYPE_CHECKING:
+    from lsbench.execution.plan import Cell
     from lsbench.execution.runner import RunSummary
     from lsbench.render import Table
 
@@ -69,7 +70,16 @@ def register(subparsers: Any) -> None:
                         help="wall-time limit of each cell in its worker process (the fit "
                         "included, for the first cell of an approximator and seed); a cell "
                         "that runs past it, or whose process dies, is recorded as failed "
-                        "and the others go on [default: no limit]")
+                        "and the others go on; it also bounds the building of each of a "
+                        "plugin's splits, in a worker process of its own [default: no "
+                        "limit]")
+    parser.add_argument("--cell-memory", metavar="SIZE",
+                        help="address-space limit (RLIMIT_AS) of each worker process, in "
+                        "MiB or with a unit: 512, 512M, 2G, 1.5GiB; a cell whose allocation "
+                        "fails past it is recorded as failed, saying so, and the others go "
+                        "on; virtual, not resident, memory: leave room for the libraries' "
+                        "reservations (a worker with NumPy and PyTorch needs a few GiB) "
+                        "[default: no limit]")
     parser.add_argument("--executor", choices=("local", "dask"), default="local",
                         help="local: worker processes on this machine (--workers of them; "
                              "--in-process for none); dask: a Dask distributed cluster")
@@ -79,7 +89,9 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--in-process", action="store_true",
                         help="run the cells in this process, for debugging: plugin code "
                              "is not isolated (a crash, a chdir, a closed stdout or a hang "
-                             "past --cell-timeout affects the whole run)")
+                             "past --cell-timeout affects the whole run; what it prints is "
+                             "this command's output, and the processes it starts are left "
+                             "running)")
     parser.add_argument("--force", action="store_true",
                         help="recompute stored cells (and drop stale leases first); with "
                         "--approximator, only those approximators' cells: the reference, "
@@ -106,15 +118,28 @@ def _elsewhere_note(summary: RunSummary) -> str:
     return "".join(f", {part}" for part in parts)
 
 
+def _changed(cell: Cell) -> dict[str, Any]:
+    """The options ``cell`` ran with away from its approximator's defaults (seed aside)."""
+    from lsbench.report.configuration import configured, info_of
+
+    return configured(cell.factory.name, cell.options, {cell.factory.name: info_of(
+        cell.factory)}, cell.approximator.key_inputs())[1]
+
+
 def _summary_table(summary: RunSummary) -> Table:
     from lsbench.render import Field, Table
+    from lsbench.report.configuration import changed_note
 
     counts: dict[tuple[str, str], Counter[str]] = defaultdict(Counter)
     seconds: dict[tuple[str, str], float] = defaultdict(float)
+    # Beside each name, as on the boards: the options it set away from the defaults.
+    notes: dict[str, str] = {}
     for cell, status, wall in summary.by_cell:
         key = (cell.info.row_name, cell.info.task)
         counts[key][status] += 1
         seconds[key] += wall
+        if cell.info.row_name not in notes:
+            notes[cell.info.row_name] = changed_note(cell.info.row_name, _changed(cell))
     table = Table(
         title=f"{summary.total} cells: {summary.ran} ran, {summary.skipped} already stored, "
               f"{summary.failed} failed{_elsewhere_note(summary)} "
@@ -123,7 +148,8 @@ def _summary_table(summary: RunSummary) -> Table:
                 *[Field(s, s, True) for s in ("ok", "failed", "skipped")],
                 Field("seconds", "time (s)", True)])
     for (name, task), count in counts.items():
-        table.add([name, task, *[str(count[s]) for s in ("ok", "failed", "skipped")],
+        shown = f"{name} ({notes[name]})" if notes.get(name) else name
+        table.add([shown, task, *[str(count[s]) for s in ("ok", "failed", "skipped")],
                    f"{seconds[(name, task)]:.2f}"],
                   {"approximator": name, "task": task, "ok": count["ok"],
                    "failed": count["failed"], "skipped": count["skipped"],
@@ -228,17 +254,19 @@ def handle(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from lsbench.api import board_rows, check_run_options, run_suite
-    from lsbench.execution.plan import Cell
+    from lsbench.execution.limits import parse_memory
     from lsbench.plugins import get_registry
     from lsbench.render import render_tables, terminal_escape
-    from lsbench.report.tables import headline_table
+    from lsbench.report.tables import configuration_table, headline_table
     from lsbench.storage.store import resolve_store_path
     from lsbench.suites import load_suite
 
     # Refused before the progress bar starts, so a bad option is one line on stderr.
+    cell_memory = (parse_memory(args.cell_memory, "--cell-memory")
+                   if args.cell_memory is not None else None)
     check_run_options(workers=args.workers, cell_timeout=args.cell_timeout,
                       executor=args.executor, scheduler=args.scheduler,
-                      in_process=args.in_process)
+                      in_process=args.in_process, cell_memory=cell_memory)
     if args.reuse_checkpoints is not None:
         from lsbench.cli.outputs import check_output_folder
 
@@ -278,13 +306,17 @@ def handle(args: argparse.Namespace) -> int:
                             workers=args.workers, cell_timeout=args.cell_timeout,
                             executor=args.executor, scheduler=args.scheduler,
                             in_process=args.in_process, force=args.force,
+                            cell_memory=cell_memory,
                             reuse_checkpoints=args.reuse_checkpoints,
                             options=parse_scoped_options(args.options), on_start=start,
                             on_done=done, on_wait=waiting)
         progress.update(bar, description=f"suite {suite_name}")
     registry = get_registry(args.plugins)
-    headline = headline_table(board_rows(path, suite=suite_name, registry=registry), suite_name,
-                              registry.metric_declarations())
+    rows = board_rows(path, suite=suite_name, registry=registry)
+    headline = headline_table(rows, suite_name, registry.metric_declarations())
+    # The options in force of every configuration this run asked for (budget applied).
+    ran = {cell.info.row_name for cell, _, _ in summary.by_cell}
+    configurations = configuration_table([r for r in rows if r.label in ran])
     for cell, reason in summary.failures:
         print(terminal_escape(f"failed: {cell.label()}: {reason}"), file=sys.stderr)
     if summary.elsewhere:
@@ -299,11 +331,12 @@ def handle(args: argparse.Namespace) -> int:
         print(terminal_escape(f"lsbench run: error: {summary.lost}"), file=sys.stderr)
     if fmt == "json":
         payload = {"suite": suite_name, "store": str(path), "exit_code": summary.exit_code,
-                   "cells": _summary_table(summary).records, "headline": headline.records}
+                   "cells": _summary_table(summary).records, "headline": headline.records,
+                   "configurations": configurations.records}
         sys.stdout.write(json.dumps(payload, indent=2, sort_keys=True, ensure_ascii=False,
                                     default=str) + "\n")
         return summary.exit_code
-    tables = [_summary_table(summary), headline]
+    tables = [_summary_table(summary), headline, configurations]
     sys.stdout.write(render_tables(tables, fmt, width=terminal_width()))
     if fmt != "csv":
         print(("\n" if fmt == "md" else "") + terminal_escape(_publish_hint(path)))

@@ -28,6 +28,7 @@ from pydantic import ValidationError
 from lsbench.errors import InputError
 from lsbench.render import Field, RowMarks, Table
 from lsbench.report.captions import Notes
+from lsbench.report.configuration import OptionInfo
 from lsbench.report.leaderboard import (
     LEGEND,
     BoardRow,
@@ -37,7 +38,7 @@ from lsbench.report.leaderboard import (
     board_rows,
     grouped_rows,
 )
-from lsbench.report.tables import board_tables, headline_table
+from lsbench.report.tables import board_tables, configuration_table, headline_table
 from lsbench.storage.provenance import machine_text, machines
 from lsbench.storage.records import FailureRecord, MetricRecord, Record, ResultsFile
 
@@ -280,6 +281,13 @@ def render_suite_page(suite: str, records: Sequence[Record], rows: Sequence[Boar
         parts.append(f'<section id="section-{_e(task)}"><h3>{_e(task)}</h3>\n{table}'
                      f"{_under(board)}</section>\n")
         tables.append((task, board_columns(group, task, declarations), group))
+    # The details of every row's non-default mark: the options each configuration ran with.
+    configurations = configuration_table(shown, title="")
+    items = "".join(f"<li><b>{_e(name)}</b>: non-default {_e(changed)}; in force "
+                    f"{_e(options)}</li>" for _, name, changed, options in configurations.cells)
+    parts.append(f'<section id="configurations"><h2>Configurations</h2>\n'
+                 f'<ul class="configurations">{items}</ul>\n'
+                 f"{_under(configurations)}</section>\n")
     failures = sorted((r for r in records if isinstance(r, FailureRecord)),
                       key=lambda f: (f.cell.task, f.cell.row_name, f.cell.seed))
     if failures:
@@ -308,10 +316,13 @@ def render_suite_page(suite: str, records: Sequence[Record], rows: Sequence[Boar
     return _page(f"lsbench leaderboard: {suite}", "".join(parts))
 
 
-def render_index(suites: Mapping[str, Sequence[Record]], declarations: Declarations) -> str:
+def render_index(suites: Mapping[str, Sequence[Record]], declarations: Declarations, *,
+                 approximators: Mapping[str, OptionInfo] | None = None) -> str:
     """The index page: every suite (name to its latest records) with its headline table,
-    linking to ``<suite>/index.html``."""
-    rows_by_suite = {name: board_rows(records, declarations, suite=name)
+    linking to ``<suite>/index.html``; ``approximators`` as for
+    :func:`~lsbench.report.leaderboard.board_rows` (the rows' non-default marks)."""
+    rows_by_suite = {name: board_rows(records, declarations, suite=name,
+                                      approximators=approximators)
                      for name, records in sorted(suites.items())}
     kinds = sorted({row.kind for rows in rows_by_suite.values() for row in rows})
     parts = ["<header><h1>lsbench leaderboards</h1>\n<p>Approximators of the Lotka–Sharpe "

@@ -48,6 +48,7 @@ from pydantic import BaseModel, ConfigDict, PrivateAttr
 from lsbench.components import Declarations, MetricSpec
 from lsbench.errors import InputError
 from lsbench.report import stats
+from lsbench.report.configuration import OptionInfo, configured
 from lsbench.storage.labels import label_clash
 from lsbench.storage.provenance import stable_hash
 from lsbench.storage.records import SPEC_IDENTITY_SCHEMA, FailureRecord, MetricRecord, Record
@@ -187,6 +188,11 @@ class BoardRow(BaseModel):
     checkpoint: bool = False
     # The paired test behind rank_group ("wilcoxon", "mcnemar"); None: ranked by value.
     rank_test: str | None = None
+    # The options in force (the training budget applied; lsbench.report.configuration)
+    # and those set away from the approximator's defaults (the seed aside): empty when
+    # board_rows is given no approximators.
+    configuration: dict[str, Any] = {}
+    changed: dict[str, Any] = {}
     # Columns whose per-case values are all NaN: shown as "no finite values", nothing
     # recomputed from them. Private, so the row's fields and JSON keep their shape.
     _no_finite: tuple[str, ...] = PrivateAttr(default=())
@@ -581,12 +587,17 @@ def _rank(rows: list[BoardRow], evidence: Mapping[int, _Evidence], board: Board,
 
 def board_rows(records: Iterable[Record], declarations: Declarations, *,
                suite: str | None = None, task: str | None = None,
-               latest: bool = False) -> list[BoardRow]:
+               latest: bool = False,
+               approximators: Mapping[str, OptionInfo] | None = None) -> list[BoardRow]:
     """Ranked rows of every (suite, task) in ``records``, sorted by suite and task, the
     reference first and then by rank group; each task ranked as ``declarations`` say.
 
     One row per configuration (see the module docstring); ``latest`` keeps only the
     configuration of each approximator seen last in ``records`` (store order).
+    ``approximators`` (:func:`lsbench.report.configuration.option_info` of the registry)
+    gives each row its ``configuration``, the options in force (the training budget
+    applied), and ``changed``, those set away from the approximator's defaults; without
+    it both stay empty.
     """
     groups: dict[tuple[str, str, str], dict[str, list[Record]]] = defaultdict(dict)
     for record in records:
@@ -612,9 +623,14 @@ def board_rows(records: Iterable[Record], declarations: Declarations, *,
             row, evidence = _row(entries)
             options = {k: v for k, v in entries[0].provenance.options.items()
                        if k not in _SEED_FREE}
-            by_board[board_key].append(
-                (row.model_copy(update={"label": names[config_key], "options": options}),
-                 evidence))
+            row = row.model_copy(update={"label": names[config_key], "options": options})
+            if approximators is not None:
+                configuration, changed = configured(
+                    row.approximator, entries[0].provenance.options, approximators,
+                    entries[0].provenance.key_inputs)
+                row = row.model_copy(update={"configuration": configuration,
+                                             "changed": changed})
+            by_board[board_key].append((row, evidence))
     rows: list[BoardRow] = []
     for (_, task_name), group in sorted(by_board.items()):
         better = {k: v for row, _ in group for k, v in row.better.items()}
@@ -639,6 +655,10 @@ class HeadlineRow:
     intervals: dict[str, tuple[float, float]] = field(default_factory=dict)
     rank_group: str | None = None
     label: str | None = None
+    # The options in force and those set away from the approximator's defaults
+    # (BoardRow.configuration and BoardRow.changed).
+    configuration: dict[str, Any] = field(default_factory=dict)
+    changed: dict[str, Any] = field(default_factory=dict)
 
 
 def headline_rows(rows: Sequence[BoardRow], suite: str,
@@ -655,7 +675,8 @@ def headline_rows(rows: Sequence[BoardRow], suite: str,
         name = row_title(row)
         entry = by_name.setdefault(name, HeadlineRow(
             approximator=row.approximator, kind=row.kind, reference=row.reference,
-            label=row.label))
+            label=row.label, configuration=dict(row.configuration),
+            changed=dict(row.changed)))
         if row.task == "accuracy":
             entry.rank, entry.rank_group = row.rank, row.rank_group
         if row.status != "ok":

@@ -67,6 +67,7 @@ from lsbench.report.captions import (
     task_notes,
 )
 from lsbench.report.claims import claims, claims_markdown
+from lsbench.report.configuration import OptionInfo, option_info
 from lsbench.report.efficiency import efficiency_drawn, efficiency_findings
 from lsbench.report.html import read_published, render_index, render_suite_page
 from lsbench.report.leaderboard import (
@@ -80,7 +81,7 @@ from lsbench.report.leaderboard import (
     headline_rows,
 )
 from lsbench.report.sweeps import sweep_figure
-from lsbench.report.tables import board_tables, headline_table
+from lsbench.report.tables import board_tables, configuration_table, headline_table
 from lsbench.storage.labels import label_clash
 from lsbench.storage.provenance import machine_text, machines
 from lsbench.storage.records import FailureRecord, Identifier, MetricRecord, Record, ResultsFile
@@ -223,6 +224,8 @@ def _readme(suite: str, records: Sequence[Record], rows: Sequence[BoardRow],
     if findings:
         parts += ["## Notes\n", *[f"- {md_escape(f)}" for f in findings], ""]
     parts += ["## Tasks\n", tasks]
+    # The details of every row's non-default mark: the options each configuration ran with.
+    parts += ["## Configurations\n", render_md(configuration_table(rows, title=""))]
     failures = sorted((r for r in records if isinstance(r, FailureRecord)), key=_sort_key)
     if failures:
         parts.append("## Failed cells\n")
@@ -284,15 +287,19 @@ def _results_text(records: Sequence[Record], suite: str) -> str:
 
 
 def publish_suite(records: Sequence[Record], suite: str, folder: Path,
-                  declarations: Declarations, notes: Notes | None = None) -> list[Path]:
+                  declarations: Declarations, notes: Notes | None = None, *,
+                  approximators: Mapping[str, OptionInfo] | None = None) -> list[Path]:
     """Write the leaderboard folder of one suite from its latest records, its boards and
     figures as the tasks' ``declarations`` (task name to its declared metrics) say, with
-    the tasks' ``notes`` (task name to its ``Task.notes``) under their tables."""
+    the tasks' ``notes`` (task name to its ``Task.notes``) under their tables.
+    ``approximators`` (:func:`lsbench.report.configuration.option_info` of the registry)
+    gives every row its options in force and its non-default mark (README.md and
+    CLAIMS.md list them); without it the rows show their stored options only."""
     notes = notes or {}
     suite = _checked_suite(suite, "the caller")
     ordered = sorted(records, key=_sort_key)
     text = _results_text(ordered, suite)
-    rows = board_rows(ordered, declarations, suite=suite)
+    rows = board_rows(ordered, declarations, suite=suite, approximators=approximators)
     written: list[Path] = []
     figures: list[str] = []
     for name, (_, draw) in sorted(FIGURES.items()):
@@ -308,7 +315,7 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path,
     readme = _readme(suite, ordered, rows, figures, declarations, notes, findings,
                      tuple(links.items()))
     for name, content in (("README.md", readme),
-                          (CLAIMS_FILE, claims_markdown(suite, claims(rows, ordered))),
+                          (CLAIMS_FILE, claims_markdown(suite, claims(rows, ordered), rows)),
                           ("results.csv", _results_csv(ordered)),
                           ("results.json", text)):
         _write(folder / name, content)
@@ -324,7 +331,7 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path,
 
 def _publish_folder(records: Sequence[Record], suite: str, folder: Path,
                     declarations: Declarations, notes: Notes, *, checkpoints: Path | None,
-                    found: Shipped) -> list[Path]:
+                    found: Shipped, approximators: Mapping[str, OptionInfo]) -> list[Path]:
     """:func:`publish_suite` with ``suite.json`` and the checkpoints, written into a
     temporary folder beside ``folder`` and swapped in whole; returns the files at their
     final paths. On any failure the temporary folder goes and ``folder`` stays as it was."""
@@ -333,7 +340,8 @@ def _publish_folder(records: Sequence[Record], suite: str, folder: Path,
         shutil.rmtree(staged)
     staged.mkdir(parents=True)
     try:
-        written = publish_suite(records, suite, staged, declarations, notes)
+        written = publish_suite(records, suite, staged, declarations, notes,
+                                approximators=approximators)
         if found.suite is not None:
             _write(staged / SUITE_FILE, suite_text(found.suite))
             written.append(staged / SUITE_FILE)
@@ -373,6 +381,7 @@ def publish(store: Store, out: Path, *, registry: Registry,
 
     declarations = registry.metric_declarations()
     notes = task_notes(registry)
+    approximators = option_info(registry)
 
     names = [_checked_suite(name, f"the results store {store.path}")
              for name in (suites if suites is not None else store.suites())]
@@ -398,8 +407,10 @@ def publish(store: Store, out: Path, *, registry: Registry,
     try:
         for suite, records, folder, found in prepared:
             written += _publish_folder(records, suite, folder, declarations, notes,
-                                       checkpoints=checkpoints, found=found)
-        _write(out / "index.html", render_index(read_published(out), declarations))
+                                       checkpoints=checkpoints, found=found,
+                                       approximators=approximators)
+        _write(out / "index.html", render_index(read_published(out), declarations,
+                                                approximators=approximators))
     except OSError as exc:
         raise InputError(f"cannot write under --out {out}: {exc}", argument="--out",
                          value=str(out)) from None

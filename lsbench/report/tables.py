@@ -22,6 +22,7 @@ from typing import Any
 
 from lsbench.render import Field, RowMarks, Table
 from lsbench.report.captions import Notes, table_captions
+from lsbench.report.configuration import describe, marked
 from lsbench.report.format import (
     display_name,
     format_cell,
@@ -44,7 +45,7 @@ from lsbench.report.leaderboard import (
     row_title,
 )
 
-__all__ = ["board_tables", "headline_table"]
+__all__ = ["board_tables", "configuration_table", "headline_table"]
 
 # BoardRow fields every board shows in its own way; any other field (one a later
 # version of the rows adds) is shown generically, so it reaches every format.
@@ -54,9 +55,17 @@ _KNOWN_ROW_FIELDS = frozenset({
     "suite", "task", "rank", "approximator", "approximator_version", "kind", "reference",
     "status", "seeds", "failed_seeds", "metrics", "better", "failure", "rank_group",
     "config", "label", "options", "intervals", "cases", "per_case", "checkpoint",
-    "rank_test"})
+    "rank_test", "configuration", "changed"})
 _KNOWN_HEADLINE_FIELDS = frozenset({"approximator", "kind", "reference", "rank", "failed",
-                                    "values", "intervals", "rank_group", "label"})
+                                    "values", "intervals", "rank_group", "label", "changed",
+                                    "configuration"})
+
+
+def _titled(row: BoardRow | HeadlineRow) -> str:
+    """:func:`row_title`, and beside it the options the row set away from the
+    approximator's defaults (``fno (non-default: epochs=8)``: the first few; all of them
+    in :func:`configuration_table`)."""
+    return marked(row_title(row), row.changed)
 
 
 def _shown(value: object, style: str = "sci") -> str:
@@ -154,7 +163,7 @@ def _board_table(suite: str, task: str, group: Sequence[BoardRow],
                 **{c.metric: row.metrics.get(c.metric) for c in columns}}
         classes = tuple(c for c, on in (("reference", row.reference),
                                         ("failed", row.status == "failed")) if on)
-        table.add([rank_text(row), display_name(row_title(row), row.reference),
+        table.add([rank_text(row), display_name(_titled(row), row.reference),
                    row.approximator_version, row.kind,
                    *[format_cell(row, c) for c in columns], *cells, str(row.seeds),
                    row_status(row)],
@@ -208,12 +217,39 @@ def headline_table(rows: Sequence[BoardRow], suite: str, declarations: Declarati
                                    for c in present}}
         classes = tuple(c for c, on in (("reference", e.reference),
                                         ("failed", bool(e.failed))) if on)
-        table.add([rank_text(e), display_name(row_title(e), e.reference), e.kind,
+        table.add([rank_text(e), display_name(_titled(e), e.reference), e.kind,
                    *[_headline_cell(e, c) for c in present], *cells, status],
                   {"suite": suite, "approximator": e.approximator,
                    "label": e.label or e.approximator, "kind": e.kind,
                    "reference": e.reference, "rank": e.rank, "failed": list(e.failed),
+                   "changed": dict(e.changed), "configuration": dict(e.configuration),
                    **{c.title: e.values.get(c.title) for c in present}, **raw},
                   RowMarks(sort=sort, kind=e.kind, classes=classes, alert=bool(e.failed)))
     return table
 
+
+def configuration_table(rows: Sequence[BoardRow], title: str = "configurations") -> Table:
+    """One row per configuration of ``rows`` (per suite and row name): its options in
+    force (the training budget applied: :func:`lsbench.report.configuration.in_force`)
+    and those set away from the approximator's defaults; the details of every board's
+    ``(non-default: …)`` mark."""
+    table = Table(title=title, fields=[
+        Field("suite", "suite", priority=5), Field("approximator", "approximator"),
+        Field("changed", "non-default", priority=2), Field("options", "options in force")],
+        note="Options in force: the approximator's options with its training budget "
+             "applied (epochs, batch size, patience, grid stride, L-BFGS steps); the seed "
+             "is the row's. Non-default: the options set away from the approximator's "
+             "defaults.")
+    seen: set[tuple[str, str]] = set()
+    for row in sorted(rows, key=lambda r: (r.suite, not r.reference, row_title(r))):
+        key = (row.suite, row_title(row))
+        if key in seen:
+            continue
+        seen.add(key)
+        options = row.configuration or row.options
+        table.add([row.suite, display_name(row_title(row), row.reference),
+                   describe(row.changed) or "–", describe(options) or "–"],
+                  {"suite": row.suite, "approximator": row.approximator,
+                   "label": row.label or row.approximator, "reference": row.reference,
+                   "changed": dict(row.changed), "options": dict(options)})
+    return table
