@@ -40,14 +40,19 @@ __all__ = ["DeepONet", "DeepONetOptions", "register_approximators"]
 class DeepONetOptions(LearnedOptions):
     """Options of :class:`DeepONet`."""
 
-    dtype: Literal["float32", "float64"] = "float64"
-    sensors: int = Field(default=64, ge=2)
-    hidden: int = Field(default=128, gt=0)
-    depth: int = Field(default=3, gt=0)
-    trunk_hidden: int = Field(default=64, gt=0)
-    basis: int = Field(default=64, gt=0)
-    levels: int = Field(default=4, ge=1)
-    y_span: float = Field(default=2.0, gt=1.0)
+    dtype: Literal["float32", "float64"] = Field(default="float64",
+        description=LearnedOptions.model_fields["dtype"].description)
+    sensors: int = Field(default=64, ge=2, description=(
+        "equispaced ages on [0, A] at which the branch reads k and μ"))
+    hidden: int = Field(default=128, gt=0, description="units of each hidden layer of the branch")
+    depth: int = Field(default=3, gt=0, description="hidden layers of the branch MLP")
+    trunk_hidden: int = Field(default=64, gt=0, description="hidden units of the trunk MLP")
+    basis: int = Field(default=64, gt=0, description=(
+        "branch coefficients and trunk basis functions"))
+    levels: int = Field(default=4, ge=1, description=(
+        "levels y of F(ζ) = y per training sample: y = 1 and levels - 1 random ones"))
+    y_span: float = Field(default=2.0, gt=1.0, description=(
+        "the random levels are log-uniform on [1 / y_span, y_span]"))
 
 
 class DeepONet(TorchApproximator):

@@ -42,14 +42,20 @@ __all__ = ["FNO", "FNOOptions", "register_approximators"]
 class FNOOptions(LearnedOptions):
     """Options of :class:`FNO`; the defaults are the paper's settings."""
 
-    lr: float = Field(default=4e-3, gt=0)
-    width: int = Field(default=64, gt=0)
-    modes: int = Field(default=16, gt=0)
-    layers: int = Field(default=4, gt=0)
-    head: int = Field(default=128, gt=0)
-    channels: Literal["paper", "laplace"] = "paper"
-    target: Literal["zeta", "residual"] = "zeta"
-    transform: Literal["dft", "quadrature"] = "dft"
+    lr: float = Field(default=4e-3, gt=0, description=LearnedOptions.model_fields["lr"].description)
+    width: int = Field(default=64, gt=0, description="channels of the Fourier layers")
+    modes: int = Field(default=16, gt=0, description="Fourier modes each layer keeps")
+    layers: int = Field(default=4, gt=0, description="Fourier layers")
+    head: int = Field(default=128, gt=0, description="hidden units of the MLP head")
+    channels: Literal["paper", "laplace"] = Field(default="paper", description=(
+        "input channels: paper (μ, k, a / A), or laplace (those, the log-survival and "
+        "the net maternity kΠ)"))
+    target: Literal["zeta", "residual"] = Field(default="zeta", description=(
+        "what the network learns: zeta, or residual (the correction to the Euler–Lotka "
+        "estimate ln R0 / T)"))
+    transform: Literal["dft", "quadrature"] = Field(default="dft", description=(
+        "Fourier coefficients and pooling: dft (the grid's DFT, a plain mean), or "
+        "quadrature (over exactly [0, A] with the grid's quadrature weights)"))
 
 
 class FNO(TorchApproximator):

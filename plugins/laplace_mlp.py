@@ -40,15 +40,20 @@ __all__ = ["LaplaceMLP", "LaplaceMLPOptions", "register_approximators"]
 class LaplaceMLPOptions(LearnedOptions):
     """Options of :class:`LaplaceMLP`."""
 
-    lr: float = Field(default=2e-3, gt=0)
-    weight_decay: float = Field(default=0.0, ge=0)
-    dtype: Literal["float32", "float64"] = "float64"
-    queries: int = Field(default=24, ge=2)
-    zeta_min: float = -1.0
-    zeta_max: float = 4.0
-    hidden: int = Field(default=128, gt=0)
-    depth: int = Field(default=3, gt=0)
-    offset: Literal["none", "quadratic"] = "none"
+    lr: float = Field(default=2e-3, gt=0, description=LearnedOptions.model_fields["lr"].description)
+    weight_decay: float = Field(default=0.0, ge=0,
+        description=LearnedOptions.model_fields["weight_decay"].description)
+    dtype: Literal["float32", "float64"] = Field(default="float64",
+        description=LearnedOptions.model_fields["dtype"].description)
+    queries: int = Field(default=24, ge=2, description=(
+        "query points ζ_q at which the features ln F(ζ_q) are computed"))
+    zeta_min: float = Field(default=-1.0, description="the first query point ζ_1 (1/time)")
+    zeta_max: float = Field(default=4.0, description="the last query point ζ_Q (1/time)")
+    hidden: int = Field(default=128, gt=0, description="hidden units of the MLP")
+    depth: int = Field(default=3, gt=0, description="layers of the MLP")
+    offset: Literal["none", "quadratic"] = Field(default="none", description=(
+        "none: the MLP inverts the features; quadratic: it corrects the zero of the "
+        "parabola through ln F at the three query points around its crossing"))
 
     @model_validator(mode="after")
     def _ordered(self) -> LaplaceMLPOptions:

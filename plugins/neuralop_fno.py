@@ -53,8 +53,9 @@ class NeuralopFNOOptions(LearnedOptions):
     ask for a network too large to build.
     """
 
-    lr: float = Field(default=4e-3, gt=0)
-    weight_decay: float = Field(default=1e-6, ge=0)
+    lr: float = Field(default=4e-3, gt=0, description=LearnedOptions.model_fields["lr"].description)
+    weight_decay: float = Field(default=1e-6, ge=0,
+        description=LearnedOptions.model_fields["weight_decay"].description)
     modes: int = Field(default=16, gt=0, le=1024, description="Fourier modes kept")
     hidden: int = Field(default=64, gt=0, le=1024, description="FNO hidden channels")
     layers: int = Field(default=4, gt=0, le=64, description="Fourier layers")

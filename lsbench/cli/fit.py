@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     from lsbench.data.datasets import load_split
     from lsbench.errors import plugin_call
     from lsbench.execution.fitting import checkpoint_path
-    from lsbench.learned.budgets import DEFAULT_BUDGETS
+    from lsbench.learned.budgets import DEFAULT_BUDGETS, budget_text
     from lsbench.plugins import get_registry
 
     args.name = selected_approximator(args)
@@ -122,8 +122,11 @@ def run(args: argparse.Namespace) -> int:
     if args.format is not None:
         emit(summary_tables(summary), args)
         return 0
-    print(f"{args.name} ({args.budget}) trained on {len(train)} samples in {seconds:.1f} s, "
-          f"saved to {out}")
+    # The budget in force, from the approximator's registered budgets and its options.
+    in_force = (approximator.budget() if callable(getattr(approximator, "budget", None))
+                else budget)
+    print(f"{args.name} ({args.budget}: {budget_text(in_force, samples=False)}) trained on "
+          f"{len(train)} samples in {seconds:.1f} s, saved to {out}")
     shown = [key for key in SHOWN if summary.get(key) is not None]
     # The widest key and a space: train_spec_hash is longer than the others.
     width = max((len(key) for key in shown), default=0) + 1
@@ -192,7 +195,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "the same on every machine) to --out, and report the test split's MAE and max |e|.")
     add_approximator_argument(parser, what="a learned approximator")
     parser.add_argument("--budget", choices=BUDGET_NAMES, default="quick",
-                        help="training budget (paper = 1,000 samples, 100 epochs)")
+                        help="training budget preset; its samples, epochs, batch size and "
+                        "patience are NAME's own (`lsbench list --options NAME` lists them), "
+                        "and the first line of the output says them")
     parser.add_argument("-o", "--out", required=True, metavar="DIR",
                         help="checkpoint folder: the weights go to DIR/<name>/seed-<seed>/ "
                         "(a label's own folder for a label), the layout `lsbench run "

@@ -1,7 +1,9 @@
 """``lsbench list``: every registered approximator, its provider, and the plugins that failed.
 
 ``--options NAME`` prints one component's options instead: an approximator's or a
-task's (type, default and description, from its pydantic model), a split's size, grid,
+task's (type, default and description, from its pydantic model; a learned
+approximator's training budget presets after them, from its registered ``budgets``),
+a split's size, grid,
 version and options, a scenario's kind and description. ``--tasks``, ``--splits`` and
 ``--scenarios`` list the other registered components, one clean line each.
 """
@@ -19,9 +21,10 @@ from lsbench.cli.options import add_format_argument, add_plugin_argument, emit, 
 
 if TYPE_CHECKING:
     from lsbench.plugins import Registry
+    from lsbench.render import Table
 
 
-__all__ = ["describe", "option_rows", "register", "resolve", "rows"]
+__all__ = ["describe", "option_rows", "preset_rows", "register", "resolve", "rows"]
 
 COLUMNS = ("name", "version", "kind", "tags", "provider", "distribution", "status")
 
@@ -86,18 +89,40 @@ def option_rows(cls: Any) -> list[dict[str, Any]]:
             for f in option_fields(cls.Options)]
 
 
-def _emit_rows(args: argparse.Namespace, columns: tuple[str, ...],
-               table: list[dict[str, Any]], note: str = "") -> int:
+def preset_rows(cls: Any) -> list[dict[str, Any]]:
+    """One object per training budget preset of approximator class ``cls`` (``preset``
+    and the :class:`~lsbench.learned.budgets.TrainBudget` fields), read from its
+    registered ``budgets``; none for an approximator without them."""
+    from lsbench.learned.budgets import TrainBudget, budget_rows
+
+    budgets = getattr(cls, "budgets", None)
+    if not isinstance(budgets, dict) or not all(
+            isinstance(b, TrainBudget) for b in budgets.values()):
+        return []
+    return budget_rows(budgets)
+
+
+def _rows_table(columns: tuple[str, ...], table: list[dict[str, Any]], *, title: str = "",
+                note: str = "") -> Table:
     from lsbench.render import Field, Table
 
+    out = Table(title=title, fields=[Field(c, c) for c in columns], note=note)
+    for row in table:
+        out.add([_text(row[c]) for c in columns], row)
+    return out
+
+
+def _emit_tables(args: argparse.Namespace, tables: list[Table]) -> int:
+    emit(tables, args)
+    return 0
+
+
+def _emit_rows(args: argparse.Namespace, columns: tuple[str, ...],
+               table: list[dict[str, Any]], note: str = "") -> int:
     if output_format(args) == "json":
         print(json.dumps(table, indent=2, default=str))
         return 0
-    out = Table(title="", fields=[Field(c, c) for c in columns], note=note)
-    for row in table:
-        out.add([_text(row[c]) for c in columns], row)
-    emit([out], args)
-    return 0
+    return _emit_tables(args, [_rows_table(columns, table, note=note)])
 
 
 def _text(value: Any) -> str:
@@ -160,13 +185,24 @@ def _options(args: argparse.Namespace) -> int:
         print(f"lsbench list: note: {note}", file=sys.stderr)
     if kind in ("approximator", "task"):
         table = option_rows(obj)
+        presets = preset_rows(obj) if kind == "approximator" else []
         for row in table:
             if row["bounds"] and output_format(args) != "json":
                 row["type"] = f"{row['type']} ({row['bounds']})"
             row["default"] = "required" if row["required"] else row["default"]
+            if presets and row["name"] == "budget" and output_format(args) == "json":
+                row["presets"] = {p["preset"]: {k: v for k, v in p.items() if k != "preset"}
+                                  for p in presets}
         head = f"{kind} {bare}: {describe(obj)}" if kind == "task" else ""
-        return _emit_rows(args, ("name", "type", "default", "description"), table,
-                          note="; ".join(t for t in (head, note) if t))
+        if not presets or output_format(args) == "json":
+            return _emit_rows(args, ("name", "type", "default", "description"), table,
+                              note="; ".join(t for t in (head, note) if t))
+        return _emit_tables(args, [
+            _rows_table(("name", "type", "default", "description"), table, note=note),
+            _rows_table(tuple(presets[0]), presets, title=f"budget presets of {bare}",
+                        note="What each value of option budget trains: the options of the "
+                        "same names override these; train_size is the samples lsbench fit "
+                        "draws (a suite trains on its train split).")])
     fields = (("size", "n", "version", "options", "description") if kind == "split"
               else ("kind", "description"))
     table = [{"field": f, "value": getattr(obj, f) if f != "options" else dict(obj.options)}

@@ -7,9 +7,9 @@ Seeded and deterministic on CPU: the initial weights come from ``torch.manual_se
 and the batch order from a generator of its own, so the same seed, data and thread
 count give bit-identical weights.
 
-Budgets (:class:`TrainBudget`) name the epochs and batch size of a fit: ``test`` (a
-second or two, for the conformance kit), ``quick`` (at most 2 minutes on 2 CPU cores)
-and ``paper`` (section ``sec-sims``: 1,000 samples, 100 epochs).
+Budgets (:class:`TrainBudget`, :mod:`lsbench.learned.budgets`) name the epochs and
+batch size of a fit: ``test``, ``quick`` and ``paper``, each approximator with numbers
+of its own (``lsbench list --options NAME`` lists them).
 """
 
 from __future__ import annotations

@@ -1,9 +1,11 @@
 """Benchmark suites as data: what to run, on which data, with which budgets and seeds.
 
-A suite is a JSON document validated by :class:`Suite`. Two ship with lsbench:
+A suite is a JSON document validated by :class:`Suite`. Those that ship with lsbench
+(:func:`shipped_suites`; each one's own ``description`` says what it is) include
 ``quick`` (every built-in approximator and every task, minutes on a laptop) and
-``paper`` (the budgets of section ``sec-sims``: 1,000 training families, 100
-epochs). :func:`load_suite` takes a shipped name or the path of a JSON file.
+``paper`` (the data of section ``sec-sims``, with each learned approximator's ``paper``
+training budget: ``lsbench list --options NAME`` lists its presets).
+:func:`load_suite` takes a shipped name or the path of a JSON file.
 """
 
 from __future__ import annotations
@@ -291,9 +293,15 @@ class Budget(_Spec):
     ``cuda`` or ``auto``, CUDA when present).
     """
 
-    preset: str | None = None
-    epochs: Annotated[int, Field(ge=1, le=MAX_EPOCHS)] | None = None
-    device: Literal["cpu", "cuda", "auto"] | None = None
+    preset: str | None = Field(default=None, description=(
+        "the budget option of every learned approximator that leaves it unset (test, "
+        "quick or paper: each approximator's presets are listed under lsbench list "
+        "--options NAME)"))
+    epochs: Annotated[int, Field(ge=1, le=MAX_EPOCHS)] | None = Field(default=None, description=(
+        "the epochs option of every learned approximator that leaves it unset, in place "
+        "of its preset's"))
+    device: Literal["cpu", "cuda", "auto"] | None = Field(default=None, description=(
+        "the device option of every learned approximator that leaves it unset"))
 
 
 # C0 and C1 control characters, DEL and the bidirectional overrides and isolates; free
