@@ -11,7 +11,7 @@ from __future__ import annotations
 import hashlib
 import signal
 import threading
-from collections.abc import Iterator, Mapping
+from collections.abc import Collection, Iterator, Mapping
 from contextlib import contextmanager
 from functools import lru_cache
 from types import MappingProxyType
@@ -22,12 +22,12 @@ from lsbench.data.datasets import load_split
 from lsbench.errors import PluginError, plugin_call
 from lsbench.suites import SuiteData
 
-__all__ = ["build_splits", "dataset_hash"]
+__all__ = ["build_splits", "dataset_hash", "identities_hash"]
 
 
 @lru_cache(maxsize=4)
-def _cached(spec_json: str, cache: bool,
-            infos: tuple[tuple[str, SplitInfo], ...]) -> dict[str, LabelledSet]:
+def _cached(spec_json: str, cache: bool, infos: tuple[tuple[str, SplitInfo], ...],
+            names: tuple[str, ...] | None = None) -> dict[str, LabelledSet]:
     spec = SuiteData.model_validate_json(spec_json)
     splits = dict(infos)
 
@@ -38,6 +38,8 @@ def _cached(spec_json: str, cache: bool,
 
     built: dict[str, LabelledSet] = {}
     for name, split in sorted(spec.splits.items()):
+        if names is not None and name not in names:
+            continue
         registered = split.split or name
         # A plugin's builder raising names its split (a wrong return type is named by
         # build_dataset); a timeout is attributed to the split being built.
@@ -64,7 +66,12 @@ class _Expired(BaseException):
 @contextmanager
 def _time_limit(seconds: float | None) -> Iterator[None]:
     """Interrupt the builders after ``seconds`` (SIGALRM, so only in the main thread; a
-    builder inside one long compiled call is interrupted when it returns to Python)."""
+    builder inside one long compiled call is interrupted when it returns to Python).
+
+    Only code that lets the alarm through is bounded so: lsbench's own builders. A
+    plugin's builder can ignore SIGALRM or swallow the exception, so a run builds those
+    in a worker process that it kills (:mod:`lsbench.execution.split_workers`).
+    """
     if (seconds is None or not hasattr(signal, "setitimer")
             or threading.current_thread() is not threading.main_thread()):
         yield
@@ -74,33 +81,42 @@ def _time_limit(seconds: float | None) -> Iterator[None]:
         raise _Expired(seconds)
 
     previous = signal.signal(signal.SIGALRM, expire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
     try:
-        yield
-    except _Expired:  # between two builders: no split to name
+        # The timer is armed and disarmed inside the try: however short it is, an alarm
+        # that fires before the building starts or after it ends is handled here.
+        try:
+            signal.setitimer(signal.ITIMER_REAL, seconds)
+            yield
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+    except _Expired:  # between two builders, or around them: no split to name
         raise PluginError(f"building the splits took longer than {seconds:g} s "
                           "(--cell-timeout)") from None
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
 
 
 def build_splits(spec: SuiteData, *, splits: Mapping[str, SplitInfo],
-                 cache: bool = True, timeout: float | None = None
-                 ) -> Mapping[str, LabelledSet]:
-    """Every split of ``spec`` by name, built from their registrations in ``splits`` (a
-    registry's :meth:`~lsbench.plugins.Registry.splits`);
-    kept per process so that cells share their data.
+                 cache: bool = True, timeout: float | None = None,
+                 names: Collection[str] | None = None) -> Mapping[str, LabelledSet]:
+    """Every split of ``spec`` by name (or those of ``names``, among the suite's split
+    names), built from their registrations in ``splits`` (a registry's
+    :meth:`~lsbench.plugins.Registry.splits`); kept per process so that cells share
+    their data.
 
     ``cache=False`` neither reads nor writes the on-disk dataset cache. ``timeout``
-    (seconds; a run's ``--cell-timeout``) bounds the building: a builder past it is a
-    :class:`~lsbench.errors.PluginError` naming its split.
+    (seconds; a run's ``--cell-timeout``) bounds the building in this process, by
+    SIGALRM: a builder past it is a :class:`~lsbench.errors.PluginError` naming its
+    split, if it lets the alarm through (:func:`_time_limit`).
     """
-    wanted = {split.split or name for name, split in spec.splits.items()}
+    chosen = {name: split for name, split in spec.splits.items()
+              if names is None or name in names}
+    wanted = {split.split or name for name, split in chosen.items()}
     # Only the registrations this suite uses enter the key (a SplitInfo hashes by value).
     infos = tuple(sorted((name, info) for name, info in splits.items() if name in wanted))
+    subset = None if names is None else tuple(sorted(chosen))
     with _time_limit(timeout):
-        built = _cached(spec.model_dump_json(), cache, infos)
+        built = _cached(spec.model_dump_json(), cache, infos, subset)
     return MappingProxyType(built)
 
 
@@ -114,7 +130,14 @@ def dataset_hash(splits: Mapping[str, LabelledSet]) -> str:
     on every machine and with the JIT on or off; a set without a ``spec_hash`` enters by
     its content hash.
     """
+    return identities_hash({name: data_identity(data) for name, data in splits.items()})
+
+
+def identities_hash(identities: Mapping[str, str]) -> str:
+    """:func:`dataset_hash` from each split's identity, by name
+    (:func:`~lsbench.approximator.data_identity`): for splits built in another process,
+    which sends back only their identities."""
     digest = hashlib.sha256()
-    for name in sorted(splits):
-        digest.update(f"{name}={data_identity(splits[name])};".encode())
+    for name in sorted(identities):
+        digest.update(f"{name}={identities[name]};".encode())
     return digest.hexdigest()[:32]

@@ -23,6 +23,7 @@ from lsbench.errors import (
 )
 from lsbench.execution.fitting import FIT_CACHE
 from lsbench.execution.isolation import Lost
+from lsbench.execution.limits import describe_memory, out_of_memory
 from lsbench.execution.plan import Cell, key_inputs
 from lsbench.extras import describe_missing
 from lsbench.plugins import registry_for
@@ -40,12 +41,18 @@ from lsbench.tasks import TaskContext, make_task
 __all__ = [
     "failure_records",
     "lost_records",
+    "note_memory_limit",
     "run_cell",
+    "with_output",
 ]
 
 _REASON_MAX = 2000
 _TRACEBACK_MAX = 4000
 _NAME_MAX = 200
+# Of a failure's traceback field, what the end of its worker's output may take; and the
+# last line of it a lost cell's reason shows (it has no exception to say what happened).
+_OUTPUT_MAX = 1500
+_LAST_LINE_MAX = 300
 
 
 def _provenance(cell: Cell, started: datetime, wall: float,
@@ -137,10 +144,65 @@ _LOST_TYPES = {"timeout": "TimeoutError", "crash": "WorkerCrash",
                "unpicklable": "PicklingError"}
 
 
+def _output_section(output: str) -> str:
+    return ("[the end of what its worker process printed while running this cell]\n"
+            + safe_text(output, _OUTPUT_MAX, tail=True))
+
+
+def _last_line(output: str) -> str:
+    lines = [line for line in output.splitlines() if line.strip()]
+    return safe_text(lines[-1], _LAST_LINE_MAX, tail=True) if lines else ""
+
+
 def lost_records(cell: Cell, lost: Lost) -> list[Record]:
+    """The failure record of a cell its worker process did not bring back: the reason,
+    with the last line its worker printed; the end of that output as its traceback."""
+    said = _last_line(lost.output)
+    reason = lost.reason + (f"; its last output: {said!r}" if said else "")
     return [FailureRecord(cell=cell.info, provenance=_provenance(cell, lost.started,
                                                                   lost.wall_time_s),
                           error_type=_LOST_TYPES[lost.cause],
-                          reason=safe_text(lost.reason, _REASON_MAX))]
+                          reason=safe_text(reason, _REASON_MAX),
+                          traceback=_output_section(lost.output) if lost.output else "")]
+
+
+def with_output(records: list[Record], output: str) -> list[Record]:
+    """``records``, with ``output`` (the end of what the cell's worker process printed
+    while running it) after the traceback of its failure record; a cell that succeeded
+    keeps nothing of it. Both parts are cut to fit the traceback's bound."""
+    if not output:
+        return records
+    section = _output_section(output)
+    out: list[Record] = []
+    for record in records:
+        if isinstance(record, FailureRecord):
+            room = _TRACEBACK_MAX - len(section) - 1
+            head = safe_text(record.traceback, room, tail=True) if record.traceback else ""
+            record = record.model_copy(
+                update={"traceback": f"{head}\n{section}" if head else section})
+        out.append(record)
+    return out
+
+
+def note_memory_limit(records: list[Record], limit: int) -> list[Record]:
+    """``records``, the reason of a failure that ran out of memory saying that the worker
+    process had a memory limit of ``limit`` bytes (``--cell-memory``), or that it may
+    have, for a worker process that died."""
+    out: list[Record] = []
+    for record in records:
+        if isinstance(record, FailureRecord):
+            shown = describe_memory(limit)
+            if record.error_type == "MemoryError" or out_of_memory(record.reason):
+                note = f" (past the memory limit of its worker process, {shown}, --cell-memory)"
+            elif record.error_type == _LOST_TYPES["crash"]:
+                note = (f" (its worker process had a memory limit of {shown}, --cell-memory: "
+                        "an allocation past it may have ended it)")
+            else:
+                note = ""
+            if note:
+                record = record.model_copy(update={
+                    "reason": safe_text(record.reason, _REASON_MAX - len(note)) + note})
+        out.append(record)
+    return out
 
 

@@ -25,8 +25,9 @@ from lsbench.approximator import (
     LabelledSet,
     accepted_fit_keywords,
 )
-from lsbench.data.splits import build_splits, dataset_hash
+from lsbench.data.splits import dataset_hash
 from lsbench.errors import InputError, validation_problem
+from lsbench.execution.split_workers import plugin_splits, suite_data_hash
 from lsbench.plugins import Registry
 from lsbench.storage.labels import configuration, describe_configuration
 from lsbench.storage.provenance import stable_hash
@@ -302,6 +303,8 @@ def expand(
     overrides: Mapping[str, Mapping[str, Any]] | None = None,
     max_cells: int | None = None,
     split_timeout: float | None = None,
+    split_memory: int | None = None,
+    isolate_splits: bool = False,
 ) -> list[Cell]:
     """The cells of ``suite``: configurations × seeds × tasks, in that nesting order.
 
@@ -327,8 +330,11 @@ def expand(
 
     An ``overrides`` target that names no approximator or label of the run is refused,
     as is a run of more than ``max_cells`` cells (:func:`max_cells_cap`). The splits are
-    built here, in this process, within ``split_timeout`` seconds (a run's
-    ``--cell-timeout``; none by default).
+    built here, each within ``split_timeout`` seconds (a run's ``--cell-timeout``; none
+    by default): in this process, or, with ``isolate_splits``, those of plugins in a
+    worker process (within ``split_memory`` bytes of address space, a run's
+    ``--cell-memory``) that is killed past the limit, whatever the builder does
+    (:func:`lsbench.execution.split_workers.suite_data_hash`).
     """
     chosen = _configurations(suite, approximators, registry)
     _check_override_targets(chosen, overrides or {})
@@ -352,9 +358,11 @@ def expand(
         _check_fit_keywords(spec, cls)
     _refuse_identical(configurations, suite)
     _refuse_label_clash(configurations, suite)
-    data = splits if splits is not None else build_splits(
-        suite.dataset, splits=registry.splits(), cache=cache, timeout=split_timeout)
-    data_hash = dataset_hash(data)
+    # The splits are built now, once, so that a broken one fails the run before any cell,
+    # and the cells find them in the cache; a plugin's in a worker process, when isolated.
+    data_hash = dataset_hash(splits) if splits is not None else suite_data_hash(
+        suite.dataset, registry, cache=cache, timeout=split_timeout, memory=split_memory,
+        isolated=plugin_splits(suite.dataset, registry) if isolate_splits else ())
     cells: list[Cell] = []
     for spec, cls in configurations:
         # A numeric approximator is deterministic: one seed per suite, not one per seed.

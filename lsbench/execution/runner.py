@@ -25,9 +25,14 @@ from pathlib import Path
 from typing import Protocol
 
 from lsbench.errors import InputError, LsbenchError
-from lsbench.execution.cells import lost_records, run_cell
+from lsbench.execution.cells import lost_records, note_memory_limit, run_cell, with_output
 from lsbench.execution.isolation import Lost, run_isolated
-from lsbench.execution.limits import check_cell_timeout, check_workers
+from lsbench.execution.limits import (
+    check_cell_memory,
+    check_cell_timeout,
+    check_workers,
+    refuse_starved,
+)
 from lsbench.execution.plan import Cell, group_cells
 from lsbench.plugins import get_registry
 from lsbench.storage.records import (
@@ -107,7 +112,7 @@ def load_plugins(plugin_paths: tuple[str, ...]) -> None:
     The tasks, splits and scenarios are collected here too, before any cell's clock
     starts (a cell's time limit covers the cell, not the worker's start).
     """
-    get_registry(plugin_paths).load_components()
+    refuse_starved(get_registry(plugin_paths))
 
 
 class ProcessExecutor:
@@ -120,14 +125,21 @@ class ProcessExecutor:
     limit is recorded as failed with the reason; the rest of its group runs again in
     a fresh child (fitting again), and every other group is unaffected
     (:func:`lsbench.execution.isolation.run_isolated`).
+
+    ``cell_memory`` caps each child's address space in bytes (``RLIMIT_AS``; none by
+    default): a cell whose allocation fails past it is recorded as failed, saying so.
+    What a child prints never reaches this process's output; the end of what it printed
+    while running a failed cell goes with the failure record, after its traceback.
+    Every process a cell starts is killed when its child ends.
     """
 
     def __init__(self, workers: int = 1, plugin_paths: Sequence[str | Path] = (), *,
-                 cell_timeout: float | None = None) -> None:
+                 cell_timeout: float | None = None, cell_memory: int | None = None) -> None:
         self.workers = check_workers(workers)
         check_cell_timeout(cell_timeout)
         self.plugin_paths = tuple(str(p) for p in plugin_paths)
         self.cell_timeout = cell_timeout
+        self.cell_memory = check_cell_memory(cell_memory)
 
     def map(
         self, fn: Callable[[Cell], list[Record]], cells: Sequence[Cell], *,
@@ -135,8 +147,12 @@ class ProcessExecutor:
     ) -> Iterator[tuple[Cell, list[Record]]]:
         for cell, result in run_isolated(fn, group_cells(cells), workers=self.workers,
                                          timeout=self.cell_timeout, initializer=load_plugins,
-                                         initargs=(self.plugin_paths,), claim=claim):
-            yield cell, (lost_records(cell, result) if isinstance(result, Lost) else result)
+                                         initargs=(self.plugin_paths,), claim=claim,
+                                         memory=self.cell_memory, annotate=with_output):
+            records = lost_records(cell, result) if isinstance(result, Lost) else result
+            if self.cell_memory is not None:
+                records = note_memory_limit(records, self.cell_memory)
+            yield cell, records
 
 
 def lease_ttl() -> float:
