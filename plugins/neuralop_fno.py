@@ -19,15 +19,30 @@ still registers; building its network says which extra to install.
 
 Configurations: the defaults are the paper's text; :data:`CONFIGURATIONS` holds the
 code's (``paper-code``: 32 modes, batch 64), for a suite's approximator entry
-``{"name": "neuralop-fno", "label": "neuralop-fno-paper-code", "options": {...}}``.
+``{"name": "neuralop-fno", "label": "neuralop-fno-paper-code", "options": {...}}``, and
+the paper's protocol (``paper-protocol``: 100 epochs at batch 64, validation on 100
+cases); :data:`PAPER_PROTOCOL_ENTRY` is that protocol's whole suite entry, which adds
+``train_size: 800``: the paper splits its 1,000 families 80/10/10, trains on 800,
+keeps the epoch of best MAE on 100 and runs every epoch (no early stopping), with AdamW
+at lr 4e-3 and weight decay 1e-6 under a cosine schedule over the 100 epochs (lsbench's
+is per step, to zero at the last one).
+
+Option ``val_size`` validates on the first ``val_size`` cases of the validation set a
+fit is given (the suite's ``val_split``, shared by every row of a suite, 200 cases on
+the paper board), so that one configuration can validate on the paper's 100.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, ClassVar
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar, Self
 
+import numpy as np
+from numpy.typing import NDArray
 from pydantic import Field
 
+from lsbench.approximator import LabelledSet, data_identity
+from lsbench.errors import InputError
 from lsbench.grid import AgeGrid
 from lsbench.hookspecs import hookimpl
 from lsbench.learned.base import LearnedOptions, TorchApproximator
@@ -38,11 +53,22 @@ if TYPE_CHECKING:
 
     from lsbench.learned.features import Tensors
 
-__all__ = ["CONFIGURATIONS", "NeuralopFNO", "NeuralopFNOOptions", "register_approximators"]
+__all__ = ["CONFIGURATIONS", "PAPER_PROTOCOL_ENTRY", "NeuralopFNO", "NeuralopFNOOptions",
+           "first_cases", "register_approximators"]
 
-# The paper code's training entry point: 32 modes, batch 64 (the paper's text: 16 modes).
 CONFIGURATIONS: dict[str, dict[str, Any]] = {
+    # The paper code's training entry point: 32 modes, batch 64 (the paper's text: 16).
     "paper-code": {"modes": 32, "batch_size": 64},
+    # The paper's protocol: 100 epochs (the paper budget: every epoch, no patience) at
+    # batch 64, the best-validation-MAE epoch on 100 validation cases.
+    "paper-protocol": {"budget": "paper", "batch_size": 64, "val_size": 100},
+}
+
+# The suite entry of the paper's protocol: trained on the first 800 cases of the train
+# split (the paper's 80 % of 1,000 families).
+PAPER_PROTOCOL_ENTRY: dict[str, Any] = {
+    "name": "neuralop-fno", "label": "neuralop-fno-paper-protocol",
+    "options": CONFIGURATIONS["paper-protocol"], "train_size": 800,
 }
 
 
@@ -62,6 +88,39 @@ class NeuralopFNOOptions(LearnedOptions):
     out_channels: int = Field(default=32, gt=0, le=1024,
                               description="FNO output channels, averaged over ages")
     head: int = Field(default=64, gt=0, le=4096, description="hidden units of the head")
+    val_size: int | None = Field(
+        default=None, gt=0, description="validate on the first val_size cases of the "
+        "validation set only (default: all of it); the paper's protocol: 100")
+
+
+@dataclass(frozen=True)
+class _First:
+    """The first cases of a labelled set (the validation cases a fit keeps)."""
+
+    a: NDArray[np.float64]
+    k: NDArray[np.float64]
+    mu: NDArray[np.float64]
+    zeta: NDArray[np.float64]
+    content_hash: str
+    spec_hash: str
+
+
+def first_cases(data: LabelledSet, size: int, argument: str = "val_size") -> LabelledSet:
+    """The first ``size`` cases of ``data``; an :class:`InputError` naming ``argument``
+    when it has fewer."""
+    zeta = np.asarray(data.zeta)
+    if zeta.ndim != 1 or zeta.shape[0] < size:
+        have = zeta.shape[0] if zeta.ndim else 0
+        raise InputError(f"{argument} is {size} but the validation set has {have} cases",
+                         argument=argument, value=size)
+    subset = getattr(data, "subset", None)
+    if callable(subset):
+        picked: LabelledSet = subset(slice(0, size))
+        return picked
+    return _First(a=np.asarray(data.a), k=np.asarray(data.k)[:size],
+                  mu=np.asarray(data.mu)[:size], zeta=zeta[:size],
+                  content_hash=f"{data.content_hash}|first-{size}",
+                  spec_hash=f"{data_identity(data)}|first-{size}")
 
 
 class NeuralopFNO(TorchApproximator):
@@ -86,6 +145,18 @@ class NeuralopFNO(TorchApproximator):
                                               "dtype": "float64"}
 
     options: NeuralopFNOOptions
+
+    def fit(self, train: LabelledSet, *, val: LabelledSet | None = None,
+            **kwargs: Any) -> Self:
+        """The base class's fit (:meth:`TorchApproximator.fit`), validating on the first
+        ``val_size`` cases of ``val`` when that option is set."""
+        size = self.options.val_size
+        if size is not None:
+            if val is None:
+                raise InputError(f"val_size is {size}, but fit was given no validation set",
+                                 argument="val_size", value=size)
+            val = first_cases(val, size)
+        return super().fit(train, val=val, **kwargs)
 
     def _encode(self, k: torch.Tensor, mu: torch.Tensor, grid: AgeGrid
                 ) -> tuple[Tensors, torch.Tensor]:
