@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -68,7 +70,9 @@ def as_profile(
     # Two reductions decide the common case: min is NaN if any value is, and a
     # non-finite max or min flags infinities. Only a failing array is searched.
     lo, hi = (float(arr.min()), float(arr.max())) if arr.size else (0.0, 0.0)
-    if not (np.isfinite(lo) and np.isfinite(hi)):
+    # math.isfinite on the two Python floats: np.isfinite costs microseconds a call, and
+    # a batch-1 predict validates two profiles per call.
+    if not (math.isfinite(lo) and math.isfinite(hi)):
         i = int(np.flatnonzero(~np.isfinite(arr))[0])
         raise InputError(
             f"{name} has a non-finite value {arr.flat[i]} at {locate(i, arr.shape)}",
@@ -80,7 +84,9 @@ def as_profile(
             f"{name} has a negative value {arr.flat[i]:.6g} at {locate(i, arr.shape)}",
             argument=name, value=float(arr.flat[i]), where=locate(i, arr.shape),
         )
-    if nonzero:
+    # One non-negative profile with a positive maximum is not identically zero: the
+    # common case (a batch-1 predict) needs no further pass over the values.
+    if nonzero and not (nonnegative and arr.size == n and hi > 0):
         zero = ~(arr != 0).any(axis=-1)
         if zero.any():
             index = tuple(int(i) for i in np.argwhere(zero)[0]) if zero.ndim else ()
