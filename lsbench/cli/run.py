@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
+import threading
 import time
 from collections import Counter, defaultdict
 from pathlib import Path
@@ -250,6 +252,28 @@ class _CellLines:
 
 
 def handle(args: argparse.Namespace) -> int:
+    from lsbench.execution.reproduce import Terminated
+
+    # A SIGTERM unwinds the run, as Ctrl-C does: the worker processes are killed with
+    # every process their plugin code started (a daemon included), and the cells stored
+    # so far are kept. Killed outright, the run would leave those processes running.
+    def terminate(signum: int, frame: object) -> None:
+        raise Terminated
+
+    if threading.current_thread() is not threading.main_thread():  # no handler there
+        return _handle(args)
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        return _handle(args)
+    except Terminated:
+        print("lsbench run: terminated (SIGTERM); the cells stored are kept: rerun to "
+              "resume", file=sys.stderr)
+        return Terminated.code
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _handle(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 

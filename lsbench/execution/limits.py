@@ -72,11 +72,17 @@ def parse_memory(text: str, argument: str = "--cell-memory") -> int:
         raise InputError(f"{argument} is a size in MiB or with a unit (512, 512M, 2G, 1.5GiB), "
                          f"got {text!r}", argument=argument, value=text)
     size = float(match.group(1)) * _UNITS[match.group(2).lower()]
-    if not math.isfinite(size) or size > MAX_CELL_MEMORY:
-        size = float(MAX_CELL_MEMORY + 1)  # refused below, with the bounds
+    if not math.isfinite(size) or size > MAX_CELL_MEMORY:  # as a float: int() may round
+        raise _bad_size(argument, text)
     checked = check_cell_memory(int(size), argument, shown=text)
     assert checked is not None
     return checked
+
+
+def _bad_size(argument: str, value: str) -> InputError:
+    return InputError(f"{argument} must be from {describe_memory(MIN_CELL_MEMORY)} to "
+                      f"{describe_memory(MAX_CELL_MEMORY)} (leave it out for no limit), "
+                      f"got {value}", argument=argument, value=value)
 
 
 def check_cell_memory(size: int | None, argument: str = "cell_memory", *,
@@ -88,10 +94,7 @@ def check_cell_memory(size: int | None, argument: str = "cell_memory", *,
         return None
     if isinstance(size, bool) or not isinstance(size, int) or not (
             MIN_CELL_MEMORY <= size <= MAX_CELL_MEMORY):
-        value = shown if shown is not None else repr(size)
-        raise InputError(f"{argument} must be from {describe_memory(MIN_CELL_MEMORY)} to "
-                         f"{describe_memory(MAX_CELL_MEMORY)} (leave it out for no limit), "
-                         f"got {value}", argument=argument, value=value)
+        raise _bad_size(argument, shown if shown is not None else repr(size))
     return size
 
 
