@@ -19,10 +19,18 @@ so registering a learned approximator (``lsbench list``) costs no torch import.
 
 Devices: option ``device`` (``cpu``, ``cuda``, ``auto``: CUDA when torch sees a device,
 else the CPU) places the network for fit and predict; features are encoded on the CPU in
-float64 and moved. ``predict`` at batch 1 or 2 (the closed loops) pays only for the
-network and the encoding: the grid is validated once per distinct ``a``, threads are set
-only when they differ, and no autograd state is kept (``torch.no_grad``: not
-``inference_mode``, whose tensors, cached here, could not enter a later gradient).
+float64 and moved.
+
+Inference: ``predict`` runs under ``torch.inference_mode()`` (no autograd state, no
+version counters). At batch 1 or 2 (the closed loops) it pays for little besides the
+network and the encoding: the grid is validated once per distinct ``a``, each profile is
+copied once into a float64 tensor (never a view of the caller's array) and cast once to
+the network's dtype, the output once back to float64; up to :data:`SMALL_BATCH` rows run
+on one intra-op thread (at batch 1 a second thread made the forward pass 1.1 to 4.5
+times slower, never faster, for the four built-in networks on a 2-core machine:
+``benchmarks/bench_predict_overhead.py``), and threads are set only when they differ.
+Tensors cached across calls must be built outside inference mode
+(:func:`lsbench.learned.features.constant_cache`), or a later fit could not use them.
 """
 
 from __future__ import annotations
@@ -56,11 +64,16 @@ if TYPE_CHECKING:
     from lsbench.learned.model import NormalisedModel
     from lsbench.learned.training import TrainResult
 
-__all__ = ["DEVICES", "Device", "LearnedOptions", "TorchApproximator", "resolve_device"]
+__all__ = ["DEVICES", "SMALL_BATCH", "Device", "LearnedOptions", "TorchApproximator",
+           "resolve_device"]
 
 FloatArray = NDArray[np.float64]
 # Rows per forward pass at inference: bounds memory for the (B, C, n) activations.
 CHUNK = 2048
+# Batches of at most this many rows predict on one intra-op thread whatever ``threads``
+# says: their operations are too small to share, and a second thread costs more in
+# synchronisation than it saves (measured at batch 1: benchmarks/bench_predict_overhead.py).
+SMALL_BATCH = 8
 
 Device = Literal["cpu", "cuda", "auto"]
 DEVICES: tuple[Device, ...] = ("cpu", "cuda", "auto")
@@ -332,7 +345,8 @@ class TorchApproximator(Approximator):
         flat_k = torch.from_numpy(np.array(k_.reshape(-1, grid.n), dtype=np.float64))
         flat_mu = torch.from_numpy(np.array(mu_.reshape(-1, grid.n), dtype=np.float64))
         rows = flat_k.shape[0]
-        with torch.no_grad(), torch_threads(self.threads):
+        threads = 1 if rows <= SMALL_BATCH else self.threads
+        with torch.inference_mode(), torch_threads(threads):
             chunk = self.predict_chunk
             if rows <= chunk:
                 return self._forward(flat_k, flat_mu, grid).numpy().reshape(shape)
