@@ -2,7 +2,7 @@
 
 Every built-in task's options are read from its pydantic ``Options`` model, the one a
 suite's ``tasks[].options`` is validated against, so the page cannot drift from what
-``lsbench run`` accepts: ``tests/test_suites_doc.py`` compares the committed page with
+``lsbench run`` accepts: ``tests/suites/test_suites_doc.py`` compares the committed page with
 :func:`task_options_reference`. The text sits between :data:`BEGIN` and :data:`END`.
 
     python scripts/gen_suites_doc.py          # rewrite the section in place

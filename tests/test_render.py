@@ -119,7 +119,7 @@ def test_run_ends_with_the_headline_and_how_to_publish(store: Path,
     out = capsys.readouterr().out
     assert "6 cells: 0 ran, 6 already stored" in out
     assert "tiny: headline" in out and "chebyshev" in out and "max |e|" in out
-    # Outside any checkout, the board goes beside the store (tests/test_run_progress.py).
+    # Outside any checkout, the board goes beside the store (tests/cli/test_run_progress.py).
     assert out.strip().splitlines()[-1] == (f"publish this board: lsbench publish --store "
                                             f"{store} --out {store.parent / 'leaderboards'}; "
                                             f"the results store is {store}")

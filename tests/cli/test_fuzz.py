@@ -62,7 +62,7 @@ def _write_hostile_files(root: Path) -> list[str]:
     stranger.execute("CREATE TABLE t (x)")
     stranger.commit()
     stranger.close()
-    shutil.copy(Path(__file__).parent / "fixtures" / "store_v1.sqlite", root / "v1.sqlite")
+    shutil.copy(Path(__file__).parents[1] / "fixtures" / "store_v1.sqlite", root / "v1.sqlite")
     damaged = bytearray((root / "v1.sqlite").read_bytes())
     damaged[5000:9000] = os.urandom(4000)
     (root / "damaged.sqlite").write_bytes(bytes(damaged))

@@ -14,7 +14,7 @@ from lsbench.plugins import get_registry
 from lsbench.report.contributed import verify_contributed
 from lsbench.storage.exchange import read_results_file
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CONTRIBUTED = ROOT / "leaderboards" / "contributed"
 TINY = ROOT / "docs" / "tutorial" / "tiny.json"
 

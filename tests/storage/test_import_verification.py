@@ -10,7 +10,7 @@ import pytest
 
 from lsbench.cli import main
 from lsbench.storage.store import Store
-from tests.test_import import published  # noqa: F401  (the module-scoped fixture)
+from tests.storage.test_import import published  # noqa: F401  (the module-scoped fixture)
 
 
 def tampered(source: Path, target: Path, change: Any) -> Path:

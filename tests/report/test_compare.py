@@ -12,6 +12,7 @@ from scipy.stats import wilcoxon
 
 from lsbench.cli import main
 from lsbench.components import MetricSpec
+from lsbench.errors import InputError
 from lsbench.report.compare import NOT_TESTED, compare_records, paired_test
 from lsbench.storage.provenance import environment
 from lsbench.storage.records import CellInfo, Metric, MetricRecord, Provenance
@@ -85,3 +86,22 @@ def test_cli_compares_two_stores_and_two_suites(tmp_path: Path,
     assert "B worse" in out
     assert main(["compare", str(a_path), "nope", "--store", str(a_path)]) == 2
     assert "not a store file" in capsys.readouterr().err
+
+
+def test_compare_refuses_runs_on_different_datasets(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    cases = np.linspace(1e-4, 1e-3, 25)
+    a = [record("x", 1e-3, cases)]
+    other = record("x", 2e-3, cases * 2)
+    b = [other.model_copy(update={"cell": other.cell.model_copy(
+        update={"dataset_hash": "e" * 32})})]
+    with pytest.raises(InputError, match=r"A and B ran 'accuracy' on different datasets "
+                                         r"\(dataset_hash d in A, eeeeeeeeeeee in B"):
+        compare_records(a, b, DECLARATIONS)
+    a_path, b_path = tmp_path / "a.sqlite", tmp_path / "b.sqlite"
+    with Store(a_path) as sa, Store(b_path) as sb:
+        sa.write_cell(a)
+        sb.write_cell(b)
+    assert main(["compare", str(a_path), str(b_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "different datasets" in err[0]

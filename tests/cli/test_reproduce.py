@@ -290,7 +290,7 @@ def test_a_board_of_an_unknown_suite_needs_its_suite_and_selections_must_exist(
 
 # -- the comparison ------------------------------------------------------------------------
 
-QUICK = Path(__file__).resolve().parents[1] / "leaderboards" / "quick" / "results.json"
+QUICK = Path(__file__).resolve().parents[2] / "leaderboards" / "quick" / "results.json"
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ from tinykit import export_tiny
 from lsbench.cli import main
 from lsbench.storage.bounds import MAX_SERIES_POINTS
 from lsbench.storage.store import Store
-from tests.test_hardening_import import refused, tampered
+from tests.storage.test_import_verification import refused, tampered
 
 
 @pytest.fixture(scope="module")

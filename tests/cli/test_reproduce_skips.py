@@ -14,11 +14,11 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-import test_reproduce
 
 from lsbench.cli import main
 from lsbench.errors import InputError
 from lsbench.execution.reproduce import checkpoint_files
+from tests.cli import test_reproduce
 
 SEED0 = Path("checkpoints") / "krr-laplace" / "seed-0"
 # test_reproduce's fixtures: the tiny board (made once per module), copies of it, its data.

@@ -153,7 +153,7 @@ def test_terminal_output_escapes_names_from_the_store(tmp_path: Path,
     from lsbench.storage.records import FailureRecord, MetricRecord
     from lsbench.storage.records import Metric as M
     from lsbench.storage.store import Store
-    from tests.test_hardening_store import PROVENANCE, info
+    from tests.storage.test_store_damage import PROVENANCE, info
 
     cell = info().model_copy(update={"approximator": "evil\x1b]0;pwned\x07=1+2"})
     with Store(tmp_path / "r.sqlite") as store:

@@ -10,7 +10,7 @@ from types import ModuleType
 from lsbench.approximator import option_fields
 from lsbench.suites.reference import BEGIN, END
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DOC = ROOT / "docs" / "suites.md"
 
 

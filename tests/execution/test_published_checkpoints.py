@@ -26,7 +26,7 @@ from lsbench.report.reproduce import Check, compare
 from lsbench.storage.records import MetricRecord, ResultsFile
 from lsbench.suites import load_suite
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 BOARD = ROOT / "leaderboards" / "paper"
 CHECKPOINTS = BOARD / "checkpoints"
 SUITE = load_suite("paper")

@@ -17,8 +17,8 @@ from lsbench.plugins import get_registry
 from lsbench.report.leaderboard import board_rows
 from lsbench.storage.records import MetricRecord, parse_record
 from lsbench.storage.store import Store
-from tests.test_hardening_import import refused, tampered
-from tests.test_import import published  # noqa: F401  (the module-scoped fixture)
+from tests.storage.test_import import published  # noqa: F401  (the module-scoped fixture)
+from tests.storage.test_import_verification import refused, tampered
 
 HUGE = 1.7e308
 

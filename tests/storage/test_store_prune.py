@@ -11,7 +11,7 @@ import pytest
 
 from lsbench.cli import main
 from lsbench.storage.store import APPLICATION_ID, MIGRATIONS, PruneSelection, Store
-from tests.test_concurrent_runs import GATE_PLUGIN, SUITE
+from tests.execution.test_concurrent_runs import GATE_PLUGIN, SUITE
 
 
 @pytest.fixture

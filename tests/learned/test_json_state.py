@@ -26,7 +26,7 @@ from lsbench.errors import InputError
 from lsbench.learned.json_state import JSON_STATE_FORMAT, JsonStateMixin
 from lsbench.testing import tiny_labelled_set
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 KRR_CHECKPOINT = ROOT / "leaderboards" / "paper" / "checkpoints" / "krr-laplace" / "seed-0"
 
 

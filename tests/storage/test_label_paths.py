@@ -15,7 +15,7 @@ from lsbench.execution.runner import run_suite
 from lsbench.plugins import get_registry
 from lsbench.storage.store import Store
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "leaderboards" / "paper" / "checkpoints"
 
 

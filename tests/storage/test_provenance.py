@@ -170,7 +170,7 @@ def test_a_record_without_the_new_fields_still_parses(tmp_path: Path) -> None:
 
 
 def test_a_committed_board_read_as_old_records_prints_its_header_as_before() -> None:
-    path = Path(__file__).resolve().parents[1] / "leaderboards" / "quick" / "results.json"
+    path = Path(__file__).resolve().parents[2] / "leaderboards" / "quick" / "results.json"
     data = json.loads(path.read_text(encoding="utf-8"))
     for record in data["records"]:  # as written before these fields (a no-op on old files)
         for name in NEW_FIELDS:

@@ -22,7 +22,7 @@ from lsbench.storage.provenance import environment
 from lsbench.storage.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
 from lsbench.storage.store import APPLICATION_ID, STORE_VERSION, Holder, Store, StoreError
 
-FIXTURE = Path(__file__).parent / "fixtures" / "store_v1.sqlite"
+FIXTURE = Path(__file__).parents[1] / "fixtures" / "store_v1.sqlite"
 PROVENANCE = Provenance(environment=environment(), options={}, wall_time_s=0.1,
                         timestamp=datetime(2026, 1, 1, tzinfo=UTC))
 

@@ -18,7 +18,7 @@ from pathlib import Path
 from lsbench.cli import main
 from lsbench.cli.new import LEARNED_TEMPLATE, learned_module, rename_example
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "plugins" / "example" / "lsbench_example" / "ridge.py"
 TEMPLATE = ROOT / "lsbench" / "cli" / LEARNED_TEMPLATE
 

@@ -12,7 +12,7 @@ from lsbench.plugins import get_registry
 from lsbench.report.plots import pareto_figure
 from lsbench.storage.records import ResultsFile
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_the_pareto_figure_names_its_points_in_a_legend(tmp_path: Path,

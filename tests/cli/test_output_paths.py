@@ -18,7 +18,7 @@ from lsbench.cli.outputs import check_output_file, check_output_folder
 from lsbench.errors import InputError
 from lsbench.grid import age_grid
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TINY = ROOT / "docs" / "tutorial" / "tiny.json"
 
 

@@ -24,7 +24,7 @@ from lsbench_plugins.laplace_mlp import LaplaceMLP
 from lsbench.grid import age_grid
 from lsbench.learned.model import NormalisedModel
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PLUGINS = ROOT / "plugins"
 CHECKPOINTS = ROOT / "leaderboards" / "paper" / "checkpoints"
 NETS = {"_fno_net": "fno", "_deeponet_net": "deeponet", "_laplace_net": "laplace_mlp"}
