@@ -74,22 +74,15 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(handler=handle)
 
 
-def _progress(quiet: bool) -> Any:
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), console=Console(stderr=True, highlight=False),
-                    disable=quiet, transient=False)
-
-
 def _reproduce(args: argparse.Namespace) -> Reproduction:
     from lsbench.execution.plan import Cell
     from lsbench.execution.reproduce import board_suite, read_board, reproduce
 
     board = read_board(args.folder)
     suite = board_suite(board, args.suite)
-    progress = _progress(args.quiet)
+    from lsbench.progress import progress_bar
+
+    progress = progress_bar(disable=args.quiet)
     bars: list[Any] = []
 
     # The bar starts once the plan stands, so that bad input is one line on stderr.

@@ -274,12 +274,10 @@ def handle(args: argparse.Namespace) -> int:
 
 
 def _handle(args: argparse.Namespace) -> int:
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
     from lsbench.api import board_rows, check_run_options, run_suite
     from lsbench.execution.limits import parse_memory
     from lsbench.plugins import get_registry
+    from lsbench.progress import progress_bar, stderr_console
     from lsbench.render import render_tables, terminal_escape
     from lsbench.report.tables import configuration_table, headline_table
     from lsbench.storage.store import resolve_store_path
@@ -298,14 +296,12 @@ def _handle(args: argparse.Namespace) -> int:
     fmt = output_format(args)
     suite_name = load_suite(args.suite).name
     path = resolve_store_path(args.store)
-    errors = Console(stderr=True, highlight=False)
+    errors = stderr_console()
     # A bar on a terminal; elsewhere (a log, a pipe, CI) a line per cell as it settles.
     lines = (None if args.quiet or errors.is_terminal else
              _CellLines(lambda text: print(terminal_escape(text), file=sys.stderr,
                                            flush=True)))
-    progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                        TimeElapsedColumn(), console=errors,
-                        disable=args.quiet or lines is not None, transient=False)
+    progress = progress_bar(console=errors, disable=args.quiet or lines is not None)
     with progress:
         bar = progress.add_task(f"suite {suite_name}", total=None)
 

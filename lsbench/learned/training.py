@@ -23,10 +23,9 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import torch
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from lsbench.learned.budgets import BUDGET_NAMES, DEFAULT_BUDGETS, BudgetName, TrainBudget
+from lsbench.progress import progress_bar
 
 __all__ = [
     "BUDGET_NAMES",
@@ -137,11 +136,9 @@ class _Reporter:
     def __init__(self, config: TrainConfig) -> None:
         self.config = config
         self.lines = config.progress and not sys.stderr.isatty()
-        self.bar = Progress(
-            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-            TextColumn("loss {task.fields[loss]:.3e}  val {task.fields[val]:.3e}"),
-            TimeElapsedColumn(), console=Console(stderr=True), transient=True,
-            disable=not config.progress or self.lines)
+        self.bar = progress_bar(
+            fields=("loss {task.fields[loss]:.3e}  val {task.fields[val]:.3e}",),
+            transient=True, disable=not config.progress or self.lines)
         self.start = time.perf_counter()
         self.last: float | None = None
 
