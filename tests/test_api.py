@@ -140,6 +140,13 @@ def test_board_reads_the_declarations_of_the_registry_it_is_given(store: Path) -
             self.calls += 1
             return get_registry().metric_declarations()
 
+        # The approximators' defaults and budgets (the rows' options in force).
+        def names(self) -> list[str]:
+            return get_registry().names()
+
+        def get(self, name: str) -> Any:
+            return get_registry().get(name)
+
     registry = Counting()
     frame = lsbench.board(store, registry=registry)  # type: ignore[arg-type]
     assert registry.calls == 1

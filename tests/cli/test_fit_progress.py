@@ -13,6 +13,7 @@ torch = pytest.importorskip("torch", reason="the learned extra (torch) is not in
 from lsbench.cli import main  # noqa: E402
 from lsbench.cli.fit import history_lines  # noqa: E402
 from lsbench.learned.training import TrainConfig, train_model  # noqa: E402
+from lsbench.plugins import get_registry  # noqa: E402
 
 
 def _fit(interval: float, capsys: pytest.CaptureFixture[str]) -> list[str]:
@@ -64,3 +65,7 @@ def test_lsbench_fit_prints_progress_and_the_loss_history(
     assert "fit fno: epoch 1/2  train " in captured.err
     assert "loss history (normalised MSE)" in captured.out
     assert re.search(r"^\s+2\s+\S+\s+\S+", captured.out, re.M)
+    # The first line says the budget in force, as fno registers it (not a quoted number).
+    test = get_registry().get("fno").budgets["test"]  # type: ignore[attr-defined]
+    first = captured.out.splitlines()[0]
+    assert first.startswith(f"fno (test: {test.epochs} epochs, batch {test.batch_size}"), first

@@ -123,7 +123,8 @@ def _headline(text: str) -> str:
 def test_markdown_names_each_configuration_in_the_headline_and_the_tables(
         published: Path) -> None:
     readme = (published / "tiny" / "README.md").read_text()
-    for part in (_headline(readme), readme.split("## Tasks", 1)[1]):
+    tasks = readme.split("## Tasks", 1)[1].split("## Configurations", 1)[0]
+    for part in (_headline(readme), tasks):
         rows = re.findall(r"^\| [^|]+ \| ([^|]+) \|", part, re.M)
         assert [r.strip() for r in rows if "gp" in r] and sorted(
             r.strip() for r in rows if "gp" in r) == sorted(md_escape(x) for x in LABELS)
