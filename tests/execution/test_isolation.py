@@ -249,7 +249,7 @@ def test_an_unpicklable_group_is_lost_with_the_reason() -> None:
     assert "cannot be sent to a worker process" in lost[0].reason
 
 
-@pytest.mark.parametrize("timeout", [0.0, -1.0, float("nan"), float("inf")])
+@pytest.mark.parametrize("timeout", [0.0, -1.0, float("nan"), float("inf"), 1e-6, 1e300])
 def test_bad_timeouts_are_refused(timeout: float) -> None:
     with pytest.raises(InputError, match="positive number of seconds"):
         ProcessExecutor(1, cell_timeout=timeout)
@@ -263,6 +263,7 @@ def test_cli_refuses_a_bad_cell_timeout(hostile: dict[str, Path],
     assert main(["run", "--suite", str(suite), "--plugin", str(hostile["plugin"]),
                  "--store", str(hostile["store"]), "--cell-timeout", "0"]) == 2
     err = capsys.readouterr().err
-    assert "--cell-timeout must be a positive number of seconds, got 0.0" in err
+    assert ("--cell-timeout must be a positive number of seconds from 0.1 to 2592000 (30 "
+            "days; leave it out for no limit), got 0.0") in err
     assert len(err.strip().splitlines()) == 1
     assert not hostile["store"].exists()
