@@ -1,7 +1,8 @@
 """The closed loops' steps as compiled kernels (numba): the PDE closed loop
 (eq. ``eq:pred-prey-model``, :func:`run_pde`) and the adaptive loop around the
 approximator's call (Section ``sec-adaptive``: :func:`adaptive_log_survival`,
-:func:`adaptive_gains`, :func:`adaptive_control`, :func:`adaptive_advance`).
+:func:`adaptive_gains`, :func:`adaptive_control`, :func:`adaptive_advance`, and the
+event trigger that picks the rows to ask afresh, :func:`adaptive_moved`).
 
 PDE loop
 --------
@@ -411,3 +412,41 @@ def adaptive_advance(
                 x_next[b, i, 0] = births / bc[b, i]
             else:
                 x_next[b, i] = x[b, i]
+
+
+@_kernel(types.int64(_IN_2D, _IN_2D, _IN_2D, _IN_2D, _IN_1D, _IN_FLAGS, _OUT_INT))
+def adaptive_moved(
+    k_hat: FloatArray, mu_hat: FloatArray, asked_k: FloatArray, asked_mu: FloatArray,
+    tolerance: FloatArray, running: NDArray[np.bool_], rows: IntArray,
+) -> int:
+    """The event trigger of the adaptive loop: the rows r of the (2 B, n) estimates to ask
+    ζ̂ for afresh, into ``rows[:count]`` (ascending; ``count`` returned). A row of a running
+    case (``running`` (B,)) is asked when its ``tolerance[r]`` is 0, or when
+    ``sup |k̂ - k̂_asked| + sup |μ̂ - μ̂_asked|`` exceeds it; a NaN difference never
+    triggers, as numpy's ``max(...) > tolerance`` is False for it."""
+    count = 0
+    n = k_hat.shape[1]
+    for r in range(k_hat.shape[0]):
+        if not running[r // 2]:
+            continue
+        tol = tolerance[r]
+        if not tol > 0.0:
+            rows[count] = r
+            count += 1
+            continue
+        dk, dmu, nan = 0.0, 0.0, False
+        for j in range(n):
+            d = abs(k_hat[r, j] - asked_k[r, j])
+            if d > dk:
+                dk = d
+            elif d != d:
+                nan = True
+            e = abs(mu_hat[r, j] - asked_mu[r, j])
+            if e > dmu:
+                dmu = e
+            elif e != e:
+                nan = True
+        if not nan and dk + dmu > tol:
+            rows[count] = r
+            count += 1
+    return count

@@ -55,6 +55,7 @@ __all__ = [
     "AdaptiveCase",
     "AdaptiveDataset",
     "AdaptiveGains",
+    "AdaptiveLoopConfig",
     "AdaptiveRun",
     "adaptive_cases",
     "adaptive_dataset",
@@ -186,6 +187,23 @@ def _unusable(cases: NDArray[np.intp], k_hat: FloatArray, mu_hat: FloatArray,
     return reasons
 
 
+@dataclass(frozen=True, eq=False)
+class AdaptiveLoopConfig:
+    """How B adaptive loops run (see :func:`simulate_adaptive_batch`, whose keywords
+    these are): ``horizon`` (time), the controller's ``beta`` and ``epsilon``, the update
+    laws' ``gains``, the steps ``record_steps[b]`` at which case b's estimates are kept,
+    the ``blowup`` bound on ``|η|`` and the event trigger's ``query_tolerance`` (one
+    number, or one per case). Checked when the loops start, against their count."""
+
+    horizon: float = 25.0
+    beta: float = DEFAULT_BETA
+    epsilon: float = DEFAULT_EPSILON
+    gains: AdaptiveGains = field(default_factory=AdaptiveGains)
+    record_steps: Sequence[ArrayLike] | None = None
+    blowup: float = 30.0
+    query_tolerance: float | ArrayLike = 0.0
+
+
 def simulate_adaptive_batch(
     plants: Sequence[Plant],
     equilibria: Sequence[Equilibrium],
@@ -200,7 +218,7 @@ def simulate_adaptive_batch(
     gains: AdaptiveGains | None = None,
     record_steps: Sequence[ArrayLike] | None = None,
     blowup: float = 30.0,
-    query_tolerance: float = 0.0,
+    query_tolerance: float | ArrayLike = 0.0,
 ) -> list[AdaptiveRun]:
     """Run B adaptive closed loops side by side (see module doc).
 
@@ -211,20 +229,35 @@ def simulate_adaptive_batch(
     rows), every row at step 0 and at recorded steps, and a row's ζ̂ is held in between:
     an event-triggered sampled-data controller, whose ζ̂ lags the exact one by about the
     operator's Lipschitz constant times the tolerance (measured on the default 20
-    cases: 1.5e-5 at 1e-5). The gains κ̂, γ̂, π̂0 follow the estimates at every step.
-    ``record_steps[b]`` lists step indices at which case b's estimates are kept.
+    cases: 1.5e-5 at 1e-5). ``query_tolerance`` is one number or one per case (B,): a
+    case at 0 is asked every step, in the same call as the moved rows of the others, so
+    that loops of both kinds share one call per step. The gains κ̂, γ̂, π̂0 follow the
+    estimates at every step. ``record_steps[b]`` lists step indices at which case b's
+    estimates are kept.
     A case stops with a ``failure`` reason when ζ̂ is unusable or the plant blows up.
     Each run's ``seconds`` is its share of the loop's wall time and ``predict_seconds``
-    its share of the time spent inside ``zeta_hat_fn``.
+    its share of the time spent inside ``zeta_hat_fn``. The keywords after
+    ``horizon`` are those of :class:`AdaptiveLoopConfig`.
 
-    The steps around ``zeta_hat_fn`` run in compiled kernels
+    The steps around ``zeta_hat_fn`` and the trigger run in compiled kernels
     (:mod:`lsbench.control._compiled`) when numba is available and ``LSBENCH_NO_JIT`` is
     not set, else in numpy; the two agree to rounding.
     """
-    return _simulate(plants, equilibria, x0s, k_hat0s, mu_hat0s, zeta_hat_fn, horizon,
-                     compiled=compiled_kernels() is not None, beta=beta, epsilon=epsilon,
-                     gains=gains, record_steps=record_steps, blowup=blowup,
-                     query_tolerance=query_tolerance)
+    config = AdaptiveLoopConfig(horizon=horizon, beta=beta, epsilon=epsilon,
+                                gains=gains or AdaptiveGains(), record_steps=record_steps,
+                                blowup=blowup, query_tolerance=query_tolerance)
+    return _simulate(_Starts(plants, equilibria, x0s, k_hat0s, mu_hat0s), zeta_hat_fn,
+                     config, compiled=compiled_kernels() is not None)
+
+
+class _Starts(NamedTuple):
+    """B loops' plants, equilibria, initial states and initial estimates (each (2, n))."""
+
+    plants: Sequence[Plant]
+    equilibria: Sequence[Equilibrium]
+    x0s: Sequence[ArrayLike]
+    k_hat0s: Sequence[ArrayLike]
+    mu_hat0s: Sequence[ArrayLike]
 
 
 @dataclass(eq=False)
@@ -334,34 +367,75 @@ class _Log:
         return zeta_hat.reshape(loop.size, 2) if rows is None else zeta_hat.reshape(-1)
 
 
+def _moved_rows(loop: _Loop, asked_k: FloatArray, asked_mu: FloatArray,
+                tolerance: FloatArray, running: NDArray[np.bool_]) -> NDArray[np.intp]:
+    """The numpy trigger (the oracle of :func:`~lsbench.control._compiled.adaptive_moved`):
+    the rows of running cases whose tolerance is 0 or whose estimates moved by more than
+    it (``sup |Δk̂| + sup |Δμ̂|``) since they were last asked."""
+    moved = (np.max(np.abs(loop.flat_k - asked_k), axis=1)
+             + np.max(np.abs(loop.flat_mu - asked_mu), axis=1)) > tolerance
+    return np.flatnonzero((moved | ~(tolerance > 0)) & np.repeat(running, 2))
+
+
 @dataclass(eq=False)
 class _Queries:
-    """The event trigger of ``query_tolerance``: each row's ζ̂ (2 B,) and the estimates
-    (2 B, n) it was last asked at."""
+    """The event trigger of ``query_tolerance``: each row's tolerance (2 B,) (0: asked
+    every step), its ζ̂ and the estimates (2 B, n) it was last asked at. ``kernels``: the
+    compiled trigger's module, or None for numpy's."""
 
-    tolerance: float
+    tolerance: FloatArray
+    kernels: Any = None
     held: FloatArray | None = None
     k: FloatArray | None = None
     mu: FloatArray | None = None
+    rows: NDArray[np.int64] | None = None
+
+    @property
+    def triggered(self) -> bool:
+        """Whether some row is held between queries (a tolerance > 0)."""
+        return bool((self.tolerance > 0).any())
 
     def zeta_hat(self, fn: ZetaHatFn, loop: _Loop, log: _Log, status: _Status,
                  every_row: bool) -> FloatArray:
         """ζ̂ (B, 2) for this step: asked afresh for every row (the first step, a
-        recorded one, or no tolerance), else for the running rows that moved."""
-        if every_row or self.tolerance <= 0 or self.held is None:
+        recorded one, or no tolerance anywhere), else, in one call, for the running rows
+        whose tolerance is 0 or whose estimates moved by more than it."""
+        if every_row or self.held is None or not self.triggered:
             fresh = log.predict(fn, loop)
-            if self.tolerance > 0:
+            if self.triggered:
                 self.held = fresh.reshape(-1).copy()
                 self.k, self.mu = loop.flat_k.copy(), loop.flat_mu.copy()
             return fresh
         assert self.k is not None and self.mu is not None
-        moved = (np.max(np.abs(loop.flat_k - self.k), axis=1)
-                 + np.max(np.abs(loop.flat_mu - self.mu), axis=1)) > self.tolerance
-        rows = np.flatnonzero(moved & np.repeat(status.ok, 2))
+        rows = self._moved(loop, status)
         if rows.size:
             self.held[rows] = log.predict(fn, loop, rows)
             self.k[rows], self.mu[rows] = loop.flat_k[rows], loop.flat_mu[rows]
         return self.held.reshape(loop.size, 2).copy()
+
+    def _moved(self, loop: _Loop, status: _Status) -> NDArray[np.intp]:
+        assert self.k is not None and self.mu is not None
+        if self.kernels is None:
+            return _moved_rows(loop, self.k, self.mu, self.tolerance, status.ok)
+        if self.rows is None:
+            self.rows = np.empty(2 * loop.size, dtype=np.int64)
+        count = self.kernels.adaptive_moved(loop.flat_k, loop.flat_mu, self.k, self.mu,
+                                            self.tolerance, status.ok, self.rows)
+        return self.rows[:count]
+
+
+def _row_tolerances(query_tolerance: float | ArrayLike, size: int) -> FloatArray:
+    """``query_tolerance`` (one number, or one per case) as one value per row (2 B,),
+    refused unless finite and >= 0."""
+    tol = np.asarray(query_tolerance, dtype=np.float64)
+    if tol.ndim == 0:
+        tol = np.full(size, float(tol))
+    if tol.shape != (size,) or not (np.isfinite(tol).all() and (tol >= 0).all()):
+        shown = tol.tolist() if tol.size <= 8 else f"an array of shape {tol.shape}"
+        raise InputError(f"query_tolerance must be a finite number >= 0, or one per case "
+                         f"({size}), got {shown}", argument="query_tolerance",
+                         value=query_tolerance)
+    return np.repeat(tol, 2)
 
 
 class _Gains(NamedTuple):
@@ -386,21 +460,19 @@ def _checked_profiles(size: int, n: int, **named: Sequence[ArrayLike]) -> list[F
     return out
 
 
-def _setup(plants: Sequence[Plant], equilibria: Sequence[Equilibrium],
-           x0s: Sequence[ArrayLike], k_hat0s: Sequence[ArrayLike],
-           mu_hat0s: Sequence[ArrayLike], horizon: float, gains: AdaptiveGains,
-           beta: float, epsilon: float, blowup: float) -> _Loop:
+def _setup(starts: _Starts, config: AdaptiveLoopConfig) -> _Loop:
     """The loops' constants and their state at t = 0 (zero filters)."""
+    plants, equilibria = starts.plants, starts.equilibria
     size, grid = len(plants), plants[0].grid
     k, g = np.stack([p.k for p in plants]), np.stack([p.g for p in plants])
     decay = np.exp(-grid.cell_integrals(np.stack([p.mu for p in plants])))
-    x, k_hat, mu_hat = _checked_profiles(size, grid.n, x0=x0s, k_hat0=k_hat0s,
-                                         mu_hat0=mu_hat0s)
+    x, k_hat, mu_hat = _checked_profiles(size, grid.n, x0=starts.x0s, k_hat0=starts.k_hat0s,
+                                         mu_hat0=starts.mu_hat0s)
     x_next = np.empty_like(x)
     x_next[..., 0] = 0.0
     return _Loop(
-        grid=grid, steps=max(1, round(horizon / grid.h)), gains=gains, beta=beta,
-        epsilon=epsilon, blowup=blowup, k=k, g=g, decay=decay,
+        grid=grid, steps=max(1, round(config.horizon / grid.h)), gains=config.gains,
+        beta=config.beta, epsilon=config.epsilon, blowup=config.blowup, k=k, g=g, decay=decay,
         bc=1.0 - grid.weights[0] * k[:, :, 0],
         x1star0=np.array([e.x1star0 for e in equilibria]),
         pi=np.stack([np.stack([e.pi01, e.pi02]) for e in equilibria]),
@@ -616,38 +688,19 @@ def _runs(loop: _Loop, status: _Status, log: _Log, seconds: float) -> list[Adapt
     return runs
 
 
-def _simulate(
-    plants: Sequence[Plant],
-    equilibria: Sequence[Equilibrium],
-    x0s: Sequence[ArrayLike],
-    k_hat0s: Sequence[ArrayLike],
-    mu_hat0s: Sequence[ArrayLike],
-    zeta_hat_fn: ZetaHatFn | None = None,
-    horizon: float = 25.0,
-    *,
-    beta: float = DEFAULT_BETA,
-    epsilon: float = DEFAULT_EPSILON,
-    gains: AdaptiveGains | None = None,
-    record_steps: Sequence[ArrayLike] | None = None,
-    blowup: float = 30.0,
-    query_tolerance: float = 0.0,
-    compiled: bool,
-) -> list[AdaptiveRun]:
+def _simulate(starts: _Starts, zeta_hat_fn: ZetaHatFn | None, config: AdaptiveLoopConfig,
+              *, compiled: bool) -> list[AdaptiveRun]:
     """:func:`simulate_adaptive_batch` on the kernels (``compiled``, when loaded) or numpy."""
-    check_beta_epsilon(beta, epsilon)
-    if not (np.isfinite(query_tolerance) and query_tolerance >= 0):
-        raise InputError(f"query_tolerance must be a finite number >= 0, got "
-                         f"{query_tolerance}", argument="query_tolerance",
-                         value=query_tolerance)
-    loop = _setup(plants, equilibria, x0s, k_hat0s, mu_hat0s, horizon,
-                  gains or AdaptiveGains(), beta, epsilon, blowup)
+    check_beta_epsilon(config.beta, config.epsilon)
+    tolerance = _row_tolerances(config.query_tolerance, len(starts.plants))
+    loop = _setup(starts, config)
     kernels = compiled_kernels() if compiled else None
     path: _NumpyPath | _CompiledPath = (_NumpyPath(loop) if kernels is None
                                         else _CompiledPath(loop, kernels))
     status = _Status.start(loop.size, loop.steps)
-    log = _Log.start(loop.size, loop.steps, record_steps)
+    log = _Log.start(loop.size, loop.steps, config.record_steps)
     fn = zeta_hat_fn or _exact
-    queries = _Queries(query_tolerance)
+    queries = _Queries(tolerance, kernels)
     start = time.perf_counter()
     with np.errstate(all="ignore"):
         for step in range(loop.steps + 1):
@@ -816,8 +869,9 @@ def adaptive_dataset(
     # is installed or not. The labels and exact estimates come from the solver, whose
     # kernel and numpy path agree within its bound (ζ to about 1e-13), not to the bit:
     # the split's bits hold on one machine and one solver path.
-    runs = _simulate(plants, eqs, x0s, kh, mh, zeta_hat_fn, horizon, compiled=False,
-                     gains=gains, record_steps=[r.ravel() for r in record])
+    config = AdaptiveLoopConfig(horizon=horizon, gains=gains or AdaptiveGains(),
+                                record_steps=[r.ravel() for r in record])
+    runs = _simulate(_Starts(plants, eqs, x0s, kh, mh), zeta_hat_fn, config, compiled=False)
     ks, mus, traj_id, species, times = [], [], [], [], []
     for j, run, steps_j in zip(index, runs, record, strict=True):
         if run.trajectory.failure:
