@@ -48,6 +48,7 @@ import hashlib
 import json
 import logging
 import os
+import zipfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -456,13 +457,16 @@ def load_dataset(path: str | os.PathLike[str]) -> Dataset:
     """
     source = Path(path)
     try:
-        with np.load(source, allow_pickle=False) as data:
+        # Opened here, so that the handle is closed when np.load refuses the file (it
+        # leaks the one it opens itself).
+        with open(source, "rb") as handle, np.load(handle, allow_pickle=False) as data:
             arrays = {name: data[name] for name in _ARRAYS}
             meta = json.loads(str(data["meta"]))
             recorded = str(data["content_hash"])
     except FileNotFoundError:
         raise InputError(f"no dataset at {source}", argument="path", value=str(source)) from None
-    except (OSError, ValueError, KeyError, EOFError, TypeError) as exc:  # TypeError: .npy
+    # TypeError: an .npy; BadZipFile: a truncated .npz, whose zip directory is cut off.
+    except (OSError, ValueError, KeyError, EOFError, TypeError, zipfile.BadZipFile) as exc:
         raise InputError(f"{source} is not a readable lsbench dataset: {exc}",
                          argument="path", value=str(source)) from None
     dataset = Dataset(meta=meta, **arrays)

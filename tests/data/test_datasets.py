@@ -222,6 +222,19 @@ def test_cache_round_trip_and_rebuild_of_a_corrupt_file(
     assert load_dataset(path).content_hash == first.content_hash
 
 
+def test_a_truncated_dataset_file_is_an_input_error(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    load_split("val", size=SIZE, directory=tmp_path, splits=BUILTIN_SPLITS)
+    (path,) = tmp_path.glob("val-*.npz")
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(path.read_bytes()[:200])  # a zip whose directory is cut off
+    with pytest.raises(InputError, match="not a readable lsbench dataset"):
+        load_dataset(cut)
+    assert main(["dataset", "info", str(cut)]) == 2
+    err = capsys.readouterr().err
+    assert "internal error" not in err and str(cut) in err
+
+
 def test_data_dir_prefers_the_argument_then_the_environment(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(DATA_ENV, str(tmp_path / "env"))
