@@ -1,6 +1,6 @@
 """One checkpoint folder convention: ``lsbench evaluate NAME --checkpoint DIR`` reads the
-folder ``lsbench fit NAME --out DIR`` wrote (``DIR/NAME/seed-<seed>/``, ``--seed``
-choosing), as well as the checkpoint's own folder."""
+folder ``lsbench fit NAME --out DIR`` wrote (``DIR/NAME/seed-<seed>/``,
+``--checkpoint-seed`` choosing), as well as the checkpoint's own folder."""
 
 from __future__ import annotations
 
@@ -42,7 +42,7 @@ def _evaluate(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, Any,
 
 def _fit(tmp_path: Path, out: Path, seed: int) -> None:
     assert main(["fit", "krr-laplace", "--budget", "test", "--data", str(tmp_path / "data"),
-                 "--out", str(out), "--seed", str(seed), "--quiet", "--json"]) == 0
+                 "--out", str(out), "--data-seed", str(seed), "--quiet", "--json"]) == 0
 
 
 def test_evaluate_reads_the_folder_fit_out_wrote(tmp_path: Path,
@@ -57,7 +57,7 @@ def test_evaluate_reads_the_folder_fit_out_wrote(tmp_path: Path,
     code, from_leaf, err = _evaluate(capsys, "--checkpoint", str(leaf), "--data", str(cases))
     assert code == 0, err
     assert from_folder == from_leaf and from_folder["count"] == 8
-    code, seed_one, err = _evaluate(capsys, "--checkpoint", str(out), "--seed", "1",
+    code, seed_one, err = _evaluate(capsys, "--checkpoint", str(out), "--checkpoint-seed", "1",
                                     "--data", str(cases))
     assert code == 0, err
     code, seed_one_leaf, _ = _evaluate(capsys, "--checkpoint",
@@ -70,7 +70,7 @@ def test_a_missing_seed_names_the_seeds_there(tmp_path: Path,
                                               capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "ck"
     checkpoint_path(out, "krr-laplace", 0).mkdir(parents=True)
-    code, _, err = _evaluate(capsys, "--checkpoint", str(out), "--seed", "3",
+    code, _, err = _evaluate(capsys, "--checkpoint", str(out), "--checkpoint-seed", "3",
                              "--data", str(_cases(tmp_path)))
     assert code == 2 and len(err.strip().splitlines()) == 1
     assert "has no krr-laplace/seed-3 (seeds there: seed-0)" in err
@@ -93,8 +93,9 @@ def test_a_leaf_folder_is_used_as_it_is(tmp_path: Path) -> None:
 
 def test_seed_without_a_checkpoint_is_refused(tmp_path: Path,
                                               capsys: pytest.CaptureFixture[str]) -> None:
-    code = main(["evaluate", "newton", "--seed", "1", "--data", str(_cases(tmp_path))])
-    assert code == 2 and "--seed picks a checkpoint" in capsys.readouterr().err
+    code = main(["evaluate", "newton", "--checkpoint-seed", "1", "--data",
+                 str(_cases(tmp_path))])
+    assert code == 2 and "--checkpoint-seed picks a checkpoint" in capsys.readouterr().err
 
 
 def test_simulate_reads_the_folder_fit_out_wrote(tmp_path: Path,
@@ -104,7 +105,7 @@ def test_simulate_reads_the_folder_fit_out_wrote(tmp_path: Path,
     capsys.readouterr()
     base = ["simulate", "--approximator", "krr-laplace", "--model", "reduced",
             "--horizon", "0.5", "--json"]
-    assert main([*base, "--checkpoint", str(out), "--seed", "1"]) == 0
+    assert main([*base, "--checkpoint", str(out), "--checkpoint-seed", "1"]) == 0
     from_folder = json.loads(capsys.readouterr().out)
     assert main([*base, "--checkpoint", str(checkpoint_path(out, "krr-laplace", 1))]) == 0
     assert json.loads(capsys.readouterr().out) == from_folder

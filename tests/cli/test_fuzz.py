@@ -132,9 +132,11 @@ FUZZ = settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
                                        HealthCheck.too_slow])
 
 STORE = {"--store": PATHS}
+FORMATS = st.sampled_from(["table", "md", "csv", "json", "x"])
 COMMANDS: dict[str, Callable[[], st.SearchStrategy[list[str]]]] = {
     "solve": lambda: st.builds(lambda p, f: ["solve", p, *f], PATHS,
-                               flags({"--out": PATHS, "--json": None})),
+                               flags({"--out": PATHS, "--json": None,
+                                      "--format": FORMATS})),
     "run": lambda: st.builds(lambda s, f: ["run", "--suite", s, "--no-progress", *f],
                              st.sampled_from([*FILES, "/nonexistent.json", ""]),
                              flags({**STORE, "--workers": VALUES, "--cell-timeout": VALUES,
@@ -156,23 +158,26 @@ COMMANDS: dict[str, Callable[[], st.SearchStrategy[list[str]]]] = {
                                VALUES.filter(lambda v: v not in ("newton", "quick")),
                                flags({"--json": None, "--plugin": PATHS})),
     "evaluate": lambda: st.builds(lambda n, f: ["evaluate", n, *f], VALUES, flags(
-        {"--data": PATHS, "--checkpoint": PATHS, "--json": None})),
+        {"--data": PATHS, "--checkpoint": PATHS, "--checkpoint-seed": VALUES,
+         "--approximator": VALUES, "--json": None})),
     "fit": lambda: st.builds(lambda n, f: ["fit", n, "--out", "fit-out", *f],
                              VALUES.filter(lambda v: v not in ("newton", "quick")),
-                             flags({"--budget": VALUES, "--seed": VALUES, "--train": PATHS,
-                                    "--val": PATHS, "--json": None})),
+                             flags({"--budget": VALUES, "--data-seed": VALUES,
+                                    "--train": PATHS, "--val": PATHS, "--json": None,
+                                    "--format": FORMATS})),
     "dataset": lambda: st.one_of(
         st.builds(lambda t, f: ["dataset", "info", t, *f], PATHS, flags({"--json": None})),
         st.builds(lambda s, f: ["dataset", "build", s, *f],
                   st.text(max_size=10).filter(lambda v: not v.startswith("-")) | PATHS,
-                  flags({"--size": VALUES, "--seed": VALUES, "--n": VALUES,
+                  flags({"--size": VALUES, "--data-seed": VALUES, "--n": VALUES,
                          "--out": PATHS}))),
     "simulate": lambda: st.builds(
         lambda f, h: ["simulate", "--model", "reduced", "--horizon", h, *f],
         flags({"--eta0": st.builds(lambda a, b: f"{a} {b}", VALUES, VALUES),
                "--epsilon": VALUES, "--beta": VALUES, "--x1star0": VALUES,
                "--error": VALUES, "--out": PATHS, "--plot": PATHS, "--plant": PATHS,
-               "--ic": VALUES, "--json": None, "--saturate": None}),
+               "--ic": VALUES, "--json": None, "--saturate": None,
+               "--approximator": VALUES, "--checkpoint-seed": VALUES}),
         st.sampled_from(["0.5", "1e12", "nan", "-1", "0", "inf"])),
     "compare": lambda: st.builds(lambda a, b, f: ["compare", a, b, *f], PATHS, PATHS, flags(
         {**STORE, "--suite": VALUES, "--task": VALUES, "--approximator": VALUES,
