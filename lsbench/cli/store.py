@@ -70,7 +70,8 @@ def register(subparsers: Any) -> None:
                        help="cells of this suite (repeatable)")
     prune.add_argument("-a", "--approximator", dest="approximators", action="append", default=[],
                        metavar="NAME", help="cells of this approximator, every configuration "
-                       "of it (repeatable)")
+                       "of it; a configuration label, NAME[KEY=VALUE,...], is --label's "
+                       "(repeatable)")
     prune.add_argument("--label", dest="labels", action="append", default=[],
                        metavar="LABEL", help="cells of this board row: a configuration's "
                        "label, or an unswept approximator's name (repeatable)")
@@ -174,8 +175,11 @@ def _selection(args: argparse.Namespace, store: Store) -> PruneSelection:
             raise InputError(f"--import {args.import_id}: no such import in {store.path} "
                              f"(its imports: {listed})", argument="--import",
                              value=args.import_id)
-    return PruneSelection(suites=tuple(args.suites), approximators=tuple(args.approximators),
-                          labels=tuple(args.labels), keep_suite=keep_suite,
+    # A configuration label given as an approximator is one board row, as --label names it.
+    names = tuple(a for a in args.approximators if "[" not in a)
+    labels = (*args.labels, *(a for a in args.approximators if "[" in a))
+    return PruneSelection(suites=tuple(args.suites), approximators=names,
+                          labels=labels, keep_suite=keep_suite,
                           keep_keys=keep_keys, import_id=args.import_id)
 
 

@@ -150,6 +150,16 @@ def test_run_selects_a_configuration_label(tmp_path: Path,
                              ("chebyshev[degree=8]", "accuracy"): (0, 1)}
 
 
+def test_store_prune_reads_a_label_given_as_an_approximator(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    store = tmp_path / "s.sqlite"
+    _run(store, capsys, "-a", "chebyshev[degree=8]", "-a", "chebyshev", "-t", "accuracy")
+    assert main(["store", "prune", "--store", str(store), "-a", "chebyshev[degree=8]",
+                 "--dry-run"]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first.startswith("1 cell attempts (") and "label=chebyshev[degree=8]" in first
+
+
 def test_force_with_an_approximator_leaves_the_reference_as_stored(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     store = tmp_path / "s.sqlite"
