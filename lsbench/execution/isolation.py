@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
+from multiprocessing.reduction import ForkingPickler
 from typing import Any, Generic, Literal, TypeVar
 
 from lsbench.execution.limits import check_cell_memory, check_cell_timeout, check_workers
@@ -244,13 +245,16 @@ class _Channel:
         self.conn, self.marks, self.mark = conn, marks, mark
 
     def send(self, message: tuple[Any, ...]) -> None:
+        # Pickled before the mark is written: a result that does not pickle (the caller
+        # then sends another message) must leave no mark without its message.
+        payload = ForkingPickler.dumps(message)
         _flush_output()
         if self.marks is not None:
             try:
                 os.write(self.marks, self.mark)  # shorter than PIPE_BUF: never split
             except OSError:
                 self.marks = None  # the parent stops telling items apart: mark-wait ends
-        self.conn.send(message)
+        self.conn.send_bytes(payload)
 
 
 def _capture_output(output: Connection) -> int:

@@ -484,3 +484,22 @@ def test_a_sigterm_to_run_kills_the_daemons_of_its_plugins(env: dict[str, Path])
     assert run.returncode == 143
     assert b"terminated (SIGTERM)" in err
     assert _wait_dead(_daemons(env)) == []
+
+
+def _unsendable_then_loud(item: int) -> object:
+    os.write(1, f"item {item}\n".encode())
+    return (lambda: 0) if item == 0 else item
+
+
+def test_a_result_that_cannot_be_sent_leaves_the_next_items_output_its_own() -> None:
+    outputs: dict[int, str] = {}
+
+    def annotate(result: int, output: str) -> int:
+        outputs[result] = output
+        return result
+
+    results = dict(run_isolated(_unsendable_then_loud, [[0, 1, 2]], annotate=annotate))
+    lost = results[0]
+    assert isinstance(lost, Lost) and lost.cause == "unpicklable"
+    assert lost.output == "item 0\n"
+    assert outputs == {1: "item 1\n", 2: "item 2\n"}
