@@ -24,7 +24,10 @@ progress line), with the groups Dask retries elsewhere.
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import os
 import pickle
+import sys
 import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
@@ -91,8 +94,9 @@ class DaskExecutor:
                 raise InputError(f"cannot reach the Dask scheduler at {self.scheduler!r}: "
                                  f"{exc}", argument="--scheduler",
                                  value=self.scheduler) from None
-        cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address=None)
+        with _stdout_to_stderr():
+            cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                   processes=True, host="127.0.0.1", dashboard_address=None)
         return Client(cluster), cluster
 
     def map(
@@ -195,6 +199,23 @@ class DaskExecutor:
         return InfrastructureError(
             f"lost the Dask scheduler {self._where(client)}{cause}; the unfinished cells "
             "were not stored and run again next time")
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr() -> Iterator[None]:
+    """Point this process's file descriptor 1 at its stderr while the LocalCluster starts:
+    its worker processes inherit it, so that what plugin code prints there reaches this
+    command's stderr, never its own output (``lsbench run --format json`` stays JSON).
+    Workers on a cluster started elsewhere print to their own terminals or logs."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def _is_comm_error(exc: BaseException) -> bool:

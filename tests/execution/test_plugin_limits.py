@@ -503,3 +503,14 @@ def test_a_result_that_cannot_be_sent_leaves_the_next_items_output_its_own() -> 
     assert isinstance(lost, Lost) and lost.cause == "unpicklable"
     assert lost.output == "item 0\n"
     assert outputs == {1: "item 1\n", 2: "item 2\n"}
+
+
+@pytest.mark.slow  # a LocalCluster and a whole run: `make test-slow`
+def test_what_a_plugin_prints_on_a_local_dask_cluster_stays_off_stdout(
+        env: dict[str, Path], capfd: pytest.CaptureFixture[str]) -> None:
+    assert _run(env, ["exact", "loud"], "--format", "json", "--executor", "dask",
+                "--workers", "2") == 0
+    out, err = capfd.readouterr()
+    assert json.loads(out)["exit_code"] == 0  # the whole of stdout is the command's JSON
+    assert "from predict" not in out
+    assert "fd 1 from predict" in err  # a cluster's workers print to the command's stderr
