@@ -144,7 +144,7 @@ COMMANDS: dict[str, Callable[[], st.SearchStrategy[list[str]]]] = {
                                     "--scheduler": VALUES, "--seed": VALUES,
                                     "--approximator": VALUES, "--task": VALUES,
                                     "--reuse-checkpoints": PATHS, "--force": None,
-                                    "--option": VALUES})),
+                                    "--option": VALUES, "--cell-memory": VALUES})),
     "leaderboard": lambda: st.builds(lambda f: ["leaderboard", *f], flags(
         {**STORE, "--suite": VALUES, "--task": VALUES,
          "--format": st.sampled_from(["table", "md", "csv", "json", "x"])})),
