@@ -10,15 +10,25 @@ Metrics (split ``figure6``): ``final_u_error`` ``|u(T) − u*|`` and ``final_eta
 ``max_i |η_i(T)|`` (how close the loop ends to the target dilution and equilibrium),
 ``final_zeta_error`` ``max_i |ζ̂_i(T) − ζ_i|``, ``min_u``, ``u_violations``, ``passed``
 (completed, û ≥ 0 throughout, and both final errors ≤ ``tol``) and
-``seconds_per_step`` (wall time of the loop over its steps, the approximator included),
-split into ``predict_time_per_step`` (inside ``predict``) and ``harness_time_per_step``
-(lsbench's own code: plant, update laws, controller gains).
+``seconds_per_step`` (its share of the batch's wall time per step, the approximator
+included: the batch's time over its loops), split into ``predict_time_per_step`` (inside
+``predict``) and ``harness_time_per_step`` (lsbench's own code: plant, update laws,
+controller gains).
+
+The Figure 6 loop and the cases below run as one batch: one ``predict`` call per step
+asks Figure 6's ζ̂ (afresh at every step, as the paper's loop does, by default) together
+with the cases' rows that the trigger asks for (task version 6; version 5 ran Figure 6
+apart, 12,500 calls of 2 rows, and timed it alone). ``figure6_query_tolerance`` > 0 puts
+Figure 6 under the cases' trigger too (a suite's trade of fidelity for time: with fno at
+1e-5 the batch makes 2,503 calls of 38,087 rows in all instead of 12,501 of 61,472, and
+Figure 6's final |u(T) − u*| moves by 6e-9 with the exact operator); every species is
+asked afresh at the last step, where the final errors are read.
 
 Split ``cases``: ``plants × estimates`` adaptive loops drawn from the paper's family with
 seed ``case_seed`` (:func:`lsbench.control.adaptive.adaptive_cases`: the closed-loop
 task's plants at ``u* = ½ min(ζ1, ζ2)``, Figure 5 starts, mismatched estimates drawn
-from the family), run as one batch: one ``predict`` call per step covers the cases'
-``(k̂, μ̂)``. A species' ζ̂ is asked afresh only when its estimates moved by more than
+from the family), run in the batch above: one ``predict`` call per step covers the
+cases' ``(k̂, μ̂)``. A species' ζ̂ is asked afresh only when its estimates moved by more than
 ``query_tolerance`` (``sup |Δk̂| + sup |Δμ̂|``, default 1e-5) since its last query, and
 held in between, for the approximator and the exact-G_LS loop alike: an event-triggered
 sampled-data controller. Querying all 2 × 200 rows at each of the 12,500 steps would take
@@ -35,34 +45,47 @@ asked afresh at the ``online_samples`` steps, where the online error is read. Pe
   step: a subsample keeps it cheap, and consecutive steps differ by ``dt`` only);
 - ``final_u_error`` ``|u(T) − u*|`` and ``final_eta`` ``max_i |η_i(T)|`` (NaN where the
   case stopped early), beside ``exact_final_u_error`` and ``exact_final_eta`` of the
-  exact-G_LS adaptive loop on the same case (computed once per case set and process);
+  exact-G_LS adaptive loop on the same case (computed once per case set, below);
 - ``min_u`` (min of û over the run), ``passed`` (completed, both final errors ≤ ``tol``;
   û ≥ 0 is not asked: the exact loop's raw û dips below 0 on many family plants,
   which ``min_u`` reports) and ``seconds_per_step`` (the batch's wall time per step and
-  case, the approximator included).
+  loop, the approximator included).
+
+The exact-G_LS loop's finals depend on the case set alone: they are kept in the data
+cache (:func:`lsbench.data.datasets.data_dir`, keyed by the options and the source of
+the code that computes them), so that each approximator's cell, in a process of its own,
+does not run them again.
 """
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
+import json
 from collections.abc import Sequence
 from functools import lru_cache
+from pathlib import Path
 from typing import Annotated, ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
+from lsbench._version import __version__
 from lsbench.approximator import Approximator
+from lsbench.atomic import write_atomic
 from lsbench.components import Metric, PerCase
-from lsbench.control import DEFAULT_X1STAR0, default_plant, figure5_ic, simulate_adaptive
+from lsbench.control import DEFAULT_X1STAR0, default_plant, figure5_ic
 from lsbench.control.adaptive import (
     AdaptiveCase,
     AdaptiveRun,
     adaptive_cases,
     simulate_adaptive_cases,
 )
-from lsbench.control.closed_loop import ZetaHatFn
+from lsbench.control.equilibrium import Equilibrium
+from lsbench.control.pde import compiled_kernels
 from lsbench.control.scenarios import figure6_estimates
+from lsbench.data.datasets import data_dir
 from lsbench.grid import AgeGrid, age_grid
 from lsbench.operators import lotka_sharpe
 from lsbench.tasks import (
@@ -139,6 +162,10 @@ class AdaptiveOptions(TaskOptions):
                                    "when its estimates moved by more than this (sup |Δk̂| "
                                    "+ sup |Δμ̂|) since its last query, and held in between "
                                    "(0: every step)")
+    figure6_query_tolerance: float = Field(
+        0.0, ge=0.0, allow_inf_nan=False,
+        description="split figure6: the same trigger for the Figure 6 loop (0: ζ̂ asked at "
+                    "every step, as in the paper; > 0: fewer predict calls, for a quick suite)")
 
 
 def _case_spec(name: str, title: str, unit: str = "1",
@@ -182,6 +209,40 @@ _CASE_SPECS: tuple[MetricSpec, ...] = (
 
 # Bump when the simulation or the case draw changes: keys the cache of the exact runs.
 _EXACT_CODE_VERSION = "3"
+# The modules whose code the exact runs' numbers come from: their source keys the cache
+# on disk, so that an edit of any of them recomputes the runs without a version bump.
+_EXACT_SOURCES = ("lsbench.control.adaptive", "lsbench.control._compiled",
+                  "lsbench.control.controller", "lsbench.control.equilibrium",
+                  "lsbench.control.plant", "lsbench.control.scenarios",
+                  "lsbench.data.families", "lsbench.grid", "lsbench.operators",
+                  "lsbench._compiled", "lsbench.tasks.adaptive")
+
+
+def _exact_cache_file(key: tuple[object, ...], horizon: float, query_tolerance: float,
+                      sampled: tuple[int, ...]) -> Path:
+    """Where the exact runs of ``key`` are kept in the data cache (:func:`data_dir`):
+    named by a digest of the key, the schedule, lsbench's version, whether the loop's
+    kernels are compiled (the two paths agree to rounding, not to the bit) and the
+    source of the modules that compute them (:data:`_EXACT_SOURCES`)."""
+    digest = hashlib.sha256()
+    digest.update(json.dumps([[str(k) for k in key], horizon, query_tolerance, list(sampled),
+                              __version__, compiled_kernels() is not None]).encode())
+    for name in _EXACT_SOURCES:
+        spec = importlib.util.find_spec(name)
+        if spec is not None and spec.origin is not None:
+            digest.update(Path(spec.origin).read_bytes())
+    return data_dir() / "adaptive-exact" / f"{digest.hexdigest()[:32]}.json"
+
+
+def _read_exact(path: Path, count: int) -> tuple[FloatArray, FloatArray] | None:
+    """The finals kept at ``path``, or None when absent, unreadable or not ``count`` each."""
+    try:
+        kept = json.loads(path.read_text(encoding="utf-8"))
+        u = np.array(kept["final_u_error"], dtype=np.float64)
+        eta = np.array(kept["final_eta"], dtype=np.float64)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return (u, eta) if u.shape == eta.shape == (count,) else None
 
 
 @lru_cache(maxsize=8)
@@ -190,12 +251,35 @@ def _exact_finals(key: tuple[object, ...], cases: tuple[AdaptiveCase, ...],
                   ) -> tuple[FloatArray, FloatArray]:
     """The exact-ζ adaptive loop's final errors on ``cases``, ζ̂ asked as the
     approximator's is: under the same ``query_tolerance``, and afresh at the same
-    ``sampled`` steps (``key``: the case set's options and :data:`_EXACT_CODE_VERSION`),
-    computed once per process."""
+    ``sampled`` steps (``key``: the case set's options and :data:`_EXACT_CODE_VERSION`).
+    Computed once per process, and kept in the data cache: every approximator's cell
+    runs in a process of its own, and the run is the same for all of them (about as
+    long as the approximator's own loop with a fast solver)."""
+    path = _exact_cache_file(key, horizon, query_tolerance, sampled)
+    kept = _read_exact(path, len(cases))
+    if kept is not None:
+        return kept
     runs = simulate_adaptive_cases(cases, None, horizon, query_tolerance=query_tolerance,
                                    record_steps=[sampled] * len(cases))
     finals = [_finals(case, run) for case, run in zip(cases, runs, strict=True)]
-    return (np.array([f[0] for f in finals]), np.array([f[1] for f in finals]))
+    u, eta = np.array([f[0] for f in finals]), np.array([f[1] for f in finals])
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, json.dumps({"final_u_error": u.tolist(),
+                                       "final_eta": eta.tolist()}))
+    except OSError:
+        pass  # a read-only cache: the next process computes them again
+    return u, eta
+
+
+def _figure6_case(grid: AgeGrid) -> AdaptiveCase:
+    """The Figure 6 loop as a case: the default plant at its default setpoint, from the
+    Figure 5 state, with the Figure 6 estimates."""
+    plant = default_plant(grid)
+    eq = plant.steady_state(DEFAULT_X1STAR0)
+    k_hat0, mu_hat0 = figure6_estimates(grid)
+    return AdaptiveCase("figure6", plant, eq, figure5_ic(eq, grid), np.asarray(k_hat0),
+                        np.asarray(mu_hat0))
 
 
 def _finals(case: AdaptiveCase, run: AdaptiveRun) -> tuple[float, float]:
@@ -247,7 +331,7 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
     """The adaptive closed loop with the approximator in it (see the module docstring)."""
 
     name: ClassVar[str] = "adaptive"
-    version: ClassVar[str] = "5"
+    version: ClassVar[str] = "6"
     Options: ClassVar[type[TaskOptions]] = AdaptiveOptions
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
         MetricSpec("final_u_error", "Fig. 6 |u(T) − u*|", "1/time", split="figure6",
@@ -286,23 +370,31 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
         def zeta_hat(k: FloatArray, mu: FloatArray, a: FloatArray) -> FloatArray:
             return checked_predict(approximator, k, mu, a)
 
-        return [*self._figure6(zeta_hat, grid), *self._cases(zeta_hat, grid)]
-
-    def _cases(self, zeta_hat: ZetaHatFn, grid: AgeGrid) -> list[Metric]:
-        """The split ``cases`` (module docstring): the batch of family cases."""
-        opts = self.options
+        figure6 = _figure6_case(grid)
         cases = adaptive_cases(opts.plants, opts.estimates, opts.case_seed, grid.n, grid.A)
         steps = max(1, round(opts.horizon / grid.h))
+        # One schedule of fresh queries for both loops of a pair: they must not drift apart.
+        sampled = _sample_steps(steps, opts.online_samples)
+        # The Figure 6 loop and the cases in one batch: one predict call per step asks
+        # Figure 6's ζ̂ (every step, as the paper's loop does, unless its tolerance is set)
+        # and the cases' moved rows. Its last step is recorded: ζ̂(T) asked afresh there.
+        runs = simulate_adaptive_cases(
+            (figure6, *cases), zeta_hat, opts.horizon,
+            record_steps=[np.array([steps], dtype=np.int64), *[sampled] * len(cases)],
+            query_tolerance=[opts.figure6_query_tolerance,
+                             *[opts.query_tolerance] * len(cases)])
+        return [*self._figure6(runs[0], figure6.equilibrium),
+                *self._cases(cases, runs[1:], grid, steps, sampled)]
+
+    def _cases(self, cases: Sequence[AdaptiveCase], runs: Sequence[AdaptiveRun],
+               grid: AgeGrid, steps: int, sampled: NDArray[np.int64]) -> list[Metric]:
+        """The split ``cases`` (module docstring) from the batch's runs of the family cases."""
+        opts = self.options
         tolerance = opts.query_tolerance
         key = (opts.plants, opts.estimates, opts.case_seed, grid.n, grid.A, opts.horizon,
                tolerance, opts.online_samples, _EXACT_CODE_VERSION)
-        # One schedule of fresh queries for both loops of a pair: they must not drift apart.
-        sampled = _sample_steps(steps, opts.online_samples)
-        exact_u, exact_eta = _exact_finals(key, cases, opts.horizon, tolerance,
+        exact_u, exact_eta = _exact_finals(key, tuple(cases), opts.horizon, tolerance,
                                            tuple(sampled.tolist()))
-        runs = simulate_adaptive_cases(cases, zeta_hat, opts.horizon,
-                                       record_steps=[sampled] * len(cases),
-                                       query_tolerance=tolerance)
         errors = online_errors(runs, grid)
         finals = np.array([_finals(c, r) for c, r in zip(cases, runs, strict=True)])
         values = {
@@ -334,14 +426,9 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
         return Metric(name=name, value=value, unit=spec.unit, split="cases",
                       better=spec.better, per_case=PerCase.encode(kind, values))
 
-    def _figure6(self, zeta_hat: ZetaHatFn, grid: AgeGrid) -> list[Metric]:
-        """The split ``figure6`` (module docstring): the one Figure 6 loop."""
+    def _figure6(self, run: AdaptiveRun, eq: Equilibrium) -> list[Metric]:
+        """The split ``figure6`` (module docstring) from the batch's run of its one loop."""
         opts = self.options
-        plant = default_plant(grid)
-        eq = plant.steady_state(DEFAULT_X1STAR0)
-        k_hat0, mu_hat0 = figure6_estimates(grid)
-        run = simulate_adaptive(plant, eq, figure5_ic(eq, grid), k_hat0, mu_hat0, zeta_hat,
-                                opts.horizon)
         traj = run.trajectory
         if not traj.completed:
             raise RuntimeError(f"the adaptive loop stopped at t = {traj.t[-1]:.4g}: "

@@ -48,12 +48,13 @@ def exact_metrics(task_context: TaskContext) -> dict[str, Metric]:
 
 
 class Poisoned(Exact):
-    """Exact, but case 1 (rows 2 and 3 of the batch) gets a ζ̂ its gains cannot use."""
+    """Exact, but case 1 (rows 4 and 5 of the batch, after Figure 6's two) gets a ζ̂ its
+    gains cannot use."""
 
     def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
         z = super().predict(k, mu, a)
-        if z.size == 2 * OPTIONS.plants * OPTIONS.estimates:
-            z[2:4] = -800.0
+        if z.size == 2 * (1 + OPTIONS.plants * OPTIONS.estimates):
+            z[4:6] = -800.0
         return z
 
 
@@ -177,7 +178,7 @@ def test_the_cases_split_is_primary_ranked_by_wilcoxon_with_per_case_kinds(
     assert m["final_eta"].value == pytest.approx(np.median(m["final_eta"].per_case.values()))
     assert m["seconds_per_step"].value > 0
     assert m["online_error_worst"].value == np.max(m["online_error_max"].per_case.values())
-    assert AdaptiveTask.version == "5"
+    assert AdaptiveTask.version == "6"
 
 
 def test_a_case_that_stops_is_not_measured_and_fails(task_context) -> None:
