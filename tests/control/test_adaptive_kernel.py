@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -11,6 +12,7 @@ from lsbench import jit
 from lsbench.control import default_plant, figure5_ic
 from lsbench.control.adaptive import (
     AdaptiveGains,
+    _moved_rows,
     simulate_adaptive_batch,
 )
 from lsbench.control.pde import compiled_kernels
@@ -85,3 +87,29 @@ def test_failing_cases_stop_at_the_same_step_with_the_same_reason():
     assert reasons[0] is None
     assert "zeta_hat" in str(reasons[1]) and "zeta_hat is" in str(reasons[2])
     assert "blew up" in str(reasons[3])
+
+
+def test_the_trigger_kernel_asks_the_rows_the_numpy_trigger_asks() -> None:
+    """adaptive_moved against _moved_rows: zero and positive tolerances, stopped cases,
+    a NaN estimate (never a trigger) and a move just above and below the tolerance."""
+    kernels = compiled_kernels()
+    rng = np.random.default_rng(3)
+    size, n = 5, 9
+    asked_k, asked_mu = rng.random((2 * size, n)), rng.random((2 * size, n))
+    k_hat, mu_hat = asked_k.copy(), asked_mu.copy()
+    tolerance = np.array([0.0, 0.0, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3])
+    k_hat[2, 4] += 2e-3  # moved
+    k_hat[3, 1] += 4e-4
+    mu_hat[3, 2] += 4e-4  # 8e-4 in all: held
+    k_hat[4, 0] += 6e-4
+    mu_hat[4, 8] -= 6e-4  # 1.2e-3 in all: moved
+    mu_hat[5, 3] = np.nan  # never asked while NaN
+    k_hat[6, 6] += 1.0  # moved, but case 3 has stopped
+    k_hat[9, 0] += 1e-2  # moved
+    running = np.array([True, True, True, False, True])
+    loop = SimpleNamespace(flat_k=k_hat, flat_mu=mu_hat)
+    expected = _moved_rows(loop, asked_k, asked_mu, tolerance, running)  # type: ignore[arg-type]
+    rows = np.full(2 * size, -1, dtype=np.int64)
+    count = kernels.adaptive_moved(k_hat, mu_hat, asked_k, asked_mu, tolerance, running, rows)
+    np.testing.assert_array_equal(rows[:count], expected)
+    assert expected.tolist() == [0, 1, 2, 4, 9]
