@@ -188,3 +188,50 @@ def exact_and_broken_plugin(prefix: str) -> str:
             register(Broken)
     ''').format(prefix=prefix)
 
+
+# A plugin of three fast exact approximators and ``gate``, which (with $GATE_DIR set) marks
+# that it started and blocks until $GATE_DIR holds a file ``open``: a run held mid-cell.
+GATE_PLUGIN = textwrap.dedent('''
+    import os, time
+    from pathlib import Path
+    from lsbench.approximator import Approximator
+    from lsbench.hookspecs import hookimpl
+    from lsbench.operators import lotka_sharpe
+
+    class FastA(Approximator):
+        name = "fast-a"
+        def predict(self, k, mu, a):
+            return lotka_sharpe(k, mu, a)
+
+    class FastB(FastA):
+        name = "fast-b"
+
+    class FastC(FastA):
+        name = "fast-c"
+
+    class Gate(FastA):
+        """Blocks while $GATE_DIR holds no file `open`, once it has said so."""
+        name = "gate"
+        def predict(self, k, mu, a):
+            gate = os.environ.get("GATE_DIR")
+            if gate:
+                Path(gate, f"started-{os.getppid()}").write_text("")
+                deadline = time.monotonic() + 120
+                while not Path(gate, "open").exists() and time.monotonic() < deadline:
+                    time.sleep(0.05)
+            return lotka_sharpe(k, mu, a)
+
+    @hookimpl
+    def register_approximators(register):
+        for cls in (FastA, FastB, FastC, Gate):
+            register(cls)
+''')
+# A suite of the gate plugin's four approximators, the gate first.
+GATE_SUITE = {
+    "name": "cc", "reference": "fast-a",
+    "dataset": {"n": 41, "splits": {"test": {"size": 8}}, "train_split": None,
+                "val_split": None},
+    "approximators": [{"name": "gate"}, {"name": "fast-a"}, {"name": "fast-b"},
+                      {"name": "fast-c"}],
+    "tasks": [{"name": "accuracy"}],
+}

@@ -9,6 +9,17 @@ from lsbench.storage.provenance import environment
 from lsbench.storage.records import CellInfo, Metric, MetricRecord, Provenance
 from lsbench.storage.store import Store
 
+# The provenance of a record made by hand: options none, a fixed timestamp.
+PROVENANCE = Provenance(environment=environment(), options={}, wall_time_s=0.1,
+                        timestamp=datetime(2026, 1, 1, tzinfo=UTC))
+
+
+def info(seed: int = 0, suite: str = "s") -> CellInfo:
+    """A minimal accuracy cell of newton (suite ``suite``, seed ``seed``)."""
+    return CellInfo(suite=suite, task="accuracy", task_version="1", approximator="newton",
+                    approximator_version="1", approximator_kind="numeric",
+                    options_hash="o", dataset_hash="d", seed=seed)
+
 
 def count_attempts(store: Store) -> int:
     """Number of stored attempts at cells (every status, the whole history)."""

@@ -150,10 +150,11 @@ def test_escape_controls_shows_escape_sequences() -> None:
 def test_terminal_output_escapes_names_from_the_store(tmp_path: Path,
                                                       capsys: pytest.CaptureFixture[str]
                                                       ) -> None:
+    from storeutil import PROVENANCE, info
+
     from lsbench.storage.records import FailureRecord, MetricRecord
     from lsbench.storage.records import Metric as M
     from lsbench.storage.store import Store
-    from tests.storage.test_store_damage import PROVENANCE, info
 
     cell = info().model_copy(update={"approximator": "evil\x1b]0;pwned\x07=1+2"})
     with Store(tmp_path / "r.sqlite") as store:

@@ -1,6 +1,6 @@
 """`lsbench reproduce`: says how many rows it checked and skipped, fails on a skip unless
 --allow-skip, copies only a checkpoint's regular files and leaves no scratch folder,
-SIGTERM included. Uses the tiny board of test_reproduce (krr-laplace ships seed 0 only)."""
+SIGTERM included. Uses reprokit's tiny board (krr-laplace ships seed 0 only)."""
 
 from __future__ import annotations
 
@@ -14,18 +14,18 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+import reprokit
 
 from lsbench.cli import main
 from lsbench.errors import InputError
 from lsbench.execution.reproduce import checkpoint_files
-from tests.cli import test_reproduce
 
 SEED0 = Path("checkpoints") / "krr-laplace" / "seed-0"
-# test_reproduce's fixtures: the tiny board (made once per module), copies of it, its data.
-data_dir = test_reproduce.data_dir
-_data = test_reproduce._data
-board = test_reproduce.board
-copy_board = test_reproduce.copy_board
+# The tiny board's fixtures (made once per module), copies of it, its data: reprokit's.
+data_dir = reprokit.data_dir
+_data = reprokit._data
+board = reprokit.board
+copy_board = reprokit.copy_board
 
 
 def run(folder: Path, *flags: str) -> int:

@@ -19,55 +19,13 @@ import time
 from pathlib import Path
 
 import pytest
+from runnerkit import GATE_PLUGIN, GATE_SUITE
 
 from lsbench.execution.plan import expand
 from lsbench.plugins import get_registry
 from lsbench.storage.store import Store
 from lsbench.suites import load_suite
 
-GATE_PLUGIN = textwrap.dedent('''
-    import os, time
-    from pathlib import Path
-    from lsbench.approximator import Approximator
-    from lsbench.hookspecs import hookimpl
-    from lsbench.operators import lotka_sharpe
-
-    class FastA(Approximator):
-        name = "fast-a"
-        def predict(self, k, mu, a):
-            return lotka_sharpe(k, mu, a)
-
-    class FastB(FastA):
-        name = "fast-b"
-
-    class FastC(FastA):
-        name = "fast-c"
-
-    class Gate(FastA):
-        """Blocks while $GATE_DIR holds no file `open`, once it has said so."""
-        name = "gate"
-        def predict(self, k, mu, a):
-            gate = os.environ.get("GATE_DIR")
-            if gate:
-                Path(gate, f"started-{os.getppid()}").write_text("")
-                deadline = time.monotonic() + 120
-                while not Path(gate, "open").exists() and time.monotonic() < deadline:
-                    time.sleep(0.05)
-            return lotka_sharpe(k, mu, a)
-
-    @hookimpl
-    def register_approximators(register):
-        for cls in (FastA, FastB, FastC, Gate):
-            register(cls)
-''')
-SUITE = {
-    "name": "cc", "reference": "fast-a",
-    "dataset": {"n": 41, "splits": {"test": {"size": 8}}, "train_split": None,
-                "val_split": None},
-    "approximators": [{"name": "gate"}, {"name": "fast-a"}, {"name": "fast-b"},
-                      {"name": "fast-c"}],
-    "tasks": [{"name": "accuracy"}],
-}
 # How long a whole run may take here before the test calls it hung.
 RUN_LIMIT_S = 120
 
@@ -75,7 +33,7 @@ RUN_LIMIT_S = 120
 @pytest.fixture
 def env(tmp_path: Path) -> dict[str, Path]:
     (tmp_path / "gate.py").write_text(GATE_PLUGIN)
-    (tmp_path / "cc.json").write_text(json.dumps(SUITE))
+    (tmp_path / "cc.json").write_text(json.dumps(GATE_SUITE))
     (tmp_path / "gate").mkdir()
     return {"tmp": tmp_path, "plugin": tmp_path / "gate.py", "suite": tmp_path / "cc.json",
             "store": tmp_path / "r.sqlite", "gate": tmp_path / "gate"}

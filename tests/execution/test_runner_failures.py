@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from runnerkit import SPLITS, Exact, Mean, suite
 
 from lsbench.cli import main
 from lsbench.execution.cells import run_cell
@@ -23,7 +24,6 @@ from lsbench.execution.runner import InfrastructureError, run_suite
 from lsbench.plugins import get_registry
 from lsbench.storage.records import FailureRecord
 from lsbench.storage.store import Holder, Store
-from tests.runnerkit import SPLITS, Exact, Mean, suite
 
 SLOW_PLUGIN = textwrap.dedent('''
     import os, time

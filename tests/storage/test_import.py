@@ -3,44 +3,16 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
-from runnerkit import exact_and_broken_plugin
 from storeutil import count_attempts
 
 from lsbench.cli import main
+from lsbench.storage.records import RECORD_SCHEMA_VERSION
 from lsbench.storage.store import Store
-
-N = 41
-
-PLUGIN = exact_and_broken_plugin("imp")
-
-
-@pytest.fixture(scope="module")
-def published(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Path]]:
-    """A store from a real run (one success, one failure per task) and its results.json."""
-    tmp = tmp_path_factory.mktemp("import")
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("LSBENCH_PLUGINS", "")
-        patch.setenv("LSBENCH_DATA", str(tmp / "data"))
-        plugin = tmp / "plugin.py"
-        plugin.write_text(PLUGIN)
-        suite = tmp / "suite.json"
-        suite.write_text(json.dumps({
-            "name": "imp", "reference": "imp-exact",
-            "dataset": {"n": N, "splits": {"test": {"size": 12}}, "train_split": None,
-                        "val_split": None},
-            "approximators": [{"name": "imp-exact"}, {"name": "imp-broken"}],
-            "tasks": [{"name": "accuracy"}], "seeds": [0, 1],  # numeric: run on seed 0 only
-        }))
-        store = tmp / "source.sqlite"
-        assert main(["run", "--suite", str(suite), "--plugin", str(plugin), "--store",
-                     str(store), "--no-progress", "--in-process"]) == 1
-        assert main(["publish", "--store", str(store), "--out", str(tmp / "out")]) == 0
-        yield {"store": store, "results": tmp / "out" / "imp" / "results.json"}
 
 
 def contents(path: Path) -> list[tuple[str, str, str, str]]:
@@ -124,7 +96,7 @@ def _failure_with_metrics(data: dict[str, Any]) -> None:
 @pytest.mark.parametrize(("tamper", "message"), [
     (_metric_value, "does not match the results schema"),
     (_set(("records", 0, "status"), "maybe"), "does not match the results schema: at records.0"),
-    (_set(("schema_version",), 5), "at schema_version"),
+    (_set(("schema_version",), RECORD_SCHEMA_VERSION + 1), "at schema_version"),
     (_set(("records",), {}), "at records"),
     (_extra_field, "at records.0.failed.cell.payload: Extra inputs are not permitted"),
     (_other_suite, "record 0 belongs to suite 'elsewhere', not the file's suite 'imp'"),

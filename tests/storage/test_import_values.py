@@ -11,12 +11,12 @@ from typing import Any
 
 import numpy as np
 import pytest
+from importkit import refused, tampered
 from tinykit import export_tiny
 
 from lsbench.cli import main
 from lsbench.storage.bounds import MAX_SERIES_POINTS
 from lsbench.storage.store import Store
-from tests.storage.test_import_verification import refused, tampered
 
 
 @pytest.fixture(scope="module")

@@ -7,28 +7,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from importkit import refused, tampered
 
 from lsbench.cli import main
-from lsbench.storage.store import Store
-from tests.storage.test_import import published  # noqa: F401  (the module-scoped fixture)
-
-
-def tampered(source: Path, target: Path, change: Any) -> Path:
-    data = json.loads(source.read_text())
-    change(data)
-    target.write_text(json.dumps(data))
-    return target
-
-
-def refused(path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> str:
-    store = tmp_path / "target.sqlite"
-    assert main(["import", str(path), "--store", str(store)]) == 2
-    err = capsys.readouterr().err
-    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
-    if store.exists():
-        with Store(store, readonly=True) as s:
-            assert s.count_cells() == 0
-    return err
 
 
 def metric_index(data: dict[str, Any]) -> int:
@@ -36,7 +17,7 @@ def metric_index(data: dict[str, Any]) -> int:
 
 
 def test_a_forged_options_hash_is_refused_with_index_and_field(
-        published: dict[str, Path], tmp_path: Path,  # noqa: F811
+        published: dict[str, Path], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
     def forge(data: dict[str, Any]) -> None:
         i = metric_index(data)
@@ -53,7 +34,7 @@ def test_a_forged_options_hash_is_refused_with_index_and_field(
 
 
 def test_options_changed_without_their_hash_are_refused(
-        published: dict[str, Path], tmp_path: Path,  # noqa: F811
+        published: dict[str, Path], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
     def change(data: dict[str, Any]) -> None:
         data["records"][0]["provenance"]["options"]["extra"] = 1
@@ -64,7 +45,7 @@ def test_options_changed_without_their_hash_are_refused(
 
 
 def test_a_record_without_key_inputs_cannot_be_verified(
-        published: dict[str, Path], tmp_path: Path,  # noqa: F811
+        published: dict[str, Path], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
     def drop(data: dict[str, Any]) -> None:
         del data["records"][1]["provenance"]["key_inputs"]
@@ -74,7 +55,7 @@ def test_a_record_without_key_inputs_cannot_be_verified(
 
 
 def test_two_dataset_hashes_in_one_file_are_refused(
-        published: dict[str, Path], tmp_path: Path,  # noqa: F811
+        published: dict[str, Path], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
     def change(data: dict[str, Any]) -> None:
         data["records"][-1]["cell"]["dataset_hash"] = "f" * 32
@@ -84,7 +65,7 @@ def test_two_dataset_hashes_in_one_file_are_refused(
     assert "field cell.dataset_hash" in err
 
 
-def test_a_huge_failure_reason_is_refused(published: dict[str, Path],  # noqa: F811
+def test_a_huge_failure_reason_is_refused(published: dict[str, Path],
                                           tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
     def grow(data: dict[str, Any]) -> None:
@@ -112,7 +93,7 @@ def test_a_file_beyond_the_size_bound_is_refused_unread(tmp_path: Path,
 
 
 @pytest.mark.parametrize("field", ["approximator", "approximator_version", "task_version"])
-def test_control_characters_in_names_are_refused(published: dict[str, Path],  # noqa: F811
+def test_control_characters_in_names_are_refused(published: dict[str, Path],
                                                  tmp_path: Path, field: str,
                                                  capsys: pytest.CaptureFixture[str]) -> None:
     def change(data: dict[str, Any]) -> None:
@@ -124,7 +105,7 @@ def test_control_characters_in_names_are_refused(published: dict[str, Path],  # 
     assert "\x1b" not in err
 
 
-def test_the_genuine_file_still_imports(published: dict[str, Path],  # noqa: F811
+def test_the_genuine_file_still_imports(published: dict[str, Path],
                                         tmp_path: Path) -> None:
     assert main(["import", str(published["results"]), "--store",
                  str(tmp_path / "t.sqlite")]) == 0

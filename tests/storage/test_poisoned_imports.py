@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from importkit import refused, tampered
 
 from lsbench.cli import main
 from lsbench.components import PerCase
@@ -17,8 +18,6 @@ from lsbench.plugins import get_registry
 from lsbench.report.leaderboard import board_rows
 from lsbench.storage.records import MetricRecord, parse_record
 from lsbench.storage.store import Store
-from tests.storage.test_import import published  # noqa: F401  (the module-scoped fixture)
-from tests.storage.test_import_verification import refused, tampered
 
 HUGE = 1.7e308
 
@@ -38,7 +37,7 @@ def packed(values: list[float]) -> str:
 
 
 def test_huge_values_and_per_case_values_are_refused(
-        published: dict[str, Path], tmp_path: Path,  # noqa: F811
+        published: dict[str, Path], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
     def poison(data: dict[str, Any]) -> None:
         for record in ok_records(data):
@@ -54,7 +53,7 @@ def test_huge_values_and_per_case_values_are_refused(
 
 @pytest.mark.parametrize(("value", "why"), [(-1.0, "at least 0"), (HUGE, "1e+300")])
 def test_a_per_case_value_beyond_its_kind_is_refused(
-        published: dict[str, Path], tmp_path: Path,  # noqa: F811
+        published: dict[str, Path], tmp_path: Path,
         capsys: pytest.CaptureFixture[str], value: float, why: str) -> None:
     def poison(data: dict[str, Any]) -> None:
         pc = with_per_case(data)["metric"]["per_case"]
@@ -65,7 +64,7 @@ def test_a_per_case_value_beyond_its_kind_is_refused(
     assert "field metric.per_case" in err and why in err, err
 
 
-def test_a_negative_count_is_refused(published: dict[str, Path], tmp_path: Path,  # noqa: F811
+def test_a_negative_count_is_refused(published: dict[str, Path], tmp_path: Path,
                                      capsys: pytest.CaptureFixture[str]) -> None:
     def poison(data: dict[str, Any]) -> None:
         next(r for r in ok_records(data) if r["metric"]["name"] == "n_cases")[
@@ -77,7 +76,7 @@ def test_a_negative_count_is_refused(published: dict[str, Path], tmp_path: Path,
 
 
 def test_a_per_case_length_that_disagrees_with_the_cell_is_refused(
-        published: dict[str, Path], tmp_path: Path,  # noqa: F811
+        published: dict[str, Path], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
     def shorten(data: dict[str, Any]) -> None:
         pc = with_per_case(data)["metric"]["per_case"]
@@ -89,7 +88,7 @@ def test_a_per_case_length_that_disagrees_with_the_cell_is_refused(
 
 
 def test_an_aggregate_that_its_per_case_values_do_not_give_is_refused(
-        published: dict[str, Path], tmp_path: Path,  # noqa: F811
+        published: dict[str, Path], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
     data = json.loads(published["results"].read_text())
     index = data["records"].index(with_per_case(data))
@@ -103,7 +102,7 @@ def test_an_aggregate_that_its_per_case_values_do_not_give_is_refused(
 
 
 def test_a_seed_beyond_the_suite_schema_is_refused_before_any_write(
-        published: dict[str, Path], tmp_path: Path,  # noqa: F811
+        published: dict[str, Path], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
     def last_seed(data: dict[str, Any]) -> None:
         data["records"][-1]["cell"]["seed"] = 2**63
@@ -113,7 +112,7 @@ def test_a_seed_beyond_the_suite_schema_is_refused_before_any_write(
     assert "seed" in err and "OverflowError" not in err, err
 
 
-def stored_with(tmp_path: Path, published: Path, values: Any,  # noqa: F811
+def stored_with(tmp_path: Path, published: Path, values: Any,
                 value: float = HUGE) -> Path:
     """A store holding the published records with every per-case value replaced (as an
     older lsbench's import would have let in), written past the import's checks."""
@@ -140,7 +139,7 @@ def stored_with(tmp_path: Path, published: Path, values: Any,  # noqa: F811
 
 
 def test_boards_survive_huge_values_already_stored(
-        published: dict[str, Path], tmp_path: Path,  # noqa: F811
+        published: dict[str, Path], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
     store = stored_with(tmp_path, published["results"], lambda n: [HUGE] * n)
     with Store(store, readonly=True) as s:
@@ -155,7 +154,7 @@ def test_boards_survive_huge_values_already_stored(
 
 
 def test_all_nan_per_case_values_show_no_finite_values(
-        published: dict[str, Path], tmp_path: Path,  # noqa: F811
+        published: dict[str, Path], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
     store = stored_with(tmp_path, published["results"], lambda n: [float("nan")] * n,
                         value=0.5)

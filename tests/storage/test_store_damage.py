@@ -8,29 +8,20 @@ import sqlite3
 import stat
 import subprocess
 import sys
-from datetime import UTC, datetime
 from pathlib import Path
 
 import pytest
+from storeutil import PROVENANCE, info
 
 from lsbench.cli import main
 from lsbench.errors import InputError
 from lsbench.execution.plan import Cell
 from lsbench.execution.runner import run_suite
 from lsbench.plugins import get_registry
-from lsbench.storage.provenance import environment
-from lsbench.storage.records import CellInfo, FailureRecord, Metric, MetricRecord, Provenance
+from lsbench.storage.records import CellInfo, FailureRecord, Metric, MetricRecord
 from lsbench.storage.store import APPLICATION_ID, STORE_VERSION, Holder, Store, StoreError
 
 FIXTURE = Path(__file__).parents[1] / "fixtures" / "store_v1.sqlite"
-PROVENANCE = Provenance(environment=environment(), options={}, wall_time_s=0.1,
-                        timestamp=datetime(2026, 1, 1, tzinfo=UTC))
-
-
-def info(seed: int = 0, suite: str = "s") -> CellInfo:
-    return CellInfo(suite=suite, task="accuracy", task_version="1", approximator="newton",
-                    approximator_version="1", approximator_kind="numeric",
-                    options_hash="o", dataset_hash="d", seed=seed)
 
 
 def ok(cell: CellInfo, reason_size: int = 1) -> list[MetricRecord]:
@@ -181,8 +172,9 @@ class FullStore(Store):
 
 
 def test_a_full_disk_reports_every_unstored_cell_and_they_run_again(tmp_path: Path) -> None:
+    from runnerkit import SPLITS, Exact, suite
+
     from lsbench.execution.plan import expand
-    from tests.runnerkit import SPLITS, Exact, suite
 
     cells: list[Cell] = expand(suite(), approximators=[Exact], splits=SPLITS, seeds=[0, 1],
                                tasks=["accuracy"], registry=get_registry())

@@ -14,6 +14,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import pytest
+from runnerkit import SPLITS, Exact, Mean, suite
 
 from lsbench.cli import main
 from lsbench.execution.cells import lost_records
@@ -23,7 +24,6 @@ from lsbench.execution.runner import run_suite
 from lsbench.plugins import get_registry
 from lsbench.storage.records import Record
 from lsbench.storage.store import Holder, Store
-from tests.runnerkit import SPLITS, Exact, Mean, suite
 
 
 def _cells() -> list[Cell]:

@@ -8,10 +8,10 @@ import sqlite3
 from pathlib import Path
 
 import pytest
+from runnerkit import GATE_PLUGIN, GATE_SUITE
 
 from lsbench.cli import main
 from lsbench.storage.store import APPLICATION_ID, MIGRATIONS, PruneSelection, Store
-from tests.execution.test_concurrent_runs import GATE_PLUGIN, SUITE
 
 
 @pytest.fixture
@@ -19,7 +19,7 @@ def env(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> dict[str, Path]:
     monkeypatch.setenv("LSBENCH_PLUGINS", "")
     monkeypatch.setenv("LSBENCH_DATA", str(tmp_path / "data"))
     (tmp_path / "gate.py").write_text(GATE_PLUGIN)
-    (tmp_path / "cc.json").write_text(json.dumps(SUITE))
+    (tmp_path / "cc.json").write_text(json.dumps(GATE_SUITE))
     return {"tmp": tmp_path, "plugin": tmp_path / "gate.py", "suite": tmp_path / "cc.json",
             "store": tmp_path / "r.sqlite"}
 
@@ -72,7 +72,7 @@ def test_prune_counts_then_deletes_what_matches_every_criterion(
 def test_not_in_suite_file_drops_configurations_the_suite_no_longer_has(
         env: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
     assert _run(env) == 0
-    edited = {**SUITE, "approximators": [a for a in SUITE["approximators"]  # type: ignore
+    edited = {**GATE_SUITE, "approximators": [a for a in GATE_SUITE["approximators"]  # type: ignore
                                          if a["name"] != "fast-b"]}
     trimmed = env["tmp"] / "trimmed.json"
     trimmed.write_text(json.dumps(edited))
