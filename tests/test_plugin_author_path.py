@@ -53,8 +53,17 @@ def _run_tiny(tmp_path: Path, suite: dict[str, Any], *argv: str) -> tuple[int, P
     return code, store
 
 
+# Each example of docs/plugins.md has one test that runs it: these three here, and the
+# Torch approximators section's, which needs torch and neuralop, in the learned tests.
+RUN_HERE = {"one_newton_step.py", "laplace_ridge.py", "mean_bias_task.py"}
+RUN_ELSEWHERE = {"my_fno.py": ROOT / "tests" / "learned" / "test_torch_docs.py"}
+
+
 def test_the_docs_examples_are_the_ones_this_test_runs() -> None:
-    assert set(EXAMPLES) == {"one_newton_step.py", "laplace_ridge.py", "mean_bias_task.py"}
+    assert set(EXAMPLES) == RUN_HERE | set(RUN_ELSEWHERE)
+    assert not RUN_HERE & set(RUN_ELSEWHERE)
+    for example, owner in RUN_ELSEWHERE.items():
+        assert f'examples["{example}"]' in owner.read_text(encoding="utf-8"), owner
 
 
 @pytest.mark.parametrize("example", ["one_newton_step.py", "laplace_ridge.py"])

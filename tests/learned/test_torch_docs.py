@@ -39,6 +39,12 @@ def test_the_section_names_every_class_attribute_a_subclass_may_set() -> None:
     assert not [name for name in sorted(own) if f"`{name}`" not in section]
 
 
+def test_the_section_has_one_example_the_worked_one() -> None:
+    """The section's only example is the one run below (the page's others are run by
+    tests/test_plugin_author_path.py)."""
+    assert re.findall(r"<!-- example: (\S+) -->", _section()) == ["my_fno.py"]
+
+
 def test_the_worked_example_passes_the_kit(tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
     pytest.importorskip("neuralop", reason="the neuralop extra is not installed")
