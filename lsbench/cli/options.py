@@ -52,8 +52,11 @@ class DefaultsHelpFormatter(argparse.HelpFormatter):
     def _get_help_string(self, action: argparse.Action) -> str | None:
         text = action.help or ""
         default = action.default
-        if (default in (None, False, [], argparse.SUPPRESS) or "[default" in text
-                or not action.option_strings):
+        # No default to show: none, a flag's False, an empty list, or suppressed. Tested by
+        # identity, not ==, since 0 == False: a default of 0 (or 0.0) is shown like any other.
+        unset = (default is None or default is False or default is argparse.SUPPRESS
+                 or (isinstance(default, list | tuple) and not default))
+        if unset or "[default" in text or not action.option_strings:
             return text
         return f"{text} [default: {default}]"
 
