@@ -7,12 +7,12 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from lsbench.cli.options import add_plugin_argument
+from lsbench.cli.options import add_format_argument, add_plugin_argument, emit
 
 if TYPE_CHECKING:
     from lsbench.components import SplitInfo
     from lsbench.data.datasets import Dataset
-
+    from lsbench.render import Table
 
 
 __all__ = ["register"]
@@ -32,11 +32,40 @@ def _split(args: argparse.Namespace) -> Dataset:
                       directory=args.data, splits=_registered(args))
 
 
-def _print(summary: dict[str, Any], as_json: bool, path: Path | None = None) -> None:
+def summary_table(summary: dict[str, Any]) -> Table:
+    """``--format table|md|csv``: a dataset's summary fields, one row each."""
+    from lsbench.render import Field, Table
+
+    table = Table(title=f"{summary['split']}: {summary['size']} samples on n = {summary['n']}",
+                  fields=[Field("field", "field"), Field("value", "value")])
+    for key, value in summary.items():
+        table.add([key, format(value, ".6g") if isinstance(value, float) else str(value)],
+                  {"field": key, "value": value})
+    return table
+
+
+def splits_table(cache: str, rows: dict[str, dict[str, Any]]) -> Table:
+    """``--format table|md|csv`` of ``dataset info`` without a target: one row per split."""
+    from lsbench.render import Field, Table
+
+    table = Table(title=f"splits (cache: {cache})",
+                  fields=[Field("split", "split"), Field("size", "size", True),
+                          Field("n", "n", True), Field("description", "description")])
+    for name, row in rows.items():
+        table.add([name, str(row["size"]), str(row["n"]), row["description"]],
+                  {"split": name, **row})
+    return table
+
+
+def _print(summary: dict[str, Any], args: argparse.Namespace,
+           path: Path | None = None) -> None:
     if path is not None:
         summary = {**summary, "path": str(path)}
-    if as_json:
+    if args.format == "json":
         print(json.dumps(summary, sort_keys=True))
+        return
+    if args.format is not None:
+        emit([summary_table(summary)], args)
         return
     print(f"{summary['split']}: {summary['size']} samples on n = {summary['n']} "
           f"(A = {summary['A']:g})")
@@ -56,7 +85,7 @@ def build(args: argparse.Namespace) -> int:
         check_output_file(args.out, "--out", inputs=[("--plugin", p) for p in args.plugins])
     dataset = _split(args)
     path = save_dataset(dataset, args.out) if args.out else None
-    _print(dataset.summary(), args.json, path)
+    _print(dataset.summary(), args, path)
     return 0
 
 
@@ -66,8 +95,11 @@ def info(args: argparse.Namespace) -> int:
     if args.target is None:
         rows = {name: {"size": s.size, "n": s.n or 501, "description": s.description}
                 for name, s in _registered(args).items()}
-        if args.json:
+        if args.format == "json":
             print(json.dumps({"data_dir": str(data_dir(args.data)), "splits": rows}))
+            return 0
+        if args.format is not None:
+            emit([splits_table(str(data_dir(args.data)), rows)], args)
             return 0
         print(f"splits (cache: {data_dir(args.data)})")
         for name, row in rows.items():
@@ -75,10 +107,10 @@ def info(args: argparse.Namespace) -> int:
         return 0
     target = Path(args.target)
     if target.suffix == ".npz" or target.is_file():
-        _print(load_dataset(target).summary(), args.json, target)
+        _print(load_dataset(target).summary(), args, target)
         return 0
     args.split = args.target
-    _print(_split(args).summary(), args.json)
+    _print(_split(args).summary(), args)
     return 0
 
 
@@ -92,7 +124,8 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help="grid points [default: 501; grid-* splits fix theirs]")
     parser.add_argument("--data", metavar="DIR", help="dataset cache [default: "
                         "$LSBENCH_DATA, else the user data directory]")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_format_argument(parser, default="a text summary; table, md, csv: its fields (or "
+                        "the list of splits) as a table; json: one JSON object")
     add_plugin_argument(parser)
 
 

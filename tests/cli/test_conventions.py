@@ -12,7 +12,7 @@ import pytest
 from lsbench.cli import build_parser
 
 REPORTING = ("run", "leaderboard", "list", "evaluate", "simulate", "import", "check",
-             "compare")
+             "compare", "fit", "solve", "dataset build", "dataset info")
 
 
 def _parsers() -> dict[str, argparse.ArgumentParser]:

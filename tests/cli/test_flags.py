@@ -1,7 +1,7 @@
 """One meaning per flag: the three seeds have three names (``run --seed``, ``fit
 --data-seed``, ``evaluate``/``simulate --checkpoint-seed``, the old ``--seed`` of the last
 three still working with a warning), configuration labels wherever an approximator is
-chosen, NAME or ``-a`` alike, ``--format`` for ``fit`` and ``solve``, short flags
+chosen, NAME or ``-a`` alike, ``--format`` for ``fit``, ``solve`` and ``dataset``, short flags
 without clashes, and help that lists every shipped suite."""
 
 from __future__ import annotations
@@ -243,7 +243,7 @@ def test_simulate_without_an_approximator_is_exact(capsys: pytest.CaptureFixture
     assert json.loads(capsys.readouterr().out)["label"] == "exact"
 
 
-# --- --format for fit and solve ------------------------------------------------------
+# --- --format for fit, solve and dataset ---------------------------------------------
 
 
 def test_solve_takes_format(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -273,6 +273,31 @@ def test_fit_takes_format_and_spaces_its_keys(tmp_path: Path,
     assert "| train\\_spec\\_hash |" in md and "| test\\_mae |" in md
     assert main([*base, "--format", "json"]) == 0
     assert json.loads(capsys.readouterr().out)["name"] == "krr-laplace"
+
+
+def test_dataset_takes_format(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "t.npz"
+    base = ["--size", "8", "--n", "41", "--data", str(tmp_path / "data")]
+    assert main(["dataset", "build", "train", *base, "-o", str(out), "--format", "json"]) == 0
+    as_json = json.loads(capsys.readouterr().out)
+    assert as_json["size"] == 8 and as_json["path"] == str(out)
+    assert main(["dataset", "info", str(out), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == as_json
+    assert main(["dataset", "info", str(out), "--format", "csv"]) == 0
+    rows = dict(line.split(",", 1) for line in capsys.readouterr().out.splitlines()[1:])
+    assert set(rows) == set(as_json) and rows["content_hash"] == as_json["content_hash"]
+    assert main(["dataset", "info", "train", *base, "--format", "md"]) == 0
+    md = capsys.readouterr().out
+    assert "| spec\\_hash |" in md and f"| {as_json['spec_hash']} |" in md, md
+    assert main(["dataset", "info", str(out)]) == 0
+    assert capsys.readouterr().out.startswith("train: 8 samples on n = 41")
+    # Without a target: the splits, one row each.
+    assert main(["dataset", "info", "--format", "csv"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "split,size,n,description"
+    assert any(line.startswith("train,1000,501,") for line in lines[1:]), lines
+    assert main(["dataset", "info", "--json"]) == 0
+    assert "train" in json.loads(capsys.readouterr().out)["splits"]
 
 
 # --- short flags and help ------------------------------------------------------------
