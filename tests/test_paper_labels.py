@@ -56,3 +56,27 @@ def test_the_table_gives_a_number_for_each_label() -> None:
 def test_readme_names_theorems_by_number_and_label() -> None:
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     assert "Theorem thm-" not in text and "Theorem 2 (thm-spas)" in text
+
+
+# The paper's title as its LaTeX source gives it (\title{...}, the line break dropped).
+TITLE = "Lotka-Sharpe Neural Operators for Control of Population PDEs"
+PAPER = ROOT.parent / "shared" / "paper" / "lotka-sharpe-neural-operators.tex"
+
+
+def _prose(path: Path) -> str:
+    return " ".join(path.read_text(encoding="utf-8").split())
+
+
+def test_the_paper_is_cited_by_its_title() -> None:
+    for name in ("README.md", "docs/paper.md"):
+        assert f"*{TITLE}*" in _prose(ROOT / name), name
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md")),
+             *sorted((ROOT / "lsbench").rglob("*.py"))]
+    old = [str(p.relative_to(ROOT)) for p in pages
+           if "neural operators for control of age-structured" in _prose(p).lower()]
+    assert not old
+    if PAPER.exists():  # the LaTeX source, where a checkout has it beside the repository
+        title = re.search(r"\\title\{(.*?)\}", PAPER.read_text(encoding="utf-8"), re.S)
+        assert title is not None
+        assert " ".join(title.group(1).replace("\\\\", " ").split()) == TITLE
+
