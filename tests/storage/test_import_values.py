@@ -253,3 +253,36 @@ def test_a_forged_kind_is_refused_as_a_contribution(
                  "--contributed", str(tmp_path / "c")]) == 2
     err = capsys.readouterr().err
     assert "cell.approximator_kind" in err and "mallory" in err, err
+
+
+def test_a_reason_with_control_characters_stored_earlier_publishes_escaped_and_imports(
+        exported: dict[str, Path], tmp_path: Path) -> None:
+    """A store written before reasons were escaped where recorded: its boards show the
+    reason as text, and import it back."""
+    from lsbench.storage.records import FailureRecord
+
+    with Store(exported["store"], readonly=True) as s:
+        records = list(s.records())
+    failed = next(r for r in records if r.cell.approximator == "euler-lotka"
+                  and r.cell.task == "accuracy")
+    raw = "ValueError: \x1b[2J\x1b]0;owned\x07 \u202egnp.exe"
+    failure = FailureRecord(cell=failed.cell, provenance=failed.provenance,
+                            error_type="ValueError", reason="x").model_copy(
+                                update={"reason": raw})  # unvalidated, as stored before
+    store = tmp_path / "old.sqlite"
+    with Store(store) as s:
+        cells: dict[str, list[Any]] = {}
+        for r in records:
+            if r.cell.key() != failed.cell.key():
+                cells.setdefault(r.cell.key(), []).append(r)
+        for cell in cells.values():
+            s.write_cell(cell)
+        s.write_cell([failure])
+    out = tmp_path / "out"
+    assert main(["publish", "--store", str(store), "--out", str(out)]) == 0
+    for name in ("README.md", "index.html", "results.csv", "results.json"):
+        text = (out / "tiny" / name).read_text()
+        assert "\x1b" not in text and "\u202e" not in text and "\\u001b" not in text, name
+    assert "owned" in (out / "tiny" / "README.md").read_text()
+    assert main(["import", str(out / "tiny" / "results.json"), "--store",
+                 str(tmp_path / "back.sqlite")]) == 0
