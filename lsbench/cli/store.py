@@ -47,8 +47,9 @@ def register(subparsers: Any) -> None:
         "leases", help="list the leases of running (or stopped) runs",
         description="List the store's leases: which run (host:pid) computes which cell, "
         "until when, and whether the lease is live (unexpired, its process alive where "
-        "this host can tell) or stale. A stale lease no longer withholds its cell; "
-        "--clear deletes the stale ones (`lsbench run --force` does too).")
+        "this host can tell), stale, or malformed (a row whose expiry or pid is not a "
+        "number: shown with what is wrong). Neither a stale nor a malformed lease withholds "
+        "its cell; --clear deletes both (`lsbench run --force` does too).")
     add_store_argument(leases)
     leases.add_argument("--clear", action="store_true", help="delete the stale leases")
     add_format_argument(leases)
@@ -108,7 +109,14 @@ def handle_check(args: argparse.Namespace) -> int:
 
 
 def _when(timestamp: float) -> str:
-    return datetime.fromtimestamp(timestamp, UTC).isoformat(timespec="seconds")
+    """A lease's expiry as UTC time; one outside what a date can show (1e12 is the year
+    33658), as how far it lies, so that no row makes the listing fail."""
+    if timestamp != timestamp:  # NaN: a malformed row, its problem says why
+        return "?"
+    try:
+        return datetime.fromtimestamp(timestamp, UTC).isoformat(timespec="seconds")
+    except (OverflowError, ValueError, OSError):
+        return "after 9999-12-31" if timestamp > 0 else "before 0001-01-01"
 
 
 def handle_leases(args: argparse.Namespace) -> int:
@@ -120,17 +128,24 @@ def handle_leases(args: argparse.Namespace) -> int:
     with Store(path, readonly=not args.clear) as store:
         cleared = store.clear_stale_leases() if args.clear else []
         leases = store.leases()
+    malformed = sum(lease.state == "malformed" for lease in leases)
+    notes = [f"cleared {len(cleared)} stale leases"] if args.clear else []
+    if malformed:
+        notes.append(f"{malformed} malformed rows withhold no cell; --clear drops them")
     table = Table(title=f"{len(leases)} leases in {path}",
                   fields=[Field("key", "cell key"), Field("label", "cell"),
                           Field("holder", "holder"), Field("expires", "expires (UTC)"),
-                          Field("state", "state")],
-                  note=f"cleared {len(cleared)} stale leases" if args.clear else "")
+                          Field("state", "state"), Field("problem", "problem")],
+                  note="; ".join(notes))
     for lease in leases:
         holder = f"{lease.host}:{lease.pid}"
-        state = "live" if lease.live else "stale"
-        table.add([lease.key, lease.label or "", holder, _when(lease.expires), state],
+        # JSON has no NaN: a malformed row's expiry is null, its problem says why.
+        expires = None if lease.problem is not None else lease.expires
+        table.add([lease.key, lease.label or "", holder, _when(lease.expires), lease.state,
+                   lease.problem or ""],
                   {"key": lease.key, "label": lease.label, "host": lease.host,
-                   "pid": lease.pid, "expires": lease.expires, "state": state})
+                   "pid": lease.pid, "expires": expires, "state": lease.state,
+                   "problem": lease.problem})
     emit([table], args)
     return 0
 

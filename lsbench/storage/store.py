@@ -8,15 +8,17 @@ or deleted (triggers refuse it): ``--force`` appends a new attempt, and readers 
 the latest attempt of each key. The one exception is :meth:`Store.prune` (``lsbench
 store prune``), which deletes the cells a user names in one transaction and notes it
 in the ``prunes`` table. A ``leases`` table says which runner is computing which
-cell, so that two runs of one suite split the work (:meth:`Store.claim`); an
-``imports`` table says which ``lsbench import`` each imported attempt came from.
+cell, so that two runs of one suite split the work (:meth:`Store.claim`, with the rows
+read and checked by :mod:`lsbench.storage.leases`); an ``imports`` table says which
+``lsbench import`` each imported attempt came from.
 
 The database runs in WAL mode and each cell is written by one ``BEGIN IMMEDIATE``
 transaction, so a run killed at any instant leaves every finished cell intact and
 no half-written one. A store is marked (``PRAGMA application_id``) and versioned
 (``PRAGMA user_version``); an older store is brought up to date by the numbered
-:data:`MIGRATIONS`, another application's SQLite file is refused, and every open
-runs ``PRAGMA quick_check`` (:meth:`Store.check` runs the full ``integrity_check``).
+migrations of :mod:`lsbench.storage.migrations`, another application's SQLite file is
+refused, and every open runs ``PRAGMA quick_check`` (:meth:`Store.check` runs the full
+``integrity_check``).
 Every SQLite error becomes a one-line :class:`StoreError`.
 
 The default location is ``results.sqlite`` in the user's data directory
@@ -28,12 +30,10 @@ from __future__ import annotations
 import functools
 import json
 import os
-import socket
 import sqlite3
-import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from types import TracebackType
@@ -42,8 +42,19 @@ from typing import Any, Concatenate, ParamSpec, Self, TypeVar
 from pydantic import ValidationError
 
 from lsbench.errors import InputError, validation_problem
+from lsbench.storage import leases as _leases
+from lsbench.storage.leases import LEASE_CAP_FACTOR, Holder, Lease
+from lsbench.storage.migrations import (
+    APPLICATION_ID,
+    DELETE_TRIGGERS,
+    IMPORTS_VERSION,
+    MIGRATIONS,
+    STORE_VERSION,
+    migrate,
+)
 from lsbench.storage.records import FailureRecord, Record, parse_record
 
+# The schema's and the leases' names are re-exported: importers of the store keep them.
 __all__ = [
     "APPLICATION_ID",
     "BUSY_TIMEOUT_ENV",
@@ -67,146 +78,6 @@ ENV_VAR = "LSBENCH_STORE"
 # (seconds) for stores on slow shared file systems, and by tests of a locked store.
 BUSY_TIMEOUT_ENV = "LSBENCH_STORE_BUSY_TIMEOUT_S"
 _BUSY_TIMEOUT_MS = 60_000
-# A lease counts as expiring at most this many TTLs after it is first seen, whatever
-# expiry its row claims (another host's clock, a hand-written row).
-LEASE_CAP_FACTOR = 3.0
-# "LSBn" in ASCII: marks the file as an lsbench results store.
-APPLICATION_ID = 0x4C53426E
-
-_V1_SCHEMA = """
-CREATE TABLE IF NOT EXISTS meta (
-    name  TEXT PRIMARY KEY,
-    value TEXT NOT NULL
-);
-CREATE TABLE IF NOT EXISTS cells (
-    id           INTEGER PRIMARY KEY AUTOINCREMENT,
-    key          TEXT NOT NULL,
-    suite        TEXT NOT NULL,
-    task         TEXT NOT NULL,
-    approximator TEXT NOT NULL,
-    seed         INTEGER NOT NULL,
-    status       TEXT NOT NULL CHECK (status IN ('ok', 'failed')),
-    written_at   TEXT NOT NULL
-);
-CREATE INDEX IF NOT EXISTS cells_key ON cells (key, id);
-CREATE INDEX IF NOT EXISTS cells_suite ON cells (suite, task);
-CREATE TABLE IF NOT EXISTS records (
-    id      INTEGER PRIMARY KEY AUTOINCREMENT,
-    cell_id INTEGER NOT NULL REFERENCES cells (id),
-    payload TEXT NOT NULL
-);
-CREATE INDEX IF NOT EXISTS records_cell ON records (cell_id);
-CREATE TRIGGER IF NOT EXISTS cells_append_only_u BEFORE UPDATE ON cells
-    BEGIN SELECT RAISE(ABORT, 'the results store is append-only'); END;
-CREATE TRIGGER IF NOT EXISTS cells_append_only_d BEFORE DELETE ON cells
-    BEGIN SELECT RAISE(ABORT, 'the results store is append-only'); END;
-CREATE TRIGGER IF NOT EXISTS records_append_only_u BEFORE UPDATE ON records
-    BEGIN SELECT RAISE(ABORT, 'the results store is append-only'); END;
-CREATE TRIGGER IF NOT EXISTS records_append_only_d BEFORE DELETE ON records
-    BEGIN SELECT RAISE(ABORT, 'the results store is append-only'); END;
-"""
-
-_V2_SCHEMA = """
-CREATE TABLE IF NOT EXISTS leases (
-    key     TEXT PRIMARY KEY,
-    holder  TEXT NOT NULL,
-    host    TEXT NOT NULL,
-    pid     INTEGER NOT NULL,
-    expires REAL NOT NULL
-);
-CREATE INDEX IF NOT EXISTS leases_holder ON leases (holder);
-"""
-
-
-_V4_SCHEMA = """
-CREATE TABLE IF NOT EXISTS imports (
-    id          INTEGER PRIMARY KEY AUTOINCREMENT,
-    source      TEXT NOT NULL,
-    suite       TEXT NOT NULL,
-    imported_at TEXT NOT NULL
-);
-ALTER TABLE cells ADD COLUMN import_id INTEGER REFERENCES imports (id);
-CREATE INDEX IF NOT EXISTS cells_import ON cells (import_id);
-ALTER TABLE leases ADD COLUMN label TEXT;
-CREATE TABLE IF NOT EXISTS prunes (
-    id        INTEGER PRIMARY KEY AUTOINCREMENT,
-    pruned_at TEXT NOT NULL,
-    criteria  TEXT NOT NULL,
-    cells     INTEGER NOT NULL,
-    records   INTEGER NOT NULL
-)
-"""
-# Recreated by Store.prune around its deletes, in the same transaction.
-_DELETE_TRIGGERS = {
-    "cells_append_only_d": "CREATE TRIGGER cells_append_only_d BEFORE DELETE ON cells "
-    "BEGIN SELECT RAISE(ABORT, 'the results store is append-only'); END",
-    "records_append_only_d": "CREATE TRIGGER records_append_only_d BEFORE DELETE ON "
-    "records BEGIN SELECT RAISE(ABORT, 'the results store is append-only'); END",
-}
-
-
-def _statements(db: sqlite3.Connection, script: str) -> None:
-    # Statement by statement: executescript would commit the open transaction.
-    for statement in script.split(";\n"):
-        if statement.strip():
-            db.execute(statement)
-
-
-def _migrate_to_1(db: sqlite3.Connection) -> None:
-    """Version 1: cells, records (JSON payloads) and the append-only triggers."""
-    _statements(db, _V1_SCHEMA)
-    db.execute("INSERT OR IGNORE INTO meta (name, value) VALUES ('schema_version', '1')")
-
-
-def _migrate_to_2(db: sqlite3.Connection) -> None:
-    """Version 2: leases, so that concurrent runners split a suite's cells."""
-    _statements(db, _V2_SCHEMA)
-
-
-def _migrate_to_3(db: sqlite3.Connection) -> None:
-    """Version 3: cells are keyed by the specification identity of their data.
-
-    Until now a cell key's ``dataset_hash`` hashed the float content of the suite's
-    splits, which another CPU or ``LSBENCH_NO_JIT=1`` changes in the last bits; from
-    record schema 3 on it is the identity of the data's specification
-    (:func:`lsbench.data.splits.dataset_hash`). What an older store keeps: every record
-    as it was, readable, shown on boards and published, with its content-based
-    ``dataset_hash`` and its record schema (1 or 2), by which boards and imports tell it
-    from the new ones. No record is rewritten (the store is append-only, and a content
-    hash cannot be turned back into the specification it came from), so its cells do not
-    resume: a run of their suite computes them again under the new keys, as new cells,
-    and the old attempts stay in the history. The ``meta`` table notes the change:
-    ``cell_identity = spec`` and ``content_keyed_through``, the last cell id written
-    before this migration (0 for a new store), so that cells up to it are known to be
-    keyed by content.
-    """
-    (last,) = db.execute("SELECT COALESCE(MAX(id), 0) FROM cells").fetchone()
-    db.execute("INSERT OR REPLACE INTO meta (name, value) VALUES ('cell_identity', 'spec')")
-    db.execute("INSERT OR REPLACE INTO meta (name, value) VALUES ('content_keyed_through', ?)",
-               (str(int(last)),))
-
-
-def _migrate_to_4(db: sqlite3.Connection) -> None:
-    """Version 4: where imported cells came from, lease labels, and pruning.
-
-    An ``imports`` table gets a row per ``lsbench import`` and each cell attempt it
-    wrote names it (``cells.import_id``; NULL for cells a run computed, and for every
-    cell written before this version), so that one import can be dropped again
-    (:meth:`Store.prune`). Leases carry the cell's label, for ``lsbench store leases``.
-    The ``prunes`` table notes every prune: when, what it selected, how many cells.
-    """
-    _statements(db, _V4_SCHEMA)
-
-
-# MIGRATIONS[v] brings a store from user_version v to v + 1; append, never edit.
-MIGRATIONS: tuple[Callable[[sqlite3.Connection], None], ...] = (
-    _migrate_to_1, _migrate_to_2, _migrate_to_3, _migrate_to_4)
-STORE_VERSION = len(MIGRATIONS)
-# The store versions that brought leases, spec-keyed cells, and imports with pruning.
-_LEASES_VERSION = 2
-_SPEC_KEYED_VERSION = 3
-_IMPORTS_VERSION = 4
-
 # The latest attempt of each cell key.
 _LATEST = """
 SELECT c.id FROM cells AS c
@@ -233,55 +104,6 @@ def _guarded(what: str) -> Callable[[Callable[Concatenate[Store, P], R]],
                 raise self.error(f"{what} failed: {exc}") from None
         return wrapper
     return decorate
-
-
-@dataclass(frozen=True)
-class Holder:
-    """Who holds a lease: this process, unless given (``host``, ``pid``, a random tag)."""
-
-    host: str = field(default_factory=socket.gethostname)
-    pid: int = field(default_factory=os.getpid)
-    tag: str = field(default_factory=lambda: os.urandom(6).hex())
-
-    @property
-    def name(self) -> str:
-        return f"{self.host}:{self.pid}:{self.tag}"
-
-
-def _alive(host: str, pid: int) -> bool:
-    """Whether a lease holder may still run (only a process of this host can be asked).
-
-    A pid no process can have (0 and below address process groups; one past the
-    platform's ``pid_t`` overflows) is not alive.
-    """
-    if host != socket.gethostname():
-        return True
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except (ProcessLookupError, OverflowError, ValueError):
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-@dataclass(frozen=True)
-class Lease:
-    """A row of the ``leases`` table: who computes which cell, until when.
-
-    ``live`` says whether it still withholds its cell from other runners: unexpired,
-    and its process alive where this host can tell (:func:`_alive`).
-    """
-
-    key: str
-    holder: str
-    host: str
-    pid: int
-    expires: float
-    label: str | None
-    live: bool
 
 
 @dataclass(frozen=True)
@@ -468,12 +290,7 @@ class Store:
         self._db.execute("PRAGMA synchronous = NORMAL")
         self._db.execute("PRAGMA foreign_keys = ON")
         with self._transaction():
-            version = self._version()  # again, under the write lock
-            for step in range(version, STORE_VERSION):
-                MIGRATIONS[step](self._db)
-            if version < STORE_VERSION:
-                self._db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
-                self._db.execute(f"PRAGMA user_version = {STORE_VERSION}")
+            migrate(self._db, self._version())  # the version again, under the write lock
         self.version = STORE_VERSION
 
     def _version(self) -> int:
@@ -596,7 +413,7 @@ class Store:
     @_guarded("reading")
     def imports(self) -> list[tuple[int, str, str, str, int]]:
         """Every recorded import: ``(id, source, suite, imported_at, cells it wrote)``."""
-        if self.version < _IMPORTS_VERSION:
+        if self.version < IMPORTS_VERSION:
             return []
         return [(int(r[0]), r[1], r[2], r[3], int(r[4])) for r in self._db.execute(
             "SELECT i.id, i.source, i.suite, i.imported_at, COUNT(c.id) FROM imports AS i "
@@ -614,76 +431,42 @@ class Store:
         live: unexpired, and its process alive where this host can tell. A lease
         lapses ``ttl`` seconds after it was taken or last renewed (:meth:`renew`); one
         whose row claims more than :data:`LEASE_CAP_FACTOR` TTLs from now is cut to
-        that, here and for every later claimant. ``labels`` names the cells of
-        ``keys`` for ``lsbench store leases``.
+        that, here and for every later claimant, and a malformed row
+        (:func:`~lsbench.storage.leases.read_lease`) withholds nothing. ``labels``
+        names the cells of ``keys`` for ``lsbench store leases``.
         """
         self._writable()
-        now = time.time()
-        cap = now + LEASE_CAP_FACTOR * ttl
-        held: list[str] = []
         with self._transaction():
             done = set() if force else self._completed(keys)
-            for key in keys:
-                if key in done:
-                    continue
-                row = self._db.execute("SELECT holder, host, pid, expires FROM leases "
-                                       "WHERE key = ?", (key,)).fetchone()
-                if row is not None and row[0] != holder.name:
-                    if row[3] > cap:
-                        self._db.execute("UPDATE leases SET expires = ? WHERE key = ?",
-                                         (cap, key))
-                    if min(row[3], cap) > now and _alive(row[1], int(row[2])):
-                        continue
-                self._db.execute("INSERT OR REPLACE INTO leases (key, holder, host, pid, "
-                                 "expires, label) VALUES (?, ?, ?, ?, ?, ?)",
-                                 (key, holder.name, holder.host, holder.pid, now + ttl,
-                                  (labels or {}).get(key)))
-                held.append(key)
-        return held
+            return _leases.claim(self._db, keys, holder, ttl=ttl, done=done, labels=labels)
 
     @_guarded("reading leases")
     def leases(self, keys: Sequence[str] | None = None) -> list[Lease]:
-        """The leases (on ``keys``, or all of them), soonest to expire first."""
-        now = time.time()
-        if self.version < _LEASES_VERSION:
-            return []
-        label = "label" if self.version >= _IMPORTS_VERSION else "NULL"
-        rows = self._db.execute(f"SELECT key, holder, host, pid, expires, {label} FROM leases "
-                                "ORDER BY expires, key").fetchall()
-        wanted = set(keys) if keys is not None else None
-        return [Lease(r[0], r[1], r[2], int(r[3]), float(r[4]), r[5],
-                      float(r[4]) > now and _alive(r[2], int(r[3])))
-                for r in rows if wanted is None or r[0] in wanted]
+        """The leases (on ``keys``, or all of them), soonest to expire first; a row with
+        a value of the wrong type is read as a malformed lease (``Lease.problem``)."""
+        return _leases.read_leases(self._db, self.version, keys)
 
     @_guarded("clearing leases")
     def clear_stale_leases(self) -> list[Lease]:
-        """Drop every lease that is no longer live (expired, or its process gone);
-        returns the leases dropped."""
+        """Drop every lease that is no longer live (expired, its process gone, or
+        malformed); returns the leases dropped."""
         self._writable()
         with self._transaction():
-            stale = [lease for lease in self.leases() if not lease.live]
-            self._db.executemany("DELETE FROM leases WHERE key = ? AND holder = ?",
-                                 [(lease.key, lease.holder) for lease in stale])
-        return stale
+            return _leases.clear_stale(self._db, self.version)
 
     @_guarded("renewing leases")
     def renew(self, holder: Holder, *, ttl: float = 120.0) -> None:
         """Extend every lease of ``holder`` to ``ttl`` seconds from now."""
         self._writable()
         with self._transaction():
-            self._db.execute("UPDATE leases SET expires = ? WHERE holder = ?",
-                             (time.time() + ttl, holder.name))
+            _leases.renew(self._db, holder, ttl=ttl)
 
     @_guarded("releasing leases")
     def release(self, holder: Holder, keys: Sequence[str] | None = None) -> None:
         """Drop ``holder``'s leases (on ``keys``, or all of them)."""
         self._writable()
         with self._transaction():
-            if keys is None:
-                self._db.execute("DELETE FROM leases WHERE holder = ?", (holder.name,))
-            else:
-                self._db.executemany("DELETE FROM leases WHERE holder = ? AND key = ?",
-                                     [(holder.name, k) for k in keys])
+            _leases.release(self._db, holder, keys)
 
     # -- pruning -----------------------------------------------------------------
 
@@ -698,7 +481,7 @@ class Store:
         if selection.keep_suite is not None:
             where.append("c.suite = ?")
             params.append(selection.keep_suite)
-        imported = "c.import_id" if self.version >= _IMPORTS_VERSION else "NULL"
+        imported = "c.import_id" if self.version >= IMPORTS_VERSION else "NULL"
         if selection.import_id is not None:
             where.append(f"{imported} = ?")
             params.append(selection.import_id)
@@ -745,11 +528,11 @@ class Store:
             if dry_run or not chosen:
                 return chosen
             ids = [(c.id,) for c in chosen]
-            for name in _DELETE_TRIGGERS:
+            for name in DELETE_TRIGGERS:
                 self._db.execute(f"DROP TRIGGER IF EXISTS {name}")
             self._db.executemany("DELETE FROM records WHERE cell_id = ?", ids)
             self._db.executemany("DELETE FROM cells WHERE id = ?", ids)
-            for statement in _DELETE_TRIGGERS.values():
+            for statement in DELETE_TRIGGERS.values():
                 self._db.execute(statement)
             self._db.execute("INSERT INTO prunes (pruned_at, criteria, cells, records) "
                              "VALUES (?, ?, ?, ?)",
