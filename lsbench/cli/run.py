@@ -117,6 +117,8 @@ def _elsewhere_note(summary: RunSummary) -> str:
         parts.append(f"{summary.elsewhere} stored by another run")
     if summary.missing:
         parts.append(f"{len(summary.missing)} NOT STORED")
+    if summary.unstored:
+        parts.append(f"{len(summary.unstored)} NOT STORED (the store refused them)")
     return "".join(f", {part}" for part in parts)
 
 
@@ -170,6 +172,19 @@ def _missing_line(summary: RunSummary) -> str:
     more = f"; and {len(summary.missing) - 5} more" if len(summary.missing) > 5 else ""
     return (f"{len(summary.missing)} cells not stored: {shown}{more} (rerun to compute "
             "them; `lsbench store leases --clear` drops stale leases)")
+
+
+def _unstored_lines(summary: RunSummary, shown: int = 20) -> list[str]:
+    """A line per cell the store refused, with its own reason: the first ``shown`` of
+    them, then one line counting the rest by reason (a suite of a million cells on a
+    locked store says so in a few lines)."""
+    lines = [f"not stored: {cell.label()} (cell {cell.key}): {reason}; it runs again next "
+             "time" for cell, reason in summary.unstored[:shown]]
+    rest = Counter(reason for _, reason in summary.unstored[shown:])
+    if rest:
+        lines.append(f"not stored: {sum(rest.values())} more cells: " + "; ".join(
+            f"{count} {reason}" for reason, count in rest.most_common()))
+    return lines
 
 
 def _checkout(folder: Path) -> Path | None:
@@ -344,9 +359,8 @@ def _handle(args: argparse.Namespace) -> int:
               "store", file=sys.stderr)
     if summary.missing:
         print(terminal_escape(_missing_line(summary)), file=sys.stderr)
-    for cell, reason in summary.unstored:
-        print(terminal_escape(f"not stored: {cell.label()} (cell {cell.key}): {reason}; it "
-                              "runs again next time"), file=sys.stderr)
+    for line in _unstored_lines(summary):
+        print(terminal_escape(line), file=sys.stderr)
     if summary.lost is not None:
         print(terminal_escape(f"lsbench run: error: {summary.lost}"), file=sys.stderr)
     if fmt == "json":

@@ -63,6 +63,9 @@ LEASE_TTL_S = 120.0
 LEASE_TTL_ENV = "LSBENCH_LEASE_TTL_S"
 # A waiting run looks at the store at least this often for cells stored meanwhile.
 _MAX_POLL_S = 5.0
+# How long a run whose store failed waits for its lease renewals to end (the thread is
+# a daemon: one still waiting for the store's lock ends with the process).
+_ABANDON_JOIN_S = 0.5
 # Called with a group of cells just before it runs; returns those this runner may
 # compute (the others are done or being computed by another run).
 Claim = Callable[[Sequence["Cell"]], list["Cell"]]
@@ -185,7 +188,8 @@ class RunSummary:
     failures: list[tuple[Cell, str]] = field(default_factory=list)
     wall_time_s: float = 0.0
     by_cell: list[tuple[Cell, str, float]] = field(default_factory=list)
-    # Cells computed (or due) that the store refused, with the reason: they run again.
+    # Cells computed (or due) that the store refused, with the reason: they run again. The
+    # first refusal ends the run; the cells after it say "not run: ..." and its error.
     unstored: list[tuple[Cell, str]] = field(default_factory=list)
     # Cells another run computed and stored while this one waited for them.
     elsewhere: int = 0
@@ -216,8 +220,9 @@ class _Heartbeat:
     """Renews this runner's leases from a thread (with its own connection) while a
     long fit keeps the main loop waiting."""
 
-    def __init__(self, path: Path, holder: Holder, ttl: float) -> None:
-        self.path, self.holder, self.ttl = path, holder, ttl
+    def __init__(self, path: Path, holder: Holder, ttl: float,
+                 broken: Callable[[], bool] = lambda: False) -> None:
+        self.path, self.holder, self.ttl, self.broken = path, holder, ttl, broken
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._beat, name="lsbench-leases", daemon=True)
 
@@ -233,9 +238,11 @@ class _Heartbeat:
         self._thread.start()
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, kind: type[BaseException] | None, *exc: object) -> None:
         self._stop.set()
-        self._thread.join()
+        # A renewal may be waiting for a store another program locked: not for that.
+        failed = self.broken() or (kind is not None and issubclass(kind, StoreError))
+        self._thread.join(_ABANDON_JOIN_S if failed else None)
 
 
 class _Run:
@@ -251,9 +258,36 @@ class _Run:
         self.summary = RunSummary(total=len(cells))
         self.holder = Holder()
         self.refused: set[str] = set()  # keys the store refused (reported as unstored)
+        # The first error the store gave: from then on nothing is claimed or computed.
+        self.broken: StoreError | None = None
         self.withheld: list[Cell] = []  # cells other runs held at this round's claims
         self.since = store.last_cell_id()  # attempts after it were written during the run
         self._waiting_for = ""
+
+    def refuse(self, exc: StoreError) -> None:
+        """Note the store's first error, and say on the progress line that the run stops:
+        a store that refused one write (locked by another program, full, read-only) would
+        make every later claim and write wait its busy timeout and fail the same way."""
+        if self.broken is not None:
+            return
+        self.broken = exc
+        if self.on_wait is not None:
+            self.on_wait(f"the store refused a write ({exc}): no more cells are claimed or "
+                         "run, and the cells left are reported as not stored")
+
+    def unstored(self, cell: Cell, reason: str, wall: float = 0.0) -> None:
+        self.refused.add(cell.key)
+        self.summary.unstored.append((cell, reason))
+        self.report(cell, "unstored", wall)
+
+    def abandon(self, cells: Sequence[Cell], reason: str | None = None) -> None:
+        """Once the store has failed: report each of ``cells`` not yet settled as not
+        stored, with ``reason`` (by default, the store's first error)."""
+        reason = reason or f"not run: the store refused an earlier write ({self.broken})"
+        settled = {c.key for c, _, _ in self.summary.by_cell}
+        for cell in cells:
+            if cell.key not in settled:
+                self.unstored(cell, reason)
 
     def report(self, cell: Cell, status: str, wall: float = 0.0) -> None:
         self.summary.by_cell.append((cell, status, wall))
@@ -264,15 +298,16 @@ class _Run:
             self.on_done(cell, status)
 
     def claim(self, group: Sequence[Cell]) -> list[Cell]:
+        if self.broken is not None:
+            return []  # the cells are reported by :meth:`abandon`
         try:
             held = set(self.store.claim([c.key for c in group], self.holder, ttl=self.ttl,
                                         force=self.force,
                                         labels={c.key: c.label() for c in group}))
         except StoreError as exc:
+            self.refuse(exc)
             for cell in group:
-                self.refused.add(cell.key)
-                self.summary.unstored.append((cell, str(exc)))
-                self.report(cell, "unstored")
+                self.unstored(cell, f"not run: the store refused to lease it: {exc}")
             return []
         self.withheld += [c for c in group if c.key not in held]
         return [c for c in group if c.key in held]
@@ -387,10 +422,12 @@ def run_suite(
     store split its cells. Cells other runs hold are waited for once this run has no
     other work: each is run here once its holder's lease lapses, or taken as stored
     by the other run. ``force`` recomputes stored cells and first drops every stale
-    lease. A cell the store refuses is reported in :attr:`RunSummary.unstored` and
-    the run goes on; an executor that loses its workers ends the run with
-    :attr:`RunSummary.lost` set, and nothing is stored for the cells it did not
-    finish. Cells left neither stored nor in progress are in
+    lease. The store's first refusal (a write lock another program holds past the busy
+    timeout, a full disk) ends the run: nothing more is claimed or computed, ``on_wait``
+    is told so, and every cell not settled is in :attr:`RunSummary.unstored` with its
+    reason (the store's error, or ``"not run: ..."`` after it). An executor that loses
+    its workers ends the run with :attr:`RunSummary.lost` set, and nothing is stored for
+    the cells it did not finish. Cells left neither stored nor in progress are in
     :attr:`RunSummary.missing`.
     """
     start = time.perf_counter()
@@ -405,22 +442,24 @@ def run_suite(
         store.clear_stale_leases()
     chosen = executor or SequentialExecutor()
     try:
-        with _Heartbeat(store.path, run.holder, run.ttl):
+        with _Heartbeat(store.path, run.holder, run.ttl, lambda: run.broken is not None):
             _rounds(run, chosen, todo)
-            run.finish(todo)
+            if run.broken is None:
+                run.finish(todo)
+            else:  # the first refusal stopped the run: each cell left says why
+                run.abandon(todo)
     except InfrastructureError as exc:
         run.summary.lost = str(exc)
     except StoreError as exc:
         # The store broke while waiting or checking: the cells not settled are unstored.
-        settled = {c.key for c, _, _ in run.summary.by_cell}
-        for cell in todo:
-            if cell.key not in settled:
-                run.summary.unstored.append((cell, str(exc)))
-                run.report(cell, "unstored")
+        run.broken = run.broken or exc
+        run.abandon(todo, str(exc))
     finally:
-        # On a store error the leases lapse on their own once this process is gone.
-        with contextlib.suppress(StoreError):
-            store.release(run.holder)
+        # After a store error, releasing would wait the busy timeout once more to fail
+        # the same way: the leases lapse on their own once this process is gone.
+        if run.broken is None:
+            with contextlib.suppress(StoreError):
+                store.release(run.holder)
     run.summary.wall_time_s = time.perf_counter() - start
     return run.summary
 
@@ -428,26 +467,34 @@ def run_suite(
 def _rounds(run: _Run, executor: Executor, todo: list[Cell]) -> None:
     """Run ``todo`` on ``executor``, then, round after round, what other runs held."""
     pending = todo
-    while pending:
+    while pending and run.broken is None:
         run.withheld = []
         if "claim" in inspect.signature(executor.map).parameters:
             results = executor.map(run_cell, pending, claim=run.claim)
         else:  # an executor written before leases: claim its cells up front
             results = executor.map(run_cell, run.claim(pending))
-        for cell, records in results:
-            _store(cell, records, run.store, run.summary, run.report)
-        pending = run.wait(run.withheld) if run.withheld else []
+        try:
+            for cell, records in results:
+                _store(cell, records, run)
+                if run.broken is not None:
+                    break  # computing more would only lose it: the store refuses writes
+        finally:
+            # Closing the executor's iterator stops its workers (run_isolated kills them).
+            close = getattr(results, "close", None)
+            if close is not None:
+                close()
+        pending = run.wait(run.withheld) if run.withheld and run.broken is None else []
 
 
-def _store(cell: Cell, records: list[Record], store: Store, summary: RunSummary,
-           report: Callable[[Cell, str, float], None]) -> None:
+def _store(cell: Cell, records: list[Record], run: _Run) -> None:
+    summary = run.summary
     fit = records[0].provenance.fit_time_s or 0.0
     wall = records[0].provenance.wall_time_s - fit
     try:
-        store.write_cell(records)
+        run.store.write_cell(records)
     except StoreError as exc:
-        summary.unstored.append((cell, str(exc)))
-        report(cell, "unstored", wall)
+        run.refuse(exc)
+        run.unstored(cell, str(exc), wall)
         return
     summary.ran += 1
     if fit:
@@ -456,4 +503,4 @@ def _store(cell: Cell, records: list[Record], store: Store, summary: RunSummary,
     failure = next((r for r in records if isinstance(r, FailureRecord)), None)
     if failure is not None:
         summary.failures.append((cell, failure.reason))
-    report(cell, "failed" if failure is not None else "ok", wall)
+    run.report(cell, "failed" if failure is not None else "ok", wall)
