@@ -28,6 +28,7 @@ from lsbench.storage.records import Record, ResultsFile
 if TYPE_CHECKING:
     from lsbench.components import Declarations, SplitInfo
     from lsbench.render import Table
+    from lsbench.report.configuration import OptionInfo
     from lsbench.storage.exchange import Installed
 
 __all__ = ["COMMITTED", "Contribution", "community_table", "hardware", "publish_community",
@@ -142,10 +143,15 @@ def hardware(records: Sequence[Record]) -> str:
 
 
 def community_table(committed: Sequence[Record], contributions: Sequence[Contribution],
-                    declarations: Declarations) -> Table:
+                    declarations: Declarations, *,
+                    approximators: Mapping[str, OptionInfo] | None = None) -> Table:
     """The community board: the committed rows and every contribution's, with who and
-    where, their columns the accuracy and cost headline columns ``declarations`` declare."""
+    where, their columns the accuracy and cost headline columns ``declarations`` declare.
+    ``approximators`` (:func:`lsbench.report.configuration.option_info` of the registry)
+    marks a row that set options away from its approximator's defaults as the other
+    boards do (``fno (non-default: epochs=8)``); without it no row is marked."""
     from lsbench.render import Field, Table
+    from lsbench.report.configuration import marked
     from lsbench.report.format import display_name, format_value
     from lsbench.report.leaderboard import board_rows, headline_columns, headline_rows, row_title
 
@@ -162,15 +168,17 @@ def community_table(committed: Sequence[Record], contributions: Sequence[Contrib
         *[Field(c.metric, c.title, True) for c in columns], Field("status", "status")])
     for who, suite, records in sorted(sources, key=lambda s: (s[1], s[0] != COMMITTED, s[0])):
         machine = hardware(records)
-        for e in headline_rows(board_rows(records, declarations), suite, declarations):
-            name = display_name(row_title(e), e.reference)
+        rows = board_rows(records, declarations, approximators=approximators)
+        for e in headline_rows(rows, suite, declarations):
+            name = display_name(marked(row_title(e), e.changed), e.reference)
             status = "ok" if not e.failed else "failed: " + ", ".join(e.failed)
             table.add([suite, name, e.kind, who, machine,
                        *[format_value(e.values.get(c.title), c.style) for c in columns],
                        status],
                       {"suite": suite, "approximator": e.approximator,
                        "label": e.label or e.approximator, "kind": e.kind,
-                       "reference": e.reference, "who": who, "hardware": machine,
+                       "reference": e.reference, "changed": dict(e.changed),
+                       "who": who, "hardware": machine,
                        **{c.title: e.values.get(c.title) for c in columns},
                        "status": status})
     return table
@@ -198,13 +206,16 @@ def _folder_text(source: Path) -> str:
 
 def publish_community(committed: Sequence[Record], contributions: Sequence[Contribution],
                       folder: Path, declarations: Declarations, *,
-                      source: Path = Path("leaderboards/contributed")) -> list[Path]:
+                      source: Path = Path("leaderboards/contributed"),
+                      approximators: Mapping[str, OptionInfo] | None = None) -> list[Path]:
     """Write ``folder/README.md`` and ``folder/board.json``; returns them. The README
-    names ``source``, the folder the contributions were read from, as it was given."""
+    names ``source``, the folder the contributions were read from, as it was given;
+    ``approximators`` marks the rows' non-default options (:func:`community_table`)."""
     from lsbench.atomic import write_atomic
     from lsbench.render import render_md, render_tables
 
-    table = community_table(committed, contributions, declarations)
+    table = community_table(committed, contributions, declarations,
+                            approximators=approximators)
     readme, board = folder / "README.md", folder / "board.json"
     intro = _INTRO.replace("{folder}", _folder_text(source))
     write_atomic(readme, intro + render_md(table, heading_level=2))

@@ -24,16 +24,19 @@ to its declared metrics) by the figures that label a metric.
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from lsbench.components import Declarations
 from lsbench.report.format import metric_label, metric_spec, unit_suffix
 from lsbench.storage.records import MetricRecord, Record
+
+if TYPE_CHECKING:
+    from lsbench.report.configuration import OptionInfo
 
 __all__ = [
     "DELTA_METRIC",
@@ -378,12 +381,29 @@ def lipschitz_figure(records: Sequence[Record], path: Path) -> bool:
     return True
 
 
-def rank_figure(records: Sequence[Record], path: Path, declarations: Declarations) -> bool:
-    """Rank intervals per task: a bar from each contestant's best to worst rank; bars
-    that overlap are not separated by the paired tests (Holm, α = 0.05)."""
-    from lsbench.report.leaderboard import board_rows, ranking_test, row_title
+def _rank_label(row: Any) -> str:
+    """A row's name on the rank figure: as the boards write it, the options it set away
+    from the defaults (``non-default: epochs=8``) on lines of their own below the name."""
+    import textwrap
 
-    rows = [r for r in board_rows(records, declarations) if r.rank_test]
+    from lsbench.report.configuration import changed_note
+    from lsbench.report.leaderboard import row_title
+
+    title = row_title(row)
+    note = changed_note(title, row.changed)
+    return f"{title}\n" + textwrap.fill(f"({note})", 30) if note else title
+
+
+def rank_figure(records: Sequence[Record], path: Path, declarations: Declarations, *,
+                approximators: Mapping[str, OptionInfo] | None = None) -> bool:
+    """Rank intervals per task: a bar from each contestant's best to worst rank; bars
+    that overlap are not separated by the paired tests (Holm, α = 0.05). ``approximators``
+    (:func:`lsbench.report.configuration.option_info` of the registry) marks a row's
+    non-default options beside its name, as the boards do."""
+    from lsbench.report.leaderboard import board_rows, ranking_test
+
+    rows = [r for r in board_rows(records, declarations, approximators=approximators)
+            if r.rank_test]
     tests = {t: ranking_test([r for r in rows if r.task == t], t, declarations)
              for t in {r.task for r in rows}}
     tasks = sorted(t for t, spec in tests.items() if spec is not None)
@@ -391,8 +411,13 @@ def rank_figure(records: Sequence[Record], path: Path, declarations: Declaration
     if not tasks:
         return False
     colors = _colors(records)
-    height = max(2.0, 0.32 * max(sum(r.task == t for r in rows) for t in tasks) + 1.0)
-    with _figure(path, 1, len(tasks), size=(4.2 * len(tasks), height)) as (_, axes):
+    names = {id(r): _rank_label(r) for r in rows}
+    # Room for the names: a row per line of each, the axes widened for the longest line.
+    lines = max(sum(names[id(r)].count("\n") + 1 for r in rows if r.task == t) for t in tasks)
+    longest = max(len(line) for name in names.values() for line in name.splitlines())
+    height = max(2.0, 0.32 * lines + 1.0)
+    width = 4.2 + 0.07 * max(0, longest - 20)
+    with _figure(path, 1, len(tasks), size=(width * len(tasks), height)) as (_, axes):
         for ax, task in zip(axes[0], tasks, strict=True):
             group = [r for r in rows if r.task == task]
             count = len(group)
@@ -403,7 +428,7 @@ def rank_figure(records: Sequence[Record], path: Path, declarations: Declaration
                 color = colors.get(row.label or row.approximator, "grey")
                 ax.plot([lo - 0.2, hi + 0.2], [y, y], color=color, linewidth=6,
                         solid_capstyle="butt")
-            labels = [row_title(r) for r in reversed(group)]
+            labels = [names[id(r)] for r in reversed(group)]
             ax.set_yticks(range(count), labels)
             for tick in ax.get_yticklabels():
                 tick.set_parse_math(False)

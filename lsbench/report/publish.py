@@ -304,7 +304,10 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path,
     figures: list[str] = []
     for name, (_, draw) in sorted(FIGURES.items()):
         path = folder / name
-        if draw(ordered, path, declarations):
+        # The rank figure names its rows as the boards do, the non-default mark included.
+        drawn = (plots.rank_figure(ordered, path, declarations, approximators=approximators)
+                 if draw is plots.rank_figure else draw(ordered, path, declarations))
+        if drawn:
             figures.append(name)
             written.append(path)
         elif path.exists():
@@ -424,7 +427,8 @@ def publish(store: Store, out: Path, *, registry: Registry,
         chosen = suites if suites is not None else store.suites()
         committed = [r for suite in chosen for r in store.records(suite=suite)]
         written += publish_community(committed, contributions, out / "community",
-                                     declarations, source=contributed)
+                                     declarations, source=contributed,
+                                     approximators=approximators)
     return written
 
 

@@ -221,3 +221,33 @@ def test_list_options_shows_the_registered_presets() -> None:
     # A numeric approximator has no presets.
     code, out = cli("list", "--options", "newton", "--format", "md")
     assert code == 0 and "budget presets" not in out
+
+
+def test_the_community_board_and_the_rank_figure_mark_the_row(
+        ran: dict[str, Any], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from matplotlib.axes import Axes
+
+    ticks: list[str] = []
+    set_yticks = Axes.set_yticks
+
+    def recorded(self: Axes, ticks_at: Any, labels: Any = None, **kwargs: Any) -> Any:
+        ticks.extend(str(label) for label in labels or ())
+        return set_yticks(self, ticks_at, labels, **kwargs)
+
+    monkeypatch.setattr(Axes, "set_yticks", recorded)
+    contributed = tmp_path / "contributed"
+    contributed.mkdir()
+    out = tmp_path / "out"
+    code, _ = cli("publish", "--store", str(ran["a"]["store"]), "--out", str(out),
+                  "--suite-file", str(ran["a"]["suite"]), "--contributed", str(contributed))
+    assert code == 0
+    community = (out / "community" / "README.md").read_text(encoding="utf-8")
+    assert lines_with(community, "| fno (non-default: epochs=8"), community
+    assert lines_with(community, "| newton (reference) |"), community
+    board = (out / "community" / "board.json").read_text(encoding="utf-8")
+    [fno] = [r for r in json.loads(board) if r["approximator"] == "fno"]
+    assert fno["changed"]["epochs"] == 8
+    # The rank figure's row names, as drawn (the mark on lines of its own).
+    assert (out / "eight" / "rank_groups.png").exists()
+    [fno_tick] = [" ".join(t.split()) for t in ticks if t.startswith("fno")]
+    assert fno_tick.startswith("fno (non-default: epochs=8"), ticks
