@@ -45,7 +45,7 @@ class DeepONetOptions(LearnedOptions):
     sensors: int = Field(default=64, ge=2, description=(
         "equispaced ages on [0, A] at which the branch reads k and μ"))
     hidden: int = Field(default=128, gt=0, description="units of each hidden layer of the branch")
-    depth: int = Field(default=3, gt=0, description="hidden layers of the branch MLP")
+    depth: int = Field(default=3, gt=0, le=64, description="hidden layers of the branch MLP")
     trunk_hidden: int = Field(default=64, gt=0, description="hidden units of the trunk MLP")
     basis: int = Field(default=64, gt=0, description=(
         "branch coefficients and trunk basis functions"))

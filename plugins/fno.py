@@ -45,7 +45,7 @@ class FNOOptions(LearnedOptions):
     lr: float = Field(default=4e-3, gt=0, description=LearnedOptions.model_fields["lr"].description)
     width: int = Field(default=64, gt=0, description="channels of the Fourier layers")
     modes: int = Field(default=16, gt=0, description="Fourier modes each layer keeps")
-    layers: int = Field(default=4, gt=0, description="Fourier layers")
+    layers: int = Field(default=4, gt=0, le=64, description="Fourier layers")
     head: int = Field(default=128, gt=0, description="hidden units of the MLP head")
     channels: Literal["paper", "laplace"] = Field(default="paper", description=(
         "input channels: paper (μ, k, a / A), or laplace (those, the log-survival and "

@@ -50,7 +50,7 @@ class LaplaceMLPOptions(LearnedOptions):
     zeta_min: float = Field(default=-1.0, description="the first query point ζ_1 (1/time)")
     zeta_max: float = Field(default=4.0, description="the last query point ζ_Q (1/time)")
     hidden: int = Field(default=128, gt=0, description="hidden units of the MLP")
-    depth: int = Field(default=3, gt=0, description="layers of the MLP")
+    depth: int = Field(default=3, gt=0, le=64, description="layers of the MLP")
     offset: Literal["none", "quadratic"] = Field(default="none", description=(
         "none: the MLP inverts the features; quadratic: it corrects the zero of the "
         "parabola through ln F at the three query points around its crossing"))

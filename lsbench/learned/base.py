@@ -411,22 +411,64 @@ class TorchApproximator(Approximator):
         return obj
 
 
+class _TooBig(Exception):
+    """The network the options describe registers more tensors than its weights could fit."""
+
+
+# A network whose options make it register more than this many parameters, buffers and
+# submodules per stored tensor (plus a few) cannot be the one its weights came from.
+_REGISTRATIONS_PER_TENSOR = 4
+_REGISTRATIONS_SLACK = 64
+
+
 def _check_shapes(obj: TorchApproximator, grid: AgeGrid, tensors: Mapping[str, Any],
                   directory: str | Path) -> None:
     """Refuse a checkpoint whose options describe another network than its weights hold,
     before that network is allocated: the options are the manifest's, which can be edited
-    (``hidden: 100000`` would allocate tens of GB). The network is built on torch's
-    ``meta`` device, which records shapes and allocates nothing."""
+    (``hidden: 100000`` would allocate tens of GB). The options were checked against their
+    schema's bounds already (``Options.model_validate``); the network is built on torch's
+    ``meta`` device, which records shapes and allocates nothing, and the build is stopped
+    as soon as it registers more parameters, buffers and submodules than
+    :data:`_REGISTRATIONS_PER_TENSOR` per stored tensor: ``depth: 5000000`` would
+    otherwise build five million layers' objects (gigabytes, minutes) to learn that they
+    do not fit."""
+    import threading
+
     import torch
+    from torch.nn.modules import module as torch_module
 
     from lsbench.learned.model import NormalisedModel
 
+    limit = _REGISTRATIONS_PER_TENSOR * len(tensors) + _REGISTRATIONS_SLACK
+    count = 0
+    builder = threading.get_ident()  # the hooks are global: count this thread's only
+
+    def counted(*_: object) -> None:
+        nonlocal count
+        if threading.get_ident() != builder:
+            return
+        count += 1
+        if count > limit:
+            raise _TooBig
+
+    hooks = [torch_module.register_module_parameter_registration_hook(counted),
+             torch_module.register_module_buffer_registration_hook(counted),
+             torch_module.register_module_module_registration_hook(counted)]
     try:
         with torch.device("meta"):
             shapes = {name: tuple(value.shape) for name, value in NormalisedModel(
                 obj._make_core(grid, None), None).state_dict().items()}
+    except _TooBig:
+        raise InputError(f"checkpoint {directory} does not fit {obj.name}'s network with its "
+                         f"recorded options: they describe a network of more than {limit} "
+                         f"parameters, buffers and layers, its weights hold {len(tensors)} "
+                         f"tensors (options {_sizes(obj)})", argument="directory",
+                         value=str(directory)) from None
     except Exception:  # a core that cannot be built on meta is loaded as it was
         return
+    finally:
+        for hook in hooks:
+            hook.remove()
     stored = {name: tuple(value.shape) for name, value in tensors.items()}
     for name in sorted(shapes.keys() | stored.keys()):
         if shapes.get(name) != stored.get(name):
@@ -434,6 +476,15 @@ def _check_shapes(obj: TorchApproximator, grid: AgeGrid, tensors: Mapping[str, A
                              f"its recorded options: {name} is {stored.get(name)} in the "
                              f"weights, {shapes.get(name)} by the options",
                              argument="directory", value=str(directory), where=name)
+
+
+def _sizes(obj: TorchApproximator) -> str:
+    """The whole-number options of ``obj`` set away from their defaults (the sizes a
+    network is built from), for a message: ``depth=5000000``."""
+    fields = type(obj.options).model_fields
+    return ", ".join(f"{k}={v}" for k, v in sorted(obj.options.model_dump().items())
+                     if isinstance(v, int) and not isinstance(v, bool) and k in fields
+                     and fields[k].default != v) or "as their defaults"
 
 
 def _check_set(data: LabelledSet, argument: str) -> AgeGrid:

@@ -71,3 +71,59 @@ def test_a_manifest_naming_a_bigger_network_is_refused_before_it_is_built(
                                          r"recorded options"):
         LaplaceMLP.load(tmp_path / "ck")
     assert devices == ["meta"]
+
+
+def _forged(tmp_path: Path, **options: Any) -> Path:
+    """A small fitted laplace-mlp checkpoint whose manifest is edited to ``options``."""
+    from lsbench_plugins.laplace_mlp import LaplaceMLP
+
+    from lsbench.learned.checkpoints import MANIFEST
+    from lsbench.testing import tiny_labelled_set
+
+    LaplaceMLP(budget="test", queries=4, hidden=8, depth=1).fit(
+        tiny_labelled_set(size=16, n=41)).save(tmp_path / "ck")
+    manifest = json.loads((tmp_path / "ck" / MANIFEST).read_text())
+    manifest["options"].update(options)
+    (tmp_path / "ck" / MANIFEST).write_text(json.dumps(manifest))
+    return tmp_path / "ck"
+
+
+def test_a_manifest_past_an_options_bound_is_refused_by_the_bound(tmp_path: Path) -> None:
+    import time
+
+    from lsbench_plugins.laplace_mlp import LaplaceMLP
+
+    directory = _forged(tmp_path, depth=5_000_000)
+    start = time.monotonic()
+    with pytest.raises(InputError, match=r"has invalid options: depth: Input should be less "
+                                         r"than or equal to 64"):
+        LaplaceMLP.load(directory)
+    assert time.monotonic() - start < 5
+
+
+def test_a_deep_network_an_unbounded_option_describes_is_stopped_while_it_is_built(
+        tmp_path: Path) -> None:
+    """A plugin whose options set no bound: the shape check stops the build on the meta
+    device once it registers more than its weights could fit, in well under a second
+    per thousand stored tensors (five million layers took 130 s and 4 GB before)."""
+    import time
+
+    from lsbench_plugins.laplace_mlp import LaplaceMLP, LaplaceMLPOptions
+    from pydantic import Field
+
+    class Unbounded(LaplaceMLPOptions):
+        depth: int = Field(default=3, gt=0)
+
+    class Deep(LaplaceMLP):
+        Options = Unbounded
+
+    directory = _forged(tmp_path, depth=5_000_000)
+    start = time.monotonic()
+    with pytest.raises(InputError, match=r"does not fit laplace-mlp's network with its "
+                                         r"recorded options: they describe a network of more "
+                                         r"than \d+ parameters.*depth=5000000"):
+        Deep.load(directory)
+    assert time.monotonic() - start < 5
+    # Within the limit, a network that fits its weights still loads.
+    (tmp_path / "ok").mkdir()
+    assert Deep.load(_forged(tmp_path / "ok")).options.depth == 1
