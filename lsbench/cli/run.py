@@ -79,9 +79,9 @@ def register(subparsers: Any) -> None:
                         help="address-space limit (RLIMIT_AS) of each worker process, in "
                         "MiB or with a unit: 512, 512M, 2G, 1.5GiB; a cell whose allocation "
                         "fails past it is recorded as failed, saying so, and the others go "
-                        "on; virtual, not resident, memory: leave room for the libraries' "
-                        "reservations (a worker with NumPy and PyTorch needs a few GiB) "
-                        "[default: no limit]")
+                        "on; virtual, not resident, memory: a worker maps about 0.6 GiB "
+                        "once NumPy and lsbench are loaded, 1 GiB training a small PyTorch "
+                        "network, and more with each thread [default: no limit]")
     parser.add_argument("--executor", choices=("local", "dask"), default="local",
                         help="local: worker processes on this machine (--workers of them; "
                              "--in-process for none); dask: a Dask distributed cluster")
