@@ -106,10 +106,19 @@ def _configurations_table(a: list[Any], b: list[Any], a_name: str, b_name: str,
     in A and in B: what the verdicts compare. ``pairs`` (A's label, B's label) for two
     configurations of one store; else every label of A or B, matched by label."""
     from lsbench.render import Field, Table
-    from lsbench.report.configuration import describe, option_info, record_configurations
+    from lsbench.report.configuration import (
+        DERIVED_MARK,
+        DERIVED_NOTE,
+        describe,
+        option_info,
+        record_configurations,
+        record_derived,
+    )
 
     info = option_info(registry)
     in_a, in_b = record_configurations(a, info), record_configurations(b, info)
+    # Records made before they kept the options in force: derived from today's budgets.
+    derived_a, derived_b = record_derived(a, info), record_derived(b, info)
     table = Table(title=f"options in force: A = {a_name}, B = {b_name}", fields=[
         Field("approximator", "approximator"), Field("a", "A"), Field("b", "B")],
         note="The options each configuration ran with, its training budget applied "
@@ -118,10 +127,15 @@ def _configurations_table(a: list[Any], b: list[Any], a_name: str, b_name: str,
         options_a = in_a[label_a][0] if label_a in in_a else None
         options_b = in_b[label_b][0] if label_b in in_b else None
         name = label_a if label_a == label_b else f"{label_a} vs {label_b}"
+        mark_a = DERIVED_MARK if label_a in derived_a else ""
+        mark_b = DERIVED_MARK if label_b in derived_b else ""
         shown_b = ("same as A" if options_b is not None and options_b == options_a
-                   else "–" if options_b is None else describe(options_b))
-        table.add([name, "–" if options_a is None else describe(options_a), shown_b],
-                  {"label": name, "a": options_a, "b": options_b})
+                   and mark_a == mark_b
+                   else "–" if options_b is None else describe(options_b) + mark_b)
+        table.add([name, "–" if options_a is None else describe(options_a) + mark_a,
+                   shown_b], {"label": name, "a": options_a, "b": options_b})
+    if derived_a or derived_b:
+        table.note = f"{table.note} {DERIVED_NOTE}"
     return table
 
 

@@ -24,7 +24,7 @@ from lsbench.errors import (
 from lsbench.execution.fitting import FIT_CACHE
 from lsbench.execution.isolation import Lost
 from lsbench.execution.limits import describe_memory, out_of_memory
-from lsbench.execution.plan import Cell, key_inputs
+from lsbench.execution.plan import Cell
 from lsbench.extras import describe_missing
 from lsbench.plugins import registry_for
 from lsbench.storage.bounds import MAX_SERIES_POINTS, series_points
@@ -60,7 +60,8 @@ def _provenance(cell: Cell, started: datetime, wall: float,
                 fit_reused: bool = False) -> Provenance:
     return Provenance(environment=environment(),
                       plugin=providing_distribution(cell.factory.__module__),
-                      options=cell.options, key_inputs=key_inputs(cell.approximator, cell.task),
+                      options=cell.options, key_inputs=cell.key_inputs(),
+                      options_in_force=cell.options_in_force(),
                       timestamp=started, wall_time_s=wall, fit_time_s=fit_time_s,
                       checkpoint=checkpoint, fit_reused=fit_reused)
 

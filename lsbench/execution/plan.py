@@ -28,6 +28,7 @@ from lsbench.approximator import (
 from lsbench.data.splits import dataset_hash
 from lsbench.errors import InputError, validation_problem
 from lsbench.execution.split_workers import plugin_splits, suite_data_hash
+from lsbench.learned.in_force import options_in_force, resolved_budget
 from lsbench.plugins import Registry
 from lsbench.storage.labels import configuration, describe_configuration
 from lsbench.storage.provenance import stable_hash
@@ -88,6 +89,10 @@ class Cell:
     # The registry itself, in the process that expanded the suite; another process
     # rebuilds it from registry_config (it is not pickled: see __getstate__).
     registry: Registry | None = field(default=None, repr=False, compare=False)
+    # The training budget the cell runs with, resolved from its approximator's presets
+    # when the suite was expanded (None: an approximator without budgets): in its key
+    # and provenance (see key_inputs).
+    budget: dict[str, Any] | None = None
 
     def __getstate__(self) -> dict[str, Any]:
         return {**self.__dict__, "registry": None}
@@ -98,6 +103,16 @@ class Cell:
 
     def label(self) -> str:
         return f"{self.info.row_name} · {self.info.task} · seed {self.seed}"
+
+    def key_inputs(self) -> dict[str, Any]:
+        """What the cell's ``options_hash`` covers besides its options (:func:`key_inputs`),
+        as its records' provenance keeps them."""
+        return key_inputs(self.approximator, self.task, self.budget)
+
+    def options_in_force(self) -> dict[str, Any] | None:
+        """The options the cell runs with, its budget applied (the seed aside), as its
+        records' provenance keeps them; ``None`` for an approximator without budgets."""
+        return None if self.budget is None else options_in_force(self.options, self.budget)
 
 
 def group_cells(cells: Sequence[Cell]) -> list[list[Cell]]:
@@ -368,11 +383,16 @@ def expand(
         # A numeric approximator is deterministic: one seed per suite, not one per seed.
         for seed in _seeds_of(spec, cls, chosen_seeds):
             options = effective_options(cls, spec, suite, seed)
+            # The budget preset's numbers are code, not options: resolved now, they enter
+            # the cell's key and configuration hash, so that a preset resized since a
+            # store's cells ran recomputes them instead of serving the old ones as cached,
+            # and a board keeps the two apart.
+            budget = resolved_budget(cls, options)
             for task in task_specs:
+                inputs = key_inputs(spec, task, budget)
                 configuration = {
                     "options": {k: v for k, v in options.items() if k != "seed"},
-                    **spec.key_inputs(),
-                    "task": task.model_dump(mode="json"),
+                    **inputs,
                     "versions": [str(cls.version), task_classes[task.name].version],
                     "data": data_hash}
                 info = CellInfo(
@@ -380,7 +400,7 @@ def expand(
                     task_version=task_classes[task.name].version,
                     approximator=cls.name, approximator_version=str(cls.version),
                     approximator_kind=cls.kind,
-                    options_hash=options_hash(options, key_inputs(spec, task)),
+                    options_hash=options_hash(options, inputs),
                     dataset_hash=data_hash, seed=seed,
                     reference=id(spec) in references,
                     config_hash=stable_hash(configuration),
@@ -390,7 +410,7 @@ def expand(
                                   task=task, task_class=task_classes[task.name], seed=seed,
                                   info=info, registry_config=registry.config, cache=cache,
                                   checkpoint_dir=checkpoint_dir, splits=splits,
-                                  registry=registry))
+                                  registry=registry, budget=budget))
     return cells
 
 
@@ -405,9 +425,22 @@ def _select(specs: Iterable[TaskSpec], names: Sequence[str] | None, what: str) -
     return [available[n] for n in names]
 
 
-def key_inputs(spec: ApproximatorSpec, task: TaskSpec) -> dict[str, Any]:
+def key_inputs(spec: ApproximatorSpec, task: TaskSpec,
+               budget: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """What a cell's ``options_hash`` covers besides the options: ``fit``, ``max_cases``,
-    the training data when a configuration chooses its own, the task spec."""
-    return {**spec.key_inputs(), "task": task.model_dump(mode="json")}
+    the training data when a configuration chooses its own, the task spec, and the
+    training budget ``budget`` (:func:`lsbench.learned.in_force.resolved_budget`) of an
+    approximator with budget presets.
+
+    The budget is here because a learned approximator's stored options name its preset
+    (``budget="quick"``) but leave the preset's epochs, batch size, ... unset, and those
+    numbers are code that changes: without them the key of a cell trained at 50 epochs
+    would be the key of the same cell at 16, and a store would serve the first as the
+    second's, cached. Absent (None) for other approximators, so their keys are the ones
+    they had before (record schema 5)."""
+    inputs = {**spec.key_inputs(), "task": task.model_dump(mode="json")}
+    if budget is not None:
+        inputs["budget"] = dict(budget)
+    return inputs
 
 

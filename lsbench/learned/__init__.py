@@ -1,6 +1,8 @@
 """The learned approximators' shared machinery, and the core's only torch imports.
 
 - :mod:`lsbench.learned.budgets`: training budgets (torch-free: the CLI reads them);
+- :mod:`lsbench.learned.in_force`: the budget and the options a cell runs with
+  (torch-free: the runner keys cells by them, the boards show them);
 - :mod:`lsbench.learned.json_state`: :class:`JsonStateMixin`, save and load through one
   JSON file for a model whose state is a small dict (torch-free: numpy-only plugins use it);
 - :mod:`lsbench.learned.base`: :class:`TorchApproximator` and :class:`LearnedOptions`

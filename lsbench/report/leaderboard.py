@@ -48,7 +48,7 @@ from pydantic import BaseModel, ConfigDict, PrivateAttr
 from lsbench.components import Declarations, MetricSpec
 from lsbench.errors import InputError
 from lsbench.report import stats
-from lsbench.report.configuration import OptionInfo, configured
+from lsbench.report.configuration import OptionInfo, configured, derived
 from lsbench.storage.labels import label_clash
 from lsbench.storage.provenance import stable_hash
 from lsbench.storage.records import SPEC_IDENTITY_SCHEMA, FailureRecord, MetricRecord, Record
@@ -196,11 +196,21 @@ class BoardRow(BaseModel):
     # Columns whose per-case values are all NaN: shown as "no finite values", nothing
     # recomputed from them. Private, so the row's fields and JSON keep their shape.
     _no_finite: tuple[str, ...] = PrivateAttr(default=())
+    # Whether ``configuration`` is derived from the training budgets installed now, its
+    # records predating those that keep the options in force (configuration.derived).
+    _derived: bool = PrivateAttr(default=False)
 
     @property
     def no_finite(self) -> tuple[str, ...]:
         """The columns whose per-case values hold no finite value (every case NaN)."""
         return self._no_finite
+
+    @property
+    def derived(self) -> bool:
+        """Whether the row's options in force are derived from the budget presets
+        installed now, not read from its records
+        (:func:`lsbench.report.configuration.derived`): they may not be what ran."""
+        return self._derived
 
 
 class _Named(Protocol):
@@ -625,11 +635,14 @@ def board_rows(records: Iterable[Record], declarations: Declarations, *,
                        if k not in _SEED_FREE}
             row = row.model_copy(update={"label": names[config_key], "options": options})
             if approximators is not None:
+                provenance = entries[0].provenance
                 configuration, changed = configured(
-                    row.approximator, entries[0].provenance.options, approximators,
-                    entries[0].provenance.key_inputs)
+                    row.approximator, provenance.options, approximators,
+                    provenance.key_inputs, provenance.options_in_force)
                 row = row.model_copy(update={"configuration": configuration,
                                              "changed": changed})
+                row._derived = derived(row.approximator, provenance.options_in_force,
+                                       approximators)
             by_board[board_key].append((row, evidence))
     rows: list[BoardRow] = []
     for (_, task_name), group in sorted(by_board.items()):

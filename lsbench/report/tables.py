@@ -22,7 +22,7 @@ from typing import Any
 
 from lsbench.render import Field, RowMarks, Table
 from lsbench.report.captions import Notes, table_captions
-from lsbench.report.configuration import describe, marked
+from lsbench.report.configuration import DERIVED_MARK, DERIVED_NOTE, describe, marked
 from lsbench.report.format import (
     display_name,
     format_cell,
@@ -247,9 +247,14 @@ def configuration_table(rows: Sequence[BoardRow], title: str = "configurations")
             continue
         seen.add(key)
         options = row.configuration or row.options
+        # A row whose records predate the options in force says its budget is today's.
+        mark = DERIVED_MARK if row.derived else ""
         table.add([row.suite, display_name(row_title(row), row.reference),
-                   describe(row.changed) or "–", describe(options) or "–"],
+                   describe(row.changed) or "–", (describe(options) or "–") + mark],
                   {"suite": row.suite, "approximator": row.approximator,
                    "label": row.label or row.approximator, "reference": row.reference,
-                   "changed": dict(row.changed), "options": dict(options)})
+                   "changed": dict(row.changed), "options": dict(options),
+                   "options_derived": row.derived})
+    if any(row.derived for row in rows):
+        table.note = f"{table.note} {DERIVED_NOTE}"
     return table

@@ -18,7 +18,12 @@ the end, and a metric whose per-case values are all NaN has nothing to be comput
 from. Series (curves) are bounded in length (:data:`MAX_SERIES_POINTS`, the cap the
 runner applies when it records them) and magnitude, an ECDF's fractions lie in [0, 1],
 a per-case seed is one a suite can have, and a wall time is at most
-:data:`MAX_WALL_TIME_S`.
+:data:`MAX_WALL_TIME_S`. A training budget in a cell's key inputs (record schema 5)
+holds at most :data:`MAX_BUDGET_FIELDS` numbers, each finite and at most
+:data:`MAX_BUDGET_VALUE` in magnitude (or null), and the options in force a record
+shows are exactly its options with that budget applied
+(:func:`lsbench.learned.in_force.options_in_force`): a file cannot show epochs its cell
+did not run with.
 """
 
 from __future__ import annotations
@@ -36,11 +41,12 @@ from lsbench.components import (
     MetricSpec,
     metric_tolerance,
 )
+from lsbench.learned.in_force import options_in_force
 from lsbench.storage.records import MetricRecord, Record
 from lsbench.suites import MAX_SEED
 
-__all__ = ["MAX_MAGNITUDE", "MAX_SERIES_POINTS", "MAX_WALL_TIME_S", "Problem", "series_points",
-           "verify_values"]
+__all__ = ["MAX_BUDGET_FIELDS", "MAX_BUDGET_VALUE", "MAX_MAGNITUDE", "MAX_SERIES_POINTS",
+           "MAX_WALL_TIME_S", "Problem", "series_points", "verify_values"]
 
 # (record index, field, message): the caller words the refusal.
 Problem: TypeAlias = tuple[int, str, str]
@@ -68,6 +74,10 @@ _PASSED = "passed"
 MAX_SERIES_POINTS = 100_000
 # A cell's wall time: 115 days, far beyond any run, far below what overflows a sum.
 MAX_WALL_TIME_S = 1e7
+# A training budget's numbers (epochs, batch size, ...): TrainBudget has five besides the
+# training size; a billion epochs is no budget, and a board shows the number as given.
+MAX_BUDGET_FIELDS = 32
+MAX_BUDGET_VALUE = 1e9
 # Series whose values are fractions of cases (an ECDF's).
 _FRACTION_SERIES = frozenset({"fraction"})
 
@@ -156,6 +166,28 @@ def _provenance_problem(record: Record) -> tuple[str, str] | None:
     if p.fit_time_s is not None and not p.fit_time_s <= p.wall_time_s:
         return "provenance.fit_time_s", (f"{p.fit_time_s!r} s, more than the cell's wall "
                                          f"time {p.wall_time_s!r} s that includes it")
+    budget = (p.key_inputs or {}).get("budget")
+    if budget is not None and (why := _budget_problem(budget)) is not None:
+        return "provenance.key_inputs.budget", why
+    if p.options_in_force is not None and p.options_in_force != options_in_force(
+            p.options, budget if isinstance(budget, dict) else None):
+        return "provenance.options_in_force", ("not the record's options with the training "
+                                               "budget of its key inputs applied")
+    return None
+
+
+def _budget_problem(budget: object) -> str | None:
+    """Why ``budget`` (a cell's ``key_inputs.budget``) cannot be a training budget."""
+    if not isinstance(budget, dict):
+        return f"is a {type(budget).__name__}, not an object of a budget's numbers"
+    if len(budget) > MAX_BUDGET_FIELDS:
+        return f"{len(budget)} fields, more than a budget has ({MAX_BUDGET_FIELDS})"
+    for name, value in budget.items():
+        number = isinstance(value, int | float) and not isinstance(value, bool)
+        if value is not None and not (number and abs(value) <= MAX_BUDGET_VALUE):
+            shown = _short(value) if isinstance(value, int) else repr(value)[:40]
+            return (f"{name} = {shown}: a budget's numbers are null or at most "
+                    f"{MAX_BUDGET_VALUE:g} in magnitude")
     return None
 
 

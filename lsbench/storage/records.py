@@ -18,6 +18,15 @@ code path. Records of schema 1 and 2 hashed the splits' float content instead, w
 another CPU or ``LSBENCH_NO_JIT=1`` changes in the last bits: they stay readable, but
 their keys are not the ones a run computes now.
 
+The options of a learned approximator name a training budget preset (``budget``) whose
+numbers (epochs, batch size, ...) are code that may change between two runs. From record
+schema 5 on, such a cell's key inputs carry the budget it ran with
+(``key_inputs.budget``), so that the key changes with the preset's numbers and a store
+never serves a cell trained under the old ones as this run's, and its provenance keeps
+the options in force (:attr:`Provenance.options_in_force`) for the boards. Learned
+cells of older records stay readable; their keys lack the budget, so a run computes them
+again, and their boards derive the options in force from the presets installed now.
+
 Per-case values
 ---------------
 A metric that aggregates over cases (|e| over a split's test cases, pass/fail and
@@ -70,9 +79,10 @@ __all__ = [
 SCHEMA_VERSION: Final = 1
 # The version of one record's JSON: 2 added Metric.per_case and the cell's config_hash;
 # 3 made cell.dataset_hash the specification identity of the data (was: its content).
-# 4 added provenance.fit_time_s.
-RECORD_SCHEMA_VERSION: Final = 4
-RecordVersion = Literal[1, 2, 3, 4]
+# 4 added provenance.fit_time_s; 5 provenance.options_in_force and, in the key inputs of
+# an approximator with training budgets, the budget it ran with (key_inputs.budget).
+RECORD_SCHEMA_VERSION: Final = 5
+RecordVersion = Literal[1, 2, 3, 4, 5]
 # The first record schema whose dataset_hash is a specification identity.
 SPEC_IDENTITY_SCHEMA: Final = 3
 # Fields of CellInfo that identify a result; the others describe it.
@@ -132,12 +142,21 @@ class Provenance(FrozenModel):
     fit of an earlier run; ``checkpoint`` is the checkpoint directory the
     model was loaded from instead of being fitted (``None``: fitted in this run, or
     nothing to fit).
+
+    ``options_in_force`` are the options that ran, for an approximator with training
+    budgets (:func:`lsbench.learned.in_force.options_in_force`): ``options`` with the
+    epochs, batch size, patience, grid stride and L-BFGS steps of its budget preset
+    filled in, as resolved when the cell ran (the seed aside); ``None`` for an
+    approximator without budgets (its options are what ran) and in records before schema
+    5, whose boards derive them from the presets installed now. The budget itself is in
+    ``key_inputs`` (``budget``), so the cell key covers it.
     """
 
     environment: Environment
     plugin: str | None = None
     options: dict[str, Any]
     key_inputs: dict[str, Any] | None = None
+    options_in_force: dict[str, Any] | None = None
     timestamp: datetime
     wall_time_s: Annotated[float, Field(ge=0.0), AfterValidator(finite)]
     fit_time_s: Annotated[float, Field(ge=0.0), AfterValidator(finite)] | None = None
@@ -151,6 +170,8 @@ class Provenance(FrozenModel):
         data = handler(self)
         if isinstance(data, dict) and data.get("fit_time_s") is None:
             data.pop("fit_time_s", None)
+        if isinstance(data, dict) and data.get("options_in_force") is None:
+            data.pop("options_in_force", None)  # likewise: before schema 5, or no budget
         if isinstance(data, dict) and not data.get("fit_reused"):
             data.pop("fit_reused", None)  # likewise: only a reused fit says so
         return data
@@ -184,17 +205,20 @@ class FailureRecord(FrozenModel):
 Record = MetricRecord | FailureRecord
 
 
-# Key inputs a configuration sets only when it chooses its own training data: present,
-# they enter the hash; absent, the hash is the one cells had before they existed.
-_TRAINING_INPUTS = ("train_split", "train_size")
+# Key inputs present only for some cells: the training data when a configuration chooses
+# its own, and the resolved training budget of an approximator with budget presets
+# (record schema 5; lsbench.execution.plan.key_inputs). Present, they enter the hash;
+# absent, the hash is the one cells had before they existed.
+_OPTIONAL_INPUTS = ("train_split", "train_size", "budget")
 
 
 def options_hash(options: dict[str, Any], key_inputs: dict[str, Any]) -> str:
     """The ``options_hash`` of a cell: approximator options, ``fit``, ``max_cases``, task,
-    and ``train_split``/``train_size`` when the configuration sets them."""
+    ``train_split``/``train_size`` when the configuration sets them, and the training
+    budget it ran with (``budget``) when its approximator has budget presets."""
     hashed = {"options": options, "fit": key_inputs.get("fit"),
               "max_cases": key_inputs.get("max_cases"), "task": key_inputs.get("task")}
-    hashed.update({k: key_inputs[k] for k in _TRAINING_INPUTS if key_inputs.get(k) is not None})
+    hashed.update({k: key_inputs[k] for k in _OPTIONAL_INPUTS if key_inputs.get(k) is not None})
     return stable_hash(hashed)
 
 

@@ -59,7 +59,7 @@ def test_metric_record_round_trips_through_json() -> None:
     again = parse_record(original.model_dump_json())
     assert again == original
     assert isinstance(again, MetricRecord)
-    assert again.schema_version == RECORD_SCHEMA_VERSION == 4 and SCHEMA_VERSION == 1
+    assert again.schema_version == RECORD_SCHEMA_VERSION == 5 and SCHEMA_VERSION == 1
 
 
 def test_failure_record_round_trips_and_is_told_apart_by_status() -> None:
@@ -101,7 +101,7 @@ def test_unknown_fields_and_other_schema_versions_are_rejected() -> None:
     with pytest.raises(ValidationError):
         parse_record({**data, "extra": 1})
     with pytest.raises(ValidationError):
-        parse_record({**data, "schema_version": 5})
+        parse_record({**data, "schema_version": RECORD_SCHEMA_VERSION + 1})
     with pytest.raises(ValidationError):
         parse_record({**data, "status": "maybe"})
 
