@@ -482,17 +482,30 @@ def _data_label(record: Record) -> str:
     return short if record.schema_version >= SPEC_IDENTITY_SCHEMA else f"{short} (content)"
 
 
+def _budget_label(record: Record) -> str:
+    """``epochs=3 batch_size=16 ...``: the training budget the record's cell ran with
+    (record schema 5 keeps it in its key inputs); "" when it records none."""
+    budget = (record.provenance.key_inputs or {}).get("budget")
+    if not isinstance(budget, dict) or not budget:
+        return ""
+    return " ".join(f"{k}={json.dumps(v)}" for k, v in budget.items())
+
+
 def _labels(records_by_config: Mapping[str, Sequence[Record]]) -> dict[str, str]:
-    """A short label per configuration of one approximator: the options, version or
-    dataset that differ from its other configurations (a dataset named by content, in
-    records from before spec identity, is marked so)."""
+    """A short label per configuration of one approximator: the options, version,
+    dataset or training budget that differ from its other configurations (a dataset
+    named by content, in records from before spec identity, is marked so; a budget
+    not recorded, in records from before record schema 5, too)."""
     described: dict[str, dict[str, str]] = {}
+    budgeted = any(_budget_label(records[0]) for records in records_by_config.values())
     for config, records in records_by_config.items():
         r = records[0]
         options = {k: v for k, v in r.provenance.options.items() if k not in _SEED_FREE}
         described[config] = {"version": r.cell.approximator_version,
                              "task": r.cell.task_version, "data": _data_label(r),
                              **{k: json.dumps(v, sort_keys=True) for k, v in options.items()}}
+        if budgeted:  # one preset at two sizes: the same options, another budget
+            described[config]["budget"] = _budget_label(r) or "not recorded"
     keys = sorted({k for d in described.values() for k in d})
     differing = [k for k in keys if len({d.get(k) for d in described.values()}) > 1]
     out = {}

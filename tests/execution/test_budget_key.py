@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 from budgetkit import ran_cells, resized, run, write_suite
 
+from lsbench.api import board_rows
 from lsbench.execution.plan import expand
 from lsbench.plugins import get_registry
 from lsbench.storage.records import options_hash
@@ -70,3 +71,10 @@ def test_a_resized_preset_recomputes_the_learned_cell_not_cached(data: Path) -> 
         assert record.provenance.options["epochs"] is None
         assert shown["epochs"] == inputs["budget"]["epochs"]
         assert options_hash(record.provenance.options, inputs) == record.cell.options_hash
+    # The board keeps the two fits apart, named by the budget each ran with; its latest
+    # view shows the run at the preset as resized.
+    rows = [r for r in board_rows(store) if r.approximator == "fno"]
+    assert sorted(r.configuration["epochs"] for r in rows) == [2, 3]
+    assert all(f"epochs={r.configuration['epochs']} " in str(r.label) for r in rows), rows
+    [latest] = [r for r in board_rows(store, latest=True) if r.approximator == "fno"]
+    assert latest.configuration["epochs"] == 3 and latest.label == "fno"
