@@ -15,6 +15,7 @@ import pytest
 from budgetkit import ran_cells, resized, run, write_suite
 
 from lsbench.api import board_rows
+from lsbench.cli import main
 from lsbench.execution.plan import expand
 from lsbench.plugins import get_registry
 from lsbench.storage.records import options_hash
@@ -78,3 +79,22 @@ def test_a_resized_preset_recomputes_the_learned_cell_not_cached(data: Path) -> 
     assert all(f"epochs={r.configuration['epochs']} " in str(r.label) for r in rows), rows
     [latest] = [r for r in board_rows(store, latest=True) if r.approximator == "fno"]
     assert latest.configuration["epochs"] == 3 and latest.label == "fno"
+
+
+def test_prune_not_in_suite_selects_the_cell_of_the_old_preset_only(data: Path) -> None:
+    suite, store = write_suite(data), data / "p.sqlite"
+    run(suite, store, epochs=2)
+    with resized(3):
+        code = main(["store", "prune", "--store", str(store), "--not-in-suite-file",
+                     str(suite), "--dry-run"])
+    assert code == 0
+    with Store(store, readonly=True) as opened:
+        kept = opened.records(suite="resized")
+    assert {r.cell.approximator for r in kept} == {"newton", "fno"}  # a dry run
+    with resized(3):
+        assert main(["store", "prune", "--store", str(store), "--not-in-suite-file",
+                     str(suite)]) == 0
+    with Store(store, readonly=True) as opened:
+        left = opened.records(suite="resized")
+    # fno's cell trained under the old preset is no longer one the suite computes.
+    assert {r.cell.approximator for r in left} == {"newton"}
