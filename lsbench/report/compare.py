@@ -270,7 +270,12 @@ def _verdict(side_a: _Side, side_b: _Side, alpha: float
     """(pairs, p-value, verdict, test) of one metric of both runs (see the module)."""
     import numpy as np
 
-    from lsbench.report.stats import mcnemar_pvalue, safe_mean
+    from lsbench.report.stats import (
+        mcnemar_pvalue,
+        safe_mean,
+        safe_rms,
+        wilcoxon_pvalue_of_squares,
+    )
 
     paired = _paired_cases(side_a, side_b)
     if isinstance(paired, str):
@@ -287,15 +292,18 @@ def _verdict(side_a: _Side, side_b: _Side, alpha: float
     values = np.concatenate([a, b])
     outcomes = bool(np.all((values[np.isfinite(values)] == 0.0)
                            | (values[np.isfinite(values)] == 1.0)))
-    if statistic == "rms":
-        a, b = np.square(a), np.square(b)
     test = "share" if outcomes and statistic == "mean" else statistic
-    p = mcnemar_pvalue(a, b) if test == "share" else paired_test(a, b)
+    # An RMS is tested on the squared values, squared inside the test: values near
+    # float64's limit (legal stored values) have squares past it.
+    p = (mcnemar_pvalue(a, b) if test == "share"
+         else wilcoxon_pvalue_of_squares(a, b) if test == "rms" else paired_test(a, b))
     if p >= alpha:
         return a.size, p, NO_DIFFERENCE, TESTS[test]
     keep = np.isfinite(a) & np.isfinite(b)
-    # Paired cases, one count: the means order as the sums do, and cannot overflow.
-    mean_a, mean_b = safe_mean(a[keep].tolist()), safe_mean(b[keep].tolist())
+    # Paired cases, one count: the means (of the squares: as the RMS orders them) order
+    # as the sums do, and cannot overflow.
+    reduce = safe_rms if test == "rms" else safe_mean
+    mean_a, mean_b = reduce(a[keep].tolist()), reduce(b[keep].tolist())
     b_lower = None if mean_a == mean_b else mean_b < mean_a
     return a.size, p, _direction(b_lower, better), TESTS[test]
 

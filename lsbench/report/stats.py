@@ -10,6 +10,8 @@ Intervals (95 % by default, every one seeded so that publishing twice is byte-id
 Paired tests on the same cases (two-sided p-values):
 
 - :func:`wilcoxon_pvalue`: Wilcoxon signed-rank on per-case values (|e|, quotients);
+- :func:`wilcoxon_pvalue_of_squares`: the same on the squared values (the test of an
+  RMS), also for values whose squares overflow float64;
 - :func:`mcnemar_pvalue`: McNemar's exact test on paired pass/fail (a binomial test on
   the discordant pairs);
 - :func:`holm`: Holm's step-down adjustment of a family of p-values.
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from itertools import combinations
@@ -49,7 +52,9 @@ __all__ = [
     "mcnemar_pvalue",
     "pairwise_tests",
     "rank_groups",
+    "safe_rms",
     "wilcoxon_pvalue",
+    "wilcoxon_pvalue_of_squares",
     "wilson_interval",
 ]
 
@@ -58,6 +63,12 @@ Better = Literal["lower", "higher"]
 Statistic = Callable[[FloatArray], float]
 CONFIDENCE = 0.95
 ALPHA = 0.05
+# The largest magnitude whose square is finite in float64 (about 1.34e154: sqrt(max)
+# rounds down, so its square, 1.7976931348623155e308, stays below the limit).
+_SQUARE_LIMIT = math.sqrt(sys.float_info.max)
+# The smallest magnitude whose square is (about) a normal float64 number, about 1.5e-154:
+# below it squares lose precision and distinct values square to equal ones, or to zero.
+_SQUARE_FLOOR = math.sqrt(sys.float_info.min)
 RESAMPLES = 2000
 BOOTSTRAP_METHOD = "percentile bootstrap over cases"
 WILSON_METHOD = "Wilson score interval"
@@ -281,6 +292,68 @@ def wilcoxon_pvalue(a: ArrayLike, b: ArrayLike) -> float:
     from scipy import stats
 
     return float(stats.wilcoxon(d, zero_method="wilcox").pvalue)
+
+
+def wilcoxon_pvalue_of_squares(a: ArrayLike, b: ArrayLike) -> float:
+    """Two-sided Wilcoxon signed-rank p-value of the paired squares ``a**2``, ``b**2``
+    (n,): the paired test of an RMS (the mean of the squares orders as the RMS does).
+
+    Pairs with a NaN or an infinity are dropped, as :func:`wilcoxon_pvalue` drops them.
+    Values whose squares are normal float64 numbers (zero, or about 1.5e-154 to 1.34e154
+    in magnitude) are squared in float64 and tested as :func:`wilcoxon_pvalue` tests
+    them. Past that their squares overflow (values near float64's limit, 1.7e308, are
+    legal stored values) or underflow (distinct tiny values would square to equal
+    zeros), and the test is made on what it depends on alone: the sign of each
+    difference a_i**2 - b_i**2 and the ranks of their magnitudes, computed exactly in
+    rationals. (Scaling every value down before squaring would avoid the overflow but
+    turn the small differences into ties.)
+    """
+    x, y = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if x.shape != y.shape or x.ndim != 1:
+        raise ValueError(f"wilcoxon_pvalue_of_squares: a and b must be paired 1-D samples "
+                         f"of one length, got shapes {x.shape} and {y.shape}")
+    keep = np.isfinite(x) & np.isfinite(y)
+    x, y = x[keep], y[keep]
+    magnitudes = np.abs(np.concatenate([x, y]))
+    nonzero = magnitudes[magnitudes > 0]
+    if not nonzero.size or (float(np.max(nonzero)) <= _SQUARE_LIMIT
+                            and float(np.min(nonzero)) >= _SQUARE_FLOOR):
+        return wilcoxon_pvalue(np.square(x), np.square(y))
+    from fractions import Fraction
+
+    # Exact differences of the squares (a float is a dyadic rational: no rounding).
+    diffs = [Fraction(u) ** 2 - Fraction(v) ** 2
+             for u, v in zip(x.tolist(), y.tolist(), strict=True)]
+    # The signed-rank test sees only the signs and the ranks of |d| (ties included), so
+    # each difference is replaced by its sign times its dense rank among the nonzero
+    # magnitudes: equal magnitudes stay equal, zeros stay zero (dropped by the test).
+    rank = {m: float(i + 1) for i, m in enumerate(sorted({abs(d) for d in diffs if d}))}
+    # (The sign is read off the rational: converting it to a float would overflow.)
+    signed = np.array([rank[d] if d > 0 else -rank[-d] if d < 0 else 0.0 for d in diffs],
+                      dtype=np.float64)
+    return wilcoxon_pvalue(signed, np.zeros_like(signed))
+
+
+def safe_rms(values: Sequence[float]) -> float:
+    """The root mean square of the finite ``values`` (``math.fsum`` of the squares), also
+    where their squares would overflow float64 (values near 1.7e308) or underflow (values
+    below about 1.5e-154, whose squares are zero or lose digits).
+
+    Computed on the values over a power of two near their largest magnitude (an exact
+    division that leaves them below 2 in magnitude) and scaled back: for values whose
+    squares are normal numbers this is the plain sqrt(fsum(v*v) / n), bit for bit, since
+    scaling by a power of two changes no digit. Terms that underflow after scaling are
+    below 2**-1000 of the largest square: beneath float64's resolution of the sum.
+    """
+    if not values:
+        raise ValueError("safe_rms: values is empty; the RMS needs at least one value")
+    largest = max(abs(v) for v in values)
+    if largest == 0.0:
+        return 0.0
+    # largest = m * 2**e with 0.5 <= m < 1; 2**(e - 1) is finite even for e = 1024.
+    scale = math.ldexp(1.0, math.frexp(largest)[1] - 1)
+    return math.sqrt(math.fsum((v / scale) * (v / scale) for v in values)
+                     / len(values)) * scale
 
 
 def mcnemar_pvalue(a: ArrayLike, b: ArrayLike) -> float:
