@@ -352,7 +352,8 @@ class AdaptiveTask(TaskBase[AdaptiveOptions]):
                         "tolerance"),
         MetricSpec("seconds_per_step", "Fig. 6 time per step", "s", split="figure6", style="time",
                    tolerance=NOT_JUDGED,
-                   help="wall time of the loop per step, the approximator included"),
+                   help="the loop's share of its batch's wall time per step (the batch's "
+                        "time over its loops), the approximator included"),
         *_CASE_SPECS,
         MetricSpec("u_violations", "u < 0 samples", board=False, tolerance=_U_SAMPLES),
         MetricSpec("predict_time_per_step", "predict time per step", "s", style="time",

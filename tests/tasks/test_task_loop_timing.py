@@ -34,9 +34,12 @@ def _by_name(metrics):
 
 
 def test_adaptive_task_attributes_the_pause_to_predict(task_context: TaskContext) -> None:
-    task = AdaptiveTask(AdaptiveOptions(n=51, horizon=0.4))  # 20 steps, 21 calls
-    m = _by_name(task.run(Slow(), task_context, 0))
-    assert m["figure6:predict_time_per_step"] >= PAUSE
+    opts = AdaptiveOptions(n=51, horizon=0.4)  # 20 steps, 21 calls
+    m = _by_name(AdaptiveTask(opts).run(Slow(), task_context, 0))
+    # Figure 6 runs in the cases' batch: its times are its share of the batch's, whose
+    # one call per step (Figure 6 is asked at every step) pauses at least PAUSE.
+    loops, steps = 1 + opts.plants * opts.estimates, 20
+    assert m["figure6:predict_time_per_step"] * loops * steps >= (steps + 1) * PAUSE
     assert m["figure6:harness_time_per_step"] >= 0.0
     total = m["figure6:predict_time_per_step"] + m["figure6:harness_time_per_step"]
     assert total == pytest.approx(m["figure6:seconds_per_step"], rel=1e-9)
