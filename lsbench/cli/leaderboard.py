@@ -39,6 +39,7 @@ def handle(args: argparse.Namespace) -> int:
     from lsbench.cli.safe import safe_records
     from lsbench.plugins import get_registry
     from lsbench.render import render_tables
+    from lsbench.report.board_files import refuse_mixed_datasets
     from lsbench.report.captions import task_notes
     from lsbench.report.configuration import option_info
     from lsbench.report.leaderboard import board_rows
@@ -48,6 +49,13 @@ def handle(args: argparse.Namespace) -> int:
     fmt = output_format(args)
     path = resolve_store_path(args.store)
     records = load_records(path, suite=args.suite, task=args.task)
+    # The rule publish applies: two suite files of one name run into one store give rows
+    # that no board can rank together (two references, ranks across the datasets).
+    by_suite: dict[str, list[Any]] = {}
+    for record in records:
+        by_suite.setdefault(record.cell.suite, []).append(record)
+    for suite, of_suite in by_suite.items():
+        refuse_mixed_datasets(of_suite, suite, f"the results store {path}")
     if fmt in ("md", "csv"):  # tables escape themselves, JSON escapes control characters
         records = safe_records(records)
     registry = get_registry(args.plugins)

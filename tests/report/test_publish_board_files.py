@@ -90,6 +90,21 @@ def test_two_datasets_under_one_suite_name_are_refused(
     assert not (out / "tiny-pub").exists()
 
 
+def test_leaderboard_refuses_two_datasets_under_one_suite_name_as_publish_does(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    store = tmp_path / "s.sqlite"
+    other = copy.deepcopy(SUITE)
+    other["dataset"]["seed"] = 6
+    run(tmp_path, {**SUITE, "approximators": SUITE["approximators"][:2]}, store)
+    assert main(["leaderboard", "--store", str(store), "--format", "md"]) == 0
+    capsys.readouterr()
+    run(tmp_path, {**other, "approximators": other["approximators"][:2]}, store)
+    for fmt in ("md", "json"):
+        assert main(["leaderboard", "--store", str(store), "--format", fmt]) == 2
+        out, err = capsys.readouterr()
+        assert "on 2 datasets" in err and len(err.strip().splitlines()) == 1 and out == ""
+
+
 @pytest.mark.parametrize("name", ["community", "index.html"])
 def test_reserved_suite_names_are_refused_before_anything_is_written(
         name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
