@@ -384,13 +384,29 @@ def _added_reference(cells: Sequence[Cell], suite: Suite,
 
 def _refuse_label_clash(cells: Sequence[Cell], store: Store) -> None:
     """Refuse a run whose label the store holds for another configuration (a suite entry
-    whose options were edited under its old label): one board row, two configurations."""
+    whose options were edited under its old label): one board row, two configurations;
+    or whose suite name the store holds on another dataset (two suite files of one name,
+    or a suite whose data was edited): one board, two references
+    (:func:`lsbench.storage.labels.dataset_clash`). Both before any cell runs."""
     from lsbench.execution.plan import key_inputs
-    from lsbench.storage.labels import configuration, first_clash, record_configuration
+    from lsbench.storage.labels import (
+        configuration,
+        dataset_clash,
+        first_clash,
+        record_configuration,
+    )
 
     suites = {cell.info.suite for cell in cells}
-    stored = [(r.cell, record_configuration(r)) for suite in sorted(suites)
-              for r in store.records(suite=suite)]
+    records = {suite: store.records(suite=suite) for suite in sorted(suites)}
+    for suite, of_suite in records.items():
+        problem = dataset_clash(suite, of_suite, {cell.info.dataset_hash for cell in cells
+                                                  if cell.info.suite == suite},
+                                store=str(store.path), what="this run's suite")
+        if problem is not None:
+            raise InputError(problem, argument="--store", value=str(store.path),
+                             where=f"suite {suite!r}")
+    stored = [(r.cell, record_configuration(r)) for of_suite in records.values()
+              for r in of_suite]
     clash = first_clash(((cell.info, configuration(cell.info.approximator, cell.options,
                                                    key_inputs(cell.approximator, cell.task)))
                          for cell in cells), before=stored)

@@ -29,8 +29,8 @@ from typing import Any
 
 from lsbench.errors import InputError
 from lsbench.learned.checkpoint_files import MANIFEST, copy_checkpoint, real_folder
-from lsbench.storage.labels import checkpoint_folder
-from lsbench.storage.records import SPEC_IDENTITY_SCHEMA, FailureRecord, Record
+from lsbench.storage.labels import checkpoint_folder, spec_datasets
+from lsbench.storage.records import FailureRecord, Record
 from lsbench.suites import Suite, load_suite, shipped_suites
 
 __all__ = ["CHECKPOINTS", "RESERVED", "SUITE_FILE", "Shipped", "copy_checkpoints",
@@ -58,8 +58,7 @@ def refuse_mixed_datasets(records: Sequence[Record], suite: str, source: str) ->
     specification (records of schema 3 on): two suite files of one name were run into
     one store, and their rows cannot share a board. Older records name data by content,
     which moves with the machine, and are not counted."""
-    hashes = sorted({r.cell.dataset_hash for r in records
-                     if r.schema_version >= SPEC_IDENTITY_SCHEMA})
+    hashes = sorted(spec_datasets(records))
     if len(hashes) > 1:
         shown = ", ".join(h[:12] for h in hashes)
         raise InputError(f"{source} holds suite {suite!r} on {len(hashes)} datasets "

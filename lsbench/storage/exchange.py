@@ -38,7 +38,7 @@ from pydantic import ValidationError
 from lsbench.components import MetricSpec
 from lsbench.errors import InputError, input_file_problem, validation_problem
 from lsbench.storage.bounds import verify_values
-from lsbench.storage.labels import label_clash
+from lsbench.storage.labels import dataset_clash, label_clash, spec_datasets
 from lsbench.storage.records import (
     SPEC_IDENTITY_SCHEMA,
     FailureRecord,
@@ -410,8 +410,9 @@ def import_results(results: ResultsFile, store: Store, *, source: str | Path = "
 
     Nothing is written unless every record verifies (:func:`verify_records`, with the
     tasks' ``declarations``, the registered ``splits`` and what is ``installed``), its
-    reference is the one the store holds for the suite, and every cell is whole and
-    of the file's suite (else :class:`InputError` naming ``source``). A cell whose key
+    reference is the one the store holds for the suite, its data is the dataset the store
+    holds the suite on (:func:`~lsbench.storage.labels.dataset_clash`), and every cell is
+    whole and of the file's suite (else :class:`InputError` naming ``source``). A cell whose key
     is stored as a success is skipped, and so is an imported failure of a key stored at
     all; a stored failure is superseded by an imported success (the store keeps both
     attempts, as for a rerun).
@@ -420,6 +421,11 @@ def import_results(results: ResultsFile, store: Store, *, source: str | Path = "
                    installed=installed)
     groups = _cells(results, Path(source))
     stored = store.records(suite=results.suite)
+    clash = dataset_clash(results.suite, stored, spec_datasets(results.records),
+                          store=str(store.path), what=f"the file {source}")
+    if clash is not None:  # one suite name, one dataset in a store
+        raise InputError(f"{source}: {clash}; refusing the file", argument="results",
+                         value=str(source))
     clash = label_clash(results.records, before=stored)
     if clash is None:
         clash = _reference_clash(results, stored)

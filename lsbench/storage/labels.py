@@ -3,7 +3,9 @@
 A board row is named by its configuration's label (:attr:`CellInfo.row_name`: the
 suite's label, else the approximator's name). Two configurations under one label would
 be two rows no reader can tell apart, so a run, an import and a publish refuse records
-whose label names two configurations (:func:`label_clash`).
+whose label names two configurations (:func:`label_clash`). Likewise one suite name
+names one dataset in a store: a run or an import that would add a second is refused
+(:func:`dataset_clash`), as a board or publish that meets one is.
 
 A configuration here is what a suite entry sets: the approximator, its options (the
 seed aside: the seeds of one row differ in it) and the spec's ``fit`` and
@@ -15,14 +17,15 @@ from __future__ import annotations
 
 import json
 import re
+import shlex
 from collections.abc import Iterable, Mapping
 from typing import Any
 
 from lsbench.storage.provenance import stable_hash
-from lsbench.storage.records import CellInfo, Record
+from lsbench.storage.records import SPEC_IDENTITY_SCHEMA, CellInfo, Record
 
-__all__ = ["checkpoint_folder", "configuration", "describe_configuration", "first_clash",
-           "label_clash", "record_configuration"]
+__all__ = ["checkpoint_folder", "configuration", "dataset_clash", "describe_configuration",
+           "first_clash", "label_clash", "record_configuration", "spec_datasets"]
 
 # A registry name (the committed layout, DIR/<name>/seed-<seed>) is one safe component.
 _PLAIN = re.compile(r"[a-z0-9][a-z0-9._-]{0,99}")
@@ -101,3 +104,35 @@ def first_clash(entries: Iterable[Entry], *, before: Iterable[Entry] = ()) -> st
                         f"configurations: {describe_configuration(clash[1])} and "
                         f"{describe_configuration(config)}")
     return None
+
+
+def spec_datasets(records: Iterable[Record]) -> set[str]:
+    """The dataset identities (``dataset_hash``) that ``records`` name by their data's
+    specification (record schema 3 on). Older records name data by content, which moves
+    with the machine, and are not counted."""
+    return {r.cell.dataset_hash for r in records if r.schema_version >= SPEC_IDENTITY_SCHEMA}
+
+
+def dataset_clash(suite: str, stored: Iterable[Record], new: Iterable[str], *,
+                  store: str, what: str) -> str | None:
+    """One line when ``new`` (dataset hashes of a run's cells or a file's records, called
+    ``what``) names a dataset other than those of the records ``stored`` for ``suite`` in
+    ``store``: two suite files of one name, whose rows no board can rank together (two
+    references, ranks across the datasets). ``None`` when there is no clash: an empty
+    store, or the same data again (a ``--force`` rerun, a resumed run).
+
+    The line tells the three ways on: another store, another suite name, or, when the
+    suite's data was changed on purpose, pruning the suite's old results first.
+    """
+    old = spec_datasets(stored)
+    mine = set(new)
+    if not old or not mine or mine <= old:
+        return None
+    shown_old = ", ".join(h[:12] for h in sorted(old))
+    shown_new = ", ".join(h[:12] for h in sorted(mine - old))
+    prune = shlex.join(["lsbench", "store", "prune", "--suite", suite, "--store", store])
+    return (f"the results store {store} holds suite {suite!r} on dataset_hash {shown_old}, "
+            f"and {what} is on dataset_hash {shown_new}: two suites of one name with "
+            "different data cannot share a board; write to another --store or give the suite "
+            "a name of its own, or, if its data was changed on purpose, drop the old results "
+            f"first ({prune})")

@@ -42,6 +42,23 @@ def run(root: Path, suite: dict[str, Any], store: Path, *, keep: Path | None = N
     return path
 
 
+def run_beside(root: Path, suite: dict[str, Any], store: Path) -> None:
+    """``suite`` run into a store of its own, its cells then written into ``store`` as
+    they are: a store holding one suite name on two datasets, as run made them before it
+    refused a second dataset under a stored suite name."""
+    from lsbench.storage.store import Store
+
+    side = root / f"side-{suite['dataset']['seed']}.sqlite"
+    run(root, suite, side)
+    with Store(side, readonly=True) as source:
+        cells: dict[str, list[Any]] = {}
+        for record in source.records():
+            cells.setdefault(record.cell.key(), []).append(record)
+    with Store(store) as target:
+        for records in cells.values():
+            target.write_cell(records)
+
+
 def publish(store: Path, out: Path, *flags: str) -> int:
     return main(["publish", "--store", str(store), "--out", str(out), *flags])
 
@@ -82,8 +99,8 @@ def test_two_datasets_under_one_suite_name_are_refused(
     store, out = tmp_path / "s.sqlite", tmp_path / "out"
     other = copy.deepcopy(SUITE)
     other["dataset"]["seed"] = 6
-    for suite in (SUITE, other):
-        run(tmp_path, {**suite, "approximators": suite["approximators"][:2]}, store)
+    run(tmp_path, {**SUITE, "approximators": SUITE["approximators"][:2]}, store)
+    run_beside(tmp_path, {**other, "approximators": other["approximators"][:2]}, store)
     assert publish(store, out) == 2
     err = capsys.readouterr().err
     assert "on 2 datasets" in err and len(err.strip().splitlines()) == 1
@@ -98,7 +115,7 @@ def test_leaderboard_refuses_two_datasets_under_one_suite_name_as_publish_does(
     run(tmp_path, {**SUITE, "approximators": SUITE["approximators"][:2]}, store)
     assert main(["leaderboard", "--store", str(store), "--format", "md"]) == 0
     capsys.readouterr()
-    run(tmp_path, {**other, "approximators": other["approximators"][:2]}, store)
+    run_beside(tmp_path, {**other, "approximators": other["approximators"][:2]}, store)
     for fmt in ("md", "json"):
         assert main(["leaderboard", "--store", str(store), "--format", fmt]) == 2
         out, err = capsys.readouterr()
