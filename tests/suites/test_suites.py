@@ -21,6 +21,10 @@ from lsbench.tasks import make_task
 
 BUILT_INS = sorted(ep.name for ep in metadata.entry_points(group="lsbench")
                    if ep.dist is not None and ep.dist.name == "lsbench" and ep.name != "core")
+# Built-ins the shipped suites do not run yet, each with why. neuralop-fno's row is the
+# paper's own protocol (800 training families, 100 epochs, three seeds), trained apart
+# from the quick job's five minutes; until its checkpoints ship it is in no suite.
+NOT_YET_ON_A_BOARD = {"neuralop-fno": "the paper-protocol row is not trained yet"}
 
 
 def minimal(**overrides: Any) -> dict[str, Any]:
@@ -43,7 +47,11 @@ def test_quick_and_paper_ship() -> None:
 def test_shipped_suites_run_every_built_in_approximator_and_task(name: str) -> None:
     suite = load_suite(name)
     assert suite.name == name
-    assert sorted({a.name for a in suite.approximators}) == BUILT_INS
+    names = {a.name for a in suite.approximators}
+    assert sorted(names) == sorted(set(BUILT_INS) - set(NOT_YET_ON_A_BOARD))
+    # A pending row that a suite runs must leave the pending list, so it cannot go stale.
+    assert not names & set(NOT_YET_ON_A_BOARD)
+    assert set(NOT_YET_ON_A_BOARD) <= set(BUILT_INS)
     registry = get_registry()
     assert sorted(t.name for t in suite.tasks) == registry.component_names("task")
     assert suite.reference == "newton"
