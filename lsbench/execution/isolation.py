@@ -20,7 +20,9 @@ is its descendants' subreaper (``PR_SET_CHILD_SUBREAPER``): a plugin's double-fo
 ``setsid`` daemon, which leaves the session, is re-parented to the child instead of
 to init. A child ending kills every descendant it has; a child killed by the parent
 (a timeout, the end of the run) is stopped with its whole tree, which is then killed,
-and so is its session's group.
+and so is its session's group. A child that dies on its own (a crash) cannot: when the
+pool ends, every process that inherited the pool's token (:data:`POOL_ENV`, in the
+environment the children start with) and is no descendant of the parent is killed.
 
 A child's standard output and error (file descriptors 1 and 2, so a C library's
 writes and those of its descendants too) go to a pipe the parent reads: a plugin that
@@ -56,7 +58,7 @@ from typing import Any, Generic, Literal, TypeVar
 
 from lsbench.execution.limits import check_cell_memory, check_cell_timeout, check_workers
 
-__all__ = ["DEFAULT_START_TIMEOUT", "OUTPUT_TAIL_BYTES", "PARENT_POLL_S", "Lost",
+__all__ = ["DEFAULT_START_TIMEOUT", "OUTPUT_TAIL_BYTES", "PARENT_POLL_S", "POOL_ENV", "Lost",
            "run_isolated"]
 
 T = TypeVar("T")
@@ -80,6 +82,12 @@ _MARK_WAIT_S = 2.0
 _FREEZE_ROUNDS = 32
 # How long a child ending waits for its killed descendants to be reaped.
 _REAP_S = 1.0
+# How often the parent asks whether its children live, whatever their pipes say.
+_LIVENESS_S = 1.0
+# Set in the environment the children start with, to a token of their pool: whatever
+# they start inherits it (a fork the very memory it is read from), so that the processes
+# a child that crashed left, re-parented to init, are still found when the pool ends.
+POOL_ENV = "LSBENCH_WORKER_POOL"
 
 
 @dataclass(frozen=True)
@@ -173,6 +181,48 @@ def _kill_tree(root: int, *, with_root: bool) -> None:
     for _ in range(_FREEZE_ROUNDS):
         tree = ([root] if with_root else []) + _descendants(root)
         new = [pid for pid in tree if pid not in seen]
+        if not new:
+            break
+        for pid in new:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGSTOP)
+        seen.update(new)
+    for pid in seen:
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+
+
+def _marked(needle: bytes) -> list[int]:
+    """The processes (but this one) whose starting environment holds ``needle``, an
+    entry ``NAME=VALUE`` (Linux's ``/proc``; elsewhere, or another user's, none)."""
+    found = []
+    try:
+        entries = os.listdir("/proc")
+    except OSError:
+        return []
+    for entry in entries:
+        if not entry.isdigit() or int(entry) == os.getpid():
+            continue
+        try:
+            with open(f"/proc/{entry}/environ", "rb") as environ:
+                if needle in environ.read().split(b"\0"):
+                    found.append(int(entry))
+        except OSError:
+            continue
+    return found
+
+
+def _kill_marked(token: str) -> None:
+    """SIGKILL every process started in a pool of token ``token`` (see :data:`POOL_ENV`)
+    that is no descendant of this process, each stopped first, as :func:`_kill_tree`
+    does. This process's own children (the multiprocessing resource tracker, what the
+    caller started meanwhile) inherit the token too, and are spared: a dead child's
+    leftovers are re-parented to init, out of this process's tree."""
+    needle = f"{POOL_ENV}={token}".encode()
+    seen: set[int] = set()
+    for _ in range(_FREEZE_ROUNDS):
+        spared = set(_descendants(os.getpid()))
+        new = [pid for pid in _marked(needle) if pid not in seen and pid not in spared]
         if not new:
             break
         for pid in new:
@@ -455,6 +505,7 @@ class _Pool(Generic[T, R]):
         self.context = multiprocessing.get_context("spawn")
         self.workers: list[_Worker[T]] = []
         self.pending: deque[list[T]] = deque()
+        self.token = os.urandom(16).hex()
 
     # -- worker lifetime -------------------------------------------------------
 
@@ -504,6 +555,8 @@ class _Pool(Generic[T, R]):
 
     def run(self, groups: Sequence[Sequence[T]]) -> Generator[tuple[T, R | Lost], None, None]:
         self.pending.extend(list(g) for g in groups if g)
+        previous = os.environ.get(POOL_ENV)
+        os.environ[POOL_ENV] = self.token  # the children start with it (see POOL_ENV)
         try:
             while self.pending or any(w.group for w in self.workers):
                 yield from self._assign()
@@ -518,6 +571,12 @@ class _Pool(Generic[T, R]):
         finally:
             for worker in list(self.workers):
                 self._retire(worker)
+            if previous is None:
+                os.environ.pop(POOL_ENV, None)
+            else:
+                os.environ[POOL_ENV] = previous
+            # What a child that died left behind (a daemon of a crashed cell) ends here.
+            _kill_marked(self.token)
 
     def _next_group(self) -> list[T] | None:
         """The next pending group, less what ``claim`` withholds (None: nothing left)."""
@@ -555,7 +614,9 @@ class _Pool(Generic[T, R]):
 
     def _wait(self) -> None:
         deadline = min((self._deadline(w) for w in self.workers), default=math.inf)
-        delay = None if deadline == math.inf else max(0.0, deadline - time.monotonic())
+        # At most _LIVENESS_S: a process a child forked holds its pipes and sentinel open,
+        # so that its death is seen only by asking (is_alive in _service).
+        delay = max(0.0, min(deadline - time.monotonic(), _LIVENESS_S))
         handles: list[Any] = [w.conn for w in self.workers]
         handles += [w.process.sentinel for w in self.workers]
         handles += [w.output for w in self.workers if w.output is not None and w.output.open]

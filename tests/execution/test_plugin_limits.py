@@ -514,3 +514,44 @@ def test_what_a_plugin_prints_on_a_local_dask_cluster_stays_off_stdout(
     assert json.loads(out)["exit_code"] == 0  # the whole of stdout is the command's JSON
     assert "from predict" not in out
     assert "fd 1 from predict" in err  # a cluster's workers print to the command's stderr
+
+
+def _daemons_then_crash(state: str) -> int:
+    """Starts a forked setsid daemon (no exec) and an exec'd one, then dies at once."""
+    _spawn_daemon(state)
+    if os.fork() == 0:
+        os.setsid()
+        if os.fork() == 0:
+            open(os.path.join(state, f"daemon-{os.getpid()}"), "w").close()
+            time.sleep(300)
+        os._exit(0)
+    while len([n for n in os.listdir(state) if n.startswith("daemon-")]) < 2:
+        time.sleep(0.01)
+    os._exit(3)
+
+
+def test_the_daemons_of_a_worker_that_crashed_do_not_outlive_the_pool(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    state = tmp_path / "state"
+    state.mkdir()
+    # A process the caller starts meanwhile inherits the pool's mark too: it is spared.
+    bystander = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(300)"])
+    try:
+        start = time.monotonic()
+        ((_, lost),) = list(run_isolated(_daemons_then_crash, [[str(state)]]))
+        # Its daemons hold its pipes open: its death is still seen at once, not when they
+        # end (they sleep 300 s).
+        assert time.monotonic() - start < 30
+        assert isinstance(lost, Lost) and lost.cause == "crash"
+        daemons = [int(p.name.split("-")[1]) for p in state.glob("daemon-*")]
+        assert len(daemons) == 2
+        assert _wait_dead(daemons) == []
+        assert bystander.poll() is None
+    finally:
+        bystander.kill()
+        bystander.wait()
+        for pid in [int(p.name.split("-")[1]) for p in state.glob("daemon-*")]:
+            if _running(pid):
+                os.kill(pid, 9)
