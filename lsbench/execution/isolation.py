@@ -58,8 +58,8 @@ from typing import Any, Generic, Literal, TypeVar
 
 from lsbench.execution.limits import check_cell_memory, check_cell_timeout, check_workers
 
-__all__ = ["DEFAULT_START_TIMEOUT", "OUTPUT_TAIL_BYTES", "PARENT_POLL_S", "POOL_ENV", "Lost",
-           "run_isolated"]
+__all__ = ["DEFAULT_START_TIMEOUT", "OUTPUT_TAIL_BYTES", "PARENT_POLL_S", "POOL_ENV", "THREAD_ENV",
+           "Lost", "child_thread_caps", "run_isolated"]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -88,6 +88,11 @@ _LIVENESS_S = 1.0
 # they start inherits it (a fork the very memory it is read from), so that the processes
 # a child that crashed left, re-parented to init, are still found when the pool ends.
 POOL_ENV = "LSBENCH_WORKER_POOL"
+# The thread pools of the numeric libraries a child loads (OpenMP, which torch uses too,
+# OpenBLAS, MKL): each sizes itself to every core when it loads, so ``workers`` children
+# would oversubscribe the cores and spin in each other's way (measured on the quick suite,
+# 2 workers on 2 cores: 4 % more CPU time in all, and krr-laplace's fit 17 times slower).
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @dataclass(frozen=True)
@@ -210,6 +215,18 @@ def _marked(needle: bytes) -> list[int]:
         except OSError:
             continue
     return found
+
+
+def child_thread_caps(workers: int) -> dict[str, str]:
+    """The thread caps a pool of ``workers`` children starts them with: the cores this
+    process may use, shared out (at least 1 each), as joblib's loky does, for each of
+    :data:`THREAD_ENV` the user has not set."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    share = str(max(1, cores // max(1, workers)))
+    return {name: share for name in THREAD_ENV if name not in os.environ}
 
 
 def _kill_marked(token: str) -> None:
@@ -555,8 +572,9 @@ class _Pool(Generic[T, R]):
 
     def run(self, groups: Sequence[Sequence[T]]) -> Generator[tuple[T, R | Lost], None, None]:
         self.pending.extend(list(g) for g in groups if g)
-        previous = os.environ.get(POOL_ENV)
-        os.environ[POOL_ENV] = self.token  # the children start with it (see POOL_ENV)
+        # The children start with the pool's token (see POOL_ENV) and their thread caps.
+        previous = {name: os.environ.get(name) for name in (POOL_ENV, *THREAD_ENV)}
+        os.environ.update({POOL_ENV: self.token, **child_thread_caps(self.size)})
         try:
             while self.pending or any(w.group for w in self.workers):
                 yield from self._assign()
@@ -571,10 +589,11 @@ class _Pool(Generic[T, R]):
         finally:
             for worker in list(self.workers):
                 self._retire(worker)
-            if previous is None:
-                os.environ.pop(POOL_ENV, None)
-            else:
-                os.environ[POOL_ENV] = previous
+            for name, value in previous.items():
+                if value is None:
+                    os.environ.pop(name, None)
+                else:
+                    os.environ[name] = value
             # What a child that died left behind (a daemon of a crashed cell) ends here.
             _kill_marked(self.token)
 
