@@ -182,10 +182,15 @@ def _kill_tree(root: int, *, with_root: bool) -> None:
     new one: a stopped process forks no more, so a plugin forking as fast as it can is
     caught whole; killing first would re-parent the survivors out of reach.
     """
+    _stop_then_kill(lambda: ([root] if with_root else []) + _descendants(root))
+
+
+def _stop_then_kill(found: Callable[[], list[int]]) -> None:
+    """SIGSTOP what ``found()`` lists, round after round until a round finds no new
+    process, then SIGKILL every one stopped (see :func:`_kill_tree` for why)."""
     seen: set[int] = set()
     for _ in range(_FREEZE_ROUNDS):
-        tree = ([root] if with_root else []) + _descendants(root)
-        new = [pid for pid in tree if pid not in seen]
+        new = [pid for pid in found() if pid not in seen]
         if not new:
             break
         for pid in new:
@@ -236,19 +241,12 @@ def _kill_marked(token: str) -> None:
     caller started meanwhile) inherit the token too, and are spared: a dead child's
     leftovers are re-parented to init, out of this process's tree."""
     needle = f"{POOL_ENV}={token}".encode()
-    seen: set[int] = set()
-    for _ in range(_FREEZE_ROUNDS):
+
+    def leftovers() -> list[int]:
         spared = set(_descendants(os.getpid()))
-        new = [pid for pid in _marked(needle) if pid not in seen and pid not in spared]
-        if not new:
-            break
-        for pid in new:
-            with contextlib.suppress(OSError):
-                os.kill(pid, signal.SIGSTOP)
-        seen.update(new)
-    for pid in seen:
-        with contextlib.suppress(OSError):
-            os.kill(pid, signal.SIGKILL)
+        return [pid for pid in _marked(needle) if pid not in spared]
+
+    _stop_then_kill(leftovers)
 
 
 def _end_descendants() -> None:
