@@ -119,7 +119,7 @@ class DeepONet(TorchApproximator):
                 as_tensor(labels))
 
     def _make_core(self, grid: AgeGrid, inputs: Tensors | None) -> torch.nn.Module:
-        import torch
+        from lsbench.learned.features import standardise_inputs
 
         from ._deeponet_net import DeepONetNet
 
@@ -127,8 +127,7 @@ class DeepONet(TorchApproximator):
         net = DeepONetNet(sensors=o.sensors, hidden=o.hidden, depth=o.depth,
                           trunk_hidden=o.trunk_hidden, basis=o.basis)
         if inputs is not None:
-            net.in_mean.copy_(inputs[0].mean(dim=0))
-            net.in_std.copy_(torch.clamp(inputs[0].std(dim=0), min=1e-12))
+            standardise_inputs(net, inputs[0])
         return net
 
 

@@ -97,7 +97,7 @@ class FNO(TorchApproximator):
         return (torch.stack(channels, dim=1),), offset
 
     def _make_core(self, grid: AgeGrid, inputs: Tensors | None) -> torch.nn.Module:
-        import torch
+        from lsbench.learned.features import standardise_inputs
 
         from ._fno_net import FNONet
 
@@ -105,9 +105,7 @@ class FNO(TorchApproximator):
         net = FNONet(5 if o.channels == "laplace" else 3, width=o.width, modes=o.modes,
                      layers=o.layers, head=o.head, transform=o.transform)
         if inputs is not None:
-            x = inputs[0]
-            net.in_mean.copy_(x.mean(dim=(0, 2), keepdim=True))
-            net.in_std.copy_(torch.clamp(x.std(dim=(0, 2), keepdim=True), min=1e-12))
+            standardise_inputs(net, inputs[0], dim=(0, 2))
         return net
 
 

@@ -105,15 +105,14 @@ class LaplaceMLP(TorchApproximator):
         return (features,), torch.zeros(k.shape[0], dtype=torch.float64)
 
     def _make_core(self, grid: AgeGrid, inputs: Tensors | None) -> torch.nn.Module:
-        import torch
+        from lsbench.learned.features import standardise_inputs
 
         from ._laplace_net import LaplaceNet
 
         o = self.options
         net = LaplaceNet(queries=o.queries, hidden=o.hidden, depth=o.depth)
         if inputs is not None:
-            net.in_mean.copy_(inputs[0].mean(dim=0))
-            net.in_std.copy_(torch.clamp(inputs[0].std(dim=0), min=1e-12))
+            standardise_inputs(net, inputs[0])
         return net
 
 

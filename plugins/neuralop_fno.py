@@ -168,7 +168,7 @@ class NeuralopFNO(TorchApproximator):
     def _make_core(self, grid: AgeGrid, inputs: Tensors | None) -> torch.nn.Module:
         """The network, with each channel's mean and std over samples and ages from
         ``inputs`` (the training set's), or placeholders a checkpoint overwrites."""
-        import torch
+        from lsbench.learned.features import standardise_inputs
 
         from ._neuralop_net import PaperFNO
 
@@ -176,9 +176,7 @@ class NeuralopFNO(TorchApproximator):
         net = PaperFNO(modes=o.modes, hidden=o.hidden, layers=o.layers,
                        out_channels=o.out_channels, head=o.head)
         if inputs is not None:
-            x = inputs[0]
-            net.in_mean.copy_(x.mean(dim=(0, 2), keepdim=True))
-            net.in_std.copy_(torch.clamp(x.std(dim=(0, 2), keepdim=True), min=1e-12))
+            standardise_inputs(net, inputs[0], dim=(0, 2))
         return net
 
 

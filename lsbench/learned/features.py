@@ -30,6 +30,7 @@ __all__ = [
     "euler_lotka_estimate",
     "log_laplace",
     "net_maternity",
+    "standardise_inputs",
 ]
 
 Tensors = tuple[torch.Tensor, ...]
@@ -56,6 +57,17 @@ def constant_cache(maxsize: int = 16) -> Callable[[Callable[P, R]], Callable[P, 
         return lru_cache(maxsize=maxsize)(outside_inference)  # type: ignore[return-value]
 
     return decorate
+
+
+def standardise_inputs(net: torch.nn.Module, x: torch.Tensor,
+                       dim: int | tuple[int, ...] = 0) -> None:
+    """Set ``net``'s ``in_mean`` and ``in_std`` buffers to the training inputs' ``x``
+    mean and standard deviation over ``dim`` (samples, and ages for a channel layout
+    (B, C, n): ``dim=(0, 2)``), the deviation floored at 1e-12 so that a constant
+    feature divides by no zero."""
+    keep = isinstance(dim, tuple)
+    net.get_buffer("in_mean").copy_(x.mean(dim=dim, keepdim=keep))
+    net.get_buffer("in_std").copy_(torch.clamp(x.std(dim=dim, keepdim=keep), min=1e-12))
 
 
 def as_tensor(values: ArrayLike) -> torch.Tensor:

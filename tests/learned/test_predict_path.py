@@ -115,3 +115,24 @@ def test_a_zero_fertility_profile_is_still_refused(rows: int | None) -> None:
     mu = TRAIN.mu[0] if rows is None else np.repeat(TRAIN.mu[:1], rows, axis=0)
     with pytest.raises(InputError, match="k is identically zero"):
         model.predict(k, mu, TRAIN.a)
+
+
+def test_standardise_inputs_sets_the_buffers_per_layout_and_floors_a_constant() -> None:
+    import torch
+
+    from lsbench.learned.features import standardise_inputs
+
+    net = torch.nn.Module()
+    net.register_buffer("in_mean", torch.zeros(1, 2, 1, dtype=torch.float64))
+    net.register_buffer("in_std", torch.ones(1, 2, 1, dtype=torch.float64))
+    x = torch.stack([torch.arange(12.0, dtype=torch.float64).reshape(3, 4),
+                     torch.full((3, 4), 5.0, dtype=torch.float64)], dim=1)  # (B, C, n)
+    standardise_inputs(net, x, dim=(0, 2))
+    assert net.in_mean.flatten().tolist() == [5.5, 5.0]
+    assert net.in_std[0, 0, 0].item() == float(x[:, 0].std())
+    assert net.in_std[0, 1, 0].item() == 1e-12  # a constant channel: floored, never 0
+    flat = torch.nn.Module()
+    flat.register_buffer("in_mean", torch.zeros(4, dtype=torch.float64))
+    flat.register_buffer("in_std", torch.ones(4, dtype=torch.float64))
+    standardise_inputs(flat, x[:, 0])
+    assert flat.in_mean.tolist() == x[:, 0].mean(dim=0).tolist()
