@@ -24,8 +24,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-__all__ = ["FORMATS", "Field", "RowMarks", "Table", "csv_safe", "md_escape", "render",
-           "render_md", "render_tables", "render_text", "terminal_escape"]
+__all__ = ["FORMATS", "Field", "RowMarks", "Table", "csv_safe", "fields_table", "md_escape",
+           "render", "render_md", "render_tables", "render_text", "terminal_escape"]
 
 # The output formats of the commands that print tables.
 FORMATS = ("table", "md", "csv", "json")
@@ -137,6 +137,18 @@ class Table:
         """Each row as CSV columns: its ``flat`` mark, else its record."""
         return [m.flat if m.flat is not None else r
                 for r, m in zip(self.records, self.marks, strict=True)]
+
+
+def fields_table(title: str, values: Mapping[str, Any], *, digits: str = ".6g",
+                 skip: Sequence[str] = ()) -> Table:
+    """A summary as a two-column table, one row per field of ``values`` (but ``skip``):
+    floats shown to ``digits``, every value kept raw for csv/json."""
+    table = Table(title=title, fields=[Field("field", "field"), Field("value", "value")])
+    for key, value in values.items():
+        if key not in skip:
+            table.add([key, format(value, digits) if isinstance(value, float) else str(value)],
+                      {"field": key, "value": value})
+    return table
 
 
 def _wrap(text: str, width: int) -> list[str]:

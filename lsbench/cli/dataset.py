@@ -34,14 +34,10 @@ def _split(args: argparse.Namespace) -> Dataset:
 
 def summary_table(summary: dict[str, Any]) -> Table:
     """``--format table|md|csv``: a dataset's summary fields, one row each."""
-    from lsbench.render import Field, Table
+    from lsbench.render import fields_table
 
-    table = Table(title=f"{summary['split']}: {summary['size']} samples on n = {summary['n']}",
-                  fields=[Field("field", "field"), Field("value", "value")])
-    for key, value in summary.items():
-        table.add([key, format(value, ".6g") if isinstance(value, float) else str(value)],
-                  {"field": key, "value": value})
-    return table
+    return fields_table(f"{summary['split']}: {summary['size']} samples on n = {summary['n']}",
+                        summary)
 
 
 def splits_table(cache: str, rows: dict[str, dict[str, Any]]) -> Table:

@@ -148,14 +148,10 @@ SHOWN = ("train_spec_hash", "epochs", "best_epoch", "train_loss", "val_loss", "t
 def summary_tables(summary: dict[str, Any]) -> list[Table]:
     """``--format table|md|csv``: the summary's fields (one row each) and, for a fit
     with a history, the loss per epoch (normalised MSE)."""
-    from lsbench.render import Field, Table
+    from lsbench.render import Field, Table, fields_table
 
-    fields = Table(title=f"{summary['name']} ({summary['budget']})",
-                   fields=[Field("field", "field"), Field("value", "value")])
-    for key, value in summary.items():
-        if key != "loss_history":
-            fields.add([key, format(value, ".4g") if isinstance(value, float) else str(value)],
-                       {"field": key, "value": value})
+    fields = fields_table(f"{summary['name']} ({summary['budget']})", summary, digits=".4g",
+                          skip=("loss_history",))
     tables = [fields]
     history = summary.get("loss_history")
     if history and history["train_loss"]:

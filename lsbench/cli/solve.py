@@ -61,14 +61,9 @@ def summary(
 
 def summary_table(report: dict[str, Any]) -> Table:
     """``--format table|md|csv``: the summary's fields, one row each."""
-    from lsbench.render import Field, Table
+    from lsbench.render import fields_table
 
-    table = Table(title=f"{report['count']} profiles on n = {report['n']} ages",
-                  fields=[Field("field", "field"), Field("value", "value")])
-    for key, value in report.items():
-        table.add([key, format(value, ".6g") if isinstance(value, float) else str(value)],
-                  {"field": key, "value": value})
-    return table
+    return fields_table(f"{report['count']} profiles on n = {report['n']} ages", report)
 
 
 def _check_out(path: Path | None, data: Path) -> None:
