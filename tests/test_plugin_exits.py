@@ -5,7 +5,6 @@ it neither ends lsbench with its own exit code nor passes a check; the user's Ct
 from __future__ import annotations
 
 import json
-import os
 import signal
 import textwrap
 import threading
@@ -169,13 +168,25 @@ def test_plugin_call_turns_exits_into_faults() -> None:
             raise exc
 
 
+def _assert_sigint_is_handled() -> None:
+    """SIGINT raises KeyboardInterrupt in this process (Python's handler or lsbench's
+    counting one), so that a test of Ctrl-C tests lsbench, not a handler left behind."""
+    from lsbench.errors import _count_sigint
+
+    handler = signal.getsignal(signal.SIGINT)
+    assert handler in (signal.default_int_handler, _count_sigint), handler
+
+
 def test_a_real_sigint_still_stops_lsbench() -> None:
     """The user's Ctrl-C, delivered as SIGINT while plugin code runs, passes through."""
     from lsbench.errors import interrupt_mark, is_plugin_exit
 
     assert threading.current_thread() is threading.main_thread()
+    _assert_sigint_is_handled()
     with pytest.raises(KeyboardInterrupt), plugin_call("toy", "fit"):
-        os.kill(os.getpid(), signal.SIGINT)
+        # To this thread: a process-directed kill() may land in another thread (one an
+        # earlier test left), whose handler then trips the main thread only later.
+        signal.raise_signal(signal.SIGINT)
         for _ in range(1000):  # the handler runs between bytecodes
             pass
     mark = interrupt_mark()
@@ -186,7 +197,8 @@ def test_a_real_sigint_still_stops_lsbench() -> None:
 
 def test_a_real_sigint_stops_a_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                    capsys: pytest.CaptureFixture[str]) -> None:
-    path = _plugin(tmp_path, "import os, signal; os.kill(os.getpid(), signal.SIGINT); "
+    _assert_sigint_is_handled()
+    path = _plugin(tmp_path, "import signal; signal.raise_signal(signal.SIGINT); "
                              "return lotka_sharpe(k, mu, a)")
     code = main(["run", "--suite", str(_suite(tmp_path)), "--plugin", str(path), "--store",
                  str(tmp_path / "r.sqlite"), "--no-progress", "--in-process"])
