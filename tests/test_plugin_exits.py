@@ -8,6 +8,7 @@ import json
 import signal
 import textwrap
 import threading
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -168,21 +169,23 @@ def test_plugin_call_turns_exits_into_faults() -> None:
             raise exc
 
 
-def _assert_sigint_is_handled() -> None:
-    """SIGINT raises KeyboardInterrupt in this process (Python's handler or lsbench's
-    counting one), so that a test of Ctrl-C tests lsbench, not a handler left behind."""
-    from lsbench.errors import _count_sigint
+@pytest.fixture
+def python_sigint() -> Iterator[None]:
+    """Python's own SIGINT handler for the test, the previous one restored after: a test
+    of Ctrl-C tests lsbench, not a handler an earlier test in this process left (one
+    leaves SIGINT ignored in a pytest-xdist worker)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
-    handler = signal.getsignal(signal.SIGINT)
-    assert handler in (signal.default_int_handler, _count_sigint), handler
 
-
-def test_a_real_sigint_still_stops_lsbench() -> None:
+def test_a_real_sigint_still_stops_lsbench(python_sigint: None) -> None:
     """The user's Ctrl-C, delivered as SIGINT while plugin code runs, passes through."""
     from lsbench.errors import interrupt_mark, is_plugin_exit
 
     assert threading.current_thread() is threading.main_thread()
-    _assert_sigint_is_handled()
     with pytest.raises(KeyboardInterrupt), plugin_call("toy", "fit"):
         # To this thread: a process-directed kill() may land in another thread (one an
         # earlier test left), whose handler then trips the main thread only later.
@@ -196,8 +199,8 @@ def test_a_real_sigint_still_stops_lsbench() -> None:
 
 
 def test_a_real_sigint_stops_a_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                   capsys: pytest.CaptureFixture[str]) -> None:
-    _assert_sigint_is_handled()
+                                   capsys: pytest.CaptureFixture[str],
+                                   python_sigint: None) -> None:
     path = _plugin(tmp_path, "import signal; signal.raise_signal(signal.SIGINT); "
                              "return lotka_sharpe(k, mu, a)")
     code = main(["run", "--suite", str(_suite(tmp_path)), "--plugin", str(path), "--store",
