@@ -100,7 +100,7 @@ def dask_scheduler(data_dir: Path) -> Iterator[str]:
         patch.setenv("LSBENCH_DATA", str(data_dir))
         patch.setenv("LSBENCH_PLUGINS", "")
         cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None)
+                      dashboard_address=":0")
     with cluster:
         yield cluster.scheduler_address
 

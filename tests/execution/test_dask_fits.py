@@ -45,7 +45,7 @@ def test_two_forced_runs_on_one_cluster_fit_twice(tmp_path: Path) -> None:
     suite.write_text(json.dumps(SUITE))
     store = tmp_path / "r.sqlite"
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
+                      dashboard_address=":0") as cluster:
         runs = []
         for _ in range(2):
             summary = run_suite(suite, store=store, executor="dask",

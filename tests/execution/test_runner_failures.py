@@ -199,7 +199,7 @@ def test_a_lost_dask_scheduler_is_not_stored_as_failed_cells(tmp_path: Path) -> 
     cells: list[Cell] = expand(suite(), approximators=[Exact, Mean], splits=SPLITS,
                                registry=get_registry())
     cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                           dashboard_address=None)
+                           dashboard_address=":0")
     executor = DaskExecutor(cluster.scheduler_address, workers=1)
     results = executor.map(run_cell, cells)
     first = next(results)
