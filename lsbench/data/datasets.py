@@ -23,6 +23,8 @@ distinct stream each:
 ========================  ==========================================================
 ``train`` / ``val`` /     The paper's families (section ``sec-sims``): 1,000 / 200 /
 ``test``                  1,000 draws with R0 > 1.2.
+``paper-test``            100 more draws of the same families, a stream of their own:
+                          the size of the paper's test split (10 % of its 1,000).
 ``shifted``               :data:`lsbench.data.families.SHIFTED_RANGES` (later, broader
                           fertility; heavier baseline and senescent mortality).
 ``grid-251``,             The *test* parameters, sampled on n = 251 and n = 1001:
@@ -354,6 +356,10 @@ BUILTIN_SPLITS: dict[str, SplitInfo] = {
                      options={**_PAPER, "stream": "val"}),
     "test": SplitInfo(1000, _paper("test"), description="paper families",
                       options={**_PAPER, "stream": "test"}),
+    # The paper splits 1,000 families 80/10/10; its residual histogram is of 100 cases.
+    "paper-test": SplitInfo(100, _paper("paper-test"),
+                            description="paper families, the paper's 100-case test size",
+                            options={**_PAPER, "stream": "paper-test"}),
     "shifted": SplitInfo(1000, _shifted, description="shifted parameter ranges",
                          options={**_PAPER, "family": "shifted", "shifted": SHIFTED_RANGES}),
     "grid-251": SplitInfo(1000, _regridded, n=251, description="test functions at n=251",

@@ -21,10 +21,11 @@ from lsbench.tasks import make_task
 
 BUILT_INS = sorted(ep.name for ep in metadata.entry_points(group="lsbench")
                    if ep.dist is not None and ep.dist.name == "lsbench" and ep.name != "core")
-# Built-ins the shipped suites do not run yet, each with why. neuralop-fno's row is the
-# paper's own protocol (800 training families, 100 epochs, three seeds), trained apart
-# from the quick job's five minutes; until its checkpoints ship it is in no suite.
-NOT_YET_ON_A_BOARD = {"neuralop-fno": "the paper-protocol row is not trained yet"}
+# Built-ins a shipped suite leaves out, each with why. neuralop-fno is the paper's own
+# model, trained at the paper's protocol (800 training families, 100 epochs, three seeds)
+# on the paper board, from its committed checkpoints; the quick job keeps lsbench's fno.
+LEFT_OUT = {"quick": {"neuralop-fno": "the paper's model runs at the paper's protocol only"},
+            "paper": {}}
 
 
 def minimal(**overrides: Any) -> dict[str, Any]:
@@ -48,10 +49,11 @@ def test_shipped_suites_run_every_built_in_approximator_and_task(name: str) -> N
     suite = load_suite(name)
     assert suite.name == name
     names = {a.name for a in suite.approximators}
-    assert sorted(names) == sorted(set(BUILT_INS) - set(NOT_YET_ON_A_BOARD))
-    # A pending row that a suite runs must leave the pending list, so it cannot go stale.
-    assert not names & set(NOT_YET_ON_A_BOARD)
-    assert set(NOT_YET_ON_A_BOARD) <= set(BUILT_INS)
+    left_out = set(LEFT_OUT[name])
+    assert sorted(names) == sorted(set(BUILT_INS) - left_out)
+    # A row left out that a suite runs must leave the list, so it cannot go stale.
+    assert not names & left_out
+    assert left_out <= set(BUILT_INS)
     registry = get_registry()
     assert sorted(t.name for t in suite.tasks) == registry.component_names("task")
     assert suite.reference == "newton"
