@@ -1,4 +1,4 @@
-"""The Lipschitz task's sensitivity ratio q̂/q (version 3) and the theory behind it:
+"""The Lipschitz task's sensitivity ratio q̂/q (since version 3) and the theory behind it:
 known answers per pair, the rank order on a board, the Fréchet derivative of G_LS, its
 sharp constant and Theorem 1 on each pair's own envelopes."""
 
@@ -25,6 +25,7 @@ from lsbench.tasks import TaskContext
 from lsbench.tasks.lipschitz import (
     IN_DISTRIBUTION,
     OUT_OF_DISTRIBUTION,
+    RADII,
     RATIO_FLOOR,
     LipschitzOptions,
     LipschitzTask,
@@ -78,7 +79,8 @@ def test_the_exact_operator_under_another_name_has_ratio_one_on_every_pair(
     metrics = run(Oracle(), task_context)
     for split in SPLITS:
         ratios = per_pair(metrics, f"{split}/sensitivity_ratio")
-        assert ratios.size == 40 and np.all(np.abs(ratios - 1.0) <= 1e-9)
+        # 40 pairs' worth of profiles: 16 members, one partner at each of 4 radii.
+        assert ratios.size == 4 * 16 and np.all(np.abs(ratios - 1.0) <= 1e-9)
         assert metrics[f"{split}/sensitivity_ratio"].per_case.kind == "median"  # type: ignore[union-attr]
         assert np.all(per_pair(metrics, f"{split}/log_sensitivity_error") <= 1e-9)
         for name in ("sensitivity_ratio", "sensitivity_ratio_p5", "sensitivity_ratio_p95"):
@@ -142,16 +144,19 @@ def test_a_constant_map_ranks_last_on_the_board(task_context: TaskContext) -> No
 
 def test_declarations_follow_the_contract() -> None:
     specs = {m.name: m for m in LipschitzTask.metrics}
-    assert LipschitzTask.version == "3"
+    assert LipschitzTask.version == "4"
     primary = [m for m in specs.values() if m.primary]
-    assert [m.name for m in primary] == ["sensitivity_ratio"]
-    assert primary[0].split == IN_DISTRIBUTION and primary[0].better == "none"
-    assert (primary[0].rank_test, primary[0].rank_on) == ("wilcoxon", "log_sensitivity_error")
+    assert [m.name for m in primary] == ["worst_sensitivity"]
+    assert primary[0].split == IN_DISTRIBUTION and primary[0].better == "lower"
+    assert (primary[0].rank_test, primary[0].rank_on) == ("wilcoxon", None)
+    # Version 3's ranked column stays, as a secondary column out of the headline.
     assert specs["log_sensitivity_error"].better == "lower"
-    assert (specs["sensitivity_ratio"].headline, specs["log_sensitivity_error"].headline) == (
+    assert specs["log_sensitivity_error"].board
+    assert (specs["worst_sensitivity"].headline, specs["sensitivity_ratio"].headline) == (
         20, 21)
-    for name in ("L1", "L", "sharp_constant", "L1_over_sharp", "paper_hypothesis_value",
-                 "ratio_to_L1"):
+    assert specs["log_sensitivity_error"].headline is None
+    for name in ("L1", "L", "sharp_constant", "L1_over_sharp", "L_over_sharp",
+                 "paper_hypothesis_value", "ratio_to_L1", "radius_profile"):
         assert not specs[name].board and specs[name].headline is None
     for spec in specs.values():
         assert spec.tolerance is not None and spec.tolerance.why
@@ -170,7 +175,7 @@ def test_notes_name_metrics_the_task_reports(task_context: TaskContext) -> None:
 
 
 def test_in_distribution_pairs_perturb_members_of_the_training_distribution() -> None:
-    ind, ood, _ = _splits(GRID, 50, 0.05, 0, 1.25)
+    ind, ood, _ = _splits(GRID, 50, RADII, 0, 1.25)
     zeta = lotka_sharpe(ind.k, ind.mu, GRID)
     train = lotka_sharpe(sample_paper_family(500, 0, GRID).k, sample_paper_family(
         500, 0, GRID).mu, GRID)
