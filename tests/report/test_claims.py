@@ -328,7 +328,8 @@ def test_holm_adjusts_upward_and_the_verdicts_use_the_adjusted_p() -> None:
     table = claims(board_rows(paper_records(), {}), paper_records())
     tested = [t for t in table if t.p_value is not None]
     assert len(tested) == 3
-    assert all(t.p_adjusted is not None and t.p_adjusted >= t.p_value for t in tested)
+    assert all(t.p_adjusted is not None and t.p_value is not None
+               and t.p_adjusted >= t.p_value for t in tested)
 
 
 def test_without_records_every_claim_says_what_is_missing() -> None:
