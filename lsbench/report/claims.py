@@ -84,9 +84,10 @@ RULES = (
     f"Holm-corrected; reproduced (refuted) when the adjusted p-value is below {ALPHA:g} "
     "and the evidence leans that way, else inconclusive",
     "Figure 5 positivity: reproduced when u stays > 0 along the stored trajectory",
-    "Figure 6: reproduced when every seed's loop ends within the offset a practically "
-    "stable loop has at its own final ζ̂ error (the closed-form equilibrium on the default "
-    "plant, worst sign pattern) plus the exact loop's own final error, with û ≥ 0",
+    "Figure 6: reproduced when every seed's loop ends with |u(T) − u*| within what a "
+    "practically stable loop settles at with its own final ζ̂ error (the closed-loop "
+    "task's worst offset at δ = 2 × that error on the default plant, delta/mu_c_curve) "
+    "plus the exact loop's own final error, with û ≥ 0",
     "Theorem 1's hypothesis: the paper assumes it and never claims its data meet it; H ≤ 1 "
     "on the paper's ranges is a coverage gap of the theory, shown with the pair-local result",
     "Theorem 1's constant: reproduced when the sharp constant is ≤ L1 (a valid bound); "

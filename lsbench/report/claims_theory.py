@@ -9,9 +9,9 @@ it. A pattern the paper does not state (the offset following |e1 − e2|) is a "
 from __future__ import annotations
 
 from collections.abc import Sequence
-from functools import lru_cache
 
 import numpy as np
+from numpy.typing import NDArray
 
 from lsbench.report.claims_evidence import (
     Claim,
@@ -28,7 +28,8 @@ from lsbench.report.leaderboard import BoardRow
 from lsbench.storage.records import MetricRecord
 
 __all__ = ["FIGURE5", "HYPOTHESIS", "INFORMATIVE", "INVARIANT_MULTIPLE", "VACUITY_RATIOS",
-           "constants", "figure5", "figure6", "figure6_tolerance", "hypothesis", "stability"]
+           "constants", "figure5", "figure6", "figure6_tolerance", "hypothesis", "offset_curve",
+           "stability"]
 
 FIGURE5 = ("u* = 0.83, x1*(0) = 8.45, x2*(0) = 7.42", "fig:simple-sim (Figure 5) caption")
 HYPOTHESIS = (1.0, "thm-LS-Lip, eq-int>1: ∫ k_min e^{−∫μ_max} da > 1")
@@ -84,25 +85,42 @@ def figure5(rows: Sequence[BoardRow], records: Sequence[MetricRecord]) -> list[C
     return out
 
 
-@lru_cache(maxsize=256)
-def figure6_tolerance(error: float) -> tuple[float, float]:
-    """The offset a practically stable Figure 6 loop settles at when its final ζ̂ errors
-    are at most ``error`` (1/time) on both species: the largest ``|u∞ − u*|`` (1/time)
-    and ``max_i |η∞_i|`` over the four sign patterns ``e = (±error, ±error)``, from the
-    closed-loop equilibrium under ``e`` (:func:`lsbench.control.certificate.closed_loop_offset`,
-    eq. ``eq-eta-sys``) on the default plant (:func:`lsbench.control.default_plant`, the
-    Figure 5 equilibrium). At the equilibrium ``û = ζ1 − b q`` and ``u* = ζ1 − b``, so
-    ``|u∞ − u*| = b |e^{η2} − 1|``. NaN where no equilibrium exists."""
-    from lsbench.control import DEFAULT_X1STAR0, default_plant
-    from lsbench.control.certificate import closed_loop_offset
-    from lsbench.control.reduced import plant_coefficients
+def offset_curve(records: Sequence[MetricRecord]) -> tuple[NDArray[np.float64],
+                                                           NDArray[np.float64]] | None:
+    """The closed-loop task's ``delta/mu_c_curve`` of the reference (the default plant:
+    the worst closed-loop offset r(η∞) over the errors with |e1| + |e2| = δ, from the
+    closed-form equilibrium of eq. ``eq-eta-sys``): δ and that offset, shapes (m,),
+    1/time, by increasing δ; None when no record holds it."""
+    for r in sorted(records, key=lambda r: not r.cell.reference):
+        series = r.metric.series or {}
+        if (r.cell.task == "closed-loop" and r.metric.name == "mu_c_curve"
+                and "delta" in series and "offset" in series):
+            delta, offset = (np.asarray(series[k], dtype=np.float64) for k in ("delta", "offset"))
+            keep = np.isfinite(delta) & np.isfinite(offset) & (delta > 0) & (offset > 0)
+            order = np.argsort(delta[keep])
+            if order.size:
+                return delta[keep][order], offset[keep][order]
+    return None
 
-    plant = default_plant()
-    eq = plant.steady_state(DEFAULT_X1STAR0)
-    signs = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]])
-    eta, _ = closed_loop_offset(plant, eq, signs * float(error))
-    _, b = plant_coefficients(eq)
-    return (float(np.max(b * np.abs(np.expm1(eta[:, 1])))), float(np.max(np.abs(eta))))
+
+def figure6_tolerance(curve: tuple[NDArray[np.float64], NDArray[np.float64]],
+                      error: float) -> float:
+    """The |u∞ − u*| (1/time) a practically stable loop on the default plant settles at
+    when its final ζ̂ errors are at most ``error`` on both species (|e1| + |e2| ≤ 2 error):
+    the worst offset r(η∞) of ``curve`` (:func:`offset_curve`) at δ = 2 error, over √2,
+    since at the equilibrium r(η∞) = √2 b |e^{η2} − 1| and |u∞ − u*| = b |e^{η2} − 1|.
+    Interpolated in log δ and log r, and proportional to δ beyond the curve's ends (the
+    offset is linear in δ to first order)."""
+    delta, offset = curve
+    at = 2.0 * float(error)
+    if at <= 0:
+        return 0.0
+    if at <= delta[0] or at >= delta[-1] or delta.size == 1:
+        end = 0 if at <= delta[0] else -1
+        worst = float(offset[end] / delta[end] * at)
+    else:
+        worst = float(np.exp(np.interp(np.log(at), np.log(delta), np.log(offset))))
+    return worst / float(np.sqrt(2.0))
 
 
 def _figure6_values(records: Sequence[MetricRecord], row: BoardRow) -> dict[int, dict[str, float]]:
@@ -116,15 +134,15 @@ def _figure6_values(records: Sequence[MetricRecord], row: BoardRow) -> dict[int,
 def figure6(rows: Sequence[BoardRow], records: Sequence[MetricRecord]) -> list[Claim]:
     """"The adaptive loop reaches its target" (Figure 6), judged against the offset its
     own final ζ̂ error predicts (:func:`figure6_tolerance`) plus what the exact loop itself
-    leaves at the horizon (the reference's final errors), per seed: û ≥ 0 throughout and
-    both final errors within it."""
+    leaves at the horizon (the reference's final |u(T) − u*|), per seed: û ≥ 0 throughout
+    and |u(T) − u*| within it (max |η(T)| shown beside)."""
     statement = "the adaptive loop reaches its target (Figure 6)"
     paper, source = "u → u*, η → 0", "sec-adaptive, fig:adaptive"
     adaptive = [r for r in rows if r.task == "adaptive"]
     reference = next((r for r in adaptive if r.reference), None)
     floor = (_figure6_values(records, reference) if reference is not None else {})
-    rest_u = max((v.get("final_u_error", 0.0) for v in floor.values()), default=0.0)
-    rest_eta = max((v.get("final_eta", 0.0) for v in floor.values()), default=0.0)
+    rest = max((v.get("final_u_error", 0.0) for v in floor.values()), default=0.0)
+    curve = offset_curve(records)
     out: list[Claim] = []
     for row in sorted((r for r in adaptive if r.approximator in _FNO),
                       key=lambda r: r.label or r.approximator):
@@ -133,24 +151,26 @@ def figure6(rows: Sequence[BoardRow], records: Sequence[MetricRecord]) -> list[C
                   if {"final_u_error", "final_eta", "final_zeta_error"} <= v.keys()}
         if not judged:
             continue
+        if curve is None:
+            out.append(missing(statement, paper, source, "closed-loop delta/mu_c_curve "
+                               "(the offset a practically stable loop has at an error)"))
+            continue
         parts, within = [], []
         for seed, v in sorted(judged.items()):
-            tol_u, tol_eta = figure6_tolerance(v["final_zeta_error"])
-            ok = (v.get("min_u", 0.0) >= 0 and v["final_u_error"] <= tol_u + rest_u
-                  and v["final_eta"] <= tol_eta + rest_eta)
-            within.append(ok)
+            tol = figure6_tolerance(curve, v["final_zeta_error"]) + rest
+            within.append(v.get("min_u", 0.0) >= 0 and v["final_u_error"] <= tol)
             parts.append(f"seed {seed}: |u(T) − u*| = {format_value(v['final_u_error'])} "
-                         f"against {format_value(tol_u + rest_u)}, max |η(T)| = "
-                         f"{format_value(v['final_eta'])} against "
-                         f"{format_value(tol_eta + rest_eta)}")
+                         f"against {format_value(tol)} (final ζ̂ error "
+                         f"{format_value(v['final_zeta_error'])}), max |η(T)| = "
+                         f"{format_value(v['final_eta'])}")
         verdict: Verdict = ("reproduced" if all(within) else "refuted" if not any(within)
                             else "inconclusive")
         out.append(Claim(
             statement, paper, source, "; ".join(parts) + f" ({who(row)})", verdict,
-            f"{sum(within)} of {len(within)} seeds settle within the offset a practically "
-            "stable loop has at their final ζ̂ error (closed-form equilibrium on the "
-            "default plant, worst sign pattern) plus the exact loop's own final error, with "
-            "û ≥ 0 throughout" + _cases_share(rows, row)))
+            f"{sum(within)} of {len(within)} seeds end within the |u − u*| a practically "
+            "stable loop settles at with their final ζ̂ error (the closed loop's worst "
+            "offset at δ = 2 × that error on the default plant, delta/mu_c_curve) plus the "
+            "exact loop's own final error, with û ≥ 0 throughout" + _cases_share(rows, row)))
     return out or [missing(statement, paper, source,
                            "adaptive figure6 final errors of fno")]
 
@@ -193,7 +213,8 @@ def _metric(row: BoardRow, split: str, name: str) -> float | None:
 def constants(rows: Sequence[BoardRow], _: Sequence[MetricRecord]) -> list[Claim]:
     """Theorem 1's constants against the sharp constant, per split (the reference's row):
     L1 with one estimator of L1/sharp (the task's ``L1_over_sharp`` where recorded, else
-    L1 over ``sharp_constant``), and L beside it."""
+    L1 over ``sharp_constant``), and L beside it (with ``L_over_sharp``, else L over the
+    sharp constant)."""
     statement = "Theorem 1's L1 bounds the operator's sensitivity"
     source = "thm-LS-Lip"
     out: list[Claim] = []
@@ -209,8 +230,12 @@ def constants(rows: Sequence[BoardRow], _: Sequence[MetricRecord]) -> list[Claim
                  else f.value / sharp if sharp > 0 else float("inf"))
         how = ("L1_over_sharp" if estimator is not None else "L1 / sharp_constant")
         big_l = _metric(f.row, split, "L")
-        l_text = (f", L = {format_value(big_l)} ({big_l / sharp:.3g}× sharp)"
-                  if big_l is not None and sharp > 0 else "")
+        l_ratio = _metric(f.row, split, "L_over_sharp")
+        if l_ratio is None and big_l is not None and sharp > 0:
+            l_ratio = big_l / sharp
+        l_text = (f", L = {format_value(big_l)}"
+                  + (f" ({l_ratio:.3g}× sharp)" if l_ratio is not None else "")
+                  if big_l is not None else "")
         out.append(Claim(statement, "L1 ≥ the sharp constant", source,
                          f"L1 = {format_value(f.value)}, sharp constant = "
                          f"{format_value(sharp)}, L1/sharp = {ratio:.3g}×{l_text} on "

@@ -11,7 +11,7 @@ import pytest
 
 from lsbench.report.claims import Claim, claims, claims_markdown, decide, holm
 from lsbench.report.claims_evidence import OneSided
-from lsbench.report.claims_theory import figure6_tolerance
+from lsbench.report.claims_theory import figure6_tolerance, offset_curve
 from lsbench.report.leaderboard import board_rows
 from lsbench.report.publish import publish_suite
 from lsbench.storage.provenance import environment
@@ -279,23 +279,33 @@ def test_the_training_mse_is_compared_on_the_standardised_target_with_its_raw_va
     assert "records no training loss" not in missing.why
 
 
-def _figure6(final_u: float, final_eta: float, zeta_error: float,
-             passed: float) -> list[MetricRecord]:
-    return [metric("fno", "adaptive", name, value, "figure6")
-            for name, value in (("final_u_error", final_u), ("final_eta", final_eta),
-                                ("final_zeta_error", zeta_error), ("min_u", 0.5),
-                                ("passed", passed))]
+def _figure6(final_u: float, zeta_error: float, passed: float) -> list[MetricRecord]:
+    # The closed loop's worst offset on the default plant: r(η∞) = 2.29 δ, as measured.
+    delta = tuple(np.geomspace(1e-5, 1e-2, 13))
+    curve = {"delta": delta, "mu_c": delta, "offset": tuple(2.29 * np.asarray(delta))}
+    return [metric("exact", "closed-loop", "mu_c_curve", 13.0, "delta", series=curve),
+            *(metric("fno", "adaptive", name, value, "figure6")
+              for name, value in (("final_u_error", final_u), ("final_eta", final_u),
+                                  ("final_zeta_error", zeta_error), ("min_u", 0.5),
+                                  ("passed", passed)))]
 
 
 def test_figure_6_is_judged_against_the_offset_its_own_error_predicts() -> None:
-    tol_u, tol_eta = figure6_tolerance(8e-3)
-    assert 0.02 < tol_u < 0.03 and tol_eta > tol_u  # the error's effect, not 1e-2
+    records = _figure6(0.0139, 8e-3, passed=0.0)
+    curve = offset_curve(records)
+    assert curve is not None
+    tol = figure6_tolerance(curve, 8e-3)  # 2.29 × 1.6e-2 / √2, past the curve's end
+    assert tol == pytest.approx(2.29 * 1.6e-2 / np.sqrt(2)) and tol > 1e-2
+    assert figure6_tolerance(curve, 1e-3) == pytest.approx(2.29 * 2e-3 / np.sqrt(2))
     # Missing u* by 0.0139 (the fixed 1e-2 failed it) with a final ζ̂ error of 8e-3.
-    (claim,) = checked(_figure6(0.0139, 0.02, 8e-3, passed=0.0))[FIGURE6]
-    assert claim.verdict == "reproduced" and f"against {tol_u:.3g}" in claim.measured
+    (claim,) = checked(records)[FIGURE6]
+    assert claim.verdict == "reproduced" and f"against {tol:.3g}" in claim.measured
     # Within the fixed 1e-2 but far beyond what a 1e-5 error can explain.
-    (claim,) = checked(_figure6(5e-3, 5e-3, 1e-5, passed=1.0))[FIGURE6]
+    (claim,) = checked(_figure6(5e-3, 1e-5, passed=1.0))[FIGURE6]
     assert claim.verdict == "refuted"
+    # Without the curve there is no tolerance to judge by.
+    (claim,) = checked(_figure6(5e-3, 1e-5, passed=1.0)[1:])[FIGURE6]
+    assert claim.verdict == "not testable here" and "mu_c_curve" in claim.why
 
 
 def test_a_theorem_check_that_cannot_fail_is_never_reproduced() -> None:
@@ -354,3 +364,16 @@ def test_publish_writes_claims_md_linked_from_the_readme(tmp_path: Path) -> None
     empty = claims_markdown("paper", [])
     assert "| claim | the paper | source | lsbench | verdict | why | p (raw; Holm) |" in empty
     assert "| reproduced |" not in empty
+
+
+def test_theorem_1_s_constants_show_l_beside_l1_with_the_task_s_one_estimator() -> None:
+    base = [metric("exact", "lipschitz", name, value, "in-distribution")
+            for name, value in (("L1", 4.2), ("sharp_constant", 2.75), ("L", 1.05e5))]
+    (constant,) = checked(base)[CONSTANT]  # older records: L1 and L over the sharp constant
+    assert "L1/sharp = 1.53×" in constant.measured and "L = 1.05e+05 (3.82e+04× sharp)" in (
+        constant.measured)
+    estimators = [metric("exact", "lipschitz", name, value, "in-distribution")
+                  for name, value in (("L1_over_sharp", 2.18), ("L_over_sharp", 3.8e4))]
+    (constant,) = checked(base + estimators)[CONSTANT]
+    assert "L1/sharp = 2.18×" in constant.measured and "(3.8e+04× sharp)" in constant.measured
+    assert "(L1_over_sharp)" in constant.why
