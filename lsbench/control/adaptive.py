@@ -15,6 +15,15 @@ Both estimates are projected onto ``≥ 0`` after each step. (The paper prints `
 the product, which is what the PDE gives.) ``g`` is known. The controller is û
 (eq. ``eq-eta-cont-PDE``) with ``ζ̂ = zeta_hat_fn(k̂, μ̂)`` and κ̂, γ̂, π̂0 evaluated at
 ``(k̂, μ̂, ζ̂)`` through :func:`~lsbench.control.controller.controller_gains`.
+
+Actuation: by default the plant receives the physical input ``max(û, 0)`` (a dilution
+rate cannot be negative), as the closed-loop task's plants do (``actuation="saturated"``);
+the update laws use the same applied input (the filter's ``r`` carries ``u + ℓ_i``, the
+dilution the populations actually saw). ``actuation="raw"`` feeds û as computed, negative
+values included (the paper's loop, and the ``adaptive-train`` data drawn from it). The
+trajectory's ``u`` is always the commanded û; :attr:`AdaptiveRun.applied_u` is what the
+plant received, and :attr:`AdaptiveRun.saturated_share` the share of steps at which û < 0
+was clipped to 0.
 """
 
 from __future__ import annotations
@@ -40,7 +49,7 @@ from lsbench.control.equilibrium import Equilibrium
 from lsbench.control.pde import compiled_kernels
 from lsbench.control.plant import Plant
 from lsbench.control.scenarios import figure5_ic
-from lsbench.control.trajectory import Trajectory
+from lsbench.control.trajectory import Actuation, Trajectory
 from lsbench.data.families import profiles_from_params, sample_paper_family
 from lsbench.errors import InfeasibleSetpointError, InputError, LsbenchError
 from lsbench.grid import AgeGrid, age_grid, as_grid
@@ -89,7 +98,10 @@ class AdaptiveRun:
     ``k_hat``, ``mu_hat`` (2, n), and the estimates at the requested ``record_steps``
     (``recorded_k``, ``recorded_mu`` (R, 2, n), ``recorded_t`` (R,)), with ``zeta_hat_fn``'s
     own answers there (``recorded_zeta_hat`` (R, 2): queried at those estimates, before
-    a stopped case's are overwritten)."""
+    a stopped case's are overwritten). ``applied_u`` (T,) is the dilution the plant
+    received at each step (1/time): ``max(û, 0)`` under the saturated actuation, û under
+    the raw one (the trajectory's ``u`` is the commanded û either way); its last entry,
+    at the horizon, is the command there (no step follows it)."""
 
     trajectory: Trajectory
     k_hat: FloatArray
@@ -100,6 +112,15 @@ class AdaptiveRun:
     recorded_zeta_hat: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     seconds: float = field(default=0.0)
     predict_seconds: float = field(default=0.0)
+    applied_u: FloatArray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def saturated_share(self) -> float:
+        """The share of the run's steps (0 to 1) at which the commanded û was below 0:
+        clipped to 0 under the saturated actuation, fed negative under the raw one. NaN
+        for a run without steps."""
+        u = self.trajectory.u
+        return float(np.mean(u < 0.0)) if u.size else float("nan")
 
 
 class _GainsWorkspace:
@@ -192,8 +213,10 @@ class AdaptiveLoopConfig:
     """How B adaptive loops run (see :func:`simulate_adaptive_batch`, whose keywords
     these are): ``horizon`` (time), the controller's ``beta`` and ``epsilon``, the update
     laws' ``gains``, the steps ``record_steps[b]`` at which case b's estimates are kept,
-    the ``blowup`` bound on ``|η|`` and the event trigger's ``query_tolerance`` (one
-    number, or one per case). Checked when the loops start, against their count."""
+    the ``blowup`` bound on ``|η|``, the event trigger's ``query_tolerance`` (one
+    number, or one per case) and the ``actuation`` (``"saturated"``: the plant and the
+    update laws receive ``max(û, 0)``; ``"raw"``: û). Checked when the loops start,
+    against their count."""
 
     horizon: float = 25.0
     beta: float = DEFAULT_BETA
@@ -202,6 +225,7 @@ class AdaptiveLoopConfig:
     record_steps: Sequence[ArrayLike] | None = None
     blowup: float = 30.0
     query_tolerance: float | ArrayLike = 0.0
+    actuation: Actuation = "saturated"
 
 
 def simulate_adaptive_batch(
@@ -219,6 +243,7 @@ def simulate_adaptive_batch(
     record_steps: Sequence[ArrayLike] | None = None,
     blowup: float = 30.0,
     query_tolerance: float | ArrayLike = 0.0,
+    actuation: Actuation = "saturated",
 ) -> list[AdaptiveRun]:
     """Run B adaptive closed loops side by side (see module doc).
 
@@ -234,6 +259,8 @@ def simulate_adaptive_batch(
     that loops of both kinds share one call per step. The gains κ̂, γ̂, π̂0 follow the
     estimates at every step. ``record_steps[b]`` lists step indices at which case b's
     estimates are kept.
+    The plant and the update laws receive ``max(û, 0)`` (``actuation="saturated"``, the
+    default) or û (``"raw"``).
     A case stops with a ``failure`` reason when ζ̂ is unusable or the plant blows up.
     Each run's ``seconds`` is its share of the loop's wall time and ``predict_seconds``
     its share of the time spent inside ``zeta_hat_fn``. The keywords after
@@ -245,7 +272,8 @@ def simulate_adaptive_batch(
     """
     config = AdaptiveLoopConfig(horizon=horizon, beta=beta, epsilon=epsilon,
                                 gains=gains or AdaptiveGains(), record_steps=record_steps,
-                                blowup=blowup, query_tolerance=query_tolerance)
+                                blowup=blowup, query_tolerance=query_tolerance,
+                                actuation=actuation)
     return _simulate(_Starts(plants, equilibria, x0s, k_hat0s, mu_hat0s), zeta_hat_fn,
                      config, compiled=compiled_kernels() is not None)
 
@@ -325,10 +353,12 @@ class _Status:
 
 @dataclass(eq=False)
 class _Log:
-    """u (T, B), η and ζ̂ (T, B, 2) at every step (NaN after a case stops), the estimates
+    """u (T, B) commanded and applied, η and ζ̂ (T, B, 2) at every step (NaN after a
+    case stops), the estimates
     at the requested steps, and the time spent inside the approximator."""
 
     u: FloatArray
+    applied: FloatArray
     eta: FloatArray
     zeta_hat: FloatArray
     wanted: list[set[int]]
@@ -342,6 +372,7 @@ class _Log:
         none: list[ArrayLike] = [[] for _ in range(size)]
         wanted = [set(np.asarray(s, dtype=np.int64).tolist()) for s in (record_steps or none)]
         return cls(u=np.full((steps + 1, size), np.nan),
+                   applied=np.full((steps + 1, size), np.nan),
                    eta=np.full((steps + 1, size, 2), np.nan),
                    zeta_hat=np.full((steps + 1, size, 2), np.nan), wanted=wanted,
                    record_at=set().union(*wanted) if wanted else set(),
@@ -646,9 +677,10 @@ def _stop_unusable(loop: _Loop, status: _Status, gains: _Gains, zeta_hat: FloatA
 
 
 def _step(loop: _Loop, path: _NumpyPath | _CompiledPath, status: _Status, log: _Log, fn: ZetaHatFn,
-          step: int, queries: _Queries) -> bool:
-    """Ask for ζ̂, record, control, and advance to the next step; False when the run ends
-    here (the horizon reached, or every case stopped)."""
+          step: int, queries: _Queries, saturate: bool) -> bool:
+    """Ask for ζ̂, record, control, and advance to the next step with the applied input
+    (``max(û, 0)`` when ``saturate``); False when the run ends here (the horizon reached,
+    or every case stopped)."""
     t = step * loop.grid.h
     zeta_hat = queries.zeta_hat(fn, loop, log, status, step == 0 or step in log.record_at)
     log.keep_estimates(step, t, loop, status.ok, zeta_hat)
@@ -656,16 +688,21 @@ def _step(loop: _Loop, path: _NumpyPath | _CompiledPath, status: _Status, log: _
     if not good:
         _stop_unusable(loop, status, gains, zeta_hat, step, t)
     u, eta, escaped = path.control(loop, gains, zeta_hat, status)
-    log.u[step], log.eta[step], log.zeta_hat[step] = u, eta, zeta_hat
+    # A new array: the compiled path's û buffer is overwritten at the next step, and the
+    # numpy path zeroes a stopped case's entry in what it is handed.
+    applied = np.maximum(u, 0.0) if saturate else u.copy()
+    log.u[step], log.applied[step] = u, applied
+    log.eta[step], log.zeta_hat[step] = eta, zeta_hat
     if escaped is not None:
         status.fail(np.flatnonzero(status.ok & escaped), step, f"plant blew up at t = {t:.6g}")
     if step == loop.steps or not status.ok.any():
         return False
-    path.advance(loop, u, status, t)
+    path.advance(loop, applied, status, t)
     return True
 
 
-def _runs(loop: _Loop, status: _Status, log: _Log, seconds: float) -> list[AdaptiveRun]:
+def _runs(loop: _Loop, status: _Status, log: _Log, seconds: float,
+          actuation: Actuation) -> list[AdaptiveRun]:
     """One :class:`AdaptiveRun` per case, its logs cut at its last good step."""
     n, size, h = loop.grid.n, loop.size, loop.grid.h
     t_all = np.arange(loop.steps + 1, dtype=np.float64) * h
@@ -673,7 +710,7 @@ def _runs(loop: _Loop, status: _Status, log: _Log, seconds: float) -> list[Adapt
     for b in range(size):
         stop = int(status.end[b]) + 1
         rec = log.recorded[b]
-        traj = Trajectory(model="adaptive", actuation="raw", horizon=loop.steps * h,
+        traj = Trajectory(model="adaptive", actuation=actuation, horizon=loop.steps * h,
                           t=t_all[:stop], u=log.u[:stop, b].copy(),
                           eta=log.eta[:stop, b].copy(), zeta_hat=log.zeta_hat[:stop, b].copy(),
                           failure=status.failure[b])
@@ -684,6 +721,7 @@ def _runs(loop: _Loop, status: _Status, log: _Log, seconds: float) -> list[Adapt
             recorded_mu=np.array([r[2] for r in rec]).reshape(-1, 2, n),
             recorded_zeta_hat=np.array([r[3] for r in rec]).reshape(-1, 2),
             seconds=seconds / size, predict_seconds=log.predict_seconds / size,
+            applied_u=log.applied[:stop, b].copy(),
         ))
     return runs
 
@@ -692,6 +730,10 @@ def _simulate(starts: _Starts, zeta_hat_fn: ZetaHatFn | None, config: AdaptiveLo
               *, compiled: bool) -> list[AdaptiveRun]:
     """:func:`simulate_adaptive_batch` on the kernels (``compiled``, when loaded) or numpy."""
     check_beta_epsilon(config.beta, config.epsilon)
+    if config.actuation not in ("saturated", "raw"):
+        raise InputError(f"actuation must be 'saturated' or 'raw', got {config.actuation!r}",
+                         argument="actuation", value=config.actuation)
+    saturate = config.actuation == "saturated"
     tolerance = _row_tolerances(config.query_tolerance, len(starts.plants))
     loop = _setup(starts, config)
     kernels = compiled_kernels() if compiled else None
@@ -704,9 +746,9 @@ def _simulate(starts: _Starts, zeta_hat_fn: ZetaHatFn | None, config: AdaptiveLo
     start = time.perf_counter()
     with np.errstate(all="ignore"):
         for step in range(loop.steps + 1):
-            if not _step(loop, path, status, log, fn, step, queries):
+            if not _step(loop, path, status, log, fn, step, queries, saturate):
                 break
-    return _runs(loop, status, log, time.perf_counter() - start)
+    return _runs(loop, status, log, time.perf_counter() - start, config.actuation)
 
 
 def simulate_adaptive(
@@ -869,8 +911,10 @@ def adaptive_dataset(
     # is installed or not. The labels and exact estimates come from the solver, whose
     # kernel and numpy path agree within its bound (ζ to about 1e-13), not to the bit:
     # the split's bits hold on one machine and one solver path.
+    # The raw actuation: the paper's loop feeds û as computed, and this is its data set
+    # (the adaptive-train split the paper's adaptive FNO is fitted to).
     config = AdaptiveLoopConfig(horizon=horizon, gains=gains or AdaptiveGains(),
-                                record_steps=[r.ravel() for r in record])
+                                record_steps=[r.ravel() for r in record], actuation="raw")
     runs = _simulate(_Starts(plants, eqs, x0s, kh, mh), zeta_hat_fn, config, compiled=False)
     ks, mus, traj_id, species, times = [], [], [], [], []
     for j, run, steps_j in zip(index, runs, record, strict=True):

@@ -98,11 +98,17 @@ def test_the_batch_gives_what_the_loops_run_apart_give(task_context: TaskContext
     got = _by_name(metrics, "cases")
     u_final = [abs(r.trajectory.u[-1] - c.equilibrium.u_star) for c, r in
                zip(cases, runs, strict=True)]
-    np.testing.assert_allclose(got["final_u_error"].per_case.values(), u_final, rtol=1e-9,
-                               atol=1e-13)
+    # One value per plant (task version 7): the median of its estimates' cases.
+    per = OPTIONS.estimates
+
+    def plants(values: list[float]) -> list[float]:
+        return [float(np.median(values[i:i + per])) for i in range(0, len(values), per)]
+
+    np.testing.assert_allclose(got["final_u_error"].per_case.values(), plants(u_final),
+                               rtol=1e-9, atol=1e-13)
     online = task_module.online_errors(runs, grid)
     np.testing.assert_allclose(got["online_error_max"].per_case.values(),
-                               [e.max() for e in online], rtol=1e-9, atol=1e-13)
+                               plants([e.max() for e in online]), rtol=1e-9, atol=1e-13)
 
 
 def test_figure6_under_the_trigger_makes_fewer_calls_and_ends_where_it_ends_unheld(

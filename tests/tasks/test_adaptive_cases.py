@@ -121,7 +121,7 @@ def test_a_query_tolerance_must_be_finite_and_non_negative() -> None:
 
 def test_exact_zeta_under_another_name_matches_the_exact_loop(exact_metrics) -> None:
     m = exact_metrics
-    assert m["online_error_max"].per_case.count == 6
+    assert m["online_error_max"].per_case.count == 3  # one value per plant (version 7)
     assert np.max(m["online_error_max"].per_case.values()) <= 1e-12
     assert np.max(m["online_error_mean"].per_case.values()) <= 1e-12
     for name in ("final_u_error", "final_eta"):
@@ -172,21 +172,26 @@ def test_the_cases_split_is_primary_ranked_by_wilcoxon_with_per_case_kinds(
     assert kinds == {"online_error_max": "median", "online_error_mean": "median",
                      "final_u_error": "median", "final_eta": "median",
                      "exact_final_u_error": "median", "exact_final_eta": "median",
-                     "min_u": "mean", "passed": "share"}
+                     "min_u": "mean", "passed": "share", "saturated_share": "mean",
+                     "exact_saturated_share": "mean"}
     m = exact_metrics
     assert m["min_u"].value == pytest.approx(np.mean(m["min_u"].per_case.values()))
     assert m["final_eta"].value == pytest.approx(np.median(m["final_eta"].per_case.values()))
     assert m["seconds_per_step"].value > 0
     assert m["online_error_worst"].value == np.max(m["online_error_max"].per_case.values())
-    assert AdaptiveTask.version == "6"
+    assert AdaptiveTask.version == "7"
 
 
 def test_a_case_that_stops_is_not_measured_and_fails(task_context) -> None:
     lenient = OPTIONS.model_copy(update={"tol": 10.0})  # every completed case passes
     m = _cases(AdaptiveTask(lenient).run(Poisoned(), task_context, 0))
+    # One value per plant (task version 7): case 1 is plant 0's second estimate, so
+    # plant 0's values are its first case's alone, its pass share 1/2.
     final = m["final_u_error"].per_case.values()
-    assert np.isnan(final[1]) and np.isfinite(np.delete(final, 1)).all()
-    assert m["passed"].per_case.values().tolist() == [1.0, 0.0, 1.0, 1.0, 1.0, 1.0]
-    assert m["final_u_error"].value == pytest.approx(np.median(np.delete(final, 1)))
-    # Its online error is measured at the steps it reached (step 0: ζ̂ = -800).
-    assert m["online_error_max"].per_case.values()[1] > 100
+    assert final.size == 3 and np.isfinite(final).all()
+    assert m["passed"].per_case.values().tolist() == [0.5, 1.0, 1.0]
+    assert m["passed"].value == pytest.approx(5 / 6)
+    assert m["final_u_error"].value == pytest.approx(np.median(final))
+    # Its online error is measured at the steps it reached (step 0: ζ̂ = -800): the
+    # plant's median over its two cases is at least half of it.
+    assert m["online_error_max"].per_case.values()[0] > 50
