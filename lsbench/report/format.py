@@ -1,7 +1,8 @@
 """How a board writes its values and names: fixed, locale-free text, the same for every format.
 
 - values: :func:`format_value` (by a column's declared style), :func:`format_cell` (a
-  row's value with its 95 % interval or case count), :func:`units_note`;
+  row's value with its 95 % interval or case count, or ``by construction``),
+  :func:`format_seeds` (a row's seeds, a deterministic row's marked), :func:`units_note`;
 - names and states: :func:`display_name`, :func:`status_text`, :func:`row_status`,
   :func:`rank_text` (a row's name, ``row_title``, is defined beside
   :class:`~lsbench.report.leaderboard.BoardRow`);
@@ -23,8 +24,10 @@ if TYPE_CHECKING:
     from lsbench.report.leaderboard import BoardRow, Column, HeadlineRow
 
 __all__ = [
+    "BY_CONSTRUCTION",
     "display_name",
     "format_cell",
+    "format_seeds",
     "format_value",
     "metric_label",
     "metric_spec",
@@ -114,6 +117,14 @@ def row_status(row: BoardRow) -> str:
     return "; ".join([status_text(row.status, row.failure), *notes])
 
 
+def format_seeds(row: BoardRow) -> str:
+    """The seeds cell: how many seeds ran; a deterministic row's (bit-identical seeds)
+    ``3 (identical: counted as 1)``."""
+    if getattr(row, "deterministic", False):
+        return f"{row.seeds} (identical: counted as 1)"
+    return str(row.seeds)
+
+
 def rank_text(row: BoardRow | HeadlineRow) -> str:
     """The rank cell: ``ref`` for the reference, the rank group, or ``–``."""
     if row.reference:
@@ -121,10 +132,16 @@ def rank_text(row: BoardRow | HeadlineRow) -> str:
     return row.rank_group or (str(row.rank) if row.rank is not None else "–")
 
 
+BY_CONSTRUCTION = "by construction"
+
+
 def format_cell(row: BoardRow, column: Column) -> str:
-    """``value [lo, hi]`` where the row has an interval; max |e| with its case count."""
+    """``value [lo, hi]`` where the row has an interval; max |e| with its case count;
+    ``value (by construction)`` for a reference's comparison with itself."""
     value = row.metrics.get(column.metric)
     text = format_value(value, column.style)
+    if value is not None and column.metric in getattr(row, "by_construction", ()):
+        return f"{text} ({BY_CONSTRUCTION})"
     interval = row.intervals.get(column.metric)
     if value is not None and interval is not None:
         lo, hi = (format_value(v, column.style) for v in interval)

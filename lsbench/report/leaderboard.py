@@ -8,13 +8,19 @@ hidden). Configurations of one approximator are never averaged: each is a row,
 labelled by what differs (``latest=True`` keeps only the last one run).
 
 Every statistic that aggregates cases is recomputed from the records' per-case values
-(:class:`~lsbench.components.PerCase`), with its 95 % interval
-(:mod:`lsbench.report.stats`): the percentile bootstrap over cases (stratified over
-seeds when there are several) for MAE, RMSE, P95 and P99 |e|, the Wilson interval for
-pass rates; max |e| is shown with its case count. The generic kinds (``mean``,
-``median``, ``p5``, ``p95``: that statistic, bootstrapped; ``share``: the mean, with the
-Wilson interval when every value is a 0/1 outcome, else bootstrapped over its units, e.g.
-one fraction per plant) serve any task's metric. Rows are ranked by the task's
+(:class:`~lsbench.components.PerCase`: one value per unit of evidence, a case, a plant
+or a pair), with its 95 % interval (:mod:`lsbench.report.stats`), by one method for
+every column whatever its values: the percentile bootstrap over the units, and with
+several seeds the hierarchical one (seeds, then units within each drawn seed), for MAE,
+RMSE, P95 and P99 |e| and for the generic kinds (``mean``, ``median``, ``p5``, ``p95``:
+that statistic; ``share`` and ``passed``: the mean, 0/1 outcomes or per-plant fractions
+alike); max |e| is shown with its case count. A configuration whose seeds give
+bit-identical per-case values (a deterministic one) is marked ``deterministic`` and
+counted as one seed. A reference row's column that is 0 or 1 on every unit, its
+comparison with itself (an error of 0, a share within tolerance of 1), is marked
+``by_construction`` and has no interval; a column the task also measures on the exact
+operator (``exact_<name>``) is a property of the reference, not a self-comparison, and
+keeps its interval. Rows are ranked by the task's
 primary metric with paired tests on the same cases (:data:`RANK_TESTS`) and Holm's
 correction: contestants not separated at α = 0.05 share a rank group (``2–3``). The
 reference row is pinned on top, marked, and never ranked. A row without per-case values
@@ -195,6 +201,12 @@ class BoardRow(BaseModel):
     changed: dict[str, Any] = {}
     # Columns whose per-case values are all NaN: shown as "no finite values", nothing
     # recomputed from them. Private, so the row's fields and JSON keep their shape.
+    # Several seeds with bit-identical per-case values: counted as one seed (its
+    # intervals, its paired tests); ``seeds`` still says how many ran.
+    deterministic: bool = False
+    # The reference row's columns that are 0 or 1 by construction (its comparison with
+    # itself): shown without an interval.
+    by_construction: tuple[str, ...] = ()
     _no_finite: tuple[str, ...] = PrivateAttr(default=())
     # Whether ``configuration`` is derived from the training budgets installed now, its
     # records predating those that keep the options in force (configuration.derived).
@@ -254,7 +266,7 @@ RANK_TESTS: dict[str, RankTest] = {
 }
 _TEST_NAMES = {"wilcoxon": "Wilcoxon signed-rank", "mcnemar": "McNemar's exact test"}
 # What one per-case value of a task stands for: its unit of evidence, for the captions.
-_UNITS: dict[str, str] = {"closed-loop": "plant", "lipschitz": "pair"}
+_UNITS: dict[str, str] = {"closed-loop": "plant", "adaptive": "plant", "lipschitz": "pair"}
 
 
 def declared_rank_test(task: str, declared: Sequence[MetricSpec],
@@ -288,15 +300,24 @@ def rank_test_for(task: str, declared: Sequence[MetricSpec], rank_by: str) -> Ra
 
 
 LEGEND = (
-    "Cells read `value [lo, hi]`: a 95 % interval, by percentile bootstrap over the units "
-    f"of evidence ({stats.RESAMPLES} resamples, seeded; stratified over seeds, then units, "
-    "when a row has several seeds) for MAE, RMSE, P95 and P99 |e|, means, medians and "
-    "quantiles, and the Wilson score interval for shares of 0/1 outcomes (pass rates). A "
-    "share of per-unit fractions (the closed loop's agreement, one fraction per plant) is "
-    "bootstrapped over its units. The unit is the case, the pair for Lipschitz, and the "
-    "plant for the closed loop: its intervals bootstrap over plants, since the cases of "
-    "one plant share its errors (e1, e2). With one seed an interval covers the units "
-    "only, not retraining. Max |e| is the largest of the cases counted under `cases`. "
+    "Cells read `value [lo, hi]`: a 95 % interval, by one method in every column: the "
+    f"percentile bootstrap over the units of evidence ({stats.RESAMPLES} resamples, "
+    "seeded), for MAE, RMSE, P95 and P99 |e|, means, medians, quantiles and shares alike "
+    "(a share of 0/1 outcomes, a pass rate, is the mean of its units and bootstrapped as "
+    "one, never switched to another interval by its values). When a row has several "
+    "seeds the bootstrap is hierarchical: it draws seeds with replacement, then units "
+    "within each drawn seed, so the interval carries the spread between seeds "
+    "(retraining) as well as between units. A row whose seeds give bit-identical "
+    "per-case values is deterministic: its seeds repeat one run, it is counted as one "
+    "seed and its seeds column says so. With one seed an interval covers the units only, "
+    "not retraining. Where every unit has the same value the bootstrap has no spread and "
+    "the interval is that value (`[1, 1]`): no unit differed, which bounds nothing beyond "
+    "the units seen. The reference row's comparisons with itself (an error of 0, an "
+    "agreement of 1) read `by construction`, without an interval. The unit is the case, "
+    "the pair for Lipschitz, and the plant for the closed loop and the adaptive loop: "
+    "their intervals bootstrap over plants, since the cases of one plant share its "
+    "errors (e1, e2) or its dynamics. Max |e| is the largest of the cases counted under "
+    "`cases`. "
     "Rank groups come from pairwise paired tests on the same units, the test each task "
     "declares (accuracy: Wilcoxon signed-rank on |e| of the test split; closed loop: "
     "Wilcoxon signed-rank over plants on the per-plant offset; Lipschitz: Wilcoxon on "
@@ -338,6 +359,17 @@ class _Evidence:
             self.arrays.setdefault(record.metric.column, []).append(pc.values())
             self.kinds[record.metric.column] = pc.kind
 
+    def deterministic(self) -> bool:
+        """Whether the row has several seeds and each per-case column's values are
+        bit-identical across them (:func:`~lsbench.report.stats.identical_seeds`)."""
+        columns = [a for a in self.arrays.values() if len(a) > 1]
+        return bool(columns) and all(len(a) == len(columns[0]) and stats.identical_seeds(a)
+                                     for a in columns)
+
+    def one_seed(self) -> _Evidence:
+        """The evidence of the first seed alone (what a deterministic row rests on)."""
+        return _Evidence({c: a[:1] for c, a in self.arrays.items()}, dict(self.kinds))
+
     def paired(self, column: str) -> FloatArray | None:
         """Per-case values averaged over seeds (common leading cases), or None."""
         arrays = self.arrays.get(column)
@@ -368,16 +400,40 @@ def _accuracy_columns(split: str, arrays: list[FloatArray]) -> tuple[
 LOCATION_KINDS: dict[str, str] = {"mean": "mean", "median": "median", "p5": "p5", "p95": "p95"}
 
 
-def _generic_column(kind: str, arrays: list[FloatArray], finite: FloatArray
-                    ) -> tuple[float, tuple[float, float]]:
+def _generic_column(kind: str, arrays: list[FloatArray]) -> tuple[float, tuple[float, float]]:
     """The value and 95 % interval of a generic kind (contract: mean, median, p5, p95,
-    share). A share whose every value is 0 or 1 is a count of per-case outcomes (Wilson);
-    a share of fractions (one per plant) is bootstrapped over its units, the clusters."""
-    if kind == "share" and np.all((finite == 0.0) | (finite == 1.0)):
-        ci = stats.wilson_interval(int(np.sum(finite)), int(finite.size))
-    else:
-        ci = stats.bootstrap_interval(arrays, LOCATION_KINDS.get(kind, "mean"))
+    share, passed): that statistic (a share, a pass rate: the mean), by the percentile
+    bootstrap over the units, seeds then units when there are several seeds. One method
+    whatever the values: a share of 0/1 outcomes and one of per-plant fractions alike."""
+    ci = stats.bootstrap_interval(arrays, LOCATION_KINDS.get(kind, "mean"))
     return ci.estimate, (ci.lo, ci.hi)
+
+
+# The columns an abs_error per-case column (``split/mae``) determines.
+_ACCURACY_NAMES = ("mae", "rmse", "p95_abs", "p99_abs", "max_abs")
+
+
+def _by_construction(evidence: _Evidence, present: Iterable[str]) -> tuple[str, ...]:
+    """The reference row's columns that are 0 or 1 by construction: per-case values that
+    are all one value, 0 or 1 (its comparison with itself), in a column whose task does
+    not also measure it on the exact operator (``exact_<name>`` among ``present``: then it
+    is a property of the reference, e.g. whether the exact controller kept the theorem's
+    bound). An abs_error column brings the accuracy columns it determines."""
+    known = set(present)
+    out: list[str] = []
+    for column, arrays in sorted(evidence.arrays.items()):
+        split, _, name = column.rpartition("/")
+        pooled = np.concatenate(arrays)
+        finite = pooled[np.isfinite(pooled)]
+        if not finite.size or not np.all(finite == finite[0]) or finite[0] not in (0.0, 1.0):
+            continue
+        if f"{split}/exact_{name}".lstrip("/") in known:
+            continue
+        if evidence.kinds[column] == "abs_error" and name == "mae":
+            out += [f"{split}/{n}".lstrip("/") for n in _ACCURACY_NAMES]
+        else:
+            out.append(column)
+    return tuple(sorted(out))
 
 
 def _recompute(evidence: _Evidence) -> tuple[dict[str, float], dict[str, tuple[float, float]],
@@ -399,12 +455,14 @@ def _recompute(evidence: _Evidence) -> tuple[dict[str, float], dict[str, tuple[f
             intervals.update(i)
             cases.update(c)
         elif kind in LOCATION_KINDS or kind == "share":
-            values[column], intervals[column] = _generic_column(kind, arrays, finite)
+            values[column], intervals[column] = _generic_column(kind, arrays)
             cases[column] = int(finite.size)
         elif kind == "passed":
-            successes, trials = int(np.sum(finite > 0.5)), int(finite.size)
-            ci = stats.wilson_interval(successes, trials)
-            values[column], intervals[column], cases[column] = ci.estimate, (ci.lo, ci.hi), trials
+            # 0/1 per case, or a pass fraction: the mean of the outcomes (> 0.5 passes).
+            outcomes = [np.where(np.isfinite(a), (a > 0.5).astype(np.float64), np.nan)
+                        for a in arrays]
+            values[column], intervals[column] = _generic_column(kind, outcomes)
+            cases[column] = int(finite.size)
         elif kind == "ultimate_bound" and finite.size:
             values[column], cases[column] = float(finite.max()), int(finite.size)
         elif kind == "min_u" and finite.size:
@@ -456,7 +514,13 @@ def _row(records: Sequence[Record]) -> tuple[BoardRow, _Evidence]:
     status = "failed" if not ok_seeds else ("partial" if failures else "ok")
     failure = "; ".join(f"seed {s}: {r}" for s, r in sorted(failures.items())) or None
     metrics = {k: stats.safe_mean(v) for k, v in sorted(values.items())}
-    recomputed, intervals, cases = _recompute(evidence)
+    # A deterministic configuration's seeds repeat one run: one seed's evidence.
+    deterministic = evidence.deterministic()
+    counted = evidence.one_seed() if deterministic else evidence
+    recomputed, intervals, cases = _recompute(counted)
+    constructed = (_by_construction(counted, [*metrics, *recomputed]) if first.reference
+                   else ())
+    intervals = {c: i for c, i in intervals.items() if c not in constructed}
     unmeasured = _no_finite_values(evidence)
     metrics.update(recomputed)
     intervals.update(_sibling_intervals(metrics, intervals))
@@ -471,9 +535,10 @@ def _row(records: Sequence[Record]) -> tuple[BoardRow, _Evidence]:
         better=dict(sorted(better.items())), failure=failure, config=_config_hash(records[0]),
         intervals=dict(sorted(intervals.items())), cases=dict(sorted(cases.items())),
         per_case=bool(aggregates) or not expects or not ok_seeds, checkpoint=checkpoint,
+        deterministic=deterministic, by_construction=constructed,
     )
     row._no_finite = unmeasured
-    return row, evidence
+    return row, counted
 
 
 def _data_label(record: Record) -> str:
@@ -554,7 +619,7 @@ def _order_by_tests(rows: list[BoardRow], evidence: Mapping[int, _Evidence],
                     board: Board, spec: RankTest) -> list[BoardRow]:
     per_case = {str(i): evidence[id(r)].paired(spec.column) for i, r in enumerate(rows)}
     test = spec.test
-    if spec.test == "mcnemar" and any(r.seeds > 1 for r in rows):
+    if spec.test == "mcnemar" and any(r.seeds > 1 and not r.deterministic for r in rows):
         test = "wilcoxon"  # per-case pass fractions over seeds are not 0/1
     if spec.column == "random/max_quotient":
         # Compare |q̂ − q| per pair: how far each map is from G_LS's own quotient.
@@ -681,6 +746,8 @@ class HeadlineRow:
     intervals: dict[str, tuple[float, float]] = field(default_factory=dict)
     rank_group: str | None = None
     label: str | None = None
+    # Titles of the columns that are 0 or 1 by construction (BoardRow.by_construction).
+    by_construction: list[str] = field(default_factory=list)
     # The options in force and those set away from the approximator's defaults
     # (BoardRow.configuration and BoardRow.changed).
     configuration: dict[str, Any] = field(default_factory=dict)
@@ -712,6 +779,8 @@ def headline_rows(rows: Sequence[BoardRow], suite: str,
                 entry.values[column.title] = row.metrics[column.metric]
                 if column.metric in row.intervals:
                     entry.intervals[column.title] = row.intervals[column.metric]
+                if column.metric in row.by_construction:
+                    entry.by_construction.append(column.title)
     return sorted(by_name.values(),
                   key=lambda e: (not e.reference, e.rank is None, e.rank or 0,
                                  e.approximator, e.label or ""))
@@ -750,7 +819,7 @@ def ranking_summary(rows: Sequence[BoardRow], task: str, declarations: Declarati
     unit = _UNITS.get(task, "case")
     over = (f" Intervals bootstrap over {unit}s, the unit of evidence."
             if unit != "case" else "")
-    seeds = sorted({r.seeds for r in rows if r.status != "failed"})
+    seeds = sorted({1 if r.deterministic else r.seeds for r in rows if r.status != "failed"})
     one = f" One seed: intervals cover {unit}s only." if seeds == [1] else ""
     return f"{how}.{over}{one}"
 

@@ -2,10 +2,15 @@
 
 Intervals (95 % by default, every one seeded so that publishing twice is byte-identical):
 
-- :func:`bootstrap_interval`: percentile bootstrap over cases (``scipy.stats.bootstrap``);
-  with several seeds, stratified: resample seeds, then cases within each drawn seed;
-- :func:`wilson_interval`: the Wilson score interval of a pass rate or share
-  (``scipy.stats.binomtest(...).proportion_ci(method="wilson")``).
+- :func:`bootstrap_interval`: percentile bootstrap over the units of evidence (cases,
+  plants, pairs; ``scipy.stats.bootstrap``); with several seeds, hierarchical: resample
+  seeds, then units within each drawn seed. The boards use it for every statistic,
+  shares and pass rates included, so that one column has one method whatever its values;
+- :func:`identical_seeds`: whether several seeds' per-unit values are bit-identical (a
+  deterministic configuration: one seed's worth of evidence, not several);
+- :func:`wilson_interval`: the Wilson score interval of ``successes / trials``
+  (``scipy.stats.binomtest(...).proportion_ci(method="wilson")``), for callers that
+  count independent 0/1 outcomes; no board column uses it.
 
 Paired tests on the same cases (two-sided p-values):
 
@@ -49,6 +54,7 @@ __all__ = [
     "bootstrap_interval",
     "format_group",
     "holm",
+    "identical_seeds",
     "mcnemar_pvalue",
     "pairwise_tests",
     "rank_groups",
@@ -70,7 +76,8 @@ _SQUARE_LIMIT = math.sqrt(sys.float_info.max)
 # below it squares lose precision and distinct values square to equal ones, or to zero.
 _SQUARE_FLOOR = math.sqrt(sys.float_info.min)
 RESAMPLES = 2000
-BOOTSTRAP_METHOD = "percentile bootstrap over cases"
+BOOTSTRAP_METHOD = "percentile bootstrap over units"
+HIERARCHICAL_METHOD = f"{BOOTSTRAP_METHOD}, seeds then units"
 WILSON_METHOD = "Wilson score interval"
 
 
@@ -157,12 +164,16 @@ def bootstrap_interval(
     samples: Sequence[ArrayLike], statistic: Statistic | str = "mean", *,
     confidence: float = CONFIDENCE, resamples: int = RESAMPLES, seed: int = 0,
 ) -> Interval:
-    """Interval of ``statistic`` of the pooled per-case values of one or more seeds.
+    """Interval of ``statistic`` of the pooled per-unit values of one or more seeds.
 
-    ``samples`` holds one (n_s,) array per seed (NaN entries are dropped). With one
-    seed: ``scipy.stats.bootstrap`` (percentile) over its cases. With several: a
-    stratified bootstrap that draws seeds with replacement and then cases within each
-    drawn seed, pooling them. The estimate is ``statistic`` of all values pooled.
+    ``samples`` holds one (n_s,) array per seed (NaN entries are dropped), one value per
+    unit of evidence (a case, a plant, a pair). With one seed: ``scipy.stats.bootstrap``
+    (percentile) over its units. With several: a hierarchical bootstrap that draws seeds
+    with replacement and then units within each drawn seed, pooling them, so that the
+    spread between seeds (retraining) counts as well as the spread between units. The
+    same for a share of 0/1 outcomes (``"mean"``): its seeds are not pooled as one
+    sample of independent outcomes. Where every value is equal the interval is that
+    value (no spread was seen). The estimate is ``statistic`` of all values pooled.
     Results are memoised by content: a publish asks for the same interval from the
     README, the web page and the figures.
     """
@@ -210,15 +221,15 @@ def _bootstrap(groups: tuple[FloatArray, ...], fn: Statistic, name: Statistic | 
     draws = _stratified_draws(groups, _vectorised_fast(fn, name), resamples, rng)
     tail = 50.0 * (1.0 - confidence)
     lo, hi = (float(v) for v in np.percentile(draws, [tail, 100.0 - tail]))
-    return Interval(estimate, min(lo, estimate), max(hi, estimate),
-                    f"stratified {BOOTSTRAP_METHOD} (seeds, then cases)", confidence)
+    return Interval(estimate, min(lo, estimate), max(hi, estimate), HIERARCHICAL_METHOD,
+                    confidence)
 
 
 def _stratified_draws(groups: tuple[FloatArray, ...], reduce: Callable[..., FloatArray],
                       resamples: int, rng: np.random.Generator) -> FloatArray:
-    """``resamples`` statistics of seeds drawn with replacement, then cases within each.
+    """``resamples`` statistics of seeds drawn with replacement, then units within each.
 
-    Hand-written: scipy.stats.bootstrap has no hierarchical (seeds, then cases)
+    Hand-written: scipy.stats.bootstrap has no hierarchical (seeds, then units)
     resampling. Groups of one size are drawn as whole (block, seeds, n) arrays; others
     one resample at a time.
     """
@@ -259,6 +270,18 @@ def _vectorised_fast(fn: Statistic, name: Statistic | str) -> Callable[..., Floa
         reduce = reductions[name]
         return lambda x, axis=-1: np.asarray(reduce(x, axis), dtype=np.float64)
     return _vectorised(fn)
+
+
+def identical_seeds(samples: Sequence[ArrayLike]) -> bool:
+    """Whether two or more seeds' per-unit values (one (n,) array each, NaN where not
+    measured) are bit-identical: a deterministic configuration, whose seeds repeat one
+    run and so carry the evidence of one seed. False for a single seed."""
+    arrays = [np.ascontiguousarray(np.asarray(s, dtype="<f8").reshape(-1)) for s in samples]
+    if len(arrays) < 2:
+        return False
+    first = arrays[0].tobytes()
+    # Bytes, not ==: NaN marks the same unmeasured case in both, and -0.0 is not 0.0.
+    return all(a.tobytes() == first for a in arrays[1:])
 
 
 def wilson_interval(successes: int, trials: int, *, confidence: float = CONFIDENCE) -> Interval:

@@ -24,8 +24,10 @@ from lsbench.render import Field, RowMarks, Table
 from lsbench.report.captions import Notes, table_captions
 from lsbench.report.configuration import DERIVED_MARK, DERIVED_NOTE, describe, marked
 from lsbench.report.format import (
+    BY_CONSTRUCTION,
     display_name,
     format_cell,
+    format_seeds,
     format_value,
     rank_text,
     row_status,
@@ -55,10 +57,10 @@ _KNOWN_ROW_FIELDS = frozenset({
     "suite", "task", "rank", "approximator", "approximator_version", "kind", "reference",
     "status", "seeds", "failed_seeds", "metrics", "better", "failure", "rank_group",
     "config", "label", "options", "intervals", "cases", "per_case", "checkpoint",
-    "rank_test", "configuration", "changed"})
+    "rank_test", "configuration", "changed", "deterministic", "by_construction"})
 _KNOWN_HEADLINE_FIELDS = frozenset({"approximator", "kind", "reference", "rank", "failed",
                                     "values", "intervals", "rank_group", "label", "changed",
-                                    "configuration"})
+                                    "configuration", "by_construction"})
 
 
 def _titled(row: BoardRow | HeadlineRow) -> str:
@@ -165,7 +167,7 @@ def _board_table(suite: str, task: str, group: Sequence[BoardRow],
                                         ("failed", row.status == "failed")) if on)
         table.add([rank_text(row), display_name(_titled(row), row.reference),
                    row.approximator_version, row.kind,
-                   *[format_cell(row, c) for c in columns], *cells, str(row.seeds),
+                   *[format_cell(row, c) for c in columns], *cells, format_seeds(row),
                    row_status(row)],
                   row.model_dump(mode="json"),
                   RowMarks(flat=flat, sort=sort, kind=row.kind, classes=classes,
@@ -186,6 +188,8 @@ def board_tables(rows: Sequence[BoardRow], declarations: Declarations,
 
 def _headline_cell(entry: HeadlineRow, column: Column) -> str:
     text = format_value(entry.values.get(column.title), column.style)
+    if column.title in entry.by_construction:
+        return f"{text} ({BY_CONSTRUCTION})"
     if column.title in entry.intervals:
         lo, hi = (format_value(v, column.style) for v in entry.intervals[column.title])
         text = f"{text} [{lo}, {hi}]"

@@ -70,12 +70,16 @@ def test_median_and_p5_are_named_statistics() -> None:
     assert ci.lo < 50.5 < ci.hi
 
 
-def test_a_share_of_outcomes_gets_the_wilson_interval() -> None:
+def test_a_share_of_outcomes_is_bootstrapped_as_any_share() -> None:
+    # One interval method per column, whatever the values: 0/1 outcomes are not switched
+    # to the Wilson interval (issue 30 §4).
     outcomes = [1.0] * 17 + [0.0] * 3 + [np.nan]
     (row,) = rows([record("a", "agreement", "share", outcomes, better="higher")])
-    wilson = stats.wilson_interval(17, 20)
+    ci = stats.bootstrap_interval([np.asarray(outcomes)], "mean")
     assert row.metrics["agreement"] == pytest.approx(0.85)
-    assert row.intervals["agreement"] == (wilson.lo, wilson.hi)
+    assert row.intervals["agreement"] == (ci.lo, ci.hi)
+    wilson = stats.wilson_interval(17, 20)
+    assert row.intervals["agreement"] != (wilson.lo, wilson.hi)
     assert row.cases["agreement"] == 20
 
 
