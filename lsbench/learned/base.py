@@ -271,6 +271,12 @@ class TorchApproximator(Approximator):
         self.train_grid = (grid.A, grid.n)
         return self
 
+    @property
+    def target_std(self) -> float:
+        """The training split's standard deviation of ζ (1/time): the training losses are
+        MSEs of ζ divided by it, so ``loss * target_std**2`` is the MSE in (1/time)²."""
+        return float(self._require_fitted().y_std)
+
     def parameter_count(self) -> int:
         """Number of trained scalars (normalisation statistics not included)."""
         return int(sum(p.numel() for p in self._require_fitted().parameters()))

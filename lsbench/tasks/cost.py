@@ -40,6 +40,9 @@ Metrics (the hardware is in every record's provenance):
   do), the normalised MSEs at the epoch kept (``best_epoch``); ``train_loss``'s series
   holds the whole history (``epoch`` from 1, ``train_loss``, and ``val_loss`` when
   there was a validation set), readable with :func:`lsbench.api.series`;
+  ``target_std`` (1/time), the training split's standard deviation of ζ that the losses
+  are normalised by, and ``train_loss_raw``, the train loss in (1/time)²
+  (``train_loss · target_std²``), for an approximator that exposes ``target_std``;
 - ``parameter_count``: when the approximator exposes one (an integer attribute or
   method ``parameter_count``, or a torch module in ``module``, ``model`` or ``net``);
 - ``device``: where predict ran, 1 on a CUDA device and 0 on the CPU, with the device's
@@ -151,7 +154,7 @@ class CostTask(TaskBase[CostOptions]):
     solver (see the module docstring)."""
 
     name: ClassVar[str] = "cost"
-    version: ClassVar[str] = "3"
+    version: ClassVar[str] = "4"
     Options: ClassVar[type[TaskOptions]] = CostOptions
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
         MetricSpec("latency_batch1_s", "latency (batch 1)", "s", primary=True, style="time",
@@ -207,6 +210,11 @@ class CostTask(TaskBase[CostOptions]):
                    help="training loss at the epoch kept; its series is the per-epoch history"),
         MetricSpec("val_loss", "validation loss (normalised MSE)", board=False,
                    tolerance=_TRAINING, help="validation loss at the epoch kept"),
+        MetricSpec("target_std", "target standard deviation", "1/time", board=False,
+                   tolerance=_TRAINING, help="the training split's standard deviation of ζ "
+                   "that the losses are normalised by"),
+        MetricSpec("train_loss_raw", "train loss (MSE of ζ)", "1/time^2", board=False,
+                   tolerance=_TRAINING, help="train_loss · target_std²"),
         MetricSpec("exact_latency_batch1_s", "exact latency (batch 1)", "s", style="time",
                    board=False, tolerance=NOT_JUDGED),
         MetricSpec("exact_throughput_per_s", "exact throughput", "1/s", better="higher",
@@ -250,7 +258,8 @@ class CostTask(TaskBase[CostOptions]):
                    better="none"),
         ]
         metrics += _intervals(latencies, exact_latencies, times, exact_times)
-        metrics += _training_history(getattr(approximator, "history", None))
+        metrics += _training_history(getattr(approximator, "history", None),
+                                     getattr(approximator, "target_std", None))
         if context.fit_time_s is not None:
             metrics.append(Metric(name="fit_time_s", value=context.fit_time_s, unit="s"))
         count = parameter_count(approximator)
@@ -327,10 +336,11 @@ def _intervals(latencies: list[float], exact_latencies: list[float], times: list
     ]
 
 
-def _training_history(history: object) -> list[Metric]:
+def _training_history(history: object, target_std: object = None) -> list[Metric]:
     """``train_loss`` (with the per-epoch history as its series) and ``val_loss`` at the
     epoch kept, from a ``history`` holding ``train_loss``, ``val_loss`` and
-    ``best_epoch``; none when there is no such history or a loss is not finite."""
+    ``best_epoch``; none when there is no such history or a loss is not finite. With a
+    finite positive ``target_std`` (1/time), also it and ``train_loss_raw``."""
     train = list(getattr(history, "train_loss", None) or [])
     val = list(getattr(history, "val_loss", None) or [])
     best = getattr(history, "best_epoch", None)
@@ -345,4 +355,8 @@ def _training_history(history: object) -> list[Metric]:
     metrics = [Metric(name="train_loss", value=float(train[best]), series=series)]
     if best < len(val):
         metrics.append(Metric(name="val_loss", value=float(val[best])))
+    if isinstance(target_std, float) and np.isfinite(target_std) and target_std > 0:
+        metrics += [Metric(name="target_std", value=target_std, unit="1/time"),
+                    Metric(name="train_loss_raw", value=float(train[best]) * target_std**2,
+                           unit="1/time^2")]
     return metrics

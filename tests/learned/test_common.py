@@ -235,3 +235,11 @@ def test_a_loaded_model_predicts_then_differentiates(name: str, tmp_path: Path) 
     done = subprocess.run([sys.executable, "-c", _LOAD_PREDICT_DIFFERENTIATE, name,
                            str(tmp_path / name)], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
+
+
+def test_target_std_is_the_training_labels_spread() -> None:
+    # The losses are MSEs of the standardised ζ: target_std turns them back into (1/time)².
+    from lsbench_plugins.laplace_mlp import LaplaceMLP
+
+    model = LaplaceMLP(budget="test", queries=4, hidden=8, depth=1).fit(DATA)
+    assert model.target_std == pytest.approx(float(np.std(DATA.zeta)), rel=0.05)

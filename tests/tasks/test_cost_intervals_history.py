@@ -60,6 +60,18 @@ def test_a_training_history_is_a_series_of_the_cost_record() -> None:
     assert train.series == {"epoch": (1.0, 2.0, 3.0), "train_loss": (0.5, 0.2, 0.1),
                             "val_loss": (0.6, 0.3, 0.35)}
     assert "train_loss" not in {m.name for m in CostTask(options).run(Exact(), context(), 0)}
+    assert "train_loss_raw" not in metrics  # no target_std: no raw loss
+
+
+class _Scaled(_Trained):
+    target_std = 0.05
+
+
+def test_the_raw_train_loss_undoes_the_target_normalisation() -> None:
+    options = CostOptions(warmup=0, repeats=2, throughput_batch=8, throughput_repeats=1)
+    metrics = {m.name: m for m in CostTask(options).run(_Scaled(), context(), 0)}
+    assert metrics["target_std"].value == 0.05
+    assert metrics["train_loss_raw"].value == pytest.approx(0.2 * 0.05**2)
 
 
 def test_the_loss_history_of_a_run_reads_back_as_a_dataframe(tmp_path: Path) -> None:
