@@ -109,8 +109,9 @@ def test_the_task_reports_the_saturated_share_per_plant(task_context: TaskContex
     np.testing.assert_allclose(share.per_case.values(),
                                [np.mean(per_case[:2]), np.mean(per_case[2:])], atol=1e-12)
     # The exact loop's own share, beside it: the exact operator's is the same.
-    np.testing.assert_allclose(metrics["cases/exact_saturated_share"].per_case.values(),
-                               share.per_case.values(), atol=1e-12)
+    exact = metrics["cases/exact_saturated_share"].per_case
+    assert exact is not None
+    np.testing.assert_allclose(exact.values(), share.per_case.values(), atol=1e-12)
     assert metrics["figure6/saturated_share"].value >= 0.0
     assert (metrics["plants"].value, metrics["cases_per_plant"].value) == (2.0, 2.0)
 
@@ -120,5 +121,7 @@ def test_the_exact_runs_are_kept_apart_per_actuation(task_context: TaskContext) 
     saturated = {m.column: m for m in AdaptiveTask(OPTIONS).run(Exact(), task_context, 0)}
     fed = {m.column: m for m in AdaptiveTask(raw).run(Exact(), task_context, 0)}
     column = "cases/exact_final_eta"
-    values = saturated[column].per_case.values(), fed[column].per_case.values()
-    assert np.abs(values[0] - values[1]).max() > 1e-6
+    ours, theirs = saturated[column].per_case, fed[column].per_case
+    assert ours is not None and theirs is not None
+    assert np.abs(ours.values() - theirs.values()).max() > 1e-6
+
