@@ -36,17 +36,18 @@ largest over the radii of the sensitivity factor ``s = exp|log ρ|`` = ``max(ρ,
 (ρ clipped to ``[1e-6, 1e6]``), and the column its 95th percentile over members (kind
 ``"p95"``); the board's rank groups come from a paired Wilcoxon test on the per-member
 values (the same members for every row of a seed), and rows within a group are ordered
-by the P95. It is 1 for G_LS and 1.1 for 1.1 ζ at every radius. It
-is two-sided because a one-sided P95 of ρ would rank a constant map (ρ = 0) and any
-map less sensitive than G_LS above G_LS itself; it is read at every radius because a map
-whose error is small but rough looks exact at a large radius and is far off at a small
-one, where a smooth map's ρ tends to its directional derivative's ratio; and it is not
-the adversarial quotient, which exists for differentiable rows only (it is shown beside,
-over the sharp constant, ``adversarial_over_sharp``).
+by the P95. It is 1 for G_LS and 1.1 for 1.1 ζ at every radius. It is two-sided
+because a one-sided P95 of ρ would rank a constant map (ρ = 0), and any map less
+sensitive than G_LS, above G_LS itself; it is read at every radius because a map whose
+error is small but rough looks exact at a large radius and is far off at a small one,
+where a smooth map's ρ tends to the ratio of its directional derivative to G_LS's; and
+it is not the adversarial quotient, which exists for differentiable rows only (shown
+beside it, over the sharp constant: ``adversarial_over_sharp``).
 
 Beside it: ``sensitivity_ratio``, the median ρ over all pairs (kind ``"median"``),
 ``sensitivity_ratio_p5`` / ``_p95`` its percentiles, ``log_sensitivity_error`` the median
-of ``|log max(ρ, 1e-6)|`` (version 3's ranked column, now secondary: it follows the MAE),
+of ``|log ρ|`` (ρ clipped as above; version 3's ranked column, now secondary: across
+rows it follows the MAE),
 and ``radius_profile``, whose series give per radius the median, P5 and P95 of ρ and
 the P95 of ``s`` (its value: the largest of those P95 of ``s``).
 
@@ -309,8 +310,8 @@ def _declared() -> tuple[MetricSpec, ...]:
     return (
         _spec("worst_sensitivity", "worst q̂/q factor (P95)", _WORST_HELP, _RATIO,
               primary=True, split=ind, other_splits=True, headline=20,
-              headline_title="Lipschitz worst-case sensitivity (P95 over members of the "
-                             "largest max(q̂/q, q/q̂) over radii)",
+              headline_title="Lipschitz worst-case sensitivity (P95 over members of "
+                             "max(q̂/q, q/q̂) at the worst radius)",
               rank_test="wilcoxon"),
         _spec("sensitivity_ratio", "median q̂/q", _RATIO_HELP + "; median over the pairs "
               "of every radius", _RATIO, split=ind, other_splits=True, headline=21,
@@ -320,8 +321,9 @@ def _declared() -> tuple[MetricSpec, ...]:
               "over the operator's sharp constant: above 1, more sensitive than G_LS can "
               "be near the members", _ADVERSARIAL, split=ind, **none),
         _spec("log_sensitivity_error", "median |log q̂/q|",
-              "median over the pairs of every radius of |log max(q̂/q, 1e-6)| (0 for G_LS; "
-              "13.8 for a constant map); version 3's ranked column, which follows the MAE",
+              "median over the pairs of every radius of |log q̂/q|, q̂/q clipped to "
+              "[1e-6, 1e6] (0 for G_LS; 13.8 for a constant map); version 3's ranked "
+              "column, which follows the MAE",
               _LOG_ERROR, split=ind),
         _spec("sensitivity_ratio_p5", "P5 q̂/q", "5th percentile of the per-pair q̂/q "
               "(every radius)", _RATIO, split=ind, **none),

@@ -263,3 +263,18 @@ def test_the_task_meets_the_task_contract() -> None:
                          options={"n_pairs": 20, "n": 101, "adversarial_pairs": 2,
                                   "adversarial_steps": 2})
     assert [(r.check, r.error) for r in results if not r.passed] == []
+
+
+def test_the_adversarial_quotient_is_read_against_the_sharp_constant(
+        context: TaskContext) -> None:
+    from lsbench_plugins.newton import Newton
+
+    metrics = run(Newton(), context, n_pairs=20, adversarial_pairs=3, adversarial_steps=3)
+    for split in SPLITS:
+        attacked = metrics[f"{split}/adversarial_quotient"].value
+        assert metrics[f"{split}/adversarial_over_sharp"].value == pytest.approx(
+            attacked / metrics[f"{split}/sharp_constant"].value, rel=1e-12)
+        # G_LS's quotient on a pair is its derivative's norm at a point of the segment,
+        # within the pair's own radius of a member: not far above the sharp constant.
+        assert metrics[f"{split}/max_quotient"].value <= attacked * (1 + 1e-9)
+        assert attacked < 1.5 * metrics[f"{split}/sharp_constant"].value
