@@ -1,13 +1,25 @@
 """What Theorem ``thm-spas`` says of one closed-loop case, computed fast enough for every case.
 
 - :func:`certified_delta` / :func:`certified_delta_many`: the largest δ with
-  ``V1(η0) < c*_δ`` (eq. ``eq:cdelta-star``) for a start of level ``V1(η0)``: one level
-  set, a root search on δ, no nested search on ``c`` as in :func:`~lsbench.control.
-  stability.c_star`.
+  ``V1(η0) < c*_δ`` (eq. ``eq:cdelta-star``) for a start of level ``V1(η0)``, and with
+  the proof's lower bound on ``c`` (below): one level set, a root search on δ, no nested
+  search on ``c`` as in :func:`~lsbench.control.stability.c_star`.
 - :func:`theorem_bounds`: ``R(c)``, ``C_{R(c)}``, ``M_c``, ``m_c``, ``β_c`` and ``μ_c(δ)`` of
-  the proof of Theorem ``thm-spas`` for ``c = V1(η0)``.
+  the proof of Theorem ``thm-spas`` for ``c = V1(η0)``, and the ball of the lower bound.
 - :func:`closed_loop_offset`: the equilibrium ``η∞`` of the corrected eq. ``eq-eta-sys``
   under ``û(η; e)`` and its ``r(η∞)``, in closed form.
+- :func:`invariant_level`: the smallest ``Ω_c``, ``c = m V1(η∞)`` on a ladder of ``m``,
+  that the loop at one error keeps (no start on ``∂Ω_c`` leaves it).
+
+The proof's lower bound on ``c``. The proof concludes "``V̇1 < 0`` whenever
+``r > ρ_δ = c_ε Δ̄ / λ*``, so ``Ω_c`` is forward-invariant"; with ``Δ̄ <= C_{R(c)} δ``
+(Lemma ``lem-Delta_u``) the ball is ``B_δ = {r <= ρ_δ}``, ``ρ_δ = c_ε C_{R(c)} δ / λ*``
+(``= μ_c(δ) / sqrt(M_c/m_c)``). The conclusion needs ``V̇1 < 0`` on all of ``∂Ω_c``, i.e.
+``B_δ`` inside ``Ω_c``: ``ρ_δ < min_{∂Ω_c} r`` (:func:`~lsbench.control.stability.
+level_radii`), equivalently ``c > max_{B_δ} V1``, the level the ball reaches. The
+equilibrium ``η∞`` of the perturbed loop has ``V̇1 = 0``, so it lies in ``B_δ``: the bound
+implies ``c > V1(η∞)``, without which no ``Ω_c`` can be invariant. ``eq:cdelta-star``
+states no such bound; the certificate requires it.
 
 Three facts make the certificate cheap and exact up to the sampling of the errors.
 (1) The law is separable in the errors:
@@ -41,21 +53,29 @@ from lsbench.control.reduced import plant_coefficients
 from lsbench.control.stability import (
     StabilityConstants,
     ell1_ball_samples,
+    lemma_errors,
+    lemma_ratio,
+    level_radii,
     level_scales,
+    lyapunov_v1,
     omega_c_boundary,
     r_eta,
     reduced_laws,
     stability_constants,
     ultimate_bound,
+    v1_rate,
 )
 from lsbench.control.trajectory import Actuation
 from lsbench.errors import InputError
 
 __all__ = [
+    "INVARIANCE_LADDER",
+    "InvariantLevel",
     "TheoremBounds",
     "certified_delta",
     "certified_delta_many",
     "closed_loop_offset",
+    "invariant_level",
     "theorem_bounds",
 ]
 
@@ -66,6 +86,14 @@ _NODES = 20
 # Levels whose (levels x errors) arrays are built at once: bounds the memory.
 _LEVEL_CHUNK = 64
 _MAX_STEPS = 200
+# The smallest δ the ball search tries, relative to its largest: below a label-grade error.
+_BALL_FLOOR = 2.0**-50
+# The multiples m of V1(η∞) whose level sets invariant_level tries, smallest first.
+INVARIANCE_LADDER: tuple[float, ...] = (1.25, 1.5, 1.75, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 6.0,
+                                        7.0, 8.0, 10.0, 12.0, 15.0, 20.0, 30.0, 50.0, 100.0)
+# V̇1 > this times the scale of its two terms counts as leaving: the terms' rounding
+# (1e-16 of each) must not decide a start where V̇1 touches 0.
+_RATE_RTOL = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -208,11 +236,70 @@ def _largest_delta(law: _SeparableLaw, unit: FloatArray, level: FloatArray,
     return np.asarray(np.where(np.isnan(out), lo, out))
 
 
+def _ball_radius(law: _SeparableLaw, k: StabilityConstants, errors: FloatArray,
+                 R: FloatArray, delta: FloatArray) -> FloatArray:
+    """``ρ_δ = c_ε C_{R(c)} δ / λ*`` (module doc) per level (L,), for radii ``R`` (L,) and
+    error sizes ``delta`` (L,); ``errors``: :func:`~lsbench.control.stability.
+    lemma_errors` (E, 2), the samples of ``C_R``."""
+    sampled = delta[:, None, None] * errors[None]
+    d0, d1, d2 = law.coefficients(sampled)
+    b0, b1, b2 = law.coefficients(np.zeros((1, 1, 2)))
+    c_r = lemma_ratio(d0 - b0, d1 - b1, d2 - b2, sampled, R, k)
+    return np.asarray(k.c_eps * c_r * delta / k.lambda_min)
+
+
+def _largest_ball_delta(law: _SeparableLaw, k: StabilityConstants, R: FloatArray,
+                        inner: FloatArray, delta_max: float, rtol: float) -> FloatArray:
+    """The largest δ in ``[0, delta_max]`` whose ball ``r <= ρ_δ`` lies inside ``Ω_c``
+    (``ρ_δ < min_{∂Ω_c} r = inner``) per level (L,), to relative tolerance ``rtol``; 0
+    where even ``2^-50 delta_max`` fails.
+
+    ``ρ_δ = c_ε C_R(δ) δ / λ*`` with ``C_R`` nearly constant in δ, so
+    ``h(x) = log ρ_{e^x} - log inner`` is nearly linear with slope 1: regula falsi
+    (Illinois) on it, kept bracketed, every step at least ``0.4 log(1 + rtol)`` inside
+    the bracket (as in :func:`_largest_delta`), takes a few steps where a bisection on
+    log δ takes thirty."""
+    errors = lemma_errors()
+    size = R.shape[0]
+    with np.errstate(divide="ignore"):
+        target = np.log(inner)
+
+    def h(x: FloatArray) -> FloatArray:
+        rho = _ball_radius(law, k, errors, R, np.exp(x))
+        with np.errstate(divide="ignore"):
+            return np.asarray(np.log(rho) - target)
+
+    lo = np.full(size, np.log(_BALL_FLOOR * delta_max))
+    hi = np.full(size, np.log(float(delta_max)))
+    h_lo, h_hi = h(lo), h(hi)
+    out = np.where(h_hi < 0, float(delta_max), np.where(h_lo < 0, np.nan, 0.0))
+    active = np.isnan(out)
+    tol = np.log1p(rtol)
+    side = np.zeros(size)
+    for _ in range(_MAX_STEPS):
+        active &= hi - lo > tol
+        if not active.any():
+            break
+        with np.errstate(all="ignore"):
+            x = (lo * h_hi - hi * h_lo) / (h_hi - h_lo)
+        margin = 0.4 * tol
+        x = np.clip(np.where(np.isfinite(x), x, 0.5 * (lo + hi)), lo + margin, hi - margin)
+        g = h(np.where(active, x, lo))
+        ok, fail = active & (g < 0), active & (g >= 0)
+        # Illinois: halve the value kept at the end that did not move twice in a row.
+        h_hi = np.where(ok & (side > 0), 0.5 * h_hi, h_hi)
+        h_lo = np.where(fail & (side < 0), 0.5 * h_lo, h_lo)
+        lo, h_lo = np.where(ok, x, lo), np.where(ok, g, h_lo)
+        hi, h_hi = np.where(fail, x, hi), np.where(fail, g, h_hi)
+        side = np.where(ok, 1.0, np.where(fail, -1.0, side))
+    return np.asarray(np.where(np.isnan(out), np.exp(lo), out))
+
+
 def certified_delta_many(
     plants: Sequence[Plant], eqs: Sequence[Equilibrium], levels: ArrayLike, *,
     beta: float = DEFAULT_BETA, epsilon: float = DEFAULT_EPSILON,
     delta_max: float | None = None, rtol: float = 1e-6, edge_samples: int = 33,
-    interior_samples: int = 9,
+    interior_samples: int = 9, ball: bool = True,
 ) -> FloatArray:
     """:func:`certified_delta` for C starts at once: ``plants[i]``, ``eqs[i]`` and
     ``levels[i] = V1(η0)``; returns (C,) in 1/time.
@@ -248,28 +335,42 @@ def certified_delta_many(
         for start in range(0, len(inside), _LEVEL_CHUNK):
             chunk = inside[start:start + _LEVEL_CHUNK]
             out[chunk] = _largest_delta(law, unit, values[chunk], k, top, rtol)
+            if not ball:
+                continue
+            radii = np.array([level_radii(values[i], k) if values[i] > 0 else (0.0, 0.0)
+                              for i in chunk])
+            out[chunk] = np.minimum(out[chunk], _largest_ball_delta(
+                law, k, radii[:, 1], radii[:, 0], top, rtol))
     return out
 
 
 def certified_delta(
     plant: Plant, eq: Equilibrium, level: float, *, beta: float = DEFAULT_BETA,
     epsilon: float = DEFAULT_EPSILON, delta_max: float | None = None, rtol: float = 1e-6,
-    edge_samples: int = 33, interior_samples: int = 9,
+    edge_samples: int = 33, interior_samples: int = 9, ball: bool = True,
 ) -> float:
-    """The largest δ with ``V1(η0) < c*_δ`` (eq. ``eq:cdelta-star``) for a start of level
-    ``level = V1(η0)`` (1/time): ``Ω_level ⊂ D*`` and ``min_{Ω_level} û(η; e) >= 0`` for
-    e in the sampled ℓ1 ball of radius δ (the samples of
-    :func:`~lsbench.control.stability.c_star`; the minimum over ``Ω_level`` is exact,
-    module doc), to relative tolerance ``rtol``.
+    """The largest δ for which Theorem ``thm-spas``'s proof covers a start of level
+    ``level = V1(η0)`` (1/time), to relative tolerance ``rtol``:
 
-    Returns 0.0 when ``Ω_level ⊄ D*`` or when ``û < 0`` somewhere on ``Ω_level`` already
-    at e = 0 (the start lies outside even ``Ω_{c*_0}``), and ``delta_max`` (default
-    ``min(ζ1, ζ2) / 2``) when the whole range is certified. A case is covered by an
-    approximator whose error ``|e1| + |e2|`` on the case's plant is below the result.
+    1. ``V1(η0) < c*_δ`` (eq. ``eq:cdelta-star``): ``Ω_level ⊂ D*`` and
+       ``min_{Ω_level} û(η; e) >= 0`` for e in the sampled ℓ1 ball of radius δ (the
+       samples of :func:`~lsbench.control.stability.c_star`; the minimum over
+       ``Ω_level`` is exact, module doc);
+    2. (``ball``, the default) the proof's lower bound on ``c``: the ball
+       ``r <= ρ_δ = c_ε C_{R(c)} δ / λ*``, outside which the proof shows ``V̇1 < 0``,
+       lies inside ``Ω_level`` (``ρ_δ < min_{∂Ω_level} r``; module doc), so
+       ``level > max_{r <= ρ_δ} V1 >= V1(η∞)``. ``C_{R(c)}`` is sampled as
+       :func:`~lsbench.control.stability.ultimate_bound` samples it.
+
+    Returns 0.0 when ``Ω_level ⊄ D*``, when ``û < 0`` somewhere on ``Ω_level`` already
+    at e = 0 (the start lies outside even ``Ω_{c*_0}``) or when ``level = 0`` (no ball
+    fits), and ``delta_max`` (default ``min(ζ1, ζ2) / 2``) when the whole range is
+    certified. A case is covered by an approximator whose error ``|e1| + |e2|`` on the
+    case's plant is below the result. ``ball=False`` gives condition 1 alone.
     """
     return float(certified_delta_many(
         [plant], [eq], [level], beta=beta, epsilon=epsilon, delta_max=delta_max, rtol=rtol,
-        edge_samples=edge_samples, interior_samples=interior_samples)[0])
+        edge_samples=edge_samples, interior_samples=interior_samples, ball=ball)[0])
 
 
 @dataclass(frozen=True)
@@ -282,6 +383,10 @@ class TheoremBounds:
     ``B1(c) = 1 + c/a``, ``B2(c) = 1 + c/((1+ε) b)``; ``decay = λ*/(4 M_c)`` and
     ``gain = sqrt(M_c/m_c)`` of ``β_c(s, t) = gain e^{-decay t} s``; ``mu_c = μ_c(δ) =
     (c_ε/λ*) gain C_R δ``. The theorem: ``r(η(t)) <= β_c(r(η(0)), t) + μ_c(δ)``.
+    ``r_inner = min_{∂Ω_c} r`` and ``ball_radius = ρ_δ = c_ε C_R δ / λ* = μ_c / gain``:
+    the proof's lower bound on ``c`` holds iff ``ball_radius < r_inner``
+    (:attr:`ball_inside`; module doc). The bound says more than ``r <= R`` (what staying
+    in ``Ω_c`` gives) only where ``β_c + μ_c < R``: never when ``μ_c >= R``.
     """
 
     level: float
@@ -295,6 +400,13 @@ class TheoremBounds:
     decay: float
     gain: float
     mu_c: float
+    r_inner: float = float("nan")
+    ball_radius: float = float("nan")
+
+    @property
+    def ball_inside(self) -> bool:
+        """The proof's lower bound on ``c``: the ball ``r <= ρ_δ`` lies inside ``Ω_c``."""
+        return bool(self.ball_radius < self.r_inner)
 
     def beta_c(self, r0: ArrayLike, t: ArrayLike) -> FloatArray:
         """``β_c(r0, t) = sqrt(M_c/m_c) e^{-λ* t/(4 M_c)} r0``, broadcasting ``r0`` and ``t``."""
@@ -312,7 +424,8 @@ def theorem_bounds(
 ) -> TheoremBounds:
     """:class:`TheoremBounds` for ``c = level > 0`` and errors ``|e1| + |e2| <= delta``.
 
-    ``R(c)`` is the maximum of ``r`` on the sampled ``∂Ω_c`` (where it lies: module doc of
+    ``R(c)`` and ``r_inner`` are the maximum and minimum of ``r`` on ``∂Ω_c``
+    (:func:`~lsbench.control.stability.level_radii`; the maximum lies there: module doc of
     :mod:`lsbench.control.stability`); ``C_R``, ``M_c``, ``m_c`` and ``μ_c`` come from
     :func:`~lsbench.control.stability.ultimate_bound`; for ``delta == 0``, ``C_R = μ_c = 0``.
     Raises :class:`InputError` (argument ``"level"``) when ``level <= 0`` or
@@ -327,7 +440,7 @@ def theorem_bounds(
     if c == 0.0:
         raise InputError("level must be > 0: the theorem's c lies in (0, c*_delta)",
                          argument="level", value=level)
-    r_max = float(r_eta(omega_c_boundary(c, k, boundary_samples), k).max())
+    r_inner, r_max = level_radii(c, k, boundary_samples)
     if not r_max < k.radius:
         raise InputError(
             f"level = {c:.6g} gives R(c) = {r_max:.6g} >= min(a, b) = {k.radius:.6g}: "
@@ -341,7 +454,8 @@ def theorem_bounds(
     return TheoremBounds(
         level=c, delta=float(delta), R=r_max, C_R=c_r, M_c=big_m, m_c=m_c,
         lambda_min=k.lambda_min, c_eps=k.c_eps, decay=k.lambda_min / (4.0 * big_m),
-        gain=gain, mu_c=k.c_eps / k.lambda_min * gain * c_r * float(delta))
+        gain=gain, mu_c=k.c_eps / k.lambda_min * gain * c_r * float(delta),
+        r_inner=r_inner, ball_radius=k.c_eps * c_r * float(delta) / k.lambda_min)
 
 
 def closed_loop_offset(
@@ -383,3 +497,74 @@ def closed_loop_offset(
     eta[~exists] = np.nan
     k = stability_constants(eq, beta, epsilon)
     return eta, np.asarray(r_eta(eta, k))
+
+
+@dataclass(frozen=True)
+class InvariantLevel:
+    """Which level sets ``Ω_c``, ``c = m V1(η∞)``, the loop at one error ``e`` keeps
+    (:func:`invariant_level`).
+
+    ``level_inf``: ``V1(η∞)`` (1/time) of the closed-loop equilibrium under ``û(η; e)``;
+    ``multiples``: the ``m`` tried, increasing (up to the first invariant one);
+    ``leaving``: per ``m``, the share of the sampled ``∂Ω_c`` (uniform in the angle of
+    :func:`~lsbench.control.stability.omega_c_boundary`) where ``V̇1 > 0``, the starts
+    that leave ``Ω_c`` at once.
+    """
+
+    level_inf: float
+    multiples: tuple[float, ...]
+    leaving: tuple[float, ...]
+
+    @property
+    def multiple(self) -> float | None:
+        """The smallest ``m`` whose ``Ω_c`` no sampled start leaves (None: none tried)."""
+        return next((m for m, share in zip(self.multiples, self.leaving, strict=True)
+                     if share == 0.0), None)
+
+
+def invariant_level(
+    plant: Plant, eq: Equilibrium, error: ArrayLike, *,
+    multiples: Sequence[float] = INVARIANCE_LADDER, samples: int = 1024,
+    beta: float = DEFAULT_BETA, epsilon: float = DEFAULT_EPSILON,
+    actuation: Actuation = "saturated",
+) -> InvariantLevel:
+    """The level sets ``Ω_c``, ``c = m V1(η∞)`` for ``m`` in ``multiples``, that the
+    corrected eq. ``eq-eta-sys`` under ``û(η; e)`` (``max(û, 0)`` when
+    ``actuation="saturated"``) keeps, at one error ``e = (e1, e2)`` (1/time).
+
+    Theorem ``thm-spas`` states that ``Ω_c`` is forward-invariant for every
+    ``c ∈ (0, c*_δ)``; at ``e ≠ 0`` the loop settles at ``η∞ ≠ 0``, so no ``c <= V1(η∞)``
+    can be, and ``c`` a little above it need not be either. A start on ``∂Ω_c`` leaves
+    ``Ω_c`` at once iff ``V̇1 > 0`` there (:func:`~lsbench.control.stability.v1_rate`;
+    counted above ``1e-9`` of the scale of its terms), and ``Ω_c`` is invariant iff
+    ``V̇1 <= 0`` on all of ``∂Ω_c`` (a trajectory can leave only across a point where
+    ``V̇1 >= 0``; ``∇V1 ≠ 0`` on ``∂Ω_c``): the test needs no simulation, and on
+    ``samples`` angles per level it costs one evaluation of ``û`` per point. The
+    multiples are tried in increasing order up to the first invariant one. Raises
+    :class:`InputError` (argument ``"error"``) when ``e`` is not two finite numbers or
+    is 0 or gives no equilibrium with ``V1(η∞) > 0``.
+    """
+    e = np.asarray(error, dtype=np.float64).reshape(-1)
+    if e.shape != (2,) or not np.isfinite(e).all() or not np.abs(e).sum() > 0:
+        raise InputError(f"error must be two finite numbers, not both 0 (e = 0 has η∞ = 0), "
+                         f"got {np.asarray(error).tolist()}", argument="error",
+                         value=np.asarray(error).tolist())
+    eta_inf, _ = closed_loop_offset(plant, eq, e[None], beta=beta, epsilon=epsilon,
+                                    actuation=actuation)
+    k = stability_constants(eq, beta, epsilon)
+    level_inf = float(lyapunov_v1(eta_inf[0], k))
+    if not (np.isfinite(level_inf) and level_inf > 0):
+        raise InputError(f"error {e.tolist()} gives no closed-loop equilibrium with "
+                         f"V1(eta_inf) > 0 (got {level_inf})", argument="error",
+                         value=e.tolist())
+    law = reduced_laws(plant, eq, e[None], beta=beta, epsilon=epsilon)
+    tried: list[float] = []
+    shares: list[float] = []
+    for m in sorted(float(m) for m in multiples):
+        eta = omega_c_boundary(m * level_inf, k, samples)
+        rate, scale = v1_rate(eta, law, eq, k, saturated=actuation == "saturated")
+        tried.append(m)
+        shares.append(float(np.mean(rate > _RATE_RTOL * scale)))
+        if shares[-1] == 0.0:
+            break
+    return InvariantLevel(level_inf=level_inf, multiples=tuple(tried), leaving=tuple(shares))

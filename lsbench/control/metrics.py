@@ -24,6 +24,12 @@ trajectory: ``theorem_held`` iff the commanded û ≥ 0 at every sample and
 ``r(η(t)) <= β_c(r(η(0)), t) + μ_c(δ)`` at every sample (up to a relative 1e-9 and an
 absolute 1e-12 for the rounding of r); ``stays_in_omega_c`` is the invariance of
 ``Ω_c``, reported apart.
+
+Whether that check could fail: on ``Ω_c`` one has ``r <= R(c) = max_{Ω_c} r`` already,
+so a bound ``β_c + μ_c >= R(c)`` at every sample can only be broken by leaving ``Ω_c``,
+which ``stays_in_omega_c`` reports. ``theorem_informative`` iff the bound drops below
+``R(c)`` at some sample of the run (at the last one: ``β_c`` decreases in t), which
+needs ``μ_c(δ) < R(c)`` as well; ``bound_min`` is that least bound (at the run's end).
 """
 
 from __future__ import annotations
@@ -75,7 +81,11 @@ class ClosedLoopMetrics:
     over the snapshots. ``passed``: the module's pass rule. ``r0``: ``r(η(0))``.
     ``theorem_held``: the theorem's promise held along the run (the module's check;
     None: no bound given); ``bound_excess``: ``max_t r(η(t)) - bound(r(η(0)), t)``
-    (negative when the bound held with room).
+    (negative when the bound held with room). ``theorem_region``: ``R(c)``, the largest
+    r on ``Ω_c`` (from the bound; None: none given); ``mu_c``: the bound's ``μ_c(δ)``;
+    ``bound_min``: the least ``β_c(r(η(0)), t) + μ_c`` over the samples (1/time);
+    ``theorem_informative``: ``bound_min < theorem_region``, the check could fail
+    without η leaving ``Ω_c`` (module doc).
     """
 
     label: str
@@ -104,6 +114,10 @@ class ClosedLoopMetrics:
     r0: float | None = None
     theorem_held: bool | None = None
     bound_excess: float | None = None
+    theorem_region: float | None = None
+    mu_c: float | None = None
+    bound_min: float | None = None
+    theorem_informative: bool | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (tuples become lists, non-finite floats ``None``)."""
@@ -178,7 +192,9 @@ def score(
     min_u = float(u.min()) if u.size else None
     positive = traj.actuation == "saturated" or (min_u is not None and min_u >= -u_tol)
     passed = bool(traj.completed and positive and ultimate is not None and ultimate <= tol)
-    held, excess = _theorem_check(t, u, r, bounds)
+    held, excess, lowest = _theorem_check(t, u, r, bounds)
+    region, mu_c = (_bound_attribute(bounds, name) for name in ("R", "mu_c"))
+    informative = None if region is None or lowest is None else bool(lowest < region)
     return ClosedLoopMetrics(
         label=label, model=traj.model, actuation=traj.actuation, ic=ic,
         completed=traj.completed, failure=traj.failure, passed=passed, tol=tol,
@@ -192,18 +208,31 @@ def score(
         final_rel_l2=final_rel, ise=_trapezoid((eta**2).sum(axis=1), t), ise_x=ise_x,
         final_u=float(u[-1]) if u.size else None,
         r0=float(r[0]) if r.size else None, theorem_held=held, bound_excess=excess,
+        theorem_region=region, mu_c=mu_c, bound_min=lowest,
+        theorem_informative=informative,
     )
 
 
-def _theorem_check(t: np.ndarray, u: np.ndarray, r: np.ndarray,
-                   bounds: StateBound | None) -> tuple[bool | None, float | None]:
-    """``(theorem_held, bound_excess)`` of the module's check; ``(None, None)`` without
+def _bound_attribute(bounds: StateBound | None, name: str) -> float | None:
+    """``bounds.<name>`` as a finite float (``TheoremBounds.R``, ``.mu_c``), else None: a
+    bound that gives only ``bound()`` cannot say how informative it is."""
+    value = getattr(bounds, name, None)
+    if value is None:
+        return None
+    number = float(value)
+    return number if np.isfinite(number) else None
+
+
+def _theorem_check(t: np.ndarray, u: np.ndarray, r: np.ndarray, bounds: StateBound | None
+                   ) -> tuple[bool | None, float | None, float | None]:
+    """``(theorem_held, bound_excess, bound_min)`` of the module's check; all None without
     bounds or samples."""
     if bounds is None or not r.size:
-        return None, None
+        return None, None, None
     limit = np.asarray(bounds.bound(float(r[0]), t), dtype=np.float64)
     within = bool(np.all(r <= limit * (1 + _BOUND_RTOL) + _BOUND_ATOL))
-    return bool(within and np.all(u >= 0)), float(np.max(r - limit))
+    return (bool(within and np.all(u >= 0)), float(np.max(r - limit)),
+            float(np.min(limit)))
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,9 @@
 - :func:`c_star`: ``c*_δ`` of eq. ``eq:cdelta-star``, by bisection on ``c``.
 - :func:`ultimate_bound`: ``C_R`` of Lemma ``lem-Delta_u`` by sampling the errors, and
   the ultimate-bound estimates of the theorem's proof; :func:`level_scales`: ``M_c``, ``m_c``.
+- :func:`level_radii`: the least and largest ``r`` on ``∂Ω_c`` (the ball ``r <= ρ`` lies
+  inside ``Ω_c`` exactly when ``ρ`` is below the first); :func:`v1_rate`: ``V̇1`` along
+  the corrected eq. ``eq-eta-sys`` under a law ``û``.
 
 Two facts make the sampling sound. (1) ``û(η; e) = d0 - d1 e^{-η1} + d2 e^{η2}`` with
 ``d1, d2 > 0`` has a nowhere-vanishing gradient in η, and ``r`` has its only critical
@@ -48,6 +51,9 @@ __all__ = [
     "delta_u",
     "ell1_ball_samples",
     "in_d_star",
+    "lemma_errors",
+    "lemma_ratio",
+    "level_radii",
     "level_scales",
     "lyapunov_v1",
     "omega_c_boundary",
@@ -57,6 +63,7 @@ __all__ = [
     "reduced_laws",
     "stability_constants",
     "ultimate_bound",
+    "v1_rate",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -139,7 +146,10 @@ def _inverse_branch(y: FloatArray, positive: NDArray[np.bool_]) -> FloatArray:
     sign = np.where(positive, 1.0, -1.0)
     small = y < 1e-8
     arg = np.maximum(-np.exp(-1.0 - y), np.nextafter(-np.exp(-1.0), 0.0))
-    w = np.where(positive, lambertw(arg, 0).real, lambertw(arg, -1).real)
+    # Each branch only where it is used: W_{-1} costs four times W_0.
+    w = np.empty_like(arg)
+    w[positive] = lambertw(arg[positive], 0).real
+    w[~positive] = lambertw(arg[~positive], -1).real
     s = np.where(small, 0.0, 1.0 + y + w)
     for _ in range(2):
         slope = -np.expm1(-s)
@@ -150,16 +160,54 @@ def _inverse_branch(y: FloatArray, positive: NDArray[np.bool_]) -> FloatArray:
     return np.asarray(np.where(small, root, s))
 
 
+def _boundary_at(c: float, k: StabilityConstants, theta: FloatArray) -> FloatArray:
+    """The points of ``∂Ω_c`` at angles ``theta`` (...), shape (..., 2) (the
+    parametrisation of :func:`omega_c_boundary`)."""
+    cos, sin = np.cos(theta), np.sin(theta)
+    eta1 = _inverse_branch(c * cos**2 / k.a, cos >= 0)
+    eta2 = -_inverse_branch(c * sin**2 / ((1.0 + k.epsilon) * k.b), sin < 0)
+    return np.stack([eta1, eta2], axis=-1)
+
+
 def omega_c_boundary(c: float, k: StabilityConstants, samples: int = 2048) -> FloatArray:
     """``samples`` points of ``∂Ω_c = {V1(η) = c}``, shape (samples, 2), by angle θ:
     ``a f(η1) = c cos²θ``, ``(1+ε) b f(-η2) = c sin²θ`` with ``f(s) = e^{-s} + s - 1``."""
     if not (np.isfinite(c) and c > 0):
         raise InputError(f"c must be a finite number > 0, got {c}", argument="c", value=c)
+    return _boundary_at(c, k, np.linspace(0.0, 2.0 * np.pi, samples, endpoint=False))
+
+
+def level_radii(c: float, k: StabilityConstants, samples: int = 2048) -> tuple[float, float]:
+    """``(min, max)`` of ``r`` on ``∂Ω_c`` (1/time): the largest ball ``{r <= ρ}`` inside
+    ``Ω_c`` has ``ρ`` = the first (``{r <= ρ}`` is connected and holds η = 0, so it
+    leaves ``Ω_c`` only across ``∂Ω_c``), and ``R(c) = max_{Ω_c} r`` is the second, as in
+    the proof of Theorem ``thm-spas``. The maximum is the sampled one of
+    :func:`omega_c_boundary` (``samples`` angles); the minimum is refined around its best
+    sample on a grid 1/256 as fine, since a ball test against it must not be optimistic
+    by the sampling's O(h²)."""
     theta = np.linspace(0.0, 2.0 * np.pi, samples, endpoint=False)
-    cos, sin = np.cos(theta), np.sin(theta)
-    eta1 = _inverse_branch(c * cos**2 / k.a, cos >= 0)
-    eta2 = -_inverse_branch(c * sin**2 / ((1.0 + k.epsilon) * k.b), sin < 0)
-    return np.stack([eta1, eta2], axis=-1)
+    r = r_eta(omega_c_boundary(c, k, samples), k)
+    step = 2.0 * np.pi / samples
+    best = float(theta[int(np.argmin(r))])
+    fine = np.linspace(best - step, best + step, 513)
+    inner = min(float(r.min()), float(r_eta(_boundary_at(c, k, fine), k).min()))
+    return inner, float(r.max())
+
+
+def v1_rate(eta: ArrayLike, law: ReducedLaw, eq: Equilibrium, k: StabilityConstants, *,
+            saturated: bool = False) -> tuple[FloatArray, FloatArray]:
+    """``V̇1 = φ1 η̇1 + (1+ε) φ2 η̇2`` (1/time²) at η (..., 2) along the corrected
+    eq. ``eq-eta-sys`` (``η̇1 = ζ1 - b e^{η2} - u``, ``η̇2 = ζ2 - a e^{-η1} - u``) under
+    ``u = û(η)`` of one scalar ``law`` (``max(û, 0)`` when ``saturated``), and the sum of
+    the two terms' magnitudes, the scale of its rounding. Shapes (...)."""
+    e = np.asarray(eta, dtype=np.float64)
+    p, q = np.exp(-e[..., 0]), np.exp(e[..., 1])
+    u = np.asarray(law.d0) - np.asarray(law.d1) * p + np.asarray(law.d2) * q
+    if saturated:
+        u = np.maximum(u, 0.0)
+    first = k.a * (1.0 - p) * (eq.zeta1 - k.b * q - u)
+    second = (1.0 + k.epsilon) * k.b * (q - 1.0) * (eq.zeta2 - k.a * p - u)
+    return np.asarray(first + second), np.asarray(np.abs(first) + np.abs(second))
 
 
 def ell1_ball_samples(
@@ -324,6 +372,28 @@ def level_scales(c: float, k: StabilityConstants) -> tuple[float, float]:
     return float(big_m), float(m_c)
 
 
+def lemma_errors(directions: int = 64, radii: int = 12) -> FloatArray:
+    """The errors at which :func:`ultimate_bound` samples ``C_R``, for δ = 1: ``directions``
+    directions on the ℓ1 sphere at ``radii`` radii log-spaced from 1e-3 to 1, shape
+    (radii x directions, 2)."""
+    angle = np.linspace(0.0, 2.0 * np.pi, directions, endpoint=False)
+    unit = np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+    unit /= np.abs(unit).sum(axis=1, keepdims=True)
+    scale = np.geomspace(1e-3, 1.0, radii)
+    return np.asarray((scale[:, None, None] * unit[None]).reshape(-1, 2))
+
+
+def lemma_ratio(dd0: FloatArray, dd1: FloatArray, dd2: FloatArray, errors: FloatArray,
+                R: ArrayLike, k: StabilityConstants) -> FloatArray:
+    """``max_e sup_{T_R} |Δ_u(η, e)| / (|e1| + |e2|)`` over the last-but-one axis of the
+    law's coefficient changes ``dd_i = d_i(e) - d_i(0)`` (..., E) at ``errors`` (..., E, 2),
+    for radii ``R`` (...): ``C_R`` of Lemma ``lem-Delta_u`` as :func:`ultimate_bound`
+    samples it. The sup over the ellipse ``T_R`` is exact (module doc, fact (2))."""
+    radius = np.asarray(R, dtype=np.float64)[..., None]
+    sup = np.abs(dd0 - dd1 + dd2) + radius * np.hypot(dd1 / k.a, dd2 / k.b)
+    return np.asarray(np.max(sup / np.abs(errors).sum(axis=-1), axis=-1))
+
+
 def ultimate_bound(
     plant: Plant, eq: Equilibrium, delta: float, R: float, *, c: float | None = None,
     beta: float = DEFAULT_BETA, epsilon: float = DEFAULT_EPSILON, directions: int = 64,
@@ -340,17 +410,11 @@ def ultimate_bound(
     if not (np.isfinite(delta) and delta > 0):
         raise InputError(f"delta must be a finite number > 0, got {delta}", argument="delta",
                          value=delta)
-    angle = np.linspace(0.0, 2.0 * np.pi, directions, endpoint=False)
-    unit = np.stack([np.cos(angle), np.sin(angle)], axis=-1)
-    unit /= np.abs(unit).sum(axis=1, keepdims=True)
-    scale = np.geomspace(1e-3 * delta, delta, radii)
-    errors = (scale[:, None, None] * unit[None]).reshape(-1, 2)
+    errors = delta * lemma_errors(directions, radii)
     laws = reduced_laws(plant, eq, np.concatenate([np.zeros((1, 2)), errors]), beta=beta,
                         epsilon=epsilon)
     d0, d1, d2 = (np.asarray(v) for v in (laws.d0, laws.d1, laws.d2))
-    dd0, dd1, dd2 = d0[1:] - d0[0], d1[1:] - d1[0], d2[1:] - d2[0]
-    sup = np.abs(dd0 - dd1 + dd2) + R * np.hypot(dd1 / k.a, dd2 / k.b)
-    c_r = float(np.max(sup / np.abs(errors).sum(axis=1)))
+    c_r = float(lemma_ratio(d0[1:] - d0[0], d1[1:] - d1[0], d2[1:] - d2[0], errors, R, k))
     radius = k.c_eps * c_r * delta / k.lambda_min
     if c is None:
         return UltimateBound(R=R, delta=delta, C_R=c_r, radius=radius, c=None, M_c=None,

@@ -31,12 +31,24 @@ The unit of evidence is the plant: the cases of one plant share one error
   ``max(2 tail_exact, agreement_rtol r(η(0)))``.
 - ``coverage``: per plant the share of its cases the theorem covers at the
   approximator's own errors, ``V1(η0) < c*_{δ_i}`` (eq. ``eq:cdelta-star``) with
-  ``δ_i = |e1| + |e2|``, i.e. δ_i below the case's certified δ
+  ``δ_i = |e1| + |e2|`` and the proof's lower bound on ``c`` (the ball
+  ``r <= c_ε C_{R(c)} δ_i / λ*``, outside which the proof has ``V̇1 < 0``, lies inside
+  ``Ω_c``; so ``c > V1(η∞)``), i.e. δ_i below the case's certified δ
   (:func:`lsbench.control.certificate.certified_delta`, computed once per case set).
   On covered cases, with ``c = V1(η0)``: ``theorem_held`` (û ≥ 0 and
   ``r(η(t)) <= β_c(r(η0), t) + μ_c(δ_i)`` at every sample, β_c and μ_c of the proof)
   and ``invariance_held`` (η stays in Ω_c); each covered case failing one is listed
   (``theorem_violation``, ``invariance_violation``, split = the case's name).
+- whether those checks could fail (:func:`~lsbench.tasks.closed_loop_scores.
+  theorem_metrics`): on Ω_c already ``r <= R(c) = max_{Ω_c} r``, so a bound that never
+  drops below R(c) cannot fail while Ω_c is kept. ``theorem_informative``: per plant the
+  share of covered cases whose bound drops below R(c) within the run;
+  ``mu_c_informative``: the share with ``μ_c(δ_i) < R(c)``; ``theorem_bound_ratio``,
+  ``mu_c_ratio``: per plant the least (β_c + μ_c at the run's end) / R(c) and
+  μ_c / R(c) over its covered cases (above 1: vacuous). For the exact controller
+  (δ = 0), over the cases it is covered on: ``exact_theorem_held``,
+  ``exact_invariance_held``, ``theorem_informative_exact``, ``theorem_bound_ratio_exact``
+  (the least β_c(r0, T) / R(c)).
 - the uncovered cases: ``outside_converged``, ``outside_saturated_time``,
   ``outside_offset``; and ``newly_negative``, ``min_u_gap``,
   ``ultimate_bound_ratio_median``/``_p95`` (per case tail_approx / tail_exact),
@@ -53,7 +65,12 @@ Split "pde": the PDE (eq. ``eq:pred-prey-model``) re-runs the cases of the first
 against |e1 − e2| (slopes through 0, Spearman correlations with bootstrap intervals
 over plants, the delta_effect series), how loose μ_c(δ_i) is against the measured
 offset (``mu_c_looseness``), and the theorem's μ_c(δ) beside the predicted worst offset
-on a δ grid on the default plant (``mu_c_curve``). The exact-ζ controller's runs and
+on a δ grid on the default plant (``mu_c_curve``), and per plant at its own (e1, e2)
+the smallest invariant level set found, ``invariant_level_multiple`` (the least m on a
+ladder 1.25 ... 100 whose Ω_c, c = m V1(η∞), no start on ∂Ω_c leaves, V̇1 <= 0 there:
+:func:`lsbench.control.certificate.invariant_level`; ``invariant_level_unfound``
+counts the plants with none). The exact-ζ controller's runs and
+
 every case's certified δ depend on the cases only: they are computed once per case set
 and process and reused by every approximator. ``predict_time_per_step`` and
 ``harness_time_per_step`` (:mod:`lsbench.tasks.timing`, splits "reduced" and "pde")
@@ -104,8 +121,11 @@ from lsbench.tasks import (
     checked_predict,
 )
 from lsbench.tasks.closed_loop_scores import (
+    DELTA_FLOOR,
     CaseTable,
     delta_metrics,
+    exact_theorem_metrics,
+    invariant_level_metrics,
     outside_metrics,
     pde_metrics,
     plant_groups,
@@ -176,6 +196,16 @@ _FLIP_COUNT = Tolerance(atol=1.0, why="a case whose level lies within its tolera
 _LISTED = Tolerance(why="a listed case: whether it is listed is compared")
 _TRAJECTORY = Tolerance(atol=1e-12, why="the Figure 5 case's pass (0/1); its curves are "
                                         "not compared")
+# (β_c + μ_c) / R(c) and μ_c / R(c): R(c), β_c depend on the cases alone; μ_c ∝ δ_i moves
+# with δ_i: label-grade by 2 ZETA_ATOL, which leaves μ_c / R(c) < 1e-8 (μ_c <= 1e4 δ, R(c)
+# >= 1e-3 here); learned by 2e-3 of itself, 1e-2 with margin.
+_THEOREM_RATIO = Tolerance(rtol=1e-9, atol=1e-8, learned_rtol=1e-2,
+                           why="μ_c moves with δ_i (label-grade: < 1e-8 of R(c)); learned: "
+                               "2e-3 of itself; β_c and R(c) depend on the cases alone")
+_EXACT_RATIO = Tolerance(rtol=1e-9, why="β_c(r(η0), T) / R(c): the cases and the horizon")
+# A plant whose leaving arc closes near a rung may move one rung of the ladder (x1.5 at
+# most), and the median over plants with it.
+_LADDER = Tolerance(rtol=0.5, why="a plant near a rung may move one rung (x1.5 at most)")
 
 
 class ClosedLoopOptions(TaskOptions):
@@ -290,7 +320,9 @@ def _start(case: ClosedLoopCase) -> _Start:
 
 
 def _certified(case: ClosedLoopCase, start: _Start) -> float:
-    """The largest δ with ``V1(η0) < c*_δ`` (0: outside even ``Ω_{c*_0}``)."""
+    """The largest δ the proof covers the start at (``V1(η0) < c*_δ`` and the proof's
+    lower bound on c: :func:`lsbench.control.certificate.certified_delta`; 0: outside
+    even ``Ω_{c*_0}``)."""
     if start.eq is None or not np.isfinite(start.level):
         return 0.0
     try:
@@ -312,9 +344,27 @@ def _bounds(case: ClosedLoopCase, start: _Start, delta: float) -> StateBound | N
     return bounds
 
 
+def _certified_all(cases: Sequence[ClosedLoopCase], starts: Sequence[_Start]) -> FloatArray:
+    """:func:`_certified` of every case, the cases of one plant searched side by side
+    (:func:`lsbench.control.certificate.certified_delta_many`); one at a time if that
+    refuses them."""
+    usable = [i for i, s in enumerate(starts) if s.eq is not None and np.isfinite(s.level)]
+    out = np.zeros(len(cases))
+    if not usable:
+        return out
+    try:
+        out[usable] = _certificate_module().certified_delta_many(
+            [cases[i].plant for i in usable], [starts[i].eq for i in usable],
+            [starts[i].level for i in usable], beta=_BETA, epsilon=_EPSILON)
+    except LsbenchError:
+        out[usable] = [_certified(cases[i], starts[i]) for i in usable]
+    return out
+
+
 def certified_deltas(cases: Sequence[ClosedLoopCase]) -> list[float]:
-    """The δ certified for each case (0 where even ``Ω_{c*_0}`` misses the start), 1/time."""
-    return [_certified(case, _start(case)) for case in cases]
+    """The δ certified for each case (0 where even ``Ω_{c*_0}`` misses the start, or where
+    no ball of the proof's lower bound on c fits in ``Ω_{V1(η0)}``), 1/time."""
+    return [float(d) for d in _certified_all(cases, [_start(case) for case in cases])]
 
 
 @dataclass(frozen=True, eq=False)
@@ -363,8 +413,7 @@ def _exact_set(key: tuple[object, ...], cases: tuple[ClosedLoopCase, ...], horiz
     set's options and :data:`_EXACT_CODE_VERSION`), computed once per process. The exact
     runs are checked against the theorem with δ = 0 (μ_c = 0) on the cases it covers."""
     starts = tuple(_start(case) for case in cases)
-    certified = np.array([_certified(c, s) if certify else np.nan
-                          for c, s in zip(cases, starts, strict=True)])
+    certified = _certified_all(cases, starts) if certify else np.full(len(cases), np.nan)
     bounds = [_bounds(c, s, 0.0) if d > 0 else None
               for c, s, d in zip(cases, starts, certified, strict=True)]
     options: dict[str, Any] = dict(label="exact", horizon=horizon, tol=tol,
@@ -405,7 +454,7 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
     model with the PDE as its check (see the module docstring)."""
 
     name: ClassVar[str] = "closed-loop"
-    version: ClassVar[str] = "3"
+    version: ClassVar[str] = "4"
     Options: ClassVar[type[TaskOptions]] = ClosedLoopOptions
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
         _spec("offset", "offset", RATE, primary=True, split="", headline=30, other_splits=True,
@@ -426,6 +475,22 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
               help="covered cases: û ≥ 0 and r(η(t)) ≤ β_c(r(η0), t) + μ_c(δ) throughout"),
         _spec("invariance_held", "Ω_c kept", better="higher", split="", style="fraction",
               tolerance=_SHARE, help="covered cases: η(t) stays in Ω_c, c = V1(η0)"),
+        _spec("theorem_informative", "theorem informative", better="none", split="",
+              style="fraction", tolerance=_SHARE,
+              help="covered cases whose bound β_c(r(η0), t) + μ_c(δ) drops below R(c) = "
+                   "max r on Ω_c within the run: elsewhere 'theorem held' cannot fail "
+                   "while Ω_c is kept" + _PLANTS),
+        _spec("mu_c_informative", "μ_c < R(c)", better="none", split="", style="fraction",
+              board=False, tolerance=_SHARE,
+              help="covered cases whose ultimate bound μ_c(δ) lies below R(c)" + _PLANTS),
+        _spec("theorem_bound_ratio", "bound / R(c)", better="none", split="", board=False,
+              tolerance=_THEOREM_RATIO,
+              help="per plant the least over its covered cases of min_t (β_c + μ_c) / R(c) "
+                   "(above 1: its theorem check cannot fail), median over plants"),
+        _spec("mu_c_ratio", "μ_c / R(c)", better="none", split="", board=False,
+              tolerance=_THEOREM_RATIO,
+              help="per plant the least μ_c(δ) / R(c) over its covered cases, median over "
+                   "plants"),
         _spec("predicted_offset", "predicted offset", RATE, better="none", split="",
               tolerance=_OFFSET,
               help="r(η∞) of the closed-loop equilibrium under the plant's (e1, e2)"),
@@ -489,6 +554,20 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
               tolerance=_SHARE),
         _spec("exact_invariance_held", "exact: Ω_c kept", better="none", board=False,
               tolerance=_SHARE),
+        _spec("theorem_informative_exact", "exact: theorem informative", better="none",
+              board=False, tolerance=_SHARE,
+              help="cases the exact controller is covered on whose bound β_c(r(η0), t) "
+                   "drops below R(c) within the run (0: exact_theorem_held cannot fail)"),
+        _spec("theorem_bound_ratio_exact", "exact: bound / R(c)", better="none",
+              board=False, tolerance=_EXACT_RATIO,
+              help="least over those cases of min_t β_c(r(η0), t) / R(c)"),
+        _spec("invariant_level_multiple", "invariant level / V1(η∞)", better="none",
+              split="delta", board=False, tolerance=_LADDER,
+              help="per plant at its (e1, e2) the smallest m on the ladder whose Ω_c, "
+                   "c = m V1(η∞), no start on its boundary leaves; median over plants"),
+        _spec("invariant_level_unfound", "no invariant level", better="none",
+              split="delta", board=False, style="count", tolerance=_FLIP_COUNT,
+              help="plants with no invariant level set on the ladder (up to 100 V1(η∞))"),
         _spec("exact_pde_agreement", "exact: PDE agrees", better="none", board=False,
               tolerance=_CASE_SHARE),
         _spec("exact_pde_tail_gap", "exact: PDE tail gap", RATE, better="none", board=False,
@@ -551,6 +630,7 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
         metrics += delta_metrics(table, predicted)
         if opts.certificate:
             metrics += self._invariance_floor(cases, exact, table)
+            metrics += self._invariant_levels(cases, exact, table)
         if exact.curve is not None:
             metrics.append(Metric(name="mu_c_curve", value=float(len(exact.curve["delta"])),
                                   unit="1", split="delta", better="none", series=exact.curve))
@@ -662,16 +742,37 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
         return out
 
     def _exact_checks(self, exact: _ExactSet) -> list[Metric]:
-        """The theorem's check on the exact controller (δ = 0) over the cases it covers:
-        both shares are 1 unless the code or the theorem is wrong."""
-        covered = [r for r, d in zip(exact.reduced, exact.certified, strict=True) if d > 0]
-        if not covered:
-            return []
-        return [Metric(name=name, value=float(np.mean([bool(getattr(r, field))
-                                                        for r in covered])),
-                       unit="1", better="none")
-                for name, field in (("exact_theorem_held", "theorem_held"),
-                                    ("exact_invariance_held", "stays_in_omega_c"))]
+        """The theorem's check on the exact controller (δ = 0) over the cases it covers
+        (:func:`~lsbench.tasks.closed_loop_scores.exact_theorem_metrics`): held and kept
+        are 1 unless the code or the theorem is wrong; informative says whether they
+        could have been anything else."""
+        return exact_theorem_metrics(exact.reduced, exact.certified)
+
+    def _invariant_levels(self, cases: Sequence[ClosedLoopCase], exact: _ExactSet,
+                          table: CaseTable) -> list[Metric]:
+        """Split "delta": per plant at its own (e1, e2), the smallest multiple m of
+        V1(η∞) whose Ω_c the loop keeps (:func:`lsbench.control.certificate.
+        invariant_level`, under the task's actuation); plants with δ_i <=
+        DELTA_FLOOR have none (η∞ is rounding there)."""
+        errors = table.plant_errors()
+        multiples = np.full(len(table.groups), np.nan)
+        unfound = 0
+        for p, index in enumerate(table.groups):
+            start = exact.starts[index[0]]
+            if (start.eq is None or not np.isfinite(errors[p]).all()
+                    or np.abs(errors[p]).sum() <= DELTA_FLOOR):
+                continue
+            try:
+                found = _certificate_module().invariant_level(
+                    cases[index[0]].plant, start.eq, errors[p], beta=_BETA,
+                    epsilon=_EPSILON, actuation=self.options.actuation).multiple
+            except LsbenchError:
+                continue
+            if found is None:
+                unfound += 1
+            else:
+                multiples[p] = found
+        return invariant_level_metrics(multiples, unfound)
 
     def _pde_check(self, approximator: Approximator, cases: Sequence[ClosedLoopCase],
                    reduced: Sequence[ClosedLoopMetrics], exact: _ExactSet) -> list[Metric]:

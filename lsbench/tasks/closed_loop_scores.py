@@ -19,8 +19,9 @@ from numpy.typing import NDArray
 from lsbench.components import Metric, PerCase
 from lsbench.control.metrics import ClosedLoopMetrics
 
-__all__ = ["DELTA_FLOOR", "CaseTable", "delta_metrics", "outside_metrics", "pde_metrics",
-           "plant_groups", "plant_metrics", "violation_metrics"]
+__all__ = ["DELTA_FLOOR", "CaseTable", "delta_metrics", "exact_theorem_metrics",
+           "invariant_level_metrics", "outside_metrics", "pde_metrics", "plant_groups",
+           "plant_metrics", "theorem_metrics", "violation_metrics"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -165,9 +166,9 @@ def _per_plant_metric(name: str, values: FloatArray, kind: str, unit: str,
 
 def plant_metrics(table: CaseTable, predicted: FloatArray, certify: bool) -> list[Metric]:
     """Split "" (units: plants): offset, agreement, coverage, theorem_held,
-    invariance_held, predicted_offset (``predicted``: r(η∞) per plant), newly_negative,
-    min_u_gap, ultimate_bound_ratio_median/_p95, plants, cases_per_plant, max_delta and
-    failed_cases."""
+    invariance_held, the :func:`theorem_metrics`, predicted_offset (``predicted``: r(η∞)
+    per plant), newly_negative, min_u_gap, ultimate_bound_ratio_median/_p95, plants,
+    cases_per_plant, max_delta and failed_cases."""
     passes = table.exact_passes
     agree = table.per_plant(table.agrees.astype(float), passes, how=np.mean)
     out = _per_plant_metric("offset", table.per_plant(table.offset), "median", RATE, "lower")
@@ -182,6 +183,7 @@ def plant_metrics(table: CaseTable, predicted: FloatArray, certify: bool) -> lis
                                  "share", "1", "higher")
         out += _per_plant_metric("invariance_held", table.per_plant(kept, covered, np.mean),
                                  "share", "1", "higher")
+        out += theorem_metrics(table)
     out += _per_plant_metric("predicted_offset", predicted, "median", RATE, "none")
     min_u, exact_min_u = table.column("approx", "min_u"), table.column("exact", "min_u")
     with np.errstate(invalid="ignore"):
@@ -206,6 +208,86 @@ def plant_metrics(table: CaseTable, predicted: FloatArray, certify: bool) -> lis
             _metric("cases_per_plant", max((len(g) for g in table.groups), default=0)),
             _metric("failed_cases", sum(not r.completed for r in table.approx),
                     better="lower")]
+    return out
+
+
+def _flag(run: ClosedLoopMetrics, name: str) -> float:
+    value = getattr(run, name)
+    return np.nan if value is None else float(bool(value))
+
+
+def theorem_metrics(table: CaseTable) -> list[Metric]:
+    """Split "" (units: plants): whether the theorem's check on the covered cases could
+    have failed (:mod:`lsbench.control.metrics`, module doc). On ``Ω_c`` already
+    ``r <= R(c)``, so a bound at or above ``R(c)`` says nothing the invariance does not.
+
+    - ``theorem_informative``: per plant the share of its covered cases whose bound
+      ``β_c(r(η0), t) + μ_c(δ_i)`` drops below ``R(c)`` within the run;
+    - ``mu_c_informative``: the share with ``μ_c(δ_i) < R(c)`` (the ultimate bound alone);
+    - ``theorem_bound_ratio``: per plant the least, over its covered cases, of the bound
+      at its tightest (the run's end) over ``R(c)``: above 1, the check cannot fail there;
+    - ``mu_c_ratio``: per plant the least ``μ_c(δ_i) / R(c)`` over its covered cases.
+
+    Plants without a covered case have none (NaN per plant)."""
+    covered = table.covered
+    if not covered.any():
+        return []
+    region = table.column("approx", "theorem_region")
+    informative = np.array([_flag(r, "theorem_informative") for r in table.approx])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mu_ratio = table.mu_c / region
+        bound_ratio = table.column("approx", "bound_min") / region
+    mu_informative = np.where(np.isfinite(mu_ratio), (mu_ratio < 1.0).astype(float), np.nan)
+    # What the check can say, not how good the approximator is: no direction.
+    out = _per_plant_metric("theorem_informative",
+                            table.per_plant(informative, covered, np.mean), "share", "1",
+                            "none")
+    out += _per_plant_metric("mu_c_informative",
+                             table.per_plant(mu_informative, covered, np.mean), "share", "1",
+                             "none")
+    out += _per_plant_metric("theorem_bound_ratio",
+                             table.per_plant(bound_ratio, covered, np.min), "median", "1",
+                             "none")
+    out += _per_plant_metric("mu_c_ratio", table.per_plant(mu_ratio, covered, np.min),
+                             "median", "1", "none")
+    return out
+
+
+def exact_theorem_metrics(runs: Sequence[ClosedLoopMetrics], certified: FloatArray
+                          ) -> list[Metric]:
+    """The exact controller's theorem check (δ = 0, μ_c = 0) on the cases it covers
+    (``certified > 0``), over cases: ``exact_theorem_held``, ``exact_invariance_held``
+    (both 1 unless the code or the theorem is wrong), ``theorem_informative_exact`` (the
+    share whose bound ``β_c(r(η0), t)`` drops below ``R(c)`` within the run) and
+    ``theorem_bound_ratio_exact`` (the least, over those cases, of the bound at its
+    tightest over ``R(c)``: above 1, no covered case's check could fail)."""
+    covered = [r for r, d in zip(runs, certified, strict=True) if d > 0]
+    if not covered:
+        return []
+    out = [_metric(name, float(np.mean([bool(getattr(r, field)) for r in covered])))
+           for name, field in (("exact_theorem_held", "theorem_held"),
+                               ("exact_invariance_held", "stays_in_omega_c"))]
+    flags = np.array([_flag(r, "theorem_informative") for r in covered])
+    if np.isfinite(flags).any():
+        out.append(_metric("theorem_informative_exact", float(np.nanmean(flags))))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.array([_value(r, "bound_min") / _value(r, "theorem_region")
+                          for r in covered])
+    if np.isfinite(ratio).any():
+        out.append(_metric("theorem_bound_ratio_exact", float(np.nanmin(ratio))))
+    return out
+
+
+def invariant_level_metrics(multiples: FloatArray, unfound: int) -> list[Metric]:
+    """Split "delta" (units: plants): ``invariant_level_multiple``, per plant the smallest
+    ``m`` on the ladder of :func:`lsbench.control.certificate.invariant_level` whose
+    ``Ω_c``, ``c = m V1(η∞)`` at the plant's own (e1, e2), no sampled start on ``∂Ω_c``
+    leaves (NaN: δ_i below :data:`DELTA_FLOOR`, or no rung invariant), the median over
+    plants; ``invariant_level_unfound``: the plants tried with no invariant rung."""
+    out = [m.model_copy(update={"split": "delta"}) for m in
+           _per_plant_metric("invariant_level_multiple", multiples, "median", "1", "none")]
+    if out or unfound:
+        out.append(_metric("invariant_level_unfound", float(unfound), split="delta"))
     return out
 
 

@@ -89,8 +89,10 @@ def test_domain_level_is_c_star_domain_limit(cases):
 @pytest.mark.parametrize("name", ["default-perturbed", "sampled-0", "sampled-1-random-0",
                                   "sampled-2"])
 def test_certified_delta_is_where_c_star_crosses_the_level(cases, name):
+    # eq:cdelta-star alone (ball=False): the proof's lower bound on c is tested apart.
     plant, eq, level = cases[name]
-    delta = certified_delta(plant, eq, level)
+    delta = certified_delta(plant, eq, level, ball=False)
+    assert certified_delta(plant, eq, level) <= delta * (1 + 1e-6)
     assert delta > 0
     assert c_star(plant, eq, delta).c_star > level * (1 - 1e-6)
     assert c_star(plant, eq, 1.05 * delta).c_star <= level
@@ -112,9 +114,12 @@ def test_certified_delta_many_agrees_with_one_at_a_time(cases):
     alone = [certified_delta(p, e, c) for p, e, c in cases.values()]
     assert together.shape == (len(cases),)
     np.testing.assert_allclose(together, alone, rtol=1e-5, atol=0)
-    # A start at the equilibrium itself (level 0) is certified up to where u(0; e) < 0.
+    # A start at the equilibrium itself (level 0) is in Ω_{c*_δ} up to where u(0; e) < 0,
+    # but no ball of the proof's lower bound on c fits in Ω_0 = {0}.
     plant, eq, level = cases["default-perturbed"]
-    assert certified_delta(plant, eq, 0.0) > certified_delta(plant, eq, level)
+    assert certified_delta(plant, eq, 0.0, ball=False) > certified_delta(plant, eq, level,
+                                                                         ball=False)
+    assert certified_delta(plant, eq, 0.0) == 0.0
 
 
 def test_certified_delta_rejects_bad_levels(cases):

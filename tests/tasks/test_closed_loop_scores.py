@@ -167,5 +167,9 @@ def test_no_level_set_below_the_shifted_equilibrium_is_invariant(
     assert newton["delta:equilibrium_level_max"].value < 1e-20
     floor = shifted["delta:equilibrium_level_max"].value
     assert 1e-7 < floor < 1e-2
-    assert shifted["delta:min_covered_level"].value > 0
-    assert shifted["delta:invariance_counterexamples"].value >= 0
+    # The certificate requires the proof's lower bound on c (its ball holds η∞), so no
+    # covered case lies below its plant's V1(η∞); at δ = 0.02 none is covered at all.
+    assert shifted["delta:invariance_counterexamples"].value == 0
+    assert shifted["None:coverage"].value == 0.0
+    assert "delta:min_covered_level" not in shifted
+    assert shifted["delta:invariant_level_multiple"].value > 1.0
