@@ -180,9 +180,10 @@ def test_every_format_draws_the_same_board_table(
         assert markdown[3].startswith("|---:|---|---|---|---|")  # only the rank is aligned
         assert markdown[-1].startswith("*rank") and markdown[-1].endswith("*")
         assert md_escape(table.note) in markdown[-1]
-        terminal = render_text(table, 400).splitlines()
+        # Wide enough for every column: the reference's "(by construction)" cells widen it.
+        terminal = render_text(table, 600).splitlines()
         assert terminal[1].split()[:3] == ["#", "approximator", "kind"]  # no version
-        assert "ranked" not in render_text(table, 400)
+        assert "ranked" not in render_text(table, 600)
         assert terminal[-1] == table.note or not table.note
     # CSV: one header for every board, each metric a column (with its interval), the
     # failure last; JSON: the rows as they are.

@@ -37,9 +37,11 @@ HYPOTHESIS = (1.0, "thm-LS-Lip, eq-int>1: ∫ k_min e^{−∫μ_max} da > 1")
 _FNO = ("fno", "neuralop-fno")
 # The closed-loop metrics that say whether a theorem column could have failed, read when
 # the records have them: the share of covered cases where the bound is tighter than the
-# region it lives in, and ratios of the bound to that region (above 1: vacuous).
+# region it lives in, and ratios of the bound to that region (the closed-loop task's
+# per-plant medians of the least (β_c + μ_c)/R(c) at the run's end and μ_c/R(c) over a
+# plant's covered cases; above 1: vacuous).
 INFORMATIVE = "theorem_informative"
-VACUITY_RATIOS = ("mu_c_over_R", "beta_over_r0", "bound_over_region")
+VACUITY_RATIOS = ("theorem_bound_ratio", "mu_c_ratio")
 # Per plant, the smallest invariant level found as a multiple of V1(η∞).
 INVARIANT_MULTIPLE = "invariant_level_multiple"
 
@@ -240,9 +242,9 @@ def constants(rows: Sequence[BoardRow], _: Sequence[MetricRecord]) -> list[Claim
                          f"L1 = {format_value(f.value)}, sharp constant = "
                          f"{format_value(sharp)}, L1/sharp = {ratio:.3g}×{l_text} on "
                          f"{split or 'its pairs'} ({who(f.row)})",
-                         "reproduced" if sharp <= f.value else "refuted",
+                         "reproduced" if ratio >= 1 else "refuted",
                          (f"a valid bound, {ratio:.3g}× the sharp constant ({how})"
-                          if sharp <= f.value else "the sharp constant exceeds L1")))
+                          if ratio >= 1 else f"the sharp constant exceeds L1 ({how})")))
     return out or [missing(statement, "L1 ≥ the sharp constant", source,
                            "lipschitz L1 with sharp_constant")]
 

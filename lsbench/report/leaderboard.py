@@ -266,7 +266,9 @@ RANK_TESTS: dict[str, RankTest] = {
 }
 _TEST_NAMES = {"wilcoxon": "Wilcoxon signed-rank", "mcnemar": "McNemar's exact test"}
 # What one per-case value of a task stands for: its unit of evidence, for the captions.
-_UNITS: dict[str, str] = {"closed-loop": "plant", "adaptive": "plant", "lipschitz": "pair"}
+# Lipschitz: its ranked worst sensitivity has one value per base member (the largest
+# factor over the member's radii); its per-pair columns pool a member's pairs.
+_UNITS: dict[str, str] = {"closed-loop": "plant", "adaptive": "plant", "lipschitz": "member"}
 
 
 def declared_rank_test(task: str, declared: Sequence[MetricSpec],
@@ -314,14 +316,16 @@ LEGEND = (
     "the interval is that value (`[1, 1]`): no unit differed, which bounds nothing beyond "
     "the units seen. The reference row's comparisons with itself (an error of 0, an "
     "agreement of 1) read `by construction`, without an interval. The unit is the case, "
-    "the pair for Lipschitz, and the plant for the closed loop and the adaptive loop: "
-    "their intervals bootstrap over plants, since the cases of one plant share its "
-    "errors (e1, e2) or its dynamics. Max |e| is the largest of the cases counted under "
-    "`cases`. "
+    "the plant for the closed loop and the adaptive loop (their intervals bootstrap over "
+    "plants, since the cases of one plant share its errors (e1, e2) or its dynamics), "
+    "and for Lipschitz the base member for its worst sensitivity (the member's largest "
+    "factor over its radii) and the pair for its other columns (a member's pairs, one "
+    "per radius, are resampled as if independent, so those intervals are somewhat too "
+    "narrow). Max |e| is the largest of the cases counted under `cases`. "
     "Rank groups come from pairwise paired tests on the same units, the test each task "
     "declares (accuracy: Wilcoxon signed-rank on |e| of the test split; closed loop: "
-    "Wilcoxon signed-rank over plants on the per-plant offset; Lipschitz: Wilcoxon on "
-    "per-pair |log(q̂/q)|; records of older task versions: McNemar's exact test on "
+    "Wilcoxon signed-rank over plants on the per-plant offset; Lipschitz: Wilcoxon over "
+    "base members on the per-member worst sensitivity; records of older task versions: McNemar's exact test on "
     "pass/fail, Wilcoxon on per-pair |q̂ − q|), with Holm's correction at α = 0.05: rows "
     "not separated share a group (`2–3`), exact ties share a rank. Each table's caption "
     "names its test. Tasks without per-case values are ranked by value. The reference "

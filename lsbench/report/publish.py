@@ -288,13 +288,16 @@ def _results_text(records: Sequence[Record], suite: str) -> str:
 
 def publish_suite(records: Sequence[Record], suite: str, folder: Path,
                   declarations: Declarations, notes: Notes | None = None, *,
-                  approximators: Mapping[str, OptionInfo] | None = None) -> list[Path]:
+                  approximators: Mapping[str, OptionInfo] | None = None,
+                  ran: Suite | None = None) -> list[Path]:
     """Write the leaderboard folder of one suite from its latest records, its boards and
     figures as the tasks' ``declarations`` (task name to its declared metrics) say, with
     the tasks' ``notes`` (task name to its ``Task.notes``) under their tables.
     ``approximators`` (:func:`lsbench.report.configuration.option_info` of the registry)
     gives every row its options in force and its non-default mark (README.md and
-    CLAIMS.md list them); without it the rows show their stored options only."""
+    CLAIMS.md list them); without it the rows show their stored options only. ``ran``,
+    the suite the records ran from, sizes the training splits for CLAIMS.md (without it,
+    the shipped suite of that name)."""
     notes = notes or {}
     suite = _checked_suite(suite, "the caller")
     ordered = sorted(records, key=_sort_key)
@@ -318,7 +321,8 @@ def publish_suite(records: Sequence[Record], suite: str, folder: Path,
     readme = _readme(suite, ordered, rows, figures, declarations, notes, findings,
                      tuple(links.items()))
     for name, content in (("README.md", readme),
-                          (CLAIMS_FILE, claims_markdown(suite, claims(rows, ordered), rows)),
+                          (CLAIMS_FILE, claims_markdown(suite, claims(rows, ordered, suite=ran),
+                                                      rows)),
                           ("results.csv", _results_csv(ordered)),
                           ("results.json", text)):
         _write(folder / name, content)
@@ -344,7 +348,7 @@ def _publish_folder(records: Sequence[Record], suite: str, folder: Path,
     staged.mkdir(parents=True)
     try:
         written = publish_suite(records, suite, staged, declarations, notes,
-                                approximators=approximators)
+                                approximators=approximators, ran=found.suite)
         if found.suite is not None:
             _write(staged / SUITE_FILE, suite_text(found.suite))
             written.append(staged / SUITE_FILE)

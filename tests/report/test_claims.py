@@ -311,9 +311,9 @@ def test_figure_6_is_judged_against_the_offset_its_own_error_predicts() -> None:
 def test_a_theorem_check_that_cannot_fail_is_never_reproduced() -> None:
     vacuous = [metric("exact", "closed-loop", "theorem_held", 1.0),
                metric("exact", "closed-loop", "theorem_informative", 0.0),
-               metric("exact", "closed-loop", "beta_over_r0", 25.0)]
+               metric("exact", "closed-loop", "theorem_bound_ratio", 25.0)]
     (claim,) = checked(vacuous)[BOUND]
-    assert claim.verdict == "vacuous here" and "beta_over_r0 = 25" in claim.why
+    assert claim.verdict == "vacuous here" and "theorem_bound_ratio = 25" in claim.why
     (claim,) = checked(vacuous[:1])[BOUND]  # informativeness not recorded
     assert claim.verdict != "reproduced"
     informative = [vacuous[0], metric("exact", "closed-loop", "theorem_informative", 0.4)]

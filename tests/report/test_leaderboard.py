@@ -71,8 +71,9 @@ def ecdf(level: float) -> tuple[float, dict[str, tuple[float, ...]]]:
 
 
 def lipschitz_metrics(name: str, ratio: float, log_error: float) -> list[MetricRecord]:
-    """A Lipschitz row's ranked metrics, with per-pair values (the board ranks by the
-    paired test on the log error the task declares)."""
+    """A Lipschitz row's ranked metrics, with per-member and per-pair values (the board
+    ranks by the paired test the task declares, on the worst sensitivity, which follows
+    the log error here: 1 + 1.5 · log_error)."""
     from lsbench.storage.records import PerCase
 
     cell = info(name, "lipschitz")
@@ -80,7 +81,9 @@ def lipschitz_metrics(name: str, ratio: float, log_error: float) -> list[MetricR
                 name=metric, value=value, split="in-distribution", better=better,
                 per_case=PerCase.encode("median", [value] * 3)))
             for metric, value, better in (("sensitivity_ratio", ratio, "none"),
-                                          ("log_sensitivity_error", log_error, "lower"))]
+                                          ("log_sensitivity_error", log_error, "lower"),
+                                          ("worst_sensitivity", 1 + 1.5 * log_error,
+                                           "lower"))]
 
 
 @pytest.fixture
