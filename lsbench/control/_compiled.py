@@ -23,6 +23,14 @@ Shapes (B cases, n ages, S snapshot steps, T = steps + 1 samples): see :func:`ru
 Failure codes: 0 none, 1 the state is no longer finite, 2 or 3 ``|η_1|`` or ``|η_2|``
 exceeds the blow-up bound.
 
+Reduced loop
+------------
+The corrected η-ODE (eq. ``eq-eta-sys``) by classical RK4 at a fixed step, one case at a
+time (:func:`reduced_settle`, :func:`run_reduced`), in the same order of operations as
+:func:`lsbench.control.reduced._rk4_numpy`, its oracle: two states per case, so the
+numpy path's cost is the interpreter's, and the kernels run each case only as long as it
+needs. Failure code 1: ``|η_i|`` exceeds the blow-up bound or η stops being finite.
+
 Adaptive loop
 -------------
 The numpy steps of the adaptive loop, per case and species, in the same order of
@@ -202,6 +210,94 @@ def run_pde(
                     f[i, q] += nb0 * newborn[b, 0, col] + nb1 * newborn[b, 1, col]
 
 
+
+# The reduced loop: coefficient columns of ``coef`` (B, 7).
+_D0, _D1, _D2, _A, _B, _Z1, _Z2 = range(7)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _eta_rate(c: FloatArray, saturate: bool, y0: float, y1: float) -> tuple[float, float]:
+    """``(η̇1, η̇2)`` of the corrected eq. ``eq-eta-sys`` under ``û`` (max(û, 0) when
+    ``saturate``) at η = (y0, y1); ``c`` one row of ``coef``."""
+    p = math.exp(-y0)
+    q = math.exp(y1)
+    u = c[_D0] - c[_D1] * p + c[_D2] * q
+    if saturate and u < 0.0:
+        u = 0.0
+    return c[_Z1] - c[_B] * q - u, c[_Z2] - c[_A] * p - u
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _rk4(c: FloatArray, saturate: bool, h: float, y0: float, y1: float
+         ) -> tuple[float, float]:
+    """One classical RK4 step of length ``h`` from η = (y0, y1)."""
+    k10, k11 = _eta_rate(c, saturate, y0, y1)
+    k20, k21 = _eta_rate(c, saturate, y0 + 0.5 * h * k10, y1 + 0.5 * h * k11)
+    k30, k31 = _eta_rate(c, saturate, y0 + 0.5 * h * k20, y1 + 0.5 * h * k21)
+    k40, k41 = _eta_rate(c, saturate, y0 + h * k30, y1 + h * k31)
+    return (y0 + (h / 6.0) * (k10 + 2.0 * k20 + 2.0 * k30 + k40),
+            y1 + (h / 6.0) * (k11 + 2.0 * k21 + 2.0 * k31 + k41))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _escaped(y0: float, y1: float, blowup: float) -> bool:
+    return not (math.isfinite(y0) and math.isfinite(y1) and abs(y0) <= blowup
+                and abs(y1) <= blowup)
+
+
+_IN_INT = types.Array(types.int64, 1, "C", readonly=True)
+
+
+@_kernel(types.void(_IN_2D, _IN_2D, types.float64, _IN_INT, _IN_INT, types.float64,
+                    types.boolean, types.float64, _OUT_INT, _OUT_INT))
+def reduced_settle(eta0: FloatArray, coef: FloatArray, h: float, first: IntArray,
+                   last: IntArray, tol: float, saturate: bool, blowup: float,
+                   steps: IntArray, code: IntArray) -> None:
+    """Per case b the first step s in ``[first[b], last[b]]`` at which its loop's tail,
+    ``max r(η)`` over the samples ``j >= s - s // 5 - 1`` (the last fifth of ``s h`` and
+    one sample more), is ``<= tol`` (``code[b] = 0``); ``last[b]`` with ``code[b] = 2``
+    when none is; ``first[b]`` with ``code[b] = 1`` for a case that blows up.
+    ``r(η) = hypot(a (1 - e^{-η1}), b (e^{η2} - 1))``
+    (:func:`lsbench.control.stability.r_eta`). The last sample above ``tol`` is all the
+    check needs: one number per case, no stored history."""
+    for b in range(eta0.shape[0]):
+        c = coef[b]
+        y0, y1 = eta0[b, 0], eta0[b, 1]
+        above = -1
+        steps[b], code[b] = last[b], 2
+        for s in range(last[b] + 1):
+            if s:
+                y0, y1 = _rk4(c, saturate, h, y0, y1)
+                if _escaped(y0, y1, blowup):
+                    steps[b], code[b] = first[b], 1
+                    break
+            if math.hypot(c[_A] * -math.expm1(-y0), c[_B] * math.expm1(y1)) > tol:
+                above = s
+            if s >= first[b] and above < s - s // 5 - 1:
+                steps[b], code[b] = s, 0
+                break
+
+
+@_kernel(types.void(_IN_2D, _IN_2D, types.float64, _IN_INT, types.boolean, types.float64,
+                    _OUT_2D, _OUT_INT, _OUT_INT))
+def run_reduced(eta0: FloatArray, coef: FloatArray, h: float, offsets: IntArray,
+                saturate: bool, blowup: float, eta_log: FloatArray, end: IntArray,
+                code: IntArray) -> None:
+    """B loops, case b for ``offsets[b + 1] - offsets[b] - 1`` RK4 steps of ``h``, its
+    samples into ``eta_log[offsets[b]:offsets[b + 1]]`` (N, 2); ``end[b]`` its last kept
+    sample and ``code[b]`` 1 where it blew up (the samples end before the escape)."""
+    for b in range(eta0.shape[0]):
+        c = coef[b]
+        start, count = offsets[b], offsets[b + 1] - offsets[b]
+        y0, y1 = eta0[b, 0], eta0[b, 1]
+        eta_log[start, 0], eta_log[start, 1] = y0, y1
+        end[b], code[b] = count - 1, 0
+        for s in range(1, count):
+            y0, y1 = _rk4(c, saturate, h, y0, y1)
+            if _escaped(y0, y1, blowup):
+                end[b], code[b] = s - 1, 1
+                break
+            eta_log[start + s, 0], eta_log[start + s, 1] = y0, y1
 
 # The adaptive loop (Section ``sec-adaptive``): the numpy steps of
 # :func:`lsbench.control.adaptive.simulate_adaptive_batch`'s numpy path per case and species,

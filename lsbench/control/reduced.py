@@ -27,11 +27,15 @@ from lsbench.control.equilibrium import Equilibrium
 from lsbench.control.trajectory import Actuation, Trajectory
 from lsbench.errors import InputError
 
-__all__ = ["STIFF_METHODS", "eta_rhs", "plant_coefficients", "simulate_reduced",
-           "simulate_reduced_batch"]
+__all__ = ["DEFAULT_STEP", "STIFF_METHODS", "eta_rhs", "plant_coefficients", "settle_steps",
+           "simulate_reduced", "simulate_reduced_batch", "simulate_reduced_steps"]
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 STIFF_METHODS = ("Radau", "BDF", "LSODA")
+# The fixed RK4 step (time) of the batched reduced loops: on the default 25-unit horizon
+# it agrees with the LSODA path to about 1e-10 in η (see the tests).
+DEFAULT_STEP = 0.01
 
 
 def plant_coefficients(eq: Equilibrium) -> tuple[float, float]:
@@ -139,6 +143,211 @@ def _law_coefficients(laws: Sequence[ReducedLaw]) -> FloatArray:
     return np.array([_scalar_law(law) for law in laws], dtype=np.float64).T
 
 
+def _coefficients(equilibria: Sequence[Equilibrium], laws: Sequence[ReducedLaw]
+                  ) -> FloatArray:
+    """(B, 7): each case's ``d0, d1, d2`` of its law, ``a, b`` and ``ζ1, ζ2`` (1/time),
+    the rows of :func:`lsbench.control._compiled.run_reduced`."""
+    size = len(equilibria)
+    if not size or size != len(laws):
+        raise InputError("equilibria and laws must be non-empty and of equal length",
+                         argument="laws", value=len(laws))
+    d = _law_coefficients(laws)
+    ab = np.array([plant_coefficients(eq) for eq in equilibria]).T
+    zeta = np.array([[eq.zeta1, eq.zeta2] for eq in equilibria]).T
+    return np.ascontiguousarray(np.concatenate([d, ab, zeta]).T)
+
+
+def _starts(eta0s: ArrayLike, size: int) -> FloatArray:
+    y = np.array(eta0s, dtype=np.float64)
+    if y.shape != (size, 2) or not np.isfinite(y).all():
+        raise InputError(f"eta0s must be finite of shape ({size}, 2), got {y.shape}",
+                         argument="eta0s", value=y.shape)
+    return np.ascontiguousarray(y)
+
+
+def _check_step(step: float) -> float:
+    if not (np.isfinite(step) and step > 0):
+        raise InputError(f"step must be a finite number > 0, got {step}", argument="step",
+                         value=step)
+    return float(step)
+
+
+def _kernels() -> Any:
+    """:mod:`lsbench.control._compiled` or None (``LSBENCH_NO_JIT``, no numba)."""
+    from lsbench.control.pde import compiled_kernels
+
+    return compiled_kernels()
+
+
+def _rk4_numpy(coef: FloatArray, saturate: bool, h: float, y: FloatArray) -> FloatArray:
+    """One RK4 step of every row of ``y`` (B, 2): the numpy oracle of the kernels' step,
+    in their order of operations."""
+    d0, d1, d2, a, b, z1, z2 = coef.T
+
+    def rate(state: FloatArray) -> FloatArray:
+        p, q = np.exp(-state[:, 0]), np.exp(state[:, 1])
+        u = d0 - d1 * p + d2 * q
+        if saturate:
+            u = np.maximum(u, 0.0)
+        return np.stack([z1 - b * q - u, z2 - a * p - u], axis=1)
+
+    k1 = rate(y)
+    k2 = rate(y + 0.5 * h * k1)
+    k3 = rate(y + 0.5 * h * k2)
+    k4 = rate(y + h * k3)
+    return np.asarray(y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+
+
+def _escaped_numpy(y: FloatArray, blowup: float) -> NDArray[np.bool_]:
+    return np.asarray(~(np.isfinite(y).all(axis=1) & (np.abs(y).max(axis=1) <= blowup)))
+
+
+def _settle_numpy(eta0: FloatArray, coef: FloatArray, h: float, first: IntArray,
+                  last: IntArray, tol: float, saturate: bool, blowup: float
+                  ) -> tuple[IntArray, IntArray]:
+    """The oracle of :func:`lsbench.control._compiled.reduced_settle`, all cases in
+    lockstep until the last one is settled."""
+    size = eta0.shape[0]
+    steps, code = last.copy(), np.full(size, 2, dtype=np.int64)
+    above = np.full(size, -1, dtype=np.int64)
+    running = np.ones(size, dtype=bool)
+    y = eta0.copy()
+    a, b = coef[:, 3], coef[:, 4]
+    with np.errstate(all="ignore"):
+        for s in range(int(last.max()) + 1):
+            if s:
+                y = _rk4_numpy(coef, saturate, h, y)
+                bad = running & _escaped_numpy(y, blowup)
+                steps[bad], code[bad] = first[bad], 1
+                running &= ~bad
+                y[~running] = 0.0  # parked at the equilibrium: the batch stays finite
+            r = np.hypot(a * -np.expm1(-y[:, 0]), b * np.expm1(y[:, 1]))
+            above[running & (r > tol)] = s
+            done = running & (s >= first) & (above < s - s // 5 - 1)
+            steps[done], code[done] = s, 0
+            running &= ~done & (s < last)
+            if not running.any():
+                break
+    return steps, code
+
+
+def _run_numpy(eta0: FloatArray, coef: FloatArray, h: float, offsets: IntArray,
+               saturate: bool, blowup: float) -> tuple[FloatArray, IntArray, IntArray]:
+    """The oracle of :func:`lsbench.control._compiled.run_reduced`, all cases in lockstep."""
+    size = eta0.shape[0]
+    count = np.diff(offsets)
+    eta_log = np.empty((int(offsets[-1]), 2))
+    eta_log[offsets[:-1]] = eta0
+    end, code = count - 1, np.zeros(size, dtype=np.int64)
+    running = count > 1
+    y = eta0.copy()
+    with np.errstate(all="ignore"):
+        for s in range(1, int(count.max())):
+            y = _rk4_numpy(coef, saturate, h, y)
+            bad = running & _escaped_numpy(y, blowup)
+            end[bad], code[bad] = s - 1, 1
+            running &= ~bad
+            y[~running] = 0.0
+            eta_log[offsets[:-1][running] + s] = y[running]
+            running &= s < count - 1
+            if not running.any():
+                break
+    return eta_log, end, code
+
+
+def settle_steps(
+    equilibria: Sequence[Equilibrium],
+    laws: Sequence[ReducedLaw],
+    eta0s: ArrayLike,
+    first: ArrayLike,
+    last: ArrayLike,
+    tol: float,
+    *,
+    step: float = DEFAULT_STEP,
+    actuation: Actuation = "raw",
+    blowup: float = 30.0,
+) -> tuple[IntArray, NDArray[np.bool_]]:
+    """How long each loop must run to be read at steady state: per case the first number
+    of RK4 steps ``s`` in ``[first, last]`` (B,) at which the tail ``max r(η)`` over the
+    last fifth of ``[0, s step]`` is ``<= tol`` (1/time), and whether it reached that by
+    ``last`` (False: it did not, and ``s = last``; or it blew up, and ``s = first``).
+
+    The same RK4 steps as :func:`simulate_reduced_steps`, with nothing stored: the stop
+    needs only the last sample above ``tol``. ``eta0s`` (B, 2); the tail window reaches one
+    sample further back than :func:`lsbench.control.metrics.score`'s, so the tail a run of
+    ``s`` steps scores is ``<= tol`` too.
+    """
+    coef = _coefficients(equilibria, laws)
+    y = _starts(eta0s, len(equilibria))
+    h = _check_step(step)
+    lo = np.ascontiguousarray(np.broadcast_to(np.asarray(first, dtype=np.int64), (y.shape[0],)))
+    hi = np.ascontiguousarray(np.broadcast_to(np.asarray(last, dtype=np.int64), (y.shape[0],)))
+    if (lo < 1).any() or (hi < lo).any():
+        raise InputError("need 1 <= first <= last for every case", argument="first",
+                         value=int(lo.min()))
+    if not tol > 0:
+        raise InputError(f"tol must be > 0, got {tol}", argument="tol", value=tol)
+    saturate = actuation == "saturated"
+    kernels = _kernels()
+    if kernels is None:
+        steps, code = _settle_numpy(y, coef, h, lo, hi, float(tol), saturate, blowup)
+    else:
+        steps, code = np.empty_like(lo), np.empty_like(lo)
+        kernels.reduced_settle(y, coef, h, lo, hi, float(tol), saturate, float(blowup),
+                               steps, code)
+    return steps, np.asarray(code == 0)
+
+
+def simulate_reduced_steps(
+    equilibria: Sequence[Equilibrium],
+    laws: Sequence[ReducedLaw],
+    eta0s: ArrayLike,
+    steps: ArrayLike,
+    *,
+    step: float = DEFAULT_STEP,
+    actuation: Actuation = "raw",
+    blowup: float = 30.0,
+) -> list[Trajectory]:
+    """B corrected η-ODEs (eq. ``eq-eta-sys``) under their laws ``û(η)``, case i for
+    ``steps[i]`` classical RK4 steps of ``step`` (time), sampled at every step: its
+    trajectory's horizon is ``steps[i] step``. ``eta0s`` (B, 2).
+
+    Compiled (:func:`lsbench.control._compiled.run_reduced`, one case at a time) unless
+    ``LSBENCH_NO_JIT`` is set, else numpy across the batch; the two agree to rounding. A
+    case whose ``|η_i|`` exceeds ``blowup`` or stops being finite ends there with a
+    ``failure`` reason; the others run on.
+    """
+    coef = _coefficients(equilibria, laws)
+    y = _starts(eta0s, len(equilibria))
+    h = _check_step(step)
+    count = np.broadcast_to(np.asarray(steps, dtype=np.int64), (y.shape[0],)) + 1
+    if (count < 2).any():
+        raise InputError("every case needs at least one step", argument="steps",
+                         value=int(count.min()) - 1)
+    offsets = np.ascontiguousarray(np.concatenate([[0], np.cumsum(count)]), dtype=np.int64)
+    saturate = actuation == "saturated"
+    kernels = _kernels()
+    if kernels is None:
+        eta_log, end, code = _run_numpy(y, coef, h, offsets, saturate, blowup)
+    else:
+        eta_log = np.empty((int(offsets[-1]), 2))
+        end, code = np.empty(y.shape[0], dtype=np.int64), np.empty(y.shape[0], dtype=np.int64)
+        kernels.run_reduced(y, coef, h, offsets, saturate, float(blowup), eta_log, end, code)
+    d0, d1, d2 = coef[:, 0], coef[:, 1], coef[:, 2]
+    out = []
+    for j in range(y.shape[0]):
+        horizon = float((count[j] - 1) * h)
+        t = np.linspace(0.0, horizon, int(count[j]))
+        stop = int(end[j]) + 1
+        e = eta_log[offsets[j]:offsets[j] + stop].copy()
+        u = np.asarray(d0[j] - d1[j] * np.exp(-e[:, 0]) + d2[j] * np.exp(e[:, 1]))
+        failure = None if code[j] == 0 else (
+            f"reduced plant blew up: |eta| reached {blowup:g} by t = {t[stop]:.6g}")
+        out.append(Trajectory(model="reduced", actuation=actuation, horizon=horizon,
+                              t=t[:stop].copy(), u=u, eta=e, failure=failure))
+    return out
+
+
 def simulate_reduced_batch(
     equilibria: Sequence[Equilibrium],
     laws: Sequence[ReducedLaw],
@@ -151,7 +360,7 @@ def simulate_reduced_batch(
     blowup: float = 30.0,
 ) -> list[Trajectory]:
     """B corrected η-ODEs (eq. ``eq-eta-sys``) under their laws ``û(η)``, side by side, by
-    classical fixed-step RK4 vectorised across cases.
+    classical fixed-step RK4 (:func:`simulate_reduced_steps`) over one horizon.
 
     ``eta0s`` has shape (B, 2). The state is recorded at ``samples`` uniform times on
     ``[0, horizon]`` (the grid of :func:`simulate_reduced`), with ``substeps`` RK4 steps
@@ -160,60 +369,24 @@ def simulate_reduced_batch(
     A case whose ``|η_i|`` exceeds ``blowup`` or stops being finite ends there with a
     ``failure`` reason, as in :func:`simulate_reduced`; the others run on.
     """
-    size = len(equilibria)
-    if not size or size != len(laws):
-        raise InputError("equilibria and laws must be non-empty and of equal length",
-                         argument="laws", value=len(laws))
     if not (np.isfinite(horizon) and horizon > 0):
         raise InputError(f"horizon must be a finite number > 0, got {horizon}",
                          argument="horizon", value=horizon)
     if samples < 2 or substeps < 1:
         raise InputError(f"samples must be at least 2 and substeps at least 1, got "
                          f"{samples}, {substeps}", argument="samples", value=samples)
-    y = np.array(eta0s, dtype=np.float64)
-    if y.shape != (size, 2) or not np.isfinite(y).all():
-        raise InputError(f"eta0s must be finite of shape ({size}, 2), got {y.shape}",
-                         argument="eta0s", value=y.shape)
-    d0, d1, d2 = _law_coefficients(laws)
-    ab = np.array([plant_coefficients(eq) for eq in equilibria])
-    a, b = ab[:, 0], ab[:, 1]
-    zeta = np.array([[eq.zeta1, eq.zeta2] for eq in equilibria])
-    saturate = actuation == "saturated"
-
-    def rhs(state: FloatArray) -> FloatArray:
-        p, q = np.exp(-state[:, 0]), np.exp(state[:, 1])
-        u = d0 - d1 * p + d2 * q
-        if saturate:
-            u = np.maximum(u, 0.0)
-        return np.stack([zeta[:, 0] - b * q - u, zeta[:, 1] - a * p - u], axis=1)
-
+    fine = simulate_reduced_steps(equilibria, laws, eta0s, (samples - 1) * substeps,
+                                  step=horizon / ((samples - 1) * substeps),
+                                  actuation=actuation, blowup=blowup)
     t = np.linspace(0.0, horizon, samples)
-    h = horizon / ((samples - 1) * substeps)
-    eta = np.empty((samples, size, 2))
-    eta[0] = y
-    end = np.full(size, samples - 1)
-    alive = np.ones(size, dtype=bool)
-    with np.errstate(all="ignore"):
-        for i in range(1, samples):
-            for _ in range(substeps):
-                k1 = rhs(y)
-                k2 = rhs(y + 0.5 * h * k1)
-                k3 = rhs(y + 0.5 * h * k2)
-                k4 = rhs(y + h * k3)
-                y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            eta[i] = y
-            bad = alive & ~(np.isfinite(y).all(axis=1) & (np.abs(y).max(axis=1) <= blowup))
-            if bad.any():
-                end[bad] = i - 1
-                alive &= ~bad
-                y[bad] = 0.0  # parked at the equilibrium: the batch stays finite
     out = []
-    for j in range(size):
-        stop = int(end[j]) + 1
-        e = np.ascontiguousarray(eta[:stop, j])
-        u = np.asarray(d0[j] - d1[j] * np.exp(-e[:, 0]) + d2[j] * np.exp(e[:, 1]))
-        failure = None if alive[j] else (
-            f"reduced plant blew up: |eta| reached {blowup:g} by t = {t[stop]:.6g}")
+    for traj in fine:
+        keep = slice(0, traj.t.size, substeps)
+        stop = (traj.t.size - 1) // substeps + 1 if traj.failure else samples
+        failure = None if traj.failure is None else (
+            f"reduced plant blew up: |eta| reached {blowup:g} by "
+            f"t = {t[min(stop, samples - 1)]:.6g}")
         out.append(Trajectory(model="reduced", actuation=actuation, horizon=float(horizon),
-                              t=t[:stop].copy(), u=u, eta=e, failure=failure))
+                              t=t[:stop].copy(), u=traj.u[keep][:stop].copy(),
+                              eta=traj.eta[keep][:stop].copy(), failure=failure))
     return out

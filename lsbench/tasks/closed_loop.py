@@ -15,6 +15,24 @@ cases per model (the first ``max_cases`` of them when the suite caps the approxi
 on the suite's dataset grid (the grid the learned models were trained on) unless the
 options set ``n`` and ``A``.
 
+Steady state. Each case's reduced loops run until the exact loop's tail is at most
+``settle_tol`` (1e-12 by default; :func:`lsbench.control.closed_loop.settle_horizons`),
+at least ``horizon`` and at most ``max_horizon`` time units, and both loops of the case,
+exact and approximate, are read at that one horizon. The offsets compared reach down to
+~1e-8 (a bisection-sized error of one sign on both species, whose r(η∞) nearly cancels),
+so the exact loop's residue must be far below that: at 25 time units it is 3.6e-5 at the
+median and 0.025 at worst on the quick cases, and a read at 1e-8 still leaves one plant's
+offset 85 % off r(η∞); at 1e-12 (median 71, at most 148 time units on quick) every
+plant's offset meets r(η∞) to 1e-4 of itself. The closed form r(η∞) is not the primary:
+it is one equilibrium's distance, blind to what the simulation sees (a start outside the
+basin, a loop whose input saturates at the unforced centre and circles, a blow-up); it
+is reported beside the offset as its check. The RK4 steps are compiled
+(:mod:`lsbench.control._compiled`, numpy under ``LSBENCH_NO_JIT=1``) and a plant's law is
+built once, so the longer reads cost no more than the 25-unit ones did. The PDE check and
+the Figure 5 trajectory run ``horizon`` time units, the check against reduced runs as
+long. ``exact_tail_max``/``_median``, ``read_horizon_median``/``_max`` and
+``unsettled_cases`` say where the offsets were read (the task's note on the board).
+
 The unit of evidence is the plant: the cases of one plant share one error
 ``e = (e1, e2) = ζ − ζ̂``. Every case runs once on the reduced η-model (the corrected eq.
 ``eq-eta-sys``), the plant receiving the physical input max(û, 0) (``actuation``
@@ -23,9 +41,10 @@ The unit of evidence is the plant: the cases of one plant share one error
 :mod:`lsbench.tasks.closed_loop_scores`'s:
 
 - ``offset`` (primary): per plant the median over its cases of tail_approx − tail_exact,
-  the tail being max r(η) over the last fifth of the horizon; ranked by a paired
-  Wilcoxon test over plants. ``predicted_offset``: r(η∞) of the closed-loop equilibrium
-  the plant's (e1, e2) give (:func:`lsbench.control.certificate.closed_loop_offset`).
+  the tail being max r(η) over the last fifth of the case's horizon, read at steady
+  state (below); ranked by a paired Wilcoxon test over plants. ``predicted_offset``:
+  r(η∞) of the closed-loop equilibrium the plant's (e1, e2) give
+  (:func:`lsbench.control.certificate.closed_loop_offset`), the offset's check.
 - ``agreement``: per plant the share of the cases the exact controller passes (tail
   <= ``tol``) on which the approximate one's tail stays within
   ``max(2 tail_exact, agreement_rtol r(η(0)))``.
@@ -102,7 +121,7 @@ from lsbench.control import (
     run_closed_loop,
     stability_constants,
 )
-from lsbench.control.closed_loop import predict_cases, run_cases
+from lsbench.control.closed_loop import predict_cases, run_cases, settle_horizons
 from lsbench.control.metrics import ClosedLoopMetrics, StateBound
 from lsbench.data.families import sample_paper_family
 from lsbench.errors import LsbenchError
@@ -167,10 +186,19 @@ _CASE_SHARE = Tolerance(atol=0.02, why="a share of cases: a case near its thresh
 _COUNT = Tolerance(why="a count of the case set: exact")
 _NEGATIVE = Tolerance(atol=2.0, why="a case whose min û lies within its tolerance of 0 may "
                                     "cross it: two")
-# The exact controller's tail on a converged case is ~1e-8: its 2e-12 is 2e-4 of it.
-_RATIO = Tolerance(rtol=1e-3, learned_rtol=1e-2,
-                   why="tails over the exact tail (~1e-8, known to 2e-4 of itself): 1e-3; "
-                       "learned 1e-2 (its tail moves by 3 x 2e-3 of itself)")
+# The exact controller's tail where it is read is <= settle_tol (1e-12): the RK4 noise
+# near η = 0 (~1e-15) is 1e-3 of it, and the read may move by one step (0.3 % of that
+# tail) between the JIT and numpy paths: 1e-2.
+_RATIO = Tolerance(rtol=1e-2, learned_rtol=1e-2,
+                   why="tails over the exact tail (<= 1e-12 at the read, known to 1e-3 of "
+                       "itself, one step apart between paths: 1e-2); learned 1e-2")
+# Where the offsets are read: the settle step may move by one RK4 step between paths.
+_READ_TAIL = Tolerance(rtol=0.05, atol=1e-15,
+                       why="the exact tail at the read (<= settle_tol): a step's decay and "
+                           "the RK4 noise near η = 0")
+_READ_HORIZON = Tolerance(atol=0.02, why="the read may move by a step (0.01): two")
+_UNSETTLED = Tolerance(atol=1.0, why="a case settling within a step of max_horizon may "
+                                     "flip: one")
 _SATURATED = Tolerance(rtol=LABEL_RTOL, atol=0.02,
                        why="a zero crossing of û moves by a time sample (0.01): two")
 _DELTA = Tolerance(rtol=LABEL_RTOL, atol=2 * ZETA_ATOL, learned_rtol=2 * LEARNED_RTOL,
@@ -223,7 +251,13 @@ class ClosedLoopOptions(TaskOptions):
                                                   "(default: the suite's)")
     A: Annotated[float, Field(gt=0.0)] | None = Field(None, description="largest age "
                                                       "(default: the suite's)")
-    horizon: float = Field(25.0, gt=0.0, description="simulated time")
+    horizon: float = Field(25.0, gt=0.0, description="simulated time of the PDE check "
+                           "and the trajectory, and the shortest reduced run")
+    settle_tol: Annotated[float, Field(gt=0.0)] | None = Field(
+        1e-12, description="each case's reduced loops run until the exact loop's tail is "
+        "<= settle_tol (1/time), and their offset is read there (None: at the horizon)")
+    max_horizon: float = Field(400.0, gt=0.0, description="the longest a reduced loop runs "
+                               "to settle")
     actuation: Literal["saturated", "raw"] = Field(
         "saturated", description="the plant receives max(û, 0) (saturated) or û (raw, "
         "for diagnosis)")
@@ -286,7 +320,7 @@ def closed_loop_cases(plants: int, seed: int, n: int, A: float = 1.0, random_sta
 
 
 # Bump when the simulation or scoring changes: keys the cache of the exact runs.
-_EXACT_CODE_VERSION = "3"
+_EXACT_CODE_VERSION = "4"
 # The δ grid of the mu_c_curve series (1/time) and the directions on its ℓ1 spheres.
 _CURVE_DELTAS = np.geomspace(1e-5, 1e-2, 13)
 _CURVE_DIRECTIONS = 64
@@ -378,6 +412,11 @@ class _ExactSet:
     reduced: tuple[ClosedLoopMetrics, ...]
     pde: tuple[ClosedLoopMetrics, ...]
     curve: dict[str, tuple[float, ...]] | None
+    # Where each case is read (time): the exact loop settled there (settled), or it ran
+    # to max_horizon; and the exact reduced runs at the PDE's horizon, the PDE's check.
+    horizons: FloatArray | None = None
+    settled: NDArray[np.bool_] | None = None
+    at_pde_horizon: tuple[ClosedLoopMetrics, ...] = ()
 
 
 def _mu_c_curve(case: ClosedLoopCase, start: _Start) -> dict[str, tuple[float, ...]] | None:
@@ -408,24 +447,33 @@ def _mu_c_curve(case: ClosedLoopCase, start: _Start) -> dict[str, tuple[float, .
 
 @lru_cache(maxsize=8)
 def _exact_set(key: tuple[object, ...], cases: tuple[ClosedLoopCase, ...], horizon: float,
-               tol: float, actuation: str, checked: int, certify: bool) -> _ExactSet:
+               tol: float, actuation: str, checked: int, certify: bool,
+               settle: tuple[float, float] | None = None) -> _ExactSet:
     """The exact-ζ controller's runs and the certificates of ``cases`` (``key``: the case
     set's options and :data:`_EXACT_CODE_VERSION`), computed once per process. The exact
-    runs are checked against the theorem with δ = 0 (μ_c = 0) on the cases it covers."""
+    runs are checked against the theorem with δ = 0 (μ_c = 0) on the cases it covers.
+    ``settle = (settle_tol, max_horizon)``: each case's reduced runs last until the exact
+    loop's tail is <= settle_tol (:func:`~lsbench.control.closed_loop.settle_horizons`);
+    None: ``horizon``. The PDE runs last ``horizon``, checked against reduced runs as long."""
     starts = tuple(_start(case) for case in cases)
     certified = _certified_all(cases, starts) if certify else np.full(len(cases), np.nan)
     bounds = [_bounds(c, s, 0.0) if d > 0 else None
               for c, s, d in zip(cases, starts, certified, strict=True)]
     options: dict[str, Any] = dict(label="exact", horizon=horizon, tol=tol,
                                    actuation=actuation)
+    horizons, settled = (None, None) if settle is None else settle_horizons(
+        cases, [None] * len(cases), settle[0], horizon=horizon, max_horizon=settle[1],
+        actuation=actuation)  # type: ignore[arg-type]
     reduced = tuple(run_cases(cases, [None] * len(cases), model="reduced", bounds=bounds,
-                              **options))
+                              horizons=horizons, **options))
     pde = tuple(run_cases(cases[:checked], [None] * checked, model="pde", **options)) \
         if checked else ()
+    at_pde = reduced[:checked] if settle is None else tuple(
+        run_cases(cases[:checked], [None] * checked, model="reduced", **options))
     default = next((i for i, c in enumerate(cases) if c.name == "default-perturbed"), None)
     curve = None if default is None or not certify else _mu_c_curve(cases[default],
                                                                       starts[default])
-    return _ExactSet(starts, certified, reduced, pde, curve)
+    return _ExactSet(starts, certified, reduced, pde, curve, horizons, settled, at_pde)
 
 
 def _errors(zetas: Sequence[FloatArray | None], exact: _ExactSet) -> FloatArray:
@@ -434,10 +482,38 @@ def _errors(zetas: Sequence[FloatArray | None], exact: _ExactSet) -> FloatArray:
                      for z, s in zip(zetas, exact.starts, strict=True)])
 
 
-def _loop_steps(cases: Sequence[ClosedLoopCase], horizon: float) -> int:
-    """Steps of dt = da over ``horizon`` for each case under the approximate controller:
-    the denominator of the per-step times (nominal for the reduced model)."""
-    return sum(max(1, round(horizon / case.plant.grid.h)) for case in cases)
+def _loop_steps(cases: Sequence[ClosedLoopCase], horizon: float,
+                horizons: FloatArray | None = None) -> int:
+    """Steps of dt = da over ``horizon`` (or case i's ``horizons[i]``) for each case under
+    the approximate controller: the denominator of the per-step times (nominal for the
+    reduced model)."""
+    own = np.full(len(cases), horizon) if horizons is None else horizons
+    return sum(max(1, round(float(t) / case.plant.grid.h))
+               for case, t in zip(cases, own, strict=True))
+
+
+def _reading_metrics(exact: _ExactSet) -> list[Metric]:
+    """Where the offsets are read (split ""; the same for every approximator): the exact
+    loop's largest tail there (``exact_tail_max``, 1/time; its median
+    ``exact_tail_median``), the median and largest horizon (``read_horizon_median``,
+    ``read_horizon_max``, time) and the cases whose exact loop had not settled by
+    ``max_horizon`` (``unsettled_cases``)."""
+    tails = np.array([np.nan if r.ultimate_bound is None else r.ultimate_bound
+                      for r in exact.reduced], dtype=np.float64)
+    out = []
+    if np.isfinite(tails).any():
+        out += [Metric(name="exact_tail_max", value=float(np.nanmax(tails)), unit=RATE,
+                       better="none"),
+                Metric(name="exact_tail_median", value=float(np.nanmedian(tails)),
+                       unit=RATE, better="none")]
+    if exact.horizons is not None and exact.settled is not None:
+        out += [Metric(name="read_horizon_median", value=float(np.median(exact.horizons)),
+                       unit="time", better="none"),
+                Metric(name="read_horizon_max", value=float(np.max(exact.horizons)),
+                       unit="time", better="none"),
+                Metric(name="unsettled_cases", value=float(np.sum(~exact.settled)),
+                       unit="1", better="none")]
+    return out
 
 
 def _spec(name: str, title: str, unit: str = "1", **kwargs: Any) -> MetricSpec:
@@ -454,8 +530,17 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
     model with the PDE as its check (see the module docstring)."""
 
     name: ClassVar[str] = "closed-loop"
-    version: ClassVar[str] = "4"
+    version: ClassVar[str] = "5"
     Options: ClassVar[type[TaskOptions]] = ClosedLoopOptions
+    notes: ClassVar[tuple[str, ...]] = (
+        "Offsets are read at steady state: each case's reduced loops run until the exact "
+        "loop's tail is at most settle_tol (1e-12 unless the suite sets it), "
+        "{read_horizon_median:.0f} time units at the median and {read_horizon_max:.0f} at "
+        "most; the largest exact tail there is {exact_tail_max:.1e} ({unsettled_cases:.0f} "
+        "cases unsettled by max_horizon). At the former 25 time units the exact loop's own "
+        "transient was left in the offset. The predicted offset, the closed-form r(η∞), is "
+        "its check.",
+    )
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
         _spec("offset", "offset", RATE, primary=True, split="", headline=30, other_splits=True,
               headline_title="closed-loop offset", tolerance=_OFFSET,
@@ -576,6 +661,20 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
               tolerance=_COUNT),
         _spec("max_delta", "max δ", RATE, better="none", board=False, tolerance=_DELTA),
         _spec("failed_cases", "failed cases", board=False, tolerance=_COUNT),
+        _spec("exact_tail_max", "exact tail at the read", RATE, better="none", board=False,
+              tolerance=_READ_TAIL,
+              help="largest tail of the exact loop where the offsets are read: <= "
+                   "settle_tol unless a case ran to max_horizon"),
+        _spec("exact_tail_median", "exact tail at the read (median)", RATE, better="none",
+              board=False, tolerance=_READ_TAIL),
+        _spec("read_horizon_median", "read at (median)", "time", better="none",
+              board=False, tolerance=_READ_HORIZON,
+              help="median over cases of the horizon at which the offset is read"),
+        _spec("read_horizon_max", "read at (max)", "time", better="none", board=False,
+              tolerance=_READ_HORIZON),
+        _spec("unsettled_cases", "unsettled cases", better="none", board=False,
+              tolerance=_UNSETTLED,
+              help="cases whose exact loop had not settled by max_horizon"),
         _spec("predict_time_per_step", "predict time per step", "s", style="time",
               board=False, tolerance=NOT_JUDGED),
         _spec("harness_time_per_step", "harness time per step", "s", style="time",
@@ -583,6 +682,14 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
         _spec("trajectory", "trajectory passed", better="none", board=False,
               tolerance=_TRAJECTORY),
     )
+
+    @property
+    def _settle(self) -> tuple[float, float] | None:
+        """``(settle_tol, max_horizon)`` of the reading at steady state (None: off)."""
+        opts = self.options
+        if opts.settle_tol is None:
+            return None
+        return float(opts.settle_tol), max(float(opts.max_horizon), float(opts.horizon))
 
     def cases(self, context: TaskContext) -> tuple[ClosedLoopCase, ...]:
         """This cell's cases: the option's grid or the suite's, capped by ``max_cases``."""
@@ -608,7 +715,7 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
                opts.random_starts, opts.start_radius, opts.start_amplitude, len(cases),
                _EXACT_CODE_VERSION)
         exact = _exact_set(key, cases, opts.horizon, opts.tol, opts.actuation, checked,
-                           opts.certificate)
+                           opts.certificate, self._settle)
 
         clock = LoopClock(partial(checked_predict, approximator))
         with clock.loop():
@@ -618,8 +725,11 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
         with clock.loop():
             runs = run_cases(cases, zetas, label=approximator.name, reasons=reasons,
                              model="reduced", horizon=opts.horizon, tol=opts.tol,
-                             actuation=opts.actuation, bounds=table_bounds)
-        metrics = clock.metrics(_loop_steps(cases, opts.horizon), split="reduced")
+                             actuation=opts.actuation, bounds=table_bounds,
+                             horizons=exact.horizons)
+        metrics = clock.metrics(_loop_steps(cases, opts.horizon, exact.horizons),
+                                split="reduced")
+        metrics += _reading_metrics(exact)
         table = self._table(runs, exact, errors, mu_c, groups)
         predicted = self._predicted(cases, exact, table)
         metrics += plant_metrics(table, predicted, opts.certificate)
@@ -634,7 +744,8 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
         if exact.curve is not None:
             metrics.append(Metric(name="mu_c_curve", value=float(len(exact.curve["delta"])),
                                   unit="1", split="delta", better="none", series=exact.curve))
-        metrics += self._pde_check(approximator, cases[:checked], runs[:checked], exact)
+        metrics += self._pde_check(approximator, cases[:checked], runs[:checked], exact,
+                                   zetas[:checked], reasons[:checked])
         metrics += self._trajectory(approximator, cases[0])
         for n in opts.transfer_grids:
             metrics += self._grid_transfer(approximator, context, n)
@@ -653,13 +764,14 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
         groups = plant_groups([id(case.plant) for case in cases])
         key = (opts.plants, opts.plant_seed, n, A, opts.random_starts, opts.start_radius,
                opts.start_amplitude, len(cases), _EXACT_CODE_VERSION)
-        exact = _exact_set(key, cases, opts.horizon, opts.tol, opts.actuation, 0, False)
+        exact = _exact_set(key, cases, opts.horizon, opts.tol, opts.actuation, 0, False,
+                           self._settle)
 
         zetas, reasons = predict_cases(cases, partial(checked_predict, approximator))
         errors = _errors(zetas, exact)
         runs = run_cases(cases, zetas, label=approximator.name, reasons=reasons,
                          model="reduced", horizon=opts.horizon, tol=opts.tol,
-                         actuation=opts.actuation)
+                         actuation=opts.actuation, horizons=exact.horizons)
         table = self._table(runs, exact, errors, np.full(len(cases), np.nan), groups)
         kept = {"offset", "agreement", "predicted_offset", "max_delta", "plants",
                 "cases_per_plant", "failed_cases"}
@@ -775,12 +887,21 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
         return invariant_level_metrics(multiples, unfound)
 
     def _pde_check(self, approximator: Approximator, cases: Sequence[ClosedLoopCase],
-                   reduced: Sequence[ClosedLoopMetrics], exact: _ExactSet) -> list[Metric]:
+                   reduced: Sequence[ClosedLoopMetrics], exact: _ExactSet,
+                   zetas: Sequence[FloatArray | None], reasons: Sequence[str | None]
+                   ) -> list[Metric]:
         """Split "pde": the approximate controller's PDE runs on the checked cases against
-        its reduced runs (and the exact controller's, as ``exact_pde_*``)."""
+        its reduced runs (and the exact controller's, as ``exact_pde_*``), both over the
+        option ``horizon``: the PDE's check of the reduction is a check of the transient,
+        and the reduced runs read at steady state are re-run that long (``zetas``,
+        ``reasons``: the reduced runs' ζ̂; the laws are cached, so that costs RK4 only)."""
         if not cases:
             return []
         opts = self.options
+        if exact.horizons is not None:
+            reduced = run_cases(cases, zetas, label=approximator.name, reasons=reasons,
+                                model="reduced", horizon=opts.horizon, tol=opts.tol,
+                                actuation=opts.actuation)
 
         def zeta_hat(k: FloatArray, mu: FloatArray, a: FloatArray) -> FloatArray:
             return checked_predict(approximator, k, mu, a)
@@ -792,7 +913,8 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
                             model="pde", horizon=opts.horizon, tol=opts.tol,
                             actuation=opts.actuation)
         return (pde_metrics(reduced, pde, opts.tol)
-                + pde_metrics(exact.reduced[:len(cases)], exact.pde, opts.tol, "exact_")
+                + pde_metrics(exact.at_pde_horizon[:len(cases)], exact.pde, opts.tol,
+                              "exact_")
                 + clock.metrics(_loop_steps(cases, opts.horizon), split="pde"))
 
     def _trajectory(self, approximator: Approximator, case: ClosedLoopCase) -> list[Metric]:

@@ -49,9 +49,12 @@ def test_closed_loop_task_reports_both_per_model(task_context: TaskContext) -> N
     opts = ClosedLoopOptions(plants=0, n=51, horizon=1.0, certificate=False)
     m = _by_name(ClosedLoopTask(opts).run(Slow(), task_context, 0))
     steps = 2 * 2 * 50  # two cases, two controllers, 50 steps each
-    for model in ("reduced", "pde"):
+    # The reduced runs last until the exact loop settles: the median of two cases' horizons
+    # is their mean, so they take that over the horizon as many steps.
+    longer = m["None:read_horizon_median"] / opts.horizon
+    for model, scale in (("reduced", longer), ("pde", 1.0)):
         # predict is called once per case: two pauses over the model's steps.
-        assert m[f"{model}:predict_time_per_step"] >= 2 * PAUSE / steps
+        assert m[f"{model}:predict_time_per_step"] >= 2 * PAUSE / (steps * scale)
         assert m[f"{model}:harness_time_per_step"] > 0.0
 
 
