@@ -89,7 +89,6 @@ the smallest invariant level set found, ``invariant_level_multiple`` (the least 
 ladder 1.25 ... 100 whose Ω_c, c = m V1(η∞), no start on ∂Ω_c leaves, V̇1 <= 0 there:
 :func:`lsbench.control.certificate.invariant_level`; ``invariant_level_unfound``
 counts the plants with none). The exact-ζ controller's runs and
-
 every case's certified δ depend on the cases only: they are computed once per case set
 and process and reused by every approximator. ``predict_time_per_step`` and
 ``harness_time_per_step`` (:mod:`lsbench.tasks.timing`, splits "reduced" and "pde")
@@ -149,6 +148,7 @@ from lsbench.tasks.closed_loop_scores import (
     pde_metrics,
     plant_groups,
     plant_metrics,
+    saturation_metrics,
     violation_metrics,
 )
 from lsbench.tasks.timing import LoopClock
@@ -540,6 +540,9 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
         "cases unsettled by max_horizon). At the former 25 time units the exact loop's own "
         "transient was left in the offset. The predicted offset, the closed-form r(η∞), is "
         "its check.",
+        "The plant receives the physical input max(û, 0) (option actuation), as in the "
+        "adaptive task; saturated_share is the share of a case's simulated time with û < 0, "
+        "mean of a plant's cases.",
     )
     metrics: ClassVar[tuple[MetricSpec, ...]] = (
         _spec("offset", "offset", RATE, primary=True, split="", headline=30, other_splits=True,
@@ -592,6 +595,10 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
               help="uncovered cases whose tail is ≤ tol (input saturated at 0)"),
         _spec("outside_saturated_time", "outside: time saturated", "time", split="",
               tolerance=_SATURATED, help="uncovered cases: mean time with û < 0"),
+        _spec("saturated_share", "time saturated", split="", style="fraction",
+              tolerance=_SATURATED,
+              help="share of a case's simulated time with û < 0, where the plant receives "
+                   "max(û, 0) = 0, mean of a plant's cases" + _PLANTS),
         _spec("outside_offset", "outside: offset", RATE, split="", tolerance=_OFFSET,
               help="uncovered cases: median offset"),
         _spec("plants", "plants", better="none", split="", style="count", tolerance=_COUNT,
@@ -733,6 +740,8 @@ class ClosedLoopTask(TaskBase[ClosedLoopOptions]):
         table = self._table(runs, exact, errors, mu_c, groups)
         predicted = self._predicted(cases, exact, table)
         metrics += plant_metrics(table, predicted, opts.certificate)
+        metrics += saturation_metrics(
+            table, opts.horizon if exact.horizons is None else exact.horizons)
         if opts.certificate:
             metrics += outside_metrics(table)
             metrics += violation_metrics(table, [c.name for c in cases])

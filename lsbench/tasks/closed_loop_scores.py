@@ -21,7 +21,7 @@ from lsbench.control.metrics import ClosedLoopMetrics
 
 __all__ = ["DELTA_FLOOR", "CaseTable", "delta_metrics", "exact_theorem_metrics",
            "invariant_level_metrics", "outside_metrics", "pde_metrics", "plant_groups",
-           "plant_metrics", "theorem_metrics", "violation_metrics"]
+           "plant_metrics", "saturation_metrics", "theorem_metrics", "violation_metrics"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -291,6 +291,18 @@ def invariant_level_metrics(multiples: FloatArray, unfound: int) -> list[Metric]
     return out
 
 
+def saturation_metrics(table: CaseTable, spans: float | FloatArray) -> list[Metric]:
+    """``saturated_share``: per plant, the mean over its cases of the share of the read
+    horizon ``spans`` (time; one per case, or one for all) with û < 0, where the plant
+    receives max(û, 0) = 0 (the adaptive task's ``saturated_share``); none when no run
+    says."""
+    saturated = table.per_plant(table.column("approx", "negative_time") / spans, how=np.mean)
+    if not np.isfinite(saturated).any():
+        return []
+    return [Metric(name="saturated_share", value=float(np.nanmean(saturated)), unit="1",
+                   better="lower", per_case=PerCase.encode("mean", saturated))]
+
+
 def outside_metrics(table: CaseTable) -> list[Metric]:
     """The cases the theorem does not cover at the approximator's errors: the share that
     converges (tail <= tol), the mean time û < 0 (the input saturated at 0 under the
@@ -333,6 +345,8 @@ def _slope(x: FloatArray, y: FloatArray) -> float:
 def _spearman(x: FloatArray, y: FloatArray) -> float:
     from scipy import stats
 
+    if np.ptp(x) == 0 or np.ptp(y) == 0:  # one error on every plant: no ranks to correlate
+        return float("nan")
     with np.errstate(invalid="ignore", divide="ignore"):
         rho = stats.spearmanr(x, y).statistic
     return float(rho)

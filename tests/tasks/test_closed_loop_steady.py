@@ -108,7 +108,6 @@ def test_every_exact_tail_is_settled_where_the_offset_is_read() -> None:
 
 # One shift on every plant: δ is the same on all of them, and the task's Spearman
 # correlation against δ is undefined (scipy warns); nothing here reads it.
-@pytest.mark.filterwarnings("ignore::scipy.stats.ConstantInputWarning")
 def test_a_bisection_sized_error_gives_the_closed_form_offset_on_every_plant() -> None:
     # ζ̂ = ζ - 5.7e-6 on both species; at 25 time units 15 of the 21 plants read negative.
     metrics = quick_run(-5.7e-6)
@@ -120,7 +119,6 @@ def test_a_bisection_sized_error_gives_the_closed_form_offset_on_every_plant() -
 
 # One shift on every plant: δ is the same on all of them, and the task's Spearman
 # correlation against δ is undefined (scipy warns); nothing here reads it.
-@pytest.mark.filterwarnings("ignore::scipy.stats.ConstantInputWarning")
 def test_offsets_grow_with_the_error_and_meet_the_closed_form() -> None:
     offsets = []
     for c in (1e-4, 1e-3, 1e-2):
@@ -135,7 +133,6 @@ def test_offsets_grow_with_the_error_and_meet_the_closed_form() -> None:
 
 # One shift on every plant: δ is the same on all of them, and the task's Spearman
 # correlation against δ is undefined (scipy warns); nothing here reads it.
-@pytest.mark.filterwarnings("ignore::scipy.stats.ConstantInputWarning")
 def test_the_pde_check_compares_runs_of_one_horizon() -> None:
     """The PDE re-runs the cases over the option horizon (25) and is compared with
     reduced runs as long, not with the reduced runs read at steady state."""

@@ -70,7 +70,7 @@ def test_an_ambiguous_name_is_resolved_in_order_and_lists_the_kinds(
     rows = _json(capsys, "--options", "adaptive")
     assert {r["name"] for r in rows} == {"n", "A", "horizon", "tol", "plants", "estimates",
                                          "case_seed", "online_samples", "query_tolerance",
-                                         "figure6_query_tolerance"}
+                                         "figure6_query_tolerance", "actuation"}
     assert main(["list", "--options", "adaptive", "--json"]) == 0
     assert "'adaptive' is also a split (--options split:adaptive)" in capsys.readouterr().err
     split = _json(capsys, "--options", "split:adaptive")
