@@ -325,11 +325,11 @@ LEGEND = (
     "Rank groups come from pairwise paired tests on the same units, the test each task "
     "declares (accuracy: Wilcoxon signed-rank on |e| of the test split; closed loop: "
     "Wilcoxon signed-rank over plants on the per-plant offset; Lipschitz: Wilcoxon over "
-    "base members on the per-member worst sensitivity; records of older task versions: McNemar's exact test on "
-    "pass/fail, Wilcoxon on per-pair |q̂ − q|), with Holm's correction at α = 0.05: rows "
-    "not separated share a group (`2–3`), exact ties share a rank. Each table's caption "
-    "names its test. Tasks without per-case values are ranked by value. The reference "
-    "row is pinned on top and not ranked."
+    "base members on the per-member worst sensitivity; records of older task versions: "
+    "McNemar's exact test on pass/fail, Wilcoxon on per-pair |q̂ − q|), with Holm's "
+    "correction at α = 0.05: rows not separated share a group (`2–3`), exact ties share "
+    "a rank. Each table's caption names its test. Tasks without per-case values are "
+    "ranked by value. The reference row is pinned on top and not ranked."
 )
 
 _SEED_FREE = ("seed",)

@@ -20,7 +20,7 @@ from lsbench_plugins.neuralop_fno import (
 )
 
 from lsbench.errors import InputError
-from lsbench.suites import Suite, load_suite
+from lsbench.suites import load_suite
 from lsbench.testing import tiny_labelled_set
 
 TINY = {**NeuralopFNO.test_options, "epochs": 1}
@@ -36,10 +36,12 @@ def test_the_protocol_is_the_papers_schedule() -> None:
 
 
 def test_the_entry_fits_the_paper_board() -> None:
-    # As a row of the paper suite: 800 of its train split's cases, 100 of its val split's.
-    paper = load_suite("paper").model_dump(mode="json")
-    suite = Suite.model_validate({**paper, "approximators": [
-        *paper["approximators"], PAPER_PROTOCOL_ENTRY]})
+    # A row of the paper suite, as the plugin states it: 800 of its train split's cases,
+    # 100 of its val split's.
+    suite = load_suite("paper")
+    entry = next(a for a in suite.model_dump(mode="json")["approximators"]
+                 if a["label"] == PAPER_PROTOCOL_ENTRY["label"])
+    assert {k: entry[k] for k in PAPER_PROTOCOL_ENTRY} == PAPER_PROTOCOL_ENTRY
     spec = next(s for s in suite.configurations() if s.label == "neuralop-fno-paper-protocol")
     assert spec.train_size == 800 and spec.options["val_size"] == 100
     sizes = {name: suite.dataset.splits[name].size for name in ("train", "val")}

@@ -139,7 +139,7 @@ def test_a_declared_test_ranks_on_the_named_metric_in_its_direction() -> None:
     assert order[-1] == ("constant", "4")
     assert all(r.rank_test == "wilcoxon" for r in ranked[1:])
     summary = ranking_summary(ranked, "lipschitz", {"lipschitz": LIPSCHITZ})
-    assert "Wilcoxon signed-rank over pairs on the per-pair |log(q̂/q)|" in summary
+    assert "Wilcoxon signed-rank over members on the per-member |log(q̂/q)|" in summary
 
 
 def test_the_direction_is_the_rank_on_metrics_declared_better() -> None:

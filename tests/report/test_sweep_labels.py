@@ -145,8 +145,10 @@ def test_html_headlines_name_each_configuration_with_its_intervals(published: Pa
         names = [r[1] for r in rows]
         assert sorted(n for n in names if "gp" in n) == sorted(LABELS)
         assert "chebyshev" in names
-        # The MAE cell keeps its [lo, hi] interval, as the Markdown headline does.
-        assert all(re.search(r"\[[^,]+, [^\]]+\]", " ".join(r)) for r in rows), rows
+        # The MAE cell keeps its [lo, hi] interval, as the Markdown headline does (the
+        # reference's self-comparisons read "by construction" instead).
+        assert all(re.search(r"\[[^,]+, [^\]]+\]|by construction", " ".join(r))
+                   for r in rows), rows
 
 
 def test_results_csv_has_the_label_and_the_options(published: Path) -> None:

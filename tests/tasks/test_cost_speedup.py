@@ -110,4 +110,4 @@ def test_the_speedups_lead_the_cost_headline() -> None:
         assert specs[name].tolerance is not None and not specs[name].tolerance.judged
     # Latency and throughput stay in the headline, after the speed-ups.
     assert specs["latency_batch1_s"].headline == 42 and specs["throughput_per_s"].headline == 43
-    assert CostTask.version == "3"
+    assert CostTask.version == "4"
