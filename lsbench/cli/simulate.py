@@ -61,7 +61,8 @@ def register(subparsers: Any) -> None:
                         help="inject ζ̂_i = ζ_i - e_i")
     parser.add_argument("--model", choices=MODELS, default="pde",
                         help="reduced: the η-model on the manifold; pde: the age-structured "
-                        "PDE; adaptive: the PDE with ζ̂ recomputed online (Section VIII)")
+                        "PDE; adaptive: the PDE with ζ̂ recomputed online (Section IX, "
+                        "sec-adaptive)")
     parser.add_argument("--plant", type=Path, metavar="PLANT.npz",
                         help="a, k1, mu1, g1, k2, mu2, g2 [default: the documented plant]")
     parser.add_argument("--x1star0", type=float, default=None, metavar="X",
