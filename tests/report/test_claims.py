@@ -364,6 +364,7 @@ def test_publish_writes_claims_md_linked_from_the_readme(tmp_path: Path) -> None
     empty = claims_markdown("paper", [])
     assert "| claim | the paper | source | lsbench | verdict | why | p (raw; Holm) |" in empty
     assert "| reproduced |" not in empty
+    assert "no p-value is shown" in empty and "0 tests" not in empty
 
 
 def test_theorem_1_s_constants_show_l_beside_l1_with_the_task_s_one_estimator() -> None:
