@@ -6,9 +6,8 @@ import os
 
 import pytest
 from hypothesis import settings
+from runnerkit import bare_context
 
-from lsbench.control.scenarios import BUILTIN_SCENARIO_MAP
-from lsbench.suites import Suite
 from lsbench.tasks import TaskContext
 
 # `ci` (the default: CI and `make test`) draws the same examples every run and keeps no
@@ -24,13 +23,7 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 @pytest.fixture
 def task_context() -> TaskContext:
     """A context for tasks that build their own cases and read no split."""
-    suite = Suite.model_validate({
-        "name": "tasks",
-        "dataset": {"splits": {"test": {"size": 8}}, "train_split": None, "val_split": None},
-        "approximators": [{"name": "newton"}], "tasks": [{"name": "accuracy"}],
-    })
-    return TaskContext(suite=suite, task=suite.tasks[0], approximator=suite.approximators[0],
-                       splits={}, scenarios=BUILTIN_SCENARIO_MAP)
+    return bare_context()
 
 
 @pytest.fixture(autouse=True)

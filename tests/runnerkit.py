@@ -159,6 +159,17 @@ def suite(**overrides: Any) -> Suite:
     return Suite.model_validate(data)
 
 
+def bare_context() -> TaskContext:
+    """A context for tasks that build their own cases and read no split."""
+    suite = Suite.model_validate({
+        "name": "tasks",
+        "dataset": {"splits": {"test": {"size": 8}}, "train_split": None, "val_split": None},
+        "approximators": [{"name": "newton"}], "tasks": [{"name": "accuracy"}],
+    })
+    return TaskContext(suite=suite, task=suite.tasks[0], approximator=suite.approximators[0],
+                       splits={}, scenarios=BUILTIN_SCENARIO_MAP)
+
+
 def context(approximator: str = "exact", splits: Any = SPLITS) -> TaskContext:
     s = suite()
     return TaskContext(suite=s, task=s.tasks[0], approximator=s.approximator(approximator),

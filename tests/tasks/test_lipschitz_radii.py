@@ -8,10 +8,13 @@ import string
 from datetime import UTC, datetime
 from typing import Any, ClassVar
 
+import lipkit
 import numpy as np
 import pytest
+from lipkit import Constant, Scaled
 from numpy.typing import ArrayLike, NDArray
 from runnerkit import Exact as Oracle  # G_LS itself under another name
+from runnerkit import bare_context
 
 from lsbench.approximator import Approximator
 from lsbench.grid import age_grid
@@ -28,15 +31,6 @@ SPLITS = ("in-distribution", "out-of-distribution")
 # 200 pairs' worth of profiles: 80 base members, one partner at each of 4 radii.
 OPTIONS: dict[str, Any] = {"n_pairs": 200, "n": 201, "adversarial_pairs": 0}
 DEFAULT_RADII = (1e-4, 1e-3, 1e-2, 1e-1)
-
-
-class Scaled(Approximator):
-    """1.1 ζ: smooth, and ten per cent more sensitive than G_LS on every pair."""
-
-    name: ClassVar[str] = "scaled"
-
-    def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
-        return 1.1 * lotka_sharpe(k, mu, a)
 
 
 class Damped(Approximator):
@@ -65,18 +59,8 @@ class Rough(Approximator):
         return zeta + ROUGH_AMPLITUDE * np.sin(2 * np.pi * zeta / ROUGH_PERIOD)
 
 
-class Constant(Approximator):
-    """A constant map: no sensitivity at all."""
-
-    name: ClassVar[str] = "constant"
-
-    def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
-        return np.full(np.shape(k)[0], 1.5)
-
-
 def run(approximator: Approximator, context: TaskContext, **options: Any) -> dict[str, Metric]:
-    task = LipschitzTask(LipschitzOptions(**{**OPTIONS, **options}))
-    return {f"{m.split}/{m.name}": m for m in task.run(approximator, context, 0)}
+    return lipkit.run(approximator, context, OPTIONS, **options)
 
 
 def profile(metrics: dict[str, Metric], split: str) -> dict[str, tuple[float, ...]]:
@@ -87,16 +71,7 @@ def profile(metrics: dict[str, Metric], split: str) -> dict[str, tuple[float, ..
 
 @pytest.fixture(scope="module")
 def context() -> TaskContext:
-    from lsbench.control.scenarios import BUILTIN_SCENARIO_MAP
-    from lsbench.suites import Suite
-
-    suite = Suite.model_validate({
-        "name": "tasks",
-        "dataset": {"splits": {"test": {"size": 8}}, "train_split": None, "val_split": None},
-        "approximators": [{"name": "newton"}], "tasks": [{"name": "accuracy"}],
-    })
-    return TaskContext(suite=suite, task=suite.tasks[0], approximator=suite.approximators[0],
-                       splits={}, scenarios=BUILTIN_SCENARIO_MAP)
+    return bare_context()
 
 
 @pytest.fixture(scope="module")

@@ -8,8 +8,10 @@ import string
 from datetime import UTC, datetime
 from typing import Any, ClassVar
 
+import lipkit
 import numpy as np
 import pytest
+from lipkit import Constant, Scaled
 from numpy.typing import ArrayLike, NDArray
 from runnerkit import Exact as Oracle  # G_LS itself under another name
 
@@ -45,27 +47,8 @@ OPTIONS: dict[str, Any] = {"n_pairs": 40, "n": 201, "adversarial_pairs": 0}
 SPLITS = (IN_DISTRIBUTION, OUT_OF_DISTRIBUTION)
 
 
-class Scaled(Approximator):
-    """1.1 ζ: ten per cent more sensitive than G_LS on every pair."""
-
-    name: ClassVar[str] = "scaled"
-
-    def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
-        return 1.1 * lotka_sharpe(k, mu, a)
-
-
-class Constant(Approximator):
-    """A constant map: no sensitivity at all (and the smallest quotients of all)."""
-
-    name: ClassVar[str] = "constant"
-
-    def predict(self, k: ArrayLike, mu: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
-        return np.full(np.shape(k)[0], 1.5)
-
-
 def run(approximator: Approximator, context: TaskContext, **options: Any) -> dict[str, Metric]:
-    task = LipschitzTask(LipschitzOptions(**{**OPTIONS, **options}))
-    return {f"{m.split}/{m.name}": m for m in task.run(approximator, context, 0)}
+    return lipkit.run(approximator, context, OPTIONS, **options)
 
 
 def per_pair(metrics: dict[str, Metric], column: str) -> NDArray[np.float64]:
