@@ -273,8 +273,11 @@ class TorchApproximator(Approximator):
 
     @property
     def target_std(self) -> float:
-        """The training split's standard deviation of ζ (1/time): the training losses are
-        MSEs of ζ divided by it, so ``loss * target_std**2`` is the MSE in (1/time)²."""
+        """The standard deviation (1/time) of the targets the network was trained on: ζ
+        less the encoding's offset (:meth:`_evaluation_data`), over the training set as
+        :meth:`_training_data` gives it (DeepONet's adds its rescaled levels). The
+        training losses are MSEs of those targets divided by its square, so
+        ``loss * target_std**2`` is the MSE of ζ in (1/time)²."""
         return float(self._require_fitted().y_std)
 
     def parameter_count(self) -> int:

@@ -40,9 +40,10 @@ Metrics (the hardware is in every record's provenance):
   do), the normalised MSEs at the epoch kept (``best_epoch``); ``train_loss``'s series
   holds the whole history (``epoch`` from 1, ``train_loss``, and ``val_loss`` when
   there was a validation set), readable with :func:`lsbench.api.series`;
-  ``target_std`` (1/time), the training split's standard deviation of ζ that the losses
-  are normalised by, and ``train_loss_raw``, the train loss in (1/time)²
-  (``train_loss · target_std²``), for an approximator that exposes ``target_std``;
+  ``target_std`` (1/time), the standard deviation of the training targets that the
+  losses are normalised by, and ``train_loss_raw``, the train loss as an MSE of ζ in
+  (1/time)² (``train_loss · target_std²``), for an approximator that exposes
+  ``target_std``;
 - ``parameter_count``: when the approximator exposes one (an integer attribute or
   method ``parameter_count``, or a torch module in ``module``, ``model`` or ``net``);
 - ``device``: where predict ran, 1 on a CUDA device and 0 on the CPU, with the device's
@@ -211,8 +212,8 @@ class CostTask(TaskBase[CostOptions]):
         MetricSpec("val_loss", "validation loss (normalised MSE)", board=False,
                    tolerance=_TRAINING, help="validation loss at the epoch kept"),
         MetricSpec("target_std", "target standard deviation", "1/time", board=False,
-                   tolerance=_TRAINING, help="the training split's standard deviation of ζ "
-                   "that the losses are normalised by"),
+                   tolerance=_TRAINING, help="standard deviation of the training targets, "
+                   "which the losses are normalised by"),
         MetricSpec("train_loss_raw", "train loss (MSE of ζ)", "1/time^2", board=False,
                    tolerance=_TRAINING, help="train_loss · target_std²"),
         MetricSpec("exact_latency_batch1_s", "exact latency (batch 1)", "s", style="time",
