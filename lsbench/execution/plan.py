@@ -228,17 +228,23 @@ def max_cells_cap(max_cells: int | None = None) -> int:
     return max_cells
 
 
-def _seeds_of(spec: ApproximatorSpec, cls: type[Approximator], chosen: Sequence[int]
-              ) -> list[int]:
+def _seeds_of(spec: ApproximatorSpec, cls: type[Approximator], chosen: Sequence[int],
+              suite_seeds: Sequence[int], *, reference: bool = False) -> list[int]:
     """The seeds a configuration runs: the chosen ones it keeps (its own ``seeds``, when
-    it sets them, are a subset); a numeric approximator is deterministic, so one."""
-    kept = [s for s in chosen if spec.seeds is None or s in spec.seeds]
-    return kept if cls.kind == "learned" else kept[:1]
+    it sets them, are a subset). A numeric approximator is deterministic, so it runs once,
+    at its first seed of the suite's, and only when that seed is chosen; the reference
+    runs there whatever is chosen, so that ``--seed 2`` adds no cell the suite lacks."""
+    own = [s for s in (chosen if cls.kind == "learned" else suite_seeds)
+           if spec.seeds is None or s in spec.seeds]
+    if cls.kind == "learned":
+        return own
+    return own[:1] if own and (reference or own[0] in chosen) else []
 
 
 def _check_cell_count(configurations: Sequence[tuple[ApproximatorSpec, type[Approximator]]],
                       seeds: Sequence[int], tasks: int, max_cells: int | None) -> None:
-    count = sum(len(_seeds_of(spec, cls, seeds)) for spec, cls in configurations) * tasks
+    count = sum(len(_seeds_of(spec, cls, seeds, seeds, reference=True))
+                for spec, cls in configurations) * tasks
     cap = max_cells_cap(max_cells)
     if count > cap:
         raise InputError(f"the run expands to {count:,} cells, over the cap of {cap:,}: "
@@ -381,7 +387,8 @@ def expand(
     cells: list[Cell] = []
     for spec, cls in configurations:
         # A numeric approximator is deterministic: one seed per suite, not one per seed.
-        for seed in _seeds_of(spec, cls, chosen_seeds):
+        for seed in _seeds_of(spec, cls, chosen_seeds, suite.seeds,
+                              reference=id(spec) in references):
             options = effective_options(cls, spec, suite, seed)
             # The budget preset's numbers are code, not options: resolved now, they enter
             # the cell's key and configuration hash, so that a preset resized since a

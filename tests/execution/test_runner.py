@@ -173,3 +173,18 @@ def test_progress_callback_sees_every_cell(tmp_path: Path) -> None:
         run_suite(cells, store, on_done=lambda cell, status: seen.append(status))
         run_suite(cells, store, on_done=lambda cell, status: seen.append(status))
     assert seen == ["ok"] * 2 + ["skipped"] * 2
+
+
+def test_a_seed_chosen_adds_no_numeric_cell_the_suite_lacks() -> None:
+    # Numeric rows run once, at the suite's first seed (0 here): choosing seed 1 runs the
+    # learned row there, the reference at seed 0 only, and the other numeric row not at all.
+    s = suite(approximators=[{"name": "exact"}, {"name": "offset", "options": {"offset": 1e-6}},
+                             {"name": "mean"}], tasks=[{"name": "accuracy"}])
+    seeds = {(c.info.approximator, c.seed)
+             for c in expand(s, approximators=[Exact, Offset, Mean], splits=SPLITS,
+                             seeds=[1], registry=get_registry())}
+    assert seeds == {("exact", 0), ("mean", 1)}
+    every = {(c.info.approximator, c.seed)
+             for c in expand(s, approximators=[Exact, Offset, Mean], splits=SPLITS,
+                             registry=get_registry())}
+    assert every == {("exact", 0), ("offset", 0), ("mean", 0), ("mean", 1)}
