@@ -227,10 +227,14 @@ _TRAJECTORY = Tolerance(atol=1e-12, why="the Figure 5 case's pass (0/1); its cur
 # (β_c + μ_c) / R(c) and μ_c / R(c): R(c), β_c depend on the cases alone; μ_c ∝ δ_i moves
 # with δ_i: label-grade by 2 ZETA_ATOL, which leaves μ_c / R(c) < 1e-8 (μ_c <= 1e4 δ, R(c)
 # >= 1e-3 here); learned by 2e-3 of itself, 1e-2 with margin.
-_THEOREM_RATIO = Tolerance(rtol=1e-9, atol=1e-8, learned_rtol=1e-2,
+# β_c is read at the run's end, and the read horizon may move by a step (0.01) between
+# code paths: β_c's decay time (1e3 time units and more) moves it by < 1e-5 of itself.
+_THEOREM_RATIO = Tolerance(rtol=1e-4, atol=1e-8, learned_rtol=1e-2,
                            why="μ_c moves with δ_i (label-grade: < 1e-8 of R(c)); learned: "
-                               "2e-3 of itself; β_c and R(c) depend on the cases alone")
-_EXACT_RATIO = Tolerance(rtol=1e-9, why="β_c(r(η0), T) / R(c): the cases and the horizon")
+                               "2e-3 of itself; β_c is read where the run ends, which may "
+                               "move by a step (< 1e-5 of β_c)")
+_EXACT_RATIO = Tolerance(rtol=1e-4, why="β_c(r(η0), T) / R(c) at the run's end T, which "
+                                        "may move by a step (< 1e-5 of β_c)")
 # A plant whose leaving arc closes near a rung may move one rung of the ladder (x1.5 at
 # most), and the median over plants with it.
 _LADDER = Tolerance(rtol=0.5, why="a plant near a rung may move one rung (x1.5 at most)")
