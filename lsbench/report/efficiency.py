@@ -55,7 +55,9 @@ class EfficiencyFit:
 
 def efficiency_points(records: Sequence[Record]) -> list[EfficiencyPoint]:
     """Points of every learned configuration whose cell sets ``train_size``, sorted by
-    approximator and N (seeds of one configuration pooled, as the boards do)."""
+    approximator and N (seeds of one configuration pooled, as the boards do), for the
+    approximators swept over at least two sizes: one size alone (a row trained on a
+    subset, as the paper's protocol is) is no curve."""
     arrays: dict[tuple[str, str, int], list[np.ndarray]] = defaultdict(list)
     for r in records:
         if not (isinstance(r, MetricRecord) and r.cell.task == "accuracy"
@@ -68,7 +70,10 @@ def efficiency_points(records: Sequence[Record]) -> list[EfficiencyPoint]:
     for (name, row, size), values in sorted(arrays.items(), key=lambda kv: (kv[0][0], kv[0][2])):
         ci = stats.bootstrap_interval(values, "mean")
         out.append(EfficiencyPoint(name, row, size, ci.estimate, ci.lo, ci.hi))
-    return out
+    sizes: dict[str, set[int]] = defaultdict(set)
+    for point in out:
+        sizes[point.approximator].add(point.train_size)
+    return [p for p in out if len(sizes[p.approximator]) >= 2]
 
 
 def efficiency_fits(points: Sequence[EfficiencyPoint]) -> list[EfficiencyFit]:

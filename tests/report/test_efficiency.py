@@ -98,6 +98,13 @@ def test_numeric_rows_and_unsized_cells_are_not_points(tmp_path: Path) -> None:
     assert efficiency_figure(records, tmp_path / "x.png") is None
 
 
+def test_one_training_size_alone_is_no_curve(tmp_path: Path) -> None:
+    # A row trained on a subset (the paper's protocol: 800 of 1,000) beside a sweep.
+    records = [*_records(-0.5), _record("neuralop-fno", 800, np.ones(50))]
+    assert {p.approximator for p in efficiency_points(records)} == {"fno"}
+    assert efficiency_figure(records[-1:], tmp_path / "x.png") is None
+
+
 def test_publish_draws_the_efficiency_figure_and_states_the_slope(tmp_path: Path) -> None:
     from lsbench.report.publish import publish_suite
 
