@@ -131,10 +131,10 @@ FloatArray = NDArray[np.float64]
 # 1, |η(T)| 0.37, min u 0.40, |u(T) − u*| 0.25). Label-grade: G ZETA_ATOL and the loop's
 # own sums (2e-14 with the JIT on and off), doubled: 1e-12. Learned: ζ̂ moves by
 # LEARNED_RTOL of its error, which final_zeta_error measures at the end: 1e-2 of it.
-_LOOP = Tolerance(rtol=LABEL_RTOL, atol=2 * ZETA_ATOL, learned_rtol=5 * LEARNED_RTOL,
+_LOOP = Tolerance(rtol=LABEL_RTOL, atol=2e-10, learned_rtol=5 * LEARNED_RTOL,
                   scale="figure6/final_zeta_error",
-                  why="G δζ̂ with G <= 1: 1e-12 for label-grade ζ̂; learned: 1e-2 of its own "
-                      "final ζ̂ error")
+                  why="G δζ̂ with G <= 1 for a ζ̂ within a numeric solver's 1e-10, through "
+                      "the kink of max(û, 0); learned: 1e-2 of its own final ζ̂ error")
 _PASSED = Tolerance(atol=1e-12, why="one loop's pass (0/1): exact; its final errors and min u "
                                     "behind it are judged")
 _U_SAMPLES = Tolerance(rtol=1e-3, atol=2.0, why="samples with u < 0: a sample near 0 may "
@@ -149,10 +149,14 @@ _ONLINE = Tolerance(rtol=LABEL_RTOL, atol=2 * ZETA_ATOL, learned_rtol=5 * LEARNE
 # (measured on the 20 default cases, n = 201: |u(T) − u*| 0.51, max |η(T)| 1.17, min u
 # 0.63). Label-grade: G ZETA_ATOL and the loop's sums, doubled: 2e-12. Learned: ζ̂ moves
 # by LEARNED_RTOL of its error, at most the worst case's online error (online_error_worst).
-_CASE_LOOP = Tolerance(rtol=LABEL_RTOL, atol=4 * ZETA_ATOL, learned_rtol=5 * LEARNED_RTOL,
+# Between code paths a numeric row's ζ̂ agrees to its solver's tolerance (bisection's
+# 1e-10), not to the labels' 5e-13, and the plant's input max(û, 0) has a kink that a
+# shifted zero crossing carries into the final state: 2e-10 for numeric rows.
+_CASE_LOOP = Tolerance(rtol=LABEL_RTOL, atol=2e-10, learned_rtol=5 * LEARNED_RTOL,
                        scale="cases/online_error_worst",
-                       why="G δζ̂ with G <= 1.2: 2e-12 label-grade; learned: 1e-2 of the "
-                           "worst case's online error")
+                       why="G δζ̂ with G <= 1.2 for a ζ̂ within a numeric solver's 1e-10, "
+                           "through the kink of max(û, 0); learned: 1e-2 of the worst "
+                           "case's online error")
 _EXACT_LOOP = Tolerance(rtol=LABEL_RTOL, atol=2 * ZETA_ATOL,
                         why="the exact-ζ loop's: G ZETA_ATOL and the loop's own rounding")
 # Per plant (task version 7): a flipped case moves its plant's share by 1/estimates.
